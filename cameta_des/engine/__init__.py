@@ -1,0 +1,9 @@
+"""The simulation engine: tile resources, robot processes, the local planner."""
+
+from __future__ import annotations
+
+from .robot import ARRIVED, IDLE, MOVING, STATE_NAMES, WAITING, ForcedWaits, Robot
+from .world import Task, World
+
+__all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot",
+           "Task", "World"]

@@ -1,0 +1,224 @@
+"""The local planner: finds deadlocks when a request blocks, and breaks them.
+
+A blocked robot waits for a node; that node's holders may wait in turn. Walking these
+wait-for links from the robot that just blocked, a *deadlock* is a closed set of robots none of
+which can move (every holder reached is waiting, or idle). It is broken, in this order, by
+rotating a wait-for cycle (each robot moves into the next one's node at once; two robots
+swap only where both nodes admit two robots), by rerouting the lowest-priority robot around
+the deadlocked nodes, or by backing it off into a free neighbouring node. What cannot be broken now is retried each step time; the
+world's watchdog reports a lasting gridlock.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .. import records as R
+from .robot import GRANTED, IDLE, MOVING, WAITING, Robot
+
+if TYPE_CHECKING:
+    from .world import World
+
+
+def on_block(world: World, robot: Robot, retry: bool = False) -> None:
+    """Called when ``robot`` has just queued for a full node."""
+    cycle = _cycle_from(world, robot)
+    if cycle is not None:  # closing a wait-for cycle: everyone in it moves on at once
+        if not retry:
+            world.count.deadlocks += 1
+        _rotate(world, cycle)
+        _record(world, tuple(sorted(r.id for r in cycle)), tuple(sorted(r.node for r in cycle)),
+                "rotate" if len(cycle) > 2 else "swap", -1, retry)
+        return
+    robots = world.robots
+    for h in world.holders[robot.waiting_for]:
+        if robots[h].state == MOVING:  # it will move on and free a slot
+            return
+    knot = find_knot(world, robot)
+    if knot is None:
+        return
+    if not retry:
+        world.count.deadlocks += 1
+    resolve(world, robot, knot, retry)
+
+
+def find_knot(world: World, start: Robot) -> list[Robot] | None:
+    """Robots reachable from ``start`` by wait-for links, if none of them can move."""
+    robots = world.robots
+    seen = {start.id}
+    stack = [start]
+    while stack:
+        r = stack.pop()
+        if r.state == IDLE:
+            continue  # holds its node and waits for nothing: stuck until moved
+        if r.state != WAITING:
+            return None
+        for h in world.holders[r.waiting_for]:
+            if h not in seen:
+                seen.add(h)
+                stack.append(robots[h])
+    return [robots[i] for i in sorted(seen)]
+
+
+def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
+    """Break a deadlock ``knot`` found from ``start``; False if it must wait for a retry."""
+    nodes = tuple(sorted({r.node for r in knot}))
+    ids = tuple(r.id for r in knot)
+    for first in knot[:16]:
+        cycle = _cycle_from(world, first)
+        if cycle is not None:
+            _rotate(world, cycle)
+            _record(world, ids, nodes, "rotate" if len(cycle) > 2 else "swap", -1, retry)
+            return True
+    # idle robots first, then the lowest priority (largest buffer) first
+    order = sorted(knot, key=lambda r: (r.state != IDLE, tuple(-x for x in r.key)))
+    knot_nodes = set(nodes)
+    for victim in order:
+        if victim.state != IDLE and _reroute(world, victim, knot_nodes):
+            _record(world, ids, nodes, "reroute", victim.id, retry)
+            return True
+        if _back_off(world, victim, knot):
+            _record(world, ids, nodes, "backoff", victim.id, retry)
+            return True
+    world.stuck.add(start.id)
+    world.ensure_retry()
+    if not retry:
+        _record(world, ids, nodes, "unresolved", -1, retry)
+    return False
+
+
+def _record(world: World, ids: tuple[int, ...], nodes: tuple[int, ...], action: str,
+            by: int, retry: bool) -> None:
+    if world.wants(R.Deadlock):
+        world.emit(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
+
+
+def _cycle_from(world: World, start: Robot, max_len: int = 8) -> list[Robot] | None:
+    """The shortest wait-for cycle through ``start`` whose robots can all move on at once:
+    three or more robots, or two that swap nodes where both nodes admit two robots (so they
+    can pass each other; never at cell level). Each holder followed must stand in the node."""
+    if start.state != WAITING:
+        return None
+    robots = world.robots
+    parent: dict[int, int] = {start.id: -1}
+    frontier = [start]
+    for _ in range(max_len):
+        if not frontier:
+            break
+        nxt: list[Robot] = []
+        for r in frontier:
+            want = r.waiting_for
+            for h in sorted(world.holders[want]):
+                q = robots[h]
+                if q.state != WAITING or q.node != want:
+                    continue
+                if h == start.id:
+                    cycle = [r]
+                    while parent[cycle[-1].id] >= 0:
+                        cycle.append(robots[parent[cycle[-1].id]])
+                    cycle.reverse()
+                    cap = world.tiles.capacity
+                    if len(cycle) > 2 or (len(cycle) == 2 and cap[cycle[0].node] >= 2
+                                          and cap[cycle[1].node] >= 2):
+                        return cycle
+                    continue
+                if h not in parent:
+                    parent[h] = r.id
+                    nxt.append(q)
+        frontier = nxt
+    return None
+
+
+def _rotate(world: World, cycle: list[Robot]) -> None:
+    """Everyone in the cycle moves into the next one's node at once (occupancy unchanged)."""
+    k = len(cycle)
+    for j, r in enumerate(cycle):
+        nxt = cycle[(j + 1) % k]
+        node = r.waiting_for
+        world.cancel_wait(r)
+        world.holders[node].add(r.id)
+        nxt.handed = node
+    for r in cycle:
+        r.state = MOVING
+        r.event.succeed(GRANTED)
+
+
+def _reroute(world: World, victim: Robot, avoid: set[int]) -> bool:
+    """A detour to the goal around the deadlocked nodes, if its next node is free now."""
+    here = victim.node
+    forbidden: set[int] = set()
+    for node in avoid:
+        if node != here:
+            forbidden.update(world.node_cells[node])
+    forbidden.update(world.node_cells[victim.waiting_for])
+    path = world.router.path_avoiding(victim.cell, victim.goal, forbidden)
+    if path is None:
+        return False
+    route = world.router.route(path, world.tiles)
+    if len(route.nodes) > 1 and world.free[route.nodes[1]] == 0:
+        return False
+    world.replace_route(victim, route, victim.goal, "deadlock")
+    return True
+
+
+def _back_off(world: World, victim: Robot, knot: list[Robot]) -> bool:
+    """Step into a free neighbouring node, then head for the goal again."""
+    here = victim.node
+    wanted = {r.waiting_for for r in knot}
+    options = [m for m in world.tiles.neighbours[here] if world.free[m] > 0]
+    if not options:
+        return False
+    idle = victim.state == IDLE
+    dist = None if idle else world.router.distances(victim.goal)
+    best: tuple[tuple[bool, float, int], list[int]] | None = None
+    for m in options:
+        entry = _into(world, victim.cell, here, m)
+        if entry is None:
+            continue
+        score = (m in wanted, float(dist[entry[-1]]) if dist is not None else 0.0, m)
+        if best is None or score < best[0]:
+            best = (score, entry)
+    if best is None:
+        return False
+    entry = best[1]
+    if idle:
+        path = entry
+        victim.leg = "aside"
+    else:
+        rest = world.router.path(entry[-1], victim.goal)
+        if rest is None:
+            return False
+        path = entry + rest[1:]
+    route = world.router.route(path, world.tiles)
+    world.replace_route(victim, route, path[-1] if idle else victim.goal, "backoff")
+    return True
+
+
+def _into(world: World, start: int, here: int, target: int) -> list[int] | None:
+    """Shortest cell path from ``start`` (in node ``here``) to the nearest cell of ``target``,
+    through cells of those two nodes only (breadth-first)."""
+    cell_node = world.tiles.cell_node
+    adj = world.router.adjacency()
+    prev = {start: start}
+    frontier = [start]
+    while frontier:
+        nxt: list[int] = []
+        for c in frontier:
+            for nb, _ in adj[c]:
+                if nb in prev:
+                    continue
+                node = int(cell_node[nb])
+                if node == target:
+                    path = [nb, c]
+                    while c != start:
+                        c = prev[c]
+                        path.append(c)
+                    return path[::-1]
+                if node == here:
+                    prev[nb] = c
+                    nxt.append(nb)
+        frontier = nxt
+    return None
+
+
+__all__ = ["find_knot", "on_block", "resolve"]

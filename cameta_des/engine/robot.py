@@ -1,0 +1,147 @@
+"""A robot: its task, route, forced-wait stream and the SimPy process that drives it."""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Generator
+from typing import TYPE_CHECKING, Any
+
+from ..routing import Route
+
+if TYPE_CHECKING:
+    from .world import World
+
+IDLE, MOVING, WAITING, ARRIVED = 0, 1, 2, 3
+STATE_NAMES = ("idle", "moving", "waiting", "arrived")
+
+GRANTED = "granted"
+REROUTED = "rerouted"
+ASSIGNED = "assigned"
+
+
+class ForcedWaits:
+    """Bernoulli forced waits per step, sampled as geometric gaps (one draw per wait)."""
+
+    __slots__ = ("_log1mp", "_rng", "gap")
+
+    def __init__(self, p: float, seed: int) -> None:
+        self._rng = random.Random(seed)
+        self._log1mp = math.log1p(-p) if 0.0 < p < 1.0 else (0.0 if p == 0.0 else -math.inf)
+        self.gap = self._draw()
+
+    def _draw(self) -> float:
+        if self._log1mp == 0.0:
+            return math.inf
+        if self._log1mp == -math.inf:
+            return 1.0
+        return float(int(math.log(1.0 - self._rng.random()) / self._log1mp) + 1)
+
+    def count(self, steps: int) -> int:
+        """Forced waits while making ``steps`` moves (advances the stream)."""
+        if self.gap > steps:
+            self.gap -= steps
+            return 0
+        n = 0
+        rem = float(steps)
+        while self.gap <= rem:
+            n += 1
+            rem -= self.gap
+            self.gap = self._draw()
+        self.gap -= rem
+        return n
+
+
+class Robot:
+    """One robot. ``route.nodes[i]`` is the node it is in; it holds nodes ``i..ahead``."""
+
+    __slots__ = (
+        "ahead", "conflicts", "deadline", "event", "forced", "forced_waits", "goal", "handed",
+        "i", "id", "key", "leg", "reroutes", "route", "start", "state", "task", "wait_s",
+        "wait_node", "wait_since", "waiting_for", "waits", "world",
+    )
+
+    def __init__(self, world: World, rid: int, start: int, forced: ForcedWaits) -> None:
+        self.world = world
+        self.id = rid
+        self.start = start
+        self.goal = start
+        self.forced = forced
+        self.route: Route | None = None
+        self.i = 0
+        self.ahead = 0
+        self.state = IDLE
+        self.key: tuple[float, int] = (math.inf, rid)
+        self.waiting_for = -1
+        self.wait_since = 0.0
+        self.wait_node = -1
+        self.event: Any = None
+        self.handed = -1
+        self.task = -1
+        self.leg = ""
+        self.deadline = math.inf
+        self.waits = 0
+        self.wait_s = 0.0
+        self.conflicts = 0
+        self.reroutes = 0
+        self.forced_waits = 0
+
+    @property
+    def node(self) -> int:
+        """The node the robot stands in (its start node while it has no route)."""
+        if self.route is None:
+            return int(self.world.tiles.cell_node[self.goal])
+        return self.route.nodes[self.i]
+
+    @property
+    def cell(self) -> int:
+        """The cell it stands on at the end of its current node's stretch of path."""
+        if self.route is None:
+            return self.goal
+        return self.route.cells[self.route.ends[self.i]]
+
+    def process(self) -> Generator[Any, Any, None]:
+        w = self.world
+        env = w.env
+        timeout = env.timeout
+        wait_s = w.wait_s
+        inv_speed = w.inv_speed
+        while True:
+            route = self.route
+            if route is None or self.state == ARRIVED:
+                if self.state == ARRIVED:
+                    return
+                self.state = IDLE
+                self.event = env.event()
+                yield self.event
+                w.events += 1
+                continue
+            i = self.i
+            steps = route.node_steps[i]
+            dur = route.node_cost[i] * inv_speed
+            if self.forced.gap <= steps:
+                n = self.forced.count(steps)
+                self.forced_waits += n
+                dur += n * wait_s
+                w.on_forced(self, route.nodes[i], n)
+            else:
+                self.forced.gap -= steps
+            if dur > 0.0:
+                yield timeout(dur)
+                w.events += 1
+            if i == len(route.nodes) - 1:
+                yield from w.arrive(self)
+                continue
+            if self.ahead == i:
+                nxt = route.nodes[i + 1]
+                if not w.try_take(self, nxt):
+                    outcome = yield w.block(self, nxt)
+                    w.events += 1
+                    w.end_wait(self)
+                    if outcome == REROUTED:
+                        continue
+                self.ahead = i + 1
+            w.advance(self)
+
+
+__all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot"]

@@ -1,0 +1,437 @@
+"""The world: SimPy environment, tile resources, robots, dispatch, tasks and the watchdog.
+
+Tiles are light capacity resources: a free-slot counter, the set of holders and a priority
+heap of waiters per floor node. A request that finds a free slot costs no event; a release
+hands the slot straight to the highest-priority waiter. Deadlock checks run only when a
+request actually blocks (see :mod:`.localplanner`).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections import deque
+from collections.abc import Generator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import simpy
+
+from .. import records as R
+from ..gridmap import GridMap
+from ..routing import Route, Router
+from ..scenario import Scenario
+from ..sinks import Stream
+from ..tasks import TaskStream
+from ..tiles import TileGraph
+from ..types import Cell, CellIndex
+from . import localplanner
+from .robot import ARRIVED, ASSIGNED, GRANTED, IDLE, MOVING, WAITING, ForcedWaits, Robot
+
+
+@dataclass
+class Task:
+    """A lifelong task: pick up at one station, drop at another, by a deadline."""
+
+    id: int
+    pickup: CellIndex
+    drop: CellIndex
+    released_s: float
+    deadline_s: float
+    robot: int = -1
+    picked_s: float | None = None
+    done_s: float | None = None
+
+
+@dataclass
+class Counters:
+    transitions: int = 0
+    conflicts: int = 0
+    deadlocks: int = 0
+    arrivals: int = 0
+    tasks_done: int = 0
+    extra: dict[str, int] = field(default_factory=dict)
+
+
+class World:
+    """One simulation run. Build it, call :meth:`run`, read the records from the sinks."""
+
+    def __init__(self, scenario: Scenario, grid: GridMap, tiles: TileGraph, router: Router,
+                 starts: Sequence[CellIndex], goals: Sequence[CellIndex] | None,
+                 stream: Stream, stations: Sequence[CellIndex] = ()) -> None:
+        self.scenario = scenario
+        self.grid = grid
+        self.tiles = tiles
+        self.router = router
+        self.stream = stream
+        self.env = simpy.Environment()
+        self.inv_speed = 1.0 / scenario.fleet.speed_cells_s
+        self.wait_s = scenario.wait_s
+        self.lookahead = scenario.fleet.lookahead
+        self.xy: list[Cell] = [tuple(c) for c in grid.free_cells().tolist()]  # type: ignore[misc]
+        n_nodes = tiles.n_nodes
+        self.free: list[int] = tiles.capacity.tolist()
+        self.holders: list[set[int]] = [set() for _ in range(n_nodes)]
+        self.waiters: list[list[tuple[tuple[float, int], int]]] = [[] for _ in range(n_nodes)]
+        order = np.argsort(tiles.cell_node, kind="stable")
+        bounds = np.searchsorted(tiles.cell_node[order], np.arange(n_nodes + 1))
+        self.node_cells: list[list[int]] = [order[bounds[k]:bounds[k + 1]].tolist()
+                                            for k in range(n_nodes)]
+        self.events = 0
+        self.count = Counters()
+        self.reason = ""
+        self.stuck: set[int] = set()
+        self._retrying = False
+        self._stop = self.env.event()
+        self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
+        self.want_enter = self._want[R.Enter]
+        self.want_leave = self._want[R.Leave]
+        seed = scenario.seed
+        p = scenario.noise.forced_wait_prob
+        self.robots = [Robot(self, rid, s, ForcedWaits(p, seed * 1_000_003 + rid + 1))
+                       for rid, s in enumerate(starts)]
+        self.one_shot = goals is not None
+        self._goals = list(goals) if goals is not None else []
+        self.tasks: list[Task] = []
+        self.queue: deque[int] = deque()
+        self._stations = list(stations)
+        self._task_rng = np.random.default_rng([seed, 0x7A5C])
+
+    # -- records -----------------------------------------------------------------------------
+    def wants(self, cls: type[R.Record]) -> bool:
+        return self._want[cls]
+
+    def emit(self, record: R.Record) -> None:
+        self.stream.emit(record)
+
+    def path_xy(self, cells: Sequence[int]) -> tuple[Cell, ...]:
+        xy = self.xy
+        return tuple(xy[c] for c in cells)
+
+    # -- resources -------------------------------------------------------------------------
+    def try_take(self, robot: Robot, node: int) -> bool:
+        if self.free[node] > 0:
+            self.free[node] -= 1
+            self.holders[node].add(robot.id)
+            return True
+        return False
+
+    def release(self, robot: Robot, node: int) -> None:
+        self.holders[node].discard(robot.id)
+        if self.want_leave:
+            self.emit(R.Leave(self.env.now, robot.id, node))
+        if robot.handed == node:  # its slot was handed over in a rotation
+            robot.handed = -1
+            return
+        heap = self.waiters[node]
+        if heap:
+            _, rid = heapq.heappop(heap)
+            w = self.robots[rid]
+            self.holders[node].add(rid)
+            w.waiting_for = -1
+            w.state = MOVING
+            w.event.succeed(GRANTED)
+        else:
+            self.free[node] += 1
+
+    def block(self, robot: Robot, node: int) -> Any:
+        """Queue ``robot`` for ``node`` (full); returns the event it waits on."""
+        now = self.env.now
+        self.count.conflicts += 1
+        robot.conflicts += 1
+        holders = self.holders[node]
+        for h in holders:
+            self.robots[h].conflicts += 1
+        if self._want[R.Conflict]:
+            self.emit(R.Conflict(now, robot.id, node, tuple(sorted(holders))))
+        robot.state = WAITING
+        robot.waiting_for = robot.wait_node = node
+        robot.wait_since = now
+        ev = robot.event = self.env.event()
+        heapq.heappush(self.waiters[node], (robot.key, robot.id))
+        localplanner.on_block(self, robot)
+        return ev
+
+    def cancel_wait(self, robot: Robot) -> None:
+        node = robot.waiting_for
+        if node >= 0:
+            heap = self.waiters[node]
+            heap.remove((robot.key, robot.id))
+            heapq.heapify(heap)
+        robot.waiting_for = -1
+
+    def end_wait(self, robot: Robot) -> None:
+        now = self.env.now
+        robot.waits += 1
+        robot.wait_s += now - robot.wait_since
+        if self._want[R.Wait]:
+            self.emit(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
+                             now - robot.wait_since))
+
+    def advance(self, robot: Robot) -> None:
+        """Move ``robot`` into the next node of its route (held already)."""
+        route = robot.route
+        assert route is not None
+        nodes = route.nodes
+        i = robot.i
+        old, new = nodes[i], nodes[i + 1]
+        i += 1
+        robot.i = i
+        self.count.transitions += 1
+        if self.want_enter:
+            self.emit(R.Enter(self.env.now, robot.id, new, old,
+                              self.xy[route.cells[route.ends[i - 1] + 1]]))
+        ahead = robot.ahead
+        if ahead == i or old not in nodes[i:ahead + 1]:
+            self.release(robot, old)
+        last = len(nodes) - 1
+        limit = min(i + self.lookahead - 1, last)
+        while ahead < limit:
+            k = ahead + 1
+            node = nodes[k]
+            if node not in nodes[i:ahead + 1]:
+                if not self.try_take(robot, node):
+                    break
+                if self._want[R.Reserve]:
+                    self.emit(R.Reserve(self.env.now, robot.id, node))
+            ahead = k
+        robot.ahead = ahead
+
+    def on_forced(self, robot: Robot, node: int, n: int) -> None:
+        if self._want[R.ForcedWait]:
+            self.emit(R.ForcedWait(self.env.now, robot.id, node, n, n * self.wait_s))
+
+    # -- dispatch ----------------------------------------------------------------------------
+    def dispatch(self, robot: Robot, route: Route, goal: int, task: int, leg: str,
+                 deadline: float, eta_after_s: float = 0.0) -> None:
+        """Give ``robot`` a new route (it is in ``route.nodes[0]``) and its priority."""
+        now = self.env.now
+        naive = route.cost * self.inv_speed
+        robot.route = route
+        robot.i = 0
+        robot.ahead = 0
+        robot.goal = goal
+        robot.task = task
+        robot.leg = leg
+        robot.deadline = deadline
+        eta = now + naive + eta_after_s
+        buffer = (deadline - eta) if math.isfinite(deadline) else -eta
+        robot.key = (buffer, robot.id)
+        robot.state = MOVING
+        if self._want[R.Dispatch]:
+            self.emit(R.Dispatch(now, robot.id, task, leg, self.xy[route.cells[0]],
+                                 self.xy[goal], self.path_xy(route.cells), route.nodes,
+                                 route.cost, naive, deadline, buffer))
+
+    def replace_route(self, robot: Robot, route: Route, goal: int, reason: str) -> None:
+        """The local planner's new route for a waiting or idle robot (next node pre-taken)."""
+        self.cancel_wait(robot)
+        robot.route = route
+        robot.goal = goal
+        robot.i = 0
+        robot.ahead = 0
+        if len(route.nodes) > 1:
+            ok = self.try_take(robot, route.nodes[1])
+            assert ok, "the local planner must pick a free next node"
+            robot.ahead = 1
+        robot.reroutes += 1
+        robot.state = MOVING
+        if self._want[R.Reroute]:
+            self.emit(R.Reroute(self.env.now, robot.id, reason, self.path_xy(route.cells),
+                                route.nodes))
+        ev = robot.event
+        if ev is not None and not ev.triggered:
+            ev.succeed("rerouted")
+
+    def arrive(self, robot: Robot) -> Generator[Any, Any, None]:
+        now = self.env.now
+        node = robot.route.nodes[robot.i] if robot.route is not None else -1
+        leg = robot.leg
+        if leg == "aside":  # an idle robot stepped out of the way
+            robot.route = None
+            robot.state = IDLE
+            return
+        late = now > robot.deadline + 1e-9
+        self.count.arrivals += 1
+        if self._want[R.Arrive]:
+            self.emit(R.Arrive(now, robot.id, robot.task, leg, self.xy[robot.goal],
+                               robot.deadline, late))
+        if self.one_shot:
+            robot.state = ARRIVED
+            self.release(robot, node)
+            if self.count.arrivals == len(self.robots):
+                self._finish("done")
+            return
+        task = self.tasks[robot.task]
+        if leg == "pickup":
+            task.picked_s = now
+            service = self.scenario.tasks.service_s
+            if service > 0:
+                yield self.env.timeout(service)
+                self.events += 1
+            self._dispatch_leg(robot, task, "drop")
+            return
+        task.done_s = self.env.now
+        self.count.tasks_done += 1
+        robot.route = None
+        robot.task = -1
+        robot.state = IDLE
+        robot.key = (math.inf, robot.id)
+        if self.queue:
+            self._assign(robot, self.tasks[self.queue.popleft()])
+
+    # -- lifelong tasks ------------------------------------------------------------------------
+    def _dispatch_leg(self, robot: Robot, task: Task, leg: str) -> None:
+        target = task.pickup if leg == "pickup" else task.drop
+        path = self.router.path(robot.cell, target)
+        assert path is not None
+        after = 0.0
+        if leg == "pickup":
+            rest = self.router.distances(task.drop)[task.pickup] * self.inv_speed
+            after = self.scenario.tasks.service_s + float(rest)
+        self.dispatch(robot, self.router.route(path, self.tiles), target, task.id, leg,
+                      task.deadline_s, after)
+
+    def _assign(self, robot: Robot, task: Task) -> None:
+        task.robot = robot.id
+        self._dispatch_leg(robot, task, "pickup")
+        ev = robot.event
+        if ev is not None and not ev.triggered:
+            ev.succeed(ASSIGNED)
+
+    def _task_source(self, stream: TaskStream) -> Generator[Any, Any, None]:
+        env = self.env
+        cfg = self.scenario.tasks
+        while True:
+            yield env.timeout(stream.next_gap())
+            self.events += 1
+            if env.now > cfg.duration_s:
+                return
+            pickup, drop = stream.next_pair()
+            idle = [r for r in self.robots if r.state == IDLE and r.route is None]
+            dist = self.router.distances(pickup)
+            best = min(idle, key=lambda r: (dist[r.cell], r.id), default=None)
+            if best is not None and not math.isfinite(dist[best.cell]):
+                best = None
+            naive = 0.0
+            if cfg.deadline_slack is not None:
+                src = best.cell if best is not None else pickup
+                naive = (float(dist[src]) + float(self.router.distances(drop)[pickup])) \
+                    * self.inv_speed + cfg.service_s
+            deadline = (env.now + cfg.deadline_s if cfg.deadline_s is not None
+                        else env.now + cfg.deadline_slack * naive
+                        if cfg.deadline_slack is not None else math.inf)
+            task = Task(len(self.tasks), pickup, drop, env.now, deadline)
+            self.tasks.append(task)
+            if self._want[R.TaskCreated]:
+                self.emit(R.TaskCreated(env.now, task.id, self.xy[pickup], self.xy[drop],
+                                        deadline))
+            if best is not None:
+                self._assign(best, task)
+            else:
+                self.queue.append(task.id)
+
+    # -- running -----------------------------------------------------------------------------
+    def place(self) -> None:
+        """Put every robot on its start node (capacities were respected when drawing)."""
+        for robot in self.robots:
+            node = int(self.tiles.cell_node[robot.start])
+            ok = self.try_take(robot, node)
+            assert ok, "start placement exceeds a node's capacity"
+            if self.want_enter:
+                self.emit(R.Enter(0.0, robot.id, node, -1, self.xy[robot.start]))
+
+    def dispatch_one_shot(self, routes: Sequence[Route], deadlines: Sequence[float]) -> None:
+        for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
+            self.dispatch(robot, route, self._goals[robot.id], robot.id, "goal", deadline)
+
+    def run(self, stream_tasks: TaskStream | None = None) -> str:
+        """Run to the end (all arrived, ``run.until_s``, or gridlock); returns the reason."""
+        env = self.env
+        self.procs = [env.process(robot.process()) for robot in self.robots]
+        if stream_tasks is not None:
+            env.process(self._task_source(stream_tasks))
+        env.process(self._watchdog())
+        if self._want[R.Metrics]:
+            env.process(self._metrics())
+        env.process(self._timer())
+        if self.one_shot and not self.robots:
+            self._finish("done")
+        env.run(until=self._stop)
+        return self.reason
+
+    def stop(self, reason: str = "stopped") -> None:
+        self._finish(reason)
+
+    def _finish(self, reason: str) -> None:
+        if not self._stop.triggered:
+            self.reason = reason
+            self._stop.succeed()
+
+    def _timer(self) -> Generator[Any, Any, None]:
+        yield self.env.timeout(self.scenario.run.until_s)
+        self._finish("until")
+
+    def _lifelong_done(self) -> bool:
+        return (not self.one_shot and self.env.now > self.scenario.tasks.duration_s
+                and all(t.done_s is not None for t in self.tasks))
+
+    def _watchdog(self) -> Generator[Any, Any, None]:
+        """Stop the run when robots wait and nothing has moved for ``run.watchdog_s``."""
+        period = self.scenario.run.watchdog_s
+        last = -1
+        while True:
+            yield self.env.timeout(period)
+            if self._lifelong_done():
+                self._finish("done")
+                return
+            c = self.count
+            progress = c.transitions + c.arrivals + sum(r.reroutes for r in self.robots)
+            if progress == last and any(r.state == WAITING for r in self.robots):
+                self._gridlock([r for r in self.robots if r.state in (MOVING, WAITING)])
+                return
+            last = progress
+
+    def _gridlock(self, active: list[Robot]) -> None:
+        waiting = tuple(r.id for r in active if r.state == WAITING)
+        nodes = tuple(sorted({r.waiting_for for r in active if r.waiting_for >= 0}))
+        msg = (f"gridlock at t={self.env.now:.1f} s: {len(waiting)} robots waiting on "
+               f"{len(nodes)} nodes, no move for {self.scenario.run.watchdog_s:g} s")
+        if self._want[R.Gridlock]:
+            self.emit(R.Gridlock(self.env.now, waiting, nodes, msg))
+        self._finish("gridlock")
+
+    def _metrics(self) -> Generator[Any, Any, None]:
+        period = self.scenario.run.metrics_every_s
+        while True:
+            self.emit(self.metrics())
+            yield self.env.timeout(period)
+
+    def metrics(self) -> R.Metrics:
+        states = [0, 0, 0, 0]
+        for r in self.robots:
+            states[r.state] += 1
+        c = self.count
+        return R.Metrics(self.env.now, states[MOVING], states[WAITING], states[IDLE],
+                         states[ARRIVED], c.conflicts, c.deadlocks, c.transitions,
+                         c.tasks_done, len(self.queue))
+
+    def ensure_retry(self) -> None:
+        """Retry unresolved deadlocks once per step time until they clear."""
+        if not self._retrying:
+            self._retrying = True
+            self.env.process(self._retry())
+
+    def _retry(self) -> Generator[Any, Any, None]:
+        while self.stuck:
+            yield self.env.timeout(self.inv_speed)
+            for rid in sorted(self.stuck):
+                self.stuck.discard(rid)
+                robot = self.robots[rid]
+                if robot.state == WAITING:
+                    localplanner.on_block(self, robot, retry=True)
+        self._retrying = False
+
+
+__all__ = ["Counters", "Task", "World"]

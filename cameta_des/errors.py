@@ -1,0 +1,87 @@
+"""The exception hierarchy: one base, each error builds its own message."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from pathlib import Path
+
+
+class CametaError(Exception):
+    """Base of every error the library raises on purpose."""
+
+
+class UserError(CametaError):
+    """Bad input from the user: the CLI prints the message and exits with code 2."""
+
+
+class ScenarioError(UserError):
+    """A scenario (or override) that does not validate.
+
+    The message names the file, the YAML path, what was expected and what was found.
+    """
+
+    def __init__(
+        self,
+        source: str | Path | None,
+        path: str,
+        expected: str,
+        found: object = None,
+        hint: str = "",
+    ) -> None:
+        self.source = str(source) if source is not None else "<scenario>"
+        self.path = path or "<root>"
+        self.expected = expected
+        self.found = found
+        self.hint = hint
+        msg = f"{self.source}: {self.path}: expected {expected}"
+        if found is not None:
+            msg += f", got {found!r}" if not isinstance(found, _Raw) else f", got {found}"
+        if hint:
+            msg += f" ({hint})"
+        super().__init__(msg)
+
+
+class _Raw(str):
+    """A 'found' value printed as is (not repr'd)."""
+
+
+def raw(text: str) -> _Raw:
+    """Mark a found-value to be printed without quotes."""
+    return _Raw(text)
+
+
+class MapError(UserError):
+    """A map or scenario (.map/.scen/image) file that cannot be used."""
+
+    def __init__(self, source: str | Path, problem: str, line: int | None = None) -> None:
+        self.source = str(source)
+        self.line = line
+        where = f"{self.source}:{line}" if line is not None else self.source
+        super().__init__(f"{where}: {problem}")
+
+
+class TaskError(UserError):
+    """Tasks that cannot be run on the map (unreachable goals, starts on walls, ...)."""
+
+
+class GridlockError(CametaError):
+    """Raised only by callers that want a gridlock to be an exception."""
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """A "did you mean ...?" hint for ``word`` among ``choices`` (empty if nothing is close)."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"did you mean {close[0]!r}?" if close else ""
+
+
+__all__ = [
+    "CametaError",
+    "GridlockError",
+    "MapError",
+    "ScenarioError",
+    "TaskError",
+    "UserError",
+    "did_you_mean",
+    "raw",
+]

@@ -1,0 +1,230 @@
+"""The typed record stream: what the engine emits, sinks consume, and logs store.
+
+Each record is a frozen dataclass with a ``kind`` (its topic name). Times are simulated
+seconds; robots, nodes and tasks are ids; cells are ``(x, y)`` with y = row from the top.
+Adding a record kind means adding one class here and listing it in :data:`RECORD_TYPES`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+from .types import Cell, NodeId, RobotId
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    """Base of every record: the simulated time ``t`` it happened at."""
+
+    kind: ClassVar[str] = "record"
+    t: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True, slots=True)
+class RunStart(Record):
+    """The run begins: what is simulated."""
+
+    kind: ClassVar[str] = "run_start"
+    scenario: str
+    seed: int
+    planner: str
+    robots: int
+    width: int
+    height: int
+    tile_size: int
+    nodes: int
+    task_kind: str
+
+
+@dataclass(frozen=True, slots=True)
+class TaskCreated(Record):
+    """A lifelong task is released into the queue."""
+
+    kind: ClassVar[str] = "task_created"
+    task: int
+    pickup: Cell
+    drop: Cell
+    deadline_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class Dispatch(Record):
+    """A robot gets a route towards ``goal`` (its task's next leg)."""
+
+    kind: ClassVar[str] = "dispatch"
+    robot: RobotId
+    task: int
+    leg: str  # "goal" (one-shot), "pickup" or "drop" (lifelong)
+    start: Cell
+    goal: Cell
+    path: tuple[Cell, ...]
+    route: tuple[NodeId, ...]
+    path_cost: float
+    naive_eta_s: float
+    deadline_s: float
+    priority: float
+
+
+@dataclass(frozen=True, slots=True)
+class Reserve(Record):
+    """A robot takes a node ahead of it (lookahead > 1) without entering it yet."""
+
+    kind: ClassVar[str] = "reserve"
+    robot: RobotId
+    node: NodeId
+
+
+@dataclass(frozen=True, slots=True)
+class Enter(Record):
+    """A robot enters ``node`` coming from ``prev`` (-1: placed on the floor)."""
+
+    kind: ClassVar[str] = "enter"
+    robot: RobotId
+    node: NodeId
+    prev: NodeId
+    cell: Cell
+
+
+@dataclass(frozen=True, slots=True)
+class Leave(Record):
+    """A robot gives ``node`` up (it moved on, or left the floor at its goal)."""
+
+    kind: ClassVar[str] = "leave"
+    robot: RobotId
+    node: NodeId
+
+
+@dataclass(frozen=True, slots=True)
+class Conflict(Record):
+    """A robot must wait for ``node`` because ``blockers`` hold it."""
+
+    kind: ClassVar[str] = "conflict"
+    robot: RobotId
+    node: NodeId
+    blockers: tuple[RobotId, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Wait(Record):
+    """A wait ended at ``t``: granted the node, or rerouted."""
+
+    kind: ClassVar[str] = "wait"
+    robot: RobotId
+    node: NodeId
+    since: float
+    duration_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class ForcedWait(Record):
+    """Execution noise: ``count`` extra waits while crossing ``node``."""
+
+    kind: ClassVar[str] = "forced_wait"
+    robot: RobotId
+    node: NodeId
+    count: int
+    duration_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class Deadlock(Record):
+    """A wait-for cycle (a set of robots none of which can move) and how it was broken."""
+
+    kind: ClassVar[str] = "deadlock"
+    robots: tuple[RobotId, ...]
+    nodes: tuple[NodeId, ...]
+    action: str  # "rotate", "reroute", "backoff" or "unresolved"
+    by: RobotId  # the robot that adapted (-1 for rotate / unresolved)
+    new: bool  # first time this deadlock was found (False: a retry of an unresolved one)
+
+
+@dataclass(frozen=True, slots=True)
+class Reroute(Record):
+    """The local planner changed a robot's route."""
+
+    kind: ClassVar[str] = "reroute"
+    robot: RobotId
+    reason: str  # "deadlock" or "backoff"
+    path: tuple[Cell, ...]
+    route: tuple[NodeId, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Arrive(Record):
+    """A robot reached the goal of a leg (one-shot goal, lifelong pickup or drop)."""
+
+    kind: ClassVar[str] = "arrive"
+    robot: RobotId
+    task: int
+    leg: str
+    cell: Cell
+    deadline_s: float
+    late: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Metrics(Record):
+    """Periodic fleet figures."""
+
+    kind: ClassVar[str] = "metrics"
+    moving: int
+    waiting: int
+    idle: int
+    arrived: int
+    conflicts: int
+    deadlocks: int
+    transitions: int
+    tasks_done: int
+    tasks_queued: int
+
+
+@dataclass(frozen=True, slots=True)
+class Gridlock(Record):
+    """The watchdog found no progress: the run stops with this report."""
+
+    kind: ClassVar[str] = "gridlock"
+    waiting: tuple[RobotId, ...]
+    nodes: tuple[NodeId, ...]
+    message: str
+
+
+@dataclass(frozen=True, slots=True)
+class RunEnd(Record):
+    """The run is over; the engine's own counters."""
+
+    kind: ClassVar[str] = "run_end"
+    reason: str  # "done", "until", "gridlock", "stopped"
+    transitions: int
+    events: int
+
+
+RECORD_TYPES: tuple[type[Record], ...] = (
+    RunStart, TaskCreated, Dispatch, Reserve, Enter, Leave, Conflict, Wait, ForcedWait,
+    Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
+)
+BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
+
+__all__ = [
+    "BY_KIND",
+    "RECORD_TYPES",
+    "Arrive",
+    "Conflict",
+    "Deadlock",
+    "Dispatch",
+    "Enter",
+    "ForcedWait",
+    "Gridlock",
+    "Leave",
+    "Metrics",
+    "Record",
+    "Reroute",
+    "Reserve",
+    "RunEnd",
+    "RunStart",
+    "TaskCreated",
+    "Wait",
+]

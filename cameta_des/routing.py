@@ -1,0 +1,205 @@
+"""Shortest paths on the cell grid and the route → floor-node sequence.
+
+Paths come from shared goal-rooted shortest-path trees computed at C level by scipy
+(breadth-first search for 4-connectivity, Dijkstra for octile 8-connectivity without corner
+cutting): one tree per distinct goal serves every robot heading there. Detours around blocked
+cells (the local planner's reroutes) use an A* whose heuristic is the exact unobstructed
+distance field of the goal, so it expands little more than the detour itself.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections import OrderedDict
+from collections.abc import Collection, Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import breadth_first_order, dijkstra
+
+from .gridmap import SQRT2, GridMap
+from .tiles import TileGraph
+from .types import CellIndex, NodeId
+
+_NO_PRED = -9999  # scipy's marker for "no predecessor"
+
+
+@dataclass(frozen=True)
+class Route:
+    """A cell path and its floor-node sequence.
+
+    ``nodes[i]`` is entered by the steps ``cells[ends[i-1]+1 .. ends[i]]`` (the first node holds
+    the start cell); traversing it takes ``node_cost[i]`` cell lengths in ``node_steps[i]``
+    moves. A node may appear more than once if the path leaves a tile and comes back.
+    """
+
+    cells: tuple[CellIndex, ...]
+    nodes: tuple[NodeId, ...]
+    ends: tuple[int, ...]
+    node_cost: tuple[float, ...]
+    node_steps: tuple[int, ...]
+    straight: int
+    diagonal: int
+
+    @property
+    def cost(self) -> float:
+        """Path length in cells (1 per straight move, √2 per diagonal move)."""
+        return self.straight + self.diagonal * SQRT2
+
+    @property
+    def moves(self) -> int:
+        return self.straight + self.diagonal
+
+
+class Router:
+    """Shortest paths on one map under one connectivity, with cached goal trees."""
+
+    def __init__(self, grid: GridMap, connectivity: int = 4, cache_size: int = 256) -> None:
+        self.grid = grid
+        self.connectivity = connectivity
+        src, dst, cost = grid.move_edges(connectivity)
+        n = grid.n_free
+        self._graph = csr_matrix((cost, (src, dst)), shape=(n, n))
+        self._xy = grid.free_cells()
+        self._cache_size = cache_size
+        self._trees: OrderedDict[int, npt.NDArray[np.int32]] = OrderedDict()
+        self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
+        self._adj: list[list[tuple[int, float]]] | None = None
+
+    # -- goal-rooted trees -------------------------------------------------------------
+    def tree(self, goal: CellIndex) -> npt.NDArray[np.int32]:
+        """``tree[c]``: the next cell from ``c`` on a shortest path to ``goal`` (-9999: none)."""
+        hit = self._trees.get(goal)
+        if hit is not None:
+            self._trees.move_to_end(goal)
+            return hit
+        if self.connectivity == 4:
+            _, pred = breadth_first_order(self._graph, goal, directed=True,
+                                          return_predecessors=True)
+        else:
+            _, pred = dijkstra(self._graph, indices=goal, return_predecessors=True)
+        pred = np.asarray(pred, dtype=np.int32)
+        _remember(self._trees, goal, pred, self._cache_size)
+        return pred
+
+    def distances(self, goal: CellIndex) -> npt.NDArray[np.float64]:
+        """Shortest-path length from every cell to ``goal`` (inf where unreachable)."""
+        hit = self._dists.get(goal)
+        if hit is not None:
+            self._dists.move_to_end(goal)
+            return hit
+        dist = np.asarray(dijkstra(self._graph, indices=goal), dtype=np.float64)
+        _remember(self._dists, goal, dist, self._cache_size)
+        return dist
+
+    def reachable(self, start: CellIndex, goal: CellIndex) -> bool:
+        return start == goal or int(self.tree(goal)[start]) != _NO_PRED
+
+    def path(self, start: CellIndex, goal: CellIndex) -> list[CellIndex] | None:
+        """A shortest cell path from ``start`` to ``goal`` (both included), None if none."""
+        return self.paths([(start, goal)])[0]
+
+    def paths(self, pairs: Sequence[tuple[CellIndex, CellIndex]]) -> list[list[CellIndex] | None]:
+        """Shortest paths for many (start, goal) pairs, one tree per distinct goal."""
+        out: list[list[CellIndex] | None] = [None] * len(pairs)
+        by_goal: dict[int, list[int]] = {}
+        for i, (_, g) in enumerate(pairs):
+            by_goal.setdefault(g, []).append(i)
+        for g, members in by_goal.items():
+            tree = self.tree(g).tolist()
+            for i in members:
+                s = pairs[i][0]
+                if s != g and tree[s] == _NO_PRED:
+                    continue
+                p = [s]
+                c = s
+                while c != g:
+                    c = tree[c]
+                    p.append(c)
+                out[i] = p
+        return out
+
+    # -- detours -------------------------------------------------------------------------
+    def path_avoiding(self, start: CellIndex, goal: CellIndex,
+                      forbidden: Collection[CellIndex]) -> list[CellIndex] | None:
+        """A shortest path that enters no cell of ``forbidden`` (``start`` itself is allowed)."""
+        if goal in forbidden:
+            return None
+        h = self.distances(goal)
+        if not np.isfinite(h[start]):
+            return None
+        adj = self.adjacency()
+        hl = h.tolist()
+        g_best = {start: 0.0}
+        came: dict[int, int] = {}
+        heap = [(hl[start], 0.0, start)]
+        while heap:
+            _, g, c = heapq.heappop(heap)
+            if c == goal:
+                path = [c]
+                while c != start:
+                    c = came[c]
+                    path.append(c)
+                return path[::-1]
+            if g > g_best.get(c, float("inf")):
+                continue
+            for nb, w in adj[c]:
+                if nb in forbidden:
+                    continue
+                ng = g + w
+                if ng < g_best.get(nb, float("inf")) - 1e-12:
+                    g_best[nb] = ng
+                    came[nb] = c
+                    heapq.heappush(heap, (ng + hl[nb], ng, nb))
+        return None
+
+    def adjacency(self) -> list[list[tuple[int, float]]]:
+        if self._adj is None:
+            g = self._graph
+            indptr, indices, data = g.indptr.tolist(), g.indices.tolist(), g.data.tolist()
+            self._adj = [list(zip(indices[indptr[i]:indptr[i + 1]],
+                                  data[indptr[i]:indptr[i + 1]], strict=True))
+                         for i in range(g.shape[0])]
+        return self._adj
+
+    # -- routes ----------------------------------------------------------------------------
+    def route(self, path: Sequence[CellIndex], tiles: TileGraph) -> Route:
+        """The floor-node sequence of a cell path, with the cost and moves inside each node."""
+        p = np.asarray(path, dtype=np.int64)
+        nodes = tiles.cell_node[p]
+        xy = self._xy[p]
+        diag = np.zeros(len(p), dtype=bool)
+        if len(p) > 1:
+            d = np.abs(np.diff(xy, axis=0))
+            diag[1:] = (d[:, 0] + d[:, 1]) == 2
+        step_cost = np.where(diag, SQRT2, 1.0)
+        step_cost[0] = 0.0
+        steps = np.ones(len(p), dtype=np.int64)
+        steps[0] = 0
+        starts = np.concatenate([[0], np.flatnonzero(nodes[1:] != nodes[:-1]) + 1])
+        ends = np.concatenate([starts[1:] - 1, [len(p) - 1]])
+        n_diag = int(diag.sum())
+        return Route(
+            cells=tuple(p.tolist()),
+            nodes=tuple(nodes[starts].tolist()),
+            ends=tuple(ends.tolist()),
+            node_cost=tuple(np.add.reduceat(step_cost, starts).tolist()),
+            node_steps=tuple(np.add.reduceat(steps, starts).tolist()),
+            straight=len(p) - 1 - n_diag,
+            diagonal=n_diag,
+        )
+
+    def routes(self, paths: Iterable[Sequence[CellIndex]], tiles: TileGraph) -> list[Route]:
+        return [self.route(p, tiles) for p in paths]
+
+
+def _remember(cache: OrderedDict[int, np.ndarray], key: int, value: np.ndarray,  # type: ignore[type-arg]
+              size: int) -> None:
+    cache[key] = value
+    if len(cache) > size:
+        cache.popitem(last=False)
+
+
+__all__ = ["Route", "Router"]

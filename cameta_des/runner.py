@@ -1,0 +1,173 @@
+"""From a scenario to a finished run: map, tiles, tasks, routes, world, summary."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from . import records as R
+from .engine import World
+from .errors import TaskError
+from .generator import WarehouseParams, generate_warehouse
+from .gridmap import GridMap, load_image
+from .movingai import load_map, load_scen
+from .routing import Route, Router
+from .scenario import MapConfig, Scenario
+from .sinks import Sink, Stream
+from .summary import SummarySink
+from .tasks import (
+    TaskStream,
+    check_cells,
+    components,
+    random_one_shot,
+    random_starts,
+    scen_one_shot,
+)
+from .tiles import TileGraph, build_tiles
+from .types import CellIndex
+
+
+def load_grid(cfg: MapConfig, seed: int) -> GridMap:
+    """The occupancy grid a scenario's ``map`` block names."""
+    if cfg.file is not None:
+        return load_map(cfg.file)
+    if cfg.image is not None:
+        return load_image(cfg.image, cfg.threshold, cfg.negate)
+    params = WarehouseParams(**{k: getattr(cfg, k) for k in WarehouseParams.__dataclass_fields__})
+    return generate_warehouse(params, cfg.seed if cfg.seed is not None else seed)
+
+
+def make_tiles(scenario: Scenario, grid: GridMap) -> TileGraph:
+    cap = scenario.tiles.capacity
+    fixed = cap if isinstance(cap, int) else None
+    per = None if isinstance(cap, int) else cap.cells_per_robot
+    return build_tiles(grid, scenario.tiles.size, scenario.map.connectivity, fixed, per)
+
+
+@dataclass
+class Prepared:
+    """Everything a run needs before the clock starts."""
+
+    scenario: Scenario
+    grid: GridMap
+    tiles: TileGraph
+    router: Router
+    starts: list[CellIndex]
+    goals: list[CellIndex] | None
+    routes: list[Route]
+    deadlines: list[float]
+    stations: list[CellIndex]
+    plan_s: float
+
+
+def prepare(scenario: Scenario) -> Prepared:
+    """Load the map, cut tiles, draw or read tasks and plan the first routes."""
+    grid = load_grid(scenario.map, scenario.seed)
+    tiles = make_tiles(scenario, grid)
+    conn = scenario.map.connectivity
+    router = Router(grid, conn)
+    rng = np.random.default_rng([scenario.seed, 0x7A5])
+    cfg = scenario.tasks
+    if cfg.kind == "lifelong":
+        labels = components(grid, conn)
+        main = labels == np.bincount(labels).argmax()
+        starts = random_starts(tiles, scenario.fleet.robots, rng, allowed=main)
+        stations = _stations(scenario, grid, main)
+        return Prepared(scenario, grid, tiles, router, starts, None, [], [], stations, 0.0)
+    if cfg.scen is not None:
+        entries = load_scen(cfg.scen, grid)
+        agents = cfg.agents if cfg.agents is not None else scenario.fleet.robots
+        placement = scen_one_shot(grid, tiles, conn, entries, agents, str(cfg.scen))
+    else:
+        placement = random_one_shot(grid, tiles, conn, scenario.fleet.robots, rng)
+    t0 = time.perf_counter()
+    paths = router.paths(list(zip(placement.starts, placement.goals, strict=True)))
+    routes: list[Route] = []
+    for i, p in enumerate(paths):
+        if p is None:
+            s, g = grid.cell_of(placement.starts[i]), grid.cell_of(placement.goals[i])
+            raise TaskError(f"robot {i}: goal {list(g)} cannot be reached from {list(s)}")
+        routes.append(router.route(p, tiles))
+    plan_s = time.perf_counter() - t0
+    inv = 1.0 / scenario.fleet.speed_cells_s
+    if cfg.deadline_s is not None:
+        deadlines = [cfg.deadline_s] * len(routes)
+    elif cfg.deadline_slack is not None:
+        deadlines = [cfg.deadline_slack * r.cost * inv for r in routes]
+    else:
+        deadlines = [math.inf] * len(routes)
+    return Prepared(scenario, grid, tiles, router, list(placement.starts),
+                    list(placement.goals), routes, deadlines, [], plan_s)
+
+
+def _stations(scenario: Scenario, grid: GridMap, main: np.ndarray) -> list[CellIndex]:
+    st = scenario.tasks.stations
+    if st == "random":
+        return np.flatnonzero(main).tolist()
+    if st == "map":
+        if not grid.stations:
+            raise TaskError(f"tasks.stations is 'map', but map {grid.name} has no stations "
+                            "(use tasks.stations: random, or a list of [x, y] cells)")
+        cells = check_cells(grid, list(grid.stations), "map stations")
+    else:
+        cells = check_cells(grid, [tuple(c) for c in st], "tasks.stations")  # type: ignore[misc]
+    if len(set(cells)) < 2:
+        raise TaskError("tasks.stations: a lifelong run needs at least two distinct stations")
+    off = [grid.cell_of(c) for c in cells if not main[c]]
+    if off:
+        raise TaskError(f"tasks.stations: station {list(off[0])} cannot be reached from the "
+                        "main floor area")
+    return cells
+
+
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    reason: str
+    world: World
+    plan_s: float
+    sim_cpu_s: float
+    wall_s: float
+
+
+def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
+             prepared: Prepared | None = None) -> RunResult:
+    """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary."""
+    wall0 = time.perf_counter()
+    prep = prepared if prepared is not None else prepare(scenario)
+    summary = SummarySink()
+    stream = Stream([summary, *sinks])
+    world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                  stream, prep.stations)
+    stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
+                           len(prep.starts), prep.grid.width, prep.grid.height,
+                           scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind))
+    world.place()
+    task_stream = None
+    if prep.goals is not None:
+        world.dispatch_one_shot(prep.routes, prep.deadlines)
+    else:
+        task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
+                                 np.random.default_rng([scenario.seed, 0x7A5C]))
+    cpu0 = time.process_time()
+    try:
+        reason = world.run(task_stream)
+    except KeyboardInterrupt:
+        world.reason = reason = "stopped"
+    finally:
+        sim_cpu = time.process_time() - cpu0
+        stream.emit(R.RunEnd(world.env.now, world.reason or "stopped",
+                             world.count.transitions, world.events))
+    wall = time.perf_counter() - wall0
+    result = summary.summary(__version__, wall)
+    stream.close()
+    return RunResult(result, reason, world, prep.plan_s, sim_cpu, wall)
+
+
+__all__ = ["Prepared", "RunResult", "load_grid", "make_tiles", "prepare", "simulate"]

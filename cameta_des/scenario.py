@@ -1,0 +1,337 @@
+"""The scenario file: YAML parsed once into frozen, typed config (pydantic).
+
+Every error names the file, the YAML path, what was expected and what was found, and suggests
+the nearest key for a typo. Relative paths resolve against the scenario file's folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ScenarioError, did_you_mean, raw
+
+PLANNERS_NOW = ("astar",)
+PLANNERS_LATER = ("cameta", "congestion", "oracle", "pibt", "cbs")
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+
+class MapConfig(_Frozen):
+    """Where the occupancy grid comes from: exactly one of ``generator``, ``file``, ``image``."""
+
+    generator: Literal["warehouse"] | None = None
+    file: Path | None = None
+    image: Path | None = None
+    connectivity: Literal[4, 8] = 4
+    cell_size_m: float = Field(1.0, gt=0)
+    # image
+    threshold: float = Field(0.5, ge=0, le=1)
+    negate: bool = False
+    # warehouse generator
+    width: int = Field(100, ge=8, le=4096)
+    height: int = Field(100, ge=8, le=4096)
+    shelf_length: int = Field(10, ge=1)
+    shelf_depth: int = Field(2, ge=1)
+    aisle_width: int = Field(2, ge=1)
+    cross_aisle_width: int = Field(2, ge=1)
+    border: int = Field(3, ge=1)
+    bottlenecks: int = Field(2, ge=0)
+    doors: int = Field(3, ge=1)
+    door_width: int = Field(2, ge=1)
+    open_areas: int = Field(1, ge=0)
+    stations: int = Field(8, ge=0)
+    seed: int | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> MapConfig:
+        given = [k for k in ("generator", "file", "image") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("|exactly one of generator, file, image"
+                             f"|{', '.join(given) or 'none of them'}")
+        if self.generator is None:
+            gen_keys = set(GENERATOR_KEYS) & self.model_fields_set
+            if gen_keys:
+                raise ValueError(f"{sorted(gen_keys)[0]}|no generator parameter with "
+                                 f"map.{given[0]}|{', '.join(sorted(gen_keys))}")
+        return self
+
+
+GENERATOR_KEYS = ("width", "height", "shelf_length", "shelf_depth", "aisle_width",
+                  "cross_aisle_width", "border", "bottlenecks", "doors", "door_width",
+                  "open_areas", "stations", "seed")
+
+
+class CellsPerRobot(_Frozen):
+    cells_per_robot: float = Field(gt=0)
+
+
+class TilesConfig(_Frozen):
+    size: int = Field(1, ge=1, le=64)
+    capacity: int | CellsPerRobot = Field(1)
+
+    @model_validator(mode="after")
+    def _positive(self) -> TilesConfig:
+        if isinstance(self.capacity, int) and self.capacity < 1:
+            raise ValueError(f"capacity|>= 1 or {{cells_per_robot: N}}|{self.capacity}")
+        return self
+
+
+class FleetConfig(_Frozen):
+    robots: int = Field(10, ge=1, le=100_000)
+    speed_cells_s: float = Field(1.0, gt=0)
+    lookahead: int = Field(1, ge=1, le=16)
+
+
+class TasksConfig(_Frozen):
+    kind: Literal["one_shot", "lifelong"] = "one_shot"
+    scen: Path | None = None
+    agents: int | None = Field(None, ge=1)
+    deadline_s: float | None = Field(None, gt=0)
+    deadline_slack: float | None = Field(None, ge=1)
+    # lifelong
+    rate_per_s: float = Field(0.5, gt=0)
+    stations: Literal["map", "random"] | list[tuple[int, int]] = "map"
+    duration_s: float = Field(600.0, gt=0)
+    service_s: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> TasksConfig:
+        if self.deadline_s is not None and self.deadline_slack is not None:
+            raise ValueError("deadline_slack|either deadline_s or deadline_slack, not both"
+                             "|both")
+        if self.kind == "lifelong" and self.scen is not None:
+            raise ValueError("scen|no scen file with kind: lifelong|a scen file")
+        if self.agents is not None and self.scen is None:
+            raise ValueError("agents|agents only with a scen file (else use fleet.robots)"
+                             f"|agents: {self.agents}")
+        return self
+
+
+class NoiseConfig(_Frozen):
+    forced_wait_prob: float = Field(0.0, ge=0, le=1)
+    wait_s: float | None = Field(None, gt=0)
+
+
+class PlannerConfig(_Frozen):
+    kind: str = "astar"
+
+    @model_validator(mode="after")
+    def _known(self) -> PlannerConfig:
+        if self.kind in PLANNERS_LATER:
+            raise ValueError(f"kind|one of {', '.join(PLANNERS_NOW)}|{self.kind!r}, which is "
+                             "not available yet (it comes with a later release)")
+        if self.kind not in PLANNERS_NOW:
+            hint = did_you_mean(self.kind, PLANNERS_NOW + PLANNERS_LATER)
+            raise ValueError(f"kind|one of {', '.join(PLANNERS_NOW)}|{self.kind!r}"
+                             + (f" ({hint})" if hint else ""))
+        return self
+
+
+class RunConfig(_Frozen):
+    until_s: float = Field(36_000.0, gt=0)
+    watchdog_s: float = Field(120.0, gt=0)
+    metrics_every_s: float = Field(10.0, gt=0)
+
+
+class Scenario(_Frozen):
+    """A whole scenario; ``source`` is the file it came from (for messages and paths)."""
+
+    name: str = "scenario"
+    seed: int = 0
+    map: MapConfig
+    tiles: TilesConfig = TilesConfig()
+    fleet: FleetConfig = FleetConfig()
+    tasks: TasksConfig = TasksConfig()
+    noise: NoiseConfig = NoiseConfig()
+    planner: PlannerConfig = PlannerConfig()
+    run: RunConfig = RunConfig()
+
+    @property
+    def wait_s(self) -> float:
+        """Length of one forced wait: ``noise.wait_s``, or one straight move."""
+        return self.noise.wait_s if self.noise.wait_s is not None else 1.0 / self.fleet.speed_cells_s
+
+    def to_yaml(self) -> str:
+        """The resolved scenario as YAML (only the keys that apply to its map source)."""
+        data = self.model_dump(mode="json", exclude_none=True)
+        if self.map.generator is None:
+            for key in GENERATOR_KEYS:
+                data["map"].pop(key, None)
+        if self.map.image is None:
+            data["map"].pop("threshold", None)
+            data["map"].pop("negate", None)
+        return yaml.safe_dump(data, sort_keys=False)
+
+
+# -- loading ---------------------------------------------------------------------------------
+
+_PATH_KEYS = (("map", "file"), ("map", "image"), ("tasks", "scen"))
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, override (``key.path=value``), validate and resolve a scenario file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(path, "<file>", "an existing scenario file", raw("no such file"))
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "<file>"
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ScenarioError(path, where, "valid YAML", raw(str(problem))) from None
+    except UnicodeDecodeError:
+        raise ScenarioError(path, "<file>", "a UTF-8 text file", raw("binary data")) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(path, "<root>", "a mapping of keys", raw(type(data).__name__))
+    return scenario_from_dict(data, source=path, overrides=overrides)
+
+
+def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None,
+                       overrides: Sequence[str] = ()) -> Scenario:
+    """Validate a scenario given as a mapping (paths resolve against ``source``'s folder)."""
+    tree = _deep_copy(data)
+    for item in overrides:
+        apply_override(tree, item, source)
+    base = Path(source).parent if source is not None else Path.cwd()
+    for section, key in _PATH_KEYS:
+        sec = tree.get(section)
+        if isinstance(sec, dict) and isinstance(sec.get(key), str):
+            p = Path(sec[key]).expanduser()
+            sec[key] = str(p if p.is_absolute() else (base / p).resolve())
+    try:
+        scen = Scenario.model_validate(tree)
+    except ValidationError as exc:
+        raise _convert(exc, source) from None
+    for section, key in _PATH_KEYS:
+        p = getattr(getattr(scen, section), key)
+        if p is not None and not p.is_file():
+            raise ScenarioError(source, f"{section}.{key}", "an existing file",
+                                raw(f"{p} does not exist"))
+    return scen
+
+
+def apply_override(tree: dict[str, Any], item: str, source: str | Path | None = None) -> None:
+    """Apply ``key.path=value`` (value parsed as YAML) to a raw scenario mapping."""
+    if "=" not in item:
+        raise ScenarioError(source, item, "an override KEY.PATH=VALUE", raw(item))
+    key, _, text = item.partition("=")
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError:
+        value = text
+    parts = key.strip().split(".")
+    node = tree
+    for i, part in enumerate(parts[:-1]):
+        nxt = node.get(part)
+        if nxt is None:
+            nxt = node[part] = {}
+        if not isinstance(nxt, dict):
+            raise ScenarioError(source, ".".join(parts[: i + 1]), "a mapping to set a key in",
+                                nxt)
+        node = nxt
+    node[parts[-1]] = value
+
+
+def _deep_copy(data: Any) -> Any:
+    if isinstance(data, Mapping):
+        return {str(k): _deep_copy(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_deep_copy(v) for v in data]
+    return data
+
+
+_MODELS: dict[str, type[BaseModel]] = {
+    "": Scenario, "map": MapConfig, "tiles": TilesConfig, "fleet": FleetConfig,
+    "tasks": TasksConfig, "noise": NoiseConfig, "planner": PlannerConfig, "run": RunConfig,
+}
+
+
+def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
+    """The first pydantic error as one clear ScenarioError."""
+    errors = exc.errors()
+    # prefer the most specific error of a union (e.g. tiles.capacity)
+    err = min(errors, key=lambda e: (e["type"] in ("int_type", "int_parsing", "model_type"),
+                                     -len(e["loc"])))
+    loc = [p for p in err["loc"] if not _is_union_tag(p)]
+    where = _dotted(loc)
+    kind, ctx, found = err["type"], err.get("ctx") or {}, err.get("input")
+    if kind == "extra_forbidden":
+        model = _MODELS.get(_dotted(loc[:-1]), Scenario)
+        hint = did_you_mean(str(loc[-1]), model.model_fields)
+        known = ", ".join(model.model_fields)
+        return ScenarioError(source, where, f"one of the keys {known}",
+                             raw(f"unknown key {loc[-1]!r}"), hint)
+    if kind == "missing":
+        return ScenarioError(source, where, "a value (this key is required)", raw("nothing"))
+    if kind == "value_error":
+        msg = str(ctx.get("error", err["msg"]))
+        sub, _, rest = msg.partition("|")
+        expected, _, got = rest.partition("|")
+        return ScenarioError(source, _dotted([*loc, sub] if sub else loc), expected,
+                             raw(got) if got else None)
+    return ScenarioError(source, where, _expected(kind, ctx, err["msg"]), found)
+
+
+def _dotted(loc: Sequence[object]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _is_union_tag(part: object) -> bool:
+    return isinstance(part, str) and (part in ("int", "CellsPerRobot") or "[" in part
+                                      or part.startswith("function-"))
+
+
+def _expected(kind: str, ctx: dict[str, Any], msg: str) -> str:
+    table = {
+        "greater_than": lambda: f"> {ctx.get('gt')}",
+        "greater_than_equal": lambda: f">= {ctx.get('ge')}",
+        "less_than": lambda: f"< {ctx.get('lt')}",
+        "less_than_equal": lambda: f"<= {ctx.get('le')}",
+        "int_parsing": lambda: "an integer",
+        "int_type": lambda: "an integer",
+        "int_from_float": lambda: "an integer",
+        "float_parsing": lambda: "a number",
+        "float_type": lambda: "a number",
+        "bool_parsing": lambda: "true or false",
+        "bool_type": lambda: "true or false",
+        "string_type": lambda: "a string",
+        "literal_error": lambda: f"one of {ctx.get('expected')}",
+        "model_type": lambda: "a mapping of keys",
+        "dict_type": lambda: "a mapping of keys",
+        "list_type": lambda: "a list",
+        "tuple_type": lambda: "a list [x, y]",
+        "too_short": lambda: "a list [x, y]",
+        "too_long": lambda: "a list [x, y]",
+        "path_type": lambda: "a file path",
+    }
+    if kind in table:
+        return table[kind]()
+    return msg.removeprefix("Input should be ").removeprefix("Value error, ")
+
+
+__all__ = [
+    "FleetConfig",
+    "MapConfig",
+    "NoiseConfig",
+    "PlannerConfig",
+    "RunConfig",
+    "Scenario",
+    "TasksConfig",
+    "TilesConfig",
+    "apply_override",
+    "load_scenario",
+    "scenario_from_dict",
+]

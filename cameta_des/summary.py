@@ -1,0 +1,164 @@
+"""The run summary, computed by a sink from the record stream."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from . import records as R
+
+
+def _num(x: float | None, nd: int = 6) -> float | None:
+    if x is None or not math.isfinite(x):
+        return None
+    return round(x, nd)
+
+
+class SummarySink:
+    """Collects what the summary needs; :meth:`summary` returns the JSON-ready dict."""
+
+    kinds = frozenset({R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute,
+                       R.ForcedWait, R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated})
+
+    def __init__(self) -> None:
+        self.start: R.RunStart | None = None
+        self.end: R.RunEnd | None = None
+        self.gridlock: R.Gridlock | None = None
+        self.robots: dict[int, dict[str, Any]] = {}
+        self.tasks: dict[int, dict[str, Any]] = {}
+        self.deadlocks = 0
+        self.conflicts = 0
+
+    def _robot(self, rid: int) -> dict[str, Any]:
+        r = self.robots.get(rid)
+        if r is None:
+            r = self.robots[rid] = {
+                "id": rid, "start": None, "goal": None, "path_cells": 0, "path_cost": 0.0,
+                "naive_eta_s": 0.0, "arrival_s": None, "deadline_s": None, "waits": 0,
+                "wait_s": 0.0, "conflicts": 0, "reroutes": 0, "forced_waits": 0,
+                "tasks_done": 0,
+            }
+        return r
+
+    def emit(self, rec: R.Record) -> None:
+        if isinstance(rec, R.Dispatch):
+            r = self._robot(rec.robot)
+            if r["start"] is None:  # the route first planned at dispatch
+                r.update(start=list(rec.start), goal=list(rec.goal), path_cells=len(rec.path),
+                         path_cost=rec.path_cost, naive_eta_s=rec.naive_eta_s,
+                         deadline_s=rec.deadline_s)
+            if rec.task in self.tasks and rec.leg == "pickup":
+                self.tasks[rec.task].update(robot=rec.robot, assigned_s=rec.t)
+        elif isinstance(rec, R.Wait):
+            r = self._robot(rec.robot)
+            r["waits"] += 1
+            r["wait_s"] += rec.duration_s
+        elif isinstance(rec, R.Conflict):
+            self.conflicts += 1
+            self._robot(rec.robot)["conflicts"] += 1
+            for b in rec.blockers:
+                self._robot(b)["conflicts"] += 1
+        elif isinstance(rec, R.Reroute):
+            self._robot(rec.robot)["reroutes"] += 1
+        elif isinstance(rec, R.ForcedWait):
+            self._robot(rec.robot)["forced_waits"] += rec.count
+        elif isinstance(rec, R.Arrive):
+            self._arrive(rec)
+        elif isinstance(rec, R.TaskCreated):
+            self.tasks[rec.task] = {"id": rec.task, "pickup": list(rec.pickup),
+                                    "drop": list(rec.drop), "released_s": rec.t,
+                                    "deadline_s": rec.deadline_s, "robot": None,
+                                    "assigned_s": None, "picked_s": None, "done_s": None,
+                                    "late": None}
+        elif isinstance(rec, R.Deadlock):
+            self.deadlocks += rec.new
+        elif isinstance(rec, R.RunStart):
+            self.start = rec
+        elif isinstance(rec, R.RunEnd):
+            self.end = rec
+        elif isinstance(rec, R.Gridlock):
+            self.gridlock = rec
+
+    def _arrive(self, rec: R.Arrive) -> None:
+        r = self._robot(rec.robot)
+        if rec.leg == "goal":
+            r["arrival_s"] = rec.t
+        elif rec.leg == "pickup" and rec.task in self.tasks:
+            self.tasks[rec.task]["picked_s"] = rec.t
+        elif rec.leg == "drop" and rec.task in self.tasks:
+            r["tasks_done"] += 1
+            self.tasks[rec.task].update(done_s=rec.t, late=rec.late)
+
+    def close(self) -> None:
+        pass
+
+    def summary(self, version: str, wall_s: float) -> dict[str, Any]:
+        """The summary dict (same scenario and seed ⇒ same dict apart from ``wall_s``)."""
+        start, end = self.start, self.end
+        if start is None or end is None:
+            raise RuntimeError("the run did not start and end")
+        robots = [self.robots.get(i) or self._robot(i) for i in range(start.robots)]
+        lifelong = start.task_kind == "lifelong"
+        out: dict[str, Any] = {
+            "scenario": start.scenario,
+            "seed": start.seed,
+            "planner": start.planner,
+            "version": version,
+            "tasks_kind": start.task_kind,
+            "robots_total": start.robots,
+            "end_reason": end.reason,
+            "end_s": _num(end.t),
+        }
+        if lifelong:
+            tasks = [self.tasks[k] for k in sorted(self.tasks)]
+            done = [t for t in tasks if t["done_s"] is not None]
+            out["makespan_s"] = _num(max((t["done_s"] for t in done), default=0.0))
+            out["sum_of_costs_s"] = _num(sum(t["done_s"] - t["released_s"] for t in done))
+            out["deadline_misses"] = sum(1 for t in tasks if t["late"]
+                                         or (t["done_s"] is None
+                                             and t["deadline_s"] < end.t))
+            horizon = max(end.t, 1e-9)
+            out["tasks_created"] = len(tasks)
+            out["tasks_done"] = len(done)
+            out["throughput_per_h"] = _num(len(done) * 3600.0 / horizon, 3)
+            out["on_time_rate"] = _num(sum(1 for t in done if not t["late"]) / len(done)
+                                       if done else None, 4)
+        else:
+            arrived = [r["arrival_s"] for r in robots if r["arrival_s"] is not None]
+            out["arrived"] = len(arrived)
+            out["makespan_s"] = _num(max(arrived, default=0.0))
+            out["sum_of_costs_s"] = _num(sum(arrived))
+            out["deadline_misses"] = sum(
+                1 for r in robots if r["deadline_s"] is not None and math.isfinite(
+                    r["deadline_s"]) and (r["arrival_s"] is None
+                                          or r["arrival_s"] > r["deadline_s"] + 1e-9))
+        out.update({
+            "conflicts": self.conflicts,
+            "deadlocks": self.deadlocks,
+            "gridlock": self.gridlock is not None,
+            "gridlock_report": self.gridlock.message if self.gridlock else None,
+            "transitions": end.transitions,
+            "events": end.events,
+            "wall_s": round(wall_s, 3),
+        })
+        out["robots"] = [_robot_out(r, lifelong) for r in robots]
+        if lifelong:
+            out["tasks"] = [{k: (_num(v) if isinstance(v, float) else v) for k, v in t.items()}
+                            for t in (self.tasks[k] for k in sorted(self.tasks))]
+        return out
+
+
+def _robot_out(r: dict[str, Any], lifelong: bool) -> dict[str, Any]:
+    out = {k: (_num(v) if isinstance(v, float) else v) for k, v in r.items()}
+    if not lifelong:
+        out.pop("tasks_done")
+    return out
+
+
+def to_json(summary: dict[str, Any]) -> str:
+    return json.dumps(summary, indent=2, sort_keys=False) + "\n"
+
+
+
+__all__ = ["SummarySink", "to_json"]

@@ -1,0 +1,17 @@
+"""Type aliases shared by every layer."""
+
+from __future__ import annotations
+
+Cell = tuple[int, int]
+"""A grid cell as ``(x, y)``: x = column, y = row from the top (MovingAI convention)."""
+
+CellIndex = int
+"""Index of a free cell in a map's compact free-cell numbering."""
+
+NodeId = int
+"""Index of a floor node in a :class:`~cameta_des.tiles.TileGraph`."""
+
+RobotId = int
+"""Index of a robot in the fleet (0-based)."""
+
+__all__ = ["Cell", "CellIndex", "NodeId", "RobotId"]
