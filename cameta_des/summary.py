@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 from . import records as R
 
@@ -18,8 +19,9 @@ def _num(x: float | None, nd: int = 6) -> float | None:
 class SummarySink:
     """Collects what the summary needs; :meth:`summary` returns the JSON-ready dict."""
 
-    kinds = frozenset({R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute,
-                       R.ForcedWait, R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated})
+    kinds: frozenset[type[R.Record]] = frozenset({
+        R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
+        R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated})
 
     def __init__(self) -> None:
         self.start: R.RunStart | None = None
@@ -42,43 +44,52 @@ class SummarySink:
         return r
 
     def emit(self, rec: R.Record) -> None:
-        if isinstance(rec, R.Dispatch):
-            r = self._robot(rec.robot)
-            if r["start"] is None:  # the route first planned at dispatch
-                r.update(start=list(rec.start), goal=list(rec.goal), path_cells=len(rec.path),
-                         path_cost=rec.path_cost, naive_eta_s=rec.naive_eta_s,
-                         deadline_s=rec.deadline_s)
-            if rec.task in self.tasks and rec.leg == "pickup":
-                self.tasks[rec.task].update(robot=rec.robot, assigned_s=rec.t)
-        elif isinstance(rec, R.Wait):
-            r = self._robot(rec.robot)
-            r["waits"] += 1
-            r["wait_s"] += rec.duration_s
-        elif isinstance(rec, R.Conflict):
-            self.conflicts += 1
-            self._robot(rec.robot)["conflicts"] += 1
-            for b in rec.blockers:
-                self._robot(b)["conflicts"] += 1
-        elif isinstance(rec, R.Reroute):
-            self._robot(rec.robot)["reroutes"] += 1
-        elif isinstance(rec, R.ForcedWait):
-            self._robot(rec.robot)["forced_waits"] += rec.count
-        elif isinstance(rec, R.Arrive):
-            self._arrive(rec)
-        elif isinstance(rec, R.TaskCreated):
-            self.tasks[rec.task] = {"id": rec.task, "pickup": list(rec.pickup),
-                                    "drop": list(rec.drop), "released_s": rec.t,
-                                    "deadline_s": rec.deadline_s, "robot": None,
-                                    "assigned_s": None, "picked_s": None, "done_s": None,
-                                    "late": None}
-        elif isinstance(rec, R.Deadlock):
-            self.deadlocks += rec.new
-        elif isinstance(rec, R.RunStart):
-            self.start = rec
-        elif isinstance(rec, R.RunEnd):
-            self.end = rec
-        elif isinstance(rec, R.Gridlock):
-            self.gridlock = rec
+        self._handlers[type(rec)](self, rec)
+
+    def _dispatch(self, rec: R.Dispatch) -> None:
+        r = self._robot(rec.robot)
+        if r["start"] is None:  # the route first planned at dispatch
+            r.update(start=list(rec.start), goal=list(rec.goal), path_cells=len(rec.path),
+                     path_cost=rec.path_cost, naive_eta_s=rec.naive_eta_s,
+                     deadline_s=rec.deadline_s)
+        if rec.task in self.tasks and rec.leg == "pickup":
+            self.tasks[rec.task].update(robot=rec.robot, assigned_s=rec.t)
+
+    def _wait(self, rec: R.Wait) -> None:
+        r = self._robot(rec.robot)
+        r["waits"] += 1
+        r["wait_s"] += rec.duration_s
+
+    def _conflict(self, rec: R.Conflict) -> None:
+        self.conflicts += 1
+        self._robot(rec.robot)["conflicts"] += 1
+        for b in rec.blockers:
+            self._robot(b)["conflicts"] += 1
+
+    def _reroute(self, rec: R.Reroute) -> None:
+        self._robot(rec.robot)["reroutes"] += 1
+
+    def _forced(self, rec: R.ForcedWait) -> None:
+        self._robot(rec.robot)["forced_waits"] += rec.count
+
+    def _task(self, rec: R.TaskCreated) -> None:
+        self.tasks[rec.task] = {"id": rec.task, "pickup": list(rec.pickup),
+                                "drop": list(rec.drop), "released_s": rec.t,
+                                "deadline_s": rec.deadline_s, "robot": None,
+                                "assigned_s": None, "picked_s": None, "done_s": None,
+                                "late": None}
+
+    def _deadlock(self, rec: R.Deadlock) -> None:
+        self.deadlocks += rec.new
+
+    def _start(self, rec: R.RunStart) -> None:
+        self.start = rec
+
+    def _end(self, rec: R.RunEnd) -> None:
+        self.end = rec
+
+    def _gridlock(self, rec: R.Gridlock) -> None:
+        self.gridlock = rec
 
     def _arrive(self, rec: R.Arrive) -> None:
         r = self._robot(rec.robot)
@@ -92,6 +103,12 @@ class SummarySink:
 
     def close(self) -> None:
         pass
+
+    _handlers: ClassVar[dict[type, Callable[[SummarySink, Any], None]]] = {
+        R.RunStart: _start, R.Dispatch: _dispatch, R.Arrive: _arrive, R.Wait: _wait,
+        R.Conflict: _conflict, R.Reroute: _reroute, R.ForcedWait: _forced,
+        R.Deadlock: _deadlock, R.Gridlock: _gridlock, R.RunEnd: _end, R.TaskCreated: _task,
+    }
 
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
         """The summary dict (same scenario and seed ⇒ same dict apart from ``wall_s``)."""

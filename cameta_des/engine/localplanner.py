@@ -93,13 +93,23 @@ def _record(world: World, ids: tuple[int, ...], nodes: tuple[int, ...], action: 
         world.emit(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
 
 
-def _cycle_from(world: World, start: Robot, max_len: int = 8) -> list[Robot] | None:
+def _cycle_from(world: World, start: Robot, max_len: int = 4,
+                max_seen: int = 24) -> list[Robot] | None:
     """The shortest wait-for cycle through ``start`` whose robots can all move on at once:
     three or more robots, or two that swap nodes where both nodes admit two robots (so they
-    can pass each other; never at cell level). Each holder followed must stand in the node."""
+    can pass each other; never at cell level). Each holder followed must stand in the node.
+    The search is bounded (``max_len`` robots, ``max_seen`` visited); what it misses is left
+    to the deadlock (knot) resolution."""
     if start.state != WAITING:
         return None
     robots = world.robots
+    want = start.waiting_for
+    for h in world.holders[want]:
+        q = robots[h]
+        if q.state == WAITING and q.node == want:
+            break
+    else:  # nobody standing in the wanted node waits: no cycle through here
+        return None
     parent: dict[int, int] = {start.id: -1}
     frontier = [start]
     for _ in range(max_len):
@@ -108,7 +118,7 @@ def _cycle_from(world: World, start: Robot, max_len: int = 8) -> list[Robot] | N
         nxt: list[Robot] = []
         for r in frontier:
             want = r.waiting_for
-            for h in sorted(world.holders[want]):
+            for h in world.holders[want]:
                 q = robots[h]
                 if q.state != WAITING or q.node != want:
                     continue
@@ -125,6 +135,8 @@ def _cycle_from(world: World, start: Robot, max_len: int = 8) -> list[Robot] | N
                 if h not in parent:
                     parent[h] = r.id
                     nxt.append(q)
+        if len(parent) > max_seen:  # a search of bounded cost: long cycles are rare
+            break
         frontier = nxt
     return None
 

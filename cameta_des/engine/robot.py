@@ -57,7 +57,7 @@ class Robot:
 
     __slots__ = (
         "ahead", "conflicts", "deadline", "event", "forced", "forced_waits", "goal", "handed",
-        "i", "id", "key", "leg", "reroutes", "route", "start", "state", "task", "wait_s",
+        "i", "id", "key", "leg", "node", "reroutes", "route", "start", "state", "task", "wait_s",
         "wait_node", "wait_since", "waiting_for", "waits", "world",
     )
 
@@ -68,6 +68,7 @@ class Robot:
         self.goal = start
         self.forced = forced
         self.route: Route | None = None
+        self.node = int(world.tiles.cell_node[start])  # the node it stands in
         self.i = 0
         self.ahead = 0
         self.state = IDLE
@@ -85,13 +86,6 @@ class Robot:
         self.conflicts = 0
         self.reroutes = 0
         self.forced_waits = 0
-
-    @property
-    def node(self) -> int:
-        """The node the robot stands in (its start node while it has no route)."""
-        if self.route is None:
-            return int(self.world.tiles.cell_node[self.goal])
-        return self.route.nodes[self.i]
 
     @property
     def cell(self) -> int:

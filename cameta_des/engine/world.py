@@ -178,6 +178,7 @@ class World:
         old, new = nodes[i], nodes[i + 1]
         i += 1
         robot.i = i
+        robot.node = new
         self.count.transitions += 1
         if self.want_enter:
             self.emit(R.Enter(self.env.now, robot.id, new, old,

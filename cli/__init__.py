@@ -1,0 +1,1 @@
+"""The ``cameta-des`` command line (installed as ``cameta_des.cli``)."""

@@ -1,0 +1,216 @@
+"""``cameta-des``: parse arguments, call the library, print. Nothing else lives here."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Discrete-event simulation of warehouse robot fleets (CAMETA).")
+bench_app = typer.Typer(no_args_is_help=True, help="Measure speed and cost.")
+app.add_typer(bench_app, name="bench")
+
+EXIT_USER, EXIT_GRIDLOCK, EXIT_INTERNAL = 2, 3, 1
+
+
+def _fail(message: str, code: int = EXIT_USER) -> None:
+    typer.echo(f"cameta-des: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _overrides(seed: int | None, planner: str | None, robots: int | None, noise: float | None,
+               tile_size: int | None, connectivity: int | None, sets: list[str],
+               scen_mode: bool) -> list[str]:
+    out = []
+    if seed is not None:
+        out.append(f"seed={seed}")
+    if planner is not None:
+        out.append(f"planner.kind={planner}")
+    if robots is not None:
+        out.append(f"tasks.agents={robots}" if scen_mode else f"fleet.robots={robots}")
+    if noise is not None:
+        out.append(f"noise.forced_wait_prob={noise}")
+    if tile_size is not None:
+        out.append(f"tiles.size={tile_size}")
+    if connectivity is not None:
+        out.append(f"map.connectivity={connectivity}")
+    return out + list(sets)
+
+
+@app.command()
+def run(
+    scenario: Annotated[Path | None, typer.Argument(help="Scenario YAML file.")] = None,
+    map_file: Annotated[Path | None, typer.Option("--map", help="A MovingAI .map file.")] = None,
+    scen: Annotated[Path | None, typer.Option(help="A MovingAI .scen file (with --map).")] = None,
+    agents: Annotated[int | None, typer.Option(help="First N pairs of --scen.")] = None,
+    robots: Annotated[int | None, typer.Option(help="Fleet size (random one-shot tasks).")] = None,
+    seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
+    planner: Annotated[str | None, typer.Option(help="planner.kind")] = None,
+    noise: Annotated[float | None, typer.Option(help="noise.forced_wait_prob")] = None,
+    tile_size: Annotated[int | None, typer.Option(help="tiles.size")] = None,
+    connectivity: Annotated[int | None, typer.Option(help="map.connectivity: 4 or 8")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
+    headless: Annotated[bool, typer.Option(help="No dashboard: print the summary.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    summary: Annotated[Path | None, typer.Option(help="Write the summary JSON here.")] = None,
+) -> None:
+    """Run a scenario (or a MovingAI instance with --map) and report the summary."""
+    from cameta_des.runner import simulate
+    from cameta_des.scenario import load_scenario, scenario_from_dict
+    from cameta_des.summary import to_json
+
+    del headless  # the dashboard comes with a later release: every run is headless for now
+    if (scenario is None) == (map_file is None):
+        _fail("give a scenario file or --map FILE (not both)")
+    if map_file is None and (scen is not None or agents is not None):
+        _fail("--scen and --agents go with --map")
+    if scen is None and agents is not None:
+        _fail("--agents needs --scen")
+    sets = _overrides(seed, planner, robots if agents is None else agents, noise, tile_size,
+                      connectivity, set_ or [], scen_mode=scen is not None)
+    if scenario is not None:
+        scn = load_scenario(scenario, sets)
+    else:
+        assert map_file is not None
+        base: dict[str, Any] = {"name": map_file.stem,
+                                "map": {"file": str(map_file.resolve())}}
+        if scen is not None:
+            base["tasks"] = {"scen": str(scen.resolve())}
+            if agents is None and robots is None:
+                base["tasks"]["agents"] = 100
+        scn = scenario_from_dict(base, source=Path.cwd() / "<command line>", overrides=sets)
+    progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
+    result = simulate(scn, [progress] if progress is not None else [])
+    if progress is not None:
+        progress.stop()
+    text = to_json(result.summary)
+    if summary is not None:
+        summary.parent.mkdir(parents=True, exist_ok=True)
+        summary.write_text(text, encoding="utf-8")
+    if json_out:
+        sys.stdout.write(text)
+    else:
+        _print_summary(result.summary)
+    if result.summary["gridlock"]:
+        typer.echo(f"cameta-des: {result.summary['gridlock_report']}", err=True)
+        raise typer.Exit(EXIT_GRIDLOCK)
+
+
+@app.command()
+def validate(
+    scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
+) -> None:
+    """Check a scenario and print it resolved (every default filled in)."""
+    from cameta_des.scenario import load_scenario
+
+    scn = load_scenario(scenario, set_ or [])
+    sys.stdout.write(scn.to_yaml())
+
+
+@bench_app.command("sim")
+def bench_sim(
+    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
+    size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """The simulation core on the standard scenario (no logging)."""
+    from cameta_des.bench import bench_sim as run_bench
+
+    figures = run_bench(robots, size, seed)
+    if json_out:
+        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
+        return
+    _print_table("bench sim", figures)
+
+
+def _progress_sink() -> Any:
+    from cameta_des import records as R
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    class ProgressSink:
+        kinds = frozenset({R.RunStart, R.Arrive, R.Metrics})
+
+        def __init__(self) -> None:
+            self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                                TextColumn("{task.completed:.0f}/{task.total:.0f} arrived"),
+                                TextColumn("t={task.fields[t]:.0f} s"), TimeElapsedColumn(),
+                                transient=True)
+            self.task: Any = None
+
+        def emit(self, rec: R.Record) -> None:
+            if isinstance(rec, R.RunStart):
+                self.bar.start()
+                self.task = self.bar.add_task(rec.scenario, total=rec.robots, t=0.0)
+            elif isinstance(rec, R.Arrive) and rec.leg in ("goal", "drop"):
+                self.bar.update(self.task, advance=1, t=rec.t)
+            elif isinstance(rec, R.Metrics):
+                self.bar.update(self.task, t=rec.t)
+
+        def close(self) -> None:
+            self.stop()
+
+        def stop(self) -> None:
+            self.bar.stop()
+
+    return ProgressSink()
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    keys = ["scenario", "seed", "planner", "end_reason", "arrived", "tasks_done",
+            "makespan_s", "sum_of_costs_s", "deadline_misses", "conflicts", "deadlocks",
+            "gridlock", "throughput_per_h", "on_time_rate", "transitions", "events", "wall_s"]
+    _print_table(f"summary: {s['scenario']}", {k: s[k] for k in keys if k in s})
+
+
+def _print_table(title: str, figures: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title, show_header=False)
+    table.add_column("figure", style="bold")
+    table.add_column("value", justify="right")
+    for k, v in figures.items():
+        table.add_row(k, f"{v:,.3f}" if isinstance(v, float) else str(v))
+    Console().print(table)
+
+
+def main() -> None:
+    """Entry point: user errors are one line and exit 2; nothing prints a traceback."""
+    from cameta_des.errors import UserError
+
+    try:
+        app(standalone_mode=False)
+    except UserError as exc:
+        typer.echo(f"cameta-des: {exc}", err=True)
+        sys.exit(EXIT_USER)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("cameta-des: aborted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        sys.exit(130)
+    except Exception as exc:  # click's usage errors carry their own exit code
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        typer.echo(f"cameta-des: internal error: {type(exc).__name__}: {exc}", err=True)
+        if os.environ.get("CAMETA_DEBUG"):
+            traceback.print_exc()
+        else:
+            typer.echo("(set CAMETA_DEBUG=1 for the traceback)", err=True)
+        sys.exit(EXIT_INTERNAL)
+
+
+if __name__ == "__main__":
+    main()
