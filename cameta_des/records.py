@@ -132,7 +132,11 @@ class ForcedWait(Record):
 
 @dataclass(frozen=True, slots=True)
 class Deadlock(Record):
-    """A wait-for cycle (a set of robots none of which can move) and how it was broken."""
+    """A wait-for cycle (a set of robots none of which can move) and how it was broken.
+
+    For ``rotate`` and ``swap`` the robots and the nodes they stand in are in cycle order
+    (robot j moves into node j + 1 at once); otherwise both are sorted.
+    """
 
     kind: ClassVar[str] = "deadlock"
     robots: tuple[RobotId, ...]

@@ -26,9 +26,7 @@ def on_block(world: World, robot: Robot, retry: bool = False) -> None:
     if cycle is not None:  # closing a wait-for cycle: everyone in it moves on at once
         if not retry:
             world.count.deadlocks += 1
-        _rotate(world, cycle)
-        _record(world, tuple(sorted(r.id for r in cycle)), tuple(sorted(r.node for r in cycle)),
-                "rotate" if len(cycle) > 2 else "swap", -1, retry)
+        _rotate(world, cycle, retry)
         return
     robots = world.robots
     for h in world.holders[robot.waiting_for]:
@@ -67,8 +65,7 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     for first in knot[:16]:
         cycle = _cycle_from(world, first)
         if cycle is not None:
-            _rotate(world, cycle)
-            _record(world, ids, nodes, "rotate" if len(cycle) > 2 else "swap", -1, retry)
+            _rotate(world, cycle, retry)
             return True
     # idle robots first, then the lowest priority (largest buffer) first
     order = sorted(knot, key=lambda r: (r.state != IDLE, tuple(-x for x in r.key)))
@@ -141,8 +138,14 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
     return None
 
 
-def _rotate(world: World, cycle: list[Robot]) -> None:
-    """Everyone in the cycle moves into the next one's node at once (occupancy unchanged)."""
+def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
+    """Everyone in the cycle moves into the next one's node at once (occupancy unchanged).
+
+    The record lists the robots and the nodes they stand in in cycle order: robot ``j``
+    moves into node ``j + 1``.
+    """
+    _record(world, tuple(r.id for r in cycle), tuple(r.node for r in cycle),
+            "rotate" if len(cycle) > 2 else "swap", -1, retry)
     k = len(cycle)
     for j, r in enumerate(cycle):
         nxt = cycle[(j + 1) % k]

@@ -275,6 +275,8 @@ class World:
             return
         task.done_s = self.env.now
         self.count.tasks_done += 1
+        if self._lifelong_done():
+            self._finish("done")
         robot.route = None
         robot.task = -1
         robot.state = IDLE

@@ -1,0 +1,183 @@
+"""The run checker: the invariants every run must keep, verified from its record stream.
+
+Used as the oracle of every engine test (and available to users as ``validate_run``):
+capacity never exceeded, a robot holds a node before it enters it and moves only between
+adjacent nodes, planned paths are legal cell moves, every robot is accounted for at the end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from . import records as R
+from .errors import CametaError
+from .gridmap import GridMap
+from .tiles import TileGraph
+from .types import Cell
+
+
+class RunInvalid(CametaError):
+    """A run broke an invariant; ``problems`` lists what and when."""
+
+    def __init__(self, problems: list[str]) -> None:
+        self.problems = problems
+        more = f" (and {len(problems) - 10} more)" if len(problems) > 10 else ""
+        super().__init__("invalid run:\n  " + "\n  ".join(problems[:10]) + more)
+
+
+@dataclass
+class CheckReport:
+    robots: int = 0
+    arrived: int = 0
+    transitions: int = 0
+    max_load: dict[int, int] = field(default_factory=dict)
+    reason: str = ""
+
+
+def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -> CheckReport:
+    """Check a run's records (all kinds, in emitted order); raises :class:`RunInvalid`."""
+    problems: list[str] = []
+    held: dict[int, set[int]] = {}  # node -> robots holding it
+    where: dict[int, int] = {}      # robot -> node it stands in
+    goal: dict[int, Cell] = {}
+    done: set[int] = set()
+    adjacent = {(int(a), int(b)) for a, b in tiles.edges.tolist()}
+    cap = tiles.capacity
+    rep = CheckReport()
+    last_t = 0.0
+    start: R.RunStart | None = None
+    end: R.RunEnd | None = None
+    gridlock: R.Gridlock | None = None
+
+    def bad(t: float, msg: str) -> None:
+        problems.append(f"t={t:.3f}: {msg}")
+
+    def take(t: float, rid: int, node: int) -> None:
+        holders = held.setdefault(node, set())
+        holders.add(rid)
+        rep.max_load[node] = max(rep.max_load.get(node, 0), len(holders))
+        if len(holders) > cap[node]:
+            bad(t, f"node {node} holds {len(holders)} robots {sorted(holders)}, "
+                   f"capacity {int(cap[node])}")
+
+    handover: dict[int, tuple[int, int]] = {}  # robot -> (node it leaves, node it enters)
+
+    for rec in records:
+        if rec.t < last_t - 1e-9:
+            bad(rec.t, f"{rec.kind} goes back in time (after t={last_t:.3f})")
+        last_t = max(last_t, rec.t)
+        if isinstance(rec, R.RunStart):
+            start = rec
+        elif isinstance(rec, R.Enter):
+            rid, node = rec.robot, rec.node
+            if rec.prev < 0:
+                if rid in where:
+                    bad(rec.t, f"robot {rid} placed twice")
+            else:
+                if where.get(rid) != rec.prev:
+                    bad(rec.t, f"robot {rid} enters {node} from {rec.prev}, but it stands in "
+                               f"{where.get(rid)}")
+                if (rec.prev, node) not in adjacent:
+                    bad(rec.t, f"robot {rid} jumps from node {rec.prev} to non-adjacent {node}")
+                if rid not in held.get(node, set()) and rid not in held.get(rec.prev, set()):
+                    bad(rec.t, f"robot {rid} left node {rec.prev} before holding it")
+            if not grid.is_free(rec.cell) or tiles.cell_node[grid.index_of(rec.cell)] != node:
+                bad(rec.t, f"robot {rid} enters node {node} at cell {list(rec.cell)}, "
+                           "which is not in it")
+            if rid in handover:
+                if handover[rid][1] != node:
+                    bad(rec.t, f"robot {rid} rotates into {node}, not {handover[rid][1]}")
+            elif rid not in held.get(node, set()):
+                take(rec.t, rid, node)
+            where[rid] = node
+            if rec.prev >= 0:
+                rep.transitions += 1
+        elif isinstance(rec, R.Reserve):
+            take(rec.t, rec.robot, rec.node)
+        elif isinstance(rec, R.Leave):
+            if rec.robot in handover:
+                if handover.pop(rec.robot)[0] != rec.node:
+                    bad(rec.t, f"robot {rec.robot} leaves {rec.node} in a rotation it was not "
+                               "part of")
+                continue
+            holders = held.get(rec.node, set())
+            if rec.robot not in holders:
+                bad(rec.t, f"robot {rec.robot} leaves node {rec.node} it does not hold")
+            holders.discard(rec.robot)
+        elif isinstance(rec, (R.Dispatch, R.Reroute)):
+            _check_path(rec, grid, tiles, where, bad)
+            if isinstance(rec, R.Dispatch):
+                goal[rec.robot] = rec.goal
+            elif rec.path:
+                goal[rec.robot] = rec.path[-1] if rec.reason == "backoff" and \
+                    rec.robot not in goal else goal.get(rec.robot, rec.path[-1])
+        elif isinstance(rec, R.Arrive):
+            if rec.robot in goal and rec.cell != goal[rec.robot]:
+                bad(rec.t, f"robot {rec.robot} arrives at {list(rec.cell)}, its goal is "
+                           f"{list(goal[rec.robot])}")
+            node = tiles.cell_node[grid.index_of(rec.cell)]
+            if where.get(rec.robot) != node:
+                bad(rec.t, f"robot {rec.robot} arrives in node {node} but stands in "
+                           f"{where.get(rec.robot)}")
+            if rec.leg == "goal":
+                if rec.robot in done:
+                    bad(rec.t, f"robot {rec.robot} arrives twice")
+                done.add(rec.robot)
+        elif isinstance(rec, R.Deadlock) and rec.action in ("rotate", "swap"):
+            k = len(rec.robots)
+            for j, rid in enumerate(rec.robots):
+                here, there = rec.nodes[j], rec.nodes[(j + 1) % k]
+                if where.get(rid) != here or (here, there) not in adjacent:
+                    bad(rec.t, f"robot {rid} in a {rec.action} from {here} to {there}, but it "
+                               f"stands in {where.get(rid)}")
+                handover[rid] = (here, there)
+            for j, rid in enumerate(rec.robots):  # the slots change hands at once
+                held.setdefault(rec.nodes[j], set()).discard(rid)
+                held.setdefault(rec.nodes[(j + 1) % k], set()).add(rid)
+        elif isinstance(rec, R.Gridlock):
+            gridlock = rec
+        elif isinstance(rec, R.RunEnd):
+            end = rec
+    if start is None or end is None:
+        problems.append("the run has no run_start or no run_end record")
+        raise RunInvalid(problems)
+    rep.robots, rep.arrived, rep.reason = start.robots, len(done), end.reason
+    if len(where) != start.robots:
+        problems.append(f"{start.robots} robots in the run, {len(where)} placed")
+    if end.transitions != rep.transitions:
+        problems.append(f"the engine counted {end.transitions} transitions, the records show "
+                        f"{rep.transitions}")
+    if start.task_kind == "one_shot" and end.reason == "done" and len(done) != start.robots:
+        problems.append(f"run ended 'done' with {len(done)} of {start.robots} arrived")
+    if end.reason == "gridlock" and gridlock is None:
+        problems.append("run ended in gridlock without a gridlock report")
+    for rid, node in where.items():
+        if rid not in done and rid not in held.get(node, set()):
+            problems.append(f"robot {rid} stands in node {node} without holding it")
+    if problems:
+        raise RunInvalid(problems)
+    return rep
+
+
+def _check_path(rec: R.Dispatch | R.Reroute, grid: GridMap, tiles: TileGraph,
+                where: dict[int, int], bad: object) -> None:
+    report = bad  # callable(t, msg)
+    path = rec.path
+    for a, b in zip(path, path[1:], strict=False):
+        dx, dy = b[0] - a[0], b[1] - a[1]
+        ok = grid.is_free(b) and max(abs(dx), abs(dy)) == 1
+        if ok and dx and dy:
+            ok = tiles.connectivity == 8 and grid.is_free((a[0] + dx, a[1])) and \
+                grid.is_free((a[0], a[1] + dy))
+        if not ok:
+            report(rec.t, f"robot {rec.robot}: illegal move {list(a)} -> {list(b)}")  # type: ignore[operator]
+            return
+    if path:
+        node = int(tiles.cell_node[grid.index_of(path[0])])
+        if where.get(rec.robot) not in (None, node):
+            report(rec.t, f"robot {rec.robot}: route starts in node {node}, robot stands in "  # type: ignore[operator]
+                          f"{where.get(rec.robot)}")
+
+
+__all__ = ["CheckReport", "RunInvalid", "validate_run"]
