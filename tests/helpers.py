@@ -49,6 +49,8 @@ def instance(folder: Path, rows: list[str], pairs: list[tuple[tuple[int, int], t
         section, _, field = key.partition("__")
         if field:
             data.setdefault(section, {})[field] = value
+        elif isinstance(value, dict):
+            data.setdefault(section, {}).update(value)
         else:
             data[section] = value
     return scenario_from_dict(data)

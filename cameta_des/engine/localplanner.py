@@ -5,7 +5,8 @@ wait-for links from the robot that just blocked, a *deadlock* is a closed set of
 which can move (every holder reached is waiting, or idle). It is broken, in this order, by
 rotating a wait-for cycle (each robot moves into the next one's node at once; two robots
 swap only where both nodes admit two robots), by rerouting the lowest-priority robot around
-the deadlocked nodes, or by backing it off into a free neighbouring node. What cannot be broken now is retried each step time; the
+the deadlocked nodes, or by backing it off: out of the other robots' way if it can, else
+into any free neighbouring node. What cannot be broken now is retried each step time; the
 world's watchdog reports a lasting gridlock.
 """
 
@@ -67,14 +68,19 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
         if cycle is not None:
             _rotate(world, cycle, retry)
             return True
-    # idle robots first, then the lowest priority (largest buffer) first
+    # idle robots first, then the lowest priority (largest buffer) first; a robot that can
+    # step out of everyone's way is preferred to one that only shuffles along their routes
     order = sorted(knot, key=lambda r: (r.state != IDLE, tuple(-x for x in r.key)))
     knot_nodes = set(nodes)
     for victim in order:
         if victim.state != IDLE and _reroute(world, victim, knot_nodes):
             _record(world, ids, nodes, "reroute", victim.id, retry)
             return True
-        if _back_off(world, victim, knot):
+        if _back_off(world, victim, knot, out_of_the_way=True):
+            _record(world, ids, nodes, "backoff", victim.id, retry)
+            return True
+    for victim in order:
+        if _back_off(world, victim, knot, out_of_the_way=False):
             _record(world, ids, nodes, "backoff", victim.id, retry)
             return True
     world.stuck.add(start.id)
@@ -176,27 +182,31 @@ def _reroute(world: World, victim: Robot, avoid: set[int]) -> bool:
     return True
 
 
-def _back_off(world: World, victim: Robot, knot: list[Robot]) -> bool:
-    """Step into a free neighbouring node, then head for the goal again."""
+def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bool) -> bool:
+    """Move aside: to the nearest cell off the other robots' routes (``out_of_the_way``),
+    through nodes with a free slot, or else into any free neighbouring node; then head for
+    the goal again."""
     here = victim.node
-    wanted = {r.waiting_for for r in knot}
-    options = [m for m in world.tiles.neighbours[here] if world.free[m] > 0]
-    if not options:
+    if out_of_the_way:
+        entry = _refuge(world, victim, knot)
+    else:
+        wanted = {r.waiting_for for r in knot}
+        idle = victim.state == IDLE
+        dist = None if idle else world.router.distances(victim.goal)
+        best: tuple[tuple[bool, float, int], list[int]] | None = None
+        for m in world.tiles.neighbours[here]:
+            if world.free[m] <= 0:
+                continue
+            into = _into(world, victim.cell, here, m)
+            if into is None:
+                continue
+            score = (m in wanted, float(dist[into[-1]]) if dist is not None else 0.0, m)
+            if best is None or score < best[0]:
+                best = (score, into)
+        entry = best[1] if best is not None else None
+    if entry is None:
         return False
-    idle = victim.state == IDLE
-    dist = None if idle else world.router.distances(victim.goal)
-    best: tuple[tuple[bool, float, int], list[int]] | None = None
-    for m in options:
-        entry = _into(world, victim.cell, here, m)
-        if entry is None:
-            continue
-        score = (m in wanted, float(dist[entry[-1]]) if dist is not None else 0.0, m)
-        if best is None or score < best[0]:
-            best = (score, entry)
-    if best is None:
-        return False
-    entry = best[1]
-    if idle:
+    if victim.state == IDLE:
         path = entry
         victim.leg = "aside"
     else:
@@ -205,8 +215,47 @@ def _back_off(world: World, victim: Robot, knot: list[Robot]) -> bool:
             return False
         path = entry + rest[1:]
     route = world.router.route(path, world.tiles)
-    world.replace_route(victim, route, path[-1] if idle else victim.goal, "backoff")
+    if len(route.nodes) < 2 or world.free[route.nodes[1]] <= 0:
+        return False
+    world.replace_route(victim, route, path[-1] if victim.state == IDLE else victim.goal,
+                        "backoff")
     return True
+
+
+def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:
+    """Cell path to the nearest cell whose node is on no other knot robot's remaining route,
+    through cells of nodes that have a free slot now (breadth-first, bounded)."""
+    here = victim.node
+    in_way: set[int] = {here}
+    for r in knot:
+        if r is not victim and r.route is not None:
+            in_way.update(r.route.nodes[r.i:])
+    cell_node = world.tiles.cell_node
+    free = world.free
+    adj = world.router.adjacency()
+    start = victim.cell
+    prev = {start: start}
+    frontier = [start]
+    while frontier and len(prev) < 4096:
+        nxt: list[int] = []
+        for c in frontier:
+            for nb, _ in adj[c]:
+                if nb in prev:
+                    continue
+                node = int(cell_node[nb])
+                if node != here and free[node] <= 0:
+                    continue
+                prev[nb] = c
+                if node not in in_way:
+                    path = [nb]
+                    while c != start:
+                        path.append(c)
+                        c = prev[c]
+                    path.append(start)
+                    return path[::-1]
+                nxt.append(nb)
+        frontier = nxt
+    return None
 
 
 def _into(world: World, start: int, here: int, target: int) -> list[int] | None:

@@ -1,0 +1,141 @@
+"""The engine on tiny hand-made maps whose answers can be worked out by hand.
+
+Every run goes through the run checker (capacity, adjacency, hold-before-leave, accounting).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from helpers import instance, run_checked
+
+from cameta_des import records as R
+from cameta_des.engine.robot import WAITING
+
+
+def test_single_robot_arrives_after_its_path_length(tmp_path: Path) -> None:
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))])
+    result, records, report = run_checked(scn)
+    robot = result.summary["robots"][0]
+    assert robot["arrival_s"] == 5.0 and robot["naive_eta_s"] == 5.0
+    assert robot["path_cells"] == 6 and robot["waits"] == 0
+    assert [r.node for r in records if isinstance(r, R.Enter)] == [0, 1, 2, 3, 4, 5]
+    assert report.transitions == 5
+
+
+def test_speed_scales_travel_time(tmp_path: Path) -> None:
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))], fleet={"speed_cells_s": 2.0})
+    result, _, _ = run_checked(scn)
+    assert result.summary["makespan_s"] == 2.5
+
+
+def test_forced_wait_on_every_step_doubles_the_time(tmp_path: Path) -> None:
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))],
+                   noise={"forced_wait_prob": 1.0, "wait_s": 1.0})
+    result, records, _ = run_checked(scn)
+    assert result.summary["makespan_s"] == 10.0
+    assert result.summary["robots"][0]["forced_waits"] == 5
+    assert sum(r.count for r in records if isinstance(r, R.ForcedWait)) == 5
+
+
+def test_diagonal_moves_cost_sqrt2(tmp_path: Path) -> None:
+    scn = instance(tmp_path, ["...", "...", "..."], [((0, 0), (2, 2))],
+                   map={"connectivity": 8})
+    result, _, _ = run_checked(scn)
+    assert result.summary["robots"][0]["path_cost"] == pytest.approx(2 * 2 ** 0.5)
+
+
+def test_following_robots_queue_without_conflict_when_spaced(tmp_path: Path) -> None:
+    # two robots one cell apart going the same way never wait at cell level
+    scn = instance(tmp_path, ["......."], [((1, 0), (6, 0)), ((0, 0), (5, 0))])
+    result, _, _ = run_checked(scn)
+    assert result.summary["conflicts"] == 0
+    assert [r["arrival_s"] for r in result.summary["robots"]] == [5.0, 5.0]
+
+
+def test_rotation_cycle_moves_everyone_at_once(tmp_path: Path) -> None:
+    # four robots in a 2x2 room, each heading for the next one's cell (clockwise)
+    pairs = [((0, 0), (1, 0)), ((1, 0), (1, 1)), ((1, 1), (0, 1)), ((0, 1), (0, 0))]
+    result, records, _ = run_checked(instance(tmp_path, ["..", ".."], pairs))
+    deadlocks = [r for r in records if isinstance(r, R.Deadlock)]
+    assert [d.action for d in deadlocks] == ["rotate"]
+    assert [r["arrival_s"] for r in result.summary["robots"]] == [1.0] * 4
+
+
+def test_head_on_in_a_corridor_resolves_through_the_side_pocket(tmp_path: Path) -> None:
+    rows = ["@@@.@@@", "......."]
+    result, records, _ = run_checked(instance(tmp_path, rows, [((0, 1), (6, 1)),
+                                                               ((6, 1), (0, 1))]))
+    s = result.summary
+    assert s["arrived"] == 2 and not s["gridlock"]
+    assert s["deadlocks"] >= 1
+    assert sum(r["reroutes"] for r in s["robots"]) >= 1
+    actions = {r.action for r in records if isinstance(r, R.Deadlock)}
+    assert actions <= {"reroute", "backoff"}  # no swap through each other at cell level
+
+
+def test_swap_at_cell_level_without_room_is_a_gridlock(tmp_path: Path) -> None:
+    result, records, _ = run_checked(instance(tmp_path, [".."], [((0, 0), (1, 0)),
+                                                              ((1, 0), (0, 0))]))
+    s = result.summary
+    assert s["gridlock"] and s["arrived"] == 0 and s["end_reason"] == "gridlock"
+    report = next(r for r in records if isinstance(r, R.Gridlock))
+    assert report.waiting == (0, 1)
+    assert "gridlock" in s["gridlock_report"]
+
+
+def test_full_tiles_swap_when_both_admit_two(tmp_path: Path) -> None:
+    pairs = [((0, 0), (2, 0)), ((1, 0), (3, 0)), ((2, 0), (0, 0)), ((3, 0), (1, 0))]
+    scn = instance(tmp_path, ["...."], pairs, tiles={"size": 2, "capacity": 2})
+    result, records, _ = run_checked(scn)
+    assert result.summary["arrived"] == 4
+    assert "swap" in {r.action for r in records if isinstance(r, R.Deadlock)}
+
+
+def test_capacity_two_tile_lets_robots_pass(tmp_path: Path) -> None:
+    pairs = [((0, 0), (3, 0)), ((3, 0), (0, 0))]
+    scn = instance(tmp_path, ["...."], pairs, tiles={"size": 2, "capacity": 2})
+    result, _, report = run_checked(scn)
+    assert result.summary["conflicts"] == 0 and result.summary["arrived"] == 2
+    assert max(report.max_load.values()) == 2
+
+
+def test_deadline_misses_are_counted(tmp_path: Path) -> None:
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))], tasks__deadline_s=4.0)
+    result, records, _ = run_checked(scn)
+    assert result.summary["deadline_misses"] == 1
+    assert next(r for r in records if isinstance(r, R.Arrive)).late
+
+
+def test_grants_go_to_the_highest_priority_waiter(tmp_path: Path) -> None:
+    # a plus-shaped junction; robot 0 stands in the centre and leaves last
+    rows = ["@.@", "...", "@.@"]
+    scn = instance(tmp_path, rows, [((1, 1), (1, 0)), ((0, 1), (2, 1)), ((1, 2), (1, 0))])
+    from cameta_des.runner import prepare
+    from cameta_des.engine import World
+    from cameta_des.sinks import ListSink, Stream
+
+    prep = prepare(scn)
+    sink = ListSink()
+    world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                  Stream([sink]))
+    world.place()
+    centre = int(prep.tiles.cell_node[prep.grid.index_of((1, 1))])
+    a, b = world.robots[1], world.robots[2]
+    a.key, b.key = (50.0, 1), (10.0, 2)  # b has the smaller buffer: it goes first
+    world.block(a, centre)
+    world.block(b, centre)
+    assert a.state == WAITING and b.state == WAITING
+    world.release(world.robots[0], centre)
+    assert centre in {b.waiting_for} or b.waiting_for == -1
+    assert b.id in world.holders[centre] and a.id not in world.holders[centre]
+    assert a.waiting_for == centre
+
+
+def test_lookahead_reserves_nodes_ahead(tmp_path: Path) -> None:
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))], fleet={"lookahead": 3})
+    result, records, report = run_checked(scn)
+    assert any(isinstance(r, R.Reserve) for r in records)
+    assert result.summary["makespan_s"] == 5.0
+    assert max(report.max_load.values()) == 1
