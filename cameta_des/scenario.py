@@ -294,12 +294,16 @@ def _is_union_tag(part: object) -> bool:
                                       or part.startswith("function-"))
 
 
+def _g(value: object) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 def _expected(kind: str, ctx: dict[str, Any], msg: str) -> str:
     table = {
-        "greater_than": lambda: f"> {ctx.get('gt')}",
-        "greater_than_equal": lambda: f">= {ctx.get('ge')}",
-        "less_than": lambda: f"< {ctx.get('lt')}",
-        "less_than_equal": lambda: f"<= {ctx.get('le')}",
+        "greater_than": lambda: f"> {_g(ctx.get('gt'))}",
+        "greater_than_equal": lambda: f">= {_g(ctx.get('ge'))}",
+        "less_than": lambda: f"< {_g(ctx.get('lt'))}",
+        "less_than_equal": lambda: f"<= {_g(ctx.get('le'))}",
         "int_parsing": lambda: "an integer",
         "int_type": lambda: "an integer",
         "int_from_float": lambda: "an integer",

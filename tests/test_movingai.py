@@ -1,0 +1,82 @@
+"""MovingAI .map/.scen loading: real benchmark files, and malformed ones with line numbers."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import SHARED, write_map
+
+from cameta_des.errors import MapError
+from cameta_des.gridmap import load_image
+from cameta_des.movingai import load_map, load_scen
+
+MAPS = ["empty-32-32", "maze-32-32-2", "random-32-32-10", "room-32-32-4",
+        "warehouse-10-20-10-2-1"]
+
+
+@pytest.mark.parametrize("name", MAPS)
+def test_benchmark_maps_and_scens_load(name: str) -> None:
+    grid = load_map(SHARED / "maps" / f"{name}.map")
+    entries = load_scen(SHARED / "maps" / f"{name}-random-1.scen", grid)
+    assert grid.width > 0 and grid.n_free > 0 and len(entries) > 100
+    assert all(grid.is_free(e.start) and grid.is_free(e.goal) for e in entries)
+
+
+def test_rows_are_y_from_the_top(tmp_path: Path) -> None:
+    grid = load_map(write_map(tmp_path, ["@..", "..."]))
+    assert (grid.width, grid.height) == (3, 2)
+    assert not grid.is_free((0, 0)) and grid.is_free((0, 1)) and grid.is_free((2, 0))
+
+
+@pytest.mark.parametrize("text, line, problem", [
+    ("type grid\nheight 1\nwidth 1\nmap\n.\n", 1, "expected 'type octile'"),
+    ("type octile\nheight x\nwidth 1\nmap\n.\n", 2, "expected 'height N'"),
+    ("type octile\nheight 2\nwidth 3\nmap\n...\n", 5, "expected 2 map rows"),
+    ("type octile\nheight 2\nwidth 3\nmap\n...\n..\n", 6, "expected a row of 3 characters"),
+    ("type octile\nheight 1\nwidth 2\nfoo\n..\n", 4, "expected 'map'"),
+    ("type octile\nheight 1\nwidth 2\nmap\n@@\n", None, "no free cell"),
+])
+def test_malformed_maps_are_rejected_with_line_numbers(tmp_path: Path, text: str,
+                                                       line: int | None, problem: str) -> None:
+    path = tmp_path / "bad.map"
+    path.write_text(text)
+    with pytest.raises(MapError) as info:
+        load_map(path)
+    assert problem in str(info.value)
+    assert info.value.line == line
+
+
+@pytest.mark.parametrize("row, problem", [
+    ("0\tm.map\t3\t1\t0\t0\t9\t0\t1", "goal [9, 0] is outside the map"),
+    ("0\tm.map\t3\t1\t0\t0\t2\t0", "expected 9 tab-separated fields"),
+    ("0\tm.map\t3\t1\ta\t0\t2\t0\t1", "expected integers and a number"),
+    ("0\tm.map\t4\t1\t0\t0\t2\t0\t1", "the line is for a 4x1 map"),
+    ("0\tm.map\t3\t1\t1\t0\t2\t0\t1", "start [1, 0] is on an obstacle"),
+])
+def test_malformed_scen_lines(tmp_path: Path, row: str, problem: str) -> None:
+    grid = load_map(write_map(tmp_path, [".@."]))
+    path = tmp_path / "bad.scen"
+    path.write_text("version 1\n" + row + "\n")
+    with pytest.raises(MapError, match=re.escape(problem)) as info:
+        load_scen(path, grid)
+    assert info.value.line == 2
+
+
+def test_image_maps_threshold_and_negate(tmp_path: Path) -> None:
+    from PIL import Image
+
+    pixels = np.array([[255, 0, 255], [200, 100, 30]], dtype=np.uint8)
+    for ext in ("png", "pgm"):
+        path = tmp_path / f"m.{ext}"
+        Image.fromarray(pixels).save(path)
+        grid = load_image(path, threshold=0.5)
+        assert grid.free.tolist() == [[True, False, True], [True, False, False]]
+        assert load_image(path, 0.5, negate=True).free.tolist() == \
+            [[False, True, False], [False, True, True]]
+    bad = tmp_path / "x.png"
+    bad.write_text("not an image")
+    with pytest.raises(MapError, match="not a readable PGM/PNG image"):
+        load_image(bad)

@@ -1,0 +1,69 @@
+"""Shortest paths: octile costs equal the MovingAI optimal lengths; route → floor nodes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from helpers import SHARED, write_map
+
+from cameta_des.movingai import load_map, load_scen
+from cameta_des.routing import Router
+from cameta_des.tiles import build_tiles
+from test_movingai import MAPS
+
+
+@pytest.mark.parametrize("name", MAPS)
+def test_octile_costs_equal_scen_optimal_lengths(name: str) -> None:
+    grid = load_map(SHARED / "maps" / f"{name}.map")
+    entries = load_scen(SHARED / "maps" / f"{name}-random-1.scen", grid)
+    router = Router(grid, 8)
+    tiles = build_tiles(grid, 1, 8)
+    pairs = [(grid.index_of(e.start), grid.index_of(e.goal)) for e in entries]
+    for e, path in zip(entries, router.paths(pairs), strict=True):
+        assert path is not None
+        # the files print 8 decimals of a float sum: equal to that precision
+        assert abs(router.route(path, tiles).cost - e.optimal_length) < 1e-7, e
+
+
+def test_no_corner_cutting(tmp_path: Path) -> None:
+    grid = load_map(write_map(tmp_path, ["..", "@."]))
+    router = Router(grid, 8)
+    path = router.path(grid.index_of((0, 0)), grid.index_of((1, 1)))
+    assert path is not None and len(path) == 3  # around the corner, not through it
+
+
+def test_four_connected_paths_are_manhattan_on_open_maps(tmp_path: Path) -> None:
+    grid = load_map(write_map(tmp_path, ["....."] * 4))
+    router = Router(grid, 4)
+    route = router.route(router.path(grid.index_of((0, 0)), grid.index_of((4, 3))) or [],
+                         build_tiles(grid, 2, 4))
+    assert route.cost == 7 and route.diagonal == 0
+
+
+def test_route_nodes_and_costs_inside_tiles(tmp_path: Path) -> None:
+    grid = load_map(write_map(tmp_path, ["......"]))
+    tiles = build_tiles(grid, 2, 4)
+    router = Router(grid, 4)
+    route = router.route(router.path(0, 5) or [], tiles)
+    assert route.nodes == (0, 1, 2)
+    assert route.node_cost == (1.0, 2.0, 2.0)  # the start cell costs nothing
+    assert route.node_steps == (1, 2, 2)
+    assert route.ends == (1, 3, 5)
+
+
+def test_unreachable_goal_has_no_path(tmp_path: Path) -> None:
+    grid = load_map(write_map(tmp_path, [".@."]))
+    router = Router(grid, 8)
+    assert router.path(0, 1) is None and not router.reachable(0, 1)
+
+
+def test_detour_avoids_forbidden_cells_and_stays_shortest(tmp_path: Path) -> None:
+    grid = load_map(write_map(tmp_path, ["....", "....", "...."]))
+    router = Router(grid, 4)
+    a, b = grid.index_of((0, 1)), grid.index_of((3, 1))
+    blocked = {grid.index_of((1, 1)), grid.index_of((2, 1))}
+    path = router.path_avoiding(a, b, blocked)
+    assert path is not None and not blocked & set(path)
+    assert len(path) - 1 == 5
+    assert router.path_avoiding(a, b, {grid.index_of((1, y)) for y in range(3)}) is None

@@ -1,0 +1,100 @@
+"""Scenario parsing: every error names the file, the YAML path, expected and found."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from helpers import ROOT
+
+from cameta_des.errors import ScenarioError
+from cameta_des.scenario import load_scenario, scenario_from_dict
+
+GEN = {"generator": "warehouse", "width": 20, "height": 20}
+
+
+def err(data: dict, source: str = "s.yaml") -> str:
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data, source=source)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("data, expected", [
+    ({"map": GEN, "fleet": {"robtos": 3}},
+     "s.yaml: fleet.robtos: expected one of the keys robots, speed_cells_s, lookahead, got "
+     "unknown key 'robtos' (did you mean 'robots'?)"),
+    ({"map": GEN, "fleet": {"robots": -1}}, "s.yaml: fleet.robots: expected >= 1, got -1"),
+    ({"map": GEN, "fleet": {"speed_cells_s": "fast"}},
+     "s.yaml: fleet.speed_cells_s: expected a number, got 'fast'"),
+    ({"map": GEN, "tiles": {"capacity": 0}},
+     "s.yaml: tiles.capacity: expected >= 1 or {cells_per_robot: N}, got 0"),
+    ({"map": GEN, "tiles": {"capacity": {"cells_per_robot": -2}}},
+     "s.yaml: tiles.capacity.cells_per_robot: expected > 0, got -2"),
+    ({"map": {"generator": "warehouse", "file": "a.map"}},
+     "s.yaml: map: expected exactly one of generator, file, image, got generator, file"),
+    ({"map": {"generator": "warehous"}},
+     "s.yaml: map.generator: expected one of 'warehouse', got 'warehous'"),
+    ({"map": GEN, "map2": 1}, "did you mean 'map'?"),
+    ({}, "s.yaml: map: expected a value (this key is required), got nothing"),
+    ({"map": {**GEN, "connectivity": 6}}, "s.yaml: map.connectivity: expected one of 4 or 8"),
+    ({"map": GEN, "planner": {"kind": "cameta"}},
+     "s.yaml: planner.kind: expected one of astar, got 'cameta', which is not available yet"),
+    ({"map": GEN, "planner": {"kind": "astr"}}, "(did you mean 'astar'?)"),
+    ({"map": GEN, "tasks": {"kind": "lifelong", "stations": [[1, 2, 3]]}},
+     "s.yaml: tasks.stations[0]: expected a list [x, y], got [1, 2, 3]"),
+    ({"map": GEN, "tasks": {"deadline_s": 3, "deadline_slack": 2}},
+     "s.yaml: tasks.deadline_slack: expected either deadline_s or deadline_slack, not both"),
+    ({"map": GEN, "tasks": {"kind": "sometimes"}},
+     "s.yaml: tasks.kind: expected one of 'one_shot' or 'lifelong', got 'sometimes'"),
+    ({"map": GEN, "noise": {"forced_wait_prob": 2}},
+     "s.yaml: noise.forced_wait_prob: expected <= 1, got 2"),
+    ({"map": GEN, "tasks": {"agents": 3}}, "s.yaml: tasks.agents: expected agents only with a "
+     "scen file"),
+    ({"map": {"file": "x.map", "width": 30}},
+     "s.yaml: map.width: expected no generator parameter with map.file, got width"),
+])
+def test_errors_are_one_clear_message(data: dict, expected: str) -> None:
+    assert expected in err(data)
+
+
+def test_missing_map_file_is_named_with_its_path(tmp_path: Path) -> None:
+    msg = err({"map": {"file": "nope.map"}}, source=str(tmp_path / "s.yaml"))
+    assert msg.startswith(f"{tmp_path / 's.yaml'}: map.file: expected an existing file")
+    assert str(tmp_path / "nope.map") in msg
+
+
+def test_yaml_syntax_error_names_the_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nmap: {generator: warehouse\nseed: 3\n")
+    with pytest.raises(ScenarioError, match=r"bad.yaml: line \d+: expected valid YAML"):
+        load_scenario(bad)
+
+
+def test_not_a_mapping(tmp_path: Path) -> None:
+    bad = tmp_path / "list.yaml"
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ScenarioError, match="list.yaml: <root>: expected a mapping of keys"):
+        load_scenario(bad)
+
+
+def test_relative_paths_resolve_against_the_scenario_folder() -> None:
+    scn = load_scenario(ROOT / "scenarios" / "movingai-warehouse.yaml")
+    assert scn.map.file == (ROOT / "scenarios" / "maps" / "warehouse-10-20-10-2-1.map")
+    assert scn.tasks.scen is not None and scn.tasks.scen.is_file()
+
+
+def test_overrides_set_any_key_path() -> None:
+    scn = load_scenario(ROOT / "scenarios" / "demo.yaml",
+                        ["fleet.robots=12", "noise.forced_wait_prob=1e-2", "tiles.size=2"])
+    assert (scn.fleet.robots, scn.noise.forced_wait_prob, scn.tiles.size) == (12, 0.01, 2)
+    with pytest.raises(ScenarioError, match="fleet.robots: expected >= 1, got 0"):
+        load_scenario(ROOT / "scenarios" / "demo.yaml", ["fleet.robots=0"])
+
+
+def test_config_is_frozen_and_round_trips_through_yaml(tmp_path: Path) -> None:
+    scn = load_scenario(ROOT / "scenarios" / "lifelong.yaml")
+    with pytest.raises(Exception):  # noqa: B017 - pydantic's frozen-instance error
+        scn.fleet.robots = 3  # type: ignore[misc]
+    again = tmp_path / "again.yaml"
+    again.write_text(scn.to_yaml())
+    assert load_scenario(again) == scn
