@@ -137,6 +137,7 @@ class PlannerConfig(_Frozen):
 class RunConfig(_Frozen):
     until_s: float = Field(36_000.0, gt=0)
     watchdog_s: float = Field(120.0, gt=0)
+    stall_s: float = Field(1800.0, gt=0)
     metrics_every_s: float = Field(10.0, gt=0)
 
 

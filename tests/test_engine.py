@@ -121,6 +121,7 @@ def test_grants_go_to_the_highest_priority_waiter(tmp_path: Path) -> None:
     world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
                   Stream([sink]))
     world.place()
+    world.dispatch_one_shot(prep.routes, prep.deadlines)  # all three moving
     centre = int(prep.tiles.cell_node[prep.grid.index_of((1, 1))])
     a, b = world.robots[1], world.robots[2]
     a.key, b.key = (50.0, 1), (10.0, 2)  # b has the smaller buffer: it goes first
@@ -128,7 +129,7 @@ def test_grants_go_to_the_highest_priority_waiter(tmp_path: Path) -> None:
     world.block(b, centre)
     assert a.state == WAITING and b.state == WAITING
     world.release(world.robots[0], centre)
-    assert centre in {b.waiting_for} or b.waiting_for == -1
+    assert b.waiting_for == -1
     assert b.id in world.holders[centre] and a.id not in world.holders[centre]
     assert a.waiting_for == centre
 

@@ -73,7 +73,7 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     order = sorted(knot, key=lambda r: (r.state != IDLE, tuple(-x for x in r.key)))
     knot_nodes = set(nodes)
     for victim in order:
-        if victim.state != IDLE and _reroute(world, victim, knot_nodes):
+        if victim.state != IDLE and _reroute(world, victim, knot, knot_nodes):
             _record(world, ids, nodes, "reroute", victim.id, retry)
             return True
         if _back_off(world, victim, knot, out_of_the_way=True):
@@ -164,7 +164,7 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
         r.event.succeed(GRANTED)
 
 
-def _reroute(world: World, victim: Robot, avoid: set[int]) -> bool:
+def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) -> bool:
     """A detour to the goal around the deadlocked nodes, if its next node is free now."""
     here = victim.node
     forbidden: set[int] = set()
@@ -178,6 +178,7 @@ def _reroute(world: World, victim: Robot, avoid: set[int]) -> bool:
     route = world.router.route(path, world.tiles)
     if len(route.nodes) > 1 and world.free[route.nodes[1]] == 0:
         return False
+    _make_way(world, victim, knot)
     world.replace_route(victim, route, victim.goal, "deadlock")
     return True
 
@@ -217,9 +218,19 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
     route = world.router.route(path, world.tiles)
     if len(route.nodes) < 2 or world.free[route.nodes[1]] <= 0:
         return False
+    _make_way(world, victim, knot)
     world.replace_route(victim, route, path[-1] if victim.state == IDLE else victim.goal,
                         "backoff")
     return True
+
+
+def _make_way(world: World, victim: Robot, knot: list[Robot]) -> None:
+    """The node a yielding robot leaves goes to the knot robot it made way for (the
+    highest-priority one waiting for it), not to whoever else queues there."""
+    here = victim.node
+    waiting = [r for r in knot if r.waiting_for == here and r is not victim]
+    if waiting:
+        world.promised[here] = min(waiting, key=lambda r: r.key).id
 
 
 def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:

@@ -82,6 +82,7 @@ class World:
         self.count = Counters()
         self.reason = ""
         self.stuck: set[int] = set()
+        self.promised: dict[int, int] = {}  # node -> robot a yielding robot made way for
         self._retrying = False
         self._stop = self.env.event()
         self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
@@ -126,7 +127,12 @@ class World:
             return
         heap = self.waiters[node]
         if heap:
-            _, rid = heapq.heappop(heap)
+            rid = self.promised.pop(node, -1)
+            if rid >= 0 and self.robots[rid].waiting_for == node:
+                heap.remove((self.robots[rid].key, rid))
+                heapq.heapify(heap)
+            else:
+                _, rid = heapq.heappop(heap)
             w = self.robots[rid]
             self.holders[node].add(rid)
             w.waiting_for = -1
@@ -383,24 +389,32 @@ class World:
     def _watchdog(self) -> Generator[Any, Any, None]:
         """Stop the run when robots wait and nothing has moved for ``run.watchdog_s``."""
         period = self.scenario.run.watchdog_s
+        stall = self.scenario.run.stall_s
         last = -1
+        last_arrivals, since = 0, 0.0
         while True:
             yield self.env.timeout(period)
             if self._lifelong_done():
                 self._finish("done")
                 return
             c = self.count
+            if c.arrivals != last_arrivals:
+                last_arrivals, since = c.arrivals, self.env.now
             progress = c.transitions + c.arrivals + sum(r.reroutes for r in self.robots)
             if progress == last and any(r.state == WAITING for r in self.robots):
-                self._gridlock([r for r in self.robots if r.state in (MOVING, WAITING)])
+                self._gridlock(f"no move for {period:g} s")
+                return
+            if self.env.now - since >= stall and any(r.state in (MOVING, WAITING)
+                                                     for r in self.robots):
+                self._gridlock(f"robots move but none arrived for {stall:g} s (livelock)")
                 return
             last = progress
 
-    def _gridlock(self, active: list[Robot]) -> None:
-        waiting = tuple(r.id for r in active if r.state == WAITING)
-        nodes = tuple(sorted({r.waiting_for for r in active if r.waiting_for >= 0}))
+    def _gridlock(self, why: str) -> None:
+        waiting = tuple(r.id for r in self.robots if r.state == WAITING)
+        nodes = tuple(sorted({r.waiting_for for r in self.robots if r.waiting_for >= 0}))
         msg = (f"gridlock at t={self.env.now:.1f} s: {len(waiting)} robots waiting on "
-               f"{len(nodes)} nodes, no move for {self.scenario.run.watchdog_s:g} s")
+               f"{len(nodes)} nodes, {why}")
         if self._want[R.Gridlock]:
             self.emit(R.Gridlock(self.env.now, waiting, nodes, msg))
         self._finish("gridlock")
