@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 from . import records as R
 from .errors import CametaError
@@ -164,7 +165,7 @@ def _check_path(rec: R.Dispatch | R.Reroute, grid: GridMap, tiles: TileGraph,
                 where: dict[int, int], bad: object) -> None:
     report = bad  # callable(t, msg)
     path = rec.path
-    for a, b in zip(path, path[1:], strict=False):
+    for a, b in pairwise(path):
         dx, dy = b[0] - a[0], b[1] - a[1]
         ok = grid.is_free(b) and max(abs(dx), abs(dy)) == 1
         if ok and dx and dy:

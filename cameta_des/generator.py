@@ -93,7 +93,7 @@ def _largest_component(free: np.ndarray) -> np.ndarray:
         return free
     sizes = np.bincount(labels.ravel())
     sizes[0] = 0
-    return labels == int(sizes.argmax())
+    return np.asarray(labels == int(sizes.argmax()), dtype=bool)
 
 
 def _stations(free: np.ndarray, n: int) -> tuple[Cell, ...]:

@@ -13,6 +13,7 @@ import heapq
 from collections import OrderedDict
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -195,8 +196,7 @@ class Router:
         return [self.route(p, tiles) for p in paths]
 
 
-def _remember(cache: OrderedDict[int, np.ndarray], key: int, value: np.ndarray,  # type: ignore[type-arg]
-              size: int) -> None:
+def _remember(cache: OrderedDict[int, Any], key: int, value: Any, size: int) -> None:
     cache[key] = value
     if len(cache) > size:
         cache.popitem(last=False)

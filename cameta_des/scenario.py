@@ -6,7 +6,7 @@ the nearest key for a typo. Relative paths resolve against the scenario file's f
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -157,7 +157,9 @@ class Scenario(_Frozen):
     @property
     def wait_s(self) -> float:
         """Length of one forced wait: ``noise.wait_s``, or one straight move."""
-        return self.noise.wait_s if self.noise.wait_s is not None else 1.0 / self.fleet.speed_cells_s
+        if self.noise.wait_s is not None:
+            return self.noise.wait_s
+        return 1.0 / self.fleet.speed_cells_s
 
     def to_yaml(self) -> str:
         """The resolved scenario as YAML (only the keys that apply to its map source)."""
@@ -300,7 +302,7 @@ def _g(value: object) -> str:
 
 
 def _expected(kind: str, ctx: dict[str, Any], msg: str) -> str:
-    table = {
+    table: dict[str, Callable[[], str]] = {
         "greater_than": lambda: f"> {_g(ctx.get('gt'))}",
         "greater_than_equal": lambda: f">= {_g(ctx.get('ge'))}",
         "less_than": lambda: f"< {_g(ctx.get('lt'))}",

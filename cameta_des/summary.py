@@ -19,7 +19,7 @@ def _num(x: float | None, nd: int = 6) -> float | None:
 class SummarySink:
     """Collects what the summary needs; :meth:`summary` returns the JSON-ready dict."""
 
-    kinds: frozenset[type[R.Record]] = frozenset({
+    kinds: frozenset[type[R.Record]] | None = frozenset({
         R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
         R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated})
 

@@ -132,8 +132,9 @@ def bench_sim(
 
 
 def _progress_sink() -> Any:
-    from cameta_des import records as R
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from cameta_des import records as R
 
     class ProgressSink:
         kinds = frozenset({R.RunStart, R.Arrive, R.Metrics})
@@ -187,7 +188,8 @@ def main() -> None:
     from cameta_des.errors import UserError
 
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)  # click returns typer.Exit codes in this mode
+        sys.exit(code if isinstance(code, int) else 0)
     except UserError as exc:
         typer.echo(f"cameta-des: {exc}", err=True)
         sys.exit(EXIT_USER)

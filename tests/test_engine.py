@@ -112,8 +112,8 @@ def test_grants_go_to_the_highest_priority_waiter(tmp_path: Path) -> None:
     # a plus-shaped junction; robot 0 stands in the centre and leaves last
     rows = ["@.@", "...", "@.@"]
     scn = instance(tmp_path, rows, [((1, 1), (1, 0)), ((0, 1), (2, 1)), ((1, 2), (1, 0))])
-    from cameta_des.runner import prepare
     from cameta_des.engine import World
+    from cameta_des.runner import prepare
     from cameta_des.sinks import ListSink, Stream
 
     prep = prepare(scn)

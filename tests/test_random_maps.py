@@ -58,5 +58,4 @@ def test_every_robot_arrives_or_gridlock_is_reported(inst: dict) -> None:
         assert s["arrived"] == report.arrived == inst["robots"]
     else:
         assert s["gridlock"] and s["gridlock_report"]
-    for node, load in report.max_load.items():
-        assert load <= scn.tiles.capacity if isinstance(scn.tiles.capacity, int) else True
+    assert max(report.max_load.values()) <= inst["capacity"]

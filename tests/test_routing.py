@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 from helpers import SHARED, write_map
+from test_movingai import MAPS
 
 from cameta_des.movingai import load_map, load_scen
 from cameta_des.routing import Router
 from cameta_des.tiles import build_tiles
-from test_movingai import MAPS
 
 
 @pytest.mark.parametrize("name", MAPS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -73,7 +74,8 @@ def test_yaml_syntax_error_names_the_line(tmp_path: Path) -> None:
 def test_not_a_mapping(tmp_path: Path) -> None:
     bad = tmp_path / "list.yaml"
     bad.write_text("- 1\n- 2\n")
-    with pytest.raises(ScenarioError, match="list.yaml: <root>: expected a mapping of keys"):
+    with pytest.raises(ScenarioError,
+                       match=re.escape("list.yaml: <root>: expected a mapping of keys")):
         load_scenario(bad)
 
 
@@ -87,7 +89,7 @@ def test_overrides_set_any_key_path() -> None:
     scn = load_scenario(ROOT / "scenarios" / "demo.yaml",
                         ["fleet.robots=12", "noise.forced_wait_prob=1e-2", "tiles.size=2"])
     assert (scn.fleet.robots, scn.noise.forced_wait_prob, scn.tiles.size) == (12, 0.01, 2)
-    with pytest.raises(ScenarioError, match="fleet.robots: expected >= 1, got 0"):
+    with pytest.raises(ScenarioError, match=re.escape("fleet.robots: expected >= 1, got 0")):
         load_scenario(ROOT / "scenarios" / "demo.yaml", ["fleet.robots=0"])
 
 

@@ -56,9 +56,30 @@ class Robot:
     """One robot. ``route.nodes[i]`` is the node it is in; it holds nodes ``i..ahead``."""
 
     __slots__ = (
-        "ahead", "conflicts", "deadline", "event", "forced", "forced_waits", "goal", "handed",
-        "i", "id", "key", "leg", "node", "reroutes", "route", "start", "state", "task", "wait_s",
-        "wait_node", "wait_since", "waiting_for", "waits", "world",
+        "ahead",
+        "conflicts",
+        "deadline",
+        "event",
+        "forced",
+        "forced_waits",
+        "goal",
+        "handed",
+        "i",
+        "id",
+        "key",
+        "leg",
+        "node",
+        "reroutes",
+        "route",
+        "start",
+        "state",
+        "task",
+        "wait_node",
+        "wait_s",
+        "wait_since",
+        "waiting_for",
+        "waits",
+        "world",
     )
 
     def __init__(self, world: World, rid: int, start: int, forced: ForcedWaits) -> None:

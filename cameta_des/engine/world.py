@@ -69,7 +69,7 @@ class World:
         self.inv_speed = 1.0 / scenario.fleet.speed_cells_s
         self.wait_s = scenario.wait_s
         self.lookahead = scenario.fleet.lookahead
-        self.xy: list[Cell] = [tuple(c) for c in grid.free_cells().tolist()]  # type: ignore[misc]
+        self.xy: list[Cell] = [(int(x), int(y)) for x, y in grid.free_cells().tolist()]
         n_nodes = tiles.n_nodes
         self.free: list[int] = tiles.capacity.tolist()
         self.holders: list[set[int]] = [set() for _ in range(n_nodes)]

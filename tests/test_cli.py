@@ -1,0 +1,115 @@
+"""The command line as a user meets it: exit codes, JSON, clear one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from helpers import ROOT, SHARED, write_map, write_scen
+
+EXE = [sys.executable, "-m", "cameta_des.cli.main"]
+
+
+def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_run_demo_prints_json_summary(tmp_path: Path) -> None:
+    out = tmp_path / "s.json"
+    p = cli("run", "scenarios/demo.yaml", "--headless", "--json", "--summary", str(out))
+    assert p.returncode == 0, p.stderr
+    summary = json.loads(p.stdout)
+    assert summary["scenario"] == "demo" and summary["arrived"] == summary["robots_total"]
+    assert json.loads(out.read_text()) == summary
+    for key in ("scenario", "seed", "planner", "version", "makespan_s", "sum_of_costs_s",
+                "deadline_misses", "conflicts", "deadlocks", "gridlock", "transitions",
+                "events", "wall_s", "robots"):
+        assert key in summary
+    robot = summary["robots"][0]
+    for key in ("id", "start", "goal", "path_cells", "path_cost", "naive_eta_s", "arrival_s",
+                "deadline_s", "waits", "wait_s", "conflicts", "reroutes", "forced_waits"):
+        assert key in robot
+
+
+def test_run_prints_a_table_without_json() -> None:
+    p = cli("run", "scenarios/demo.yaml", "--headless", "--robots", "10")
+    assert p.returncode == 0 and "makespan_s" in p.stdout and "arrived" in p.stdout
+
+
+def test_run_a_movingai_instance_with_overrides() -> None:
+    p = cli("run", "--map", str(SHARED / "maps" / "warehouse-10-20-10-2-1.map"),
+            "--scen", str(SHARED / "maps" / "warehouse-10-20-10-2-1-random-1.scen"),
+            "--agents", "50", "--tile-size", "1", "--connectivity", "8", "--seed", "4",
+            "--noise", "0.01", "--headless", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["robots_total"] == 50 and s["arrived"] == 50 and s["seed"] == 4
+
+
+def test_run_random_robots_on_a_map() -> None:
+    p = cli("run", "--map", str(SHARED / "maps" / "room-32-32-4.map"), "--robots", "30",
+            "--headless", "--json", "--set", "tiles.capacity=1")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["robots_total"] == 30
+
+
+def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("map: {generator: warehouse}\nfleet: {robtos: 4}\n")
+    for args, text in [
+        (("run", str(bad)), "fleet.robtos: expected one of the keys"),
+        (("validate", str(bad)), "did you mean 'robots'?"),
+        (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"), "not available yet"),
+        (("run", "scenarios/demo.yaml", "--planner", "astr"), "did you mean 'astar'?"),
+        (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
+        (("run", "scenarios/demo.yaml", "--robots", "100000"), "cannot place 100000 robots"),
+    ]:
+        p = cli(*args)
+        assert p.returncode == 2, (args, p.stderr)
+        assert text in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_malformed_map_exits_2_with_line(tmp_path: Path) -> None:
+    m = tmp_path / "x.map"
+    m.write_text("type octile\nheight 2\nwidth 2\nmap\n..\n.\n")
+    p = cli("run", "--map", str(m), "--robots", "1", "--headless")
+    assert p.returncode == 2 and f"{m}:6: expected a row of 2 characters" in p.stderr
+
+
+def test_duplicate_starts_and_unreachable_goals_are_rejected(tmp_path: Path) -> None:
+    rows = [".@."]
+    m = write_map(tmp_path, rows)
+    unreachable = write_scen(tmp_path, m, [((0, 0), (2, 0))], rows)
+    p = cli("run", "--map", str(m), "--scen", str(unreachable), "--agents", "1")
+    assert p.returncode == 2 and "cannot be reached" in p.stderr
+    dup = write_scen(tmp_path, m, [((0, 0), (0, 0)), ((0, 0), (2, 0))], rows, name="d")
+    p = cli("run", "--map", str(m), "--scen", str(dup), "--agents", "2")
+    assert p.returncode == 2 and "duplicate starts" in p.stderr
+
+
+def test_gridlock_exits_3(tmp_path: Path) -> None:
+    rows = [".."]
+    m = write_map(tmp_path, rows)
+    s = write_scen(tmp_path, m, [((0, 0), (1, 0)), ((1, 0), (0, 0))], rows)
+    p = cli("run", "--map", str(m), "--scen", str(s), "--agents", "2", "--headless", "--json",
+            "--set", "run.watchdog_s=5")
+    assert p.returncode == 3
+    assert json.loads(p.stdout)["gridlock"] is True and "gridlock at t=" in p.stderr
+
+
+def test_validate_prints_the_resolved_scenario() -> None:
+    p = cli("validate", "scenarios/lifelong.yaml")
+    assert p.returncode == 0
+    assert "kind: lifelong" in p.stdout and "watchdog_s: 120.0" in p.stdout
+
+
+def test_bench_sim_json_reports_the_figures() -> None:
+    p = cli("bench", "sim", "--robots", "200", "--size", "60", "--json")
+    assert p.returncode == 0, p.stderr
+    figures = json.loads(p.stdout)
+    for key in ("transitions", "events", "plan_s", "sim_cpu_s", "transitions_per_s",
+                "wall_s", "peak_rss_mb"):
+        assert key in figures
+    assert figures["transitions"] > 0 and figures["arrived"] == 200

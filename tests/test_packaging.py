@@ -1,0 +1,55 @@
+"""The wheel is complete, the CLI is installed under the package, lint and types are clean."""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import subprocess
+import sys
+import tomllib
+
+from helpers import ROOT
+
+
+def test_every_package_folder_is_listed() -> None:
+    conf = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    listed = set(conf["tool"]["setuptools"]["packages"])
+    mapped = conf["tool"]["setuptools"]["package-dir"]
+    found = set()
+    for init in (ROOT / "cameta_des").rglob("__init__.py"):
+        rel = init.parent.relative_to(ROOT)
+        found.add(".".join(rel.parts))
+    for name, folder in mapped.items():
+        assert (ROOT / folder / "__init__.py").is_file()
+        found.add(name)
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder)
+            if rel.parts:
+                found.add(".".join((name, *rel.parts)))
+    assert found == listed, f"not listed: {found - listed}; listed but missing: {listed - found}"
+
+
+def test_cli_is_a_subpackage_never_a_bare_module() -> None:
+    assert importlib.util.find_spec("cameta_des.cli") is not None
+    assert importlib.util.find_spec("cli") is None
+
+
+def test_ci_runs_the_readme_test_command() -> None:
+    readme = (ROOT / "README.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
+    command = next(line.strip() for line in readme.splitlines() if "pytest" in line
+                   and "pip install" in line)
+    assert command in ci
+
+
+def test_ruff_is_clean() -> None:
+    ruff = shutil.which("ruff") or "ruff"
+    p = subprocess.run([ruff, "check", "cameta_des", "cli", "tests"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_mypy_is_clean() -> None:
+    p = subprocess.run([sys.executable, "-m", "mypy", "cameta_des", "cli"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
