@@ -200,12 +200,14 @@ def main() -> None:
         sys.exit(130)
     except KeyboardInterrupt:
         sys.exit(130)
-    except Exception as exc:  # click's usage errors carry their own exit code
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
+    except typer.TyperException as exc:  # usage errors: typer's message, exit 2
+        show = getattr(exc, "show", None)
+        if callable(show):
+            show()
+        else:
+            typer.echo(f"cameta-des: {exc.format_message()}", err=True)
+        sys.exit(exc.exit_code)
+    except Exception as exc:
         typer.echo(f"cameta-des: internal error: {type(exc).__name__}: {exc}", err=True)
         if os.environ.get("CAMETA_DEBUG"):
             traceback.print_exc()

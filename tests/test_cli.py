@@ -64,6 +64,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"), "not available yet"),
         (("run", "scenarios/demo.yaml", "--planner", "astr"), "did you mean 'astar'?"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
+        (("run", "--bogus"), "No such option: --bogus"),
+        (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--robots", "100000"), "cannot place 100000 robots"),
     ]:
         p = cli(*args)
