@@ -102,11 +102,6 @@ class Robot:
         self.task = -1
         self.leg = ""
         self.deadline = math.inf
-        self.waits = 0
-        self.wait_s = 0.0
-        self.conflicts = 0
-        self.reroutes = 0
-        self.forced_waits = 0
 
     @property
     def cell(self) -> int:
@@ -136,7 +131,6 @@ class Robot:
             dur = route.node_cost[i] * inv_speed
             if self.forced.gap <= steps:
                 n = self.forced.count(steps)
-                self.forced_waits += n
                 dur += n * wait_s
                 w.on_forced(self, route.nodes[i], n)
             else:

@@ -12,7 +12,7 @@ import heapq
 import math
 from collections import deque
 from collections.abc import Generator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -49,9 +49,9 @@ class Counters:
     transitions: int = 0
     conflicts: int = 0
     deadlocks: int = 0
+    reroutes: int = 0
     arrivals: int = 0
     tasks_done: int = 0
-    extra: dict[str, int] = field(default_factory=dict)
 
 
 class World:
@@ -145,10 +145,7 @@ class World:
         """Queue ``robot`` for ``node`` (full); returns the event it waits on."""
         now = self.env.now
         self.count.conflicts += 1
-        robot.conflicts += 1
         holders = self.holders[node]
-        for h in holders:
-            self.robots[h].conflicts += 1
         if self._want[R.Conflict]:
             self.emit(R.Conflict(now, robot.id, node, tuple(sorted(holders))))
         robot.state = WAITING
@@ -169,8 +166,6 @@ class World:
 
     def end_wait(self, robot: Robot) -> None:
         now = self.env.now
-        robot.waits += 1
-        robot.wait_s += now - robot.wait_since
         if self._want[R.Wait]:
             self.emit(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
                              now - robot.wait_since))
@@ -242,7 +237,7 @@ class World:
             ok = self.try_take(robot, route.nodes[1])
             assert ok, "the local planner must pick a free next node"
             robot.ahead = 1
-        robot.reroutes += 1
+        self.count.reroutes += 1
         robot.state = MOVING
         if self._want[R.Reroute]:
             self.emit(R.Reroute(self.env.now, robot.id, reason, self.path_xy(route.cells),
@@ -400,7 +395,7 @@ class World:
             c = self.count
             if c.arrivals != last_arrivals:
                 last_arrivals, since = c.arrivals, self.env.now
-            progress = c.transitions + c.arrivals + sum(r.reroutes for r in self.robots)
+            progress = c.transitions + c.arrivals + c.reroutes
             if progress == last and any(r.state == WAITING for r in self.robots):
                 self._gridlock(f"no move for {period:g} s")
                 return
