@@ -55,30 +55,10 @@ class ForcedWaits:
 class Robot:
     """One robot. ``route.nodes[i]`` is the node it is in; it holds nodes ``i..ahead``."""
 
+    # per-robot statistics live in the record stream (the summary sink), not here
     __slots__ = (
-        "ahead",
-        "conflicts",
-        "deadline",
-        "event",
-        "forced",
-        "forced_waits",
-        "goal",
-        "handed",
-        "i",
-        "id",
-        "key",
-        "leg",
-        "node",
-        "reroutes",
-        "route",
-        "start",
-        "state",
-        "task",
-        "wait_node",
-        "wait_s",
-        "wait_since",
-        "waiting_for",
-        "waits",
+        "ahead", "deadline", "event", "forced", "goal", "handed", "i", "id", "key", "leg",
+        "node", "route", "start", "state", "task", "wait_node", "wait_since", "waiting_for",
         "world",
     )
 
