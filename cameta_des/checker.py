@@ -110,9 +110,8 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             _check_path(rec, grid, tiles, where, bad)
             if isinstance(rec, R.Dispatch):
                 goal[rec.robot] = rec.goal
-            elif rec.path:
-                goal[rec.robot] = rec.path[-1] if rec.reason == "backoff" and \
-                    rec.robot not in goal else goal.get(rec.robot, rec.path[-1])
+            elif rec.path:  # a reroute keeps the goal (an idle robot stepping aside has none)
+                goal.setdefault(rec.robot, rec.path[-1])
         elif isinstance(rec, R.Arrive):
             if rec.robot in goal and rec.cell != goal[rec.robot]:
                 bad(rec.t, f"robot {rec.robot} arrives at {list(rec.cell)}, its goal is "

@@ -65,10 +65,6 @@ class TaskError(UserError):
     """Tasks that cannot be run on the map (unreachable goals, starts on walls, ...)."""
 
 
-class GridlockError(CametaError):
-    """Raised only by callers that want a gridlock to be an exception."""
-
-
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
     """A "did you mean ...?" hint for ``word`` among ``choices`` (empty if nothing is close)."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
@@ -77,7 +73,6 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
 
 __all__ = [
     "CametaError",
-    "GridlockError",
     "MapError",
     "ScenarioError",
     "TaskError",

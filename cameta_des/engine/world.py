@@ -353,7 +353,8 @@ class World:
     def run(self, stream_tasks: TaskStream | None = None) -> str:
         """Run to the end (all arrived, ``run.until_s``, or gridlock); returns the reason."""
         env = self.env
-        self.procs = [env.process(robot.process()) for robot in self.robots]
+        for robot in self.robots:
+            env.process(robot.process())
         if stream_tasks is not None:
             env.process(self._task_source(stream_tasks))
         env.process(self._watchdog())
