@@ -10,6 +10,7 @@ distance field of the goal, so it expands little more than the detour itself.
 from __future__ import annotations
 
 import heapq
+import math
 from collections import OrderedDict
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
@@ -67,6 +68,7 @@ class Router:
         self._cache_size = cache_size
         self._trees: OrderedDict[int, npt.NDArray[np.int32]] = OrderedDict()
         self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
+        self._dist_lists: OrderedDict[int, list[float]] = OrderedDict()
         self._adj: list[list[tuple[int, float]]] | None = None
 
     # -- goal-rooted trees -------------------------------------------------------------
@@ -123,20 +125,21 @@ class Router:
         return out
 
     # -- detours -------------------------------------------------------------------------
-    def path_avoiding(self, start: CellIndex, goal: CellIndex,
-                      forbidden: Collection[CellIndex]) -> list[CellIndex] | None:
-        """A shortest path that enters no cell of ``forbidden`` (``start`` itself is allowed)."""
+    def path_avoiding(self, start: CellIndex, goal: CellIndex, forbidden: Collection[CellIndex],
+                      max_expanded: int = 2048) -> list[CellIndex] | None:
+        """A shortest path that enters no cell of ``forbidden`` (``start`` itself is allowed);
+        None if there is none, or none within ``max_expanded`` expansions."""
         if goal in forbidden:
             return None
-        h = self.distances(goal)
-        if not np.isfinite(h[start]):
+        hl = self._distance_list(goal)
+        if not math.isfinite(hl[start]):
             return None
         adj = self.adjacency()
-        hl = h.tolist()
         g_best = {start: 0.0}
         came: dict[int, int] = {}
         heap = [(hl[start], 0.0, start)]
-        while heap:
+        while heap and max_expanded > 0:
+            max_expanded -= 1
             _, g, c = heapq.heappop(heap)
             if c == goal:
                 path = [c]
@@ -155,6 +158,15 @@ class Router:
                     came[nb] = c
                     heapq.heappush(heap, (ng + hl[nb], ng, nb))
         return None
+
+    def _distance_list(self, goal: CellIndex) -> list[float]:
+        hit = self._dist_lists.get(goal)
+        if hit is None:
+            hit = self.distances(goal).tolist()
+            _remember(self._dist_lists, goal, hit, self._cache_size)
+        else:
+            self._dist_lists.move_to_end(goal)
+        return hit
 
     def adjacency(self) -> list[list[tuple[int, float]]]:
         if self._adj is None:

@@ -21,24 +21,30 @@ if TYPE_CHECKING:
     from .world import World
 
 
-def on_block(world: World, robot: Robot, retry: bool = False) -> None:
-    """Called when ``robot`` has just queued for a full node."""
+MAX_VICTIMS = 8  # robots of one deadlock tried as the one to adapt, lowest priority first
+MAX_ADAPT_PER_INSTANT = 2  # route changes of one robot at one simulated time
+
+
+def on_block(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
+    """Called when ``robot`` has just queued for a full node; returns the deadlock it found
+    (None if there was none, or a cycle that has moved on)."""
     cycle = _cycle_from(world, robot)
     if cycle is not None:  # closing a wait-for cycle: everyone in it moves on at once
         if not retry:
             world.count.deadlocks += 1
         _rotate(world, cycle, retry)
-        return
+        return None
     robots = world.robots
     for h in world.holders[robot.waiting_for]:
         if robots[h].state == MOVING:  # it will move on and free a slot
-            return
+            return None
     knot = find_knot(world, robot)
     if knot is None:
-        return
+        return None
     if not retry:
         world.count.deadlocks += 1
     resolve(world, robot, knot, retry)
+    return knot
 
 
 def find_knot(world: World, start: Robot) -> list[Robot] | None:
@@ -71,9 +77,15 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     # idle robots first, then the lowest priority (largest buffer) first; a robot that can
     # step out of everyone's way is preferred to one that only shuffles along their routes
     order = sorted(knot, key=lambda r: (r.state != IDLE, tuple(-x for x in r.key)))
+    # bounded work per deadlock (a retry tries again), and no robot adapts over and over
+    # within one instant: that would be a livelock that simulated time never sees
+    now = world.env.now
+    order = [r for r in order if r.adapted[0] != now or r.adapted[1] < MAX_ADAPT_PER_INSTANT]
+    order = order[:MAX_VICTIMS]
     knot_nodes = set(nodes)
     for victim in order:
-        if victim.state != IDLE and _reroute(world, victim, knot, knot_nodes):
+        # rerouting is a search of the map: tried when the deadlock is found, not on retries
+        if not retry and victim.state != IDLE and _reroute(world, victim, knot, knot_nodes):
             _record(world, ids, nodes, "reroute", victim.id, retry)
             return True
         if _back_off(world, victim, knot, out_of_the_way=True):

@@ -57,9 +57,9 @@ class Robot:
 
     # per-robot statistics live in the record stream (the summary sink), not here
     __slots__ = (
-        "ahead", "deadline", "event", "forced", "goal", "handed", "i", "id", "key", "leg",
-        "node", "route", "start", "state", "task", "wait_node", "wait_since", "waiting_for",
-        "world",
+        "adapted", "ahead", "deadline", "event", "forced", "goal", "handed", "i", "id", "key",
+        "leg", "node", "route", "start", "state", "task", "wait_node", "wait_since",
+        "waiting_for", "world",
     )
 
     def __init__(self, world: World, rid: int, start: int, forced: ForcedWaits) -> None:
@@ -79,6 +79,7 @@ class Robot:
         self.wait_node = -1
         self.event: Any = None
         self.handed = -1
+        self.adapted = (-1.0, 0)  # (time, count) of the local planner's last route changes
         self.task = -1
         self.leg = ""
         self.deadline = math.inf

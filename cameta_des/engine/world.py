@@ -238,6 +238,9 @@ class World:
             assert ok, "the local planner must pick a free next node"
             robot.ahead = 1
         self.count.reroutes += 1
+        now = self.env.now
+        t, n = robot.adapted
+        robot.adapted = (now, n + 1 if t == now else 1)
         robot.state = MOVING
         if self._want[R.Reroute]:
             self.emit(R.Reroute(self.env.now, robot.id, reason, self.path_xy(route.cells),
@@ -439,11 +442,16 @@ class World:
     def _retry(self) -> Generator[Any, Any, None]:
         while self.stuck:
             yield self.env.timeout(self.inv_speed)
+            tried: set[int] = set()  # one attempt per deadlock per tick
             for rid in sorted(self.stuck):
+                if rid in tried:
+                    continue
                 self.stuck.discard(rid)
                 robot = self.robots[rid]
                 if robot.state == WAITING:
-                    localplanner.on_block(self, robot, retry=True)
+                    knot = localplanner.on_block(self, robot, retry=True)
+                    if knot is not None:
+                        tried.update(r.id for r in knot)
         self._retrying = False
 
 
