@@ -12,7 +12,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import OrderedDict
-from collections.abc import Collection, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -157,6 +157,30 @@ class Router:
                     g_best[nb] = ng
                     came[nb] = c
                     heapq.heappush(heap, (ng + hl[nb], ng, nb))
+        return None
+
+    def nearest(self, start: CellIndex, enter: Callable[[CellIndex], bool],
+                done: Callable[[CellIndex], bool], max_cells: int = 4096
+                ) -> list[CellIndex] | None:
+        """Breadth-first: the path (in moves) from ``start`` to the nearest cell with
+        ``done``, entering only cells with ``enter``; None if none within ``max_cells``."""
+        adj = self.adjacency()
+        prev = {start: start}
+        frontier = [start]
+        while frontier and len(prev) < max_cells:
+            nxt: list[int] = []
+            for c in frontier:
+                for nb, _ in adj[c]:
+                    if nb in prev or not enter(nb):
+                        continue
+                    prev[nb] = c
+                    if done(nb):
+                        path = [nb]
+                        while path[-1] != start:
+                            path.append(prev[path[-1]])
+                        return path[::-1]
+                    nxt.append(nb)
+            frontier = nxt
         return None
 
     def _distance_list(self, goal: CellIndex) -> list[float]:

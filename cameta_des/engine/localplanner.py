@@ -255,57 +255,18 @@ def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:
             in_way.update(r.route.nodes[r.i:])
     cell_node = world.tiles.cell_node
     free = world.free
-    adj = world.router.adjacency()
-    start = victim.cell
-    prev = {start: start}
-    frontier = [start]
-    while frontier and len(prev) < 4096:
-        nxt: list[int] = []
-        for c in frontier:
-            for nb, _ in adj[c]:
-                if nb in prev:
-                    continue
-                node = int(cell_node[nb])
-                if node != here and free[node] <= 0:
-                    continue
-                prev[nb] = c
-                if node not in in_way:
-                    path = [nb]
-                    while c != start:
-                        path.append(c)
-                        c = prev[c]
-                    path.append(start)
-                    return path[::-1]
-                nxt.append(nb)
-        frontier = nxt
-    return None
+    return world.router.nearest(
+        victim.cell,
+        enter=lambda c: cell_node[c] == here or free[cell_node[c]] > 0,
+        done=lambda c: int(cell_node[c]) not in in_way)
 
 
 def _into(world: World, start: int, here: int, target: int) -> list[int] | None:
     """Shortest cell path from ``start`` (in node ``here``) to the nearest cell of ``target``,
-    through cells of those two nodes only (breadth-first)."""
+    through cells of those two nodes only."""
     cell_node = world.tiles.cell_node
-    adj = world.router.adjacency()
-    prev = {start: start}
-    frontier = [start]
-    while frontier:
-        nxt: list[int] = []
-        for c in frontier:
-            for nb, _ in adj[c]:
-                if nb in prev:
-                    continue
-                node = int(cell_node[nb])
-                if node == target:
-                    path = [nb, c]
-                    while c != start:
-                        c = prev[c]
-                        path.append(c)
-                    return path[::-1]
-                if node == here:
-                    prev[nb] = c
-                    nxt.append(nb)
-        frontier = nxt
-    return None
+    return world.router.nearest(start, enter=lambda c: cell_node[c] in (here, target),
+                                done=lambda c: cell_node[c] == target)
 
 
 __all__ = ["find_knot", "on_block", "resolve"]
