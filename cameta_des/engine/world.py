@@ -27,7 +27,17 @@ from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import Cell, CellIndex
 from . import localplanner
-from .robot import ARRIVED, ASSIGNED, GRANTED, IDLE, MOVING, WAITING, ForcedWaits, Robot
+from .robot import (
+    ARRIVED,
+    ASSIGNED,
+    GRANTED,
+    IDLE,
+    MOVING,
+    REROUTED,
+    WAITING,
+    ForcedWaits,
+    Robot,
+)
 
 
 @dataclass
@@ -97,7 +107,6 @@ class World:
         self.tasks: list[Task] = []
         self.queue: deque[int] = deque()
         self._stations = list(stations)
-        self._task_rng = np.random.default_rng([seed, 0x7A5C])
 
     # -- records -----------------------------------------------------------------------------
     def wants(self, cls: type[R.Record]) -> bool:
@@ -247,7 +256,7 @@ class World:
                                 route.nodes))
         ev = robot.event
         if ev is not None and not ev.triggered:
-            ev.succeed("rerouted")
+            ev.succeed(REROUTED)
 
     def arrive(self, robot: Robot) -> Generator[Any, Any, None]:
         now = self.env.now
@@ -353,13 +362,13 @@ class World:
         for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
             self.dispatch(robot, route, self._goals[robot.id], robot.id, "goal", deadline)
 
-    def run(self, stream_tasks: TaskStream | None = None) -> str:
+    def run(self, task_stream: TaskStream | None = None) -> str:
         """Run to the end (all arrived, ``run.until_s``, or gridlock); returns the reason."""
         env = self.env
         for robot in self.robots:
             env.process(robot.process())
-        if stream_tasks is not None:
-            env.process(self._task_source(stream_tasks))
+        if task_stream is not None:
+            env.process(self._task_source(task_stream))
         env.process(self._watchdog())
         if self._want[R.Metrics]:
             env.process(self._metrics())
