@@ -26,10 +26,10 @@ from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import Cell, CellIndex
-from . import localplanner
+from . import lifelong, localplanner
+from .lifelong import Task
 from .robot import (
     ARRIVED,
-    ASSIGNED,
     GRANTED,
     IDLE,
     MOVING,
@@ -38,20 +38,6 @@ from .robot import (
     ForcedWaits,
     Robot,
 )
-
-
-@dataclass
-class Task:
-    """A lifelong task: pick up at one station, drop at another, by a deadline."""
-
-    id: int
-    pickup: CellIndex
-    drop: CellIndex
-    released_s: float
-    deadline_s: float
-    robot: int = -1
-    picked_s: float | None = None
-    done_s: float | None = None
 
 
 @dataclass
@@ -284,7 +270,7 @@ class World:
             if service > 0:
                 yield self.env.timeout(service)
                 self.events += 1
-            self._dispatch_leg(robot, task, "drop")
+            lifelong.dispatch_leg(self, robot, task, "drop")
             return
         task.done_s = self.env.now
         self.count.tasks_done += 1
@@ -295,58 +281,7 @@ class World:
         robot.state = IDLE
         robot.key = (math.inf, robot.id)
         if self.queue:
-            self._assign(robot, self.tasks[self.queue.popleft()])
-
-    # -- lifelong tasks ------------------------------------------------------------------------
-    def _dispatch_leg(self, robot: Robot, task: Task, leg: str) -> None:
-        target = task.pickup if leg == "pickup" else task.drop
-        path = self.router.path(robot.cell, target)
-        assert path is not None
-        after = 0.0
-        if leg == "pickup":
-            rest = self.router.distances(task.drop)[task.pickup] * self.inv_speed
-            after = self.scenario.tasks.service_s + float(rest)
-        self.dispatch(robot, self.router.route(path, self.tiles), target, task.id, leg,
-                      task.deadline_s, after)
-
-    def _assign(self, robot: Robot, task: Task) -> None:
-        task.robot = robot.id
-        self._dispatch_leg(robot, task, "pickup")
-        ev = robot.event
-        if ev is not None and not ev.triggered:
-            ev.succeed(ASSIGNED)
-
-    def _task_source(self, stream: TaskStream) -> Generator[Any, Any, None]:
-        env = self.env
-        cfg = self.scenario.tasks
-        while True:
-            yield env.timeout(stream.next_gap())
-            self.events += 1
-            if env.now > cfg.duration_s:
-                return
-            pickup, drop = stream.next_pair()
-            idle = [r for r in self.robots if r.state == IDLE and r.route is None]
-            dist = self.router.distances(pickup)
-            best = min(idle, key=lambda r: (dist[r.cell], r.id), default=None)
-            if best is not None and not math.isfinite(dist[best.cell]):
-                best = None
-            naive = 0.0
-            if cfg.deadline_slack is not None:
-                src = best.cell if best is not None else pickup
-                naive = (float(dist[src]) + float(self.router.distances(drop)[pickup])) \
-                    * self.inv_speed + cfg.service_s
-            deadline = (env.now + cfg.deadline_s if cfg.deadline_s is not None
-                        else env.now + cfg.deadline_slack * naive
-                        if cfg.deadline_slack is not None else math.inf)
-            task = Task(len(self.tasks), pickup, drop, env.now, deadline)
-            self.tasks.append(task)
-            if self._want[R.TaskCreated]:
-                self.emit(R.TaskCreated(env.now, task.id, self.xy[pickup], self.xy[drop],
-                                        deadline))
-            if best is not None:
-                self._assign(best, task)
-            else:
-                self.queue.append(task.id)
+            lifelong.assign(self, robot, self.tasks[self.queue.popleft()])
 
     # -- running -----------------------------------------------------------------------------
     def place(self) -> None:
@@ -368,7 +303,7 @@ class World:
         for robot in self.robots:
             env.process(robot.process())
         if task_stream is not None:
-            env.process(self._task_source(task_stream))
+            env.process(lifelong.task_source(self, task_stream))
         env.process(self._watchdog())
         if self._want[R.Metrics]:
             env.process(self._metrics())
@@ -464,4 +399,4 @@ class World:
         self._retrying = False
 
 
-__all__ = ["Counters", "Task", "World"]
+__all__ = ["Counters", "World"]
