@@ -31,6 +31,9 @@ class SummarySink:
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
         self.conflicts = 0
+        self._waits: list[int] = []
+        self._wait_s: list[float] = []
+        self._conflicts: list[int] = []
 
     def _robot(self, rid: int) -> dict[str, Any]:
         r = self.robots.get(rid)
@@ -56,15 +59,15 @@ class SummarySink:
             self.tasks[rec.task].update(robot=rec.robot, assigned_s=rec.t)
 
     def _wait(self, rec: R.Wait) -> None:
-        r = self._robot(rec.robot)
-        r["waits"] += 1
-        r["wait_s"] += rec.duration_s
+        self._waits[rec.robot] += 1
+        self._wait_s[rec.robot] += rec.duration_s
 
     def _conflict(self, rec: R.Conflict) -> None:
         self.conflicts += 1
-        self._robot(rec.robot)["conflicts"] += 1
+        counts = self._conflicts
+        counts[rec.robot] += 1
         for b in rec.blockers:
-            self._robot(b)["conflicts"] += 1
+            counts[b] += 1
 
     def _reroute(self, rec: R.Reroute) -> None:
         self._robot(rec.robot)["reroutes"] += 1
@@ -84,6 +87,10 @@ class SummarySink:
 
     def _start(self, rec: R.RunStart) -> None:
         self.start = rec
+        # the hot per-robot counters are plain lists (one Conflict record names many robots)
+        self._waits = [0] * rec.robots
+        self._wait_s = [0.0] * rec.robots
+        self._conflicts = [0] * rec.robots
 
     def _end(self, rec: R.RunEnd) -> None:
         self.end = rec
@@ -115,7 +122,10 @@ class SummarySink:
         start, end = self.start, self.end
         if start is None or end is None:
             raise RuntimeError("the run did not start and end")
-        robots = [self.robots.get(i) or self._robot(i) for i in range(start.robots)]
+        robots = [self._robot(i) for i in range(start.robots)]
+        for r in robots:
+            i = r["id"]
+            r.update(waits=self._waits[i], wait_s=self._wait_s[i], conflicts=self._conflicts[i])
         lifelong = start.task_kind == "lifelong"
         out: dict[str, Any] = {
             "scenario": start.scenario,

@@ -125,6 +125,13 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
             break
     else:  # nobody standing in the wanted node waits: no cycle through here
         return None
+    cap = world.tiles.capacity
+    here = start.node
+    if cap[here] >= 2 and cap[want] >= 2:  # the common case first: a swap (what BFS finds)
+        for h in world.holders[want]:
+            q = robots[h]
+            if q.state == WAITING and q.node == want and q.waiting_for == here:
+                return [start, q]
     parent: dict[int, int] = {start.id: -1}
     frontier = [start]
     for _ in range(max_len):
@@ -142,7 +149,6 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
                     while parent[cycle[-1].id] >= 0:
                         cycle.append(robots[parent[cycle[-1].id]])
                     cycle.reverse()
-                    cap = world.tiles.capacity
                     if len(cycle) > 2 or (len(cycle) == 2 and cap[cycle[0].node] >= 2
                                           and cap[cycle[1].node] >= 2):
                         return cycle
