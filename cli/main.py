@@ -72,8 +72,11 @@ def run(
         _fail("--scen and --agents go with --map")
     if scen is None and agents is not None:
         _fail("--agents needs --scen")
+    # --robots picks the first N pairs when the tasks come from a .scen file
+    scen_mode = scen is not None or (scenario is not None and robots is not None
+                                     and load_scenario(scenario).tasks.scen is not None)
     sets = _overrides(seed, planner, robots if agents is None else agents, noise, tile_size,
-                      connectivity, set_ or [], scen_mode=scen is not None)
+                      connectivity, set_ or [], scen_mode=scen_mode)
     if scenario is not None:
         scn = load_scenario(scenario, sets)
     else:

@@ -48,6 +48,13 @@ def test_run_a_movingai_instance_with_overrides() -> None:
     assert s["robots_total"] == 50 and s["arrived"] == 50 and s["seed"] == 4
 
 
+def test_robots_override_picks_scen_pairs_in_a_scen_scenario() -> None:
+    p = cli("run", "scenarios/movingai-warehouse.yaml", "--robots", "40", "--headless", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["robots_total"] == s["arrived"] == 40
+
+
 def test_run_random_robots_on_a_map() -> None:
     p = cli("run", "--map", str(SHARED / "maps" / "room-32-32-4.map"), "--robots", "30",
             "--headless", "--json", "--set", "tiles.capacity=1")

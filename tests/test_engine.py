@@ -140,3 +140,17 @@ def test_lookahead_reserves_nodes_ahead(tmp_path: Path) -> None:
     assert any(isinstance(r, R.Reserve) for r in records)
     assert result.summary["makespan_s"] == 5.0
     assert max(report.max_load.values()) == 1
+
+
+def test_idle_robots_parked_in_a_station_node_make_way() -> None:
+    # a busy lifelong run: robots idle where they dropped, in the way of later tasks
+    from helpers import ROOT
+
+    from cameta_des.scenario import load_scenario
+
+    scn = load_scenario(ROOT / "scenarios" / "lifelong.yaml",
+                        ["tasks.rate_per_s=1.0", "fleet.robots=80"])
+    result, records, _ = run_checked(scn)
+    s = result.summary
+    assert s["end_reason"] == "done" and s["tasks_done"] == s["tasks_created"] > 500
+    assert any(isinstance(r, R.Reroute) and r.reason == "backoff" for r in records)

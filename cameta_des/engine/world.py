@@ -251,6 +251,7 @@ class World:
         if leg == "aside":  # an idle robot stepped out of the way
             robot.route = None
             robot.state = IDLE
+            self._idle_in(node)
             return
         late = now > robot.deadline + 1e-9
         self.count.arrivals += 1
@@ -282,6 +283,15 @@ class World:
         robot.key = (math.inf, robot.id)
         if self.queue:
             lifelong.assign(self, robot, self.tasks[self.queue.popleft()])
+        else:
+            self._idle_in(node)
+
+    def _idle_in(self, node: int) -> None:
+        """A robot now idles in ``node``: robots already queued there may be deadlocked on
+        it (a holder that will not move), which their own request could not see."""
+        heap = self.waiters[node]
+        if heap:
+            localplanner.on_block(self, self.robots[min(heap)[1]])
 
     # -- running -----------------------------------------------------------------------------
     def place(self) -> None:
