@@ -135,6 +135,15 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             for j, rid in enumerate(rec.robots):  # the slots change hands at once
                 held.setdefault(rec.nodes[j], set()).discard(rid)
                 held.setdefault(rec.nodes[(j + 1) % k], set()).add(rid)
+        elif isinstance(rec, R.Deadlock) and rec.action == "push":
+            for j in range(len(rec.robots) - 1, -1, -1):  # the last one moves first
+                rid, here, there = rec.robots[j], rec.nodes[j], rec.nodes[j + 1]
+                if where.get(rid) != here or (here, there) not in adjacent:
+                    bad(rec.t, f"robot {rid} pushed from {here} to {there}, but it stands in "
+                               f"{where.get(rid)}")
+                handover[rid] = (here, there)
+                held.setdefault(here, set()).discard(rid)
+                take(rec.t, rid, there)
         elif isinstance(rec, R.Gridlock):
             gridlock = rec
         elif isinstance(rec, R.RunEnd):

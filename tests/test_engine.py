@@ -154,3 +154,16 @@ def test_idle_robots_parked_in_a_station_node_make_way() -> None:
     s = result.summary
     assert s["end_reason"] == "done" and s["tasks_done"] == s["tasks_created"] > 500
     assert any(isinstance(r, R.Reroute) and r.reason == "backoff" for r in records)
+
+
+def test_head_on_lines_in_a_one_wide_corridor_push_back(tmp_path: Path) -> None:
+    # three robots nose to nose with three others in a corridor one cell wide: nobody has a
+    # free neighbour, so the eastbound line has to back out into the room together
+    rows = ["...@@@@@@", ".........", "...@@@@@@"]
+    pairs = [((5, 1), (8, 1)), ((4, 1), (7, 1)), ((3, 1), (6, 1)),
+             ((6, 1), (0, 0)), ((7, 1), (0, 1)), ((8, 1), (0, 2))]
+    result, records, _ = run_checked(instance(tmp_path, rows, pairs))
+    s = result.summary
+    assert s["end_reason"] == "done" and s["arrived"] == 6
+    actions = [r.action for r in records if isinstance(r, R.Deadlock)]
+    assert "push" in actions and "swap" not in actions

@@ -95,6 +95,9 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
         if _back_off(world, victim, knot, out_of_the_way=False):
             _record(world, ids, nodes, "backoff", victim.id, retry)
             return True
+    for victim in order:
+        if victim.state != IDLE and _push(world, victim, knot, retry):
+            return True
     world.stuck.add(start.id)
     world.ensure_retry()
     if not retry:
@@ -249,6 +252,61 @@ def _make_way(world: World, victim: Robot, knot: list[Robot]) -> None:
     waiting = [r for r in knot if r.waiting_for == here and r is not victim]
     if waiting:
         world.promised[here] = min(waiting, key=lambda r: r.key).id
+
+
+def _push(world: World, victim: Robot, knot: list[Robot], retry: bool) -> bool:
+    """Back off along a line of waiting robots: the victim and the robots queued behind it
+    (each alone in its node) all step one node back at once, the last into a free node.
+
+    This clears a head-on jam in a one-robot-wide corridor, where no single robot has a free
+    neighbour. The record lists the robots in order and the nodes they stand in, plus the
+    free node: robot j moves into node j + 1.
+    """
+    tiles, free, holders, robots = world.tiles, world.free, world.holders, world.robots
+    cell_node = tiles.cell_node
+    in_knot = {r.node for r in knot}
+
+    def standing(node: int) -> Robot | None:
+        """The one waiting robot that stands alone in a full single-slot ``node``."""
+        if tiles.capacity[node] != 1 or len(holders[node]) != 1:
+            return None
+        (h,) = holders[node]
+        r = robots[h]
+        return r if r.state == WAITING and r.node == node and r is not victim else None
+
+    here = victim.node
+    path = world.router.nearest(
+        victim.cell,
+        enter=lambda c: (int(cell_node[c]) == here or int(cell_node[c]) not in in_knot)
+        and (free[cell_node[c]] > 0 or standing(int(cell_node[c])) is not None),
+        done=lambda c: int(cell_node[c]) != here and free[cell_node[c]] > 0,
+        max_cells=256)
+    if path is None:
+        return False
+    steps = [path[0]]  # one cell per node change: where each robot of the line goes
+    for c in path[1:]:
+        if cell_node[c] != cell_node[steps[-1]]:
+            steps.append(c)
+    line = [victim] + [standing(int(cell_node[c])) for c in steps[1:-1]]
+    if any(r is None for r in line):
+        return False
+    chain: list[Robot] = [r for r in line if r is not None]
+    routes = []
+    for j, r in enumerate(chain):
+        into = _into(world, r.cell, int(cell_node[steps[j]]), int(cell_node[steps[j + 1]]))
+        rest = world.router.path(into[-1], r.goal) if into is not None else None
+        if into is None or rest is None:
+            return False
+        routes.append(world.router.route(into + rest[1:], tiles))
+    nodes = tuple(int(cell_node[c]) for c in steps)
+    _record(world, tuple(r.id for r in chain), nodes, "push", victim.id, retry)
+    _make_way(world, victim, knot)
+    for j in range(len(chain) - 1, -1, -1):  # the last robot takes the free slot first
+        r = chain[j]
+        if j < len(chain) - 1:
+            chain[j + 1].handed = nodes[j + 1]
+        world.replace_route(r, routes[j], r.goal, "backoff", handed_over=j < len(chain) - 1)
+    return True
 
 
 def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:

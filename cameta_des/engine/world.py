@@ -221,16 +221,21 @@ class World:
                                  self.xy[goal], self.path_xy(route.cells), route.nodes,
                                  route.cost, naive, deadline, buffer))
 
-    def replace_route(self, robot: Robot, route: Route, goal: int, reason: str) -> None:
-        """The local planner's new route for a waiting or idle robot (next node pre-taken)."""
+    def replace_route(self, robot: Robot, route: Route, goal: int, reason: str,
+                      handed_over: bool = False) -> None:
+        """The local planner's new route for a waiting or idle robot: its next node is taken
+        now (free), or was ``handed_over`` to it by the robot standing there."""
         self.cancel_wait(robot)
         robot.route = route
         robot.goal = goal
         robot.i = 0
         robot.ahead = 0
         if len(route.nodes) > 1:
-            ok = self.try_take(robot, route.nodes[1])
-            assert ok, "the local planner must pick a free next node"
+            if handed_over:
+                self.holders[route.nodes[1]].add(robot.id)
+            else:
+                ok = self.try_take(robot, route.nodes[1])
+                assert ok, "the local planner must pick a free next node"
             robot.ahead = 1
         self.count.reroutes += 1
         now = self.env.now
