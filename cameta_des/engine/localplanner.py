@@ -6,7 +6,8 @@ which can move (every holder reached is waiting, or idle). It is broken, in this
 rotating a wait-for cycle (each robot moves into the next one's node at once; two robots
 swap only where both nodes admit two robots), by rerouting the lowest-priority robot around
 the deadlocked nodes, or by backing it off: out of the other robots' way if it can, else
-into any free neighbouring node. What cannot be broken now is retried each step time; the
+into any free neighbouring node, else together with the line of robots queued behind it
+(one node back each, the last into a free node). What cannot be broken now is retried each step time; the
 world's watchdog reports a lasting gridlock.
 """
 
