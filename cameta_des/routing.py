@@ -58,14 +58,16 @@ class Route:
 class Router:
     """Shortest paths on one map under one connectivity, with cached goal trees."""
 
-    def __init__(self, grid: GridMap, connectivity: int = 4, cache_size: int = 256) -> None:
+    def __init__(self, grid: GridMap, connectivity: int = 4, cache_size: int | None = None
+                 ) -> None:
         self.grid = grid
         self.connectivity = connectivity
         src, dst, cost = grid.move_edges(connectivity)
         n = grid.n_free
         self._graph = csr_matrix((cost, (src, dst)), shape=(n, n))
         self._xy = grid.free_cells()
-        self._cache_size = cache_size
+        # goal trees and distance fields kept for reuse, within about 64 MB
+        self._cache_size = cache_size or max(64, min(4096, 64_000_000 // (20 * max(n, 1))))
         self._trees: OrderedDict[int, npt.NDArray[np.int32]] = OrderedDict()
         self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
         self._dist_lists: OrderedDict[int, list[float]] = OrderedDict()
@@ -83,9 +85,9 @@ class Router:
                                           return_predecessors=True)
         else:
             _, pred = dijkstra(self._graph, indices=goal, return_predecessors=True)
-        pred = np.asarray(pred, dtype=np.int32)
-        _remember(self._trees, goal, pred, self._cache_size)
-        return pred
+        tree = np.asarray(pred, dtype=np.int32)
+        _remember(self._trees, goal, tree, self._cache_size)
+        return tree
 
     def distances(self, goal: CellIndex) -> npt.NDArray[np.float64]:
         """Shortest-path length from every cell to ``goal`` (inf where unreachable)."""
@@ -111,7 +113,9 @@ class Router:
         for i, (_, g) in enumerate(pairs):
             by_goal.setdefault(g, []).append(i)
         for g, members in by_goal.items():
-            tree = self.tree(g).tolist()
+            arr = self.tree(g)
+            # many paths to one goal: one conversion; a few: walk the array itself
+            tree: Any = arr.tolist() if len(members) > 4 else arr
             for i in members:
                 s = pairs[i][0]
                 if s != g and tree[s] == _NO_PRED:
@@ -119,14 +123,14 @@ class Router:
                 p = [s]
                 c = s
                 while c != g:
-                    c = tree[c]
+                    c = int(tree[c])
                     p.append(c)
                 out[i] = p
         return out
 
     # -- detours -------------------------------------------------------------------------
     def path_avoiding(self, start: CellIndex, goal: CellIndex, forbidden: Collection[CellIndex],
-                      max_expanded: int = 2048) -> list[CellIndex] | None:
+                      max_expanded: int = 512) -> list[CellIndex] | None:
         """A shortest path that enters no cell of ``forbidden`` (``start`` itself is allowed);
         None if there is none, or none within ``max_expanded`` expansions."""
         if goal in forbidden:

@@ -7,8 +7,8 @@ rotating a wait-for cycle (each robot moves into the next one's node at once; tw
 swap only where both nodes admit two robots), by rerouting the lowest-priority robot around
 the deadlocked nodes, or by backing it off: out of the other robots' way if it can, else
 into any free neighbouring node, else together with the line of robots queued behind it
-(one node back each, the last into a free node). What cannot be broken now is retried each step time; the
-world's watchdog reports a lasting gridlock.
+(one node back each, the last into a free node). What cannot be broken now is retried each
+step time; the world's watchdog reports a lasting gridlock.
 """
 
 from __future__ import annotations
