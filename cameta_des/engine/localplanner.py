@@ -144,22 +144,19 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
         nxt: list[Robot] = []
         for r in frontier:
             want = r.waiting_for
+            if want == here and r is not start:  # r waits for start's node: a cycle
+                cycle = [r]
+                while parent[cycle[-1].id] >= 0:
+                    cycle.append(robots[parent[cycle[-1].id]])
+                cycle.reverse()
+                if len(cycle) > 2 or (cap[cycle[0].node] >= 2 and cap[cycle[1].node] >= 2):
+                    return cycle
             for h in world.holders[want]:
-                q = robots[h]
-                if q.state != WAITING or q.node != want:
-                    continue
-                if h == start.id:
-                    cycle = [r]
-                    while parent[cycle[-1].id] >= 0:
-                        cycle.append(robots[parent[cycle[-1].id]])
-                    cycle.reverse()
-                    if len(cycle) > 2 or (len(cycle) == 2 and cap[cycle[0].node] >= 2
-                                          and cap[cycle[1].node] >= 2):
-                        return cycle
-                    continue
                 if h not in parent:
-                    parent[h] = r.id
-                    nxt.append(q)
+                    q = robots[h]
+                    if q.state == WAITING and q.node == want:
+                        parent[h] = r.id
+                        nxt.append(q)
         if len(parent) > max_seen:  # a search of bounded cost: long cycles are rare
             break
         frontier = nxt
