@@ -66,8 +66,10 @@ class Router:
         n = grid.n_free
         self._graph = csr_matrix((cost, (src, dst)), shape=(n, n))
         self._xy = grid.free_cells()
-        # goal trees and distance fields kept for reuse, within about 64 MB
-        self._cache_size = cache_size or max(64, min(4096, 64_000_000 // (20 * max(n, 1))))
+        # goal trees and distance fields (arrays, 12 bytes a cell) kept for reuse within about
+        # 64 MB; the detour A* keeps a few distance fields as Python lists besides
+        self._cache_size = cache_size or max(64, min(4096, 64_000_000 // (12 * max(n, 1))))
+        self._list_cache_size = min(self._cache_size, 32)
         self._trees: OrderedDict[int, npt.NDArray[np.int32]] = OrderedDict()
         self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
         self._dist_lists: OrderedDict[int, list[float]] = OrderedDict()
@@ -191,7 +193,7 @@ class Router:
         hit = self._dist_lists.get(goal)
         if hit is None:
             hit = self.distances(goal).tolist()
-            _remember(self._dist_lists, goal, hit, self._cache_size)
+            _remember(self._dist_lists, goal, hit, self._list_cache_size)
         else:
             self._dist_lists.move_to_end(goal)
         return hit

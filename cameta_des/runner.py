@@ -144,7 +144,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     summary = SummarySink()
     stream = Stream([summary, *sinks])
     world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                  stream, prep.stations)
+                  stream)
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind))

@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from .. import records as R
+from ..routing import Route
 from .robot import GRANTED, IDLE, MOVING, WAITING, Robot
 
 if TYPE_CHECKING:
@@ -71,6 +72,8 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     nodes = tuple(sorted({r.node for r in knot}))
     ids = tuple(r.id for r in knot)
     for first in knot[:16]:
+        if first is start:  # on_block has just searched from it
+            continue
         cycle = _cycle_from(world, first)
         if cycle is not None:
             _rotate(world, cycle, retry)
@@ -226,21 +229,22 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
         entry = best[1] if best is not None else None
     if entry is None:
         return False
-    if victim.state == IDLE:
-        path = entry
-        victim.leg = "aside"
-    else:
-        rest = world.router.path(entry[-1], victim.goal)
-        if rest is None:
-            return False
-        path = entry + rest[1:]
-    route = world.router.route(path, world.tiles)
-    if len(route.nodes) < 2 or world.free[route.nodes[1]] <= 0:
+    idle = victim.state == IDLE
+    route = world.router.route(entry, world.tiles) if idle else _onward(world, entry, victim)
+    if route is None or len(route.nodes) < 2 or world.free[route.nodes[1]] <= 0:
         return False
+    if idle:
+        victim.leg = "aside"
     _make_way(world, victim, knot)
-    world.replace_route(victim, route, path[-1] if victim.state == IDLE else victim.goal,
-                        "backoff")
+    world.replace_route(victim, route, entry[-1] if idle else victim.goal, "backoff")
     return True
+
+
+def _onward(world: World, entry: list[int], robot: Robot) -> Route | None:
+    """The route along ``entry`` (a cell path from where the robot stands), then on to its
+    goal by a shortest path."""
+    rest = world.router.path(entry[-1], robot.goal)
+    return None if rest is None else world.router.route(entry + rest[1:], world.tiles)
 
 
 def _make_way(world: World, victim: Robot, knot: list[Robot]) -> None:
@@ -292,10 +296,10 @@ def _push(world: World, victim: Robot, knot: list[Robot], retry: bool) -> bool:
     routes = []
     for j, r in enumerate(chain):
         into = _into(world, r.cell, int(cell_node[steps[j]]), int(cell_node[steps[j + 1]]))
-        rest = world.router.path(into[-1], r.goal) if into is not None else None
-        if into is None or rest is None:
+        route = _onward(world, into, r) if into is not None else None
+        if route is None:
             return False
-        routes.append(world.router.route(into + rest[1:], tiles))
+        routes.append(route)
     nodes = tuple(int(cell_node[c]) for c in steps)
     _record(world, tuple(r.id for r in chain), nodes, "push", victim.id, retry)
     _make_way(world, victim, knot)

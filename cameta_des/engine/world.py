@@ -55,7 +55,7 @@ class World:
 
     def __init__(self, scenario: Scenario, grid: GridMap, tiles: TileGraph, router: Router,
                  starts: Sequence[CellIndex], goals: Sequence[CellIndex] | None,
-                 stream: Stream, stations: Sequence[CellIndex] = ()) -> None:
+                 stream: Stream) -> None:
         self.scenario = scenario
         self.grid = grid
         self.tiles = tiles
@@ -92,7 +92,6 @@ class World:
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
         self.queue: deque[int] = deque()
-        self._stations = list(stations)
 
     # -- records -----------------------------------------------------------------------------
     def wants(self, cls: type[R.Record]) -> bool:
@@ -124,8 +123,7 @@ class World:
         if heap:
             rid = self.promised.pop(node, -1)
             if rid >= 0 and self.robots[rid].waiting_for == node:
-                heap.remove((self.robots[rid].key, rid))
-                heapq.heapify(heap)
+                self._unqueue(self.robots[rid], node)
             else:
                 _, rid = heapq.heappop(heap)
             w = self.robots[rid]
@@ -152,12 +150,14 @@ class World:
         return ev
 
     def cancel_wait(self, robot: Robot) -> None:
-        node = robot.waiting_for
-        if node >= 0:
-            heap = self.waiters[node]
-            heap.remove((robot.key, robot.id))
-            heapq.heapify(heap)
+        if robot.waiting_for >= 0:
+            self._unqueue(robot, robot.waiting_for)
         robot.waiting_for = -1
+
+    def _unqueue(self, robot: Robot, node: int) -> None:
+        heap = self.waiters[node]
+        heap.remove((robot.key, robot.id))
+        heapq.heapify(heap)
 
     def end_wait(self, robot: Robot) -> None:
         now = self.env.now
