@@ -1,8 +1,11 @@
 """The typed record stream: what the engine emits, sinks consume, and logs store.
 
-Each record is a frozen dataclass with a ``kind`` (its topic name). Times are simulated
-seconds; robots, nodes and tasks are ids; cells are ``(x, y)`` with y = row from the top.
-Adding a record kind means adding one class here and listing it in :data:`RECORD_TYPES`.
+Each record is a slotted dataclass with a ``kind`` (its topic name). Records are values: a
+sink must not change one. They are not frozen because a frozen dataclass costs about four
+times as much to build (0.55 against 0.14 µs) and the engine builds one per event. Times are
+simulated seconds; robots, nodes and tasks are ids; cells are ``(x, y)`` with y = row from
+the top. Adding a record kind means adding one class here and listing it in
+:data:`RECORD_TYPES`.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from typing import Any, ClassVar
 from .types import Cell, NodeId, RobotId
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Record:
     """Base of every record: the simulated time ``t`` it happened at."""
 
@@ -24,7 +27,7 @@ class Record:
         return asdict(self)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class RunStart(Record):
     """The run begins: what is simulated."""
 
@@ -40,7 +43,7 @@ class RunStart(Record):
     task_kind: str
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class TaskCreated(Record):
     """A lifelong task is released into the queue."""
 
@@ -51,7 +54,7 @@ class TaskCreated(Record):
     deadline_s: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Dispatch(Record):
     """A robot gets a route towards ``goal`` (its task's next leg)."""
 
@@ -69,7 +72,7 @@ class Dispatch(Record):
     priority: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Reserve(Record):
     """A robot takes a node ahead of it (lookahead > 1) without entering it yet."""
 
@@ -78,7 +81,7 @@ class Reserve(Record):
     node: NodeId
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Enter(Record):
     """A robot enters ``node`` coming from ``prev`` (-1: placed on the floor)."""
 
@@ -89,7 +92,7 @@ class Enter(Record):
     cell: Cell
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Leave(Record):
     """A robot gives ``node`` up (it moved on, or left the floor at its goal)."""
 
@@ -98,7 +101,7 @@ class Leave(Record):
     node: NodeId
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Conflict(Record):
     """A robot must wait for ``node`` because ``blockers`` hold it."""
 
@@ -108,7 +111,7 @@ class Conflict(Record):
     blockers: tuple[RobotId, ...]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Wait(Record):
     """A wait ended at ``t``: granted the node, or rerouted."""
 
@@ -119,7 +122,7 @@ class Wait(Record):
     duration_s: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ForcedWait(Record):
     """Execution noise: ``count`` extra waits while crossing ``node``."""
 
@@ -130,7 +133,7 @@ class ForcedWait(Record):
     duration_s: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Deadlock(Record):
     """A wait-for cycle (a set of robots none of which can move) and how it was broken.
 
@@ -146,7 +149,7 @@ class Deadlock(Record):
     new: bool  # first time this deadlock was found (False: a retry of an unresolved one)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Reroute(Record):
     """The local planner changed a robot's route."""
 
@@ -157,7 +160,7 @@ class Reroute(Record):
     route: tuple[NodeId, ...]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Arrive(Record):
     """A robot reached the goal of a leg (one-shot goal, lifelong pickup or drop)."""
 
@@ -170,7 +173,7 @@ class Arrive(Record):
     late: bool
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Metrics(Record):
     """Periodic fleet figures."""
 
@@ -186,7 +189,7 @@ class Metrics(Record):
     tasks_queued: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Gridlock(Record):
     """The watchdog found no progress: the run stops with this report."""
 
@@ -196,7 +199,7 @@ class Gridlock(Record):
     message: str
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class RunEnd(Record):
     """The run is over; the engine's own counters."""
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Protocol, runtime_checkable
 
 from .records import RECORD_TYPES, Record
@@ -39,6 +39,18 @@ class Stream:
     def emit(self, record: Record) -> None:
         for sink in self._routes[type(record)]:
             sink.emit(record)
+
+    def emitter(self, cls: type[Record]) -> Callable[[Record], None] | None:
+        """The cheapest way to emit records of ``cls`` (the engine's hot paths use this):
+        None if nobody wants them; with one subscriber, its ``handler(cls)`` if it has one
+        (a sink may offer it to skip its own dispatch by kind), else its ``emit``."""
+        route = self._routes[cls]
+        if not route:
+            return None
+        if len(route) == 1:
+            handler = getattr(route[0], "handler", None)
+            return handler(cls) if handler is not None else route[0].emit
+        return self.emit
 
     def close(self) -> None:
         for sink in self.sinks:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from types import MethodType
 from typing import Any, ClassVar
 
 from . import records as R
@@ -48,6 +49,10 @@ class SummarySink:
 
     def emit(self, rec: R.Record) -> None:
         self._handlers[type(rec)](self, rec)
+
+    def handler(self, cls: type[R.Record]) -> Callable[[R.Record], None]:
+        """This sink's ``emit`` for records of ``cls`` only (see :meth:`Stream.emitter`)."""
+        return MethodType(self._handlers[cls], self)
 
     def _dispatch(self, rec: R.Dispatch) -> None:
         r = self._robot(rec.robot)

@@ -28,14 +28,27 @@ MAX_ADAPT_PER_INSTANT = 2  # route changes of one robot at one simulated time
 
 
 def on_block(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
-    """Called when ``robot`` has just queued for a full node; returns the deadlock it found
-    (None if there was none, or a cycle that has moved on)."""
-    cycle = _cycle_from(world, robot)
-    if cycle is not None:  # closing a wait-for cycle: everyone in it moves on at once
-        if not retry:
-            world.count.deadlocks += 1
-        _rotate(world, cycle, retry)
+    """Called when ``robot`` waits for a full node; returns the deadlock it found (None if
+    there was none, or a cycle that has moved on)."""
+    if break_cycle(world, robot, retry):
         return None
+    return on_stuck(world, robot, retry)
+
+
+def break_cycle(world: World, robot: Robot, retry: bool = False) -> bool:
+    """If ``robot``'s wait closes a wait-for cycle, everyone in it moves on at once."""
+    cycle = _cycle_from(world, robot)
+    if cycle is None:
+        return False
+    if not retry:
+        world.count.deadlocks += 1
+    _rotate(world, cycle, retry)
+    return True
+
+
+def on_stuck(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
+    """``robot`` waits and closes no cycle: if nobody it waits on can move, resolve the
+    deadlock; returns it."""
     robots = world.robots
     for h in world.holders[robot.waiting_for]:
         if robots[h].state == MOVING:  # it will move on and free a slot
@@ -122,45 +135,42 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
     can pass each other; never at cell level). Each holder followed must stand in the node.
     The search is bounded (``max_len`` robots, ``max_seen`` visited); what it misses is left
     to the deadlock (knot) resolution."""
-    if start.state != WAITING:
-        return None
-    robots = world.robots
-    want = start.waiting_for
-    for h in world.holders[want]:
-        q = robots[h]
-        if q.state == WAITING and q.node == want:
-            break
-    else:  # nobody standing in the wanted node waits: no cycle through here
-        return None
-    cap = world.tiles.capacity
     here = start.node
+    if start.state != WAITING or not world.waiters[here]:
+        return None  # a cycle ends with a robot queued for start's node
+    robots, holders = world.robots, world.holders
+    want = start.waiting_for
+    first = [q for h in holders[want]
+             if (q := robots[h]).state == WAITING and q.node == want]
+    if not first:  # nobody standing in the wanted node waits: no cycle through here
+        return None
+    cap = world.capacity
     if cap[here] >= 2 and cap[want] >= 2:  # the common case first: a swap (what BFS finds)
-        for h in world.holders[want]:
-            q = robots[h]
-            if q.state == WAITING and q.node == want and q.waiting_for == here:
+        for q in first:
+            if q.waiting_for == here:
                 return [start, q]
-    parent: dict[int, int] = {start.id: -1}
-    frontier = [start]
-    for _ in range(max_len):
-        if not frontier:
-            break
+    parent: dict[int, Robot] = {q.id: start for q in first}
+    parent[start.id] = start
+    frontier = first
+    for _ in range(max_len - 1):
         nxt: list[Robot] = []
         for r in frontier:
             want = r.waiting_for
-            if want == here and r is not start:  # r waits for start's node: a cycle
+            if want == here:  # r waits for start's node: a cycle
                 cycle = [r]
-                while parent[cycle[-1].id] >= 0:
-                    cycle.append(robots[parent[cycle[-1].id]])
+                while (p := parent[cycle[-1].id]) is not start:
+                    cycle.append(p)
+                cycle.append(start)
                 cycle.reverse()
                 if len(cycle) > 2 or (cap[cycle[0].node] >= 2 and cap[cycle[1].node] >= 2):
                     return cycle
-            for h in world.holders[want]:
+            for h in holders[want]:
                 if h not in parent:
                     q = robots[h]
                     if q.state == WAITING and q.node == want:
-                        parent[h] = r.id
+                        parent[h] = r
                         nxt.append(q)
-        if len(parent) > max_seen:  # a search of bounded cost: long cycles are rare
+        if not nxt or len(parent) > max_seen:  # a search of bounded cost: long cycles are rare
             break
         frontier = nxt
     return None
@@ -170,7 +180,8 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
     """Everyone in the cycle moves into the next one's node at once (occupancy unchanged).
 
     The record lists the robots and the nodes they stand in in cycle order: robot ``j``
-    moves into node ``j + 1``.
+    moves into node ``j + 1``. A robot with no event is the one whose request has just
+    closed the cycle: it is not queued, and goes on without waiting.
     """
     _record(world, tuple(r.id for r in cycle), tuple(r.node for r in cycle),
             "rotate" if len(cycle) > 2 else "swap", -1, retry)
@@ -178,12 +189,16 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
     for j, r in enumerate(cycle):
         nxt = cycle[(j + 1) % k]
         node = r.waiting_for
-        world.cancel_wait(r)
+        if r.event is None:
+            r.waiting_for = -1
+        else:
+            world.cancel_wait(r)
         world.holders[node].add(r.id)
         nxt.handed = node
     for r in cycle:
         r.state = MOVING
-        r.event.succeed(GRANTED)
+        if r.event is not None:
+            r.event.succeed(GRANTED)
 
 
 def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) -> bool:
@@ -335,4 +350,4 @@ def _into(world: World, start: int, here: int, target: int) -> list[int] | None:
                                 done=lambda c: cell_node[c] == target)
 
 
-__all__ = ["find_knot", "on_block", "resolve"]
+__all__ = ["break_cycle", "find_knot", "on_block", "on_stuck", "resolve"]

@@ -97,6 +97,9 @@ class Robot:
         timeout = env.timeout
         wait_s = w.wait_s
         inv_speed = w.inv_speed
+        forced = self.forced
+        free, holders = w.free, w.holders  # the tile resources (try_take, inlined)
+        rid = self.id
         while True:
             route = self.route
             if route is None or self.state == ARRIVED:
@@ -108,28 +111,35 @@ class Robot:
                 w.events += 1
                 continue
             i = self.i
+            nodes = route.nodes
             steps = route.node_steps[i]
             dur = route.node_cost[i] * inv_speed
-            if self.forced.gap <= steps:
-                n = self.forced.count(steps)
+            if forced.gap <= steps:
+                n = forced.count(steps)
                 dur += n * wait_s
-                w.on_forced(self, route.nodes[i], n)
+                w.on_forced(self, nodes[i], n)
             else:
-                self.forced.gap -= steps
+                forced.gap -= steps
             if dur > 0.0:
                 yield timeout(dur)
                 w.events += 1
-            if i == len(route.nodes) - 1:
+            if i == len(nodes) - 1:
                 yield from w.arrive(self)
                 continue
             if self.ahead == i:
-                nxt = route.nodes[i + 1]
-                if not w.try_take(self, nxt):
-                    outcome = yield w.block(self, nxt)
-                    w.events += 1
+                nxt = nodes[i + 1]
+                if free[nxt] > 0:
+                    free[nxt] -= 1
+                    holders[nxt].add(rid)
+                else:
+                    ev = w.block(self, nxt)
+                    if ev is not None:
+                        outcome = yield ev
+                        w.events += 1
+                        if outcome == REROUTED:
+                            w.end_wait(self)
+                            continue
                     w.end_wait(self)
-                    if outcome == REROUTED:
-                        continue
                 self.ahead = i + 1
             w.advance(self)
 

@@ -67,7 +67,8 @@ class World:
         self.lookahead = scenario.fleet.lookahead
         self.xy: list[Cell] = [(int(x), int(y)) for x, y in grid.free_cells().tolist()]
         n_nodes = tiles.n_nodes
-        self.free: list[int] = tiles.capacity.tolist()
+        self.capacity: list[int] = tiles.capacity.tolist()
+        self.free: list[int] = list(self.capacity)
         self.holders: list[set[int]] = [set() for _ in range(n_nodes)]
         self.waiters: list[list[tuple[tuple[float, int], int]]] = [[] for _ in range(n_nodes)]
         order = np.argsort(tiles.cell_node, kind="stable")
@@ -82,8 +83,13 @@ class World:
         self._retrying = False
         self._stop = self.env.event()
         self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
-        self.want_enter = self._want[R.Enter]
-        self.want_leave = self._want[R.Leave]
+        # the per-event kinds go straight to their subscriber (None: nobody wants them)
+        self.on_enter = stream.emitter(R.Enter)
+        self._on_leave = stream.emitter(R.Leave)
+        self._on_reserve = stream.emitter(R.Reserve)
+        self._on_conflict = stream.emitter(R.Conflict)
+        self._on_wait = stream.emitter(R.Wait)
+        self._on_forced = stream.emitter(R.ForcedWait)
         seed = scenario.seed
         p = scenario.noise.forced_wait_prob
         self.robots = [Robot(self, rid, s, ForcedWaits(p, seed * 1_000_003 + rid + 1))
@@ -114,8 +120,8 @@ class World:
 
     def release(self, robot: Robot, node: int) -> None:
         self.holders[node].discard(robot.id)
-        if self.want_leave:
-            self.emit(R.Leave(self.env.now, robot.id, node))
+        if self._on_leave is not None:
+            self._on_leave(R.Leave(self.env.now, robot.id, node))
         if robot.handed == node:  # its slot was handed over in a rotation
             robot.handed = -1
             return
@@ -135,18 +141,21 @@ class World:
             self.free[node] += 1
 
     def block(self, robot: Robot, node: int) -> Any:
-        """Queue ``robot`` for ``node`` (full); returns the event it waits on."""
+        """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
+        None if its request closed a wait-for cycle and it moves on at once."""
         now = self.env.now
         self.count.conflicts += 1
-        holders = self.holders[node]
-        if self._want[R.Conflict]:
-            self.emit(R.Conflict(now, robot.id, node, tuple(sorted(holders))))
+        if self._on_conflict is not None:
+            self._on_conflict(R.Conflict(now, robot.id, node, tuple(sorted(self.holders[node]))))
         robot.state = WAITING
         robot.waiting_for = robot.wait_node = node
         robot.wait_since = now
+        robot.event = None  # not queued (yet)
+        if localplanner.break_cycle(self, robot):
+            return None
         ev = robot.event = self.env.event()
         heapq.heappush(self.waiters[node], (robot.key, robot.id))
-        localplanner.on_block(self, robot)
+        localplanner.on_stuck(self, robot)
         return ev
 
     def cancel_wait(self, robot: Robot) -> None:
@@ -161,8 +170,8 @@ class World:
 
     def end_wait(self, robot: Robot) -> None:
         now = self.env.now
-        if self._want[R.Wait]:
-            self.emit(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
+        if self._on_wait is not None:
+            self._on_wait(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
                              now - robot.wait_since))
 
     def advance(self, robot: Robot) -> None:
@@ -170,34 +179,38 @@ class World:
         route = robot.route
         assert route is not None
         nodes = route.nodes
-        i = robot.i
-        old, new = nodes[i], nodes[i + 1]
-        i += 1
+        i = robot.i + 1
+        old = nodes[i - 1]
+        new = robot.node = nodes[i]
         robot.i = i
-        robot.node = new
         self.count.transitions += 1
-        if self.want_enter:
-            self.emit(R.Enter(self.env.now, robot.id, new, old,
-                              self.xy[route.cells[route.ends[i - 1] + 1]]))
+        if self.on_enter is not None:
+            self.on_enter(R.Enter(self.env.now, robot.id, new, old,
+                                  self.xy[route.cells[route.ends[i - 1] + 1]]))
         ahead = robot.ahead
         if ahead == i or old not in nodes[i:ahead + 1]:
             self.release(robot, old)
-        last = len(nodes) - 1
-        limit = min(i + self.lookahead - 1, last)
+        if self.lookahead > 1:
+            self._hold_ahead(robot, nodes, i)
+
+    def _hold_ahead(self, robot: Robot, nodes: tuple[int, ...], i: int) -> None:
+        """Take the free nodes up to ``fleet.lookahead`` ahead of node ``i``."""
+        ahead = robot.ahead
+        limit = min(i + self.lookahead - 1, len(nodes) - 1)
         while ahead < limit:
             k = ahead + 1
             node = nodes[k]
             if node not in nodes[i:ahead + 1]:
                 if not self.try_take(robot, node):
                     break
-                if self._want[R.Reserve]:
-                    self.emit(R.Reserve(self.env.now, robot.id, node))
+                if self._on_reserve is not None:
+                    self._on_reserve(R.Reserve(self.env.now, robot.id, node))
             ahead = k
         robot.ahead = ahead
 
     def on_forced(self, robot: Robot, node: int, n: int) -> None:
-        if self._want[R.ForcedWait]:
-            self.emit(R.ForcedWait(self.env.now, robot.id, node, n, n * self.wait_s))
+        if self._on_forced is not None:
+            self._on_forced(R.ForcedWait(self.env.now, robot.id, node, n, n * self.wait_s))
 
     # -- dispatch ----------------------------------------------------------------------------
     def dispatch(self, robot: Robot, route: Route, goal: int, task: int, leg: str,
@@ -305,8 +318,8 @@ class World:
             node = int(self.tiles.cell_node[robot.start])
             ok = self.try_take(robot, node)
             assert ok, "start placement exceeds a node's capacity"
-            if self.want_enter:
-                self.emit(R.Enter(0.0, robot.id, node, -1, self.xy[robot.start]))
+            if self.on_enter is not None:
+                self.on_enter(R.Enter(0.0, robot.id, node, -1, self.xy[robot.start]))
 
     def dispatch_one_shot(self, routes: Sequence[Route], deadlines: Sequence[float]) -> None:
         for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
