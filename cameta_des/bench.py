@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import resource
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
+from .mcaplog import McapSink
 from .runner import prepare, simulate
-from .scenario import scenario_from_dict
+from .scenario import Scenario, load_scenario, scenario_from_dict
 
 
 def standard_scenario(robots: int = 1000, size: int = 100, seed: int = 1) -> dict[str, Any]:
@@ -55,4 +58,44 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1) -> dict[str, A
     }
 
 
-__all__ = ["bench_sim", "peak_rss_mb", "standard_scenario"]
+def _timed_run(scenario: Scenario, log: Path | None) -> tuple[float, float]:
+    """Wall seconds of one whole run (prepare + simulate, and the log if ``log``), and the
+    log's size in MB."""
+    t0 = time.perf_counter()
+    prep = prepare(scenario)
+    sink = McapSink(log, scenario, prep.grid, prep.tiles) if log is not None else None
+    result = simulate(scenario, [sink] if sink is not None else [], prepared=prep)
+    if sink is not None:
+        sink.finish(result.summary)
+    wall = time.perf_counter() - t0
+    return wall, (log.stat().st_size / 1e6 if log is not None else 0.0)
+
+
+def bench_log(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 3,
+              scenario_file: Path | None = None) -> dict[str, Any]:
+    """The standard scenario with and without its MCAP log, alternately ``repeat`` times
+    (best of each); and the log size of ``scenario_file`` (e.g. warehouse-1000.yaml)."""
+    scenario = scenario_from_dict(standard_scenario(robots, size, seed))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.mcap"
+        plain, logged, mb = [], [], 0.0
+        for _ in range(repeat):
+            plain.append(_timed_run(scenario, None)[0])
+            wall, mb = _timed_run(scenario, path)
+            logged.append(wall)
+        out: dict[str, Any] = {
+            "scenario": scenario.name,
+            "wall_s_no_log": round(min(plain), 3),
+            "wall_s_log": round(min(logged), 3),
+            "log_ratio": round(min(logged) / min(plain), 3),
+            "log_mb": round(mb, 2),
+        }
+        if scenario_file is not None:
+            other = load_scenario(scenario_file)
+            wall, mb = _timed_run(other, Path(tmp) / "other.mcap")
+            out.update({"other_scenario": other.name, "other_wall_s_log": round(wall, 3),
+                        "other_log_mb": round(mb, 2)})
+    return out
+
+
+__all__ = ["bench_log", "bench_sim", "peak_rss_mb", "standard_scenario"]

@@ -136,8 +136,22 @@ class RunResult:
     wall_s: float
 
 
+class StopSwitch:
+    """Stops a running simulation cleanly from a signal handler: the run ends ``stopped`` at
+    the current simulated time, with its records, summary and log complete."""
+
+    def __init__(self) -> None:
+        self.world: World | None = None
+        self.requested = False
+
+    def request(self) -> None:
+        self.requested = True
+        if self.world is not None:
+            self.world.stop("stopped")
+
+
 def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
-             prepared: Prepared | None = None) -> RunResult:
+             prepared: Prepared | None = None, switch: StopSwitch | None = None) -> RunResult:
     """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary."""
     wall0 = time.perf_counter()
     prep = prepared if prepared is not None else prepare(scenario)
@@ -155,6 +169,10 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     else:
         task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
                                  np.random.default_rng([scenario.seed, 0x7A5C]))
+    if switch is not None:
+        switch.world = world
+        if switch.requested:
+            world.stop("stopped")
     cpu0 = time.process_time()
     try:
         reason = world.run(task_stream)
@@ -170,4 +188,5 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     return RunResult(result, reason, world, prep.plan_s, sim_cpu, wall)
 
 
-__all__ = ["Prepared", "RunResult", "load_grid", "make_tiles", "prepare", "simulate"]
+__all__ = ["Prepared", "RunResult", "StopSwitch", "load_grid", "make_tiles", "prepare",
+           "simulate"]

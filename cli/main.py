@@ -59,11 +59,12 @@ def run(
     headless: Annotated[bool, typer.Option(help="No dashboard: print the summary.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
     summary: Annotated[Path | None, typer.Option(help="Write the summary JSON here.")] = None,
+    out: Annotated[Path | None, typer.Option(
+        help="Write the log here (default: logs/<scenario>-<UTC time>.mcap).")] = None,
+    no_log: Annotated[bool, typer.Option("--no-log", help="Write no log.")] = False,
 ) -> None:
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
-    from cameta_des.runner import simulate
     from cameta_des.scenario import load_scenario, scenario_from_dict
-    from cameta_des.summary import to_json
 
     del headless  # the dashboard comes with a later release: every run is headless for now
     if (scenario is None) == (map_file is None):
@@ -88,11 +89,52 @@ def run(
             if agents is None and robots is None:
                 base["tasks"]["agents"] = 100
         scn = scenario_from_dict(base, source=Path.cwd() / "<command line>", overrides=sets)
-    progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
-    result = simulate(scn, [progress] if progress is not None else [])
-    if progress is not None:
-        progress.stop()
+    if no_log and out is not None:
+        _fail("--out and --no-log do not go together")
+    _run_and_report(scn, out, no_log, summary, json_out)
+
+
+def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,
+                    json_out: bool) -> None:
+    """Run, log, report; SIGINT / SIGTERM stop the run and still finish the log (130 / 143)."""
+    import signal
+
+    from cameta_des.mcaplog import McapSink, default_log_path
+    from cameta_des.runner import StopSwitch, prepare, simulate
+    from cameta_des.summary import to_json
+
+    stopped: list[int] = []
+    switch = StopSwitch()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        if stopped:  # a second signal: stop at once
+            raise KeyboardInterrupt
+        stopped.append(signum)
+        switch.request()
+
+    old = signal.signal(signal.SIGTERM, on_signal)
+    old_int = signal.signal(signal.SIGINT, on_signal)
+    log: McapSink | None = None
+    try:
+        prep = prepare(scn)
+        if not no_log:
+            path = out if out is not None else default_log_path(scn)
+            log = McapSink(path, scn, prep.grid, prep.tiles)
+        progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
+        sinks = [s for s in (log, progress) if s is not None]
+        result = simulate(scn, sinks, prepared=prep, switch=switch)
+        if progress is not None:
+            progress.stop()
+        if log is not None:
+            log.finish(result.summary)
+    finally:
+        if log is not None:
+            log.finish()  # after an error: what was recorded stays readable
+        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGINT, old_int)
     text = to_json(result.summary)
+    if log is not None:
+        log.path.with_suffix(".json").write_text(text, encoding="utf-8")
     if summary is not None:
         summary.parent.mkdir(parents=True, exist_ok=True)
         summary.write_text(text, encoding="utf-8")
@@ -100,6 +142,12 @@ def run(
         sys.stdout.write(text)
     else:
         _print_summary(result.summary)
+    if log is not None:
+        typer.echo(f"log: {log.path}", err=True)
+    if stopped:
+        typer.echo("cameta-des: stopped by a signal; the log and summary are complete",
+                   err=True)
+        raise typer.Exit(128 + stopped[0])
     if result.summary["gridlock"]:
         typer.echo(f"cameta-des: {result.summary['gridlock_report']}", err=True)
         raise typer.Exit(EXIT_GRIDLOCK)
@@ -117,6 +165,48 @@ def validate(
     sys.stdout.write(scn.to_yaml())
 
 
+@app.command()
+def inspect(
+    log: Annotated[Path, typer.Argument(help="A run log (.mcap).")],
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """What a log holds: scenario, seed, planner, time span, channels, summary figures."""
+    from cameta_des.inspect import describe
+
+    info = describe(log)
+    if json_out:
+        sys.stdout.write(json.dumps(info, indent=2) + "\n")
+    else:
+        _print_inspect(info)
+    for problem in info["problems"]:
+        typer.echo(f"cameta-des: warning: {problem}", err=True)
+
+
+def _print_inspect(info: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    head = {k: info[k] for k in ("file", "size_mb", "complete", "scenario", "seed", "planner",
+                                 "version", "started_utc", "start_s", "end_s")}
+    _print_table("log", head)
+    table = Table(title="channels")
+    for col in ("topic", "schema", "messages", "records"):
+        table.add_column(col, justify="right" if col in ("messages", "records") else "left")
+    for ch in info["channels"]:
+        table.add_row(ch["topic"], ch["schema"], str(ch["messages"]),
+                      "" if ch["records"] is None else str(ch["records"]))
+    console.print(table)
+    if info["attachments"]:
+        _print_table("attachments", {a["name"]: f"{a['size']} bytes, {a['media_type']}"
+                                     for a in info["attachments"]})
+    if info["summary"] is not None:
+        _print_table("summary", info["summary"])
+    else:
+        console.print("[yellow]no summary: the run did not finish (records up to "
+                      f"t={info['end_s']} s were recovered)[/]")
+
+
 @bench_app.command("sim")
 def bench_sim(
     robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
@@ -132,6 +222,28 @@ def bench_sim(
         sys.stdout.write(json.dumps(figures, indent=2) + "\n")
         return
     _print_table("bench sim", figures)
+
+
+@bench_app.command("log")
+def bench_log(
+    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
+    size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+    repeat: Annotated[int, typer.Option(help="Runs of each (best is reported).")] = 3,
+    scenario: Annotated[Path | None, typer.Option(
+        help="Also log this scenario and report its log size.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """The cost of logging: the standard scenario with and without its MCAP log."""
+    from cameta_des.bench import bench_log as run_bench
+
+    if scenario is None and Path("scenarios/warehouse-1000.yaml").is_file():
+        scenario = Path("scenarios/warehouse-1000.yaml")
+    figures = run_bench(robots, size, seed, repeat, scenario)
+    if json_out:
+        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
+        return
+    _print_table("bench log", figures)
 
 
 def _progress_sink() -> Any:

@@ -1,0 +1,154 @@
+"""The fleet as the record stream tells it: where each robot is, what it is doing, which
+nodes are held. The log's pictures and the dashboard are drawn from this, never from the
+engine, so a live run and a replay look the same."""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable, Iterable
+from typing import Any, ClassVar
+
+from . import records as R
+from .types import Cell
+
+# robot states as the pictures show them (the engine's own states plus noise and lateness)
+IDLE, MOVING, WAITING, FORCED, ARRIVED, LATE = range(6)
+STATE_NAMES = ("idle", "moving", "waiting", "forced", "arrived", "late")
+
+
+class FleetState:
+    """Folds records, in stream order, into the current picture of the fleet.
+
+    ``dirty`` collects the robots whose picture may have changed since the caller last
+    cleared it; :meth:`advance` adds those whose state changes with time alone (a forced
+    wait ends, a deadline passes).
+    """
+
+    def __init__(self, robots: int, nodes: int) -> None:
+        self.t = 0.0
+        self.cell: list[Cell | None] = [None] * robots  # None: not on the floor
+        self.goal: list[Cell | None] = [None] * robots
+        self.deadline = [math.inf] * robots
+        self.waiting = [False] * robots
+        self.forced_until = [-math.inf] * robots
+        self.arrived = [False] * robots
+        self.held: list[set[int]] = [set() for _ in range(robots)]
+        self.occupancy = [0] * nodes  # robots holding each node
+        self.dirty: set[int] = set()
+        self._timers: list[tuple[float, int]] = []
+
+    @classmethod
+    def from_start(cls, start: R.RunStart) -> FleetState:
+        return cls(start.robots, start.nodes)
+
+    def apply(self, records: Iterable[R.Record]) -> None:
+        """Fold ``records`` (in the order they were emitted)."""
+        handlers = self._handlers
+        rec = None
+        for rec in records:
+            handlers[type(rec)](self, rec)
+        if rec is not None:
+            self.t = rec.t
+
+    # one small function per kind (a dict dispatch: this runs for every record of a log)
+    def _enter(self, rec: R.Enter) -> None:
+        r = rec.robot
+        self.cell[r] = rec.cell
+        held = self.held[r]
+        if rec.node not in held:
+            held.add(rec.node)
+            self.occupancy[rec.node] += 1
+        self.dirty.add(r)
+
+    def _leave(self, rec: R.Leave) -> None:
+        held = self.held[rec.robot]
+        if rec.node in held:
+            held.discard(rec.node)
+            self.occupancy[rec.node] -= 1
+
+    def _reserve(self, rec: R.Reserve) -> None:
+        held = self.held[rec.robot]
+        if rec.node not in held:
+            held.add(rec.node)
+            self.occupancy[rec.node] += 1
+
+    def _conflict(self, rec: R.Conflict) -> None:
+        self.waiting[rec.robot] = True
+        self.dirty.add(rec.robot)
+
+    def _wait(self, rec: R.Wait) -> None:
+        self.waiting[rec.robot] = False
+        self.dirty.add(rec.robot)
+
+    def _forced(self, rec: R.ForcedWait) -> None:
+        self.forced_until[rec.robot] = end = rec.t + rec.duration_s
+        heapq.heappush(self._timers, (end, rec.robot))
+        self.dirty.add(rec.robot)
+
+    def _dispatch(self, rec: R.Dispatch) -> None:
+        r = rec.robot
+        self.goal[r] = rec.goal
+        self.deadline[r] = rec.deadline_s
+        self.arrived[r] = False
+        if math.isfinite(rec.deadline_s):
+            heapq.heappush(self._timers, (rec.deadline_s, r))
+        self.dirty.add(r)
+
+    def _reroute(self, rec: R.Reroute) -> None:
+        self.waiting[rec.robot] = False
+        self.dirty.add(rec.robot)
+
+    def _arrive(self, rec: R.Arrive) -> None:
+        r = rec.robot
+        self.waiting[r] = False
+        if rec.leg == "goal":  # one-shot: the robot leaves the floor
+            self.arrived[r] = True
+            self.cell[r] = None
+            self.goal[r] = None
+        elif rec.leg == "drop":  # lifelong: idle until the next task
+            self.goal[r] = None
+            self.deadline[r] = math.inf
+        self.dirty.add(r)
+
+    def _other(self, rec: R.Record) -> None:
+        pass
+
+    _handlers: ClassVar[dict[type, Callable[[FleetState, Any], None]]] = {
+        **dict.fromkeys(R.RECORD_TYPES, _other),
+        R.Enter: _enter, R.Leave: _leave, R.Reserve: _reserve, R.Conflict: _conflict,
+        R.Wait: _wait, R.ForcedWait: _forced, R.Dispatch: _dispatch, R.Reroute: _reroute,
+        R.Arrive: _arrive,
+    }
+
+    def advance(self, t: float) -> None:
+        """The clock moves on to ``t`` with no record: time-driven state changes."""
+        self.t = max(self.t, t)
+        timers = self._timers
+        while timers and timers[0][0] < t:
+            self.dirty.add(heapq.heappop(timers)[1])
+
+    def state(self, robot: int) -> int:
+        """The robot's state at the time of the last record folded."""
+        if self.arrived[robot]:
+            return ARRIVED
+        if self.goal[robot] is None:
+            return IDLE
+        if self.t > self.deadline[robot]:
+            return LATE
+        if self.waiting[robot]:
+            return WAITING
+        if self.t < self.forced_until[robot]:
+            return FORCED
+        return MOVING
+
+    def counts(self) -> dict[str, int]:
+        """Robots in each state."""
+        out = dict.fromkeys(STATE_NAMES, 0)
+        for r in range(len(self.cell)):
+            out[STATE_NAMES[self.state(r)]] += 1
+        return out
+
+
+__all__ = ["ARRIVED", "FORCED", "IDLE", "LATE", "MOVING", "STATE_NAMES", "WAITING",
+           "FleetState"]

@@ -1,0 +1,147 @@
+"""Foxglove messages (``foxglove.Grid``, ``foxglove.SceneUpdate``, ``foxglove.Log``) as JSON.
+
+The world frame ``map`` has x to the right and y up, in metres; cell ``(x, y)`` (y = row from
+the top, MovingAI) has its centre at ``((x + 0.5) s, (H - y - 0.5) s)`` for cell size ``s``.
+Grid data start at the bottom-left, so rows are written bottom row first. Robot entities are
+built from cached strings: a log holds tens of thousands of them.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .fleet import FORCED, IDLE, LATE, MOVING, WAITING
+from .logformat import FRAME_ID
+from .types import Cell
+
+# robot colours by state (r, g, b)
+COLOURS: dict[int, tuple[float, float, float]] = {
+    IDLE: (0.55, 0.55, 0.6), MOVING: (0.2, 0.75, 0.3), WAITING: (1.0, 0.6, 0.1),
+    FORCED: (0.6, 0.35, 0.95), LATE: (0.9, 0.15, 0.15),
+}
+LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
+
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+def _pose(x: float, y: float, z: float) -> dict[str, Any]:
+    return {"position": {"x": x, "y": y, "z": z},
+            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+
+
+def grid(t_ns: int, values: npt.NDArray[np.uint8], cell_m: float) -> bytes:
+    """A ``foxglove.Grid`` of uint8 ``values`` given top row first (as maps are read)."""
+    cols = values.shape[1]
+    data = np.ascontiguousarray(values[::-1], dtype=np.uint8)
+    msg = {
+        "timestamp": _stamp(t_ns), "frame_id": FRAME_ID, "pose": _pose(0.0, 0.0, 0.0),
+        "column_count": int(cols), "cell_size": {"x": cell_m, "y": cell_m},
+        "row_stride": int(cols), "cell_stride": 1,
+        "fields": [{"name": "value", "offset": 0, "type": 1}],
+        "data": base64.b64encode(data.tobytes()).decode(),
+    }
+    return json.dumps(msg, separators=(",", ":")).encode()
+
+
+def log(t_ns: int, level: str, message: str, name: str = "cameta-des") -> bytes:
+    msg = {"timestamp": _stamp(t_ns), "level": LEVELS[level], "message": message,
+           "name": name, "file": "", "line": 0}
+    return json.dumps(msg, separators=(",", ":")).encode()
+
+
+class Scene:
+    """``foxglove.SceneUpdate`` messages for the robots and their goals.
+
+    Robots: one entity ``robots`` holding a ``LINE_LIST`` per state colour, each robot a
+    thick segment that draws as a square of 0.8 cell (the smallest message that shows a
+    thousand robots: the log holds one per frame). Goals: an entity ``goal/<robot>`` each
+    (a flat square, blue on time, red once late), sent when they change.
+    """
+
+    def __init__(self, height: int, cell_m: float) -> None:
+        self.height = height
+        self.cell_m = cell_m
+        self._points: dict[Cell, str] = {}
+        self._goals: dict[tuple[Cell, bool], str] = {}
+
+    def _xy(self, cell: Cell) -> tuple[float, float]:
+        m = self.cell_m
+        return (cell[0] + 0.5) * m, (self.height - cell[1] - 0.5) * m
+
+    def points(self, cell: Cell) -> str:
+        """The two points of ``cell``'s segment, as JSON (cached)."""
+        s = self._points.get(cell)
+        if s is None:
+            x, y = self._xy(cell)
+            h = 0.4 * self.cell_m
+            s = self._points[cell] = (f'{{"x":{x - h:.4g},"y":{y:.4g},"z":0.3}},'
+                                      f'{{"x":{x + h:.4g},"y":{y:.4g},"z":0.3}}')
+        return s
+
+    def robots(self, t_ns: int, points: dict[int, list[str]]) -> bytes:
+        """The ``robots`` entity from ``points`` (state -> segment points of its robots)."""
+        pose = json.dumps(_pose(0.0, 0.0, 0.0), separators=(",", ":"))
+        lines = []
+        for state, pts in sorted(points.items()):
+            if not pts:
+                continue
+            r, g, b = COLOURS[state]
+            lines.append(f'{{"type":2,"pose":{pose},"thickness":{0.8 * self.cell_m:.4g},'
+                         f'"scale_invariant":false,"points":[{",".join(pts)}],'
+                         f'"color":{{"r":{r},"g":{g},"b":{b},"a":1.0}},"colors":[],'
+                         f'"indices":[]}}')
+        return self._update(t_ns, self._entities(t_ns, "lines", [("robots", ",".join(lines))]),
+                            [])
+
+    def goals(self, t_ns: int, goals: list[tuple[int, Cell, bool]], deletions: list[int],
+              clear: bool = False) -> bytes:
+        """Entities ``goal/<robot>`` for ``(robot, cell, late)``; ``deletions`` are robots
+        whose goal is gone (every goal first, if ``clear``)."""
+        entities = self._entities(t_ns, "cubes", [(f"goal/{r}", self._goal(c, late))
+                                                   for r, c, late in goals])
+        return self._update(t_ns, entities, [f"goal/{r}" for r in deletions], clear)
+
+    def _goal(self, cell: Cell, late: bool) -> str:
+        s = self._goals.get((cell, late))
+        if s is None:
+            x, y = self._xy(cell)
+            m = self.cell_m
+            r, g, b = COLOURS[LATE] if late else (0.25, 0.5, 1.0)
+            cube = {"pose": _pose(x, y, 0.02 * m), "size": {"x": 0.6 * m, "y": 0.6 * m,
+                                                            "z": 0.04 * m},
+                    "color": {"r": r, "g": g, "b": b, "a": 0.6}}
+            s = self._goals[(cell, late)] = json.dumps(cube, separators=(",", ":"))
+        return s
+
+    @staticmethod
+    def _entities(t_ns: int, kind: str, items: list[tuple[str, str]]) -> list[str]:
+        """SceneEntity JSON for ``(id, primitives of kind)`` pairs."""
+        stamp = json.dumps(_stamp(t_ns), separators=(",", ":"))
+        head = (f'{{"timestamp":{stamp},"frame_id":"{FRAME_ID}","id":"')
+        mid = '","lifetime":{"sec":0,"nsec":0},"frame_locked":false,"metadata":[],'
+        kinds = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts",
+                 "models")
+        i = kinds.index(kind)
+        before = "".join(f'"{k}":[],' for k in kinds[:i]) + f'"{kind}":['
+        after = "]" + "".join(f',"{k}":[]' for k in kinds[i + 1:]) + "}"
+        return [f"{head}{eid}{mid}{before}{body}{after}" for eid, body in items]
+
+    @staticmethod
+    def _update(t_ns: int, entities: list[str], deletions: list[str],
+                clear: bool = False) -> bytes:
+        stamp = json.dumps(_stamp(t_ns), separators=(",", ":"))
+        dels = [f'{{"timestamp":{stamp},"type":0,"id":"{i}"}}' for i in deletions]
+        if clear:
+            dels.insert(0, f'{{"timestamp":{stamp},"type":1,"id":""}}')
+        return ('{"deletions":[' + ",".join(dels) + '],"entities":[' + ",".join(entities)
+                + "]}").encode()
+
+
+__all__ = ["COLOURS", "LEVELS", "Scene", "grid", "log"]

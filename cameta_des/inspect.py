@@ -1,0 +1,70 @@
+"""``cameta-des inspect``: what a run log holds, as one JSON-ready dict."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from mcap.records import Message
+
+from .logreader import LogReader
+
+SUMMARY_FIGURES = (
+    "end_reason", "robots_total", "arrived", "tasks_done", "makespan_s", "sum_of_costs_s",
+    "deadline_misses", "on_time_rate", "throughput_per_h", "conflicts", "deadlocks",
+    "gridlock", "transitions", "events",
+)
+
+
+def describe(path: Path) -> dict[str, Any]:
+    """Scenario, seed, planner, time span, channels (messages, records), attachments, the
+    summary figures, and the problems met reading it (a truncated or damaged file)."""
+    with LogReader(path) as log:
+        run = log.metadata.get("run", {})
+        records: Counter[str] = Counter()
+        last_t = 0.0
+        for ref in log.chunks:  # count records per batch topic (their "seq" columns)
+            for rec in log.chunk_records(ref):
+                if isinstance(rec, Message):
+                    ch = log.channels.get(rec.channel_id)
+                    if ch is not None and ch.topic.startswith("/cameta/"):
+                        try:
+                            batch = json.loads(rec.data)
+                            records[ch.topic] += len(batch["seq"])
+                            if batch["t"]:
+                                last_t = max(last_t, max(batch["t"]))
+                        except (ValueError, KeyError, TypeError):
+                            log.problems.append(f"bad message on {ch.topic} skipped")
+        counts = log.channel_counts()
+        schemas = {ch.topic: log.schemas[ch.schema_id].name if ch.schema_id in log.schemas
+                   else "" for ch in log.channels.values()}
+        summary = log.summary
+        start, _ = log.time_range()
+        return {
+            "file": str(path),
+            "size_mb": round(log.size / 1e6, 3),
+            "complete": log.complete,
+            "scenario": run.get("scenario"),
+            "seed": int(run["seed"]) if "seed" in run else None,
+            "planner": run.get("planner"),
+            "version": run.get("version"),
+            "started_utc": run.get("started_utc"),
+            "log_time_epoch": run.get("log_time_epoch"),
+            "start_s": round(start, 6),
+            "end_s": round(summary["end_s"] if summary and summary.get("end_s") is not None
+                           else last_t, 6),
+            "channels": [{"topic": t, "schema": schemas.get(t, ""), "messages": n,
+                          "records": records.get(t) if t.startswith("/cameta/") else None}
+                         for t, n in counts.items()],
+            "records": sum(records.values()),
+            "attachments": [{"name": a.name, "media_type": a.media_type, "size": a.size}
+                            for a in log.attachments],
+            "summary": ({k: summary[k] for k in SUMMARY_FIGURES if k in summary}
+                        if summary is not None else None),
+            "problems": list(log.problems),
+        }
+
+
+__all__ = ["SUMMARY_FIGURES", "describe"]

@@ -1,0 +1,170 @@
+"""How runs are stored in MCAP: topics, schemas, time base and the record batches.
+
+Every record kind has a topic ``/cameta/<kind>`` with a ``cameta.<Kind>`` JSON schema. The
+engine emits tens of thousands of records a second, so each message is a *batch*: the records
+of one kind emitted in one frame of simulated time, stored column by column
+(``{"t0": frame start, "seq": [...], "t": [...], "robot": [...], ...}``). ``seq`` numbers every
+record of the run in stream order, so a reader restores the exact interleaving of kinds.
+Non-finite floats (a missing deadline) are stored as ``null``.
+
+Log time is simulated time: :data:`EPOCH_NS` plus simulated seconds, in nanoseconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Callable, Iterator, Sequence
+from functools import cache
+from importlib import resources
+from operator import attrgetter
+from typing import Any
+
+from . import records as R
+
+PROFILE = "cameta"
+EPOCH_NS = 946_684_800 * 10**9  # 2000-01-01T00:00:00Z: simulated second 0
+EPOCH_ISO = "2000-01-01T00:00:00Z"
+MAP_TOPIC, OCCUPANCY_TOPIC, LOG_TOPIC = "/map", "/tiles/occupancy", "/log"
+ROBOTS_TOPIC, GOALS_TOPIC = "/robots", "/goals"
+FRAME_ID = "map"
+
+
+def log_time(t: float) -> int:
+    """Nanoseconds of log time for simulated second ``t``."""
+    return EPOCH_NS + round(t * 1e9)
+
+
+def sim_time(ns: int) -> float:
+    return (ns - EPOCH_NS) / 1e9
+
+
+def topic(cls: type[R.Record]) -> str:
+    return f"/cameta/{cls.kind}"
+
+
+def schema_name(cls: type[R.Record]) -> str:
+    return f"cameta.{cls.__name__}"
+
+
+@cache
+def foxglove_schema(name: str) -> bytes:
+    """The published JSON schema of ``foxglove.<name>`` (shipped with the package)."""
+    return (resources.files("cameta_des") / "schemas" / f"{name}.json").read_bytes()
+
+
+# -- field types -----------------------------------------------------------------------------
+_INT: dict[str, Any] = {"type": "integer"}
+_CELL: dict[str, Any] = {"type": "array", "items": _INT, "minItems": 2, "maxItems": 2}
+_JSON_TYPES: dict[str, dict[str, Any]] = {
+    "float": {"type": ["number", "null"]},
+    "int": _INT, "RobotId": _INT, "NodeId": _INT,
+    "str": {"type": "string"},
+    "bool": {"type": "boolean"},
+    "Cell": _CELL,
+    "tuple[Cell, ...]": {"type": "array", "items": _CELL},
+    "tuple[int, ...]": {"type": "array", "items": _INT},
+    "tuple[RobotId, ...]": {"type": "array", "items": _INT},
+    "tuple[NodeId, ...]": {"type": "array", "items": _INT},
+    "tuple[float, ...]": {"type": "array", "items": {"type": ["number", "null"]}},
+}
+
+
+def _float(v: Any) -> float:
+    return math.inf if v is None else float(v)
+
+
+def _decoders() -> dict[str, Callable[[Any], Any]]:
+    ident: Callable[[Any], Any] = lambda v: v  # noqa: E731
+    return {
+        "float": _float, "int": ident, "RobotId": ident, "NodeId": ident, "str": ident,
+        "bool": bool, "Cell": tuple,
+        "tuple[Cell, ...]": lambda v: tuple(tuple(c) for c in v),
+        "tuple[int, ...]": tuple, "tuple[RobotId, ...]": tuple, "tuple[NodeId, ...]": tuple,
+        "tuple[float, ...]": lambda v: tuple(_float(x) for x in v),
+    }
+
+
+_DECODE = _decoders()
+
+
+def _fields(cls: type[R.Record]) -> tuple[tuple[str, str], ...]:
+    out = tuple((f.name, str(f.type)) for f in dataclasses.fields(cls))
+    for name, ann in out:
+        if ann not in _JSON_TYPES:
+            raise TypeError(f"{cls.__name__}.{name}: no JSON mapping for {ann!r}")
+    return out
+
+
+_FIELDS = {cls: _fields(cls) for cls in R.RECORD_TYPES}
+
+
+def fields(cls: type[R.Record]) -> tuple[tuple[str, str], ...]:
+    """``(name, annotation)`` of every field of a record class, in order."""
+    return _FIELDS[cls]
+
+
+def record_schema(cls: type[R.Record]) -> bytes:
+    """The ``cameta.<Kind>`` JSON schema of a batch of ``cls`` records."""
+    doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
+    props: dict[str, Any] = {
+        "t0": {"type": "number", "description": "start of the frame, simulated seconds"},
+        "seq": {"type": "array", "items": _INT,
+                "description": "position of each record in the run's record stream"},
+    }
+    for name, ann in fields(cls):
+        props[name] = {"type": "array", "items": _JSON_TYPES[ann]}
+    schema = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": schema_name(cls),
+        "description": f"{doc} One batch: the {cls.kind} records of one frame, by column.",
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+    }
+    return json.dumps(schema, indent=1).encode()
+
+
+_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False).encode
+_FLOAT_COLUMNS = {cls: tuple(name for name, ann in _FIELDS[cls] if ann == "float")
+                  for cls in R.RECORD_TYPES}
+_FLOAT_TUPLES = {cls: tuple(name for name, ann in _FIELDS[cls] if ann == "tuple[float, ...]")
+                 for cls in R.RECORD_TYPES}
+
+
+def _nulls(col: list[Any]) -> list[Any]:
+    """Non-finite floats as null (JSON has no infinity)."""
+    if all(map(math.isfinite, col)):
+        return col
+    return [v if math.isfinite(v) else None for v in col]
+
+
+def encode_batch(cls: type[R.Record], t0: float, seq: Sequence[int],
+                 recs: Sequence[R.Record]) -> bytes:
+    """One message: ``recs`` (all of class ``cls``) by column."""
+    out: dict[str, Any] = {"t0": t0, "seq": seq}
+    for name, _ in _FIELDS[cls]:
+        out[name] = list(map(attrgetter(name), recs))
+    for name in _FLOAT_COLUMNS[cls]:
+        out[name] = _nulls(out[name])
+    for name in _FLOAT_TUPLES[cls]:
+        out[name] = [_nulls(list(v)) for v in out[name]]
+    return _ENCODE(out).encode()
+
+
+def decode_batch(cls: type[R.Record], data: bytes) -> Iterator[tuple[int, R.Record]]:
+    """``(seq, record)`` for every record of a batch message."""
+    obj = json.loads(data)
+    names = fields(cls)
+    cols = [list(map(_DECODE[ann], obj[name])) for name, ann in names]
+    for i, seq in enumerate(obj["seq"]):
+        yield seq, cls(*(col[i] for col in cols))
+
+
+__all__ = [
+    "EPOCH_ISO", "EPOCH_NS", "FRAME_ID", "GOALS_TOPIC", "LOG_TOPIC", "MAP_TOPIC",
+    "OCCUPANCY_TOPIC", "PROFILE",
+    "ROBOTS_TOPIC", "decode_batch", "encode_batch", "fields", "foxglove_schema", "log_time",
+    "record_schema", "schema_name", "sim_time", "topic",
+]

@@ -1,0 +1,273 @@
+"""Reading a run log back: the same typed records the engine emitted, seekable by time.
+
+A finished log is read through its MCAP index (the summary section: chunk offsets and time
+ranges). A log without one (the run was killed) is walked record by record up to the first
+incomplete record; a chunk that fails its checksum or does not decompress is skipped. Either
+way :attr:`LogReader.problems` says what was skipped, and everything sound is read.
+"""
+
+from __future__ import annotations
+
+import heapq
+import io
+import json
+import struct
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
+
+from . import records as R
+from .errors import UserError
+from .logformat import decode_batch, log_time, sim_time
+
+MAGIC = b"\x89MCAP0\r\n"
+_BY_TOPIC = {f"/cameta/{cls.kind}": cls for cls in R.RECORD_TYPES}
+
+
+class LogError(UserError):
+    """The file is not a log this reader can open."""
+
+
+@dataclass(frozen=True)
+class ChunkRef:
+    offset: int  # of the chunk record in the file
+    length: int  # of its body
+    start_ns: int
+    end_ns: int
+
+
+@dataclass
+class AttachmentInfo:
+    name: str
+    media_type: str
+    size: int
+    data: bytes = field(repr=False)
+
+
+class LogReader:
+    """A run log opened for reading. Cheap to open: chunks are read when asked for."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        try:
+            self._f = open(path, "rb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise LogError(f"{path}: cannot open: {exc.strerror}") from None
+        head = self._f.read(len(MAGIC))
+        if head != MAGIC:
+            self._f.close()
+            raise LogError(f"{path}: not an MCAP file (it does not start with the MCAP magic "
+                           "bytes); give a log written by `cameta-des run`")
+        self.size = path.stat().st_size
+        self.problems: list[str] = []
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: list[AttachmentInfo] = []
+        self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}
+        self.chunks: list[ChunkRef] = []
+        self.indexed = self._read_index()
+        if not self.indexed:
+            self._scan()
+
+    # -- opening -----------------------------------------------------------------------------
+    def _read_index(self) -> bool:
+        """Use the file's summary section; False if there is none (an unfinished file)."""
+        self._f.seek(max(0, self.size - len(MAGIC)))
+        if self.size < 2 * len(MAGIC) or self._f.read(len(MAGIC)) != MAGIC:
+            self.problems.append("no index: the file does not end with the MCAP footer (the "
+                                 "run was cut off); read record by record")
+            return False
+        try:
+            self._f.seek(0)
+            reader = SeekingReader(self._f)
+            summary = reader.get_summary()
+            if summary is None or not summary.chunk_indexes:
+                return False
+            self.channels = dict(summary.channels)
+            self.schemas = dict(summary.schemas)
+            self.chunks = [ChunkRef(c.chunk_start_offset, c.chunk_length - 9,
+                                    c.message_start_time, c.message_end_time)
+                           for c in summary.chunk_indexes]
+            for m in reader.iter_metadata():
+                self.metadata[m.name] = dict(m.metadata)
+            for a in reader.iter_attachments():
+                self.attachments.append(AttachmentInfo(a.name, a.media_type, len(a.data),
+                                                       a.data))
+            self._counts = Counter({summary.channels[cid].topic: n for cid, n in
+                                    summary.statistics.channel_message_counts.items()}
+                                   if summary.statistics else {})
+            return True
+        except Exception as exc:  # a damaged summary: fall back to walking the file
+            self.problems.append(f"index unreadable ({type(exc).__name__}: {exc}); "
+                                 "read the file record by record")
+            return False
+
+    def _scan(self) -> None:
+        f = self._f
+        pos = len(MAGIC)
+        while True:
+            f.seek(pos)
+            head = f.read(9)
+            if len(head) < 9:
+                if pos < self.size:
+                    self.problems.append(f"truncated: {self.size - pos} bytes at the end "
+                                         "are part of an incomplete record")
+                else:
+                    self.problems.append("truncated: the file ends without its index "
+                                         "(the run did not finish)")
+                break
+            op, length = struct.unpack("<BQ", head)
+            if pos + 9 + length > self.size:
+                self.problems.append(f"truncated: the last record (at byte {pos}) is "
+                                     f"incomplete; {self.size - pos} bytes skipped")
+                break
+            if op in (Opcode.DATA_END, Opcode.FOOTER):
+                break
+            if op == Opcode.CHUNK:
+                start, end = struct.unpack("<QQ", f.read(16))
+                self.chunks.append(ChunkRef(pos, length, start, end))
+            elif op in (Opcode.METADATA, Opcode.ATTACHMENT, Opcode.SCHEMA, Opcode.CHANNEL):
+                self._take(self._record(op, f.read(length)))
+            elif op not in _KNOWN:
+                self.problems.append(f"unknown record (opcode {op}) at byte {pos}: the rest "
+                                     "of the file is unreadable")
+                break
+            pos += 9 + length
+        self._counts = Counter()
+        for chunk in self.chunks:  # channels live in the chunks; counts need them all
+            for rec in self.chunk_records(chunk):
+                if isinstance(rec, Message):
+                    ch = self.channels.get(rec.channel_id)
+                    if ch is not None:
+                        self._counts[ch.topic] += 1
+
+    @staticmethod
+    def _record(op: int, body: bytes) -> Any:
+        stream = ReadDataStream(io.BytesIO(body))
+        readers: dict[int, Any] = {Opcode.METADATA: Metadata.read,
+                                   Opcode.ATTACHMENT: Attachment.read,
+                                   Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read}
+        return readers[op](stream)
+
+    def _take(self, rec: Any) -> None:
+        if isinstance(rec, Metadata):
+            self.metadata[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Attachment):
+            self.attachments.append(AttachmentInfo(rec.name, rec.media_type, len(rec.data),
+                                                   rec.data))
+        elif isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            self.channels[rec.id] = rec
+
+    # -- chunks ----------------------------------------------------------------------------------
+    def chunk_records(self, ref: ChunkRef) -> list[Any]:
+        """The MCAP records in a chunk ([] if it is damaged: noted in ``problems``)."""
+        self._f.seek(ref.offset + 9)
+        body = self._f.read(ref.length)
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            out = breakup_chunk(chunk, validate_crc=True)
+        except Exception as exc:
+            note = (f"damaged chunk at byte {ref.offset} (t {sim_time(ref.start_ns):g}–"
+                    f"{sim_time(ref.end_ns):g} s) skipped: {type(exc).__name__}")
+            if note not in self.problems:
+                self.problems.append(note)
+            return []
+        for rec in out:
+            self._take(rec)
+        return out
+
+    def messages(self, topic: str, start: float | None = None,
+                 end: float | None = None) -> Iterator[tuple[float, Any]]:
+        """``(simulated time, decoded JSON)`` of the messages on ``topic``, in time order."""
+        lo = log_time(start) if start is not None else None
+        hi = log_time(end) if end is not None else None
+        for ref in self.chunks:
+            if (lo is not None and ref.end_ns < lo) or (hi is not None and ref.start_ns > hi):
+                continue
+            found = []
+            for rec in self.chunk_records(ref):
+                if isinstance(rec, Message):
+                    ch = self.channels.get(rec.channel_id)
+                    if ch is not None and ch.topic == topic:
+                        found.append((rec.log_time, rec.data))
+            found.sort(key=lambda x: x[0])
+            for t_ns, data in found:
+                if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
+                    yield sim_time(t_ns), json.loads(data)
+
+    def records(self, start: float | None = None,
+                end: float | None = None) -> Iterator[R.Record]:
+        """The run's records with ``start <= t < end``, in the order the engine emitted them.
+
+        Seeking goes through the chunk index: only chunks that can hold such records are
+        read (a frame's batches start at its beginning, so one frame before ``start``)."""
+        frame = float(self.metadata.get("run", {}).get("frame_s", "1.0"))
+        lo = log_time(start - frame) if start is not None else None
+        for ref in self.chunks:
+            if lo is not None and ref.end_ns < lo:
+                continue
+            if end is not None and ref.start_ns > log_time(end):
+                break
+            batch: list[tuple[int, R.Record]] = []
+            for rec in self.chunk_records(ref):
+                if not isinstance(rec, Message):
+                    continue
+                ch = self.channels.get(rec.channel_id)
+                cls = _BY_TOPIC.get(ch.topic) if ch is not None else None
+                if cls is None:
+                    continue
+                try:
+                    batch.extend(decode_batch(cls, rec.data))
+                except (ValueError, KeyError, TypeError, IndexError) as exc:
+                    self.problems.append(f"bad {cls.kind} message at t "
+                                         f"{sim_time(rec.log_time):g} s skipped: {exc}")
+            heapq.heapify(batch)
+            while batch:
+                _, r = heapq.heappop(batch)
+                if (start is None or r.t >= start) and (end is None or r.t < end):
+                    yield r
+
+    # -- what is in it ---------------------------------------------------------------------------
+    @property
+    def complete(self) -> bool:
+        return self.indexed and "summary" in self.metadata
+
+    @property
+    def summary(self) -> dict[str, Any] | None:
+        meta = self.metadata.get("summary")
+        return json.loads(meta["json"]) if meta is not None else None
+
+    def channel_counts(self) -> dict[str, int]:
+        """Messages per topic (from the index; counted, for an unfinished file)."""
+        return dict(sorted(self._counts.items()))
+
+    def time_range(self) -> tuple[float, float]:
+        """Simulated seconds spanned by the messages read."""
+        if not self.chunks:
+            return 0.0, 0.0
+        return (sim_time(min(c.start_ns for c in self.chunks)),
+                sim_time(max(c.end_ns for c in self.chunks)))
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> LogReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+_KNOWN = {int(o) for o in Opcode}
+
+__all__ = ["ChunkRef", "LogError", "LogReader"]

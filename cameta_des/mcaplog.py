@@ -1,0 +1,319 @@
+"""The MCAP sink: every record of a run, plus pictures for Foxglove, in one crash-safe file.
+
+Records are gathered per *frame* of simulated time (``frame_s``) and written when the stream
+passes the frame's end: one batch message per record kind (see :mod:`.logformat`), the tile
+occupancy as a ``foxglove.Grid``, the robots and goals that changed as a
+``foxglove.SceneUpdate`` (all of them every ``keyframe_s``, so a viewer that seeks finds
+everyone), and readable lines as ``foxglove.Log``. The map is a ``foxglove.Grid`` at time 0.
+
+A chunk is closed and flushed to the operating system at the first frame end after
+``chunk_bytes`` of messages or ``flush_s`` of wall time, so a run killed at any moment leaves
+a file readable up to its last flushed chunk. :meth:`finish` writes the summary as the last
+metadata record and the MCAP summary section (the index a reader seeks with).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from . import __version__
+from . import foxglove as fx
+from . import records as R
+from .fleet import ARRIVED, LATE, FleetState
+from .gridmap import GridMap
+from .logformat import (
+    EPOCH_ISO,
+    GOALS_TOPIC,
+    LOG_TOPIC,
+    MAP_TOPIC,
+    OCCUPANCY_TOPIC,
+    PROFILE,
+    ROBOTS_TOPIC,
+    encode_batch,
+    foxglove_schema,
+    log_time,
+    record_schema,
+    schema_name,
+    topic,
+)
+from .scenario import Scenario
+from .tiles import TileGraph
+
+
+def default_log_path(scenario: Scenario, logs: Path = Path("logs")) -> Path:
+    """``logs/<scenario>-<UTC time>.mcap``."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    return logs / f"{scenario.name}-{stamp}.mcap"
+
+
+def map_text(grid: GridMap) -> str:
+    """The map in MovingAI ``.map`` form (what a generated map is attached as)."""
+    rows = ["".join("." if f else "@" for f in row) for row in grid.free]
+    return f"type octile\nheight {grid.height}\nwidth {grid.width}\nmap\n" + "\n".join(rows) + "\n"
+
+
+class McapSink:
+    """Writes the run to ``path``. Build it before the run, :meth:`finish` it after."""
+
+    kinds: frozenset[type[R.Record]] | None = None  # everything
+
+    def __init__(self, path: Path, scenario: Scenario, grid: GridMap, tiles: TileGraph, *,
+                 frame_s: float = 1.0, keyframe_s: float = 30.0, chunk_bytes: int = 1 << 20,
+                 flush_s: float = 1.0) -> None:
+        self.path = path
+        self.frame_s = frame_s
+        self.keyframe_s = keyframe_s
+        self.chunk_bytes = chunk_bytes
+        self.flush_s = flush_s
+        self.grid = grid
+        self.tiles = tiles
+        self.cell_m = scenario.map.cell_size_m
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
+        self._w = Writer(self._file, chunk_size=1 << 62, compression=CompressionType.ZSTD)
+        self._w.start(profile=PROFILE, library=f"cameta-des {__version__}")
+        self._channels: dict[type[R.Record], int] = {}
+        for cls in R.RECORD_TYPES:
+            sid = self._w.register_schema(schema_name(cls), "jsonschema", record_schema(cls))
+            self._channels[cls] = self._w.register_channel(topic(cls), "json", sid)
+        fox = {n: self._w.register_schema(f"foxglove.{n}", "jsonschema", foxglove_schema(n))
+               for n in ("Grid", "SceneUpdate", "Log")}
+        self._map_ch = self._w.register_channel(MAP_TOPIC, "json", fox["Grid"])
+        self._occ_ch = self._w.register_channel(OCCUPANCY_TOPIC, "json", fox["Grid"])
+        self._scene_ch = self._w.register_channel(ROBOTS_TOPIC, "json", fox["SceneUpdate"])
+        self._goal_ch = self._w.register_channel(GOALS_TOPIC, "json", fox["SceneUpdate"])
+        self._log_ch = self._w.register_channel(LOG_TOPIC, "json", fox["Log"])
+        self._w.add_metadata("run", {
+            "scenario": scenario.name, "seed": str(scenario.seed),
+            "planner": scenario.planner.kind, "version": __version__,
+            "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "log_time_epoch": EPOCH_ISO, "frame_s": repr(frame_s),
+            "scenario_yaml": scenario.to_yaml(),
+        })
+        now = time.time_ns()
+        self._w.add_attachment(now, log_time(0.0), "scenario.yaml", "application/yaml",
+                               scenario.to_yaml().encode())
+        src = scenario.map.file or scenario.map.image
+        if src is not None:
+            self._w.add_attachment(now, log_time(0.0), Path(src).name,
+                                   "application/octet-stream", Path(src).read_bytes())
+        else:
+            self._w.add_attachment(now, log_time(0.0), f"{scenario.name}.map", "text/plain",
+                                   map_text(grid).encode())
+        walls = np.where(grid.free, 0, 100).astype(np.uint8)
+        self._w.add_message(self._map_ch, log_time(0.0), fx.grid(log_time(0.0), walls,
+                                                                   self.cell_m), log_time(0.0))
+        # tile occupancy: node -> tile pixel; capacity per tile
+        size = tiles.size
+        self._tile_shape = (-(-grid.height // size), -(-grid.width // size))
+        tx, ty = tiles.node_tile[:, 0], tiles.node_tile[:, 1]
+        self._node_pixel = ty * self._tile_shape[1] + tx
+        n_pix = self._tile_shape[0] * self._tile_shape[1]
+        self._tile_cap = np.bincount(self._node_pixel, weights=tiles.capacity, minlength=n_pix)
+        self._scene = fx.Scene(grid.height, self.cell_m)
+        self.fleet: FleetState | None = None
+        # what the last scene showed: robot -> (cell, state); robot -> (goal, late);
+        # state -> robot -> the robot's segment points
+        self._robot_at: dict[int, tuple[Any, int]] = {}
+        self._goal_at: dict[int, tuple[Any, bool]] = {}
+        self._by_state: dict[int, dict[int, str]] = {s: {} for s in fx.COLOURS}
+        self._pending: list[R.Record] = []
+        self._seq = 0
+        self._frame_t0 = 0.0
+        self._next = frame_s
+        self._next_key = 0.0
+        self._bytes = 0
+        self._last_flush = time.monotonic()
+        self.messages = 0
+        self.finished = False
+
+    # -- the record stream -------------------------------------------------------------------
+    def emit(self, rec: R.Record) -> None:
+        if rec.t >= self._next:
+            self._frames_until(rec.t)
+        self._pending.append(rec)
+
+    def close(self) -> None:
+        """Called by the stream at the end of the run: write what is pending (the file is
+        completed by :meth:`finish`)."""
+        if not self.finished and self._pending:
+            self._write_frame(self._pending[-1].t)
+
+    # -- frames ----------------------------------------------------------------------------------
+    def _frames_until(self, t: float) -> None:
+        while t >= self._next:
+            self._write_frame(self._next)
+            self._frame_t0 = self._next
+            self._next += self.frame_s
+
+    def _write_frame(self, end: float) -> None:
+        pending, self._pending = self._pending, []
+        t0_ns = log_time(self._frame_t0)
+        add = self._w.add_message
+        if pending:
+            groups: dict[type[R.Record], tuple[list[int], list[R.Record]]] = {}
+            for i, rec in enumerate(pending, self._seq):
+                g = groups.get(type(rec))
+                if g is None:
+                    g = groups[type(rec)] = ([], [])
+                g[0].append(i)
+                g[1].append(rec)
+            self._seq += len(pending)
+            for cls, (seq, recs) in groups.items():
+                data = encode_batch(cls, self._frame_t0, seq, recs)
+                add(self._channels[cls], t0_ns, data, t0_ns)
+                self._bytes += len(data)
+                self.messages += 1
+                if cls in _LOG_LINES:
+                    self._log_lines(recs)
+            start = groups.get(R.RunStart)
+            if start is not None and self.fleet is None:
+                rs = start[1][0]
+                assert isinstance(rs, R.RunStart)
+                self.fleet = FleetState.from_start(rs)
+        if self.fleet is not None:
+            self.fleet.apply(pending)
+            self.fleet.advance(end)
+            self._pictures(end)
+        if (self._bytes >= self.chunk_bytes
+                or time.monotonic() - self._last_flush >= self.flush_s):
+            self.flush()
+
+    def _pictures(self, end: float) -> None:
+        fleet = self.fleet
+        assert fleet is not None
+        t_ns = log_time(end)
+        occ = np.bincount(self._node_pixel, weights=fleet.occupancy,
+                          minlength=len(self._tile_cap))
+        pct = np.where(self._tile_cap > 0, 100.0 * occ / np.maximum(self._tile_cap, 1), 0.0)
+        pct = np.minimum(np.rint(pct), 100).astype(np.uint8).reshape(self._tile_shape)
+        data = fx.grid(t_ns, pct, self.cell_m * self.tiles.size)
+        self._w.add_message(self._occ_ch, t_ns, data, t_ns)
+        self._bytes += len(data)
+        key = end >= self._next_key
+        if key:
+            self._next_key = end + self.keyframe_s
+        moved = False
+        goals: list[tuple[int, Any, bool]] = []
+        gone: list[int] = []
+        at, goal_at, by_state = self._robot_at, self._goal_at, self._by_state
+        for r in sorted(fleet.dirty):
+            cell, state = fleet.cell[r], fleet.state(r)
+            before = at.get(r)
+            if before is None or before != (cell, state):
+                moved = True
+                if before is not None:
+                    del by_state[before[1]][r]
+                if cell is None or state == ARRIVED:
+                    at.pop(r, None)
+                else:
+                    at[r] = (cell, state)
+                    by_state[state][r] = self._scene.points(cell)
+            goal = fleet.goal[r]
+            g = (goal, state == LATE) if goal is not None else None
+            if g != goal_at.get(r):
+                if g is None:
+                    del goal_at[r]
+                    gone.append(r)
+                else:
+                    goal_at[r] = g
+                    goals.append((r, *g))
+        fleet.dirty.clear()
+        if moved or key:
+            pts = {state: list(d.values()) for state, d in by_state.items()}
+            data = self._scene.robots(t_ns, pts)
+            self._w.add_message(self._scene_ch, t_ns, data, t_ns)
+            self._bytes += len(data)
+        if key:
+            goals = [(r, *g) for r, g in sorted(goal_at.items())]
+            gone = []
+        if goals or gone or key:
+            data = self._scene.goals(t_ns, goals, gone, clear=key)
+            self._w.add_message(self._goal_ch, t_ns, data, t_ns)
+            self._bytes += len(data)
+
+    def _log_lines(self, recs: list[R.Record]) -> None:
+        for rec in recs:
+            line = _LOG_LINES[type(rec)](rec)
+            if line is None:
+                continue
+            t_ns = log_time(rec.t)
+            self._w.add_message(self._log_ch, t_ns, fx.log(t_ns, *line), t_ns)
+
+    # -- the file --------------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the operating system."""
+        self._w.flush()  # type: ignore[no-untyped-call]
+        self._bytes = 0
+        self._last_flush = time.monotonic()
+
+    def finish(self, summary: dict[str, Any] | None = None) -> None:
+        """Write what is pending, the summary (as metadata ``summary``) and the index."""
+        if self.finished:
+            return
+        self.close()
+        self.finished = True
+        if summary is not None:
+            self._w.add_metadata("summary", {"json": json.dumps(summary, sort_keys=True)})
+        self._w.finish()  # type: ignore[no-untyped-call]
+        self._file.close()
+
+
+def _fmt_deadline(d: float) -> str:
+    return "no deadline" if not math.isfinite(d) else f"deadline {d:g} s"
+
+
+def _line_arrive(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.Arrive)
+    late = r.late
+    what = {"goal": "reached its goal", "pickup": "picked up", "drop": "dropped off"}[r.leg]
+    return ("warning" if late else "info",
+            f"robot {r.robot} {what} at {list(r.cell)} t={r.t:g} s "
+            f"({'LATE, ' if late else ''}{_fmt_deadline(r.deadline_s)})")
+
+
+def _line_deadlock(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.Deadlock)
+    if r.action == "swap":
+        return None  # routine: two robots pass each other (the batch has them all)
+    level = "error" if r.action == "unresolved" else "info"
+    by = f" by robot {r.by}" if r.by >= 0 else ""
+    return level, f"deadlock of robots {list(r.robots)}: {r.action}{by}"
+
+
+def _line_reroute(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.Reroute)
+    return "info", f"robot {r.robot} rerouted ({r.reason}), {len(r.path)} cells to go"
+
+
+def _line_gridlock(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.Gridlock)
+    return "error", r.message
+
+
+def _line_start(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.RunStart)
+    return "info", (f"run {r.scenario}: {r.robots} robots, seed {r.seed}, planner "
+                    f"{r.planner}, {r.width}x{r.height} map, {r.nodes} nodes")
+
+
+def _line_end(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.RunEnd)
+    return "info", f"run ended ({r.reason}) at t={r.t:g} s after {r.transitions} moves"
+
+
+_LOG_LINES: dict[type[R.Record], Callable[[R.Record], tuple[str, str] | None]] = {
+    R.Arrive: _line_arrive, R.Deadlock: _line_deadlock, R.Reroute: _line_reroute,
+    R.Gridlock: _line_gridlock, R.RunStart: _line_start, R.RunEnd: _line_end,
+}
+
+__all__ = ["McapSink", "default_log_path", "map_text"]
