@@ -123,7 +123,7 @@ def record_schema(cls: type[R.Record]) -> bytes:
         "properties": props,
         "required": list(props),
     }
-    return json.dumps(schema, indent=1).encode()
+    return json.dumps(schema, separators=(",", ":")).encode()
 
 
 _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False).encode

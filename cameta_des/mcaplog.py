@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
@@ -49,10 +50,17 @@ from .scenario import Scenario
 from .tiles import TileGraph
 
 
-def default_log_path(scenario: Scenario, logs: Path = Path("logs")) -> Path:
-    """``logs/<scenario>-<UTC time>.mcap``."""
+def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
+    """``logs/<scenario>-<UTC time>.mcap`` (the folder: ``$CAMETA_DES_LOGS`` if set); a
+    second run within the same second gets ``-2``, ``-3``, ..."""
+    folder = logs if logs is not None else Path(os.environ.get("CAMETA_DES_LOGS", "logs"))
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    return logs / f"{scenario.name}-{stamp}.mcap"
+    path = folder / f"{scenario.name}-{stamp}.mcap"
+    n = 2
+    while path.exists():
+        path = folder / f"{scenario.name}-{stamp}-{n}.mcap"
+        n += 1
+    return path
 
 
 def map_text(grid: GridMap) -> str:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from helpers import ROOT, SHARED, write_map, write_scen
@@ -12,8 +14,12 @@ from helpers import ROOT, SHARED, write_map, write_scen
 EXE = [sys.executable, "-m", "cameta_des.cli.main"]
 
 
-def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+def cli(*args: str, cwd: Path = ROOT, logs: Path | None = None,
+        ) -> subprocess.CompletedProcess[str]:
+    """Run the command line; its default logs go to ``logs`` (a scratch folder if None)."""
+    env = dict(os.environ, CAMETA_DES_LOGS=str(logs or Path(tempfile.mkdtemp()) / "logs"))
+    return subprocess.run([*EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=300,
+                          env=env)
 
 
 def test_run_demo_prints_json_summary(tmp_path: Path) -> None:

@@ -1,0 +1,324 @@
+"""MCAP logs: what is written is what is read, Foxglove-valid, crash-safe, inspectable."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+import yaml
+from helpers import ROOT, SHARED, instance
+from mcap.reader import make_reader
+
+from cameta_des import records as R
+from cameta_des.logformat import EPOCH_NS, foxglove_schema, log_time
+from cameta_des.logreader import LogError, LogReader
+from cameta_des.mcaplog import McapSink
+from cameta_des.runner import prepare, simulate
+from cameta_des.scenario import Scenario, load_scenario, scenario_from_dict
+from cameta_des.sinks import ListSink
+
+EXE = [sys.executable, "-m", "cameta_des.cli.main"]
+
+
+def logged_run(scenario: Scenario, path: Path, chunk_bytes: int = 1 << 14,
+               ) -> tuple[list[R.Record], dict[str, Any]]:
+    """Run with the log (small chunks: many of them) and a list of every record; the log
+    finished with the summary."""
+    prep = prepare(scenario)
+    records = ListSink()
+    log = McapSink(path, scenario, prep.grid, prep.tiles, chunk_bytes=chunk_bytes)
+    result = simulate(scenario, [records, log], prepared=prep)
+    log.finish(result.summary)
+    return records.records, result.summary
+
+
+def read_all(path: Path) -> tuple[list[R.Record], list[str]]:
+    with LogReader(path) as log:
+        return list(log.records()), list(log.problems)
+
+
+# scenarios that between them emit every record kind
+CASES = {
+    "demo": ("scenarios/demo.yaml", ["fleet.lookahead=2", "noise.forced_wait_prob=0.01"]),
+    "lifelong": ("scenarios/lifelong.yaml", []),
+    "warehouse-250": ("scenarios/warehouse-250.yaml", []),
+    "movingai": ("scenarios/movingai-warehouse.yaml", ["tasks.agents=120"]),
+}
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, list[R.Record]]]:
+    folder = tmp_path_factory.mktemp("logs")
+    out = {}
+    for name, (path, sets) in CASES.items():
+        scn = load_scenario(ROOT / path, sets)
+        recs, _ = logged_run(scn, folder / f"{name}.mcap")
+        out[name] = (folder / f"{name}.mcap", recs)
+    return out
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_records_read_back_equal_records_written(
+        logs: dict[str, tuple[Path, list[R.Record]]], name: str) -> None:
+    path, written = logs[name]
+    read, problems = read_all(path)
+    assert problems == []
+    assert len(read) == len(written) and read == written
+
+
+def test_every_record_kind_round_trips(logs: dict[str, tuple[Path, list[R.Record]]],
+                                       tmp_path: Path) -> None:
+    # a gridlock (two robots swapping at cell level) adds the one kind the examples lack
+    jam = instance(tmp_path, [".."], [((0, 0), (1, 0)), ((1, 0), (0, 0))])
+    written, _ = logged_run(jam, tmp_path / "jam.mcap")
+    read, _ = read_all(tmp_path / "jam.mcap")
+    assert read == written
+    kinds = {type(r) for _, recs in logs.values() for r in recs} | {type(r) for r in read}
+    assert kinds == set(R.RECORD_TYPES)
+
+
+def _messages(path: Path) -> Iterator[tuple[str, str, bytes, bytes, int]]:
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            assert schema is not None
+            yield channel.topic, schema.name, schema.data, message.data, message.log_time
+
+
+def test_foxglove_messages_validate_against_the_published_schemas(
+        logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
+    published = {f"foxglove.{n}": json.loads((SHARED / "foxglove-jsonschema" / f"{n}.json")
+                                             .read_text()) for n in ("Grid", "SceneUpdate", "Log")}
+    for name, schema in published.items():  # the package ships the published files unchanged
+        assert json.loads(foxglove_schema(name.split(".")[1])) == schema
+    validators = {name: jsonschema.validators.validator_for(schema)(schema)
+                  for name, schema in published.items()}
+    seen: dict[str, int] = {}
+    for name, (path, _) in logs.items():
+        for topic, schema_name, schema_data, data, _ in _messages(path):
+            if not schema_name.startswith("foxglove."):
+                continue
+            assert json.loads(schema_data) == published[schema_name]
+            seen[topic] = seen.get(topic, 0) + 1
+            # every message of the small runs; of the large ones, the first 40 per topic
+            if name in ("demo", "lifelong") or seen[topic] <= 40:
+                validators[schema_name].validate(json.loads(data))
+    assert set(seen) == {"/map", "/tiles/occupancy", "/robots", "/goals", "/log"}
+
+
+def test_cameta_batches_validate_against_their_own_schemas(
+        logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
+    validators: dict[str, jsonschema.Draft202012Validator] = {}
+    kinds = set()
+    for path, _ in logs.values():
+        for topic, schema_name, schema_data, data, stamp in _messages(path):
+            if not schema_name.startswith("cameta."):
+                continue
+            v = validators.setdefault(schema_name,
+                                      jsonschema.Draft202012Validator(json.loads(schema_data)))
+            batch = json.loads(data)
+            v.validate(batch)
+            assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in batch["t"])
+            kinds.add(topic)
+    assert len(kinds) >= len(R.RECORD_TYPES) - 1  # all but gridlock
+
+
+def test_map_grid_starts_at_the_bottom_left(tmp_path: Path) -> None:
+    rows = ["..@@", "....", "@..."]  # MovingAI row 0 is the top row
+    scn = instance(tmp_path, rows, [((0, 0), (3, 2))])
+    logged_run(scn, tmp_path / "m.mcap")
+    grid = next(json.loads(d) for t, _, _, d, _ in _messages(tmp_path / "m.mcap") if t == "/map")
+    cells = np.frombuffer(base64.b64decode(grid["data"]), dtype=np.uint8)
+    cells = cells.reshape(-1, grid["row_stride"])
+    assert cells.shape == (3, 4) and grid["column_count"] == 4
+    walls = np.array([[c == "@" for c in row] for row in rows])
+    assert ((cells == 100) == walls[::-1]).all()  # data row 0 = the map's last row
+    assert grid["pose"]["position"] == {"x": 0.0, "y": 0.0, "z": 0.0}
+
+
+def test_metadata_attachments_and_summary(logs: dict[str, tuple[Path, list[R.Record]]],
+                                          tmp_path: Path) -> None:
+    scn = load_scenario(ROOT / "scenarios/movingai-warehouse.yaml", ["tasks.agents=30"])
+    _, summary = logged_run(scn, tmp_path / "w.mcap")
+    with LogReader(tmp_path / "w.mcap") as log:
+        run = log.metadata["run"]
+        assert run["scenario"] == scn.name and run["seed"] == str(scn.seed)
+        assert run["planner"] == "astar" and run["log_time_epoch"] == "2000-01-01T00:00:00Z"
+        again = scenario_from_dict(yaml.safe_load(run["scenario_yaml"]))
+        assert again == scn
+        files = {a.name: a.data for a in log.attachments}
+        assert files[Path(str(scn.map.file)).name] == Path(str(scn.map.file)).read_bytes()
+        assert yaml.safe_load(files["scenario.yaml"]) == yaml.safe_load(scn.to_yaml())
+        assert log.summary == json.loads(json.dumps(summary))
+        assert log.complete
+
+
+def test_log_time_is_the_epoch_plus_simulated_time(
+        logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
+    path, written = logs["demo"]
+    with open(path, "rb") as f:
+        stats = make_reader(f).get_summary().statistics  # type: ignore[union-attr]
+    assert stats.message_start_time == EPOCH_NS
+    assert stats.message_end_time == log_time(written[-1].t)
+
+
+def test_seeking_reads_only_the_chunks_it_needs(logs: dict[str, tuple[Path, list[R.Record]]],
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    path, written = logs["lifelong"]
+    with LogReader(path) as log:
+        assert len(log.chunks) >= 2
+        t = written[len(written) * 3 // 4].t
+        reads = []
+        real = log.chunk_records
+        monkeypatch.setattr(log, "chunk_records", lambda ref: reads.append(ref) or real(ref))
+        tail = list(log.records(start=t))
+        assert tail == [r for r in written if r.t >= t]
+        assert len(reads) < len(log.chunks)
+        window = list(log.records(start=100.0, end=200.0))
+        assert window == [r for r in written if 100.0 <= r.t < 200.0]
+
+
+def test_truncated_log_reads_as_a_prefix(logs: dict[str, tuple[Path, list[R.Record]]],
+                                         tmp_path: Path) -> None:
+    path, written = logs["warehouse-250"]
+    data = path.read_bytes()
+    with LogReader(path) as log:
+        n = len(log.chunks)
+        cuts = [log.chunks[n // 4].offset + 20, log.chunks[n // 2].offset + 20,
+                log.chunks[-1].offset + 20]
+    got = []
+    for at in cuts:  # inside a chunk: the ones before it are whole
+        cut = tmp_path / f"cut{at}.mcap"
+        cut.write_bytes(data[:at])
+        read, problems = read_all(cut)
+        assert read == written[:len(read)]
+        assert any("cut off" in p for p in problems)
+        got.append(len(read))
+    assert 0 < got[0] < got[1] < got[2] < len(written)
+
+
+def test_damaged_chunk_is_skipped_and_the_rest_read(
+        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+    path, written = logs["lifelong"]
+    with LogReader(path) as log:
+        chunk = log.chunks[1]
+        lo, hi = chunk.start_ns, chunk.end_ns
+    data = bytearray(path.read_bytes())
+    data[chunk.offset + 9 + 100] ^= 0xFF  # inside the chunk's compressed data
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    read, problems = read_all(bad)
+    assert any("damaged chunk" in p for p in problems)
+    assert 0 < len(read) < len(written)
+    frame = 10**9  # a frame's batches are stamped with its start; its records are 1 s later
+    lost = [r for r in written if lo <= log_time(r.t) < hi + frame]
+    assert 0 < len(written) - len(read) <= len(lost)
+    after = [r for r in written if log_time(r.t) >= hi + frame]
+    assert after and read[-len(after):] == after  # everything after the damage is still there
+
+
+def test_not_an_mcap_file_is_a_clear_error(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello")
+    with pytest.raises(LogError, match="not an MCAP file"):
+        LogReader(junk)
+
+
+def _cli(*args: str, logs: Path) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, CAMETA_DES_LOGS=str(logs))
+    return subprocess.run([*EXE, *args], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=300)
+
+
+def test_run_logs_by_default_with_the_summary_beside(tmp_path: Path) -> None:
+    p = _cli("run", "scenarios/demo.yaml", "--headless", "--json", logs=tmp_path / "logs")
+    assert p.returncode == 0, p.stderr
+    logs = sorted((tmp_path / "logs").glob("demo-*.mcap"))
+    assert len(logs) == 1 and logs[0].name.endswith("Z.mcap")
+    assert json.loads(logs[0].with_suffix(".json").read_text()) == json.loads(p.stdout)
+    p = _cli("run", "scenarios/demo.yaml", "--headless", "--no-log", logs=tmp_path / "logs")
+    assert p.returncode == 0 and len(list((tmp_path / "logs").glob("*.mcap"))) == 1
+    out = tmp_path / "runs" / "a.mcap"
+    p = _cli("run", "scenarios/demo.yaml", "--headless", "--out", str(out), logs=tmp_path)
+    assert p.returncode == 0 and out.is_file() and out.with_suffix(".json").is_file()
+
+
+def test_inspect_reports_and_warns_on_a_cut_file(
+        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+    path, written = logs["demo"]
+    p = _cli("inspect", str(path), "--json", logs=tmp_path)
+    assert p.returncode == 0, p.stderr
+    info = json.loads(p.stdout)
+    assert info["complete"] and info["scenario"] == "demo" and info["seed"] == 7
+    assert info["records"] == len(written) and info["problems"] == []
+    counts = {c["topic"]: c["records"] for c in info["channels"]}
+    assert counts["/cameta/enter"] == sum(isinstance(r, R.Enter) for r in written)
+    assert info["summary"]["arrived"] == 60
+    with LogReader(path) as log:
+        middle = log.chunks[len(log.chunks) // 2].offset + 20
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:middle])
+    p = _cli("inspect", str(cut), logs=tmp_path)
+    assert p.returncode == 0 and "warning" in p.stderr and "did not finish" in p.stdout
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x00" * 100)
+    p = _cli("inspect", str(junk), logs=tmp_path)
+    assert p.returncode == 2 and "not an MCAP file" in p.stderr and "Traceback" not in p.stderr
+
+
+LONG = ["scenarios/lifelong.yaml", "--headless", "--set", "tasks.duration_s=50000",
+        "--set", "run.until_s=50000"]
+
+
+def _start(out: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen([*EXE, "run", *LONG, "--out", str(out)], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_for_chunks(out: Path, size: int = 200_000) -> None:
+    deadline = time.monotonic() + 60
+    while (not out.exists() or out.stat().st_size < size) and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def test_killed_run_leaves_a_readable_prefix(tmp_path: Path) -> None:
+    out = tmp_path / "killed.mcap"
+    proc = _start(out)
+    _wait_for_chunks(out)
+    proc.kill()
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    read, problems = read_all(out)
+    assert len(read) > 1000 and any("cut off" in p for p in problems)
+    # the same run to the same point, in-process: the log holds exactly its first records
+    scn = load_scenario(ROOT / LONG[0], [LONG[3], f"run.until_s={read[-1].t + 1}"])
+    full = ListSink()
+    simulate(scn, [full])
+    assert read == full.records[:len(read)]
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_terminated_run_finishes_its_log(tmp_path: Path, sig: int, code: int) -> None:
+    out = tmp_path / "stopped.mcap"
+    proc = _start(out)
+    _wait_for_chunks(out)
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    assert proc.returncode == code, proc.stderr.read() if proc.stderr else ""
+    with LogReader(out) as log:
+        assert log.complete and log.problems == []
+        summary = log.summary
+        assert summary is not None and summary["end_reason"] == "stopped"
+        records = list(log.records())
+    assert isinstance(records[-1], R.RunEnd) and records[-1].reason == "stopped"
+    assert json.loads(out.with_suffix(".json").read_text()) == summary
