@@ -33,14 +33,23 @@ def peak_rss_mb() -> float:
     return kb / 1024.0 if sys.platform != "darwin" else kb / 1024.0 / 1024.0
 
 
-def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1) -> dict[str, Any]:
-    """Run the standard scenario once, with no sink but the summary; return the figures."""
+def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
+              repeat: int = 5) -> dict[str, Any]:
+    """Run the standard scenario with no sink but the summary; the simulation phase
+    ``repeat`` times on the same plan (the best CPU time is the figure, as ``timeit`` does:
+    the others measure the machine's noise; the median is reported beside it)."""
     wall0 = time.perf_counter()
     scenario = scenario_from_dict(standard_scenario(robots, size, seed))
     prep = prepare(scenario)
     result = simulate(scenario, prepared=prep)
     wall = time.perf_counter() - wall0
+    cpu = [result.sim_cpu_s]
+    for _ in range(repeat - 1):
+        again = simulate(scenario, prepared=prep)
+        assert again.summary["transitions"] == result.summary["transitions"]
+        cpu.append(again.sim_cpu_s)
     s = result.summary
+    best, median = min(cpu), sorted(cpu)[len(cpu) // 2]
     return {
         "scenario": scenario.name,
         "robots": robots,
@@ -51,8 +60,11 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1) -> dict[str, A
         "transitions": s["transitions"],
         "events": s["events"],
         "plan_s": round(prep.plan_s, 3),
-        "sim_cpu_s": round(result.sim_cpu_s, 3),
-        "transitions_per_s": round(s["transitions"] / max(result.sim_cpu_s, 1e-9)),
+        "sim_cpu_s": round(best, 4),
+        "sim_cpu_s_median": round(median, 4),
+        "repeats": len(cpu),
+        "transitions_per_s": round(s["transitions"] / max(best, 1e-9)),
+        "transitions_per_s_median": round(s["transitions"] / max(median, 1e-9)),
         "wall_s": round(wall, 3),
         "peak_rss_mb": round(peak_rss_mb(), 1),
     }

@@ -212,12 +212,13 @@ def bench_sim(
     robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
     size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+    repeat: Annotated[int, typer.Option(min=1, help="Simulation runs (best is the figure).")] = 5,
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """The simulation core on the standard scenario (no logging)."""
     from cameta_des.bench import bench_sim as run_bench
 
-    figures = run_bench(robots, size, seed)
+    figures = run_bench(robots, size, seed, repeat)
     if json_out:
         sys.stdout.write(json.dumps(figures, indent=2) + "\n")
         return

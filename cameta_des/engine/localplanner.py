@@ -124,8 +124,8 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
 
 def _record(world: World, ids: tuple[int, ...], nodes: tuple[int, ...], action: str,
             by: int, retry: bool) -> None:
-    if world.wants(R.Deadlock):
-        world.emit(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
+    if world.on_deadlock is not None:
+        world.on_deadlock(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
 
 
 def _cycle_from(world: World, start: Robot, max_len: int = 4,
@@ -140,15 +140,21 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
         return None  # a cycle ends with a robot queued for start's node
     robots, holders = world.robots, world.holders
     want = start.waiting_for
-    first = [q for h in holders[want]
-             if (q := robots[h]).state == WAITING and q.node == want]
+    cap = world.capacity
+    swap = cap[here] >= 2 and cap[want] >= 2  # both nodes admit two: they may pass
+    first: list[Robot] = []
+    for h in holders[want]:
+        q = robots[h]
+        if q.state == WAITING and q.node == want:
+            if swap and q.waiting_for == here:  # the common case: a swap (what BFS finds)
+                return [start, q]
+            first.append(q)
     if not first:  # nobody standing in the wanted node waits: no cycle through here
         return None
-    cap = world.capacity
-    if cap[here] >= 2 and cap[want] >= 2:  # the common case first: a swap (what BFS finds)
-        for q in first:
-            if q.waiting_for == here:
-                return [start, q]
+    # a longer cycle ends with robots r, q: q waits for start's node and r for q's node
+    waiters = world.waiters
+    if not any(waiters[robots[rid].node] for _, rid in waiters[here]):
+        return None
     parent: dict[int, Robot] = {q.id: start for q in first}
     parent[start.id] = start
     frontier = first

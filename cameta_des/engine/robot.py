@@ -58,8 +58,8 @@ class Robot:
     # per-robot statistics live in the record stream (the summary sink), not here
     __slots__ = (
         "adapted", "ahead", "deadline", "event", "forced", "goal", "handed", "i", "id", "key",
-        "leg", "node", "route", "start", "state", "task", "wait_node", "wait_since",
-        "waiting_for", "world",
+        "leg", "node", "route", "start", "state", "task", "wait_event", "wait_node",
+        "wait_since", "waiting_for", "world",
     )
 
     def __init__(self, world: World, rid: int, start: int, forced: ForcedWaits) -> None:
@@ -77,7 +77,8 @@ class Robot:
         self.waiting_for = -1
         self.wait_since = 0.0
         self.wait_node = -1
-        self.event: Any = None
+        self.event: Any = None  # what it waits on: its wait event, or the idle one
+        self.wait_event: Any = world.env.event()
         self.handed = -1
         self.adapted = (-1.0, 0)  # (time, count) of the local planner's last route changes
         self.task = -1
@@ -94,17 +95,18 @@ class Robot:
     def process(self) -> Generator[Any, Any, None]:
         w = self.world
         env = w.env
-        timeout = env.timeout
         wait_s = w.wait_s
         inv_speed = w.inv_speed
         forced = self.forced
         free, holders = w.free, w.holders  # the tile resources (try_take, inlined)
         rid = self.id
+        # one timeout event re-armed for every node (SimPy's Timeout, without an allocation)
+        step = env.event()
+        step._ok, step._value = True, None
+        schedule = env.schedule
         while True:
             route = self.route
-            if route is None or self.state == ARRIVED:
-                if self.state == ARRIVED:
-                    return
+            if route is None:
                 self.state = IDLE
                 self.event = env.event()
                 yield self.event
@@ -121,10 +123,14 @@ class Robot:
             else:
                 forced.gap -= steps
             if dur > 0.0:
-                yield timeout(dur)
+                step.callbacks = []
+                schedule(step, 1, dur)
+                yield step
                 w.events += 1
             if i == len(nodes) - 1:
                 yield from w.arrive(self)
+                if self.state == ARRIVED:
+                    return
                 continue
             if self.ahead == i:
                 nxt = nodes[i + 1]

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import simpy
+from simpy.events import PENDING
 
 from .. import records as R
 from ..gridmap import GridMap
@@ -90,6 +91,7 @@ class World:
         self._on_conflict = stream.emitter(R.Conflict)
         self._on_wait = stream.emitter(R.Wait)
         self._on_forced = stream.emitter(R.ForcedWait)
+        self.on_deadlock = stream.emitter(R.Deadlock)
         seed = scenario.seed
         p = scenario.noise.forced_wait_prob
         self.robots = [Robot(self, rid, s, ForcedWaits(p, seed * 1_000_003 + rid + 1))
@@ -153,7 +155,8 @@ class World:
         robot.event = None  # not queued (yet)
         if localplanner.break_cycle(self, robot):
             return None
-        ev = robot.event = self.env.event()
+        ev = robot.event = robot.wait_event
+        ev.callbacks, ev._value = [], PENDING  # re-armed: one wait event per robot
         heapq.heappush(self.waiters[node], (robot.key, robot.id))
         localplanner.on_stuck(self, robot)
         return ev
