@@ -7,6 +7,8 @@ import random
 from collections.abc import Generator
 from typing import TYPE_CHECKING, Any
 
+from simpy.events import NORMAL
+
 from ..routing import Route
 
 if TYPE_CHECKING:
@@ -124,7 +126,7 @@ class Robot:
                 forced.gap -= steps
             if dur > 0.0:
                 step.callbacks = []
-                schedule(step, 1, dur)
+                schedule(step, NORMAL, dur)
                 yield step
                 w.events += 1
             if i == len(nodes) - 1:
