@@ -42,6 +42,11 @@ class FleetState:
     def from_start(cls, start: R.RunStart) -> FleetState:
         return cls(start.robots, start.nodes)
 
+    def fold(self, rec: R.Record) -> None:
+        """Fold one record (and set the clock to its time)."""
+        self._handlers[type(rec)](self, rec)
+        self.t = rec.t
+
     def apply(self, records: Iterable[R.Record]) -> None:
         """Fold ``records`` (in the order they were emitted)."""
         handlers = self._handlers

@@ -66,7 +66,6 @@ def run(
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
     from cameta_des.scenario import load_scenario, scenario_from_dict
 
-    del headless  # the dashboard comes with a later release: every run is headless for now
     if (scenario is None) == (map_file is None):
         _fail("give a scenario file or --map FILE (not both)")
     if map_file is None and (scen is not None or agents is not None):
@@ -91,11 +90,12 @@ def run(
         scn = scenario_from_dict(base, source=Path.cwd() / "<command line>", overrides=sets)
     if no_log and out is not None:
         _fail("--out and --no-log do not go together")
-    _run_and_report(scn, out, no_log, summary, json_out)
+    dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
+    _run_and_report(scn, out, no_log, summary, json_out, dashboard)
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,
-                    json_out: bool) -> None:
+                    json_out: bool, dashboard: bool = False) -> None:
     """Run, log, report; SIGINT / SIGTERM stop the run and still finish the log (130 / 143)."""
     import signal
 
@@ -120,11 +120,14 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         if not no_log:
             path = out if out is not None else default_log_path(scn)
             log = McapSink(path, scn, prep.grid, prep.tiles)
-        progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
-        sinks = [s for s in (log, progress) if s is not None]
-        result = simulate(scn, sinks, prepared=prep, switch=switch)
-        if progress is not None:
-            progress.stop()
+        if dashboard:
+            result = _run_with_dashboard(scn, prep, log, switch)
+        else:
+            progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
+            sinks = [s for s in (log, progress) if s is not None]
+            result = simulate(scn, sinks, prepared=prep, switch=switch)
+            if progress is not None:
+                progress.stop()
         if log is not None:
             log.finish(result.summary)
     finally:
@@ -151,6 +154,41 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     if result.summary["gridlock"]:
         typer.echo(f"cameta-des: {result.summary['gridlock_report']}", err=True)
         raise typer.Exit(EXIT_GRIDLOCK)
+
+
+def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any) -> Any:
+    """The live dashboard; the run goes on headless if the user closes it so."""
+    from cameta_des.dashboard import LiveSource, make_dashboard
+
+    source = LiveSource(scn, prep, [log] if log is not None else [],
+                        log.path if log is not None else None, switch=switch)
+    outcome = make_dashboard(source).run()
+    if outcome == "headless":
+        typer.echo("cameta-des: the run goes on without the dashboard …", err=True)
+        source.free_run()
+    elif outcome not in ("done",):
+        source.stop()
+    source.wait()
+    if source.result is None:
+        raise RuntimeError(source.error() or "the run did not finish")
+    return source.result
+
+
+@app.command()
+def replay(
+    log: Annotated[Path, typer.Argument(help="A run log (.mcap).")],
+    speed: Annotated[float, typer.Option(help="Playback speed (simulated s per s).")] = 1.0,
+    paused: Annotated[bool, typer.Option(help="Start paused.")] = False,
+) -> None:
+    """Replay a run log in the dashboard (seek with the arrow keys, g to go to a time)."""
+    from cameta_des.dashboard import LogSource, make_dashboard
+
+    source = LogSource(log)
+    for problem in source.problems:
+        typer.echo(f"cameta-des: warning: {problem}", err=True)
+    if not (sys.stdout.isatty() and sys.stdin.isatty()):
+        _fail("replay needs a terminal (use `cameta-des inspect` for a text report)")
+    make_dashboard(source, speed=speed, paused=paused).run()
 
 
 @app.command()

@@ -1,0 +1,679 @@
+"""The Textual dashboard: one app for a live run and for a replay (it is given a source and
+never asks which kind). A timer advances a playback clock at the chosen speed, takes the
+source's records up to it, folds them into a :class:`DashState` and redraws.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from typing import Any, ClassVar
+
+from rich.table import Table
+from rich.text import Text
+from textual import events
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.screen import ModalScreen
+from textual.strip import Strip
+from textual.widget import Widget
+from textual.widgets import Footer, Input, RichLog, Sparkline, Static
+
+from ..fleet import STATE_NAMES
+from .mapview import GLYPHS, PALETTE, ZOOMS, MapPainter, View
+from .source import Source
+from .state import DashState, Event
+
+SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, math.inf)
+FPS = 20
+MIN_SIZE = (80, 24)
+SUMMARY_KEYS = (
+    "scenario", "seed", "planner", "end_reason", "robots_total", "arrived", "tasks_created",
+    "tasks_done", "makespan_s", "sum_of_costs_s", "deadline_misses", "on_time_rate",
+    "throughput_per_h", "conflicts", "deadlocks", "gridlock", "transitions", "events", "wall_s",
+)
+
+
+def speed_label(speed: float) -> str:
+    return "max" if math.isinf(speed) else f"×{speed:g}"
+
+
+class MapView(Widget):
+    """The map, drawn by a :class:`MapPainter` (which the app shares with the minimap)."""
+
+    DEFAULT_CSS = "MapView { width: 1fr; height: 1fr; }"
+
+    def __init__(self, painter: MapPainter, view: View, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.painter = painter
+        self.view = view
+        self.state: DashState | None = None
+        self._strips: list[Strip] = []
+        self._dirty = True
+        self.frames = 0
+
+    def redraw(self, state: DashState) -> None:
+        """Show ``state`` (painted when the widget next draws, at its size then)."""
+        self.state = state
+        self._dirty = True
+        self.refresh()
+
+    def _paint(self) -> None:
+        cols, rows = self.size.width, self.size.height
+        if self.state is None or cols <= 0 or rows <= 0:
+            self._strips = []
+            return
+        v, state = self.view, self.state
+        if v.follow is not None and state.fleet.cell[v.follow] is not None:
+            self.painter.centre(v, state.fleet.cell[v.follow], cols, rows)  # type: ignore[arg-type]
+        self.painter.clamp(v, cols, rows)
+        self._strips = self.painter.strips(state, v, cols, rows)
+        self._dirty = False
+        self.frames += 1
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._dirty = True
+
+    def lines(self) -> list[Strip]:
+        """The rows on screen (painted now if the state or the size changed)."""
+        if self._dirty or len(self._strips) != self.size.height:
+            self._paint()
+        return self._strips
+
+    def render_line(self, y: int) -> Strip:
+        strips = self.lines()
+        if 0 <= y < len(strips):
+            return strips[y]
+        return Strip.blank(self.size.width)
+
+    def on_click(self, event: events.Click) -> None:
+        cell = self.painter.cell_at(self.view, self.size.width, self.size.height,
+                                    event.x, event.y)
+        app = self.app
+        if cell is not None and isinstance(app, Dashboard):
+            app.select_near(cell)
+
+
+class Minimap(Static):
+    """The whole map, with the viewport's outline, when the map is larger than the view."""
+
+    def __init__(self, painter: MapPainter, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.painter = painter
+
+    def draw(self, state: DashState, view: View, view_cols: int, view_rows: int) -> None:
+        cols, rows = 36, 9
+        small = View(heat=view.heat)
+        strips = self.painter.strips(state, small, cols, rows)
+        z = self.painter.scale(view, view_cols, view_rows)
+        zs = self.painter.scale(small, cols, rows)
+        self.painter.clamp(small, cols, rows)
+        x0 = int((view.x0 - small.x0) * zs)
+        x1 = int((view.x0 + view_cols / z - small.x0) * zs)
+        y0 = int((view.y0 - small.y0) * zs / 2)
+        y1 = int((view.y0 + 2 * view_rows / z - small.y0) * zs / 2)
+        text = Text()
+        for r, strip in enumerate(strips):
+            for seg in strip:
+                text.append(seg.text, seg.style)
+            if r < rows - 1:
+                text.append("\n")
+        # the viewport's outline, in white
+        lines = text.split("\n")
+        xa, xb = max(0, x0), min(cols - 1, x1)
+        for r in range(max(0, y0), min(rows, y1 + 1)):
+            line = lines[r]
+            if r in (y0, y1):
+                line.stylize("on white", xa, xb + 1)
+            for x in (x0, x1):
+                if 0 <= x < cols:
+                    line.stylize("on white", x, x + 1)
+        self.update(Text("\n").join(lines))
+
+
+class HelpScreen(ModalScreen[None]):
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("escape,q,question_mark", "close", "Close")]
+    DEFAULT_CSS = """
+    HelpScreen { align: center middle; }
+    #help { width: 72; height: auto; border: round $accent; background: $panel; padding: 1 2; }
+    """
+
+    def __init__(self, seekable: bool) -> None:
+        super().__init__()
+        self.seekable = seekable
+
+    def compose(self) -> ComposeResult:
+        rows = [
+            ("space", "pause / resume"), ("+ / -", "speed ×0.25 … ×256, max"),
+            (".", "one step (1 s) while paused"), ("h", "tile-occupancy heat overlay"),
+            ("o", "show every robot's goal"), ("[ / ]", "select the previous / next robot"),
+            ("r", "select a robot by id (or click it)"), ("f", "follow the selected robot"),
+            ("z", "zoom: fit, 1:1, ×2, ×4"), ("w a s d", "pan"),
+            ("/", "filter the event log (kind and/or robot id)"), ("q", "quit"),
+        ]
+        if self.seekable:
+            rows += [("← / →", "seek 1 s (shift: 10 s)"), ("home / end", "start / end"),
+                     ("g", "go to a time")]
+        else:
+            rows += [("x", "close the dashboard; the run goes on to the end, headless")]
+        table = Table.grid(padding=(0, 2))
+        for k, v in rows:
+            table.add_row(Text(k, style="bold"), v)
+        legend = Text("robots: ")
+        for state, glyph in GLYPHS.items():
+            legend.append(f"{glyph} {STATE_NAMES[state]}  ",
+                          style=PALETTE[11 + state])
+        yield Vertical(Static(Text("cameta-des dashboard — keys", style="bold")),
+                       Static(table), Static(legend), id="help")
+
+    def action_close(self) -> None:
+        self.dismiss(None)
+
+
+class AskScreen(ModalScreen[str | None]):
+    """A one-line question (a time to go to, a robot, an event filter)."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "cancel", "Cancel")]
+    DEFAULT_CSS = """
+    AskScreen { align: center middle; }
+    #ask { width: 60; height: auto; border: round $accent; background: $panel; padding: 0 1; }
+    """
+
+    def __init__(self, prompt: str, value: str = "") -> None:
+        super().__init__()
+        self.prompt, self.value = prompt, value
+
+    def compose(self) -> ComposeResult:
+        yield Vertical(Static(self.prompt), Input(value=self.value, id="answer"), id="ask")
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        self.dismiss(event.value)
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
+
+
+class QuitScreen(ModalScreen[str | None]):
+    """Quitting while a live run is still going."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("s", "choose('stop')", "Stop the run"),
+        Binding("c", "choose('headless')", "Go on headless"),
+        Binding("escape", "choose('')", "Back"),
+    ]
+    DEFAULT_CSS = """
+    QuitScreen { align: center middle; }
+    #quit { width: 64; height: auto; border: round $warning; background: $panel; padding: 1 2; }
+    """
+
+    def compose(self) -> ComposeResult:
+        yield Static("The run is not over.\n\n[b]s[/b]  stop it now (the log and summary are "
+                     "kept)\n[b]c[/b]  close the dashboard and let it run to the end\n"
+                     "[b]esc[/b] back to the dashboard", id="quit")
+
+    def action_choose(self, what: str) -> None:
+        self.dismiss(what or None)
+
+
+class ResultsScreen(ModalScreen[None]):
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("q", "app.quit_now", "Quit"),
+                                             Binding("escape", "close", "Back")]
+    DEFAULT_CSS = """
+    ResultsScreen { align: center middle; }
+    #results { width: 70; height: auto; max-height: 90%; border: round $success;
+               background: $panel; padding: 1 2; }
+    """
+
+    def __init__(self, summary: dict[str, Any] | None, log: str | None,
+                 error: str | None) -> None:
+        super().__init__()
+        self.summary, self.log_path, self.error = summary, log, error
+
+    def compose(self) -> ComposeResult:
+        table = Table(show_header=False, box=None)
+        table.add_column(style="bold")
+        table.add_column(justify="right")
+        for k in SUMMARY_KEYS:
+            if self.summary is not None and k in self.summary:
+                v = self.summary[k]
+                table.add_row(k, f"{v:,.3f}" if isinstance(v, float) else str(v))
+        parts: list[Any] = [Static(Text("Run finished — summary", style="bold"))]
+        if self.error:
+            parts.append(Static(Text(f"error: {self.error}", style="bold red")))
+        if self.summary is None:
+            parts.append(Static("no summary (the run did not finish)"))
+        else:
+            parts.append(Static(table))
+        if self.summary is not None and self.summary.get("gridlock_report"):
+            parts.append(Static(Text(self.summary["gridlock_report"], style="red")))
+        parts.append(Static(f"log: {self.log_path}" if self.log_path else "log: none"))
+        parts.append(Static(Text("q quit · esc back to the dashboard", style="dim")))
+        yield Vertical(*parts, id="results")
+
+    def action_close(self) -> None:
+        self.dismiss(None)
+
+
+class Dashboard(App[str]):
+    """Watch a run or a replay. Returns how it ended: "done", "quit", "stopped",
+    "headless"."""
+
+    TITLE = "cameta-des"
+    CSS = """
+    Screen { layout: vertical; }
+    #top { height: 1; background: $boost; }
+    #main { height: 1fr; }
+    #side { width: 50; }
+    #side Static { margin: 0 0 0 1; }
+    .panel-title { color: $accent; text-style: bold; }
+    #events { height: 7; border-top: solid $primary-darken-2; }
+    Sparkline { height: 1; margin: 0 1; }
+    #minimap { height: 9; }
+    #small { display: none; height: 100%; content-align: center middle; }
+    """
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("space", "pause", "Pause/run"),
+        Binding("plus,equals_sign", "faster", "Faster"),
+        Binding("minus", "slower", "Slower"),
+        Binding("full_stop", "step", "Step"),
+        Binding("h", "heat", "Heat"),
+        Binding("o", "goals", "Goals", show=False),
+        Binding("f", "follow", "Follow"),
+        Binding("z", "zoom", "Zoom"),
+        Binding("slash", "filter", "Filter"),
+        Binding("r", "pick", "Robot", show=False),
+        Binding("left_square_bracket", "select(-1)", "Prev robot", show=False),
+        Binding("right_square_bracket", "select(1)", "Next robot", show=False),
+        Binding("w", "pan(0,-1)", "Pan", show=False),
+        Binding("a", "pan(-1,0)", show=False),
+        Binding("s", "pan(0,1)", show=False),
+        Binding("d", "pan(1,0)", show=False),
+        Binding("left", "seek(-1)", "-1 s", show=False),
+        Binding("right", "seek(1)", "+1 s", show=False),
+        Binding("shift+left", "seek(-10)", show=False),
+        Binding("shift+right", "seek(10)", show=False),
+        Binding("home", "seek_to('start')", show=False),
+        Binding("end", "seek_to('end')", show=False),
+        Binding("g", "goto", "Go to", show=False),
+        Binding("x", "headless", "Headless", show=False),
+        Binding("question_mark", "help", "Help"),
+        Binding("q", "quit_dashboard", "Quit"),
+    ]
+
+    def __init__(self, source: Source, speed: float = 1.0, paused: bool = False,
+                 wall_clock: bool = True) -> None:
+        super().__init__()
+        self.source = source
+        scene = source.scene
+        self.painter = MapPainter(scene)
+        self.view = View()
+        self.state = DashState(scene.robots, scene.tiles.n_nodes, scene.lifelong)
+        self.clock = 0.0
+        self.speed = speed
+        self.paused = paused
+        self.filter_text = ""
+        self.results_shown = False
+        self.outcome = "quit"
+        self.wall_clock = wall_clock  # tests drive the clock with .tick(dt) instead
+        self._last = time.monotonic()
+        self._events_seen = 0
+
+    # -- layout ------------------------------------------------------------------------------------
+    def compose(self) -> ComposeResult:
+        yield Static(id="top")
+        with Horizontal(id="main"):
+            yield MapView(self.painter, self.view, id="map")
+            with Vertical(id="side"):
+                yield Static(classes="panel-title", id="t-fleet")
+                yield Static(id="fleet")
+                yield Static("arrived (green) and waiting (orange) over time",
+                             classes="panel-title")
+                yield Sparkline([0], id="spark-arrived", max_color="#3ddc5a")
+                yield Sparkline([0], id="spark-waiting", max_color="#ff9f1a")
+                yield Static("robot", classes="panel-title", id="t-robot")
+                yield Static(id="robot")
+                yield Static("latest dispatches", classes="panel-title")
+                yield Static(id="dispatch")
+                yield Minimap(self.painter, id="minimap")
+        events_log = RichLog(id="events", max_lines=500, wrap=False, markup=False)
+        events_log.can_focus = False  # the keys belong to the dashboard
+        yield events_log
+        yield Static(id="small")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.set_interval(1 / FPS, self._on_timer)
+        self._check_size()
+        self._redraw()
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._check_size()
+
+    def _check_size(self) -> None:
+        w, h = self.size.width, self.size.height
+        small = w < MIN_SIZE[0] or h < MIN_SIZE[1]
+        box = self.query_one("#small", Static)
+        box.display = small
+        for wid in ("#top", "#main", "#events"):
+            self.query_one(wid).display = not small
+        if small:
+            box.update(f"The terminal is too small for the dashboard: it needs at least "
+                       f"{MIN_SIZE[0]} × {MIN_SIZE[1]}, this one is {w} × {h}.\n"
+                       "Make it larger, or press q to quit.")
+
+    # -- the clock ---------------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        dt, self._last = now - self._last, now
+        if self.wall_clock:
+            self.tick(dt)
+
+    @property
+    def _end_time(self) -> float:
+        return self.source.end_time()
+
+    def tick(self, dt: float) -> None:
+        """Advance the playback clock by ``dt`` wall seconds at the current speed."""
+        src = self.source
+        if not self.paused and not self.results_shown:
+            target = src.available() if math.isinf(self.speed) else self.clock + dt * self.speed
+            self._play_to(min(target, src.available(), self._end_time))
+        src.playhead(self.clock)
+        if not self.results_shown and self._at_end():
+            self.results_shown = True
+            self.outcome = "done"
+            self.push_screen(ResultsScreen(src.summary(), self._log_path(), src.error()))
+        self._redraw()
+
+    def _play_to(self, t: float) -> None:
+        self.state.apply(self.source.take(t))
+        if math.isinf(t):  # everything that is left: the clock goes to the last record
+            self.clock = max(self.clock, self.state.t)
+        else:
+            self.clock = max(self.clock, t)
+        self.state.advance(self.clock)
+
+    def _at_end(self) -> bool:
+        src = self.source
+        if not src.finished():
+            return False
+        return (self.clock >= src.end_time() and self.state.ended is not None) \
+            or src.error() is not None
+
+    def _log_path(self) -> str | None:
+        p = self.source.scene.log_path
+        return str(p) if p is not None else None
+
+    # -- drawing -----------------------------------------------------------------------------------
+    def _redraw(self) -> None:
+        if self.query_one("#small").display:
+            return
+        st = self.state
+        mapw = self.query_one(MapView)
+        mapw.redraw(st)
+        scene = self.source.scene
+        status = ("finished", "bold") if self.results_shown else (
+            ("PAUSED", "bold yellow") if self.paused else ("playing", "green"))
+        err = self.source.error()
+        zoom = "fit" if self.view.zoom == "fit" else f"×{self.view.zoom:g}"
+        top = Text.assemble(
+            ("cameta-des ", "bold"), (scene.label, "cyan"),
+            f"   t = {self.clock:.1f} s   {speed_label(self.speed)}   ", status,
+            f"   zoom {zoom}", ("   heat" if self.view.heat else ""),
+            (f"   following #{self.view.follow}" if self.view.follow is not None else ""),
+            (f"   error: {err}" if err else "", "bold red"))
+        self.query_one("#top", Static).update(top)
+        c = st.counts()
+        self.query_one("#t-fleet", Static).update(
+            f"fleet: {scene.robots} robots · {st.records:,} records")
+        lines = [
+            f"moving {c['moving']:>5}  waiting {c['waiting']:>5}  forced {c['forced']:>4}",
+            f"late   {c['late']:>5}  arrived {c['arrived']:>5}  idle   {c['idle']:>4}",
+            f"conflicts {st.conflicts:>7,}   deadlocks {st.deadlocks:>6,}",
+            f"deadline misses {st.misses:>5,}",
+        ]
+        if scene.lifelong:
+            rate = st.on_time_rate()
+            lines.append(f"tasks {st.tasks_done:,}/{st.tasks_created:,} done · on time "
+                         f"{'-' if rate is None else f'{100 * rate:.1f} %'}")
+            lines.append(f"throughput {st.throughput_per_h():,.1f} /h")
+        else:
+            lines.append(f"makespan so far {st.makespan_s:,.1f} s")
+            lines.append(f"sum of costs {st.sum_of_costs_s:,.1f} s")
+        if st.gridlock:
+            lines.append(f"GRIDLOCK: {st.gridlock[:80]}")
+        self.query_one("#fleet", Static).update("\n".join(lines))
+        hist = st.history[-120:] or [(0.0, 0, 0)]
+        self.query_one("#spark-arrived", Sparkline).data = [h[1] for h in hist]
+        self.query_one("#spark-waiting", Sparkline).data = [h[2] for h in hist]
+        self.query_one("#robot", Static).update(self._robot_text())
+        self.query_one("#dispatch", Static).update(self._dispatch_text())
+        mini = self.query_one(Minimap)
+        z = self.painter.scale(self.view, mapw.size.width, mapw.size.height)
+        larger = (self.painter.width * z > mapw.size.width
+                  or self.painter.height * z > 2 * mapw.size.height)
+        mini.display = larger
+        if larger:
+            mini.draw(st, self.view, mapw.size.width, mapw.size.height)
+        self._update_events()
+
+    def _robot_text(self) -> str:
+        r = self.view.selected
+        st = self.state
+        if r is None:
+            return "none selected: press [ ] or r, or click one"
+        s = st.stories[r]
+        f = st.fleet
+        cell = f.cell[r]
+        state = STATE_NAMES[f.state(r)]
+        eta = s.dispatched_s + s.naive_eta_s if not math.isnan(s.naive_eta_s) else math.nan
+        left = "-"
+        if cell is not None and s.path and cell in s.path:
+            left = str(len(s.path) - 1 - s.path.index(cell))
+        arrival = f"{s.arrival_s:.1f} s" if s.arrival_s is not None else "-"
+        deadline = f"{s.deadline_s:.1f} s" if math.isfinite(s.deadline_s) else "none"
+        return "\n".join([
+            f"#{r} {state} at {list(cell) if cell else '-'}, goal "
+            f"{list(s.goal) if s.goal else '-'}",
+            f"route {len(s.path)} cells ({left} to go), priority {s.priority:.1f}",
+            f"naive ETA {eta:.1f} s, arrived {arrival}, TC {deadline}",
+            f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}, "
+            f"reroutes {s.reroutes}",
+        ])
+
+    def _dispatch_text(self) -> str:
+        recent = list(self.state.dispatches)[-4:]
+        if not recent:
+            return "-"
+        out = []
+        for d in reversed(recent):
+            dl = f"{d.deadline_s:.0f}" if math.isfinite(d.deadline_s) else "∞"
+            out.append(f"{d.t:6.1f} #{d.robot:<4} {list(d.goal)!s:<10} "
+                       f"ETA {d.t + d.naive_eta_s:6.1f} TC {dl}")
+        return "\n".join(out)
+
+    def _matches(self, e: Event) -> bool:
+        text = self.filter_text.strip().lower()
+        if not text:
+            return True
+        for word in text.split():
+            key, _, value = word.partition(":")
+            if not value:
+                key, value = ("robot", key) if key.isdigit() else ("kind", key)
+            if key == "robot" and (not value.isdigit() or int(value) not in e.robots):
+                return False
+            if key == "kind" and value not in e.kind:
+                return False
+        return True
+
+    def _update_events(self, rebuild: bool = False) -> None:
+        log = self.query_one("#events", RichLog)
+        st = self.state
+        new = st.events_total - self._events_seen
+        if rebuild or new < 0:
+            log.clear()
+            new = len(st.events)
+        fresh = list(itertools.islice(st.events, max(0, len(st.events) - new), None))
+        for e in fresh:
+            if self._matches(e):
+                who = ",".join(map(str, e.robots[:4])) + ("…" if len(e.robots) > 4 else "")
+                log.write(Text.assemble((f"{e.t:9.1f} ", "dim"), (f"{e.kind:<12}", "cyan"),
+                                        (f"{who:<16} ", "bold"), e.text))
+        self._events_seen = st.events_total
+
+    # -- actions -----------------------------------------------------------------------------
+    def action_pause(self) -> None:
+        self.paused = not self.paused
+        self._redraw()
+
+    def action_faster(self) -> None:
+        i = SPEEDS.index(self.speed) if self.speed in SPEEDS else 2
+        self.speed = SPEEDS[min(i + 1, len(SPEEDS) - 1)]
+        self._redraw()
+
+    def action_slower(self) -> None:
+        i = SPEEDS.index(self.speed) if self.speed in SPEEDS else 2
+        self.speed = SPEEDS[max(i - 1, 0)]
+        self._redraw()
+
+    def action_step(self) -> None:
+        if self.paused:
+            self._play_to(min(self.clock + 1.0, self.source.available(), self._end_time))
+            self._redraw()
+
+    def action_heat(self) -> None:
+        self.view.heat = not self.view.heat
+        self._redraw()
+
+    def action_goals(self) -> None:
+        self.view.goals = not self.view.goals
+        self._redraw()
+
+    def action_zoom(self) -> None:
+        i = ZOOMS.index(self.view.zoom) if self.view.zoom in ZOOMS else 0
+        self.view.zoom = ZOOMS[(i + 1) % len(ZOOMS)]
+        self._redraw()
+
+    def action_pan(self, dx: int, dy: int) -> None:
+        m = self.query_one(MapView)
+        z = self.painter.scale(self.view, m.size.width, m.size.height)
+        self.view.follow = None
+        self.view.x0 += dx * m.size.width / z / 4
+        self.view.y0 += dy * 2 * m.size.height / z / 4
+        self._redraw()
+
+    def action_follow(self) -> None:
+        v = self.view
+        if v.follow is not None:
+            v.follow = None
+        elif v.selected is not None:
+            v.follow = v.selected
+            if v.zoom == "fit":
+                v.zoom = 2.0
+        else:
+            self.notify("select a robot first ([ ] r or click)")
+        self._redraw()
+
+    def action_select(self, step: int) -> None:
+        n = self.source.scene.robots
+        if n == 0:
+            return
+        r = self.view.selected
+        self.view.selected = (0 if step > 0 else n - 1) if r is None else (r + step) % n
+        if self.view.follow is not None:
+            self.view.follow = self.view.selected
+        self._redraw()
+
+    def select_near(self, cell: tuple[int, int]) -> None:
+        best, dist = None, 3.0
+        for r, c in enumerate(self.state.fleet.cell):
+            if c is not None:
+                d = abs(c[0] - cell[0]) + abs(c[1] - cell[1])
+                if d < dist:
+                    best, dist = r, d
+        if best is not None:
+            self.view.selected = best
+            self._redraw()
+
+    def action_pick(self) -> None:
+        def chosen(value: str | None) -> None:
+            if value and value.strip().isdigit() and int(value) < self.source.scene.robots:
+                self.view.selected = int(value)
+            elif value:
+                self.notify(f"no robot {value!r} (0 … {self.source.scene.robots - 1})",
+                            severity="warning")
+            self._redraw()
+        self.push_screen(AskScreen("robot id:"), chosen)
+
+    def action_filter(self) -> None:
+        def chosen(value: str | None) -> None:
+            if value is not None:
+                self.filter_text = value
+                self._update_events(rebuild=True)
+        self.push_screen(AskScreen("filter events: a kind (conflict, deadlock, arrive, …) "
+                                   "and/or a robot id; empty: all", self.filter_text), chosen)
+
+    def action_seek(self, delta: float) -> None:
+        self.seek(self.clock + delta)
+
+    def action_seek_to(self, where: str) -> None:
+        self.seek(0.0 if where == "start" else self._end_time)
+
+    def seek(self, t: float) -> None:
+        if not self.source.seekable:
+            return
+        t = min(max(t, 0.0), self._end_time)
+        self.state = self.source.seek(t)
+        self.clock = t
+        if t < self._end_time:
+            self.results_shown = False
+        self._update_events(rebuild=True)
+        self._redraw()
+
+    def action_goto(self) -> None:
+        if not self.source.seekable:
+            return
+
+        def chosen(value: str | None) -> None:
+            if value is None:
+                return
+            try:
+                self.seek(float(value))
+            except ValueError:
+                self.notify(f"not a time in seconds: {value!r}", severity="warning")
+        self.push_screen(AskScreen(f"go to time (0 … {self._end_time:g} s):"), chosen)
+
+    def action_help(self) -> None:
+        self.push_screen(HelpScreen(self.source.seekable))
+
+    def action_headless(self) -> None:
+        if not self.source.seekable and not self.source.finished():
+            self.outcome = "headless"
+            self.exit("headless")
+
+    def action_quit_dashboard(self) -> None:
+        if self.source.seekable or self.source.finished():
+            self.exit(self.outcome)
+            return
+
+        def chosen(what: str | None) -> None:
+            if what == "stop":
+                self.source.stop()
+                self.exit("stopped")
+            elif what == "headless":
+                self.exit("headless")
+        self.push_screen(QuitScreen(), chosen)
+
+    def action_quit_now(self) -> None:
+        self.exit(self.outcome)
+
+
+def make_dashboard(source: Source, speed: float = 1.0, paused: bool = False,
+                   wall_clock: bool = True) -> Dashboard:
+    """The dashboard app for ``source`` (a live run or a log)."""
+    return Dashboard(source, speed, paused, wall_clock)
+
+
+__all__ = ["SPEEDS", "Dashboard", "make_dashboard"]

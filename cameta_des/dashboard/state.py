@@ -1,0 +1,235 @@
+"""What the dashboard shows, folded from the record stream: the fleet, the running figures,
+their history, the latest dispatches and events, and each robot's story so far.
+
+The same fold serves a live run and a replay, so both show the same thing at the same time.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from .. import records as R
+from ..fleet import STATE_NAMES, FleetState
+from ..types import Cell
+
+HISTORY_S = 1.0  # one history sample per simulated second
+EVENTS_KEPT = 2000
+DISPATCHES_KEPT = 50
+
+
+@dataclass
+class RobotStory:
+    """One robot as the records tell it."""
+
+    task: int = -1
+    start: Cell | None = None
+    goal: Cell | None = None
+    path: tuple[Cell, ...] = ()
+    naive_eta_s: float = math.nan
+    dispatched_s: float = math.nan
+    deadline_s: float = math.inf
+    priority: float = math.nan
+    arrival_s: float | None = None
+    waits: int = 0
+    wait_s: float = 0.0
+    conflicts: int = 0
+    reroutes: int = 0
+    forced_waits: int = 0
+
+
+@dataclass
+class Event:
+    t: float
+    kind: str
+    robots: tuple[int, ...]
+    text: str
+
+
+@dataclass
+class DashState:
+    """Everything on screen at simulated time ``t``."""
+
+    robots: int
+    nodes: int
+    lifelong: bool
+    fleet: FleetState = field(init=False)
+    t: float = 0.0
+    started: R.RunStart | None = None
+    ended: R.RunEnd | None = None
+    arrived: int = 0
+    waiting: int = 0
+    makespan_s: float = 0.0
+    sum_of_costs_s: float = 0.0
+    conflicts: int = 0
+    deadlocks: int = 0
+    misses: int = 0
+    tasks_created: int = 0
+    tasks_done: int = 0
+    tasks_on_time: int = 0
+    gridlock: str | None = None
+    history: list[tuple[float, int, int]] = field(default_factory=list)  # (t, arrived, waiting)
+    events: deque[Event] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))
+    dispatches: deque[R.Dispatch] = field(default_factory=lambda: deque(maxlen=DISPATCHES_KEPT))
+    stories: list[RobotStory] = field(default_factory=list)
+    records: int = 0
+    events_total: int = 0
+    _next_sample: float = 0.0
+    _task_released: dict[int, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.fleet = FleetState(self.robots, self.nodes)
+        self.stories = [RobotStory() for _ in range(self.robots)]
+
+    @classmethod
+    def from_start(cls, start: R.RunStart) -> DashState:
+        state = cls(start.robots, start.nodes, start.task_kind == "lifelong")
+        return state
+
+    # -- folding ---------------------------------------------------------------------------------
+    def apply(self, records: Iterable[R.Record]) -> None:
+        """Fold records in stream order."""
+        recs = list(records)
+        if not recs:
+            return
+        handlers = self._handlers
+        fold = self.fleet.fold
+        for rec in recs:
+            if rec.t >= self._next_sample:
+                self._sample(rec.t)
+            fold(rec)
+            handler = handlers.get(type(rec))
+            if handler is not None:
+                handler(self, rec)
+        self.records += len(recs)
+        self.t = max(self.t, recs[-1].t)
+
+    def advance(self, t: float) -> None:
+        """The clock is at ``t`` (no record since the last): samples and time-driven states."""
+        if t >= self._next_sample:
+            self._sample(t)
+        self.fleet.advance(t)
+        self.t = max(self.t, t)
+        self.fleet.t = self.t
+
+    def _sample(self, t: float) -> None:
+        while self._next_sample <= t:
+            self.history.append((self._next_sample, self.arrived, self.waiting))
+            self._next_sample += HISTORY_S
+
+    def _event(self, rec: R.Record, robots: tuple[int, ...], text: str) -> None:
+        self.events.append(Event(rec.t, rec.kind, robots, text))
+        self.events_total += 1
+
+    def _start(self, rec: R.RunStart) -> None:
+        self.started = rec
+        self._event(rec, (), f"run {rec.scenario}: {rec.robots} robots, planner {rec.planner}")
+
+    def _end(self, rec: R.RunEnd) -> None:
+        self.ended = rec
+        self._event(rec, (), f"run ended: {rec.reason}")
+
+    def _dispatch(self, rec: R.Dispatch) -> None:
+        s = self.stories[rec.robot]
+        s.task, s.goal, s.path = rec.task, rec.goal, rec.path
+        if s.start is None:
+            s.start = rec.start
+        s.naive_eta_s, s.dispatched_s = rec.naive_eta_s, rec.t
+        s.deadline_s, s.priority = rec.deadline_s, rec.priority
+        self.dispatches.append(rec)
+        self._event(rec, (rec.robot,), f"dispatch {rec.leg} -> {list(rec.goal)}, naive ETA "
+                    f"{rec.t + rec.naive_eta_s:.1f} s")
+
+    def _conflict(self, rec: R.Conflict) -> None:
+        self.conflicts += 1
+        self.waiting += 1
+        self.stories[rec.robot].conflicts += 1
+        self._event(rec, (rec.robot, *rec.blockers),
+                    f"waits for node {rec.node} (held by {', '.join(map(str, rec.blockers))})")
+
+    def _wait(self, rec: R.Wait) -> None:
+        self.waiting -= 1
+        s = self.stories[rec.robot]
+        s.waits += 1
+        s.wait_s += rec.duration_s
+
+    def _forced(self, rec: R.ForcedWait) -> None:
+        self.stories[rec.robot].forced_waits += rec.count
+        self._event(rec, (rec.robot,), f"forced wait x{rec.count} ({rec.duration_s:g} s)")
+
+    def _deadlock(self, rec: R.Deadlock) -> None:
+        self.deadlocks += rec.new
+        by = f" by robot {rec.by}" if rec.by >= 0 else ""
+        self._event(rec, rec.robots, f"deadlock {rec.action}{by}")
+
+    def _reroute(self, rec: R.Reroute) -> None:
+        s = self.stories[rec.robot]
+        s.reroutes += 1
+        s.path = rec.path
+        self._event(rec, (rec.robot,), f"rerouted ({rec.reason})")
+
+    def _task(self, rec: R.TaskCreated) -> None:
+        self.tasks_created += 1
+        self._task_released[rec.task] = rec.t
+
+    def _arrive(self, rec: R.Arrive) -> None:
+        s = self.stories[rec.robot]
+        late = rec.late
+        if rec.leg == "goal":
+            self.arrived += 1
+            s.arrival_s = rec.t
+            self.makespan_s = max(self.makespan_s, rec.t)
+            self.sum_of_costs_s += rec.t
+            self.misses += late
+        elif rec.leg == "drop":
+            self.tasks_done += 1
+            self.tasks_on_time += not late
+            self.misses += late
+            self.makespan_s = max(self.makespan_s, rec.t)
+            self.sum_of_costs_s += rec.t - self._task_released.get(rec.task, rec.t)
+        self._event(rec, (rec.robot,), f"{rec.leg} reached{' LATE' if late else ''}")
+
+    def _gridlock(self, rec: R.Gridlock) -> None:
+        self.gridlock = rec.message
+        self._event(rec, rec.waiting, rec.message)
+
+    _handlers: ClassVar[dict[type, Callable[[DashState, Any], None]]] = {
+        R.RunStart: _start, R.RunEnd: _end, R.Dispatch: _dispatch, R.Conflict: _conflict,
+        R.Wait: _wait, R.ForcedWait: _forced, R.Deadlock: _deadlock, R.Reroute: _reroute,
+        R.TaskCreated: _task, R.Arrive: _arrive, R.Gridlock: _gridlock,
+    }
+
+    # -- reading -----------------------------------------------------------------------------------
+    def counts(self) -> dict[str, int]:
+        return self.fleet.counts()
+
+    def throughput_per_h(self) -> float:
+        return self.tasks_done * 3600.0 / self.t if self.t > 0 else 0.0
+
+    def on_time_rate(self) -> float | None:
+        return self.tasks_on_time / self.tasks_done if self.tasks_done else None
+
+    def copy(self) -> DashState:
+        """An independent copy (replay keeps some, to seek quickly)."""
+        return copy.deepcopy(self)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What is on screen, comparable between a live run and its replay."""
+        f = self.fleet
+        return {
+            "t": self.t, "cells": list(f.cell), "states": [STATE_NAMES[f.state(r)]
+                                                          for r in range(self.robots)],
+            "occupancy": list(f.occupancy), "arrived": self.arrived, "waiting": self.waiting,
+            "makespan_s": self.makespan_s, "sum_of_costs_s": self.sum_of_costs_s,
+            "conflicts": self.conflicts, "deadlocks": self.deadlocks, "misses": self.misses,
+            "tasks_done": self.tasks_done, "history": list(self.history),
+            "events": [(e.t, e.kind, e.robots, e.text) for e in self.events],
+            "stories": [vars(s) for s in self.stories],
+        }
+
+
+__all__ = ["DashState", "Event", "RobotStory"]

@@ -1,0 +1,385 @@
+"""The dashboard, driven by Textual's pilot: every control, on a live run and on a replay.
+
+The app's clock is driven by hand (``wall_clock=False`` and ``app.tick(dt)``), so each test
+knows what simulated time the screen shows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from helpers import ROOT
+
+from cameta_des import records as R
+from cameta_des.dashboard import DashState, LiveSource, LogSource, make_dashboard
+from cameta_des.dashboard.app import (
+    SPEEDS,
+    AskScreen,
+    HelpScreen,
+    MapView,
+    QuitScreen,
+    ResultsScreen,
+)
+from cameta_des.dashboard.source import Source
+from cameta_des.mcaplog import McapSink
+from cameta_des.runner import prepare, simulate
+from cameta_des.scenario import Scenario, load_scenario
+
+SIZE = (120, 40)
+
+
+def demo(*sets: str) -> Scenario:
+    return load_scenario(ROOT / "scenarios/demo.yaml", list(sets))
+
+
+@pytest.fixture(scope="module")
+def demo_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("dash") / "demo.mcap"
+    scn = demo()
+    prep = prepare(scn)
+    log = McapSink(path, scn, prep.grid, prep.tiles)
+    result = simulate(scn, [log], prepared=prep)
+    log.finish(result.summary)
+    return path
+
+
+def live(scn: Scenario | None = None) -> LiveSource:
+    scn = scn or demo()
+    return LiveSource(scn, prepare(scn))
+
+
+def sources(demo_log: Path) -> Iterator[Source]:
+    yield live()
+    yield LogSource(demo_log)
+
+
+# -- the clock -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_space_pauses_and_speed_keys_scale_the_clock(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        _settle(app, src)
+        app.tick(2.0)
+        assert app.clock == pytest.approx(2.0)
+        await pilot.press("space")
+        assert app.paused
+        app.tick(5.0)
+        assert app.clock == pytest.approx(2.0)
+        await pilot.press("space", "plus", "plus")
+        assert app.speed == 4.0
+        app.tick(1.0)
+        assert app.clock == pytest.approx(6.0)
+        await pilot.press("minus", "minus", "minus", "minus", "minus")
+        assert app.speed == SPEEDS[0] == 0.25
+        for _ in range(len(SPEEDS)):
+            await pilot.press("plus")
+        assert app.speed == float("inf")
+        src.stop()
+
+
+def _settle(app: Any, src: Source, t: float = 10.0) -> None:
+    """A live source runs ahead in its thread; wait until it has records for ``t``."""
+    import time
+
+    deadline = time.monotonic() + 30
+    while src.available() < t and not src.finished() and time.monotonic() < deadline:
+        src.playhead(t)
+        time.sleep(0.01)
+
+
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_step_moves_one_second_only_while_paused(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        _settle(app, src)
+        await pilot.press("full_stop")
+        assert app.clock == 0.0  # playing: no step
+        await pilot.press("space", "full_stop", "full_stop")
+        assert app.clock == pytest.approx(2.0)
+        assert app.state.t == pytest.approx(2.0)
+        assert app.state.records > 0
+        src.stop()
+
+
+# -- the map ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_heat_goals_zoom_pan_and_follow(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        _settle(app, src)
+        app.tick(10.0)
+        mapw = app.query_one(MapView)
+        plain = [s.text for s in mapw.lines()]
+        plain_styles = [[seg.style for seg in s] for s in mapw.lines()]
+        await pilot.press("h")
+        assert app.view.heat
+        heat_styles = [[seg.style for seg in s] for s in mapw.lines()]
+        assert heat_styles != plain_styles
+        await pilot.press("h", "o")
+        assert not app.view.heat and app.view.goals
+        await pilot.press("o", "z")
+        assert app.view.zoom == 1.0
+        await pilot.press("z", "z")
+        assert app.view.zoom == 4.0
+        x0 = app.view.x0
+        await pilot.press("d")
+        assert app.view.x0 > x0
+        await pilot.press("a", "s", "w")
+        await pilot.press("z")
+        assert app.view.zoom == "fit"
+        assert [s.text for s in mapw.lines()] == plain
+        # follow needs a selection; then the view centres on the robot
+        await pilot.press("f")
+        assert app.view.follow is None
+        await pilot.press("right_square_bracket", "f")
+        assert app.view.selected == 0 and app.view.follow == 0
+        assert app.view.zoom == 2.0
+        cell = app.state.fleet.cell[0]
+        assert cell is not None
+        app.tick(0.0)
+        z = 2.0
+        centre_x = app.view.x0 + mapw.size.width / z / 2
+        assert abs(centre_x - (cell[0] + 0.5)) <= mapw.size.width / z / 2
+        await pilot.press("left_square_bracket")
+        assert app.view.selected == src.scene.robots - 1 and app.view.follow == app.view.selected
+        await pilot.press("f")
+        assert app.view.follow is None
+        src.stop()
+
+
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_pick_a_robot_by_id_and_inspect_it(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        _settle(app, src)
+        app.tick(5.0)
+        await pilot.press("r")
+        assert isinstance(app.screen, AskScreen)
+        await pilot.press("1", "7", "enter")
+        assert app.view.selected == 17
+        text = str(app.query_one("#robot").render())
+        assert text.startswith("#17 ") and "route" in text and "waits" in text
+        await pilot.press("r", "9", "9", "9", "enter")
+        assert app.view.selected == 17  # no robot 999: a warning, nothing changes
+        src.stop()
+
+
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_filter_the_event_log(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False, speed=float("inf"))
+    async with app.run_test(size=SIZE) as pilot:
+        _settle(app, src, 1e9)
+        for _ in range(50):
+            app.tick(0.1)
+            if app.results_shown:
+                break
+        if isinstance(app.screen, ResultsScreen):
+            await pilot.press("escape")
+        log = app.query_one("#events")
+        assert len(log.lines) > 10  # type: ignore[attr-defined]
+        await pilot.press("slash")
+        assert isinstance(app.screen, AskScreen)
+        for ch in "arrive":
+            await pilot.press(ch)
+        await pilot.press("enter")
+        assert app.filter_text == "arrive"
+        lines = [str(line.text) for line in log.lines]  # type: ignore[attr-defined]
+        assert lines and all(" arrive " in line for line in lines)
+        await pilot.press("slash", *["backspace"] * 6, "3", "enter")
+        lines = [str(line.text) for line in log.lines]  # type: ignore[attr-defined]
+        assert lines and all(any(w.strip(",…") == "3" for w in line.split()[2].split(","))
+                             for line in lines)
+        src.stop()
+
+
+# -- help, quit, results ---------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_help_opens_and_closes(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("question_mark")
+        assert isinstance(app.screen, HelpScreen)
+        await pilot.press("escape")
+        assert not isinstance(app.screen, HelpScreen)
+        src.stop()
+
+
+async def test_quit_a_replay_exits_at_once(demo_log: Path) -> None:
+    app = make_dashboard(LogSource(demo_log), wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("q")
+    assert app.return_value == "quit"
+
+
+async def test_quit_a_live_run_asks_and_stops_it() -> None:
+    src = live(demo("fleet.robots=200"))
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("q")
+        assert isinstance(app.screen, QuitScreen)
+        await pilot.press("escape")
+        assert not isinstance(app.screen, QuitScreen)
+        await pilot.press("q", "s")
+    assert app.return_value == "stopped"
+    assert src.wait(30)
+    summary = src.summary()
+    assert summary is not None and summary["end_reason"] == "stopped"
+
+
+async def test_a_live_run_can_go_on_headless() -> None:
+    src = live(demo("fleet.robots=200"))
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("q", "c")
+    assert app.return_value == "headless"
+    src.free_run()
+    assert src.wait(60)
+    summary = src.summary()
+    assert summary is not None and summary["end_reason"] == "done"
+    app = make_dashboard(live(), wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("x")
+    assert app.return_value == "headless"
+    app.source.stop()
+
+
+@pytest.mark.parametrize("kind", ["live", "log"])
+async def test_end_of_run_shows_the_summary(demo_log: Path, kind: str) -> None:
+    src: Source = live() if kind == "live" else LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False, speed=float("inf"))
+    async with app.run_test(size=SIZE) as pilot:
+        for _ in range(400):
+            app.tick(0.05)
+            await pilot.pause()
+            if app.results_shown:
+                break
+        assert isinstance(app.screen, ResultsScreen)
+        summary = src.summary()
+        assert summary is not None and summary["arrived"] == 60
+        assert app.state.arrived == 60 and app.state.makespan_s == summary["makespan_s"]
+        assert app.state.sum_of_costs_s == pytest.approx(summary["sum_of_costs_s"])
+        await pilot.press("q")
+    assert app.return_value == "done"
+
+
+# -- replay: seeking -------------------------------------------------------------------------------
+async def test_seek_keys_and_go_to(demo_log: Path) -> None:
+    src = LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("right", "right", "shift+right")
+        assert app.clock == pytest.approx(12.0)
+        await pilot.press("left")
+        assert app.clock == pytest.approx(11.0)
+        assert app.state.fingerprint() == src.seek(11.0).fingerprint()
+        await pilot.press("end")
+        assert app.clock == src.end_time()
+        await pilot.press("home")
+        assert app.clock == 0.0 and app.state.arrived == 0
+        await pilot.press("g")
+        for ch in "30.5":
+            await pilot.press(ch)
+        await pilot.press("enter")
+        assert app.clock == 30.5
+        assert app.state.fingerprint() == src.seek(30.5).fingerprint()
+
+
+async def test_live_runs_ignore_seek_keys() -> None:
+    src = live()
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("right", "end", "g")
+        assert app.clock == 0.0 and not isinstance(app.screen, AskScreen)
+        src.stop()
+
+
+def test_replayed_state_equals_the_live_state(tmp_path: Path) -> None:
+    scn = load_scenario(ROOT / "scenarios/warehouse-250.yaml")
+    prep = prepare(scn)
+    path = tmp_path / "w.mcap"
+    log = McapSink(path, scn, prep.grid, prep.tiles)
+    src = LiveSource(scn, prep, [log], path)
+    src.free_run()
+    assert src.wait(120)
+    log.finish(src.summary())
+    replay = LogSource(path)
+    for t in (0.0, 17.0, 63.5, 120.0, replay.end_time()):
+        live_state = DashState(scn.fleet.robots, prep.tiles.n_nodes, False)
+        # the live source's records up to t, folded as the live screen folds them
+        recs = [r for r in replay.records if r.t <= t]
+        live_state.apply(recs)
+        live_state.advance(t)
+        assert replay.seek(t).fingerprint() == live_state.fingerprint()
+    # and the live source delivered exactly the records the log holds
+    again = LiveSource(scn, prepare(scn))
+    again.free_run()
+    assert again.wait(120)
+    assert again.take(float("inf")) == replay.records
+
+
+# -- sizes and errors ------------------------------------------------------------------------------
+async def test_too_small_a_terminal_says_so(demo_log: Path) -> None:
+    app = make_dashboard(LogSource(demo_log), wall_clock=False)
+    async with app.run_test(size=(60, 20)) as pilot:
+        small = app.query_one("#small")
+        assert small.display
+        assert "too small" in str(small.render()) and "60 × 20" in str(small.render())
+        await pilot.press("q")
+    assert app.return_value == "quit"
+
+
+def test_replay_of_a_bad_file_is_a_clear_error(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("not a log")
+    env = dict(os.environ, CAMETA_DES_LOGS=str(tmp_path))
+    for target in (junk, tmp_path / "missing.mcap"):
+        p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "replay", str(target)],
+                           capture_output=True, text=True, env=env, cwd=ROOT, timeout=60)
+        assert p.returncode == 2 and "Traceback" not in p.stderr
+        assert str(target) in p.stderr
+
+
+def test_the_state_counts_match_the_summary(demo_log: Path) -> None:
+    src = LogSource(demo_log)
+    state = src.seek(src.end_time())
+    summary = src.summary()
+    assert summary is not None
+    assert state.conflicts == summary["conflicts"] and state.arrived == summary["arrived"]
+    assert isinstance(src.records[-1], R.RunEnd)
+    assert json.loads(json.dumps(summary)) == summary
+
+
+# -- snapshots -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("size", [(120, 40), (200, 60)])
+def test_snapshot_replay(snap_compare: Any, demo_log: Path, size: tuple[int, int]) -> None:
+    app = make_dashboard(LogSource(demo_log), wall_clock=False, paused=True)
+
+    async def at_30s(pilot: Any) -> None:
+        app.view.selected = 5
+        app.seek(30.0)
+        await pilot.pause()
+
+    assert snap_compare(app, terminal_size=size, run_before=at_30s)
+
+
+def test_snapshot_heat_zoomed(snap_compare: Any, demo_log: Path) -> None:
+    app = make_dashboard(LogSource(demo_log), wall_clock=False, paused=True)
+
+    async def at_20s(pilot: Any) -> None:
+        app.seek(20.0)
+        await pilot.press("h", "z", "z")
+
+    assert snap_compare(app, terminal_size=(120, 40), run_before=at_20s)
