@@ -110,4 +110,66 @@ def bench_log(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
     return out
 
 
-__all__ = ["bench_log", "bench_sim", "peak_rss_mb", "standard_scenario"]
+def bench_dashboard(robots: int = 1000, size: int = 100, seed: int = 1, seconds: float = 5.0,
+                    speed: float = 16.0, seeks: int = 20,
+                    scenario_file: Path | None = None) -> dict[str, Any]:
+    """Frames per second of the dashboard (200 x 60, headless) while the engine runs the
+    standard scenario live at ``speed``; and seek times in a replay of ``scenario_file``'s
+    log (each seek on a freshly opened log: the worst case, nothing kept yet)."""
+    import asyncio
+    import random
+
+    from .dashboard import LiveSource, LogSource, make_dashboard
+    from .dashboard.app import MapView
+
+    scenario = scenario_from_dict(standard_scenario(robots, size, seed))
+    source = LiveSource(scenario, prepare(scenario))
+    app = make_dashboard(source, speed=speed)
+    out: dict[str, Any] = {"scenario": scenario.name, "terminal": "200x60", "speed": speed}
+
+    async def watch() -> None:
+        async with app.run_test(size=(200, 60)) as pilot:
+            await pilot.pause(0.5)
+            view = app.query_one(MapView)
+            f0, t0 = view.frames, time.perf_counter()
+            await pilot.pause(seconds)
+            out["fps"] = round((view.frames - f0) / (time.perf_counter() - t0), 1)
+            out["sim_s_shown"] = round(app.clock, 1)
+            t1 = time.perf_counter()
+            for _ in range(20):
+                view.redraw(app.state)
+                view.lines()
+            out["paint_ms"] = round((time.perf_counter() - t1) / 20 * 1000, 2)
+            source.stop()
+
+    asyncio.run(watch())
+    source.wait(60)
+    if scenario_file is not None:
+        other = load_scenario(scenario_file)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "replay.mcap"
+            _timed_run(other, path)
+            t0 = time.perf_counter()
+            LogSource(path)
+            out["replay_open_s"] = round(time.perf_counter() - t0, 3)
+            rng = random.Random(seed)
+            end = LogSource(path).end_time()
+            times = []
+            for _ in range(seeks):
+                src = LogSource(path)
+                t0 = time.perf_counter()
+                src.seek(rng.uniform(0.0, end))
+                times.append(time.perf_counter() - t0)
+            src = LogSource(path)
+            warm = []
+            for _ in range(seeks):
+                t0 = time.perf_counter()
+                src.seek(rng.uniform(0.0, end))
+                warm.append(time.perf_counter() - t0)
+            out.update({"replay_scenario": other.name, "seek_max_s": round(max(times), 3),
+                        "seek_mean_s": round(sum(times) / len(times), 3),
+                        "seek_warm_max_s": round(max(warm), 3)})
+    return out
+
+
+__all__ = ["bench_dashboard", "bench_log", "bench_sim", "peak_rss_mb", "standard_scenario"]

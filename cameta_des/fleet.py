@@ -38,6 +38,17 @@ class FleetState:
         self.dirty: set[int] = set()
         self._timers: list[tuple[float, int]] = []
 
+    def copy(self) -> FleetState:
+        """An independent copy (cheap: lists and small sets)."""
+        out = FleetState.__new__(FleetState)
+        out.__dict__.update(self.__dict__)
+        for name in ("cell", "goal", "deadline", "waiting", "forced_until", "arrived",
+                     "occupancy", "_timers"):
+            setattr(out, name, list(getattr(self, name)))
+        out.held = [set(h) for h in self.held]
+        out.dirty = set(self.dirty)
+        return out
+
     @classmethod
     def from_start(cls, start: R.RunStart) -> FleetState:
         return cls(start.robots, start.nodes)

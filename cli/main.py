@@ -285,6 +285,27 @@ def bench_log(
     _print_table("bench log", figures)
 
 
+@bench_app.command("dashboard")
+def bench_dashboard(
+    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
+    speed: Annotated[float, typer.Option(help="Playback speed while measuring.")] = 16.0,
+    seconds: Annotated[float, typer.Option(help="How long to watch.")] = 5.0,
+    scenario: Annotated[Path | None, typer.Option(
+        help="Replay this scenario's log for the seek times.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """The dashboard's frame rate on a live 1000-robot run, and replay seek times."""
+    from cameta_des.bench import bench_dashboard as run_bench
+
+    if scenario is None and Path("scenarios/warehouse-1000.yaml").is_file():
+        scenario = Path("scenarios/warehouse-1000.yaml")
+    figures = run_bench(robots, speed=speed, seconds=seconds, scenario_file=scenario)
+    if json_out:
+        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
+        return
+    _print_table("bench dashboard", figures)
+
+
 def _progress_sink() -> Any:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 

@@ -214,8 +214,16 @@ class DashState:
         return self.tasks_on_time / self.tasks_done if self.tasks_done else None
 
     def copy(self) -> DashState:
-        """An independent copy (replay keeps some, to seek quickly)."""
-        return copy.deepcopy(self)
+        """An independent copy (replay keeps some, to seek quickly). Records and events are
+        values, so the containers are copied and their items shared."""
+        out = copy.copy(self)
+        out.fleet = self.fleet.copy()
+        out.history = list(self.history)
+        out.events = deque(self.events, maxlen=EVENTS_KEPT)
+        out.dispatches = deque(self.dispatches, maxlen=DISPATCHES_KEPT)
+        out.stories = [copy.copy(s) for s in self.stories]
+        out._task_released = dict(self._task_released)
+        return out
 
     def fingerprint(self) -> dict[str, Any]:
         """What is on screen, comparable between a live run and its replay."""
