@@ -21,6 +21,8 @@ from importlib import resources
 from operator import attrgetter
 from typing import Any
 
+import orjson
+
 from . import records as R
 
 PROFILE = "cameta"
@@ -126,36 +128,19 @@ def record_schema(cls: type[R.Record]) -> bytes:
     return json.dumps(schema, separators=(",", ":")).encode()
 
 
-_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False).encode
-_FLOAT_COLUMNS = {cls: tuple(name for name, ann in _FIELDS[cls] if ann == "float")
-                  for cls in R.RECORD_TYPES}
-_FLOAT_TUPLES = {cls: tuple(name for name, ann in _FIELDS[cls] if ann == "tuple[float, ...]")
-                 for cls in R.RECORD_TYPES}
-
-
-def _nulls(col: list[Any]) -> list[Any]:
-    """Non-finite floats as null (JSON has no infinity)."""
-    if all(map(math.isfinite, col)):
-        return col
-    return [v if math.isfinite(v) else None for v in col]
-
-
 def encode_batch(cls: type[R.Record], t0: float, seq: Sequence[int],
                  recs: Sequence[R.Record]) -> bytes:
-    """One message: ``recs`` (all of class ``cls``) by column."""
+    """One message: ``recs`` (all of class ``cls``) by column (orjson writes non-finite
+    floats as null)."""
     out: dict[str, Any] = {"t0": t0, "seq": seq}
     for name, _ in _FIELDS[cls]:
         out[name] = list(map(attrgetter(name), recs))
-    for name in _FLOAT_COLUMNS[cls]:
-        out[name] = _nulls(out[name])
-    for name in _FLOAT_TUPLES[cls]:
-        out[name] = [_nulls(list(v)) for v in out[name]]
-    return _ENCODE(out).encode()
+    return orjson.dumps(out)
 
 
 def decode_batch(cls: type[R.Record], data: bytes) -> Iterator[tuple[int, R.Record]]:
     """``(seq, record)`` for every record of a batch message."""
-    obj = json.loads(data)
+    obj = orjson.loads(data)
     names = fields(cls)
     cols = [list(map(_DECODE[ann], obj[name])) for name, ann in names]
     for i, seq in enumerate(obj["seq"]):

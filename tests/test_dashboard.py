@@ -315,19 +315,14 @@ def test_replayed_state_equals_the_live_state(tmp_path: Path) -> None:
     src.free_run()
     assert src.wait(120)
     log.finish(src.summary())
+    live_records = src.take(float("inf"))  # what the live screen takes, in order
     replay = LogSource(path)
+    assert replay.records == live_records
     for t in (0.0, 17.0, 63.5, 120.0, replay.end_time()):
         live_state = DashState(scn.fleet.robots, prep.tiles.n_nodes, False)
-        # the live source's records up to t, folded as the live screen folds them
-        recs = [r for r in replay.records if r.t <= t]
-        live_state.apply(recs)
+        live_state.apply(r for r in live_records if r.t <= t)
         live_state.advance(t)
         assert replay.seek(t).fingerprint() == live_state.fingerprint()
-    # and the live source delivered exactly the records the log holds
-    again = LiveSource(scn, prepare(scn))
-    again.free_run()
-    assert again.wait(120)
-    assert again.take(float("inf")) == replay.records
 
 
 # -- sizes and errors ------------------------------------------------------------------------------
