@@ -192,6 +192,142 @@ def replay(
 
 
 @app.command()
+def dataset(
+    out: Annotated[Path, typer.Option(help="Folder for the samples and manifest.json.")],
+    maps: Annotated[int, typer.Option(min=1, help="Generated warehouse maps.")] = 200,
+    robots: Annotated[str, typer.Option(help="Fleet sizes, comma-separated.")] = "250,500,1000",
+    seed: Annotated[int, typer.Option(help="Seed of the whole dataset.")] = 1,
+    noise: Annotated[float, typer.Option(help="noise.forced_wait_prob of the runs.")] = 0.0,
+    jobs: Annotated[int | None, typer.Option(help="Worker processes (default: cores).")] = None,
+) -> None:
+    """Simulate training data for the ETA model (resumable: existing samples are kept)."""
+    from rich.progress import Progress
+
+    from cameta_des.eta.data import generate, plan_specs
+
+    fleets = _int_list(robots, "--robots")
+    total = len(plan_specs(maps, fleets, seed, noise))
+    with Progress() as bar:
+        task = bar.add_task("simulating samples", total=total)
+        manifest = generate(out, maps, fleets, seed, jobs, noise,
+                            progress=lambda: bar.advance(task))
+    splits = {s: sum(1 for r in manifest["samples"] if r["split"] == s)
+              for s in ("train", "val", "test")}
+    typer.echo(f"{len(manifest['samples'])} samples in {out} ({splits})")
+
+
+def _int_list(text: str, name: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        _fail(f"{name}: expected comma-separated integers, found {text!r}")
+    if not values or any(v <= 0 for v in values):
+        _fail(f"{name}: expected positive integers, found {text!r}")
+    return values
+
+
+@app.command()
+def train(
+    data: Annotated[Path, typer.Option(help="A dataset folder (cameta-des dataset).")],
+    out: Annotated[Path, typer.Option(help="The checkpoint to write.")] = Path("model.pt"),
+    method: Annotated[str, typer.Option(help="dms or ims.")] = "dms",
+    epochs: Annotated[int, typer.Option(min=1)] = 20,
+    seed: Annotated[int, typer.Option()] = 0,
+    resume: Annotated[bool, typer.Option(help="Go on from the last saved epoch.")] = False,
+) -> None:
+    """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
+    from rich.progress import Progress
+
+    from cameta_des.eta.train import train as run_train
+
+    if method not in ("dms", "ims"):
+        _fail(f"--method: expected dms or ims, found {method!r}")
+    with Progress() as bar:
+        task = bar.add_task("training", total=None)
+
+        def step(label: str, done: int, total: int) -> None:
+            bar.update(task, description=label, completed=done, total=total)
+
+        card = run_train(data, out, method, epochs, seed, resume, progress=step,
+                         log=bar.console.print)
+    final = card["final"] or {}
+    typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
+               f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")
+
+
+@app.command("eval")
+def eval_(
+    checkpoint: Annotated[list[Path] | None, typer.Option(
+        help="A trained model (repeatable); default: the models that ship in the package.")
+    ] = None,
+    maps: Annotated[int, typer.Option(min=1, help="Held-out generated maps.")] = 20,
+    robots: Annotated[str, typer.Option(help="Fleet sizes, comma-separated.")] = "250,500,1000",
+    seed: Annotated[int, typer.Option(help="Seed of the held-out maps.")] = 99,
+    map_file: Annotated[Path | None, typer.Option(
+        "--map", help="Evaluate on this map file instead (random tasks, 3 runs a fleet).")] = None,
+    data: Annotated[Path | None, typer.Option(
+        help="Evaluate on a dataset's test split instead.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Arrival-time RMSE, MAPE and MAE of the naive ETA and of the models (the paper's table)."""
+    from rich.progress import Progress
+
+    from cameta_des.eta.data import samples
+    from cameta_des.eta.evaluate import held_out, on_map, shipped_models, table
+    from cameta_des.eta.train import load_model
+
+    paths = checkpoint or shipped_models()
+    if not paths:
+        _fail("no checkpoint given and none ships in the package")
+    models = {}
+    for p in paths:
+        m = load_model(p)
+        models[m.method if m.method not in models else f"{m.method}:{p.stem}"] = m
+    fleets = _int_list(robots, "--robots")
+    if map_file is not None:
+        from cameta_des.movingai import load_map
+
+        load_map(map_file)  # a clear error before any simulation
+        source = on_map(map_file, fleets, seed)
+        total = 3 * len(fleets)
+    elif data is not None:
+        rows_ = [r for r in __import__("json").loads((data / "manifest.json").read_text())[
+            "samples"] if r["split"] == "test"]
+        source = ((row["robots"], g) for row, g in samples(data, "test"))
+        total = len(rows_)
+    else:
+        from cameta_des.eta.data import plan_specs
+
+        source = held_out(maps, fleets, seed)
+        total = len(plan_specs(maps, fleets, seed))
+    with Progress(transient=True) as bar:
+        task = bar.add_task("evaluating", total=total)
+        rows = table(source, models, progress=lambda: bar.advance(task))
+    if json_out:
+        sys.stdout.write(json.dumps({"rows": rows}, indent=2) + "\n")
+        return
+    _print_eta_table(rows)
+
+
+def _print_eta_table(rows: list[dict[str, Any]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    fleets = list(dict.fromkeys(str(r["robots"]) for r in rows))
+    table = Table(title="arrival time: RMSE / MAPE % / MAE (s)")
+    table.add_column("method", style="bold")
+    for f in fleets:
+        table.add_column(f if f == "average" else f"{f} robots", justify="right")
+    for method in dict.fromkeys(r["method"] for r in rows):
+        cells = []
+        for f in fleets:
+            r = next(x for x in rows if x["method"] == method and str(x["robots"]) == f)
+            cells.append(f"{r['rmse']:.2f} / {r['mape']:.2f} / {r['mae']:.2f}")
+        table.add_row(method, *cells)
+    Console().print(table)
+
+
+@app.command()
 def validate(
     scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
@@ -304,6 +440,22 @@ def bench_dashboard(
         sys.stdout.write(json.dumps(figures, indent=2) + "\n")
         return
     _print_table("bench dashboard", figures)
+
+
+@bench_app.command("eta")
+def bench_eta(
+    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
+    checkpoint: Annotated[Path | None, typer.Option(help="A model (default: shipped).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """ETA model inference time on a 1000-robot state (one and four candidate routes)."""
+    from cameta_des.bench import bench_eta as run_bench
+
+    figures = run_bench(robots, checkpoint=checkpoint)
+    if json_out:
+        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
+        return
+    _print_table("bench eta", figures)
 
 
 def _progress_sink() -> Any:

@@ -1,0 +1,205 @@
+"""Training data for the ETA model, made by the simulator.
+
+A *sample* is one generated warehouse with a fleet on random one-shot tasks: the graph of the
+naive A* routes at time 0 (the model's input) and, from the simulated run, the time each robot
+left each node of its planned route (the labels; after a robot leaves its planned route, only
+its arrival at the goal stays known). Samples are ``.npz`` files (numpy arrays, no pickle);
+``manifest.json`` lists them with their map, fleet size, split and seed. The split is by map:
+every fleet size of one map goes to the same split.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import records as R
+from ..runner import prepare, simulate
+from ..scenario import Scenario, scenario_from_dict
+from ..sinks import ListSink
+from .graph import EtaGraph, StaticLayer, build_graph
+
+FLEETS = (250, 500, 1000)
+SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
+
+
+@dataclass(frozen=True)
+class SampleSpec:
+    """What to simulate for one sample (reproducible from these fields alone)."""
+
+    map_id: int
+    map_seed: int
+    robots: int
+    seed: int
+    width: int
+    height: int
+    shelf_length: int
+    aisle_width: int
+    bottlenecks: int
+    open_areas: int
+    noise: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return f"map{self.map_id:05d}-r{self.robots}"
+
+    def scenario(self) -> Scenario:
+        return scenario_from_dict({
+            "name": self.name, "seed": self.seed,
+            "map": {"generator": "warehouse", "width": self.width, "height": self.height,
+                    "shelf_length": self.shelf_length, "aisle_width": self.aisle_width,
+                    "cross_aisle_width": self.aisle_width, "bottlenecks": self.bottlenecks,
+                    "open_areas": self.open_areas, "seed": self.map_seed},
+            "tiles": {"size": 4, "capacity": {"cells_per_robot": 1}},
+            "fleet": {"robots": self.robots},
+            "tasks": {"kind": "one_shot"},
+            "noise": {"forced_wait_prob": self.noise},
+            "run": {"until_s": 20_000.0},
+        })
+
+
+def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
+               max_size: int = 100) -> list[SampleSpec]:
+    """``maps`` varied warehouse layouts, each with every fleet size that fits it (a fleet
+    needs room: the map's side grows with the fleet, up to ``max_size``)."""
+    rng = np.random.default_rng([seed, 0xE7A])
+    out = []
+    for m in range(maps):
+        map_seed = int(rng.integers(0, 2**31 - 1))
+        big = max(fleets)
+        low = int(min(max_size, 40 + 60 * math.sqrt(big / 1000)))
+        side = int(rng.integers(low, max_size + 1))
+        width = side
+        height = int(np.clip(side * rng.uniform(0.7, 1.0), 40, max_size))
+        shape = dict(width=width, height=height, shelf_length=int(rng.integers(6, 14)),
+                     aisle_width=int(rng.integers(1, 3)), bottlenecks=int(rng.integers(0, 4)),
+                     open_areas=int(rng.integers(0, 3)))
+        for robots in fleets:
+            cells = width * height * 0.5  # about half the floor is free
+            if robots > 0.3 * cells:
+                continue
+            out.append(SampleSpec(map_id=m, map_seed=map_seed, robots=robots,
+                                  seed=int(rng.integers(0, 2**31 - 1)), noise=noise,
+                                  **shape))
+    return out
+
+
+def split_of(map_id: int, seed: int) -> str:
+    """train / val / test by map (stable for a given seed)."""
+    u = np.random.default_rng([seed, 0x5B1, map_id]).random()
+    acc = 0.0
+    for name, frac in SPLITS.items():
+        acc += frac
+        if u < acc:
+            return name
+    return "test"
+
+
+def simulate_sample(spec: SampleSpec) -> EtaGraph:
+    """Run ``spec`` and return its labelled graph."""
+    return simulate_scenario(spec.scenario())
+
+
+def simulate_scenario(scenario: Scenario) -> EtaGraph:
+    """Run a one-shot scenario and return the labelled graph of its naive routes."""
+    prep = prepare(scenario)
+    sink = ListSink([R.Dispatch, R.Enter, R.Arrive])
+    simulate(scenario, [sink], prepared=prep)
+    prio = np.zeros(len(prep.routes), dtype=np.float32)
+    arrive = np.full(len(prep.routes), np.nan)
+    entered: list[list[tuple[float, int]]] = [[] for _ in prep.routes]
+    for rec in sink.records:
+        if isinstance(rec, R.Dispatch):
+            prio[rec.robot] = rec.priority
+        elif isinstance(rec, R.Enter) and rec.prev >= 0:
+            entered[rec.robot].append((rec.t, rec.node))
+        elif isinstance(rec, R.Arrive):
+            arrive[rec.robot] = rec.t
+    graph = build_graph(StaticLayer.of(prep.tiles), prep.routes, prio.tolist(),
+                        1.0 / scenario.fleet.speed_cells_s)
+    label = np.full(len(graph.eta_robot), np.nan, dtype=np.float32)
+    start = 0
+    for r, route in enumerate(prep.routes):
+        k = len(route.nodes)
+        # leaving planned node j = entering planned node j + 1, while the robot keeps to plan
+        j = 0
+        for t, node in entered[r]:
+            if j + 1 < k and node == route.nodes[j + 1]:
+                label[start + j] = t
+                j += 1
+            else:
+                break  # rerouted or backed off: the rest of the plan is unknown
+        label[start + k - 1] = arrive[r]
+        start += k
+    graph.eta_label = label
+    graph.eta_mask = np.isfinite(label) & (label > 0)
+    return graph
+
+
+def save_graph(graph: EtaGraph, path: Path) -> None:
+    arrays = {k: v for k, v in vars(graph).items() if v is not None}
+    np.savez_compressed(path, **arrays)
+
+
+def load_graph(path: Path) -> EtaGraph:
+    with np.load(path, allow_pickle=False) as z:
+        return EtaGraph(**{k: z[k] for k in z.files})
+
+
+def _make(args: tuple[SampleSpec, str]) -> dict[str, Any]:
+    spec, folder = args
+    path = Path(folder) / f"{spec.name}.npz"
+    if not path.exists():  # resumable: samples already on disk are kept
+        graph = simulate_sample(spec)
+        tmp = path.with_suffix(".tmp.npz")
+        save_graph(graph, tmp)
+        os.replace(tmp, path)
+    with np.load(path, allow_pickle=False) as z:
+        edges, robots = len(z["eta_robot"]), len(z["robot_prio"])
+    return {"file": path.name, "edges": edges, "robots_n": robots}
+
+
+def generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: int | None = None,
+             noise: float = 0.0, progress: Any = None) -> dict[str, Any]:
+    """Simulate the samples into ``folder`` (in parallel; resumable) and write the manifest."""
+    folder.mkdir(parents=True, exist_ok=True)
+    specs = plan_specs(maps, fleets, seed, noise)
+    jobs = jobs or os.cpu_count() or 1
+    rows: list[dict[str, Any]] = []
+    with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+        for spec, info in zip(specs, pool.imap(_make, [(s, str(folder)) for s in specs]),
+                              strict=True):
+            rows.append({**asdict(spec), **info, "split": split_of(spec.map_id, seed)})
+            if progress is not None:
+                progress()
+    manifest = {"seed": seed, "maps": maps, "fleets": list(fleets), "noise": noise,
+                "samples": rows}
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    return manifest
+
+
+def read_manifest(folder: Path) -> dict[str, Any]:
+    path = folder / "manifest.json"
+    if not path.is_file():
+        from ..errors import UserError
+        raise UserError(f"{folder}: no manifest.json (make one with `cameta-des dataset`)")
+    data: dict[str, Any] = json.loads(path.read_text())
+    return data
+
+
+def samples(folder: Path, split: str) -> Iterator[tuple[dict[str, Any], EtaGraph]]:
+    for row in read_manifest(folder)["samples"]:
+        if row["split"] == split:
+            yield row, load_graph(folder / row["file"])
+
+
+__all__ = ["FLEETS", "SampleSpec", "generate", "load_graph", "plan_specs", "read_manifest",
+           "samples", "save_graph", "simulate_sample", "simulate_scenario", "split_of"]

@@ -1,0 +1,213 @@
+"""Training the ETA model: MAPE loss, Adam (lr 1e-3, ×0.75 every 8 epochs, the paper's),
+batch size one graph, validation each epoch, resumable checkpoints, a curve and a model card.
+
+One change to the paper's recipe, measured: trained with MAPE from the start, the model
+collapses to the naive times (MAPE seeks a median, and most edges of most runs are not
+delayed; on 150 samples, three epochs: validation MAPE 8.75 % against 8.74 % naive). The first
+``warmup`` epochs therefore fit the delays with a Huber loss (seconds / 100), then MAPE takes
+over (the same 150 samples: 6.43 % against 7.84 % naive after one MAPE epoch).
+
+Files written for ``--out model.pt``: ``model.pt`` (the weights and config only: what
+``load_model`` reads with ``weights_only=True``), ``model.pt.state`` (optimizer, schedule,
+history: for ``--resume``), ``model.png`` (training curve), ``model.json`` and ``model.md``
+(the card).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import random
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from .. import __version__
+from ..errors import UserError
+from .data import read_manifest, samples
+from .graph import Tensors, to_tensors
+from .model import EtaModel, mape
+
+LR, GAMMA, STEP_EPOCHS = 1e-3, 0.75, 8
+
+
+def save_model(model: EtaModel, path: Path, extra: dict[str, Any] | None = None) -> None:
+    """Weights and config as plain tensors and values (loadable with weights_only=True)."""
+    torch.save({"config": model.config(), "state_dict": model.state_dict(),
+                "meta": extra or {}}, path)
+
+
+def load_model(path: Path) -> EtaModel:
+    """A trained model; refuses anything but weights and plain values (no pickled code)."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such checkpoint") from None
+    except Exception as exc:  # an UnpicklingError for a pickled module, among others
+        raise UserError(f"{path}: not a cameta-des checkpoint of weights "
+                        f"({type(exc).__name__}: {str(exc).splitlines()[0][:160]})") from None
+    if not isinstance(blob, dict) or "state_dict" not in blob or "config" not in blob:
+        raise UserError(f"{path}: not a cameta-des checkpoint (no config and state_dict)")
+    cfg = blob["config"]
+    model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
+                     heads=int(cfg["heads"]), method=str(cfg["method"]))
+    model.load_state_dict(blob["state_dict"])
+    model.eval()
+    return model
+
+
+def _load_split(folder: Path, split: str, limit: int | None = None) -> list[Tensors]:
+    out = [to_tensors([g]) for _, g in samples(folder, split)]
+    return out[:limit] if limit else out
+
+
+def evaluate_loss(model: EtaModel, data: list[Tensors]) -> float:
+    """Mean MAPE (DMS inference: predictions fed back) over ``data``."""
+    model.eval()
+    with torch.no_grad():
+        vals = [float(mape(model(t, teacher=False), t.label, t.mask))
+                for t in data if t.label is not None and t.mask is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
+          resume: bool = False, limit: int | None = None, warmup: int = 3,
+          progress: Callable[[str, int, int], None] | None = None,
+          log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Train (or go on training, ``resume``) a model on the dataset in ``data``."""
+    manifest = read_manifest(data)
+    torch.manual_seed(seed)
+    random.seed(seed)
+    train_set = _load_split(data, "train", limit)
+    val_set = _load_split(data, "val", limit)
+    if not train_set:
+        raise UserError(f"{data}: the dataset has no training samples")
+    model = EtaModel(method=method)
+    opt = torch.optim.Adam(model.parameters(), lr=LR)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=STEP_EPOCHS, gamma=GAMMA)
+    state_path = out.with_name(out.name + ".state")
+    history: list[dict[str, Any]] = []
+    first = 0
+    started = time.time()
+    spent = 0.0
+    if resume and state_path.exists():
+        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        if st["config"]["method"] != method:
+            raise UserError(f"{state_path}: a {st['config']['method']} run, not {method}")
+        model.load_state_dict(st["state_dict"])
+        opt.load_state_dict(st["optimizer"])
+        sched.load_state_dict(st["scheduler"])
+        history = [dict(h) for h in st["history"]]
+        first = int(st["epoch"])
+        spent = float(st["train_s"])
+        log(f"resuming after epoch {first}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    order = list(range(len(train_set)))
+    rng = random.Random(seed)
+    for epoch in range(first, epochs):
+        t0 = time.time()
+        rng.shuffle(order)
+        model.train()
+        losses = []
+        for n, i in enumerate(order):
+            t = train_set[i]
+            assert t.label is not None and t.mask is not None
+            pred = model(t)
+            if epoch < warmup:  # see the module's note: MAPE from scratch learns nothing
+                err = (pred - t.label)[t.mask] / 100.0
+                loss = F.smooth_l1_loss(err, torch.zeros_like(err), beta=0.1)
+            else:
+                loss = mape(pred, t.label, t.mask)
+            opt.zero_grad()
+            loss.backward()  # type: ignore[no-untyped-call]
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            opt.step()
+            losses.append(float(loss.detach()))
+            if progress is not None:
+                progress(f"epoch {epoch + 1}/{epochs}", n + 1, len(order))
+        sched.step()
+        val = evaluate_loss(model, val_set)
+        spent += time.time() - t0
+        history.append({"epoch": epoch + 1, "loss": "huber" if epoch < warmup else "mape",
+                        "train_loss": float(np.mean(losses)),
+                        "val_mape": val, "lr": float(opt.param_groups[0]["lr"]),
+                        "seconds": time.time() - t0})
+        log(f"epoch {epoch + 1} ({'huber' if epoch < warmup else 'mape'}): train loss "
+            f"{np.mean(losses):.4f}, val MAPE {100 * val:.2f} %")
+        torch.save({"config": model.config(), "state_dict": model.state_dict(),
+                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                    "history": history, "epoch": epoch + 1, "train_s": spent}, state_path)
+        save_model(model, out, {"epochs": epoch + 1})
+    card = _card(out, model, manifest, data, history, spent, epochs, seed, started, warmup)
+    _curve(out.with_suffix(".png"), history, method)
+    return card
+
+
+def _curve(path: Path, history: list[dict[str, Any]], method: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
+    ep = [h["epoch"] for h in history]
+    mp = [h for h in history if h["loss"] == "mape"]
+    ax.plot([h["epoch"] for h in mp], [100 * h["train_loss"] for h in mp], "o-",
+            label="train (MAPE epochs)")
+    ax.plot(ep, [100 * h["val_mape"] for h in history], "s-", label="validation (DMS)")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MAPE of leave times (%)")
+    ax.set_title(f"ETA model ({method.upper()})")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
+          history: list[dict[str, Any]], spent: float, epochs: int, seed: int,
+          started: float, warmup: int) -> dict[str, Any]:
+    rows = manifest["samples"]
+    by_split = {s: sum(1 for r in rows if r["split"] == s) for s in ("train", "val", "test")}
+    card: dict[str, Any] = {
+        "model": out.name, "method": model.method, "config": model.config(),
+        "parameters": sum(p.numel() for p in model.parameters()),
+        "data": {"folder": str(data), "seed": manifest["seed"], "maps": manifest["maps"],
+                 "fleets": manifest["fleets"], "noise": manifest["noise"],
+                 "samples": by_split},
+        "training": {"epochs": epochs, "warmup_huber_epochs": warmup, "optimizer": "Adam",
+                     "lr": LR,
+                     "schedule": f"x{GAMMA} every {STEP_EPOCHS} epochs", "loss": "MAPE",
+                     "batch": "one graph", "seed": seed, "train_s": round(spent, 1),
+                     "machine": f"{platform.machine()} CPU, torch {torch.__version__}",
+                     "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                     "version": __version__},
+        "history": history,
+        "final": history[-1] if history else None,
+    }
+    out.with_suffix(".json").write_text(json.dumps(card, indent=1))
+    last = history[-1] if history else {}
+    md = [f"# ETA model card: `{out.name}`", "",
+          f"- method: **{model.method.upper()}**, {card['parameters']:,} parameters, "
+          f"config {model.config()}",
+          f"- data: `{data}` (seed {manifest['seed']}, {manifest['maps']} generated maps, "
+          f"fleets {manifest['fleets']}, noise {manifest['noise']}; samples {by_split}, "
+          "split by map)",
+          f"- training: {len(history)} epochs, Adam lr {LR} ×{GAMMA} every {STEP_EPOCHS}, "
+          f"MAPE loss, one graph a step, {spent / 60:.1f} min on {card['training']['machine']}",
+          f"- first {warmup} epochs Huber on the delays, then MAPE (see `train.py`); "
+          f"last epoch: train loss {last.get('train_loss', float('nan')):.4f}, "
+          f"validation MAPE (DMS) {100 * last.get('val_mape', float('nan')):.2f} %",
+          f"- curve: `{out.with_suffix('.png').name}`; the evaluation table: "
+          "`cameta-des eval --checkpoint " + out.name + "`", ""]
+    out.with_suffix(".md").write_text("\n".join(md))
+    return card
+
+
+__all__ = ["evaluate_loss", "load_model", "save_model", "train"]

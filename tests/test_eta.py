@@ -1,0 +1,200 @@
+"""The ETA layer: graph construction by hand, model shapes and batching, a tiny end-to-end
+dataset -> train -> eval run, and safe checkpoint loading."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from helpers import ROOT, write_map
+
+from cameta_des.errors import UserError
+from cameta_des.eta.data import generate, load_graph, read_manifest, simulate_sample
+from cameta_des.eta.evaluate import table
+from cameta_des.eta.graph import ASSOCIATION, ETA, REVERSE, StaticLayer, build_graph, to_tensors
+from cameta_des.eta.model import EtaModel, mape
+from cameta_des.eta.train import load_model, save_model, train
+from cameta_des.movingai import load_map
+from cameta_des.routing import Router
+from cameta_des.tiles import build_tiles
+
+
+def corridor(tmp_path: Path) -> tuple[StaticLayer, Router, object]:
+    grid = load_map(write_map(tmp_path, ["........", "@@@@@@@@", "@@@@@@@@", "@@@@@@@@"]))
+    tiles = build_tiles(grid, 4, 4, 1)
+    return StaticLayer.of(tiles), Router(grid, 4), (grid, tiles)
+
+
+def test_graph_of_one_robot_in_a_corridor(tmp_path: Path) -> None:
+    static, router, (grid, tiles) = corridor(tmp_path)  # type: ignore[misc]
+    # two tiles of 4 x 4, each holding four free cells of the corridor: two floor nodes
+    assert static.floor_x.shape == (2, 10)
+    assert sorted(map(tuple, static.assoc.T.tolist())) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    path = router.path(grid.index_of((0, 0)), grid.index_of((7, 0)))
+    assert path is not None
+    route = router.route(path, tiles)
+    g = build_graph(static, [route], [12.5])
+    assert g.eta_node.tolist() == [0, 1] and g.eta_step.tolist() == [0, 1]
+    # three moves inside node 0 (x 0 -> 3), then four into and through node 1 (x 4 -> 7):
+    # it leaves node 0 at 3 s and arrives at 7 s (the engine's node costs)
+    assert g.eta_naive.tolist() == pytest.approx([3.0, 7.0])
+    assert g.eta_dur.tolist() == pytest.approx([3.0, 4.0])
+    assert g.robot_prio.tolist() == [12.5] and g.goal_edges().tolist() == [1]
+    t = to_tensors([g])
+    assert t.edge_index.shape == (2, 4 + 2 + 2)
+    assert t.edge_type.tolist() == [ASSOCIATION] * 4 + [ETA] * 2 + [REVERSE] * 2
+    # robots are numbered after the floor nodes: robot 0 is node 2
+    assert t.edge_index[:, 4:6].tolist() == [[2, 2], [0, 1]]
+    assert t.edge_index[:, 6:].tolist() == [[0, 1], [2, 2]]
+    assert t.node_type.tolist() == [0, 0, 1] and t.seq.tolist() == [[0, 1]]
+
+
+def test_two_robots_share_the_static_layer(tmp_path: Path) -> None:
+    static, router, (grid, tiles) = corridor(tmp_path)  # type: ignore[misc]
+    a = router.route(router.path(grid.index_of((0, 0)), grid.index_of((7, 0))), tiles)
+    b = router.route(router.path(grid.index_of((6, 0)), grid.index_of((5, 0))), tiles)
+    g = build_graph(static, [a, b], [1.0, 2.0], inv_speed=0.5)
+    assert g.eta_robot.tolist() == [0, 0, 1] and g.eta_node.tolist() == [0, 1, 1]
+    assert g.eta_naive.tolist() == pytest.approx([1.5, 3.5, 0.5])  # speed 2 cells/s
+    t = to_tensors([g])
+    assert t.seq.tolist() == [[0, 1], [2, -1]]
+
+
+@pytest.fixture(scope="module")
+def sample() -> object:
+    from cameta_des.eta.data import plan_specs
+
+    spec = plan_specs(1, (120,), seed=3, max_size=50)[0]
+    return simulate_sample(spec)
+
+
+def test_labels_come_from_the_simulated_run(sample: object) -> None:
+    g = sample
+    assert g.eta_label is not None and g.eta_mask is not None  # type: ignore[attr-defined]
+    goal = g.goal_edges()  # type: ignore[attr-defined]
+    assert g.eta_mask[goal].all()  # type: ignore[attr-defined]
+    known = g.eta_mask  # type: ignore[attr-defined]
+    # nobody leaves a node before its naive time (the engine only slows robots down)
+    assert (g.eta_label[known] >= g.eta_naive[known] - 1e-4).all()  # type: ignore[attr-defined]
+    assert known.mean() > 0.8
+
+
+def test_model_shapes_and_batching(sample: object, tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = EtaModel(method="dms").eval()
+    g1 = sample
+    g2 = load_graph(_saved(g1, tmp_path))  # the same graph, through the npz round trip
+    g2.robot_prio = g2.robot_prio + 50.0  # and a different one
+    single = [model(to_tensors([g]), teacher=False) for g in (g1, g2)]
+    batched = model(to_tensors([g1, g2]), teacher=False)
+    assert single[0].shape == (len(g1.eta_robot),)  # type: ignore[attr-defined]
+    assert torch.allclose(torch.cat(single), batched, atol=1e-4)
+    upd, robots = model.embed(to_tensors([g1]))
+    assert upd.shape == (len(g1.eta_robot), 64) and robots.shape == (g1.robots, 3 * 64)
+    naive = torch.from_numpy(g1.eta_naive).double()  # type: ignore[attr-defined]
+    assert (single[0] >= naive - 1e-4).all()  # predicted delays are never negative
+
+
+def _saved(g: object, tmp_path: Path) -> Path:
+    from cameta_des.eta.data import save_graph
+
+    path = tmp_path / "g.npz"
+    save_graph(g, path)  # type: ignore[arg-type]
+    return path
+
+
+def test_ims_feeds_back_actual_delays(sample: object) -> None:
+    torch.manual_seed(0)
+    model = EtaModel(method="ims")
+    t = to_tensors([sample])  # type: ignore[list-item]
+    with torch.no_grad():
+        taught = model(t, teacher=True)
+        free = model(t, teacher=False)
+    assert not torch.allclose(taught, free)
+    assert t.label is not None and t.mask is not None
+    assert float(mape(taught, t.label, t.mask)) >= 0.0
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("eta") / "data"
+    generate(folder, maps=4, fleets=(150,), seed=5, jobs=1)
+    return folder
+
+
+def test_dataset_is_split_by_map_and_reproducible(tiny: Path, tmp_path: Path) -> None:
+    manifest = read_manifest(tiny)
+    rows = manifest["samples"]
+    assert len(rows) == 4 and {r["robots"] for r in rows} == {150}
+    by_map: dict[int, set[str]] = {}
+    for r in rows:
+        by_map.setdefault(r["map_id"], set()).add(r["split"])
+    assert all(len(s) == 1 for s in by_map.values())
+    again = tmp_path / "again"
+    generate(again, maps=1, fleets=(150,), seed=5, jobs=1)
+    first = read_manifest(again)["samples"][0]["file"]
+    a, b = load_graph(tiny / first), load_graph(again / first)
+    assert np.array_equal(a.eta_label, b.eta_label, equal_nan=True)  # type: ignore[arg-type]
+    assert not any(p.suffix == ".pkl" for p in tiny.iterdir())
+
+
+def test_tiny_training_lowers_the_loss_and_evaluates(tiny: Path, tmp_path: Path) -> None:
+    # every sample trains (a tiny dataset may put none in "val")
+    manifest = read_manifest(tiny)
+    for r in manifest["samples"]:
+        r["split"] = "train" if r is not manifest["samples"][-1] else "val"
+    (tiny / "manifest.json").write_text(json.dumps(manifest))
+    out = tmp_path / "tiny.pt"
+    card = train(tiny, out, "dms", epochs=6, seed=0, warmup=3, log=lambda s: None)
+    huber = [h["train_loss"] for h in card["history"] if h["loss"] == "huber"]
+    later = [h["train_loss"] for h in card["history"] if h["loss"] == "mape"]
+    assert len(huber) == 3 and len(later) == 3
+    assert huber[-1] < huber[0] and later[-1] <= later[0]
+    for suffix in (".pt", ".png", ".json", ".md"):
+        assert out.with_suffix(suffix).is_file()
+    model = load_model(out)
+    rows = table(((150, load_graph(tiny / r["file"])) for r in manifest["samples"]),
+                 {"dms": model})
+    methods = {(r["method"], r["robots"]) for r in rows}
+    assert methods == {("naive", 150), ("naive", "average"), ("dms", 150), ("dms", "average")}
+    # resuming after the last epoch trains nothing more and keeps the history
+    again = train(tiny, out, "dms", epochs=6, seed=0, warmup=3, resume=True, log=lambda s: None)
+    assert again["history"] == card["history"]
+
+
+def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
+    model = EtaModel()
+    good = tmp_path / "good.pt"
+    save_model(model, good)
+    loaded = load_model(good)
+    assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(),
+                                                 loaded.state_dict().values(), strict=True))
+    bad = tmp_path / "bad.pt"
+    torch.save(model, bad)  # the whole module, pickled: code, not weights
+    with pytest.raises(UserError, match="not a cameta-des checkpoint"):
+        load_model(bad)
+    with pytest.raises(UserError, match="no such checkpoint"):
+        load_model(tmp_path / "missing.pt")
+
+
+def test_eval_command_prints_the_table(tmp_path: Path) -> None:
+    ckpt = tmp_path / "m.pt"
+    save_model(EtaModel(method="ims"), ckpt)
+    env = dict(os.environ, CAMETA_DES_LOGS=str(tmp_path))
+    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
+                        str(ckpt), "--maps", "1", "--robots", "60", "--json"],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    rows = json.loads(p.stdout)["rows"]
+    assert {r["method"] for r in rows} == {"naive", "ims"}
+    assert all({"method", "robots", "rmse", "mape", "mae", "n"} <= set(r) for r in rows)
+    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
+                        str(tmp_path / "nope.pt")], capture_output=True, text=True, cwd=ROOT,
+                       env=env, timeout=300)
+    assert p.returncode == 2 and "no such checkpoint" in p.stderr
