@@ -393,10 +393,7 @@ def bench_sim(
     from cameta_des.bench import bench_sim as run_bench
 
     figures = run_bench(robots, size, seed, repeat)
-    if json_out:
-        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
-        return
-    _print_table("bench sim", figures)
+    _figures("bench sim", figures, json_out)
 
 
 @bench_app.command("log")
@@ -412,13 +409,8 @@ def bench_log(
     """The cost of logging: the standard scenario with and without its MCAP log."""
     from cameta_des.bench import bench_log as run_bench
 
-    if scenario is None and Path("scenarios/warehouse-1000.yaml").is_file():
-        scenario = Path("scenarios/warehouse-1000.yaml")
-    figures = run_bench(robots, size, seed, repeat, scenario)
-    if json_out:
-        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
-        return
-    _print_table("bench log", figures)
+    figures = run_bench(robots, size, seed, repeat, _example(scenario))
+    _figures("bench log", figures, json_out)
 
 
 @bench_app.command("dashboard")
@@ -433,13 +425,9 @@ def bench_dashboard(
     """The dashboard's frame rate on a live 1000-robot run, and replay seek times."""
     from cameta_des.bench import bench_dashboard as run_bench
 
-    if scenario is None and Path("scenarios/warehouse-1000.yaml").is_file():
-        scenario = Path("scenarios/warehouse-1000.yaml")
-    figures = run_bench(robots, speed=speed, seconds=seconds, scenario_file=scenario)
-    if json_out:
-        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
-        return
-    _print_table("bench dashboard", figures)
+    figures = run_bench(robots, speed=speed, seconds=seconds,
+                        scenario_file=_example(scenario))
+    _figures("bench dashboard", figures, json_out)
 
 
 @bench_app.command("eta")
@@ -452,10 +440,20 @@ def bench_eta(
     from cameta_des.bench import bench_eta as run_bench
 
     figures = run_bench(robots, checkpoint=checkpoint)
+    _figures("bench eta", figures, json_out)
+
+
+def _example(scenario: Path | None) -> Path | None:
+    """The scenario given, else ``scenarios/warehouse-1000.yaml`` when run from the repo."""
+    default = Path("scenarios/warehouse-1000.yaml")
+    return scenario if scenario is not None else (default if default.is_file() else None)
+
+
+def _figures(title: str, figures: dict[str, Any], json_out: bool) -> None:
     if json_out:
         sys.stdout.write(json.dumps(figures, indent=2) + "\n")
-        return
-    _print_table("bench eta", figures)
+    else:
+        _print_table(title, figures)
 
 
 def _progress_sink() -> Any:

@@ -10,7 +10,6 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -55,15 +54,15 @@ def live(scn: Scenario | None = None) -> LiveSource:
     return LiveSource(scn, prepare(scn))
 
 
-def sources(demo_log: Path) -> Iterator[Source]:
-    yield live()
-    yield LogSource(demo_log)
+def source(kind: str, demo_log: Path) -> Source:
+    """The demo run, live or from its log."""
+    return live() if kind == "live" else LogSource(demo_log)
 
 
 # -- the clock -------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_space_pauses_and_speed_keys_scale_the_clock(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False)
     async with app.run_test(size=SIZE) as pilot:
         _settle(app, src)
@@ -97,7 +96,7 @@ def _settle(app: Any, src: Source, t: float = 10.0) -> None:
 
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_step_moves_one_second_only_while_paused(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False)
     async with app.run_test(size=SIZE) as pilot:
         _settle(app, src)
@@ -113,7 +112,7 @@ async def test_step_moves_one_second_only_while_paused(demo_log: Path, kind: str
 # -- the map ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_heat_goals_zoom_pan_and_follow(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False)
     async with app.run_test(size=SIZE) as pilot:
         _settle(app, src)
@@ -159,7 +158,7 @@ async def test_heat_goals_zoom_pan_and_follow(demo_log: Path, kind: str) -> None
 
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_pick_a_robot_by_id_and_inspect_it(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False)
     async with app.run_test(size=SIZE) as pilot:
         _settle(app, src)
@@ -177,7 +176,7 @@ async def test_pick_a_robot_by_id_and_inspect_it(demo_log: Path, kind: str) -> N
 
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_filter_the_event_log(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False, speed=float("inf"))
     async with app.run_test(size=SIZE) as pilot:
         _settle(app, src, 1e9)
@@ -207,7 +206,7 @@ async def test_filter_the_event_log(demo_log: Path, kind: str) -> None:
 # -- help, quit, results ---------------------------------------------------------------------------
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_help_opens_and_closes(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.press("question_mark")
@@ -258,7 +257,7 @@ async def test_a_live_run_can_go_on_headless() -> None:
 
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_end_of_run_shows_the_summary(demo_log: Path, kind: str) -> None:
-    src: Source = live() if kind == "live" else LogSource(demo_log)
+    src = source(kind, demo_log)
     app = make_dashboard(src, wall_clock=False, speed=float("inf"))
     async with app.run_test(size=SIZE) as pilot:
         for _ in range(400):
