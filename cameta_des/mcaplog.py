@@ -143,6 +143,7 @@ class McapSink:
         self._last_flush = time.monotonic()
         self.messages = 0
         self.finished = False
+        self.flush()  # schemas, channels and the map are on disk before the first record
 
     # -- the record stream -------------------------------------------------------------------
     def emit(self, rec: R.Record) -> None:

@@ -328,8 +328,7 @@ class Dashboard(App[str]):
             with Vertical(id="side"):
                 yield Static(classes="panel-title", id="t-fleet")
                 yield Static(id="fleet")
-                yield Static("arrived (green) and waiting (orange) over time",
-                             classes="panel-title")
+                yield Static(id="t-plot", classes="panel-title")
                 yield Sparkline([0], id="spark-arrived", max_color="#3ddc5a")
                 yield Sparkline([0], id="spark-waiting", max_color="#ff9f1a")
                 yield Static("robot", classes="panel-title", id="t-robot")
@@ -445,6 +444,9 @@ class Dashboard(App[str]):
         if st.gridlock:
             lines.append(f"GRIDLOCK: {st.gridlock[:80]}")
         self.query_one("#fleet", Static).update("\n".join(lines))
+        done = "tasks done" if scene.lifelong else "arrived"
+        self.query_one("#t-plot", Static).update(
+            f"{done} (green) and waiting (orange) over time")
         hist = st.history[-120:] or [(0.0, 0, 0)]
         self.query_one("#spark-arrived", Sparkline).data = [h[1] for h in hist]
         self.query_one("#spark-waiting", Sparkline).data = [h[2] for h in hist]

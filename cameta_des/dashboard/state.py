@@ -72,7 +72,8 @@ class DashState:
     tasks_done: int = 0
     tasks_on_time: int = 0
     gridlock: str | None = None
-    history: list[tuple[float, int, int]] = field(default_factory=list)  # (t, arrived, waiting)
+    # (t, arrived (one-shot) or tasks done (lifelong), waiting)
+    history: list[tuple[float, int, int]] = field(default_factory=list)
     events: deque[Event] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))
     dispatches: deque[R.Dispatch] = field(default_factory=lambda: deque(maxlen=DISPATCHES_KEPT))
     stories: list[RobotStory] = field(default_factory=list)
@@ -117,8 +118,9 @@ class DashState:
         self.fleet.t = self.t
 
     def _sample(self, t: float) -> None:
+        done = self.tasks_done if self.lifelong else self.arrived
         while self._next_sample <= t:
-            self.history.append((self._next_sample, self.arrived, self.waiting))
+            self.history.append((self._next_sample, done, self.waiting))
             self._next_sample += HISTORY_S
 
     def _event(self, rec: R.Record, robots: tuple[int, ...], text: str) -> None:
