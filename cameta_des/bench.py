@@ -174,22 +174,24 @@ def bench_dashboard(robots: int = 1000, size: int = 100, seed: int = 1, seconds:
 
 def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 7,
               checkpoint: Path | None = None) -> dict[str, Any]:
-    """ETA inference on the standard scenario's state at dispatch: all robots' ETAs under one
-    candidate route (k = 1) and under four (k = 4, four passes), median of ``repeat``."""
+    """ETA inference on the standard scenario's state at dispatch: every robot's ETA under one
+    candidate route of robot 0 (k = 1) and under four (k = 4), through the planner's
+    predictor (graph building included), median of ``repeat``."""
     import statistics
 
     import torch
 
     from .eta.evaluate import shipped_models
-    from .eta.graph import StaticLayer, build_graph, to_tensors
+    from .eta.graph import StaticLayer
     from .eta.model import EtaModel
+    from .eta.predict import EtaPredictor
     from .eta.train import load_model
 
     scenario = scenario_from_dict(standard_scenario(robots, size, seed))
     prep = prepare(scenario)
     paths = [checkpoint] if checkpoint is not None else shipped_models()[:1]
     model = load_model(paths[0]) if paths else EtaModel().eval()
-    static = StaticLayer.of(prep.tiles)
+    predictor = EtaPredictor(model, StaticLayer.of(prep.tiles))
     routes = list(prep.routes)
     prio = [-r.cost for r in routes]
     # four candidates for robot 0: its shortest route and detours around tiles of it
@@ -200,21 +202,21 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
         avoid = set(cells[len(cells) * k // 4: len(cells) * k // 4 + 3]) - {cells[0], cells[-1]}
         path = router.path_avoiding(cells[0], cells[-1], avoid)
         cands.append(router.route(path, prep.tiles) if path is not None else routes[0])
-    graphs = [build_graph(static, [c, *routes[1:]], prio) for c in cands]
+    decoded: tuple[int, ...] = ()
 
     def run(k: int) -> float:
+        nonlocal decoded
         t0 = time.perf_counter()
-        with torch.inference_mode():
-            for g in graphs[:k]:
-                model(to_tensors([g]), teacher=False)
+        decoded = predictor.predict(routes[1:], prio[1:], cands[:k], prio[0]).decoded
         return (time.perf_counter() - t0) * 1000
 
-    run(1)
+    run(4)
     k1 = statistics.median(run(1) for _ in range(repeat))
     k4 = statistics.median(run(4) for _ in range(repeat))
-    return {"robots": robots, "eta_edges": len(graphs[0].eta_robot),
-            "floor_nodes": static.floor_x.shape[0], "k1_ms": round(k1, 1),
-            "k4_ms": round(k4, 1), "threads": torch.get_num_threads(),
+    return {"robots": robots, "eta_edges": sum(len(r.nodes) for r in routes),
+            "floor_nodes": prep.tiles.features.shape[0], "k1_ms": round(k1, 1),
+            "k4_ms": round(k4, 1), "k4_robots_decoded": list(decoded),
+            "threads": torch.get_num_threads(),
             "model": str(paths[0]) if paths else "untrained"}
 
 

@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 import torch
 from helpers import ROOT, write_map
+from torch.nn import functional as F
 
 from cameta_des.errors import UserError
 from cameta_des.eta.data import generate, load_graph, read_manifest, simulate_sample
 from cameta_des.eta.evaluate import table
 from cameta_des.eta.graph import ASSOCIATION, ETA, REVERSE, StaticLayer, build_graph, to_tensors
-from cameta_des.eta.model import EtaModel, mape
+from cameta_des.eta.model import DELAY_SCALE, EtaModel, mape
 from cameta_des.eta.train import load_model, save_model, train
 from cameta_des.movingai import load_map
 from cameta_des.routing import Router
@@ -99,6 +100,40 @@ def test_model_shapes_and_batching(sample: object, tmp_path: Path) -> None:
     assert upd.shape == (len(g1.eta_robot), 64) and robots.shape == (g1.robots, 3 * 64)
     naive = torch.from_numpy(g1.eta_naive).double()  # type: ignore[attr-defined]
     assert (single[0] >= naive - 1e-4).all()  # predicted delays are never negative
+
+
+def test_fast_inference_is_the_trained_model(sample: object) -> None:
+    """Inference computes HEAT per node (CSR products) and the GRU written out, longest route
+    first; training runs PyG's HEATConv. Both must be the same function, and the decoder the
+    plain GRUCell recurrence over each robot's route."""
+    torch.manual_seed(1)
+    model = EtaModel(method="dms")
+    t = to_tensors([sample])  # type: ignore[list-item]
+    x = torch.cat([model.enc_floor(t.x_floor), model.enc_robot(t.x_robot)])
+    n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
+    attr = torch.cat([t.eta_attr.new_zeros((n_assoc, 4)), t.eta_attr, t.eta_attr])
+    with torch.no_grad():
+        reference = model.conv(x, t.edge_index, t.node_type, t.edge_type, attr)
+        assert torch.allclose(model.heat(x, t), reference, atol=1e-4)
+        model.train()
+        trained = model(t, teacher=False)
+        model.eval()
+        fast = model(t, teacher=False)
+        assert torch.allclose(fast, trained, atol=1e-3)
+        upd, robots = model.embed(t)  # the recurrence as the paper writes it, one robot a row
+        h = torch.tanh(model.h0(robots))
+        delay = torch.zeros(t.seq.shape[0])
+        out = torch.zeros(upd.shape[0])
+        for k in range(t.seq.shape[1]):
+            idx = t.seq[:, k]
+            on = idx >= 0
+            h_new = model.cell(torch.cat([upd[idx.clamp(min=0)], delay[:, None]], 1), h)
+            step = F.softplus(model.head(h_new).squeeze(1))
+            h = torch.where(on[:, None], h_new, h)
+            delay = torch.where(on, delay + step, delay)
+            out[idx[on]] = delay[on]
+    expected = t.eta_naive + out.double() * DELAY_SCALE
+    assert torch.allclose(fast, expected, atol=1e-3)
 
 
 def _saved(g: object, tmp_path: Path) -> Path:
@@ -198,3 +233,38 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
                         str(tmp_path / "nope.pt")], capture_output=True, text=True, cwd=ROOT,
                        env=env, timeout=300)
     assert p.returncode == 2 and "no such checkpoint" in p.stderr
+
+
+def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
+    """The planner's predictor: four candidates for one robot in one batch, decoding only the
+    robots a candidate can reach, give the same ETAs as a full pass per candidate."""
+    from cameta_des.bench import standard_scenario
+    from cameta_des.eta.graph import with_robot
+    from cameta_des.eta.predict import EtaPredictor
+    from cameta_des.runner import prepare
+    from cameta_des.scenario import scenario_from_dict
+
+    prep = prepare(scenario_from_dict(standard_scenario(150, 40, 2)))
+    torch.manual_seed(2)
+    model = EtaModel().eval()
+    static = StaticLayer.of(prep.tiles)
+    routes = list(prep.routes)
+    prio = [-r.cost for r in routes]
+    cells = routes[0].cells
+    cands = [routes[0]]
+    for k in (1, 2, 3):  # detours around three cells a quarter, a half, three quarters in
+        mid = set(cells[len(cells) * k // 4:][:3]) - {cells[0], cells[-1]}
+        path = prep.router.path_avoiding(cells[0], cells[-1], mid)
+        assert path is not None
+        cands.append(prep.router.route(path, prep.tiles))
+    got = EtaPredictor(model, static).predict(routes[1:], prio[1:], cands, prio[0])
+    assert got.arrival.shape == (4, 150) and got.decoded[0] == 150
+    assert min(got.decoded[1:]) < 150  # some robots are out of every detour's reach
+    base = build_graph(static, routes[1:], prio[1:])
+    with torch.no_grad():
+        for c, cand in enumerate(cands):
+            g = with_robot(base, cand, prio[0])
+            full = model(to_tensors([g]), teacher=False).numpy()[g.goal_edges()]
+            assert np.allclose(got.arrival[c], full, atol=1e-3)
+            assert np.allclose(got.naive[c], g.eta_naive[g.goal_edges()])
+    assert got.naive[0, -1] == pytest.approx(routes[0].cost)  # 1 cell/s, from now

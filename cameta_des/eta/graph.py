@@ -89,22 +89,51 @@ def build_graph(static: StaticLayer, routes: Sequence[Route], priorities: Sequen
                 inv_speed: float = 1.0, start_s: Sequence[float] | None = None) -> EtaGraph:
     """The graph of robots on ``routes`` (each starting in its route's first node now, or
     ``start_s[i]`` seconds from now) with their priorities."""
-    rob, node, step, dur, naive = [], [], [], [], []
-    for i, route in enumerate(routes):
-        cost = np.asarray(route.node_cost, dtype=np.float64) * inv_speed
-        t0 = start_s[i] if start_s is not None else 0.0
-        k = len(route.nodes)
-        rob.append(np.full(k, i, dtype=np.int64))
-        node.append(np.asarray(route.nodes, dtype=np.int64))
-        step.append(np.arange(k, dtype=np.int64))
-        dur.append(cost.astype(np.float32))
-        naive.append((t0 + np.cumsum(cost)).astype(np.float32))
-    def cat(xs: list[npt.NDArray[Any]], dt: type) -> npt.NDArray[Any]:
-        return np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt)
+    prio = np.asarray(priorities, dtype=np.float32)
+    if not routes:
+        return EtaGraph(static.floor_x, static.assoc, prio, *_concat([]))
+    counts = np.fromiter((len(r.nodes) for r in routes), dtype=np.int64, count=len(routes))
+    robot = np.repeat(np.arange(len(routes)), counts)
+    first = np.cumsum(counts) - counts  # each robot's first edge
+    node = np.fromiter(itertools.chain.from_iterable(r.nodes for r in routes), np.int64)
+    cost = np.fromiter(itertools.chain.from_iterable(r.node_cost for r in routes),
+                       np.float64) * inv_speed
+    total = np.cumsum(cost)
+    before = np.r_[0.0, total][first]  # cumulative cost up to each robot's first edge
+    t0 = np.zeros(len(routes)) if start_s is None else np.asarray(start_s, dtype=np.float64)
+    naive = total - before[robot] + t0[robot]
+    step = np.arange(len(node)) - first[robot]
+    return EtaGraph(static.floor_x, static.assoc, prio, robot, node, step,
+                    cost.astype(np.float32), naive.astype(np.float32))
 
-    return EtaGraph(static.floor_x, static.assoc, np.asarray(priorities, dtype=np.float32),
-                    cat(rob, np.int64), cat(node, np.int64), cat(step, np.int64),
-                    cat(dur, np.float32), cat(naive, np.float32))
+
+def with_robot(graph: EtaGraph, route: Route, priority: float, inv_speed: float = 1.0,
+               start_s: float = 0.0) -> EtaGraph:
+    """``graph`` plus one more robot (the last) on ``route``: the other robots' edges keep
+    their indices."""
+    parts = [(graph.eta_robot, graph.eta_node, graph.eta_step, graph.eta_dur, graph.eta_naive),
+             _route_edges(graph.robots, route, inv_speed, start_s)]
+    return EtaGraph(graph.floor_x, graph.assoc,
+                    np.append(graph.robot_prio, np.float32(priority)), *_concat(parts))
+
+
+_Edges = tuple[npt.NDArray[Any], ...]
+
+
+def _route_edges(i: int, route: Route, inv_speed: float, t0: float) -> _Edges:
+    cost = np.asarray(route.node_cost, dtype=np.float64) * inv_speed
+    k = len(route.nodes)
+    return (np.full(k, i, dtype=np.int64), np.asarray(route.nodes, dtype=np.int64),
+            np.arange(k, dtype=np.int64), cost.astype(np.float32),
+            (t0 + np.cumsum(cost)).astype(np.float32))
+
+
+def _concat(parts: Sequence[_Edges]) -> _Edges:
+    types = (np.int64, np.int64, np.int64, np.float32, np.float32)
+    if not parts:
+        return tuple(np.zeros(0, dt) for dt in types)
+    return tuple(np.concatenate([p[j] for p in parts]).astype(dt, copy=False)
+                 for j, dt in enumerate(types))
 
 
 @dataclass
@@ -124,6 +153,8 @@ class Tensors:
     label: torch.Tensor | None
     mask: torch.Tensor | None
     graph_of_robot: torch.Tensor  # (R,) which graph of the batch
+    csr_order: torch.Tensor  # (A + 2E,) the edges sorted by destination (stable)
+    csr_crow: torch.Tensor  # (F + R + 1,) where each destination's edges start in that order
 
     @property
     def floors(self) -> int:
@@ -138,24 +169,24 @@ def eta_load(graph: EtaGraph, tile_cells: int = 16) -> npt.NDArray[np.float32]:
     tile, and that count is what congestion is. This feature gives the model the count (we
     measured: without it the trained model learned nothing over naive, val MAPE 8.75 % vs
     8.74 % naive)."""
-    n = len(graph.eta_node)
-    out = np.zeros(n, dtype=np.float32)
-    if n == 0:
-        return out
+    if len(graph.eta_node) == 0:
+        return np.zeros(0, dtype=np.float32)
     end = graph.eta_naive.astype(np.float64)
     start = end - graph.eta_dur.astype(np.float64)
-    order = np.argsort(graph.eta_node, kind="stable")
-    nodes = graph.eta_node[order]
-    bounds = np.flatnonzero(np.r_[True, nodes[1:] != nodes[:-1], True])
-    for a, b in itertools.pairwise(bounds.tolist()):
-        idx = order[a:b]
-        s, e = np.sort(start[idx]), np.sort(end[idx])
-        # intervals that start before this one ends, minus those that ended before it began
-        overlap = (np.searchsorted(s, end[idx], side="left")
-                   - np.searchsorted(e, start[idx], side="right") - 1)
-        out[idx] = np.maximum(overlap, 0)
+    # one sorted axis for all nodes: node v's stays live in [v * span, v * span + span)
+    low = float(start.min())
+    start, end = start - low, end - low
+    span = float(end.max()) + 1.0
+    base = graph.eta_node.astype(np.float64) * span
+    starts, ends = np.sort(base + start), np.sort(base + end)
+    # stays at the node that start before this one ends, minus those that ended before it
+    # began, minus itself
+    overlap = (np.searchsorted(starts, base + end, side="left")
+               - np.searchsorted(ends, base + start, side="right") - 1)
+    out: npt.NDArray[np.float64] = np.maximum(overlap, 0).astype(np.float64)
     cells = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64) * tile_cells)
-    return (out / cells[graph.eta_node]).astype(np.float32)
+    load: npt.NDArray[np.float32] = (out / cells[graph.eta_node]).astype(np.float32)
+    return load
 
 
 ROBOT_DIM = 3
@@ -212,6 +243,9 @@ def to_tensors(graphs: Sequence[EtaGraph]) -> Tensors:
     length = int(steps.max()) + 1 if n_eta else 0
     seq = torch.full((n_robot, length), -1, dtype=torch.long)
     seq[eta_robot, steps] = torch.arange(n_eta)
+    order = torch.argsort(edge_index[1], stable=True)
+    crow = torch.zeros(n_floor + n_robot + 1, dtype=torch.long)
+    crow[1:] = torch.bincount(edge_index[1], minlength=n_floor + n_robot).cumsum(0)
     return Tensors(
         x_floor=torch.from_numpy(np.concatenate(fl)),
         x_robot=torch.from_numpy(np.concatenate(rb)),
@@ -223,6 +257,7 @@ def to_tensors(graphs: Sequence[EtaGraph]) -> Tensors:
         label=torch.from_numpy(np.concatenate(lab)).double() if lab else None,
         mask=torch.from_numpy(np.concatenate(msk)) if msk else None,
         graph_of_robot=torch.from_numpy(np.concatenate(gor)),
+        csr_order=order, csr_crow=crow,
     )
 
 
@@ -243,4 +278,5 @@ __all__ = [
     "eta_load",
     "robot_features",
     "to_tensors",
+    "with_robot",
 ]

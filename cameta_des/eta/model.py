@@ -20,12 +20,15 @@ notes: the exact recurrence, redoing the whole forward at every timestamp, costs
 
 from __future__ import annotations
 
+import warnings
+
 import torch
 from torch import nn
 from torch.nn import functional as F
 from torch_geometric.nn import HEATConv
+from torch_geometric.utils import softmax as pyg_softmax
 
-from .graph import EDGE_DIM, ROBOT_DIM, TIME_SCALE, Tensors
+from .graph import EDGE_DIM, FLOOR, ROBOT, ROBOT_DIM, TIME_SCALE, Tensors
 
 DELAY_SCALE = 10.0  # seconds of delay per model unit
 
@@ -61,47 +64,125 @@ class EtaModel(nn.Module):
         return {"floor_dim": self.floor_dim, "hidden": self.hidden, "heads": self.heads,
                 "method": self.method}
 
-    def embed(self, t: Tensors) -> tuple[torch.Tensor, torch.Tensor]:
-        """Encode and pass messages once: (updated eta edges (E, H), robots (R, 3H))."""
-        x = torch.cat([self.enc_floor(t.x_floor), self.enc_robot(t.x_robot)])
-        n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
-        edge_attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr,
-                               t.eta_attr])
-        h = F.elu(self.conv(x, t.edge_index, t.node_type, t.edge_type, edge_attr))
-        robots = h[t.floors:]
-        eta = self.enc_eta(t.eta_attr)
-        upd = F.relu(self.updater(torch.cat([eta, robots[t.eta_robot], h[t.eta_node]], 1)))
-        return upd, robots
+    def embed(self, t: Tensors, edges: torch.Tensor | None = None
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Encode and pass messages once: (updated eta edges (E, H), robots (R, 3H)). With
+        ``edges`` (eta edge indices), only those edges, in that order."""
+        h = self.nodes(t)
+        return self.edges(t, h, edges), h[t.floors:]
 
-    def forward(self, t: Tensors, teacher: bool | None = None) -> torch.Tensor:
+    def nodes(self, t: Tensors) -> torch.Tensor:
+        """Every node after the encoders and one HEAT hop, (F + R, 3H)."""
+        x = torch.cat([self.enc_floor(t.x_floor), self.enc_robot(t.x_robot)])
+        if self.training:  # PyG's layer (the reference; the same parameters as the fast path)
+            n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
+            edge_attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr,
+                                   t.eta_attr])
+            return F.elu(self.conv(x, t.edge_index, t.node_type, t.edge_type, edge_attr))
+        return F.elu(self.heat(x, t))
+
+    def edges(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor | None = None
+              ) -> torch.Tensor:
+        """The edge updater on [eta edge, its robot, its floor node] (factored: a product per
+        part), for ``edges`` (default all), (E', H)."""
+        w = self.updater.weight
+        hid, wide = self.hidden, self.heads * self.hidden
+        attr, rob, node = t.eta_attr, t.eta_robot, t.eta_node
+        if edges is not None:
+            attr, rob, node = attr[edges], rob[edges], node[edges]
+        upd = (self.enc_eta(attr) @ w[:, :hid].T + (h[t.floors:] @ w[:, hid:hid + wide].T)[rob]
+               + (h[:t.floors] @ w[:, hid + wide:].T)[node] + self.updater.bias)
+        return F.relu(upd)
+
+    def heat(self, x: torch.Tensor, t: Tensors) -> torch.Tensor:
+        """``self.conv(x, ...)`` computed per node where PyG computes per edge. The attention
+        logit and the message of an edge are sums of a term of its source, one of its
+        destination and one of the edge, so the wide per-edge concatenations become
+        node-sized products, and the weighted sums of messages become one sparse (CSR)
+        product per head. Equal to PyG's output up to float rounding (tested); 3x faster."""
+        conv, heads, hid = self.conv, self.heads, self.hidden
+        n_floor, n_eta, n = t.floors, int(t.eta_attr.shape[0]), int(x.shape[0])
+        lin, slope = conv.hetero_lin, conv.negative_slope
+        xp = torch.cat([x[:n_floor] @ lin.weight[FLOOR] + lin.bias[FLOOR],
+                        x[n_floor:] @ lin.weight[ROBOT] + lin.bias[ROBOT]])
+        wa = conv.att.weight  # (heads, 2H + type emb + attr emb) over [x_i, x_j, type, attr]
+        n_type = conv.edge_type_emb.weight.shape[1]
+        a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
+        emb = F.leaky_relu(conv.edge_attr_emb(t.eta_attr), slope)  # (E, 16)
+        n_assoc = int(t.edge_index.shape[1]) - 2 * n_eta
+        emb_all = torch.cat([emb.new_zeros((n_assoc, emb.shape[1])), emb, emb])
+        order, crow = t.csr_order, t.csr_crow  # edges sorted by destination
+        src, dst = t.edge_index[0, order], t.edge_index[1, order]
+        logit = F.leaky_relu((xp @ wa[:, :hid].T)[dst] + (xp @ wa[:, hid:2 * hid].T)[src]
+                            + a_type[t.edge_type[order]]
+                            + emb_all[order] @ wa[:, 2 * hid + n_type:].T, slope)
+        alpha = pyg_softmax(logit, dst, num_nodes=n)  # (A + 2E, heads), in CSR order
+        wl = conv.lin.weight  # the message: lin([x_j, attr emb])
+        proj = xp @ wl[:, :hid].T
+        out = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
+            for k in range(heads):
+                a = alpha[:, k].contiguous()
+                by_src = torch.sparse_csr_tensor(crow, src, a, (n, n), check_invariants=False)
+                by_edge = torch.sparse_csr_tensor(crow, order, a, (n, int(emb_all.shape[0])),
+                                                  check_invariants=False)
+                total = x.new_zeros(n).index_add_(0, dst, a)  # 1, or 0 with no edges in
+                out.append(by_src @ proj + (by_edge @ emb_all) @ wl[:, hid:].T
+                           + total[:, None] * conv.lin.bias + xp)
+        return torch.stack(out, 1).view(n, heads * hid)
+
+    def forward(self, t: Tensors, teacher: bool | None = None,
+                robots: torch.Tensor | None = None, h: torch.Tensor | None = None
+                ) -> torch.Tensor:
         """Predicted leave time of every eta edge, seconds, (E,). ``teacher`` (default: IMS
-        while training) feeds back actual delays where the labels know them."""
-        upd, robots = self.embed(t)
+        while training) feeds back actual delays where the labels know them. With ``robots``
+        (indices), only their edges are decoded (the others keep their naive times); ``h``
+        is :meth:`nodes` of ``t`` if the caller has it already.
+
+        The decoder takes robots longest route first, so that at step k the robots still on
+        their route are a prefix, and the edges in step-major order, so that step k's edges
+        are one slice. The GRU cell is ``self.cell`` written out, its input projection of all
+        edges computed at once (the input is the edge and the delay fed back)."""
+        seq = t.seq if robots is None else t.seq[robots]
+        lengths = (seq >= 0).sum(1)
+        order = torch.argsort(lengths, descending=True, stable=True)
+        steps = seq[order].T  # (L, R')
+        edges = steps[steps >= 0]  # step-major
+        count = torch.bincount(lengths, minlength=int(steps.shape[0]) + 1)
+        active = (count.flip(0).cumsum(0).flip(0)[1:]).tolist()  # robots with > k nodes
+        if h is None:
+            h = self.nodes(t)
+        upd = self.edges(t, h, edges)
         use_actual = (self.method == "ims" and self.training) if teacher is None else teacher
-        n_robot, length = t.seq.shape
-        h = torch.tanh(self.h0(robots))
-        delay = upd.new_zeros(n_robot)  # accumulated predicted delay, model units
-        fed = upd.new_zeros(n_robot)  # what is fed back
-        out = upd.new_zeros(int(upd.shape[0]))
-        actual = None
+        actual = known = None
         if use_actual and t.label is not None and t.mask is not None:
-            actual = ((t.label - t.eta_naive) / DELAY_SCALE).float()
-        for k in range(length):
-            idx = t.seq[:, k]
-            active = idx >= 0
-            e = idx.clamp(min=0)
-            inp = torch.cat([upd[e], fed.unsqueeze(1)], dim=1)
-            h_new = self.cell(inp, h)
-            h = torch.where(active.unsqueeze(1), h_new, h)
-            step = F.softplus(self.head(h_new).squeeze(1))
-            delay = torch.where(active, delay + step, delay)
-            out = out.index_put((idx[active],), delay[active])
-            if actual is not None and t.mask is not None:
-                known = active & t.mask[e]
-                fed = torch.where(known, actual[e], delay)
-                delay = torch.where(known, actual[e], delay)
-            else:
-                fed = delay
+            actual = ((t.label - t.eta_naive) / DELAY_SCALE).float()[edges]
+            known = t.mask[edges]
+        cell, hid = self.cell, self.hidden
+        gate_in = torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)  # (E', 3H)
+        w_fed, w_hh = cell.weight_ih[:, hid], cell.weight_hh.T
+        w_head, b_head = self.head.weight[0], self.head.bias[0]
+        rob = h[t.floors:] if robots is None else h[t.floors:][robots]
+        state = torch.tanh(self.h0(rob[order]))
+        delay = upd.new_zeros(int(state.shape[0]))
+        values, at = [], 0
+        for n in active:  # robots past their route's end drop off the tail
+            if n == 0:
+                break
+            gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
+            gh = torch.addmm(cell.bias_hh, state[:n], w_hh)
+            rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
+            c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
+            state = torch.lerp(c, state[:n], rz[:, hid:])
+            delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
+            values.append(delay)
+            if actual is not None and known is not None:  # IMS: the actual delay goes on
+                delay = torch.where(known[at:at + n], actual[at:at + n], delay)
+            at += n
+        out = upd.new_zeros(int(t.eta_naive.shape[0]))
+        if values:
+            out = out.index_put((edges,), torch.cat(values))
         return t.eta_naive + out.double() * DELAY_SCALE
 
 
