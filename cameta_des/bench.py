@@ -6,9 +6,11 @@ import resource
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from . import records as R
 from .mcaplog import McapSink
 from .runner import prepare, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict
@@ -220,5 +222,52 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
             "model": str(paths[0]) if paths else "untrained"}
 
 
-__all__ = ["bench_dashboard", "bench_eta", "bench_log", "bench_sim", "peak_rss_mb",
-           "standard_scenario"]
+def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
+                  checkpoint: Path | None = None) -> dict[str, Any]:
+    """Dispatch every robot of one-shot runs with planner ``kind`` (no simulation: the
+    planning at the start): total seconds per fleet and the per-dispatch latency. The
+    ``scenarios`` (default: 500 and 1000 robots of the standard scenario) run as given."""
+    import numpy as np
+
+    from .engine import World
+    from .planner.agent import make_planner
+    from .sinks import ListSink, Stream
+
+    over = [f"planner.kind={kind}"]
+    if checkpoint is not None:
+        over.append(f"planner.checkpoint={checkpoint.resolve()}")
+    files = [f for f in scenarios if f is not None]
+    runs = ([load_scenario(f, over) for f in files] if files
+            else [scenario_from_dict(standard_scenario(n), overrides=over) for n in (500, 1000)])
+    out: dict[str, Any] = {"planner": kind}
+    latency: list[float] = []
+    for sc in runs:
+        prep = prepare(sc)
+        planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
+        sink = ListSink([R.Decision])
+        world = World(sc, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                      Stream([sink]), planner)
+        world.place()
+        t0 = time.perf_counter()
+        world.dispatch_one_shot(prep.routes, prep.deadlines)
+        n = len(prep.routes)
+        out[f"plan_s_{n}"] = round(time.perf_counter() - t0, 2)
+        ms = [r.latency_ms for r in sink.records if isinstance(r, R.Decision)]
+        latency += ms
+        out[f"dispatch_p50_ms_{n}"] = round(float(np.percentile(ms, 50)), 1)
+        out[f"dispatch_p95_ms_{n}"] = round(float(np.percentile(ms, 95)), 1)
+        out[f"scenario_{n}"] = sc.name
+    out["dispatch_p50_ms"] = round(float(np.percentile(latency, 50)), 1)
+    out["dispatch_p95_ms"] = round(float(np.percentile(latency, 95)), 1)
+    return out
+
+
+__all__ = [
+    "bench_dashboard",
+    "bench_eta",
+    "bench_log",
+    "bench_planner",
+    "bench_sim",
+    "peak_rss_mb",
+    "standard_scenario",
+]

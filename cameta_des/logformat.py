@@ -70,6 +70,9 @@ _JSON_TYPES: dict[str, dict[str, Any]] = {
     "tuple[RobotId, ...]": {"type": "array", "items": _INT},
     "tuple[NodeId, ...]": {"type": "array", "items": _INT},
     "tuple[float, ...]": {"type": "array", "items": {"type": ["number", "null"]}},
+    "tuple[bool, ...]": {"type": "array", "items": {"type": "boolean"}},
+    "tuple[tuple[NodeId, ...], ...]": {"type": "array", "items": {"type": "array",
+                                                                   "items": _INT}},
 }
 
 
@@ -85,6 +88,8 @@ def _decoders() -> dict[str, Callable[[Any], Any]]:
         "tuple[Cell, ...]": lambda v: tuple(tuple(c) for c in v),
         "tuple[int, ...]": tuple, "tuple[RobotId, ...]": tuple, "tuple[NodeId, ...]": tuple,
         "tuple[float, ...]": lambda v: tuple(_float(x) for x in v),
+        "tuple[bool, ...]": lambda v: tuple(bool(x) for x in v),
+        "tuple[tuple[NodeId, ...], ...]": lambda v: tuple(tuple(r) for r in v),
     }
 
 

@@ -290,6 +290,17 @@ def _line_arrive(r: R.Record) -> tuple[str, str] | None:
             f"({'LATE, ' if late else ''}{_fmt_deadline(r.deadline_s)})")
 
 
+def _line_decision(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.Decision)
+    if len(r.routes) < 2:
+        return None  # one candidate: the Dispatch says it all
+    c = r.chosen
+    why = "valid, cheapest" if r.valid[c] else "none valid, least lateness"
+    return "info", (f"robot {r.robot}: {r.planner} chose candidate {c + 1} of {len(r.routes)} "
+                    f"({why}: cost {r.cost[c]:.4g}, ETA {r.eta_s[c]:.1f} s, fleet makespan "
+                    f"{r.makespan_s[c]:.1f} s, {r.late[c]} late) in {r.latency_ms:.0f} ms")
+
+
 def _line_deadlock(r: R.Record) -> tuple[str, str] | None:
     assert isinstance(r, R.Deadlock)
     if r.action == "swap":
@@ -321,8 +332,9 @@ def _line_end(r: R.Record) -> tuple[str, str] | None:
 
 
 _LOG_LINES: dict[type[R.Record], Callable[[R.Record], tuple[str, str] | None]] = {
-    R.Arrive: _line_arrive, R.Deadlock: _line_deadlock, R.Reroute: _line_reroute,
-    R.Gridlock: _line_gridlock, R.RunStart: _line_start, R.RunEnd: _line_end,
+    R.Arrive: _line_arrive, R.Decision: _line_decision, R.Deadlock: _line_deadlock,
+    R.Reroute: _line_reroute, R.Gridlock: _line_gridlock, R.RunStart: _line_start,
+    R.RunEnd: _line_end,
 }
 
 __all__ = ["McapSink", "default_log_path", "map_text"]

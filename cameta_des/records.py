@@ -73,6 +73,30 @@ class Dispatch(Record):
 
 
 @dataclass(slots=True)
+class Decision(Record):
+    """The planner agent's choice at a dispatch: its candidate routes, what it predicted under
+    each (this robot's arrival, the fleet's last arrival, who would be late), the costs, their
+    validity and the one chosen (the :class:`Dispatch` that follows carries its route)."""
+
+    kind: ClassVar[str] = "decision"
+    robot: RobotId
+    task: int
+    leg: str
+    planner: str
+    fleet: int  # other robots on a route that the prediction covered
+    routes: tuple[tuple[NodeId, ...], ...]  # each candidate's floor nodes
+    path_cost: tuple[float, ...]  # cell lengths
+    eta_s: tuple[float, ...]  # this robot's predicted arrival (simulated time)
+    makespan_s: tuple[float, ...]  # the fleet's predicted last arrival
+    cost: tuple[float, ...]  # the paper's deadline-aware cost
+    late: tuple[int, ...]  # robots predicted to miss their deadline
+    lateness_s: tuple[float, ...]  # their total predicted lateness
+    valid: tuple[bool, ...]  # nobody late
+    chosen: int
+    latency_ms: float  # wall-clock time the decision took
+
+
+@dataclass(slots=True)
 class Reserve(Record):
     """A robot takes a node ahead of it (lookahead > 1) without entering it yet."""
 
@@ -210,7 +234,7 @@ class RunEnd(Record):
 
 
 RECORD_TYPES: tuple[type[Record], ...] = (
-    RunStart, TaskCreated, Dispatch, Reserve, Enter, Leave, Conflict, Wait, ForcedWait,
+    RunStart, TaskCreated, Decision, Dispatch, Reserve, Enter, Leave, Conflict, Wait, ForcedWait,
     Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
@@ -221,6 +245,7 @@ __all__ = [
     "Arrive",
     "Conflict",
     "Deadlock",
+    "Decision",
     "Dispatch",
     "Enter",
     "ForcedWait",

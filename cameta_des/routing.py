@@ -165,6 +165,24 @@ class Router:
                     heapq.heappush(heap, (ng + hl[nb], ng, nb))
         return None
 
+    def path_weighted(self, start: CellIndex, goal: CellIndex,
+                      extra: npt.NDArray[np.float64]) -> list[CellIndex] | None:
+        """A cheapest path when entering cell ``c`` costs ``extra[c]`` times the move's length
+        on top of it (a penalty field: the planners' detours and congestion costs); None if
+        ``goal`` cannot be reached. Dijkstra at C level over the whole grid."""
+        g = self._graph
+        weighted = csr_matrix((g.data * (1.0 + extra[g.indices]), g.indices, g.indptr),
+                              shape=g.shape)
+        _, pred = dijkstra(weighted, indices=start, return_predecessors=True)
+        if start != goal and pred[goal] == _NO_PRED:
+            return None
+        path = [goal]
+        c = goal
+        while c != start:
+            c = int(pred[c])
+            path.append(c)
+        return path[::-1]
+
     def nearest(self, start: CellIndex, enter: Callable[[CellIndex], bool],
                 done: Callable[[CellIndex], bool], max_cells: int = 4096
                 ) -> list[CellIndex] | None:

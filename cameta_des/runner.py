@@ -17,6 +17,7 @@ from .errors import TaskError
 from .generator import WarehouseParams, generate_warehouse
 from .gridmap import GridMap, load_image
 from .movingai import load_map, load_scen
+from .planner.agent import make_planner
 from .routing import Route, Router
 from .scenario import MapConfig, Scenario
 from .sinks import Sink, Stream
@@ -157,8 +158,9 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     prep = prepared if prepared is not None else prepare(scenario)
     summary = SummarySink()
     stream = Stream([summary, *sinks])
+    planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
     world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                  stream)
+                  stream, planner)
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind))

@@ -15,8 +15,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from .errors import ScenarioError, did_you_mean, raw
 
-PLANNERS_NOW = ("astar",)
-PLANNERS_LATER = ("cameta", "congestion", "oracle", "pibt", "cbs")
+PLANNERS = ("astar", "cameta", "congestion", "oracle", "pibt", "cbs")
+MAPF_PLANNERS = ("pibt", "cbs")  # one joint plan at cell level
 
 
 class _Frozen(BaseModel):
@@ -121,15 +121,17 @@ class NoiseConfig(_Frozen):
 
 class PlannerConfig(_Frozen):
     kind: str = "astar"
+    candidates: int = Field(4, ge=1, le=16)
+    checkpoint: Path | None = None
+    detour_penalty: float = Field(1.0, gt=0)
+    congestion_weight: float = Field(2.0, ge=0)
+    time_limit_s: float = Field(30.0, gt=0)
 
     @model_validator(mode="after")
     def _known(self) -> PlannerConfig:
-        if self.kind in PLANNERS_LATER:
-            raise ValueError(f"kind|one of {', '.join(PLANNERS_NOW)}|{self.kind!r}, which is "
-                             "not available yet (it comes with a later release)")
-        if self.kind not in PLANNERS_NOW:
-            hint = did_you_mean(self.kind, PLANNERS_NOW + PLANNERS_LATER)
-            raise ValueError(f"kind|one of {', '.join(PLANNERS_NOW)}|{self.kind!r}"
+        if self.kind not in PLANNERS:
+            hint = did_you_mean(self.kind, PLANNERS)
+            raise ValueError(f"kind|one of {', '.join(PLANNERS)}|{self.kind!r}"
                              + (f" ({hint})" if hint else ""))
         return self
 
@@ -154,6 +156,22 @@ class Scenario(_Frozen):
     planner: PlannerConfig = PlannerConfig()
     run: RunConfig = RunConfig()
 
+    @model_validator(mode="after")
+    def _mapf_at_cell_level(self) -> Scenario:
+        kind = self.planner.kind
+        if kind not in MAPF_PLANNERS:
+            return self
+        why = f"for planner.kind {kind} (MAPF: one joint plan at cell level)"
+        if self.tasks.kind != "one_shot":
+            raise ValueError(f"tasks.kind|one_shot {why}|{self.tasks.kind}")
+        if self.tiles.size != 1:
+            raise ValueError(f"tiles.size|1 {why}|{self.tiles.size}")
+        if self.tiles.capacity != 1:
+            raise ValueError(f"tiles.capacity|1 {why}|{self.tiles.capacity}")
+        if self.map.connectivity != 4:
+            raise ValueError(f"map.connectivity|4 {why}|{self.map.connectivity}")
+        return self
+
     @property
     def wait_s(self) -> float:
         """Length of one forced wait: ``noise.wait_s``, or one straight move."""
@@ -175,7 +193,8 @@ class Scenario(_Frozen):
 
 # -- loading ---------------------------------------------------------------------------------
 
-_PATH_KEYS = (("map", "file"), ("map", "image"), ("tasks", "scen"))
+_PATH_KEYS = (("map", "file"), ("map", "image"), ("tasks", "scen"),
+              ("planner", "checkpoint"))
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:

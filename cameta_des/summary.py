@@ -8,7 +8,11 @@ from collections.abc import Callable
 from types import MethodType
 from typing import Any, ClassVar
 
+import numpy as np
+
 from . import records as R
+
+WALL_CLOCK = ("wall_s", "dispatch_ms")  # the summary's figures that are not reproducible
 
 
 def _num(x: float | None, nd: int = 6) -> float | None:
@@ -22,7 +26,7 @@ class SummarySink:
 
     kinds: frozenset[type[R.Record]] | None = frozenset({
         R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
-        R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated})
+        R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision})
 
     def __init__(self) -> None:
         self.start: R.RunStart | None = None
@@ -35,6 +39,7 @@ class SummarySink:
         self._waits: list[int] = []
         self._wait_s: list[float] = []
         self._conflicts: list[int] = []
+        self._latency_ms: list[float] = []
 
     def _robot(self, rid: int) -> dict[str, Any]:
         r = self.robots.get(rid)
@@ -62,6 +67,9 @@ class SummarySink:
                      deadline_s=rec.deadline_s)
         if rec.task in self.tasks and rec.leg == "pickup":
             self.tasks[rec.task].update(robot=rec.robot, assigned_s=rec.t)
+
+    def _decision(self, rec: R.Decision) -> None:
+        self._latency_ms.append(rec.latency_ms)
 
     def _wait(self, rec: R.Wait) -> None:
         self._waits[rec.robot] += 1
@@ -120,10 +128,12 @@ class SummarySink:
         R.RunStart: _start, R.Dispatch: _dispatch, R.Arrive: _arrive, R.Wait: _wait,
         R.Conflict: _conflict, R.Reroute: _reroute, R.ForcedWait: _forced,
         R.Deadlock: _deadlock, R.Gridlock: _gridlock, R.RunEnd: _end, R.TaskCreated: _task,
+        R.Decision: _decision,
     }
 
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
-        """The summary dict (same scenario and seed ⇒ same dict apart from ``wall_s``)."""
+        """The summary dict (same scenario and seed ⇒ same dict apart from the wall-clock
+        figures, :data:`WALL_CLOCK`)."""
         start, end = self.start, self.end
         if start is None or end is None:
             raise RuntimeError("the run did not start and end")
@@ -173,12 +183,23 @@ class SummarySink:
             "transitions": end.transitions,
             "events": end.events,
             "wall_s": round(wall_s, 3),
+            "dispatch_ms": _latency(self._latency_ms),
         })
         out["robots"] = [_robot_out(r, lifelong) for r in robots]
         if lifelong:
             out["tasks"] = [{k: (_num(v) if isinstance(v, float) else v) for k, v in t.items()}
                             for t in (self.tasks[k] for k in sorted(self.tasks))]
         return out
+
+
+def _latency(ms: list[float]) -> dict[str, Any]:
+    """The planner's time per dispatch (wall clock): median, 95th percentile, max, count."""
+    if not ms:
+        return {"p50": None, "p95": None, "max": None, "n": 0}
+    a = np.asarray(ms)
+    return {"p50": round(float(np.percentile(a, 50)), 3),
+            "p95": round(float(np.percentile(a, 95)), 3), "max": round(float(a.max()), 3),
+            "n": len(ms)}
 
 
 def _robot_out(r: dict[str, Any], lifelong: bool) -> dict[str, Any]:
@@ -193,4 +214,4 @@ def to_json(summary: dict[str, Any]) -> str:
 
 
 
-__all__ = ["SummarySink", "to_json"]
+__all__ = ["WALL_CLOCK", "SummarySink", "to_json"]

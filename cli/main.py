@@ -443,6 +443,23 @@ def bench_eta(
     _figures("bench eta", figures, json_out)
 
 
+@bench_app.command("planner")
+def bench_planner(
+    scenario: Annotated[list[Path] | None, typer.Option(
+        help="One-shot scenarios to plan (default: the example warehouse-500 and -1000).")] = None,
+    planner: Annotated[str, typer.Option(help="planner.kind to measure.")] = "cameta",
+    checkpoint: Annotated[Path | None, typer.Option(help="A model (default: shipped).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Planning time at the start of one-shot runs: every robot dispatched by the planner."""
+    from cameta_des.bench import bench_planner as run_bench
+
+    files = scenario or [p for p in (Path("scenarios/warehouse-500.yaml"),
+                                     Path("scenarios/warehouse-1000.yaml")) if p.is_file()]
+    figures = run_bench(files, planner, checkpoint)
+    _figures("bench planner", figures, json_out)
+
+
 def _example(scenario: Path | None) -> Path | None:
     """The scenario given, else ``scenarios/warehouse-1000.yaml`` when run from the repo."""
     default = Path("scenarios/warehouse-1000.yaml")

@@ -74,7 +74,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
     for args, text in [
         (("run", str(bad)), "fleet.robtos: expected one of the keys"),
         (("validate", str(bad)), "did you mean 'robots'?"),
-        (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"), "not available yet"),
+        (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"),
+         "demo.yaml: tiles.size: expected 1 for planner.kind cbs"),
         (("run", "scenarios/demo.yaml", "--planner", "astr"), "did you mean 'astar'?"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
         (("run", "--bogus"), "No such option: --bogus"),
@@ -128,3 +129,14 @@ def test_bench_sim_json_reports_the_figures() -> None:
                 "wall_s", "peak_rss_mb"):
         assert key in figures
     assert figures["transitions"] > 0 and figures["arrived"] == 200
+
+
+def test_bench_planner_json_reports_plan_time_and_latency() -> None:
+    p = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "congestion",
+            "--json")
+    assert p.returncode == 0, p.stderr
+    figures = json.loads(p.stdout)
+    assert figures["planner"] == "congestion" and figures["plan_s_60"] >= 0
+    assert 0 < figures["dispatch_p50_ms"] <= figures["dispatch_p95_ms"]
+    bad = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "pibt")
+    assert bad.returncode == 2 and "tiles.size: expected 1" in bad.stderr

@@ -18,7 +18,15 @@ from torch.nn import functional as F
 from cameta_des.errors import UserError
 from cameta_des.eta.data import generate, load_graph, read_manifest, simulate_sample
 from cameta_des.eta.evaluate import table
-from cameta_des.eta.graph import ASSOCIATION, ETA, REVERSE, StaticLayer, build_graph, to_tensors
+from cameta_des.eta.graph import (
+    ASSOCIATION,
+    EDGE_DIM,
+    ETA,
+    REVERSE,
+    StaticLayer,
+    build_graph,
+    to_tensors,
+)
 from cameta_des.eta.model import DELAY_SCALE, EtaModel, mape
 from cameta_des.eta.train import load_model, save_model, train
 from cameta_des.movingai import load_map
@@ -109,9 +117,12 @@ def test_fast_inference_is_the_trained_model(sample: object) -> None:
     torch.manual_seed(1)
     model = EtaModel(method="dms")
     t = to_tensors([sample])  # type: ignore[list-item]
+    with torch.no_grad():  # some nodes alone, as the predictor asks
+        rows = torch.tensor([0, 3, t.floors + 2, t.floors])
+        assert torch.allclose(model.eval().nodes(t, rows), model.nodes(t)[rows], atol=1e-5)
     x = torch.cat([model.enc_floor(t.x_floor), model.enc_robot(t.x_robot)])
     n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
-    attr = torch.cat([t.eta_attr.new_zeros((n_assoc, 4)), t.eta_attr, t.eta_attr])
+    attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr, t.eta_attr])
     with torch.no_grad():
         reference = model.conv(x, t.edge_index, t.node_type, t.edge_type, attr)
         assert torch.allclose(model.heat(x, t), reference, atol=1e-4)
@@ -237,10 +248,12 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
 
 def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
     """The planner's predictor: four candidates for one robot in one batch, decoding only the
-    robots a candidate can reach, give the same ETAs as a full pass per candidate."""
+    robots a candidate can reach, give the same ETAs as a full pass per candidate; after a
+    commit, the next robot's prediction starts from the committed fleet's and still agrees."""
     from cameta_des.bench import standard_scenario
-    from cameta_des.eta.graph import with_robot
+    from cameta_des.eta.graph import features, features_plus, with_robot
     from cameta_des.eta.predict import EtaPredictor
+    from cameta_des.planner.candidates import candidate_routes
     from cameta_des.runner import prepare
     from cameta_des.scenario import scenario_from_dict
 
@@ -250,21 +263,37 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
     static = StaticLayer.of(prep.tiles)
     routes = list(prep.routes)
     prio = [-r.cost for r in routes]
-    cells = routes[0].cells
-    cands = [routes[0]]
-    for k in (1, 2, 3):  # detours around three cells a quarter, a half, three quarters in
-        mid = set(cells[len(cells) * k // 4:][:3]) - {cells[0], cells[-1]}
-        path = prep.router.path_avoiding(cells[0], cells[-1], mid)
-        assert path is not None
-        cands.append(prep.router.route(path, prep.tiles))
-    got = EtaPredictor(model, static).predict(routes[1:], prio[1:], cands, prio[0])
-    assert got.arrival.shape == (4, 150) and got.decoded[0] == 150
-    assert min(got.decoded[1:]) < 150  # some robots are out of every detour's reach
-    base = build_graph(static, routes[1:], prio[1:])
-    with torch.no_grad():
-        for c, cand in enumerate(cands):
-            g = with_robot(base, cand, prio[0])
-            full = model(to_tensors([g]), teacher=False).numpy()[g.goal_edges()]
-            assert np.allclose(got.arrival[c], full, atol=1e-3)
-            assert np.allclose(got.naive[c], g.eta_naive[g.goal_edges()])
-    assert got.naive[0, -1] == pytest.approx(routes[0].cost)  # 1 cell/s, from now
+
+    def detours(i: int) -> list[object]:
+        out = candidate_routes(prep.router, prep.tiles, routes[i].cells[0], routes[i].cells[-1],
+                               4)
+        assert len(out) == 4 and out[0].nodes == routes[i].nodes
+        return out  # type: ignore[return-value]
+
+    def full(others: list[object], cand: object, p: float) -> np.ndarray:
+        g = with_robot(build_graph(static, others, prio[:len(others)]), cand, p)  # type: ignore[arg-type]
+        g.fleet = 150
+        with torch.no_grad():
+            return model(to_tensors([g]), teacher=False).numpy()[g.goal_edges()]
+
+    predictor = EtaPredictor(model, static)
+    cands = detours(148)
+    base = build_graph(static, routes[:148], prio[:148])
+    for cand in cands:  # a candidate's features, counted again only where it goes
+        g = with_robot(base, cand, prio[148])  # type: ignore[arg-type]
+        fast, slow = features_plus(features(base)[0], g), features(g)
+        assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+    got = predictor.predict(routes[:148], prio[:148], cands, prio[148], fleet=150)
+    assert got.arrival.shape == (4, 149) and not got.base_reused
+    assert min(got.decoded) < 149  # some robots are out of a detour's reach
+    for c, cand in enumerate(cands):
+        assert np.allclose(got.arrival[c], full(routes[:148], cand, prio[148]), atol=1e-3)
+        assert got.naive[c, -1] == pytest.approx(cand.cost)  # type: ignore[attr-defined]
+    predictor.commit(2)  # robot 148 goes on its third candidate; robot 149 is next
+    nxt = detours(149)
+    again = predictor.predict([*routes[:148], cands[2]], [*prio[:148], prio[148]], nxt,
+                              prio[149], fleet=150)
+    assert again.base_reused and max(again.decoded) < 150
+    for c, cand in enumerate(nxt):
+        expected = full([*routes[:148], cands[2]], cand, prio[149])
+        assert np.allclose(again.arrival[c], expected, atol=1e-3)

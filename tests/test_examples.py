@@ -12,7 +12,7 @@ import pytest
 from helpers import ROOT, run_checked
 
 from cameta_des.scenario import load_scenario
-from cameta_des.summary import to_json
+from cameta_des.summary import WALL_CLOCK, to_json
 
 EXAMPLES = ["demo", "warehouse-250", "warehouse-500", "warehouse-1000", "lifelong",
             "movingai-warehouse"]
@@ -20,7 +20,7 @@ GOLDEN = ROOT / "tests" / "golden"
 
 
 def _stable(summary: dict) -> dict:
-    return {k: v for k, v in summary.items() if k != "wall_s"}
+    return {k: v for k, v in summary.items() if k not in WALL_CLOCK}
 
 
 @pytest.mark.parametrize("name", EXAMPLES)

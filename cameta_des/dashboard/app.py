@@ -475,21 +475,35 @@ class Dashboard(App[str]):
         if cell is not None and s.path and cell in s.path:
             left = str(len(s.path) - 1 - s.path.index(cell))
         arrival = f"{s.arrival_s:.1f} s" if s.arrival_s is not None else "-"
+        predicted = ("" if math.isnan(s.predicted_eta_s) or s.predicted_eta_s == eta
+                     else f", predicted {s.predicted_eta_s:.1f} s")
         deadline = f"{s.deadline_s:.1f} s" if math.isfinite(s.deadline_s) else "none"
         return "\n".join([
             f"#{r} {state} at {list(cell) if cell else '-'}, goal "
             f"{list(s.goal) if s.goal else '-'}",
             f"route {len(s.path)} cells ({left} to go), priority {s.priority:.1f}",
-            f"naive ETA {eta:.1f} s, arrived {arrival}, TC {deadline}",
+            f"naive ETA {eta:.1f} s{predicted}, arrived {arrival}, TC {deadline}",
             f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}, "
             f"reroutes {s.reroutes}",
         ])
 
     def _dispatch_text(self) -> str:
-        recent = list(self.state.dispatches)[-4:]
-        if not recent:
-            return "-"
+        """The latest decision among candidates (each: length, predicted ETA of the robot,
+        robots late, cost; the choice marked), then the latest dispatches."""
         out = []
+        decisions = self.state.decisions
+        if decisions:
+            dec = decisions[-1]
+            out.append(f"{dec.t:6.1f} #{dec.robot} {dec.planner}: {len(dec.routes)} "
+                       f"candidates, {dec.fleet} robots, {dec.latency_ms:.0f} ms")
+            for c in range(len(dec.routes)):
+                mark = "→" if c == dec.chosen else " "
+                ok = "ok" if dec.valid[c] else f"{dec.late[c]} late"
+                out.append(f" {mark}{c + 1} {dec.path_cost[c]:5.0f} cells ETA "
+                           f"{dec.eta_s[c]:6.1f} cost {dec.cost[c]:.3g} {ok}")
+        recent = list(self.state.dispatches)[-(2 if decisions else 4):]
+        if not recent and not out:
+            return "-"
         for d in reversed(recent):
             dl = f"{d.deadline_s:.0f}" if math.isfinite(d.deadline_s) else "∞"
             out.append(f"{d.t:6.1f} #{d.robot:<4} {list(d.goal)!s:<10} "

@@ -31,6 +31,7 @@ class RobotStory:
     goal: Cell | None = None
     path: tuple[Cell, ...] = ()
     naive_eta_s: float = math.nan
+    predicted_eta_s: float = math.nan  # the planner's, when it predicts (simulated time)
     dispatched_s: float = math.nan
     deadline_s: float = math.inf
     priority: float = math.nan
@@ -76,6 +77,7 @@ class DashState:
     history: list[tuple[float, int, int]] = field(default_factory=list)
     events: deque[Event] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))
     dispatches: deque[R.Dispatch] = field(default_factory=lambda: deque(maxlen=DISPATCHES_KEPT))
+    decisions: deque[R.Decision] = field(default_factory=lambda: deque(maxlen=DISPATCHES_KEPT))
     stories: list[RobotStory] = field(default_factory=list)
     records: int = 0
     events_total: int = 0
@@ -146,6 +148,15 @@ class DashState:
         self._event(rec, (rec.robot,), f"dispatch {rec.leg} -> {list(rec.goal)}, naive ETA "
                     f"{rec.t + rec.naive_eta_s:.1f} s")
 
+    def _decision(self, rec: R.Decision) -> None:
+        self.stories[rec.robot].predicted_eta_s = rec.eta_s[rec.chosen]
+        if len(rec.routes) > 1:
+            self.decisions.append(rec)
+            c = rec.chosen
+            self._event(rec, (rec.robot,), f"{rec.planner}: candidate {c + 1} of "
+                        f"{len(rec.routes)}, predicted ETA {rec.eta_s[c]:.1f} s, "
+                        f"{rec.late[c]} late")
+
     def _conflict(self, rec: R.Conflict) -> None:
         self.conflicts += 1
         self.waiting += 1
@@ -200,7 +211,8 @@ class DashState:
         self._event(rec, rec.waiting, rec.message)
 
     _handlers: ClassVar[dict[type, Callable[[DashState, Any], None]]] = {
-        R.RunStart: _start, R.RunEnd: _end, R.Dispatch: _dispatch, R.Conflict: _conflict,
+        R.RunStart: _start, R.RunEnd: _end, R.Dispatch: _dispatch, R.Decision: _decision,
+        R.Conflict: _conflict,
         R.Wait: _wait, R.ForcedWait: _forced, R.Deadlock: _deadlock, R.Reroute: _reroute,
         R.TaskCreated: _task, R.Arrive: _arrive, R.Gridlock: _gridlock,
     }
@@ -223,6 +235,7 @@ class DashState:
         out.history = list(self.history)
         out.events = deque(self.events, maxlen=EVENTS_KEPT)
         out.dispatches = deque(self.dispatches, maxlen=DISPATCHES_KEPT)
+        out.decisions = deque(self.decisions, maxlen=DISPATCHES_KEPT)
         out.stories = [copy.copy(s) for s in self.stories]
         out._task_released = dict(self._task_released)
         return out

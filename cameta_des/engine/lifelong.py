@@ -33,15 +33,18 @@ class Task:
 def dispatch_leg(world: World, robot: Robot, task: Task, leg: str) -> None:
     """Route ``robot`` to the pick (``leg="pickup"``) or drop station of ``task``."""
     target = task.pickup if leg == "pickup" else task.drop
-    path = world.router.path(robot.cell, target)
-    assert path is not None
     after = 0.0
     if leg == "pickup":
         rest = world.router.distances(task.drop)[task.pickup] * world.inv_speed
         after = world.scenario.tasks.service_s + float(rest)
-    world.dispatch(
-        robot, world.router.route(path, world.tiles), target, task.id, leg, task.deadline_s, after
-    )
+    if world.planner is not None:
+        robot.task, robot.leg = task.id, leg
+        route = world.planner.route(world, robot, robot.cell, target, task.deadline_s, after)
+    else:
+        path = world.router.path(robot.cell, target)
+        assert path is not None
+        route = world.router.route(path, world.tiles)
+    world.dispatch(robot, route, target, task.id, leg, task.deadline_s, after)
 
 
 def assign(world: World, robot: Robot, task: Task) -> None:

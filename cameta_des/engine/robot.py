@@ -59,7 +59,8 @@ class Robot:
 
     # per-robot statistics live in the record stream (the summary sink), not here
     __slots__ = (
-        "adapted", "ahead", "deadline", "event", "forced", "goal", "handed", "i", "id", "key",
+        "adapted", "after_s", "ahead", "deadline", "entered", "event", "forced", "goal",
+        "handed", "i", "id", "key",
         "leg", "node", "route", "start", "state", "task", "wait_event", "wait_node",
         "wait_since", "waiting_for", "world",
     )
@@ -86,6 +87,8 @@ class Robot:
         self.task = -1
         self.leg = ""
         self.deadline = math.inf
+        self.after_s = 0.0  # naive time its task needs after this leg (pickup: the drop)
+        self.entered = 0.0  # when it entered the node it stands in
 
     @property
     def cell(self) -> int:

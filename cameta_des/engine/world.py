@@ -13,7 +13,7 @@ import math
 from collections import deque
 from collections.abc import Generator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import simpy
@@ -40,6 +40,9 @@ from .robot import (
     Robot,
 )
 
+if TYPE_CHECKING:
+    from ..planner.agent import Planner
+
 
 @dataclass
 class Counters:
@@ -56,12 +59,13 @@ class World:
 
     def __init__(self, scenario: Scenario, grid: GridMap, tiles: TileGraph, router: Router,
                  starts: Sequence[CellIndex], goals: Sequence[CellIndex] | None,
-                 stream: Stream) -> None:
+                 stream: Stream, planner: Planner | None = None) -> None:
         self.scenario = scenario
         self.grid = grid
         self.tiles = tiles
         self.router = router
         self.stream = stream
+        self.planner = planner  # None: dispatch on the routes given (shortest paths)
         self.env = simpy.Environment()
         self.inv_speed = 1.0 / scenario.fleet.speed_cells_s
         self.wait_s = scenario.wait_s
@@ -100,6 +104,11 @@ class World:
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
         self.queue: deque[int] = deque()
+
+    @property
+    def goals(self) -> list[CellIndex]:
+        """Every robot's goal (one-shot runs; empty for lifelong ones)."""
+        return self._goals
 
     # -- records -----------------------------------------------------------------------------
     def wants(self, cls: type[R.Record]) -> bool:
@@ -186,6 +195,7 @@ class World:
         old = nodes[i - 1]
         new = robot.node = nodes[i]
         robot.i = i
+        robot.entered = self.env.now
         self.count.transitions += 1
         if self.on_enter is not None:
             self.on_enter(R.Enter(self.env.now, robot.id, new, old,
@@ -228,6 +238,7 @@ class World:
         robot.task = task
         robot.leg = leg
         robot.deadline = deadline
+        robot.after_s = eta_after_s
         eta = now + naive + eta_after_s
         buffer = (deadline - eta) if math.isfinite(deadline) else -eta
         robot.key = (buffer, robot.id)
@@ -325,8 +336,15 @@ class World:
                 self.on_enter(R.Enter(0.0, robot.id, node, -1, self.xy[robot.start]))
 
     def dispatch_one_shot(self, routes: Sequence[Route], deadlines: Sequence[float]) -> None:
+        """Dispatch every robot, in id order, on the planner's route (``routes``: the
+        shortest paths, the planner's first candidates)."""
+        planner = self.planner
         for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
-            self.dispatch(robot, route, self._goals[robot.id], robot.id, "goal", deadline)
+            goal = self._goals[robot.id]
+            if planner is not None:
+                robot.task, robot.leg = robot.id, "goal"
+                route = planner.route(self, robot, robot.start, goal, deadline, 0.0, route)
+            self.dispatch(robot, route, goal, robot.id, "goal", deadline)
 
     def run(self, task_stream: TaskStream | None = None) -> str:
         """Run to the end (all arrived, ``run.until_s``, or gridlock); returns the reason."""

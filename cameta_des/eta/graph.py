@@ -10,7 +10,7 @@ edges) is built once per map. Each eta edge also carries the *load* of its node 
 robot's stay (see :func:`eta_load`).
 
 For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``) then robots
-(``F .. F+R-1``), and every edge carries a 4-wide attribute (zeros on association edges).
+(``F .. F+R-1``), and every edge carries a 5-wide attribute (zeros on association edges).
 """
 
 from __future__ import annotations
@@ -18,14 +18,25 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 import torch
 
-from ..routing import Route
 from ..tiles import TileGraph
+
+
+class Leg(Protocol):
+    """What the graph needs of a route (a :class:`~cameta_des.routing.Route`, or what is left
+    of one): its floor nodes and the cell lengths travelled in each."""
+
+    @property
+    def nodes(self) -> Sequence[int]: ...
+
+    @property
+    def node_cost(self) -> Sequence[float]: ...
+
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1
@@ -66,6 +77,7 @@ class EtaGraph:
     eta_naive: npt.NDArray[np.float32]
     eta_label: npt.NDArray[np.float32] | None = None
     eta_mask: npt.NDArray[np.bool_] | None = None
+    fleet: int = 0  # robots on the floor, if more than the graph's (0: as many)
 
     @property
     def floors(self) -> int:
@@ -85,13 +97,13 @@ class EtaGraph:
         return last
 
 
-def build_graph(static: StaticLayer, routes: Sequence[Route], priorities: Sequence[float],
+def build_graph(static: StaticLayer, routes: Sequence[Leg], priorities: Sequence[float],
                 inv_speed: float = 1.0, start_s: Sequence[float] | None = None) -> EtaGraph:
     """The graph of robots on ``routes`` (each starting in its route's first node now, or
     ``start_s[i]`` seconds from now) with their priorities."""
     prio = np.asarray(priorities, dtype=np.float32)
     if not routes:
-        return EtaGraph(static.floor_x, static.assoc, prio, *_concat([]))
+        return _graph(static.floor_x, static.assoc, prio, _concat([]))
     counts = np.fromiter((len(r.nodes) for r in routes), dtype=np.int64, count=len(routes))
     robot = np.repeat(np.arange(len(routes)), counts)
     first = np.cumsum(counts) - counts  # each robot's first edge
@@ -103,24 +115,30 @@ def build_graph(static: StaticLayer, routes: Sequence[Route], priorities: Sequen
     t0 = np.zeros(len(routes)) if start_s is None else np.asarray(start_s, dtype=np.float64)
     naive = total - before[robot] + t0[robot]
     step = np.arange(len(node)) - first[robot]
-    return EtaGraph(static.floor_x, static.assoc, prio, robot, node, step,
-                    cost.astype(np.float32), naive.astype(np.float32))
+    return _graph(static.floor_x, static.assoc, prio,
+                  (robot, node, step, cost.astype(np.float32), naive.astype(np.float32)))
 
 
-def with_robot(graph: EtaGraph, route: Route, priority: float, inv_speed: float = 1.0,
+def with_robot(graph: EtaGraph, route: Leg, priority: float, inv_speed: float = 1.0,
                start_s: float = 0.0) -> EtaGraph:
     """``graph`` plus one more robot (the last) on ``route``: the other robots' edges keep
     their indices."""
     parts = [(graph.eta_robot, graph.eta_node, graph.eta_step, graph.eta_dur, graph.eta_naive),
              _route_edges(graph.robots, route, inv_speed, start_s)]
-    return EtaGraph(graph.floor_x, graph.assoc,
-                    np.append(graph.robot_prio, np.float32(priority)), *_concat(parts))
+    return _graph(graph.floor_x, graph.assoc, np.append(graph.robot_prio, np.float32(priority)),
+                  _concat(parts), graph.fleet)
 
 
 _Edges = tuple[npt.NDArray[Any], ...]
 
 
-def _route_edges(i: int, route: Route, inv_speed: float, t0: float) -> _Edges:
+def _graph(floor_x: npt.NDArray[np.float32], assoc: npt.NDArray[np.int64],
+           prio: npt.NDArray[np.float32], edges: _Edges, fleet: int = 0) -> EtaGraph:
+    robot, node, step, dur, naive = edges
+    return EtaGraph(floor_x, assoc, prio, robot, node, step, dur, naive, fleet=fleet)
+
+
+def _route_edges(i: int, route: Leg, inv_speed: float, t0: float) -> _Edges:
     cost = np.asarray(route.node_cost, dtype=np.float64) * inv_speed
     k = len(route.nodes)
     return (np.full(k, i, dtype=np.int64), np.asarray(route.nodes, dtype=np.int64),
@@ -142,7 +160,7 @@ class Tensors:
 
     x_floor: torch.Tensor  # (F, 10)
     x_robot: torch.Tensor  # (R, ROBOT_DIM) priority, route load, fleet density
-    eta_attr: torch.Tensor  # (E, 4) normalised duration, naive leave time, step, load
+    eta_attr: torch.Tensor  # (E, 5) duration, naive leave time, step, load, counterflow
     edge_index: torch.Tensor  # (2, A + 2E) in the joint index space
     edge_type: torch.Tensor  # (A + 2E,)
     node_type: torch.Tensor  # (F + R,)
@@ -155,38 +173,89 @@ class Tensors:
     graph_of_robot: torch.Tensor  # (R,) which graph of the batch
     csr_order: torch.Tensor  # (A + 2E,) the edges sorted by destination (stable)
     csr_crow: torch.Tensor  # (F + R + 1,) where each destination's edges start in that order
+    csr_src: torch.Tensor  # (A + 2E,) source of each edge, in that order
+    csr_dst: torch.Tensor  # (A + 2E,) destination of each edge, in that order
+    csr_type: torch.Tensor  # (A + 2E,) type of each edge, in that order
 
     @property
     def floors(self) -> int:
         return int(self.x_floor.shape[0])
 
 
-def eta_load(graph: EtaGraph, tile_cells: int = 16) -> npt.NDArray[np.float32]:
+def _overlapping(group: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
+                 end: npt.NDArray[np.float64], q_group: npt.NDArray[np.int64],
+                 q_start: npt.NDArray[np.float64], q_end: npt.NDArray[np.float64]
+                 ) -> npt.NDArray[np.int64]:
+    """For each query: how many stays of its group overlap its interval (stays that start
+    before it ends, minus those that ended before it began). Groups are non-negative ints;
+    all groups share one sorted axis, group g's times living in ``[g * span, g * span +
+    span)``, so the counts of lower groups cancel."""
+    low = min(float(start.min()), float(q_start.min()))
+    span = max(float(end.max()), float(q_end.max())) - low + 1.0
+    base, q_base = group * span - low, q_group * span - low
+    starts, ends = np.sort(base + start), np.sort(base + end)
+    count: npt.NDArray[np.int64] = (np.searchsorted(starts, q_base + q_end, side="left")
+                                    - np.searchsorted(ends, q_base + q_start, side="right"))
+    return count
+
+
+def _stays(graph: EtaGraph) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    end = graph.eta_naive.astype(np.float64)
+    return end - graph.eta_dur.astype(np.float64), end
+
+
+def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[Any],
+              tile_cells: int) -> npt.NDArray[np.float32]:
+    cells = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64) * tile_cells)
+    out: npt.NDArray[np.float32] = (np.maximum(count, 0) / cells[node]).astype(np.float32)
+    return out
+
+
+def eta_load(graph: EtaGraph, tile_cells: int = 16,
+             edges: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float32]:
     """For every eta edge: how many other robots plan to be in the same floor node while this
-    one is (naive stays overlapping), per free cell of the node.
+    one is (naive stays overlapping), per free cell of the node. With ``edges`` (all the
+    edges at some floor nodes), for those edges only.
 
     HEAT aggregates with attention, a weighted mean: it cannot count how many robots share a
     tile, and that count is what congestion is. This feature gives the model the count (we
     measured: without it the trained model learned nothing over naive, val MAPE 8.75 % vs
     8.74 % naive)."""
-    if len(graph.eta_node) == 0:
+    idx = np.arange(len(graph.eta_node)) if edges is None else edges
+    if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
-    end = graph.eta_naive.astype(np.float64)
-    start = end - graph.eta_dur.astype(np.float64)
-    # one sorted axis for all nodes: node v's stays live in [v * span, v * span + span)
-    low = float(start.min())
-    start, end = start - low, end - low
-    span = float(end.max()) + 1.0
-    base = graph.eta_node.astype(np.float64) * span
-    starts, ends = np.sort(base + start), np.sort(base + end)
-    # stays at the node that start before this one ends, minus those that ended before it
-    # began, minus itself
-    overlap = (np.searchsorted(starts, base + end, side="left")
-               - np.searchsorted(ends, base + start, side="right") - 1)
-    out: npt.NDArray[np.float64] = np.maximum(overlap, 0).astype(np.float64)
-    cells = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64) * tile_cells)
-    load: npt.NDArray[np.float32] = (out / cells[graph.eta_node]).astype(np.float32)
-    return load
+    start, end = _stays(graph)
+    start, end, node = start[idx], end[idx], graph.eta_node[idx]
+    count = _overlapping(node, start, end, node, start, end) - 1
+    return _per_cell(graph, node, count, tile_cells)
+
+
+def eta_counterflow(graph: EtaGraph, tile_cells: int = 16,
+                    edges: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float32]:
+    """For every eta edge: how many robots plan to cross the same floor node the other way
+    while this one is in it (they come from the node this one goes to, or go to the node it
+    came from), per free cell. Head-on traffic is what deadlocks narrow aisles, and the
+    load alone cannot tell it from robots following each other. ``edges``: as for
+    :func:`eta_load`."""
+    n = len(graph.eta_node)
+    idx = np.arange(n) if edges is None else edges
+    if len(idx) == 0:
+        return np.zeros(0, dtype=np.float32)
+    node_all, rob = graph.eta_node, graph.eta_robot
+    same_prev = np.r_[False, rob[1:] == rob[:-1]]
+    same_next = np.r_[rob[:-1] == rob[1:], False]
+    prev = np.where(same_prev, np.r_[-1, node_all[:-1]], -1)[idx]
+    nxt = np.where(same_next, np.r_[node_all[1:], -1], -1)[idx]
+    start, end = _stays(graph)
+    start, end, node = start[idx], end[idx], node_all[idx]
+    width = int(graph.floors) + 1
+    count = np.zeros(len(idx), dtype=np.int64)
+    for mine, theirs in ((nxt, prev), (prev, nxt)):  # they came from where I go, and so on
+        ok = mine >= 0
+        if ok.any():
+            count[ok] += _overlapping(node * width + theirs + 1, start, end,
+                                      node[ok] * width + mine[ok] + 1, start[ok], end[ok])
+    return _per_cell(graph, node, count, tile_cells)
 
 
 ROBOT_DIM = 3
@@ -200,21 +269,57 @@ def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32]) -> npt.NDArra
     sums = np.bincount(graph.eta_robot, weights=load, minlength=r)
     counts = np.maximum(1, np.bincount(graph.eta_robot, minlength=r))
     free = max(1.0, float(graph.floor_x[:, 0].sum()) * 16)
-    density = np.full(r, r / free)
+    density = np.full(r, (graph.fleet or r) / free)
     return np.stack([graph.robot_prio / PRIORITY_SCALE, sums / counts, 10 * density],
                     axis=1).astype(np.float32)
 
 
-def to_tensors(graphs: Sequence[EtaGraph]) -> Tensors:
-    """One disjoint union of ``graphs`` (a batch of one is a single graph)."""
+def features(graph: EtaGraph) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """The model's inputs that depend on the routes: eta edge attributes (E, EDGE_DIM) and
+    robot features (R, ROBOT_DIM)."""
+    load = eta_load(graph)
+    attr = np.stack([graph.eta_dur / 10.0, graph.eta_naive / TIME_SCALE,
+                     graph.eta_step / STEP_SCALE, load, eta_counterflow(graph)],
+                    axis=1).astype(np.float32)
+    return attr, robot_features(graph, load)
+
+
+def features_plus(base_attr: npt.NDArray[np.float32], graph: EtaGraph
+                  ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """:func:`features` of ``graph``, a base graph (whose edge attributes are ``base_attr``)
+    plus robots appended after its edges: only the edges at the floor nodes the new robots
+    cross are counted again (the load and counterflow of a stay depend on the stays at its
+    own node alone). Equal to :func:`features` (tested)."""
+    common = len(base_attr)
+    touched = np.zeros(graph.floors, dtype=bool)
+    touched[graph.eta_node[common:]] = True
+    sub = np.flatnonzero(touched[graph.eta_node])
+    load = np.empty(len(graph.eta_node), dtype=np.float32)
+    load[:common] = base_attr[:, 3]
+    load[sub] = eta_load(graph, edges=sub)
+    attr = np.empty((len(graph.eta_node), EDGE_DIM), dtype=np.float32)
+    attr[:common] = base_attr
+    new = slice(common, None)
+    attr[new, 0] = graph.eta_dur[new] / 10.0
+    attr[new, 1] = graph.eta_naive[new] / TIME_SCALE
+    attr[new, 2] = graph.eta_step[new] / STEP_SCALE
+    attr[:, 3] = load
+    attr[sub, 4] = eta_counterflow(graph, edges=sub)
+    return attr, robot_features(graph, load)
+
+
+def to_tensors(graphs: Sequence[EtaGraph],
+               given: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]
+               | None = None) -> Tensors:
+    """One disjoint union of ``graphs`` (a batch of one is a single graph); ``given``: their
+    :func:`features`, if already known."""
     fl, rb, ea, ai, er, en, es, naive, lab, msk, gor = ([] for _ in range(11))
     f_off = r_off = 0
     for g, graph in enumerate(graphs):
         fl.append(graph.floor_x)
-        load = eta_load(graph)
-        ea.append(np.stack([graph.eta_dur / 10.0, graph.eta_naive / TIME_SCALE,
-                            graph.eta_step / STEP_SCALE, load], axis=1).astype(np.float32))
-        rb.append(robot_features(graph, load))
+        attr, x_robot = given[g] if given is not None else features(graph)
+        ea.append(attr)
+        rb.append(x_robot)
         ai.append(graph.assoc + f_off)
         er.append(graph.eta_robot + r_off)
         en.append(graph.eta_node + f_off)
@@ -257,11 +362,12 @@ def to_tensors(graphs: Sequence[EtaGraph]) -> Tensors:
         label=torch.from_numpy(np.concatenate(lab)).double() if lab else None,
         mask=torch.from_numpy(np.concatenate(msk)) if msk else None,
         graph_of_robot=torch.from_numpy(np.concatenate(gor)),
-        csr_order=order, csr_crow=crow,
+        csr_order=order, csr_crow=crow, csr_src=edge_index[0, order],
+        csr_dst=edge_index[1, order], csr_type=edge_type[order],
     )
 
 
-EDGE_DIM = 4
+EDGE_DIM = 5
 
 __all__ = [
     "ASSOCIATION",
@@ -272,10 +378,14 @@ __all__ = [
     "ROBOT",
     "ROBOT_DIM",
     "EtaGraph",
+    "Leg",
     "StaticLayer",
     "Tensors",
     "build_graph",
+    "eta_counterflow",
     "eta_load",
+    "features",
+    "features_plus",
     "robot_features",
     "to_tensors",
     "with_robot",

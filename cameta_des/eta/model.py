@@ -71,9 +71,12 @@ class EtaModel(nn.Module):
         h = self.nodes(t)
         return self.edges(t, h, edges), h[t.floors:]
 
-    def nodes(self, t: Tensors) -> torch.Tensor:
-        """Every node after the encoders and one HEAT hop, (F + R, 3H)."""
+    def nodes(self, t: Tensors, rows: torch.Tensor | None = None) -> torch.Tensor:
+        """Every node after the encoders and one HEAT hop, (F + R, 3H); with ``rows`` (node
+        indices, inference only), just those nodes."""
         x = torch.cat([self.enc_floor(t.x_floor), self.enc_robot(t.x_robot)])
+        if rows is not None:
+            return F.elu(self.heat(x, t, rows))
         if self.training:  # PyG's layer (the reference; the same parameters as the fast path)
             n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
             edge_attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr,
@@ -94,12 +97,14 @@ class EtaModel(nn.Module):
                + (h[:t.floors] @ w[:, hid + wide:].T)[node] + self.updater.bias)
         return F.relu(upd)
 
-    def heat(self, x: torch.Tensor, t: Tensors) -> torch.Tensor:
-        """``self.conv(x, ...)`` computed per node where PyG computes per edge. The attention
-        logit and the message of an edge are sums of a term of its source, one of its
-        destination and one of the edge, so the wide per-edge concatenations become
-        node-sized products, and the weighted sums of messages become one sparse (CSR)
-        product per head. Equal to PyG's output up to float rounding (tested); 3x faster."""
+    def heat(self, x: torch.Tensor, t: Tensors, rows: torch.Tensor | None = None
+             ) -> torch.Tensor:
+        """``self.conv(x, ...)`` computed per node where PyG computes per edge (for the
+        destination nodes ``rows``, default all). The attention logit and the message of an
+        edge are sums of a term of its source, one of its destination and one of the edge, so
+        the wide per-edge concatenations become node-sized products, and the weighted sums of
+        messages become one sparse (CSR) product per head. Equal to PyG's output up to float
+        rounding (tested); 3x faster."""
         conv, heads, hid = self.conv, self.heads, self.hidden
         n_floor, n_eta, n = t.floors, int(t.eta_attr.shape[0]), int(x.shape[0])
         lin, slope = conv.hetero_lin, conv.negative_slope
@@ -111,26 +116,43 @@ class EtaModel(nn.Module):
         emb = F.leaky_relu(conv.edge_attr_emb(t.eta_attr), slope)  # (E, 16)
         n_assoc = int(t.edge_index.shape[1]) - 2 * n_eta
         emb_all = torch.cat([emb.new_zeros((n_assoc, emb.shape[1])), emb, emb])
-        order, crow = t.csr_order, t.csr_crow  # edges sorted by destination
-        src, dst = t.edge_index[0, order], t.edge_index[1, order]
-        logit = F.leaky_relu((xp @ wa[:, :hid].T)[dst] + (xp @ wa[:, hid:2 * hid].T)[src]
-                            + a_type[t.edge_type[order]]
-                            + emb_all[order] @ wa[:, 2 * hid + n_type:].T, slope)
-        alpha = pyg_softmax(logit, dst, num_nodes=n)  # (A + 2E, heads), in CSR order
+        a_attr = emb @ wa[:, 2 * hid + n_type:].T
+        a_edge = torch.cat([a_attr.new_zeros((n_assoc, heads)), a_attr, a_attr])
+        crow = t.csr_crow  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
+        if rows is None:
+            order, src, dst, kind = t.csr_order, t.csr_src, t.csr_dst, t.csr_type
+            dst_row, targets = dst, xp
+        else:  # the edges into ``rows``, in CSR order, and each one's row
+            count = crow[rows + 1] - crow[rows]
+            crow = torch.zeros(len(rows) + 1, dtype=torch.long)
+            crow[1:] = count.cumsum(0)
+            first = torch.repeat_interleave(t.csr_crow[rows] - crow[:-1], count)
+            pos = torch.arange(int(crow[-1])) + first
+            order, src, kind = t.csr_order[pos], t.csr_src[pos], t.csr_type[pos]
+            dst_row = torch.repeat_interleave(torch.arange(len(rows)), count)
+            dst, targets = rows[dst_row], xp[rows]
+        pick = torch.index_select
+        logit = F.leaky_relu(pick(xp @ wa[:, :hid].T, 0, dst)
+                             + pick(xp @ wa[:, hid:2 * hid].T, 0, src)
+                             + pick(a_type, 0, kind) + pick(a_edge, 0, order), slope)
+        m = int(targets.shape[0])
+        alpha = pyg_softmax(logit, dst_row, num_nodes=m)  # (edges, heads), in CSR order
+        # softmax weights add up to 1 at every node with an edge in (all of them: floors
+        # have self-loops, robots their route), so the message bias comes once
+        has_in = (crow[1:] > crow[:-1]).to(x.dtype)[:, None]
         wl = conv.lin.weight  # the message: lin([x_j, attr emb])
         proj = xp @ wl[:, :hid].T
+        root = targets + has_in * conv.lin.bias
         out = []
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
             for k in range(heads):
                 a = alpha[:, k].contiguous()
-                by_src = torch.sparse_csr_tensor(crow, src, a, (n, n), check_invariants=False)
-                by_edge = torch.sparse_csr_tensor(crow, order, a, (n, int(emb_all.shape[0])),
+                by_src = torch.sparse_csr_tensor(crow, src, a, (m, n), check_invariants=False)
+                by_edge = torch.sparse_csr_tensor(crow, order, a, (m, int(emb_all.shape[0])),
                                                   check_invariants=False)
-                total = x.new_zeros(n).index_add_(0, dst, a)  # 1, or 0 with no edges in
-                out.append(by_src @ proj + (by_edge @ emb_all) @ wl[:, hid:].T
-                           + total[:, None] * conv.lin.bias + xp)
-        return torch.stack(out, 1).view(n, heads * hid)
+                out.append(by_src @ proj + (by_edge @ emb_all) @ wl[:, hid:].T + root)
+        return torch.stack(out, 1).view(m, heads * hid)
 
     def forward(self, t: Tensors, teacher: bool | None = None,
                 robots: torch.Tensor | None = None, h: torch.Tensor | None = None

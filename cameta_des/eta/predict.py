@@ -1,14 +1,20 @@
 """Predicted arrival times of a whole fleet under each candidate route of one robot: what the
 planner agent asks at a dispatch.
 
-The candidates differ in one robot's route, and a robot's effect on the model is local (one
-HEAT hop, then a recurrence per robot): between two candidates only the robots whose inputs
-change get a different prediction. Those are the robots whose features change (the load of a
-node the candidate enters or leaves, so the mean load along their route), the robots with a
-changed edge, and the robots that cross a floor node whose incoming messages change. So the
-first candidate is one full pass; every other decodes just the robots it reaches and keeps the
-first one's predictions for the rest. It is the same model, not an approximation: tested
-equal to full passes.
+The candidates add one robot to the same fleet, and a robot's effect on the model is local
+(one HEAT hop, then a recurrence per robot): against the fleet without it (the *base*), only
+some robots' predictions change. Those are the robots whose features change (the load of a
+node the candidate crosses, so the mean load along their route), the robots with a changed
+edge, and the robots that cross a floor node whose incoming messages change. So the base is
+predicted once, and a candidate decodes just the robots it reaches, keeping the base's
+predictions for the rest. As a new robot reaches most of a dense fleet, the first candidate
+is taken against the base (or in full, with no base at hand) and the others, in one batch,
+against the first, which differs from them in one route only. It is the same model, not an
+approximation: tested equal to full passes.
+
+The base is itself reused: after :meth:`EtaPredictor.commit`, the next dispatch whose fleet is
+exactly the committed one (robots dispatched one after another at the same moment, as at the
+start of a one-shot run) starts from its predictions instead of a full pass.
 """
 
 from __future__ import annotations
@@ -20,8 +26,17 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from ..routing import Route
-from .graph import EtaGraph, StaticLayer, Tensors, build_graph, to_tensors, with_robot
+from .graph import (
+    EtaGraph,
+    Leg,
+    StaticLayer,
+    Tensors,
+    build_graph,
+    features,
+    features_plus,
+    to_tensors,
+    with_robot,
+)
 from .model import EtaModel
 
 
@@ -29,11 +44,21 @@ from .model import EtaModel
 class Prediction:
     """``arrival[c, i]``: seconds from now until robot i reaches its goal under candidate c
     (the robot being dispatched is the last, i = R); ``naive`` the same without conflicts;
-    ``decoded[c]`` how many robots candidate c had to decode."""
+    ``decoded[c]`` how many robots candidate c had to decode; ``base_reused``: whether the
+    fleet's predictions came from the last commit."""
 
     arrival: npt.NDArray[np.float64]
     naive: npt.NDArray[np.float64]
     decoded: tuple[int, ...]
+    base_reused: bool
+
+
+@dataclass(frozen=True)
+class _State:
+    graph: EtaGraph
+    out: npt.NDArray[np.float64]  # predicted leave time of every eta edge
+    view: _View  # its features
+    h: torch.Tensor  # its nodes after the HEAT hop
 
 
 class EtaPredictor:
@@ -43,36 +68,99 @@ class EtaPredictor:
         self.model = model.eval()
         self.static = static
         self.inv_speed = inv_speed
+        self._base: _State | None = None
+        self._pending: list[_State] = []
 
-    def predict(self, routes: Sequence[Route], priorities: Sequence[float],
-                candidates: Sequence[Route], priority: float,
-                start_s: Sequence[float] | None = None, start: float = 0.0) -> Prediction:
+    def predict(self, routes: Sequence[Leg], priorities: Sequence[float],
+                candidates: Sequence[Leg], priority: float | Sequence[float],
+                start_s: Sequence[float] | None = None, start: float = 0.0,
+                fleet: int = 0) -> Prediction:
         """``routes``, ``priorities``, ``start_s``: the other robots (remaining routes, from
-        now); ``candidates``, ``priority``, ``start``: the robot being dispatched.
+        now); ``candidates``, ``priority`` (one, or one per candidate), ``start``: the robot
+        being dispatched; ``fleet``: robots on the floor (the density feature), if more than
+        these.
 
-        All candidates go through the model as one batch (one recurrence for all): the first
-        candidate's graph decodes every robot, the others only the robots they reach."""
-        base = build_graph(self.static, routes, priorities, self.inv_speed, start_s)
-        common, n_robot = len(base.eta_robot), base.robots + 1
-        graphs = [with_robot(base, c, priority, self.inv_speed, start) for c in candidates]
-        t = to_tensors(graphs)
-        views = [_View.of(t, g, graphs) for g in range(len(graphs))]
-        chosen = [np.arange(n_robot)] + [affected(views[0], v, common) for v in views[1:]]
-        robots = np.concatenate([r + g * n_robot for g, r in enumerate(chosen)])
+        Only what a candidate changes is computed again: the features at the floor nodes it
+        crosses, the HEAT hop at the nodes whose inputs changed, the recurrence of the robots
+        it reaches; the rest is the base's."""
+        graph = build_graph(self.static, routes, priorities, self.inv_speed, start_s)
+        graph.fleet = fleet
+        base = self._base if self._base is not None and _same(self._base.graph, graph) else None
+        k = len(candidates)
+        prio = [float(priority)] * k if np.ndim(priority) == 0 else list(priority)  # type: ignore[arg-type]
+        graphs = [with_robot(graph, c, p, self.inv_speed, start)
+                  for c, p in zip(candidates, prio, strict=True)]
+        base_attr = base.view.eta_attr if base is not None else features(graph)[0]
+        feats = [features_plus(base_attr, g) for g in graphs]
+        common = len(graph.eta_robot)
+        # the first candidate against the committed fleet (or in full), the others against it
+        first = (self._partial(base, graphs[:1], feats[:1], common) if base is not None
+                 else [self._full(graphs[0], feats[0])])
+        states = first + self._partial(first[0][0], graphs[1:], feats[1:], common)
+        self._pending = [s for s, _ in states]
+        arrival = np.array([s.out[_goal_edges(s.graph)] for s, _ in states])
+        naive = np.array([g.eta_naive.astype(np.float64)[_goal_edges(g)] for g in graphs])
+        return Prediction(arrival, naive, tuple(n for _, n in states), base is not None)
+
+    def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
+                 feats: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
+                 common: int) -> list[tuple[_State, int]]:
+        """Candidates against ``ref`` (the fleet without the dispatched robot, or with it on
+        another route), in one batch: their states and how many robots each decoded."""
+        if not graphs:
+            return []
+        k, n_floor, n = len(graphs), ref.graph.floors, graphs[0].robots  # n: with the robot
+        t = to_tensors(graphs, feats)
+        views = [_View.of(t, g, graphs) for g in range(k)]
+        found = [changes(ref.view, v, common) for v in views]
+        robots_at = k * n_floor  # where the batch's robot nodes begin
+        h = ref.h.new_empty((robots_at + k * n, int(ref.h.shape[1])))
+        n_ref = ref.graph.robots
+        rows = []
+        for g, c in enumerate(found):  # the reference's nodes, then those that changed
+            h[g * n_floor:(g + 1) * n_floor] = ref.h[:n_floor]
+            at = robots_at + g * n
+            h[at:at + n_ref] = ref.h[n_floor:]
+            rows += [np.flatnonzero(c.floors) + g * n_floor, c.nodes + at]
+        decode = np.concatenate([c.decode + g * n for g, c in enumerate(found)])
         with torch.inference_mode():
-            out = self.model(t, teacher=False, robots=torch.from_numpy(robots)).numpy()
-        arrival, naive = [], []
-        first = out[:views[0].edges]
-        for g, (graph, view) in enumerate(zip(graphs, views, strict=True)):
+            sel = torch.from_numpy(np.concatenate(rows))
+            h[sel] = self.model.nodes(t, sel)
+            out = self.model(t, teacher=False, robots=torch.from_numpy(decode), h=h).numpy()
+        states = []
+        for g, (cand, view) in enumerate(zip(graphs, views, strict=True)):
             mine = out[view.first_edge:view.first_edge + view.edges].copy()
-            keep = np.ones(n_robot, dtype=bool)
-            keep[chosen[g]] = False
-            reuse = keep[base.eta_robot]
-            mine[:common][reuse] = first[:common][reuse]
-            goal = _goal_edges(graph)
-            arrival.append(mine[goal])
-            naive.append(graph.eta_naive.astype(np.float64)[goal])
-        return Prediction(np.array(arrival), np.array(naive), tuple(len(c) for c in chosen))
+            keep = np.ones(n, dtype=bool)
+            keep[found[g].decode] = False
+            reuse = keep[cand.eta_robot[:common]]
+            mine[:common][reuse] = ref.out[:common][reuse]
+            at = robots_at + g * n
+            mine_h = torch.cat([h[g * n_floor:(g + 1) * n_floor], h[at:at + n]])
+            states.append((_State(cand, mine, view.alone(), mine_h), len(found[g].decode)))
+        return states
+
+    def _full(self, graph: EtaGraph,
+              given: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None = None
+              ) -> tuple[_State, int]:
+        t = to_tensors([graph], None if given is None else [given])
+        with torch.inference_mode():
+            h = self.model.nodes(t)
+            out = self.model(t, teacher=False, h=h).numpy()
+        return _State(graph, out, _View.of(t, 0, [graph]), h), graph.robots
+
+    def commit(self, index: int) -> None:
+        """Candidate ``index`` of the last prediction was dispatched: its fleet is the base of
+        the next prediction if nothing else changes in between."""
+        self._base = self._pending[index] if 0 <= index < len(self._pending) else None
+        self._pending = []
+
+
+def _same(a: EtaGraph, b: EtaGraph) -> bool:
+    return (a.fleet == b.fleet and len(a.eta_robot) == len(b.eta_robot)
+            and np.array_equal(a.robot_prio, b.robot_prio)
+            and all(np.array_equal(x, y) for x, y in (
+                (a.eta_robot, b.eta_robot), (a.eta_node, b.eta_node),
+                (a.eta_dur, b.eta_dur), (a.eta_naive, b.eta_naive))))
 
 
 @dataclass(frozen=True)
@@ -87,6 +175,11 @@ class _View:
     first_edge: int
     edges: int
 
+    def alone(self) -> _View:
+        """The same graph as if it were first in its batch."""
+        return _View(self.x_robot, self.eta_attr, self.eta_robot, self.eta_node, self.floors,
+                     0, self.edges)
+
     @classmethod
     def of(cls, t: Tensors, g: int, graphs: Sequence[EtaGraph]) -> _View:
         r0 = sum(x.robots for x in graphs[:g])
@@ -99,25 +192,39 @@ class _View:
                    graph.floors, e0, e1 - e0)
 
 
-def affected(a: _View, b: _View, common: int) -> npt.NDArray[np.int64]:
-    """The robots whose prediction can differ between two graphs of the same robots that
-    agree on the first ``common`` eta edges' endpoints (only the last robot's route differs).
-    """
-    n_robot = len(a.x_robot)
-    x_changed = (a.x_robot != b.x_robot).any(1)
-    x_changed[n_robot - 1] = True  # the dispatched robot itself
-    attr_changed = (a.eta_attr[:common] != b.eta_attr[:common]).any(1)
-    floors = np.zeros(a.floors, dtype=bool)
-    for v in (a, b):
+@dataclass(frozen=True)
+class Changes:
+    """What one candidate changes against the base (indices local to the candidate's graph):
+    the floor nodes and robot nodes whose HEAT output changes, and the robots to decode."""
+
+    floors: npt.NDArray[np.bool_]
+    nodes: npt.NDArray[np.int64]
+    decode: npt.NDArray[np.int64]
+
+
+def changes(ref: _View, cand: _View, common: int) -> Changes:
+    """Against ``ref`` (the same robots on their first ``common`` eta edges, without the
+    dispatched one or with it on another route): a robot's HEAT output changes with its
+    features or its edges (their reverse messages), a floor node's with the messages into it
+    (from a robot whose features changed, along a changed edge, or from the dispatched robot,
+    on either route); a robot's prediction changes if its output or a floor node on its route
+    does."""
+    n = len(cand.x_robot) - 1
+    x_changed = np.ones(n + 1, dtype=bool)  # the dispatched robot (last) changed
+    x_changed[:n] = (ref.x_robot[:n] != cand.x_robot[:n]).any(1)
+    attr_changed = (ref.eta_attr[:common] != cand.eta_attr[:common]).any(1)
+    floors = np.zeros(cand.floors, dtype=bool)
+    for v in (ref, cand):
         changed = x_changed[v.eta_robot]  # a changed robot sends changed messages
         changed[:common] |= attr_changed
         changed[common:] = True  # the dispatched robot's edges
         floors[v.eta_node[changed]] = True
-    rob, node = b.eta_robot[:common], b.eta_node[:common]
-    robots = x_changed.copy()
-    robots[rob[attr_changed]] = True  # their own edge (and its reverse message) changed
-    robots[rob[floors[node]]] = True  # they cross a floor node with changed messages
-    return np.flatnonzero(robots)
+    rob, node = cand.eta_robot[:common], cand.eta_node[:common]
+    own = x_changed.copy()
+    own[rob[attr_changed]] = True  # their own edge (and its reverse message) changed
+    decode = own.copy()
+    decode[rob[floors[node]]] = True  # they cross a floor node with changed messages
+    return Changes(floors, np.flatnonzero(own), np.flatnonzero(decode))
 
 
 def _goal_edges(graph: EtaGraph) -> npt.NDArray[np.int64]:
@@ -126,4 +233,4 @@ def _goal_edges(graph: EtaGraph) -> npt.NDArray[np.int64]:
     return np.cumsum(counts) - 1
 
 
-__all__ = ["EtaPredictor", "Prediction", "affected"]
+__all__ = ["Changes", "EtaPredictor", "Prediction", "changes"]

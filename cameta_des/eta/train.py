@@ -56,7 +56,12 @@ def load_model(path: Path) -> EtaModel:
     cfg = blob["config"]
     model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
                      heads=int(cfg["heads"]), method=str(cfg["method"]))
-    model.load_state_dict(blob["state_dict"])
+    try:
+        model.load_state_dict(blob["state_dict"])
+    except RuntimeError as exc:  # shapes of another version of the model's inputs
+        first = str(exc).splitlines()[1].strip() if "\n" in str(exc) else str(exc)
+        raise UserError(f"{path}: a checkpoint for another version of the ETA model's inputs "
+                        f"({first[:160]}); retrain it with cameta-des train") from None
     model.eval()
     return model
 

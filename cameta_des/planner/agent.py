@@ -1,0 +1,269 @@
+"""The planners a scenario names (``planner.kind``), called by the engine at every dispatch.
+
+A planner turns (robot, start, goal, deadline) into the route the robot is dispatched on and
+emits a :class:`~cameta_des.records.Decision` saying what it weighed:
+
+- ``astar``: the shortest path; conflicts are left to the local planner (the paper's naive
+  method). One candidate, its naive ETA; the fleet is not consulted.
+- ``cameta``: ``planner.candidates`` diverse routes, the ETA model's prediction of every
+  robot's arrival under each (from the state database), the paper's deadline-aware cost.
+- ``congestion``: A* where a cell costs more the more robots the state database expects in
+  its floor node while this robot is on its way (no learning).
+- ``oracle``: as ``cameta``, with arrivals from simulating each candidate forward (slow; the
+  upper bound for any ETA model).
+- ``pibt``, ``cbs``: the MAPF baselines (:mod:`.mapf`), one joint plan at cell level, each
+  robot dispatched on its timed path.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from .. import records as R
+from ..errors import UserError
+from ..routing import Route
+from ..types import CellIndex
+from .candidates import candidate_routes
+from .selection import Choice, choose
+from .statedb import Snapshot, StateDB
+
+if TYPE_CHECKING:
+    from ..engine.robot import Robot
+    from ..engine.world import World
+    from ..eta.predict import EtaPredictor
+    from ..scenario import Scenario
+
+
+class Planner(Protocol):
+    kind: str
+
+    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+        """The route to dispatch ``robot`` on (``shortest``: the shortest path, if known)."""
+        ...
+
+
+def _shortest(world: World, start: CellIndex, goal: CellIndex) -> Route:
+    path = world.router.path(start, goal)
+    assert path is not None, "goals are checked reachable before the run"
+    return world.router.route(path, world.tiles)
+
+
+def _decide(world: World, robot: Robot, planner: str, fleet: int, routes: list[Route],
+            eta: npt.NDArray[np.float64], choice: Choice, t0: float) -> None:
+    """Emit the Decision record (``eta``: (k, fleet + 1), the robot itself last)."""
+    if world.wants(R.Decision):
+        world.emit(R.Decision(
+            world.env.now, robot.id, robot.task, robot.leg, planner, fleet,
+            tuple(r.nodes for r in routes), tuple(r.cost for r in routes),
+            tuple(float(x) for x in eta[:, -1]), tuple(float(x) for x in eta.max(axis=1)),
+            choice.cost, choice.late, choice.lateness_s, choice.valid, choice.index,
+            (time.perf_counter() - t0) * 1000.0))
+
+
+class AstarPlanner:
+    """The shortest path (``astar``)."""
+
+    kind = "astar"
+
+    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+        t0 = time.perf_counter()
+        route = shortest if shortest is not None else _shortest(world, start, goal)
+        eta = np.array([[world.env.now + route.cost * world.inv_speed]])
+        _decide(world, robot, self.kind, 0, [route], eta,
+                choose(eta, np.array([deadline - after_s])), t0)
+        return route
+
+
+class CandidatePlanner:
+    """Candidates → every robot's predicted arrival under each → the cheapest valid one.
+    Subclasses say how arrivals are predicted (:meth:`arrivals`)."""
+
+    kind = "candidates"
+
+    def __init__(self, k: int, penalty: float) -> None:
+        self.k = k
+        self.penalty = penalty
+        self.db: StateDB | None = None
+
+    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+        t0 = time.perf_counter()
+        if self.db is None or self.db.world is not world:
+            self.db = StateDB(world)
+        routes = candidate_routes(world.router, world.tiles, start, goal, self.k, self.penalty)
+        snap = self.db.snapshot(exclude=robot.id)
+        tc = np.append(snap.deadlines, deadline - after_s)
+        eta = self.arrivals(world, robot, routes, snap, deadline)
+        choice = choose(eta, tc)
+        self.chosen(choice.index)
+        _decide(world, robot, self.kind, len(snap), routes, eta, choice, t0)
+        return routes[choice.index]
+
+    def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
+                 deadline: float) -> npt.NDArray[np.float64]:
+        """(k, len(snap) + 1): arrival times (absolute) of the snapshot's robots, then of
+        ``robot``, under each candidate."""
+        raise NotImplementedError
+
+    def chosen(self, index: int) -> None:
+        """Candidate ``index`` is dispatched."""
+
+
+class CametaPlanner(CandidatePlanner):
+    """The paper's planner agent (``cameta``): arrivals from the ETA model."""
+
+    kind = "cameta"
+
+    def __init__(self, predictor: EtaPredictor, k: int, penalty: float) -> None:
+        super().__init__(k, penalty)
+        self.predictor = predictor
+
+    def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
+                 deadline: float) -> npt.NDArray[np.float64]:
+        inv = world.inv_speed
+        # the model's robot feature: minus the naive time to go (the priority the training
+        # runs had; with one deadline for all, the engine's order)
+        prio = [-sum(leg.node_cost) * inv for leg in snap.legs]
+        own = [-sum(r.node_cost) * inv for r in routes]
+        pred = self.predictor.predict(snap.legs, prio, routes, own, fleet=len(world.robots))
+        return world.env.now + pred.arrival
+
+    def chosen(self, index: int) -> None:
+        self.predictor.commit(index)
+
+
+class OraclePlanner(CandidatePlanner):
+    """``oracle``: arrivals by simulating the world forward under each candidate with the
+    same noise streams (:mod:`.oracle`) — slow; the upper bound for any ETA model."""
+
+    kind = "oracle"
+
+    def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
+                 deadline: float) -> npt.NDArray[np.float64]:
+        from .oracle import forward_arrivals
+
+        return np.array([forward_arrivals(world, robot, r, deadline, snap.robots)
+                         for r in routes])
+
+
+class CongestionPlanner:
+    """A* with a penalty on the floor nodes the fleet is expected to crowd (``congestion``):
+    a node's expected occupancy over the time this robot needs, per robot it admits."""
+
+    kind = "congestion"
+
+    def __init__(self, weight: float) -> None:
+        self.weight = weight
+        self.db: StateDB | None = None
+
+    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+        t0 = time.perf_counter()
+        if self.db is None or self.db.world is not world:
+            self.db = StateDB(world)
+        first = shortest if shortest is not None else _shortest(world, start, goal)
+        snap = self.db.snapshot(exclude=robot.id)
+        horizon = max(first.cost * world.inv_speed, 1.0)
+        occ = occupancy(snap, world.tiles.n_nodes, world.inv_speed, horizon)
+        crowd = self.weight * occ / np.maximum(world.tiles.capacity, 1)
+        path = world.router.path_weighted(start, goal, crowd[world.tiles.cell_node])
+        route = world.router.route(path, world.tiles) if path is not None else first
+        eta = np.array([[world.env.now + route.cost * world.inv_speed]])
+        _decide(world, robot, self.kind, len(snap), [route], eta,
+                choose(eta, np.array([deadline - after_s])), t0)
+        return route
+
+
+class MapfPlanner:
+    """The MAPF baselines (``pibt``, ``cbs``): at the first dispatch, one joint plan of every
+    robot on the cell grid; each robot is then dispatched on its timed path (planned waits
+    included). The first decision's latency is the whole plan's."""
+
+    def __init__(self, kind: str, time_limit_s: float, seed: int) -> None:
+        self.kind = kind
+        self.time_limit_s = time_limit_s
+        self.seed = seed
+        self.world: World | None = None
+        self.routes: list[Route] = []
+        self.complete = True
+
+    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+        t0 = time.perf_counter()
+        if self.world is not world:
+            self._plan(world)
+        route = self.routes[robot.id]
+        eta = np.array([[world.env.now + sum(route.node_cost) * world.inv_speed]])
+        _decide(world, robot, self.kind, 0, [route], eta,
+                choose(eta, np.array([deadline - after_s])), t0)
+        return route
+
+    def _plan(self, world: World) -> None:
+        from .mapf import cbs, pibt, timed_route, trim
+
+        router, tiles = world.router, world.tiles
+        starts = [r.start for r in world.robots]
+        goals = world.goals
+        if self.kind == "pibt":
+            plan, self.complete = pibt(router, starts, goals, self.seed)
+        else:
+            plan = cbs(router, starts, goals, self.time_limit_s)
+        routes = []
+        for path, g in zip(plan, goals, strict=True):
+            cells = trim(path, g)
+            if cells[-1] != g:  # PIBT ran out of steps: the rest on the shortest path
+                rest = router.path(cells[-1], g)
+                assert rest is not None
+                cells = cells + rest[1:]
+            routes.append(timed_route(router, tiles, cells))
+        self.routes = routes
+        self.world = world
+
+
+def occupancy(snap: Snapshot, n_nodes: int, inv_speed: float, horizon: float
+              ) -> npt.NDArray[np.float64]:
+    """Robots each node is expected to hold on average over the next ``horizon`` seconds,
+    from the committed routes at their naive speed."""
+    out = np.zeros(n_nodes)
+    for leg in snap.legs:
+        ends = np.cumsum(leg.node_cost) * inv_speed
+        starts = ends - np.asarray(leg.node_cost) * inv_speed
+        stay = np.clip(np.minimum(ends, horizon) - starts, 0.0, None)
+        np.add.at(out, np.asarray(leg.nodes), stay)
+    return out / horizon
+
+
+def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
+    """The planner ``scenario.planner`` names (the ETA model is loaded here, once)."""
+    cfg = scenario.planner
+    if cfg.kind == "cameta":
+        from ..eta.evaluate import shipped_models
+        from ..eta.graph import StaticLayer
+        from ..eta.predict import EtaPredictor
+        from ..eta.train import load_model
+
+        shipped = shipped_models()
+        if cfg.checkpoint is None and not shipped:
+            raise UserError("planner.kind is cameta, but no ETA model ships with this "
+                            "installation: name one with planner.checkpoint")
+        path = Path(cfg.checkpoint) if cfg.checkpoint is not None else shipped[0]
+        predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
+        return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty)
+    if cfg.kind == "congestion":
+        return CongestionPlanner(cfg.congestion_weight)
+    if cfg.kind == "oracle":
+        return OraclePlanner(cfg.candidates, cfg.detour_penalty)
+    if cfg.kind in ("pibt", "cbs"):  # the scenario checked the cell level, one-shot tasks
+        return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
+    return AstarPlanner()
+
+
+__all__ = ["AstarPlanner", "CametaPlanner", "CandidatePlanner", "CongestionPlanner",
+           "MapfPlanner", "OraclePlanner", "Planner", "make_planner", "occupancy"]

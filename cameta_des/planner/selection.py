@@ -1,0 +1,51 @@
+"""The selection layer: the paper's deadline-aware cost and the choice among candidates.
+
+For candidate c with predicted arrival times ``eta[c, i]`` (absolute, seconds) and time
+constraints ``TC[i]``: ``cost[c] = Σ_i (max(TC) − (TC[i] − eta[c, i]))²``, i.e. the squared
+lateness relative to the loosest constraint; a candidate is *valid* if no robot is predicted to
+miss its TC. The cheapest valid candidate wins; if none is valid, the one with the least total
+lateness (ties: the cheaper). Robots without a deadline (TC = inf) take the largest finite TC,
+so they count by their arrival time alone; with no finite TC at all, TC = 0 for everyone and
+the cost is ``Σ_i eta[c, i]²``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The verdict on ``k`` candidates."""
+
+    index: int
+    cost: tuple[float, ...]
+    valid: tuple[bool, ...]
+    late: tuple[int, ...]  # robots predicted to miss their TC
+    lateness_s: tuple[float, ...]  # their total predicted lateness
+
+
+def choose(eta: npt.NDArray[np.float64], tc: npt.NDArray[np.float64]) -> Choice:
+    """``eta``: (k, N) predicted arrival times under each candidate; ``tc``: (N,)."""
+    eta = np.atleast_2d(np.asarray(eta, dtype=np.float64))
+    tc = np.asarray(tc, dtype=np.float64)
+    finite = np.isfinite(tc)
+    top = float(tc[finite].max()) if finite.any() else 0.0
+    tc = np.where(finite, tc, top)
+    cost = ((top - (tc - eta)) ** 2).sum(axis=1)
+    over = np.where(finite, np.maximum(eta - tc, 0.0), 0.0)  # no deadline: never late
+    late = (over > 1e-9).sum(axis=1)
+    lateness = over.sum(axis=1)
+    valid = late == 0
+    if valid.any():
+        index = int(np.flatnonzero(valid)[np.argmin(cost[valid])])
+    else:
+        index = int(np.lexsort((cost, lateness))[0])
+    return Choice(index, tuple(cost.tolist()), tuple(valid.tolist()),
+                  tuple(int(x) for x in late), tuple(lateness.tolist()))
+
+
+__all__ = ["Choice", "choose"]

@@ -1,0 +1,72 @@
+"""The state database: every robot's committed route, position and progress.
+
+The engine keeps it as it runs: a robot's committed route is the one it was last dispatched
+or rerouted on, its position the node of that route it stands in, its progress the time it
+entered that node. This module reads it the way the planner agent needs it at a dispatch: what
+is left of every other robot's route, from now.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+
+from ..engine.robot import ARRIVED
+
+if TYPE_CHECKING:
+    from ..engine.world import World
+
+
+@dataclass(frozen=True)
+class Remaining:
+    """What is left of a route: the node a robot stands in (its remaining cell lengths in
+    it) and the nodes after it."""
+
+    nodes: tuple[int, ...]
+    node_cost: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The fleet at one moment, without the robot being dispatched."""
+
+    now: float
+    robots: npt.NDArray[np.int64]  # ids of the robots on a route
+    legs: tuple[Remaining, ...]
+    priorities: tuple[float, ...]  # the engine's (deadline buffer; smaller goes first)
+    deadlines: npt.NDArray[np.float64]  # absolute time each must reach its current goal by
+
+    def __len__(self) -> int:
+        return len(self.legs)
+
+
+class StateDB:
+    """The planner's view of the world's committed routes."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+
+    def snapshot(self, exclude: int = -1) -> Snapshot:
+        """Every robot on a route but ``exclude``: what is left of it, from now."""
+        w = self.world
+        now, speed = w.env.now, 1.0 / w.inv_speed
+        ids, legs, prio, tc = [], [], [], []
+        for r in w.robots:
+            route = r.route
+            if route is None or r.id == exclude or r.leg == "aside" or r.state == ARRIVED:
+                continue
+            i = r.i
+            spent = (now - r.entered) * speed  # cell lengths of the current node behind it
+            first = max(0.0, route.node_cost[i] - spent)
+            legs.append(Remaining(route.nodes[i:], (first, *route.node_cost[i + 1:])))
+            ids.append(r.id)
+            prio.append(r.key[0])
+            tc.append(r.deadline - r.after_s)  # the current leg's share of the deadline
+        return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs), tuple(prio),
+                        np.asarray(tc, dtype=np.float64))
+
+
+__all__ = ["Remaining", "Snapshot", "StateDB"]

@@ -1,0 +1,281 @@
+"""The planner agent: the cost and validity rules by hand, candidate routes, the agent's choice
+on a map where the right one is known, and whole runs with each planner, checked."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import ROOT, instance, run_checked
+
+from cameta_des import records as R
+from cameta_des.checker import validate_run
+from cameta_des.engine import World
+from cameta_des.eta.graph import Leg
+from cameta_des.eta.predict import Prediction
+from cameta_des.planner.agent import CametaPlanner, occupancy
+from cameta_des.planner.candidates import candidate_routes
+from cameta_des.planner.selection import choose
+from cameta_des.planner.statedb import StateDB
+from cameta_des.runner import prepare
+from cameta_des.scenario import load_scenario
+from cameta_des.sinks import ListSink, Stream
+from cameta_des.summary import WALL_CLOCK, to_json
+
+
+def test_cost_validity_and_choice_by_hand() -> None:
+    tc = np.array([10.0, 20.0])
+    eta = np.array([[9.0, 25.0],  # robot 1 five seconds late
+                    [12.0, 18.0],  # robot 0 two seconds late
+                    [10.0, 19.0],  # valid: (20 - 0)^2 + (20 - 1)^2 = 761
+                    [5.0, 15.0]])  # valid: 15^2 + 15^2 = 450, the cheapest
+    c = choose(eta, tc)
+    assert c.valid == (False, False, True, True)
+    assert c.cost[2] == pytest.approx(761.0) and c.cost[3] == pytest.approx(450.0)
+    assert c.index == 3 and c.late == (1, 1, 0, 0)
+    assert c.lateness_s == pytest.approx((5.0, 2.0, 0.0, 0.0))
+    # nobody valid: the least total lateness wins, though its cost is higher
+    c = choose(eta[:2], tc)
+    assert c.index == 1 and not any(c.valid)
+    # no deadlines at all: TC = 0 for everyone, the cost is the sum of squared arrivals
+    c = choose(np.array([[3.0, 4.0], [1.0, 5.0]]), np.array([math.inf, math.inf]))
+    assert c.cost == pytest.approx((25.0, 26.0)) and c.index == 0 and all(c.valid)
+    # a robot without a deadline takes the loosest one and is never late
+    c = choose(np.array([[50.0, 5.0]]), np.array([math.inf, 10.0]))
+    assert c.valid == (True,) and c.cost[0] == pytest.approx((10 - 10 + 50) ** 2 + 25)
+
+
+def test_candidates_are_distinct_legal_and_shortest_first(tmp_path: Path) -> None:
+    rows = ["..........", "..@@@@@@..", "..........", "..@@@@@@..", ".........."]
+    scn = instance(tmp_path, rows, [((0, 2), (9, 2))], tiles={"size": 2, "capacity": 4})
+    prep = prepare(scn)
+    grid, router, tiles = prep.grid, prep.router, prep.tiles
+    start, goal = grid.index_of((0, 2)), grid.index_of((9, 2))
+    routes = candidate_routes(router, tiles, start, goal, 4)
+    assert 3 <= len(routes) <= 4
+    assert len({r.nodes for r in routes}) == len(routes)  # distinct floor-node sequences
+    # diverse: between them they use all three corridors (rows 0, 2 and 4 at x = 5)
+    rows_used = {grid.cell_of(c)[1] for r in routes for c in r.cells if grid.cell_of(c)[0] == 5}
+    assert rows_used == {0, 2, 4}
+    assert routes[0].cost == pytest.approx(9.0)  # the shortest first
+    assert all(r.cost >= routes[0].cost for r in routes)
+    for r in routes:
+        assert r.cells[0] == start and r.cells[-1] == goal
+        xy = [grid.cell_of(c) for c in r.cells]
+        assert all(abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1 for a, b in itertools.pairwise(xy))
+
+
+class CrowdPredictor:
+    """A stand-in ETA model that knows one thing: every other robot whose remaining route
+    shares a floor node with the candidate delays it (and is delayed) by 10 s."""
+
+    def __init__(self) -> None:
+        self.commits: list[int] = []
+
+    def predict(self, routes: Sequence[Leg], priorities: Sequence[float],
+                candidates: Sequence[Leg], priority: float, start_s: object = None,
+                start: float = 0.0, fleet: int = 0) -> Prediction:
+        naive_others = np.array([sum(r.node_cost) for r in routes])
+        arrival, naive = [], []
+        for c in candidates:
+            mine = set(c.nodes)
+            shared = np.array([bool(mine & set(r.nodes)) for r in routes], dtype=bool)
+            others = naive_others + 10.0 * shared
+            arrival.append(np.append(others, sum(c.node_cost) + 10.0 * shared.sum()))
+            naive.append(np.append(naive_others, sum(c.node_cost)))
+        return Prediction(np.array(arrival), np.array(naive), (0,) * len(candidates), False)
+
+    def commit(self, index: int) -> None:
+        self.commits.append(index)
+
+
+def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -> None:
+    # four robots head left along the one-wide corridor (row 3); robot 4 wants to go right:
+    # straight through them (9 moves) or round the top (13 moves, nobody there)
+    rows = ["@@@@@@@@@@@@",
+            "@..........@",
+            "@.@@@@@@@@.@",
+            "............",
+            "@@@@@@@@@@@@"]
+    pairs = [((8, 3), (0, 3)), ((9, 3), (2, 3)), ((10, 3), (3, 3)), ((11, 3), (4, 3)),
+             ((1, 3), (10, 3))]
+    scn = instance(tmp_path, rows, pairs, tasks={"deadline_s": 60})
+    prep = prepare(scn)
+    sink = ListSink()
+    predictor = CrowdPredictor()
+    planner = CametaPlanner(predictor, k=4, penalty=1.0)  # type: ignore[arg-type]
+    world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                  Stream([sink]))
+    sink.records.append(R.RunStart(0.0, "hand", 0, "cameta", 5, 12, 5, 1,
+                                   prep.tiles.n_nodes, "one_shot"))
+    world.place()
+    for i in range(4):  # the others are on their way already (shortest paths)
+        robot = world.robots[i]
+        world.dispatch(robot, prep.routes[i], prep.goals[i], i, "goal", 60.0)  # type: ignore[index]
+    me = world.robots[4]
+    me.task, me.leg = 4, "goal"
+    assert len(StateDB(world).snapshot(exclude=4)) == 4
+    route = planner.route(world, me, prep.starts[4], prep.goals[4], 60.0, 0.0)  # type: ignore[index]
+    assert route.cost == pytest.approx(13.0)  # the detour
+    decision = [r for r in sink.records if isinstance(r, R.Decision)][-1]
+    assert decision.robot == 4 and decision.fleet == 4 and len(decision.routes) >= 2
+    assert decision.path_cost[0] == pytest.approx(9.0)  # the straight one was a candidate
+    c = decision.chosen
+    assert decision.routes[c] == route.nodes and predictor.commits == [c]
+    assert decision.cost[c] == min(decision.cost)
+    world.dispatch(me, route, prep.goals[4], 4, "goal", 60.0)  # type: ignore[index]
+    world.run()
+    sink.records.append(R.RunEnd(world.env.now, world.reason, world.count.transitions,
+                                 world.events))
+    report = validate_run(sink.records, prep.grid, prep.tiles)
+    assert report.arrived == 5
+
+
+def test_occupancy_counts_robot_seconds_per_node_within_the_horizon() -> None:
+    from cameta_des.planner.statedb import Remaining, Snapshot
+
+    legs = (Remaining((0, 1, 2), (1.0, 2.0, 4.0)), Remaining((1,), (10.0,)))
+    snap = Snapshot(0.0, np.array([0, 1]), legs, (0.0, 0.0), np.array([9.0, 9.0]))
+    occ = occupancy(snap, 3, inv_speed=1.0, horizon=5.0)
+    # node 0: 1 s of 5; node 1: 2 s (robot 0) + 5 s (robot 1, capped); node 2: 2 s of its 4
+    assert occ.tolist() == pytest.approx([0.2, 1.4, 0.4])
+
+
+@pytest.mark.parametrize("kind", ["cameta", "congestion", "oracle"])
+def test_planner_runs_are_valid_and_reproducible(kind: str) -> None:
+    scn = load_scenario(ROOT / "scenarios" / "demo.yaml", [f"planner.kind={kind}"])
+    result, records, report = run_checked(scn)
+    assert report.arrived == report.robots == result.summary["arrived"]
+    decisions = [r for r in records if isinstance(r, R.Decision)]
+    assert len(decisions) == report.robots and all(d.planner == kind for d in decisions)
+    dispatches = {r.robot: r for r in records if isinstance(r, R.Dispatch)}
+    for d in decisions:  # the dispatched route is the one chosen
+        assert dispatches[d.robot].route == d.routes[d.chosen]
+    if kind in ("cameta", "oracle"):
+        assert max(len(d.routes) for d in decisions) == 4
+        assert any(d.chosen > 0 for d in decisions)  # it does not always take the shortest
+    assert result.summary["dispatch_ms"]["n"] == report.robots
+    again = run_checked(scn)[0].summary
+    strip = lambda s: to_json({k: v for k, v in s.items() if k not in WALL_CLOCK})  # noqa: E731
+    assert strip(again) == strip(result.summary)
+
+
+def _movingai(agents: int) -> object:
+    from cameta_des.scenario import scenario_from_dict
+
+    shared = ROOT.parent / "shared" / "maps"
+    return prepare(scenario_from_dict({
+        "name": "mapf", "map": {"file": str(shared / "warehouse-10-20-10-2-1.map")},
+        "tiles": {"size": 1, "capacity": 1},
+        "tasks": {"scen": str(shared / "warehouse-10-20-10-2-1-random-1.scen"),
+                  "agents": agents}}))
+
+
+def test_pibt_solves_a_movingai_instance_without_conflicts() -> None:
+    from cameta_des.planner.mapf import check_plan, pibt, trim
+
+    prep = _movingai(40)
+    plan, done = pibt(prep.router, prep.starts, prep.goals, seed=1)  # type: ignore[attr-defined]
+    assert done
+    plan = [trim(p, g) for p, g in zip(plan, prep.goals, strict=True)]  # type: ignore[attr-defined]
+    assert check_plan(plan, prep.router, prep.starts, prep.goals) == []  # type: ignore[attr-defined]
+    lower = sum(r.cost for r in prep.routes)  # type: ignore[attr-defined]
+    assert lower <= sum(len(p) - 1 for p in plan) < 1.5 * lower
+
+
+def test_the_checker_catches_vertex_and_swap_conflicts(tmp_path: Path) -> None:
+    from cameta_des.planner.mapf import check_plan
+
+    scn = instance(tmp_path, ["....."], [((0, 0), (4, 0)), ((4, 0), (0, 0))])
+    prep = prepare(scn)
+    c = [prep.grid.index_of((x, 0)) for x in range(5)]
+    s, g = prep.starts, prep.goals
+    swap = [[c[0], c[1], c[2], c[3], c[4]], [c[4], c[3], c[2], c[1], c[0]]]
+    assert any("both in cell" in p for p in check_plan(swap, prep.router, s, g))  # type: ignore[arg-type]
+    cross = [[c[0], c[1], c[2], c[3], c[4]], [c[4], c[3], c[3], c[2], c[1], c[0]]]
+    assert any("swap" in p for p in check_plan(cross, prep.router, s, g))  # type: ignore[arg-type]
+    jump = [[c[0], c[2], c[3], c[4]], [c[4], c[4], c[4], c[4], c[4]]]
+    assert any("jumps" in p for p in check_plan(jump, prep.router, s, g))  # type: ignore[arg-type]
+
+
+def test_cbs_is_optimal_where_the_optimum_is_known_by_hand(tmp_path: Path) -> None:
+    from cameta_des.planner.mapf import cbs, check_plan, trim
+
+    # a corridor with one pocket above its middle: to swap ends, one robot steps into the
+    # pocket and out again (+2) and the other waits once (+1): 4 + 4 + 3 = 11
+    rows = ["@@.@@", "....."]
+    scn = instance(tmp_path, rows, [((0, 1), (4, 1)), ((4, 1), (0, 1))])
+    prep = prepare(scn)
+    plan = cbs(prep.router, prep.starts, prep.goals)  # type: ignore[arg-type]
+    plan = [trim(p, g) for p, g in zip(plan, prep.goals, strict=True)]  # type: ignore[arg-type]
+    assert check_plan(plan, prep.router, prep.starts, prep.goals) == []  # type: ignore[arg-type]
+    assert sum(len(p) - 1 for p in plan) == 11
+    # three robots in a plain corridor, already in order: nobody waits
+    (tmp_path / "b").mkdir()
+    scn = instance(tmp_path / "b", ["......"], [((0, 0), (3, 0)), ((1, 0), (4, 0)),
+                                                ((2, 0), (5, 0))])
+    prep = prepare(scn)
+    plan = cbs(prep.router, prep.starts, prep.goals)  # type: ignore[arg-type]
+    assert sum(len(trim(p, g)) - 1 for p, g in zip(plan, prep.goals, strict=True)) == 9  # type: ignore[arg-type]
+
+
+def test_cbs_says_when_it_runs_out_of_time() -> None:
+    from cameta_des.errors import UserError
+    from cameta_des.planner.mapf import cbs
+
+    prep = _movingai(120)
+    with pytest.raises(UserError, match="cbs: no solution within"):
+        cbs(prep.router, prep.starts, prep.goals, time_limit_s=0.5)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("kind", ["pibt", "cbs"])
+def test_mapf_plans_run_in_the_engine_with_their_waits(tmp_path: Path, kind: str) -> None:
+    """Without noise the engine executes a plan as planned: every robot arrives when its plan
+    says (waits included), though robots following each other into a cell show up as
+    conflicts of no duration."""
+    from cameta_des.planner.mapf import cbs, pibt, trim
+
+    rows = [".....", ".@.@.", "....."]
+    pairs = [((0, 0), (4, 2)), ((4, 2), (0, 0)), ((4, 0), (0, 2)), ((2, 1), (2, 0))]
+    scn = instance(tmp_path, rows, pairs, planner={"kind": kind})
+    prep = prepare(scn)
+    if kind == "pibt":
+        plan, done = pibt(prep.router, prep.starts, prep.goals, seed=scn.seed)  # type: ignore[arg-type]
+        assert done
+    else:
+        plan = cbs(prep.router, prep.starts, prep.goals)  # type: ignore[arg-type]
+    planned = [len(trim(p, g)) - 1 for p, g in zip(plan, prep.goals, strict=True)]  # type: ignore[arg-type]
+    _, records, report = run_checked(scn)
+    assert report.arrived == 4
+    arrivals = {r.robot: r.t for r in records if isinstance(r, R.Arrive)}
+    assert [arrivals[i] for i in range(4)] == pytest.approx(planned)
+    assert all(w.duration_s == 0 for w in records if isinstance(w, R.Wait))
+
+
+def test_mapf_planners_need_cell_level_one_shot_runs() -> None:
+    from cameta_des.errors import UserError
+
+    for over, what in ((["planner.kind=pibt"], "tiles.size: expected 1"),
+                       (["planner.kind=cbs", "tiles.size=1", "tiles.capacity=1",
+                         "tasks.kind=lifelong"], "tasks.kind: expected one_shot")):
+        with pytest.raises(UserError, match=what):
+            load_scenario(ROOT / "scenarios" / "demo.yaml", over)
+
+
+def test_the_oracle_predicts_the_run_it_then_sees(tmp_path: Path) -> None:
+    """Without noise, the oracle's prediction for the last robot dispatched is exact: its
+    chosen candidate's predicted arrivals are the arrivals of the run."""
+    rows = ["@@@@@@@@@@@@", "@..........@", "@.@@@@@@@@.@", "............", "@@@@@@@@@@@@"]
+    pairs = [((8, 3), (0, 3)), ((9, 3), (2, 3)), ((1, 3), (10, 3))]
+    scn = instance(tmp_path, rows, pairs, planner={"kind": "oracle"}, noise={
+        "forced_wait_prob": 0.0})
+    _, records, report = run_checked(scn)
+    assert report.arrived == 3
+    last = next(r for r in records if isinstance(r, R.Decision) and r.robot == 2)
+    arrive = {r.robot: r.t for r in records if isinstance(r, R.Arrive)}
+    assert last.eta_s[last.chosen] == pytest.approx(arrive[2])
+    assert last.makespan_s[last.chosen] == pytest.approx(max(arrive.values()))
