@@ -220,10 +220,16 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 
 def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None,
                        overrides: Sequence[str] = ()) -> Scenario:
-    """Validate a scenario given as a mapping (paths resolve against ``source``'s folder)."""
+    """Validate a scenario given as a mapping (paths resolve against ``source``'s folder;
+    paths in ``overrides``, from the command line, against the working directory)."""
     tree = _deep_copy(data)
     for item in overrides:
         apply_override(tree, item, source)
+        key = tuple(item.partition("=")[0].strip().split("."))
+        if key in _PATH_KEYS:  # a path given on the command line is relative to the cwd
+            sec = tree.get(key[0])
+            if isinstance(sec, dict) and isinstance(sec.get(key[1]), str):
+                sec[key[1]] = str(Path(sec[key[1]]).expanduser().resolve())
     base = Path(source).parent if source is not None else Path.cwd()
     for section, key in _PATH_KEYS:
         sec = tree.get(section)

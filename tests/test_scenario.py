@@ -104,3 +104,16 @@ def test_config_is_frozen_and_round_trips_through_yaml(tmp_path: Path) -> None:
     again = tmp_path / "again.yaml"
     again.write_text(scn.to_yaml())
     assert load_scenario(again) == scn
+
+
+def test_a_path_set_on_the_command_line_is_relative_to_the_working_directory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from cameta_des.scenario import load_scenario
+
+    folder = tmp_path / "scen"
+    folder.mkdir()
+    (folder / "s.yaml").write_text("map: {generator: warehouse}\n")
+    (tmp_path / "model.pt").write_bytes(b"x")
+    monkeypatch.chdir(tmp_path)
+    scn = load_scenario(folder / "s.yaml", ["planner.checkpoint=model.pt"])
+    assert scn.planner.checkpoint == (tmp_path / "model.pt").resolve()
