@@ -494,8 +494,8 @@ class Dashboard(App[str]):
         decisions = self.state.decisions
         if decisions:
             dec = decisions[-1]
-            out.append(f"{dec.t:6.1f} #{dec.robot} {dec.planner}: {len(dec.routes)} "
-                       f"candidates, {dec.fleet} robots, {dec.latency_ms:.0f} ms")
+            out.append(f"{dec.t:6.1f} #{dec.robot} {dec.planner}, {len(dec.routes)} routes "
+                       f"× {dec.fleet + 1} robots, {dec.latency_ms:.0f} ms")
             for c in range(len(dec.routes)):
                 mark = "→" if c == dec.chosen else " "
                 ok = "ok" if dec.valid[c] else f"{dec.late[c]} late"
