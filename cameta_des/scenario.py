@@ -225,11 +225,12 @@ def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None
     tree = _deep_copy(data)
     for item in overrides:
         apply_override(tree, item, source)
-        key = tuple(item.partition("=")[0].strip().split("."))
-        if key in _PATH_KEYS:  # a path given on the command line is relative to the cwd
-            sec = tree.get(key[0])
-            if isinstance(sec, dict) and isinstance(sec.get(key[1]), str):
-                sec[key[1]] = str(Path(sec[key[1]]).expanduser().resolve())
+        dotted = item.partition("=")[0].strip()
+        for section, key in _PATH_KEYS:  # a path given on the command line: from the cwd
+            sec = tree.get(section)
+            if (dotted == f"{section}.{key}" and isinstance(sec, dict)
+                    and isinstance(sec.get(key), str)):
+                sec[key] = str(Path(sec[key]).expanduser().resolve())
     base = Path(source).parent if source is not None else Path.cwd()
     for section, key in _PATH_KEYS:
         sec = tree.get(section)

@@ -90,15 +90,12 @@ class CandidatePlanner:
     def __init__(self, k: int, penalty: float) -> None:
         self.k = k
         self.penalty = penalty
-        self.db: StateDB | None = None
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
         t0 = time.perf_counter()
-        if self.db is None or self.db.world is not world:
-            self.db = StateDB(world)
         routes = candidate_routes(world.router, world.tiles, start, goal, self.k, self.penalty)
-        snap = self.db.snapshot(exclude=robot.id)
+        snap = StateDB.of(world).snapshot(exclude=robot.id)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
         choice = choose(eta, tc)
@@ -161,15 +158,12 @@ class CongestionPlanner:
 
     def __init__(self, weight: float) -> None:
         self.weight = weight
-        self.db: StateDB | None = None
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
         t0 = time.perf_counter()
-        if self.db is None or self.db.world is not world:
-            self.db = StateDB(world)
         first = shortest if shortest is not None else _shortest(world, start, goal)
-        snap = self.db.snapshot(exclude=robot.id)
+        snap = StateDB.of(world).snapshot(exclude=robot.id)
         horizon = max(first.cost * world.inv_speed, 1.0)
         occ = occupancy(snap, world.tiles.n_nodes, world.inv_speed, horizon)
         crowd = self.weight * occ / np.maximum(world.tiles.capacity, 1)

@@ -8,6 +8,7 @@ is left of every other robot's route, from now.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -49,6 +50,14 @@ class StateDB:
     def __init__(self, world: World) -> None:
         self.world = world
 
+    @classmethod
+    def of(cls, world: World) -> StateDB:
+        """The state database of ``world`` (one per world)."""
+        db = _DATABASES.get(world)
+        if db is None:
+            db = _DATABASES[world] = cls(world)
+        return db
+
     def snapshot(self, exclude: int = -1) -> Snapshot:
         """Every robot on a route but ``exclude``: what is left of it, from now."""
         w = self.world
@@ -68,5 +77,7 @@ class StateDB:
         return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs), tuple(prio),
                         np.asarray(tc, dtype=np.float64))
 
+
+_DATABASES: weakref.WeakKeyDictionary[World, StateDB] = weakref.WeakKeyDictionary()
 
 __all__ = ["Remaining", "Snapshot", "StateDB"]
