@@ -1,0 +1,22 @@
+# The MovingAI warehouse benchmark at cell level, as the MAPF comparisons run it: one robot
+# per cell, 4-connected, the first 400 agents of the first random scenario file.
+name: movingai-warehouse-cell
+seed: 1
+map:
+  file: maps/warehouse-10-20-10-2-1.map
+  connectivity: 4
+tiles:
+  size: 1
+  capacity: 1
+fleet:
+  robots: 400
+  speed_cells_s: 1.0
+tasks:
+  kind: one_shot
+  scen: maps/warehouse-10-20-10-2-1-random-1.scen
+  agents: 400
+  deadline_s: 600
+noise:
+  forced_wait_prob: 0.001
+planner:
+  kind: astar
