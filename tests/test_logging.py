@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import os
 import signal
@@ -304,7 +305,13 @@ def test_killed_run_leaves_a_readable_prefix(tmp_path: Path) -> None:
     scn = load_scenario(ROOT / LONG[0], [LONG[3], f"run.until_s={read[-1].t + 1}"])
     full = ListSink()
     simulate(scn, [full])
-    assert read == full.records[:len(read)]
+    assert _no_clock(read) == _no_clock(full.records[:len(read)])
+
+
+def _no_clock(records: list[R.Record]) -> list[R.Record]:
+    """The records without the one wall-clock figure (a decision's latency)."""
+    return [dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
+            for r in records]
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
