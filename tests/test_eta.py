@@ -270,8 +270,9 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
         assert len(out) == 4 and out[0].nodes == routes[i].nodes
         return out  # type: ignore[return-value]
 
-    def full(others: list[object], cand: object, p: float) -> np.ndarray:
-        g = with_robot(build_graph(static, others, prio[:len(others)]), cand, p)  # type: ignore[arg-type]
+    def full(ids: list[int], fleet: dict[int, object], cand: object, p: float) -> np.ndarray:
+        legs = [fleet[i] for i in ids]
+        g = with_robot(build_graph(static, legs, [prio[i] for i in ids]), cand, p)  # type: ignore[arg-type]
         g.fleet = 150
         with torch.no_grad():
             return model(to_tensors([g]), teacher=False).numpy()[g.goal_edges()]
@@ -283,17 +284,24 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
         g = with_robot(base, cand, prio[148])  # type: ignore[arg-type]
         fast, slow = features_plus(features(base)[0], g), features(g)
         assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
-    got = predictor.predict(routes[:148], prio[:148], cands, prio[148], fleet=150)
-    assert got.arrival.shape == (4, 149) and not got.base_reused
-    assert min(got.decoded) < 149  # some robots are out of a detour's reach
+    # robot 148 is dispatched, the others (149 still on its shortest route) in id order
+    others = [i for i in range(150) if i != 148]
+    got = predictor.predict([routes[i] for i in others], [prio[i] for i in others], cands,
+                            prio[148], fleet=150, ids=others, robot_id=148)
+    assert got.arrival.shape == (4, 150) and not got.base_reused
+    assert got.decoded[0] == 150 and min(got.decoded[1:]) < 150  # some out of reach
+    start = dict(enumerate(routes))
     for c, cand in enumerate(cands):
-        assert np.allclose(got.arrival[c], full(routes[:148], cand, prio[148]), atol=1e-3)
+        expected = full(others, start, cand, prio[148])
+        assert np.allclose(got.arrival[c], expected, atol=1e-3)
         assert got.naive[c, -1] == pytest.approx(cand.cost)  # type: ignore[attr-defined]
     predictor.commit(2)  # robot 148 goes on its third candidate; robot 149 is next
+    fleet = {**{i: routes[i] for i in range(150)}, 148: cands[2]}
+    others = list(range(149))
     nxt = detours(149)
-    again = predictor.predict([*routes[:148], cands[2]], [*prio[:148], prio[148]], nxt,
-                              prio[149], fleet=150)
-    assert again.base_reused and max(again.decoded) < 150
+    again = predictor.predict([fleet[i] for i in others], [prio[i] for i in others], nxt,
+                              prio[149], fleet=150, ids=others, robot_id=149)
+    assert again.base_reused and again.decoded[0] == 0  # the committed fleet, rearranged
     for c, cand in enumerate(nxt):
-        expected = full([*routes[:148], cands[2]], cand, prio[149])
+        expected = full(others, fleet, cand, prio[149])
         assert np.allclose(again.arrival[c], expected, atol=1e-3)

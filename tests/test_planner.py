@@ -279,3 +279,30 @@ def test_the_oracle_predicts_the_run_it_then_sees(tmp_path: Path) -> None:
     arrive = {r.robot: r.t for r in records if isinstance(r, R.Arrive)}
     assert last.eta_s[last.chosen] == pytest.approx(arrive[2])
     assert last.makespan_s[last.chosen] == pytest.approx(max(arrive.values()))
+
+
+def test_at_the_start_every_other_robot_is_in_the_state_database() -> None:
+    """One-shot robots are dispatched one by one but set off together: each dispatch sees
+    the robots already dispatched on their chosen routes and the rest on their shortest."""
+    from cameta_des.planner.agent import AstarPlanner
+
+    seen: list[tuple[int, int, bool]] = []
+
+    class Spy(AstarPlanner):
+        def route(self, world, robot, start, goal, deadline, after_s, shortest=None):  # type: ignore[no-untyped-def]
+            snap = StateDB.of(world).snapshot(exclude=robot.id)
+            later = robot.id + 1 if robot.id + 1 < len(world.robots) else robot.id - 1
+            i = snap.robots.tolist().index(later)
+            seen.append((robot.id, len(snap), snap.legs[i].nodes == world.pending.get(
+                later, (world.robots[later].route, 0))[0].nodes))  # type: ignore[union-attr]
+            return super().route(world, robot, start, goal, deadline, after_s, shortest)
+
+    scn = load_scenario(ROOT / "scenarios" / "demo.yaml")
+    prep = prepare(scn)
+    world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                  Stream([]), Spy())
+    world.place()
+    world.dispatch_one_shot(prep.routes, prep.deadlines)
+    n = len(prep.routes)
+    assert [s[1] for s in seen] == [n - 1] * n and all(s[2] for s in seen)
+    assert not world.pending

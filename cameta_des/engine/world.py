@@ -104,6 +104,8 @@ class World:
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
         self.queue: deque[int] = deque()
+        # one-shot robots not dispatched yet (they start at once): their shortest routes
+        self.pending: dict[int, tuple[Route, float]] = {}
 
     @property
     def goals(self) -> list[CellIndex]:
@@ -339,7 +341,10 @@ class World:
         """Dispatch every robot, in id order, on the planner's route (``routes``: the
         shortest paths, the planner's first candidates)."""
         planner = self.planner
+        self.pending = {r.id: (route, deadline)
+                        for r, route, deadline in zip(self.robots, routes, deadlines, strict=True)}
         for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
+            del self.pending[robot.id]
             goal = self._goals[robot.id]
             if planner is not None:
                 robot.task, robot.leg = robot.id, "goal"

@@ -284,15 +284,19 @@ def features(graph: EtaGraph) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.f
     return attr, robot_features(graph, load)
 
 
-def features_plus(base_attr: npt.NDArray[np.float32], graph: EtaGraph
+def features_plus(base_attr: npt.NDArray[np.float32], graph: EtaGraph,
+                  also: npt.NDArray[np.int64] | None = None
                   ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """:func:`features` of ``graph``, a base graph (whose edge attributes are ``base_attr``)
     plus robots appended after its edges: only the edges at the floor nodes the new robots
-    cross are counted again (the load and counterflow of a stay depend on the stays at its
-    own node alone). Equal to :func:`features` (tested)."""
+    cross (and at the floor nodes ``also``, where ``base_attr`` counted robots that are gone)
+    are counted again (the load and counterflow of a stay depend on the stays at its own node
+    alone). Equal to :func:`features` (tested)."""
     common = len(base_attr)
     touched = np.zeros(graph.floors, dtype=bool)
     touched[graph.eta_node[common:]] = True
+    if also is not None:
+        touched[also] = True
     sub = np.flatnonzero(touched[graph.eta_node])
     load = np.empty(len(graph.eta_node), dtype=np.float32)
     load[:common] = base_attr[:, 3]

@@ -12,9 +12,10 @@ is taken against the base (or in full, with no base at hand) and the others, in 
 against the first, which differs from them in one route only. It is the same model, not an
 approximation: tested equal to full passes.
 
-The base is itself reused: after :meth:`EtaPredictor.commit`, the next dispatch whose fleet is
-exactly the committed one (robots dispatched one after another at the same moment, as at the
-start of a one-shot run) starts from its predictions instead of a full pass.
+The first candidate is itself reused: after :meth:`EtaPredictor.commit`, a dispatch whose
+first candidate makes exactly the committed fleet (robots dispatched one after another at the
+same moment, as at the start of a one-shot run, each counted on its shortest route until its
+turn) starts from the committed predictions, rearranged, instead of a full pass.
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ from .graph import (
     StaticLayer,
     Tensors,
     build_graph,
-    features,
     features_plus,
     to_tensors,
     with_robot,
@@ -68,39 +68,56 @@ class EtaPredictor:
         self.model = model.eval()
         self.static = static
         self.inv_speed = inv_speed
-        self._base: _State | None = None
-        self._pending: list[_State] = []
+        self._base: tuple[_State, npt.NDArray[np.int64] | None] | None = None
+        self._pending: list[tuple[_State, npt.NDArray[np.int64] | None]] = []
 
     def predict(self, routes: Sequence[Leg], priorities: Sequence[float],
                 candidates: Sequence[Leg], priority: float | Sequence[float],
                 start_s: Sequence[float] | None = None, start: float = 0.0,
-                fleet: int = 0) -> Prediction:
+                fleet: int = 0, ids: Sequence[int] | None = None,
+                robot_id: int = -1) -> Prediction:
         """``routes``, ``priorities``, ``start_s``: the other robots (remaining routes, from
         now); ``candidates``, ``priority`` (one, or one per candidate), ``start``: the robot
         being dispatched; ``fleet``: robots on the floor (the density feature), if more than
-        these.
+        these; ``ids``, ``robot_id``: who they are, so that a fleet committed just before can
+        be found again in another order.
 
         Only what a candidate changes is computed again: the features at the floor nodes it
-        crosses, the HEAT hop at the nodes whose inputs changed, the recurrence of the robots
-        it reaches; the rest is the base's."""
+        and the first candidate cross, the HEAT hop at the nodes whose inputs changed, the
+        recurrence of the robots it reaches; the rest is the first candidate's."""
         graph = build_graph(self.static, routes, priorities, self.inv_speed, start_s)
         graph.fleet = fleet
-        base = self._base if self._base is not None and _same(self._base.graph, graph) else None
         k = len(candidates)
         prio = [float(priority)] * k if np.ndim(priority) == 0 else list(priority)  # type: ignore[arg-type]
         graphs = [with_robot(graph, c, p, self.inv_speed, start)
                   for c, p in zip(candidates, prio, strict=True)]
-        base_attr = base.view.eta_attr if base is not None else features(graph)[0]
-        feats = [features_plus(base_attr, g) for g in graphs]
+        order = None if ids is None else np.asarray([*ids, robot_id], dtype=np.int64)
+        ref = self._reuse(order, graphs[0])
+        reused = ref is not None
+        if ref is None:
+            ref, n0 = self._full(graphs[0])
+        else:
+            n0 = 0
         common = len(graph.eta_robot)
-        # the first candidate against the committed fleet (or in full), the others against it
-        first = (self._partial(base, graphs[:1], feats[:1], common) if base is not None
-                 else [self._full(graphs[0], feats[0])])
-        states = first + self._partial(first[0][0], graphs[1:], feats[1:], common)
-        self._pending = [s for s, _ in states]
+        gone = graphs[0].eta_node[common:]  # the first candidate's nodes
+        feats = [features_plus(ref.view.eta_attr[:common], g, gone) for g in graphs[1:]]
+        states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
+        self._pending = [(s, order) for s, _ in states]
         arrival = np.array([s.out[_goal_edges(s.graph)] for s, _ in states])
         naive = np.array([g.eta_naive.astype(np.float64)[_goal_edges(g)] for g in graphs])
-        return Prediction(arrival, naive, tuple(n for _, n in states), base is not None)
+        return Prediction(arrival, naive, tuple(n for _, n in states), reused)
+
+    def _reuse(self, order: npt.NDArray[np.int64] | None, first: EtaGraph) -> _State | None:
+        """The committed fleet, in ``order``, if it is exactly ``first`` (the fleet with the
+        robot on its first candidate): robots dispatched one after another at one moment."""
+        if self._base is None or order is None:
+            return None
+        state, ids = self._base
+        if ids is None or len(ids) != len(order) or set(ids.tolist()) != set(order.tolist()):
+            return None
+        pos = {int(r): i for i, r in enumerate(ids)}
+        moved = _permuted(state, np.asarray([pos[int(r)] for r in order], dtype=np.int64))
+        return moved if _same(moved.graph, first) else None
 
     def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
                  feats: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
@@ -155,11 +172,30 @@ class EtaPredictor:
         self._pending = []
 
 
+def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
+    """``state`` with its robots in ``order`` (old robot indices, new order): the same fleet,
+    so the same features, node outputs and predictions, rearranged."""
+    g, v = state.graph, state.view
+    counts = np.bincount(g.eta_robot, minlength=g.robots)
+    first = np.cumsum(counts) - counts
+    c = counts[order]
+    ends = np.cumsum(c)
+    perm = np.repeat(first[order] - (ends - c), c) + np.arange(int(ends[-1]) if len(c) else 0)
+    robot = np.repeat(np.arange(len(order)), c)
+    graph = EtaGraph(g.floor_x, g.assoc, g.robot_prio[order], robot, g.eta_node[perm],
+                     g.eta_step[perm], g.eta_dur[perm], g.eta_naive[perm], fleet=g.fleet)
+    view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], v.floors, 0,
+                 len(perm))
+    idx = torch.from_numpy(order)
+    h = torch.cat([state.h[:g.floors], state.h[g.floors:][idx]])
+    return _State(graph, state.out[perm], view, h)
+
+
 def _same(a: EtaGraph, b: EtaGraph) -> bool:
     return (a.fleet == b.fleet and len(a.eta_robot) == len(b.eta_robot)
             and np.array_equal(a.robot_prio, b.robot_prio)
             and all(np.array_equal(x, y) for x, y in (
-                (a.eta_robot, b.eta_robot), (a.eta_node, b.eta_node),
+                (a.eta_robot, b.eta_robot), (a.eta_node, b.eta_node), (a.eta_step, b.eta_step),
                 (a.eta_dur, b.eta_dur), (a.eta_naive, b.eta_naive))))
 
 

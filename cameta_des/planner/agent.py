@@ -129,7 +129,8 @@ class CametaPlanner(CandidatePlanner):
         # runs had; with one deadline for all, the engine's order)
         prio = [-sum(leg.node_cost) * inv for leg in snap.legs]
         own = [-sum(r.node_cost) * inv for r in routes]
-        pred = self.predictor.predict(snap.legs, prio, routes, own, fleet=len(world.robots))
+        pred = self.predictor.predict(snap.legs, prio, routes, own, fleet=len(world.robots),
+                                      ids=snap.robots.tolist(), robot_id=robot.id)
         return world.env.now + pred.arrival
 
     def chosen(self, index: int) -> None:

@@ -8,6 +8,7 @@ is left of every other robot's route, from now.
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -59,13 +60,26 @@ class StateDB:
         return db
 
     def snapshot(self, exclude: int = -1) -> Snapshot:
-        """Every robot on a route but ``exclude``: what is left of it, from now."""
+        """Every robot on a route but ``exclude``: what is left of it, from now. One-shot
+        robots still waiting for their dispatch at the start (they set off at the same
+        moment) count on their shortest routes."""
         w = self.world
         now, speed = w.env.now, 1.0 / w.inv_speed
         ids, legs, prio, tc = [], [], [], []
         for r in w.robots:
+            if r.id == exclude:
+                continue
+            pending = w.pending.get(r.id)
+            if pending is not None:
+                planned, deadline = pending
+                legs.append(Remaining(planned.nodes, planned.node_cost))
+                ids.append(r.id)
+                naive = now + planned.cost * w.inv_speed
+                prio.append(deadline - naive if math.isfinite(deadline) else -naive)
+                tc.append(deadline)
+                continue
             route = r.route
-            if route is None or r.id == exclude or r.leg == "aside" or r.state == ARRIVED:
+            if route is None or r.leg == "aside" or r.state == ARRIVED:
                 continue
             i = r.i
             spent = (now - r.entered) * speed  # cell lengths of the current node behind it
