@@ -77,8 +77,9 @@ class CrowdPredictor:
         self.commits: list[int] = []
 
     def predict(self, routes: Sequence[Leg], priorities: Sequence[float],
-                candidates: Sequence[Leg], priority: float, start_s: object = None,
-                start: float = 0.0, fleet: int = 0) -> Prediction:
+                candidates: Sequence[Leg], priority: object, start_s: object = None,
+                start: float = 0.0, fleet: int = 0, ids: object = None,
+                robot_id: int = -1) -> Prediction:
         naive_others = np.array([sum(r.node_cost) for r in routes])
         arrival, naive = [], []
         for c in candidates:

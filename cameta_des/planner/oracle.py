@@ -3,7 +3,8 @@ under the same noise streams (each robot's forced waits continue where they are)
 
 The copy starts every robot on a route at the first cell of the floor node it stands in, on
 the rest of its route, with that node's time counted in full (the engine does not track a
-robot's cell inside a node); robots not on a route stand still where they are. At a dispatch
+robot's cell inside a node); one-shot robots still waiting for their dispatch set off on their
+shortest routes; robots not on a route stand still where they are. At a dispatch
 at the start of a one-shot run this is the exact state. No record of the copies reaches the
 run's sinks.
 """
@@ -38,9 +39,13 @@ def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: flo
     starts, legs = [], {}
     moving = set(others.tolist())
     for r in world.robots:
+        pending = world.pending.get(r.id)
         if r.id == robot.id:
             starts.append(candidate.cells[0])
             legs[r.id] = candidate
+        elif pending is not None and r.id in moving:  # sets off now, on its shortest route
+            starts.append(pending[0].cells[0])
+            legs[r.id] = pending[0]
         elif r.route is not None and r.state != ARRIVED and r.id in moving:
             first = r.route.ends[r.i - 1] + 1 if r.i > 0 else 0
             cells = r.route.cells[first:]
@@ -58,7 +63,8 @@ def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: flo
         t.forced = copy.deepcopy(r.forced)
     twin.place()
     for rid, leg in legs.items():
-        dl = deadline if rid == robot.id else world.robots[rid].deadline
+        dl = (deadline if rid == robot.id else world.pending[rid][1] if rid in world.pending
+              else world.robots[rid].deadline)
         twin.dispatch(twin.robots[rid], leg, leg.cells[-1], rid, "goal", dl - now)
     for t in twin.robots:
         if t.id not in legs:
