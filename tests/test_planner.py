@@ -307,3 +307,14 @@ def test_at_the_start_every_other_robot_is_in_the_state_database() -> None:
     n = len(prep.routes)
     assert [s[1] for s in seen] == [n - 1] * n and all(s[2] for s in seen)
     assert not world.pending
+
+
+@pytest.mark.parametrize("kind", ["cameta", "congestion"])
+def test_planners_route_lifelong_legs(kind: str) -> None:
+    scn = load_scenario(ROOT / "scenarios" / "lifelong.yaml",
+                        [f"planner.kind={kind}", "tasks.duration_s=40"])
+    result, records, _ = run_checked(scn)
+    legs = [r for r in records if isinstance(r, R.Decision)]
+    assert result.summary["tasks_done"] == result.summary["tasks_created"] > 0
+    assert {d.leg for d in legs} == {"pickup", "drop"} and all(d.planner == kind for d in legs)
+    assert len(legs) == 2 * result.summary["tasks_done"]
