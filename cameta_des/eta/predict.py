@@ -1,15 +1,14 @@
 """Predicted arrival times of a whole fleet under each candidate route of one robot: what the
 planner agent asks at a dispatch.
 
-The candidates add one robot to the same fleet, and a robot's effect on the model is local
-(one HEAT hop, then a recurrence per robot): against the fleet without it (the *base*), only
-some robots' predictions change. Those are the robots whose features change (the load of a
-node the candidate crosses, so the mean load along their route), the robots with a changed
-edge, and the robots that cross a floor node whose incoming messages change. So the base is
-predicted once, and a candidate decodes just the robots it reaches, keeping the base's
-predictions for the rest. As a new robot reaches most of a dense fleet, the first candidate
-is taken against the base (or in full, with no base at hand) and the others, in one batch,
-against the first, which differs from them in one route only. It is the same model, not an
+The candidates differ in one robot's route, and a robot's effect on the model is local (one
+HEAT hop, then a recurrence per robot): between two candidates only some robots' predictions
+change. Those are the robots whose features change (the load of a node either route crosses,
+so the mean load along their route), the robots with a changed edge, and the robots that
+cross a floor node whose incoming messages change. So the first candidate is predicted in
+full, and the others, in one batch, recompute just the features at the nodes the two routes
+cross, the HEAT hop at the nodes whose inputs changed and the recurrence of the robots they
+reach, keeping the first candidate's results for the rest. It is the same model, not an
 approximation: tested equal to full passes.
 
 The first candidate is itself reused: after :meth:`EtaPredictor.commit`, a dispatch whose
@@ -122,8 +121,8 @@ class EtaPredictor:
     def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
                  feats: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
                  common: int) -> list[tuple[_State, int]]:
-        """Candidates against ``ref`` (the fleet without the dispatched robot, or with it on
-        another route), in one batch: their states and how many robots each decoded."""
+        """Candidates against ``ref`` (the same fleet with the dispatched robot on another
+        route), in one batch: their states and how many robots each decoded."""
         if not graphs:
             return []
         k, n_floor, n = len(graphs), ref.graph.floors, graphs[0].robots  # n: with the robot
