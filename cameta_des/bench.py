@@ -227,11 +227,10 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
     """Dispatch every robot of one-shot runs with planner ``kind`` (no simulation: the
     planning at the start): total seconds per fleet and the per-dispatch latency. The
     ``scenarios`` (default: 500 and 1000 robots of the standard scenario) run as given."""
-    import numpy as np
-
     from .engine import World
     from .planner.agent import make_planner
     from .sinks import ListSink, Stream
+    from .summary import latency_figures
 
     over = [f"planner.kind={kind}"]
     if checkpoint is not None:
@@ -254,11 +253,11 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
         out[f"plan_s_{n}"] = round(time.perf_counter() - t0, 2)
         ms = [r.latency_ms for r in sink.records if isinstance(r, R.Decision)]
         latency += ms
-        out[f"dispatch_p50_ms_{n}"] = round(float(np.percentile(ms, 50)), 1)
-        out[f"dispatch_p95_ms_{n}"] = round(float(np.percentile(ms, 95)), 1)
+        mine = latency_figures(ms)
+        out[f"dispatch_p50_ms_{n}"], out[f"dispatch_p95_ms_{n}"] = mine["p50"], mine["p95"]
         out[f"scenario_{n}"] = sc.name
-    out["dispatch_p50_ms"] = round(float(np.percentile(latency, 50)), 1)
-    out["dispatch_p95_ms"] = round(float(np.percentile(latency, 95)), 1)
+    every = latency_figures(latency)
+    out["dispatch_p50_ms"], out["dispatch_p95_ms"] = every["p50"], every["p95"]
     return out
 
 

@@ -183,7 +183,7 @@ class SummarySink:
             "transitions": end.transitions,
             "events": end.events,
             "wall_s": round(wall_s, 3),
-            "dispatch_ms": _latency(self._latency_ms),
+            "dispatch_ms": latency_figures(self._latency_ms),
         })
         out["robots"] = [_robot_out(r, lifelong) for r in robots]
         if lifelong:
@@ -192,7 +192,7 @@ class SummarySink:
         return out
 
 
-def _latency(ms: list[float]) -> dict[str, Any]:
+def latency_figures(ms: list[float]) -> dict[str, Any]:
     """The planner's time per dispatch (wall clock): median, 95th percentile, max, count."""
     if not ms:
         return {"p50": None, "p95": None, "max": None, "n": 0}
@@ -214,4 +214,4 @@ def to_json(summary: dict[str, Any]) -> str:
 
 
 
-__all__ = ["WALL_CLOCK", "SummarySink", "to_json"]
+__all__ = ["WALL_CLOCK", "SummarySink", "latency_figures", "to_json"]

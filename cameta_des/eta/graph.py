@@ -123,8 +123,11 @@ def with_robot(graph: EtaGraph, route: Leg, priority: float, inv_speed: float = 
                start_s: float = 0.0) -> EtaGraph:
     """``graph`` plus one more robot (the last) on ``route``: the other robots' edges keep
     their indices."""
+    one = build_graph(StaticLayer(graph.floor_x, graph.assoc), [route], [priority], inv_speed,
+                      [start_s])
     parts = [(graph.eta_robot, graph.eta_node, graph.eta_step, graph.eta_dur, graph.eta_naive),
-             _route_edges(graph.robots, route, inv_speed, start_s)]
+             (one.eta_robot + graph.robots, one.eta_node, one.eta_step, one.eta_dur,
+              one.eta_naive)]
     return _graph(graph.floor_x, graph.assoc, np.append(graph.robot_prio, np.float32(priority)),
                   _concat(parts), graph.fleet)
 
@@ -136,14 +139,6 @@ def _graph(floor_x: npt.NDArray[np.float32], assoc: npt.NDArray[np.int64],
            prio: npt.NDArray[np.float32], edges: _Edges, fleet: int = 0) -> EtaGraph:
     robot, node, step, dur, naive = edges
     return EtaGraph(floor_x, assoc, prio, robot, node, step, dur, naive, fleet=fleet)
-
-
-def _route_edges(i: int, route: Leg, inv_speed: float, t0: float) -> _Edges:
-    cost = np.asarray(route.node_cost, dtype=np.float64) * inv_speed
-    k = len(route.nodes)
-    return (np.full(k, i, dtype=np.int64), np.asarray(route.nodes, dtype=np.int64),
-            np.arange(k, dtype=np.int64), cost.astype(np.float32),
-            (t0 + np.cumsum(cost)).astype(np.float32))
 
 
 def _concat(parts: Sequence[_Edges]) -> _Edges:

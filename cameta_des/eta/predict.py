@@ -102,8 +102,8 @@ class EtaPredictor:
         feats = [features_plus(ref.view.eta_attr[:common], g, gone) for g in graphs[1:]]
         states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
         self._pending = [(s, order) for s, _ in states]
-        arrival = np.array([s.out[_goal_edges(s.graph)] for s, _ in states])
-        naive = np.array([g.eta_naive.astype(np.float64)[_goal_edges(g)] for g in graphs])
+        arrival = np.array([s.out[s.graph.goal_edges()] for s, _ in states])
+        naive = np.array([g.eta_naive.astype(np.float64)[g.goal_edges()] for g in graphs])
         return Prediction(arrival, naive, tuple(n for _, n in states), reused)
 
     def _reuse(self, order: npt.NDArray[np.int64] | None, first: EtaGraph) -> _State | None:
@@ -128,15 +128,15 @@ class EtaPredictor:
         k, n_floor, n = len(graphs), ref.graph.floors, graphs[0].robots  # n: with the robot
         t = to_tensors(graphs, feats)
         views = [_View.of(t, g, graphs) for g in range(k)]
+        first_edge = np.cumsum([0] + [len(g.eta_robot) for g in graphs])
         found = [changes(ref.view, v, common) for v in views]
         robots_at = k * n_floor  # where the batch's robot nodes begin
         h = ref.h.new_empty((robots_at + k * n, int(ref.h.shape[1])))
-        n_ref = ref.graph.robots
         rows = []
         for g, c in enumerate(found):  # the reference's nodes, then those that changed
             h[g * n_floor:(g + 1) * n_floor] = ref.h[:n_floor]
             at = robots_at + g * n
-            h[at:at + n_ref] = ref.h[n_floor:]
+            h[at:at + n] = ref.h[n_floor:]
             rows += [np.flatnonzero(c.floors) + g * n_floor, c.nodes + at]
         decode = np.concatenate([c.decode + g * n for g, c in enumerate(found)])
         with torch.inference_mode():
@@ -145,20 +145,18 @@ class EtaPredictor:
             out = self.model(t, teacher=False, robots=torch.from_numpy(decode), h=h).numpy()
         states = []
         for g, (cand, view) in enumerate(zip(graphs, views, strict=True)):
-            mine = out[view.first_edge:view.first_edge + view.edges].copy()
+            mine = out[first_edge[g]:first_edge[g + 1]].copy()
             keep = np.ones(n, dtype=bool)
             keep[found[g].decode] = False
             reuse = keep[cand.eta_robot[:common]]
             mine[:common][reuse] = ref.out[:common][reuse]
             at = robots_at + g * n
             mine_h = torch.cat([h[g * n_floor:(g + 1) * n_floor], h[at:at + n]])
-            states.append((_State(cand, mine, view.alone(), mine_h), len(found[g].decode)))
+            states.append((_State(cand, mine, view, mine_h), len(found[g].decode)))
         return states
 
-    def _full(self, graph: EtaGraph,
-              given: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None = None
-              ) -> tuple[_State, int]:
-        t = to_tensors([graph], None if given is None else [given])
+    def _full(self, graph: EtaGraph) -> tuple[_State, int]:
+        t = to_tensors([graph])
         with torch.inference_mode():
             h = self.model.nodes(t)
             out = self.model(t, teacher=False, h=h).numpy()
@@ -183,8 +181,7 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     robot = np.repeat(np.arange(len(order)), c)
     graph = EtaGraph(g.floor_x, g.assoc, g.robot_prio[order], robot, g.eta_node[perm],
                      g.eta_step[perm], g.eta_dur[perm], g.eta_naive[perm], fleet=g.fleet)
-    view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], v.floors, 0,
-                 len(perm))
+    view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], v.floors)
     idx = torch.from_numpy(order)
     h = torch.cat([state.h[:g.floors], state.h[g.floors:][idx]])
     return _State(graph, state.out[perm], view, h)
@@ -207,13 +204,6 @@ class _View:
     eta_robot: npt.NDArray[np.int64]  # local robot index
     eta_node: npt.NDArray[np.int64]  # local floor index
     floors: int
-    first_edge: int
-    edges: int
-
-    def alone(self) -> _View:
-        """The same graph as if it were first in its batch."""
-        return _View(self.x_robot, self.eta_attr, self.eta_robot, self.eta_node, self.floors,
-                     0, self.edges)
 
     @classmethod
     def of(cls, t: Tensors, g: int, graphs: Sequence[EtaGraph]) -> _View:
@@ -224,12 +214,12 @@ class _View:
         e1 = e0 + len(graph.eta_robot)
         return cls(t.x_robot[r0:r0 + graph.robots].numpy(), t.eta_attr[e0:e1].numpy(),
                    t.eta_robot[e0:e1].numpy() - r0, t.eta_node[e0:e1].numpy() - f0,
-                   graph.floors, e0, e1 - e0)
+                   graph.floors)
 
 
 @dataclass(frozen=True)
 class Changes:
-    """What one candidate changes against the base (indices local to the candidate's graph):
+    """What one candidate changes against the reference (indices local to its graph):
     the floor nodes and robot nodes whose HEAT output changes, and the robots to decode."""
 
     floors: npt.NDArray[np.bool_]
@@ -260,12 +250,6 @@ def changes(ref: _View, cand: _View, common: int) -> Changes:
     decode = own.copy()
     decode[rob[floors[node]]] = True  # they cross a floor node with changed messages
     return Changes(floors, np.flatnonzero(own), np.flatnonzero(decode))
-
-
-def _goal_edges(graph: EtaGraph) -> npt.NDArray[np.int64]:
-    """The last edge of every robot (edges come robot by robot, in route order)."""
-    counts = np.bincount(graph.eta_robot, minlength=graph.robots)
-    return np.cumsum(counts) - 1
 
 
 __all__ = ["Changes", "EtaPredictor", "Prediction", "changes"]

@@ -66,6 +66,14 @@ def _decide(world: World, robot: Robot, planner: str, fleet: int, routes: list[R
             (time.perf_counter() - t0) * 1000.0))
 
 
+def _decide_one(world: World, robot: Robot, planner: str, fleet: int, route: Route,
+                cells: float, deadline: float, after_s: float, t0: float) -> None:
+    """The Decision of a planner with one route, arriving after ``cells`` cell lengths."""
+    eta = np.array([[world.env.now + cells * world.inv_speed]])
+    _decide(world, robot, planner, fleet, [route], eta,
+            choose(eta, np.array([deadline - after_s])), t0)
+
+
 class AstarPlanner:
     """The shortest path (``astar``)."""
 
@@ -75,9 +83,7 @@ class AstarPlanner:
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
         t0 = time.perf_counter()
         route = shortest if shortest is not None else _shortest(world, start, goal)
-        eta = np.array([[world.env.now + route.cost * world.inv_speed]])
-        _decide(world, robot, self.kind, 0, [route], eta,
-                choose(eta, np.array([deadline - after_s])), t0)
+        _decide_one(world, robot, self.kind, 0, route, route.cost, deadline, after_s, t0)
         return route
 
 
@@ -170,9 +176,8 @@ class CongestionPlanner:
         crowd = self.weight * occ / np.maximum(world.tiles.capacity, 1)
         path = world.router.path_weighted(start, goal, crowd[world.tiles.cell_node])
         route = world.router.route(path, world.tiles) if path is not None else first
-        eta = np.array([[world.env.now + route.cost * world.inv_speed]])
-        _decide(world, robot, self.kind, len(snap), [route], eta,
-                choose(eta, np.array([deadline - after_s])), t0)
+        _decide_one(world, robot, self.kind, len(snap), route, route.cost, deadline, after_s,
+                    t0)
         return route
 
 
@@ -187,17 +192,15 @@ class MapfPlanner:
         self.seed = seed
         self.world: World | None = None
         self.routes: list[Route] = []
-        self.complete = True
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
         t0 = time.perf_counter()
         if self.world is not world:
             self._plan(world)
-        route = self.routes[robot.id]
-        eta = np.array([[world.env.now + sum(route.node_cost) * world.inv_speed]])
-        _decide(world, robot, self.kind, 0, [route], eta,
-                choose(eta, np.array([deadline - after_s])), t0)
+        route = self.routes[robot.id]  # its planned waits count
+        _decide_one(world, robot, self.kind, 0, route, sum(route.node_cost), deadline, after_s,
+                    t0)
         return route
 
     def _plan(self, world: World) -> None:
@@ -207,7 +210,7 @@ class MapfPlanner:
         starts = [r.start for r in world.robots]
         goals = world.goals
         if self.kind == "pibt":
-            plan, self.complete = pibt(router, starts, goals, self.seed)
+            plan, _ = pibt(router, starts, goals, self.seed)  # unfinished robots: below
         else:
             plan = cbs(router, starts, goals, self.time_limit_s)
         routes = []

@@ -131,9 +131,9 @@ def cbs(router: Router, starts: Sequence[CellIndex], goals: Sequence[CellIndex],
     if any(p is None for p in paths):
         raise UserError("cbs: a goal cannot be reached")
     tie = itertools.count()
-    root = ([p for p in paths if p is not None], ())
+    root: Plan = [p for p in paths if p is not None]
     heap: list[tuple[int, int, int, Plan, tuple[_Constraint, ...]]] = [
-        (_soc(root[0], goals), 0, next(tie), root[0], ())]
+        (_soc(root, goals), 0, next(tie), root, ())]
     while heap:
         if time.perf_counter() - t0 > time_limit_s:
             raise UserError(f"cbs: no solution within planner.time_limit_s = {time_limit_s:g} s "

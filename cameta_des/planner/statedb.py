@@ -8,7 +8,6 @@ is left of every other robot's route, from now.
 
 from __future__ import annotations
 
-import math
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -38,7 +37,6 @@ class Snapshot:
     now: float
     robots: npt.NDArray[np.int64]  # ids of the robots on a route
     legs: tuple[Remaining, ...]
-    priorities: tuple[float, ...]  # the engine's (deadline buffer; smaller goes first)
     deadlines: npt.NDArray[np.float64]  # absolute time each must reach its current goal by
 
     def __len__(self) -> int:
@@ -65,7 +63,7 @@ class StateDB:
         moment) count on their shortest routes."""
         w = self.world
         now, speed = w.env.now, 1.0 / w.inv_speed
-        ids, legs, prio, tc = [], [], [], []
+        ids, legs, tc = [], [], []
         for r in w.robots:
             if r.id == exclude:
                 continue
@@ -74,8 +72,6 @@ class StateDB:
                 planned, deadline = pending
                 legs.append(Remaining(planned.nodes, planned.node_cost))
                 ids.append(r.id)
-                naive = now + planned.cost * w.inv_speed
-                prio.append(deadline - naive if math.isfinite(deadline) else -naive)
                 tc.append(deadline)
                 continue
             route = r.route
@@ -86,9 +82,8 @@ class StateDB:
             first = max(0.0, route.node_cost[i] - spent)
             legs.append(Remaining(route.nodes[i:], (first, *route.node_cost[i + 1:])))
             ids.append(r.id)
-            prio.append(r.key[0])
             tc.append(r.deadline - r.after_s)  # the current leg's share of the deadline
-        return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs), tuple(prio),
+        return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs),
                         np.asarray(tc, dtype=np.float64))
 
 
