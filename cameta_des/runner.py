@@ -67,14 +67,19 @@ class Prepared:
     plan_s: float
 
 
+def task_seed(scenario: Scenario) -> int:
+    """The seed the tasks are drawn from: ``tasks.seed``, or the scenario's seed."""
+    return scenario.tasks.seed if scenario.tasks.seed is not None else scenario.seed
+
+
 def prepare(scenario: Scenario) -> Prepared:
     """Load the map, cut tiles, draw or read tasks and plan the first routes."""
     grid = load_grid(scenario.map, scenario.seed)
     tiles = make_tiles(scenario, grid)
     conn = scenario.map.connectivity
     router = Router(grid, conn)
-    rng = np.random.default_rng([scenario.seed, 0x7A5])
     cfg = scenario.tasks
+    rng = np.random.default_rng([task_seed(scenario), 0x7A5])
     if cfg.kind == "lifelong":
         labels = components(grid, conn)
         main = labels == np.bincount(labels).argmax()
@@ -170,7 +175,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         world.dispatch_one_shot(prep.routes, prep.deadlines)
     else:
         task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
-                                 np.random.default_rng([scenario.seed, 0x7A5C]))
+                                 np.random.default_rng([task_seed(scenario), 0x7A5C]))
     if switch is not None:
         switch.world = world
         if switch.requested:

@@ -100,6 +100,7 @@ class TasksConfig(_Frozen):
     stations: Literal["map", "random"] | list[tuple[int, int]] = "map"
     duration_s: float = Field(600.0, gt=0)
     service_s: float = Field(0.0, ge=0)
+    seed: int | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> TasksConfig:

@@ -192,6 +192,21 @@ class SummarySink:
         return out
 
 
+#: The summary's scalar figures a sweep can keep (``dispatch_ms.*`` from the nested latency;
+#: ``tasks_*``, ``throughput_per_h`` and ``on_time_rate`` in lifelong runs only).
+FIGURES = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "tasks_created",
+           "tasks_done", "throughput_per_h", "on_time_rate", "conflicts", "deadlocks",
+           "gridlock", "end_reason", "end_s", "transitions", "events", "wall_s",
+           "dispatch_ms.p50", "dispatch_ms.p95", "dispatch_ms.max", "dispatch_ms.n")
+
+
+def figure(summary: dict[str, Any], name: str) -> Any:
+    """One of :data:`FIGURES` from a summary (``None`` where the run has no such figure)."""
+    head, _, tail = name.partition(".")
+    value = summary.get(head)
+    return value.get(tail) if tail and isinstance(value, dict) else value
+
+
 def latency_figures(ms: list[float]) -> dict[str, Any]:
     """The planner's time per dispatch (wall clock): median, 95th percentile, max, count."""
     if not ms:
@@ -214,4 +229,4 @@ def to_json(summary: dict[str, Any]) -> str:
 
 
 
-__all__ = ["WALL_CLOCK", "SummarySink", "latency_figures", "to_json"]
+__all__ = ["FIGURES", "WALL_CLOCK", "SummarySink", "figure", "latency_figures", "to_json"]

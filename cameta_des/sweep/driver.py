@@ -1,0 +1,75 @@
+"""A whole sweep: skip the runs a results folder already has, run the rest, keep every row."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+from .. import __version__
+from ..errors import UserError
+from .execute import Row, Task, run_local, run_ray
+from .results import Results, row_text
+from .spec import Run, Sweep
+
+EXECUTORS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    total: int
+    skipped: int
+    ran: int
+    failed: int  # of those that ran
+
+
+def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", jobs: int | None = None,
+              address: str | None = None, retry_failed: bool = False,
+              on_start: Callable[[int, int], None] | None = None,
+              on_row: Callable[[dict[str, str]], None] | None = None) -> Outcome:
+    """Run what ``out`` lacks; ``on_start(todo, total)``, then ``on_row`` per finished run.
+    Interrupted (KeyboardInterrupt), the rows so far are kept and the table is tidy."""
+    if executor not in EXECUTORS:
+        raise UserError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if jobs is not None and jobs < 1:
+        raise UserError(f"--jobs: expected >= 1, got {jobs}")
+    results = Results.open(out, sweep)
+    finished = results.finished(retry_failed)
+    # seed by seed: a sweep cut short has every grid cell on the same seeds
+    seed_rank = {s: i for i, s in enumerate(dict.fromkeys(r.seed for r in sweep.runs))}
+    todo = sorted((r for r in sweep.runs if r.run_id not in finished),
+                  key=lambda r: (seed_rank[r.seed], r.repeat, r.index))
+    results.write_manifest(sweep, {"version": __version__, "executor": executor,
+                                   "updated": datetime.now(UTC).isoformat(timespec="seconds")})
+    if on_start is not None:
+        on_start(len(todo), len(sweep.runs))
+    log_dir = str((out / "logs").resolve()) if sweep.keep_logs else None
+    tasks: list[Task] = [(r, sweep.metrics, log_dir) for r in todo]
+    by_id = {r.run_id: r for r in todo}
+    n_jobs = jobs if jobs is not None else (os.cpu_count() or 1)
+    rows = (run_local(tasks, min(n_jobs, max(len(tasks), 1))) if executor == "local"
+            else run_ray(tasks, address, jobs))
+    ran = failed = 0
+    appender = results.appender()
+    try:
+        for raw in rows:
+            row = _table_row(raw, by_id, results)
+            appender.add(row)
+            ran += 1
+            failed += row["status"] != "ok"
+            if on_row is not None:
+                on_row(row)
+    finally:
+        appender.close()
+        results.rewrite(sweep)
+    return Outcome(len(sweep.runs), len(sweep.runs) - len(todo), ran, failed)
+
+
+def _table_row(raw: Row, by_id: dict[str, Run], results: Results) -> dict[str, str]:
+    run = by_id[raw["run_id"]]
+    return row_text(raw, dict(run.values), run.seed, run.repeat, results.header)
+
+
+__all__ = ["EXECUTORS", "Outcome", "run_sweep"]

@@ -1,0 +1,140 @@
+"""A sweep's results folder: ``results.csv`` (one row per run) and ``manifest.json``.
+
+Rows are appended (and flushed) as runs finish, so an interrupted sweep keeps what it did and
+the next one skips it; at the end the table is rewritten in the spec's run order, so the same
+spec gives the same table (but for the wall-clock columns, :data:`WALL_COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+from .execute import Row
+from .spec import Sweep
+
+WALL_COLUMNS = ("run_wall_s", "wall_s", "dispatch_ms.p50", "dispatch_ms.p95", "dispatch_ms.max")
+TABLE, MANIFEST = "results.csv", "manifest.json"
+
+
+def columns(axes: tuple[str, ...], metrics: tuple[str, ...]) -> list[str]:
+    return ["run_id", *axes, "seed", "repeat", "status", "error", *metrics, "run_wall_s"]
+
+
+@dataclass
+class Results:
+    """The rows of a results folder, keyed by run id."""
+
+    folder: Path
+    header: list[str]
+    rows: dict[str, dict[str, str]]
+
+    @classmethod
+    def open(cls, folder: Path, sweep: Sweep) -> Results:
+        """Read what an earlier sweep into ``folder`` left (a table with other columns is
+        refused: another spec wrote it)."""
+        folder.mkdir(parents=True, exist_ok=True)
+        header = columns(sweep.axes, sweep.metrics)
+        rows: dict[str, dict[str, str]] = {}
+        path = folder / TABLE
+        if path.exists():
+            old_header, old_rows = read_table(path)
+            if old_header != header:
+                raise UserError(f"{path}: its columns ({', '.join(old_header)}) are not this "
+                                f"sweep's ({', '.join(header)}); give another --out")
+            rows = {r["run_id"]: r for r in old_rows}
+        results = cls(folder, header, rows)
+        if rows:
+            results.rewrite(sweep)  # a clean file to append to
+        return results
+
+    def finished(self, retry_failed: bool) -> set[str]:
+        return {k for k, r in self.rows.items() if r["status"] == "ok" or not retry_failed}
+
+    def write_manifest(self, sweep: Sweep, extra: dict[str, Any]) -> None:
+        data = {**sweep.manifest(), **extra, "columns": self.header}
+        (self.folder / MANIFEST).write_text(json.dumps(data, indent=1) + "\n", "utf-8")
+
+    def appender(self) -> _Appender:
+        return _Appender(self)
+
+    def rewrite(self, sweep: Sweep) -> None:
+        """The table in the spec's run order (rows of runs not in this spec stay, after)."""
+        order = {r.run_id: r.index for r in sweep.runs}
+        rows = sorted(self.rows.values(),
+                      key=lambda r: (order.get(r["run_id"], math.inf), r["run_id"]))
+        tmp = self.folder / (TABLE + ".tmp")
+        with tmp.open("w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, self.header, lineterminator="\n")
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(self.folder / TABLE)
+
+
+class _Appender:
+    def __init__(self, results: Results) -> None:
+        self.results = results
+        path = results.folder / TABLE
+        new = not path.exists() or path.stat().st_size == 0
+        self._file = path.open("a", newline="", encoding="utf-8")
+        self._w = csv.DictWriter(self._file, results.header, lineterminator="\n")
+        if new:
+            self._w.writeheader()
+
+    def add(self, row: dict[str, str]) -> None:
+        self._w.writerow(row)
+        self._file.flush()
+        self.results.rows[row["run_id"]] = row
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def row_text(sweep_row: Row, values: dict[str, str], seed: int, repeat: int,
+             header: list[str]) -> dict[str, str]:
+    """A run's row as the table's strings."""
+    full = {**sweep_row, **values, "seed": seed, "repeat": repeat}
+    return {k: _cell(full.get(k)) for k in header}
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(round(v, 6))
+    return str(v)
+
+
+def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """Header and rows; a last line cut short by a kill is dropped."""
+    text = path.read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    with io.StringIO(text, newline="") as f:
+        reader = csv.DictReader(f)
+        header = list(reader.fieldnames or [])
+        rows = [r for r in reader if None not in r.values() and None not in r]
+    return header, rows
+
+
+def read_manifest(folder: Path) -> dict[str, Any]:
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise UserError(f"{folder}: no {MANIFEST} here (not a sweep's results folder)")
+    try:
+        data: dict[str, Any] = json.loads(path.read_text("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: not a readable manifest ({exc})") from None
+    return data
+
+
+__all__ = ["MANIFEST", "TABLE", "WALL_COLUMNS", "Results", "columns", "read_manifest",
+           "read_table", "row_text"]

@@ -1,0 +1,284 @@
+"""The sweep spec: a base scenario, a grid of overrides, seeds — expanded into runs.
+
+A spec is YAML (``base``, ``set``, ``grid``, ``seeds``, ``repeats``, ``metrics``,
+``keep_logs``) or the same from the command line. Expanding it resolves and validates every
+run's scenario up front, so a bad grid value fails before any run starts, with the spec file
+and the grid key in the message.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from ..errors import ScenarioError, did_you_mean, raw
+from ..scenario import Scenario, load_scenario
+from ..summary import FIGURES
+
+DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
+                   "deadlocks", "gridlock", "end_reason", "dispatch_ms.p50", "dispatch_ms.p95")
+
+
+class SweepConfig(BaseModel):
+    """The spec file as written (paths not yet resolved)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str | None = None
+    base: Path
+    set: dict[str, Any] = Field(default_factory=dict)
+    grid: dict[str, list[Any] | dict[str, dict[str, Any]]] = Field(default_factory=dict)
+    seeds: int | list[int] = 1
+    repeats: int = Field(1, ge=1)
+    metrics: list[str] = Field(default_factory=lambda: list(DEFAULT_METRICS))
+    keep_logs: bool = False
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, v: int | list[int]) -> int | list[int]:
+        if isinstance(v, int) and v < 1:
+            raise ValueError("|a number of seeds >= 1, or a list of seeds|" + str(v))
+        if isinstance(v, list) and (not v or len(set(v)) != len(v)):
+            raise ValueError("|a non-empty list of distinct seeds|" + str(v))
+        return v
+
+    @field_validator("grid")
+    @classmethod
+    def _grid(cls, v: dict[str, Any]) -> dict[str, Any]:
+        for axis, values in v.items():
+            if not values:
+                raise ValueError(f"{axis}|at least one value|nothing")
+            if isinstance(values, list) and len({_canon(_number(x)) for x in values}
+                                                ) != len(values):
+                raise ValueError(f"{axis}|distinct values|{values}")
+        return v
+
+    @field_validator("metrics")
+    @classmethod
+    def _metrics(cls, v: list[str]) -> list[str]:
+        for i, m in enumerate(v):
+            if m not in FIGURES:
+                hint = did_you_mean(m, FIGURES)
+                raise ValueError(f"[{i}]|one of the summary figures {', '.join(FIGURES)}|{m!r}"
+                                 + (f" ({hint})" if hint else ""))
+        return v
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a sweep: its grid values, seed and repeat, and its resolved scenario."""
+
+    run_id: str
+    index: int
+    values: tuple[tuple[str, str], ...]  # (axis, value label), in grid order
+    seed: int
+    repeat: int
+    scenario: dict[str, Any]  # Scenario.model_dump(mode="json"), paths absolute
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    source: Path
+    base: Path
+    axes: tuple[str, ...]
+    runs: tuple[Run, ...]
+    metrics: tuple[str, ...]
+    keep_logs: bool
+
+    def manifest(self) -> dict[str, Any]:
+        return {"name": self.name, "source": str(self.source), "base": str(self.base),
+                "axes": list(self.axes), "metrics": list(self.metrics),
+                "keep_logs": self.keep_logs,
+                "runs": [{"run_id": r.run_id, "values": dict(r.values), "seed": r.seed,
+                          "repeat": r.repeat} for r in self.runs]}
+
+
+def is_sweep_file(path: Path) -> bool:
+    """A sweep spec names a ``base`` scenario; anything else is taken for a scenario."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return False
+    return isinstance(data, dict) and "base" in data
+
+
+def load_sweep(path: Path, grid: Sequence[str] = (), seeds: int | None = None,
+               sets: Sequence[str] = ()) -> Sweep:
+    """A sweep spec file, with command-line grid axes, seeds and overrides on top."""
+    if not path.is_file():
+        raise ScenarioError(path, "<file>", "an existing sweep file", raw("no such file"))
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "<file>"
+        raise ScenarioError(path, where, "valid YAML", raw(str(exc))) from None
+    if not isinstance(data, dict):
+        raise ScenarioError(path, "<root>", "a mapping of keys", raw(type(data).__name__))
+    return _build(data, path, grid, seeds, sets)
+
+
+def sweep_of_scenario(path: Path, grid: Sequence[str] = (), seeds: int | None = None,
+                      sets: Sequence[str] = ()) -> Sweep:
+    """A sweep given on the command line over one scenario file."""
+    load_scenario(path)  # its own errors first, naming its own keys
+    return _build({"base": str(path.resolve())}, Path.cwd() / "<command line>", grid, seeds,
+                  sets)
+
+
+def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: int | None,
+           set_args: Sequence[str]) -> Sweep:
+    data = dict(data)
+    cli = Path("<command line>")
+    data["grid"] = dict(data.get("grid") or {})
+    for item in grid_args:
+        key, values = _grid_arg(item)
+        data["grid"][key] = values
+    data["set"] = dict(data.get("set") or {})
+    for item in set_args:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise ScenarioError(cli, item, "an override KEY.PATH=VALUE", raw(item))
+        data["set"][key.strip()] = _yaml_value(text)
+    if seeds is not None:
+        data["seeds"] = seeds
+    try:
+        cfg = SweepConfig.model_validate(data)
+    except ValidationError as exc:
+        raise _convert(exc, source) from None
+    base = cfg.base if cfg.base.is_absolute() else (source.parent / cfg.base).resolve()
+    if not base.is_file():
+        raise ScenarioError(source, "base", "an existing scenario file",
+                            raw(f"{base} does not exist"))
+    base_scn = load_scenario(base)
+    base_text = base.read_text(encoding="utf-8")
+    seed_list = (list(range(base_scn.seed, base_scn.seed + cfg.seeds))
+                 if isinstance(cfg.seeds, int) else list(cfg.seeds))
+    axes = list(cfg.grid)
+    choices = [_axis_choices(axis, cfg.grid[axis]) for axis in axes]
+    fixed = [(f"set.{k}", f"{k}={_dump(v)}") for k, v in cfg.set.items()]
+    runs: list[Run] = []
+    for combo in itertools.product(*choices) if choices else [()]:
+        overrides = list(fixed)
+        for _label, items in combo:
+            overrides.extend(items)
+        values = tuple((axes[i], label) for i, (label, _) in enumerate(combo))
+        for seed in seed_list:
+            items = [*overrides, ("seeds", f"seed={seed}")]
+            where = ", ".join([*(f"{a}={v}" for a, v in values), f"seed={seed}"])
+            dump = _resolve(base, source, items, where).model_dump(mode="json")
+            for rep in range(cfg.repeats):
+                runs.append(Run(_run_id(base_text, [o for _, o in items], rep), len(runs),
+                                values, seed, rep, dump))
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError(source, "grid", "grid values that give different runs",
+                            raw("two grid cells resolve to the same scenario"))
+    name = cfg.name or base_scn.name
+    return Sweep(name, source, base, tuple(axes), tuple(runs), tuple(cfg.metrics),
+                 cfg.keep_logs)
+
+
+def _axis_choices(axis: str, values: list[Any] | dict[str, dict[str, Any]]
+                  ) -> list[tuple[str, list[tuple[str, str]]]]:
+    """(label, [(where, override)]) per value: a key path's values, or named override sets."""
+    if isinstance(values, dict):
+        return [(str(label), [(f"grid.{axis}.{label}.{k}", f"{k}={_dump(v)}")
+                              for k, v in (items or {}).items()])
+                for label, items in values.items()]
+    return [(_label(v), [(f"grid.{axis}[{i}]", f"{axis}={_dump(v)}")])
+            for i, v in enumerate(_number(x) for x in values)]
+
+
+def _resolve(base: Path, source: Path, overrides: list[tuple[str, str]], run: str
+             ) -> Scenario:
+    """The base scenario with the overrides; an error names the spec key it came from (or,
+    when the values only clash together, the run)."""
+    try:
+        return load_scenario(base, [o for _, o in overrides])
+    except ScenarioError as exc:
+        for where, item in overrides:
+            key = item.partition("=")[0]
+            if exc.path == key or exc.path.startswith(key + ".") or (
+                    exc.source == str(base) and key.startswith(exc.path + ".")):
+                raise ScenarioError(source, where, f"{exc.expected} (at {exc.path})",
+                                    exc.found, exc.hint) from None
+        raise ScenarioError(source, f"the run {run}", f"{exc.expected} (at {exc.path})",
+                            exc.found, exc.hint) from None
+
+
+def _grid_arg(item: str) -> tuple[str, list[Any]]:
+    key, sep, text = item.partition("=")
+    if not sep or not key.strip() or not text.strip():
+        raise ScenarioError(Path("<command line>"), f"--grid {item}",
+                            "KEY.PATH=VALUE1,VALUE2,...", raw(item))
+    return key.strip(), [_yaml_value(t) for t in text.split(",")]
+
+
+def _yaml_value(text: str) -> Any:
+    try:
+        return _number(yaml.safe_load(text)) if text.strip() else None
+    except yaml.YAMLError:
+        return text
+
+
+def _number(value: Any) -> Any:
+    """``1e-3`` is a string to YAML 1.1 (it wants ``1.0e-3``): take it for the number."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def _dump(value: Any) -> str:
+    """A value as it goes into an override (flow YAML, read back by the scenario loader)."""
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
+def _label(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _canon(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _run_id(base_text: str, overrides: Sequence[str], repeat: int) -> str:
+    """Stable across machines and checkouts: from the base scenario's text, the run's
+    overrides and its repeat (an edited base or another value is another run)."""
+    text = json.dumps({"base": base_text, "overrides": list(overrides), "repeat": repeat})
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _convert(exc: ValidationError, source: Path) -> ScenarioError:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    if err["type"] == "extra_forbidden":
+        key = str(err["loc"][-1])
+        hint = did_you_mean(key, SweepConfig.model_fields)
+        return ScenarioError(source, loc, f"one of the keys {', '.join(SweepConfig.model_fields)}",
+                             raw(f"unknown key {key!r}"), hint)
+    if err["type"] == "missing":
+        return ScenarioError(source, loc, "a value (this key is required)", raw("nothing"))
+    if err["type"] == "value_error":
+        msg = str((err.get("ctx") or {}).get("error", err["msg"]))
+        sub, _, rest = msg.partition("|")
+        expected, _, got = rest.partition("|")
+        where = loc + (sub if sub.startswith("[") else (f".{sub}" if sub else ""))
+        return ScenarioError(source, where, expected, raw(got) if got else None)
+    return ScenarioError(source, loc, err["msg"].lower(), err.get("input"))
+
+
+__all__ = ["DEFAULT_METRICS", "Run", "Sweep", "SweepConfig", "is_sweep_file", "load_sweep",
+           "sweep_of_scenario"]
