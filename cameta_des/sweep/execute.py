@@ -127,8 +127,10 @@ def run_ray(tasks: Iterable[Task], address: str | None, jobs: int | None) -> Ite
             kwargs["num_cpus"] = jobs
         try:
             ray.init(**kwargs)
-        except ConnectionError as exc:
-            raise UserError(f"--address {address}: no Ray cluster there ({exc})") from None
+        except Exception as exc:  # Ray's own error types vary by version
+            where = f"--address {address}" if address is not None else "ray"
+            raise UserError(f"{where}: cannot start or join a Ray cluster: "
+                            f"{type(exc).__name__}: {exc}") from None
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
         refs: dict[Any, Task] = {remote.remote(*t): t for t in tasks}

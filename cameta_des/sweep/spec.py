@@ -131,7 +131,7 @@ def sweep_of_scenario(path: Path, grid: Sequence[str] = (), seeds: int | None = 
                       sets: Sequence[str] = ()) -> Sweep:
     """A sweep given on the command line over one scenario file."""
     load_scenario(path)  # its own errors first, naming its own keys
-    return _build({"base": str(path.resolve())}, Path.cwd() / "<command line>", grid, seeds,
+    return _build({"base": str(path.resolve())}, Path("<command line>"), grid, seeds,
                   sets)
 
 
@@ -141,8 +141,8 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     cli = Path("<command line>")
     data["grid"] = dict(data.get("grid") or {})
     for item in grid_args:
-        key, values = _grid_arg(item)
-        data["grid"][key] = values
+        key, given = _grid_arg(item)
+        data["grid"][key] = given
     data["set"] = dict(data.get("set") or {})
     for item in set_args:
         key, sep, text = item.partition("=")

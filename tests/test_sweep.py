@@ -1,0 +1,242 @@
+"""Sweeps: grid expansion and override paths, failures kept, resume after an interruption,
+local and Ray executors giving the same table, and the report on a stored fixture table."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from helpers import ROOT
+
+from cameta_des.errors import ScenarioError, UserError
+from cameta_des.runner import simulate
+from cameta_des.scenario import Scenario, load_scenario
+from cameta_des.summary import FIGURES, figure
+from cameta_des.sweep import load_sweep, read_table, run_sweep, sweep_of_scenario
+from cameta_des.sweep.report import build_report
+from cameta_des.sweep.results import WALL_COLUMNS
+
+EXE = [sys.executable, "-m", "cameta_des.cli.main"]
+FIXTURE = ROOT / "tests" / "golden" / "sweep"
+
+BASE = """\
+name: tiny
+seed: 3
+map: {generator: warehouse, width: 32, height: 24, bottlenecks: 1, stations: 4}
+tiles: {size: 4, capacity: {cells_per_robot: 1}}
+fleet: {robots: 20}
+tasks: {kind: one_shot, deadline_s: 60}
+"""
+
+
+def _base(folder: Path) -> Path:
+    path = folder / "base.yaml"
+    path.write_text(BASE)
+    return path
+
+
+def _spec(folder: Path, body: str) -> Path:
+    _base(folder)
+    path = folder / "sweep.yaml"
+    path.write_text("base: base.yaml\n" + body)
+    return path
+
+
+def _table(folder: Path) -> list[dict[str, str]]:
+    """The results table without its wall-clock columns."""
+    _, rows = read_table(folder / "results.csv")
+    return [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in rows]
+
+
+def test_grid_expands_key_paths_named_sets_seeds_and_repeats(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, """\
+set: {tasks.deadline_s: 90}
+grid:
+  planner:
+    astar: {planner.kind: astar}
+    cell: {planner.kind: pibt, tiles.size: 1, tiles.capacity: 1}
+  noise.forced_wait_prob: [0, 1e-3, 1.0e-2]
+seeds: [5, 9]
+repeats: 2
+""")
+    sweep = load_sweep(spec)
+    assert sweep.axes == ("planner", "noise.forced_wait_prob")
+    assert len(sweep.runs) == 2 * 3 * 2 * 2
+    assert len({r.run_id for r in sweep.runs}) == len(sweep.runs)
+    for run in sweep.runs:
+        scn = Scenario.model_validate(run.scenario)
+        values = dict(run.values)
+        assert scn.seed == run.seed and run.seed in (5, 9)
+        assert scn.tasks.deadline_s == 90  # `set` reaches every run
+        assert scn.noise.forced_wait_prob == float(values["noise.forced_wait_prob"])
+        if values["planner"] == "cell":
+            assert (scn.planner.kind, scn.tiles.size, scn.tiles.capacity) == ("pibt", 1, 1)
+        else:
+            assert (scn.planner.kind, scn.tiles.size) == ("astar", 4)
+    assert [v for _, v in sweep.runs[0].values] == ["astar", "0"]
+    assert {dict(r.values)["noise.forced_wait_prob"] for r in sweep.runs} == {
+        "0", "0.001", "0.01"}  # 1e-3 (a string to YAML 1.1) is the number
+    # ids are stable, and another value is another run
+    again = load_sweep(spec)
+    assert [r.run_id for r in again.runs] == [r.run_id for r in sweep.runs]
+    more = load_sweep(spec, grid=["noise.forced_wait_prob=0,0.5"])
+    assert len(more.runs) == 2 * 2 * 2 * 2
+    assert {r.run_id for r in more.runs} & {r.run_id for r in sweep.runs}  # 0 is shared
+    # the command-line form: a scenario, --grid, --seeds
+    cli = sweep_of_scenario(tmp_path / "base.yaml", ["fleet.robots=10,20"], seeds=3)
+    assert [(dict(r.values)["fleet.robots"], r.seed) for r in cli.runs] == [
+        ("10", 3), ("10", 4), ("10", 5), ("20", 3), ("20", 4), ("20", 5)]
+
+
+@pytest.mark.parametrize(("body", "where", "says"), [
+    ("grid: {noise.forced_wai_prob: [0]}\n", "grid.noise.forced_wai_prob[0]",
+     "did you mean 'forced_wait_prob'"),
+    ("grid: {noise.forced_wait_prob: [0, 2]}\n", "grid.noise.forced_wait_prob[1]", "<= 1"),
+    ("grid: {planner: {p: {planner.kind: pibt}}}\n", "the run planner=p, seed=3",
+     "tiles.size"),
+    ("set: {fleet.robots: many}\n", "set.fleet.robots", "an integer"),
+    ("seed: 3\n", "seed", "did you mean 'seeds'"),
+    ("metrics: [makespan]\n", "metrics[0]", "did you mean 'makespan_s'"),
+    ("seeds: 0\n", "seeds", ">= 1"),
+    ("grid: {fleet.robots: [10, 10]}\n", "grid.fleet.robots", "distinct values"),
+])
+def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: str,
+                                             says: str) -> None:
+    spec = _spec(tmp_path, body)
+    with pytest.raises(ScenarioError) as err:
+        load_sweep(spec)
+    message = str(err.value)
+    assert message.startswith(f"{spec}: {where}: expected"), message
+    assert says in message, message
+
+
+def test_bad_spec_exits_2_without_traceback(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, "grid: {noise.forced_wai_prob: [0]}\n")
+    p = subprocess.run([*EXE, "sweep", str(spec), "--out", str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and "grid.noise.forced_wai_prob[0]" in p.stderr
+
+
+def test_summary_figures_are_what_a_summary_holds(tmp_path: Path) -> None:
+    result = simulate(load_scenario(_base(tmp_path)))
+    lifelong_only = {"tasks_created", "tasks_done", "throughput_per_h", "on_time_rate"}
+    for name in FIGURES:
+        value = figure(result.summary, name)
+        assert (value is None) == (name in lifelong_only), name
+    assert figure(result.summary, "makespan_s") == result.summary["makespan_s"]
+    assert figure(result.summary, "dispatch_ms.n") == result.summary["robots_total"]
+
+
+def test_a_failed_run_is_a_row_and_the_sweep_goes_on(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, """\
+grid:
+  planner:
+    astar: {planner.kind: astar}
+    cbs: {planner.kind: cbs, tiles.size: 1, tiles.capacity: 1, planner.time_limit_s: 1.0e-6}
+seeds: 2
+""")
+    out = tmp_path / "r"
+    outcome = run_sweep(load_sweep(spec), out, jobs=2)
+    assert (outcome.total, outcome.ran, outcome.failed) == (4, 4, 2)
+    rows = _table(out)
+    assert [r["status"] for r in rows] == ["ok", "ok", "error", "error"]
+    assert all("planner.time_limit_s" in r["error"] and r["makespan_s"] == ""
+               for r in rows[2:])
+    assert all(float(r["makespan_s"]) > 0 for r in rows[:2])
+    # failed runs are finished runs, unless asked to retry them
+    assert run_sweep(load_sweep(spec), out).ran == 0
+    assert run_sweep(load_sweep(spec), out, retry_failed=True).ran == 2
+
+
+def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
+    reference = tmp_path / "ref"
+    run_sweep(load_sweep(spec), reference, jobs=1)
+    out = tmp_path / "r"
+    cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "1", "--no-report"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (
+            not table.exists() or len(table.read_text().splitlines()) < 2):
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "the same command goes on from there" in err
+    done = len(_table(out))
+    assert 1 <= done < 8
+    outcome = run_sweep(load_sweep(spec), out, jobs=1)
+    assert (outcome.skipped, outcome.ran) == (done, 8 - done)
+    assert _table(out) == _table(reference)  # deterministic, and in the spec's order
+
+
+def test_local_and_ray_executors_give_the_same_table(tmp_path: Path) -> None:
+    pytest.importorskip("ray")  # a test extra: installed in CI
+    spec = _spec(tmp_path, """\
+grid:
+  planner.kind: [astar, cameta]
+  noise.forced_wait_prob: [0, 0.01]
+""")
+    local, ray = tmp_path / "local", tmp_path / "ray"
+    run_sweep(load_sweep(spec), local, jobs=2)
+    outcome = run_sweep(load_sweep(spec), ray, executor="ray", jobs=2)
+    assert (outcome.ran, outcome.failed) == (4, 0)
+    assert _table(local) == _table(ray)
+    rows = _table(local)
+    assert {r["status"] for r in rows} == {"ok"} and len(rows) == 4
+
+
+def test_report_on_a_stored_table(tmp_path: Path) -> None:
+    folder = tmp_path / "rep"
+    folder.mkdir()
+    for name in ("manifest.json", "results.csv"):
+        (folder / name).write_text((FIXTURE / name).read_text())
+    rep = build_report(folder)
+    assert (rep.x, rep.lines) == ("noise.forced_wait_prob", "planner")
+    cells = {c.values: c for c in rep.cells}
+    # astar at noise 0: makespans 10, 12, 14 -> mean 12, std 2, t(0.975, 2) = 4.3027
+    a0 = cells[("astar", "0")].stats["makespan_s"]
+    assert (a0.n, a0.mean, a0.std) == (3, 12.0, 2.0)
+    assert math.isclose(a0.ci95, 4.302653 * 2 / math.sqrt(3), rel_tol=1e-5)
+    # the failed run counts as a run, not in the figures
+    c1 = cells[("cameta", "0.01")]
+    assert (c1.runs, c1.failed, c1.stats["makespan_s"].n) == (3, 1, 2)
+    assert c1.stats["makespan_s"].mean == 9.0 and c1.stats["gridlock"].mean == 0.0
+    assert "end_reason" not in rep.metrics  # text is not averaged
+    assert rep.planned == 12 and rep.done == 11  # one run not there yet
+    md = (folder / "report.md").read_text()
+    assert "11 of 12 runs" in md and "| astar | 0 | 3 | 0 | 12.0 ± 5.0 |" in md
+    assert "1 × cbs: no solution" in md
+    for metric in ("makespan_s", "sum_of_costs_s", "deadline_misses"):
+        png = folder / f"{metric}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({metric}.png)" in md
+    with (folder / "cells.csv").open() as f:
+        stats = list(csv.DictReader(f))
+    assert stats[0]["makespan_s_mean"] == "12.0" and stats[0]["makespan_s_std"] == "2.0"
+    with pytest.raises(UserError, match="--x: expected one of the grid axes"):
+        build_report(folder, x="seed")
+
+
+def test_report_command_prints_tables_and_a_plot(tmp_path: Path) -> None:
+    folder = tmp_path / "rep"
+    folder.mkdir()
+    for name in ("manifest.json", "results.csv"):
+        (folder / name).write_text((FIXTURE / name).read_text())
+    p = subprocess.run([*EXE, "report", str(folder), "--no-plots"], capture_output=True,
+                       text=True, timeout=120, env=dict(os.environ, COLUMNS="140"))
+    assert p.returncode == 0, p.stderr
+    assert "11 of 12 runs" in p.stdout and "12.0 ± 5.0" in p.stdout
+    assert "makespan (s) against noise.forced_wait_prob" in p.stdout
+    assert not (folder / "makespan_s.png").exists()
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["axes"] == ["planner", "noise.forced_wait_prob"]
