@@ -157,6 +157,22 @@ seeds: 2
     assert run_sweep(load_sweep(spec), out, retry_failed=True).ran == 2
 
 
+def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
+    from cameta_des import records as R
+    from cameta_des.logreader import LogReader
+
+    spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\nkeep_logs: true\n")
+    out = tmp_path / "r"
+    run_sweep(load_sweep(spec), out, jobs=1)
+    for row in _table(out):
+        reader = LogReader(out / "logs" / f"{row['run_id']}.mcap")
+        summary = reader.summary
+        assert summary is not None and summary["makespan_s"] == float(row["makespan_s"])
+        arrivals = [r for r in reader.records() if isinstance(r, R.Arrive)]
+        assert len(arrivals) == int(row["arrived"]) == 20
+        reader.close()
+
+
 def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
     spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
     reference = tmp_path / "ref"
