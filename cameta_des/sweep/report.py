@@ -136,8 +136,9 @@ class Report:
                          if (li is None or c.values[li] == label)
                          and all(c.values[i] == v for i, v in facet)
                          and not math.isnan(c.stats[metric].mean))
-            out.append((label, [p for p, _ in pts], [s.mean for _, s in pts],
-                        [0.0 if math.isnan(s.ci95) else s.ci95 for _, s in pts]))
+            if pts:  # a line with no finished run (every one failed) is left out
+                out.append((label, [p for p, _ in pts], [s.mean for _, s in pts],
+                            [0.0 if math.isnan(s.ci95) else s.ci95 for _, s in pts]))
         return out
 
     def write_pngs(self) -> None:
