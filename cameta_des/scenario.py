@@ -201,8 +201,13 @@ _PATH_KEYS = (("map", "file"), ("map", "image"), ("tasks", "scen"),
 def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     """Read, override (``key.path=value``), validate and resolve a scenario file."""
     path = Path(path)
+    return scenario_from_dict(read_yaml(path, "scenario"), source=path, overrides=overrides)
+
+
+def read_yaml(path: Path, what: str) -> dict[str, Any]:
+    """A YAML file holding a mapping (an empty file: an empty one), or a clear error."""
     if not path.is_file():
-        raise ScenarioError(path, "<file>", "an existing scenario file", raw("no such file"))
+        raise ScenarioError(path, "<file>", f"an existing {what} file", raw("no such file"))
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
@@ -216,7 +221,7 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         data = {}
     if not isinstance(data, dict):
         raise ScenarioError(path, "<root>", "a mapping of keys", raw(type(data).__name__))
-    return scenario_from_dict(data, source=path, overrides=overrides)
+    return data
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None,
@@ -367,5 +372,6 @@ __all__ = [
     "TilesConfig",
     "apply_override",
     "load_scenario",
+    "read_yaml",
     "scenario_from_dict",
 ]

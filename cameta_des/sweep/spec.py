@@ -20,7 +20,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ..errors import ScenarioError, did_you_mean, raw
-from ..scenario import Scenario, load_scenario
+from ..scenario import Scenario, load_scenario, read_yaml
 from ..summary import FIGURES
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
@@ -114,16 +114,7 @@ def is_sweep_file(path: Path) -> bool:
 def load_sweep(path: Path, grid: Sequence[str] = (), seeds: int | None = None,
                sets: Sequence[str] = ()) -> Sweep:
     """A sweep spec file, with command-line grid axes, seeds and overrides on top."""
-    if not path.is_file():
-        raise ScenarioError(path, "<file>", "an existing sweep file", raw("no such file"))
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "<file>"
-        raise ScenarioError(path, where, "valid YAML", raw(str(exc))) from None
-    if not isinstance(data, dict):
-        raise ScenarioError(path, "<root>", "a mapping of keys", raw(type(data).__name__))
+    data = read_yaml(path, "sweep")
     return _build(data, path, grid, seeds, sets)
 
 
