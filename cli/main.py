@@ -357,6 +357,8 @@ def sweep(
     report: Annotated[bool, typer.Option(help="Write the report when done.")] = True,
 ) -> None:
     """Run a grid of scenario overrides x seeds; rerun to go on where it stopped."""
+    import signal
+
     from cameta_des.sweep import is_sweep_file, load_sweep, run_sweep, sweep_of_scenario
 
     if address is not None and executor != "ray":
@@ -365,6 +367,7 @@ def sweep(
     swp = load(spec, grid or [], seeds, set_ or [])
     folder = out if out is not None else Path("results") / swp.name
     bar = _SweepProgress(swp.name)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops it as SIGINT
     try:
         outcome = run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
                             retry_failed=retry_failed, on_start=bar.start, on_row=bar.row)
