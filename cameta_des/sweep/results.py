@@ -11,6 +11,7 @@ import csv
 import io
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,6 +60,9 @@ class Results:
 
     def write_manifest(self, sweep: Sweep, extra: dict[str, Any]) -> None:
         data = {**sweep.manifest(), **extra, "columns": self.header}
+        for key in ("source", "base"):  # relative to the folder: it can move with its files
+            if not Path(data[key]).name.startswith("<"):
+                data[key] = os.path.relpath(Path(data[key]).resolve(), self.folder.resolve())
         (self.folder / MANIFEST).write_text(json.dumps(data, indent=1) + "\n", "utf-8")
 
     def appender(self) -> _Appender:
