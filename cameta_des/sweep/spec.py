@@ -20,7 +20,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ..errors import ScenarioError, did_you_mean, raw
-from ..scenario import Scenario, load_scenario, read_yaml
+from ..scenario import Scenario, load_scenario, read_yaml, scenario_from_dict
 from ..summary import FIGURES
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
@@ -152,6 +152,7 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
                             raw(f"{base} does not exist"))
     base_scn = load_scenario(base)
     base_text = base.read_text(encoding="utf-8")
+    base_data = read_yaml(base, "scenario")
     seed_list = (list(range(base_scn.seed, base_scn.seed + cfg.seeds))
                  if isinstance(cfg.seeds, int) else list(cfg.seeds))
     axes = list(cfg.grid)
@@ -166,7 +167,7 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
         for seed in seed_list:
             items = [*overrides, ("seeds", f"seed={seed}")]
             where = ", ".join([*(f"{a}={v}" for a, v in values), f"seed={seed}"])
-            dump = _resolve(base, source, items, where).model_dump(mode="json")
+            dump = _resolve(base, base_data, source, items, where).model_dump(mode="json")
             for rep in range(cfg.repeats):
                 runs.append(Run(_run_id(base_text, [o for _, o in items], rep), len(runs),
                                 values, seed, rep, dump))
@@ -190,12 +191,12 @@ def _axis_choices(axis: str, values: list[Any] | dict[str, dict[str, Any]]
             for i, v in enumerate(_number(x) for x in values)]
 
 
-def _resolve(base: Path, source: Path, overrides: list[tuple[str, str]], run: str
-             ) -> Scenario:
+def _resolve(base: Path, data: dict[str, Any], source: Path, overrides: list[tuple[str, str]],
+             run: str) -> Scenario:
     """The base scenario with the overrides; an error names the spec key it came from (or,
     when the values only clash together, the run)."""
     try:
-        return load_scenario(base, [o for _, o in overrides])
+        return scenario_from_dict(data, source=base, overrides=[o for _, o in overrides])
     except ScenarioError as exc:
         for where, item in overrides:
             key = item.partition("=")[0]
