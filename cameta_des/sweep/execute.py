@@ -103,10 +103,11 @@ def run_local(tasks: Iterable[Task], jobs: int) -> Iterator[Row]:
                 if broken:  # the others' futures are lost with the pool: run them again
                     pending.extend(t for t in running.values())
                     running.clear()
-            except BaseException:
-                for fut in running:
-                    fut.cancel()
+            except BaseException:  # interrupted: stop the runs in flight too
+                workers = list((getattr(pool, "_processes", None) or {}).values())
                 pool.shutdown(wait=False, cancel_futures=True)
+                for proc in workers:  # no public way before Python 3.14's terminate_workers
+                    proc.terminate()
                 raise
 
 
