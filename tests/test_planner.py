@@ -41,6 +41,11 @@ def test_cost_validity_and_choice_by_hand() -> None:
     # nobody valid: the least total lateness wins, though its cost is higher
     c = choose(eta[:2], tc)
     assert c.index == 1 and not any(c.valid)
+    # within a lateness tolerance, the cost decides: 2.0 vs 2.01 s late, costs 884 vs 882.4
+    near = np.array([[12.0, 20.0], [11.0, 21.01]])
+    assert choose(near, tc).index == 0  # exact: 0.01 s less lateness wins
+    assert choose(near, tc, tolerance_s=0.5).index == 1  # as late, within 0.5 s: cheaper
+    assert choose(eta[:2], tc, tolerance_s=0.5).index == 1  # 2 s against 5 s: still lateness
     # no deadlines at all: TC = 0 for everyone, the cost is the sum of squared arrivals
     c = choose(np.array([[3.0, 4.0], [1.0, 5.0]]), np.array([math.inf, math.inf]))
     assert c.cost == pytest.approx((25.0, 26.0)) and c.index == 0 and all(c.valid)

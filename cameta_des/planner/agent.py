@@ -93,9 +93,10 @@ class CandidatePlanner:
 
     kind = "candidates"
 
-    def __init__(self, k: int, penalty: float) -> None:
+    def __init__(self, k: int, penalty: float, tolerance_s: float = 0.0) -> None:
         self.k = k
         self.penalty = penalty
+        self.tolerance_s = tolerance_s
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
@@ -104,7 +105,7 @@ class CandidatePlanner:
         snap = StateDB.of(world).snapshot(exclude=robot.id)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
-        choice = choose(eta, tc)
+        choice = choose(eta, tc, self.tolerance_s)
         self.chosen(choice.index)
         _decide(world, robot, self.kind, len(snap), routes, eta, choice, t0)
         return routes[choice.index]
@@ -124,8 +125,9 @@ class CametaPlanner(CandidatePlanner):
 
     kind = "cameta"
 
-    def __init__(self, predictor: EtaPredictor, k: int, penalty: float) -> None:
-        super().__init__(k, penalty)
+    def __init__(self, predictor: EtaPredictor, k: int, penalty: float,
+                 tolerance_s: float = 0.0) -> None:
+        super().__init__(k, penalty, tolerance_s)
         self.predictor = predictor
 
     def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
@@ -253,11 +255,12 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
                             "installation: name one with planner.checkpoint")
         path = Path(cfg.checkpoint) if cfg.checkpoint is not None else shipped[0]
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
-        return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty)
+        return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,
+                             cfg.lateness_tolerance_s)
     if cfg.kind == "congestion":
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":
-        return OraclePlanner(cfg.candidates, cfg.detour_penalty)
+        return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s)
     if cfg.kind in ("pibt", "cbs"):  # the scenario checked the cell level, one-shot tasks
         return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
     return AstarPlanner()

@@ -4,9 +4,9 @@ For candidate c with predicted arrival times ``eta[c, i]`` (absolute, seconds) a
 constraints ``TC[i]``: ``cost[c] = Σ_i (max(TC) − (TC[i] − eta[c, i]))²``, i.e. the squared
 lateness relative to the loosest constraint; a candidate is *valid* if no robot is predicted to
 miss its TC. The cheapest valid candidate wins; if none is valid, the one with the least total
-lateness (ties: the cheaper). Robots without a deadline (TC = inf) take the largest finite TC,
-so they count by their arrival time alone; with no finite TC at all, TC = 0 for everyone and
-the cost is ``Σ_i eta[c, i]²``.
+lateness (ties, or within ``planner.lateness_tolerance_s`` of it: the cheaper). Robots without
+a deadline (TC = inf) take the largest finite TC, so they count by their arrival time alone;
+with no finite TC at all, TC = 0 for everyone and the cost is ``Σ_i eta[c, i]²``.
 """
 
 from __future__ import annotations
@@ -28,8 +28,11 @@ class Choice:
     lateness_s: tuple[float, ...]  # their total predicted lateness
 
 
-def choose(eta: npt.NDArray[np.float64], tc: npt.NDArray[np.float64]) -> Choice:
-    """``eta``: (k, N) predicted arrival times under each candidate; ``tc``: (N,)."""
+def choose(eta: npt.NDArray[np.float64], tc: npt.NDArray[np.float64],
+           tolerance_s: float = 0.0) -> Choice:
+    """``eta``: (k, N) predicted arrival times under each candidate; ``tc``: (N,). With none
+    valid, candidates within ``tolerance_s`` of the least total lateness count as equally late
+    and the cost decides among them (0: the least lateness exactly, as the paper says)."""
     eta = np.atleast_2d(np.asarray(eta, dtype=np.float64))
     tc = np.asarray(tc, dtype=np.float64)
     finite = np.isfinite(tc)
@@ -43,7 +46,8 @@ def choose(eta: npt.NDArray[np.float64], tc: npt.NDArray[np.float64]) -> Choice:
     if valid.any():
         index = int(np.flatnonzero(valid)[np.argmin(cost[valid])])
     else:
-        index = int(np.lexsort((cost, lateness))[0])
+        near = np.flatnonzero(lateness <= lateness.min() + tolerance_s)
+        index = int(near[np.argmin(cost[near])])
     return Choice(index, tuple(cost.tolist()), tuple(valid.tolist()),
                   tuple(int(x) for x in late), tuple(lateness.tolist()))
 
