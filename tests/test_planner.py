@@ -296,7 +296,7 @@ def test_at_the_start_every_other_robot_is_in_the_state_database() -> None:
 
     class Spy(AstarPlanner):
         def route(self, world, robot, start, goal, deadline, after_s, shortest=None):  # type: ignore[no-untyped-def]
-            snap = StateDB.of(world).snapshot(exclude=robot.id)
+            snap = StateDB(world).snapshot(exclude=robot.id)
             later = robot.id + 1 if robot.id + 1 < len(world.robots) else robot.id - 1
             i = snap.robots.tolist().index(later)
             seen.append((robot.id, len(snap), snap.legs[i].nodes == world.pending.get(

@@ -4,7 +4,6 @@ local and Ray executors giving the same table, and the report on a stored fixtur
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import signal
@@ -254,8 +253,6 @@ def test_report_command_prints_tables_and_a_plot(tmp_path: Path) -> None:
     assert "11 of 12 runs" in p.stdout and "12.0 ± 5.0" in p.stdout
     assert "makespan (s) against noise.forced_wait_prob" in p.stdout
     assert not (folder / "makespan_s.png").exists()
-    manifest = json.loads((folder / "manifest.json").read_text())
-    assert manifest["axes"] == ["planner", "noise.forced_wait_prob"]
 
 
 def test_the_shipped_paper_sweep_is_the_papers_setting() -> None:

@@ -102,7 +102,7 @@ class CandidatePlanner:
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
         t0 = time.perf_counter()
         routes = candidate_routes(world.router, world.tiles, start, goal, self.k, self.penalty)
-        snap = StateDB.of(world).snapshot(exclude=robot.id)
+        snap = StateDB(world).snapshot(exclude=robot.id)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
         choice = choose(eta, tc, self.tolerance_s)
@@ -172,7 +172,7 @@ class CongestionPlanner:
               deadline: float, after_s: float, shortest: Route | None = None) -> Route:
         t0 = time.perf_counter()
         first = shortest if shortest is not None else _shortest(world, start, goal)
-        snap = StateDB.of(world).snapshot(exclude=robot.id)
+        snap = StateDB(world).snapshot(exclude=robot.id)
         horizon = max(first.cost * world.inv_speed, 1.0)
         occ = occupancy(snap, world.tiles.n_nodes, world.inv_speed, horizon)
         crowd = self.weight * occ / np.maximum(world.tiles.capacity, 1)

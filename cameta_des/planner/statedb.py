@@ -8,7 +8,6 @@ is left of every other robot's route, from now.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -49,14 +48,6 @@ class StateDB:
     def __init__(self, world: World) -> None:
         self.world = world
 
-    @classmethod
-    def of(cls, world: World) -> StateDB:
-        """The state database of ``world`` (one per world)."""
-        db = _DATABASES.get(world)
-        if db is None:
-            db = _DATABASES[world] = cls(world)
-        return db
-
     def snapshot(self, exclude: int = -1) -> Snapshot:
         """Every robot on a route but ``exclude``: what is left of it, from now. One-shot
         robots still waiting for their dispatch at the start (they set off at the same
@@ -86,7 +77,5 @@ class StateDB:
         return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs),
                         np.asarray(tc, dtype=np.float64))
 
-
-_DATABASES: weakref.WeakKeyDictionary[World, StateDB] = weakref.WeakKeyDictionary()
 
 __all__ = ["Remaining", "Snapshot", "StateDB"]

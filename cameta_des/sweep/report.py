@@ -8,6 +8,7 @@ another (by default the planner), and one panel per combination of the rest.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -251,8 +252,6 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
 
 
 def _product(order: dict[str, list[str]], axes: Sequence[str]) -> list[tuple[str, ...]]:
-    import itertools
-
     return [tuple(c) for c in itertools.product(*(order[a] for a in axes))]
 
 

@@ -20,7 +20,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ..errors import ScenarioError, did_you_mean, raw
-from ..scenario import Scenario, load_scenario, read_yaml, scenario_from_dict
+from ..scenario import Scenario, read_yaml, scenario_from_dict
 from ..summary import FIGURES
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
@@ -121,7 +121,7 @@ def load_sweep(path: Path, grid: Sequence[str] = (), seeds: int | None = None,
 def sweep_of_scenario(path: Path, grid: Sequence[str] = (), seeds: int | None = None,
                       sets: Sequence[str] = ()) -> Sweep:
     """A sweep given on the command line over one scenario file."""
-    load_scenario(path)  # its own errors first, naming its own keys
+    read_yaml(path, "scenario")  # a missing or unreadable file: named as the user gave it
     return _build({"base": str(path.resolve())}, Path("<command line>"), grid, seeds,
                   sets)
 
@@ -150,9 +150,9 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     if not base.is_file():
         raise ScenarioError(source, "base", "an existing scenario file",
                             raw(f"{base} does not exist"))
-    base_scn = load_scenario(base)
     base_text = base.read_text(encoding="utf-8")
     base_data = read_yaml(base, "scenario")
+    base_scn = scenario_from_dict(base_data, source=base)
     seed_list = (list(range(base_scn.seed, base_scn.seed + cfg.seeds))
                  if isinstance(cfg.seeds, int) else list(cfg.seeds))
     axes = list(cfg.grid)
