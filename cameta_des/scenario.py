@@ -125,7 +125,7 @@ class PlannerConfig(_Frozen):
     candidates: int = Field(4, ge=1, le=16)
     checkpoint: Path | None = None
     detour_penalty: float = Field(1.0, gt=0)
-    lateness_tolerance_s: float = Field(0.0, ge=0)
+    lateness_tolerance_s: float = Field(0.5, ge=0)
     congestion_weight: float = Field(2.0, ge=0)
     time_limit_s: float = Field(30.0, gt=0)
 

@@ -14,7 +14,8 @@ grid:
     astar: {planner.kind: astar}
     pibt: {planner.kind: pibt, tiles.size: 1, tiles.capacity: 1}
     congestion: {planner.kind: congestion}
-    cameta: {planner.kind: cameta}
+    cameta: {planner.kind: cameta}   # lateness within 0.5 s of the least counts as equal
+    cameta-exact: {planner.kind: cameta, planner.lateness_tolerance_s: 0}  # the paper's rule
   noise.forced_wait_prob: [0, 1.0e-7, 1.0e-6, 1.0e-5, 1.0e-4, 1.0e-3, 1.0e-2]
 seeds: 20
 metrics: [makespan_s, sum_of_costs_s, deadline_misses, arrived, conflicts, deadlocks, gridlock,
