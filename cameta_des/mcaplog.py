@@ -46,6 +46,7 @@ from .logformat import (
     schema_name,
     topic,
 )
+from .movingai import map_text
 from .scenario import Scenario
 from .tiles import TileGraph
 
@@ -61,12 +62,6 @@ def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
         path = folder / f"{scenario.name}-{stamp}-{n}.mcap"
         n += 1
     return path
-
-
-def map_text(grid: GridMap) -> str:
-    """The map in MovingAI ``.map`` form (what a generated map is attached as)."""
-    rows = ["".join("." if f else "@" for f in row) for row in grid.free]
-    return f"type octile\nheight {grid.height}\nwidth {grid.width}\nmap\n" + "\n".join(rows) + "\n"
 
 
 class McapSink:
@@ -337,4 +332,4 @@ _LOG_LINES: dict[type[R.Record], Callable[[R.Record], tuple[str, str] | None]] =
     R.RunEnd: _line_end,
 }
 
-__all__ = ["McapSink", "default_log_path", "map_text"]
+__all__ = ["McapSink", "default_log_path"]

@@ -54,6 +54,13 @@ def _header_int(path: Path, lines: list[str], i: int, key: str) -> int:
     return int(parts[1])
 
 
+def map_text(grid: GridMap) -> str:
+    """``grid`` as a MovingAI ``.map`` file (what a generated map is attached to its log as,
+    and what ``cameta-des map --out`` writes)."""
+    rows = ["".join("." if f else "@" for f in row) for row in grid.free]
+    return f"type octile\nheight {grid.height}\nwidth {grid.width}\nmap\n" + "\n".join(rows) + "\n"
+
+
 def load_map(path: Path) -> GridMap:
     """Read a MovingAI ``.map`` file; malformed files are rejected with their line number."""
     lines = _read_text(path)
@@ -128,4 +135,4 @@ def _check_entry(path: Path, e: ScenEntry, grid: GridMap) -> None:
             raise MapError(path, f"{what} {list(cell)} is on an obstacle", e.line)
 
 
-__all__ = ["PASSABLE", "ScenEntry", "load_map", "load_scen"]
+__all__ = ["PASSABLE", "ScenEntry", "load_map", "load_scen", "map_text"]

@@ -64,7 +64,7 @@ def run(
     no_log: Annotated[bool, typer.Option("--no-log", help="Write no log.")] = False,
 ) -> None:
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
-    from cameta_des.scenario import load_scenario, scenario_from_dict
+    from cameta_des.scenario import load_scenario
 
     if (scenario is None) == (map_file is None):
         _fail("give a scenario file or --map FILE (not both)")
@@ -77,21 +77,28 @@ def run(
                                      and load_scenario(scenario).tasks.scen is not None)
     sets = _overrides(seed, planner, robots if agents is None else agents, noise, tile_size,
                       connectivity, set_ or [], scen_mode=scen_mode)
-    if scenario is not None:
-        scn = load_scenario(scenario, sets)
-    else:
-        assert map_file is not None
-        base: dict[str, Any] = {"name": map_file.stem,
-                                "map": {"file": str(map_file.resolve())}}
-        if scen is not None:
-            base["tasks"] = {"scen": str(scen.resolve())}
-            if agents is None and robots is None:
-                base["tasks"]["agents"] = 100
-        scn = scenario_from_dict(base, source=Path.cwd() / "<command line>", overrides=sets)
+    scn = _scenario(scenario, map_file, sets, scen, default_agents=agents is None
+                    and robots is None)
     if no_log and out is not None:
         _fail("--out and --no-log do not go together")
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
     _run_and_report(scn, out, no_log, summary, json_out, dashboard)
+
+
+def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
+              scen: Path | None = None, default_agents: bool = True) -> Any:
+    """The scenario file with ``sets``, or a MovingAI map (and .scen) with defaults."""
+    from cameta_des.scenario import load_scenario, scenario_from_dict
+
+    if scenario is not None:
+        return load_scenario(scenario, sets)
+    assert map_file is not None
+    base: dict[str, Any] = {"name": map_file.stem, "map": {"file": str(map_file.resolve())}}
+    if scen is not None:
+        base["tasks"] = {"scen": str(scen.resolve())}
+        if default_agents:
+            base["tasks"]["agents"] = 100
+    return scenario_from_dict(base, source=Path.cwd() / "<command line>", overrides=sets)
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,
@@ -446,6 +453,49 @@ def _report(folder: Path, x: str | None, lines: str | None, plots: bool) -> None
     for renderable in rep.terminal():
         console.print(renderable)
     typer.echo(f"report: {rep.markdown_path}", err=True)
+
+
+@app.command("map")
+def map_(
+    scenario: Annotated[Path | None, typer.Argument(help="Scenario YAML file.")] = None,
+    map_file: Annotated[Path | None, typer.Option("--map", help="A MovingAI .map file.")] = None,
+    tile_size: Annotated[int | None, typer.Option(help="tiles.size")] = None,
+    connectivity: Annotated[int | None, typer.Option(help="map.connectivity: 4 or 8")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
+    out: Annotated[Path | None, typer.Option(
+        help="Write the map as a MovingAI .map file (e.g. a generated one, to edit).")] = None,
+    png: Annotated[Path | None, typer.Option(help="Draw the floor as a PNG.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+) -> None:
+    """A scenario's floor: cells, tiles, floor nodes, capacity and narrow places; as a
+    MovingAI file (--out) and a picture (--png)."""
+    from cameta_des.layout import figures, picture
+    from cameta_des.movingai import map_text
+    from cameta_des.runner import load_grid, make_tiles
+
+    if (scenario is None) == (map_file is None):
+        _fail("give a scenario file or --map FILE (not both)")
+    sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False)
+    scn = _scenario(scenario, map_file, sets)
+    grid = load_grid(scn.map, scn.seed)
+    tiles = make_tiles(scn, grid)
+    robots = None  # a fleet only a scenario file names
+    if scenario is not None:
+        robots = scn.tasks.agents if scn.tasks.scen is not None else scn.fleet.robots
+    info = figures(grid, tiles, robots)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(map_text(grid), encoding="ascii")
+        info["written"] = str(out)
+    if png is not None:
+        w, h = picture(grid, tiles, png)
+        info["picture"] = f"{png} ({w} x {h} px)"
+    if json_out:
+        sys.stdout.write(json.dumps(info, indent=2) + "\n")
+        return
+    stations = info.pop("stations")
+    info["stations"] = len(stations)
+    _print_table(f"map: {info['map']}", {k: v for k, v in info.items() if v is not None})
 
 
 @app.command()
