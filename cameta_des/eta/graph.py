@@ -90,8 +90,13 @@ class EtaGraph:
     def goal_edges(self) -> npt.NDArray[np.int64]:
         """The last eta edge of every robot (its arrival at the goal)."""
         last = np.full(self.robots, -1, dtype=np.int64)
-        order = np.lexsort((self.eta_step, self.eta_robot))
-        rob = self.eta_robot[order]
+        rob, step = self.eta_robot, self.eta_step
+        if len(rob) and (np.all(rob[1:] >= rob[:-1])
+                         and np.all((step[1:] > step[:-1]) | (rob[1:] != rob[:-1]))):
+            order = np.arange(len(rob))  # as built: robot by robot, each route in order
+        else:
+            order = np.lexsort((step, rob))
+        rob = rob[order]
         ends = np.flatnonzero(np.r_[rob[1:] != rob[:-1], True])
         last[rob[ends]] = order[ends]
         return last
