@@ -479,9 +479,9 @@ def map_(
     scn = _scenario(scenario, map_file, sets)
     grid = load_grid(scn.map, scn.seed)
     tiles = make_tiles(scn, grid)
-    robots = None  # a fleet only a scenario file names
+    robots = None  # a fleet only a scenario file names (the runner's rule: agents of a .scen)
     if scenario is not None:
-        robots = scn.tasks.agents if scn.tasks.scen is not None else scn.fleet.robots
+        robots = scn.tasks.agents if scn.tasks.agents is not None else scn.fleet.robots
     info = figures(grid, tiles, robots)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
