@@ -30,7 +30,7 @@ def figures(grid: GridMap, tiles: TileGraph, robots: int | None = None) -> dict[
     """What the floor holds, as plain values (the ``--json`` of ``cameta-des map``)."""
     labels = components(grid, tiles.connectivity)
     sizes = np.bincount(labels)
-    per_tile = np.bincount(_tile_of(tiles), minlength=0)
+    per_tile = np.bincount(_tile_of(tiles))
     cut = cut_nodes(tiles)
     out: dict[str, Any] = {
         "map": grid.name,

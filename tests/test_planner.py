@@ -113,7 +113,7 @@ def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -
     prep = prepare(scn)
     sink = ListSink()
     predictor = CrowdPredictor()
-    planner = CametaPlanner(predictor, k=4, penalty=1.0)  # type: ignore[arg-type]
+    planner = CametaPlanner(predictor, k=4, penalty=1.0, tolerance_s=0.0)  # type: ignore[arg-type]
     world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
                   Stream([sink]))
     sink.records.append(R.RunStart(0.0, "hand", 0, "cameta", 5, 12, 5, 1,

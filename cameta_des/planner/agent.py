@@ -93,7 +93,7 @@ class CandidatePlanner:
 
     kind = "candidates"
 
-    def __init__(self, k: int, penalty: float, tolerance_s: float = 0.0) -> None:
+    def __init__(self, k: int, penalty: float, tolerance_s: float) -> None:
         self.k = k
         self.penalty = penalty
         self.tolerance_s = tolerance_s
@@ -126,7 +126,7 @@ class CametaPlanner(CandidatePlanner):
     kind = "cameta"
 
     def __init__(self, predictor: EtaPredictor, k: int, penalty: float,
-                 tolerance_s: float = 0.0) -> None:
+                 tolerance_s: float) -> None:
         super().__init__(k, penalty, tolerance_s)
         self.predictor = predictor
 
