@@ -173,7 +173,9 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
-    spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
+    # runs of ~0.2 s each: the interrupt lands while the rest are still to come
+    spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
+                 "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
     reference = tmp_path / "ref"
     run_sweep(load_sweep(spec), reference, jobs=1)
     out = tmp_path / "r"
@@ -183,7 +185,7 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (
             not table.exists() or len(table.read_text().splitlines()) < 2):
-        time.sleep(0.05)
+        time.sleep(0.01)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
