@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from simpy.events import NORMAL
 
+from .. import records as R
 from ..routing import Route
 
 if TYPE_CHECKING:
@@ -103,7 +104,13 @@ class Robot:
         wait_s = w.wait_s
         inv_speed = w.inv_speed
         forced = self.forced
-        free, holders = w.free, w.holders  # the tile resources (try_take, inlined)
+        # the tile resources: try_take, and release's common case, inlined
+        free, holders, waiters = w.free, w.holders, w.waiters
+        count = w.count
+        on_enter = w.on_enter
+        plain_leave = not w.wants_leave  # no Leave record to emit
+        lookahead = w.lookahead
+        xy = w.xy
         rid = self.id
         # one timeout event re-armed for every node (SimPy's Timeout, without an allocation)
         step = env.event()
@@ -117,42 +124,62 @@ class Robot:
                 yield self.event
                 w.events += 1
                 continue
-            i = self.i
-            nodes = route.nodes
-            steps = route.node_steps[i]
-            dur = route.node_cost[i] * inv_speed
-            if forced.gap <= steps:
-                n = forced.count(steps)
-                dur += n * wait_s
-                w.on_forced(self, nodes[i], n)
-            else:
-                forced.gap -= steps
-            if dur > 0.0:
-                step.callbacks = []
-                schedule(step, NORMAL, dur)
-                yield step
-                w.events += 1
-            if i == len(nodes) - 1:
+            # along this route until it arrives or the local planner gives it another
+            nodes, node_steps, node_cost = route.nodes, route.node_steps, route.node_cost
+            last = len(nodes) - 1
+            while True:
+                i = self.i
+                steps = node_steps[i]
+                dur = node_cost[i] * inv_speed
+                if forced.gap <= steps:
+                    n = forced.count(steps)
+                    dur += n * wait_s
+                    w.on_forced(self, nodes[i], n)
+                else:
+                    forced.gap -= steps
+                if dur > 0.0:
+                    step.callbacks = []
+                    schedule(step, NORMAL, dur)
+                    yield step
+                    w.events += 1
+                if i == last:
+                    break
+                if self.ahead == i:
+                    nxt = nodes[i + 1]
+                    if free[nxt] > 0:
+                        free[nxt] -= 1
+                        holders[nxt].add(rid)
+                    else:
+                        ev = w.block(self, nxt)
+                        if ev is not None:
+                            outcome = yield ev
+                            w.events += 1
+                            if outcome == REROUTED:
+                                w.end_wait(self)
+                                break
+                        w.end_wait(self)
+                    self.ahead = i + 1
+                # into nodes[i + 1]; out of nodes[i] unless it holds it further on
+                old = nodes[i]
+                i += 1
+                self.node = nxt = nodes[i]
+                self.i = i
+                self.entered = now = env._now
+                count.transitions += 1
+                if on_enter is not None:
+                    on_enter(R.Enter(now, rid, nxt, old, xy[route.cells[route.ends[i - 1] + 1]]))
+                ahead = self.ahead
+                if ahead == i or old not in nodes[i:ahead + 1]:
+                    if plain_leave and self.handed != old and not waiters[old]:
+                        holders[old].discard(rid)  # World.release's common case
+                        free[old] += 1
+                    else:
+                        w.release(self, old)
+                if lookahead > 1:
+                    w.hold_ahead(self, nodes, i)
+            if self.i == last and self.route is route:
                 yield from w.arrive(self)
                 if self.state == ARRIVED:
                     return
-                continue
-            if self.ahead == i:
-                nxt = nodes[i + 1]
-                if free[nxt] > 0:
-                    free[nxt] -= 1
-                    holders[nxt].add(rid)
-                else:
-                    ev = w.block(self, nxt)
-                    if ev is not None:
-                        outcome = yield ev
-                        w.events += 1
-                        if outcome == REROUTED:
-                            w.end_wait(self)
-                            continue
-                    w.end_wait(self)
-                self.ahead = i + 1
-            w.advance(self)
-
 
 __all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot"]

@@ -91,6 +91,7 @@ class World:
         # the per-event kinds go straight to their subscriber (None: nobody wants them)
         self.on_enter = stream.emitter(R.Enter)
         self._on_leave = stream.emitter(R.Leave)
+        self.wants_leave = self._on_leave is not None
         self._on_reserve = stream.emitter(R.Reserve)
         self._on_conflict = stream.emitter(R.Conflict)
         self._on_wait = stream.emitter(R.Wait)
@@ -156,7 +157,7 @@ class World:
     def block(self, robot: Robot, node: int) -> Any:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
         None if its request closed a wait-for cycle and it moves on at once."""
-        now = self.env.now
+        now = self.env._now
         self.count.conflicts += 1
         if self._on_conflict is not None:
             self._on_conflict(R.Conflict(now, robot.id, node, tuple(sorted(self.holders[node]))))
@@ -164,7 +165,8 @@ class World:
         robot.waiting_for = robot.wait_node = node
         robot.wait_since = now
         robot.event = None  # not queued (yet)
-        if localplanner.break_cycle(self, robot):
+        # a wait-for cycle through it needs a robot queued for its own node
+        if self.waiters[robot.node] and localplanner.break_cycle(self, robot):
             return None
         ev = robot.event = robot.wait_event
         ev.callbacks, ev._value = [], PENDING  # re-armed: one wait event per robot
@@ -188,27 +190,7 @@ class World:
             self._on_wait(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
                              now - robot.wait_since))
 
-    def advance(self, robot: Robot) -> None:
-        """Move ``robot`` into the next node of its route (held already)."""
-        route = robot.route
-        assert route is not None
-        nodes = route.nodes
-        i = robot.i + 1
-        old = nodes[i - 1]
-        new = robot.node = nodes[i]
-        robot.i = i
-        robot.entered = self.env.now
-        self.count.transitions += 1
-        if self.on_enter is not None:
-            self.on_enter(R.Enter(self.env.now, robot.id, new, old,
-                                  self.xy[route.cells[route.ends[i - 1] + 1]]))
-        ahead = robot.ahead
-        if ahead == i or old not in nodes[i:ahead + 1]:
-            self.release(robot, old)
-        if self.lookahead > 1:
-            self._hold_ahead(robot, nodes, i)
-
-    def _hold_ahead(self, robot: Robot, nodes: tuple[int, ...], i: int) -> None:
+    def hold_ahead(self, robot: Robot, nodes: tuple[int, ...], i: int) -> None:
         """Take the free nodes up to ``fleet.lookahead`` ahead of node ``i``."""
         ahead = robot.ahead
         limit = min(i + self.lookahead - 1, len(nodes) - 1)
