@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from . import records as R
+from .engine import compiled
 from .mcaplog import McapSink
 from .runner import prepare, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict
@@ -69,6 +70,7 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
         "transitions_per_s_median": round(s["transitions"] / max(median, 1e-9)),
         "wall_s": round(wall, 3),
         "peak_rss_mb": round(peak_rss_mb(), 1),
+        "engine": "compiled (mypyc)" if compiled() else "python",
     }
 
 

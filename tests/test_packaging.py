@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import re
 import shutil
 import subprocess
 import sys
@@ -53,3 +54,21 @@ def test_mypy_is_clean() -> None:
     p = subprocess.run([sys.executable, "-m", "mypy", "cameta_des", "cli"], cwd=ROOT,
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_the_compiled_engine_is_built_from_the_current_source() -> None:
+    """setup.py compiles exactly the engine's hot modules, and a compiled module (which Python
+    imports in preference to its source) is not older than the source it was built from."""
+    from pathlib import Path
+
+    from cameta_des import engine
+
+    listed = re.search(r"ENGINE = .* for m in \((.*)\)\]", (ROOT / "setup.py").read_text())
+    assert listed is not None
+    assert tuple(re.findall(r'"(\w+)"', listed.group(1))) == engine.COMPILED_MODULES
+    for name in engine.COMPILED_MODULES:
+        module = sys.modules[f"cameta_des.engine.{name}"]
+        source = ROOT / "cameta_des" / "engine" / f"{name}.py"
+        built = Path(str(module.__file__))
+        assert built == source or built.stat().st_mtime >= source.stat().st_mtime, (
+            f"{built.name} is older than {source.name}: run `pip install -e .` again")

@@ -40,6 +40,13 @@ class ForcedWaits:
             return 1.0
         return float(int(math.log(1.0 - self._rng.random()) / self._log1mp) + 1)
 
+    def copy(self) -> ForcedWaits:
+        """An independent copy: the same draws from here on."""
+        out = ForcedWaits(0.0, 0)
+        out._log1mp, out.gap = self._log1mp, self.gap
+        out._rng.setstate(self._rng.getstate())
+        return out
+
     def count(self, steps: int) -> int:
         """Forced waits while making ``steps`` moves (advances the stream)."""
         if self.gap > steps:

@@ -11,7 +11,6 @@ run's sinks.
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import TYPE_CHECKING
 
@@ -60,7 +59,7 @@ def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: flo
     twin = World(scenario, world.grid, world.tiles, world.router, starts, None, Stream([sink]))
     twin.one_shot = True  # ends when the robots on routes have arrived
     for r, t in zip(world.robots, twin.robots, strict=True):
-        t.forced = copy.deepcopy(r.forced)
+        t.forced = r.forced.copy()
     twin.place()
     for rid, leg in legs.items():
         dl = (deadline if rid == robot.id else world.pending[rid][1] if rid in world.pending
