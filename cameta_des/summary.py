@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
-from types import MethodType
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +39,14 @@ class SummarySink:
         self._wait_s: list[float] = []
         self._conflicts: list[int] = []
         self._latency_ms: list[float] = []
+        # one small method per kind, looked up by the record's class
+        self._handlers: dict[type[R.Record], Callable[[Any], None]] = {
+            R.RunStart: self._start, R.Dispatch: self._dispatch, R.Arrive: self._arrive,
+            R.Wait: self._wait, R.Conflict: self._conflict, R.Reroute: self._reroute,
+            R.ForcedWait: self._forced, R.Deadlock: self._deadlock,
+            R.Gridlock: self._gridlock, R.RunEnd: self._end, R.TaskCreated: self._task,
+            R.Decision: self._decision,
+        }
 
     def _robot(self, rid: int) -> dict[str, Any]:
         r = self.robots.get(rid)
@@ -53,11 +60,11 @@ class SummarySink:
         return r
 
     def emit(self, rec: R.Record) -> None:
-        self._handlers[type(rec)](self, rec)
+        self._handlers[type(rec)](rec)
 
     def handler(self, cls: type[R.Record]) -> Callable[[R.Record], None]:
         """This sink's ``emit`` for records of ``cls`` only (see :meth:`Stream.emitter`)."""
-        return MethodType(self._handlers[cls], self)
+        return self._handlers[cls]
 
     def _dispatch(self, rec: R.Dispatch) -> None:
         r = self._robot(rec.robot)
@@ -124,12 +131,6 @@ class SummarySink:
     def close(self) -> None:
         pass
 
-    _handlers: ClassVar[dict[type, Callable[[SummarySink, Any], None]]] = {
-        R.RunStart: _start, R.Dispatch: _dispatch, R.Arrive: _arrive, R.Wait: _wait,
-        R.Conflict: _conflict, R.Reroute: _reroute, R.ForcedWait: _forced,
-        R.Deadlock: _deadlock, R.Gridlock: _gridlock, R.RunEnd: _end, R.TaskCreated: _task,
-        R.Decision: _decision,
-    }
 
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
         """The summary dict (same scenario and seed ⇒ same dict apart from the wall-clock

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import heapq
 import math
 import random
 from collections.abc import Generator
@@ -119,10 +120,11 @@ class Robot:
         lookahead = w.lookahead
         xy = w.xy
         rid = self.id
-        # one timeout event re-armed for every node (SimPy's Timeout, without an allocation)
+        # one timeout event re-armed for every node: SimPy's Timeout without an allocation,
+        # scheduled as Environment.schedule does (written out: one call less per node)
         step = env.event()
         step._ok, step._value = True, None
-        schedule = env.schedule
+        queue, eid = env._queue, env._eid
         while True:
             route = self.route
             if route is None:
@@ -146,7 +148,7 @@ class Robot:
                     forced.gap -= steps
                 if dur > 0.0:
                     step.callbacks = []
-                    schedule(step, NORMAL, dur)
+                    heapq.heappush(queue, (env._now + dur, NORMAL, next(eid), step))
                     yield step
                     w.events += 1
                 if i == last:
