@@ -162,7 +162,11 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
     if end.reason == "gridlock" and gridlock is None:
         problems.append("run ended in gridlock without a gridlock report")
     for rid, node in where.items():
-        if rid not in done and rid not in held.get(node, set()):
+        if rid in done:
+            continue
+        if rid in handover:  # the run ended between a rotation or push and this robot's move
+            node = handover[rid][1]
+        if rid not in held.get(node, set()):
             problems.append(f"robot {rid} stands in node {node} without holding it")
     if problems:
         raise RunInvalid(problems)

@@ -7,7 +7,7 @@ import tempfile
 from pathlib import Path
 
 from helpers import run_checked, write_map
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from cameta_des.scenario import scenario_from_dict
@@ -34,6 +34,11 @@ def small_instances(draw: st.DrawFn) -> dict:
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(small_instances())
+# found by Hypothesis: the livelock is reported at the instant of a push, before the pushed
+# robots move (the checker counted them as standing where they no longer held a slot)
+@example(inst={"rows": [".@..@@", "@..@@.", "@.@...", ".@..@@", "...@@."], "robots": 7,
+               "tile": 1, "capacity": 1, "conn": 4, "noise": 0.0, "lookahead": 2,
+               "seed": 565})
 def test_every_robot_arrives_or_gridlock_is_reported(inst: dict) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = write_map(Path(tmp), inst["rows"])
