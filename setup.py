@@ -1,4 +1,4 @@
-"""Builds the engine's hot modules to C with mypyc where it can (pure Python otherwise)."""
+"""Builds the hot modules to C with mypyc where it can (pure Python otherwise)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import sys
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
-# cameta_des.engine.COMPILED_MODULES
 METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
-ENGINE = [f"cameta_des/engine/{m}.py" for m in ("robot", "world", "localplanner")]
+# cameta_des.COMPILED_MODULES (a test keeps the two lists the same)
+COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
+            "cameta_des.engine.localplanner", "cameta_des.summary")
 
 
 class OptionalBuildExt(build_ext):
@@ -18,7 +19,7 @@ class OptionalBuildExt(build_ext):
         try:
             super().run()
         except Exception as err:  # no compiler: the same modules run as Python
-            print(f"cameta-des: engine not compiled ({err}); it runs as pure Python",
+            print(f"cameta-des: not compiled ({err}); it runs as pure Python",
                   file=sys.stderr)
 
 
@@ -33,7 +34,8 @@ def ext_modules() -> list:
         return []  # pip asks for the metadata first: nothing to compile for that
     # typed against the source tree alone (whatever is installed beside it: the same build)
     return mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
-                     *ENGINE], opt_level="3")
+                     *(m.replace(".", "/") + ".py" for m in COMPILED)],
+                    opt_level="3")
 
 
 setup(ext_modules=ext_modules(), cmdclass={"build_ext": OptionalBuildExt})

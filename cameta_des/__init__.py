@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version
 
 try:
@@ -9,4 +10,16 @@ try:
 except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+# the hot modules that setup.py compiles to C with mypyc where it can (the same list there)
+COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
+                    "cameta_des.engine.localplanner", "cameta_des.summary")
+
+
+def compiled() -> bool:
+    """Whether the hot modules run compiled (mypyc) rather than as Python source. A compiled
+    module is imported in preference to its source: after editing one, install again."""
+    return all(not str(importlib.import_module(m).__file__).endswith(".py")
+               for m in COMPILED_MODULES)
+
+
+__all__ = ["COMPILED_MODULES", "__version__", "compiled"]

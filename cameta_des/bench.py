@@ -10,8 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from . import compiled
 from . import records as R
-from .engine import compiled
 from .mcaplog import McapSink
 from .runner import prepare, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Iterable
@@ -180,6 +181,9 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         switch.world = world
         if switch.requested:
             world.stop("stopped")
+    # what exists now (map, tiles, routes, the modules) lives through the run: the collector
+    # leaves it out of its full passes, which would otherwise cost 40-60 ms each mid-run
+    gc.freeze()
     cpu0 = time.process_time()
     try:
         reason = world.run(task_stream)
@@ -187,6 +191,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         world.reason = reason = "stopped"
     finally:
         sim_cpu = time.process_time() - cpu0
+        gc.unfreeze()
         stream.emit(R.RunEnd(world.env.now, world.reason or "stopped",
                              world.count.transitions, world.events))
     wall = time.perf_counter() - wall0

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import re
 import shutil
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 from helpers import ROOT
 
@@ -56,19 +58,16 @@ def test_mypy_is_clean() -> None:
     assert p.returncode == 0, p.stdout + p.stderr
 
 
-def test_the_compiled_engine_is_built_from_the_current_source() -> None:
-    """setup.py compiles exactly the engine's hot modules, and a compiled module (which Python
+def test_the_compiled_modules_are_built_from_the_current_source() -> None:
+    """setup.py compiles exactly the listed hot modules, and a compiled module (which Python
     imports in preference to its source) is not older than the source it was built from."""
-    from pathlib import Path
+    import cameta_des
 
-    from cameta_des import engine
-
-    listed = re.search(r"ENGINE = .* for m in \((.*)\)\]", (ROOT / "setup.py").read_text())
+    listed = re.search(r"COMPILED = \(([^)]*)\)", (ROOT / "setup.py").read_text())
     assert listed is not None
-    assert tuple(re.findall(r'"(\w+)"', listed.group(1))) == engine.COMPILED_MODULES
-    for name in engine.COMPILED_MODULES:
-        module = sys.modules[f"cameta_des.engine.{name}"]
-        source = ROOT / "cameta_des" / "engine" / f"{name}.py"
-        built = Path(str(module.__file__))
+    assert tuple(re.findall(r'"([\w.]+)"', listed.group(1))) == cameta_des.COMPILED_MODULES
+    for name in cameta_des.COMPILED_MODULES:
+        built = Path(str(importlib.import_module(name).__file__))
+        source = ROOT / (name.replace(".", "/") + ".py")
         assert built == source or built.stat().st_mtime >= source.stat().st_mtime, (
             f"{built.name} is older than {source.name}: run `pip install -e .` again")
