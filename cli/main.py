@@ -110,6 +110,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     from cameta_des.runner import StopSwitch, prepare, simulate
     from cameta_des.summary import to_json
 
+    _warn_caveats(scn)
     stopped: list[int] = []
     switch = StopSwitch()
 
@@ -344,6 +345,14 @@ def validate(
 
     scn = load_scenario(scenario, set_ or [])
     sys.stdout.write(scn.to_yaml())
+    _warn_caveats(scn)
+
+
+def _warn_caveats(scn: Any) -> None:
+    from cameta_des.planner.agent import caveats
+
+    for line in caveats(scn):
+        typer.echo(f"cameta-des: warning: {line}", err=True)
 
 
 @app.command()

@@ -121,6 +121,19 @@ def test_validate_prints_the_resolved_scenario() -> None:
     assert "kind: lifelong" in p.stdout and "watchdog_s: 120.0" in p.stdout
 
 
+def test_cameta_off_its_training_tiles_is_warned_about() -> None:
+    """The ETA model's inputs are counted for the tiles it was trained on (4 x 4 cells): at
+    cell level the user is told, at tiles of 4 not."""
+    cell = cli("validate", "scenarios/movingai-warehouse-cell.yaml", "--set",
+               "planner.kind=cameta")
+    assert cell.returncode == 0, cell.stderr
+    assert "warning: planner cameta" in cell.stderr and "tiles.size 1" in cell.stderr
+    for args in (("scenarios/warehouse-500.yaml", "--set", "planner.kind=cameta"),
+                 ("scenarios/movingai-warehouse-cell.yaml",)):
+        p = cli("validate", *args)
+        assert p.returncode == 0 and "warning" not in p.stderr, p.stderr
+
+
 def test_bench_sim_json_reports_the_figures() -> None:
     p = cli("bench", "sim", "--robots", "200", "--size", "60", "--json")
     assert p.returncode == 0, p.stderr

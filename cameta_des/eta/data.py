@@ -25,9 +25,10 @@ from .. import records as R
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
 from ..sinks import ListSink
-from .graph import EtaGraph, StaticLayer, build_graph
+from .graph import TILE_CELLS, EtaGraph, StaticLayer, build_graph
 
 FLEETS = (250, 500, 1000)
+TILE_SIDE = math.isqrt(TILE_CELLS)  # the samples' tiles.size
 SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
 
@@ -58,7 +59,7 @@ class SampleSpec:
                     "shelf_length": self.shelf_length, "aisle_width": self.aisle_width,
                     "cross_aisle_width": self.aisle_width, "bottlenecks": self.bottlenecks,
                     "open_areas": self.open_areas, "seed": self.map_seed},
-            "tiles": {"size": 4, "capacity": {"cells_per_robot": 1}},
+            "tiles": {"size": TILE_SIDE, "capacity": {"cells_per_robot": 1}},
             "fleet": {"robots": self.robots},
             "tasks": {"kind": "one_shot"},
             "noise": {"forced_wait_prob": self.noise},

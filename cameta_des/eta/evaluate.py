@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from ..scenario import Scenario, scenario_from_dict
-from .data import plan_specs, simulate_sample, simulate_scenario
+from .data import TILE_SIDE, plan_specs, simulate_sample, simulate_scenario
 from .graph import EtaGraph, to_tensors
 from .model import EtaModel
 
@@ -29,7 +29,7 @@ def map_scenario(map_file: Path, robots: int, seed: int) -> Scenario:
     return scenario_from_dict({
         "name": f"{map_file.stem}-r{robots}", "seed": seed,
         "map": {"file": str(map_file.resolve())},
-        "tiles": {"size": 4, "capacity": {"cells_per_robot": 1}},
+        "tiles": {"size": TILE_SIDE, "capacity": {"cells_per_robot": 1}},
         "fleet": {"robots": robots}, "tasks": {"kind": "one_shot"},
         "run": {"until_s": 20_000.0},
     })

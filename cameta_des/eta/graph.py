@@ -204,6 +204,11 @@ def _stays(graph: EtaGraph) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.flo
     return end - graph.eta_dur.astype(np.float64), end
 
 
+# the load features count robots per free cell of a tile of TILE_CELLS cells: the tiles of 4 x 4
+# cells that the training data (``cameta-des dataset``) is simulated on
+TILE_CELLS = 16
+
+
 def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[Any],
               tile_cells: int) -> npt.NDArray[np.float32]:
     cells = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64) * tile_cells)
@@ -211,7 +216,7 @@ def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[A
     return out
 
 
-def eta_load(graph: EtaGraph, tile_cells: int = 16,
+def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS,
              edges: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float32]:
     """For every eta edge: how many other robots plan to be in the same floor node while this
     one is (naive stays overlapping), per free cell of the node. With ``edges`` (all the
@@ -230,7 +235,7 @@ def eta_load(graph: EtaGraph, tile_cells: int = 16,
     return _per_cell(graph, node, count, tile_cells)
 
 
-def eta_counterflow(graph: EtaGraph, tile_cells: int = 16,
+def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS,
                     edges: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float32]:
     """For every eta edge: how many robots plan to cross the same floor node the other way
     while this one is in it (they come from the node this one goes to, or go to the node it
@@ -268,7 +273,7 @@ def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32]) -> npt.NDArra
     r = graph.robots
     sums = np.bincount(graph.eta_robot, weights=load, minlength=r)
     counts = np.maximum(1, np.bincount(graph.eta_robot, minlength=r))
-    free = max(1.0, float(graph.floor_x[:, 0].sum()) * 16)
+    free = max(1.0, float(graph.floor_x[:, 0].sum()) * TILE_CELLS)
     density = np.full(r, (graph.fleet or r) / free)
     return np.stack([graph.robot_prio / PRIORITY_SCALE, sums / counts, 10 * density],
                     axis=1).astype(np.float32)

@@ -17,6 +17,7 @@ emits a :class:`~cameta_des.records.Decision` saying what it weighed:
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -240,6 +241,22 @@ def occupancy(snap: Snapshot, n_nodes: int, inv_speed: float, horizon: float
     return out / horizon
 
 
+def caveats(scenario: Scenario) -> list[str]:
+    """What a user should know before trusting the planner on this scenario (the CLI prints
+    these as warnings)."""
+    if scenario.planner.kind != "cameta":
+        return []
+    from ..eta.graph import TILE_CELLS
+
+    size = scenario.tiles.size
+    if size * size == TILE_CELLS:
+        return []
+    side = math.isqrt(TILE_CELLS)
+    return [f"planner cameta: its ETA model counts robots per free cell of a {side} x {side} "
+            f"tile, the tiles it was trained on; at tiles.size {size} its inputs, and so its "
+            "ETAs, are outside what it was trained and evaluated on"]
+
+
 def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
     """The planner ``scenario.planner`` names (the ETA model is loaded here, once)."""
     cfg = scenario.planner
@@ -267,4 +284,4 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
 
 
 __all__ = ["AstarPlanner", "CametaPlanner", "CandidatePlanner", "CongestionPlanner",
-           "MapfPlanner", "OraclePlanner", "Planner", "make_planner", "occupancy"]
+           "MapfPlanner", "OraclePlanner", "Planner", "caveats", "make_planner", "occupancy"]
