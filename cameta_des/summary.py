@@ -131,7 +131,6 @@ class SummarySink:
     def close(self) -> None:
         pass
 
-
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
         """The summary dict (same scenario and seed ⇒ same dict apart from the wall-clock
         figures, :data:`WALL_CLOCK`)."""

@@ -186,9 +186,10 @@ class Robot:
                         w.release(self, old)
                 if lookahead > 1:
                     w.hold_ahead(self, nodes, i)
-            if self.i == last and self.route is route:
-                yield from w.arrive(self)
-                if self.state == ARRIVED:
-                    return
+            if self.route is not route:  # rerouted while it waited: along the new route
+                continue
+            yield from w.arrive(self)
+            if self.state == ARRIVED:
+                return
 
 __all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot"]
