@@ -204,7 +204,7 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
     for r in cycle:
         r.state = MOVING
         if r.event is not None:
-            r.event.succeed(GRANTED)
+            world.trigger(r.event, GRANTED)
 
 
 def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) -> bool:

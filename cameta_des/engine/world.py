@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import simpy
-from simpy.events import PENDING
+from simpy.events import NORMAL, PENDING
 
 from .. import records as R
 from ..gridmap import GridMap
@@ -150,9 +150,18 @@ class World:
             self.holders[node].add(rid)
             w.waiting_for = -1
             w.state = MOVING
-            w.event.succeed(GRANTED)
+            self.trigger(w.event, GRANTED)
         else:
             self.free[node] += 1
+
+    def trigger(self, ev: Any, value: str) -> None:
+        """``ev.succeed(value)`` for a robot's wait event, written out (SimPy's Event.succeed
+        and Environment.schedule: two Python calls less per granted wait)."""
+        if ev._value is not PENDING:
+            raise RuntimeError(f"{ev} has already been triggered")
+        ev._ok, ev._value = True, value
+        env = self.env
+        heapq.heappush(env._queue, (env._now, NORMAL, next(env._eid), ev))
 
     def block(self, robot: Robot, node: int) -> Any:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
@@ -258,7 +267,7 @@ class World:
                                 route.nodes))
         ev = robot.event
         if ev is not None and not ev.triggered:
-            ev.succeed(REROUTED)
+            self.trigger(ev, REROUTED)
 
     def arrive(self, robot: Robot) -> Generator[Any, Any, None]:
         now = self.env.now
