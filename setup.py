@@ -33,9 +33,14 @@ def ext_modules() -> list:
     if METADATA_ONLY & set(sys.argv[1:]):
         return []  # pip asks for the metadata first: nothing to compile for that
     # typed against the source tree alone (whatever is installed beside it: the same build)
-    return mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
-                     *(m.replace(".", "/") + ".py" for m in COMPILED)],
-                    opt_level="3")
+    try:
+        return list(mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
+                              *(m.replace(".", "/") + ".py" for m in COMPILED)],
+                             opt_level="3"))
+    except (Exception, SystemExit) as err:  # a mypyc that cannot compile them: Python then
+        print(f"cameta-des: not compiled (mypyc stopped: {err!r}); it runs as pure Python",
+              file=sys.stderr)
+        return []
 
 
 setup(ext_modules=ext_modules(), cmdclass={"build_ext": OptionalBuildExt})
