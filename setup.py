@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
@@ -23,15 +24,27 @@ class OptionalBuildExt(build_ext):
                   file=sys.stderr)
 
 
+def _remove_old_builds() -> None:
+    """Compiled modules of an earlier install (in place, beside their sources): were this build
+    to fall back to Python, they would still be imported instead of the sources."""
+    here = Path(__file__).parent
+    for name in COMPILED:
+        for old in (here / name.replace(".", "/")).parent.glob(f"{name.rsplit('.', 1)[1]}.*.so"):
+            old.unlink()
+    for old in here.glob("*__mypyc.*.so"):
+        old.unlink()
+
+
 def ext_modules() -> list:
+    if METADATA_ONLY & set(sys.argv[1:]):
+        return []  # pip asks for the metadata first: nothing to compile for that
+    _remove_old_builds()
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return []
     try:
         from mypyc.build import mypycify
     except ImportError:
         return []
-    if METADATA_ONLY & set(sys.argv[1:]):
-        return []  # pip asks for the metadata first: nothing to compile for that
     # typed against the source tree alone (whatever is installed beside it: the same build)
     try:
         return list(mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
