@@ -56,3 +56,18 @@ def test_noise_of_one_robot_does_not_shift_another() -> None:
     seq_a = [a.count(5) for _ in range(50)]
     seq_b = [b.count(3) + b.count(2) for _ in range(50)]  # same steps, split differently
     assert seq_a == seq_b and sum(seq_a) > 0
+
+
+def test_a_copied_noise_stream_draws_what_the_original_would() -> None:
+    """The oracle simulates forward on copies of the robots' noise streams: a copy makes the
+    original's next draws, and drawing from it leaves the original where it was."""
+    from cameta_des.engine.robot import ForcedWaits
+
+    original = ForcedWaits(0.2, 7)
+    for _ in range(10):
+        original.count(3)
+    twin = original.copy()
+    ahead = [twin.count(4) for _ in range(40)]
+    assert sum(ahead) > 0
+    assert [original.count(4) for _ in range(40)] == ahead
+    assert twin.count(4) == original.copy().count(4)
