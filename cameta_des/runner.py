@@ -89,8 +89,7 @@ def prepare(scenario: Scenario) -> Prepared:
         return Prepared(scenario, grid, tiles, router, starts, None, [], [], stations, 0.0)
     if cfg.scen is not None:
         entries = load_scen(cfg.scen, grid)
-        agents = cfg.agents if cfg.agents is not None else scenario.fleet.robots
-        placement = scen_one_shot(grid, tiles, conn, entries, agents, str(cfg.scen))
+        placement = scen_one_shot(grid, tiles, conn, entries, scenario.robots, str(cfg.scen))
     else:
         placement = random_one_shot(grid, tiles, conn, scenario.fleet.robots, rng)
     t0 = time.perf_counter()

@@ -175,6 +175,12 @@ class Scenario(_Frozen):
         return self
 
     @property
+    def robots(self) -> int:
+        """The fleet: ``tasks.agents`` of a ``.scen`` file, else ``fleet.robots``."""
+        agents = self.tasks.agents
+        return agents if agents is not None and self.tasks.scen is not None else self.fleet.robots
+
+    @property
     def wait_s(self) -> float:
         """Length of one forced wait: ``noise.wait_s``, or one straight move."""
         if self.noise.wait_s is not None:

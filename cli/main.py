@@ -488,10 +488,8 @@ def map_(
     scn = _scenario(scenario, map_file, sets)
     grid = load_grid(scn.map, scn.seed)
     tiles = make_tiles(scn, grid)
-    robots = None  # a fleet only a scenario file names (the runner's rule: agents of a .scen)
-    if scenario is not None:
-        robots = scn.tasks.agents if scn.tasks.agents is not None else scn.fleet.robots
-    info = figures(grid, tiles, robots)
+    # a fleet only a scenario file names
+    info = figures(grid, tiles, scn.robots if scenario is not None else None)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(map_text(grid), encoding="ascii")

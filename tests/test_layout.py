@@ -90,10 +90,12 @@ def test_map_command_writes_a_movingai_file_that_runs(tmp_path: Path) -> None:
 
 
 def test_map_command_on_a_movingai_map_and_bad_input(tmp_path: Path) -> None:
-    p = subprocess.run([*EXE, "map", "--map", str(SHARED / "maps" / "warehouse-10-20-10-2-1.map"),
-                        "--tile-size", "1"], capture_output=True, text=True, timeout=120)
+    movingai = SHARED / "maps" / "warehouse-10-20-10-2-1.map"
+    p = subprocess.run([*EXE, "map", "--map", str(movingai), "--tile-size", "1"],
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    assert "5699" in p.stdout and "robots" not in p.stdout  # no fleet without a scenario
+    assert str(load_map(movingai).n_free) in p.stdout
+    assert "robots" not in p.stdout  # no fleet without a scenario
     bad = write_map(tmp_path, ["..", ".x."])
     q = subprocess.run([*EXE, "map", "--map", str(bad)], capture_output=True, text=True,
                        timeout=120)

@@ -116,7 +116,7 @@ class Robot:
         free, holders, waiters = w.free, w.holders, w.waiters
         count = w.count
         on_enter = w.on_enter
-        plain_leave = not w.wants_leave  # no Leave record to emit
+        plain_leave = w.on_leave is None  # no Leave record to emit
         lookahead = w.lookahead
         xy = w.xy
         rid = self.id
@@ -191,5 +191,6 @@ class Robot:
             yield from w.arrive(self)
             if self.state == ARRIVED:
                 return
+
 
 __all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot"]

@@ -90,8 +90,7 @@ class World:
         self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
         # the per-event kinds go straight to their subscriber (None: nobody wants them)
         self.on_enter = stream.emitter(R.Enter)
-        self._on_leave = stream.emitter(R.Leave)
-        self.wants_leave = self._on_leave is not None
+        self.on_leave = stream.emitter(R.Leave)
         self._on_reserve = stream.emitter(R.Reserve)
         self._on_conflict = stream.emitter(R.Conflict)
         self._on_wait = stream.emitter(R.Wait)
@@ -134,8 +133,8 @@ class World:
 
     def release(self, robot: Robot, node: int) -> None:
         self.holders[node].discard(robot.id)
-        if self._on_leave is not None:
-            self._on_leave(R.Leave(self.env.now, robot.id, node))
+        if self.on_leave is not None:
+            self.on_leave(R.Leave(self.env.now, robot.id, node))
         if robot.handed == node:  # its slot was handed over in a rotation
             robot.handed = -1
             return

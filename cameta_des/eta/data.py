@@ -25,10 +25,9 @@ from .. import records as R
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
 from ..sinks import ListSink
-from .graph import TILE_CELLS, EtaGraph, StaticLayer, build_graph
+from .graph import TILE_SIDE, EtaGraph, StaticLayer, build_graph
 
 FLEETS = (250, 500, 1000)
-TILE_SIDE = math.isqrt(TILE_CELLS)  # the samples' tiles.size
 SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
 

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 
 from ..scenario import Scenario, scenario_from_dict
-from .data import TILE_SIDE, plan_specs, simulate_sample, simulate_scenario
-from .graph import EtaGraph, to_tensors
+from .data import plan_specs, simulate_sample, simulate_scenario
+from .graph import TILE_SIDE, EtaGraph, to_tensors
 from .model import EtaModel
 
 SHIPPED = ("dms.pt", "ims.pt")

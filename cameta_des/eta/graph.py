@@ -206,7 +206,8 @@ def _stays(graph: EtaGraph) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.flo
 
 # the load features count robots per free cell of a tile of TILE_CELLS cells: the tiles of 4 x 4
 # cells that the training data (``cameta-des dataset``) is simulated on
-TILE_CELLS = 16
+TILE_SIDE = 4
+TILE_CELLS = TILE_SIDE * TILE_SIDE
 
 
 def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[Any],

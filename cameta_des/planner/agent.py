@@ -17,7 +17,6 @@ emits a :class:`~cameta_des.records.Decision` saying what it weighed:
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -246,13 +245,13 @@ def caveats(scenario: Scenario) -> list[str]:
     these as warnings)."""
     if scenario.planner.kind != "cameta":
         return []
-    from ..eta.graph import TILE_CELLS
+    from ..eta.graph import TILE_SIDE
 
     size = scenario.tiles.size
-    if size * size == TILE_CELLS:
+    if size == TILE_SIDE:
         return []
-    side = math.isqrt(TILE_CELLS)
-    return [f"planner cameta: its ETA model counts robots per free cell of a {side} x {side} "
+    return [f"planner cameta: its ETA model counts robots per free cell of a {TILE_SIDE} x "
+            f"{TILE_SIDE} "
             f"tile, the tiles it was trained on; at tiles.size {size} its inputs, and so its "
             "ETAs, are outside what it was trained and evaluated on"]
 
