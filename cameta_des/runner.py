@@ -169,6 +169,18 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind))
+    # what exists now (map, tiles, routes, the modules) lives through the run: the collector
+    # leaves it out of its full passes, which would otherwise cost 40-140 ms each (the
+    # dispatch alone allocates enough to set one off when its records are built for a log)
+    gc.freeze()
+    try:
+        return _run(scenario, prep, stream, summary, world, switch, wall0)
+    finally:
+        gc.unfreeze()
+
+
+def _run(scenario: Scenario, prep: Prepared, stream: Stream, summary: SummarySink,
+         world: World, switch: StopSwitch | None, wall0: float) -> RunResult:
     world.place()
     task_stream = None
     if prep.goals is not None:
@@ -180,9 +192,6 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         switch.world = world
         if switch.requested:
             world.stop("stopped")
-    # what exists now (map, tiles, routes, the modules) lives through the run: the collector
-    # leaves it out of its full passes, which would otherwise cost 40-60 ms each mid-run
-    gc.freeze()
     cpu0 = time.process_time()
     try:
         reason = world.run(task_stream)
@@ -190,7 +199,6 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         world.reason = reason = "stopped"
     finally:
         sim_cpu = time.process_time() - cpu0
-        gc.unfreeze()
         stream.emit(R.RunEnd(world.env.now, world.reason or "stopped",
                              world.count.transitions, world.events))
     wall = time.perf_counter() - wall0
