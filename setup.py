@@ -12,7 +12,8 @@ from setuptools.command.build_ext import build_ext
 METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
 # cameta_des.COMPILED_MODULES (a test keeps the two lists the same)
 COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
-            "cameta_des.engine.localplanner", "cameta_des.summary")
+            "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
+            "cameta_des.foxglove", "cameta_des.mcaplog")
 
 
 class OptionalBuildExt(build_ext):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Callable, Iterable
-from typing import Any, ClassVar
+from typing import Any
 
 from . import records as R
 from .types import Cell
@@ -37,16 +37,26 @@ class FleetState:
         self.occupancy = [0] * nodes  # robots holding each node
         self.dirty: set[int] = set()
         self._timers: list[tuple[float, int]] = []
+        # one small method per kind, looked up by the record's class (this runs for every
+        # record of a log)
+        self._handlers: dict[type[R.Record], Callable[[Any], None]] = {
+            **dict.fromkeys(R.RECORD_TYPES, self._other),
+            R.Enter: self._enter, R.Leave: self._leave, R.Reserve: self._reserve,
+            R.Conflict: self._conflict, R.Wait: self._wait, R.ForcedWait: self._forced,
+            R.Dispatch: self._dispatch, R.Reroute: self._reroute, R.Arrive: self._arrive,
+        }
 
     def copy(self) -> FleetState:
         """An independent copy (cheap: lists and small sets)."""
-        out = FleetState.__new__(FleetState)
-        out.__dict__.update(self.__dict__)
-        for name in ("cell", "goal", "deadline", "waiting", "forced_until", "arrived",
-                     "occupancy", "_timers"):
-            setattr(out, name, list(getattr(self, name)))
+        out = FleetState(0, 0)
+        out.t = self.t
+        out.cell, out.goal = list(self.cell), list(self.goal)
+        out.deadline, out.waiting = list(self.deadline), list(self.waiting)
+        out.forced_until, out.arrived = list(self.forced_until), list(self.arrived)
         out.held = [set(h) for h in self.held]
+        out.occupancy = list(self.occupancy)
         out.dirty = set(self.dirty)
+        out._timers = list(self._timers)
         return out
 
     @classmethod
@@ -55,7 +65,7 @@ class FleetState:
 
     def fold(self, rec: R.Record) -> None:
         """Fold one record (and set the clock to its time)."""
-        self._handlers[type(rec)](self, rec)
+        self._handlers[type(rec)](rec)
         self.t = rec.t
 
     def apply(self, records: Iterable[R.Record]) -> None:
@@ -63,11 +73,10 @@ class FleetState:
         handlers = self._handlers
         rec = None
         for rec in records:
-            handlers[type(rec)](self, rec)
+            handlers[type(rec)](rec)
         if rec is not None:
             self.t = rec.t
 
-    # one small function per kind (a dict dispatch: this runs for every record of a log)
     def _enter(self, rec: R.Enter) -> None:
         r = rec.robot
         self.cell[r] = rec.cell
@@ -129,13 +138,6 @@ class FleetState:
 
     def _other(self, rec: R.Record) -> None:
         pass
-
-    _handlers: ClassVar[dict[type, Callable[[FleetState, Any], None]]] = {
-        **dict.fromkeys(R.RECORD_TYPES, _other),
-        R.Enter: _enter, R.Leave: _leave, R.Reserve: _reserve, R.Conflict: _conflict,
-        R.Wait: _wait, R.ForcedWait: _forced, R.Dispatch: _dispatch, R.Reroute: _reroute,
-        R.Arrive: _arrive,
-    }
 
     def advance(self, t: float) -> None:
         """The clock moves on to ``t`` with no record: time-driven state changes."""

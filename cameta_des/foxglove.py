@@ -27,33 +27,35 @@ COLOURS: dict[int, tuple[float, float, float]] = {
 LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
 
 
-def _stamp(t_ns: int) -> dict[str, int]:
-    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
-
-
 def _pose(x: float, y: float, z: float) -> dict[str, Any]:
     return {"position": {"x": x, "y": y, "z": z},
             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
 
 
+def _stamp_json(t_ns: int) -> str:
+    return f'{{"sec":{t_ns // 1_000_000_000},"nsec":{t_ns % 1_000_000_000}}}'
+
+
+_POSE0 = json.dumps(_pose(0.0, 0.0, 0.0), separators=(",", ":"))
+
+
 def grid(t_ns: int, values: npt.NDArray[np.uint8], cell_m: float) -> bytes:
-    """A ``foxglove.Grid`` of uint8 ``values`` given top row first (as maps are read)."""
-    cols = values.shape[1]
+    """A ``foxglove.Grid`` of uint8 ``values`` given top row first (as maps are read).
+    (Written as text: the log holds one a frame.)"""
+    cols = int(values.shape[1])
     data = np.ascontiguousarray(values[::-1], dtype=np.uint8)
-    msg = {
-        "timestamp": _stamp(t_ns), "frame_id": FRAME_ID, "pose": _pose(0.0, 0.0, 0.0),
-        "column_count": int(cols), "cell_size": {"x": cell_m, "y": cell_m},
-        "row_stride": int(cols), "cell_stride": 1,
-        "fields": [{"name": "value", "offset": 0, "type": 1}],
-        "data": base64.b64encode(data.tobytes()).decode(),
-    }
-    return json.dumps(msg, separators=(",", ":")).encode()
+    m = float(cell_m)
+    return (f'{{"timestamp":{_stamp_json(t_ns)},"frame_id":"{FRAME_ID}","pose":{_POSE0},'
+            f'"column_count":{cols},"cell_size":{{"x":{m!r},"y":{m!r}}},'
+            f'"row_stride":{cols},"cell_stride":1,'
+            '"fields":[{"name":"value","offset":0,"type":1}],'
+            f'"data":"{base64.b64encode(data.tobytes()).decode()}"}}').encode()
 
 
 def log(t_ns: int, level: str, message: str, name: str = "cameta-des") -> bytes:
-    msg = {"timestamp": _stamp(t_ns), "level": LEVELS[level], "message": message,
-           "name": name, "file": "", "line": 0}
-    return json.dumps(msg, separators=(",", ":")).encode()
+    return (f'{{"timestamp":{_stamp_json(t_ns)},"level":{LEVELS[level]},'
+            f'"message":{json.dumps(message)},"name":{json.dumps(name)},'
+            '"file":"","line":0}').encode()
 
 
 class Scene:
@@ -87,13 +89,12 @@ class Scene:
 
     def robots(self, t_ns: int, points: dict[int, list[str]]) -> bytes:
         """The ``robots`` entity from ``points`` (state -> segment points of its robots)."""
-        pose = json.dumps(_pose(0.0, 0.0, 0.0), separators=(",", ":"))
         lines = []
         for state, pts in sorted(points.items()):
             if not pts:
                 continue
             r, g, b = COLOURS[state]
-            lines.append(f'{{"type":2,"pose":{pose},"thickness":{0.8 * self.cell_m:.4g},'
+            lines.append(f'{{"type":2,"pose":{_POSE0},"thickness":{0.8 * self.cell_m:.4g},'
                          f'"scale_invariant":false,"points":[{",".join(pts)}],'
                          f'"color":{{"r":{r},"g":{g},"b":{b},"a":1.0}},"colors":[],'
                          f'"indices":[]}}')
@@ -123,7 +124,7 @@ class Scene:
     @staticmethod
     def _entities(t_ns: int, kind: str, items: list[tuple[str, str]]) -> list[str]:
         """SceneEntity JSON for ``(id, primitives of kind)`` pairs."""
-        stamp = json.dumps(_stamp(t_ns), separators=(",", ":"))
+        stamp = _stamp_json(t_ns)
         head = (f'{{"timestamp":{stamp},"frame_id":"{FRAME_ID}","id":"')
         mid = '","lifetime":{"sec":0,"nsec":0},"frame_locked":false,"metadata":[],'
         kinds = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts",
@@ -136,7 +137,7 @@ class Scene:
     @staticmethod
     def _update(t_ns: int, entities: list[str], deletions: list[str],
                 clear: bool = False) -> bytes:
-        stamp = json.dumps(_stamp(t_ns), separators=(",", ":"))
+        stamp = _stamp_json(t_ns)
         dels = [f'{{"timestamp":{stamp},"type":0,"id":"{i}"}}' for i in deletions]
         if clear:
             dels.insert(0, f'{{"timestamp":{stamp},"type":1,"id":""}}')

@@ -80,20 +80,33 @@ def _float(v: Any) -> float:
     return math.inf if v is None else float(v)
 
 
-def _decoders() -> dict[str, Callable[[Any], Any]]:
-    ident: Callable[[Any], Any] = lambda v: v  # noqa: E731
-    return {
-        "float": _float, "int": ident, "RobotId": ident, "NodeId": ident, "str": ident,
-        "bool": bool, "Cell": tuple,
-        "tuple[Cell, ...]": lambda v: tuple(tuple(c) for c in v),
-        "tuple[int, ...]": tuple, "tuple[RobotId, ...]": tuple, "tuple[NodeId, ...]": tuple,
-        "tuple[float, ...]": lambda v: tuple(_float(x) for x in v),
-        "tuple[bool, ...]": lambda v: tuple(bool(x) for x in v),
-        "tuple[tuple[NodeId, ...], ...]": lambda v: tuple(tuple(r) for r in v),
-    }
+def _floats(col: list[Any]) -> list[Any]:
+    return list(map(float, col)) if None not in col else list(map(_float, col))
 
 
-_DECODE = _decoders()
+def _tuples(col: list[Any]) -> list[Any]:
+    return list(map(tuple, col))
+
+
+def _nested(col: list[Any]) -> list[Any]:
+    return [tuple(map(tuple, v)) for v in col]
+
+
+def _same(col: list[Any]) -> list[Any]:
+    return col
+
+
+# column decoders, by annotation: a log holds hundreds of thousands of values, so each
+# column is converted at once (JSON already gives ints, strings and booleans as they were)
+_DECODE: dict[str, Callable[[list[Any]], list[Any]]] = {
+    "float": _floats, "int": _same, "RobotId": _same, "NodeId": _same, "str": _same,
+    "bool": _same, "Cell": _tuples,
+    "tuple[Cell, ...]": _nested,
+    "tuple[int, ...]": _tuples, "tuple[RobotId, ...]": _tuples, "tuple[NodeId, ...]": _tuples,
+    "tuple[float, ...]": lambda col: [tuple(map(_float, v)) for v in col],
+    "tuple[bool, ...]": _tuples,
+    "tuple[tuple[NodeId, ...], ...]": _nested,
+}
 
 
 def _fields(cls: type[R.Record]) -> tuple[tuple[str, str], ...]:
@@ -146,10 +159,8 @@ def encode_batch(cls: type[R.Record], t0: float, seq: Sequence[int],
 def decode_batch(cls: type[R.Record], data: bytes) -> Iterator[tuple[int, R.Record]]:
     """``(seq, record)`` for every record of a batch message."""
     obj = orjson.loads(data)
-    names = fields(cls)
-    cols = [list(map(_DECODE[ann], obj[name])) for name, ann in names]
-    for i, seq in enumerate(obj["seq"]):
-        yield seq, cls(*(col[i] for col in cols))
+    cols = [_DECODE[ann](obj[name]) for name, ann in fields(cls)]
+    return zip(obj["seq"], map(cls, *cols), strict=True)
 
 
 __all__ = [
