@@ -21,6 +21,7 @@ import yaml
 from helpers import ROOT, SHARED, instance
 from mcap.reader import make_reader
 
+from cameta_des import foxglove as fx
 from cameta_des import records as R
 from cameta_des.logformat import EPOCH_NS, foxglove_schema, log_time
 from cameta_des.logreader import LogError, LogReader
@@ -132,6 +133,21 @@ def test_cameta_batches_validate_against_their_own_schemas(
             assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in batch["t"])
             kinds.add(topic)
     assert len(kinds) >= len(R.RECORD_TYPES) - 1  # all but gridlock
+
+
+def test_foxglove_text_is_escaped_and_times_exact() -> None:
+    """The Log and Grid messages are written from templates, not json.dumps: what they
+    carry must still read back exactly."""
+    t_ns = log_time(12.345678901)
+    text = 'robot "7" said \\ and\nleft é'
+    msg = json.loads(fx.log(t_ns, "warning", text))
+    assert msg["message"] == text and msg["level"] == fx.LEVELS["warning"]
+    assert msg["timestamp"] == {"sec": t_ns // 10**9, "nsec": t_ns % 10**9}
+    values = np.arange(6, dtype=np.uint8).reshape(2, 3)
+    grid = json.loads(fx.grid(t_ns, values, 0.25))
+    assert grid["cell_size"] == {"x": 0.25, "y": 0.25} and grid["row_stride"] == 3
+    data = np.frombuffer(base64.b64decode(grid["data"]), dtype=np.uint8).reshape(2, 3)
+    assert (data == values[::-1]).all()
 
 
 def test_map_grid_starts_at_the_bottom_left(tmp_path: Path) -> None:
