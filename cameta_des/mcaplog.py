@@ -124,10 +124,12 @@ class McapSink:
         self._tile_cap = np.bincount(self._node_pixel, weights=tiles.capacity, minlength=n_pix)
         self._scene = fx.Scene(grid.height, self.cell_m)
         self.fleet: FleetState | None = None
-        # what the last scene showed: robot -> (cell, state); robot -> (goal, late);
-        # state -> robot -> the robot's segment points
-        self._robot_at: dict[int, tuple[Any, int]] = {}
-        self._goal_at: dict[int, tuple[Any, bool]] = {}
+        # what the last scene showed, per robot: its cell and state (-1: not shown), its goal
+        # (None: none) and whether it was late; state -> robot -> the robot's segment points
+        self._shown_cell: list[Any] = []
+        self._shown_state: list[int] = []
+        self._shown_goal: list[Any] = []
+        self._shown_late: list[bool] = []
         self._by_state: dict[int, dict[int, str]] = {s: {} for s in fx.COLOURS}
         self._pending: list[R.Record] = []
         self._seq = 0
@@ -184,6 +186,8 @@ class McapSink:
                 rs = start[1][0]
                 assert isinstance(rs, R.RunStart)
                 self.fleet = FleetState.from_start(rs)
+                self._shown_cell, self._shown_goal = [None] * rs.robots, [None] * rs.robots
+                self._shown_state, self._shown_late = [-1] * rs.robots, [False] * rs.robots
         if self.fleet is not None:
             self.fleet.apply(pending)
             self.fleet.advance(end)
@@ -209,28 +213,31 @@ class McapSink:
         moved = False
         goals: list[tuple[int, Any, bool]] = []
         gone: list[int] = []
-        at, goal_at, by_state = self._robot_at, self._goal_at, self._by_state
+        shown_cell, shown_state = self._shown_cell, self._shown_state
+        shown_goal, shown_late = self._shown_goal, self._shown_late
+        by_state, points = self._by_state, self._scene.points
         for r in sorted(fleet.dirty):
             cell, state = fleet.cell[r], fleet.state(r)
-            before = at.get(r)
-            if before is None or before != (cell, state):
+            before = shown_state[r]
+            if before < 0 or before != state or shown_cell[r] != cell:
                 moved = True
-                if before is not None:
-                    del by_state[before[1]][r]
+                if before >= 0:
+                    del by_state[before][r]
                 if cell is None or state == ARRIVED:
-                    at.pop(r, None)
+                    shown_cell[r], shown_state[r] = None, -1
                 else:
-                    at[r] = (cell, state)
-                    by_state[state][r] = self._scene.points(cell)
+                    shown_cell[r], shown_state[r] = cell, state
+                    by_state[state][r] = points(cell)
             goal = fleet.goal[r]
-            g = (goal, state == LATE) if goal is not None else None
-            if g != goal_at.get(r):
-                if g is None:
-                    del goal_at[r]
+            if goal is None:
+                if shown_goal[r] is not None:
+                    shown_goal[r] = None
                     gone.append(r)
-                else:
-                    goal_at[r] = g
-                    goals.append((r, *g))
+            else:
+                late = state == LATE
+                if shown_goal[r] != goal or shown_late[r] != late:
+                    shown_goal[r], shown_late[r] = goal, late
+                    goals.append((r, goal, late))
         fleet.dirty.clear()
         if moved or key:
             pts = {state: list(d.values()) for state, d in by_state.items()}
@@ -238,7 +245,7 @@ class McapSink:
             self._w.add_message(self._scene_ch, t_ns, data, t_ns)
             self._bytes += len(data)
         if key:
-            goals = [(r, *g) for r, g in sorted(goal_at.items())]
+            goals = [(r, g, shown_late[r]) for r, g in enumerate(shown_goal) if g is not None]
             gone = []
         if goals or gone or key:
             data = self._scene.goals(t_ns, goals, gone, clear=key)
