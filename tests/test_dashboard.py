@@ -27,6 +27,7 @@ from cameta_des.dashboard.app import (
     ResultsScreen,
 )
 from cameta_des.dashboard.source import Source
+from cameta_des.fleet import FleetState
 from cameta_des.mcaplog import McapSink
 from cameta_des.runner import prepare, simulate
 from cameta_des.scenario import Scenario, load_scenario
@@ -354,6 +355,32 @@ def test_the_state_counts_match_the_summary(demo_log: Path) -> None:
     assert state.conflicts == summary["conflicts"] and state.arrived == summary["arrived"]
     assert isinstance(src.records[-1], R.RunEnd)
     assert json.loads(json.dumps(summary)) == summary
+
+
+def _fleet_fields(f: FleetState) -> dict[str, Any]:
+    return {"t": f.t, "cell": f.cell, "goal": f.goal, "deadline": f.deadline,
+            "waiting": f.waiting, "forced_until": f.forced_until, "arrived": f.arrived,
+            "held": f.held, "occupancy": f.occupancy, "dirty": f.dirty,
+            "states": [f.state(r) for r in range(len(f.cell))]}
+
+
+def test_a_fleet_copy_is_whole_and_independent(demo_log: Path) -> None:
+    """What replay keeps to seek with: a copy taken half-way equals the fleet folded to there,
+    and each goes on from there alone to the same end."""
+    records = LogSource(demo_log).records
+    start, half = records[0], len(records) // 2
+    assert isinstance(start, R.RunStart)
+    fleet = FleetState.from_start(start)
+    fleet.apply(records[:half])
+    kept = fleet.copy()
+    fleet.apply(records[half:])
+    fleet.advance(records[-1].t + 1)
+    again = FleetState.from_start(start)
+    again.apply(records[:half])
+    assert _fleet_fields(kept) == _fleet_fields(again) != _fleet_fields(fleet)
+    kept.apply(records[half:])
+    kept.advance(records[-1].t + 1)
+    assert _fleet_fields(kept) == _fleet_fields(fleet)
 
 
 # -- snapshots -------------------------------------------------------------------------------------
