@@ -219,7 +219,7 @@ class McapSink:
         for r in sorted(fleet.dirty):
             cell, state = fleet.cell[r], fleet.state(r)
             before = shown_state[r]
-            if before < 0 or before != state or shown_cell[r] != cell:
+            if before != state or shown_cell[r] != cell:  # -1 (not shown) is no state
                 moved = True
                 if before >= 0:
                     del by_state[before][r]

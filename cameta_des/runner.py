@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -156,6 +157,18 @@ class StopSwitch:
             self.world.stop("stopped")
 
 
+@contextlib.contextmanager
+def _frozen_heap() -> Iterator[None]:
+    """What exists on entry (map, tiles, routes, the modules) lives through the run: the
+    collector leaves it out of its full passes, which would otherwise cost 40-140 ms each (the
+    dispatch alone allocates enough to set one off when its records are built for a log)."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
              prepared: Prepared | None = None, switch: StopSwitch | None = None) -> RunResult:
     """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary."""
@@ -169,38 +182,27 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind))
-    # what exists now (map, tiles, routes, the modules) lives through the run: the collector
-    # leaves it out of its full passes, which would otherwise cost 40-140 ms each (the
-    # dispatch alone allocates enough to set one off when its records are built for a log)
-    gc.freeze()
-    try:
-        return _run(scenario, prep, stream, summary, world, switch, wall0)
-    finally:
-        gc.unfreeze()
-
-
-def _run(scenario: Scenario, prep: Prepared, stream: Stream, summary: SummarySink,
-         world: World, switch: StopSwitch | None, wall0: float) -> RunResult:
-    world.place()
-    task_stream = None
-    if prep.goals is not None:
-        world.dispatch_one_shot(prep.routes, prep.deadlines)
-    else:
-        task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
-                                 np.random.default_rng([task_seed(scenario), 0x7A5C]))
-    if switch is not None:
-        switch.world = world
-        if switch.requested:
-            world.stop("stopped")
-    cpu0 = time.process_time()
-    try:
-        reason = world.run(task_stream)
-    except KeyboardInterrupt:
-        world.reason = reason = "stopped"
-    finally:
-        sim_cpu = time.process_time() - cpu0
-        stream.emit(R.RunEnd(world.env.now, world.reason or "stopped",
-                             world.count.transitions, world.events))
+    with _frozen_heap():
+        world.place()
+        task_stream = None
+        if prep.goals is not None:
+            world.dispatch_one_shot(prep.routes, prep.deadlines)
+        else:
+            task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
+                                     np.random.default_rng([task_seed(scenario), 0x7A5C]))
+        if switch is not None:
+            switch.world = world
+            if switch.requested:
+                world.stop("stopped")
+        cpu0 = time.process_time()
+        try:
+            reason = world.run(task_stream)
+        except KeyboardInterrupt:
+            world.reason = reason = "stopped"
+        finally:
+            sim_cpu = time.process_time() - cpu0
+            stream.emit(R.RunEnd(world.env.now, world.reason or "stopped",
+                                 world.count.transitions, world.events))
     wall = time.perf_counter() - wall0
     result = summary.summary(__version__, wall)
     stream.close()

@@ -251,9 +251,8 @@ def caveats(scenario: Scenario) -> list[str]:
     if size == TILE_SIDE:
         return []
     return [f"planner cameta: its ETA model counts robots per free cell of a {TILE_SIDE} x "
-            f"{TILE_SIDE} "
-            f"tile, the tiles it was trained on; at tiles.size {size} its inputs, and so its "
-            "ETAs, are outside what it was trained and evaluated on"]
+            f"{TILE_SIDE} tile, the tiles it was trained on; at tiles.size {size} its inputs, "
+            "and so its ETAs, are outside what it was trained and evaluated on"]
 
 
 def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
