@@ -25,6 +25,7 @@ from cameta_des.eta.graph import (
     REVERSE,
     StaticLayer,
     build_graph,
+    features,
     to_tensors,
 )
 from cameta_des.eta.model import DELAY_SCALE, EtaModel, mape
@@ -73,6 +74,33 @@ def test_two_robots_share_the_static_layer(tmp_path: Path) -> None:
     assert g.eta_naive.tolist() == pytest.approx([1.5, 3.5, 0.5])  # speed 2 cells/s
     t = to_tensors([g])
     assert t.seq.tolist() == [[0, 1], [2, -1]]
+
+
+class Leg:
+    """A hand-made route: floor nodes and the cells travelled in each."""
+
+    def __init__(self, nodes: list[int], node_cost: list[float]) -> None:
+        self.nodes, self.node_cost = nodes, node_cost
+
+
+def test_load_and_counterflow_features_by_hand(tmp_path: Path) -> None:
+    static, _, _ = corridor(tmp_path)  # two floor nodes of four free cells each
+    # A: node 0 during [0, 3], node 1 during [3, 7]; B the other way: node 1 [0, 2], node 0
+    # [2, 6]; C stays in node 0 during [0, 5], D in node 1 during [0, 3]
+    legs = [Leg([0, 1], [3, 4]), Leg([1, 0], [2, 4]), Leg([0], [5]), Leg([1], [3])]
+    g = build_graph(static, legs, [100.0, 0.0, 0.0, 0.0])
+    assert g.eta_naive.tolist() == [3, 7, 2, 6, 5, 3]
+    attr, x_robot = features(g)
+    # load: the other robots in the node at the same time, per free cell: A in node 0 meets
+    # B and C; in node 1 nobody (B left at 2, D's stay ends as A's begins: touching stays
+    # don't overlap); B and D meet in node 1
+    assert attr[:, 3].tolist() == [0.5, 0.0, 0.25, 0.5, 0.5, 0.25]
+    # counterflow: A in node 0 (on its way to 1) meets B coming from 1; B in node 0 meets A
+    # going to 1, where B came from; C and D go nowhere; in node 1 A and B never meet
+    assert attr[:, 4].tolist() == [0.25, 0.0, 0.0, 0.25, 0.0, 0.0]
+    # robots: priority / 100, mean load along the route, 10 x robots per free cell (4 / 8)
+    assert np.allclose(x_robot, [[1.0, 0.25, 5.0], [0.0, 0.375, 5.0], [0.0, 0.5, 5.0],
+                                 [0.0, 0.25, 5.0]])
 
 
 @pytest.fixture(scope="module")
@@ -212,6 +240,29 @@ def test_tiny_training_lowers_the_loss_and_evaluates(tiny: Path, tmp_path: Path)
     # resuming after the last epoch trains nothing more and keeps the history
     again = train(tiny, out, "dms", epochs=6, seed=0, warmup=3, resume=True, log=lambda s: None)
     assert again["history"] == card["history"]
+
+
+def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
+    """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
+    over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""
+    code = """
+import resource, torch
+from cameta_des.eta.predict import EtaPredictor
+from cameta_des.eta.model import EtaModel
+from cameta_des.eta.graph import StaticLayer
+import numpy as np
+EtaPredictor(EtaModel(), StaticLayer(np.zeros((1, 10), np.float32), np.zeros((2, 0), np.int64)))
+torch.ones(1)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(20):
+    held = [torch.ones(1_250_000 + 1000 * k) for k in range(20)]
+    del held
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    pages = 20 * 1_260_000 * 4 // 4096  # one round of tensors
+    assert int(out.stdout) < 2 * pages  # the first round only (about 20 x that by default)
 
 
 def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:

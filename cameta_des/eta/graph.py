@@ -194,8 +194,14 @@ def _overlapping(group: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
     span = max(float(end.max()), float(q_end.max())) - low + 1.0
     base, q_base = group * span - low, q_group * span - low
     starts, ends = np.sort(base + start), np.sort(base + end)
-    count: npt.NDArray[np.int64] = (np.searchsorted(starts, q_base + q_end, side="left")
-                                    - np.searchsorted(ends, q_base + q_start, side="right"))
+    # the queries sorted first: binary searches in random order are 4x slower
+    count = np.empty(len(q_group), dtype=np.int64)
+    query = q_base + q_end
+    order = np.argsort(query)
+    count[order] = np.searchsorted(starts, query[order], side="left")
+    query = q_base + q_start
+    order = np.argsort(query)
+    count[order] -= np.searchsorted(ends, query[order], side="right")
     return count
 
 
