@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from .allocator import reuse_freed_memory
 from .graph import (
     EtaGraph,
     Leg,
@@ -64,6 +65,7 @@ class EtaPredictor:
     """ETAs of the fleet under candidate routes, from one model on one map."""
 
     def __init__(self, model: EtaModel, static: StaticLayer, inv_speed: float = 1.0) -> None:
+        reuse_freed_memory()  # a dispatch's tensors would page-fault afresh every time
         self.model = model.eval()
         self.static = static
         self.inv_speed = inv_speed
