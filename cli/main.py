@@ -271,6 +271,8 @@ def eval_(
     maps: Annotated[int, typer.Option(min=1, help="Held-out generated maps.")] = 20,
     robots: Annotated[str, typer.Option(help="Fleet sizes, comma-separated.")] = "250,500,1000",
     seed: Annotated[int, typer.Option(help="Seed of the held-out maps.")] = 99,
+    max_size: Annotated[int, typer.Option(
+        min=20, help="The held-out maps' largest side in cells (smaller: denser fleets).")] = 100,
     map_file: Annotated[Path | None, typer.Option(
         "--map", help="Evaluate on this map file instead (random tasks, 3 runs a fleet).")] = None,
     data: Annotated[Path | None, typer.Option(
@@ -306,8 +308,14 @@ def eval_(
     else:
         from cameta_des.eta.data import plan_specs
 
-        source = held_out(maps, fleets, seed)
-        total = len(plan_specs(maps, fleets, seed))
+        specs = plan_specs(maps, fleets, seed, max_size=max_size)
+        room = [f for f in fleets if f not in {s.robots for s in specs}]
+        if room:
+            _fail(f"--robots {','.join(map(str, room))}: no generated map of at most "
+                  f"{max_size} x {max_size} cells has room for that fleet (robots may take 30 % "
+                  "of the free cells); lower --robots or raise --max-size")
+        source = held_out(maps, fleets, seed, max_size)
+        total = len(specs)
     with Progress(transient=True) as bar:
         task = bar.add_task("evaluating", total=total)
         rows = table(source, models, progress=lambda: bar.advance(task))

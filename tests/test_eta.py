@@ -285,7 +285,7 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     save_model(EtaModel(method="ims"), ckpt)
     env = dict(os.environ, CAMETA_DES_LOGS=str(tmp_path))
     p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
-                        str(ckpt), "--maps", "1", "--robots", "60", "--json"],
+                        str(ckpt), "--maps", "1", "--robots", "120", "--json"],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
     assert p.returncode == 0, p.stderr
     rows = json.loads(p.stdout)["rows"]
@@ -295,6 +295,20 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
                         str(tmp_path / "nope.pt")], capture_output=True, text=True, cwd=ROOT,
                        env=env, timeout=300)
     assert p.returncode == 2 and "no such checkpoint" in p.stderr
+    # smaller held-out maps: the same fleet, denser; a fleet no map has room for is refused
+    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
+                        str(ckpt), "--maps", "1", "--robots", "120,400", "--max-size", "30",
+                        "--json"], capture_output=True, text=True, cwd=ROOT, env=env,
+                       timeout=300)
+    assert p.returncode == 2 and "--robots 400: no generated map of at most 30 x 30" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
+                        str(ckpt), "--maps", "1", "--robots", "120", "--max-size", "30",
+                        "--json"], capture_output=True, text=True, cwd=ROOT, env=env,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    dense = {r["method"]: r for r in json.loads(p.stdout)["rows"] if r["robots"] == 120}
+    sparse = {r["method"]: r for r in rows if r["robots"] == 120}
+    assert dense["naive"]["n"] == 120 and dense["naive"]["mape"] > sparse["naive"]["mape"]
 
 
 def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:

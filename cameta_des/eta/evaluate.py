@@ -35,9 +35,11 @@ def map_scenario(map_file: Path, robots: int, seed: int) -> Scenario:
     })
 
 
-def held_out(maps: int, fleets: Sequence[int], seed: int) -> Iterable[tuple[int, EtaGraph]]:
-    """Fresh generated maps (a seed the training data did not use), simulated now."""
-    for spec in plan_specs(maps, fleets, seed):
+def held_out(maps: int, fleets: Sequence[int], seed: int,
+             max_size: int = 100) -> Iterable[tuple[int, EtaGraph]]:
+    """Fresh generated maps (a seed the training data did not use), simulated now; sides up
+    to ``max_size`` cells (smaller maps make the same fleet denser)."""
+    for spec in plan_specs(maps, fleets, seed, max_size=max_size):
         yield spec.robots, simulate_sample(spec)
 
 
