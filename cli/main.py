@@ -6,6 +6,7 @@ import json
 import os
 import sys
 import traceback
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -214,7 +215,9 @@ def dataset(
     from cameta_des.eta.data import generate, plan_specs
 
     fleets = _int_list(robots, "--robots")
-    total = len(plan_specs(maps, fleets, seed, noise))
+    specs = plan_specs(maps, fleets, seed, noise)
+    _check_room(specs, fleets, 100, "lower --robots")
+    total = len(specs)
     with Progress() as bar:
         task = bar.add_task("simulating samples", total=total)
         manifest = generate(out, maps, fleets, seed, jobs, noise,
@@ -222,6 +225,14 @@ def dataset(
     splits = {s: sum(1 for r in manifest["samples"] if r["split"] == s)
               for s in ("train", "val", "test")}
     typer.echo(f"{len(manifest['samples'])} samples in {out} ({splits})")
+
+
+def _check_room(specs: Sequence[Any], fleets: Sequence[int], side: int, fix: str) -> None:
+    """Fail for the fleets the generated maps (sides up to ``side``) have no room for."""
+    room = [f for f in fleets if f not in {s.robots for s in specs}]
+    if room:
+        _fail(f"--robots {','.join(map(str, room))}: no generated map of at most {side} x {side} "
+              f"cells has room for that fleet (robots may take 30 % of the free cells); {fix}")
 
 
 def _int_list(text: str, name: str) -> list[int]:
@@ -309,11 +320,7 @@ def eval_(
         from cameta_des.eta.data import plan_specs
 
         specs = plan_specs(maps, fleets, seed, max_size=max_size)
-        room = [f for f in fleets if f not in {s.robots for s in specs}]
-        if room:
-            _fail(f"--robots {','.join(map(str, room))}: no generated map of at most "
-                  f"{max_size} x {max_size} cells has room for that fleet (robots may take 30 % "
-                  "of the free cells); lower --robots or raise --max-size")
+        _check_room(specs, fleets, max_size, "lower --robots or raise --max-size")
         source = held_out(maps, fleets, seed, max_size)
         total = len(specs)
     with Progress(transient=True) as bar:

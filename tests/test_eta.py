@@ -218,6 +218,15 @@ def test_dataset_is_split_by_map_and_reproducible(tiny: Path, tmp_path: Path) ->
     assert not any(p.suffix == ".pkl" for p in tiny.iterdir())
 
 
+def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
+    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "dataset", "--out",
+                        str(tmp_path / "d"), "--maps", "2", "--robots", "250,5000"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 2
+    assert "--robots 5000: no generated map of at most 100 x 100 cells" in p.stderr
+    assert not (tmp_path / "d").exists()  # nothing simulated
+
+
 def test_tiny_training_lowers_the_loss_and_evaluates(tiny: Path, tmp_path: Path) -> None:
     # every sample trains (a tiny dataset may put none in "val")
     manifest = read_manifest(tiny)
