@@ -253,6 +253,9 @@ def train(
     epochs: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     resume: Annotated[bool, typer.Option(help="Go on from the last saved epoch.")] = False,
+    route_load: Annotated[bool, typer.Option(
+        help="Give the model each robot's mean load along its route (without it, a candidate "
+             "route changes fewer robots' predictions: faster planning).")] = True,
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
@@ -267,8 +270,8 @@ def train(
         def step(label: str, done: int, total: int) -> None:
             bar.update(task, description=label, completed=done, total=total)
 
-        card = run_train(data, out, method, epochs, seed, resume, progress=step,
-                         log=bar.console.print)
+        card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
+                         progress=step, log=bar.console.print)
     final = card["final"] or {}
     typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
                f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")

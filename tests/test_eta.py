@@ -274,6 +274,25 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
     assert int(out.stdout) < 2 * pages  # the first round only (about 20 x that by default)
 
 
+def test_a_model_without_route_load_ignores_it_and_loads_back(sample: object, tiny: Path,
+                                                            tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    path = tmp_path / "m.pt"
+    save_model(EtaModel(route_load=False), path)
+    model = load_model(path)
+    assert not model.route_load and model.enc_robot[0].in_features == 2
+    t = to_tensors([sample])  # type: ignore[list-item]
+    with torch.no_grad():
+        before = model(t, teacher=False)
+        t.x_robot[:, 1] += 1.0  # another route load: nothing changes
+        assert torch.equal(model(t, teacher=False), before)
+        t.x_robot[:, 2] += 1.0  # another density: predictions change
+        assert not torch.equal(model(t, teacher=False), before)
+    state = tmp_path / "run.pt"  # a run resumed with the other setting is refused
+    torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
+    with pytest.raises(UserError, match="a run with --no-route-load"):
+        train(tiny, state, "dms", epochs=1, resume=True, log=lambda s: None)
+
 def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
     model = EtaModel()
     good = tmp_path / "good.pt"
@@ -320,10 +339,12 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     assert dense["naive"]["n"] == 120 and dense["naive"]["mape"] > sparse["naive"]["mape"]
 
 
-def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
+@pytest.mark.parametrize("route_load", [True, False])
+def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: bool) -> None:
     """The planner's predictor: four candidates for one robot in one batch, decoding only the
     robots a candidate can reach, give the same ETAs as a full pass per candidate; after a
-    commit, the next robot's prediction starts from the committed fleet's and still agrees."""
+    commit, the next robot's prediction starts from the committed fleet's and still agrees.
+    A model without the robots' route load reaches fewer robots, and is as exact."""
     from cameta_des.bench import standard_scenario
     from cameta_des.eta.graph import features, features_plus, with_robot
     from cameta_des.eta.predict import EtaPredictor
@@ -333,7 +354,9 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
 
     prep = prepare(scenario_from_dict(standard_scenario(150, 40, 2)))
     torch.manual_seed(2)
-    model = EtaModel().eval()
+    model = EtaModel(route_load=route_load).eval()
+    with torch.no_grad():  # robot features that matter: a missed change shows
+        model.enc_robot[0].weight.mul_(50.0)
     static = StaticLayer.of(prep.tiles)
     routes = list(prep.routes)
     prio = [-r.cost for r in routes]
@@ -364,6 +387,12 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes() -> None:
                             prio[148], fleet=150, ids=others, robot_id=148)
     assert got.arrival.shape == (4, 150) and not got.base_reused
     assert got.decoded[0] == 150 and min(got.decoded[1:]) < 150  # some out of reach
+    if not route_load:  # the same question to a model with it: more robots within reach
+        torch.manual_seed(2)
+        wide = EtaPredictor(EtaModel().eval(), static).predict(
+            [routes[i] for i in others], [prio[i] for i in others], cands, prio[148],
+            fleet=150, ids=others, robot_id=148)
+        assert sum(got.decoded[1:]) < sum(wide.decoded[1:])
     start = dict(enumerate(routes))
     for c, cand in enumerate(cands):
         expected = full(others, start, cand, prio[148])

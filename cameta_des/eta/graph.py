@@ -271,6 +271,7 @@ def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS,
 
 
 ROBOT_DIM = 3
+ROUTE_LOAD = 1  # the robot feature a model may go without (EtaModel's ``route_load``)
 
 
 def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
@@ -393,6 +394,7 @@ __all__ = [
     "REVERSE",
     "ROBOT",
     "ROBOT_DIM",
+    "ROUTE_LOAD",
     "EtaGraph",
     "Leg",
     "StaticLayer",

@@ -28,7 +28,7 @@ from torch.nn import functional as F
 from torch_geometric.nn import HEATConv
 from torch_geometric.utils import softmax as pyg_softmax
 
-from .graph import EDGE_DIM, FLOOR, ROBOT, ROBOT_DIM, TIME_SCALE, Tensors
+from .graph import EDGE_DIM, FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors
 
 DELAY_SCALE = 10.0  # seconds of delay per model unit
 
@@ -41,14 +41,19 @@ class EtaModel(nn.Module):
     """Predicts when every robot leaves every node of its route (and so its arrival)."""
 
     def __init__(self, floor_dim: int = 10, hidden: int = 64, heads: int = 3,
-                 method: str = "dms") -> None:
+                 method: str = "dms", route_load: bool = True) -> None:
         super().__init__()
         if method not in ("dms", "ims"):
             raise ValueError(f"method must be 'dms' or 'ims', not {method!r}")
         self.method = method
         self.hidden, self.heads, self.floor_dim = hidden, heads, floor_dim
+        # ``route_load``: whether the robots' mean load along the route is an input. Without
+        # it a candidate route changes far fewer robots' predictions (see predict.py).
+        self.route_load = route_load
+        self.robot_cols = list(range(ROBOT_DIM)) if route_load else [
+            c for c in range(ROBOT_DIM) if c != ROUTE_LOAD]
         self.enc_floor = _mlp(floor_dim, hidden)
-        self.enc_robot = _mlp(ROBOT_DIM, hidden)
+        self.enc_robot = _mlp(len(self.robot_cols), hidden)
         self.enc_eta = _mlp(EDGE_DIM, hidden)
         self.conv = HEATConv(hidden, hidden, num_node_types=2, num_edge_types=3,
                              edge_type_emb_dim=8, edge_dim=EDGE_DIM, edge_attr_emb_dim=16,
@@ -62,7 +67,7 @@ class EtaModel(nn.Module):
 
     def config(self) -> dict[str, object]:
         return {"floor_dim": self.floor_dim, "hidden": self.hidden, "heads": self.heads,
-                "method": self.method}
+                "method": self.method, "route_load": self.route_load}
 
     def embed(self, t: Tensors, edges: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -74,7 +79,8 @@ class EtaModel(nn.Module):
     def nodes(self, t: Tensors, rows: torch.Tensor | None = None) -> torch.Tensor:
         """Every node after the encoders and one HEAT hop, (F + R, 3H); with ``rows`` (node
         indices, inference only), just those nodes."""
-        x = torch.cat([self.enc_floor(t.x_floor), self.enc_robot(t.x_robot)])
+        x_robot = t.x_robot if self.route_load else t.x_robot[:, self.robot_cols]
+        x = torch.cat([self.enc_floor(t.x_floor), self.enc_robot(x_robot)])
         if rows is not None:
             return F.elu(self.heat(x, t, rows))
         if self.training:  # PyG's layer (the reference; the same parameters as the fast path)

@@ -131,7 +131,7 @@ class EtaPredictor:
         t = to_tensors(graphs, feats)
         views = [_View.of(t, g, graphs) for g in range(k)]
         first_edge = np.cumsum([0] + [len(g.eta_robot) for g in graphs])
-        found = [changes(ref.view, v, common) for v in views]
+        found = [changes(ref.view, v, common, self.model.robot_cols) for v in views]
         robots_at = k * n_floor  # where the batch's robot nodes begin
         h = ref.h.new_empty((robots_at + k * n, int(ref.h.shape[1])))
         rows = []
@@ -229,16 +229,18 @@ class Changes:
     decode: npt.NDArray[np.int64]
 
 
-def changes(ref: _View, cand: _View, common: int) -> Changes:
+def changes(ref: _View, cand: _View, common: int,
+            robot_cols: Sequence[int] | None = None) -> Changes:
     """Against ``ref`` (the same robots on their first ``common`` eta edges, without the
     dispatched one or with it on another route): a robot's HEAT output changes with its
     features or its edges (their reverse messages), a floor node's with the messages into it
     (from a robot whose features changed, along a changed edge, or from the dispatched robot,
     on either route); a robot's prediction changes if its output or a floor node on its route
-    does."""
+    does. ``robot_cols``: the robot features the model reads (default all)."""
     n = len(cand.x_robot) - 1
     x_changed = np.ones(n + 1, dtype=bool)  # the dispatched robot (last) changed
-    x_changed[:n] = (ref.x_robot[:n] != cand.x_robot[:n]).any(1)
+    cols = slice(None) if robot_cols is None else list(robot_cols)
+    x_changed[:n] = (ref.x_robot[:n, cols] != cand.x_robot[:n, cols]).any(1)
     attr_changed = (ref.eta_attr[:common] != cand.eta_attr[:common]).any(1)
     floors = np.zeros(cand.floors, dtype=bool)
     for v in (ref, cand):

@@ -55,7 +55,8 @@ def load_model(path: Path) -> EtaModel:
         raise UserError(f"{path}: not a cameta-des checkpoint (no config and state_dict)")
     cfg = blob["config"]
     model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
-                     heads=int(cfg["heads"]), method=str(cfg["method"]))
+                     heads=int(cfg["heads"]), method=str(cfg["method"]),
+                     route_load=bool(cfg.get("route_load", True)))
     try:
         model.load_state_dict(blob["state_dict"])
     except RuntimeError as exc:  # shapes of another version of the model's inputs
@@ -82,6 +83,7 @@ def evaluate_loss(model: EtaModel, data: list[Tensors]) -> float:
 
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
+          route_load: bool = True,
           progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
     """Train (or go on training, ``resume``) a model on the dataset in ``data``."""
@@ -92,7 +94,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     val_set = _load_split(data, "val", limit)
     if not train_set:
         raise UserError(f"{data}: the dataset has no training samples")
-    model = EtaModel(method=method)
+    model = EtaModel(method=method, route_load=route_load)
     opt = torch.optim.Adam(model.parameters(), lr=LR)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=STEP_EPOCHS, gamma=GAMMA)
     state_path = out.with_name(out.name + ".state")
@@ -104,6 +106,10 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         st = torch.load(state_path, map_location="cpu", weights_only=True)
         if st["config"]["method"] != method:
             raise UserError(f"{state_path}: a {st['config']['method']} run, not {method}")
+        saved = bool(st["config"].get("route_load", True))
+        if saved != route_load:
+            flag = "--route-load" if saved else "--no-route-load"
+            raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
         model.load_state_dict(st["state_dict"])
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
