@@ -2,7 +2,8 @@
 
 Shapes (F floor nodes, R robots, E eta edges, A association edges, H = 64):
 
-- encoders: floor (F, 10) -> (F, H); robot (R, 3) -> (R, H); eta edge (E, 4) -> (E, H).
+- encoders: floor (F, 10) -> (F, H); robot (R, 3, or 2 without the route load) -> (R, H);
+  eta edge (E, 5) -> (E, H).
 - process: one ``HEATConv`` hop over the joint graph (3 heads, concatenated): (F + R, H) ->
   (F + R, 3H). Edge types: association, eta (robot -> floor) and reverse (floor -> robot;
   without it a robot node would receive no message at all, only its own root weight).
