@@ -212,11 +212,11 @@ def dataset(
     """Simulate training data for the ETA model (resumable: existing samples are kept)."""
     from rich.progress import Progress
 
-    from cameta_des.eta.data import generate, plan_specs
+    from cameta_des.eta.data import MAX_SIDE, generate, plan_specs
 
     fleets = _int_list(robots, "--robots")
     specs = plan_specs(maps, fleets, seed, noise)
-    _check_room(specs, fleets, 100, "lower --robots")
+    _check_room(specs, fleets, MAX_SIDE, "lower --robots")
     total = len(specs)
     with Progress() as bar:
         task = bar.add_task("simulating samples", total=total)

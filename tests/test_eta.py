@@ -76,6 +76,12 @@ def test_two_robots_share_the_static_layer(tmp_path: Path) -> None:
     assert t.seq.tolist() == [[0, 1], [2, -1]]
 
 
+def cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """``cameta-des ARGS`` in a fresh process, from the repository root."""
+    return subprocess.run([sys.executable, "-m", "cameta_des.cli.main", *args],
+                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+
+
 class Leg:
     """A hand-made route: floor nodes and the cells travelled in each."""
 
@@ -219,9 +225,7 @@ def test_dataset_is_split_by_map_and_reproducible(tiny: Path, tmp_path: Path) ->
 
 
 def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
-    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "dataset", "--out",
-                        str(tmp_path / "d"), "--maps", "2", "--robots", "250,5000"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    p = cli("dataset", "--out", str(tmp_path / "d"), "--maps", "2", "--robots", "250,5000")
     assert p.returncode == 2
     assert "--robots 5000: no generated map of at most 100 x 100 cells" in p.stderr
     assert not (tmp_path / "d").exists()  # nothing simulated
@@ -312,27 +316,20 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     ckpt = tmp_path / "m.pt"
     save_model(EtaModel(method="ims"), ckpt)
     env = dict(os.environ, CAMETA_DES_LOGS=str(tmp_path))
-    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
-                        str(ckpt), "--maps", "1", "--robots", "120", "--json"],
-                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+    p = cli("eval", "--checkpoint", str(ckpt), "--maps", "1", "--robots", "120", "--json",
+            env=env)
     assert p.returncode == 0, p.stderr
     rows = json.loads(p.stdout)["rows"]
     assert {r["method"] for r in rows} == {"naive", "ims"}
     assert all({"method", "robots", "rmse", "mape", "mae", "n"} <= set(r) for r in rows)
-    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
-                        str(tmp_path / "nope.pt")], capture_output=True, text=True, cwd=ROOT,
-                       env=env, timeout=300)
+    p = cli("eval", "--checkpoint", str(tmp_path / "nope.pt"), env=env)
     assert p.returncode == 2 and "no such checkpoint" in p.stderr
     # smaller held-out maps: the same fleet, denser; a fleet no map has room for is refused
-    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
-                        str(ckpt), "--maps", "1", "--robots", "120,400", "--max-size", "30",
-                        "--json"], capture_output=True, text=True, cwd=ROOT, env=env,
-                       timeout=300)
+    p = cli("eval", "--checkpoint", str(ckpt), "--maps", "1", "--robots", "120,400",
+            "--max-size", "30", "--json", env=env)
     assert p.returncode == 2 and "--robots 400: no generated map of at most 30 x 30" in p.stderr
-    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "eval", "--checkpoint",
-                        str(ckpt), "--maps", "1", "--robots", "120", "--max-size", "30",
-                        "--json"], capture_output=True, text=True, cwd=ROOT, env=env,
-                       timeout=300)
+    p = cli("eval", "--checkpoint", str(ckpt), "--maps", "1", "--robots", "120",
+            "--max-size", "30", "--json", env=env)
     assert p.returncode == 0, p.stderr
     dense = {r["method"]: r for r in json.loads(p.stdout)["rows"] if r["robots"] == 120}
     sparse = {r["method"]: r for r in rows if r["robots"] == 120}

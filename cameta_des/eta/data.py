@@ -28,6 +28,7 @@ from ..sinks import ListSink
 from .graph import TILE_SIDE, EtaGraph, StaticLayer, build_graph
 
 FLEETS = (250, 500, 1000)
+MAX_SIDE = 100  # cells: the generated maps' largest side ("up to 100 x 100")
 SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
 
@@ -67,7 +68,7 @@ class SampleSpec:
 
 
 def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
-               max_size: int = 100) -> list[SampleSpec]:
+               max_size: int = MAX_SIDE) -> list[SampleSpec]:
     """``maps`` varied warehouse layouts, each with every fleet size that fits it (a fleet
     needs room: the map's side grows with the fleet, up to ``max_size``)."""
     rng = np.random.default_rng([seed, 0xE7A])
@@ -201,5 +202,6 @@ def samples(folder: Path, split: str) -> Iterator[tuple[dict[str, Any], EtaGraph
             yield row, load_graph(folder / row["file"])
 
 
-__all__ = ["FLEETS", "SampleSpec", "generate", "load_graph", "plan_specs", "read_manifest",
-           "samples", "save_graph", "simulate_sample", "simulate_scenario", "split_of"]
+__all__ = ["FLEETS", "MAX_SIDE", "SampleSpec", "generate", "load_graph", "plan_specs",
+           "read_manifest", "samples", "save_graph", "simulate_sample", "simulate_scenario",
+           "split_of"]

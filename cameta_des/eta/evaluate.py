@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from ..scenario import Scenario, scenario_from_dict
-from .data import plan_specs, simulate_sample, simulate_scenario
+from .data import MAX_SIDE, plan_specs, simulate_sample, simulate_scenario
 from .graph import TILE_SIDE, EtaGraph, to_tensors
 from .model import EtaModel
 
@@ -36,7 +36,7 @@ def map_scenario(map_file: Path, robots: int, seed: int) -> Scenario:
 
 
 def held_out(maps: int, fleets: Sequence[int], seed: int,
-             max_size: int = 100) -> Iterable[tuple[int, EtaGraph]]:
+             max_size: int = MAX_SIDE) -> Iterable[tuple[int, EtaGraph]]:
     """Fresh generated maps (a seed the training data did not use), simulated now; sides up
     to ``max_size`` cells (smaller maps make the same fleet denser)."""
     for spec in plan_specs(maps, fleets, seed, max_size=max_size):
