@@ -14,7 +14,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +26,17 @@ from .tiles import TileGraph
 from .types import CellIndex, NodeId
 
 _NO_PRED = -9999  # scipy's marker for "no predecessor"
+
+
+class Leg(Protocol):
+    """What the planner and the ETA model read of a route (a :class:`Route`, or what is left
+    of one): its floor nodes and the cell lengths travelled in each."""
+
+    @property
+    def nodes(self) -> Sequence[int]: ...
+
+    @property
+    def node_cost(self) -> Sequence[float]: ...
 
 
 @dataclass(frozen=True)

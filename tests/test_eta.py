@@ -181,6 +181,41 @@ def test_fast_inference_is_the_trained_model(sample: object) -> None:
     assert torch.allclose(fast, expected, atol=1e-3)
 
 
+def test_decoder_taken_up_half_way_continues_the_recurrence(sample: object) -> None:
+    """A robot taken up at step k of its route, from the GRU state and delay the decoder had
+    after step k - 1, gives the same predictions from k on as the whole recurrence, and
+    decodes only those steps (the predictor resumes robots so)."""
+    from cameta_des.eta.model import Resume
+
+    torch.manual_seed(4)
+    model = EtaModel(method="dms").eval()
+    t = to_tensors([sample])  # type: ignore[list-item]
+    with torch.no_grad():
+        whole = model.decode(t, teacher=False)
+        state = whole.state.new_empty((len(t.eta_naive), model.hidden))
+        delay = whole.delay.new_empty(len(t.eta_naive))
+        state[whole.edges], delay[whole.edges] = whole.state, whole.delay
+        lengths = (t.seq >= 0).sum(1)
+        robots = torch.arange(0, t.seq.shape[0], 3)  # every third robot, taken up at
+        begin = torch.minimum(torch.arange(len(robots)) % 5, lengths[robots] - 1)  # 0..4
+        before = t.seq[robots, (begin - 1).clamp(min=0)]
+        later = (begin > 0)[:, None]
+        resume = Resume(begin, torch.where(later, state[before], 0.0),
+                        torch.where(later[:, 0], delay[before], 0.0))
+        part = model.decode(t, teacher=False, robots=robots, resume=resume)
+    assert int(begin.max()) == 4 and len(part.edges) == int((lengths[robots] - begin).sum())
+    steps = torch.arange(t.seq.shape[1])
+    mine = t.seq[robots][steps[None, :] >= begin[:, None]]
+    mine = mine[mine >= 0]
+    assert set(part.edges.tolist()) == set(mine.tolist())  # only the steps from begin on
+    assert torch.allclose(part.out[mine], whole.out[mine], atol=1e-4)
+    skipped = torch.ones(len(t.eta_naive), dtype=torch.bool)
+    skipped[mine] = False
+    assert torch.equal(part.out[skipped], t.eta_naive[skipped])  # the rest: naive
+    at = {int(e): i for i, e in enumerate(whole.edges)}
+    assert torch.allclose(part.state, whole.state[[at[int(e)] for e in part.edges]], atol=1e-5)
+
+
 def _saved(g: object, tmp_path: Path) -> Path:
     from cameta_des.eta.data import save_graph
 
@@ -384,6 +419,7 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
                             prio[148], fleet=150, ids=others, robot_id=148)
     assert got.arrival.shape == (4, 150) and not got.base_reused
     assert got.decoded[0] == 150 and min(got.decoded[1:]) < 150  # some out of reach
+    assert got.decoded_edges[0] == sum(len(routes[i].nodes) for i in others) + len(cands[0].nodes)
     if not route_load:  # the same question to a model with it: more robots within reach
         torch.manual_seed(2)
         wide = EtaPredictor(EtaModel().eval(), static).predict(

@@ -18,25 +18,14 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import torch
 
+from ..routing import Leg
 from ..tiles import TileGraph
-
-
-class Leg(Protocol):
-    """What the graph needs of a route (a :class:`~cameta_des.routing.Route`, or what is left
-    of one): its floor nodes and the cell lengths travelled in each."""
-
-    @property
-    def nodes(self) -> Sequence[int]: ...
-
-    @property
-    def node_cost(self) -> Sequence[float]: ...
-
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1

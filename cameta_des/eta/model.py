@@ -22,6 +22,7 @@ notes: the exact recurrence, redoing the whole forward at every timestamp, costs
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -94,14 +95,21 @@ class EtaModel(nn.Module):
     def edges(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor | None = None
               ) -> torch.Tensor:
         """The edge updater on [eta edge, its robot, its floor node] (factored: a product per
-        part), for ``edges`` (default all), (E', H)."""
+        part, the eta edge's encoder's last layer and the updater's part for it folded into
+        one), for ``edges`` (default all), (E', H)."""
         w = self.updater.weight
         hid, wide = self.hidden, self.heads * self.hidden
         attr, rob, node = t.eta_attr, t.eta_robot, t.eta_node
         if edges is not None:
-            attr, rob, node = attr[edges], rob[edges], node[edges]
-        upd = (self.enc_eta(attr) @ w[:, :hid].T + (h[t.floors:] @ w[:, hid:hid + wide].T)[rob]
-               + (h[:t.floors] @ w[:, hid + wide:].T)[node] + self.updater.bias)
+            pick = torch.index_select
+            attr, rob, node = pick(attr, 0, edges), pick(rob, 0, edges), pick(node, 0, edges)
+        first, last = self.enc_eta[0], self.enc_eta[2]
+        assert isinstance(last, nn.Linear)
+        w_eta = w[:, :hid]
+        bias = torch.addmv(self.updater.bias, w_eta, last.bias)
+        upd = torch.addmm(bias, F.relu(first(attr)), (w_eta @ last.weight).T)
+        upd += torch.index_select(h[t.floors:] @ w[:, hid:hid + wide].T, 0, rob)
+        upd += torch.index_select(h[:t.floors] @ w[:, hid + wide:].T, 0, node)
         return F.relu(upd)
 
     def heat(self, x: torch.Tensor, t: Tensors, rows: torch.Tensor | None = None
@@ -167,13 +175,25 @@ class EtaModel(nn.Module):
         """Predicted leave time of every eta edge, seconds, (E,). ``teacher`` (default: IMS
         while training) feeds back actual delays where the labels know them. With ``robots``
         (indices), only their edges are decoded (the others keep their naive times); ``h``
-        is :meth:`nodes` of ``t`` if the caller has it already.
+        is :meth:`nodes` of ``t`` if the caller has it already."""
+        return self.decode(t, teacher, robots, h).out
 
-        The decoder takes robots longest route first, so that at step k the robots still on
-        their route are a prefix, and the edges in step-major order, so that step k's edges
-        are one slice. The GRU cell is ``self.cell`` written out, its input projection of all
-        edges computed at once (the input is the edge and the delay fed back)."""
-        seq = t.seq if robots is None else t.seq[robots]
+    def decode(self, t: Tensors, teacher: bool | None = None,
+               robots: torch.Tensor | None = None, h: torch.Tensor | None = None,
+               resume: Resume | None = None) -> Decoded:
+        """:meth:`forward`, with what the recurrence went through (:class:`Decoded`), and
+        optionally ``resume``: robot ``robots[i]`` taken up at step ``resume.begin[i]`` of its
+        route from the state and delay it had after the step before (inference).
+
+        The decoder takes robots longest (remaining) route first, so that at step k the robots
+        still on their route are a prefix, and the edges in step-major order, so that step k's
+        edges are one slice. The GRU cell is ``self.cell`` written out, its input projection
+        of all edges computed at once (the input is the edge and the delay fed back)."""
+        seq = t.seq if robots is None else torch.index_select(t.seq, 0, robots)
+        if resume is not None:  # each robot's route from its own step on
+            width = int(seq.shape[1])
+            at_step = resume.begin[:, None] + torch.arange(width)
+            seq = torch.where(at_step < width, seq.gather(1, at_step.clamp(max=width - 1)), -1)
         lengths = (seq >= 0).sum(1)
         order = torch.argsort(lengths, descending=True, stable=True)
         steps = seq[order].T  # (L, R')
@@ -192,10 +212,15 @@ class EtaModel(nn.Module):
         gate_in = torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)  # (E', 3H)
         w_fed, w_hh = cell.weight_ih[:, hid], cell.weight_hh.T
         w_head, b_head = self.head.weight[0], self.head.bias[0]
-        rob = h[t.floors:] if robots is None else h[t.floors:][robots]
-        state = torch.tanh(self.h0(rob[order]))
+        rob = h[t.floors:] if robots is None else torch.index_select(h[t.floors:], 0, robots)
+        state = torch.tanh(self.h0(rob))
         delay = upd.new_zeros(int(state.shape[0]))
-        values, at = [], 0
+        if resume is not None:
+            later = resume.begin > 0
+            state = torch.where(later[:, None], resume.state, state)
+            delay = torch.where(later, resume.delay, delay)
+        state, delay = state[order], delay[order]
+        values, states, at = [], [], 0
         for n in active:  # robots past their route's end drop off the tail
             if n == 0:
                 break
@@ -206,13 +231,39 @@ class EtaModel(nn.Module):
             state = torch.lerp(c, state[:n], rz[:, hid:])
             delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
             values.append(delay)
+            states.append(state)
             if actual is not None and known is not None:  # IMS: the actual delay goes on
                 delay = torch.where(known[at:at + n], actual[at:at + n], delay)
             at += n
         out = upd.new_zeros(int(t.eta_naive.shape[0]))
+        delays = torch.cat(values) if values else upd.new_zeros(0)
         if values:
-            out = out.index_put((edges,), torch.cat(values))
-        return t.eta_naive + out.double() * DELAY_SCALE
+            out = out.index_put((edges,), delays)
+        return Decoded(t.eta_naive + out.double() * DELAY_SCALE, edges,
+                       torch.cat(states) if states else upd.new_zeros((0, hid)), delays)
+
+
+@dataclass(frozen=True)
+class Resume:
+    """Where :meth:`EtaModel.decode` takes each robot up: its first step to decode (0: from
+    the start), and its GRU state (R', H) and accumulated delay (R',) after the step before
+    (read where ``begin`` > 0)."""
+
+    begin: torch.Tensor
+    state: torch.Tensor
+    delay: torch.Tensor
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """What :meth:`EtaModel.decode` computed: ``out`` the predicted leave time of every eta
+    edge (E,), seconds; ``edges`` the edges it decoded (E',), and after each of them the GRU
+    state (E', H) and the accumulated delay (E',), in model units."""
+
+    out: torch.Tensor
+    edges: torch.Tensor
+    state: torch.Tensor
+    delay: torch.Tensor
 
 
 def mape(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -221,4 +272,4 @@ def mape(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor) -> torch.T
     return ((pred[mask] - y).abs() / y.clamp(min=1e-6)).mean()
 
 
-__all__ = ["DELAY_SCALE", "TIME_SCALE", "EtaModel", "mape"]
+__all__ = ["DELAY_SCALE", "TIME_SCALE", "Decoded", "EtaModel", "Resume", "mape"]

@@ -8,8 +8,10 @@ so the mean load along their route), the robots with a changed edge, and the rob
 cross a floor node whose incoming messages change. So the first candidate is predicted in
 full, and the others, in one batch, recompute just the features at the nodes the two routes
 cross, the HEAT hop at the nodes whose inputs changed and the recurrence of the robots they
-reach, keeping the first candidate's results for the rest. It is the same model, not an
-approximation: tested equal to full passes.
+reach, keeping the first candidate's results for the rest. A robot reached only through a
+floor node is taken up at that node, from the decoder's state the first candidate left there
+(the steps before it read nothing that changed). It is the same model, not an approximation:
+tested equal to full passes.
 
 The first candidate is itself reused: after :meth:`EtaPredictor.commit`, a dispatch whose
 first candidate makes exactly the committed fleet (robots dispatched one after another at the
@@ -20,7 +22,7 @@ turn) starts from the committed predictions, rearranged, instead of a full pass.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -37,7 +39,7 @@ from .graph import (
     to_tensors,
     with_robot,
 )
-from .model import EtaModel
+from .model import Decoded, EtaModel, Resume
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,14 @@ class Prediction:
     naive: npt.NDArray[np.float64]
     decoded: tuple[int, ...]
     base_reused: bool
+    decoded_edges: tuple[int, ...] = ()  # of those robots' eta edges, how many candidate c
+    # decoded (a robot is taken up where its prediction can first change)
+
+
+@dataclass(frozen=True)
+class _Work:
+    robots: int  # decoded
+    edges: int  # of their eta edges, decoded
 
 
 @dataclass(frozen=True)
@@ -58,7 +68,56 @@ class _State:
     graph: EtaGraph
     out: npt.NDArray[np.float64]  # predicted leave time of every eta edge
     view: _View  # its features
-    h: torch.Tensor  # its nodes after the HEAT hop
+    h_floor: torch.Tensor  # its floor nodes after the HEAT hop
+    h_robot: torch.Tensor  # and its robot nodes
+    memory: _Memory  # the decoder's state after every eta edge
+
+
+@dataclass(frozen=True)
+class _Memory:
+    """The decoder's GRU state (E, H) and accumulated delay (E,) after every eta edge of a
+    state, so that another candidate can take a robot up half-way along its route. A
+    candidate's is its reference's with the edges it decoded written over (``patch``), made
+    whole only when needed (the committed candidate: one of k)."""
+
+    state: torch.Tensor
+    delay: torch.Tensor
+    patch: _Patch | None = None
+
+    @classmethod
+    def of(cls, d: Decoded, n_edges: int) -> _Memory:
+        """From what decoded every edge of a graph (a batch of one)."""
+        state = d.state.new_empty((n_edges, int(d.state.shape[1])))
+        delay = d.delay.new_empty(n_edges)
+        state[d.edges] = d.state
+        delay[d.edges] = d.delay
+        return cls(state, delay)
+
+    def whole(self) -> _Memory:
+        """The memory with its patch applied."""
+        p = self.patch
+        if p is None:
+            return self
+        whole = _Memory(self.state.new_empty((p.n_edges, int(self.state.shape[1]))),
+                        self.delay.new_empty(p.n_edges))
+        whole.state[:p.common] = self.state[:p.common]
+        whole.delay[:p.common] = self.delay[:p.common]
+        whole.state[p.edges] = p.state
+        whole.delay[p.edges] = p.delay
+        return whole
+
+
+@dataclass(frozen=True)
+class _Patch:
+    """A candidate's decoder memory against its reference's: both share the first ``common``
+    edges; ``edges`` (local indices, every edge past ``common`` among them) were decoded
+    again, to ``state`` and ``delay``."""
+
+    common: int
+    n_edges: int
+    edges: torch.Tensor
+    state: torch.Tensor
+    delay: torch.Tensor
 
 
 class EtaPredictor:
@@ -98,7 +157,7 @@ class EtaPredictor:
         if ref is None:
             ref, n0 = self._full(graphs[0])
         else:
-            n0 = 0
+            n0 = _Work(0, 0)
         common = len(graph.eta_robot)
         gone = graphs[0].eta_node[common:]  # the first candidate's nodes
         feats = [features_plus(ref.view.eta_attr[:common], g, gone) for g in graphs[1:]]
@@ -106,7 +165,8 @@ class EtaPredictor:
         self._pending = [(s, order) for s, _ in states]
         arrival = np.array([s.out[s.graph.goal_edges()] for s, _ in states])
         naive = np.array([g.eta_naive.astype(np.float64)[g.goal_edges()] for g in graphs])
-        return Prediction(arrival, naive, tuple(n for _, n in states), reused)
+        return Prediction(arrival, naive, tuple(w.robots for _, w in states), reused,
+                          tuple(w.edges for _, w in states))
 
     def _reuse(self, order: npt.NDArray[np.int64] | None, first: EtaGraph) -> _State | None:
         """The committed fleet, in ``order``, if it is exactly ``first`` (the fleet with the
@@ -122,9 +182,9 @@ class EtaPredictor:
 
     def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
                  feats: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
-                 common: int) -> list[tuple[_State, int]]:
+                 common: int) -> list[tuple[_State, _Work]]:
         """Candidates against ``ref`` (the same fleet with the dispatched robot on another
-        route), in one batch: their states and how many robots each decoded."""
+        route), in one batch: their states and what each decoded."""
         if not graphs:
             return []
         k, n_floor, n = len(graphs), ref.graph.floors, graphs[0].robots  # n: with the robot
@@ -133,41 +193,65 @@ class EtaPredictor:
         first_edge = np.cumsum([0] + [len(g.eta_robot) for g in graphs])
         found = [changes(ref.view, v, common, self.model.robot_cols) for v in views]
         robots_at = k * n_floor  # where the batch's robot nodes begin
-        h = ref.h.new_empty((robots_at + k * n, int(ref.h.shape[1])))
+        h = ref.h_floor.new_empty((robots_at + k * n, int(ref.h_floor.shape[1])))
         rows = []
         for g, c in enumerate(found):  # the reference's nodes, then those that changed
-            h[g * n_floor:(g + 1) * n_floor] = ref.h[:n_floor]
+            h[g * n_floor:(g + 1) * n_floor] = ref.h_floor
             at = robots_at + g * n
-            h[at:at + n] = ref.h[n_floor:]
+            h[at:at + n] = ref.h_robot
             rows += [np.flatnonzero(c.floors) + g * n_floor, c.nodes + at]
         decode = np.concatenate([c.decode + g * n for g, c in enumerate(found)])
+        begin = np.concatenate([c.begin for c in found])
+        assert ref.memory.patch is None, "a reference's memory is whole"
         with torch.inference_mode():
             sel = torch.from_numpy(np.concatenate(rows))
             h[sel] = self.model.nodes(t, sel)
-            out = self.model(t, teacher=False, robots=torch.from_numpy(decode), h=h).numpy()
+            robots, steps = torch.from_numpy(decode), torch.from_numpy(begin)
+            later = steps > 0  # taken up half-way: from the reference's memory of the step before
+            before = t.seq[robots[later], steps[later] - 1]
+            before -= torch.from_numpy(first_edge[:-1])[t.graph_of_robot[robots[later]]]
+            state = ref.memory.state.new_zeros((len(decode), int(ref.memory.state.shape[1])))
+            delay = ref.memory.delay.new_zeros(len(decode))
+            state[later] = ref.memory.state[before]
+            delay[later] = ref.memory.delay[before]
+            d = self.model.decode(t, teacher=False, robots=robots, h=h,
+                                  resume=Resume(steps, state, delay))
+        out = d.out.numpy()
+        never = np.iinfo(np.int64).max
         states = []
         for g, (cand, view) in enumerate(zip(graphs, views, strict=True)):
-            mine = out[first_edge[g]:first_edge[g + 1]].copy()
-            keep = np.ones(n, dtype=bool)
-            keep[found[g].decode] = False
-            reuse = keep[cand.eta_robot[:common]]
+            lo, hi = int(first_edge[g]), int(first_edge[g + 1])
+            mine = out[lo:hi].copy()
+            start = np.full(n, never)
+            start[found[g].decode] = found[g].begin
+            reuse = cand.eta_step[:common] < start[cand.eta_robot[:common]]
             mine[:common][reuse] = ref.out[:common][reuse]
             at = robots_at + g * n
-            mine_h = torch.cat([h[g * n_floor:(g + 1) * n_floor], h[at:at + n]])
-            states.append((_State(cand, mine, view, mine_h), len(found[g].decode)))
+            ours = (d.edges >= lo) & (d.edges < hi)
+            patch = _Patch(common, hi - lo, d.edges[ours] - lo, d.state[ours], d.delay[ours])
+            memory = _Memory(ref.memory.state, ref.memory.delay, patch)
+            states.append((_State(cand, mine, view, h[g * n_floor:(g + 1) * n_floor],
+                                  h[at:at + n], memory),
+                           _Work(len(found[g].decode), int(ours.sum()))))
         return states
 
-    def _full(self, graph: EtaGraph) -> tuple[_State, int]:
+    def _full(self, graph: EtaGraph) -> tuple[_State, _Work]:
         t = to_tensors([graph])
         with torch.inference_mode():
             h = self.model.nodes(t)
-            out = self.model(t, teacher=False, h=h).numpy()
-        return _State(graph, out, _View.of(t, 0, [graph]), h), graph.robots
+            d = self.model.decode(t, teacher=False, h=h)
+        memory = _Memory.of(d, len(graph.eta_robot))
+        return (_State(graph, d.out.numpy(), _View.of(t, 0, [graph]), h[:graph.floors],
+                       h[graph.floors:], memory),
+                _Work(graph.robots, len(graph.eta_robot)))
 
     def commit(self, index: int) -> None:
         """Candidate ``index`` of the last prediction was dispatched: its fleet is the base of
         the next prediction if nothing else changes in between."""
-        self._base = self._pending[index] if 0 <= index < len(self._pending) else None
+        self._base = None
+        if 0 <= index < len(self._pending):
+            state, order = self._pending[index]
+            self._base = (replace(state, memory=state.memory.whole()), order)
         self._pending = []
 
 
@@ -183,10 +267,14 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     robot = np.repeat(np.arange(len(order)), c)
     graph = EtaGraph(g.floor_x, g.assoc, g.robot_prio[order], robot, g.eta_node[perm],
                      g.eta_step[perm], g.eta_dur[perm], g.eta_naive[perm], fleet=g.fleet)
-    view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], v.floors)
+    view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], g.eta_step[perm],
+                 v.floors)
     idx = torch.from_numpy(order)
-    h = torch.cat([state.h[:g.floors], state.h[g.floors:][idx]])
-    return _State(graph, state.out[perm], view, h)
+    memory = state.memory.whole()
+    at = torch.from_numpy(perm)
+    return _State(graph, state.out[perm], view, state.h_floor,
+                  torch.index_select(state.h_robot, 0, idx),
+                  _Memory(torch.index_select(memory.state, 0, at), memory.delay[at]))
 
 
 def _same(a: EtaGraph, b: EtaGraph) -> bool:
@@ -205,6 +293,7 @@ class _View:
     eta_attr: npt.NDArray[np.float32]
     eta_robot: npt.NDArray[np.int64]  # local robot index
     eta_node: npt.NDArray[np.int64]  # local floor index
+    eta_step: npt.NDArray[np.int64]  # position on the robot's route
     floors: int
 
     @classmethod
@@ -216,17 +305,20 @@ class _View:
         e1 = e0 + len(graph.eta_robot)
         return cls(t.x_robot[r0:r0 + graph.robots].numpy(), t.eta_attr[e0:e1].numpy(),
                    t.eta_robot[e0:e1].numpy() - r0, t.eta_node[e0:e1].numpy() - f0,
-                   graph.floors)
+                   graph.eta_step, graph.floors)
 
 
 @dataclass(frozen=True)
 class Changes:
     """What one candidate changes against the reference (indices local to its graph):
-    the floor nodes and robot nodes whose HEAT output changes, and the robots to decode."""
+    the floor nodes and robot nodes whose HEAT output changes, the robots to decode and, for
+    each of them, the first step of its route whose prediction can change (before it, the
+    reference's recurrence holds)."""
 
     floors: npt.NDArray[np.bool_]
     nodes: npt.NDArray[np.int64]
     decode: npt.NDArray[np.int64]
+    begin: npt.NDArray[np.int64]
 
 
 def changes(ref: _View, cand: _View, common: int,
@@ -235,8 +327,9 @@ def changes(ref: _View, cand: _View, common: int,
     dispatched one or with it on another route): a robot's HEAT output changes with its
     features or its edges (their reverse messages), a floor node's with the messages into it
     (from a robot whose features changed, along a changed edge, or from the dispatched robot,
-    on either route); a robot's prediction changes if its output or a floor node on its route
-    does. ``robot_cols``: the robot features the model reads (default all)."""
+    on either route); a robot's prediction changes if its output does (from its first step),
+    or from the first floor node on its route whose output does. ``robot_cols``: the robot
+    features the model reads (default all)."""
     n = len(cand.x_robot) - 1
     x_changed = np.ones(n + 1, dtype=bool)  # the dispatched robot (last) changed
     cols = slice(None) if robot_cols is None else list(robot_cols)
@@ -251,9 +344,12 @@ def changes(ref: _View, cand: _View, common: int,
     rob, node = cand.eta_robot[:common], cand.eta_node[:common]
     own = x_changed.copy()
     own[rob[attr_changed]] = True  # their own edge (and its reverse message) changed
-    decode = own.copy()
-    decode[rob[floors[node]]] = True  # they cross a floor node with changed messages
-    return Changes(floors, np.flatnonzero(own), np.flatnonzero(decode))
+    never = np.iinfo(np.int64).max
+    begin = np.where(own, 0, never)
+    hit = np.flatnonzero(floors[node])  # they cross a floor node with changed messages
+    np.minimum.at(begin, rob[hit], cand.eta_step[hit])
+    decode = np.flatnonzero(begin < never)
+    return Changes(floors, np.flatnonzero(own), decode, begin[decode])
 
 
 __all__ = ["Changes", "EtaPredictor", "Prediction", "changes"]

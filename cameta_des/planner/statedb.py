@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..engine.robot import ARRIVED
+from ..routing import Leg
 
 if TYPE_CHECKING:
     from ..engine.world import World
@@ -35,7 +36,7 @@ class Snapshot:
 
     now: float
     robots: npt.NDArray[np.int64]  # ids of the robots on a route
-    legs: tuple[Remaining, ...]
+    legs: tuple[Leg, ...]  # a committed route itself where nothing of it is behind
     deadlines: npt.NDArray[np.float64]  # absolute time each must reach its current goal by
 
     def __len__(self) -> int:
@@ -54,14 +55,16 @@ class StateDB:
         moment) count on their shortest routes."""
         w = self.world
         now, speed = w.env.now, 1.0 / w.inv_speed
-        ids, legs, tc = [], [], []
+        ids: list[int] = []
+        legs: list[Leg] = []
+        tc: list[float] = []
         for r in w.robots:
             if r.id == exclude:
                 continue
             pending = w.pending.get(r.id)
             if pending is not None:
                 planned, deadline = pending
-                legs.append(Remaining(planned.nodes, planned.node_cost))
+                legs.append(planned)
                 ids.append(r.id)
                 tc.append(deadline)
                 continue
@@ -70,8 +73,11 @@ class StateDB:
                 continue
             i = r.i
             spent = (now - r.entered) * speed  # cell lengths of the current node behind it
-            first = max(0.0, route.node_cost[i] - spent)
-            legs.append(Remaining(route.nodes[i:], (first, *route.node_cost[i + 1:])))
+            if i == 0 and spent <= 0.0:
+                legs.append(route)
+            else:
+                first = max(0.0, route.node_cost[i] - spent)
+                legs.append(Remaining(route.nodes[i:], (first, *route.node_cost[i + 1:])))
             ids.append(r.id)
             tc.append(r.deadline - r.after_s)  # the current leg's share of the deadline
         return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs),
