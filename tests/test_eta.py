@@ -144,6 +144,23 @@ def test_model_shapes_and_batching(sample: object, tmp_path: Path) -> None:
     assert (single[0] >= naive - 1e-4).all()  # predicted delays are never negative
 
 
+def test_edges_sorted_by_destination_as_a_stable_sort(sample: object) -> None:
+    """HEAT's CSR order: every edge of a batch by destination, ties in edge order; radix on
+    16-bit keys, robots taken as they come when in order, a full sort otherwise."""
+    from cameta_des.eta.graph import _by_destination
+
+    t = to_tensors([sample, sample])  # type: ignore[list-item]
+    assert torch.equal(t.csr_order, torch.argsort(t.edge_index[1], stable=True))
+    rng = np.random.default_rng(0)
+    for n_floor in (300, 70_000):  # the 16-bit radix and the wide keys
+        to_floor = rng.integers(0, n_floor, 5000)
+        to_robot = rng.integers(0, 40, 3000)  # out of order
+        for robots in (to_robot, np.sort(to_robot)):
+            dst = np.concatenate([to_floor, robots + n_floor])
+            expected = np.argsort(dst, kind="stable")
+            assert np.array_equal(_by_destination(to_floor, robots, n_floor), expected)
+
+
 def test_fast_inference_is_the_trained_model(sample: object) -> None:
     """Inference computes HEAT per node (CSR products) and the GRU written out, longest route
     first; training runs PyG's HEATConv. Both must be the same function, and the decoder the

@@ -314,6 +314,23 @@ def features_plus(base_attr: npt.NDArray[np.float32], graph: EtaGraph,
     return attr, robot_features(graph, load)
 
 
+def _by_destination(to_floor: npt.NDArray[np.int64], to_robot: npt.NDArray[np.int64],
+                    n_floor: int) -> npt.NDArray[np.int64]:
+    """The stable sort of the joint graph's edges by destination: first the edges into floor
+    nodes (association and eta: ``to_floor``, floors below ``n_floor``), then the reverse
+    edges into robot nodes (``to_robot``, robot indices), which come in robot order (as
+    built); a radix sort on 16-bit keys where the floors fit in them."""
+    if n_floor < 1 << 16:
+        floor_order = np.argsort(to_floor.astype(np.uint16), kind="stable")
+    else:
+        floor_order = np.argsort(to_floor, kind="stable")
+    if np.all(to_robot[1:] >= to_robot[:-1]):
+        robot_order = np.arange(len(to_robot))
+    else:
+        robot_order = np.argsort(to_robot, kind="stable")
+    return np.concatenate([floor_order, robot_order + len(to_floor)]).astype(np.int64)
+
+
 def to_tensors(graphs: Sequence[EtaGraph],
                given: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]
                | None = None) -> Tensors:
@@ -338,9 +355,11 @@ def to_tensors(graphs: Sequence[EtaGraph],
         f_off += graph.floors
         r_off += graph.robots
     n_floor, n_robot = f_off, r_off
-    assoc = torch.from_numpy(np.concatenate(ai, axis=1))
-    eta_robot = torch.from_numpy(np.concatenate(er))
-    eta_node = torch.from_numpy(np.concatenate(en))
+    assoc_np, eta_robot_np, eta_node_np = (np.concatenate(ai, axis=1), np.concatenate(er),
+                                           np.concatenate(en))
+    assoc = torch.from_numpy(assoc_np)
+    eta_robot = torch.from_numpy(eta_robot_np)
+    eta_node = torch.from_numpy(eta_node_np)
     steps = torch.from_numpy(np.concatenate(es))
     robot_ids = eta_robot + n_floor
     edge_index = torch.cat([assoc, torch.stack([robot_ids, eta_node]),
@@ -354,7 +373,8 @@ def to_tensors(graphs: Sequence[EtaGraph],
     length = int(steps.max()) + 1 if n_eta else 0
     seq = torch.full((n_robot, length), -1, dtype=torch.long)
     seq[eta_robot, steps] = torch.arange(n_eta)
-    order = torch.argsort(edge_index[1], stable=True)
+    order = torch.from_numpy(_by_destination(np.concatenate([assoc_np[1], eta_node_np]),
+                                             eta_robot_np, n_floor))
     crow = torch.zeros(n_floor + n_robot + 1, dtype=torch.long)
     crow[1:] = torch.bincount(edge_index[1], minlength=n_floor + n_robot).cumsum(0)
     return Tensors(

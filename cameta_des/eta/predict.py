@@ -102,22 +102,24 @@ class _Memory:
                         self.delay.new_empty(p.n_edges))
         whole.state[:p.common] = self.state[:p.common]
         whole.delay[:p.common] = self.delay[:p.common]
-        whole.state[p.edges] = p.state
-        whole.delay[p.edges] = p.delay
+        d = p.decoded
+        ours = (d.edges >= p.first) & (d.edges < p.first + p.n_edges)
+        whole.state[d.edges[ours] - p.first] = d.state[ours]
+        whole.delay[d.edges[ours] - p.first] = d.delay[ours]
         return whole
 
 
 @dataclass(frozen=True)
 class _Patch:
     """A candidate's decoder memory against its reference's: both share the first ``common``
-    edges; ``edges`` (local indices, every edge past ``common`` among them) were decoded
-    again, to ``state`` and ``delay``."""
+    of its ``n_edges`` edges; those of its edges that ``decoded`` decoded again (the
+    candidate's edges begin at ``first`` in that batch; every edge past ``common`` among
+    them) are written over."""
 
     common: int
     n_edges: int
-    edges: torch.Tensor
-    state: torch.Tensor
-    delay: torch.Tensor
+    first: int
+    decoded: Decoded
 
 
 class EtaPredictor:
@@ -217,6 +219,8 @@ class EtaPredictor:
             d = self.model.decode(t, teacher=False, robots=robots, h=h,
                                   resume=Resume(steps, state, delay))
         out = d.out.numpy()
+        n_edges = np.bincount(np.searchsorted(first_edge, d.edges.numpy(), side="right") - 1,
+                              minlength=k)
         never = np.iinfo(np.int64).max
         states = []
         for g, (cand, view) in enumerate(zip(graphs, views, strict=True)):
@@ -227,12 +231,10 @@ class EtaPredictor:
             reuse = cand.eta_step[:common] < start[cand.eta_robot[:common]]
             mine[:common][reuse] = ref.out[:common][reuse]
             at = robots_at + g * n
-            ours = (d.edges >= lo) & (d.edges < hi)
-            patch = _Patch(common, hi - lo, d.edges[ours] - lo, d.state[ours], d.delay[ours])
-            memory = _Memory(ref.memory.state, ref.memory.delay, patch)
+            memory = _Memory(ref.memory.state, ref.memory.delay, _Patch(common, hi - lo, lo, d))
             states.append((_State(cand, mine, view, h[g * n_floor:(g + 1) * n_floor],
                                   h[at:at + n], memory),
-                           _Work(len(found[g].decode), int(ours.sum()))))
+                           _Work(len(found[g].decode), int(n_edges[g]))))
         return states
 
     def _full(self, graph: EtaGraph) -> tuple[_State, _Work]:
