@@ -206,12 +206,13 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
         avoid = set(cells[len(cells) * k // 4: len(cells) * k // 4 + 3]) - {cells[0], cells[-1]}
         path = router.path_avoiding(cells[0], cells[-1], avoid)
         cands.append(router.route(path, prep.tiles) if path is not None else routes[0])
-    decoded: tuple[int, ...] = ()
+    work: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
 
     def run(k: int) -> float:
-        nonlocal decoded
+        nonlocal work
         t0 = time.perf_counter()
-        decoded = predictor.predict(routes[1:], prio[1:], cands[:k], prio[0]).decoded
+        got = predictor.predict(routes[1:], prio[1:], cands[:k], prio[0])
+        work = got.decoded, got.decoded_edges
         return (time.perf_counter() - t0) * 1000
 
     run(4)
@@ -219,7 +220,8 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
     k4 = statistics.median(run(4) for _ in range(repeat))
     return {"robots": robots, "eta_edges": sum(len(r.nodes) for r in routes),
             "floor_nodes": prep.tiles.features.shape[0], "k1_ms": round(k1, 1),
-            "k4_ms": round(k4, 1), "k4_robots_decoded": list(decoded),
+            "k4_ms": round(k4, 1), "k4_robots_decoded": list(work[0]),
+            "k4_edges_decoded": list(work[1]),
             "threads": torch.get_num_threads(),
             "model": str(paths[0]) if paths else "untrained"}
 

@@ -144,6 +144,16 @@ def test_bench_sim_json_reports_the_figures() -> None:
     assert figures["transitions"] > 0 and figures["arrived"] == 200
 
 
+def test_bench_eta_json_reports_latency_and_work() -> None:
+    p = cli("bench", "eta", "--robots", "200", "--json")
+    assert p.returncode == 0, p.stderr
+    f = json.loads(p.stdout)
+    assert f["robots"] == 200 and f["k1_ms"] > 0 and f["k4_ms"] > 0
+    # the first candidate is a full pass; the others decode part of it
+    assert f["k4_robots_decoded"][0] == 200 and f["k4_edges_decoded"][0] == f["eta_edges"]
+    assert all(e <= f["eta_edges"] for e in f["k4_edges_decoded"][1:])
+
+
 def test_bench_planner_json_reports_plan_time_and_latency() -> None:
     p = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "congestion",
             "--json")

@@ -93,7 +93,8 @@ class CrowdPredictor:
             others = naive_others + 10.0 * shared
             arrival.append(np.append(others, sum(c.node_cost) + 10.0 * shared.sum()))
             naive.append(np.append(naive_others, sum(c.node_cost)))
-        return Prediction(np.array(arrival), np.array(naive), (0,) * len(candidates), False)
+        return Prediction(np.array(arrival), np.array(naive), (0,) * len(candidates), False,
+                          (0,) * len(candidates))
 
     def commit(self, index: int) -> None:
         self.commits.append(index)

@@ -53,8 +53,8 @@ class Prediction:
     naive: npt.NDArray[np.float64]
     decoded: tuple[int, ...]
     base_reused: bool
-    decoded_edges: tuple[int, ...] = ()  # of those robots' eta edges, how many candidate c
-    # decoded (a robot is taken up where its prediction can first change)
+    decoded_edges: tuple[int, ...]  # of those robots' eta edges, how many candidate c decoded
+    # (a robot is taken up where its prediction can first change)
 
 
 @dataclass(frozen=True)
