@@ -328,7 +328,8 @@ def _by_destination(to_floor: npt.NDArray[np.int64], to_robot: npt.NDArray[np.in
         robot_order = np.arange(len(to_robot))
     else:
         robot_order = np.argsort(to_robot, kind="stable")
-    return np.concatenate([floor_order, robot_order + len(to_floor)]).astype(np.int64)
+    return np.concatenate([floor_order, robot_order + len(to_floor)]).astype(np.int64,
+                                                                             copy=False)
 
 
 def to_tensors(graphs: Sequence[EtaGraph],

@@ -87,11 +87,8 @@ class _Memory:
     @classmethod
     def of(cls, d: Decoded, n_edges: int) -> _Memory:
         """From what decoded every edge of a graph (a batch of one)."""
-        state = d.state.new_empty((n_edges, int(d.state.shape[1])))
-        delay = d.delay.new_empty(n_edges)
-        state[d.edges] = d.state
-        delay[d.edges] = d.delay
-        return cls(state, delay)
+        empty = cls(d.state.new_empty((0, int(d.state.shape[1]))), d.delay.new_empty(0))
+        return replace(empty, patch=_Patch(0, n_edges, 0, d)).whole()
 
     def whole(self) -> _Memory:
         """The memory with its patch applied."""
