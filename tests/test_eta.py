@@ -307,6 +307,24 @@ def test_tiny_training_lowers_the_loss_and_evaluates(tiny: Path, tmp_path: Path)
     assert again["history"] == card["history"]
 
 
+def test_a_resumed_training_run_ends_as_the_unbroken_run(tiny: Path, tmp_path: Path) -> None:
+    """Stopped after epoch 2 and resumed to 4, a run ends with the weights of a 4-epoch run
+    (each epoch's sample order comes from the seed and the epoch, not from a generator the
+    interruption would restart)."""
+    manifest = read_manifest(tiny)
+    for r in manifest["samples"]:
+        r["split"] = "train" if r is not manifest["samples"][-1] else "val"
+    (tiny / "manifest.json").write_text(json.dumps(manifest))
+    quiet = {"seed": 0, "warmup": 3, "log": lambda s: None}
+    train(tiny, tmp_path / "whole.pt", "dms", epochs=4, **quiet)
+    train(tiny, tmp_path / "broken.pt", "dms", epochs=2, **quiet)
+    train(tiny, tmp_path / "broken.pt", "dms", epochs=4, resume=True, **quiet)
+    whole = torch.load(tmp_path / "whole.pt", weights_only=True)["state_dict"]
+    broken = torch.load(tmp_path / "broken.pt", weights_only=True)["state_dict"]
+    assert whole.keys() == broken.keys()
+    assert all(torch.equal(whole[k], broken[k]) for k in whole)
+
+
 def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
     """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
     over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""

@@ -118,11 +118,12 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         spent = float(st["train_s"])
         log(f"resuming after epoch {first}")
     out.parent.mkdir(parents=True, exist_ok=True)
-    order = list(range(len(train_set)))
-    rng = random.Random(seed)
     for epoch in range(first, epochs):
         t0 = time.time()
-        rng.shuffle(order)
+        # each epoch's order from the seed and the epoch alone: a resumed run goes on exactly
+        # as the run it resumes would have
+        order = list(range(len(train_set)))
+        random.Random(f"{seed}/{epoch}").shuffle(order)
         model.train()
         losses = []
         for n, i in enumerate(order):
