@@ -256,6 +256,9 @@ def train(
     route_load: Annotated[bool, typer.Option(
         help="Give the model each robot's mean load along its route (without it, a candidate "
              "route changes fewer robots' predictions: faster planning).")] = True,
+    arrival_weight: Annotated[float, typer.Option(
+        min=0.0, help="Weight of the arrivals' MAPE added to the loss (every leave time's) "
+                      "in the MAPE epochs.")] = 0.0,
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
@@ -271,7 +274,7 @@ def train(
             bar.update(task, description=label, completed=done, total=total)
 
         card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
-                         progress=step, log=bar.console.print)
+                         arrival_weight=arrival_weight, progress=step, log=bar.console.print)
     final = card["final"] or {}
     typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
                f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")

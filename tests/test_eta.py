@@ -325,6 +325,25 @@ def test_a_resumed_training_run_ends_as_the_unbroken_run(tiny: Path, tmp_path: P
     assert all(torch.equal(whole[k], broken[k]) for k in whole)
 
 
+def test_the_arrival_weight_adds_the_arrivals_to_the_loss(tiny: Path, tmp_path: Path) -> None:
+    """The arrivals the loss weighs are every robot's last edge, and weighing them changes
+    what the MAPE epochs learn (and the card says so)."""
+    from cameta_des.eta.train import _goal_edges
+
+    graph = load_graph(tiny / read_manifest(tiny)["samples"][0]["file"])
+    assert _goal_edges(to_tensors([graph])).tolist() == graph.goal_edges().tolist()
+    quiet = {"seed": 0, "warmup": 3, "log": lambda s: None}
+    plain = train(tiny, tmp_path / "plain.pt", "dms", epochs=4, **quiet)
+    weighed = train(tiny, tmp_path / "weighed.pt", "dms", epochs=4, arrival_weight=2.0, **quiet)
+    assert plain["training"]["arrival_weight"] == 0.0
+    assert weighed["training"]["arrival_weight"] == 2.0
+    a = torch.load(tmp_path / "plain.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp_path / "weighed.pt", weights_only=True)["state_dict"]
+    assert not all(torch.equal(a[k], b[k]) for k in a)
+    huber = [h["train_loss"] for h in weighed["history"][:3]]
+    assert huber == [h["train_loss"] for h in plain["history"][:3]]  # the warm-up is the same
+
+
 def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
     """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
     over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""

@@ -72,6 +72,13 @@ def _load_split(folder: Path, split: str, limit: int | None = None) -> list[Tens
     return out[:limit] if limit else out
 
 
+def _goal_edges(t: Tensors) -> torch.Tensor:
+    """Every robot's last eta edge (its arrival at the goal)."""
+    last = ((t.seq >= 0).sum(1) - 1).clamp(min=0)
+    goal = t.seq.gather(1, last[:, None])[:, 0]
+    return goal[goal >= 0]
+
+
 def evaluate_loss(model: EtaModel, data: list[Tensors]) -> float:
     """Mean MAPE (DMS inference: predictions fed back) over ``data``."""
     model.eval()
@@ -83,10 +90,14 @@ def evaluate_loss(model: EtaModel, data: list[Tensors]) -> float:
 
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
-          route_load: bool = True,
+          route_load: bool = True, arrival_weight: float = 0.0,
           progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Train (or go on training, ``resume``) a model on the dataset in ``data``."""
+    """Train (or go on training, ``resume``) a model on the dataset in ``data``.
+
+    ``arrival_weight``: in the MAPE epochs, the MAPE of the arrivals (each robot's last edge,
+    what ``cameta-des eval`` and the planner's cost read) is added to the loss with this
+    weight, on top of the MAPE of every leave time."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
     random.seed(seed)
@@ -135,6 +146,10 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                 loss = F.smooth_l1_loss(err, torch.zeros_like(err), beta=0.1)
             else:
                 loss = mape(pred, t.label, t.mask)
+                if arrival_weight > 0:
+                    goal = _goal_edges(t)
+                    loss = loss + arrival_weight * mape(pred[goal], t.label[goal],
+                                                        t.mask[goal])
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -155,7 +170,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                     "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                     "history": history, "epoch": epoch + 1, "train_s": spent}, state_path)
         save_model(model, out, {"epochs": epoch + 1})
-    card = _card(out, model, manifest, data, history, spent, epochs, seed, started, warmup)
+    card = _card(out, model, manifest, data, history, spent, epochs, seed, started, warmup,
+                 arrival_weight)
     _curve(out.with_suffix(".png"), history, method)
     return card
 
@@ -184,7 +200,7 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str) -> None:
 
 def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           history: list[dict[str, Any]], spent: float, epochs: int, seed: int,
-          started: float, warmup: int) -> dict[str, Any]:
+          started: float, warmup: int, arrival_weight: float = 0.0) -> dict[str, Any]:
     rows = manifest["samples"]
     by_split = {s: sum(1 for r in rows if r["split"] == s) for s in ("train", "val", "test")}
     card: dict[str, Any] = {
@@ -196,6 +212,7 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
         "training": {"epochs": epochs, "warmup_huber_epochs": warmup, "optimizer": "Adam",
                      "lr": LR,
                      "schedule": f"x{GAMMA} every {STEP_EPOCHS} epochs", "loss": "MAPE",
+                     "arrival_weight": arrival_weight,
                      "batch": "one graph", "seed": seed, "train_s": round(spent, 1),
                      "machine": f"{platform.machine()} CPU, torch {torch.__version__}",
                      "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -212,7 +229,8 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           f"fleets {manifest['fleets']}, noise {manifest['noise']}; samples {by_split}, "
           "split by map)",
           f"- training: {len(history)} epochs, Adam lr {LR} ×{GAMMA} every {STEP_EPOCHS}, "
-          f"MAPE loss, one graph a step, {spent / 60:.1f} min on {card['training']['machine']}",
+          f"MAPE loss{f' (+ {arrival_weight:g} x the arrivals MAPE)' if arrival_weight else ''}, "
+          f"one graph a step, {spent / 60:.1f} min on {card['training']['machine']}",
           f"- first {warmup} epochs Huber on the delays, then MAPE (see `train.py`); "
           f"last epoch: train loss {last.get('train_loss', float('nan')):.4f}, "
           f"validation MAPE (DMS) {100 * last.get('val_mape', float('nan')):.2f} %",
