@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -283,12 +284,17 @@ def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
     assert not (tmp_path / "d").exists()  # nothing simulated
 
 
-def test_tiny_training_lowers_the_loss_and_evaluates(tiny: Path, tmp_path: Path) -> None:
-    # every sample trains (a tiny dataset may put none in "val")
-    manifest = read_manifest(tiny)
+def _all_train_but_last(data: Path) -> dict[str, Any]:
+    """Every sample of ``data`` trains but the last (a tiny dataset may put none in "val")."""
+    manifest = read_manifest(data)
     for r in manifest["samples"]:
         r["split"] = "train" if r is not manifest["samples"][-1] else "val"
-    (tiny / "manifest.json").write_text(json.dumps(manifest))
+    (data / "manifest.json").write_text(json.dumps(manifest))
+    return manifest
+
+
+def test_tiny_training_lowers_the_loss_and_evaluates(tiny: Path, tmp_path: Path) -> None:
+    manifest = _all_train_but_last(tiny)
     out = tmp_path / "tiny.pt"
     card = train(tiny, out, "dms", epochs=6, seed=0, warmup=3, log=lambda s: None)
     huber = [h["train_loss"] for h in card["history"] if h["loss"] == "huber"]
@@ -311,10 +317,7 @@ def test_a_resumed_training_run_ends_as_the_unbroken_run(tiny: Path, tmp_path: P
     """Stopped after epoch 2 and resumed to 4, a run ends with the weights of a 4-epoch run
     (each epoch's sample order comes from the seed and the epoch, not from a generator the
     interruption would restart)."""
-    manifest = read_manifest(tiny)
-    for r in manifest["samples"]:
-        r["split"] = "train" if r is not manifest["samples"][-1] else "val"
-    (tiny / "manifest.json").write_text(json.dumps(manifest))
+    _all_train_but_last(tiny)
     quiet = {"seed": 0, "warmup": 3, "log": lambda s: None}
     train(tiny, tmp_path / "whole.pt", "dms", epochs=4, **quiet)
     train(tiny, tmp_path / "broken.pt", "dms", epochs=2, **quiet)
@@ -337,6 +340,7 @@ def test_the_arrival_weight_adds_the_arrivals_to_the_loss(tiny: Path, tmp_path: 
     weighed = train(tiny, tmp_path / "weighed.pt", "dms", epochs=4, arrival_weight=2.0, **quiet)
     assert plain["training"]["arrival_weight"] == 0.0
     assert weighed["training"]["arrival_weight"] == 2.0
+    assert [h["arrival_weight"] for h in weighed["history"]] == [0.0, 0.0, 0.0, 2.0]
     a = torch.load(tmp_path / "plain.pt", weights_only=True)["state_dict"]
     b = torch.load(tmp_path / "weighed.pt", weights_only=True)["state_dict"]
     assert not all(torch.equal(a[k], b[k]) for k in a)

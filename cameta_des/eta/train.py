@@ -161,6 +161,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         val = evaluate_loss(model, val_set)
         spent += time.time() - t0
         history.append({"epoch": epoch + 1, "loss": "huber" if epoch < warmup else "mape",
+                        "arrival_weight": 0.0 if epoch < warmup else arrival_weight,
                         "train_loss": float(np.mean(losses)),
                         "val_mape": val, "lr": float(opt.param_groups[0]["lr"]),
                         "seconds": time.time() - t0})
