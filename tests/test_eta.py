@@ -172,12 +172,15 @@ def test_fast_inference_is_the_trained_model(sample: object) -> None:
     with torch.no_grad():  # some nodes alone, as the predictor asks
         rows = torch.tensor([0, 3, t.floors + 2, t.floors])
         assert torch.allclose(model.eval().nodes(t, rows), model.nodes(t)[rows], atol=1e-5)
-    x = torch.cat([model.enc_floor(t.x_floor), model.enc_robot(t.x_robot)])
+    x = model.encode(t)
     n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
     attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr, t.eta_attr])
     with torch.no_grad():
         reference = model.conv(x, t.edge_index, t.node_type, t.edge_type, attr)
-        assert torch.allclose(model.heat(x, t), reference, atol=1e-4)
+        assert torch.allclose(model.heat(t, model.node_terms(t)), reference, atol=1e-4)
+        rows = torch.tensor([1, 2, t.floors + 1])  # a node's terms are its own
+        assert torch.allclose(model.node_terms(t, rows).msg, model.node_terms(t).msg[rows],
+                              atol=1e-6)
         model.train()
         trained = model(t, teacher=False)
         model.eval()

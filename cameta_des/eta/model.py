@@ -78,27 +78,61 @@ class EtaModel(nn.Module):
         h = self.nodes(t)
         return self.edges(t, h, edges), h[t.floors:]
 
-    def nodes(self, t: Tensors, rows: torch.Tensor | None = None) -> torch.Tensor:
+    def nodes(self, t: Tensors, rows: torch.Tensor | None = None,
+              terms: NodeTerms | None = None) -> torch.Tensor:
         """Every node after the encoders and one HEAT hop, (F + R, 3H); with ``rows`` (node
-        indices, inference only), just those nodes."""
-        x_robot = t.x_robot if self.route_load else t.x_robot[:, self.robot_cols]
-        x = torch.cat([self.enc_floor(t.x_floor), self.enc_robot(x_robot)])
-        if rows is not None:
-            return F.elu(self.heat(x, t, rows))
+        indices, inference only), just those nodes; ``terms``: :meth:`node_terms` of ``t``,
+        if the caller has them."""
         if self.training:  # PyG's layer (the reference; the same parameters as the fast path)
             n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
             edge_attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr,
                                    t.eta_attr])
+            x = self.encode(t)
             return F.elu(self.conv(x, t.edge_index, t.node_type, t.edge_type, edge_attr))
-        return F.elu(self.heat(x, t))
+        return F.elu(self.heat(t, terms if terms is not None else self.node_terms(t), rows))
 
-    def edges(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor | None = None
-              ) -> torch.Tensor:
+    def encode(self, t: Tensors, floors: torch.Tensor | None = None,
+               robots: torch.Tensor | None = None) -> torch.Tensor:
+        """The node encoders, (F + R, H): every node, or the floor nodes ``floors`` then the
+        robots ``robots`` (indices among each)."""
+        x_floor, x_robot = t.x_floor, t.x_robot
+        if not self.route_load:
+            x_robot = x_robot[:, self.robot_cols]
+        if floors is not None and robots is not None:
+            x_floor, x_robot = x_floor[floors], x_robot[robots]
+        return torch.cat([self.enc_floor(x_floor), self.enc_robot(x_robot)])
+
+    def node_terms(self, t: Tensors, rows: torch.Tensor | None = None) -> NodeTerms:
+        """What HEAT computes of each node alone (:class:`NodeTerms`), for every node or for
+        ``rows`` (sorted node indices): a node's terms depend on its own features only."""
+        n_floor = t.floors
+        if rows is None:
+            x, floor = self.encode(t), n_floor
+        else:
+            floor = int(torch.searchsorted(rows, n_floor))
+            x = self.encode(t, rows[:floor], rows[floor:] - n_floor)
+        conv, hid = self.conv, self.hidden
+        lin, wa = conv.hetero_lin, conv.att.weight
+        xp = torch.cat([x[:floor] @ lin.weight[FLOOR] + lin.bias[FLOOR],
+                        x[floor:] @ lin.weight[ROBOT] + lin.bias[ROBOT]])
+        return NodeTerms(xp, xp @ wa[:, :hid].T, xp @ wa[:, hid:2 * hid].T,
+                         xp @ conv.lin.weight[:, :hid].T)
+
+    def updater_parts(self, h: torch.Tensor, floors: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The edge updater's product of each node's HEAT output ``h`` (the first ``floors``
+        rows floor nodes, the rest robots): (floors, H) and (robots, H)."""
+        w, hid, wide = self.updater.weight, self.hidden, self.heads * self.hidden
+        return h[:floors] @ w[:, hid + wide:].T, h[floors:] @ w[:, hid:hid + wide].T
+
+    def edges(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor | None = None,
+              parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """The edge updater on [eta edge, its robot, its floor node] (factored: a product per
         part, the eta edge's encoder's last layer and the updater's part for it folded into
-        one), for ``edges`` (default all), (E', H)."""
+        one), for ``edges`` (default all), (E', H); ``parts``: :meth:`updater_parts` of
+        ``h``, if the caller has them."""
         w = self.updater.weight
-        hid, wide = self.hidden, self.heads * self.hidden
+        hid = self.hidden
+        up_floor, up_robot = parts if parts is not None else self.updater_parts(h, t.floors)
         attr, rob, node = t.eta_attr, t.eta_robot, t.eta_node
         if edges is not None:
             pick = torch.index_select
@@ -108,35 +142,29 @@ class EtaModel(nn.Module):
         w_eta = w[:, :hid]
         bias = torch.addmv(self.updater.bias, w_eta, last.bias)
         upd = torch.addmm(bias, F.relu(first(attr)), (w_eta @ last.weight).T)
-        upd += torch.index_select(h[t.floors:] @ w[:, hid:hid + wide].T, 0, rob)
-        upd += torch.index_select(h[:t.floors] @ w[:, hid + wide:].T, 0, node)
+        upd += torch.index_select(up_robot, 0, rob)
+        upd += torch.index_select(up_floor, 0, node)
         return F.relu(upd)
 
-    def heat(self, x: torch.Tensor, t: Tensors, rows: torch.Tensor | None = None
+    def heat(self, t: Tensors, terms: NodeTerms, rows: torch.Tensor | None = None
              ) -> torch.Tensor:
         """``self.conv(x, ...)`` computed per node where PyG computes per edge (for the
-        destination nodes ``rows``, default all). The attention logit and the message of an
-        edge are sums of a term of its source, one of its destination and one of the edge, so
-        the wide per-edge concatenations become node-sized products, and the weighted sums of
+        destination nodes ``rows``, default all; ``terms``: :meth:`node_terms` of every
+        node). The attention logit and the message of an edge are sums of a term of its
+        source, one of its destination and one of the edge, so the wide per-edge
+        concatenations become node-sized products (the node terms), and the weighted sums of
         messages become one sparse (CSR) product per head. Equal to PyG's output up to float
         rounding (tested); 3x faster."""
         conv, heads, hid = self.conv, self.heads, self.hidden
-        n_floor, n_eta, n = t.floors, int(t.eta_attr.shape[0]), int(x.shape[0])
-        lin, slope = conv.hetero_lin, conv.negative_slope
-        xp = torch.cat([x[:n_floor] @ lin.weight[FLOOR] + lin.bias[FLOOR],
-                        x[n_floor:] @ lin.weight[ROBOT] + lin.bias[ROBOT]])
+        n_eta, n = int(t.eta_attr.shape[0]), int(terms.xp.shape[0])
+        slope = conv.negative_slope
         wa = conv.att.weight  # (heads, 2H + type emb + attr emb) over [x_i, x_j, type, attr]
         n_type = conv.edge_type_emb.weight.shape[1]
         a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
-        emb = F.leaky_relu(conv.edge_attr_emb(t.eta_attr), slope)  # (E, 16)
-        n_assoc = int(t.edge_index.shape[1]) - 2 * n_eta
-        emb_all = torch.cat([emb.new_zeros((n_assoc, emb.shape[1])), emb, emb])
-        a_attr = emb @ wa[:, 2 * hid + n_type:].T
-        a_edge = torch.cat([a_attr.new_zeros((n_assoc, heads)), a_attr, a_attr])
         crow = t.csr_crow  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
         if rows is None:
             order, src, dst, kind = t.csr_order, t.csr_src, t.csr_dst, t.csr_type
-            dst_row, targets = dst, xp
+            dst_row, targets = dst, terms.xp
         else:  # the edges into ``rows``, in CSR order, and each one's row
             count = crow[rows + 1] - crow[rows]
             crow = torch.zeros(len(rows) + 1, dtype=torch.long)
@@ -145,28 +173,34 @@ class EtaModel(nn.Module):
             pos = torch.arange(int(crow[-1])) + first
             order, src, kind = t.csr_order[pos], t.csr_src[pos], t.csr_type[pos]
             dst_row = torch.repeat_interleave(torch.arange(len(rows)), count)
-            dst, targets = rows[dst_row], xp[rows]
+            dst, targets = rows[dst_row], terms.xp[rows]
+        # the edge attributes' embedding, of the edges used, in CSR order (association edges
+        # have none: zero; an eta edge and its reverse share their eta edge's)
+        n_assoc = int(t.edge_index.shape[1]) - 2 * n_eta
+        is_eta = order >= n_assoc
+        eta = torch.where(is_eta, (order - n_assoc) % max(n_eta, 1), 0)
+        emb = F.leaky_relu(conv.edge_attr_emb(torch.index_select(t.eta_attr, 0, eta)), slope)
+        emb = emb * is_eta[:, None].to(emb.dtype)
         pick = torch.index_select
-        logit = F.leaky_relu(pick(xp @ wa[:, :hid].T, 0, dst)
-                             + pick(xp @ wa[:, hid:2 * hid].T, 0, src)
-                             + pick(a_type, 0, kind) + pick(a_edge, 0, order), slope)
+        logit = F.leaky_relu(pick(terms.att_dst, 0, dst) + pick(terms.att_src, 0, src)
+                             + pick(a_type, 0, kind) + emb @ wa[:, 2 * hid + n_type:].T, slope)
         m = int(targets.shape[0])
         alpha = pyg_softmax(logit, dst_row, num_nodes=m)  # (edges, heads), in CSR order
         # softmax weights add up to 1 at every node with an edge in (all of them: floors
         # have self-loops, robots their route), so the message bias comes once
-        has_in = (crow[1:] > crow[:-1]).to(x.dtype)[:, None]
+        has_in = (crow[1:] > crow[:-1]).to(targets.dtype)[:, None]
         wl = conv.lin.weight  # the message: lin([x_j, attr emb])
-        proj = xp @ wl[:, :hid].T
         root = targets + has_in * conv.lin.bias
+        at = torch.arange(int(order.shape[0]))  # the edges used, as columns
         out = []
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
             for k in range(heads):
                 a = alpha[:, k].contiguous()
                 by_src = torch.sparse_csr_tensor(crow, src, a, (m, n), check_invariants=False)
-                by_edge = torch.sparse_csr_tensor(crow, order, a, (m, int(emb_all.shape[0])),
+                by_edge = torch.sparse_csr_tensor(crow, at, a, (m, int(at.shape[0])),
                                                   check_invariants=False)
-                out.append(by_src @ proj + (by_edge @ emb_all) @ wl[:, hid:].T + root)
+                out.append(by_src @ terms.msg + (by_edge @ emb) @ wl[:, hid:].T + root)
         return torch.stack(out, 1).view(m, heads * hid)
 
     def forward(self, t: Tensors, teacher: bool | None = None,
@@ -180,10 +214,12 @@ class EtaModel(nn.Module):
 
     def decode(self, t: Tensors, teacher: bool | None = None,
                robots: torch.Tensor | None = None, h: torch.Tensor | None = None,
-               resume: Resume | None = None) -> Decoded:
+               resume: Resume | None = None,
+               parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> Decoded:
         """:meth:`forward`, with what the recurrence went through (:class:`Decoded`), and
         optionally ``resume``: robot ``robots[i]`` taken up at step ``resume.begin[i]`` of its
-        route from the state and delay it had after the step before (inference).
+        route from the state and delay it had after the step before (inference); ``parts``:
+        :meth:`updater_parts` of ``h``, if the caller has them.
 
         The decoder takes robots longest (remaining) route first, so that at step k the robots
         still on their route are a prefix, and the edges in step-major order, so that step k's
@@ -202,7 +238,7 @@ class EtaModel(nn.Module):
         active = (count.flip(0).cumsum(0).flip(0)[1:]).tolist()  # robots with > k nodes
         if h is None:
             h = self.nodes(t)
-        upd = self.edges(t, h, edges)
+        upd = self.edges(t, h, edges, parts)
         use_actual = (self.method == "ims" and self.training) if teacher is None else teacher
         actual = known = None
         if use_actual and t.label is not None and t.mask is not None:
@@ -244,6 +280,39 @@ class EtaModel(nn.Module):
 
 
 @dataclass(frozen=True)
+class NodeTerms:
+    """What HEAT computes of each node alone (N nodes, inference): its projection ``xp``
+    (N, H), its attention terms as an edge's destination and as its source (N, heads), and
+    the message it sends (N, H). Each row depends on that node's features only, so rows
+    can be kept, gathered and joined as the nodes are."""
+
+    xp: torch.Tensor
+    att_dst: torch.Tensor
+    att_src: torch.Tensor
+    msg: torch.Tensor
+
+    def part(self, lo: int, hi: int) -> NodeTerms:
+        """Rows ``lo:hi`` (views)."""
+        return NodeTerms(self.xp[lo:hi], self.att_dst[lo:hi], self.att_src[lo:hi],
+                         self.msg[lo:hi])
+
+    def rows(self, idx: torch.Tensor) -> NodeTerms:
+        pick = torch.index_select
+        return NodeTerms(pick(self.xp, 0, idx), pick(self.att_dst, 0, idx),
+                         pick(self.att_src, 0, idx), pick(self.msg, 0, idx))
+
+    @staticmethod
+    def cat(parts: list[NodeTerms]) -> NodeTerms:
+        return NodeTerms(*(torch.cat([getattr(p, f) for p in parts])
+                           for f in ("xp", "att_dst", "att_src", "msg")))
+
+    def put(self, idx: torch.Tensor, new: NodeTerms) -> None:
+        """Rows ``idx`` replaced by ``new`` (in place)."""
+        for f in ("xp", "att_dst", "att_src", "msg"):
+            getattr(self, f)[idx] = getattr(new, f)
+
+
+@dataclass(frozen=True)
 class Resume:
     """Where :meth:`EtaModel.decode` takes each robot up: its first step to decode (0: from
     the start), and its GRU state (R', H) and accumulated delay (R',) after the step before
@@ -272,4 +341,4 @@ def mape(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor) -> torch.T
     return ((pred[mask] - y).abs() / y.clamp(min=1e-6)).mean()
 
 
-__all__ = ["DELAY_SCALE", "TIME_SCALE", "Decoded", "EtaModel", "Resume", "mape"]
+__all__ = ["DELAY_SCALE", "TIME_SCALE", "Decoded", "EtaModel", "NodeTerms", "Resume", "mape"]

@@ -39,7 +39,7 @@ from .graph import (
     to_tensors,
     with_robot,
 )
-from .model import Decoded, EtaModel, Resume
+from .model import Decoded, EtaModel, NodeTerms, Resume
 
 
 @dataclass(frozen=True)
@@ -68,9 +68,32 @@ class _State:
     graph: EtaGraph
     out: npt.NDArray[np.float64]  # predicted leave time of every eta edge
     view: _View  # its features
-    h_floor: torch.Tensor  # its floor nodes after the HEAT hop
-    h_robot: torch.Tensor  # and its robot nodes
+    nodes: _Nodes  # what the model computed per node
     memory: _Memory  # the decoder's state after every eta edge
+
+
+@dataclass(frozen=True)
+class _Nodes:
+    """A state's results per node, its floor nodes and its robots apart: HEAT's terms of
+    each node alone, its output after the hop, and the edge updater's product of that
+    output. Another candidate computes them again only where they change."""
+
+    terms_floor: NodeTerms
+    terms_robot: NodeTerms
+    h_floor: torch.Tensor
+    h_robot: torch.Tensor
+    up_floor: torch.Tensor
+    up_robot: torch.Tensor
+
+    @classmethod
+    def of(cls, terms: NodeTerms, h: torch.Tensor, up: tuple[torch.Tensor, torch.Tensor],
+           floors: tuple[int, int], robots: tuple[int, int]) -> _Nodes:
+        """One graph's rows ``floors`` and ``robots`` (``(first, end)``: node rows of a
+        batch; the updater's robot rows count from the batch's first robot)."""
+        (f0, f1), (r0, r1) = floors, robots
+        first_robot = int(up[0].shape[0])
+        return cls(terms.part(f0, f1), terms.part(r0, r1), h[f0:f1], h[r0:r1], up[0][f0:f1],
+                   up[1][r0 - first_robot:r1 - first_robot])
 
 
 @dataclass(frozen=True)
@@ -192,19 +215,26 @@ class EtaPredictor:
         first_edge = np.cumsum([0] + [len(g.eta_robot) for g in graphs])
         found = [changes(ref.view, v, common, self.model.robot_cols) for v in views]
         robots_at = k * n_floor  # where the batch's robot nodes begin
-        h = ref.h_floor.new_empty((robots_at + k * n, int(ref.h_floor.shape[1])))
-        rows = []
-        for g, c in enumerate(found):  # the reference's nodes, then those that changed
-            h[g * n_floor:(g + 1) * n_floor] = ref.h_floor
-            at = robots_at + g * n
-            h[at:at + n] = ref.h_robot
-            rows += [np.flatnonzero(c.floors) + g * n_floor, c.nodes + at]
+        rn = ref.nodes  # the reference's, for every graph; then, computed again, what changed
+        terms = NodeTerms.cat([rn.terms_floor] * k + [rn.terms_robot] * k)
+        h = torch.cat([rn.h_floor] * k + [rn.h_robot] * k)
+        up = torch.cat([rn.up_floor] * k), torch.cat([rn.up_robot] * k)
+        floors = np.concatenate([np.flatnonzero(c.floors) + g * n_floor
+                                 for g, c in enumerate(found)])
+        own = np.concatenate([c.nodes + g * n for g, c in enumerate(found)])
+        feat = np.concatenate([c.features + g * n for g, c in enumerate(found)])
         decode = np.concatenate([c.decode + g * n for g, c in enumerate(found)])
         begin = np.concatenate([c.begin for c in found])
         assert ref.memory.patch is None, "a reference's memory is whole"
         with torch.inference_mode():
-            sel = torch.from_numpy(np.concatenate(rows))
-            h[sel] = self.model.nodes(t, sel)
+            at = torch.from_numpy(feat + robots_at)  # robots whose own features changed
+            terms.put(at, self.model.node_terms(t, at))
+            sel = torch.from_numpy(np.concatenate([floors, own + robots_at]))
+            h_sel = self.model.nodes(t, sel, terms)
+            h[sel] = h_sel
+            new_floor, new_robot = self.model.updater_parts(h_sel, len(floors))
+            up[0][torch.from_numpy(floors)] = new_floor
+            up[1][torch.from_numpy(own)] = new_robot
             robots, steps = torch.from_numpy(decode), torch.from_numpy(begin)
             later = steps > 0  # taken up half-way: from the reference's memory of the step before
             before = t.seq[robots[later], steps[later] - 1]
@@ -214,7 +244,7 @@ class EtaPredictor:
             state[later] = ref.memory.state[before]
             delay[later] = ref.memory.delay[before]
             d = self.model.decode(t, teacher=False, robots=robots, h=h,
-                                  resume=Resume(steps, state, delay))
+                                  resume=Resume(steps, state, delay), parts=up)
         out = d.out.numpy()
         n_edges = np.bincount(np.searchsorted(first_edge, d.edges.numpy(), side="right") - 1,
                               minlength=k)
@@ -227,21 +257,25 @@ class EtaPredictor:
             start[found[g].decode] = found[g].begin
             reuse = cand.eta_step[:common] < start[cand.eta_robot[:common]]
             mine[:common][reuse] = ref.out[:common][reuse]
-            at = robots_at + g * n
+            first = robots_at + g * n
             memory = _Memory(ref.memory.state, ref.memory.delay, _Patch(common, hi - lo, lo, d))
-            states.append((_State(cand, mine, view, h[g * n_floor:(g + 1) * n_floor],
-                                  h[at:at + n], memory),
+            nodes = _Nodes.of(terms, h, up, (g * n_floor, (g + 1) * n_floor),
+                              (first, first + n))
+            states.append((_State(cand, mine, view, nodes, memory),
                            _Work(len(found[g].decode), int(n_edges[g]))))
         return states
 
     def _full(self, graph: EtaGraph) -> tuple[_State, _Work]:
         t = to_tensors([graph])
         with torch.inference_mode():
-            h = self.model.nodes(t)
-            d = self.model.decode(t, teacher=False, h=h)
+            terms = self.model.node_terms(t)
+            h = self.model.nodes(t, terms=terms)
+            up = self.model.updater_parts(h, graph.floors)
+            d = self.model.decode(t, teacher=False, h=h, parts=up)
         memory = _Memory.of(d, len(graph.eta_robot))
-        return (_State(graph, d.out.numpy(), _View.of(t, 0, [graph]), h[:graph.floors],
-                       h[graph.floors:], memory),
+        f = graph.floors
+        nodes = _Nodes.of(terms, h, up, (0, f), (f, f + graph.robots))
+        return (_State(graph, d.out.numpy(), _View.of(t, 0, [graph]), nodes, memory),
                 _Work(graph.robots, len(graph.eta_robot)))
 
     def commit(self, index: int) -> None:
@@ -271,8 +305,11 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     idx = torch.from_numpy(order)
     memory = state.memory.whole()
     at = torch.from_numpy(perm)
-    return _State(graph, state.out[perm], view, state.h_floor,
-                  torch.index_select(state.h_robot, 0, idx),
+    n = state.nodes
+    nodes = replace(n, terms_robot=n.terms_robot.rows(idx),
+                    h_robot=torch.index_select(n.h_robot, 0, idx),
+                    up_robot=torch.index_select(n.up_robot, 0, idx))
+    return _State(graph, state.out[perm], view, nodes,
                   _Memory(torch.index_select(memory.state, 0, at), memory.delay[at]))
 
 
@@ -310,10 +347,11 @@ class _View:
 @dataclass(frozen=True)
 class Changes:
     """What one candidate changes against the reference (indices local to its graph):
-    the floor nodes and robot nodes whose HEAT output changes, the robots to decode and, for
-    each of them, the first step of its route whose prediction can change (before it, the
-    reference's recurrence holds)."""
+    the robots whose own features change, the floor nodes and robot nodes whose HEAT output
+    changes, the robots to decode and, for each of them, the first step of its route whose
+    prediction can change (before it, the reference's recurrence holds)."""
 
+    features: npt.NDArray[np.int64]
     floors: npt.NDArray[np.bool_]
     nodes: npt.NDArray[np.int64]
     decode: npt.NDArray[np.int64]
@@ -348,7 +386,8 @@ def changes(ref: _View, cand: _View, common: int,
     hit = np.flatnonzero(floors[node])  # they cross a floor node with changed messages
     np.minimum.at(begin, rob[hit], cand.eta_step[hit])
     decode = np.flatnonzero(begin < never)
-    return Changes(floors, np.flatnonzero(own), decode, begin[decode])
+    return Changes(np.flatnonzero(x_changed), floors, np.flatnonzero(own), decode,
+                   begin[decode])
 
 
 __all__ = ["Changes", "EtaPredictor", "Prediction", "changes"]
