@@ -389,8 +389,9 @@ def to_tensors(graphs: Sequence[EtaGraph],
         label=torch.from_numpy(np.concatenate(lab)).double() if lab else None,
         mask=torch.from_numpy(np.concatenate(msk)) if msk else None,
         graph_of_robot=torch.from_numpy(np.concatenate(gor)),
-        csr_order=order, csr_crow=crow, csr_src=edge_index[0, order],
-        csr_dst=edge_index[1, order], csr_type=edge_type[order],
+        csr_order=order, csr_crow=crow, csr_src=torch.index_select(edge_index[0], 0, order),
+        csr_dst=torch.index_select(edge_index[1], 0, order),
+        csr_type=torch.index_select(edge_type, 0, order),
     )
 
 

@@ -162,26 +162,28 @@ class EtaModel(nn.Module):
         n_type = conv.edge_type_emb.weight.shape[1]
         a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
         crow = t.csr_crow  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
+        pick = torch.index_select  # (faster than indexing with a tensor)
         if rows is None:
             order, src, dst, kind = t.csr_order, t.csr_src, t.csr_dst, t.csr_type
             dst_row, targets = dst, terms.xp
         else:  # the edges into ``rows``, in CSR order, and each one's row
-            count = crow[rows + 1] - crow[rows]
+            start = pick(crow, 0, rows)
+            count = pick(crow, 0, rows + 1) - start
             crow = torch.zeros(len(rows) + 1, dtype=torch.long)
             crow[1:] = count.cumsum(0)
-            first = torch.repeat_interleave(t.csr_crow[rows] - crow[:-1], count)
+            first = torch.repeat_interleave(start - crow[:-1], count)
             pos = torch.arange(int(crow[-1])) + first
-            order, src, kind = t.csr_order[pos], t.csr_src[pos], t.csr_type[pos]
+            order, src = pick(t.csr_order, 0, pos), pick(t.csr_src, 0, pos)
+            kind = pick(t.csr_type, 0, pos)
             dst_row = torch.repeat_interleave(torch.arange(len(rows)), count)
-            dst, targets = rows[dst_row], terms.xp[rows]
+            dst, targets = pick(rows, 0, dst_row), pick(terms.xp, 0, rows)
         # the edge attributes' embedding, of the edges used, in CSR order (association edges
         # have none: zero; an eta edge and its reverse share their eta edge's)
         n_assoc = int(t.edge_index.shape[1]) - 2 * n_eta
         is_eta = order >= n_assoc
         eta = torch.where(is_eta, (order - n_assoc) % max(n_eta, 1), 0)
-        emb = F.leaky_relu(conv.edge_attr_emb(torch.index_select(t.eta_attr, 0, eta)), slope)
+        emb = F.leaky_relu(conv.edge_attr_emb(pick(t.eta_attr, 0, eta)), slope)
         emb = emb * is_eta[:, None].to(emb.dtype)
-        pick = torch.index_select
         logit = F.leaky_relu(pick(terms.att_dst, 0, dst) + pick(terms.att_src, 0, src)
                              + pick(a_type, 0, kind) + emb @ wa[:, 2 * hid + n_type:].T, slope)
         m = int(targets.shape[0])
@@ -232,7 +234,7 @@ class EtaModel(nn.Module):
             seq = torch.where(at_step < width, seq.gather(1, at_step.clamp(max=width - 1)), -1)
         lengths = (seq >= 0).sum(1)
         order = torch.argsort(lengths, descending=True, stable=True)
-        steps = seq[order].T  # (L, R')
+        steps = torch.index_select(seq, 0, order).T  # (L, R')
         edges = steps[steps >= 0]  # step-major
         count = torch.bincount(lengths, minlength=int(steps.shape[0]) + 1)
         active = (count.flip(0).cumsum(0).flip(0)[1:]).tolist()  # robots with > k nodes
@@ -255,7 +257,7 @@ class EtaModel(nn.Module):
             later = resume.begin > 0
             state = torch.where(later[:, None], resume.state, state)
             delay = torch.where(later, resume.delay, delay)
-        state, delay = state[order], delay[order]
+        state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
         values, states, at = [], [], 0
         for n in active:  # robots past their route's end drop off the tail
             if n == 0:

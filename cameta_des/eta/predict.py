@@ -123,9 +123,10 @@ class _Memory:
         whole.state[:p.common] = self.state[:p.common]
         whole.delay[:p.common] = self.delay[:p.common]
         d = p.decoded
-        ours = (d.edges >= p.first) & (d.edges < p.first + p.n_edges)
-        whole.state[d.edges[ours] - p.first] = d.state[ours]
-        whole.delay[d.edges[ours] - p.first] = d.delay[ours]
+        ours = torch.nonzero((d.edges >= p.first) & (d.edges < p.first + p.n_edges))[:, 0]
+        at = torch.index_select(d.edges, 0, ours) - p.first
+        whole.state.index_copy_(0, at, torch.index_select(d.state, 0, ours))
+        whole.delay.index_copy_(0, at, torch.index_select(d.delay, 0, ours))
         return whole
 
 
@@ -241,8 +242,8 @@ class EtaPredictor:
             before -= torch.from_numpy(first_edge[:-1])[t.graph_of_robot[robots[later]]]
             state = ref.memory.state.new_zeros((len(decode), int(ref.memory.state.shape[1])))
             delay = ref.memory.delay.new_zeros(len(decode))
-            state[later] = ref.memory.state[before]
-            delay[later] = ref.memory.delay[before]
+            state[later] = torch.index_select(ref.memory.state, 0, before)
+            delay[later] = torch.index_select(ref.memory.delay, 0, before)
             d = self.model.decode(t, teacher=False, robots=robots, h=h,
                                   resume=Resume(steps, state, delay), parts=up)
         out = d.out.numpy()
@@ -310,7 +311,8 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
                     h_robot=torch.index_select(n.h_robot, 0, idx),
                     up_robot=torch.index_select(n.up_robot, 0, idx))
     return _State(graph, state.out[perm], view, nodes,
-                  _Memory(torch.index_select(memory.state, 0, at), memory.delay[at]))
+                  _Memory(torch.index_select(memory.state, 0, at),
+                          torch.index_select(memory.delay, 0, at)))
 
 
 def _same(a: EtaGraph, b: EtaGraph) -> bool:
