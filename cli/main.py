@@ -306,10 +306,16 @@ def eval_(
     paths = checkpoint or shipped_models()
     if not paths:
         _fail("no checkpoint given and none ships in the package")
+    if len({p.resolve() for p in paths}) < len(paths):
+        _fail("--checkpoint: a file given twice")
     models = {}
-    for p in paths:
+    for p in paths:  # labelled by method; two of a method by file name, then by path
         m = load_model(p)
-        models[m.method if m.method not in models else f"{m.method}:{p.stem}"] = m
+        label = next((x for x in (m.method, f"{m.method}:{p.stem}", f"{m.method}:{p}")
+                      if x not in models), None)
+        if label is None:
+            _fail(f"--checkpoint {p}: no label for it that another model does not have")
+        models[label] = m
     fleets = _int_list(robots, "--robots")
     if map_file is not None:
         from cameta_des.movingai import load_map

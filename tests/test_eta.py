@@ -420,6 +420,18 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     assert all({"method", "robots", "rmse", "mape", "mae", "n"} <= set(r) for r in rows)
     p = cli("eval", "--checkpoint", str(tmp_path / "nope.pt"), env=env)
     assert p.returncode == 2 and "no such checkpoint" in p.stderr
+    # models of one method and one file name are told apart (by name, then by path)
+    twins = [ckpt, tmp_path / "b" / "m.pt", tmp_path / "c" / "m.pt"]
+    for path in twins[1:]:
+        path.parent.mkdir()
+        save_model(EtaModel(method="ims"), path)
+    p = cli("eval", *(f"--checkpoint={path}" for path in twins), "--maps", "1", "--robots",
+            "120", "--json", env=env)
+    assert p.returncode == 0, p.stderr
+    labels = {r["method"] for r in json.loads(p.stdout)["rows"]}
+    assert labels == {"naive", "ims", "ims:m", f"ims:{twins[2]}"}
+    p = cli("eval", "--checkpoint", str(ckpt), "--checkpoint", str(ckpt), env=env)
+    assert p.returncode == 2 and "a file given twice" in p.stderr
     # smaller held-out maps: the same fleet, denser; a fleet no map has room for is refused
     p = cli("eval", "--checkpoint", str(ckpt), "--maps", "1", "--robots", "120,400",
             "--max-size", "30", "--json", env=env)
