@@ -8,7 +8,7 @@ import sys
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import typer
 
@@ -20,7 +20,7 @@ app.add_typer(bench_app, name="bench")
 EXIT_USER, EXIT_GRIDLOCK, EXIT_INTERNAL = 2, 3, 1
 
 
-def _fail(message: str, code: int = EXIT_USER) -> None:
+def _fail(message: str, code: int = EXIT_USER) -> NoReturn:
     typer.echo(f"cameta-des: {message}", err=True)
     raise typer.Exit(code)
 
