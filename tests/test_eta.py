@@ -3,10 +3,12 @@ dataset -> train -> eval run, and safe checkpoint loading."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -287,6 +289,18 @@ def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
     assert not (tmp_path / "d").exists()  # nothing simulated
 
 
+@contextlib.contextmanager
+def _one_thread() -> Iterator[None]:
+    """Two trainings the same bit for bit need one thread: with two, a parallel sum's order
+    (and so its last bits) varies from run to run."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def _all_train_but_last(data: Path) -> dict[str, Any]:
     """Every sample of ``data`` trains but the last (a tiny dataset may put none in "val")."""
     manifest = read_manifest(data)
@@ -322,9 +336,10 @@ def test_a_resumed_training_run_ends_as_the_unbroken_run(tiny: Path, tmp_path: P
     interruption would restart)."""
     _all_train_but_last(tiny)
     quiet = {"seed": 0, "warmup": 3, "log": lambda s: None}
-    train(tiny, tmp_path / "whole.pt", "dms", epochs=4, **quiet)
-    train(tiny, tmp_path / "broken.pt", "dms", epochs=2, **quiet)
-    train(tiny, tmp_path / "broken.pt", "dms", epochs=4, resume=True, **quiet)
+    with _one_thread():
+        train(tiny, tmp_path / "whole.pt", "dms", epochs=4, **quiet)
+        train(tiny, tmp_path / "broken.pt", "dms", epochs=2, **quiet)
+        train(tiny, tmp_path / "broken.pt", "dms", epochs=4, resume=True, **quiet)
     whole = torch.load(tmp_path / "whole.pt", weights_only=True)["state_dict"]
     broken = torch.load(tmp_path / "broken.pt", weights_only=True)["state_dict"]
     assert whole.keys() == broken.keys()
@@ -339,8 +354,10 @@ def test_the_arrival_weight_adds_the_arrivals_to_the_loss(tiny: Path, tmp_path: 
     graph = load_graph(tiny / read_manifest(tiny)["samples"][0]["file"])
     assert _goal_edges(to_tensors([graph])).tolist() == graph.goal_edges().tolist()
     quiet = {"seed": 0, "warmup": 3, "log": lambda s: None}
-    plain = train(tiny, tmp_path / "plain.pt", "dms", epochs=4, **quiet)
-    weighed = train(tiny, tmp_path / "weighed.pt", "dms", epochs=4, arrival_weight=2.0, **quiet)
+    with _one_thread():
+        plain = train(tiny, tmp_path / "plain.pt", "dms", epochs=4, **quiet)
+        weighed = train(tiny, tmp_path / "weighed.pt", "dms", epochs=4, arrival_weight=2.0,
+                        **quiet)
     assert plain["training"]["arrival_weight"] == 0.0
     assert weighed["training"]["arrival_weight"] == 2.0
     assert [h["arrival_weight"] for h in weighed["history"]] == [0.0, 0.0, 0.0, 2.0]
