@@ -118,21 +118,21 @@ class EtaModel(nn.Module):
         return NodeTerms(xp, xp @ wa[:, :hid].T, xp @ wa[:, hid:2 * hid].T,
                          xp @ conv.lin.weight[:, :hid].T)
 
-    def updater_parts(self, h: torch.Tensor, floors: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def updater_parts(self, h: torch.Tensor, floors: int) -> torch.Tensor:
         """The edge updater's product of each node's HEAT output ``h`` (the first ``floors``
-        rows floor nodes, the rest robots): (floors, H) and (robots, H)."""
+        rows floor nodes, the rest robots), (N, H), row for row."""
         w, hid, wide = self.updater.weight, self.hidden, self.heads * self.hidden
-        return h[:floors] @ w[:, hid + wide:].T, h[floors:] @ w[:, hid:hid + wide].T
+        return torch.cat([h[:floors] @ w[:, hid + wide:].T, h[floors:] @ w[:, hid:hid + wide].T])
 
     def edges(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor | None = None,
-              parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+              parts: torch.Tensor | None = None) -> torch.Tensor:
         """The edge updater on [eta edge, its robot, its floor node] (factored: a product per
         part, the eta edge's encoder's last layer and the updater's part for it folded into
         one), for ``edges`` (default all), (E', H); ``parts``: :meth:`updater_parts` of
         ``h``, if the caller has them."""
         w = self.updater.weight
         hid = self.hidden
-        up_floor, up_robot = parts if parts is not None else self.updater_parts(h, t.floors)
+        up = parts if parts is not None else self.updater_parts(h, t.floors)
         attr, rob, node = t.eta_attr, t.eta_robot, t.eta_node
         if edges is not None:
             pick = torch.index_select
@@ -142,8 +142,8 @@ class EtaModel(nn.Module):
         w_eta = w[:, :hid]
         bias = torch.addmv(self.updater.bias, w_eta, last.bias)
         upd = torch.addmm(bias, F.relu(first(attr)), (w_eta @ last.weight).T)
-        upd += torch.index_select(up_robot, 0, rob)
-        upd += torch.index_select(up_floor, 0, node)
+        upd += torch.index_select(up[t.floors:], 0, rob)
+        upd += torch.index_select(up, 0, node)
         return F.relu(upd)
 
     def heat(self, t: Tensors, terms: NodeTerms, rows: torch.Tensor | None = None
@@ -217,7 +217,7 @@ class EtaModel(nn.Module):
     def decode(self, t: Tensors, teacher: bool | None = None,
                robots: torch.Tensor | None = None, h: torch.Tensor | None = None,
                resume: Resume | None = None,
-               parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> Decoded:
+               parts: torch.Tensor | None = None) -> Decoded:
         """:meth:`forward`, with what the recurrence went through (:class:`Decoded`), and
         optionally ``resume``: robot ``robots[i]`` taken up at step ``resume.begin[i]`` of its
         route from the state and delay it had after the step before (inference); ``parts``:
@@ -293,25 +293,25 @@ class NodeTerms:
     att_src: torch.Tensor
     msg: torch.Tensor
 
+    def tensors(self) -> tuple[torch.Tensor, ...]:
+        return self.xp, self.att_dst, self.att_src, self.msg
+
     def part(self, lo: int, hi: int) -> NodeTerms:
         """Rows ``lo:hi`` (views)."""
-        return NodeTerms(self.xp[lo:hi], self.att_dst[lo:hi], self.att_src[lo:hi],
-                         self.msg[lo:hi])
+        return NodeTerms(*(f[lo:hi] for f in self.tensors()))
 
     def rows(self, idx: torch.Tensor) -> NodeTerms:
-        pick = torch.index_select
-        return NodeTerms(pick(self.xp, 0, idx), pick(self.att_dst, 0, idx),
-                         pick(self.att_src, 0, idx), pick(self.msg, 0, idx))
+        return NodeTerms(*(torch.index_select(f, 0, idx) for f in self.tensors()))
 
     @staticmethod
     def cat(parts: list[NodeTerms]) -> NodeTerms:
-        return NodeTerms(*(torch.cat([getattr(p, f) for p in parts])
-                           for f in ("xp", "att_dst", "att_src", "msg")))
+        return NodeTerms(*(torch.cat(col) for col in zip(*(p.tensors() for p in parts),
+                                                          strict=True)))
 
     def put(self, idx: torch.Tensor, new: NodeTerms) -> None:
         """Rows ``idx`` replaced by ``new`` (in place)."""
-        for f in ("xp", "att_dst", "att_src", "msg"):
-            getattr(self, f)[idx] = getattr(new, f)
+        for mine, theirs in zip(self.tensors(), new.tensors(), strict=True):
+            mine[idx] = theirs
 
 
 @dataclass(frozen=True)

@@ -88,14 +88,12 @@ class _Nodes:
     up_robot: torch.Tensor
 
     @classmethod
-    def of(cls, terms: NodeTerms, h: torch.Tensor, up: tuple[torch.Tensor, torch.Tensor],
+    def of(cls, terms: NodeTerms, h: torch.Tensor, up: torch.Tensor,
            floors: tuple[int, int], robots: tuple[int, int]) -> _Nodes:
-        """One graph's rows ``floors`` and ``robots`` (``(first, end)``: node rows of a
-        batch; the updater's robot rows count from the batch's first robot)."""
+        """One graph's rows ``floors`` and ``robots`` (``(first, end)``) of a batch's nodes."""
         (f0, f1), (r0, r1) = floors, robots
-        first_robot = int(up[0].shape[0])
-        return cls(terms.part(f0, f1), terms.part(r0, r1), h[f0:f1], h[r0:r1], up[0][f0:f1],
-                   up[1][r0 - first_robot:r1 - first_robot])
+        return cls(terms.part(f0, f1), terms.part(r0, r1), h[f0:f1], h[r0:r1], up[f0:f1],
+                   up[r0:r1])
 
 
 @dataclass(frozen=True)
@@ -221,7 +219,7 @@ class EtaPredictor:
         rn = ref.nodes  # the reference's, for every graph; then, computed again, what changed
         terms = NodeTerms.cat([rn.terms_floor] * k + [rn.terms_robot] * k)
         h = torch.cat([rn.h_floor] * k + [rn.h_robot] * k)
-        up = torch.cat([rn.up_floor] * k), torch.cat([rn.up_robot] * k)
+        up = torch.cat([rn.up_floor] * k + [rn.up_robot] * k)
         floors = np.concatenate([np.flatnonzero(c.floors) + g * n_floor
                                  for g, c in enumerate(found)])
         own = np.concatenate([c.nodes + g * n for g, c in enumerate(found)])
@@ -235,9 +233,7 @@ class EtaPredictor:
             sel = torch.from_numpy(np.concatenate([floors, own + robots_at]))
             h_sel = self.model.nodes(t, sel, terms)
             h[sel] = h_sel
-            new_floor, new_robot = self.model.updater_parts(h_sel, len(floors))
-            up[0][torch.from_numpy(floors)] = new_floor
-            up[1][torch.from_numpy(own)] = new_robot
+            up[sel] = self.model.updater_parts(h_sel, len(floors))
             robots, steps = torch.from_numpy(decode), torch.from_numpy(begin)
             later = steps > 0  # taken up half-way: from the reference's memory of the step before
             before = t.seq[robots[later], steps[later] - 1]
