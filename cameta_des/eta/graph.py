@@ -80,7 +80,9 @@ class EtaGraph:
         """The last eta edge of every robot (its arrival at the goal)."""
         last = np.full(self.robots, -1, dtype=np.int64)
         rob, step = self.eta_robot, self.eta_step
-        if len(rob) and (np.all(rob[1:] >= rob[:-1])
+        if not len(rob):
+            return last
+        if (np.all(rob[1:] >= rob[:-1])
                          and np.all((step[1:] > step[:-1]) | (rob[1:] != rob[:-1]))):
             order = np.arange(len(rob))  # as built: robot by robot, each route in order
         else:
@@ -194,9 +196,11 @@ def _overlapping(group: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
     return count
 
 
-def _stays(graph: EtaGraph) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    end = graph.eta_naive.astype(np.float64)
-    return end - graph.eta_dur.astype(np.float64), end
+def _stays(graph: EtaGraph, idx: npt.NDArray[np.int64]
+           ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The naive stay (start, end) of the eta edges ``idx``."""
+    end = graph.eta_naive[idx].astype(np.float64)
+    return end - graph.eta_dur[idx].astype(np.float64), end
 
 
 # the load features count robots per free cell of a tile of TILE_CELLS cells: the tiles of 4 x 4
@@ -225,8 +229,8 @@ def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS,
     idx = np.arange(len(graph.eta_node)) if edges is None else edges
     if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
-    start, end = _stays(graph)
-    start, end, node = start[idx], end[idx], graph.eta_node[idx]
+    start, end = _stays(graph, idx)
+    node = graph.eta_node[idx]
     count = _overlapping(node, start, end, node, start, end) - 1
     return _per_cell(graph, node, count, tile_cells)
 
@@ -243,12 +247,14 @@ def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS,
     if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
     node_all, rob = graph.eta_node, graph.eta_robot
-    same_prev = np.r_[False, rob[1:] == rob[:-1]]
-    same_next = np.r_[rob[:-1] == rob[1:], False]
-    prev = np.where(same_prev, np.r_[-1, node_all[:-1]], -1)[idx]
-    nxt = np.where(same_next, np.r_[node_all[1:], -1], -1)[idx]
-    start, end = _stays(graph)
-    start, end, node = start[idx], end[idx], node_all[idx]
+    # the node before and after each edge's on its robot's route (-1: none); edges come
+    # robot by robot, each route in order
+    before, after = np.maximum(idx - 1, 0), np.minimum(idx + 1, n - 1)
+    mine_robot = rob[idx]
+    prev = np.where((idx > 0) & (rob[before] == mine_robot), node_all[before], -1)
+    nxt = np.where((idx < n - 1) & (rob[after] == mine_robot), node_all[after], -1)
+    start, end = _stays(graph, idx)
+    node = node_all[idx]
     width = int(graph.floors) + 1
     count = np.zeros(len(idx), dtype=np.int64)
     for mine, theirs in ((nxt, prev), (prev, nxt)):  # they came from where I go, and so on

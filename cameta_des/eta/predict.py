@@ -186,8 +186,12 @@ class EtaPredictor:
         feats = [features_plus(ref.view.eta_attr[:common], g, gone) for g in graphs[1:]]
         states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
         self._pending = [(s, order) for s, _ in states]
-        arrival = np.array([s.out[s.graph.goal_edges()] for s, _ in states])
-        naive = np.array([g.eta_naive.astype(np.float64)[g.goal_edges()] for g in graphs])
+        # each robot's last edge: the other robots' are where they are in ``graph``
+        others = graph.goal_edges()
+        goals = [np.append(others, len(g.eta_robot) - 1) for g in graphs]
+        arrival = np.array([s.out[goal] for (s, _), goal in zip(states, goals, strict=True)])
+        naive = np.array([g.eta_naive[goal].astype(np.float64)
+                          for g, goal in zip(graphs, goals, strict=True)])
         return Prediction(arrival, naive, tuple(w.robots for _, w in states), reused,
                           tuple(w.edges for _, w in states))
 
