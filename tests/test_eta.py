@@ -112,6 +112,36 @@ def test_load_and_counterflow_features_by_hand(tmp_path: Path) -> None:
                                  [0.0, 0.25, 5.0]])
 
 
+def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> None:
+    """Random fleets on a few floor nodes (routes that revisit a node and turn back, stays
+    that touch or overlap): the features of the fleet with some robots swapped for others,
+    counted from those of the fleet before, are those counted afresh, bit for bit."""
+    from cameta_des.eta.graph import features_swapped
+
+    rng = np.random.default_rng(0)
+
+    def legs(count: int, floors: int) -> list[Leg]:
+        return [Leg([int(v) for v in rng.integers(floors, size=n)],
+                    [float(c) for c in rng.integers(1, 4, size=n)])
+                for n in rng.integers(1, 8, size=count)]
+
+    for _ in range(200):
+        floors = int(rng.integers(2, 12))
+        floor_x = np.zeros((floors, 10), np.float32)
+        floor_x[:, 0] = rng.integers(1, 16, floors) / 16  # free cells, of 16
+        static = StaticLayer(floor_x, np.zeros((2, 0), np.int64))
+        fleet, went, came = (legs(int(rng.integers(lo, hi)), floors)
+                             for lo, hi in ((0, 15), (0, 3), (0, 3)))
+        start = list(rng.integers(0, 5, len(fleet) + 3).astype(float))
+        before, after = (build_graph(static, fleet + tail, [0.0] * (len(fleet) + len(tail)),
+                                     1.0, start[:len(fleet) + len(tail)])
+                         for tail in (went, came))
+        common = sum(len(leg.nodes) for leg in fleet)
+        fast = features_swapped(features(before)[0], before, after, common)
+        slow = features(after)
+        assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+
+
 @pytest.fixture(scope="module")
 def sample() -> object:
     from cameta_des.eta.data import plan_specs
@@ -468,7 +498,7 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
     commit, the next robot's prediction starts from the committed fleet's and still agrees.
     A model without the robots' route load reaches fewer robots, and is as exact."""
     from cameta_des.bench import standard_scenario
-    from cameta_des.eta.graph import features, features_plus, with_robot
+    from cameta_des.eta.graph import features, features_swapped, with_robot
     from cameta_des.eta.predict import EtaPredictor
     from cameta_des.planner.candidates import candidate_routes
     from cameta_des.runner import prepare
@@ -499,10 +529,14 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
     predictor = EtaPredictor(model, static)
     cands = detours(148)
     base = build_graph(static, routes[:148], prio[:148])
+    first = with_robot(base, cands[0], prio[148])  # type: ignore[arg-type]
+    common = len(base.eta_node)
     for cand in cands:  # a candidate's features, counted again only where it goes
         g = with_robot(base, cand, prio[148])  # type: ignore[arg-type]
-        fast, slow = features_plus(features(base)[0], g), features(g)
-        assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+        slow = features(g)
+        for ref in (base, first):  # from the fleet without the robot, or with it elsewhere
+            fast = features_swapped(features(ref)[0], ref, g, common)
+            assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
     # robot 148 is dispatched, the others (149 still on its shortest route) in id order
     others = [i for i in range(150) if i != 148]
     got = predictor.predict([routes[i] for i in others], [prio[i] for i in others], cands,

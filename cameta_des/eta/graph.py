@@ -173,26 +173,36 @@ class Tensors:
         return int(self.x_floor.shape[0])
 
 
-def _overlapping(group: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
-                 end: npt.NDArray[np.float64], q_group: npt.NDArray[np.int64],
-                 q_start: npt.NDArray[np.float64], q_end: npt.NDArray[np.float64]
+class _Axis:
+    """Stays on one sorted axis, each sorted by start and by end: group g's times live in
+    ``[g * span, g * span + span)`` (groups are non-negative ints, ``low`` the earliest
+    start), so that counts over the axis never mix groups."""
+
+    def __init__(self, group: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
+                 end: npt.NDArray[np.float64], low: float, span: float) -> None:
+        base = group * span - low
+        self.start, self.end = base + start, base + end
+        self.by_start, self.by_end = np.argsort(self.start), np.argsort(self.end)
+        self.starts, self.ends = self.start[self.by_start], self.end[self.by_end]
+
+    @staticmethod
+    def bounds(start: npt.NDArray[np.float64], end: npt.NDArray[np.float64]
+               ) -> tuple[float, float]:
+        """``(low, span)`` for stays from ``start`` to ``end``."""
+        low = float(start.min())
+        return low, float(end.max()) - low + 1.0
+
+
+def _overlapping(stays: _Axis, queries: _Axis, ask: npt.NDArray[np.bool_] | None = None
                  ) -> npt.NDArray[np.int64]:
-    """For each query: how many stays of its group overlap its interval (stays that start
-    before it ends, minus those that ended before it began). Groups are non-negative ints;
-    all groups share one sorted axis, group g's times living in ``[g * span, g * span +
-    span)``, so the counts of lower groups cancel."""
-    low = min(float(start.min()), float(q_start.min()))
-    span = max(float(end.max()), float(q_end.max())) - low + 1.0
-    base, q_base = group * span - low, q_group * span - low
-    starts, ends = np.sort(base + start), np.sort(base + end)
-    # the queries sorted first: binary searches in random order are 4x slower
-    count = np.empty(len(q_group), dtype=np.int64)
-    query = q_base + q_end
-    order = np.argsort(query)
-    count[order] = np.searchsorted(starts, query[order], side="left")
-    query = q_base + q_start
-    order = np.argsort(query)
-    count[order] -= np.searchsorted(ends, query[order], side="right")
+    """For each query (those where ``ask``, 0 elsewhere): how many stays of its group overlap
+    its interval: stays that start before it ends, minus those that ended before it began.
+    The queries go in sorted order (binary searches in random order are 4x slower)."""
+    count = np.zeros(len(queries.start), dtype=np.int64)
+    order = queries.by_end if ask is None else queries.by_end[ask[queries.by_end]]
+    count[order] = np.searchsorted(stays.starts, queries.end[order], side="left")
+    order = queries.by_start if ask is None else queries.by_start[ask[queries.by_start]]
+    count[order] -= np.searchsorted(stays.ends, queries.start[order], side="right")
     return count
 
 
@@ -209,11 +219,29 @@ TILE_SIDE = 4
 TILE_CELLS = TILE_SIDE * TILE_SIDE
 
 
+def _cells(graph: EtaGraph, tile_cells: int) -> npt.NDArray[np.float64]:
+    """Free cells of every floor node (at least 1)."""
+    out: npt.NDArray[np.float64] = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64)
+                                              * tile_cells)
+    return out
+
+
 def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[Any],
               tile_cells: int) -> npt.NDArray[np.float32]:
-    cells = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64) * tile_cells)
-    out: npt.NDArray[np.float32] = (np.maximum(count, 0) / cells[node]).astype(np.float32)
+    out: npt.NDArray[np.float32] = (np.maximum(count, 0)
+                                    / _cells(graph, tile_cells)[node]).astype(np.float32)
     return out
+
+
+def _neighbours(graph: EtaGraph, idx: npt.NDArray[np.int64]
+                ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The floor node before and after each eta edge ``idx`` on its robot's route (-1:
+    none); edges come robot by robot, each route in order."""
+    node, rob, n = graph.eta_node, graph.eta_robot, len(graph.eta_node)
+    before, after = np.maximum(idx - 1, 0), np.minimum(idx + 1, n - 1)
+    mine = rob[idx]
+    return (np.where((idx > 0) & (rob[before] == mine), node[before], -1),
+            np.where((idx < n - 1) & (rob[after] == mine), node[after], -1))
 
 
 def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS,
@@ -231,7 +259,8 @@ def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS,
         return np.zeros(0, dtype=np.float32)
     start, end = _stays(graph, idx)
     node = graph.eta_node[idx]
-    count = _overlapping(node, start, end, node, start, end) - 1
+    stays = _Axis(node, start, end, *_Axis.bounds(start, end))
+    count = _overlapping(stays, stays) - 1
     return _per_cell(graph, node, count, tile_cells)
 
 
@@ -246,22 +275,15 @@ def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS,
     idx = np.arange(n) if edges is None else edges
     if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
-    node_all, rob = graph.eta_node, graph.eta_robot
-    # the node before and after each edge's on its robot's route (-1: none); edges come
-    # robot by robot, each route in order
-    before, after = np.maximum(idx - 1, 0), np.minimum(idx + 1, n - 1)
-    mine_robot = rob[idx]
-    prev = np.where((idx > 0) & (rob[before] == mine_robot), node_all[before], -1)
-    nxt = np.where((idx < n - 1) & (rob[after] == mine_robot), node_all[after], -1)
+    prev, nxt = _neighbours(graph, idx)
     start, end = _stays(graph, idx)
-    node = node_all[idx]
+    node = graph.eta_node[idx]
     width = int(graph.floors) + 1
-    count = np.zeros(len(idx), dtype=np.int64)
-    for mine, theirs in ((nxt, prev), (prev, nxt)):  # they came from where I go, and so on
-        ok = mine >= 0
-        if ok.any():
-            count[ok] += _overlapping(node * width + theirs + 1, start, end,
-                                      node[ok] * width + mine[ok] + 1, start[ok], end[ok])
+    bounds = _Axis.bounds(start, end)
+    # the stays by (node, where they came from) and by (node, where they go): each is counted
+    # by the other's queries
+    came, going = (_Axis(node * width + via + 1, start, end, *bounds) for via in (prev, nxt))
+    count = _overlapping(came, going, nxt >= 0) + _overlapping(going, came, prev >= 0)
     return _per_cell(graph, node, count, tile_cells)
 
 
@@ -292,32 +314,89 @@ def features(graph: EtaGraph) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.f
     return attr, robot_features(graph, load)
 
 
-def features_plus(base_attr: npt.NDArray[np.float32], graph: EtaGraph,
-                  also: npt.NDArray[np.int64] | None = None
-                  ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
-    """:func:`features` of ``graph``, a base graph (whose edge attributes are ``base_attr``)
-    plus robots appended after its edges: only the edges at the floor nodes the new robots
-    cross (and at the floor nodes ``also``, where ``base_attr`` counted robots that are gone)
-    are counted again (the load and counterflow of a stay depend on the stays at its own node
-    alone). Equal to :func:`features` (tested)."""
-    common = len(base_attr)
+@dataclass(frozen=True)
+class _Stays:
+    """Some eta edges' stays: floor node, naive start and end, and the nodes before and after
+    on their robots' routes (-1: none)."""
+
+    node: npt.NDArray[np.int64]
+    start: npt.NDArray[np.float64]
+    end: npt.NDArray[np.float64]
+    prev: npt.NDArray[np.int64]
+    next: npt.NDArray[np.int64]
+
+    @classmethod
+    def of(cls, graph: EtaGraph, idx: npt.NDArray[np.int64]) -> _Stays:
+        return cls(graph.eta_node[idx], *_stays(graph, idx), *_neighbours(graph, idx))
+
+
+def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64],
+                                         npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Every pair of a stay of ``q`` and a stay of ``s`` (few) at the same floor node: their
+    indices, whether they overlap (what :func:`eta_load` counts) and how many of the two ways
+    they cross the node against each other while they do (what :func:`eta_counterflow`
+    counts; both are symmetric: each stay counts the other the same)."""
+    by_node = np.argsort(s.node, kind="stable")
+    nodes = s.node[by_node]
+    lo = np.searchsorted(nodes, q.node, side="left")
+    many = np.searchsorted(nodes, q.node, side="right") - lo
+    qi = np.repeat(np.arange(len(q.node)), many)
+    first = np.cumsum(many) - many
+    sj = by_node[np.repeat(lo - first, many) + np.arange(len(qi))]
+    ov = (s.start[sj] < q.end[qi]) & (s.end[sj] > q.start[qi])
+    q_next, q_prev = q.next[qi], q.prev[qi]
+    ways = (((q_next >= 0) & (s.prev[sj] == q_next)).astype(np.int64)
+            + ((q_prev >= 0) & (s.next[sj] == q_prev)))
+    return qi, sj, ov.astype(np.float64), (ways * ov).astype(np.float64)
+
+
+def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
+                     common: int, tile_cells: int = TILE_CELLS
+                     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """:func:`features` of ``graph`` from those of ``ref`` (its edge attributes
+    ``ref_attr``): the two have the same first ``common`` eta edges (the same robots on the
+    same routes) and differ in the robots after them (``ref`` may have none).
+
+    The load and the counterflow of a stay count the stays that overlap it at its node, one
+    pair at a time. So those of the first edges change only by their pairs with the stays
+    that went (``ref``'s after ``common``) and with those that came (``graph``'s), and the
+    stays that came are counted against every stay at their nodes: no sort of all the
+    stays at the nodes involved. Equal to :func:`features` (tested)."""
+    n = len(graph.eta_node)
+    went = _Stays.of(ref, np.arange(common, len(ref.eta_node)))
+    came_idx = np.arange(common, n)
+    came = _Stays.of(graph, came_idx)
     touched = np.zeros(graph.floors, dtype=bool)
-    touched[graph.eta_node[common:]] = True
-    if also is not None:
-        touched[also] = True
-    sub = np.flatnonzero(touched[graph.eta_node])
-    load = np.empty(len(graph.eta_node), dtype=np.float32)
-    load[:common] = base_attr[:, 3]
-    load[sub] = eta_load(graph, edges=sub)
-    attr = np.empty((len(graph.eta_node), EDGE_DIM), dtype=np.float32)
-    attr[:common] = base_attr
-    new = slice(common, None)
-    attr[new, 0] = graph.eta_dur[new] / 10.0
-    attr[new, 1] = graph.eta_naive[new] / TIME_SCALE
-    attr[new, 2] = graph.eta_step[new] / STEP_SCALE
-    attr[:, 3] = load
-    attr[sub, 4] = eta_counterflow(graph, edges=sub)
-    return attr, robot_features(graph, load)
+    touched[went.node] = touched[came.node] = True
+    sub = np.flatnonzero(touched[graph.eta_node[:common]])  # first edges at those nodes
+    cells = _cells(graph, tile_cells)
+    # their counts as ``ref`` had them (stored per free cell: whole numbers again, exactly)
+    load = np.rint(ref_attr[sub, 3] * cells[graph.eta_node[sub]])
+    flow = np.rint(ref_attr[sub, 4] * cells[graph.eta_node[sub]])
+    first = _Stays.of(graph, sub)
+    m = len(came_idx)
+    came_load, came_flow = np.zeros(m), np.zeros(m)
+    for stays, sign in ((went, -1.0), (came, 1.0)):
+        qi, sj, ov, ways = _met(first, stays)
+        load += sign * np.bincount(qi, weights=ov, minlength=len(sub))
+        flow += sign * np.bincount(qi, weights=ways, minlength=len(sub))
+        if sign > 0:  # what the first edges are to the stays that came
+            came_load += np.bincount(sj, weights=ov, minlength=m)
+            came_flow += np.bincount(sj, weights=ways, minlength=m)
+    if m:  # the stays that came, against each other (and themselves: the load says "other")
+        _, sj, ov, ways = _met(came, came)
+        came_load += np.bincount(sj, weights=ov, minlength=m) - 1.0
+        came_flow += np.bincount(sj, weights=ways, minlength=m)
+    attr = np.empty((n, EDGE_DIM), dtype=np.float32)
+    attr[:common] = ref_attr[:common]
+    attr[came_idx, 0] = graph.eta_dur[common:] / 10.0
+    attr[came_idx, 1] = graph.eta_naive[common:] / TIME_SCALE
+    attr[came_idx, 2] = graph.eta_step[common:] / STEP_SCALE
+    for at, node, ld, fl in ((sub, first.node, load, flow),
+                             (came_idx, came.node, came_load, came_flow)):
+        attr[at, 3] = _per_cell(graph, node, ld.astype(np.int64), tile_cells)
+        attr[at, 4] = _per_cell(graph, node, fl.astype(np.int64), tile_cells)
+    return attr, robot_features(graph, attr[:, 3])
 
 
 def _by_destination(to_floor: npt.NDArray[np.int64], to_robot: npt.NDArray[np.int64],
@@ -420,7 +499,7 @@ __all__ = [
     "eta_counterflow",
     "eta_load",
     "features",
-    "features_plus",
+    "features_swapped",
     "robot_features",
     "to_tensors",
     "with_robot",

@@ -37,7 +37,7 @@ from .graph import (
     StaticLayer,
     Tensors,
     build_graph,
-    features_plus,
+    features_swapped,
     to_tensors,
     with_robot,
 )
@@ -182,8 +182,7 @@ class EtaPredictor:
         else:
             n0 = _Work(0, 0)
         common = len(graph.eta_robot)
-        gone = graphs[0].eta_node[common:]  # the first candidate's nodes
-        feats = [features_plus(ref.view.eta_attr[:common], g, gone) for g in graphs[1:]]
+        feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common) for g in graphs[1:]]
         states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
         self._pending = [(s, order) for s, _ in states]
         # each robot's last edge: the other robots' are where they are in ``graph``
