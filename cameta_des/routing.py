@@ -14,6 +14,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -39,8 +40,44 @@ class Leg(Protocol):
     def node_cost(self) -> Sequence[float]: ...
 
 
+LegArrays = tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]
+
+
+def leg_length(leg: Leg) -> float:
+    """A leg's cell lengths added up (as ``sum`` adds them), kept like :func:`leg_arrays`."""
+    kept: float | None = getattr(leg, "length", None)
+    return kept if kept is not None else sum(leg.node_cost)
+
+
+def leg_arrays(leg: Leg) -> LegArrays:
+    """A leg's floor nodes and cell lengths as arrays: those a :class:`Route` (or what is
+    left of one) keeps, made once for the dispatches that read it again; made here for any
+    other leg."""
+    kept: LegArrays | None = getattr(leg, "arrays", None)
+    if kept is not None:
+        return kept
+    return np.asarray(leg.nodes, dtype=np.int64), np.asarray(leg.node_cost, dtype=np.float64)
+
+
+class KeepsArrays:
+    """Mixed into the frozen route records: :func:`leg_arrays` and :func:`leg_length`, kept
+    (the planner reads every robot's at every dispatch)."""
+
+    nodes: tuple[NodeId, ...]
+    node_cost: tuple[float, ...]
+
+    @cached_property
+    def length(self) -> float:
+        return sum(self.node_cost)
+
+    @cached_property
+    def arrays(self) -> LegArrays:
+        return (np.asarray(self.nodes, dtype=np.int64),
+                np.asarray(self.node_cost, dtype=np.float64))
+
+
 @dataclass(frozen=True)
-class Route:
+class Route(KeepsArrays):
     """A cell path and its floor-node sequence.
 
     ``nodes[i]`` is entered by the steps ``cells[ends[i-1]+1 .. ends[i]]`` (the first node holds

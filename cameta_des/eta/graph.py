@@ -15,7 +15,6 @@ For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from ..routing import Leg
+from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
@@ -100,12 +99,12 @@ def build_graph(static: StaticLayer, routes: Sequence[Leg], priorities: Sequence
     prio = np.asarray(priorities, dtype=np.float32)
     if not routes:
         return _graph(static.floor_x, static.assoc, prio, _concat([]))
-    counts = np.fromiter((len(r.nodes) for r in routes), dtype=np.int64, count=len(routes))
+    arrays = [leg_arrays(r) for r in routes]
+    counts = np.fromiter((len(n) for n, _ in arrays), dtype=np.int64, count=len(routes))
     robot = np.repeat(np.arange(len(routes)), counts)
     first = np.cumsum(counts) - counts  # each robot's first edge
-    node = np.fromiter(itertools.chain.from_iterable(r.nodes for r in routes), np.int64)
-    cost = np.fromiter(itertools.chain.from_iterable(r.node_cost for r in routes),
-                       np.float64) * inv_speed
+    node = np.concatenate([n for n, _ in arrays])
+    cost = np.concatenate([c for _, c in arrays]) * inv_speed
     total = np.cumsum(cost)
     before = np.r_[0.0, total][first]  # cumulative cost up to each robot's first edge
     t0 = np.zeros(len(routes)) if start_s is None else np.asarray(start_s, dtype=np.float64)

@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from .. import records as R
 from ..errors import UserError
-from ..routing import Route
+from ..routing import Route, leg_length
 from ..types import CellIndex
 from .candidates import candidate_routes
 from .selection import Choice, choose
@@ -135,8 +135,8 @@ class CametaPlanner(CandidatePlanner):
         inv = world.inv_speed
         # the model's robot feature: minus the naive time to go (the priority the training
         # runs had; with one deadline for all, the engine's order)
-        prio = [-sum(leg.node_cost) * inv for leg in snap.legs]
-        own = [-sum(r.node_cost) * inv for r in routes]
+        prio = [-leg_length(leg) * inv for leg in snap.legs]
+        own = [-leg_length(r) * inv for r in routes]
         pred = self.predictor.predict(snap.legs, prio, routes, own, fleet=len(world.robots),
                                       ids=snap.robots.tolist(), robot_id=robot.id)
         return world.env.now + pred.arrival

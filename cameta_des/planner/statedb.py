@@ -15,14 +15,14 @@ import numpy as np
 import numpy.typing as npt
 
 from ..engine.robot import ARRIVED
-from ..routing import Leg
+from ..routing import KeepsArrays, Leg
 
 if TYPE_CHECKING:
     from ..engine.world import World
 
 
 @dataclass(frozen=True)
-class Remaining:
+class Remaining(KeepsArrays):
     """What is left of a route: the node a robot stands in (its remaining cell lengths in
     it) and the nodes after it."""
 
