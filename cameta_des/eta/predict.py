@@ -122,12 +122,32 @@ class _Memory:
                         self.delay.new_empty(p.n_edges))
         whole.state[:p.common] = self.state[:p.common]
         whole.delay[:p.common] = self.delay[:p.common]
+        at, ours = p.written()
         d = p.decoded
-        ours = torch.nonzero((d.edges >= p.first) & (d.edges < p.first + p.n_edges))[:, 0]
-        at = torch.index_select(d.edges, 0, ours) - p.first
         whole.state.index_copy_(0, at, torch.index_select(d.state, 0, ours))
         whole.delay.index_copy_(0, at, torch.index_select(d.delay, 0, ours))
         return whole
+
+    def rows(self, idx: torch.Tensor) -> _Memory:
+        """Rows ``idx`` of the whole memory, read from the reference's and the patch's at
+        once (not made whole first)."""
+        p = self.patch
+        if p is None:
+            return _Memory(torch.index_select(self.state, 0, idx),
+                           torch.index_select(self.delay, 0, idx))
+        at, ours = p.written()
+        patched = torch.full((p.n_edges,), -1, dtype=torch.long)
+        patched[at] = ours
+        src = torch.index_select(patched, 0, idx)  # a row of the patch's, or -1
+        new = torch.nonzero(src >= 0)[:, 0]
+        src = torch.index_select(src, 0, new)
+        old = idx.clamp(max=p.common - 1)  # rows past ``common`` are all patched
+        def read(mine: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor:
+            out = (torch.index_select(mine, 0, old) if p.common
+                   else mine.new_empty((len(idx), *mine.shape[1:])))
+            return out.index_copy_(0, new, torch.index_select(theirs, 0, src))
+
+        return _Memory(read(self.state, p.decoded.state), read(self.delay, p.decoded.delay))
 
 
 @dataclass(frozen=True)
@@ -141,6 +161,14 @@ class _Patch:
     n_edges: int
     first: int
     decoded: Decoded
+
+    def written(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The candidate's edges written over (its own indices) and their rows in
+        ``decoded``."""
+        d = self.decoded
+        ours = torch.nonzero((d.edges >= self.first) & (d.edges < self.first + self.n_edges))
+        ours = ours[:, 0]
+        return torch.index_select(d.edges, 0, ours) - self.first, ours
 
 
 class EtaPredictor:
@@ -200,10 +228,12 @@ class EtaPredictor:
         if self._base is None or order is None:
             return None
         state, ids = self._base
-        if ids is None or len(ids) != len(order) or set(ids.tolist()) != set(order.tolist()):
+        if ids is None or len(ids) != len(order):
             return None
-        pos = {int(r): i for i, r in enumerate(ids)}
-        moved = _permuted(state, np.asarray([pos[int(r)] for r in order], dtype=np.int64))
+        by_id = np.argsort(ids)
+        if not np.array_equal(ids[by_id], np.sort(order)):
+            return None
+        moved = _permuted(state, by_id[np.searchsorted(ids[by_id], order)])  # where each was
         return moved if _same(moved.graph, first) else None
 
     def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
@@ -285,8 +315,7 @@ class EtaPredictor:
         the next prediction if nothing else changes in between."""
         self._base = None
         if 0 <= index < len(self._pending):
-            state, order = self._pending[index]
-            self._base = (replace(state, memory=state.memory.whole()), order)
+            self._base = self._pending[index]  # its memory made whole when it is read
         self._pending = []
 
 
@@ -305,15 +334,11 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], g.eta_step[perm],
                  v.floors)
     idx = torch.from_numpy(order)
-    memory = state.memory.whole()
-    at = torch.from_numpy(perm)
     n = state.nodes
     nodes = replace(n, terms_robot=n.terms_robot.rows(idx),
                     h_robot=torch.index_select(n.h_robot, 0, idx),
                     up_robot=torch.index_select(n.up_robot, 0, idx))
-    return _State(graph, state.out[perm], view, nodes,
-                  _Memory(torch.index_select(memory.state, 0, at),
-                          torch.index_select(memory.delay, 0, at)))
+    return _State(graph, state.out[perm], view, nodes, state.memory.rows(torch.from_numpy(perm)))
 
 
 def _same(a: EtaGraph, b: EtaGraph) -> bool:
