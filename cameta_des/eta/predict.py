@@ -386,6 +386,15 @@ class Changes:
     begin: npt.NDArray[np.int64]
 
 
+def _rows_differ(a: npt.NDArray[np.float32], b: npt.NDArray[np.float32]
+                 ) -> npt.NDArray[np.bool_]:
+    """``(a != b).any(1)``, column by column (numpy reduces a short axis slowly: 3x)."""
+    out: npt.NDArray[np.bool_] = a[:, 0] != b[:, 0]
+    for j in range(1, a.shape[1]):
+        out |= a[:, j] != b[:, j]
+    return out
+
+
 def changes(ref: _View, cand: _View, common: int,
             robot_cols: Sequence[int] | None = None) -> Changes:
     """Against ``ref`` (the same robots on their first ``common`` eta edges, without the
@@ -399,7 +408,7 @@ def changes(ref: _View, cand: _View, common: int,
     x_changed = np.ones(n + 1, dtype=bool)  # the dispatched robot (last) changed
     cols = slice(None) if robot_cols is None else list(robot_cols)
     x_changed[:n] = (ref.x_robot[:n, cols] != cand.x_robot[:n, cols]).any(1)
-    attr_changed = (ref.eta_attr[:common] != cand.eta_attr[:common]).any(1)
+    attr_changed = _rows_differ(ref.eta_attr[:common], cand.eta_attr[:common])
     floors = np.zeros(cand.floors, dtype=bool)
     for v in (ref, cand):
         changed = x_changed[v.eta_robot]  # a changed robot sends changed messages
