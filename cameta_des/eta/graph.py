@@ -164,7 +164,6 @@ class Tensors:
     csr_order: torch.Tensor  # (A + 2E,) the edges sorted by destination (stable)
     csr_crow: torch.Tensor  # (F + R + 1,) where each destination's edges start in that order
     csr_src: torch.Tensor  # (A + 2E,) source of each edge, in that order
-    csr_dst: torch.Tensor  # (A + 2E,) destination of each edge, in that order
     csr_type: torch.Tensor  # (A + 2E,) type of each edge, in that order
 
     @property
@@ -474,7 +473,6 @@ def to_tensors(graphs: Sequence[EtaGraph],
         mask=torch.from_numpy(np.concatenate(msk)) if msk else None,
         graph_of_robot=torch.from_numpy(np.concatenate(gor)),
         csr_order=order, csr_crow=crow, csr_src=torch.index_select(edge_index[0], 0, order),
-        csr_dst=torch.index_select(edge_index[1], 0, order),
         csr_type=torch.index_select(edge_type, 0, order),
     )
 

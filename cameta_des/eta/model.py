@@ -164,7 +164,8 @@ class EtaModel(nn.Module):
         crow = t.csr_crow  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
         pick = torch.index_select  # (faster than indexing with a tensor)
         if rows is None:
-            order, src, dst, kind = t.csr_order, t.csr_src, t.csr_dst, t.csr_type
+            order, src, kind = t.csr_order, t.csr_src, t.csr_type
+            dst = pick(t.edge_index[1], 0, order)
             dst_row, targets = dst, terms.xp
         else:  # the edges into ``rows``, in CSR order, and each one's row
             start = pick(crow, 0, rows)
@@ -187,7 +188,7 @@ class EtaModel(nn.Module):
         logit = F.leaky_relu(pick(terms.att_dst, 0, dst) + pick(terms.att_src, 0, src)
                              + pick(a_type, 0, kind) + emb @ wa[:, 2 * hid + n_type:].T, slope)
         m = int(targets.shape[0])
-        alpha = pyg_softmax(logit, dst_row, num_nodes=m)  # (edges, heads), in CSR order
+        alpha = pyg_softmax(logit, ptr=crow, num_nodes=m)  # (edges, heads), in CSR order
         # softmax weights add up to 1 at every node with an edge in (all of them: floors
         # have self-loops, robots their route), so the message bias comes once
         has_in = (crow[1:] > crow[:-1]).to(targets.dtype)[:, None]
