@@ -218,10 +218,19 @@ class Router:
         """A cheapest path when entering cell ``c`` costs ``extra[c]`` times the move's length
         on top of it (a penalty field: the planners' detours and congestion costs); None if
         ``goal`` cannot be reached. Dijkstra at C level over the whole grid."""
+        shortest = self.path(start, goal)
+        if shortest is None:
+            return None
         g = self._graph
         weighted = csr_matrix((g.data * (1.0 + extra[g.indices]), g.indices, g.indptr),
                               shape=g.shape)
-        _, pred = dijkstra(weighted, indices=start, return_predecessors=True)
+        # a cheapest path costs no more than the shortest one does under the penalty: the
+        # search need not go beyond that (what it finds within is what it would find anyway)
+        xy = self._xy[shortest]
+        step = np.where((xy[1:] != xy[:-1]).all(1), SQRT2, 1.0)
+        bound = float(np.sum(step * (1.0 + extra[shortest[1:]])))
+        _, pred = dijkstra(weighted, indices=start, return_predecessors=True,
+                           limit=bound * (1.0 + 1e-6) + 1e-6)
         if start != goal and pred[goal] == _NO_PRED:
             return None
         path = [goal]

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import SHARED, write_map
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from test_movingai import MAPS
 
 from cameta_des.movingai import load_map, load_scen
@@ -67,3 +71,27 @@ def test_detour_avoids_forbidden_cells_and_stays_shortest(tmp_path: Path) -> Non
     assert path is not None and not blocked & set(path)
     assert len(path) - 1 == 5
     assert router.path_avoiding(a, b, {grid.index_of((1, y)) for y in range(3)}) is None
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_weighted_path_is_the_cheapest_under_the_penalty(connectivity: int) -> None:
+    """The penalised search stops at the cost of the shortest path under the penalty; the
+    path it returns is a full Dijkstra's, and no path costs less."""
+    grid = load_map(SHARED / "maps" / "warehouse-10-20-10-2-1.map")
+    router = Router(grid, connectivity)
+    graph = router._graph
+    rng = np.random.default_rng(0)
+    free = grid.n_free
+    for _ in range(20):
+        start, goal = (int(c) for c in rng.integers(free, size=2))
+        extra = rng.random(free) * rng.choice([0.5, 5.0])
+        got = router.path_weighted(start, goal, extra)
+        weighted = csr_matrix((graph.data * (1.0 + extra[graph.indices]), graph.indices,
+                               graph.indptr), shape=graph.shape)
+        dist, pred = dijkstra(weighted, indices=start, return_predecessors=True)
+        full = [goal]
+        while full[-1] != start:
+            full.append(int(pred[full[-1]]))
+        assert got == full[::-1]
+        cost = sum(weighted[a, b] for a, b in itertools.pairwise(got))
+        assert cost == pytest.approx(dist[goal])
