@@ -152,7 +152,6 @@ class Tensors:
     x_robot: torch.Tensor  # (R, ROBOT_DIM) priority, route load, fleet density
     eta_attr: torch.Tensor  # (E, 5) duration, naive leave time, step, load, counterflow
     edge_index: torch.Tensor  # (2, A + 2E) in the joint index space
-    edge_type: torch.Tensor  # (A + 2E,)
     node_type: torch.Tensor  # (F + R,)
     eta_robot: torch.Tensor  # (E,) robot index (0..R-1)
     eta_node: torch.Tensor  # (E,) floor index
@@ -169,6 +168,16 @@ class Tensors:
     @property
     def floors(self) -> int:
         return int(self.x_floor.shape[0])
+
+    @property
+    def edge_type(self) -> torch.Tensor:
+        """(A + 2E,): association, eta and reverse edges, in that order (made when asked:
+        only PyG's layer reads it)."""
+        n_eta = int(self.eta_attr.shape[0])
+        n_assoc = int(self.edge_index.shape[1]) - 2 * n_eta
+        return torch.cat([torch.full((n_assoc,), ASSOCIATION, dtype=torch.long),
+                          torch.full((n_eta,), ETA, dtype=torch.long),
+                          torch.full((n_eta,), REVERSE, dtype=torch.long)])
 
 
 class _Axis:
@@ -449,9 +458,6 @@ def to_tensors(graphs: Sequence[EtaGraph],
     edge_index = torch.cat([assoc, torch.stack([robot_ids, eta_node]),
                             torch.stack([eta_node, robot_ids])], dim=1)
     n_eta = int(eta_robot.shape[0])
-    edge_type = torch.cat([torch.full((assoc.shape[1],), ASSOCIATION, dtype=torch.long),
-                           torch.full((n_eta,), ETA, dtype=torch.long),
-                           torch.full((n_eta,), REVERSE, dtype=torch.long)])
     node_type = torch.cat([torch.full((n_floor,), FLOOR, dtype=torch.long),
                            torch.full((n_robot,), ROBOT, dtype=torch.long)])
     length = int(steps.max()) + 1 if n_eta else 0
@@ -465,7 +471,7 @@ def to_tensors(graphs: Sequence[EtaGraph],
         x_floor=torch.from_numpy(np.concatenate(fl)),
         x_robot=torch.from_numpy(np.concatenate(rb)),
         eta_attr=torch.from_numpy(np.concatenate(ea)),
-        edge_index=edge_index, edge_type=edge_type, node_type=node_type,
+        edge_index=edge_index, node_type=node_type,
         eta_robot=eta_robot, eta_node=eta_node,
         eta_naive=torch.from_numpy(np.concatenate(naive)).double(),
         seq=seq,
@@ -473,7 +479,8 @@ def to_tensors(graphs: Sequence[EtaGraph],
         mask=torch.from_numpy(np.concatenate(msk)) if msk else None,
         graph_of_robot=torch.from_numpy(np.concatenate(gor)),
         csr_order=order, csr_crow=crow, csr_src=torch.index_select(edge_index[0], 0, order),
-        csr_type=torch.index_select(edge_type, 0, order),
+        # association edges come first, then the eta edges, then their reverse (types 0, 1, 2)
+        csr_type=(order >= int(assoc.shape[1])).long() + (order >= int(assoc.shape[1]) + n_eta),
     )
 
 
