@@ -259,6 +259,10 @@ class EtaModel(nn.Module):
             state = torch.where(later[:, None], resume.state, state)
             delay = torch.where(later, resume.delay, delay)
         state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
+        # without autograd, each step writes its state and delay straight into one buffer
+        n_out = int(edges.shape[0])
+        kept = (None if torch.is_grad_enabled()
+                else (upd.new_empty((n_out, hid)), upd.new_empty(n_out)))
         values, states, at = [], [], 0
         for n in active:  # robots past their route's end drop off the tail
             if n == 0:
@@ -267,19 +271,26 @@ class EtaModel(nn.Module):
             gh = torch.addmm(cell.bias_hh, state[:n], w_hh)
             rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
             c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
-            state = torch.lerp(c, state[:n], rz[:, hid:])
-            delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
-            values.append(delay)
-            states.append(state)
+            if kept is None:
+                state = torch.lerp(c, state[:n], rz[:, hid:])
+                delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
+                values.append(delay)
+                states.append(state)
+            else:
+                state = torch.lerp(c, state[:n], rz[:, hid:], out=kept[0][at:at + n])
+                delay = torch.add(delay[:n], F.softplus(torch.mv(state, w_head) + b_head),
+                                  out=kept[1][at:at + n])
             if actual is not None and known is not None:  # IMS: the actual delay goes on
                 delay = torch.where(known[at:at + n], actual[at:at + n], delay)
             at += n
+        if kept is None:
+            kept = (torch.cat(states) if states else upd.new_zeros((0, hid)),
+                    torch.cat(values) if values else upd.new_zeros(0))
+        all_states, delays = kept
         out = upd.new_zeros(int(t.eta_naive.shape[0]))
-        delays = torch.cat(values) if values else upd.new_zeros(0)
-        if values:
+        if n_out:
             out = out.index_put((edges,), delays)
-        return Decoded(t.eta_naive + out.double() * DELAY_SCALE, edges,
-                       torch.cat(states) if states else upd.new_zeros((0, hid)), delays)
+        return Decoded(t.eta_naive + out.double() * DELAY_SCALE, edges, all_states, delays)
 
 
 @dataclass(frozen=True)
