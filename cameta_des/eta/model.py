@@ -269,14 +269,16 @@ class EtaModel(nn.Module):
                 break
             gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
             gh = torch.addmm(cell.bias_hh, state[:n], w_hh)
-            rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
-            c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
             if kept is None:
+                rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
+                c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
                 state = torch.lerp(c, state[:n], rz[:, hid:])
                 delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
                 values.append(delay)
                 states.append(state)
-            else:
+            else:  # the same, in place in ``gi`` (fresh each step)
+                rz = gi[:, :2 * hid].add_(gh[:, :2 * hid]).sigmoid_()
+                c = gi[:, 2 * hid:].addcmul_(rz[:, :hid], gh[:, 2 * hid:]).tanh_()
                 state = torch.lerp(c, state[:n], rz[:, hid:], out=kept[0][at:at + n])
                 delay = torch.add(delay[:n], F.softplus(torch.mv(state, w_head) + b_head),
                                   out=kept[1][at:at + n])
