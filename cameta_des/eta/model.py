@@ -141,10 +141,10 @@ class EtaModel(nn.Module):
         assert isinstance(last, nn.Linear)
         w_eta = w[:, :hid]
         bias = torch.addmv(self.updater.bias, w_eta, last.bias)
-        upd = torch.addmm(bias, F.relu(first(attr)), (w_eta @ last.weight).T)
+        upd = torch.addmm(bias, F.relu(first(attr), inplace=True), (w_eta @ last.weight).T)
         upd += torch.index_select(up[t.floors:], 0, rob)
         upd += torch.index_select(up, 0, node)
-        return F.relu(upd)
+        return F.relu(upd, inplace=True)  # (in place: nothing else holds these products)
 
     def heat(self, t: Tensors, terms: NodeTerms, rows: torch.Tensor | None = None
              ) -> torch.Tensor:
