@@ -267,16 +267,17 @@ class EtaModel(nn.Module):
         for n in active:  # robots past their route's end drop off the tail
             if n == 0:
                 break
-            gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
             gh = torch.addmm(cell.bias_hh, state[:n], w_hh)
             if kept is None:
+                gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
                 rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
                 c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
                 state = torch.lerp(c, state[:n], rz[:, hid:])
                 delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
                 values.append(delay)
                 states.append(state)
-            else:  # the same, in place in ``gi`` (fresh each step)
+            else:  # the same, in place in this step's rows of ``gate_in`` (read once)
+                gi = gate_in[at:at + n].addcmul_(delay[:n, None], w_fed)
                 rz = gi[:, :2 * hid].add_(gh[:, :2 * hid]).sigmoid_()
                 c = gi[:, 2 * hid:].addcmul_(rz[:, :hid], gh[:, 2 * hid:]).tanh_()
                 state = torch.lerp(c, state[:n], rz[:, hid:], out=kept[0][at:at + n])
