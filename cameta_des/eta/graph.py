@@ -251,40 +251,35 @@ def _neighbours(graph: EtaGraph, idx: npt.NDArray[np.int64]
             np.where((idx < n - 1) & (rob[after] == mine), node[after], -1))
 
 
-def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS,
-             edges: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float32]:
+def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
     """For every eta edge: how many other robots plan to be in the same floor node while this
-    one is (naive stays overlapping), per free cell of the node. With ``edges`` (all the
-    edges at some floor nodes), for those edges only.
+    one is (naive stays overlapping), per free cell of the node.
 
     HEAT aggregates with attention, a weighted mean: it cannot count how many robots share a
     tile, and that count is what congestion is. This feature gives the model the count (we
     measured: without it the trained model learned nothing over naive, val MAPE 8.75 % vs
     8.74 % naive)."""
-    idx = np.arange(len(graph.eta_node)) if edges is None else edges
+    idx = np.arange(len(graph.eta_node))
     if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
     start, end = _stays(graph, idx)
-    node = graph.eta_node[idx]
+    node = graph.eta_node
     stays = _Axis(node, start, end, *_Axis.bounds(start, end))
     count = _overlapping(stays, stays) - 1
     return _per_cell(graph, node, count, tile_cells)
 
 
-def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS,
-                    edges: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float32]:
+def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
     """For every eta edge: how many robots plan to cross the same floor node the other way
     while this one is in it (they come from the node this one goes to, or go to the node it
     came from), per free cell. Head-on traffic is what deadlocks narrow aisles, and the
-    load alone cannot tell it from robots following each other. ``edges``: as for
-    :func:`eta_load`."""
-    n = len(graph.eta_node)
-    idx = np.arange(n) if edges is None else edges
+    load alone cannot tell it from robots following each other."""
+    idx = np.arange(len(graph.eta_node))
     if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
     prev, nxt = _neighbours(graph, idx)
     start, end = _stays(graph, idx)
-    node = graph.eta_node[idx]
+    node = graph.eta_node
     width = int(graph.floors) + 1
     bounds = _Axis.bounds(start, end)
     # the stays by (node, where they came from) and by (node, where they go): each is counted

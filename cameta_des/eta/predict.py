@@ -142,6 +142,7 @@ class _Memory:
         new = torch.nonzero(src >= 0)[:, 0]
         src = torch.index_select(src, 0, new)
         old = idx.clamp(max=p.common - 1)  # rows past ``common`` are all patched
+
         def read(mine: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor:
             out = (torch.index_select(mine, 0, old) if p.common
                    else mine.new_empty((len(idx), *mine.shape[1:])))
