@@ -217,7 +217,8 @@ class Router:
                       extra: npt.NDArray[np.float64]) -> list[CellIndex] | None:
         """A cheapest path when entering cell ``c`` costs ``extra[c]`` times the move's length
         on top of it (a penalty field: the planners' detours and congestion costs); None if
-        ``goal`` cannot be reached. Dijkstra at C level over the whole grid."""
+        ``goal`` cannot be reached. Dijkstra at C level, out to the cost of the shortest path
+        under the penalty."""
         shortest = self.path(start, goal)
         if shortest is None:
             return None
