@@ -371,11 +371,10 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     touched = np.zeros(graph.floors, dtype=bool)
     touched[went.node] = touched[came.node] = True
     sub = np.flatnonzero(touched[graph.eta_node[:common]])  # first edges at those nodes
-    cells = _cells(graph, tile_cells)
-    # their counts as ``ref`` had them (stored per free cell: whole numbers again, exactly)
-    load = np.rint(ref_attr[sub, 3] * cells[graph.eta_node[sub]])
-    flow = np.rint(ref_attr[sub, 4] * cells[graph.eta_node[sub]])
     first = _Stays.of(graph, sub)
+    cells = _cells(graph, tile_cells)[first.node]
+    # their counts as ``ref`` had them (stored per free cell: whole numbers again, exactly)
+    load, flow = np.rint(ref_attr[sub, 3] * cells), np.rint(ref_attr[sub, 4] * cells)
     m = len(came_idx)
     came_load, came_flow = np.zeros(m), np.zeros(m)
     for stays, sign in ((went, -1.0), (came, 1.0)):

@@ -100,8 +100,8 @@ class _Nodes:
 class _Memory:
     """The decoder's GRU state (E, H) and accumulated delay (E,) after every eta edge of a
     state, so that another candidate can take a robot up half-way along its route. A
-    candidate's is its reference's with the edges it decoded written over (``patch``), made
-    whole only when needed (the committed candidate: one of k)."""
+    candidate's is its reference's with the edges it decoded written over (``patch``), read
+    whole only when it is the next reference (the committed candidate: one of k)."""
 
     state: torch.Tensor
     delay: torch.Tensor
@@ -111,26 +111,11 @@ class _Memory:
     def of(cls, d: Decoded, n_edges: int) -> _Memory:
         """From what decoded every edge of a graph (a batch of one)."""
         empty = cls(d.state.new_empty((0, int(d.state.shape[1]))), d.delay.new_empty(0))
-        return replace(empty, patch=_Patch(0, n_edges, 0, d)).whole()
-
-    def whole(self) -> _Memory:
-        """The memory with its patch applied."""
-        p = self.patch
-        if p is None:
-            return self
-        whole = _Memory(self.state.new_empty((p.n_edges, int(self.state.shape[1]))),
-                        self.delay.new_empty(p.n_edges))
-        whole.state[:p.common] = self.state[:p.common]
-        whole.delay[:p.common] = self.delay[:p.common]
-        at, ours = p.written()
-        d = p.decoded
-        whole.state.index_copy_(0, at, torch.index_select(d.state, 0, ours))
-        whole.delay.index_copy_(0, at, torch.index_select(d.delay, 0, ours))
-        return whole
+        return replace(empty, patch=_Patch(0, n_edges, 0, d)).rows(torch.arange(n_edges))
 
     def rows(self, idx: torch.Tensor) -> _Memory:
-        """Rows ``idx`` of the whole memory, read from the reference's and the patch's at
-        once (not made whole first)."""
+        """Rows ``idx`` of the memory with its patch applied, read from the reference's and
+        the patch's rows at once."""
         p = self.patch
         if p is None:
             return _Memory(torch.index_select(self.state, 0, idx),
@@ -332,7 +317,7 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     robot = np.repeat(np.arange(len(order)), c)
     graph = EtaGraph(g.floor_x, g.assoc, g.robot_prio[order], robot, g.eta_node[perm],
                      g.eta_step[perm], g.eta_dur[perm], g.eta_naive[perm], fleet=g.fleet)
-    view = _View(v.x_robot[order], v.eta_attr[perm], robot, g.eta_node[perm], g.eta_step[perm],
+    view = _View(v.x_robot[order], v.eta_attr[perm], robot, graph.eta_node, graph.eta_step,
                  v.floors)
     idx = torch.from_numpy(order)
     n = state.nodes
