@@ -455,6 +455,27 @@ def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
         load_model(tmp_path / "missing.pt")
 
 
+def test_building_a_model_leaves_no_file_in_the_temporary_folder(tmp_path: Path) -> None:
+    # PyG writes the layer's rendered ``propagate`` to a file there and keeps it; a model
+    # built in a fresh process must still predict once its file is gone
+    code = ("import torch\n"
+            "from cameta_des.eta.model import EtaModel\n"
+            "from cameta_des.eta.graph import StaticLayer, build_graph, to_tensors\n"
+            "from types import SimpleNamespace\n"
+            "import numpy as np\n"
+            "static = StaticLayer(np.ones((3, 10), np.float32),\n"
+            "                     np.array([[0, 1, 1, 2], [1, 0, 2, 1]]))\n"
+            "route = SimpleNamespace(nodes=[0, 1, 2], node_cost=[0.0, 4.0, 4.0])\n"
+            "t = to_tensors([build_graph(static, [route], [1.0])])\n"
+            "print(EtaModel().eval()(t).shape[0])\n")
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["3"]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     ckpt = tmp_path / "m.pt"
     save_model(EtaModel(method="ims"), ckpt)

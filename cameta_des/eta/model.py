@@ -21,8 +21,11 @@ notes: the exact recurrence, redoing the whole forward at every timestamp, costs
 
 from __future__ import annotations
 
+import sys
+import tempfile
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from torch import nn
@@ -33,6 +36,21 @@ from torch_geometric.utils import softmax as pyg_softmax
 from .graph import EDGE_DIM, FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors
 
 DELAY_SCALE = 10.0  # seconds of delay per model unit
+
+
+def _drop_template_files() -> None:
+    """PyG writes the ``propagate`` it renders for a layer class to a file in the temporary
+    folder, imports it and leaves it there (``torch_geometric.template``, 2.8): a file for
+    every process that builds a model, thousands after a sweep. The module is in memory once
+    imported, so its file goes."""
+    tmp = Path(tempfile.gettempdir()).resolve()
+    for name, module in list(sys.modules.items()):
+        where = getattr(module, "__file__", None)
+        if not name.startswith("torch_geometric.") or where is None:
+            continue
+        path = Path(where)
+        if path.parent.resolve() == tmp and path.name.startswith(f"{name}_"):
+            path.unlink(missing_ok=True)
 
 
 def _mlp(i: int, o: int) -> nn.Sequential:
@@ -60,6 +78,7 @@ class EtaModel(nn.Module):
         self.conv = HEATConv(hidden, hidden, num_node_types=2, num_edge_types=3,
                              edge_type_emb_dim=8, edge_dim=EDGE_DIM, edge_attr_emb_dim=16,
                              heads=heads, concat=True)
+        _drop_template_files()
         wide = heads * hidden
         self.updater = nn.Linear(hidden + 2 * wide, hidden)
         self.h0 = nn.Linear(wide, hidden)
