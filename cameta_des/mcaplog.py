@@ -29,6 +29,7 @@ from mcap.writer import CompressionType, Writer
 from . import __version__
 from . import foxglove as fx
 from . import records as R
+from .errors import UserError
 from .fleet import ARRIVED, LATE, FleetState
 from .gridmap import GridMap
 from .logformat import (
@@ -80,8 +81,12 @@ class McapSink:
         self.grid = grid
         self.tiles = tiles
         self.cell_m = scenario.map.cell_size_m
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
+        except OSError as exc:
+            raise UserError(f"{path}: cannot write the log there ({exc.strerror or exc}); "
+                            "give another --out, or --no-log") from None
         self._w = Writer(self._file, chunk_size=1 << 62, compression=CompressionType.ZSTD)
         self._w.start(profile=PROFILE, library=f"cameta-des {__version__}")
         self._channels: dict[type[R.Record], int] = {}

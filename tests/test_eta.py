@@ -449,8 +449,12 @@ def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
                                                  loaded.state_dict().values(), strict=True))
     bad = tmp_path / "bad.pt"
     torch.save(model, bad)  # the whole module, pickled: code, not weights
-    with pytest.raises(UserError, match="not a cameta-des checkpoint"):
+    with pytest.raises(UserError, match=r"not a cameta-des checkpoint.*pickled objects"):
         load_model(bad)
+    text = tmp_path / "notes.pt"
+    text.write_text("not weights")
+    with pytest.raises(UserError, match=r"not a cameta-des checkpoint.*not a PyTorch file"):
+        load_model(text)
     with pytest.raises(UserError, match="no such checkpoint"):
         load_model(tmp_path / "missing.pt")
 

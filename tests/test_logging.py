@@ -268,6 +268,11 @@ def test_run_logs_by_default_with_the_summary_beside(tmp_path: Path) -> None:
     out = tmp_path / "runs" / "a.mcap"
     p = _cli("run", "scenarios/demo.yaml", "--headless", "--out", str(out), logs=tmp_path)
     assert p.returncode == 0 and out.is_file() and out.with_suffix(".json").is_file()
+    blocked = tmp_path / "a-file" / "b.mcap"  # its folder cannot be made: a file is there
+    blocked.parent.write_text("")
+    p = _cli("run", "scenarios/demo.yaml", "--headless", "--out", str(blocked), logs=tmp_path)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert f"{blocked}: cannot write the log there" in p.stderr
 
 
 def test_inspect_reports_and_warns_on_a_cut_file(

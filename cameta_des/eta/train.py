@@ -49,8 +49,9 @@ def load_model(path: Path) -> EtaModel:
     except FileNotFoundError:
         raise UserError(f"{path}: no such checkpoint") from None
     except Exception as exc:  # an UnpicklingError for a pickled module, among others
-        raise UserError(f"{path}: not a cameta-des checkpoint of weights "
-                        f"({type(exc).__name__}: {str(exc).splitlines()[0][:160]})") from None
+        why = ("it holds pickled objects or code, not only weights"
+               if "Unsupported global" in str(exc) else "not a PyTorch file, or a damaged one")
+        raise UserError(f"{path}: not a cameta-des checkpoint of weights ({why})") from None
     if not isinstance(blob, dict) or "state_dict" not in blob or "config" not in blob:
         raise UserError(f"{path}: not a cameta-des checkpoint (no config and state_dict)")
     cfg = blob["config"]
