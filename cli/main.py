@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import sys
@@ -742,13 +743,27 @@ def main() -> None:
         else:
             typer.echo(f"cameta-des: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
+    except OSError as exc:  # a path given that cannot be read or written: bad input too
+        if exc.errno not in _PATH_ERRNOS or exc.filename is None:
+            _internal(exc)
+        typer.echo(f"cameta-des: {exc.filename}: cannot read or write there ({exc.strerror})",
+                   err=True)
+        sys.exit(EXIT_USER)
     except Exception as exc:
-        typer.echo(f"cameta-des: internal error: {type(exc).__name__}: {exc}", err=True)
-        if os.environ.get("CAMETA_DEBUG"):
-            traceback.print_exc()
-        else:
-            typer.echo("(set CAMETA_DEBUG=1 for the traceback)", err=True)
-        sys.exit(EXIT_INTERNAL)
+        _internal(exc)
+
+
+_PATH_ERRNOS = {errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENOTDIR,
+                errno.EROFS, errno.EEXIST}
+
+
+def _internal(exc: Exception) -> NoReturn:
+    typer.echo(f"cameta-des: internal error: {type(exc).__name__}: {exc}", err=True)
+    if os.environ.get("CAMETA_DEBUG"):
+        traceback.print_exc()  # (called while ``exc`` is being handled)
+    else:
+        typer.echo("(set CAMETA_DEBUG=1 for the traceback)", err=True)
+    sys.exit(EXIT_INTERNAL)
 
 
 if __name__ == "__main__":
