@@ -216,19 +216,32 @@ def read_yaml(path: Path, what: str) -> dict[str, Any]:
     if not path.is_file():
         raise ScenarioError(path, "<file>", f"an existing {what} file", raw("no such file"))
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(path, "<file>", "a UTF-8 text file", raw("binary data")) from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "<file>"
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError(path, where, "valid YAML", raw(str(problem))) from None
-    except UnicodeDecodeError:
-        raise ScenarioError(path, "<file>", "a UTF-8 text file", raw("binary data")) from None
+        raise ScenarioError(path, where, "valid YAML", raw(str(problem)),
+                            _movingai_hint(path, text)) from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ScenarioError(path, "<root>", "a mapping of keys", raw(type(data).__name__))
+        raise ScenarioError(path, "<root>", "a mapping of keys", raw(type(data).__name__),
+                            _movingai_hint(path, text))
     return data
+
+
+def _movingai_hint(path: Path, text: str) -> str:
+    """What to do with a MovingAI file given where a scenario was expected."""
+    if path.suffix == ".map" or text.startswith("type "):
+        return "a MovingAI map: give it as --map FILE"
+    if path.suffix == ".scen" or text.startswith("version "):
+        return "a MovingAI scenario: give it as --scen FILE, with its map as --map FILE"
+    return ""
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None,

@@ -81,6 +81,11 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run", "--bogus"), "No such option: --bogus"),
         (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--robots", "100000"), "cannot place 100000 robots"),
+        # a MovingAI file where a scenario goes
+        (("run", str(SHARED / "maps" / "warehouse-10-20-10-2-1.map")),
+         "a MovingAI map: give it as --map FILE"),
+        (("map", str(SHARED / "maps" / "warehouse-10-20-10-2-1-random-1.scen")),
+         "a MovingAI scenario: give it as --scen FILE"),
         # output paths that cannot be written: a file stands where a folder must be made
         (("run", "scenarios/demo.yaml", "--headless", "--no-log", "--summary",
           str(bad / "s.json")), f"{bad}: cannot read or write there"),
