@@ -227,10 +227,15 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
 
 
 def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
-                  checkpoint: Path | None = None) -> dict[str, Any]:
+                  checkpoint: Path | None = None, repeat: int = 3) -> dict[str, Any]:
     """Dispatch every robot of one-shot runs with planner ``kind`` (no simulation: the
     planning at the start): total seconds per fleet and the per-dispatch latency. The
-    ``scenarios`` (default: 500 and 1000 robots of the standard scenario) run as given."""
+    ``scenarios`` (default: 500 and 1000 robots of the standard scenario) run as given, each
+    planned ``repeat`` times from the same start: the median is the figure (as in ``bench
+    eta``), every run beside it (this machine's speed drifts by 10-20 % within an hour), and
+    whether every run made the same choices."""
+    import statistics
+
     from .engine import World
     from .planner.agent import make_planner
     from .sinks import ListSink, Stream
@@ -242,20 +247,29 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
     files = [f for f in scenarios if f is not None]
     runs = ([load_scenario(f, over) for f in files] if files
             else [scenario_from_dict(standard_scenario(n), overrides=over) for n in (500, 1000)])
-    out: dict[str, Any] = {"planner": kind}
+    out: dict[str, Any] = {"planner": kind, "repeat": repeat}
     latency: list[float] = []
     for sc in runs:
         prep = prepare(sc)
-        planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
-        sink = ListSink([R.Decision])
-        world = World(sc, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                      Stream([sink]), planner)
-        world.place()
-        t0 = time.perf_counter()
-        world.dispatch_one_shot(prep.routes, prep.deadlines)
+        seconds: list[float] = []
+        choices: list[list[int]] = []
+        ms: list[float] = []
+        for _ in range(repeat):
+            planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
+            sink = ListSink([R.Decision])
+            world = World(sc, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                          Stream([sink]), planner)
+            world.place()
+            t0 = time.perf_counter()
+            world.dispatch_one_shot(prep.routes, prep.deadlines)
+            seconds.append(time.perf_counter() - t0)
+            decisions = [r for r in sink.records if isinstance(r, R.Decision)]
+            choices.append([r.chosen for r in decisions])
+            ms += [r.latency_ms for r in decisions]
         n = len(prep.routes)
-        out[f"plan_s_{n}"] = round(time.perf_counter() - t0, 2)
-        ms = [r.latency_ms for r in sink.records if isinstance(r, R.Decision)]
+        out[f"plan_s_{n}"] = round(statistics.median(seconds), 2)
+        out[f"plan_s_{n}_runs"] = [round(t, 2) for t in seconds]
+        out[f"same_choices_{n}"] = all(c == choices[0] for c in choices)
         latency += ms
         mine = latency_figures(ms)
         out[f"dispatch_p50_ms_{n}"], out[f"dispatch_p95_ms_{n}"] = mine["p50"], mine["p95"]

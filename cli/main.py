@@ -643,6 +643,8 @@ def bench_planner(
         help="One-shot scenarios to plan (default: the example warehouse-500 and -1000).")] = None,
     planner: Annotated[str, typer.Option(help="planner.kind to measure.")] = "cameta",
     checkpoint: Annotated[Path | None, typer.Option(help="A model (default: shipped).")] = None,
+    repeat: Annotated[int, typer.Option(min=1, help="Plans of each fleet (the median is the "
+                                        "figure; every run is listed).")] = 3,
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Planning time at the start of one-shot runs: every robot dispatched by the planner."""
@@ -650,7 +652,7 @@ def bench_planner(
 
     files = scenario or [p for p in (Path("scenarios/warehouse-500.yaml"),
                                      Path("scenarios/warehouse-1000.yaml")) if p.is_file()]
-    figures = run_bench(files, planner, checkpoint)
+    figures = run_bench(files, planner, checkpoint, repeat)
     _figures("bench planner", figures, json_out)
 
 

@@ -166,10 +166,13 @@ def test_bench_eta_json_reports_latency_and_work() -> None:
 
 def test_bench_planner_json_reports_plan_time_and_latency() -> None:
     p = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "congestion",
-            "--json")
+            "--repeat", "2", "--json")
     assert p.returncode == 0, p.stderr
     figures = json.loads(p.stdout)
-    assert figures["planner"] == "congestion" and figures["plan_s_60"] >= 0
+    assert figures["planner"] == "congestion" and figures["repeat"] == 2
+    runs = figures["plan_s_60_runs"]
+    assert len(runs) == 2 and abs(figures["plan_s_60"] - sum(runs) / 2) <= 0.011  # the median
+    assert figures["same_choices_60"] is True
     assert 0 < figures["dispatch_p50_ms"] <= figures["dispatch_p95_ms"]
     bad = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "pibt")
     assert bad.returncode == 2 and "tiles.size: expected 1" in bad.stderr
