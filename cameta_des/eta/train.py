@@ -101,7 +101,6 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     weight, on top of the MAPE of every leave time."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
-    random.seed(seed)
     train_set = _load_split(data, "train", limit)
     val_set = _load_split(data, "val", limit)
     if not train_set:
