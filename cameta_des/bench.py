@@ -6,7 +6,7 @@ import resource
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -226,19 +226,38 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
             "model": str(paths[0]) if paths else "untrained"}
 
 
+class _Dispatches:
+    """Counts a run's decisions for a progress display: ``report(label, done, total)``."""
+
+    kinds: frozenset[type[R.Record]] | None = frozenset({R.Decision})
+
+    def __init__(self, report: Callable[[str, int, int], None], label: str, total: int) -> None:
+        self.report, self.label, self.total = report, label, total
+        self.done = 0
+
+    def emit(self, record: R.Record) -> None:
+        self.done += 1
+        self.report(self.label, self.done, self.total)
+
+    def close(self) -> None:
+        pass
+
+
 def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
-                  checkpoint: Path | None = None, repeat: int = 3) -> dict[str, Any]:
+                  checkpoint: Path | None = None, repeat: int = 3,
+                  progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
     """Dispatch every robot of one-shot runs with planner ``kind`` (no simulation: the
     planning at the start): total seconds per fleet and the per-dispatch latency. The
     ``scenarios`` (default: 500 and 1000 robots of the standard scenario) run as given, each
     planned ``repeat`` times from the same start: the median is the figure (as in ``bench
     eta``), every run beside it (this machine's speed drifts by 10-20 % within an hour), and
-    whether every run made the same choices."""
+    whether every run made the same choices. ``progress(label, done, total)``: after each
+    dispatch."""
     import statistics
 
     from .engine import World
     from .planner.agent import make_planner
-    from .sinks import ListSink, Stream
+    from .sinks import ListSink, Sink, Stream
     from .summary import latency_figures
 
     over = [f"planner.kind={kind}"]
@@ -254,11 +273,15 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
         seconds: list[float] = []
         choices: list[list[int]] = []
         ms: list[float] = []
-        for _ in range(repeat):
+        for i in range(repeat):
             planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
             sink = ListSink([R.Decision])
+            sinks: list[Sink] = [sink]
+            if progress is not None:
+                sinks.append(_Dispatches(progress, f"{sc.name}, run {i + 1} of {repeat}",
+                                         len(prep.routes)))
             world = World(sc, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                          Stream([sink]), planner)
+                          Stream(sinks), planner)
             world.place()
             t0 = time.perf_counter()
             world.dispatch_one_shot(prep.routes, prep.deadlines)

@@ -648,11 +648,22 @@ def bench_planner(
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Planning time at the start of one-shot runs: every robot dispatched by the planner."""
+    from rich.console import Console
+    from rich.progress import Progress
+
     from cameta_des.bench import bench_planner as run_bench
 
     files = scenario or [p for p in (Path("scenarios/warehouse-500.yaml"),
                                      Path("scenarios/warehouse-1000.yaml")) if p.is_file()]
-    figures = run_bench(files, planner, checkpoint, repeat)
+    # on stderr (stdout has the figures), redrawn twice a second: little work beside the timing
+    with Progress(console=Console(stderr=True), transient=True, refresh_per_second=2,
+                  disable=not sys.stderr.isatty()) as bar:
+        task = bar.add_task("planning", total=None)
+
+        def step(label: str, done: int, total: int) -> None:
+            bar.update(task, description=label, completed=done, total=total)
+
+        figures = run_bench(files, planner, checkpoint, repeat, step)
     _figures("bench planner", figures, json_out)
 
 
