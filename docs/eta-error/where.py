@@ -44,6 +44,8 @@ def main(maps: int) -> None:
               f"{100 * e_dms.mean():.2f} | {100 * ((dms - act) / act).mean():+.2f} | 100 % |")
         for lo, hi in BANDS:
             sel = (delay >= lo) & (delay < hi)
+            if not sel.any():
+                continue
             band = f"{max(lo, 0):g}-{hi:g}" if hi < 100 else f">= {lo:g}"
             print(f"| {fleet} | {band} | {100 * sel.mean():.1f} % | "
                   f"{100 * e_naive[sel].mean():.2f} | {100 * e_dms[sel].mean():.2f} | "
