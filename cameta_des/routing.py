@@ -227,9 +227,8 @@ class Router:
                               shape=g.shape)
         # a cheapest path costs no more than the shortest one does under the penalty: the
         # search need not go beyond that (what it finds within is what it would find anyway)
-        xy = self._xy[shortest]
-        step = np.where((xy[1:] != xy[:-1]).all(1), SQRT2, 1.0)
-        bound = float(np.sum(step * (1.0 + extra[shortest[1:]])))
+        moves = _move_lengths(self._xy[shortest])
+        bound = float(np.sum(moves * (1.0 + extra[shortest[1:]])))
         _, pred = dijkstra(weighted, indices=start, return_predecessors=True,
                            limit=bound * (1.0 + 1e-6) + 1e-6)
         if start != goal and pred[goal] == _NO_PRED:
@@ -288,18 +287,13 @@ class Router:
         """The floor-node sequence of a cell path, with the cost and moves inside each node."""
         p = np.asarray(path, dtype=np.int64)
         nodes = tiles.cell_node[p]
-        xy = self._xy[p]
-        diag = np.zeros(len(p), dtype=bool)
-        if len(p) > 1:
-            d = np.abs(np.diff(xy, axis=0))
-            diag[1:] = (d[:, 0] + d[:, 1]) == 2
-        step_cost = np.where(diag, SQRT2, 1.0)
-        step_cost[0] = 0.0
+        moves = _move_lengths(self._xy[p])
+        step_cost = np.r_[0.0, moves]  # the first cell is where the robot stands
         steps = np.ones(len(p), dtype=np.int64)
         steps[0] = 0
         starts = np.concatenate([[0], np.flatnonzero(nodes[1:] != nodes[:-1]) + 1])
         ends = np.concatenate([starts[1:] - 1, [len(p) - 1]])
-        n_diag = int(diag.sum())
+        n_diag = int(np.count_nonzero(moves > 1.0))
         return Route(
             cells=tuple(p.tolist()),
             nodes=tuple(nodes[starts].tolist()),
@@ -312,6 +306,13 @@ class Router:
 
     def routes(self, paths: Iterable[Sequence[CellIndex]], tiles: TileGraph) -> list[Route]:
         return [self.route(p, tiles) for p in paths]
+
+
+def _move_lengths(xy: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    """The length of each move along the cells ``xy`` (one per move): diagonal (both
+    coordinates change) sqrt(2), else 1."""
+    out: npt.NDArray[np.float64] = np.where((xy[1:] != xy[:-1]).all(1), SQRT2, 1.0)
+    return out
 
 
 def _remember(cache: OrderedDict[int, Any], key: int, value: Any, size: int) -> None:

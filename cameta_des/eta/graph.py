@@ -170,12 +170,16 @@ class Tensors:
         return int(self.x_floor.shape[0])
 
     @property
+    def assoc_edges(self) -> int:
+        """A: the association edges, the first columns of ``edge_index``."""
+        return int(self.edge_index.shape[1]) - 2 * int(self.eta_attr.shape[0])
+
+    @property
     def edge_type(self) -> torch.Tensor:
         """(A + 2E,): association, eta and reverse edges, in that order (made when asked:
         only PyG's layer reads it)."""
         n_eta = int(self.eta_attr.shape[0])
-        n_assoc = int(self.edge_index.shape[1]) - 2 * n_eta
-        return torch.cat([torch.full((n_assoc,), ASSOCIATION, dtype=torch.long),
+        return torch.cat([torch.full((self.assoc_edges,), ASSOCIATION, dtype=torch.long),
                           torch.full((n_eta,), ETA, dtype=torch.long),
                           torch.full((n_eta,), REVERSE, dtype=torch.long)])
 

@@ -103,7 +103,7 @@ class EtaModel(nn.Module):
         indices, inference only), just those nodes; ``terms``: :meth:`node_terms` of ``t``,
         if the caller has them."""
         if self.training:  # PyG's layer (the reference; the same parameters as the fast path)
-            n_assoc = int(t.edge_index.shape[1]) - 2 * int(t.eta_attr.shape[0])
+            n_assoc = t.assoc_edges
             edge_attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr,
                                    t.eta_attr])
             x = self.encode(t)
@@ -199,7 +199,7 @@ class EtaModel(nn.Module):
             dst, targets = pick(rows, 0, dst_row), pick(terms.xp, 0, rows)
         # the edge attributes' embedding, of the edges used, in CSR order (association edges
         # have none: zero; an eta edge and its reverse share their eta edge's)
-        n_assoc = int(t.edge_index.shape[1]) - 2 * n_eta
+        n_assoc = t.assoc_edges
         is_eta = order >= n_assoc
         eta = torch.where(is_eta, (order - n_assoc) % max(n_eta, 1), 0)
         emb = F.leaky_relu(conv.edge_attr_emb(pick(t.eta_attr, 0, eta)), slope)

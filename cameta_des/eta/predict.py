@@ -152,8 +152,8 @@ class _Patch:
         """The candidate's edges written over (its own indices) and their rows in
         ``decoded``."""
         d = self.decoded
-        ours = torch.nonzero((d.edges >= self.first) & (d.edges < self.first + self.n_edges))
-        ours = ours[:, 0]
+        ours = torch.nonzero((d.edges >= self.first)
+                             & (d.edges < self.first + self.n_edges))[:, 0]
         return torch.index_select(d.edges, 0, ours) - self.first, ours
 
 
