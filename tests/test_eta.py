@@ -462,8 +462,7 @@ def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
 def test_building_a_model_leaves_no_file_in_the_temporary_folder(tmp_path: Path) -> None:
     # PyG writes the layer's rendered ``propagate`` to a file there and keeps it; a model
     # built in a fresh process must still predict once its file is gone
-    code = ("import torch\n"
-            "from cameta_des.eta.model import EtaModel\n"
+    code = ("from cameta_des.eta.model import EtaModel\n"
             "from cameta_des.eta.graph import StaticLayer, build_graph, to_tensors\n"
             "from types import SimpleNamespace\n"
             "import numpy as np\n"

@@ -11,9 +11,7 @@ import sys
 import numpy as np
 import torch
 
-from cameta_des.eta.data import plan_specs, simulate_scenario
-from cameta_des.eta.evaluate import shipped_models
-from cameta_des.eta.graph import to_tensors
+from cameta_des.eta.evaluate import held_out, predict_goals, shipped_models
 from cameta_des.eta.train import load_model
 
 SCALES = (0.8, 1.0, 1.2, 1.5, 2.0)
@@ -23,16 +21,13 @@ BANDS = ((-1.0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 100.0))  # delay / actual 
 def main(maps: int) -> None:
     model = load_model(shipped_models()[0]).eval()
     by_fleet: dict[int, list[np.ndarray]] = {}
-    for spec in plan_specs(maps, [250, 500, 1000], 99):
-        graph = simulate_scenario(spec.scenario())
-        with torch.inference_mode():
-            pred = model(to_tensors([graph])).numpy()
+    for robots, graph in held_out(maps, [250, 500, 1000], 99):  # the runs eval scores
         last = graph.goal_edges()
         assert graph.eta_label is not None
         actual = graph.eta_label[last].astype(np.float64)
         ok = np.isfinite(actual) & (actual > 0)
-        rows = np.stack([actual, graph.eta_naive[last], pred[last]], axis=1)[ok]
-        by_fleet.setdefault(spec.robots, []).append(rows)
+        rows = np.stack([actual, graph.eta_naive[last], predict_goals(model, graph)], axis=1)
+        by_fleet.setdefault(robots, []).append(rows[ok])
     print("| robots | delay / arrival | robots | naive MAPE % | DMS MAPE % | DMS bias % "
           "| share of DMS error |")
     print("|---|---|---|---|---|---|---|")
