@@ -267,8 +267,15 @@ class EtaModel(nn.Module):
             actual = ((t.label - t.eta_naive) / DELAY_SCALE).float()[edges]
             known = t.mask[edges]
         cell, hid = self.cell, self.hidden
-        gate_in = torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)  # (E', 3H)
-        w_fed, w_hh = cell.weight_ih[:, hid], cell.weight_hh.T
+        # without autograd, each step writes its state and delay straight into one buffer,
+        # and adds the input bias to its rows of ``gate_in`` while they are in cache (the
+        # same sums: a product then its bias, as ``addmm`` makes them)
+        kept = not torch.is_grad_enabled()
+        w_in = cell.weight_ih[:, :hid].T
+        gate_in = upd @ w_in if kept else torch.addmm(cell.bias_ih, upd, w_in)  # (E', 3H)
+        # (a column of the weights, copied: a strided operand makes every step's
+        # broadcast product 6x slower)
+        w_fed, w_hh = cell.weight_ih[:, hid].contiguous(), cell.weight_hh.T
         w_head, b_head = self.head.weight[0], self.head.bias[0]
         rob = h[t.floors:] if robots is None else torch.index_select(h[t.floors:], 0, robots)
         state = torch.tanh(self.h0(rob))
@@ -278,16 +285,15 @@ class EtaModel(nn.Module):
             state = torch.where(later[:, None], resume.state, state)
             delay = torch.where(later, resume.delay, delay)
         state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
-        # without autograd, each step writes its state and delay straight into one buffer
         n_out = int(edges.shape[0])
-        kept = (None if torch.is_grad_enabled()
-                else (upd.new_empty((n_out, hid)), upd.new_empty(n_out)))
+        all_states = upd.new_empty((n_out if kept else 0, hid))
+        delays = upd.new_empty(n_out if kept else 0)
         values, states, at = [], [], 0
         for n in active:  # robots past their route's end drop off the tail
             if n == 0:
                 break
             gh = torch.addmm(cell.bias_hh, state[:n], w_hh)
-            if kept is None:
+            if not kept:
                 gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
                 rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
                 c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
@@ -296,19 +302,18 @@ class EtaModel(nn.Module):
                 values.append(delay)
                 states.append(state)
             else:  # the same, in place in this step's rows of ``gate_in`` (read once)
-                gi = gate_in[at:at + n].addcmul_(delay[:n, None], w_fed)
+                gi = gate_in[at:at + n].add_(cell.bias_ih).addcmul_(delay[:n, None], w_fed)
                 rz = gi[:, :2 * hid].add_(gh[:, :2 * hid]).sigmoid_()
                 c = gi[:, 2 * hid:].addcmul_(rz[:, :hid], gh[:, 2 * hid:]).tanh_()
-                state = torch.lerp(c, state[:n], rz[:, hid:], out=kept[0][at:at + n])
+                state = torch.lerp(c, state[:n], rz[:, hid:], out=all_states[at:at + n])
                 delay = torch.add(delay[:n], F.softplus(torch.mv(state, w_head) + b_head),
-                                  out=kept[1][at:at + n])
+                                  out=delays[at:at + n])
             if actual is not None and known is not None:  # IMS: the actual delay goes on
                 delay = torch.where(known[at:at + n], actual[at:at + n], delay)
             at += n
-        if kept is None:
-            kept = (torch.cat(states) if states else upd.new_zeros((0, hid)),
-                    torch.cat(values) if values else upd.new_zeros(0))
-        all_states, delays = kept
+        if not kept:
+            all_states = torch.cat(states) if states else upd.new_zeros((0, hid))
+            delays = torch.cat(values) if values else upd.new_zeros(0)
         out = upd.new_zeros(int(t.eta_naive.shape[0]))
         if n_out:
             out = out.index_put((edges,), delays)
