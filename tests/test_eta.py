@@ -589,3 +589,12 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
     for c, cand in enumerate(nxt):
         expected = full(others, fleet, cand, prio[149])
         assert np.allclose(again.arrival[c], expected, atol=1e-3)
+    predictor.commit(0)  # robot 149 on its first candidate; then robot 7 changes its route
+    other = candidate_routes(prep.router, prep.tiles, routes[7].cells[0], routes[7].cells[-1], 2)
+    assert other[1].nodes != routes[7].nodes
+    fleet = {**fleet, 149: nxt[0], 7: other[1]}
+    others = [i for i in range(150) if i != 148]
+    changed = predictor.predict([fleet[i] for i in others], [prio[i] for i in others],
+                                [cands[2]], prio[148], fleet=150, ids=others, robot_id=148)
+    assert not changed.base_reused and changed.decoded[0] == 150  # not the committed fleet
+    assert np.allclose(changed.arrival[0], full(others, fleet, cands[2], prio[148]), atol=1e-3)

@@ -127,6 +127,15 @@ def with_robot(graph: EtaGraph, route: Leg, priority: float, inv_speed: float = 
                   _concat(parts), graph.fleet)
 
 
+def first_robots(graph: EtaGraph, n: int) -> EtaGraph:
+    """``graph``'s first ``n`` robots (views: their edges come first, robot by robot)."""
+    edges = int(np.searchsorted(graph.eta_robot, n)) if n < graph.robots else len(graph.eta_robot)
+    cut = slice(0, edges)
+    return EtaGraph(graph.floor_x, graph.assoc, graph.robot_prio[:n], graph.eta_robot[cut],
+                    graph.eta_node[cut], graph.eta_step[cut], graph.eta_dur[cut],
+                    graph.eta_naive[cut], fleet=graph.fleet)
+
+
 _Edges = tuple[npt.NDArray[Any], ...]
 
 
@@ -502,6 +511,7 @@ __all__ = [
     "eta_load",
     "features",
     "features_swapped",
+    "first_robots",
     "robot_features",
     "to_tensors",
     "with_robot",

@@ -18,13 +18,17 @@ tested equal to full passes.
 The first candidate is itself reused: after :meth:`EtaPredictor.commit`, a dispatch whose
 first candidate makes exactly the committed fleet (robots dispatched one after another at the
 same moment, as at the start of a one-shot run, each counted on its shortest route until its
-turn) starts from the committed predictions, rearranged, instead of a full pass.
+turn) starts from the committed predictions, rearranged, instead of a full pass, and from
+the committed graph: the fleet is not built again (a robot on the same leg object as before
+is on the same edges; one on another leg object is compared edge by edge).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from itertools import pairwise
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -38,10 +42,13 @@ from .graph import (
     Tensors,
     build_graph,
     features_swapped,
+    first_robots,
     to_tensors,
     with_robot,
 )
 from .model import Decoded, EtaModel, NodeTerms, Resume
+
+_T = TypeVar("_T", bound=np.generic)
 
 
 @dataclass(frozen=True)
@@ -111,26 +118,24 @@ class _Memory:
     def of(cls, d: Decoded, n_edges: int) -> _Memory:
         """From what decoded every edge of a graph (a batch of one)."""
         empty = cls(d.state.new_empty((0, int(d.state.shape[1]))), d.delay.new_empty(0))
-        return replace(empty, patch=_Patch(0, n_edges, 0, d)).rows(torch.arange(n_edges))
+        return replace(empty, patch=_Patch(0, n_edges, 0, d)).rows(_Rows(np.arange(n_edges)))
 
-    def rows(self, idx: torch.Tensor) -> _Memory:
+    def rows(self, idx: _Rows) -> _Memory:
         """Rows ``idx`` of the memory with its patch applied, read from the reference's and
         the patch's rows at once."""
         p = self.patch
         if p is None:
-            return _Memory(torch.index_select(self.state, 0, idx),
-                           torch.index_select(self.delay, 0, idx))
+            return _Memory(idx.of_tensor(self.state), idx.of_tensor(self.delay))
         at, ours = p.written()
         patched = torch.full((p.n_edges,), -1, dtype=torch.long)
         patched[at] = ours
-        src = torch.index_select(patched, 0, idx)  # a row of the patch's, or -1
+        src = torch.index_select(patched, 0, idx.tensor)  # a row of the patch's, or -1
         new = torch.nonzero(src >= 0)[:, 0]
         src = torch.index_select(src, 0, new)
-        old = idx.clamp(max=p.common - 1)  # rows past ``common`` are all patched
 
         def read(mine: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor:
-            out = (torch.index_select(mine, 0, old) if p.common
-                   else mine.new_empty((len(idx), *mine.shape[1:])))
+            # rows past ``common`` are all patched: what is read there is written over
+            out = idx.of_tensor(mine, below=p.common)
             return out.index_copy_(0, new, torch.index_select(theirs, 0, src))
 
         return _Memory(read(self.state, p.decoded.state), read(self.delay, p.decoded.delay))
@@ -165,8 +170,8 @@ class EtaPredictor:
         self.model = model.eval()
         self.static = static
         self.inv_speed = inv_speed
-        self._base: tuple[_State, npt.NDArray[np.int64] | None] | None = None
-        self._pending: list[tuple[_State, npt.NDArray[np.int64] | None]] = []
+        self._base: tuple[_State, _Fleet] | None = None
+        self._pending: list[tuple[_State, _Fleet]] = []
 
     def predict(self, routes: Sequence[Leg], priorities: Sequence[float],
                 candidates: Sequence[Leg], priority: float | Sequence[float],
@@ -182,23 +187,30 @@ class EtaPredictor:
         Only what a candidate changes is computed again: the features at the floor nodes it
         and the first candidate cross, the HEAT hop at the nodes whose inputs changed, the
         recurrence of the robots it reaches; the rest is the first candidate's."""
-        graph = build_graph(self.static, routes, priorities, self.inv_speed, start_s)
-        graph.fleet = fleet
         k = len(candidates)
         prio = [float(priority)] * k if np.ndim(priority) == 0 else list(priority)  # type: ignore[arg-type]
-        graphs = [with_robot(graph, c, p, self.inv_speed, start)
-                  for c, p in zip(candidates, prio, strict=True)]
         order = None if ids is None else np.asarray([*ids, robot_id], dtype=np.int64)
-        ref = self._reuse(order, graphs[0])
+        starts = np.append(np.zeros(len(routes)) if start_s is None
+                           else np.asarray(start_s, dtype=np.float64), start)
+        fleet_now = _Fleet(order, (*routes, candidates[0]), starts,
+                           np.asarray([*priorities, prio[0]], dtype=np.float32), fleet)
+        ref = self._reuse(fleet_now)
         reused = ref is not None
         if ref is None:
-            ref, n0 = self._full(graphs[0])
-        else:
+            graph = build_graph(self.static, routes, priorities, self.inv_speed, start_s)
+            graph.fleet = fleet
+            ref, n0 = self._full(with_robot(graph, candidates[0], prio[0], self.inv_speed,
+                                            start))
+        else:  # the fleet without the robot: the committed one's first edges
+            graph = first_robots(ref.graph, len(routes))
             n0 = _Work(0, 0)
+        graphs = [ref.graph, *(with_robot(graph, c, p, self.inv_speed, start)
+                               for c, p in zip(candidates[1:], prio[1:], strict=True))]
         common = len(graph.eta_robot)
         feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common) for g in graphs[1:]]
         states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
-        self._pending = [(s, order) for s, _ in states]
+        self._pending = [(s, fleet_now.dispatched(c, p))
+                         for (s, _), c, p in zip(states, candidates, prio, strict=True)]
         # each robot's last edge: the other robots' are where they are in ``graph``
         others = graph.goal_edges()
         goals = [np.append(others, len(g.eta_robot) - 1) for g in graphs]
@@ -208,19 +220,31 @@ class EtaPredictor:
         return Prediction(arrival, naive, tuple(w.robots for _, w in states), reused,
                           tuple(w.edges for _, w in states))
 
-    def _reuse(self, order: npt.NDArray[np.int64] | None, first: EtaGraph) -> _State | None:
-        """The committed fleet, in ``order``, if it is exactly ``first`` (the fleet with the
-        robot on its first candidate): robots dispatched one after another at one moment."""
-        if self._base is None or order is None:
+    def _reuse(self, now: _Fleet) -> _State | None:
+        """The committed fleet, rearranged, if it is exactly ``now`` (the fleet with the robot
+        on its first candidate) in another order: robots dispatched one after another at one
+        moment. A robot on another leg object than before is compared by its edges."""
+        if self._base is None:
             return None
-        state, ids = self._base
-        if ids is None or len(ids) != len(order):
+        state, then = self._base
+        where = then.found(now)
+        if where is None:
             return None
-        by_id = np.argsort(ids)
-        if not np.array_equal(ids[by_id], np.sort(order)):
-            return None
-        moved = _permuted(state, by_id[np.searchsorted(ids[by_id], order)])  # where each was
-        return moved if _same(moved.graph, first) else None
+        moved = _permuted(state, where)
+        for i, (leg, j) in enumerate(zip(now.legs, where.tolist(), strict=True)):
+            if leg is not then.legs[j] and not self._same_robot(moved.graph, i, leg, now):
+                return None
+        return moved
+
+    def _same_robot(self, graph: EtaGraph, i: int, leg: Leg, fleet: _Fleet) -> bool:
+        """Whether robot ``i``'s edges in ``graph`` are those of ``leg`` (with its start and
+        priority in ``fleet``)."""
+        one = build_graph(self.static, [leg], [float(fleet.priorities[i])], self.inv_speed,
+                          [float(fleet.starts[i])])
+        lo, hi = np.searchsorted(graph.eta_robot, [i, i + 1])
+        return all(np.array_equal(mine[lo:hi], theirs) for mine, theirs in (
+            (graph.eta_node, one.eta_node), (graph.eta_step, one.eta_step),
+            (graph.eta_dur, one.eta_dur), (graph.eta_naive, one.eta_naive)))
 
     def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
                  feats: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
@@ -305,6 +329,47 @@ class EtaPredictor:
         self._pending = []
 
 
+class _Rows:
+    """Row indices to gather, ``x[idx]``; where they are a few runs of consecutive indices
+    (a fleet rearranged by moving a robot or two: four runs), copies of those blocks instead
+    of a gather row by row (2-3x faster)."""
+
+    FEW = 16
+
+    def __init__(self, idx: npt.NDArray[np.int64]) -> None:
+        self.idx = idx
+        self.tensor = torch.from_numpy(idx)
+        starts = np.flatnonzero(np.diff(idx) != 1) + 1
+        bounds = [0, *starts.tolist(), len(idx)]
+        self.runs = ([(int(idx[a]), b - a) for a, b in pairwise(bounds)]
+                     if len(idx) and len(starts) < self.FEW else None)
+
+    def of(self, x: npt.NDArray[_T]) -> npt.NDArray[_T]:
+        """``x[idx]``, a numpy array."""
+        if self.runs is None:
+            return x[self.idx]
+        return np.concatenate([x[s:s + m] for s, m in self.runs])
+
+    def of_tensor(self, x: torch.Tensor, below: int | None = None) -> torch.Tensor:
+        """``x[idx]``, a tensor; with ``below``, only the rows ``idx < below`` are read (the
+        others are left unset, for the caller to write)."""
+        if self.runs is None:
+            if below is None:
+                return torch.index_select(x, 0, self.tensor)
+            if below <= 0:
+                return x.new_empty((len(self.idx), *x.shape[1:]))
+            return torch.index_select(x, 0, self.tensor.clamp(max=below - 1))
+        if below is None:
+            return torch.cat([x[s:s + m] for s, m in self.runs])
+        out, at = x.new_empty((len(self.idx), *x.shape[1:])), 0
+        for s, m in self.runs:
+            read = min(m, max(0, below - s))
+            if read:
+                out[at:at + read] = x[s:s + read]
+            at += m
+        return out
+
+
 def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     """``state`` with its robots in ``order`` (old robot indices, new order): the same fleet,
     so the same features, node outputs and predictions, rearranged."""
@@ -313,26 +378,52 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
     first = np.cumsum(counts) - counts
     c = counts[order]
     ends = np.cumsum(c)
-    perm = np.repeat(first[order] - (ends - c), c) + np.arange(int(ends[-1]) if len(c) else 0)
+    perm = _Rows(np.repeat(first[order] - (ends - c), c)
+                 + np.arange(int(ends[-1]) if len(c) else 0))
+    take = perm.of
     robot = np.repeat(np.arange(len(order)), c)
-    graph = EtaGraph(g.floor_x, g.assoc, g.robot_prio[order], robot, g.eta_node[perm],
-                     g.eta_step[perm], g.eta_dur[perm], g.eta_naive[perm], fleet=g.fleet)
-    view = _View(v.x_robot[order], v.eta_attr[perm], robot, graph.eta_node, graph.eta_step,
+    graph = EtaGraph(g.floor_x, g.assoc, g.robot_prio[order], robot, take(g.eta_node),
+                     take(g.eta_step), take(g.eta_dur), take(g.eta_naive), fleet=g.fleet)
+    view = _View(v.x_robot[order], take(v.eta_attr), robot, graph.eta_node, graph.eta_step,
                  v.floors)
     idx = torch.from_numpy(order)
     n = state.nodes
     nodes = replace(n, terms_robot=n.terms_robot.rows(idx),
                     h_robot=torch.index_select(n.h_robot, 0, idx),
                     up_robot=torch.index_select(n.up_robot, 0, idx))
-    return _State(graph, state.out[perm], view, nodes, state.memory.rows(torch.from_numpy(perm)))
+    return _State(graph, perm.of(state.out), view, nodes, state.memory.rows(perm))
 
 
-def _same(a: EtaGraph, b: EtaGraph) -> bool:
-    return (a.fleet == b.fleet and len(a.eta_robot) == len(b.eta_robot)
-            and np.array_equal(a.robot_prio, b.robot_prio)
-            and all(np.array_equal(x, y) for x, y in (
-                (a.eta_robot, b.eta_robot), (a.eta_node, b.eta_node), (a.eta_step, b.eta_step),
-                (a.eta_dur, b.eta_dur), (a.eta_naive, b.eta_naive))))
+@dataclass(frozen=True)
+class _Fleet:
+    """Who a prediction was for: the robots' ids (the dispatched one last), legs, start
+    times and priorities, and the robots on the floor (the graph's ``fleet``)."""
+
+    ids: npt.NDArray[np.int64] | None
+    legs: tuple[Leg, ...]
+    starts: npt.NDArray[np.float64]
+    priorities: npt.NDArray[np.float32]
+    fleet: int
+
+    def dispatched(self, leg: Leg, priority: float) -> _Fleet:
+        """The same fleet with the last robot on ``leg`` at ``priority``."""
+        prio = self.priorities.copy()
+        prio[-1] = priority
+        return replace(self, legs=(*self.legs[:-1], leg), priorities=prio)
+
+    def found(self, now: _Fleet) -> npt.NDArray[np.int64] | None:
+        """Where each robot of ``now`` is in this fleet if ``now`` has the same robots with
+        the same starts and priorities (their legs are not compared here), else None."""
+        ids = self.ids
+        if ids is None or now.ids is None or len(ids) != len(now.ids) or now.fleet != self.fleet:
+            return None
+        by_id = np.argsort(ids)
+        if not np.array_equal(ids[by_id], np.sort(now.ids)):
+            return None
+        where = by_id[np.searchsorted(ids[by_id], now.ids)]
+        same = (np.array_equal(self.starts[where], now.starts)
+                and np.array_equal(self.priorities[where], now.priorities))
+        return where if same else None
 
 
 @dataclass(frozen=True)
