@@ -194,6 +194,30 @@ def test_edges_sorted_by_destination_as_a_stable_sort(sample: object) -> None:
             assert np.array_equal(_by_destination(to_floor, robots, n_floor), expected)
 
 
+def test_edges_into_some_nodes_are_their_rows_of_the_csr(sample: object) -> None:
+    """What HEAT reads for some nodes (the planner's changed ones), found from those nodes
+    alone, is exactly their rows of the whole graph's CSR, in the order asked; also where the
+    eta edges do not come robot by robot (then read from the CSR itself)."""
+    from dataclasses import replace
+
+    g = sample
+    mixed = np.random.default_rng(1).permutation(len(g.eta_robot))  # type: ignore[attr-defined]
+    shuffled = replace(g, **{f: getattr(g, f)[mixed] for f in (  # type: ignore[call-overload]
+        "eta_robot", "eta_node", "eta_step", "eta_dur", "eta_naive", "eta_label", "eta_mask")})
+    rng = np.random.default_rng(0)
+    for graphs in ([g, g], [shuffled]):
+        t = to_tensors(graphs)  # type: ignore[arg-type]
+        n = t.floors + t.robots
+        rows = torch.from_numpy(rng.permutation(n)[: n // 3])  # floors and robots, any order
+        crow, order, src, row = t.edges_into(rows)
+        mine = [t.csr_order[t.csr_crow[v]:t.csr_crow[v + 1]] for v in rows.tolist()]
+        assert torch.equal(crow[1:] - crow[:-1], torch.tensor([len(m) for m in mine]))
+        assert torch.equal(order, torch.cat(mine))
+        assert torch.equal(src, torch.index_select(t.edge_index[0], 0, order))
+        assert torch.equal(torch.index_select(rows, 0, row),
+                           torch.index_select(t.edge_index[1], 0, order))
+
+
 def test_fast_inference_is_the_trained_model(sample: object) -> None:
     """Inference computes HEAT per node (CSR products) and the GRU written out, longest route
     first; training runs PyG's HEATConv. Both must be the same function, and the decoder the

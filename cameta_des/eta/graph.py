@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -155,13 +156,14 @@ def _concat(parts: Sequence[_Edges]) -> _Edges:
 
 @dataclass
 class Tensors:
-    """An :class:`EtaGraph` (or a batch of them) ready for the model."""
+    """An :class:`EtaGraph` (or a batch of them) ready for the model. The joint graph's edge
+    list and its CSR by destination (HEAT's) are made when first read: the planner's
+    candidates read only the edges into some nodes (:meth:`edges_into`)."""
 
     x_floor: torch.Tensor  # (F, 10)
     x_robot: torch.Tensor  # (R, ROBOT_DIM) priority, route load, fleet density
     eta_attr: torch.Tensor  # (E, 5) duration, naive leave time, step, load, counterflow
-    edge_index: torch.Tensor  # (2, A + 2E) in the joint index space
-    node_type: torch.Tensor  # (F + R,)
+    assoc: torch.Tensor  # (2, A) association edges (floor indices)
     eta_robot: torch.Tensor  # (E,) robot index (0..R-1)
     eta_node: torch.Tensor  # (E,) floor index
     eta_naive: torch.Tensor  # (E,) seconds
@@ -169,28 +171,152 @@ class Tensors:
     label: torch.Tensor | None
     mask: torch.Tensor | None
     graph_of_robot: torch.Tensor  # (R,) which graph of the batch
-    csr_order: torch.Tensor  # (A + 2E,) the edges sorted by destination (stable)
-    csr_crow: torch.Tensor  # (F + R + 1,) where each destination's edges start in that order
-    csr_src: torch.Tensor  # (A + 2E,) source of each edge, in that order
-    csr_type: torch.Tensor  # (A + 2E,) type of each edge, in that order
 
     @property
     def floors(self) -> int:
         return int(self.x_floor.shape[0])
 
     @property
+    def robots(self) -> int:
+        return int(self.x_robot.shape[0])
+
+    @property
     def assoc_edges(self) -> int:
         """A: the association edges, the first columns of ``edge_index``."""
-        return int(self.edge_index.shape[1]) - 2 * int(self.eta_attr.shape[0])
+        return int(self.assoc.shape[1])
+
+    @cached_property
+    def edge_index(self) -> torch.Tensor:
+        """(2, A + 2E) in the joint index space: association, eta (robot -> floor) and
+        reverse (floor -> robot) edges, in that order."""
+        robot_ids = self.eta_robot + self.floors
+        return torch.cat([self.assoc, torch.stack([robot_ids, self.eta_node]),
+                          torch.stack([self.eta_node, robot_ids])], dim=1)
+
+    @cached_property
+    def node_type(self) -> torch.Tensor:
+        """(F + R,): floor nodes, then robots."""
+        return torch.cat([torch.full((self.floors,), FLOOR, dtype=torch.long),
+                          torch.full((self.robots,), ROBOT, dtype=torch.long)])
 
     @property
     def edge_type(self) -> torch.Tensor:
-        """(A + 2E,): association, eta and reverse edges, in that order (made when asked:
-        only PyG's layer reads it)."""
-        n_eta = int(self.eta_attr.shape[0])
-        return torch.cat([torch.full((self.assoc_edges,), ASSOCIATION, dtype=torch.long),
-                          torch.full((n_eta,), ETA, dtype=torch.long),
-                          torch.full((n_eta,), REVERSE, dtype=torch.long)])
+        """(A + 2E,): association, eta and reverse edges, in that order."""
+        return self.edge_types(torch.arange(self.assoc_edges + 2 * int(self.eta_attr.shape[0])))
+
+    def edge_types(self, ids: torch.Tensor) -> torch.Tensor:
+        """The type of the joint graph's edges ``ids`` (0, 1, 2: see :attr:`edge_type`)."""
+        n_assoc, n_eta = self.assoc_edges, int(self.eta_attr.shape[0])
+        return (ids >= n_assoc).long() + (ids >= n_assoc + n_eta)
+
+    @cached_property
+    def _csr(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every edge by destination (a stable sort) and where each node's edges begin."""
+        order = torch.from_numpy(_by_destination(
+            np.concatenate([self.assoc[1].numpy(), self.eta_node.numpy()]),
+            self.eta_robot.numpy(), self.floors))
+        n = self.floors + self.robots
+        crow = torch.zeros(n + 1, dtype=torch.long)
+        crow[1:] = torch.bincount(self.edge_index[1], minlength=n).cumsum(0)
+        return order, crow
+
+    @property
+    def csr_order(self) -> torch.Tensor:
+        """(A + 2E,) the edges sorted by destination (stable)."""
+        return self._csr[0]
+
+    @property
+    def csr_crow(self) -> torch.Tensor:
+        """(F + R + 1,) where each destination's edges start in that order."""
+        return self._csr[1]
+
+    @property
+    def csr_src(self) -> torch.Tensor:
+        """(A + 2E,) the source of each edge, in that order."""
+        return torch.index_select(self.edge_index[0], 0, self.csr_order)
+
+    @property
+    def csr_type(self) -> torch.Tensor:
+        """(A + 2E,) the type of each edge, in that order."""
+        return self.edge_types(self.csr_order)
+
+    @cached_property
+    def _assoc_csr(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The association edges by destination floor (a stable sort), and where each
+        floor's begin."""
+        order = torch.argsort(self.assoc[1], stable=True)
+        crow = torch.zeros(self.floors + 1, dtype=torch.long)
+        crow[1:] = torch.bincount(self.assoc[1], minlength=self.floors).cumsum(0)
+        return order, crow
+
+    @cached_property
+    def _robot_first(self) -> torch.Tensor | None:
+        """(R + 1,) each robot's first eta edge (and the end), where the edges come robot by
+        robot, as built; None otherwise."""
+        rob = self.eta_robot
+        if len(rob) > 1 and not bool((rob[1:] >= rob[:-1]).all()):
+            return None
+        first = torch.zeros(self.robots + 1, dtype=torch.long)
+        first[1:] = torch.bincount(rob, minlength=self.robots).cumsum(0)
+        return first
+
+    def edges_into(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
+                                                       torch.Tensor]:
+        """The edges into the nodes ``rows`` (joint indices, each once), row by row, each
+        row's in the order of the whole graph's CSR: ``(crow, order, src, row)``, where row i's
+        edges are ``order[crow[i]:crow[i + 1]]`` (joint edge indices), ``src`` their sources
+        and ``row`` the position in ``rows`` of each one's destination. Found from the rows
+        alone, without sorting every edge of the graph."""
+        first = self._robot_first
+        if first is None:  # from the whole graph's CSR
+            crow = self.csr_crow
+            start = torch.index_select(crow, 0, rows)
+            count = torch.index_select(crow, 0, rows + 1) - start
+            pos = _segments(start, count)
+            order = torch.index_select(self.csr_order, 0, pos)
+            row = torch.repeat_interleave(torch.arange(len(rows)), count)
+            return (_starts(count), order, torch.index_select(self.csr_src, 0, pos), row)
+        n_floor, n_assoc, n_eta = self.floors, self.assoc_edges, int(self.eta_attr.shape[0])
+        at = torch.arange(len(rows))
+        is_floor = rows < n_floor
+        floor_at, floors = at[is_floor], rows[is_floor]
+        robot_at, robots = at[~is_floor], rows[~is_floor] - n_floor
+        a_order, a_crow = self._assoc_csr  # association edges into the floors
+        a_start = torch.index_select(a_crow, 0, floors)
+        a_count = torch.index_select(a_crow, 0, floors + 1) - a_start
+        a_ids = torch.index_select(a_order, 0, _segments(a_start, a_count))
+        where = torch.full((n_floor,), -1, dtype=torch.long)  # eta edges into the floors
+        where[floors] = floor_at
+        e_at = torch.index_select(where, 0, self.eta_node)
+        e_ids = torch.nonzero(e_at >= 0)[:, 0]
+        r_start = torch.index_select(first, 0, robots)  # the robots' reverse edges
+        r_count = torch.index_select(first, 0, robots + 1) - r_start
+        r_ids = _segments(r_start, r_count)
+        row = torch.cat([torch.repeat_interleave(floor_at, a_count),
+                         torch.index_select(e_at, 0, e_ids),
+                         torch.repeat_interleave(robot_at, r_count)])
+        by_row = torch.argsort(row, stable=True)  # a floor's association edges first
+        ids = torch.cat([a_ids, e_ids + n_assoc, r_ids + n_assoc + n_eta])
+        src = torch.cat([torch.index_select(self.assoc[0], 0, a_ids),
+                         torch.index_select(self.eta_robot, 0, e_ids) + n_floor,
+                         torch.index_select(self.eta_node, 0, r_ids)])
+        count = torch.bincount(row, minlength=len(rows))
+        return (_starts(count), torch.index_select(ids, 0, by_row),
+                torch.index_select(src, 0, by_row), torch.index_select(row, 0, by_row))
+
+
+def _starts(count: torch.Tensor) -> torch.Tensor:
+    """``[0, cumsum(count)]``: where each of a list of segments begins, and the end."""
+    out = torch.zeros(len(count) + 1, dtype=torch.long)
+    out[1:] = count.cumsum(0)
+    return out
+
+
+def _segments(start: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
+    """``start[i], start[i] + 1, ..., start[i] + count[i] - 1`` for every i, joined."""
+    ends = count.cumsum(0)
+    return torch.repeat_interleave(start - (ends - count), count) + torch.arange(
+        int(ends[-1]) if len(ends) else 0)
 
 
 class _Axis:
@@ -454,42 +580,25 @@ def to_tensors(graphs: Sequence[EtaGraph],
         gor.append(np.full(graph.robots, g, dtype=np.int64))
         f_off += graph.floors
         r_off += graph.robots
-    n_floor, n_robot = f_off, r_off
-    assoc_np, eta_robot_np, eta_node_np = (np.concatenate(ai, axis=1), np.concatenate(er),
-                                           np.concatenate(en))
-    assoc = torch.from_numpy(assoc_np)
-    eta_robot = torch.from_numpy(eta_robot_np)
-    eta_node = torch.from_numpy(eta_node_np)
+    n_robot = r_off
+    eta_robot = torch.from_numpy(np.concatenate(er))
     steps = torch.from_numpy(np.concatenate(es))
-    robot_ids = eta_robot + n_floor
-    edge_index = torch.cat([assoc, torch.stack([robot_ids, eta_node]),
-                            torch.stack([eta_node, robot_ids])], dim=1)
     n_eta = int(eta_robot.shape[0])
-    node_type = torch.cat([torch.full((n_floor,), FLOOR, dtype=torch.long),
-                           torch.full((n_robot,), ROBOT, dtype=torch.long)])
     length = int(steps.max()) + 1 if n_eta else 0
     seq = torch.full((n_robot, length), -1, dtype=torch.long)
     seq[eta_robot, steps] = torch.arange(n_eta)
-    order = torch.from_numpy(_by_destination(np.concatenate([assoc_np[1], eta_node_np]),
-                                             eta_robot_np, n_floor))
-    crow = torch.zeros(n_floor + n_robot + 1, dtype=torch.long)
-    crow[1:] = torch.bincount(edge_index[1], minlength=n_floor + n_robot).cumsum(0)
     return Tensors(
         x_floor=torch.from_numpy(np.concatenate(fl)),
         x_robot=torch.from_numpy(np.concatenate(rb)),
         eta_attr=torch.from_numpy(np.concatenate(ea)),
-        edge_index=edge_index, node_type=node_type,
-        eta_robot=eta_robot, eta_node=eta_node,
+        assoc=torch.from_numpy(np.concatenate(ai, axis=1)),
+        eta_robot=eta_robot, eta_node=torch.from_numpy(np.concatenate(en)),
         eta_naive=torch.from_numpy(np.concatenate(naive)).double(),
         seq=seq,
         label=torch.from_numpy(np.concatenate(lab)).double() if lab else None,
         mask=torch.from_numpy(np.concatenate(msk)) if msk else None,
         graph_of_robot=torch.from_numpy(np.concatenate(gor)),
-        csr_order=order, csr_crow=crow, csr_src=torch.index_select(edge_index[0], 0, order),
-        # association edges come first, then the eta edges, then their reverse (types 0, 1, 2)
-        csr_type=(order >= int(assoc.shape[1])).long() + (order >= int(assoc.shape[1]) + n_eta),
     )
-
 
 EDGE_DIM = 5
 

@@ -180,22 +180,14 @@ class EtaModel(nn.Module):
         wa = conv.att.weight  # (heads, 2H + type emb + attr emb) over [x_i, x_j, type, attr]
         n_type = conv.edge_type_emb.weight.shape[1]
         a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
-        crow = t.csr_crow  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
         pick = torch.index_select  # (faster than indexing with a tensor)
-        if rows is None:
-            order, src, kind = t.csr_order, t.csr_src, t.csr_type
+        if rows is None:  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
+            crow, order, src, kind = t.csr_crow, t.csr_order, t.csr_src, t.csr_type
             dst = pick(t.edge_index[1], 0, order)
             dst_row, targets = dst, terms.xp
         else:  # the edges into ``rows``, in CSR order, and each one's row
-            start = pick(crow, 0, rows)
-            count = pick(crow, 0, rows + 1) - start
-            crow = torch.zeros(len(rows) + 1, dtype=torch.long)
-            crow[1:] = count.cumsum(0)
-            first = torch.repeat_interleave(start - crow[:-1], count)
-            pos = torch.arange(int(crow[-1])) + first
-            order, src = pick(t.csr_order, 0, pos), pick(t.csr_src, 0, pos)
-            kind = pick(t.csr_type, 0, pos)
-            dst_row = torch.repeat_interleave(torch.arange(len(rows)), count)
+            crow, order, src, dst_row = t.edges_into(rows)
+            kind = t.edge_types(order)
             dst, targets = pick(rows, 0, dst_row), pick(terms.xp, 0, rows)
         # the edge attributes' embedding, of the edges used, in CSR order (association edges
         # have none: zero; an eta edge and its reverse share their eta edge's)
