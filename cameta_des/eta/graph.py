@@ -244,21 +244,17 @@ class Tensors:
     def _assoc_csr(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The association edges by destination floor (a stable sort), and where each
         floor's begin."""
-        order = torch.argsort(self.assoc[1], stable=True)
-        crow = torch.zeros(self.floors + 1, dtype=torch.long)
-        crow[1:] = torch.bincount(self.assoc[1], minlength=self.floors).cumsum(0)
-        return order, crow
+        order = _stable_order(self.assoc[1], self.floors)
+        return order, _starts(torch.bincount(self.assoc[1], minlength=self.floors))
 
     @cached_property
     def _robot_first(self) -> torch.Tensor | None:
         """(R + 1,) each robot's first eta edge (and the end), where the edges come robot by
         robot, as built; None otherwise."""
-        rob = self.eta_robot
-        if len(rob) > 1 and not bool((rob[1:] >= rob[:-1]).all()):
+        rob = self.eta_robot.numpy()
+        if not np.all(rob[1:] >= rob[:-1]):
             return None
-        first = torch.zeros(self.robots + 1, dtype=torch.long)
-        first[1:] = torch.bincount(rob, minlength=self.robots).cumsum(0)
-        return first
+        return torch.from_numpy(np.searchsorted(rob, np.arange(self.robots + 1)))
 
     def edges_into(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
                                                        torch.Tensor]:
@@ -295,7 +291,7 @@ class Tensors:
         row = torch.cat([torch.repeat_interleave(floor_at, a_count),
                          torch.index_select(e_at, 0, e_ids),
                          torch.repeat_interleave(robot_at, r_count)])
-        by_row = torch.argsort(row, stable=True)  # a floor's association edges first
+        by_row = _stable_order(row, len(rows))  # a floor's association edges first
         ids = torch.cat([a_ids, e_ids + n_assoc, r_ids + n_assoc + n_eta])
         src = torch.cat([torch.index_select(self.assoc[0], 0, a_ids),
                          torch.index_select(self.eta_robot, 0, e_ids) + n_floor,
@@ -303,6 +299,14 @@ class Tensors:
         count = torch.bincount(row, minlength=len(rows))
         return (_starts(count), torch.index_select(ids, 0, by_row),
                 torch.index_select(src, 0, by_row), torch.index_select(row, 0, by_row))
+
+
+def _stable_order(keys: torch.Tensor, bound: int) -> torch.Tensor:
+    """``torch.argsort(keys, stable=True)`` for keys in ``[0, bound)``: numpy's radix sort
+    where they fit in 16 bits (8x faster than torch's stable sort at 20k keys)."""
+    if bound <= 1 << 16:
+        return torch.from_numpy(np.argsort(keys.numpy().astype(np.uint16), kind="stable"))
+    return torch.argsort(keys, stable=True)
 
 
 def _starts(count: torch.Tensor) -> torch.Tensor:
