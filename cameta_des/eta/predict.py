@@ -19,8 +19,8 @@ The first candidate is itself reused: after :meth:`EtaPredictor.commit`, a dispa
 first candidate makes exactly the committed fleet (robots dispatched one after another at the
 same moment, as at the start of a one-shot run, each counted on its shortest route until its
 turn) starts from the committed predictions, rearranged, instead of a full pass, and from
-the committed graph: the fleet is not built again (a robot on the same leg object as before
-is on the same edges; one on another leg object is compared edge by edge).
+the committed graph: the fleet is not built again (a robot on the same leg as before, or on
+one with the same nodes and lengths, is on the same edges; another is compared edge by edge).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from ..routing import leg_arrays
 from .allocator import reuse_freed_memory
 from .graph import (
     EtaGraph,
@@ -232,7 +233,9 @@ class EtaPredictor:
             return None
         moved = _permuted(state, where)
         for i, (leg, j) in enumerate(zip(now.legs, where.tolist(), strict=True)):
-            if leg is not then.legs[j] and not self._same_robot(moved.graph, i, leg, now):
+            old = then.legs[j]
+            if not (leg is old or _same_arrays(leg, old)
+                    or self._same_robot(moved.graph, i, leg, now)):
                 return None
         return moved
 
@@ -392,6 +395,11 @@ def _permuted(state: _State, order: npt.NDArray[np.int64]) -> _State:
                     h_robot=torch.index_select(n.h_robot, 0, idx),
                     up_robot=torch.index_select(n.up_robot, 0, idx))
     return _State(graph, perm.of(state.out), view, nodes, state.memory.rows(perm))
+
+
+def _same_arrays(a: Leg, b: Leg) -> bool:
+    """Whether two legs have the same floor nodes and cell lengths."""
+    return all(np.array_equal(x, y) for x, y in zip(leg_arrays(a), leg_arrays(b), strict=True))
 
 
 @dataclass(frozen=True)
