@@ -122,6 +122,7 @@ class Router:
         self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
         self._dist_lists: OrderedDict[int, list[float]] = OrderedDict()
         self._adj: list[list[tuple[int, float]]] | None = None
+        self._weighted: csr_matrix | None = None
 
     # -- goal-rooted trees -------------------------------------------------------------
     def tree(self, goal: CellIndex) -> npt.NDArray[np.int32]:
@@ -223,8 +224,10 @@ class Router:
         if shortest is None:
             return None
         g = self._graph
-        weighted = csr_matrix((g.data * (1.0 + extra[g.indices]), g.indices, g.indptr),
-                              shape=g.shape)
+        if self._weighted is None:  # the move graph's copy whose weights each call sets
+            self._weighted = g.copy()
+        weighted = self._weighted
+        np.multiply(g.data, 1.0 + extra[g.indices], out=weighted.data)
         # a cheapest path costs no more than the shortest one does under the penalty: the
         # search need not go beyond that (what it finds within is what it would find anyway)
         moves = _move_lengths(self._xy[shortest])
