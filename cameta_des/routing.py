@@ -103,6 +103,20 @@ class Route(KeepsArrays):
         return self.straight + self.diagonal
 
 
+@dataclass(frozen=True)
+class Avoid:
+    """What a robot's new route must keep to when the local planner reroutes it around a
+    deadlock and the planner agent chooses it (``planner.replan``): the cells it must not
+    cross (the deadlocked nodes', per cell) and a test of the whole route (its next node free
+    now)."""
+
+    cells: npt.NDArray[np.bool_]
+    usable: Callable[[Route], bool]
+
+    def allows(self, route: Route) -> bool:
+        return not bool(self.cells[list(route.cells)].any()) and self.usable(route)
+
+
 class Router:
     """Shortest paths on one map under one connectivity, with cached goal trees."""
 

@@ -128,6 +128,9 @@ class PlannerConfig(_Frozen):
     lateness_tolerance_s: float = Field(0.5, ge=0)
     congestion_weight: float = Field(2.0, ge=0)
     time_limit_s: float = Field(30.0, gt=0)
+    # also ask the planner for a robot's new route when the local planner reroutes it around
+    # a deadlock (its candidates avoid the deadlocked nodes); off: the local planner's detour
+    replan: bool = False
 
     @model_validator(mode="after")
     def _known(self) -> PlannerConfig:
@@ -135,6 +138,9 @@ class PlannerConfig(_Frozen):
             hint = did_you_mean(self.kind, PLANNERS)
             raise ValueError(f"kind|one of {', '.join(PLANNERS)}|{self.kind!r}"
                              + (f" ({hint})" if hint else ""))
+        if self.replan and self.kind in ("pibt", "cbs"):
+            raise ValueError(f"replan|false for {self.kind} (its plan is one joint plan; "
+                             "replanning is for planners that route one robot at a time)|true")
         return self
 
 

@@ -77,6 +77,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"),
          "demo.yaml: tiles.size: expected 1 for planner.kind cbs"),
         (("run", "scenarios/demo.yaml", "--planner", "astr"), "did you mean 'astar'?"),
+        (("validate", "scenarios/demo.yaml", "--set", "planner.kind=pibt", "--set",
+          "planner.replan=true"), "planner.replan: expected false for pibt"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
         (("run", "--bogus"), "No such option: --bogus"),
         (("run",), "give a scenario file or --map FILE"),

@@ -142,6 +142,34 @@ def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -
     assert report.arrived == 5
 
 
+@pytest.mark.parametrize("kind", ["cameta", "congestion"])
+def test_replan_lets_the_planner_choose_the_deadlock_detour(tmp_path: Path, kind: str) -> None:
+    """``planner.replan``: when the local planner reroutes a robot around a deadlock, the
+    planner agent chooses its new route (a Decision at that moment, its choice the route
+    taken), among detours that all avoid the node it was stuck behind; without it, the local
+    planner's detour, and no decision."""
+    rows = [".........", ".@@@.@@@.", ".........", ".@@@.@@@.", "........."]
+    pairs = [((0, 0), (8, 0)), ((8, 0), (0, 0))]  # head-on along the top row: two detours
+    for replan in (False, True):
+        scn = instance(tmp_path, rows, pairs, planner={"kind": kind, "replan": replan})
+        result, records, _ = run_checked(scn)
+        assert result.summary["arrived"] == 2
+        [reroute] = [r for r in records if isinstance(r, R.Reroute)]
+        [knot] = [r for r in records if isinstance(r, R.Deadlock)]
+        assert reroute.reason == "deadlock" and knot.action == "reroute"
+        later = [r for r in records if isinstance(r, R.Decision) and r.t > 0]
+        if not replan:
+            assert later == []
+            continue
+        [decision] = later
+        assert (decision.t, decision.robot) == (reroute.t, reroute.robot)
+        assert decision.routes[decision.chosen] == reroute.route
+        blocked = set(knot.nodes) - {reroute.route[0]}  # the node it waited for
+        assert blocked and all(not blocked & set(route) for route in decision.routes)
+        if kind == "cameta":  # both detours weighed (the middle and the bottom row)
+            assert len(decision.routes) == 2
+
+
 def test_occupancy_counts_robot_seconds_per_node_within_the_horizon() -> None:
     from cameta_des.planner.statedb import Remaining, Snapshot
 

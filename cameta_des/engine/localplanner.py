@@ -15,8 +15,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from .. import records as R
-from ..routing import Route
+from ..routing import Avoid, Route
 from .robot import GRANTED, IDLE, MOVING, WAITING, Robot
 
 if TYPE_CHECKING:
@@ -219,11 +221,23 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
     if path is None:
         return False
     route = world.router.route(path, world.tiles)
-    if len(route.nodes) > 1 and world.free[route.nodes[1]] == 0:
+    if not _next_free(world, route):
         return False
+    if world.planner is not None and world.scenario.planner.replan:
+        # the planner agent chooses among this detour and others that avoid the same cells
+        cells = np.zeros(len(world.tiles.cell_node), dtype=bool)
+        cells[list(forbidden)] = True
+        route = world.planner.route(world, victim, victim.cell, victim.goal, victim.deadline,
+                                    victim.after_s, route,
+                                    Avoid(cells, lambda r: _next_free(world, r)))
     _make_way(world, victim, knot)
     world.replace_route(victim, route, victim.goal, "deadlock")
     return True
+
+
+def _next_free(world: World, route: Route) -> bool:
+    """Whether a new route's next node has room now (or it has none)."""
+    return len(route.nodes) < 2 or world.free[route.nodes[1]] != 0
 
 
 def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bool) -> bool:

@@ -26,9 +26,9 @@ import numpy.typing as npt
 
 from .. import records as R
 from ..errors import UserError
-from ..routing import Route, leg_length
+from ..routing import Avoid, Route, leg_length
 from ..types import CellIndex
-from .candidates import candidate_routes
+from .candidates import AVOIDED, candidate_routes
 from .selection import Choice, choose
 from .statedb import Snapshot, StateDB
 
@@ -43,8 +43,11 @@ class Planner(Protocol):
     kind: str
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
-              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
-        """The route to dispatch ``robot`` on (``shortest``: the shortest path, if known)."""
+              deadline: float, after_s: float, shortest: Route | None = None,
+              avoid: Avoid | None = None) -> Route:
+        """The route to dispatch ``robot`` on (``shortest``: the shortest path, if known).
+        With ``avoid`` (a reroute around a deadlock), ``shortest`` is the local planner's
+        detour and every route considered keeps to what ``avoid`` allows."""
         ...
 
 
@@ -80,7 +83,8 @@ class AstarPlanner:
     kind = "astar"
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
-              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+              deadline: float, after_s: float, shortest: Route | None = None,
+              avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
         route = shortest if shortest is not None else _shortest(world, start, goal)
         _decide_one(world, robot, self.kind, 0, route, route.cost, deadline, after_s, t0)
@@ -99,9 +103,16 @@ class CandidatePlanner:
         self.tolerance_s = tolerance_s
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
-              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+              deadline: float, after_s: float, shortest: Route | None = None,
+              avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
-        routes = candidate_routes(world.router, world.tiles, start, goal, self.k, self.penalty)
+        if avoid is None:
+            routes = candidate_routes(world.router, world.tiles, start, goal, self.k,
+                                      self.penalty)
+        else:  # the local planner's detour, then detours of it that keep to ``avoid``
+            routes = [r for r in candidate_routes(world.router, world.tiles, start, goal, self.k,
+                                                  self.penalty, avoid.cells, shortest)
+                      if r is shortest or avoid.allows(r)]
         snap = StateDB(world).snapshot(exclude=robot.id)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
@@ -169,15 +180,21 @@ class CongestionPlanner:
         self.weight = weight
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
-              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+              deadline: float, after_s: float, shortest: Route | None = None,
+              avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
         first = shortest if shortest is not None else _shortest(world, start, goal)
         snap = StateDB(world).snapshot(exclude=robot.id)
         horizon = max(first.cost * world.inv_speed, 1.0)
         occ = occupancy(snap, world.tiles.n_nodes, world.inv_speed, horizon)
         crowd = self.weight * occ / np.maximum(world.tiles.capacity, 1)
-        path = world.router.path_weighted(start, goal, crowd[world.tiles.cell_node])
+        extra = crowd[world.tiles.cell_node]
+        if avoid is not None:
+            extra = extra + AVOIDED * avoid.cells
+        path = world.router.path_weighted(start, goal, extra)
         route = world.router.route(path, world.tiles) if path is not None else first
+        if avoid is not None and route is not first and not avoid.allows(route):
+            route = first
         _decide_one(world, robot, self.kind, len(snap), route, route.cost, deadline, after_s,
                     t0)
         return route
@@ -196,7 +213,8 @@ class MapfPlanner:
         self.routes: list[Route] = []
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
-              deadline: float, after_s: float, shortest: Route | None = None) -> Route:
+              deadline: float, after_s: float, shortest: Route | None = None,
+              avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
         if self.world is not world:
             self._plan(world)
