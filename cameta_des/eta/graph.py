@@ -205,7 +205,8 @@ class Tensors:
         return self.edge_types(torch.arange(self.assoc_edges + 2 * int(self.eta_attr.shape[0])))
 
     def edge_types(self, ids: torch.Tensor) -> torch.Tensor:
-        """The type of the joint graph's edges ``ids`` (0, 1, 2: see :attr:`edge_type`)."""
+        """The type of the joint graph's edges ``ids``: ASSOCIATION, ETA or REVERSE (0, 1, 2),
+        as they come in :attr:`edge_index`."""
         n_assoc, n_eta = self.assoc_edges, int(self.eta_attr.shape[0])
         return (ids >= n_assoc).long() + (ids >= n_assoc + n_eta)
 
@@ -215,10 +216,8 @@ class Tensors:
         order = torch.from_numpy(_by_destination(
             np.concatenate([self.assoc[1].numpy(), self.eta_node.numpy()]),
             self.eta_robot.numpy(), self.floors))
-        n = self.floors + self.robots
-        crow = torch.zeros(n + 1, dtype=torch.long)
-        crow[1:] = torch.bincount(self.edge_index[1], minlength=n).cumsum(0)
-        return order, crow
+        return order, _starts(torch.bincount(self.edge_index[1],
+                                             minlength=self.floors + self.robots))
 
     @property
     def csr_order(self) -> torch.Tensor:
