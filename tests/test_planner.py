@@ -14,11 +14,12 @@ from helpers import ROOT, instance, run_checked
 
 from cameta_des import records as R
 from cameta_des.checker import validate_run
-from cameta_des.engine import World
+from cameta_des.engine import ARRIVED, World
 from cameta_des.eta.graph import Leg
 from cameta_des.eta.predict import Prediction
 from cameta_des.planner.agent import CametaPlanner, occupancy
 from cameta_des.planner.candidates import candidate_routes
+from cameta_des.planner.oracle import forward_arrivals
 from cameta_des.planner.selection import choose
 from cameta_des.planner.statedb import StateDB
 from cameta_des.runner import prepare
@@ -314,6 +315,42 @@ def test_the_oracle_predicts_the_run_it_then_sees(tmp_path: Path) -> None:
     arrive = {r.robot: r.t for r in records if isinstance(r, R.Arrive)}
     assert last.eta_s[last.chosen] == pytest.approx(arrive[2])
     assert last.makespan_s[last.chosen] == pytest.approx(max(arrive.values()))
+
+
+def test_the_oracle_forward_copy_leaves_out_robots_that_arrived(tmp_path: Path) -> None:
+    """Mid-run (a reroute with ``planner.replan``), a one-shot robot that has arrived is off
+    the floor and another may stand on its goal: the oracle's copy of the world places only
+    the robots still there, and predicts the walking robot's arrival (one move early: asked as
+    it enters a cell, the copy starts it there, as the module says)."""
+    rows = ["........"]
+    pairs = [((1, 0), (2, 0)), ((0, 0), (6, 0))]  # robot 0 arrives where robot 1 then passes
+    scn = instance(tmp_path, rows, pairs, noise={"forced_wait_prob": 0.0})
+    prep = prepare(scn)
+    predicted: list[float] = []
+
+    class AskOnEntering(ListSink):
+        """Asks the oracle when robot 1 enters robot 0's goal, robot 0 gone."""
+
+        def emit(self, record: R.Record) -> None:
+            super().emit(record)
+            gone, walker = world.robots
+            if (isinstance(record, R.Enter) and record.robot == 1 and gone.state == ARRIVED
+                    and walker.cell == gone.goal):
+                rest = world.router.path(walker.cell, walker.goal)
+                assert rest is not None
+                predicted.extend(forward_arrivals(
+                    world, walker, world.router.route(rest, world.tiles), walker.deadline,
+                    np.zeros(0, dtype=np.int64)))
+
+    sink = AskOnEntering([R.Enter, R.Arrive])
+    world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                  Stream([sink]))
+    world.place()
+    for i in range(2):
+        world.dispatch(world.robots[i], prep.routes[i], prep.goals[i], i, "goal", 60.0)  # type: ignore[index]
+    world.run()
+    arrived = [r.t for r in sink.records if isinstance(r, R.Arrive) and r.robot == 1]
+    assert len(arrived) == 1 and predicted == pytest.approx([arrived[0] - 1.0])
 
 
 def test_at_the_start_every_other_robot_is_in_the_state_database() -> None:

@@ -318,9 +318,12 @@ class World:
             localplanner.on_block(self, self.robots[min(heap)[1]])
 
     # -- running -----------------------------------------------------------------------------
-    def place(self) -> None:
-        """Put every robot on its start node (capacities were respected when drawing)."""
+    def place(self, absent: frozenset[int] = frozenset()) -> None:
+        """Put every robot on its start node (capacities were respected when drawing), but
+        the robots ``absent`` (a copy of a one-shot run: those that have arrived and left)."""
         for robot in self.robots:
+            if robot.id in absent:
+                continue
             node = int(self.tiles.cell_node[robot.start])
             ok = self.try_take(robot, node)
             assert ok, "start placement exceeds a node's capacity"

@@ -4,7 +4,8 @@ under the same noise streams (each robot's forced waits continue where they are)
 The copy starts every robot on a route at the first cell of the floor node it stands in, on
 the rest of its route, with that node's time counted in full (the engine does not track a
 robot's cell inside a node); one-shot robots still waiting for their dispatch set off on their
-shortest routes; robots not on a route stand still where they are. At a dispatch
+shortest routes; robots not on a route stand still where they are, and those that arrived in a
+one-shot run have left the floor (another may stand on their goal now). At a dispatch
 at the start of a one-shot run this is the exact state. No record of the copies reaches the
 run's sinks.
 """
@@ -60,7 +61,7 @@ def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: flo
     twin.one_shot = True  # ends when the robots on routes have arrived
     for r, t in zip(world.robots, twin.robots, strict=True):
         t.forced = r.forced.copy()
-    twin.place()
+    twin.place(frozenset(r.id for r in world.robots if r.state == ARRIVED))
     for rid, leg in legs.items():
         dl = (deadline if rid == robot.id else world.pending[rid][1] if rid in world.pending
               else world.robots[rid].deadline)
