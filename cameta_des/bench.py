@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import platform
 import resource
 import sys
 import tempfile
@@ -34,6 +36,20 @@ def standard_scenario(robots: int = 1000, size: int = 100, seed: int = 1) -> dic
 def peak_rss_mb() -> float:
     kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return kb / 1024.0 if sys.platform != "darwin" else kb / 1024.0 / 1024.0
+
+
+def machine() -> dict[str, Any]:
+    """What ran a bench, reported beside its figures: the processor (as the OS names it) and
+    its cores. The same code runs at another speed on another machine, and on a shared one
+    from hour to hour."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f
+                       if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count() or 1}
 
 
 def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
@@ -71,6 +87,7 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
         "wall_s": round(wall, 3),
         "peak_rss_mb": round(peak_rss_mb(), 1),
         "engine": "compiled (mypyc)" if compiled() else "python",
+        **machine(),
     }
 
 
@@ -223,7 +240,7 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
             "k4_ms": round(k4, 1), "k4_robots_decoded": list(work[0]),
             "k4_edges_decoded": list(work[1]),
             "threads": torch.get_num_threads(),
-            "model": str(paths[0]) if paths else "untrained"}
+            "model": str(paths[0]) if paths else "untrained", **machine()}
 
 
 class _Dispatches:
@@ -299,7 +316,7 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
         out[f"scenario_{n}"] = sc.name
     every = latency_figures(latency)
     out["dispatch_p50_ms"], out["dispatch_p95_ms"] = every["p50"], every["p95"]
-    return out
+    return out | machine()
 
 
 __all__ = [
@@ -308,6 +325,7 @@ __all__ = [
     "bench_log",
     "bench_planner",
     "bench_sim",
+    "machine",
     "peak_rss_mb",
     "standard_scenario",
 ]

@@ -154,6 +154,7 @@ def test_bench_sim_json_reports_the_figures() -> None:
                 "wall_s", "peak_rss_mb"):
         assert key in figures
     assert figures["transitions"] > 0 and figures["arrived"] == 200
+    assert figures["cores"] == os.cpu_count() and figures["cpu"]  # what ran it
 
 
 def test_bench_eta_json_reports_latency_and_work() -> None:
