@@ -128,7 +128,7 @@ def bench_log(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
             wall, mb = _timed_run(other, Path(tmp) / "other.mcap")
             out.update({"other_scenario": other.name, "other_wall_s_log": round(wall, 3),
                         "other_log_mb": round(mb, 2)})
-    return out
+    return out | machine()
 
 
 def bench_dashboard(robots: int = 1000, size: int = 100, seed: int = 1, seconds: float = 5.0,
@@ -190,7 +190,7 @@ def bench_dashboard(robots: int = 1000, size: int = 100, seed: int = 1, seconds:
             out.update({"replay_scenario": other.name, "seek_max_s": round(max(times), 3),
                         "seek_mean_s": round(sum(times) / len(times), 3),
                         "seek_warm_max_s": round(max(warm), 3)})
-    return out
+    return out | machine()
 
 
 def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 7,
