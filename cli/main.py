@@ -260,6 +260,11 @@ def train(
     arrival_weight: Annotated[float, typer.Option(
         min=0.0, help="Weight of the arrivals' MAPE added to the loss (every leave time's) "
                       "in the MAPE epochs.")] = 0.0,
+    warmup: Annotated[int, typer.Option(
+        min=0, help="Epochs of Huber loss on the delays before MAPE takes over (MAPE from "
+                    "the start learns nothing; an IMS model, fed the actual delays, "
+                    "collapses to the naive times under MAPE: give it --warmup >= --epochs)."
+    )] = 3,
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
@@ -275,7 +280,8 @@ def train(
             bar.update(task, description=label, completed=done, total=total)
 
         card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
-                         arrival_weight=arrival_weight, progress=step, log=bar.console.print)
+                         arrival_weight=arrival_weight, warmup=warmup, progress=step,
+                         log=bar.console.print)
     final = card["final"] or {}
     typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
                f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")

@@ -422,6 +422,28 @@ def test_the_arrival_weight_adds_the_arrivals_to_the_loss(tiny: Path, tmp_path: 
     assert huber == [h["train_loss"] for h in plain["history"][:3]]  # the warm-up is the same
 
 
+def test_train_warmup_as_long_as_the_run_trains_on_the_huber_loss_alone(
+        tiny: Path, tmp_path: Path) -> None:
+    """``cameta-des train --warmup N`` with N >= --epochs: every epoch is a Huber epoch (what
+    an IMS model needs: under MAPE it collapses to the naive times), and the card says so; a
+    shorter warm-up hands over to MAPE."""
+    _all_train_but_last(tiny)
+    exe = [sys.executable, "-m", "cameta_des.cli.main", "train", "--data", str(tiny),
+           "--method", "ims", "--epochs", "2"]
+    for warmup, losses in (("2", ["huber", "huber"]), ("1", ["huber", "mape"])):
+        out = tmp_path / f"ims-{warmup}.pt"
+        p = subprocess.run([*exe, "--warmup", warmup, "--out", str(out)], capture_output=True,
+                           text=True, cwd=ROOT, timeout=300)
+        assert p.returncode == 0, p.stderr
+        card = json.loads(out.with_suffix(".json").read_text())
+        assert [h["loss"] for h in card["history"]] == losses
+        assert card["training"]["warmup_huber_epochs"] == int(warmup)
+        huber_only = warmup == "2"
+        assert card["training"]["loss"] == ("Huber on the delays (seconds / 100)" if huber_only
+                                            else "MAPE")
+        assert ("every epoch Huber" in out.with_suffix(".md").read_text()) == huber_only
+
+
 def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
     """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
     over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""

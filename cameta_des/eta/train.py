@@ -203,6 +203,8 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           history: list[dict[str, Any]], spent: float, epochs: int, seed: int,
           started: float, warmup: int, arrival_weight: float = 0.0) -> dict[str, Any]:
     rows = manifest["samples"]
+    huber_only = warmup >= epochs
+    loss = "Huber on the delays (seconds / 100)" if huber_only else "MAPE"
     by_split = {s: sum(1 for r in rows if r["split"] == s) for s in ("train", "val", "test")}
     card: dict[str, Any] = {
         "model": out.name, "method": model.method, "config": model.config(),
@@ -212,7 +214,7 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
                  "samples": by_split},
         "training": {"epochs": epochs, "warmup_huber_epochs": warmup, "optimizer": "Adam",
                      "lr": LR,
-                     "schedule": f"x{GAMMA} every {STEP_EPOCHS} epochs", "loss": "MAPE",
+                     "schedule": f"x{GAMMA} every {STEP_EPOCHS} epochs", "loss": loss,
                      "arrival_weight": arrival_weight,
                      "batch": "one graph", "seed": seed, "train_s": round(spent, 1),
                      "machine": f"{platform.machine()} CPU, torch {torch.__version__}",
@@ -223,6 +225,10 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
     }
     out.with_suffix(".json").write_text(json.dumps(card, indent=1))
     last = history[-1] if history else {}
+    weight = (f" (+ {arrival_weight:g} x the arrivals MAPE)"
+              if arrival_weight and not huber_only else "")
+    schedule = ("every epoch Huber on the delays" if huber_only
+                else f"first {warmup} epochs Huber on the delays, then MAPE")
     md = [f"# ETA model card: `{out.name}`", "",
           f"- method: **{model.method.upper()}**, {card['parameters']:,} parameters, "
           f"config {model.config()}",
@@ -230,10 +236,10 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           f"fleets {manifest['fleets']}, noise {manifest['noise']}; samples {by_split}, "
           "split by map)",
           f"- training: {len(history)} epochs, Adam lr {LR} ×{GAMMA} every {STEP_EPOCHS}, "
-          f"MAPE loss{f' (+ {arrival_weight:g} x the arrivals MAPE)' if arrival_weight else ''}, "
-          f"one graph a step, {spent / 60:.1f} min on {card['training']['machine']}",
-          f"- first {warmup} epochs Huber on the delays, then MAPE (see `train.py`); "
-          f"last epoch: train loss {last.get('train_loss', float('nan')):.4f}, "
+          f"{loss} loss{weight}, one graph a step, {spent / 60:.1f} min on "
+          f"{card['training']['machine']}",
+          f"- {schedule} (see `train.py`); last epoch: train loss "
+          f"{last.get('train_loss', float('nan')):.4f}, "
           f"validation MAPE (DMS) {100 * last.get('val_mape', float('nan')):.2f} %",
           f"- curve: `{out.with_suffix('.png').name}`; the evaluation table: "
           "`cameta-des eval --checkpoint " + out.name + "`", ""]
