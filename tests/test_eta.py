@@ -441,7 +441,9 @@ def test_train_warmup_as_long_as_the_run_trains_on_the_huber_loss_alone(
         huber_only = warmup == "2"
         assert card["training"]["loss"] == ("Huber on the delays (seconds / 100)" if huber_only
                                             else "MAPE")
-        assert ("every epoch Huber" in out.with_suffix(".md").read_text()) == huber_only
+        md = out.with_suffix(".md").read_text()
+        assert ("every epoch Huber" in md) == huber_only
+        assert 0 <= card["naive_val_mape"] < 1 and f"{100 * card['naive_val_mape']:.2f} %" in md
 
 
 def test_freed_tensor_memory_is_reused_without_page_faults() -> None:

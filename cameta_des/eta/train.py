@@ -89,6 +89,13 @@ def evaluate_loss(model: EtaModel, data: list[Tensors]) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
+def naive_loss(data: list[Tensors]) -> float:
+    """The same mean MAPE of the naive times (no conflicts): what a model must beat."""
+    vals = [float(mape(t.eta_naive, t.label, t.mask))
+            for t in data if t.label is not None and t.mask is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
           route_load: bool = True, arrival_weight: float = 0.0,
@@ -171,13 +178,14 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                     "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                     "history": history, "epoch": epoch + 1, "train_s": spent}, state_path)
         save_model(model, out, {"epochs": epoch + 1})
+    naive = naive_loss(val_set)
     card = _card(out, model, manifest, data, history, spent, epochs, seed, started, warmup,
-                 arrival_weight)
-    _curve(out.with_suffix(".png"), history, method)
+                 arrival_weight, naive)
+    _curve(out.with_suffix(".png"), history, method, naive)
     return card
 
 
-def _curve(path: Path, history: list[dict[str, Any]], method: str) -> None:
+def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -186,9 +194,12 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str) -> None:
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
     ep = [h["epoch"] for h in history]
     mp = [h for h in history if h["loss"] == "mape"]
-    ax.plot([h["epoch"] for h in mp], [100 * h["train_loss"] for h in mp], "o-",
-            label="train (MAPE epochs)")
-    ax.plot(ep, [100 * h["val_mape"] for h in history], "s-", label="validation (DMS)")
+    if mp:  # (the Huber epochs' loss is not a MAPE)
+        ax.plot([h["epoch"] for h in mp], [100 * h["train_loss"] for h in mp], "o-",
+                label="train (MAPE epochs)")
+    ax.plot(ep, [100 * h["val_mape"] for h in history], "s-",
+            label="validation, fed its own predictions")
+    ax.axhline(100 * naive, color="grey", linestyle="--", label="validation, naive times")
     ax.set_xlabel("epoch")
     ax.set_ylabel("MAPE of leave times (%)")
     ax.set_title(f"ETA model ({method.upper()})")
@@ -201,7 +212,8 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str) -> None:
 
 def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           history: list[dict[str, Any]], spent: float, epochs: int, seed: int,
-          started: float, warmup: int, arrival_weight: float = 0.0) -> dict[str, Any]:
+          started: float, warmup: int, arrival_weight: float = 0.0,
+          naive: float = float("nan")) -> dict[str, Any]:
     rows = manifest["samples"]
     huber_only = warmup >= epochs
     loss = "Huber on the delays (seconds / 100)" if huber_only else "MAPE"
@@ -222,6 +234,7 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
                      "version": __version__},
         "history": history,
         "final": history[-1] if history else None,
+        "naive_val_mape": naive,
     }
     out.with_suffix(".json").write_text(json.dumps(card, indent=1))
     last = history[-1] if history else {}
@@ -236,11 +249,14 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           f"fleets {manifest['fleets']}, noise {manifest['noise']}; samples {by_split}, "
           "split by map)",
           f"- training: {len(history)} epochs, Adam lr {LR} ×{GAMMA} every {STEP_EPOCHS}, "
-          f"{loss} loss{weight}, one graph a step, {spent / 60:.1f} min on "
+          f"{'Huber loss on the delays (seconds / 100)' if huber_only else 'MAPE loss'}"
+          f"{weight}, one graph a step, {spent / 60:.1f} min on "
           f"{card['training']['machine']}",
           f"- {schedule} (see `train.py`); last epoch: train loss "
           f"{last.get('train_loss', float('nan')):.4f}, "
-          f"validation MAPE (DMS) {100 * last.get('val_mape', float('nan')):.2f} %",
+          f"validation MAPE (fed its own predictions) "
+          f"{100 * last.get('val_mape', float('nan')):.2f} %, of the naive times "
+          f"{100 * naive:.2f} %",
           f"- curve: `{out.with_suffix('.png').name}`; the evaluation table: "
           "`cameta-des eval --checkpoint " + out.name + "`", ""]
     out.with_suffix(".md").write_text("\n".join(md))
