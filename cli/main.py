@@ -265,6 +265,9 @@ def train(
                     "the start learns nothing; an IMS model, fed the actual delays, "
                     "collapses to the naive times under MAPE: give it --warmup >= --epochs)."
     )] = 3,
+    hidden: Annotated[int, typer.Option(
+        min=4, help="Width of the model's layers (the shipped models: 64; the planner's "
+                    "time grows with it).")] = 64,
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
@@ -280,8 +283,8 @@ def train(
             bar.update(task, description=label, completed=done, total=total)
 
         card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
-                         arrival_weight=arrival_weight, warmup=warmup, progress=step,
-                         log=bar.console.print)
+                         arrival_weight=arrival_weight, warmup=warmup, hidden=hidden,
+                         progress=step, log=bar.console.print)
     final = card["final"] or {}
     typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
                f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")

@@ -446,6 +446,28 @@ def test_train_warmup_as_long_as_the_run_trains_on_the_huber_loss_alone(
         assert 0 <= card["naive_val_mape"] < 1 and f"{100 * card['naive_val_mape']:.2f} %" in md
 
 
+def test_train_hidden_sets_the_width_and_a_resume_must_keep_it(tiny: Path, tmp_path: Path
+                                                                ) -> None:
+    """``--hidden`` is the width of every layer, saved in the checkpoint (so it loads and
+    predicts); resuming that run with another width is refused with a clear message."""
+    _all_train_but_last(tiny)
+    out = tmp_path / "narrow.pt"
+    exe = [sys.executable, "-m", "cameta_des.cli.main", "train", "--data", str(tiny),
+           "--out", str(out)]
+    p = subprocess.run([*exe, "--epochs", "1", "--hidden", "8"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 0, p.stderr
+    model = load_model(out)
+    assert model.hidden == 8 and model.cell.hidden_size == 8
+    graph = load_graph(tiny / read_manifest(tiny)["samples"][0]["file"])
+    with torch.no_grad():
+        pred = model(to_tensors([graph]), teacher=False)
+    assert pred.shape == graph.eta_naive.shape and bool(torch.isfinite(pred).all())
+    p = subprocess.run([*exe, "--epochs", "2", "--hidden", "16", "--resume"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 2 and "resume it with --hidden 8" in p.stderr, p.stderr
+
+
 def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
     """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
     over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""

@@ -98,21 +98,22 @@ def naive_loss(data: list[Tensors]) -> float:
 
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
-          route_load: bool = True, arrival_weight: float = 0.0,
+          route_load: bool = True, arrival_weight: float = 0.0, hidden: int = 64,
           progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
     """Train (or go on training, ``resume``) a model on the dataset in ``data``.
 
     ``arrival_weight``: in the MAPE epochs, the MAPE of the arrivals (each robot's last edge,
     what ``cameta-des eval`` and the planner's cost read) is added to the loss with this
-    weight, on top of the MAPE of every leave time."""
+    weight, on top of the MAPE of every leave time. ``hidden``: the width of every layer
+    (the shipped models: 64; the planner's time grows with it)."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit)
     val_set = _load_split(data, "val", limit)
     if not train_set:
         raise UserError(f"{data}: the dataset has no training samples")
-    model = EtaModel(method=method, route_load=route_load)
+    model = EtaModel(method=method, route_load=route_load, hidden=hidden)
     opt = torch.optim.Adam(model.parameters(), lr=LR)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=STEP_EPOCHS, gamma=GAMMA)
     state_path = out.with_name(out.name + ".state")
@@ -128,6 +129,9 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         if saved != route_load:
             flag = "--route-load" if saved else "--no-route-load"
             raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
+        if int(st["config"]["hidden"]) != hidden:
+            raise UserError(f"{state_path}: a run with --hidden {st['config']['hidden']}; "
+                            f"resume it with --hidden {st['config']['hidden']}")
         model.load_state_dict(st["state_dict"])
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
