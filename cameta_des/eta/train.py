@@ -80,20 +80,22 @@ def _goal_edges(t: Tensors) -> torch.Tensor:
     return goal[goal >= 0]
 
 
+def _mean_mape(data: list[Tensors], predict: Callable[[Tensors], torch.Tensor]) -> float:
+    vals = [float(mape(predict(t), t.label, t.mask))
+            for t in data if t.label is not None and t.mask is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
 def evaluate_loss(model: EtaModel, data: list[Tensors]) -> float:
     """Mean MAPE (DMS inference: predictions fed back) over ``data``."""
     model.eval()
     with torch.no_grad():
-        vals = [float(mape(model(t, teacher=False), t.label, t.mask))
-                for t in data if t.label is not None and t.mask is not None]
-    return float(np.mean(vals)) if vals else float("nan")
+        return _mean_mape(data, lambda t: model(t, teacher=False))
 
 
 def naive_loss(data: list[Tensors]) -> float:
     """The same mean MAPE of the naive times (no conflicts): what a model must beat."""
-    vals = [float(mape(t.eta_naive, t.label, t.mask))
-            for t in data if t.label is not None and t.mask is not None]
-    return float(np.mean(vals)) if vals else float("nan")
+    return _mean_mape(data, lambda t: t.eta_naive)
 
 
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
@@ -253,8 +255,7 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           f"fleets {manifest['fleets']}, noise {manifest['noise']}; samples {by_split}, "
           "split by map)",
           f"- training: {len(history)} epochs, Adam lr {LR} ×{GAMMA} every {STEP_EPOCHS}, "
-          f"{'Huber loss on the delays (seconds / 100)' if huber_only else 'MAPE loss'}"
-          f"{weight}, one graph a step, {spent / 60:.1f} min on "
+          f"loss: {loss}{weight}, one graph a step, {spent / 60:.1f} min on "
           f"{card['training']['machine']}",
           f"- {schedule} (see `train.py`); last epoch: train loss "
           f"{last.get('train_loss', float('nan')):.4f}, "
