@@ -268,6 +268,9 @@ def train(
     hidden: Annotated[int, typer.Option(
         min=4, help="Width of the model's layers (the shipped models: 64; the planner's "
                     "time grows with it).")] = 64,
+    queue: Annotated[bool, typer.Option(
+        help="Give the eta edges the queue features: each robot's wait to enter a node if "
+             "the node were a first-come-first-served queue of its free cells.")] = False,
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
@@ -284,7 +287,7 @@ def train(
 
         card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
                          arrival_weight=arrival_weight, warmup=warmup, hidden=hidden,
-                         progress=step, log=bar.console.print)
+                         queue=queue, progress=step, log=bar.console.print)
     final = card["final"] or {}
     typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
                f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")

@@ -125,6 +125,7 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
                     [float(c) for c in rng.integers(1, 4, size=n)])
                 for n in rng.integers(1, 8, size=count)]
 
+    queued = 0
     for _ in range(200):
         floors = int(rng.integers(2, 12))
         floor_x = np.zeros((floors, 10), np.float32)
@@ -137,9 +138,30 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
                                      1.0, start[:len(fleet) + len(tail)])
                          for tail in (went, came))
         common = sum(len(leg.nodes) for leg in fleet)
-        fast = features_swapped(features(before)[0], before, after, common)
-        slow = features(after)
-        assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+        for queue in (False, True):
+            fast = features_swapped(features(before, queue)[0], before, after, common,
+                                    queue=queue)
+            slow = features(after, queue)
+            assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+            queued += queue and bool(slow[0][:, EDGE_DIM:].any())
+    assert queued > 20  # fleets that queue somewhere: the queue features were put to the test
+
+
+def test_queue_features_by_hand(tmp_path: Path) -> None:
+    """Six robots want node 0 (four free cells) for 2 s: five at once, one a second later.
+    Four go in; the fifth waits until one leaves (2 s), the sixth, who came later, 1 s. With
+    twice the servers (8) nobody waits; node 1 holds one robot, who never waits."""
+    from cameta_des.eta.graph import eta_queue
+
+    static, _, _ = corridor(tmp_path)
+    legs = [Leg([0], [2])] * 5 + [Leg([0], [2]), Leg([1], [3])]
+    g = build_graph(static, legs, [0.0] * 7, 1.0, [0, 0, 0, 0, 0, 1, 0])
+    waits = np.expm1(5.0 * eta_queue(g).astype(np.float64))
+    assert np.allclose(waits[:, 0], [0, 0, 0, 0, 2, 1, 0], atol=1e-5)
+    assert np.allclose(waits[:, 1], 0.0)
+    attr, _ = features(g, queue=True)
+    assert attr.shape == (7, EDGE_DIM + 2) and np.array_equal(attr[:, EDGE_DIM:], eta_queue(g))
+    assert np.array_equal(attr[:, :EDGE_DIM], features(g)[0])  # the other five as before
 
 
 @pytest.fixture(scope="module")
@@ -510,6 +532,31 @@ def test_a_model_without_route_load_ignores_it_and_loads_back(sample: object, ti
     with pytest.raises(UserError, match="a run with --no-route-load"):
         train(tiny, state, "dms", epochs=1, resume=True, log=lambda s: None)
 
+
+def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: object, tiny: Path,
+                                                                 tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    path = tmp_path / "q.pt"
+    save_model(EtaModel(queue=True), path)
+    model = load_model(path)
+    assert model.queue and model.enc_eta[0].in_features == EDGE_DIM + 2
+    t = to_tensors([sample], queue=True)  # type: ignore[list-item]
+    assert t.eta_attr[:, EDGE_DIM:].any()  # the sample queues somewhere
+    with torch.no_grad():
+        before = model(t, teacher=False)
+        t.eta_attr[:, EDGE_DIM:] += 0.5  # other waits: other predictions
+        assert not torch.equal(model(t, teacher=False), before)
+    old = tmp_path / "old.pt"  # a checkpoint from before the queue features: without them
+    save_model(EtaModel(), old)
+    blob = torch.load(old, weights_only=True)
+    del blob["config"]["queue"]
+    torch.save(blob, old)
+    assert not load_model(old).queue
+    state = tmp_path / "run.pt"  # a run resumed without the queue features is refused
+    torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
+    with pytest.raises(UserError, match="a run with --queue; resume it with --queue"):
+        train(tiny, state, "dms", epochs=1, resume=True, log=lambda s: None)
+
 def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
     model = EtaModel()
     good = tmp_path / "good.pt"
@@ -585,12 +632,15 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     assert dense["naive"]["n"] == 120 and dense["naive"]["mape"] > sparse["naive"]["mape"]
 
 
-@pytest.mark.parametrize("route_load", [True, False])
-def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: bool) -> None:
+@pytest.mark.parametrize(("route_load", "queue"), [(True, False), (False, False),
+                                                   (False, True)])
+def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: bool,
+                                                                    queue: bool) -> None:
     """The planner's predictor: four candidates for one robot in one batch, decoding only the
     robots a candidate can reach, give the same ETAs as a full pass per candidate; after a
     commit, the next robot's prediction starts from the committed fleet's and still agrees.
-    A model without the robots' route load reaches fewer robots, and is as exact."""
+    A model without the robots' route load reaches fewer robots, and is as exact; so is one
+    that reads the queue features."""
     from cameta_des.bench import standard_scenario
     from cameta_des.eta.graph import features, features_swapped, with_robot
     from cameta_des.eta.predict import EtaPredictor
@@ -600,9 +650,10 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
 
     prep = prepare(scenario_from_dict(standard_scenario(150, 40, 2)))
     torch.manual_seed(2)
-    model = EtaModel(route_load=route_load).eval()
+    model = EtaModel(route_load=route_load, queue=queue).eval()
     with torch.no_grad():  # robot features that matter: a missed change shows
         model.enc_robot[0].weight.mul_(50.0)
+        model.enc_eta[0].weight[:, 5:].mul_(50.0)  # and so do the queue's
     static = StaticLayer.of(prep.tiles)
     routes = list(prep.routes)
     prio = [-r.cost for r in routes]
@@ -618,7 +669,7 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
         g = with_robot(build_graph(static, legs, [prio[i] for i in ids]), cand, p)  # type: ignore[arg-type]
         g.fleet = 150
         with torch.no_grad():
-            return model(to_tensors([g]), teacher=False).numpy()[g.goal_edges()]
+            return model(to_tensors([g], queue=queue), teacher=False).numpy()[g.goal_edges()]
 
     predictor = EtaPredictor(model, static)
     cands = detours(148)
@@ -627,10 +678,11 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
     common = len(base.eta_node)
     for cand in cands:  # a candidate's features, counted again only where it goes
         g = with_robot(base, cand, prio[148])  # type: ignore[arg-type]
-        slow = features(g)
+        slow = features(g, queue)
         for ref in (base, first):  # from the fleet without the robot, or with it elsewhere
-            fast = features_swapped(features(ref)[0], ref, g, common)
+            fast = features_swapped(features(ref, queue)[0], ref, g, common, queue=queue)
             assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+        assert not queue or slow[0][:, EDGE_DIM:].any()  # somebody queues: it is put to the test
     # robot 148 is dispatched, the others (149 still on its shortest route) in id order
     others = [i for i in range(150) if i != 148]
     got = predictor.predict([routes[i] for i in others], [prio[i] for i in others], cands,

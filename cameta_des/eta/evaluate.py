@@ -54,7 +54,7 @@ def on_map(map_file: Path, fleets: Sequence[int], seed: int,
 def predict_goals(model: EtaModel, graph: EtaGraph) -> np.ndarray:
     """Predicted arrival of every robot (DMS-style inference: predictions fed back)."""
     with torch.no_grad():
-        pred: np.ndarray = model(to_tensors([graph]), teacher=False).numpy()
+        pred: np.ndarray = model(to_tensors([graph], queue=model.queue), teacher=False).numpy()
     out: np.ndarray = pred[graph.goal_edges()]
     return out
 

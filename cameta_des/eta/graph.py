@@ -10,14 +10,17 @@ edges) is built once per map. Each eta edge also carries the *load* of its node 
 robot's stay (see :func:`eta_load`).
 
 For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``) then robots
-(``F .. F+R-1``), and every edge carries a 5-wide attribute (zeros on association edges).
+(``F .. F+R-1``), and every edge carries a 5-wide attribute (zeros on association edges);
+7-wide for a model that reads the queue features (:func:`eta_queue`).
 """
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -163,6 +166,7 @@ class Tensors:
     x_floor: torch.Tensor  # (F, 10)
     x_robot: torch.Tensor  # (R, ROBOT_DIM) priority, route load, fleet density
     eta_attr: torch.Tensor  # (E, 5) duration, naive leave time, step, load, counterflow
+    # (E, 7) with the queue features: the two waits of :func:`eta_queue`
     assoc: torch.Tensor  # (2, A) association edges (floor indices)
     eta_robot: torch.Tensor  # (E,) robot index (0..R-1)
     eta_node: torch.Tensor  # (E,) floor index
@@ -431,6 +435,80 @@ def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArra
     return _per_cell(graph, node, count, tile_cells)
 
 
+# the queue features (:func:`eta_queue`): a node's servers are its free cells times these
+QUEUE_SERVERS = (1.0, 2.0)
+
+
+def _fifo_waits(start: npt.NDArray[np.float64], dur: npt.NDArray[np.float64],
+                servers: int) -> npt.NDArray[np.float64]:
+    """Each stay's wait in a FIFO queue of ``servers`` (stays sorted by start)."""
+    busy: list[float] = []  # when each server in use frees
+    wait = np.zeros(len(start))
+    for i, (t, d) in enumerate(zip(start.tolist(), dur.tolist(), strict=True)):
+        while busy and busy[0] <= t:
+            heapq.heappop(busy)
+        if len(busy) >= servers:
+            free = heapq.heappop(busy)
+            if free > t:
+                wait[i] = free - t
+                t = free
+        heapq.heappush(busy, t + d)
+    return wait
+
+
+def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64], tile_cells: int
+                 ) -> npt.NDArray[np.float32]:
+    """:func:`eta_queue` of the eta edges ``idx`` (ascending), which hold every stay at their
+    nodes: the queue at a node reads the stays there and nothing else."""
+    out = np.zeros((len(idx), len(QUEUE_SERVERS)))
+    if len(idx):
+        node = graph.eta_node[idx]
+        start, end = _stays(graph, idx)
+        dur = graph.eta_dur[idx].astype(np.float64)
+        # the most robots a node holds at once on the naive plans: where no more than its
+        # servers, nobody waits (no need to run the queue)
+        stays = _Axis(node, start, end, *_Axis.bounds(start, end))
+        peak = np.zeros(graph.floors, dtype=np.int64)
+        np.maximum.at(peak, node, _overlapping(stays, stays))
+        cells = _cells(graph, tile_cells)
+        servers = [np.maximum(1, np.floor(cells * k)).astype(np.int64) for k in QUEUE_SERVERS]
+        busy = np.flatnonzero(peak > servers[0])  # servers[0] is the fewest
+        if len(busy):
+            mine = np.zeros(graph.floors, dtype=bool)
+            mine[busy] = True
+            sel = np.flatnonzero(mine[node])
+            order = sel[np.lexsort((start[sel], node[sel]))]  # stable: ties in index order
+            nodes = node[order]
+            bounds = np.flatnonzero(np.r_[True, nodes[1:] != nodes[:-1], True])
+            for a, b in pairwise(bounds.tolist()):
+                v, rows = int(nodes[a]), order[a:b]
+                for j, c in enumerate(servers):
+                    if peak[v] > c[v]:
+                        out[rows, j] = _fifo_waits(start[rows], dur[rows], int(c[v]))
+    # seconds, on a log scale (the queue of the free cells alone makes some waits 1000 s)
+    return (np.log1p(out) / 5.0).astype(np.float32)
+
+
+def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+    """For every eta edge, (E, 2): how long the robot would wait to enter the node if the
+    node were a first-come-first-served queue whose servers are its free cells (and twice
+    as many), fed the naive stays of every robot that crosses it: log(1 + seconds) / 5.
+
+    The load counts who is in the node at the same moment; a queue also remembers who came
+    before. Where a stream of robots crosses a narrow node faster than it drains, the queue
+    grows, and the robots at its end wait longest, though each sees the same load: the
+    heavily delayed robots the model predicted too early (``docs/eta-error/``). Measured:
+    :func:`eta_queue` model 2-3 points further under naive (``cameta_des/models/README.md``).
+    Like the load, it reads only the stays at the node, so a candidate route changes it only
+    at the nodes it crosses."""
+    return _queue_waits(graph, np.arange(len(graph.eta_node)), tile_cells)
+
+
+def edge_dim(queue: bool) -> int:
+    """The width of the eta edge attributes: with the queue features or without."""
+    return EDGE_DIM + len(QUEUE_SERVERS) if queue else EDGE_DIM
+
+
 ROBOT_DIM = 3
 ROUTE_LOAD = 1  # the robot feature a model may go without (EtaModel's ``route_load``)
 
@@ -448,13 +526,16 @@ def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32]) -> npt.NDArra
                     axis=1).astype(np.float32)
 
 
-def features(graph: EtaGraph) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
-    """The model's inputs that depend on the routes: eta edge attributes (E, EDGE_DIM) and
-    robot features (R, ROBOT_DIM)."""
+def features(graph: EtaGraph, queue: bool = False
+             ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """The model's inputs that depend on the routes: eta edge attributes (E,
+    ``edge_dim(queue)``) and robot features (R, ROBOT_DIM)."""
     load = eta_load(graph)
-    attr = np.stack([graph.eta_dur / 10.0, graph.eta_naive / TIME_SCALE,
-                     graph.eta_step / STEP_SCALE, load, eta_counterflow(graph)],
-                    axis=1).astype(np.float32)
+    cols = [graph.eta_dur / 10.0, graph.eta_naive / TIME_SCALE, graph.eta_step / STEP_SCALE,
+            load, eta_counterflow(graph)]
+    attr = np.stack(cols, axis=1).astype(np.float32)
+    if queue:
+        attr = np.concatenate([attr, eta_queue(graph)], axis=1)
     return attr, robot_features(graph, load)
 
 
@@ -495,7 +576,7 @@ def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
 
 
 def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
-                     common: int, tile_cells: int = TILE_CELLS
+                     common: int, tile_cells: int = TILE_CELLS, queue: bool = False
                      ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """:func:`features` of ``graph`` from those of ``ref`` (its edge attributes
     ``ref_attr``): the two have the same first ``common`` eta edges (the same robots on the
@@ -505,7 +586,8 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     pair at a time. So those of the first edges change only by their pairs with the stays
     that went (``ref``'s after ``common``) and with those that came (``graph``'s), and the
     stays that came are counted against every stay at their nodes: no sort of all the
-    stays at the nodes involved. Equal to :func:`features` (tested)."""
+    stays at the nodes involved. The queue features (``queue``) are computed again at those
+    nodes, from every stay there. Equal to :func:`features` (tested)."""
     n = len(graph.eta_node)
     went = _Stays.of(ref, np.arange(common, len(ref.eta_node)))
     came_idx = np.arange(common, n)
@@ -530,7 +612,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
         _, sj, ov, ways = _met(came, came)
         came_load += np.bincount(sj, weights=ov, minlength=m) - 1.0
         came_flow += np.bincount(sj, weights=ways, minlength=m)
-    attr = np.empty((n, EDGE_DIM), dtype=np.float32)
+    attr = np.empty((n, edge_dim(queue)), dtype=np.float32)
     attr[:common] = ref_attr[:common]
     attr[came_idx, 0] = graph.eta_dur[common:] / 10.0
     attr[came_idx, 1] = graph.eta_naive[common:] / TIME_SCALE
@@ -539,6 +621,9 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
                              (came_idx, came.node, came_load, came_flow)):
         attr[at, 3] = _per_cell(graph, node, ld.astype(np.int64), tile_cells)
         attr[at, 4] = _per_cell(graph, node, fl.astype(np.int64), tile_cells)
+    if queue:  # every stay at the nodes involved: the first edges there, and those that came
+        at = np.concatenate([sub, came_idx])
+        attr[at, EDGE_DIM:] = _queue_waits(graph, at, tile_cells)
     return attr, robot_features(graph, attr[:, 3])
 
 
@@ -562,14 +647,15 @@ def _by_destination(to_floor: npt.NDArray[np.int64], to_robot: npt.NDArray[np.in
 
 def to_tensors(graphs: Sequence[EtaGraph],
                given: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]
-               | None = None) -> Tensors:
+               | None = None, queue: bool = False) -> Tensors:
     """One disjoint union of ``graphs`` (a batch of one is a single graph); ``given``: their
-    :func:`features`, if already known."""
+    :func:`features`, if already known; ``queue``: with the queue features (the model's
+    ``queue``)."""
     fl, rb, ea, ai, er, en, es, naive, lab, msk, gor = ([] for _ in range(11))
     f_off = r_off = 0
     for g, graph in enumerate(graphs):
         fl.append(graph.floor_x)
-        attr, x_robot = given[g] if given is not None else features(graph)
+        attr, x_robot = given[g] if given is not None else features(graph, queue)
         ea.append(attr)
         rb.append(x_robot)
         ai.append(graph.assoc + f_off)
@@ -610,6 +696,7 @@ __all__ = [
     "EDGE_DIM",
     "ETA",
     "FLOOR",
+    "QUEUE_SERVERS",
     "REVERSE",
     "ROBOT",
     "ROBOT_DIM",
@@ -619,8 +706,10 @@ __all__ = [
     "StaticLayer",
     "Tensors",
     "build_graph",
+    "edge_dim",
     "eta_counterflow",
     "eta_load",
+    "eta_queue",
     "features",
     "features_swapped",
     "first_robots",

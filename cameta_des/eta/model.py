@@ -33,7 +33,7 @@ from torch.nn import functional as F
 from torch_geometric.nn import HEATConv
 from torch_geometric.utils import softmax as pyg_softmax
 
-from .graph import EDGE_DIM, FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors
+from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim
 
 DELAY_SCALE = 10.0  # seconds of delay per model unit
 
@@ -61,7 +61,7 @@ class EtaModel(nn.Module):
     """Predicts when every robot leaves every node of its route (and so its arrival)."""
 
     def __init__(self, floor_dim: int = 10, hidden: int = 64, heads: int = 3,
-                 method: str = "dms", route_load: bool = True) -> None:
+                 method: str = "dms", route_load: bool = True, queue: bool = False) -> None:
         super().__init__()
         if method not in ("dms", "ims"):
             raise ValueError(f"method must be 'dms' or 'ims', not {method!r}")
@@ -73,10 +73,13 @@ class EtaModel(nn.Module):
         self.robot_cols = list(range(ROBOT_DIM)) if route_load else [
             c for c in range(ROBOT_DIM) if c != ROUTE_LOAD]
         self.enc_floor = _mlp(floor_dim, hidden)
+        # ``queue``: whether the eta edges carry the queue features (graph.eta_queue)
+        self.queue = queue
+        width = edge_dim(queue)
         self.enc_robot = _mlp(len(self.robot_cols), hidden)
-        self.enc_eta = _mlp(EDGE_DIM, hidden)
+        self.enc_eta = _mlp(width, hidden)
         self.conv = HEATConv(hidden, hidden, num_node_types=2, num_edge_types=3,
-                             edge_type_emb_dim=8, edge_dim=EDGE_DIM, edge_attr_emb_dim=16,
+                             edge_type_emb_dim=8, edge_dim=width, edge_attr_emb_dim=16,
                              heads=heads, concat=True)
         _drop_template_files()
         wide = heads * hidden
@@ -88,7 +91,7 @@ class EtaModel(nn.Module):
 
     def config(self) -> dict[str, object]:
         return {"floor_dim": self.floor_dim, "hidden": self.hidden, "heads": self.heads,
-                "method": self.method, "route_load": self.route_load}
+                "method": self.method, "route_load": self.route_load, "queue": self.queue}
 
     def embed(self, t: Tensors, edges: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -104,8 +107,8 @@ class EtaModel(nn.Module):
         if the caller has them."""
         if self.training:  # PyG's layer (the reference; the same parameters as the fast path)
             n_assoc = t.assoc_edges
-            edge_attr = torch.cat([t.eta_attr.new_zeros((n_assoc, EDGE_DIM)), t.eta_attr,
-                                   t.eta_attr])
+            zeros = t.eta_attr.new_zeros((n_assoc, int(t.eta_attr.shape[1])))
+            edge_attr = torch.cat([zeros, t.eta_attr, t.eta_attr])
             x = self.encode(t)
             return F.elu(self.conv(x, t.edge_index, t.node_type, t.edge_type, edge_attr))
         return F.elu(self.heat(t, terms if terms is not None else self.node_terms(t), rows))

@@ -208,7 +208,8 @@ class EtaPredictor:
         graphs = [ref.graph, *(with_robot(graph, c, p, self.inv_speed, start)
                                for c, p in zip(candidates[1:], prio[1:], strict=True))]
         common = len(graph.eta_robot)
-        feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common) for g in graphs[1:]]
+        feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
+                                  queue=self.model.queue) for g in graphs[1:]]
         states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
         self._pending = [(s, fleet_now.dispatched(c, p))
                          for (s, _), c, p in zip(states, candidates, prio, strict=True)]
@@ -311,7 +312,7 @@ class EtaPredictor:
         return states
 
     def _full(self, graph: EtaGraph) -> tuple[_State, _Work]:
-        t = to_tensors([graph])
+        t = to_tensors([graph], queue=self.model.queue)
         with torch.inference_mode():
             terms = self.model.node_terms(t)
             h = self.model.nodes(t, terms=terms)

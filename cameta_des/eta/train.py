@@ -57,7 +57,8 @@ def load_model(path: Path) -> EtaModel:
     cfg = blob["config"]
     model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
                      heads=int(cfg["heads"]), method=str(cfg["method"]),
-                     route_load=bool(cfg.get("route_load", True)))
+                     route_load=bool(cfg.get("route_load", True)),
+                     queue=bool(cfg.get("queue", False)))
     try:
         model.load_state_dict(blob["state_dict"])
     except RuntimeError as exc:  # shapes of another version of the model's inputs
@@ -68,8 +69,9 @@ def load_model(path: Path) -> EtaModel:
     return model
 
 
-def _load_split(folder: Path, split: str, limit: int | None = None) -> list[Tensors]:
-    out = [to_tensors([g]) for _, g in samples(folder, split)]
+def _load_split(folder: Path, split: str, limit: int | None = None,
+                queue: bool = False) -> list[Tensors]:
+    out = [to_tensors([g], queue=queue) for _, g in samples(folder, split)]
     return out[:limit] if limit else out
 
 
@@ -101,21 +103,22 @@ def naive_loss(data: list[Tensors]) -> float:
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
           route_load: bool = True, arrival_weight: float = 0.0, hidden: int = 64,
-          progress: Callable[[str, int, int], None] | None = None,
+          queue: bool = False, progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
     """Train (or go on training, ``resume``) a model on the dataset in ``data``.
 
     ``arrival_weight``: in the MAPE epochs, the MAPE of the arrivals (each robot's last edge,
     what ``cameta-des eval`` and the planner's cost read) is added to the loss with this
     weight, on top of the MAPE of every leave time. ``hidden``: the width of every layer
-    (the shipped models: 64; the planner's time grows with it)."""
+    (the shipped models: 64; the planner's time grows with it). ``queue``: the eta edges
+    carry the queue features (:func:`~cameta_des.eta.graph.eta_queue`)."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
-    train_set = _load_split(data, "train", limit)
-    val_set = _load_split(data, "val", limit)
+    train_set = _load_split(data, "train", limit, queue)
+    val_set = _load_split(data, "val", limit, queue)
     if not train_set:
         raise UserError(f"{data}: the dataset has no training samples")
-    model = EtaModel(method=method, route_load=route_load, hidden=hidden)
+    model = EtaModel(method=method, route_load=route_load, hidden=hidden, queue=queue)
     opt = torch.optim.Adam(model.parameters(), lr=LR)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=STEP_EPOCHS, gamma=GAMMA)
     state_path = out.with_name(out.name + ".state")
@@ -130,6 +133,9 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         saved = bool(st["config"].get("route_load", True))
         if saved != route_load:
             flag = "--route-load" if saved else "--no-route-load"
+            raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
+        if bool(st["config"].get("queue", False)) != queue:
+            flag = "--queue" if not queue else "--no-queue"
             raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
         if int(st["config"]["hidden"]) != hidden:
             raise UserError(f"{state_path}: a run with --hidden {st['config']['hidden']}; "

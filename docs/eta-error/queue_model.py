@@ -102,7 +102,7 @@ def main() -> None:
     data, out = Path(sys.argv[1]), Path(sys.argv[2])
     local = "--local" in sys.argv
 
-    def features(graph: G.EtaGraph) -> tuple[Any, Any]:
+    def features(graph: G.EtaGraph, queue: bool = False) -> tuple[Any, Any]:
         attr, robots = _features(graph)
         return np.concatenate([attr, queue_features(graph, local)], axis=1), robots
 

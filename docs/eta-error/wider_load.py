@@ -41,7 +41,7 @@ def wider_load(graph: G.EtaGraph, w: float) -> npt.NDArray[np.float32]:
 def main() -> None:
     data, w, out = Path(sys.argv[1]), float(sys.argv[2]), Path(sys.argv[3])
 
-    def features(graph: G.EtaGraph) -> tuple[Any, Any]:
+    def features(graph: G.EtaGraph, queue: bool = False) -> tuple[Any, Any]:
         attr, robots = _features(graph)
         return np.concatenate([attr, wider_load(graph, w)[:, None]], axis=1), robots
 
