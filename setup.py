@@ -13,7 +13,8 @@ METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
 # cameta_des.COMPILED_MODULES (a test keeps the two lists the same)
 COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
-            "cameta_des.foxglove", "cameta_des.mcaplog")
+            "cameta_des.foxglove", "cameta_des.mcaplog",
+            "cameta_des.eta.queueing")
 
 
 class OptionalBuildExt(build_ext):

@@ -16,11 +16,9 @@ For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``
 
 from __future__ import annotations
 
-import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -29,6 +27,7 @@ import torch
 
 from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
+from .queueing import fifo_waits
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1
@@ -439,23 +438,6 @@ def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArra
 QUEUE_SERVERS = (1.0, 2.0)
 
 
-def _fifo_waits(start: npt.NDArray[np.float64], dur: npt.NDArray[np.float64],
-                servers: int) -> npt.NDArray[np.float64]:
-    """Each stay's wait in a FIFO queue of ``servers`` (stays sorted by start)."""
-    busy: list[float] = []  # when each server in use frees
-    wait = np.zeros(len(start))
-    for i, (t, d) in enumerate(zip(start.tolist(), dur.tolist(), strict=True)):
-        while busy and busy[0] <= t:
-            heapq.heappop(busy)
-        if len(busy) >= servers:
-            free = heapq.heappop(busy)
-            if free > t:
-                wait[i] = free - t
-                t = free
-        heapq.heappush(busy, t + d)
-    return wait
-
-
 def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64], tile_cells: int
                  ) -> npt.NDArray[np.float32]:
     """:func:`eta_queue` of the eta edges ``idx`` (ascending), which hold every stay at their
@@ -472,19 +454,16 @@ def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64], tile_cells: int
         np.maximum.at(peak, node, _overlapping(stays, stays))
         cells = _cells(graph, tile_cells)
         servers = [np.maximum(1, np.floor(cells * k)).astype(np.int64) for k in QUEUE_SERVERS]
-        busy = np.flatnonzero(peak > servers[0])  # servers[0] is the fewest
-        if len(busy):
-            mine = np.zeros(graph.floors, dtype=bool)
-            mine[busy] = True
-            sel = np.flatnonzero(mine[node])
+        for j, c in enumerate(servers):
+            queued = peak > c  # the nodes where somebody waits
+            sel = np.flatnonzero(queued[node])
+            if not len(sel):
+                continue
             order = sel[np.lexsort((start[sel], node[sel]))]  # stable: ties in index order
             nodes = node[order]
             bounds = np.flatnonzero(np.r_[True, nodes[1:] != nodes[:-1], True])
-            for a, b in pairwise(bounds.tolist()):
-                v, rows = int(nodes[a]), order[a:b]
-                for j, c in enumerate(servers):
-                    if peak[v] > c[v]:
-                        out[rows, j] = _fifo_waits(start[rows], dur[rows], int(c[v]))
+            out[order, j] = fifo_waits(start[order].tolist(), dur[order].tolist(),
+                                       bounds.tolist(), c[nodes[bounds[:-1]]].tolist())
     # seconds, on a log scale (the queue of the free cells alone makes some waits 1000 s)
     return (np.log1p(out) / 5.0).astype(np.float32)
 
@@ -497,8 +476,8 @@ def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.f
     The load counts who is in the node at the same moment; a queue also remembers who came
     before. Where a stream of robots crosses a narrow node faster than it drains, the queue
     grows, and the robots at its end wait longest, though each sees the same load: the
-    heavily delayed robots the model predicted too early (``docs/eta-error/``). Measured:
-    :func:`eta_queue` model 2-3 points further under naive (``cameta_des/models/README.md``).
+    heavily delayed robots the model predicted too early (``docs/eta-error/``). Measured on
+    300 maps: 29.5 % under naive against 27.0 % without (``cameta_des/models/README.md``).
     Like the load, it reads only the stays at the node, so a candidate route changes it only
     at the nodes it crosses."""
     return _queue_waits(graph, np.arange(len(graph.eta_node)), tile_cells)

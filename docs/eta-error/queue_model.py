@@ -14,7 +14,8 @@ Run from the repository root (about 15 minutes on this machine)::
     cameta-des dataset --out data/eta300 --maps 300 --robots 250,500,1000 --seed 1
     python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local]
 
-``--local``: only the two waits at the node (the cells and twice), one round.
+``--local``: only the two waits at the node (the cells and twice), one round: the features
+of ``cameta-des train --queue`` (``cameta_des.eta.graph.eta_queue``), computed here again.
 """
 
 from __future__ import annotations
