@@ -513,12 +513,15 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
     assert int(out.stdout) < 2 * pages  # the first round only (about 20 x that by default)
 
 
+def _saved_and_loaded(model: EtaModel, path: Path) -> EtaModel:
+    save_model(model, path)
+    return load_model(path)
+
+
 def test_a_model_without_route_load_ignores_it_and_loads_back(sample: object, tiny: Path,
                                                             tmp_path: Path) -> None:
     torch.manual_seed(0)
-    path = tmp_path / "m.pt"
-    save_model(EtaModel(route_load=False), path)
-    model = load_model(path)
+    model = _saved_and_loaded(EtaModel(route_load=False), tmp_path / "m.pt")
     assert not model.route_load and model.enc_robot[0].in_features == 2
     t = to_tensors([sample])  # type: ignore[list-item]
     with torch.no_grad():
@@ -536,9 +539,7 @@ def test_a_model_without_route_load_ignores_it_and_loads_back(sample: object, ti
 def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: object, tiny: Path,
                                                                  tmp_path: Path) -> None:
     torch.manual_seed(0)
-    path = tmp_path / "q.pt"
-    save_model(EtaModel(queue=True), path)
-    model = load_model(path)
+    model = _saved_and_loaded(EtaModel(queue=True), tmp_path / "q.pt")
     assert model.queue and model.enc_eta[0].in_features == EDGE_DIM + 2
     t = to_tensors([sample], queue=True)  # type: ignore[list-item]
     assert t.eta_attr[:, EDGE_DIM:].any()  # the sample queues somewhere

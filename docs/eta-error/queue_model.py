@@ -24,15 +24,13 @@ import heapq
 import sys
 from itertools import pairwise
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from recipe import add_edge_features, train_and_report
 
 import cameta_des.eta.graph as G
-import cameta_des.eta.model as M
 
-_features = G.features
 ROUNDS = 3
 
 
@@ -102,27 +100,8 @@ def queue_features(graph: G.EtaGraph, local: bool = False) -> npt.NDArray[np.flo
 def main() -> None:
     data, out = Path(sys.argv[1]), Path(sys.argv[2])
     local = "--local" in sys.argv
-
-    def features(graph: G.EtaGraph, queue: bool = False) -> tuple[Any, Any]:
-        attr, robots = _features(graph)
-        return np.concatenate([attr, queue_features(graph, local)], axis=1), robots
-
-    G.features = features  # what to_tensors reads: training and evaluation alike
-    G.EDGE_DIM = M.EDGE_DIM = 7 if local else 8
-    from cameta_des.eta.evaluate import held_out, table
-    from cameta_des.eta.train import load_model, train
-
-    if not out.exists() or "--resume" in sys.argv:
-        train(data, out, "dms", epochs=6, seed=0, warmup=3, route_load=False,
-              resume="--resume" in sys.argv)
-    samples = list(held_out(20, [250, 500, 1000], 99))
-    rows = table(samples, {"dms": load_model(out)})
-    naive = next(r["mape"] for r in rows if r["method"] == "naive" and r["robots"] == "average")
-    for r in rows:
-        under = (f"  {100 * (1 - r['mape'] / naive):.1f} % under naive"
-                 if r["robots"] == "average" else "")
-        print(f"{r['method']:6} {r['robots']!s:8} {r['rmse']:6.2f} / {r['mape']:5.2f} / "
-              f"{r['mae']:5.2f}{under}")
+    add_edge_features(lambda graph: queue_features(graph, local), 2 if local else 3)
+    samples = train_and_report(data, out, "--resume" in sys.argv)
     mape: dict[int, list[float]] = {}
     for robots, g in samples:
         goal = g.goal_edges()

@@ -15,15 +15,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from recipe import add_edge_features, train_and_report
 
 import cameta_des.eta.graph as G
-import cameta_des.eta.model as M
-
-_features = G.features
 
 
 def wider_load(graph: G.EtaGraph, w: float) -> npt.NDArray[np.float32]:
@@ -40,24 +37,8 @@ def wider_load(graph: G.EtaGraph, w: float) -> npt.NDArray[np.float32]:
 
 def main() -> None:
     data, w, out = Path(sys.argv[1]), float(sys.argv[2]), Path(sys.argv[3])
-
-    def features(graph: G.EtaGraph, queue: bool = False) -> tuple[Any, Any]:
-        attr, robots = _features(graph)
-        return np.concatenate([attr, wider_load(graph, w)[:, None]], axis=1), robots
-
-    G.features = features  # what to_tensors reads: training and evaluation alike
-    G.EDGE_DIM = M.EDGE_DIM = 6
-    from cameta_des.eta.evaluate import held_out, table
-    from cameta_des.eta.train import load_model, train
-
-    train(data, out, "dms", epochs=6, seed=0, warmup=3, route_load=False)
-    rows = table(held_out(20, [250, 500, 1000], 99), {"dms": load_model(out)})
-    naive = next(r["mape"] for r in rows if r["method"] == "naive" and r["robots"] == "average")
-    for r in rows:
-        under = (f"  {100 * (1 - r['mape'] / naive):.1f} % under naive"
-                 if r["robots"] == "average" else "")
-        print(f"{r['method']:6} {r['robots']!s:8} {r['rmse']:6.2f} / {r['mape']:5.2f} / "
-              f"{r['mae']:5.2f}{under}")
+    add_edge_features(lambda graph: wider_load(graph, w)[:, None], 1)
+    train_and_report(data, out)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,48 @@
+"""What the experiments here share: more eta-edge features for training and evaluation alike,
+and the recipe of the width test in ``cameta_des/models/README.md`` (DMS, 6 epochs, 3 of
+them the Huber warm-up, no route load, width 64) with its table on the 20 held-out maps."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+import cameta_des.eta.graph as G
+
+_features = G.features
+
+
+def add_edge_features(extra: Callable[[G.EtaGraph], npt.NDArray[np.float32]],
+                      width: int) -> None:
+    """Every eta edge gets ``width`` more columns, ``extra(graph)`` (E, width)."""
+
+    def features(graph: G.EtaGraph, queue: bool = False) -> tuple[Any, Any]:
+        attr, robots = _features(graph)
+        return np.concatenate([attr, extra(graph)], axis=1), robots
+
+    G.features = features  # what to_tensors reads: training and evaluation alike
+    G.EDGE_DIM += width  # the model's encoders read it (graph.edge_dim)
+
+
+def train_and_report(data: Path, out: Path, resume: bool = False
+                     ) -> list[tuple[int, G.EtaGraph]]:
+    """Train (unless ``out`` is there, or to ``resume``) and print the table; the held-out
+    samples, for more figures."""
+    from cameta_des.eta.evaluate import held_out, table
+    from cameta_des.eta.train import load_model, train
+
+    if not out.exists() or resume:
+        train(data, out, "dms", epochs=6, seed=0, warmup=3, route_load=False, resume=resume)
+    samples = list(held_out(20, [250, 500, 1000], 99))
+    rows = table(samples, {"dms": load_model(out)})
+    naive = next(r["mape"] for r in rows if r["method"] == "naive" and r["robots"] == "average")
+    for r in rows:
+        under = (f"  {100 * (1 - r['mape'] / naive):.1f} % under naive"
+                 if r["robots"] == "average" else "")
+        print(f"{r['method']:6} {r['robots']!s:8} {r['rmse']:6.2f} / {r['mape']:5.2f} / "
+              f"{r['mae']:5.2f}{under}")
+    return samples
