@@ -479,7 +479,8 @@ def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.f
     heavily delayed robots the model predicted too early (``docs/eta-error/``). Measured on
     300 maps: 29.5 % under naive against 27.0 % without (``cameta_des/models/README.md``).
     Like the load, it reads only the stays at the node, so a candidate route changes it only
-    at the nodes it crosses."""
+    at the nodes it crosses; but there, for every robot queued behind it (at 1000 robots, a
+    robot more or less changes the waits of up to 300 others)."""
     return _queue_waits(graph, np.arange(len(graph.eta_node)), tile_cells)
 
 
@@ -601,8 +602,8 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
         attr[at, 3] = _per_cell(graph, node, ld.astype(np.int64), tile_cells)
         attr[at, 4] = _per_cell(graph, node, fl.astype(np.int64), tile_cells)
     if queue:  # every stay at the nodes involved: the first edges there, and those that came
-        at = np.concatenate([sub, came_idx])
-        attr[at, EDGE_DIM:] = _queue_waits(graph, at, tile_cells)
+        there = np.concatenate([sub, came_idx])
+        attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
     return attr, robot_features(graph, attr[:, 3])
 
 
