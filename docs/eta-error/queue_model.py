@@ -12,10 +12,11 @@ maps, with the queue model's own arrival times beside naive.
 Run from the repository root (about 15 minutes on this machine)::
 
     cameta-des dataset --out data/eta300 --maps 300 --robots 250,500,1000 --seed 1
-    python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local]
+    python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local [--ahead]]
 
 ``--local``: only the two waits at the node (the cells and twice), one round: the features
-of ``cameta-des train --queue`` (``cameta_des.eta.graph.eta_queue``), computed here again.
+of ``cameta-des train --queue`` (``cameta_des.eta.graph.eta_queue``), computed here again;
+``--ahead``: and the same two at the next node of the route (what delays leaving this one).
 """
 
 from __future__ import annotations
@@ -84,12 +85,18 @@ def queue_model(graph: G.EtaGraph, cap_scale: float, rounds: int = ROUNDS
     return wait, upto
 
 
-def queue_features(graph: G.EtaGraph, local: bool = False) -> npt.NDArray[np.float32]:
+def queue_features(graph: G.EtaGraph, local: bool = False, ahead: bool = False
+                   ) -> npt.NDArray[np.float32]:
     """The three features; ``local``: two, the waits at the cells and at twice, of one round
     (what the naive stays at the node alone say: a candidate route changes them only at the
-    nodes it crosses, as it does the load)."""
+    nodes it crosses, as it does the load); ``ahead``: and the two waits at the next node of
+    the robot's route (the wait to leave this one)."""
     if local:
         cols = [queue_model(graph, c, rounds=1)[0] for c in (1.0, 2.0)]
+        if ahead:  # and the waits to enter the next node: to leave this one
+            rob = graph.eta_robot
+            same = np.r_[rob[1:] == rob[:-1], False]
+            cols += [np.where(same, np.r_[w[1:], 0.0], 0.0) for w in cols]
     else:
         wait2, upto2 = queue_model(graph, 2.0)
         cols = [wait2, upto2, queue_model(graph, 1.0)[1]]
@@ -99,8 +106,9 @@ def queue_features(graph: G.EtaGraph, local: bool = False) -> npt.NDArray[np.flo
 
 def main() -> None:
     data, out = Path(sys.argv[1]), Path(sys.argv[2])
-    local = "--local" in sys.argv
-    add_edge_features(lambda graph: queue_features(graph, local), 2 if local else 3)
+    local, ahead = "--local" in sys.argv, "--ahead" in sys.argv
+    add_edge_features(lambda graph: queue_features(graph, local, ahead),
+                      (4 if ahead else 2) if local else 3)
     samples = train_and_report(data, out, "--resume" in sys.argv)
     mape: dict[int, list[float]] = {}
     for robots, g in samples:
