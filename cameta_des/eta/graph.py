@@ -477,7 +477,8 @@ def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.f
     before. Where a stream of robots crosses a narrow node faster than it drains, the queue
     grows, and the robots at its end wait longest, though each sees the same load: the
     heavily delayed robots the model predicted too early (``docs/eta-error/``). Measured on
-    300 maps: 29.5 % under naive against 27.0 % without (``cameta_des/models/README.md``).
+    300 maps: 29.5 % under naive against 27.0 % without; on 900, the same average as without
+    (``cameta_des/models/README.md``).
     Like the load, it reads only the stays at the node, so a candidate route changes it only
     at the nodes it crosses; but there, for every robot queued behind it (at 1000 robots, a
     robot more or less changes the waits of up to 300 others)."""
