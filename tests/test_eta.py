@@ -558,6 +558,7 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
     with pytest.raises(UserError, match="a run with --queue; resume it with --queue"):
         train(tiny, state, "dms", epochs=1, resume=True, log=lambda s: None)
 
+
 def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
     model = EtaModel()
     good = tmp_path / "good.pt"
