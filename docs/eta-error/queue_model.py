@@ -21,7 +21,6 @@ of ``cameta-des train --queue`` (``cameta_des.eta.graph.eta_queue``), computed h
 
 from __future__ import annotations
 
-import heapq
 import sys
 from itertools import pairwise
 from pathlib import Path
@@ -31,13 +30,15 @@ import numpy.typing as npt
 from recipe import add_edge_features, train_and_report
 
 import cameta_des.eta.graph as G
+from cameta_des.eta.queueing import fifo_waits
 
 ROUNDS = 3
 
 
 def _waits(node: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
            dur: npt.NDArray[np.float64], cap: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-    """Each stay's wait at its node, the nodes as FIFO queues of ``cap`` servers."""
+    """Each stay's wait at its node, the nodes as FIFO queues of ``cap`` servers (the queues
+    of ``cameta-des train --queue``)."""
     wait = np.zeros(len(node))
     order = np.lexsort((start, node))
     nodes = node[order]
@@ -51,17 +52,7 @@ def _waits(node: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
         ends = np.sort(s + d)
         if (np.arange(1, len(s) + 1) - np.searchsorted(ends, s, side="right")).max() <= c:
             continue  # never more than c at once: nobody waits
-        busy: list[float] = []
-        w = np.zeros(len(s))
-        for i in range(len(s)):
-            t = s[i]
-            while busy and busy[0] <= t:
-                heapq.heappop(busy)
-            if len(busy) >= c:
-                t = max(t, heapq.heappop(busy))
-                w[i] = t - s[i]
-            heapq.heappush(busy, t + d[i])
-        wait[idx] = w
+        wait[idx] = fifo_waits(s.tolist(), d.tolist(), [0, len(s)], [c])
     return wait
 
 
