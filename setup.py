@@ -1,4 +1,5 @@
-"""Builds the hot modules to C with mypyc where it can (pure Python otherwise)."""
+"""Builds the hot modules to C with mypyc, and the ETA decoder's step (C), where it can (pure
+Python and PyTorch operations otherwise)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
@@ -15,6 +16,11 @@ COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
             "cameta_des.eta.queueing")
+# written in C (cameta_des/eta/gru.c): the flags let its loops vectorize (no traps, no errno:
+# as PyTorch is built); the results are the same
+GRU = Extension("cameta_des.eta.gru", ["cameta_des/eta/gru.c"],
+                extra_compile_args=[] if sys.platform == "win32"
+                else ["-O3", "-fno-trapping-math", "-fno-math-errno", "-Wno-psabi"])
 
 
 class OptionalBuildExt(build_ext):
@@ -30,7 +36,7 @@ def _remove_old_builds() -> None:
     """Compiled modules of an earlier install (in place, beside their sources): were this build
     to fall back to Python, they would still be imported instead of the sources."""
     here = Path(__file__).parent
-    for name in COMPILED:
+    for name in (*COMPILED, GRU.name):
         for old in (here / name.replace(".", "/")).parent.glob(f"{name.rsplit('.', 1)[1]}.*.so"):
             old.unlink()
     for old in here.glob("*__mypyc.*.so"):
@@ -46,16 +52,16 @@ def ext_modules() -> list:
     try:
         from mypyc.build import mypycify
     except ImportError:
-        return []
+        return [GRU]
     # typed against the source tree alone (whatever is installed beside it: the same build)
     try:
-        return list(mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
-                              *(m.replace(".", "/") + ".py" for m in COMPILED)],
-                             opt_level="3"))
+        return [*mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
+                            *(m.replace(".", "/") + ".py" for m in COMPILED)],
+                           opt_level="3"), GRU]
     except (Exception, SystemExit) as err:  # a mypyc that cannot compile them: Python then
         print(f"cameta-des: not compiled (mypyc stopped: {err!r}); it runs as pure Python",
               file=sys.stderr)
-        return []
+        return [GRU]
 
 
 setup(ext_modules=ext_modules(), cmdclass={"build_ext": OptionalBuildExt})

@@ -35,6 +35,11 @@ from torch_geometric.utils import softmax as pyg_softmax
 
 from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim
 
+try:  # the decoder's step in C (setup.py builds it; PyTorch operations without it)
+    from .gru import recur as fused_recur
+except ImportError:
+    fused_recur = None  # type: ignore[assignment]
+
 DELAY_SCALE = 10.0  # seconds of delay per model unit
 
 
@@ -262,16 +267,11 @@ class EtaModel(nn.Module):
             actual = ((t.label - t.eta_naive) / DELAY_SCALE).float()[edges]
             known = t.mask[edges]
         cell, hid = self.cell, self.hidden
-        # without autograd, each step writes its state and delay straight into one buffer,
-        # and adds the input bias to its rows of ``gate_in`` while they are in cache (the
-        # same sums: a product then its bias, as ``addmm`` makes them)
-        kept = not torch.is_grad_enabled()
-        w_in = cell.weight_ih[:, :hid].T
-        gate_in = upd @ w_in if kept else torch.addmm(cell.bias_ih, upd, w_in)  # (E', 3H)
-        # (a column of the weights, copied: a strided operand makes every step's
-        # broadcast product 6x slower)
-        w_fed, w_hh = cell.weight_ih[:, hid].contiguous(), cell.weight_hh.T
-        w_head, b_head = self.head.weight[0], self.head.bias[0]
+        fused = (fused_recur is not None and not torch.is_grad_enabled()
+                 and hid % 8 == 0 and hid <= 512)  # (the widths gru.c takes)
+        # the input's product with the edge part of the input weights, (E', 3H): in C, a
+        # robot's row at a time
+        gate_in = upd if fused else torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)
         rob = h[t.floors:] if robots is None else torch.index_select(h[t.floors:], 0, robots)
         state = torch.tanh(self.h0(rob))
         delay = upd.new_zeros(int(state.shape[0]))
@@ -280,39 +280,70 @@ class EtaModel(nn.Module):
             state = torch.where(later[:, None], resume.state, state)
             delay = torch.where(later, resume.delay, delay)
         state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
+        fed = None if actual is None or known is None else (actual, known)
+        recur = self._recur_fused if fused else self._recur
+        all_states, delays = recur(gate_in, state, delay, active, fed)
         n_out = int(edges.shape[0])
-        all_states = upd.new_empty((n_out if kept else 0, hid))
-        delays = upd.new_empty(n_out if kept else 0)
+        out = upd.new_zeros(int(t.eta_naive.shape[0]))
+        if n_out:
+            out = out.index_put((edges,), delays)
+        return Decoded(t.eta_naive + out.double() * DELAY_SCALE, edges, all_states, delays)
+
+    def _recur(self, gate_in: torch.Tensor, state: torch.Tensor, delay: torch.Tensor,
+               active: list[int], fed: tuple[torch.Tensor, torch.Tensor] | None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The GRU cell's recurrence, PyTorch operations (differentiable): the state (E', H)
+        and accumulated delay (E',) after every edge of ``gate_in`` (its input's product
+        with the edge part of the input weights, biased; step-major, step k's edges the
+        first ``active[k]`` robots). ``fed``: the actual delays and where they are known,
+        fed back instead of the predicted ones (IMS teacher forcing)."""
+        cell, hid = self.cell, self.hidden
+        # (a column of the weights, copied: a strided operand makes every step's
+        # broadcast product 6x slower)
+        w_fed, w_hh = cell.weight_ih[:, hid].contiguous(), cell.weight_hh.T
+        w_head, b_head = self.head.weight[0], self.head.bias[0]
         values, states, at = [], [], 0
         for n in active:  # robots past their route's end drop off the tail
             if n == 0:
                 break
             gh = torch.addmm(cell.bias_hh, state[:n], w_hh)
-            if not kept:
-                gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
-                rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
-                c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
-                state = torch.lerp(c, state[:n], rz[:, hid:])
-                delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
-                values.append(delay)
-                states.append(state)
-            else:  # the same, in place in this step's rows of ``gate_in`` (read once)
-                gi = gate_in[at:at + n].add_(cell.bias_ih).addcmul_(delay[:n, None], w_fed)
-                rz = gi[:, :2 * hid].add_(gh[:, :2 * hid]).sigmoid_()
-                c = gi[:, 2 * hid:].addcmul_(rz[:, :hid], gh[:, 2 * hid:]).tanh_()
-                state = torch.lerp(c, state[:n], rz[:, hid:], out=all_states[at:at + n])
-                delay = torch.add(delay[:n], F.softplus(torch.mv(state, w_head) + b_head),
-                                  out=delays[at:at + n])
-            if actual is not None and known is not None:  # IMS: the actual delay goes on
-                delay = torch.where(known[at:at + n], actual[at:at + n], delay)
+            gi = torch.addcmul(gate_in[at:at + n], delay[:n, None], w_fed)
+            rz = torch.sigmoid(gi[:, :2 * hid] + gh[:, :2 * hid])
+            c = torch.tanh(torch.addcmul(gi[:, 2 * hid:], rz[:, :hid], gh[:, 2 * hid:]))
+            state = torch.lerp(c, state[:n], rz[:, hid:])
+            delay = delay[:n] + F.softplus(torch.mv(state, w_head) + b_head)
+            values.append(delay)
+            states.append(state)
+            if fed is not None:  # IMS: the actual delay goes on
+                delay = torch.where(fed[1][at:at + n], fed[0][at:at + n], delay)
             at += n
-        if not kept:
-            all_states = torch.cat(states) if states else upd.new_zeros((0, hid))
-            delays = torch.cat(values) if values else upd.new_zeros(0)
-        out = upd.new_zeros(int(t.eta_naive.shape[0]))
-        if n_out:
-            out = out.index_put((edges,), delays)
-        return Decoded(t.eta_naive + out.double() * DELAY_SCALE, edges, all_states, delays)
+        if not states:
+            return gate_in.new_zeros((0, hid)), gate_in.new_zeros(0)
+        return torch.cat(states), torch.cat(values)
+
+    def _recur_fused(self, upd: torch.Tensor, state: torch.Tensor, delay: torch.Tensor,
+                     active: list[int], fed: tuple[torch.Tensor, torch.Tensor] | None
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`_recur` at inference, in C (``gru.c``), from the updated edges ``upd``
+        (E', H) instead of their product: every step in one pass over each robot's row, the
+        robots shared out among PyTorch's threads; 2-3x faster."""
+        cell, hid = self.cell, self.hidden
+        n_out = int(upd.shape[0])
+        states, delays = upd.new_empty((n_out, hid)), upd.new_empty(n_out)
+        steps = torch.tensor([n for n in active if n > 0], dtype=torch.int64)
+        actual, known = (None, None) if fed is None else (
+            fed[0].float().contiguous(), fed[1].contiguous())
+        upd, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, state, delay = (  # (alive while C
+            x.detach().float().contiguous() for x in (  # reads them)
+                upd, cell.weight_ih[:, :hid].T, cell.bias_ih, cell.weight_ih[:, hid],
+                cell.weight_hh.T, cell.bias_hh, self.head.weight[0], state, delay))
+        fused_recur(len(steps), hid, steps.data_ptr(), upd.data_ptr(), w_ih_t.data_ptr(),
+                    b_ih.data_ptr(), w_fed.data_ptr(), w_hh_t.data_ptr(), b_hh.data_ptr(),
+                    w_head.data_ptr(), float(self.head.bias.detach()[0]), state.data_ptr(),
+                    delay.data_ptr(), 0 if actual is None else actual.data_ptr(),
+                    0 if known is None else known.data_ptr(), states.data_ptr(),
+                    delays.data_ptr(), torch.get_num_threads())
+        return states, delays
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,290 @@
+/* The ETA decoder's recurrence at inference, fused: every step of the GRU cell for every
+ * robot of a batch in one call, each robot's row of a step in one pass (the products with
+ * the weights included), the robots shared out among threads (a robot's steps
+ * depend on nothing but its own). PyTorch makes a dozen passes over the batch at every step,
+ * a third of the step's time in ``tanh``, and a Python loop over the steps. model.py calls
+ * this at inference; without a C compiler the same recurrence runs as PyTorch operations
+ * (tested equal).
+ *
+ * Robot i's step k (H hidden units; gates in PyTorch's order r, z, n; edges step-major: step
+ * k's edges are rows at_k .. at_k + active[k] - 1, robot i's is row at_k + i, robots longest
+ * first, so that those still on their route are a prefix):
+ *   gh    = state W_hh^T + b_hh
+ *   gi    = edge W_ih[:, :H]^T + b_ih + delay * w_fed   (the input: the updated eta edge,
+ *                                                        then the delay fed back)
+ *   r, z  = sigmoid(gi[:2H] + gh[:2H])
+ *   c     = tanh(gi[2H:] + r * gh[2H:])
+ *   state = lerp(c, state, z)                       (= (1 - z) c + z state)
+ *   delay = delay + softplus(state . w_head + b_head)
+ * where ``state`` and ``delay`` come from step k - 1 (or the initial ones at k = 0), and the
+ * delay fed back is the actual one where ``known`` says so (IMS teacher forcing).
+ *
+ * The buffers are raw addresses of contiguous tensors (float32; ``known`` bool, ``active``
+ * int64), as model.py passes them. */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#if defined(__unix__) || defined(__APPLE__)
+#include <pthread.h>
+#define HAVE_THREADS 1
+#endif
+
+#define MAX_HIDDEN 512
+#define MAX_THREADS 64
+#define BLOCK 6 /* robots whose state's product is made together: 6 x 16 sums in registers */
+
+#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
+#define CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define CLONES
+#endif
+
+typedef float v8 __attribute__((vector_size(32)));
+
+static inline __attribute__((always_inline)) v8 load8(const float *p) {
+    v8 v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+
+static inline __attribute__((always_inline)) void store8(float *p, v8 v) { memcpy(p, &v, sizeof v); }
+
+typedef struct {
+    Py_ssize_t steps, hid;
+    const int64_t *active;
+    const float *edges, *w_ih_t, *b_ih, *w_fed, *w_hh_t, *b_hh, *w_head;
+    float b_head;
+    const float *state0, *delay0, *actual;
+    const unsigned char *known;
+    float *states, *delays;
+    Py_ssize_t first, end; /* this job's robots */
+} Job;
+
+/* exp(x) for every x of a row: Cephes' expf polynomial (about one ulp), without calls or
+ * branches, so that the loop vectorizes. Below -87.3 it is 0, above 88.3 exp(88.3). */
+static inline __attribute__((always_inline)) void exp_row(float *x, int n) {
+    for (int j = 0; j < n; j++) {
+        float v = x[j];
+        v = v > 88.3f ? 88.3f : v;
+        v = v < -87.3f ? -87.3f : v;
+        float k = (v * 1.44269504088896341f + 12582912.0f) - 12582912.0f; /* round(v/ln 2) */
+        float r = v - k * 0.693359375f;
+        r = r - k * -2.12194440e-4f;
+        float p = 1.9875691500e-4f;
+        p = p * r + 1.3981999507e-3f;
+        p = p * r + 8.3334519073e-3f;
+        p = p * r + 4.1665795894e-2f;
+        p = p * r + 1.6666665459e-1f;
+        p = p * r + 5.0000001201e-1f;
+        p = p * r * r + r + 1.0f;
+        int32_t bits = ((int32_t)k + 127) << 23;
+        float scale;
+        memcpy(&scale, &bits, sizeof scale);
+        x[j] = p * scale;
+    }
+}
+
+/* out[q] = x[q] w + b for the BLOCK rows x[q] (H wide; w: H x 3H), 16 (then 8) columns at a
+ * time, their sums in registers. */
+static inline __attribute__((always_inline)) void product(Py_ssize_t hid, const float *const s[BLOCK], const float *w,
+                           const float *b, float *gh) {
+    const Py_ssize_t gates = 3 * hid;
+    Py_ssize_t j = 0;
+    for (; j + 16 <= gates; j += 16) {
+        v8 a[BLOCK][2];
+        for (int q = 0; q < BLOCK; q++) {
+            a[q][0] = load8(b + j);
+            a[q][1] = load8(b + j + 8);
+        }
+        for (Py_ssize_t k = 0; k < hid; k++) {
+            const v8 w0 = load8(w + k * gates + j), w1 = load8(w + k * gates + j + 8);
+            for (int q = 0; q < BLOCK; q++) {
+                a[q][0] += s[q][k] * w0;
+                a[q][1] += s[q][k] * w1;
+            }
+        }
+        for (int q = 0; q < BLOCK; q++) {
+            store8(gh + q * gates + j, a[q][0]);
+            store8(gh + q * gates + j + 8, a[q][1]);
+        }
+    }
+    for (; j < gates; j += 8) {
+        v8 a[BLOCK];
+        for (int q = 0; q < BLOCK; q++)
+            a[q] = load8(b + j);
+        for (Py_ssize_t k = 0; k < hid; k++) {
+            const v8 w0 = load8(w + k * gates + j);
+            for (int q = 0; q < BLOCK; q++)
+                a[q] += s[q][k] * w0;
+        }
+        for (int q = 0; q < BLOCK; q++)
+            store8(gh + q * gates + j, a[q]);
+    }
+}
+
+/* The rest of the step for one robot: ``gi``, ``gh`` its products (biased). */
+static inline __attribute__((always_inline)) void gates_row(const Job *J, const float *gi, const float *gh, const float *s,
+                             float d, float *out, float *delay_out) {
+    float pre[3 * MAX_HIDDEN];
+    const int hid = (int)J->hid, two = 2 * hid;
+    const float *w_fed = J->w_fed, *w_head = J->w_head;
+    for (int j = 0; j < two; j++) /* -(r, z pre-activations): sigmoid = 1 / (1 + exp(-x)) */
+        pre[j] = -(gi[j] + d * w_fed[j] + gh[j]);
+    exp_row(pre, two);
+    for (int j = 0; j < two; j++)
+        pre[j] = 1.0f / (1.0f + pre[j]);
+    for (int j = 0; j < hid; j++) /* tanh(x) = 2 sigmoid(2x) - 1 */
+        pre[two + j] = -2.0f * (gi[two + j] + d * w_fed[two + j] + pre[j] * gh[two + j]);
+    exp_row(pre + two, hid);
+    for (int j = 0; j < hid; j++) {
+        const float c = 2.0f / (1.0f + pre[two + j]) - 1.0f, z = pre[hid + j];
+        /* torch.lerp(c, s, z), its two forms as PyTorch takes them */
+        out[j] = z < 0.5f ? c + z * (s[j] - c) : s[j] - (s[j] - c) * (1.0f - z);
+    }
+    v8 part = {0};  /* the head's product in eight sums, so that it vectorizes */
+    for (int j = 0; j < hid; j += 8)
+        part += load8(out + j) * load8(w_head + j);
+    float dot = J->b_head;
+    for (int l = 0; l < 8; l++)
+        dot += part[l];
+    /* softplus as torch's (beta 1, linear above 20) */
+    *delay_out = d + (dot > 20.0f ? dot : log1pf(expf(dot)));
+}
+
+CLONES
+static void run(const Job *J) {
+    const Py_ssize_t hid = J->hid, gates = 3 * hid;
+    float gi[BLOCK * 3 * MAX_HIDDEN], gh[BLOCK * 3 * MAX_HIDDEN];
+    Py_ssize_t at = 0, prev = 0;
+    for (Py_ssize_t k = 0; k < J->steps; k++) {
+        const Py_ssize_t n = J->active[k], end = n < J->end ? n : J->end;
+        for (Py_ssize_t i = J->first; i < end; i += BLOCK) {
+            const Py_ssize_t m = end - i < BLOCK ? end - i : BLOCK;
+            const float *s[BLOCK], *e[BLOCK];
+            float d[BLOCK];
+            for (Py_ssize_t q = 0; q < BLOCK; q++) {
+                const Py_ssize_t r = i + (q < m ? q : m - 1); /* a short block repeats a row */
+                e[q] = J->edges + (at + r) * hid;
+                if (k == 0) {
+                    s[q] = J->state0 + r * hid;
+                    d[q] = J->delay0[r];
+                } else {
+                    const Py_ssize_t row = prev + r;
+                    s[q] = J->states + row * hid;
+                    d[q] = J->known != NULL && J->known[row] ? J->actual[row] : J->delays[row];
+                }
+            }
+            product(hid, e, J->w_ih_t, J->b_ih, gi);
+            product(hid, s, J->w_hh_t, J->b_hh, gh);
+            for (Py_ssize_t q = 0; q < m; q++) {
+                const Py_ssize_t row = at + i + q;
+                gates_row(J, gi + q * gates, gh + q * gates, s[q], d[q],
+                          J->states + row * hid, J->delays + row);
+            }
+        }
+        prev = at;
+        at += n;
+    }
+}
+
+#ifdef HAVE_THREADS
+static void *run_thread(void *job) {
+    run((const Job *)job);
+    return NULL;
+}
+#endif
+
+static PyObject *recur(PyObject *self, PyObject *args) {
+    Job J;
+    unsigned long long active, edges, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, state0,
+        delay0, actual, known, states, delays;
+    int threads;
+    if (!PyArg_ParseTuple(args, "nnKKKKKKKKfKKKKKKi", &J.steps, &J.hid, &active, &edges,
+                          &w_ih_t, &b_ih, &w_fed, &w_hh_t, &b_hh, &w_head, &J.b_head, &state0,
+                          &delay0, &actual, &known, &states, &delays, &threads))
+        return NULL;
+    if (J.hid < 8 || J.hid > MAX_HIDDEN || J.hid % 8 != 0) {
+        PyErr_Format(PyExc_ValueError, "hidden width %zd: this recurrence takes multiples of "
+                     "8 up to %d", J.hid, MAX_HIDDEN);
+        return NULL;
+    }
+    J.active = (const int64_t *)(uintptr_t)active;
+    J.edges = (const float *)(uintptr_t)edges;
+    J.w_ih_t = (const float *)(uintptr_t)w_ih_t;
+    J.b_ih = (const float *)(uintptr_t)b_ih;
+    J.w_fed = (const float *)(uintptr_t)w_fed;
+    J.w_hh_t = (const float *)(uintptr_t)w_hh_t;
+    J.b_hh = (const float *)(uintptr_t)b_hh;
+    J.w_head = (const float *)(uintptr_t)w_head;
+    J.state0 = (const float *)(uintptr_t)state0;
+    J.delay0 = (const float *)(uintptr_t)delay0;
+    J.actual = (const float *)(uintptr_t)actual;
+    J.known = (const unsigned char *)(uintptr_t)known;
+    J.states = (float *)(uintptr_t)states;
+    J.delays = (float *)(uintptr_t)delays;
+    const Py_ssize_t robots = J.steps > 0 ? J.active[0] : 0;
+    Py_ssize_t rows = 0;
+    for (Py_ssize_t k = 0; k < J.steps; k++)
+        rows += J.active[k];
+    /* the robots shared out in runs of about equal rows, none under 2,000 rows: a robot's
+     * rows are the steps it is still on its route, longest first */
+    if (threads > MAX_THREADS)
+        threads = MAX_THREADS;
+    if (threads > rows / 2000)
+        threads = (int)(rows / 2000);
+    if (threads < 1)
+        threads = 1;
+    Job jobs[MAX_THREADS];
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t first = 0, done = 0, k = J.steps;
+    for (int t = 0; t < threads; t++) {
+        Py_ssize_t end = first;
+        const Py_ssize_t goal = rows * (t + 1) / threads;
+        while (end < robots && (done < goal || t == threads - 1)) {
+            while (k > 0 && J.active[k - 1] <= end) /* robot ``end`` has ``k`` steps */
+                k--;
+            done += k;
+            end++;
+        }
+        jobs[t] = J;
+        jobs[t].first = first;
+        jobs[t].end = end;
+        first = end;
+    }
+#ifdef HAVE_THREADS
+    pthread_t ids[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
+    for (int t = 1; t < threads; t++)
+        started[t] = pthread_create(&ids[t], NULL, run_thread, &jobs[t]) == 0;
+    run(&jobs[0]);
+    for (int t = 1; t < threads; t++) {
+        if (started[t])
+            pthread_join(ids[t], NULL);
+        else
+            run(&jobs[t]); /* no thread for it: here, after the first */
+    }
+#else
+    for (int t = 0; t < threads; t++)
+        run(&jobs[t]);
+#endif
+    Py_END_ALLOW_THREADS
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"recur", recur, METH_VARARGS,
+     "recur(steps, hidden, active, edges, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, b_head, "
+     "state0, delay0, actual, known, states, delays, threads): the decoder's recurrence "
+     "(addresses of contiguous buffers; ``actual`` and ``known`` 0 without teacher forcing; "
+     "see gru.c)."},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "gru",
+                                    "The ETA decoder's recurrence, fused (see gru.c).", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit_gru(void) { return PyModule_Create(&module); }
