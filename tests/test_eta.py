@@ -317,7 +317,10 @@ def test_decoder_taken_up_half_way_continues_the_recurrence(sample: object) -> N
 
 def _recurrences(seed: int, width: int = 64) -> tuple[EtaModel, list[dict[str, Any]]]:
     """A model and ragged recurrences for it (robots longest first, some of them one step
-    long, a batch too small to share out and one large enough)."""
+    long; a batch too small to share out and one large enough), on eta edges of random
+    attributes, robots and nodes."""
+    from types import SimpleNamespace
+
     torch.manual_seed(seed)
     model = EtaModel(method="ims", hidden=width).eval()
     cases = []
@@ -325,52 +328,58 @@ def _recurrences(seed: int, width: int = 64) -> tuple[EtaModel, list[dict[str, A
         lengths = torch.randint(1, longest + 1, (robots,)).sort(descending=True).values
         count = torch.bincount(lengths, minlength=longest + 1)
         active = count.flip(0).cumsum(0).flip(0)[1:].tolist()
-        rows = int(lengths.sum())
-        cases.append({"upd": torch.relu(torch.randn(rows, width)),
+        rows, floors, n_eta = int(lengths.sum()), 50, int(lengths.sum()) + 7
+        t = SimpleNamespace(eta_attr=torch.rand(n_eta, 5), floors=floors,
+                            eta_robot=torch.randint(0, robots, (n_eta,)),
+                            eta_node=torch.randint(0, floors, (n_eta,)))
+        cases.append({"t": t, "h": torch.randn(floors + robots, 3 * width),
+                      "edges": torch.randperm(n_eta)[:rows],
                       "state": torch.tanh(torch.randn(robots, width)),
                       "delay": torch.rand(robots), "active": active,
                       "fed": (torch.rand(rows), torch.rand(rows) < 0.5)})
     return model, cases
 
 
+def _fused(model: EtaModel, case: dict[str, Any], fed: Any
+           ) -> tuple[torch.Tensor, torch.Tensor]:
+    with torch.no_grad():
+        return model._recur_fused(case["t"], case["h"], case["edges"], None, case["state"],
+                                  case["delay"], case["active"], fed)
+
+
 def test_the_fused_recurrence_is_the_pytorch_one() -> None:
-    """The decoder's recurrence in C (gru.c, what inference runs) gives the PyTorch cell's
-    states and delays, with and without the actual delays fed back (IMS), at the shipped
-    width and another."""
+    """The decoder's recurrence in C (gru.c, what inference runs: the edge updater, then the
+    GRU cell's steps) gives the PyTorch modules' states and delays, with and without the
+    actual delays fed back (IMS), at the shipped width and another."""
     from cameta_des.eta.model import fused_recur
 
     assert fused_recur is not None, "gru.c is not built: run `pip install -e .` again"
     for width in (64, 24):
         model, cases = _recurrences(1, width)
         w_in = model.cell.weight_ih[:, :width].T
-        with torch.no_grad():
-            for case in cases:
-                for fed in (None, case["fed"]):
-                    args = (case["state"], case["delay"], case["active"], fed)
-                    fast = model._recur_fused(case["upd"], *args)
-                    slow = model._recur(torch.addmm(model.cell.bias_ih, case["upd"], w_in),
-                                        *args)
-                    assert torch.allclose(fast[0], slow[0], atol=1e-5)
-                    assert torch.allclose(fast[1], slow[1], atol=1e-5, rtol=1e-5)
-        taught, free = (model._recur_fused(case["upd"], case["state"], case["delay"],
-                                           case["active"], fed)[1]
-                        for fed in (case["fed"], None))
-        assert not torch.allclose(taught, free)  # what is fed back matters
+        for case in cases:
+            for fed in (None, case["fed"]):
+                fast = _fused(model, case, fed)
+                with torch.no_grad():
+                    upd = model.edges(case["t"], case["h"], case["edges"])
+                    slow = model._recur(torch.addmm(model.cell.bias_ih, upd, w_in),
+                                        case["state"], case["delay"], case["active"], fed)
+                assert torch.allclose(fast[0], slow[0], atol=1e-5)
+                assert torch.allclose(fast[1], slow[1], atol=1e-5, rtol=1e-5)
+        assert not torch.allclose(_fused(model, case, case["fed"])[1],
+                                  _fused(model, case, None)[1])  # what is fed back matters
 
 
 def test_the_fused_recurrence_is_the_same_on_any_number_of_threads() -> None:
     """gru.c shares the robots out among threads: every robot is decoded, by the same
     arithmetic, however many there are (a row missed would keep whatever its memory held)."""
     model, cases = _recurrences(2)
-    case = cases[-1]
     before = torch.get_num_threads()
     runs = []
     try:
         for threads in (1, 2, 3):
             torch.set_num_threads(threads)
-            with torch.no_grad():
-                runs.append(model._recur_fused(case["upd"], case["state"], case["delay"],
-                                               case["active"], None))
+            runs.append(_fused(model, cases[-1], None))
     finally:
         torch.set_num_threads(before)
     for states, delays in runs:

@@ -8,7 +8,11 @@
  *
  * Robot i's step k (H hidden units; gates in PyTorch's order r, z, n; edges step-major: step
  * k's edges are rows at_k .. at_k + active[k] - 1, robot i's is row at_k + i, robots longest
- * first, so that those still on their route are a prefix):
+ * first, so that those still on their route are a prefix), on eta edge e = edges[row]:
+ *   edge  = relu(relu(attr[e] W_1^T + b_1) W_2^T + b_2 + up[floors + robot[e]] + up[node[e]])
+ *                                                   (the edge updater: the eta edge's encoder
+ *                                                    and its product folded into W_2, b_2;
+ *                                                    ``up`` its product of each node)
  *   gh    = state W_hh^T + b_hh
  *   gi    = edge W_ih[:, :H]^T + b_ih + delay * w_fed   (the input: the updated eta edge,
  *                                                        then the delay fed back)
@@ -56,7 +60,10 @@ static inline __attribute__((always_inline)) void store8(float *p, v8 v) { memcp
 typedef struct {
     Py_ssize_t steps, hid;
     const int64_t *active;
-    const float *edges, *w_ih_t, *b_ih, *w_fed, *w_hh_t, *b_hh, *w_head;
+    Py_ssize_t attrs, floors;
+    const int64_t *edges, *robot, *node;
+    const float *attr, *w_1t, *b_1, *w_2t, *b_2, *up;
+    const float *w_ih_t, *b_ih, *w_fed, *w_hh_t, *b_hh, *w_head;
     float b_head;
     const float *state0, *delay0, *actual;
     const unsigned char *known;
@@ -88,11 +95,12 @@ static inline __attribute__((always_inline)) void exp_row(float *x, int n) {
     }
 }
 
-/* out[q] = x[q] w + b for the BLOCK rows x[q] (H wide; w: H x 3H), 16 (then 8) columns at a
- * time, their sums in registers. */
-static inline __attribute__((always_inline)) void product(Py_ssize_t hid, const float *const s[BLOCK], const float *w,
-                           const float *b, float *gh) {
-    const Py_ssize_t gates = 3 * hid;
+/* out[q] = x[q] w + b for the BLOCK rows x[q] (H wide; w: H x width, width a multiple of
+ * 8), 16 (then 8) columns at a time, their sums in registers. */
+static inline __attribute__((always_inline)) void product(Py_ssize_t hid, Py_ssize_t gates,
+                                                          const float *const s[BLOCK],
+                                                          const float *w, const float *b,
+                                                          float *gh) {
     Py_ssize_t j = 0;
     for (; j + 16 <= gates; j += 16) {
         v8 a[BLOCK][2];
@@ -123,6 +131,41 @@ static inline __attribute__((always_inline)) void product(Py_ssize_t hid, const 
         }
         for (int q = 0; q < BLOCK; q++)
             store8(gh + q * gates + j, a[q]);
+    }
+}
+
+/* The edge updater's output for the BLOCK rows ``rows``: e[q] points at row q's, in
+ * ``upd``. */
+static inline __attribute__((always_inline)) void edge_rows(const Job *J,
+                                                            const Py_ssize_t rows[BLOCK],
+                                                            const float *e[BLOCK],
+                                                            float *upd) {
+    const Py_ssize_t hid = J->hid, attrs = J->attrs;
+    float first[BLOCK * MAX_HIDDEN];
+    const float *x[BLOCK];
+    for (int q = 0; q < BLOCK; q++) {
+        const float *a = J->attr + J->edges[rows[q]] * attrs;
+        float *f = first + q * hid;
+        for (Py_ssize_t j = 0; j < hid; j++)
+            f[j] = J->b_1[j];
+        for (Py_ssize_t c = 0; c < attrs; c++)
+            for (Py_ssize_t j = 0; j < hid; j++)
+                f[j] += a[c] * J->w_1t[c * hid + j];
+        for (Py_ssize_t j = 0; j < hid; j++)
+            f[j] = f[j] > 0.0f ? f[j] : 0.0f;
+        x[q] = f;
+    }
+    product(hid, hid, x, J->w_2t, J->b_2, upd);
+    for (int q = 0; q < BLOCK; q++) {
+        const Py_ssize_t edge = J->edges[rows[q]];
+        const float *ur = J->up + (J->floors + J->robot[edge]) * hid;
+        const float *un = J->up + J->node[edge] * hid;
+        float *u = upd + q * hid;
+        for (Py_ssize_t j = 0; j < hid; j++) {
+            const float v = u[j] + ur[j] + un[j];
+            u[j] = v > 0.0f ? v : 0.0f;
+        }
+        e[q] = u;
     }
 }
 
@@ -158,17 +201,18 @@ static inline __attribute__((always_inline)) void gates_row(const Job *J, const 
 CLONES
 static void run(const Job *J) {
     const Py_ssize_t hid = J->hid, gates = 3 * hid;
-    float gi[BLOCK * 3 * MAX_HIDDEN], gh[BLOCK * 3 * MAX_HIDDEN];
+    float gi[BLOCK * 3 * MAX_HIDDEN], gh[BLOCK * 3 * MAX_HIDDEN], upd[BLOCK * MAX_HIDDEN];
     Py_ssize_t at = 0, prev = 0;
     for (Py_ssize_t k = 0; k < J->steps; k++) {
         const Py_ssize_t n = J->active[k], end = n < J->end ? n : J->end;
         for (Py_ssize_t i = J->first; i < end; i += BLOCK) {
             const Py_ssize_t m = end - i < BLOCK ? end - i : BLOCK;
             const float *s[BLOCK], *e[BLOCK];
+            Py_ssize_t rows[BLOCK];
             float d[BLOCK];
             for (Py_ssize_t q = 0; q < BLOCK; q++) {
                 const Py_ssize_t r = i + (q < m ? q : m - 1); /* a short block repeats a row */
-                e[q] = J->edges + (at + r) * hid;
+                rows[q] = at + r;
                 if (k == 0) {
                     s[q] = J->state0 + r * hid;
                     d[q] = J->delay0[r];
@@ -178,8 +222,9 @@ static void run(const Job *J) {
                     d[q] = J->known != NULL && J->known[row] ? J->actual[row] : J->delays[row];
                 }
             }
-            product(hid, e, J->w_ih_t, J->b_ih, gi);
-            product(hid, s, J->w_hh_t, J->b_hh, gh);
+            edge_rows(J, rows, e, upd);
+            product(hid, gates, e, J->w_ih_t, J->b_ih, gi);
+            product(hid, gates, s, J->w_hh_t, J->b_hh, gh);
             for (Py_ssize_t q = 0; q < m; q++) {
                 const Py_ssize_t row = at + i + q;
                 gates_row(J, gi + q * gates, gh + q * gates, s[q], d[q],
@@ -200,32 +245,43 @@ static void *run_thread(void *job) {
 
 static PyObject *recur(PyObject *self, PyObject *args) {
     Job J;
-    unsigned long long active, edges, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, state0,
-        delay0, actual, known, states, delays;
+    unsigned long long a[22]; /* the buffers, in the order of the docstring */
     int threads;
-    if (!PyArg_ParseTuple(args, "nnKKKKKKKKfKKKKKKi", &J.steps, &J.hid, &active, &edges,
-                          &w_ih_t, &b_ih, &w_fed, &w_hh_t, &b_hh, &w_head, &J.b_head, &state0,
-                          &delay0, &actual, &known, &states, &delays, &threads))
+    if (!PyArg_ParseTuple(args, "nnnnKKKKKKKKKKKKKKKKfKKKKKKi", &J.steps, &J.hid, &J.attrs,
+                          &J.floors, &a[0], &a[1], &a[2], &a[3], &a[4], &a[5], &a[6], &a[7],
+                          &a[8], &a[9], &a[10], &a[11], &a[12], &a[13], &a[14], &a[15],
+                          &J.b_head, &a[16], &a[17], &a[18], &a[19], &a[20], &a[21],
+                          &threads))
         return NULL;
     if (J.hid < 8 || J.hid > MAX_HIDDEN || J.hid % 8 != 0) {
         PyErr_Format(PyExc_ValueError, "hidden width %zd: this recurrence takes multiples of "
                      "8 up to %d", J.hid, MAX_HIDDEN);
         return NULL;
     }
-    J.active = (const int64_t *)(uintptr_t)active;
-    J.edges = (const float *)(uintptr_t)edges;
-    J.w_ih_t = (const float *)(uintptr_t)w_ih_t;
-    J.b_ih = (const float *)(uintptr_t)b_ih;
-    J.w_fed = (const float *)(uintptr_t)w_fed;
-    J.w_hh_t = (const float *)(uintptr_t)w_hh_t;
-    J.b_hh = (const float *)(uintptr_t)b_hh;
-    J.w_head = (const float *)(uintptr_t)w_head;
-    J.state0 = (const float *)(uintptr_t)state0;
-    J.delay0 = (const float *)(uintptr_t)delay0;
-    J.actual = (const float *)(uintptr_t)actual;
-    J.known = (const unsigned char *)(uintptr_t)known;
-    J.states = (float *)(uintptr_t)states;
-    J.delays = (float *)(uintptr_t)delays;
+#define AT(i, type) ((type)(uintptr_t)a[i])
+    J.active = AT(0, const int64_t *);
+    J.edges = AT(1, const int64_t *);
+    J.robot = AT(2, const int64_t *);
+    J.node = AT(3, const int64_t *);
+    J.attr = AT(4, const float *);
+    J.w_1t = AT(5, const float *);
+    J.b_1 = AT(6, const float *);
+    J.w_2t = AT(7, const float *);
+    J.b_2 = AT(8, const float *);
+    J.up = AT(9, const float *);
+    J.w_ih_t = AT(10, const float *);
+    J.b_ih = AT(11, const float *);
+    J.w_fed = AT(12, const float *);
+    J.w_hh_t = AT(13, const float *);
+    J.b_hh = AT(14, const float *);
+    J.w_head = AT(15, const float *);
+    J.state0 = AT(16, const float *);
+    J.delay0 = AT(17, const float *);
+    J.actual = AT(18, const float *);
+    J.known = AT(19, const unsigned char *);
+    J.states = AT(20, float *);
+    J.delays = AT(21, float *);
+#undef AT
     const Py_ssize_t robots = J.steps > 0 ? J.active[0] : 0;
     Py_ssize_t rows = 0;
     for (Py_ssize_t k = 0; k < J.steps; k++)
@@ -277,8 +333,9 @@ static PyObject *recur(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"recur", recur, METH_VARARGS,
-     "recur(steps, hidden, active, edges, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, b_head, "
-     "state0, delay0, actual, known, states, delays, threads): the decoder's recurrence "
+     "recur(steps, hidden, attrs, floors, active, edges, robot, node, attr, w_1t, b_1, w_2t, "
+     "b_2, up, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, b_head, state0, delay0, actual, "
+     "known, states, delays, threads): the decoder's recurrence, the edge updater included "
      "(addresses of contiguous buffers; ``actual`` and ``known`` 0 without teacher forcing; "
      "see gru.c)."},
     {NULL, NULL, 0, NULL}};

@@ -260,31 +260,30 @@ class EtaModel(nn.Module):
         active = (count.flip(0).cumsum(0).flip(0)[1:]).tolist()  # robots with > k nodes
         if h is None:
             h = self.nodes(t)
-        upd = self.edges(t, h, edges, parts)
         use_actual = (self.method == "ims" and self.training) if teacher is None else teacher
         actual = known = None
         if use_actual and t.label is not None and t.mask is not None:
             actual = ((t.label - t.eta_naive) / DELAY_SCALE).float()[edges]
             known = t.mask[edges]
         cell, hid = self.cell, self.hidden
-        fused = (fused_recur is not None and not torch.is_grad_enabled()
-                 and hid % 8 == 0 and hid <= 512)  # (the widths gru.c takes)
-        # the input's product with the edge part of the input weights, (E', 3H): in C, a
-        # robot's row at a time
-        gate_in = upd if fused else torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)
         rob = h[t.floors:] if robots is None else torch.index_select(h[t.floors:], 0, robots)
         state = torch.tanh(self.h0(rob))
-        delay = upd.new_zeros(int(state.shape[0]))
+        delay = h.new_zeros(int(state.shape[0]))
         if resume is not None:
             later = resume.begin > 0
             state = torch.where(later[:, None], resume.state, state)
             delay = torch.where(later, resume.delay, delay)
         state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
         fed = None if actual is None or known is None else (actual, known)
-        recur = self._recur_fused if fused else self._recur
-        all_states, delays = recur(gate_in, state, delay, active, fed)
+        if (fused_recur is not None and not torch.is_grad_enabled()
+                and hid % 8 == 0 and hid <= 512):  # (the widths gru.c takes)
+            all_states, delays = self._recur_fused(t, h, edges, parts, state, delay, active, fed)
+        else:
+            upd = self.edges(t, h, edges, parts)
+            gate_in = torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)  # (E', 3H)
+            all_states, delays = self._recur(gate_in, state, delay, active, fed)
         n_out = int(edges.shape[0])
-        out = upd.new_zeros(int(t.eta_naive.shape[0]))
+        out = h.new_zeros(int(t.eta_naive.shape[0]))
         if n_out:
             out = out.index_put((edges,), delays)
         return Decoded(t.eta_naive + out.double() * DELAY_SCALE, edges, all_states, delays)
@@ -321,26 +320,38 @@ class EtaModel(nn.Module):
             return gate_in.new_zeros((0, hid)), gate_in.new_zeros(0)
         return torch.cat(states), torch.cat(values)
 
-    def _recur_fused(self, upd: torch.Tensor, state: torch.Tensor, delay: torch.Tensor,
+    def _recur_fused(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor,
+                     parts: torch.Tensor | None, state: torch.Tensor, delay: torch.Tensor,
                      active: list[int], fed: tuple[torch.Tensor, torch.Tensor] | None
                      ) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`_recur` at inference, in C (``gru.c``), from the updated edges ``upd``
-        (E', H) instead of their product: every step in one pass over each robot's row, the
-        robots shared out among PyTorch's threads; 2-3x faster."""
+        """:meth:`edges` (of ``edges``, from ``h`` or its ``parts``) then :meth:`_recur`, at
+        inference, in C (``gru.c``): every step in one pass over each robot's row, the
+        edge updater included, the robots shared out among PyTorch's threads; 2-3x
+        faster."""
         cell, hid = self.cell, self.hidden
-        n_out = int(upd.shape[0])
-        states, delays = upd.new_empty((n_out, hid)), upd.new_empty(n_out)
+        up = parts if parts is not None else self.updater_parts(h, t.floors)
+        first, last = self.enc_eta[0], self.enc_eta[2]
+        assert isinstance(first, nn.Linear) and isinstance(last, nn.Linear)
+        w_eta = self.updater.weight[:, :hid]
+        n_out = int(edges.shape[0])
+        states, delays = h.new_empty((n_out, hid)), h.new_empty(n_out)
         steps = torch.tensor([n for n in active if n > 0], dtype=torch.int64)
+        ids = [x.contiguous() for x in (edges, t.eta_robot, t.eta_node)]
         actual, known = (None, None) if fed is None else (
             fed[0].float().contiguous(), fed[1].contiguous())
-        upd, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, state, delay = (  # (alive while C
-            x.detach().float().contiguous() for x in (  # reads them)
-                upd, cell.weight_ih[:, :hid].T, cell.bias_ih, cell.weight_ih[:, hid],
-                cell.weight_hh.T, cell.bias_hh, self.head.weight[0], state, delay))
-        fused_recur(len(steps), hid, steps.data_ptr(), upd.data_ptr(), w_ih_t.data_ptr(),
-                    b_ih.data_ptr(), w_fed.data_ptr(), w_hh_t.data_ptr(), b_hh.data_ptr(),
-                    w_head.data_ptr(), float(self.head.bias.detach()[0]), state.data_ptr(),
-                    delay.data_ptr(), 0 if actual is None else actual.data_ptr(),
+        floats = [x.detach().float().contiguous() for x in (  # (alive while C reads them)
+            t.eta_attr, first.weight.T, first.bias, (w_eta @ last.weight).T,
+            torch.addmv(self.updater.bias, w_eta, last.bias), up, cell.weight_ih[:, :hid].T,
+            cell.bias_ih, cell.weight_ih[:, hid], cell.weight_hh.T, cell.bias_hh,
+            self.head.weight[0], state, delay)]
+        fused_recur(len(steps), hid, int(t.eta_attr.shape[1]), t.floors, steps.data_ptr(),
+                    ids[0].data_ptr(), ids[1].data_ptr(), ids[2].data_ptr(),
+                    floats[0].data_ptr(), floats[1].data_ptr(), floats[2].data_ptr(),
+                    floats[3].data_ptr(), floats[4].data_ptr(), floats[5].data_ptr(),
+                    floats[6].data_ptr(), floats[7].data_ptr(), floats[8].data_ptr(),
+                    floats[9].data_ptr(), floats[10].data_ptr(), floats[11].data_ptr(),
+                    float(self.head.bias.detach()[0]), floats[12].data_ptr(),
+                    floats[13].data_ptr(), 0 if actual is None else actual.data_ptr(),
                     0 if known is None else known.data_ptr(), states.data_ptr(),
                     delays.data_ptr(), torch.get_num_threads())
         return states, delays
