@@ -314,8 +314,14 @@ static PyObject *recur(PyObject *self, PyObject *args) {
 #ifdef HAVE_THREADS
     pthread_t ids[MAX_THREADS];
     int started[MAX_THREADS] = {0};
+    pthread_attr_t attr; /* a stack of its own size: run's buffers need ~100 KB */
+    const int sized = pthread_attr_init(&attr) == 0;
+    if (sized)
+        pthread_attr_setstacksize(&attr, 1 << 20);
     for (int t = 1; t < threads; t++)
-        started[t] = pthread_create(&ids[t], NULL, run_thread, &jobs[t]) == 0;
+        started[t] = pthread_create(&ids[t], sized ? &attr : NULL, run_thread, &jobs[t]) == 0;
+    if (sized)
+        pthread_attr_destroy(&attr);
     run(&jobs[0]);
     for (int t = 1; t < threads; t++) {
         if (started[t])
