@@ -31,6 +31,17 @@ class OptionalBuildExt(build_ext):
             print(f"cameta-des: not compiled ({err}); it runs as pure Python",
                   file=sys.stderr)
 
+    def build_extension(self, ext: Extension) -> None:
+        if ext is not GRU:
+            super().build_extension(ext)
+            return
+        try:  # on its own: the mypyc modules do not depend on it
+            super().build_extension(ext)
+        except Exception as err:
+            print(f"cameta-des: {GRU.sources[0]} not compiled ({err}); the ETA decoder runs "
+                  "as PyTorch operations", file=sys.stderr)
+            self.extensions = [e for e in self.extensions if e is not GRU]  # nothing to copy
+
 
 def _remove_old_builds() -> None:
     """Compiled modules of an earlier install (in place, beside their sources): were this build
