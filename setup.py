@@ -1,5 +1,5 @@
-"""Builds the hot modules to C with mypyc, and the ETA decoder's step (C), where it can (pure
-Python and PyTorch operations otherwise)."""
+"""Builds the hot modules to C with mypyc, and the ETA decoder's recurrence (C), where it can
+(pure Python and PyTorch operations otherwise)."""
 
 from __future__ import annotations
 

@@ -35,7 +35,7 @@ from torch_geometric.utils import softmax as pyg_softmax
 
 from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim
 
-try:  # the decoder's step in C (setup.py builds it; PyTorch operations without it)
+try:  # the decoder's recurrence in C (setup.py builds it; PyTorch operations without it)
     from .gru import recur as fused_recur
 except ImportError:
     fused_recur = None  # type: ignore[assignment]
@@ -326,8 +326,8 @@ class EtaModel(nn.Module):
                      ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`edges` (of ``edges``, from ``h`` or its ``parts``) then :meth:`_recur`, at
         inference, in C (``gru.c``): every step in one pass over each robot's row, the
-        edge updater included, the robots shared out among PyTorch's threads; 2-3x
-        faster."""
+        edge updater included, the robots shared out among PyTorch's threads (the decoding
+        of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as PyTorch operations)."""
         cell, hid = self.cell, self.hidden
         up = parts if parts is not None else self.updater_parts(h, t.floors)
         first, last = self.enc_eta[0], self.enc_eta[2]
@@ -336,9 +336,9 @@ class EtaModel(nn.Module):
         n_out = int(edges.shape[0])
         states, delays = h.new_empty((n_out, hid)), h.new_empty(n_out)
         steps = torch.tensor([n for n in active if n > 0], dtype=torch.int64)
-        ids = [x.contiguous() for x in (edges, t.eta_robot, t.eta_node)]
+        ids = [x.to(torch.int64).contiguous() for x in (edges, t.eta_robot, t.eta_node)]
         actual, known = (None, None) if fed is None else (
-            fed[0].float().contiguous(), fed[1].contiguous())
+            fed[0].float().contiguous(), fed[1].to(torch.bool).contiguous())
         floats = [x.detach().float().contiguous() for x in (  # (alive while C reads them)
             t.eta_attr, first.weight.T, first.bias, (w_eta @ last.weight).T,
             torch.addmv(self.updater.bias, w_eta, last.bias), up, cell.weight_ih[:, :hid].T,
