@@ -39,7 +39,7 @@
 
 #define MAX_HIDDEN 512
 #define MAX_THREADS 64
-#define BLOCK 6 /* robots whose state's product is made together: 6 x 16 sums in registers */
+#define BLOCK 6 /* robots whose products are made together: 6 x 16 sums in registers */
 
 #if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(__clang__)
 #define CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
@@ -55,7 +55,9 @@ static inline __attribute__((always_inline)) v8 load8(const float *p) {
     return v;
 }
 
-static inline __attribute__((always_inline)) void store8(float *p, v8 v) { memcpy(p, &v, sizeof v); }
+static inline __attribute__((always_inline)) void store8(float *p, v8 v) {
+    memcpy(p, &v, sizeof v);
+}
 
 typedef struct {
     Py_ssize_t steps, hid;
@@ -97,40 +99,40 @@ static inline __attribute__((always_inline)) void exp_row(float *x, int n) {
 
 /* out[q] = x[q] w + b for the BLOCK rows x[q] (H wide; w: H x width, width a multiple of
  * 8), 16 (then 8) columns at a time, their sums in registers. */
-static inline __attribute__((always_inline)) void product(Py_ssize_t hid, Py_ssize_t gates,
-                                                          const float *const s[BLOCK],
+static inline __attribute__((always_inline)) void product(Py_ssize_t hid, Py_ssize_t width,
+                                                          const float *const x[BLOCK],
                                                           const float *w, const float *b,
-                                                          float *gh) {
+                                                          float *out) {
     Py_ssize_t j = 0;
-    for (; j + 16 <= gates; j += 16) {
+    for (; j + 16 <= width; j += 16) {
         v8 a[BLOCK][2];
         for (int q = 0; q < BLOCK; q++) {
             a[q][0] = load8(b + j);
             a[q][1] = load8(b + j + 8);
         }
         for (Py_ssize_t k = 0; k < hid; k++) {
-            const v8 w0 = load8(w + k * gates + j), w1 = load8(w + k * gates + j + 8);
+            const v8 w0 = load8(w + k * width + j), w1 = load8(w + k * width + j + 8);
             for (int q = 0; q < BLOCK; q++) {
-                a[q][0] += s[q][k] * w0;
-                a[q][1] += s[q][k] * w1;
+                a[q][0] += x[q][k] * w0;
+                a[q][1] += x[q][k] * w1;
             }
         }
         for (int q = 0; q < BLOCK; q++) {
-            store8(gh + q * gates + j, a[q][0]);
-            store8(gh + q * gates + j + 8, a[q][1]);
+            store8(out + q * width + j, a[q][0]);
+            store8(out + q * width + j + 8, a[q][1]);
         }
     }
-    for (; j < gates; j += 8) {
+    for (; j < width; j += 8) {
         v8 a[BLOCK];
         for (int q = 0; q < BLOCK; q++)
             a[q] = load8(b + j);
         for (Py_ssize_t k = 0; k < hid; k++) {
-            const v8 w0 = load8(w + k * gates + j);
+            const v8 w0 = load8(w + k * width + j);
             for (int q = 0; q < BLOCK; q++)
-                a[q] += s[q][k] * w0;
+                a[q] += x[q][k] * w0;
         }
         for (int q = 0; q < BLOCK; q++)
-            store8(gh + q * gates + j, a[q]);
+            store8(out + q * width + j, a[q]);
     }
 }
 
@@ -170,8 +172,10 @@ static inline __attribute__((always_inline)) void edge_rows(const Job *J,
 }
 
 /* The rest of the step for one robot: ``gi``, ``gh`` its products (biased). */
-static inline __attribute__((always_inline)) void gates_row(const Job *J, const float *gi, const float *gh, const float *s,
-                             float d, float *out, float *delay_out) {
+static inline __attribute__((always_inline)) void gates_row(const Job *J, const float *gi,
+                                                            const float *gh, const float *s,
+                                                            float d, float *out,
+                                                            float *delay_out) {
     float pre[3 * MAX_HIDDEN];
     const int hid = (int)J->hid, two = 2 * hid;
     const float *w_fed = J->w_fed, *w_head = J->w_head;
