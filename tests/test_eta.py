@@ -386,6 +386,31 @@ def test_the_fused_recurrence_is_the_same_on_any_number_of_threads() -> None:
         assert torch.equal(states, runs[0][0]) and torch.equal(delays, runs[0][1])
 
 
+def test_inference_decodes_in_c_and_training_in_pytorch(sample: object,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without autograd (inference: the planner, eval) the decoder runs gru.c; with it
+    (training) the PyTorch modules, whose gradients it needs."""
+    from cameta_des.eta import model as model_module
+
+    real = model_module.fused_recur
+    assert real is not None, "gru.c is not built: run `pip install -e .` again"
+    calls = []
+
+    def counted(*args: Any) -> None:
+        calls.append(args[0])
+        real(*args)
+
+    monkeypatch.setattr(model_module, "fused_recur", counted)
+    model = EtaModel(method="dms").eval()
+    t = to_tensors([sample])  # type: ignore[list-item]
+    with torch.no_grad():
+        fast = model(t, teacher=False)
+    assert len(calls) == 1
+    slow = model(t, teacher=False)
+    assert len(calls) == 1 and slow.requires_grad
+    assert torch.allclose(fast, slow.detach(), atol=1e-3)
+
+
 def _saved(g: object, tmp_path: Path) -> Path:
     from cameta_des.eta.data import save_graph
 
