@@ -32,12 +32,11 @@ class OptionalBuildExt(build_ext):
                   file=sys.stderr)
 
     def build_extension(self, ext: Extension) -> None:
-        if ext is not GRU:
-            super().build_extension(ext)
-            return
-        try:  # on its own: the mypyc modules do not depend on it
+        try:
             super().build_extension(ext)
         except Exception as err:
+            if ext is not GRU:  # (gru.c alone may fail: the mypyc modules do not need it)
+                raise
             print(f"cameta-des: {GRU.sources[0]} not compiled ({err}); the ETA decoder runs "
                   "as PyTorch operations", file=sys.stderr)
             self.extensions = [e for e in self.extensions if e is not GRU]  # nothing to copy

@@ -157,21 +157,25 @@ class EtaModel(nn.Module):
         part, the eta edge's encoder's last layer and the updater's part for it folded into
         one), for ``edges`` (default all), (E', H); ``parts``: :meth:`updater_parts` of
         ``h``, if the caller has them."""
-        w = self.updater.weight
-        hid = self.hidden
         up = parts if parts is not None else self.updater_parts(h, t.floors)
         attr, rob, node = t.eta_attr, t.eta_robot, t.eta_node
         if edges is not None:
             pick = torch.index_select
             attr, rob, node = pick(attr, 0, edges), pick(rob, 0, edges), pick(node, 0, edges)
-        first, last = self.enc_eta[0], self.enc_eta[2]
-        assert isinstance(last, nn.Linear)
-        w_eta = w[:, :hid]
-        bias = torch.addmv(self.updater.bias, w_eta, last.bias)
-        upd = torch.addmm(bias, F.relu(first(attr), inplace=True), (w_eta @ last.weight).T)
+        first, w_2t, b_2 = self._edge_layers()
+        upd = torch.addmm(b_2, F.relu(first(attr), inplace=True), w_2t)
         upd += torch.index_select(up[t.floors:], 0, rob)
         upd += torch.index_select(up, 0, node)
         return F.relu(upd, inplace=True)  # (in place: nothing else holds these products)
+
+    def _edge_layers(self) -> tuple[nn.Linear, torch.Tensor, torch.Tensor]:
+        """The eta edge's encoder's first layer, then its last layer and the updater's part
+        for it folded into one product: its weights (H, H), to multiply from the right, and
+        its bias."""
+        first, last = self.enc_eta[0], self.enc_eta[2]
+        assert isinstance(first, nn.Linear) and isinstance(last, nn.Linear)
+        w_eta = self.updater.weight[:, :self.hidden]
+        return first, (w_eta @ last.weight).T, torch.addmv(self.updater.bias, w_eta, last.bias)
 
     def heat(self, t: Tensors, terms: NodeTerms, rows: torch.Tensor | None = None
              ) -> torch.Tensor:
@@ -330,28 +334,26 @@ class EtaModel(nn.Module):
         of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as PyTorch operations)."""
         cell, hid = self.cell, self.hidden
         up = parts if parts is not None else self.updater_parts(h, t.floors)
-        first, last = self.enc_eta[0], self.enc_eta[2]
-        assert isinstance(first, nn.Linear) and isinstance(last, nn.Linear)
-        w_eta = self.updater.weight[:, :hid]
+        first, w_2t, b_2 = self._edge_layers()
         n_out = int(edges.shape[0])
         states, delays = h.new_empty((n_out, hid)), h.new_empty(n_out)
         steps = torch.tensor([n for n in active if n > 0], dtype=torch.int64)
-        ids = [x.to(torch.int64).contiguous() for x in (edges, t.eta_robot, t.eta_node)]
+        edge_ids, robot, node = (x.to(torch.int64).contiguous()
+                                 for x in (edges, t.eta_robot, t.eta_node))
         actual, known = (None, None) if fed is None else (
             fed[0].float().contiguous(), fed[1].to(torch.bool).contiguous())
-        floats = [x.detach().float().contiguous() for x in (  # (alive while C reads them)
-            t.eta_attr, first.weight.T, first.bias, (w_eta @ last.weight).T,
-            torch.addmv(self.updater.bias, w_eta, last.bias), up, cell.weight_ih[:, :hid].T,
-            cell.bias_ih, cell.weight_ih[:, hid], cell.weight_hh.T, cell.bias_hh,
-            self.head.weight[0], state, delay)]
-        fused_recur(len(steps), hid, int(t.eta_attr.shape[1]), t.floors, steps.data_ptr(),
-                    ids[0].data_ptr(), ids[1].data_ptr(), ids[2].data_ptr(),
-                    floats[0].data_ptr(), floats[1].data_ptr(), floats[2].data_ptr(),
-                    floats[3].data_ptr(), floats[4].data_ptr(), floats[5].data_ptr(),
-                    floats[6].data_ptr(), floats[7].data_ptr(), floats[8].data_ptr(),
-                    floats[9].data_ptr(), floats[10].data_ptr(), floats[11].data_ptr(),
-                    float(self.head.bias.detach()[0]), floats[12].data_ptr(),
-                    floats[13].data_ptr(), 0 if actual is None else actual.data_ptr(),
+        (attr, w_1t, b_1, w_2t, b_2, up, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, state,
+         delay) = (x.detach().float().contiguous() for x in (  # (alive while C reads them)
+             t.eta_attr, first.weight.T, first.bias, w_2t, b_2, up, cell.weight_ih[:, :hid].T,
+             cell.bias_ih, cell.weight_ih[:, hid], cell.weight_hh.T, cell.bias_hh,
+             self.head.weight[0], state, delay))
+        fused_recur(len(steps), hid, int(attr.shape[1]), t.floors, steps.data_ptr(),
+                    edge_ids.data_ptr(), robot.data_ptr(), node.data_ptr(), attr.data_ptr(),
+                    w_1t.data_ptr(), b_1.data_ptr(), w_2t.data_ptr(), b_2.data_ptr(),
+                    up.data_ptr(), w_ih_t.data_ptr(), b_ih.data_ptr(), w_fed.data_ptr(),
+                    w_hh_t.data_ptr(), b_hh.data_ptr(), w_head.data_ptr(),
+                    float(self.head.bias.detach()[0]), state.data_ptr(), delay.data_ptr(),
+                    0 if actual is None else actual.data_ptr(),
                     0 if known is None else known.data_ptr(), states.data_ptr(),
                     delays.data_ptr(), torch.get_num_threads())
         return states, delays
