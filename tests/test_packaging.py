@@ -33,9 +33,17 @@ def test_every_package_folder_is_listed() -> None:
     assert found == listed, f"not listed: {found - listed}; listed but missing: {listed - found}"
 
 
-def test_cli_is_a_subpackage_never_a_bare_module() -> None:
-    assert importlib.util.find_spec("cameta_des.cli") is not None
-    assert importlib.util.find_spec("cli") is None
+def test_cli_is_a_subpackage_never_a_bare_module(tmp_path: Path) -> None:
+    """The installation maps ``cli/`` onto ``cameta_des.cli`` and puts no top-level ``cli``
+    on the path. (Asked of a fresh interpreter outside the checkout: ``python -m pytest``
+    puts the checkout itself, ``cli/`` folder and all, on this one's path.)"""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    code = ("import importlib.util as u; "
+            "print(u.find_spec('cameta_des.cli') is not None, u.find_spec('cli') is None)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["True", "True"]
 
 
 def test_ci_runs_the_readme_test_command() -> None:
