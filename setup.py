@@ -15,7 +15,7 @@ METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
 COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
-            "cameta_des.eta.queueing")
+            "cameta_des.eta.queueing", "cameta_des.planner.statedb")
 # written in C (cameta_des/eta/gru.c): the flags let its loops vectorize (no traps, no errno:
 # as PyTorch is built); the results are the same
 GRU = Extension("cameta_des.eta.gru", ["cameta_des/eta/gru.c"],

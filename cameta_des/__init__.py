@@ -14,7 +14,7 @@ except PackageNotFoundError:  # running from a source tree without installing
 COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
                     "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
                     "cameta_des.foxglove", "cameta_des.mcaplog",
-                    "cameta_des.eta.queueing")
+                    "cameta_des.eta.queueing", "cameta_des.planner.statedb")
 
 
 def compiled() -> bool:

@@ -104,6 +104,15 @@ class Route(KeepsArrays):
 
 
 @dataclass(frozen=True)
+class Remaining(KeepsArrays):
+    """What is left of a route: the node a robot stands in (its remaining cell lengths in
+    it) and the nodes after it (what the state database gives the planner)."""
+
+    nodes: tuple[NodeId, ...]
+    node_cost: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class Avoid:
     """What a robot's new route must keep to when the local planner reroutes it around a
     deadlock and the planner agent chooses it (``planner.replan``): the cells it must not
@@ -338,4 +347,4 @@ def _remember(cache: OrderedDict[int, Any], key: int, value: Any, size: int) -> 
         cache.popitem(last=False)
 
 
-__all__ = ["Route", "Router"]
+__all__ = ["Remaining", "Route", "Router"]

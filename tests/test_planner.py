@@ -172,10 +172,11 @@ def test_replan_lets_the_planner_choose_the_deadlock_detour(tmp_path: Path, kind
 
 
 def test_occupancy_counts_robot_seconds_per_node_within_the_horizon() -> None:
-    from cameta_des.planner.statedb import Remaining, Snapshot
+    from cameta_des.planner.statedb import Snapshot
+    from cameta_des.routing import Remaining
 
     legs = (Remaining((0, 1, 2), (1.0, 2.0, 4.0)), Remaining((1,), (10.0,)))
-    snap = Snapshot(0.0, np.array([0, 1]), legs, np.array([9.0, 9.0]))
+    snap = Snapshot(0.0, np.array([0, 1]), legs, np.array([9.0, 9.0]), np.array([7.0, 10.0]))
     occ = occupancy(snap, 3, inv_speed=1.0, horizon=5.0)
     # node 0: 1 s of 5; node 1: 2 s (robot 0) + 5 s (robot 1, capped); node 2: 2 s of its 4
     assert occ.tolist() == pytest.approx([0.2, 1.4, 0.4])

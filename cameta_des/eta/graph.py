@@ -95,7 +95,8 @@ class EtaGraph:
         return last
 
 
-def build_graph(static: StaticLayer, routes: Sequence[Leg], priorities: Sequence[float],
+def build_graph(static: StaticLayer, routes: Sequence[Leg],
+                priorities: Sequence[float] | npt.NDArray[np.float64],
                 inv_speed: float = 1.0, start_s: Sequence[float] | None = None) -> EtaGraph:
     """The graph of robots on ``routes`` (each starting in its route's first node now, or
     ``start_s[i]`` seconds from now) with their priorities."""

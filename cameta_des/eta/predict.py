@@ -174,10 +174,10 @@ class EtaPredictor:
         self._base: tuple[_State, _Fleet] | None = None
         self._pending: list[tuple[_State, _Fleet]] = []
 
-    def predict(self, routes: Sequence[Leg], priorities: Sequence[float],
+    def predict(self, routes: Sequence[Leg], priorities: Sequence[float] | npt.NDArray[np.float64],
                 candidates: Sequence[Leg], priority: float | Sequence[float],
                 start_s: Sequence[float] | None = None, start: float = 0.0,
-                fleet: int = 0, ids: Sequence[int] | None = None,
+                fleet: int = 0, ids: Sequence[int] | npt.NDArray[np.int64] | None = None,
                 robot_id: int = -1) -> Prediction:
         """``routes``, ``priorities``, ``start_s``: the other robots (remaining routes, from
         now); ``candidates``, ``priority`` (one, or one per candidate), ``start``: the robot
@@ -190,11 +190,12 @@ class EtaPredictor:
         recurrence of the robots it reaches; the rest is the first candidate's."""
         k = len(candidates)
         prio = [float(priority)] * k if np.ndim(priority) == 0 else list(priority)  # type: ignore[arg-type]
-        order = None if ids is None else np.asarray([*ids, robot_id], dtype=np.int64)
+        order = None if ids is None else np.append(np.asarray(ids, dtype=np.int64), robot_id)
         starts = np.append(np.zeros(len(routes)) if start_s is None
                            else np.asarray(start_s, dtype=np.float64), start)
         fleet_now = _Fleet(order, (*routes, candidates[0]), starts,
-                           np.asarray([*priorities, prio[0]], dtype=np.float32), fleet)
+                           np.append(np.asarray(priorities, dtype=np.float32),
+                                     np.float32(prio[0])), fleet)
         ref = self._reuse(fleet_now)
         reused = ref is not None
         if ref is None:
@@ -233,10 +234,12 @@ class EtaPredictor:
         if where is None:
             return None
         moved = _permuted(state, where)
-        for i, (leg, j) in enumerate(zip(now.legs, where.tolist(), strict=True)):
-            old = then.legs[j]
-            if not (leg is old or _same_arrays(leg, old)
-                    or self._same_robot(moved.graph, i, leg, now)):
+        n = len(now.legs)  # the same leg objects (compared at once), or legs found equal
+        same = (np.fromiter(map(id, now.legs), np.int64, n)
+                == np.fromiter(map(id, then.legs), np.int64, len(then.legs))[where])
+        for i in np.flatnonzero(~same).tolist():
+            leg, old = now.legs[i], then.legs[int(where[i])]
+            if not (_same_arrays(leg, old) or self._same_robot(moved.graph, i, leg, now)):
                 return None
         return moved
 

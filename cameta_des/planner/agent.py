@@ -146,10 +146,10 @@ class CametaPlanner(CandidatePlanner):
         inv = world.inv_speed
         # the model's robot feature: minus the naive time to go (the priority the training
         # runs had; with one deadline for all, the engine's order)
-        prio = [-leg_length(leg) * inv for leg in snap.legs]
+        prio = -snap.lengths * inv
         own = [-leg_length(r) * inv for r in routes]
         pred = self.predictor.predict(snap.legs, prio, routes, own, fleet=len(world.robots),
-                                      ids=snap.robots.tolist(), robot_id=robot.id)
+                                      ids=snap.robots, robot_id=robot.id)
         return world.env.now + pred.arrival
 
     def chosen(self, index: int) -> None:

@@ -3,7 +3,8 @@
 The engine keeps it as it runs: a robot's committed route is the one it was last dispatched
 or rerouted on, its position the node of that route it stands in, its progress the time it
 entered that node. This module reads it the way the planner agent needs it at a dispatch: what
-is left of every other robot's route, from now.
+is left of every other robot's route, from now. (Compiled with mypyc: the planner reads every
+robot at every dispatch, a million robot reads to plan the 1000-robot one-shot start.)
 """
 
 from __future__ import annotations
@@ -15,19 +16,10 @@ import numpy as np
 import numpy.typing as npt
 
 from ..engine.robot import ARRIVED
-from ..routing import KeepsArrays, Leg
+from ..routing import Leg, Remaining
 
 if TYPE_CHECKING:
     from ..engine.world import World
-
-
-@dataclass(frozen=True)
-class Remaining(KeepsArrays):
-    """What is left of a route: the node a robot stands in (its remaining cell lengths in
-    it) and the nodes after it."""
-
-    nodes: tuple[int, ...]
-    node_cost: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -38,6 +30,7 @@ class Snapshot:
     robots: npt.NDArray[np.int64]  # ids of the robots on a route
     legs: tuple[Leg, ...]  # a committed route itself where nothing of it is behind
     deadlines: npt.NDArray[np.float64]  # absolute time each must reach its current goal by
+    lengths: npt.NDArray[np.float64]  # each leg's cell lengths added up (its leg_length)
 
     def __len__(self) -> int:
         return len(self.legs)
@@ -58,6 +51,7 @@ class StateDB:
         ids: list[int] = []
         legs: list[Leg] = []
         tc: list[float] = []
+        lengths: list[float] = []
         for r in w.robots:
             if r.id == exclude:
                 continue
@@ -65,6 +59,7 @@ class StateDB:
             if pending is not None:
                 planned, deadline = pending
                 legs.append(planned)
+                lengths.append(planned.length)
                 ids.append(r.id)
                 tc.append(deadline)
                 continue
@@ -75,13 +70,16 @@ class StateDB:
             spent = (now - r.entered) * speed  # cell lengths of the current node behind it
             if i == 0 and spent <= 0.0:
                 legs.append(route)
+                lengths.append(route.length)
             else:
                 first = max(0.0, route.node_cost[i] - spent)
-                legs.append(Remaining(route.nodes[i:], (first, *route.node_cost[i + 1:])))
+                rest = Remaining(route.nodes[i:], (first, *route.node_cost[i + 1:]))
+                legs.append(rest)
+                lengths.append(rest.length)
             ids.append(r.id)
             tc.append(r.deadline - r.after_s)  # the current leg's share of the deadline
         return Snapshot(now, np.asarray(ids, dtype=np.int64), tuple(legs),
-                        np.asarray(tc, dtype=np.float64))
+                        np.asarray(tc, dtype=np.float64), np.asarray(lengths, dtype=np.float64))
 
 
-__all__ = ["Remaining", "Snapshot", "StateDB"]
+__all__ = ["Snapshot", "StateDB"]
