@@ -818,3 +818,41 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
                                 [cands[2]], prio[148], fleet=150, ids=others, robot_id=148)
     assert not changed.base_reused and changed.decoded[0] == 150  # not the committed fleet
     assert np.allclose(changed.arrival[0], full(others, fleet, cands[2], prio[148]), atol=1e-3)
+
+
+def test_a_prediction_runs_pytorch_on_one_thread_and_its_recurrence_on_all(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The planner's predictor runs PyTorch's operations on one thread and gives PyTorch's
+    threads to the recurrence in C, then hands them back to PyTorch (also when it fails)."""
+    from cameta_des.bench import standard_scenario
+    from cameta_des.eta import model as model_module
+    from cameta_des.eta.predict import EtaPredictor
+    from cameta_des.planner.candidates import candidate_routes
+    from cameta_des.runner import prepare
+    from cameta_des.scenario import scenario_from_dict
+
+    real = model_module.fused_recur
+    assert real is not None, "gru.c is not built: run `pip install -e .` again"
+    seen: list[tuple[int, int]] = []
+
+    def watched(*args: Any) -> None:
+        seen.append((torch.get_num_threads(), args[-1]))  # PyTorch's, the recurrence's
+        real(*args)
+
+    monkeypatch.setattr(model_module, "fused_recur", watched)
+    prep = prepare(scenario_from_dict(standard_scenario(60, 30, 3)))
+    routes = list(prep.routes)
+    prio = [-r.cost for r in routes]
+    cands = candidate_routes(prep.router, prep.tiles, routes[0].cells[0], routes[0].cells[-1], 3)
+    predictor = EtaPredictor(EtaModel().eval(), StaticLayer.of(prep.tiles))
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(3)
+        predictor.predict(routes[1:], prio[1:], cands, prio[0])
+        assert seen and all(s == (1, 3) for s in seen)
+        assert torch.get_num_threads() == 3  # handed back
+        with pytest.raises(IndexError):
+            predictor.predict(routes[1:], prio[1:], [], prio[0])  # no candidate: it fails
+        assert torch.get_num_threads() == 3
+    finally:
+        torch.set_num_threads(before)

@@ -240,12 +240,13 @@ class EtaModel(nn.Module):
 
     def decode(self, t: Tensors, teacher: bool | None = None,
                robots: torch.Tensor | None = None, h: torch.Tensor | None = None,
-               resume: Resume | None = None,
-               parts: torch.Tensor | None = None) -> Decoded:
+               resume: Resume | None = None, parts: torch.Tensor | None = None,
+               threads: int | None = None) -> Decoded:
         """:meth:`forward`, with what the recurrence went through (:class:`Decoded`), and
         optionally ``resume``: robot ``robots[i]`` taken up at step ``resume.begin[i]`` of its
         route from the state and delay it had after the step before (inference); ``parts``:
-        :meth:`updater_parts` of ``h``, if the caller has them.
+        :meth:`updater_parts` of ``h``, if the caller has them; ``threads``: how many threads
+        the recurrence in C shares the robots among (default: PyTorch's).
 
         The decoder takes robots longest (remaining) route first, so that at step k the robots
         still on their route are a prefix, and the edges in step-major order, so that step k's
@@ -281,7 +282,8 @@ class EtaModel(nn.Module):
         fed = None if actual is None or known is None else (actual, known)
         if (fused_recur is not None and not torch.is_grad_enabled()
                 and hid % 8 == 0 and hid <= 512):  # (the widths gru.c takes)
-            all_states, delays = self._recur_fused(t, h, edges, parts, state, delay, active, fed)
+            all_states, delays = self._recur_fused(t, h, edges, parts, state, delay, active, fed,
+                                                   threads)
         else:
             upd = self.edges(t, h, edges, parts)
             gate_in = torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)  # (E', 3H)
@@ -326,12 +328,13 @@ class EtaModel(nn.Module):
 
     def _recur_fused(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor,
                      parts: torch.Tensor | None, state: torch.Tensor, delay: torch.Tensor,
-                     active: list[int], fed: tuple[torch.Tensor, torch.Tensor] | None
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
+                     active: list[int], fed: tuple[torch.Tensor, torch.Tensor] | None,
+                     threads: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`edges` (of ``edges``, from ``h`` or its ``parts``) then :meth:`_recur`, at
         inference, in C (``gru.c``): every step in one pass over each robot's row, the
         edge updater included, the robots shared out among PyTorch's threads (the decoding
-        of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as PyTorch operations)."""
+        of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as PyTorch operations),
+        on ``threads`` threads (default: PyTorch's)."""
         cell, hid = self.cell, self.hidden
         up = parts if parts is not None else self.updater_parts(h, t.floors)
         first, w_2t, b_2 = self._edge_layers()
@@ -355,7 +358,7 @@ class EtaModel(nn.Module):
                     float(self.head.bias.detach()[0]), state.data_ptr(), delay.data_ptr(),
                     0 if actual is None else actual.data_ptr(),
                     0 if known is None else known.data_ptr(), states.data_ptr(),
-                    delays.data_ptr(), torch.get_num_threads())
+                    delays.data_ptr(), threads if threads is not None else torch.get_num_threads())
         return states, delays
 
 
