@@ -332,9 +332,9 @@ class EtaModel(nn.Module):
                      threads: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`edges` (of ``edges``, from ``h`` or its ``parts``) then :meth:`_recur`, at
         inference, in C (``gru.c``): every step in one pass over each robot's row, the
-        edge updater included, the robots shared out among PyTorch's threads (the decoding
-        of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as PyTorch operations),
-        on ``threads`` threads (default: PyTorch's)."""
+        edge updater included, the robots shared out among ``threads`` threads (default:
+        PyTorch's; the decoding of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as
+        PyTorch operations)."""
         cell, hid = self.cell, self.hidden
         up = parts if parts is not None else self.updater_parts(h, t.floors)
         first, w_2t, b_2 = self._edge_layers()

@@ -345,8 +345,9 @@ def _pytorch_on_one_thread() -> Iterator[int]:
     """PyTorch's own operations on one thread while a prediction runs; its threads (yielded)
     go to the decoder's recurrence in C. A prediction's hundreds of operations are small:
     PyTorch's threads split each for little and, between them, wait spinning on the cores
-    that the recurrence's threads need (planning warehouse-500, both in one process on this
-    2-core machine: 20.8 s against 23.7 s, the recurrence alone 6.6 s against 9.5 s)."""
+    that the recurrence's threads need (warehouse-500's one-shot dispatch on this 2-core
+    machine, the two ways alternating prediction by prediction: 31.2 against 35.2 s of
+    prediction in four runs; warehouse-1000's, the recurrence alone: 12.0 against 15.5 s)."""
     threads = torch.get_num_threads()
     if threads > 1:
         torch.set_num_threads(1)
