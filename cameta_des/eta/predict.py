@@ -174,7 +174,6 @@ class EtaPredictor:
         self.inv_speed = inv_speed
         self._base: tuple[_State, _Fleet] | None = None
         self._pending: list[tuple[_State, _Fleet]] = []
-        self._threads = torch.get_num_threads()  # the C recurrence's, in a prediction
 
     def predict(self, routes: Sequence[Leg], priorities: Sequence[float] | npt.NDArray[np.float64],
                 candidates: Sequence[Leg], priority: float | Sequence[float],
@@ -190,7 +189,7 @@ class EtaPredictor:
         Only what a candidate changes is computed again: the features at the floor nodes it
         and the first candidate cross, the HEAT hop at the nodes whose inputs changed, the
         recurrence of the robots it reaches; the rest is the first candidate's."""
-        with _pytorch_on_one_thread() as self._threads:
+        with _pytorch_on_one_thread() as threads:  # (the C recurrence's)
             k = len(candidates)
             prio = [float(priority)] * k if np.ndim(priority) == 0 else list(priority)  # type: ignore[arg-type]
             order = None if ids is None else np.append(np.asarray(ids, dtype=np.int64), robot_id)
@@ -205,7 +204,7 @@ class EtaPredictor:
                 graph = build_graph(self.static, routes, priorities, self.inv_speed, start_s)
                 graph.fleet = fleet
                 ref, n0 = self._full(with_robot(graph, candidates[0], prio[0], self.inv_speed,
-                                                start))
+                                                start), threads)
             else:  # the fleet without the robot: the committed one's first edges
                 graph = first_robots(ref.graph, len(routes))
                 n0 = _Work(0, 0)
@@ -214,7 +213,7 @@ class EtaPredictor:
             common = len(graph.eta_robot)
             feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
                                       queue=self.model.queue) for g in graphs[1:]]
-            states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common)]
+            states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common, threads)]
             self._pending = [(s, fleet_now.dispatched(c, p))
                              for (s, _), c, p in zip(states, candidates, prio, strict=True)]
             # each robot's last edge: the other robots' are where they are in ``graph``
@@ -258,9 +257,10 @@ class EtaPredictor:
 
     def _partial(self, ref: _State, graphs: Sequence[EtaGraph],
                  feats: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]],
-                 common: int) -> list[tuple[_State, _Work]]:
+                 common: int, threads: int) -> list[tuple[_State, _Work]]:
         """Candidates against ``ref`` (the same fleet with the dispatched robot on another
-        route), in one batch: their states and what each decoded."""
+        route), in one batch: their states and what each decoded (the recurrence on
+        ``threads`` threads)."""
         if not graphs:
             return []
         k, n_floor, n = len(graphs), ref.graph.floors, graphs[0].robots  # n: with the robot
@@ -297,7 +297,7 @@ class EtaPredictor:
             delay[later] = torch.index_select(ref.memory.delay, 0, before)
             d = self.model.decode(t, teacher=False, robots=robots, h=h,
                                   resume=Resume(steps, state, delay), parts=up,
-                                  threads=self._threads)
+                                  threads=threads)
         out = d.out.numpy()
         n_edges = np.bincount(np.searchsorted(first_edge, d.edges.numpy(), side="right") - 1,
                               minlength=k)
@@ -318,13 +318,13 @@ class EtaPredictor:
                            _Work(len(found[g].decode), int(n_edges[g]))))
         return states
 
-    def _full(self, graph: EtaGraph) -> tuple[_State, _Work]:
+    def _full(self, graph: EtaGraph, threads: int) -> tuple[_State, _Work]:
         t = to_tensors([graph], queue=self.model.queue)
         with torch.inference_mode():
             terms = self.model.node_terms(t)
             h = self.model.nodes(t, terms=terms)
             up = self.model.updater_parts(h, graph.floors)
-            d = self.model.decode(t, teacher=False, h=h, parts=up, threads=self._threads)
+            d = self.model.decode(t, teacher=False, h=h, parts=up, threads=threads)
         memory = _Memory.of(d, len(graph.eta_robot))
         f = graph.floors
         nodes = _Nodes.of(terms, h, up, (0, f), (f, f + graph.robots))
