@@ -12,6 +12,7 @@ import heapq
 import math
 from collections import deque
 from collections.abc import Generator, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -336,13 +337,15 @@ class World:
         planner = self.planner
         self.pending = {r.id: (route, deadline)
                         for r, route, deadline in zip(self.robots, routes, deadlines, strict=True)}
-        for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
-            del self.pending[robot.id]
-            goal = self._goals[robot.id]
-            if planner is not None:
-                robot.task, robot.leg = robot.id, "goal"
-                route = planner.route(self, robot, robot.start, goal, deadline, 0.0, route)
-            self.dispatch(robot, route, goal, robot.id, "goal", deadline)
+        trips = [(r.start, self._goals[r.id]) for r in self.robots]
+        with nullcontext() if planner is None else planner.ahead(self, trips):
+            for robot, route, deadline in zip(self.robots, routes, deadlines, strict=True):
+                del self.pending[robot.id]
+                goal = self._goals[robot.id]
+                if planner is not None:
+                    robot.task, robot.leg = robot.id, "goal"
+                    route = planner.route(self, robot, robot.start, goal, deadline, 0.0, route)
+                self.dispatch(robot, route, goal, robot.id, "goal", deadline)
 
     def run(self, task_stream: TaskStream | None = None) -> str:
         """Run to the end (all arrived, ``run.until_s``, or gridlock); returns the reason."""

@@ -18,6 +18,8 @@ emits a :class:`~cameta_des.records.Decision` saying what it weighed:
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -29,6 +31,7 @@ from ..errors import UserError
 from ..routing import Avoid, Route, leg_length
 from ..types import CellIndex
 from .candidates import AVOIDED, candidate_routes
+from .lookahead import Lookahead, Trip
 from .selection import Choice, choose
 from .statedb import Snapshot, StateDB
 
@@ -48,6 +51,11 @@ class Planner(Protocol):
         """The route to dispatch ``robot`` on (``shortest``: the shortest path, if known).
         With ``avoid`` (a reroute around a deadlock), ``shortest`` is the local planner's
         detour and every route considered keeps to what ``avoid`` allows."""
+        ...
+
+    def ahead(self, world: World, trips: Sequence[Trip]) -> AbstractContextManager[object]:
+        """While it lasts, the engine dispatches ``trips`` (start, goal), in that order (a
+        one-shot fleet): what a planner may prepare for."""
         ...
 
 
@@ -77,7 +85,14 @@ def _decide_one(world: World, robot: Robot, planner: str, fleet: int, route: Rou
             choose(eta, np.array([deadline - after_s])), t0)
 
 
-class AstarPlanner:
+class _NothingAhead:
+    """A planner that prepares nothing for the trips ahead."""
+
+    def ahead(self, world: World, trips: Sequence[Trip]) -> AbstractContextManager[object]:
+        return nullcontext()
+
+
+class AstarPlanner(_NothingAhead):
     """The shortest path (``astar``)."""
 
     kind = "astar"
@@ -101,14 +116,26 @@ class CandidatePlanner:
         self.k = k
         self.penalty = penalty
         self.tolerance_s = tolerance_s
+        self._ahead: Lookahead | None = None
+
+    @contextmanager
+    def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[object]:
+        """The trips' candidates searched ahead by a worker process (:mod:`.lookahead`)."""
+        with Lookahead(world.router, world.tiles, self.k, self.penalty, trips) as look:
+            self._ahead = look
+            try:
+                yield look
+            finally:
+                self._ahead = None
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
         if avoid is None:
-            routes = candidate_routes(world.router, world.tiles, start, goal, self.k,
-                                      self.penalty)
+            ready = self._ahead.take(start, goal) if self._ahead is not None else None
+            routes = ready if ready is not None else candidate_routes(
+                world.router, world.tiles, start, goal, self.k, self.penalty)
         else:  # the local planner's detour, then detours of it that keep to ``avoid``
             routes = [r for r in candidate_routes(world.router, world.tiles, start, goal, self.k,
                                                   self.penalty, avoid.cells, shortest)
@@ -170,7 +197,7 @@ class OraclePlanner(CandidatePlanner):
                          for r in routes])
 
 
-class CongestionPlanner:
+class CongestionPlanner(_NothingAhead):
     """A* with a penalty on the floor nodes the fleet is expected to crowd (``congestion``):
     a node's expected occupancy over the time this robot needs, per robot it admits."""
 
@@ -200,7 +227,7 @@ class CongestionPlanner:
         return route
 
 
-class MapfPlanner:
+class MapfPlanner(_NothingAhead):
     """The MAPF baselines (``pibt``, ``cbs``): at the first dispatch, one joint plan of every
     robot on the cell grid; each robot is then dispatched on its timed path (planned waits
     included). The first decision's latency is the whole plan's."""

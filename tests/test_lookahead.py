@@ -1,0 +1,70 @@
+"""Candidate routes searched ahead by a worker process (cameta_des.planner.lookahead)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import ROOT, run_checked
+
+from cameta_des import records as R
+from cameta_des.planner.candidates import candidate_routes
+from cameta_des.planner.lookahead import Lookahead
+from cameta_des.runner import prepare
+from cameta_des.scenario import load_scenario
+
+
+def _demo_trips(n: int) -> tuple[object, list[tuple[int, int]]]:
+    prep = prepare(load_scenario(ROOT / "scenarios" / "demo.yaml"))
+    rng = np.random.default_rng(3)
+    free = prep.grid.n_free
+    trips = [(int(a), int(b)) for a, b in rng.integers(0, free, size=(n, 2))]
+    return prep, trips
+
+
+def _same(a: list, b: list) -> bool:
+    return [(r.cells, r.nodes, r.node_cost, r.cost) for r in a] == [
+        (r.cells, r.nodes, r.node_cost, r.cost) for r in b]
+
+
+def test_the_worker_hands_out_the_routes_the_agent_would_search(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
+    prep, trips = _demo_trips(40)  # type: ignore[assignment]
+    with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
+        for chunk in look._chunks:  # wait for the worker: every trip's routes are ready
+            assert chunk is not None
+            chunk.result(timeout=60)
+        for start, goal in trips:
+            ready = look.take(start, goal)
+            assert ready is not None  # from the worker, not searched here
+            assert _same(ready, candidate_routes(prep.router, prep.tiles, start, goal, 4, 1.0))
+        assert look.take(*trips[0]) is None  # past the last trip: nothing more
+
+
+def test_a_trip_out_of_order_or_a_small_fleet_gets_nothing_from_a_worker(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    prep, trips = _demo_trips(20)  # type: ignore[assignment]
+    with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
+        assert look._pool is None  # fewer than MIN_TRIPS: no process started
+        assert look.take(*trips[0]) is None
+    monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
+    with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
+        assert look._pool is not None
+        assert look.take(*trips[1]) is None  # not the next trip: the lookahead ends
+        assert look._pool is None
+        assert look.take(*trips[0]) is None
+
+
+def test_a_one_shot_run_decides_the_same_with_its_candidates_searched_ahead(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    scn = load_scenario(ROOT / "scenarios" / "demo.yaml", ["planner.kind=cameta"])
+
+    def decisions() -> list[tuple[object, ...]]:
+        _, records, report = run_checked(scn)
+        assert report.arrived == report.robots
+        return [(d.robot, d.routes, d.path_cost, d.eta_s, d.cost, d.chosen)
+                for d in records if isinstance(d, R.Decision)]
+
+    alone = decisions()  # demo's 60 robots: under MIN_TRIPS, searched by the agent
+    monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
+    assert decisions() == alone
