@@ -9,11 +9,12 @@ from helpers import ROOT, run_checked
 from cameta_des import records as R
 from cameta_des.planner.candidates import candidate_routes
 from cameta_des.planner.lookahead import Lookahead
-from cameta_des.runner import prepare
+from cameta_des.routing import Route
+from cameta_des.runner import Prepared, prepare
 from cameta_des.scenario import load_scenario
 
 
-def _demo_trips(n: int) -> tuple[object, list[tuple[int, int]]]:
+def _demo_trips(n: int) -> tuple[Prepared, list[tuple[int, int]]]:
     prep = prepare(load_scenario(ROOT / "scenarios" / "demo.yaml"))
     rng = np.random.default_rng(3)
     free = prep.grid.n_free
@@ -21,7 +22,7 @@ def _demo_trips(n: int) -> tuple[object, list[tuple[int, int]]]:
     return prep, trips
 
 
-def _same(a: list, b: list) -> bool:
+def _same(a: list[Route], b: list[Route]) -> bool:
     return [(r.cells, r.nodes, r.node_cost, r.cost) for r in a] == [
         (r.cells, r.nodes, r.node_cost, r.cost) for r in b]
 
@@ -29,7 +30,7 @@ def _same(a: list, b: list) -> bool:
 def test_the_worker_hands_out_the_routes_the_agent_would_search(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
-    prep, trips = _demo_trips(40)  # type: ignore[assignment]
+    prep, trips = _demo_trips(40)
     with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
         for chunk in look._chunks:  # wait for the worker: every trip's routes are ready
             assert chunk is not None
@@ -43,15 +44,15 @@ def test_the_worker_hands_out_the_routes_the_agent_would_search(
 
 def test_a_trip_out_of_order_or_a_small_fleet_gets_nothing_from_a_worker(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    prep, trips = _demo_trips(20)  # type: ignore[assignment]
+    prep, trips = _demo_trips(20)
     with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
-        assert look._pool is None  # fewer than MIN_TRIPS: no process started
+        assert not look.working  # fewer than MIN_TRIPS: no process started
         assert look.take(*trips[0]) is None
     monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
     with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
-        assert look._pool is not None
+        assert look.working
         assert look.take(*trips[1]) is None  # not the next trip: the lookahead ends
-        assert look._pool is None
+        assert not look.working
         assert look.take(*trips[0]) is None
 
 

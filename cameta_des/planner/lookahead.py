@@ -73,6 +73,11 @@ class Lookahead:
                 return
         self._pool = pool
 
+    @property
+    def working(self) -> bool:
+        """Whether a worker is searching (or has searched) the trips ahead."""
+        return self._pool is not None
+
     def take(self, start: CellIndex, goal: CellIndex) -> list[Route] | None:
         """The candidates of the next trip if it is ``(start, goal)`` and the worker has
         them ready; None if the caller must search them (a trip out of order ends the
