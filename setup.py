@@ -1,5 +1,5 @@
-"""Builds the hot modules to C with mypyc, and the ETA decoder's recurrence (C), where it can
-(pure Python and PyTorch operations otherwise)."""
+"""Builds the hot modules to C with mypyc, and the ETA model's inference kernels (C), where
+it can (pure Python and PyTorch operations otherwise)."""
 
 from __future__ import annotations
 
@@ -16,11 +16,13 @@ COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
             "cameta_des.eta.queueing", "cameta_des.planner.statedb")
-# written in C (cameta_des/eta/gru.c): the flags let its loops vectorize (no traps, no errno:
-# as PyTorch is built); the results are the same
-GRU = Extension("cameta_des.eta.gru", ["cameta_des/eta/gru.c"],
-                extra_compile_args=[] if sys.platform == "win32"
-                else ["-O3", "-fno-trapping-math", "-fno-math-errno", "-Wno-psabi"])
+# the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c): the flags
+# let their loops vectorize (no traps, no errno: as PyTorch is built); the results are the same
+FLAGS = [] if sys.platform == "win32" else ["-O3", "-fno-trapping-math", "-fno-math-errno",
+                                            "-Wno-psabi"]
+KERNELS = tuple(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
+                          depends=["cameta_des/eta/vec.h"], extra_compile_args=FLAGS)
+                for name in ("gru", "heat"))
 
 
 class OptionalBuildExt(build_ext):
@@ -35,18 +37,18 @@ class OptionalBuildExt(build_ext):
         try:
             super().build_extension(ext)
         except Exception as err:
-            if ext is not GRU:  # (gru.c alone may fail: the mypyc modules do not need it)
+            if ext not in KERNELS:  # (a kernel alone may fail: nothing else needs it)
                 raise
-            print(f"cameta-des: {GRU.sources[0]} not compiled ({err}); the ETA decoder runs "
+            print(f"cameta-des: {ext.sources[0]} not compiled ({err}); the ETA model runs it "
                   "as PyTorch operations", file=sys.stderr)
-            self.extensions = [e for e in self.extensions if e is not GRU]  # nothing to copy
+            self.extensions = [e for e in self.extensions if e is not ext]  # nothing to copy
 
 
 def _remove_old_builds() -> None:
     """Compiled modules of an earlier install (in place, beside their sources): were this build
     to fall back to Python, they would still be imported instead of the sources."""
     here = Path(__file__).parent
-    for name in (*COMPILED, GRU.name):
+    for name in (*COMPILED, *(k.name for k in KERNELS)):
         for old in (here / name.replace(".", "/")).parent.glob(f"{name.rsplit('.', 1)[1]}.*.so"):
             old.unlink()
     for old in here.glob("*__mypyc.*.so"):
@@ -62,16 +64,16 @@ def ext_modules() -> list:
     try:
         from mypyc.build import mypycify
     except ImportError:
-        return [GRU]
+        return [*KERNELS]
     # typed against the source tree alone (whatever is installed beside it: the same build)
     try:
         return [*mypycify(["--config-file=", "--no-site-packages", "--ignore-missing-imports",
                             *(m.replace(".", "/") + ".py" for m in COMPILED)],
-                           opt_level="3"), GRU]
+                           opt_level="3"), *KERNELS]
     except (Exception, SystemExit) as err:  # a mypyc that cannot compile them: Python then
         print(f"cameta-des: not compiled (mypyc stopped: {err!r}); it runs as pure Python",
               file=sys.stderr)
-        return [GRU]
+        return [*KERNELS]
 
 
 setup(ext_modules=ext_modules(), cmdclass={"build_ext": OptionalBuildExt})

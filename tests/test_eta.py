@@ -280,6 +280,42 @@ def test_fast_inference_is_the_trained_model(sample: object) -> None:
     assert torch.allclose(fast, expected, atol=1e-3)
 
 
+def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.MonkeyPatch
+                                          ) -> None:
+    """Inference runs HEAT's hop in C (heat.c), every node or some nodes, as the planner asks;
+    it gives :meth:`EtaModel.heat`'s PyTorch operations, the queue features' width too; with
+    autograd (training's gradients) the PyTorch operations run."""
+    from cameta_des.eta import model as model_module
+
+    real = model_module.fused_hop
+    assert real is not None, "heat.c is not built: run `pip install -e .` again"
+    calls = []
+
+    def counted(*args: Any) -> None:
+        calls.append(args[0])
+        real(*args)
+
+    for queue in (False, True):
+        torch.manual_seed(5)
+        model = EtaModel(method="dms", queue=queue).eval()
+        t = to_tensors([sample], queue=queue)  # type: ignore[list-item]
+        terms = model.node_terms(t)
+        rows = torch.tensor([0, 3, 7, t.floors - 1, t.floors, t.floors + 5])
+        for some in (None, rows):
+            monkeypatch.setattr(model_module, "fused_hop", None)
+            with torch.no_grad():
+                slow = model.heat(t, terms, some)
+            monkeypatch.setattr(model_module, "fused_hop", counted)
+            with torch.no_grad():
+                fast = model.heat(t, terms, some)
+            assert fast.shape == slow.shape == (len(rows) if some is not None else
+                                                t.floors + t.robots, model.heads * model.hidden)
+            assert torch.allclose(fast, slow, atol=1e-5, rtol=1e-5)
+            assert not torch.allclose(fast, torch.zeros_like(fast))
+        assert model.heat(t, terms, rows).requires_grad  # with autograd: not in C
+    assert len(calls) == 4
+
+
 def test_decoder_taken_up_half_way_continues_the_recurrence(sample: object) -> None:
     """A robot taken up at step k of its route, from the GRU state and delay the decoder had
     after step k - 1, gives the same predictions from k on as the whole recurrence, and

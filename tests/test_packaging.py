@@ -69,7 +69,7 @@ def test_mypy_is_clean() -> None:
 def test_the_compiled_modules_are_built_from_the_current_source() -> None:
     """setup.py compiles exactly the listed hot modules, and a compiled module (which Python
     imports in preference to its source) is not older than the source it was built from; the
-    decoder's recurrence (C) is built, from its current source."""
+    ETA model's kernels (C) are built, from their current sources."""
     import cameta_des
 
     listed = re.search(r"COMPILED = \(([^)]*)\)", (ROOT / "setup.py").read_text())
@@ -82,7 +82,8 @@ def test_the_compiled_modules_are_built_from_the_current_source() -> None:
             f"{built.name} is older than {source.name}: run `pip install -e .` again")
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return  # (nothing compiled: the decoder's recurrence runs as PyTorch operations)
-    gru = importlib.import_module("cameta_des.eta.gru")  # the decoder's recurrence in C
-    built, source = Path(str(gru.__file__)), ROOT / "cameta_des/eta/gru.c"
-    assert built.stat().st_mtime >= source.stat().st_mtime, (
-        f"{built.name} is older than {source.name}: run `pip install -e .` again")
+    for kernel in ("gru", "heat"):  # the decoder's recurrence and HEAT's hop, in C
+        built = Path(str(importlib.import_module(f"cameta_des.eta.{kernel}").__file__))
+        for source in (ROOT / f"cameta_des/eta/{kernel}.c", ROOT / "cameta_des/eta/vec.h"):
+            assert built.stat().st_mtime >= source.stat().st_mtime, (
+                f"{built.name} is older than {source.name}: run `pip install -e .` again")

@@ -39,6 +39,10 @@ try:  # the decoder's recurrence in C (setup.py builds it; PyTorch operations wi
     from .gru import recur as fused_recur
 except ImportError:
     fused_recur = None  # type: ignore[assignment]
+try:  # HEAT's hop at inference in C (the same: PyTorch operations without it)
+    from .heat import hop as fused_hop
+except ImportError:
+    fused_hop = None  # type: ignore[assignment]
 
 DELAY_SCALE = 10.0  # seconds of delay per model unit
 
@@ -185,7 +189,9 @@ class EtaModel(nn.Module):
         source, one of its destination and one of the edge, so the wide per-edge
         concatenations become node-sized products (the node terms), and the weighted sums of
         messages become one sparse (CSR) product per head. Equal to PyG's output up to float
-        rounding (tested); 3x faster."""
+        rounding (tested); 3x faster. At inference, in C (:meth:`_heat_fused`): the 1000-robot
+        one-shot dispatch asks about 430 nodes and 19,000 edges at a time, 2.3 ms a call
+        against 5 ms as these PyTorch operations."""
         conv, heads, hid = self.conv, self.heads, self.hidden
         n_eta, n = int(t.eta_attr.shape[0]), int(terms.xp.shape[0])
         slope = conv.negative_slope
@@ -194,11 +200,17 @@ class EtaModel(nn.Module):
         a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
         pick = torch.index_select  # (faster than indexing with a tensor)
         if rows is None:  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
-            crow, order, src, kind = t.csr_crow, t.csr_order, t.csr_src, t.csr_type
-            dst = pick(t.edge_index[1], 0, order)
-            dst_row, targets = dst, terms.xp
+            crow, order, src = t.csr_crow, t.csr_order, t.csr_src
         else:  # the edges into ``rows``, in CSR order, and each one's row
             crow, order, src, dst_row = t.edges_into(rows)
+        if (fused_hop is not None and not torch.is_grad_enabled() and hid % 8 == 0
+                and hid <= 512 and heads <= 8 and n_eta > 0):  # in C (heat.c): what it takes
+            return self._heat_fused(t, terms, rows, (crow, order, src), a_type)
+        if rows is None:
+            kind = t.csr_type
+            dst = pick(t.edge_index[1], 0, order)
+            dst_row, targets = dst, terms.xp
+        else:
             kind = t.edge_types(order)
             dst, targets = pick(rows, 0, dst_row), pick(terms.xp, 0, rows)
         # the edge attributes' embedding, of the edges used, in CSR order (association edges
@@ -228,6 +240,37 @@ class EtaModel(nn.Module):
                                                   check_invariants=False)
                 out.append(by_src @ terms.msg + (by_edge @ emb) @ wl[:, hid:].T + root)
         return torch.stack(out, 1).view(m, heads * hid)
+
+    def _heat_fused(self, t: Tensors, terms: NodeTerms, rows: torch.Tensor | None,
+                    csr: tuple[torch.Tensor, torch.Tensor, torch.Tensor], a_type: torch.Tensor
+                    ) -> torch.Tensor:
+        """:meth:`heat` at inference, in C (``heat.c``): each destination node's edges in one
+        pass (``csr``: their CSR, as :meth:`heat` finds it; ``a_type``: each edge type's
+        attention term)."""
+        conv, heads, hid = self.conv, self.heads, self.hidden
+        n_type = conv.edge_type_emb.weight.shape[1]
+        crow, order, src = (x.to(torch.int64).contiguous() for x in csr)
+        dst = None if rows is None else rows.to(torch.int64).contiguous()
+        m = int(crow.shape[0]) - 1
+        emb, wa, wl = conv.edge_attr_emb, conv.att.weight, conv.lin.weight
+
+        def bias(layer: nn.Module, width: int) -> torch.Tensor:  # (PyG's may have none)
+            b = getattr(layer, "bias", None)
+            return b if isinstance(b, torch.Tensor) else wa.new_zeros(width)
+
+        (att_dst, att_src, msg, xp, attr, w_emb_t, b_emb, wa_emb, a_type, w_lin_emb_t,
+         b_lin) = (x.detach().float().contiguous() for x in (  # (alive while C reads them)
+             terms.att_dst, terms.att_src, terms.msg, terms.xp, t.eta_attr, emb.weight.T,
+             bias(emb, int(emb.weight.shape[0])), wa[:, 2 * hid + n_type:], a_type,
+             wl[:, hid:].T, bias(conv.lin, hid)))
+        out = xp.new_empty((m, heads * hid))
+        fused_hop(m, hid, heads, int(attr.shape[1]), int(w_emb_t.shape[1]), t.assoc_edges,
+                  int(attr.shape[0]), float(conv.negative_slope), crow.data_ptr(),
+                  order.data_ptr(), src.data_ptr(), 0 if dst is None else dst.data_ptr(),
+                  att_dst.data_ptr(), att_src.data_ptr(), msg.data_ptr(), xp.data_ptr(),
+                  attr.data_ptr(), w_emb_t.data_ptr(), b_emb.data_ptr(), wa_emb.data_ptr(),
+                  a_type.data_ptr(), w_lin_emb_t.data_ptr(), b_lin.data_ptr(), out.data_ptr())
+        return out
 
     def forward(self, t: Tensors, teacher: bool | None = None,
                 robots: torch.Tensor | None = None, h: torch.Tensor | None = None
