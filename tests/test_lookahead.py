@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from helpers import ROOT, run_checked
@@ -69,3 +72,25 @@ def test_a_one_shot_run_decides_the_same_with_its_candidates_searched_ahead(
     alone = decisions()  # demo's 60 robots: under MIN_TRIPS, searched by the agent
     monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
     assert decisions() == alone
+
+
+def test_what_the_run_printed_before_the_worker_comes_out_once() -> None:
+    """The worker is a fork of the run and flushes the output streams it inherited as it
+    exits: what they held unwritten when it started must not come out twice (multiprocessing
+    flushes them before it forks)."""
+    script = f"""
+import sys
+sys.path.insert(0, {str(ROOT / "tests")!r})
+from test_lookahead import _demo_trips
+from cameta_des.planner.lookahead import Lookahead
+Lookahead.MIN_TRIPS = 1
+prep, trips = _demo_trips(20)
+print("before the worker", end=" ")  # stdout to a pipe: held in its buffer
+with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
+    for chunk in look._chunks:
+        chunk.result(timeout=60)
+print("after")
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    assert out.count("before the worker") == 1 and out.endswith("after\n")

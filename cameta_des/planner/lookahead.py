@@ -15,6 +15,7 @@ new interpreter); where processes cannot be forked, nothing is searched ahead.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import warnings
@@ -35,6 +36,7 @@ _worker: tuple[Router, TileGraph, int, float] | None = None  # in the worker pro
 def _start(router: Router, tiles: TileGraph, k: int, penalty: float) -> None:
     global _worker
     os.nice(19)  # the planner agent's threads first: the worker takes what they leave idle
+    gc.freeze()  # what it inherited is the run's: never collected (finalized) here
     _worker = (router, tiles, k, penalty)
 
 
