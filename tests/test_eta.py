@@ -26,6 +26,8 @@ from cameta_des.eta.graph import (
     EDGE_DIM,
     ETA,
     REVERSE,
+    ROBOT_DIM,
+    ROUTE_LOAD,
     StaticLayer,
     build_graph,
     features,
@@ -143,6 +145,11 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
                                     queue=queue)
             slow = features(after, queue)
             assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+            attr, robots = features_swapped(features(before, queue)[0], before, after, common,
+                                            queue=queue, route_load=False)
+            assert np.array_equal(attr, slow[0]) and not robots[:, ROUTE_LOAD].any()
+            others = [c for c in range(ROBOT_DIM) if c != ROUTE_LOAD]
+            assert np.array_equal(robots[:, others], slow[1][:, others])
             queued += queue and bool(slow[0][:, EDGE_DIM:].any())
     assert queued > 20  # fleets that queue somewhere: the queue features were put to the test
 

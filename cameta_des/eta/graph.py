@@ -495,16 +495,20 @@ ROBOT_DIM = 3
 ROUTE_LOAD = 1  # the robot feature a model may go without (EtaModel's ``route_load``)
 
 
-def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32] | None
+                   ) -> npt.NDArray[np.float32]:
     """Per robot: its priority (the paper's feature), the mean load along its route, and the
     fleet's density (robots per free cell of the map): what the model needs to tell a
-    congested run from a free-flowing one, which one attention hop cannot gather."""
+    congested run from a free-flowing one, which one attention hop cannot gather. Without
+    ``load`` (for a model that does not read the route load), that column is 0."""
     r = graph.robots
-    sums = np.bincount(graph.eta_robot, weights=load, minlength=r)
-    counts = np.maximum(1, np.bincount(graph.eta_robot, minlength=r))
+    route_load = np.zeros(r)
+    if load is not None:
+        sums = np.bincount(graph.eta_robot, weights=load, minlength=r)
+        route_load = sums / np.maximum(1, np.bincount(graph.eta_robot, minlength=r))
     free = max(1.0, float(graph.floor_x[:, 0].sum()) * TILE_CELLS)
     density = np.full(r, (graph.fleet or r) / free)
-    return np.stack([graph.robot_prio / PRIORITY_SCALE, sums / counts, 10 * density],
+    return np.stack([graph.robot_prio / PRIORITY_SCALE, route_load, 10 * density],
                     axis=1).astype(np.float32)
 
 
@@ -558,7 +562,8 @@ def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
 
 
 def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
-                     common: int, tile_cells: int = TILE_CELLS, queue: bool = False
+                     common: int, tile_cells: int = TILE_CELLS, queue: bool = False,
+                     route_load: bool = True
                      ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """:func:`features` of ``graph`` from those of ``ref`` (its edge attributes
     ``ref_attr``): the two have the same first ``common`` eta edges (the same robots on the
@@ -569,7 +574,9 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     that went (``ref``'s after ``common``) and with those that came (``graph``'s), and the
     stays that came are counted against every stay at their nodes: no sort of all the
     stays at the nodes involved. The queue features (``queue``) are computed again at those
-    nodes, from every stay there. Equal to :func:`features` (tested)."""
+    nodes, from every stay there. Equal to :func:`features` (tested); without ``route_load``
+    the robots' route load is left 0 (:func:`robot_features`: a sum over every edge, for a
+    model that does not read it)."""
     n = len(graph.eta_node)
     went = _Stays.of(ref, np.arange(common, len(ref.eta_node)))
     came_idx = np.arange(common, n)
@@ -606,7 +613,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     if queue:  # every stay at the nodes involved: the first edges there, and those that came
         there = np.concatenate([sub, came_idx])
         attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
-    return attr, robot_features(graph, attr[:, 3])
+    return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
 
 def _by_destination(to_floor: npt.NDArray[np.int64], to_robot: npt.NDArray[np.int64],

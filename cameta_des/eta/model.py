@@ -315,12 +315,15 @@ class EtaModel(nn.Module):
             known = t.mask[edges]
         cell, hid = self.cell, self.hidden
         rob = h[t.floors:] if robots is None else torch.index_select(h[t.floors:], 0, robots)
-        state = torch.tanh(self.h0(rob))
-        delay = h.new_zeros(int(state.shape[0]))
-        if resume is not None:
+        if resume is None:
+            state = torch.tanh(self.h0(rob))
+            delay = h.new_zeros(int(state.shape[0]))
+        else:  # the initial state only of the robots taken up at their first step
             later = resume.begin > 0
-            state = torch.where(later[:, None], resume.state, state)
-            delay = torch.where(later, resume.delay, delay)
+            fresh = torch.nonzero(~later)[:, 0]
+            state = resume.state.index_copy(
+                0, fresh, torch.tanh(self.h0(torch.index_select(rob, 0, fresh))))
+            delay = torch.where(later, resume.delay, 0.0)
         state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
         fed = None if actual is None or known is None else (actual, known)
         if (fused_recur is not None and not torch.is_grad_enabled()

@@ -212,7 +212,8 @@ class EtaPredictor:
                                    for c, p in zip(candidates[1:], prio[1:], strict=True))]
             common = len(graph.eta_robot)
             feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
-                                      queue=self.model.queue) for g in graphs[1:]]
+                                      queue=self.model.queue, route_load=self.model.route_load)
+                     for g in graphs[1:]]
             states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common, threads)]
             self._pending = [(s, fleet_now.dispatched(c, p))
                              for (s, _), c, p in zip(states, candidates, prio, strict=True)]
