@@ -18,6 +18,7 @@ from __future__ import annotations
 import gc
 import multiprocessing
 import os
+import signal
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -37,6 +38,10 @@ def _start(router: Router, tiles: TileGraph, k: int, penalty: float) -> None:
     global _worker
     os.nice(19)  # the planner agent's threads first: the worker takes what they leave idle
     gc.freeze()  # what it inherited is the run's: never collected (finalized) here
+    # the run's signal handlers are the run's: a ^C at the terminal (sent to the worker too)
+    # is the run's to handle, and it stops the worker; a SIGTERM ends the worker at once
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _worker = (router, tiles, k, penalty)
 
 
