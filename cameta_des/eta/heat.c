@@ -122,9 +122,11 @@ static void hop_row(const Hop *H, Py_ssize_t i, float *emb, float *lg) {
             for (Py_ssize_t j = 0; j < embs; j++)
                 pooled[j] += a * em[j];
         }
-        for (Py_ssize_t c = 0; c < embs; c++)
+        for (Py_ssize_t c = 0; c < embs; c++) {
+            const float *w = H->w_lin_emb_t + c * hid;
             for (Py_ssize_t j = 0; j < hid; j += 8)
-                store8(out + j, load8(out + j) + pooled[c] * load8(H->w_lin_emb_t + c * hid + j));
+                store8(out + j, load8(out + j) + pooled[c] * load8(w + j));
+        }
         for (Py_ssize_t j = 0; j < hid; j++)
             out[j] += xp[j] + (deg > 0 ? H->b_lin[j] : 0.0f);
     }
