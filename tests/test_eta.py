@@ -8,7 +8,7 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -287,6 +287,21 @@ def test_fast_inference_is_the_trained_model(sample: object) -> None:
     assert torch.allclose(fast, expected, atol=1e-3)
 
 
+def _counted(name: str, source: str) -> tuple[Callable[..., None], list[object]]:
+    """model.py's kernel ``name`` (built from ``source``), wrapped to count its calls."""
+    from cameta_des.eta import model as model_module
+
+    real = getattr(model_module, name)
+    assert real is not None, f"{source} is not built: run `pip install -e .` again"
+    calls: list[object] = []
+
+    def counted(*args: Any) -> None:
+        calls.append(args[0])
+        real(*args)
+
+    return counted, calls
+
+
 def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.MonkeyPatch
                                           ) -> None:
     """Inference runs HEAT's hop in C (heat.c), every node or some nodes, as the planner asks;
@@ -294,14 +309,7 @@ def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.Mon
     autograd (training's gradients) the PyTorch operations run."""
     from cameta_des.eta import model as model_module
 
-    real = model_module.fused_hop
-    assert real is not None, "heat.c is not built: run `pip install -e .` again"
-    calls = []
-
-    def counted(*args: Any) -> None:
-        calls.append(args[0])
-        real(*args)
-
+    counted, calls = _counted("fused_hop", "heat.c")
     for queue in (False, True):
         torch.manual_seed(5)
         model = EtaModel(method="dms", queue=queue).eval()
@@ -435,14 +443,7 @@ def test_inference_decodes_in_c_and_training_in_pytorch(sample: object,
     (training) the PyTorch modules, whose gradients it needs."""
     from cameta_des.eta import model as model_module
 
-    real = model_module.fused_recur
-    assert real is not None, "gru.c is not built: run `pip install -e .` again"
-    calls = []
-
-    def counted(*args: Any) -> None:
-        calls.append(args[0])
-        real(*args)
-
+    counted, calls = _counted("fused_recur", "gru.c")
     monkeypatch.setattr(model_module, "fused_recur", counted)
     model = EtaModel(method="dms").eval()
     t = to_tensors([sample])  # type: ignore[list-item]
