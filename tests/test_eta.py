@@ -225,8 +225,9 @@ def test_edges_sorted_by_destination_as_a_stable_sort(sample: object) -> None:
 
 def test_edges_into_some_nodes_are_their_rows_of_the_csr(sample: object) -> None:
     """What HEAT reads for some nodes (the planner's changed ones), found from those nodes
-    alone, is exactly their rows of the whole graph's CSR, in the order asked; also where the
-    eta edges do not come robot by robot (then read from the CSR itself)."""
+    alone, is exactly their rows of the whole graph's CSR, in the order asked, whether found
+    by PyTorch operations or in C; also where the eta edges do not come robot by robot (then
+    read from the CSR itself)."""
     from dataclasses import replace
 
     g = sample
@@ -243,8 +244,12 @@ def test_edges_into_some_nodes_are_their_rows_of_the_csr(sample: object) -> None
         assert torch.equal(crow[1:] - crow[:-1], torch.tensor([len(m) for m in mine]))
         assert torch.equal(order, torch.cat(mine))
         assert torch.equal(src, torch.index_select(t.edge_index[0], 0, order))
-        assert torch.equal(torch.index_select(rows, 0, row),
-                           torch.index_select(t.edge_index[1], 0, order))
+        assert row is not None and torch.equal(torch.index_select(rows, 0, row),
+                                               torch.index_select(t.edge_index[1], 0, order))
+        fast = t.edges_into(rows, with_row=False)  # (robot by robot: found in C, heat.c)
+        assert (fast[3] is None) == (len(graphs) == 2)  # (shuffled: from the CSR, with rows)
+        for mine_, theirs in zip(fast[:3], (crow, order, src), strict=True):
+            assert torch.equal(mine_, theirs)
 
 
 def test_fast_inference_is_the_trained_model(sample: object) -> None:

@@ -29,6 +29,11 @@ from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
 from .queueing import fifo_waits
 
+try:  # the edges into some nodes found in C (setup.py builds heat.c; PyTorch operations without)
+    from .heat import into as fused_into
+except ImportError:
+    fused_into = None  # type: ignore[assignment]
+
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1
 TIME_SCALE = 100.0  # seconds -> model units
@@ -259,14 +264,17 @@ class Tensors:
             return None
         return torch.from_numpy(np.searchsorted(rob, np.arange(self.robots + 1)))
 
-    def edges_into(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
-                                                       torch.Tensor]:
+    def edges_into(self, rows: torch.Tensor, with_row: bool = True
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """The edges into the nodes ``rows`` (joint indices, each once), row by row, each
         row's in the order of the whole graph's CSR: ``(crow, order, src, row)``, where row i's
         edges are ``order[crow[i]:crow[i + 1]]`` (joint edge indices), ``src`` their sources
-        and ``row`` the position in ``rows`` of each one's destination. Found from the rows
-        alone, without sorting every edge of the graph."""
+        and ``row`` the position in ``rows`` of each one's destination (None if not
+        ``with_row``: then found in C, where it is built). Found from the rows alone, without
+        sorting every edge of the graph."""
         first = self._robot_first
+        if not with_row and first is not None and fused_into is not None:
+            return (*self._edges_into_fused(rows, first), None)
         if first is None:  # from the whole graph's CSR
             crow = self.csr_crow
             start = torch.index_select(crow, 0, rows)
@@ -302,6 +310,26 @@ class Tensors:
         count = torch.bincount(row, minlength=len(rows))
         return (_starts(count), torch.index_select(ids, 0, by_row),
                 torch.index_select(src, 0, by_row), torch.index_select(row, 0, by_row))
+
+
+    def _edges_into_fused(self, rows: torch.Tensor, first: torch.Tensor
+                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`edges_into`'s ``(crow, order, src)`` in C (``heat.c``: one pass over the
+        eta edges and one over the rows' edges, where PyTorch makes a dozen)."""
+        a_order, a_crow = self._assoc_csr
+        n_assoc, n_eta = self.assoc_edges, int(self.eta_attr.shape[0])
+        rows = rows.to(torch.int64).contiguous()
+        assoc_src, a_order, a_crow, node, robot, first = (
+            x.to(torch.int64).contiguous() for x in (  # (alive while C reads them)
+                self.assoc[0], a_order, a_crow, self.eta_node, self.eta_robot, first))
+        crow = torch.empty(len(rows) + 1, dtype=torch.int64)
+        most = n_assoc + 2 * n_eta  # (every edge into some row)
+        order, src = torch.empty(most, dtype=torch.int64), torch.empty(most, dtype=torch.int64)
+        n = fused_into(len(rows), self.floors, n_assoc, n_eta, rows.data_ptr(),
+                       assoc_src.data_ptr(), a_order.data_ptr(), a_crow.data_ptr(),
+                       node.data_ptr(), robot.data_ptr(), first.data_ptr(), crow.data_ptr(),
+                       order.data_ptr(), src.data_ptr())
+        return crow, order[:n], src[:n]
 
 
 def _stable_order(keys: torch.Tensor, bound: int) -> torch.Tensor:

@@ -183,12 +183,92 @@ static PyObject *hop(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* The edges into nodes ``rows`` (joint indices, each once; ``m`` of them), row by row, each
+ * row's in the order of the whole graph's CSR by destination (a floor node's association
+ * edges, then its eta edges, in edge order; a robot's reverse edges, in route order), where
+ * the eta edges come robot by robot (robot r's are first[r] .. first[r + 1] - 1): ``crow``
+ * (m + 1), ``order`` (joint edge ids) and ``src``, both at least A + 2E long. Returns how
+ * many edges. (Tensors.edges_into in graph.py, for the hop: tested equal.) */
+static PyObject *into(PyObject *self, PyObject *args) {
+    Py_ssize_t m, n_floor, n_assoc, n_eta;
+    unsigned long long a[10];
+    if (!PyArg_ParseTuple(args, "nnnnKKKKKKKKKK", &m, &n_floor, &n_assoc, &n_eta, &a[0],
+                          &a[1], &a[2], &a[3], &a[4], &a[5], &a[6], &a[7], &a[8], &a[9]))
+        return NULL;
+#define AT(i, type) ((type)(uintptr_t)a[i])
+    const int64_t *rows = AT(0, const int64_t *), *assoc_src = AT(1, const int64_t *);
+    const int64_t *a_order = AT(2, const int64_t *), *a_crow = AT(3, const int64_t *);
+    const int64_t *eta_node = AT(4, const int64_t *), *eta_robot = AT(5, const int64_t *);
+    const int64_t *first = AT(6, const int64_t *);
+    int64_t *crow = AT(7, int64_t *), *order = AT(8, int64_t *), *src = AT(9, int64_t *);
+#undef AT
+    int64_t *where = PyMem_RawMalloc(sizeof(int64_t) * (size_t)(n_floor > 0 ? n_floor : 1));
+    int64_t *at = PyMem_RawMalloc(sizeof(int64_t) * (size_t)(m > 0 ? m : 1));
+    if (where == NULL || at == NULL) {
+        PyMem_RawFree(where);
+        PyMem_RawFree(at);
+        return PyErr_NoMemory();
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t f = 0; f < n_floor; f++)
+        where[f] = -1;
+    for (Py_ssize_t i = 0; i < m; i++) { /* each row's count, then where its edges begin */
+        const int64_t v = rows[i];
+        if (v < n_floor) {
+            where[v] = i;
+            at[i] = a_crow[v + 1] - a_crow[v];
+        } else {
+            at[i] = first[v - n_floor + 1] - first[v - n_floor];
+        }
+    }
+    for (Py_ssize_t e = 0; e < n_eta; e++) {
+        const int64_t i = where[eta_node[e]];
+        if (i >= 0)
+            at[i]++;
+    }
+    crow[0] = 0;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        crow[i + 1] = crow[i] + at[i];
+        at[i] = crow[i];
+    }
+    for (Py_ssize_t i = 0; i < m; i++) { /* association and reverse edges */
+        const int64_t v = rows[i];
+        if (v < n_floor) {
+            for (int64_t j = a_crow[v]; j < a_crow[v + 1]; j++) {
+                order[at[i]] = a_order[j];
+                src[at[i]++] = assoc_src[a_order[j]];
+            }
+        } else {
+            const int64_t r = v - n_floor;
+            for (int64_t e = first[r]; e < first[r + 1]; e++) {
+                order[at[i]] = n_assoc + n_eta + e;
+                src[at[i]++] = eta_node[e];
+            }
+        }
+    }
+    for (Py_ssize_t e = 0; e < n_eta; e++) { /* eta edges, after a floor's association ones */
+        const int64_t i = where[eta_node[e]];
+        if (i >= 0) {
+            order[at[i]] = n_assoc + e;
+            src[at[i]++] = eta_robot[e] + n_floor;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(where);
+    PyMem_RawFree(at);
+    return PyLong_FromSsize_t(crow[m]);
+}
+
 static PyMethodDef methods[] = {
     {"hop", hop, METH_VARARGS,
      "hop(rows, hidden, heads, attrs, embs, n_assoc, n_eta, slope, crow, order, src, dst, "
      "att_dst, att_src, msg, xp, eta_attr, w_emb_t, b_emb, wa_emb, a_type, w_lin_emb_t, "
      "b_lin, out): HEAT's hop into ``rows`` destination nodes (addresses of contiguous "
      "buffers; ``dst`` 0 where row i is node i; see heat.c)."},
+    {"into", into, METH_VARARGS,
+     "into(m, floors, n_assoc, n_eta, rows, assoc_src, assoc_order, assoc_crow, eta_node, "
+     "eta_robot, first, crow, order, src) -> edges: the edges into ``rows`` nodes, in CSR "
+     "order (addresses of contiguous int64 buffers; see heat.c)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "heat",

@@ -199,18 +199,20 @@ class EtaModel(nn.Module):
         n_type = conv.edge_type_emb.weight.shape[1]
         a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
         pick = torch.index_select  # (faster than indexing with a tensor)
+        fused = (fused_hop is not None and not torch.is_grad_enabled() and hid % 8 == 0
+                 and hid <= 512 and heads <= 8 and n_eta > 0)  # in C (heat.c): what it takes
         if rows is None:  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
             crow, order, src = t.csr_crow, t.csr_order, t.csr_src
         else:  # the edges into ``rows``, in CSR order, and each one's row
-            crow, order, src, dst_row = t.edges_into(rows)
-        if (fused_hop is not None and not torch.is_grad_enabled() and hid % 8 == 0
-                and hid <= 512 and heads <= 8 and n_eta > 0):  # in C (heat.c): what it takes
+            crow, order, src, dst_row = t.edges_into(rows, with_row=not fused)
+        if fused:
             return self._heat_fused(t, terms, rows, (crow, order, src), a_type)
         if rows is None:
             kind = t.csr_type
             dst = pick(t.edge_index[1], 0, order)
             dst_row, targets = dst, terms.xp
         else:
+            assert dst_row is not None
             kind = t.edge_types(order)
             dst, targets = pick(rows, 0, dst_row), pick(terms.xp, 0, rows)
         # the edge attributes' embedding, of the edges used, in CSR order (association edges
