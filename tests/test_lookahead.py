@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 from helpers import ROOT, run_checked
 
 from cameta_des import records as R
@@ -61,6 +62,8 @@ def test_a_trip_out_of_order_or_a_small_fleet_gets_nothing_from_a_worker(
 
 def test_a_one_shot_run_decides_the_same_with_its_candidates_searched_ahead(
         monkeypatch: pytest.MonkeyPatch) -> None:
+    """`cameta` takes a one-shot fleet's candidates from the worker, and decides as it does
+    searching them itself; a run that gives PyTorch one thread (a sweep's) starts none."""
     scn = load_scenario(ROOT / "scenarios" / "demo.yaml", ["planner.kind=cameta"])
 
     def decisions() -> list[tuple[object, ...]]:
@@ -71,7 +74,28 @@ def test_a_one_shot_run_decides_the_same_with_its_candidates_searched_ahead(
 
     alone = decisions()  # demo's 60 robots: under MIN_TRIPS, searched by the agent
     monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
-    assert decisions() == alone
+    taken: list[bool] = []
+    real_take = Lookahead.take
+
+    def take(self: Lookahead, start: int, goal: int) -> list[Route] | None:
+        for chunk in self._chunks:  # (waits for the worker: every trip's routes from it)
+            if chunk is not None:
+                chunk.result(timeout=60)
+        ready = real_take(self, start, goal)
+        taken.append(ready is not None)
+        return ready
+
+    monkeypatch.setattr(Lookahead, "take", take)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert decisions() == alone
+        assert len(taken) == len(alone) and all(taken)
+        torch.set_num_threads(1)
+        taken.clear()
+        assert decisions() == alone and not taken
+    finally:
+        torch.set_num_threads(before)
 
 
 def test_what_the_run_printed_before_the_worker_comes_out_once() -> None:

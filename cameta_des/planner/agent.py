@@ -106,7 +106,7 @@ class AstarPlanner(_NothingAhead):
         return route
 
 
-class CandidatePlanner:
+class CandidatePlanner(_NothingAhead):
     """Candidates → every robot's predicted arrival under each → the cheapest valid one.
     Subclasses say how arrivals are predicted (:meth:`arrivals`)."""
 
@@ -116,17 +116,7 @@ class CandidatePlanner:
         self.k = k
         self.penalty = penalty
         self.tolerance_s = tolerance_s
-        self._ahead: Lookahead | None = None
-
-    @contextmanager
-    def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[object]:
-        """The trips' candidates searched ahead by a worker process (:mod:`.lookahead`)."""
-        with Lookahead(world.router, world.tiles, self.k, self.penalty, trips) as look:
-            self._ahead = look
-            try:
-                yield look
-            finally:
-                self._ahead = None
+        self._ahead: Lookahead | None = None  # the candidates searched ahead, if any
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
@@ -167,6 +157,23 @@ class CametaPlanner(CandidatePlanner):
                  tolerance_s: float) -> None:
         super().__init__(k, penalty, tolerance_s)
         self.predictor = predictor
+
+    @contextmanager
+    def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[object]:
+        """The trips' candidates searched ahead by a worker process (:mod:`.lookahead`) on a
+        core the prediction leaves idle: where PyTorch may use more than one (a sweep's runs
+        have one CPU each, and no idle core)."""
+        import torch
+
+        if torch.get_num_threads() < 2:
+            yield None
+            return
+        with Lookahead(world.router, world.tiles, self.k, self.penalty, trips) as look:
+            self._ahead = look
+            try:
+                yield look
+            finally:
+                self._ahead = None
 
     def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
                  deadline: float) -> npt.NDArray[np.float64]:

@@ -3,9 +3,10 @@
 A robot's candidates are found without regard to the other robots (:mod:`.candidates`), so
 when the engine dispatches a whole fleet at once (one-shot tasks) every robot's candidates are
 known before its turn: a worker process searches them in dispatch order while the planner
-agent predicts the ETAs of the robots before it, on the core that the agent's PyTorch
-operations leave idle (they run on one thread; the recurrence in C takes both cores, and the
-worker, at the lowest scheduling priority, yields them to it). The agent takes a robot's
+agent (``cameta``, where PyTorch may use two threads or more) predicts the ETAs of the robots
+before it, on the core that the agent's PyTorch operations leave idle (they run on one
+thread; the recurrence in C takes both cores, and the worker, at the lowest scheduling
+priority, yields them to it). The agent takes a robot's
 routes from the worker when they are ready and searches them itself when they are not: the
 same function on the same inputs, so the same routes either way.
 
