@@ -60,6 +60,22 @@ def test_a_trip_out_of_order_or_a_small_fleet_gets_nothing_from_a_worker(
         assert look.take(*trips[0]) is None
 
 
+def test_without_a_process_to_be_had_the_agent_searches_itself(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No semaphores or no fork (a sandbox): no worker, and every trip left to the agent."""
+    from cameta_des.planner import lookahead
+
+    def refused(*args: object, **kwargs: object) -> None:
+        raise PermissionError("no semaphores here")
+
+    monkeypatch.setattr(Lookahead, "MIN_TRIPS", 1)
+    monkeypatch.setattr(lookahead, "ProcessPoolExecutor", refused)
+    prep, trips = _demo_trips(20)
+    with Lookahead(prep.router, prep.tiles, 4, 1.0, trips) as look:
+        assert not look.working
+        assert all(look.take(*trip) is None for trip in trips)
+
+
 def test_a_one_shot_run_decides_the_same_with_its_candidates_searched_ahead(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """`cameta` takes a one-shot fleet's candidates from the worker, and decides as it does

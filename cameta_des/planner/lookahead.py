@@ -68,15 +68,19 @@ class Lookahead:
         forks = "fork" in multiprocessing.get_all_start_methods()
         if len(self.trips) < self.MIN_TRIPS or not forks:
             return
-        pool = ProcessPoolExecutor(1, multiprocessing.get_context("fork"), initializer=_start,
-                                   initargs=(router, tiles, k, penalty))
+        try:  # (its queues need the system's semaphores)
+            pool = ProcessPoolExecutor(1, multiprocessing.get_context("fork"),
+                                       initializer=_start, initargs=(router, tiles, k, penalty))
+        except OSError:  # none to be had: search in the agent, as without
+            return
         with warnings.catch_warnings():  # (Python 3.12+: forking a process that has threads;
             # the worker runs no thread of its own and nothing of PyTorch's)
             warnings.simplefilter("ignore", DeprecationWarning)
             try:
                 self._chunks = [pool.submit(_search, self.trips[i:i + self.CHUNK])
                                 for i in range(0, len(self.trips), self.CHUNK)]
-            except OSError:  # no process to be had: search in the agent, as without
+            except OSError:  # no process to be had: the same
+                self._chunks = []
                 pool.shutdown(wait=False, cancel_futures=True)
                 return
         self._pool = pool
