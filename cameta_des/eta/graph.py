@@ -274,7 +274,7 @@ class Tensors:
         sorting every edge of the graph."""
         first = self._robot_first
         if not with_row and first is not None and fused_into is not None:
-            return (*self._edges_into_fused(rows, first), None)
+            return (*self._edges_into_fused(rows), None)
         if first is None:  # from the whole graph's CSR
             crow = self.csr_crow
             start = torch.index_select(crow, 0, rows)
@@ -311,11 +311,13 @@ class Tensors:
         return (_starts(count), torch.index_select(ids, 0, by_row),
                 torch.index_select(src, 0, by_row), torch.index_select(row, 0, by_row))
 
-
-    def _edges_into_fused(self, rows: torch.Tensor, first: torch.Tensor
+    def _edges_into_fused(self, rows: torch.Tensor
                           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """:meth:`edges_into`'s ``(crow, order, src)`` in C (``heat.c``: one pass over the
-        eta edges and one over the rows' edges, where PyTorch makes a dozen)."""
+        eta edges and one over the rows' edges, where PyTorch makes a dozen), where the eta
+        edges come robot by robot."""
+        first = self._robot_first
+        assert first is not None and fused_into is not None
         a_order, a_crow = self._assoc_csr
         n_assoc, n_eta = self.assoc_edges, int(self.eta_attr.shape[0])
         rows = rows.to(torch.int64).contiguous()
