@@ -12,7 +12,7 @@ maps, with the queue model's own arrival times beside naive.
 Run from the repository root (about 15 minutes on this machine)::
 
     cameta-des dataset --out data/eta300 --maps 300 --robots 250,500,1000 --seed 1
-    python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local [--ahead]]
+    python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local [--ahead]] [--epochs N]
 
 ``--local``: only the two waits at the node (the cells and twice), one round: the features
 of ``cameta-des train --queue`` (``cameta_des.eta.graph.eta_queue``), computed here again;
@@ -100,7 +100,8 @@ def main() -> None:
     local, ahead = "--local" in sys.argv, "--ahead" in sys.argv
     add_edge_features(lambda graph: queue_features(graph, local, ahead),
                       (4 if ahead else 2) if local else 3)
-    samples = train_and_report(data, out, "--resume" in sys.argv)
+    epochs = int(sys.argv[sys.argv.index("--epochs") + 1]) if "--epochs" in sys.argv else 6
+    samples = train_and_report(data, out, "--resume" in sys.argv, epochs)
     mape: dict[int, list[float]] = {}
     for robots, g in samples:
         goal = g.goal_edges()

@@ -28,15 +28,16 @@ def add_edge_features(extra: Callable[[G.EtaGraph], npt.NDArray[np.float32]],
     G.EDGE_DIM += width  # the model's encoders read it (graph.edge_dim)
 
 
-def train_and_report(data: Path, out: Path, resume: bool = False
+def train_and_report(data: Path, out: Path, resume: bool = False, epochs: int = 6
                      ) -> list[tuple[int, G.EtaGraph]]:
     """Train (unless ``out`` is there, or to ``resume``) and print the table; the held-out
-    samples, for more figures."""
+    samples, for more figures. ``epochs``: 6 is the width test's recipe, 10 the shipped
+    model's (3 of them the Huber warm-up either way)."""
     from cameta_des.eta.evaluate import held_out, table
     from cameta_des.eta.train import load_model, train
 
     if not out.exists() or resume:
-        train(data, out, "dms", epochs=6, seed=0, warmup=3, route_load=False, resume=resume)
+        train(data, out, "dms", epochs=epochs, seed=0, warmup=3, route_load=False, resume=resume)
     samples = list(held_out(20, [250, 500, 1000], 99))
     rows = table(samples, {"dms": load_model(out)})
     naive = next(r["mape"] for r in rows if r["method"] == "naive" and r["robots"] == "average")

@@ -1,12 +1,16 @@
 """What the steps no log of the standard bench scenario can do without cost here (building
 the records, writing them as JSON, compressing), against what ``cameta-des bench log``
-allows (issue 3: with log <= 1.3 x without).
+allows (issue 3: with log <= 1.3 x without); and what the engine's process would still pay
+with a writer process on the second core doing the rest (forking it, and handing it the
+records in their cheapest form: the JSON batches).
 
 Run from the repository root: ``python docs/log-cost/floors.py`` (best of 5 of each part).
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import tempfile
 import time
 from collections import defaultdict
@@ -66,15 +70,15 @@ def main() -> None:
     records = kept.records
 
     def encode() -> None:  # every record as the log's batches: a message per kind a second
-        frames: dict[int, dict[type[R.Record], list[R.Record]]] = defaultdict(
-            lambda: defaultdict(list))
-        for rec in records:
-            frames[int(rec.t)][type(rec)].append(rec)
-        for second, kinds in frames.items():
+        for second, kinds in _frames(records).items():
             for cls, recs in kinds.items():
                 encode_batch(cls, float(second), list(range(len(recs))), recs)
 
     json_s = best(encode)
+    batches = [encode_batch(cls, float(second), list(range(len(recs))), recs)
+               for second, kinds in _frames(records).items() for cls, recs in kinds.items()]
+    pipe_s = best(lambda: _through_a_pipe(batches))
+    fork_s = best(lambda: _beside_a_fork(lambda: simulate(scenario, [], prepared=prep)))
     with open(path, "rb") as f:
         blob = b"".join(m.data for _, _, m in make_reader(f).iter_messages())
     zstd = zstandard.ZstdCompressor()
@@ -89,6 +93,49 @@ def main() -> None:
     print(f"  compressing the {len(blob) / 1e6:.1f} MB of messages (zstd): {zstd_s:.3f} s")
     print(f"  together, before any Foxglove picture, MCAP framing or write: {floor:.3f} s")
     print(f"the MCAP sink as it is: {log_s - plain:.3f} s")
+    print("with a writer process doing all the rest, the engine's process still pays:")
+    print(f"  the records and their JSON, as above: {built - plain + json_s:.3f} s")
+    print(f"  writing the {len(batches)} batches ({sum(map(len, batches)) / 1e6:.1f} MB) "
+          f"into a pipe: {pipe_s:.3f} s")
+    print(f"  the simulation beside a forked process (copy-on-write): {fork_s - plain:+.3f} s")
+    print(f"  together: {built - plain + json_s + pipe_s + fork_s - plain:.3f} s")
+
+
+def _frames(records: list[R.Record]) -> dict[int, dict[type[R.Record], list[R.Record]]]:
+    frames: dict[int, dict[type[R.Record], list[R.Record]]] = defaultdict(
+        lambda: defaultdict(list))
+    for rec in records:
+        frames[int(rec.t)][type(rec)].append(rec)
+    return frames
+
+
+def _through_a_pipe(batches: list[bytes]) -> None:
+    """Every batch written into a pipe that a child process drains."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(w)
+        while os.read(r, 1 << 20):
+            pass
+        os._exit(0)
+    os.close(r)
+    for b in batches:
+        os.write(w, len(b).to_bytes(4, "little") + b)
+    os.close(w)
+    os.waitpid(pid, 0)
+
+
+def _beside_a_fork(f: Callable[[], object]) -> None:
+    """``f`` run with a forked child alive (the parent's writes copy the pages they touch)."""
+    pid = os.fork()
+    if pid == 0:
+        signal.pause()
+        os._exit(0)
+    try:
+        f()
+    finally:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
 
 
 if __name__ == "__main__":
