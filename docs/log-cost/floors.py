@@ -4,7 +4,9 @@ allows (issue 3: with log <= 1.3 x without); and what the engine's process would
 with a writer process on the second core doing the rest (forking it, and handing it the
 records in their cheapest form: the JSON batches).
 
-Run from the repository root: ``python docs/log-cost/floors.py`` (best of 5 of each part).
+Run from the repository root: ``python docs/log-cost/floors.py`` (best of 7 of each part; the
+runs with and without records, the log or a forked process alternate, so that a change in the
+machine's speed reaches them all alike).
 """
 
 from __future__ import annotations
@@ -41,13 +43,19 @@ class Drop:
         pass
 
 
-def best(f: Callable[[], object], n: int = 5) -> float:
-    times = []
+def best(f: Callable[[], object], n: int = 7) -> float:
+    return min(alternating([f], n))
+
+
+def alternating(fs: list[Callable[[], object]], n: int = 7) -> list[float]:
+    """The best time of each of ``fs``, run in turn ``n`` times."""
+    times: list[list[float]] = [[] for _ in fs]
     for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for f, ts in zip(fs, times, strict=True):
+            t0 = time.perf_counter()
+            f()
+            ts.append(time.perf_counter() - t0)
+    return [min(ts) for ts in times]
 
 
 def main() -> None:
@@ -55,8 +63,6 @@ def main() -> None:
     t0 = time.perf_counter()
     prep = prepare(scenario)
     prepare_s = time.perf_counter() - t0
-    plain = best(lambda: simulate(scenario, [], prepared=prep))
-    built = best(lambda: simulate(scenario, [Drop()], prepared=prep))
     path = Path(tempfile.mkdtemp()) / "bench.mcap"
 
     def logged() -> None:
@@ -64,7 +70,13 @@ def main() -> None:
         result = simulate(scenario, [sink], prepared=prep)
         sink.finish(result.summary)
 
-    log_s = best(logged)  # (before the records below are kept: they slow the GC)
+    def sim() -> None:
+        simulate(scenario, [], prepared=prep)
+
+    # (before the records below are kept: they slow the GC)
+    plain, built, log_s, fork_s = alternating([
+        sim, lambda: simulate(scenario, [Drop()], prepared=prep), logged,
+        lambda: _beside_a_fork(sim)])
     kept = ListSink()
     simulate(scenario, [kept], prepared=prep)
     records = kept.records
@@ -78,7 +90,6 @@ def main() -> None:
     batches = [encode_batch(cls, float(second), list(range(len(recs))), recs)
                for second, kinds in _frames(records).items() for cls, recs in kinds.items()]
     pipe_s = best(lambda: _through_a_pipe(batches))
-    fork_s = best(lambda: _beside_a_fork(lambda: simulate(scenario, [], prepared=prep)))
     with open(path, "rb") as f:
         blob = b"".join(m.data for _, _, m in make_reader(f).iter_messages())
     zstd = zstandard.ZstdCompressor()
