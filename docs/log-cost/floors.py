@@ -89,7 +89,7 @@ def main() -> None:
     json_s = best(encode)
     batches = [encode_batch(cls, float(second), list(range(len(recs))), recs)
                for second, kinds in _frames(records).items() for cls, recs in kinds.items()]
-    pipe_s = best(lambda: _through_a_pipe(batches))
+    pipe_s = min(_through_a_pipe(batches) for _ in range(7))
     with open(path, "rb") as f:
         blob = b"".join(m.data for _, _, m in make_reader(f).iter_messages())
     zstd = zstandard.ZstdCompressor()
@@ -110,6 +110,10 @@ def main() -> None:
           f"into a pipe: {pipe_s:.3f} s")
     print(f"  the simulation beside a forked process (copy-on-write): {fork_s - plain:+.3f} s")
     print(f"  together: {built - plain + json_s + pipe_s + fork_s - plain:.3f} s")
+    print(f"and the writer's share of the sink as it is (all but the JSON; decoding it back to "
+          f"records not counted): {log_s - plain - json_s:.3f} s, beside the engine's "
+          f"{plain + built - plain + json_s + pipe_s + fork_s - plain:.3f} s of simulation "
+          "and hand-over")
 
 
 def _frames(records: list[R.Record]) -> dict[int, dict[type[R.Record], list[R.Record]]]:
@@ -120,8 +124,9 @@ def _frames(records: list[R.Record]) -> dict[int, dict[type[R.Record], list[R.Re
     return frames
 
 
-def _through_a_pipe(batches: list[bytes]) -> None:
-    """Every batch written into a pipe that a child process drains."""
+def _through_a_pipe(batches: list[bytes]) -> float:
+    """Seconds to write every batch into a pipe that a child process drains (the fork not
+    counted: the run beside a fork is measured apart)."""
     r, w = os.pipe()
     pid = os.fork()
     if pid == 0:
@@ -130,10 +135,13 @@ def _through_a_pipe(batches: list[bytes]) -> None:
             pass
         os._exit(0)
     os.close(r)
+    t0 = time.perf_counter()
     for b in batches:
         os.write(w, len(b).to_bytes(4, "little") + b)
     os.close(w)
+    elapsed = time.perf_counter() - t0
     os.waitpid(pid, 0)
+    return elapsed
 
 
 def _beside_a_fork(f: Callable[[], object]) -> None:
