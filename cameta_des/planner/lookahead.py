@@ -79,8 +79,7 @@ class Lookahead:
             try:
                 self._chunks = [pool.submit(_search, self.trips[i:i + self.CHUNK])
                                 for i in range(0, len(self.trips), self.CHUNK)]
-            except OSError:  # no process to be had: the same
-                self._chunks = []
+            except OSError:  # no process to be had: the same (nothing kept of the chunks)
                 pool.shutdown(wait=False, cancel_futures=True)
                 return
         self._pool = pool

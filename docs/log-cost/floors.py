@@ -104,16 +104,16 @@ def main() -> None:
     print(f"  compressing the {len(blob) / 1e6:.1f} MB of messages (zstd): {zstd_s:.3f} s")
     print(f"  together, before any Foxglove picture, MCAP framing or write: {floor:.3f} s")
     print(f"the MCAP sink as it is: {log_s - plain:.3f} s")
+    engine = (built - plain) + json_s + pipe_s + (fork_s - plain)
     print("with a writer process doing all the rest, the engine's process still pays:")
     print(f"  the records and their JSON, as above: {built - plain + json_s:.3f} s")
     print(f"  writing the {len(batches)} batches ({sum(map(len, batches)) / 1e6:.1f} MB) "
           f"into a pipe: {pipe_s:.3f} s")
     print(f"  the simulation beside a forked process (copy-on-write): {fork_s - plain:+.3f} s")
-    print(f"  together: {built - plain + json_s + pipe_s + fork_s - plain:.3f} s")
+    print(f"  together: {engine:.3f} s")
     print(f"and the writer's share of the sink as it is (all but the JSON; decoding it back to "
           f"records not counted): {log_s - plain - json_s:.3f} s, beside the engine's "
-          f"{plain + built - plain + json_s + pipe_s + fork_s - plain:.3f} s of simulation "
-          "and hand-over")
+          f"{plain + engine:.3f} s of simulation and hand-over")
 
 
 def _frames(records: list[R.Record]) -> dict[int, dict[type[R.Record], list[R.Record]]]:
