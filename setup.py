@@ -16,13 +16,14 @@ COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
             "cameta_des.eta.queueing", "cameta_des.planner.statedb")
-# the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c): the flags
-# let their loops vectorize (no traps, no errno: as PyTorch is built); the results are the same
+# the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c, network.c):
+# the flags let their loops vectorize (no traps, no errno: as PyTorch is built); the results
+# are the same
 FLAGS = [] if sys.platform == "win32" else ["-O3", "-fno-trapping-math", "-fno-math-errno",
                                             "-Wno-psabi"]
 KERNELS = tuple(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
                           depends=["cameta_des/eta/vec.h"], extra_compile_args=FLAGS)
-                for name in ("gru", "heat"))
+                for name in ("gru", "heat", "network"))
 
 
 class OptionalBuildExt(build_ext):

@@ -268,17 +268,22 @@ def train(
     hidden: Annotated[int, typer.Option(
         min=4, help="Width of the model's layers (the shipped models: 64; the planner's "
                     "time grows with it).")] = 64,
-    queue: Annotated[bool, typer.Option(
-        help="Give the eta edges the queue features: each robot's wait to enter a node if "
-             "the node were a first-come-first-served queue of its free cells.")] = False,
+    queue: Annotated[str, typer.Option(
+        help="Queue features of the eta edges: none; local (each robot's wait to enter a "
+             "node if the node were a first-come-first-served queue of its free cells); "
+             "network (the floor a network of such queues: the delays travel along the "
+             "routes).")] = "none",
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
 
+    from cameta_des.eta.graph import QUEUE_KINDS
     from cameta_des.eta.train import train as run_train
 
     if method not in ("dms", "ims"):
         _fail(f"--method: expected dms or ims, found {method!r}")
+    if queue not in QUEUE_KINDS:
+        _fail(f"--queue: expected one of {', '.join(QUEUE_KINDS)}, found {queue!r}")
     with Progress() as bar:
         task = bar.add_task("training", total=None)
 

@@ -140,7 +140,7 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
                                      1.0, start[:len(fleet) + len(tail)])
                          for tail in (went, came))
         common = sum(len(leg.nodes) for leg in fleet)
-        for queue in (False, True):
+        for queue in ("none", "local", "network"):
             fast = features_swapped(features(before, queue)[0], before, after, common,
                                     queue=queue)
             slow = features(after, queue)
@@ -150,8 +150,8 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
             assert np.array_equal(attr, slow[0]) and not robots[:, ROUTE_LOAD].any()
             others = [c for c in range(ROBOT_DIM) if c != ROUTE_LOAD]
             assert np.array_equal(robots[:, others], slow[1][:, others])
-            queued += queue and bool(slow[0][:, EDGE_DIM:].any())
-    assert queued > 20  # fleets that queue somewhere: the queue features were put to the test
+            queued += queue != "none" and bool(slow[0][:, EDGE_DIM:].any())
+    assert queued > 40  # fleets that queue somewhere: the queue features were put to the test
 
 
 def test_queue_features_by_hand(tmp_path: Path) -> None:
@@ -166,9 +166,44 @@ def test_queue_features_by_hand(tmp_path: Path) -> None:
     waits = np.expm1(5.0 * eta_queue(g).astype(np.float64))
     assert np.allclose(waits[:, 0], [0, 0, 0, 0, 2, 1, 0], atol=1e-5)
     assert np.allclose(waits[:, 1], 0.0)
-    attr, _ = features(g, queue=True)
+    attr, _ = features(g, queue="local")
     assert attr.shape == (7, EDGE_DIM + 2) and np.array_equal(attr[:, EDGE_DIM:], eta_queue(g))
     assert np.array_equal(attr[:, :EDGE_DIM], features(g)[0])  # the other five as before
+
+
+def test_network_features_by_hand() -> None:
+    """Nodes 0 and 1 hold one robot each, node 2 sixteen. Robot 0 goes 2 -> 0 -> 1 (1, 2, 2 s
+    in them), robot 1 2 -> 0 (2, 2 s), robot 2 stays 4 s in node 1. Robot 1 leaves node 2
+    at 2 s and waits for robot 0 to leave node 0 (at 3 s); robot 0 then waits for node 1
+    until robot 2 leaves it (4 s): a point queue, it does not hold node 0 meanwhile. Each is
+    a second late. With twice the servers, nobody waits."""
+    import cameta_des.eta.graph as G
+
+    floor_x = np.zeros((3, 10), np.float32)
+    floor_x[:, 0] = [1 / 16, 1 / 16, 1.0]
+    static = StaticLayer(floor_x, np.zeros((2, 0), np.int64))
+    legs = [Leg([2, 0, 1], [1, 2, 2]), Leg([2, 0], [2, 2]), Leg([1], [4])]
+    g = build_graph(static, legs, [0.0] * 3)
+    cols = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
+    late = [0, 0, 1, 0, 1, 0]  # the edges robot by robot
+    assert G.NETWORK_SERVERS == (1.0, 1.5, 2.0) and G.NETWORK_WAIT == 1
+    for j, expected in enumerate([late, late, [0] * 6, late]):  # delays at 1, 1.5, 2; wait
+        assert np.allclose(cols[:, j], expected, atol=1e-5), j
+    attr, _ = features(g, queue="network")
+    assert attr.shape == (6, EDGE_DIM + 4) and np.array_equal(attr[:, EDGE_DIM:], G.eta_network(g))
+
+
+def test_the_network_in_c_is_the_python_one(sample: object,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """network.c takes the same events in the same order as queueing.py: the same times."""
+    import cameta_des.eta.graph as G
+
+    if G.network_in_c is None:
+        pytest.fail("network.c is not built: run `pip install -e .` again")
+    fast = G.eta_network(sample)  # type: ignore[arg-type]
+    assert (fast > 0).mean() > 0.05  # the sample queues: the two are put to the test
+    monkeypatch.setattr(G, "network_in_c", None)
+    assert np.array_equal(G.eta_network(sample), fast)  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")
@@ -315,7 +350,7 @@ def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.Mon
     from cameta_des.eta import model as model_module
 
     counted, calls = _counted("fused_hop", "heat.c")
-    for queue in (False, True):
+    for queue in ("none", "local", "network"):
         torch.manual_seed(5)
         model = EtaModel(method="dms", queue=queue).eval()
         t = to_tensors([sample], queue=queue)  # type: ignore[list-item]
@@ -333,7 +368,7 @@ def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.Mon
             assert torch.allclose(fast, slow, atol=1e-5, rtol=1e-5)
             assert not torch.allclose(fast, torch.zeros_like(fast))
         assert model.heat(t, terms, rows).requires_grad  # with autograd: not in C
-    assert len(calls) == 4
+    assert len(calls) == 6  # two calls for each of the three widths
 
 
 def test_decoder_taken_up_half_way_continues_the_recurrence(sample: object) -> None:
@@ -684,9 +719,9 @@ def test_a_model_without_route_load_ignores_it_and_loads_back(sample: object, ti
 def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: object, tiny: Path,
                                                                  tmp_path: Path) -> None:
     torch.manual_seed(0)
-    model = _saved_and_loaded(EtaModel(queue=True), tmp_path / "q.pt")
-    assert model.queue and model.enc_eta[0].in_features == EDGE_DIM + 2
-    t = to_tensors([sample], queue=True)  # type: ignore[list-item]
+    model = _saved_and_loaded(EtaModel(queue="local"), tmp_path / "q.pt")
+    assert model.queue == "local" and model.enc_eta[0].in_features == EDGE_DIM + 2
+    t = to_tensors([sample], queue="local")  # type: ignore[list-item]
     assert t.eta_attr[:, EDGE_DIM:].any()  # the sample queues somewhere
     with torch.no_grad():
         before = model(t, teacher=False)
@@ -697,10 +732,14 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
     blob = torch.load(old, weights_only=True)
     del blob["config"]["queue"]
     torch.save(blob, old)
-    assert not load_model(old).queue
+    assert load_model(old).queue == "none"
+    blob["config"]["queue"] = True  # one from before the network: True, the waits at a node
+    torch.save(blob, old)
+    with pytest.raises(UserError, match="another version of the ETA model's inputs"):
+        load_model(old)  # (read as "local": two more edge features than its weights have)
     state = tmp_path / "run.pt"  # a run resumed without the queue features is refused
     torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
-    with pytest.raises(UserError, match="a run with --queue; resume it with --queue"):
+    with pytest.raises(UserError, match="a run with --queue local; resume it with --queue local"):
         train(tiny, state, "dms", epochs=1, resume=True, log=lambda s: None)
 
 
@@ -779,10 +818,10 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     assert dense["naive"]["n"] == 120 and dense["naive"]["mape"] > sparse["naive"]["mape"]
 
 
-@pytest.mark.parametrize(("route_load", "queue"), [(True, False), (False, False),
-                                                   (False, True)])
+@pytest.mark.parametrize(("route_load", "queue"), [(True, "none"), (False, "none"),
+                                                   (False, "local"), (False, "network")])
 def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: bool,
-                                                                    queue: bool) -> None:
+                                                                    queue: str) -> None:
     """The planner's predictor: four candidates for one robot in one batch, decoding only the
     robots a candidate can reach, give the same ETAs as a full pass per candidate; after a
     commit, the next robot's prediction starts from the committed fleet's and still agrees.
@@ -829,7 +868,8 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
         for ref in (base, first):  # from the fleet without the robot, or with it elsewhere
             fast = features_swapped(features(ref, queue)[0], ref, g, common, queue=queue)
             assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
-        assert not queue or slow[0][:, EDGE_DIM:].any()  # somebody queues: it is put to the test
+        # somebody queues: the queue features are put to the test
+        assert queue == "none" or slow[0][:, EDGE_DIM:].any()
     # robot 148 is dispatched, the others (149 still on its shortest route) in id order
     others = [i for i in range(150) if i != 148]
     got = predictor.predict([routes[i] for i in others], [prio[i] for i in others], cands,

@@ -82,7 +82,7 @@ def test_the_compiled_modules_are_built_from_the_current_source() -> None:
             f"{built.name} is older than {source.name}: run `pip install -e .` again")
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return  # (nothing compiled: the decoder's recurrence runs as PyTorch operations)
-    for kernel in ("gru", "heat"):  # the decoder's recurrence and HEAT's hop, in C
+    for kernel in ("gru", "heat", "network"):  # the recurrence, HEAT's hop, the queues: in C
         built = Path(str(importlib.import_module(f"cameta_des.eta.{kernel}").__file__))
         for source in (ROOT / f"cameta_des/eta/{kernel}.c", ROOT / "cameta_des/eta/vec.h"):
             assert built.stat().st_mtime >= source.stat().st_mtime, (

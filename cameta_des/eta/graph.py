@@ -11,7 +11,8 @@ robot's stay (see :func:`eta_load`).
 
 For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``) then robots
 (``F .. F+R-1``), and every edge carries a 5-wide attribute (zeros on association edges);
-7-wide for a model that reads the queue features (:func:`eta_queue`).
+wider for a model that reads queue features (``QUEUE_KINDS``: :func:`eta_queue`'s 2,
+:func:`eta_network`'s 4).
 """
 
 from __future__ import annotations
@@ -27,12 +28,16 @@ import torch
 
 from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
-from .queueing import fifo_waits
+from .queueing import fifo_waits, network_leave
 
 try:  # the edges into some nodes found in C (setup.py builds heat.c; PyTorch operations without)
     from .heat import into as fused_into
 except ImportError:
     fused_into = None  # type: ignore[assignment]
+try:  # the network of queues in C (setup.py builds network.c; queueing.py's without)
+    from .network import leave as network_in_c
+except ImportError:
+    network_in_c = None  # type: ignore[assignment]
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1
@@ -516,9 +521,86 @@ def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.f
     return _queue_waits(graph, np.arange(len(graph.eta_node)), tile_cells)
 
 
-def edge_dim(queue: bool) -> int:
-    """The width of the eta edge attributes: with the queue features or without."""
-    return EDGE_DIM + len(QUEUE_SERVERS) if queue else EDGE_DIM
+# the floor as a network of queues (:func:`eta_network`): each node's servers are its free
+# cells times these
+NETWORK_SERVERS = (1.0, 1.5, 2.0)
+NETWORK_WAIT = 1  # the one of them whose waits are a feature too
+
+
+def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+    """For every eta edge, (E, 4): the robot's delay when it leaves the node (against its
+    naive time) if the floor were a network of first-come-first-served queues, one per floor
+    node whose servers are its free cells (times 1, 1.5 and 2), crossed by every robot along
+    its naive route (:func:`~cameta_des.eta.queueing.network_leave`), and its wait to enter
+    the node at 1.5: log(1 + seconds) / 5.
+
+    Unlike :func:`eta_queue`, a robot's wait delays it at every later node and so moves it
+    in the queues there: the delays travel along the routes, as on the floor. Alone, as a
+    predictor of the arrivals, it is 0.50 / 3.96 / 14.81 % MAPE at 250 / 500 / 1000 robots
+    with the free cells (1.5: 0.51 / 3.87 / 13.28 %; naive: 0.61 / 4.61 / 16.68 %; the 20
+    held-out maps of ``cameta-des eval``). It reads the whole fleet: a candidate route
+    changes it wherever the delays it causes reach (the planner's predictor computes it
+    again for every candidate and decodes the robots whose features changed)."""
+    n = len(graph.eta_node)
+    out = np.zeros((n, len(NETWORK_SERVERS) + 1))
+    if n:
+        rob = graph.eta_robot
+        counts = np.bincount(rob, minlength=graph.robots)
+        first = np.r_[0, np.cumsum(counts)]
+        start = (graph.eta_naive[first[:-1][counts > 0]].astype(np.float64)
+                 - graph.eta_dur[first[:-1][counts > 0]].astype(np.float64))
+        starts = np.zeros(graph.robots)
+        starts[counts > 0] = start
+        naive = graph.eta_naive.astype(np.float64)
+        cells = _cells(graph, tile_cells)
+        for j, k in enumerate(NETWORK_SERVERS):
+            servers = np.maximum(1, np.floor(cells * k)).astype(np.int64)
+            leave, wait = _network(graph, starts, first, servers)
+            out[:, j] = np.maximum(0.0, leave - naive)
+            if j == NETWORK_WAIT:
+                out[:, -1] = wait
+    return (np.log1p(out) / 5.0).astype(np.float32)
+
+
+def _network(graph: EtaGraph, starts: npt.NDArray[np.float64], first: npt.NDArray[np.int64],
+             servers: npt.NDArray[np.int64]
+             ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """:func:`~cameta_des.eta.queueing.network_leave` of ``graph``'s stays: in C where
+    network.c is built (the same events in the same order: tested equal)."""
+    dur = graph.eta_dur.astype(np.float64)
+    if network_in_c is not None:
+        n = len(dur)
+        arrays = [np.ascontiguousarray(x, dtype=t) for x, t in (
+            (graph.eta_node, np.int64), (starts, np.float64), (dur, np.float64),
+            (first, np.int64), (servers, np.int64))]
+        out, wait = np.empty(n), np.empty(n)
+        network_in_c(n, len(starts), len(servers),
+                     *(x.ctypes.data for x in (*arrays, out, wait)))
+        return out, wait
+    leave, waits = network_leave(graph.eta_node.tolist(), starts.tolist(), dur.tolist(),  # type: ignore[unreachable]
+                                 first.tolist(), servers.tolist())
+    return np.asarray(leave), np.asarray(waits)
+
+
+# which queue features the eta edges carry: none, the waits at each node alone
+# (:func:`eta_queue`), or the floor's network of queues (:func:`eta_network`)
+QUEUE_KINDS = {"none": 0, "local": len(QUEUE_SERVERS), "network": len(NETWORK_SERVERS) + 1}
+
+
+def queue_kind(value: object) -> str:
+    """A checkpoint's ``queue`` setting as a kind of ``QUEUE_KINDS`` (checkpoints before the
+    network said ``True`` for the waits at each node, ``False`` for none)."""
+    if isinstance(value, bool) or value is None:
+        return "local" if value else "none"
+    if value not in QUEUE_KINDS:
+        raise ValueError(f"queue features: expected one of {', '.join(QUEUE_KINDS)}, "
+                         f"found {value!r}")
+    return str(value)
+
+
+def edge_dim(queue: str) -> int:
+    """The width of the eta edge attributes with the queue features ``queue``."""
+    return EDGE_DIM + QUEUE_KINDS[queue]
 
 
 ROBOT_DIM = 3
@@ -542,7 +624,7 @@ def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32] | None
                     axis=1).astype(np.float32)
 
 
-def features(graph: EtaGraph, queue: bool = False
+def features(graph: EtaGraph, queue: str = "none"
              ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """The model's inputs that depend on the routes: eta edge attributes (E,
     ``edge_dim(queue)``) and robot features (R, ROBOT_DIM)."""
@@ -550,8 +632,9 @@ def features(graph: EtaGraph, queue: bool = False
     cols = [graph.eta_dur / 10.0, graph.eta_naive / TIME_SCALE, graph.eta_step / STEP_SCALE,
             load, eta_counterflow(graph)]
     attr = np.stack(cols, axis=1).astype(np.float32)
-    if queue:
-        attr = np.concatenate([attr, eta_queue(graph)], axis=1)
+    if queue != "none":
+        more = eta_queue(graph) if queue == "local" else eta_network(graph)
+        attr = np.concatenate([attr, more], axis=1)
     return attr, robot_features(graph, load)
 
 
@@ -592,7 +675,7 @@ def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
 
 
 def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
-                     common: int, tile_cells: int = TILE_CELLS, queue: bool = False,
+                     common: int, tile_cells: int = TILE_CELLS, queue: str = "none",
                      route_load: bool = True
                      ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """:func:`features` of ``graph`` from those of ``ref`` (its edge attributes
@@ -603,8 +686,9 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     pair at a time. So those of the first edges change only by their pairs with the stays
     that went (``ref``'s after ``common``) and with those that came (``graph``'s), and the
     stays that came are counted against every stay at their nodes: no sort of all the
-    stays at the nodes involved. The queue features (``queue``) are computed again at those
-    nodes, from every stay there. Equal to :func:`features` (tested); without ``route_load``
+    stays at the nodes involved. The queue features at each node (``queue`` "local") are
+    computed again at those nodes, from every stay there; the network's ("network"), which
+    read the whole fleet, for every edge. Equal to :func:`features` (tested); without ``route_load``
     the robots' route load is left 0 (:func:`robot_features`: a sum over every edge, for a
     model that does not read it)."""
     n = len(graph.eta_node)
@@ -640,9 +724,11 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
                              (came_idx, came.node, came_load, came_flow)):
         attr[at, 3] = _per_cell(graph, node, ld.astype(np.int64), tile_cells)
         attr[at, 4] = _per_cell(graph, node, fl.astype(np.int64), tile_cells)
-    if queue:  # every stay at the nodes involved: the first edges there, and those that came
+    if queue == "local":  # every stay at the nodes involved: the first edges there, those that came
         there = np.concatenate([sub, came_idx])
         attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
+    elif queue == "network":
+        attr[:, EDGE_DIM:] = eta_network(graph, tile_cells)
     return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
 
@@ -666,9 +752,9 @@ def _by_destination(to_floor: npt.NDArray[np.int64], to_robot: npt.NDArray[np.in
 
 def to_tensors(graphs: Sequence[EtaGraph],
                given: Sequence[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]
-               | None = None, queue: bool = False) -> Tensors:
+               | None = None, queue: str = "none") -> Tensors:
     """One disjoint union of ``graphs`` (a batch of one is a single graph); ``given``: their
-    :func:`features`, if already known; ``queue``: with the queue features (the model's
+    :func:`features`, if already known; ``queue``: which queue features (the model's
     ``queue``)."""
     fl, rb, ea, ai, er, en, es, naive, lab, msk, gor = ([] for _ in range(11))
     f_off = r_off = 0
@@ -715,6 +801,8 @@ __all__ = [
     "EDGE_DIM",
     "ETA",
     "FLOOR",
+    "NETWORK_SERVERS",
+    "QUEUE_KINDS",
     "QUEUE_SERVERS",
     "REVERSE",
     "ROBOT",
@@ -728,10 +816,12 @@ __all__ = [
     "edge_dim",
     "eta_counterflow",
     "eta_load",
+    "eta_network",
     "eta_queue",
     "features",
     "features_swapped",
     "first_robots",
+    "queue_kind",
     "robot_features",
     "to_tensors",
     "with_robot",

@@ -33,7 +33,7 @@ from torch.nn import functional as F
 from torch_geometric.nn import HEATConv
 from torch_geometric.utils import softmax as pyg_softmax
 
-from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim
+from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim, queue_kind
 
 try:  # the decoder's recurrence in C (setup.py builds it; PyTorch operations without it)
     from .gru import recur as fused_recur
@@ -70,7 +70,7 @@ class EtaModel(nn.Module):
     """Predicts when every robot leaves every node of its route (and so its arrival)."""
 
     def __init__(self, floor_dim: int = 10, hidden: int = 64, heads: int = 3,
-                 method: str = "dms", route_load: bool = True, queue: bool = False) -> None:
+                 method: str = "dms", route_load: bool = True, queue: str = "none") -> None:
         super().__init__()
         if method not in ("dms", "ims"):
             raise ValueError(f"method must be 'dms' or 'ims', not {method!r}")
@@ -82,8 +82,8 @@ class EtaModel(nn.Module):
         self.robot_cols = list(range(ROBOT_DIM)) if route_load else [
             c for c in range(ROBOT_DIM) if c != ROUTE_LOAD]
         self.enc_floor = _mlp(floor_dim, hidden)
-        # ``queue``: whether the eta edges carry the queue features (graph.eta_queue)
-        self.queue = queue
+        # ``queue``: which queue features the eta edges carry (graph.QUEUE_KINDS)
+        self.queue = queue_kind(queue)
         width = edge_dim(queue)
         self.enc_robot = _mlp(len(self.robot_cols), hidden)
         self.enc_eta = _mlp(width, hidden)

@@ -30,7 +30,7 @@ from torch.nn import functional as F
 from .. import __version__
 from ..errors import UserError
 from .data import read_manifest, samples
-from .graph import Tensors, to_tensors
+from .graph import Tensors, queue_kind, to_tensors
 from .model import EtaModel, mape
 
 LR, GAMMA, STEP_EPOCHS = 1e-3, 0.75, 8
@@ -58,7 +58,7 @@ def load_model(path: Path) -> EtaModel:
     model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
                      heads=int(cfg["heads"]), method=str(cfg["method"]),
                      route_load=bool(cfg.get("route_load", True)),
-                     queue=bool(cfg.get("queue", False)))
+                     queue=queue_kind(cfg.get("queue")))
     try:
         model.load_state_dict(blob["state_dict"])
     except RuntimeError as exc:  # shapes of another version of the model's inputs
@@ -70,7 +70,7 @@ def load_model(path: Path) -> EtaModel:
 
 
 def _load_split(folder: Path, split: str, limit: int | None = None,
-                queue: bool = False) -> list[Tensors]:
+                queue: str = "none") -> list[Tensors]:
     out = [to_tensors([g], queue=queue) for _, g in samples(folder, split)]
     return out[:limit] if limit else out
 
@@ -103,15 +103,16 @@ def naive_loss(data: list[Tensors]) -> float:
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
           route_load: bool = True, arrival_weight: float = 0.0, hidden: int = 64,
-          queue: bool = False, progress: Callable[[str, int, int], None] | None = None,
+          queue: str = "none", progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
     """Train (or go on training, ``resume``) a model on the dataset in ``data``.
 
     ``arrival_weight``: in the MAPE epochs, the MAPE of the arrivals (each robot's last edge,
     what ``cameta-des eval`` and the planner's cost read) is added to the loss with this
     weight, on top of the MAPE of every leave time. ``hidden``: the width of every layer
-    (the shipped models: 64; the planner's time grows with it). ``queue``: the eta edges
-    carry the queue features (:func:`~cameta_des.eta.graph.eta_queue`)."""
+    (the shipped models: 64; the planner's time grows with it). ``queue``: the queue features
+    the eta edges carry (``none``, ``local``: :func:`~cameta_des.eta.graph.eta_queue`,
+    ``network``: :func:`~cameta_des.eta.graph.eta_network`)."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit, queue)
@@ -134,8 +135,9 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         if saved != route_load:
             flag = "--route-load" if saved else "--no-route-load"
             raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
-        if bool(st["config"].get("queue", False)) != queue:
-            flag = "--queue" if not queue else "--no-queue"
+        saved_queue = queue_kind(st["config"].get("queue"))
+        if saved_queue != queue:
+            flag = f"--queue {saved_queue}"
             raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
         if int(st["config"]["hidden"]) != hidden:
             raise UserError(f"{state_path}: a run with --hidden {st['config']['hidden']}; "
