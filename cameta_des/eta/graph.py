@@ -545,12 +545,14 @@ def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np
     out = np.zeros((n, len(NETWORK_SERVERS) + 1))
     if n:
         rob = graph.eta_robot
+        if np.any(rob[1:] < rob[:-1]):
+            raise ValueError("eta_network: the eta edges must come robot by robot (as built)")
         counts = np.bincount(rob, minlength=graph.robots)
         first = np.r_[0, np.cumsum(counts)]
-        start = (graph.eta_naive[first[:-1][counts > 0]].astype(np.float64)
-                 - graph.eta_dur[first[:-1][counts > 0]].astype(np.float64))
+        has = first[:-1][counts > 0]  # each robot's first edge: when its first stay begins
         starts = np.zeros(graph.robots)
-        starts[counts > 0] = start
+        starts[counts > 0] = (graph.eta_naive[has].astype(np.float64)
+                              - graph.eta_dur[has].astype(np.float64))
         naive = graph.eta_naive.astype(np.float64)
         cells = _cells(graph, tile_cells)
         for j, k in enumerate(NETWORK_SERVERS):

@@ -18,14 +18,14 @@
 
 typedef struct {
     double t;
-    int64_t made, stay;
+    int32_t made, stay; /* (a fleet's stays and events fit in 32 bits) */
 } Event;
 
 static inline int before(const Event *a, const Event *b) {
     return a->t < b->t || (a->t == b->t && a->made < b->made);
 }
 
-static void push(Event *heap, int64_t *n, Event ev) {
+static inline void push(Event *heap, int64_t *n, Event ev) {
     int64_t i = (*n)++;
     while (i > 0) {
         int64_t up = (i - 1) / 2;
@@ -37,7 +37,7 @@ static void push(Event *heap, int64_t *n, Event ev) {
     heap[i] = ev;
 }
 
-static Event pop(Event *heap, int64_t *n) {
+static inline Event pop(Event *heap, int64_t *n) {
     Event top = heap[0], last = heap[--(*n)];
     int64_t i = 0;
     for (;;) {
@@ -62,6 +62,10 @@ static PyObject *leave(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "nnnKKKKKKK", &n, &robots, &floors, &a[0], &a[1], &a[2], &a[3],
                           &a[4], &a[5], &a[6]))
         return NULL;
+    if (n >= INT32_MAX / 4) {
+        PyErr_SetString(PyExc_ValueError, "too many stays for the network of queues");
+        return NULL;
+    }
 #define AT(i, type) ((type)(uintptr_t)a[i])
     const int64_t *node = AT(0, const int64_t *), *first = AT(3, const int64_t *);
     const double *start = AT(1, const double *), *dur = AT(2, const double *);
@@ -98,7 +102,7 @@ static PyObject *leave(PyObject *self, PyObject *args) {
         for (int64_t e = lo; e < hi; e++)
             last[e] = hi - 1;
         free_[node[lo]]--;
-        Event ev = {start[r] + dur[lo], made++, lo};
+        Event ev = {start[r] + dur[lo], (int32_t)made++, (int32_t)lo};
         push(heap, &size, ev);
     }
     while (size > 0) {
@@ -110,7 +114,7 @@ static PyObject *leave(PyObject *self, PyObject *args) {
             const int64_t f = e + 1, v = node[f];
             if (free_[v] > 0) {
                 free_[v]--;
-                Event in = {t + dur[f], made++, f};
+                Event in = {t + dur[f], (int32_t)made++, (int32_t)f};
                 push(heap, &size, in);
             } else {
                 asked[f] = t;
@@ -129,7 +133,7 @@ static PyObject *leave(PyObject *self, PyObject *args) {
             if (head[u] < 0)
                 tail[u] = -1;
             wait[f] = t - asked[f];
-            Event in = {t + dur[f], made++, f};
+            Event in = {t + dur[f], (int32_t)made++, (int32_t)f};
             push(heap, &size, in);
         } else {
             free_[u]++;
