@@ -15,7 +15,7 @@ Run from the repository root (about 15 minutes on this machine)::
     python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local [--ahead]] [--epochs N]
 
 ``--local``: only the two waits at the node (the cells and twice), one round: the features
-of ``cameta-des train --queue`` (``cameta_des.eta.graph.eta_queue``), computed here again;
+of ``cameta-des train --queue local`` (``cameta_des.eta.graph.eta_queue``), computed here again;
 ``--ahead``: and the same two at the next node of the route (what delays leaving this one).
 """
 
@@ -38,7 +38,7 @@ ROUNDS = 3
 def _waits(node: npt.NDArray[np.int64], start: npt.NDArray[np.float64],
            dur: npt.NDArray[np.float64], cap: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
     """Each stay's wait at its node, the nodes as FIFO queues of ``cap`` servers (the queues
-    of ``cameta-des train --queue``)."""
+    of ``cameta-des train --queue local``)."""
     wait = np.zeros(len(node))
     order = np.lexsort((start, node))
     nodes = node[order]

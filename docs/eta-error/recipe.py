@@ -20,7 +20,7 @@ def add_edge_features(extra: Callable[[G.EtaGraph], npt.NDArray[np.float32]],
                       width: int) -> None:
     """Every eta edge gets ``width`` more columns, ``extra(graph)`` (E, width)."""
 
-    def features(graph: G.EtaGraph, queue: bool = False) -> tuple[Any, Any]:
+    def features(graph: G.EtaGraph, queue: str = "none") -> tuple[Any, Any]:
         attr, robots = _features(graph)
         return np.concatenate([attr, extra(graph)], axis=1), robots
 
