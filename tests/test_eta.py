@@ -737,6 +737,10 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
     torch.save(blob, old)
     with pytest.raises(UserError, match="another version of the ETA model's inputs"):
         load_model(old)  # (read as "local": two more edge features than its weights have)
+    blob["config"]["queue"] = "rounds"  # a kind this version does not know
+    torch.save(blob, old)
+    with pytest.raises(UserError, match="expected one of none, local, network, found 'rounds'"):
+        load_model(old)
     state = tmp_path / "run.pt"  # a run resumed without the queue features is refused
     torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
     with pytest.raises(UserError, match="a run with --queue local; resume it with --queue local"):

@@ -84,7 +84,7 @@ class EtaModel(nn.Module):
         self.enc_floor = _mlp(floor_dim, hidden)
         # ``queue``: which queue features the eta edges carry (graph.QUEUE_KINDS)
         self.queue = queue_kind(queue)
-        width = edge_dim(queue)
+        width = edge_dim(self.queue)
         self.enc_robot = _mlp(len(self.robot_cols), hidden)
         self.enc_eta = _mlp(width, hidden)
         self.conv = HEATConv(hidden, hidden, num_node_types=2, num_edge_types=3,

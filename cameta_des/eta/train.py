@@ -55,10 +55,13 @@ def load_model(path: Path) -> EtaModel:
     if not isinstance(blob, dict) or "state_dict" not in blob or "config" not in blob:
         raise UserError(f"{path}: not a cameta-des checkpoint (no config and state_dict)")
     cfg = blob["config"]
+    try:
+        queue = queue_kind(cfg.get("queue"))
+    except ValueError as exc:
+        raise UserError(f"{path}: not a checkpoint of this version's ETA model ({exc})") from None
     model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
                      heads=int(cfg["heads"]), method=str(cfg["method"]),
-                     route_load=bool(cfg.get("route_load", True)),
-                     queue=queue_kind(cfg.get("queue")))
+                     route_load=bool(cfg.get("route_load", True)), queue=queue)
     try:
         model.load_state_dict(blob["state_dict"])
     except RuntimeError as exc:  # shapes of another version of the model's inputs
