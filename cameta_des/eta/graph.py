@@ -553,33 +553,32 @@ def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np
         starts = np.zeros(graph.robots)
         starts[counts > 0] = (graph.eta_naive[has].astype(np.float64)
                               - graph.eta_dur[has].astype(np.float64))
+        stays = (np.ascontiguousarray(graph.eta_node, dtype=np.int64), starts,
+                 graph.eta_dur.astype(np.float64), np.ascontiguousarray(first, dtype=np.int64))
         naive = graph.eta_naive.astype(np.float64)
         cells = _cells(graph, tile_cells)
         for j, k in enumerate(NETWORK_SERVERS):
             servers = np.maximum(1, np.floor(cells * k)).astype(np.int64)
-            leave, wait = _network(graph, starts, first, servers)
+            leave, wait = _network(*stays, servers)
             out[:, j] = np.maximum(0.0, leave - naive)
             if j == NETWORK_WAIT:
                 out[:, -1] = wait
     return (np.log1p(out) / 5.0).astype(np.float32)
 
 
-def _network(graph: EtaGraph, starts: npt.NDArray[np.float64], first: npt.NDArray[np.int64],
+def _network(node: npt.NDArray[np.int64], starts: npt.NDArray[np.float64],
+             dur: npt.NDArray[np.float64], first: npt.NDArray[np.int64],
              servers: npt.NDArray[np.int64]
              ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """:func:`~cameta_des.eta.queueing.network_leave` of ``graph``'s stays: in C where
-    network.c is built (the same events in the same order: tested equal)."""
-    dur = graph.eta_dur.astype(np.float64)
+    """:func:`~cameta_des.eta.queueing.network_leave` of these stays (contiguous arrays): in
+    C where network.c is built (the same events in the same order: tested equal)."""
     if network_in_c is not None:
         n = len(dur)
-        arrays = [np.ascontiguousarray(x, dtype=t) for x, t in (
-            (graph.eta_node, np.int64), (starts, np.float64), (dur, np.float64),
-            (first, np.int64), (servers, np.int64))]
         out, wait = np.empty(n), np.empty(n)
         network_in_c(n, len(starts), len(servers),
-                     *(x.ctypes.data for x in (*arrays, out, wait)))
+                     *(x.ctypes.data for x in (node, starts, dur, first, servers, out, wait)))
         return out, wait
-    leave, waits = network_leave(graph.eta_node.tolist(), starts.tolist(), dur.tolist(),  # type: ignore[unreachable]
+    leave, waits = network_leave(node.tolist(), starts.tolist(), dur.tolist(),  # type: ignore[unreachable]
                                  first.tolist(), servers.tolist())
     return np.asarray(leave), np.asarray(waits)
 

@@ -1,7 +1,8 @@
 /* The floor as a network of first-come-first-served queues (queueing.py's network_leave,
  * which this is, event for event: the same events in the same order, so the same times;
  * tested equal). The planner's predictor runs it for every candidate route (graph.py's
- * eta_network), where Python's heap of tuples takes 50 ms for a 1000-robot fleet.
+ * eta_network): for a 1000-robot fleet (18,769 stays) about 22 ms a network compiled by
+ * mypyc, 2.5-3.5 ms here (measured beside a training run on the same two cores).
  *
  * Stay e is robot r's visit of floor node node[e] (robot r's stays are first[r] ..
  * first[r + 1] - 1, along its route); once in, it lasts dur[e]. Every robot stands in its
