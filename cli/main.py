@@ -273,6 +273,9 @@ def train(
              "node if the node were a first-come-first-served queue of its free cells); "
              "network (the floor a network of such queues: the delays travel along the "
              "routes).")] = "none",
+    average: Annotated[int, typer.Option(
+        min=1, help="Save the mean of the last N epochs' weights (stochastic weight "
+                    "averaging; 1: the last epoch's).")] = 1,
 ) -> None:
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
@@ -292,10 +295,13 @@ def train(
 
         card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
                          arrival_weight=arrival_weight, warmup=warmup, hidden=hidden,
-                         queue=queue, progress=step, log=bar.console.print)
-    final = card["final"] or {}
+                         queue=queue, average=average, progress=step, log=bar.console.print)
+    val = card["val_mape"]
+    mean = card["averaged"]
+    saved = f" (the mean of epochs {mean['epochs'][0]}-{mean['epochs'][1]})" if mean else ""
     typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
-               f"{100 * final.get('val_mape', float('nan')):.2f} %; card {out.with_suffix('.md')}")
+               f"{100 * (float('nan') if val is None else val):.2f} %{saved}; "
+               f"card {out.with_suffix('.md')}")
 
 
 @app.command("eval")

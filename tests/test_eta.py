@@ -602,6 +602,30 @@ def test_a_resumed_training_run_ends_as_the_unbroken_run(tiny: Path, tmp_path: P
     assert all(torch.equal(whole[k], broken[k]) for k in whole)
 
 
+def test_average_saves_the_mean_of_the_last_epochs_weights(tiny: Path, tmp_path: Path) -> None:
+    """``average=2``: the checkpoint is the mean of epochs 3 and 4's weights (those of an
+    unaveraged run of the same seed, stopped after each), validated and carded as such; a
+    resumed run whose state lacks the epochs to average is refused with a clear error."""
+    _all_train_but_last(tiny)
+    quiet = {"seed": 0, "warmup": 3, "log": lambda s: None}
+    with _one_thread():
+        train(tiny, tmp_path / "plain.pt", "dms", epochs=3, **quiet)
+        third = torch.load(tmp_path / "plain.pt", weights_only=True)["state_dict"]
+        train(tiny, tmp_path / "plain.pt", "dms", epochs=4, resume=True, **quiet)
+        fourth = torch.load(tmp_path / "plain.pt", weights_only=True)["state_dict"]
+        card = train(tiny, tmp_path / "mean.pt", "dms", epochs=4, average=2, **quiet)
+    mean = torch.load(tmp_path / "mean.pt", weights_only=True)
+    assert mean["meta"] == {"epochs": 4, "averaged": 2}
+    w = mean["state_dict"]
+    assert all(torch.allclose(w[k], (third[k] + fourth[k]) / 2, atol=1e-6) for k in w)
+    assert not all(torch.equal(w[k], fourth[k]) for k in w)
+    assert card["averaged"]["epochs"] == [3, 4]
+    assert card["val_mape"] == card["averaged"]["val_mape"] != card["final"]["val_mape"]
+    assert "the mean of epochs 3-4's weights" in (tmp_path / "mean.md").read_text()
+    with pytest.raises(UserError, match="--average 3 needs the weights of the last 3 epochs"):
+        train(tiny, tmp_path / "plain.pt", "dms", epochs=4, resume=True, average=3, **quiet)
+
+
 def test_the_arrival_weight_adds_the_arrivals_to_the_loss(tiny: Path, tmp_path: Path) -> None:
     """The arrivals the loss weighs are every robot's last edge, and weighing them changes
     what the MAPE epochs learn (and the card says so)."""

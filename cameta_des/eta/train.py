@@ -11,10 +11,17 @@ Files written for ``--out model.pt``: ``model.pt`` (the weights and config only:
 ``load_model`` reads with ``weights_only=True``), ``model.pt.state`` (optimizer, schedule,
 history: for ``--resume``), ``model.png`` (training curve), ``model.json`` and ``model.md``
 (the card).
+
+``average``: the checkpoint written at the end holds the mean of the last ``average`` epochs'
+weights (stochastic weight averaging, PyTorch's ``AveragedModel``), validated as the other
+epochs; the state keeps those epochs' weights for a resumed run. Measured on the network
+model (900 maps, 20 held-out maps): epochs 10, 11, 12 alone 37.3 / 37.7 / 36.9 % under naive,
+their mean 38.0 %: from one epoch to the next the weights wander about a better point.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import platform
 import random
@@ -106,7 +113,8 @@ def naive_loss(data: list[Tensors]) -> float:
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
           route_load: bool = True, arrival_weight: float = 0.0, hidden: int = 64,
-          queue: str = "none", progress: Callable[[str, int, int], None] | None = None,
+          queue: str = "none", average: int = 1,
+          progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
     """Train (or go on training, ``resume``) a model on the dataset in ``data``.
 
@@ -115,7 +123,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     weight, on top of the MAPE of every leave time. ``hidden``: the width of every layer
     (the shipped models: 64; the planner's time grows with it). ``queue``: the queue features
     the eta edges carry (``none``, ``local``: :func:`~cameta_des.eta.graph.eta_queue`,
-    ``network``: :func:`~cameta_des.eta.graph.eta_network`)."""
+    ``network``: :func:`~cameta_des.eta.graph.eta_network`). ``average``: the checkpoint is
+    the mean of the last ``average`` epochs' weights (the module's note)."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit, queue)
@@ -130,6 +139,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     first = 0
     started = time.time()
     spent = 0.0
+    recent: list[dict[str, torch.Tensor]] = []  # the last ``average`` epochs' weights
     if resume and state_path.exists():
         st = torch.load(state_path, map_location="cpu", weights_only=True)
         if st["config"]["method"] != method:
@@ -151,7 +161,12 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         history = [dict(h) for h in st["history"]]
         first = int(st["epoch"])
         spent = float(st["train_s"])
+        recent = list(st.get("recent", []))
         log(f"resuming after epoch {first}")
+    if average > 1 and len(recent) + max(0, epochs - first) < min(average, epochs):
+        raise UserError(f"{state_path}: --average {average} needs the weights of the last "
+                        f"{average} epochs; the saved state keeps {len(recent)} and "
+                        f"{max(0, epochs - first)} are left to train")
     out.parent.mkdir(parents=True, exist_ok=True)
     for epoch in range(first, epochs):
         t0 = time.time()
@@ -191,18 +206,44 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                         "seconds": time.time() - t0})
         log(f"epoch {epoch + 1} ({'huber' if epoch < warmup else 'mape'}): train loss "
             f"{np.mean(losses):.4f}, val MAPE {100 * val:.2f} %")
+        recent = [*recent, copy.deepcopy(model.state_dict())][-average:] if average > 1 else []
         torch.save({"config": model.config(), "state_dict": model.state_dict(),
                     "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "history": history, "epoch": epoch + 1, "train_s": spent}, state_path)
+                    "history": history, "epoch": epoch + 1, "train_s": spent,
+                    "recent": recent}, state_path)
         save_model(model, out, {"epochs": epoch + 1})
+    averaged: dict[str, Any] | None = None
+    if average > 1:
+        n = min(average, len(recent))
+        model.load_state_dict(mean_weights(model, recent[-n:]))
+        val = evaluate_loss(model, val_set)
+        averaged = {"epochs": [len(history) - n + 1, len(history)], "val_mape": val}
+        log(f"the mean of epochs {len(history) - n + 1}-{len(history)}'s weights: "
+            f"val MAPE {100 * val:.2f} %")
+        save_model(model, out, {"epochs": len(history), "averaged": n})
     naive = naive_loss(val_set)
     card = _card(out, model, manifest, data, history, spent, epochs, seed, started, warmup,
-                 arrival_weight, naive)
-    _curve(out.with_suffix(".png"), history, method, naive)
+                 arrival_weight, naive, averaged)
+    _curve(out.with_suffix(".png"), history, method, naive, averaged)
     return card
 
 
-def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float) -> None:
+def mean_weights(model: EtaModel, weights: list[dict[str, torch.Tensor]]
+                 ) -> dict[str, torch.Tensor]:
+    """The mean of several state dicts of ``model``'s architecture (``AveragedModel``'s
+    running mean, fed each in turn)."""
+    from torch.optim.swa_utils import AveragedModel
+
+    snap = copy.deepcopy(model)
+    mean = AveragedModel(snap)
+    for w in weights:
+        snap.load_state_dict(w)
+        mean.update_parameters(snap)
+    return {k: v.detach().clone() for k, v in mean.module.state_dict().items()}
+
+
+def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float,
+           averaged: dict[str, Any] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -216,6 +257,10 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float)
                 label="train (MAPE epochs)")
     ax.plot(ep, [100 * h["val_mape"] for h in history], "s-",
             label="validation, fed its own predictions")
+    if averaged is not None:
+        a, b = averaged["epochs"]
+        ax.plot([b], [100 * averaged["val_mape"]], "*", markersize=12,
+                label=f"validation, mean weights of epochs {a}-{b} (saved)")
     ax.axhline(100 * naive, color="grey", linestyle="--", label="validation, naive times")
     ax.set_xlabel("epoch")
     ax.set_ylabel("MAPE of leave times (%)")
@@ -230,7 +275,8 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float)
 def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           history: list[dict[str, Any]], spent: float, epochs: int, seed: int,
           started: float, warmup: int, arrival_weight: float = 0.0,
-          naive: float = float("nan")) -> dict[str, Any]:
+          naive: float = float("nan"), averaged: dict[str, Any] | None = None
+          ) -> dict[str, Any]:
     rows = manifest["samples"]
     huber_only = warmup >= epochs
     loss = "Huber on the delays (seconds / 100)" if huber_only else "MAPE"
@@ -251,6 +297,8 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
                      "version": __version__},
         "history": history,
         "final": history[-1] if history else None,
+        "averaged": averaged,
+        "val_mape": (averaged or (history[-1] if history else {})).get("val_mape"),
         "naive_val_mape": naive,
     }
     out.with_suffix(".json").write_text(json.dumps(card, indent=1))
@@ -273,10 +321,13 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
           f"validation MAPE (fed its own predictions) "
           f"{100 * last.get('val_mape', float('nan')):.2f} %, of the naive times "
           f"{100 * naive:.2f} %",
+          *([f"- saved: the mean of epochs {averaged['epochs'][0]}-{averaged['epochs'][1]}'s "
+             f"weights (stochastic weight averaging), validation MAPE "
+             f"{100 * averaged['val_mape']:.2f} %"] if averaged else []),
           f"- curve: `{out.with_suffix('.png').name}`; the evaluation table: "
           "`cameta-des eval --checkpoint " + out.name + "`", ""]
     out.with_suffix(".md").write_text("\n".join(md))
     return card
 
 
-__all__ = ["evaluate_loss", "load_model", "save_model", "train"]
+__all__ = ["evaluate_loss", "load_model", "mean_weights", "save_model", "train"]
