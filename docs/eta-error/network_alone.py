@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
+from collections.abc import Iterator
 
 import numpy as np
 import numpy.typing as npt
@@ -73,36 +74,57 @@ def blocking(graph: G.EtaGraph, scale: float) -> npt.NDArray[np.float64]:
     return np.asarray(leave)
 
 
-def main() -> None:
-    err: dict[tuple[str, int], list[npt.NDArray[np.float64]]] = {}
-    stuck: dict[tuple[str, int], list[float]] = {}
+Errors = dict[tuple[str, int], list[npt.NDArray[np.float64]]]
+
+
+def arrivals() -> Iterator[tuple[int, G.EtaGraph, npt.NDArray[np.int64],
+                                 npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
+    """The held-out samples: fleet size, graph, every robot's goal edge, its simulated
+    arrival (where it arrived) and its naive one."""
     for robots, g in held_out(20, list(FLEETS), 99):
         goal = g.goal_edges()
         assert g.eta_label is not None
         y = g.eta_label[goal].astype(np.float64)
         ok = np.isfinite(y) & (y > 0)
-        naive = g.eta_naive[goal].astype(np.float64)
-        delays = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
-        preds = {"naive": naive}
-        for j, k in enumerate(G.NETWORK_SERVERS):
-            preds[f"network, {k:g} x the cells"] = naive + delays[goal, j]
-        for k in (1.0, 2.0):
-            b = blocking(g, k)[goal]
-            name = f"blocking, {k:g} x the cells"
-            stuck.setdefault((name, robots), []).append(float(np.isnan(b).mean()))
-            preds[name] = np.where(np.isnan(b), naive, b)
-        for name, p in preds.items():
-            err.setdefault((name, robots), []).append(np.abs(p[ok] - y[ok]) / y[ok])
-    names = list(dict.fromkeys(name for name, _ in err))
+        yield robots, g, goal[ok], y[ok], g.eta_naive[goal[ok]].astype(np.float64)
+
+
+def add(err: Errors, robots: int, preds: dict[str, npt.NDArray[np.float64]],
+        y: npt.NDArray[np.float64]) -> None:
+    """Each predictor's absolute percentage errors of one sample's arrivals."""
+    for name, p in preds.items():
+        err.setdefault((name, robots), []).append(np.abs(p - y) / y)
+
+
+def print_table(err: Errors, stuck: dict[tuple[str, int], list[float]] | None = None) -> None:
+    """The MAPE table (markdown), one row per predictor."""
+    stuck = stuck or {}
     print("| predictor | " + " | ".join(f"{r} robots" for r in FLEETS) + " | average |")
     print("|---|" + "---|" * (len(FLEETS) + 1))
-    for name in names:
+    for name in dict.fromkeys(name for name, _ in err):
         each = [100 * float(np.concatenate(err[(name, r)]).mean()) for r in FLEETS]
         cells = [f"{x:.2f}" for x in each]
         if (name, FLEETS[0]) in stuck:
             cells = [f"{c} ({100 * np.mean(stuck[(name, r)]):.1f} % deadlocked)"
                      for c, r in zip(cells, FLEETS, strict=True)]
         print(f"| {name} | " + " | ".join(cells) + f" | {np.mean(each):.2f} |")
+
+
+def main() -> None:
+    err: Errors = {}
+    stuck: dict[tuple[str, int], list[float]] = {}
+    for robots, g, goal, y, naive in arrivals():
+        delays = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
+        preds = {"naive": naive}
+        for j, k in enumerate(G.NETWORK_SERVERS):
+            preds[f"network, {k:g} x the cells"] = naive + delays[goal, j]
+        for k in (1.0, 2.0):
+            b = blocking(g, k)
+            name = f"blocking, {k:g} x the cells"  # deadlocked: of every robot of the fleet
+            stuck.setdefault((name, robots), []).append(float(np.isnan(b[g.goal_edges()]).mean()))
+            preds[name] = np.where(np.isnan(b[goal]), naive, b[goal])
+        add(err, robots, preds, y)
+    print_table(err, stuck)
 
 
 if __name__ == "__main__":

@@ -20,11 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+from network_alone import Errors, add, arrivals, print_table  # (this folder's)
 
 import cameta_des.eta.graph as G
-from cameta_des.eta.evaluate import held_out
-
-FLEETS = (250, 500, 1000)
 
 
 def reserve(g: G.EtaGraph, scale: float,
@@ -57,27 +55,17 @@ def reserve(g: G.EtaGraph, scale: float,
 
 
 def main() -> None:
-    err: dict[tuple[str, int], list[npt.NDArray[np.float64]]] = {}
+    err: Errors = {}
     rng = np.random.default_rng(0)
-    for robots, g in held_out(20, list(FLEETS), 99):
-        goal = g.goal_edges()
-        assert g.eta_label is not None
-        y = g.eta_label[goal].astype(np.float64)
-        ok = np.isfinite(y) & (y > 0)
-        naive = g.eta_naive[goal].astype(np.float64)
+    for robots, g, goal, y, naive in arrivals():
         fifo = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
         preds = {"naive": naive, "first come, first served, 1.5 x the cells": naive + fifo[goal, 1]}
         for k in (1.0, 1.5, 2.0):
             preds[f"reservation order, {k:g} x the cells"] = reserve(g, k)[goal]
         preds["reservation order, 1.5 x, the robots shuffled"] = reserve(
             g, 1.5, rng.permutation(g.robots))[goal]
-        for name, p in preds.items():
-            err.setdefault((name, robots), []).append(np.abs(p[ok] - y[ok]) / y[ok])
-    print("| predictor | " + " | ".join(f"{r} robots" for r in FLEETS) + " | average |")
-    print("|---|" + "---|" * (len(FLEETS) + 1))
-    for name in dict.fromkeys(n for n, _ in err):
-        each = [100 * float(np.concatenate(err[(name, r)]).mean()) for r in FLEETS]
-        print(f"| {name} | " + " | ".join(f"{x:.2f}" for x in each) + f" | {np.mean(each):.2f} |")
+        add(err, robots, preds, y)
+    print_table(err)
 
 
 if __name__ == "__main__":
