@@ -163,10 +163,12 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         spent = float(st["train_s"])
         recent = list(st.get("recent", []))
         log(f"resuming after epoch {first}")
-    if average > 1 and len(recent) + max(0, epochs - first) < min(average, epochs):
+    left = max(0, epochs - first)
+    if average > 1 and len(recent) + left < min(average, epochs):
         raise UserError(f"{state_path}: --average {average} needs the weights of the last "
-                        f"{average} epochs; the saved state keeps {len(recent)} and "
-                        f"{max(0, epochs - first)} are left to train")
+                        f"{average} epochs; the saved state keeps {len(recent)} and {left} "
+                        f"are left to train (ask for --average {len(recent) + left} or fewer, "
+                        "or for more --epochs)")
     out.parent.mkdir(parents=True, exist_ok=True)
     for epoch in range(first, epochs):
         t0 = time.time()
