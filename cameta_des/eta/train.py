@@ -217,7 +217,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     averaged: dict[str, Any] | None = None
     if average > 1:
         n = min(average, len(recent))
-        model.load_state_dict(mean_weights(model, recent[-n:]))
+        model.load_state_dict(_mean_weights(model, recent[-n:]))
         val = evaluate_loss(model, val_set)
         averaged = {"epochs": [len(history) - n + 1, len(history)], "val_mape": val}
         log(f"the mean of epochs {len(history) - n + 1}-{len(history)}'s weights: "
@@ -230,7 +230,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     return card
 
 
-def mean_weights(model: EtaModel, weights: list[dict[str, torch.Tensor]]
+def _mean_weights(model: EtaModel, weights: list[dict[str, torch.Tensor]]
                  ) -> dict[str, torch.Tensor]:
     """The mean of several state dicts of ``model``'s architecture (``AveragedModel``'s
     running mean, fed each in turn)."""
@@ -332,4 +332,4 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
     return card
 
 
-__all__ = ["evaluate_loss", "load_model", "mean_weights", "save_model", "train"]
+__all__ = ["evaluate_loss", "load_model", "save_model", "train"]
