@@ -273,6 +273,11 @@ def train(
              "node if the node were a first-come-first-served queue of its free cells); "
              "network (the floor a network of such queues: the delays travel along the "
              "routes).")] = "none",
+    queue_messages: Annotated[bool, typer.Option(
+        help="Whether the queue features also travel in HEAT's messages (to the floor nodes "
+             "and robots); without, only the decoder reads them, and a robot whose queue "
+             "features a candidate route changes changes no other robot's prediction "
+             "(faster planning).")] = True,
     average: Annotated[int, typer.Option(
         min=1, help="Save the mean of the last N epochs' weights (stochastic weight "
                     "averaging; 1: the last epoch's).")] = 1,
@@ -295,7 +300,8 @@ def train(
 
         card = run_train(data, out, method, epochs, seed, resume, route_load=route_load,
                          arrival_weight=arrival_weight, warmup=warmup, hidden=hidden,
-                         queue=queue, average=average, progress=step, log=bar.console.print)
+                         queue=queue, queue_messages=queue_messages, average=average,
+                         progress=step, log=bar.console.print)
     val = card["val_mape"]
     mean = card["averaged"]
     saved = f" (the mean of epochs {mean['epochs'][0]}-{mean['epochs'][1]})" if mean else ""

@@ -345,14 +345,16 @@ def _counted(name: str, source: str) -> tuple[Callable[..., None], list[object]]
 def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.MonkeyPatch
                                           ) -> None:
     """Inference runs HEAT's hop in C (heat.c), every node or some nodes, as the planner asks;
-    it gives :meth:`EtaModel.heat`'s PyTorch operations, the queue features' width too; with
+    it gives :meth:`EtaModel.heat`'s PyTorch operations, the queue features' widths too (and
+    without them in the messages); with
     autograd (training's gradients) the PyTorch operations run."""
     from cameta_des.eta import model as model_module
 
     counted, calls = _counted("fused_hop", "heat.c")
-    for queue in ("none", "local", "network"):
+    for queue, messages in (("none", True), ("local", True), ("network", True),
+                            ("network", False)):
         torch.manual_seed(5)
-        model = EtaModel(method="dms", queue=queue).eval()
+        model = EtaModel(method="dms", queue=queue, queue_messages=messages).eval()
         t = to_tensors([sample], queue=queue)  # type: ignore[list-item]
         terms = model.node_terms(t)
         rows = torch.tensor([0, 3, 7, t.floors - 1, t.floors, t.floors + 5])
@@ -368,7 +370,7 @@ def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.Mon
             assert torch.allclose(fast, slow, atol=1e-5, rtol=1e-5)
             assert not torch.allclose(fast, torch.zeros_like(fast))
         assert model.heat(t, terms, rows).requires_grad  # with autograd: not in C
-    assert len(calls) == 6  # two calls for each of the three widths
+    assert len(calls) == 8  # two calls for each width
 
 
 def test_decoder_taken_up_half_way_continues_the_recurrence(sample: object) -> None:
@@ -771,6 +773,33 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
         train(tiny, state, "dms", epochs=1, resume=True, log=lambda s: None)
 
 
+def test_queue_features_kept_out_of_the_messages_reach_only_the_decoder(
+        sample: object, tiny: Path, tmp_path: Path) -> None:
+    """``queue_messages=False``: HEAT's messages read the edge attributes without the queue
+    features (the node outputs do not move with them; the predictions do), in training's
+    PyG layer and inference's hop alike; the setting loads back and a resumed run keeps it."""
+    torch.manual_seed(3)
+    model = _saved_and_loaded(EtaModel(queue="network", queue_messages=False), tmp_path / "n.pt")
+    assert not model.queue_messages and model.message_cols == EDGE_DIM
+    assert model.enc_eta[0].in_features == EDGE_DIM + 4  # the decoder's side reads them
+    t = to_tensors([sample], queue="network")  # type: ignore[list-item]
+    assert t.eta_attr[:, EDGE_DIM:].any()  # the sample queues somewhere
+    with torch.no_grad():
+        nodes, before = model.nodes(t), model(t, teacher=False)
+        model.train()
+        assert torch.allclose(model.nodes(t), nodes, atol=1e-4)  # PyG's layer: the same
+        assert torch.allclose(model(t, teacher=False), before, atol=1e-3)
+        model.eval()
+        t.eta_attr[:, EDGE_DIM:] += 0.5  # other queue features
+        assert torch.equal(model.nodes(t), nodes)
+        assert not torch.allclose(model(t, teacher=False), before, atol=1e-3)
+    assert EtaModel(queue="none", queue_messages=False).queue_messages  # nothing to keep out
+    state = tmp_path / "run.pt"  # a run resumed with the queue features in the messages
+    torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
+    with pytest.raises(UserError, match="resume it with --no-queue-messages"):
+        train(tiny, state, "dms", epochs=1, resume=True, queue="network", log=lambda s: None)
+
+
 def test_checkpoint_loading_rejects_a_pickled_module(tmp_path: Path) -> None:
     model = EtaModel()
     good = tmp_path / "good.pt"
@@ -846,15 +875,18 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     assert dense["naive"]["n"] == 120 and dense["naive"]["mape"] > sparse["naive"]["mape"]
 
 
-@pytest.mark.parametrize(("route_load", "queue"), [(True, "none"), (False, "none"),
-                                                   (False, "local"), (False, "network")])
-def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: bool,
-                                                                    queue: str) -> None:
+@pytest.mark.parametrize(("route_load", "queue", "messages", "n"), [
+    (True, "none", True, 150), (False, "none", True, 150), (False, "local", True, 150),
+    (False, "network", True, 150), (False, "network", False, 300)])
+def test_predictor_equals_full_passes_and_decodes_only_what_changes(
+        route_load: bool, queue: str, messages: bool, n: int) -> None:
     """The planner's predictor: four candidates for one robot in one batch, decoding only the
     robots a candidate can reach, give the same ETAs as a full pass per candidate; after a
     commit, the next robot's prediction starts from the committed fleet's and still agrees.
     A model without the robots' route load reaches fewer robots, and is as exact; so is one
-    that reads the queue features."""
+    that reads the queue features, and one whose messages do not carry them (it decodes
+    fewer edges than one whose messages do; 300 robots: a candidate there delays robots that
+    delay others, away from its route, and only the decoder sees it)."""
     from cameta_des.bench import standard_scenario
     from cameta_des.eta.graph import features, features_swapped, with_robot
     from cameta_des.eta.predict import EtaPredictor
@@ -862,12 +894,15 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
     from cameta_des.runner import prepare
     from cameta_des.scenario import scenario_from_dict
 
-    prep = prepare(scenario_from_dict(standard_scenario(150, 40, 2)))
+    prep = prepare(scenario_from_dict(standard_scenario(n, 40, 2)))
     torch.manual_seed(2)
-    model = EtaModel(route_load=route_load, queue=queue).eval()
-    with torch.no_grad():  # robot features that matter: a missed change shows
-        model.enc_robot[0].weight.mul_(50.0)
-        model.enc_eta[0].weight[:, 5:].mul_(50.0)  # and so do the queue's
+    def strong(model: EtaModel) -> EtaModel:
+        with torch.no_grad():  # robot features that matter: a missed change shows
+            model.enc_robot[0].weight.mul_(50.0)
+            model.enc_eta[0].weight[:, 5:].mul_(50.0)  # and so do the queue's
+        return model
+
+    model = strong(EtaModel(route_load=route_load, queue=queue, queue_messages=messages).eval())
     static = StaticLayer.of(prep.tiles)
     routes = list(prep.routes)
     prio = [-r.cost for r in routes]
@@ -881,60 +916,68 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(route_load: 
     def full(ids: list[int], fleet: dict[int, object], cand: object, p: float) -> np.ndarray:
         legs = [fleet[i] for i in ids]
         g = with_robot(build_graph(static, legs, [prio[i] for i in ids]), cand, p)  # type: ignore[arg-type]
-        g.fleet = 150
+        g.fleet = n
         with torch.no_grad():
             return model(to_tensors([g], queue=queue), teacher=False).numpy()[g.goal_edges()]
 
     predictor = EtaPredictor(model, static)
-    cands = detours(148)
-    base = build_graph(static, routes[:148], prio[:148])
-    first = with_robot(base, cands[0], prio[148])  # type: ignore[arg-type]
+    cands = detours(n - 2)
+    base = build_graph(static, routes[:n - 2], prio[:n - 2])
+    first = with_robot(base, cands[0], prio[n - 2])  # type: ignore[arg-type]
     common = len(base.eta_node)
     for cand in cands:  # a candidate's features, counted again only where it goes
-        g = with_robot(base, cand, prio[148])  # type: ignore[arg-type]
+        g = with_robot(base, cand, prio[n - 2])  # type: ignore[arg-type]
         slow = features(g, queue)
         for ref in (base, first):  # from the fleet without the robot, or with it elsewhere
             fast = features_swapped(features(ref, queue)[0], ref, g, common, queue=queue)
             assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
         # somebody queues: the queue features are put to the test
         assert queue == "none" or slow[0][:, EDGE_DIM:].any()
-    # robot 148 is dispatched, the others (149 still on its shortest route) in id order
-    others = [i for i in range(150) if i != 148]
+    # the last robot but one is dispatched, the others (the last still on its shortest
+    # route) in id order
+    others = [i for i in range(n) if i != n - 2]
     got = predictor.predict([routes[i] for i in others], [prio[i] for i in others], cands,
-                            prio[148], fleet=150, ids=others, robot_id=148)
-    assert got.arrival.shape == (4, 150) and not got.base_reused
-    assert got.decoded[0] == 150 and min(got.decoded[1:]) < 150  # some out of reach
+                            prio[n - 2], fleet=n, ids=others, robot_id=n - 2)
+    assert got.arrival.shape == (4, n) and not got.base_reused
+    assert got.decoded[0] == n and min(got.decoded[1:]) < n  # some out of reach
     assert got.decoded_edges[0] == sum(len(routes[i].nodes) for i in others) + len(cands[0].nodes)
     if not route_load:  # the same question to a model with it: more robots within reach
         torch.manual_seed(2)
         wide = EtaPredictor(EtaModel().eval(), static).predict(
-            [routes[i] for i in others], [prio[i] for i in others], cands, prio[148],
-            fleet=150, ids=others, robot_id=148)
+            [routes[i] for i in others], [prio[i] for i in others], cands, prio[n - 2],
+            fleet=n, ids=others, robot_id=n - 2)
         assert sum(got.decoded[1:]) < sum(wide.decoded[1:])
+    if not messages:  # the same question to a model whose messages carry the queue features
+        torch.manual_seed(2)
+        loud = EtaPredictor(strong(EtaModel(route_load=False, queue=queue).eval()),
+                            static).predict([routes[i] for i in others],
+                                            [prio[i] for i in others], cands, prio[n - 2],
+                                            fleet=n, ids=others, robot_id=n - 2)
+        assert sum(got.decoded_edges[1:]) < sum(loud.decoded_edges[1:])
     start = dict(enumerate(routes))
     for c, cand in enumerate(cands):
-        expected = full(others, start, cand, prio[148])
+        expected = full(others, start, cand, prio[n - 2])
         assert np.allclose(got.arrival[c], expected, atol=1e-3)
         assert got.naive[c, -1] == pytest.approx(cand.cost)  # type: ignore[attr-defined]
-    predictor.commit(2)  # robot 148 goes on its third candidate; robot 149 is next
-    fleet = {**{i: routes[i] for i in range(150)}, 148: cands[2]}
-    others = list(range(149))
-    nxt = detours(149)
+    predictor.commit(2)  # robot n - 2 goes on its third candidate; robot n - 1 is next
+    fleet = {**{i: routes[i] for i in range(n)}, n - 2: cands[2]}
+    others = list(range(n - 1))
+    nxt = detours(n - 1)
     again = predictor.predict([fleet[i] for i in others], [prio[i] for i in others], nxt,
-                              prio[149], fleet=150, ids=others, robot_id=149)
+                              prio[n - 1], fleet=n, ids=others, robot_id=n - 1)
     assert again.base_reused and again.decoded[0] == 0  # the committed fleet, rearranged
     for c, cand in enumerate(nxt):
-        expected = full(others, fleet, cand, prio[149])
+        expected = full(others, fleet, cand, prio[n - 1])
         assert np.allclose(again.arrival[c], expected, atol=1e-3)
-    predictor.commit(0)  # robot 149 on its first candidate; then robot 7 changes its route
+    predictor.commit(0)  # robot n - 1 on its first candidate; then robot 7 changes its route
     other = candidate_routes(prep.router, prep.tiles, routes[7].cells[0], routes[7].cells[-1], 2)
     assert other[1].nodes != routes[7].nodes
-    fleet = {**fleet, 149: nxt[0], 7: other[1]}
-    others = [i for i in range(150) if i != 148]
+    fleet = {**fleet, n - 1: nxt[0], 7: other[1]}
+    others = [i for i in range(n) if i != n - 2]
     changed = predictor.predict([fleet[i] for i in others], [prio[i] for i in others],
-                                [cands[2]], prio[148], fleet=150, ids=others, robot_id=148)
-    assert not changed.base_reused and changed.decoded[0] == 150  # not the committed fleet
-    assert np.allclose(changed.arrival[0], full(others, fleet, cands[2], prio[148]), atol=1e-3)
+                                [cands[2]], prio[n - 2], fleet=n, ids=others, robot_id=n - 2)
+    assert not changed.base_reused and changed.decoded[0] == n  # not the committed fleet
+    assert np.allclose(changed.arrival[0], full(others, fleet, cands[2], prio[n - 2]), atol=1e-3)
 
 
 def test_a_prediction_runs_pytorch_on_one_thread_and_its_recurrence_on_all(

@@ -70,7 +70,8 @@ class EtaModel(nn.Module):
     """Predicts when every robot leaves every node of its route (and so its arrival)."""
 
     def __init__(self, floor_dim: int = 10, hidden: int = 64, heads: int = 3,
-                 method: str = "dms", route_load: bool = True, queue: str = "none") -> None:
+                 method: str = "dms", route_load: bool = True, queue: str = "none",
+                 queue_messages: bool = True) -> None:
         super().__init__()
         if method not in ("dms", "ims"):
             raise ValueError(f"method must be 'dms' or 'ims', not {method!r}")
@@ -85,10 +86,18 @@ class EtaModel(nn.Module):
         # ``queue``: which queue features the eta edges carry (graph.QUEUE_KINDS)
         self.queue = queue_kind(queue)
         width = edge_dim(self.queue)
+        # ``queue_messages``: whether HEAT's messages carry the queue features too; without,
+        # only the edge updater reads them (into the decoder), so that a robot whose queue
+        # features change changes no other robot's prediction, and its own only from the
+        # changed edge on (see predict.py). ``message_cols``: the eta edge attributes HEAT
+        # reads (the first ones).
+        self.queue_messages = queue_messages or self.queue == "none"
+        self.message_cols = width if self.queue_messages else edge_dim("none")
         self.enc_robot = _mlp(len(self.robot_cols), hidden)
         self.enc_eta = _mlp(width, hidden)
         self.conv = HEATConv(hidden, hidden, num_node_types=2, num_edge_types=3,
-                             edge_type_emb_dim=8, edge_dim=width, edge_attr_emb_dim=16,
+                             edge_type_emb_dim=8, edge_dim=self.message_cols,
+                             edge_attr_emb_dim=16,
                              heads=heads, concat=True)
         _drop_template_files()
         wide = heads * hidden
@@ -100,7 +109,13 @@ class EtaModel(nn.Module):
 
     def config(self) -> dict[str, object]:
         return {"floor_dim": self.floor_dim, "hidden": self.hidden, "heads": self.heads,
-                "method": self.method, "route_load": self.route_load, "queue": self.queue}
+                "method": self.method, "route_load": self.route_load, "queue": self.queue,
+                "queue_messages": self.queue_messages}
+
+    def message_attr(self, t: Tensors) -> torch.Tensor:
+        """The eta edge attributes HEAT's messages read, (E, ``message_cols``)."""
+        attr = t.eta_attr
+        return attr if int(attr.shape[1]) == self.message_cols else attr[:, :self.message_cols]
 
     def embed(self, t: Tensors, edges: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -115,9 +130,9 @@ class EtaModel(nn.Module):
         indices, inference only), just those nodes; ``terms``: :meth:`node_terms` of ``t``,
         if the caller has them."""
         if self.training:  # PyG's layer (the reference; the same parameters as the fast path)
-            n_assoc = t.assoc_edges
-            zeros = t.eta_attr.new_zeros((n_assoc, int(t.eta_attr.shape[1])))
-            edge_attr = torch.cat([zeros, t.eta_attr, t.eta_attr])
+            n_assoc, attr = t.assoc_edges, self.message_attr(t)
+            zeros = attr.new_zeros((n_assoc, int(attr.shape[1])))
+            edge_attr = torch.cat([zeros, attr, attr])
             x = self.encode(t)
             return F.elu(self.conv(x, t.edge_index, t.node_type, t.edge_type, edge_attr))
         return F.elu(self.heat(t, terms if terms is not None else self.node_terms(t), rows))
@@ -221,7 +236,7 @@ class EtaModel(nn.Module):
         n_assoc = t.assoc_edges
         is_eta = order >= n_assoc
         eta = torch.where(is_eta, (order - n_assoc) % max(n_eta, 1), 0)
-        emb = F.leaky_relu(conv.edge_attr_emb(pick(t.eta_attr, 0, eta)), slope)
+        emb = F.leaky_relu(conv.edge_attr_emb(pick(self.message_attr(t), 0, eta)), slope)
         emb = emb * is_eta[:, None].to(emb.dtype)
         logit = F.leaky_relu(pick(terms.att_dst, 0, dst) + pick(terms.att_src, 0, src)
                              + pick(a_type, 0, kind) + emb @ wa[:, 2 * hid + n_type:].T, slope)
@@ -263,7 +278,8 @@ class EtaModel(nn.Module):
 
         (att_dst, att_src, msg, xp, attr, w_emb_t, b_emb, wa_emb, a_type, w_lin_emb_t,
          b_lin) = (x.detach().float().contiguous() for x in (  # (alive while C reads them)
-             terms.att_dst, terms.att_src, terms.msg, terms.xp, t.eta_attr, emb.weight.T,
+             terms.att_dst, terms.att_src, terms.msg, terms.xp, self.message_attr(t),
+             emb.weight.T,
              bias(emb, int(emb.weight.shape[0])), wa[:, 2 * hid + n_type:], a_type,
              wl[:, hid:].T, bias(conv.lin, hid)))
         out = xp.new_empty((m, heads * hid))

@@ -268,7 +268,8 @@ class EtaPredictor:
         t = to_tensors(graphs, feats)
         views = [_View.of(t, g, graphs) for g in range(k)]
         first_edge = np.cumsum([0] + [len(g.eta_robot) for g in graphs])
-        found = [changes(ref.view, v, common, self.model.robot_cols) for v in views]
+        found = [changes(ref.view, v, common, self.model.robot_cols, self.model.message_cols)
+                 for v in views]
         robots_at = k * n_floor  # where the batch's robot nodes begin
         rn = ref.nodes  # the reference's, for every graph; then, computed again, what changed
         terms = NodeTerms.cat([rn.terms_floor] * k + [rn.terms_robot] * k)
@@ -508,19 +509,26 @@ def _rows_differ(a: npt.NDArray[np.float32], b: npt.NDArray[np.float32]
 
 
 def changes(ref: _View, cand: _View, common: int,
-            robot_cols: Sequence[int] | None = None) -> Changes:
+            robot_cols: Sequence[int] | None = None,
+            message_cols: int | None = None) -> Changes:
     """Against ``ref`` (the same robots on their first ``common`` eta edges, without the
     dispatched one or with it on another route): a robot's HEAT output changes with its
     features or its edges (their reverse messages), a floor node's with the messages into it
     (from a robot whose features changed, along a changed edge, or from the dispatched robot,
     on either route); a robot's prediction changes if its output does (from its first step),
-    or from the first floor node on its route whose output does. ``robot_cols``: the robot
-    features the model reads (default all)."""
+    or from the first floor node on its route whose output does, or from its first edge
+    whose attributes change. ``robot_cols``: the robot features the model reads (default
+    all); ``message_cols``: how many of the edge attributes (the first) HEAT's messages read
+    (default all: the others only the decoder reads, at their edge)."""
     n = len(cand.x_robot) - 1
     x_changed = np.ones(n + 1, dtype=bool)  # the dispatched robot (last) changed
     cols = slice(None) if robot_cols is None else list(robot_cols)
     x_changed[:n] = (ref.x_robot[:n, cols] != cand.x_robot[:n, cols]).any(1)
-    attr_changed = _rows_differ(ref.eta_attr[:common], cand.eta_attr[:common])
+    width = ref.eta_attr.shape[1]
+    read = width if message_cols is None else message_cols
+    attr_changed = _rows_differ(ref.eta_attr[:common, :read], cand.eta_attr[:common, :read])
+    decoded_only = (_rows_differ(ref.eta_attr[:common, read:], cand.eta_attr[:common, read:])
+                    if read < width else None)
     floors = np.zeros(cand.floors, dtype=bool)
     for v in (ref, cand):
         changed = x_changed[v.eta_robot]  # a changed robot sends changed messages
@@ -533,6 +541,8 @@ def changes(ref: _View, cand: _View, common: int,
     never = np.iinfo(np.int64).max
     begin = np.where(own, 0, never)
     hit = np.flatnonzero(floors[node])  # they cross a floor node with changed messages
+    if decoded_only is not None:  # or have an edge whose attributes only the decoder reads
+        hit = np.flatnonzero(floors[node] | decoded_only)
     np.minimum.at(begin, rob[hit], cand.eta_step[hit])
     decode = np.flatnonzero(begin < never)
     return Changes(np.flatnonzero(x_changed), floors, np.flatnonzero(own), decode,

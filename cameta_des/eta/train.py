@@ -68,7 +68,8 @@ def load_model(path: Path) -> EtaModel:
         raise UserError(f"{path}: not a checkpoint of this version's ETA model ({exc})") from None
     model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
                      heads=int(cfg["heads"]), method=str(cfg["method"]),
-                     route_load=bool(cfg.get("route_load", True)), queue=queue)
+                     route_load=bool(cfg.get("route_load", True)), queue=queue,
+                     queue_messages=bool(cfg.get("queue_messages", True)))
     try:
         model.load_state_dict(blob["state_dict"])
     except RuntimeError as exc:  # shapes of another version of the model's inputs
@@ -113,7 +114,7 @@ def naive_loss(data: list[Tensors]) -> float:
 def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: int = 0,
           resume: bool = False, limit: int | None = None, warmup: int = 3,
           route_load: bool = True, arrival_weight: float = 0.0, hidden: int = 64,
-          queue: str = "none", average: int = 1,
+          queue: str = "none", queue_messages: bool = True, average: int = 1,
           progress: Callable[[str, int, int], None] | None = None,
           log: Callable[[str], None] = print) -> dict[str, Any]:
     """Train (or go on training, ``resume``) a model on the dataset in ``data``.
@@ -123,7 +124,9 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     weight, on top of the MAPE of every leave time. ``hidden``: the width of every layer
     (the shipped models: 64; the planner's time grows with it). ``queue``: the queue features
     the eta edges carry (``none``, ``local``: :func:`~cameta_des.eta.graph.eta_queue`,
-    ``network``: :func:`~cameta_des.eta.graph.eta_network`). ``average``: the checkpoint is
+    ``network``: :func:`~cameta_des.eta.graph.eta_network`); ``queue_messages``: whether
+    HEAT's messages carry them too (else only the edge updater, into the decoder, reads
+    them). ``average``: the checkpoint is
     the mean of the last ``average`` epochs' weights (the module's note)."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
@@ -131,7 +134,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     val_set = _load_split(data, "val", limit, queue)
     if not train_set:
         raise UserError(f"{data}: the dataset has no training samples")
-    model = EtaModel(method=method, route_load=route_load, hidden=hidden, queue=queue)
+    model = EtaModel(method=method, route_load=route_load, hidden=hidden, queue=queue,
+                     queue_messages=queue_messages)
     opt = torch.optim.Adam(model.parameters(), lr=LR)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=STEP_EPOCHS, gamma=GAMMA)
     state_path = out.with_name(out.name + ".state")
@@ -151,6 +155,10 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         saved_queue = queue_kind(st["config"].get("queue"))
         if saved_queue != queue:
             flag = f"--queue {saved_queue}"
+            raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
+        saved = bool(st["config"].get("queue_messages", True)) or saved_queue == "none"
+        if saved != model.queue_messages:
+            flag = "--queue-messages" if saved else "--no-queue-messages"
             raise UserError(f"{state_path}: a run with {flag}; resume it with {flag}")
         if int(st["config"]["hidden"]) != hidden:
             raise UserError(f"{state_path}: a run with --hidden {st['config']['hidden']}; "
