@@ -5,7 +5,9 @@ The candidates differ in one robot's route, and a robot's effect on the model is
 HEAT hop, then a recurrence per robot): between two candidates only some robots' predictions
 change. Those are the robots whose features change (the load of a node either route crosses,
 so the mean load along their route), the robots with a changed edge, and the robots that
-cross a floor node whose incoming messages change. So the first candidate is predicted in
+cross a floor node whose incoming messages change; of a model whose messages do not carry
+the queue features (``queue_messages``), a robot whose queue features alone change is
+decoded from its first changed edge, and reaches no one else. So the first candidate is predicted in
 full, and the others, in one batch, recompute just the features at the nodes the two routes
 cross, HEAT's terms of each node alone for the robots whose own features changed, the HEAT
 hop (and the edge updater's product of its output) at the nodes whose inputs changed and
