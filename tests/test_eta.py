@@ -195,14 +195,21 @@ def test_network_features_by_hand() -> None:
 
 def test_the_network_in_c_is_the_python_one(sample: object,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    """network.c takes the same events in the same order as queueing.py: the same times."""
+    """network.c takes the same events in the same order as queueing.py: the same times; the
+    planner's batch of networks (several graphs, on threads) gives each graph's own."""
     import cameta_des.eta.graph as G
 
-    if G.network_in_c is None:
+    if G.networks_in_c is None:
         pytest.fail("network.c is not built: run `pip install -e .` again")
     fast = G.eta_network(sample)  # type: ignore[arg-type]
     assert (fast > 0).mean() > 0.05  # the sample queues: the two are put to the test
-    monkeypatch.setattr(G, "network_in_c", None)
+    half = G.first_robots(sample, sample.robots // 2)  # type: ignore[attr-defined]
+    one = G.eta_network(half)
+    assert not np.array_equal(one, fast[:len(one)])  # (the other half's queues move it)
+    for threads in (1, 2, 5):
+        batch = G.eta_networks([sample, half, sample], threads=threads)  # type: ignore[list-item]
+        assert all(np.array_equal(a, b) for a, b in zip(batch, (fast, one, fast), strict=True))
+    monkeypatch.setattr(G, "networks_in_c", None)
     assert np.array_equal(G.eta_network(sample), fast)  # type: ignore[arg-type]
 
 

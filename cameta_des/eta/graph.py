@@ -35,9 +35,9 @@ try:  # the edges into some nodes found in C (setup.py builds heat.c; PyTorch op
 except ImportError:
     fused_into = None  # type: ignore[assignment]
 try:  # the network of queues in C (setup.py builds network.c; queueing.py's without)
-    from .network import leave as network_in_c
+    from .network import leave_many as networks_in_c
 except ImportError:
-    network_in_c = None  # type: ignore[assignment]
+    networks_in_c = None  # type: ignore[assignment]
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1
@@ -540,10 +540,17 @@ def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np
     with the free cells (1.5: 0.51 / 3.87 / 13.28 %; naive: 0.61 / 4.61 / 16.68 %; the 20
     held-out maps of ``cameta-des eval``). It reads the whole fleet: a candidate route
     changes it wherever the delays it causes reach (the planner's predictor computes it
-    again for every candidate and decodes the robots whose features changed)."""
-    n = len(graph.eta_node)
-    out = np.zeros((n, len(NETWORK_SERVERS) + 1))
-    if n:
+    again for every candidate, :func:`eta_networks`, and decodes the robots whose features
+    changed)."""
+    return eta_networks([graph], tile_cells)[0]
+
+
+def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threads: int = 1
+                 ) -> list[npt.NDArray[np.float32]]:
+    """:func:`eta_network` of each graph, its networks (three a graph) simulated on up to
+    ``threads`` threads at once (in C, without Python's lock, where network.c is built)."""
+    jobs, naive = [], []
+    for graph in graphs:
         rob = graph.eta_robot
         if np.any(rob[1:] < rob[:-1]):
             raise ValueError("eta_network: the eta edges must come robot by robot (as built)")
@@ -555,32 +562,42 @@ def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np
                               - graph.eta_dur[has].astype(np.float64))
         stays = (np.ascontiguousarray(graph.eta_node, dtype=np.int64), starts,
                  graph.eta_dur.astype(np.float64), np.ascontiguousarray(first, dtype=np.int64))
-        naive = graph.eta_naive.astype(np.float64)
         cells = _cells(graph, tile_cells)
-        for j, k in enumerate(NETWORK_SERVERS):
-            servers = np.maximum(1, np.floor(cells * k)).astype(np.int64)
-            leave, wait = _network(*stays, servers)
-            out[:, j] = np.maximum(0.0, leave - naive)
+        jobs += [(*stays, np.maximum(1, np.floor(cells * k)).astype(np.int64))
+                 for k in NETWORK_SERVERS]
+        naive.append(graph.eta_naive.astype(np.float64))
+    runs = iter(_networks(jobs, threads))
+    outs = []
+    for times in naive:
+        out = np.zeros((len(times), len(NETWORK_SERVERS) + 1))
+        for j in range(len(NETWORK_SERVERS)):
+            leave, wait = next(runs)
+            out[:, j] = np.maximum(0.0, leave - times)
             if j == NETWORK_WAIT:
                 out[:, -1] = wait
-    return (np.log1p(out) / 5.0).astype(np.float32)
+        outs.append((np.log1p(out) / 5.0).astype(np.float32))
+    return outs
 
 
-def _network(node: npt.NDArray[np.int64], starts: npt.NDArray[np.float64],
-             dur: npt.NDArray[np.float64], first: npt.NDArray[np.int64],
-             servers: npt.NDArray[np.int64]
-             ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """:func:`~cameta_des.eta.queueing.network_leave` of these stays (contiguous arrays): in
-    C where network.c is built (the same events in the same order: tested equal)."""
-    if network_in_c is not None:
-        n = len(dur)
-        out, wait = np.empty(n), np.empty(n)
-        network_in_c(n, len(starts), len(servers),
-                     *(x.ctypes.data for x in (node, starts, dur, first, servers, out, wait)))
-        return out, wait
-    leave, waits = network_leave(node.tolist(), starts.tolist(), dur.tolist(),  # type: ignore[unreachable]
-                                 first.tolist(), servers.tolist())
-    return np.asarray(leave), np.asarray(waits)
+_Network = tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64],
+                 npt.NDArray[np.int64], npt.NDArray[np.int64]]
+
+
+def _networks(jobs: Sequence[_Network], threads: int
+              ) -> list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
+    """:func:`~cameta_des.eta.queueing.network_leave` of each job's stays (contiguous arrays:
+    node, start, dur, first, servers): in C where network.c is built, on up to ``threads``
+    threads (the same events in the same order: tested equal)."""
+    if networks_in_c is None:
+        slow = [network_leave(*(a.tolist() for a in job)) for job in jobs]  # type: ignore[unreachable]
+        return [(np.asarray(leave), np.asarray(wait)) for leave, wait in slow]
+    outs = [(np.empty(len(job[2])), np.empty(len(job[2]))) for job in jobs]
+    spec = np.array([[len(dur), len(starts), len(servers),
+                      *(x.ctypes.data for x in (node, starts, dur, first, servers, *out))]
+                     for (node, starts, dur, first, servers), out in zip(jobs, outs, strict=True)],
+                    dtype=np.int64).reshape(len(jobs), 10)
+    networks_in_c(len(jobs), threads, spec.ctypes.data)
+    return outs
 
 
 # which queue features the eta edges carry: none, the waits at each node alone
@@ -677,7 +694,7 @@ def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
 
 def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
                      common: int, tile_cells: int = TILE_CELLS, queue: str = "none",
-                     route_load: bool = True
+                     route_load: bool = True, network: npt.NDArray[np.float32] | None = None
                      ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """:func:`features` of ``graph`` from those of ``ref`` (its edge attributes
     ``ref_attr``): the two have the same first ``common`` eta edges (the same robots on the
@@ -689,7 +706,8 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     stays that came are counted against every stay at their nodes: no sort of all the
     stays at the nodes involved. The queue features at each node (``queue`` "local") are
     computed again at those nodes, from every stay there; the network's ("network"), which
-    read the whole fleet, for every edge. Equal to :func:`features` (tested); without ``route_load``
+    read the whole fleet, for every edge (``network``: :func:`eta_network` of ``graph``, if
+    the caller has it). Equal to :func:`features` (tested); without ``route_load``
     the robots' route load is left 0 (:func:`robot_features`: a sum over every edge, for a
     model that does not read it)."""
     n = len(graph.eta_node)
@@ -729,7 +747,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
         there = np.concatenate([sub, came_idx])
         attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
     elif queue == "network":
-        attr[:, EDGE_DIM:] = eta_network(graph, tile_cells)
+        attr[:, EDGE_DIM:] = eta_network(graph, tile_cells) if network is None else network
     return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
 
@@ -818,6 +836,7 @@ __all__ = [
     "eta_counterflow",
     "eta_load",
     "eta_network",
+    "eta_networks",
     "eta_queue",
     "features",
     "features_swapped",

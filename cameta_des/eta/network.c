@@ -10,12 +10,19 @@
  * ends asks for the robot's next node (in at once if one of its servers[v] servers is free,
  * else queued there), and frees its own node's server: the first stay queued there goes in.
  * Events (a stay ends) are taken by time, ties in the order they were made. Writes each
- * stay's leave time and its wait to enter. The buffers are raw addresses of contiguous
- * arrays: node, first and servers int64, start and dur float64, leave and wait float64. */
+ * stay's leave time and its wait to enter. A network is a row of ten int64 (``leave_many``'s
+ * spec): its stays, robots and floor nodes, then the raw addresses of contiguous arrays:
+ * node, start, dur, first, servers, leave and wait (node, first and servers int64, the
+ * others float64). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
+
+#if defined(__unix__) || defined(__APPLE__)
+#include <pthread.h>
+#define HAVE_THREADS 1
+#endif
 
 typedef struct {
     double t;
@@ -57,22 +64,20 @@ static inline Event pop(Event *heap, int64_t *n) {
     return top;
 }
 
-static PyObject *leave(PyObject *self, PyObject *args) {
-    Py_ssize_t n, robots, floors;
-    unsigned long long a[7];
-    if (!PyArg_ParseTuple(args, "nnnKKKKKKK", &n, &robots, &floors, &a[0], &a[1], &a[2], &a[3],
-                          &a[4], &a[5], &a[6]))
-        return NULL;
-    if (n >= INT32_MAX / 4) {
-        PyErr_SetString(PyExc_ValueError, "too many stays for the network of queues");
-        return NULL;
-    }
-#define AT(i, type) ((type)(uintptr_t)a[i])
-    const int64_t *node = AT(0, const int64_t *), *first = AT(3, const int64_t *);
-    const double *start = AT(1, const double *), *dur = AT(2, const double *);
-    const int64_t *servers = AT(4, const int64_t *);
-    double *out = AT(5, double *), *wait = AT(6, double *);
-#undef AT
+/* One network: its stays, robots and floor nodes, and its buffers. */
+typedef struct {
+    int64_t n, robots, floors;
+    const int64_t *node, *first, *servers;
+    const double *start, *dur;
+    double *out, *wait;
+} Net;
+
+/* Simulates one network (no Python: called without the lock); 0, or -1 out of memory. */
+static int simulate(const Net *N) {
+    const int64_t n = N->n, robots = N->robots, floors = N->floors;
+    const int64_t *node = N->node, *first = N->first, *servers = N->servers;
+    const double *start = N->start, *dur = N->dur;
+    double *out = N->out, *wait = N->wait;
     size_t ns = (size_t)(n > 0 ? n : 1), nf = (size_t)(floors > 0 ? floors : 1);
     Event *heap = PyMem_RawMalloc(sizeof(Event) * ns);
     int64_t *free_ = PyMem_RawMalloc(sizeof(int64_t) * nf);
@@ -81,76 +86,144 @@ static PyObject *leave(PyObject *self, PyObject *args) {
     int64_t *next = PyMem_RawMalloc(sizeof(int64_t) * ns);
     int64_t *last = PyMem_RawMalloc(sizeof(int64_t) * ns); /* its robot's last stay */
     double *asked = PyMem_RawMalloc(sizeof(double) * ns);
-    if (!heap || !free_ || !head || !tail || !next || !last || !asked) {
-        PyMem_RawFree(heap), PyMem_RawFree(free_), PyMem_RawFree(head), PyMem_RawFree(tail);
-        PyMem_RawFree(next), PyMem_RawFree(last), PyMem_RawFree(asked);
-        return PyErr_NoMemory();
-    }
-    Py_BEGIN_ALLOW_THREADS
-    int64_t size = 0, made = 0;
-    for (Py_ssize_t v = 0; v < floors; v++) {
-        free_[v] = servers[v];
-        head[v] = tail[v] = -1;
-    }
-    for (Py_ssize_t e = 0; e < n; e++)
-        out[e] = wait[e] = 0.0;
-    /* the first stays, in robot order (a heap built of them in that order pops as Python's
-     * heapify of the same list does: by time, then order made) */
-    for (Py_ssize_t r = 0; r < robots; r++) {
-        int64_t lo = first[r], hi = first[r + 1];
-        if (lo == hi)
-            continue;
-        for (int64_t e = lo; e < hi; e++)
-            last[e] = hi - 1;
-        free_[node[lo]]--;
-        Event ev = {start[r] + dur[lo], (int32_t)made++, (int32_t)lo};
-        push(heap, &size, ev);
-    }
-    while (size > 0) {
-        Event ev = pop(heap, &size);
-        const double t = ev.t;
-        const int64_t e = ev.stay;
-        out[e] = t;
-        if (e < last[e]) { /* it asks for its next node */
-            const int64_t f = e + 1, v = node[f];
-            if (free_[v] > 0) {
-                free_[v]--;
+    int ok = heap && free_ && head && tail && next && last && asked;
+    if (ok) {
+        int64_t size = 0, made = 0;
+        for (int64_t v = 0; v < floors; v++) {
+            free_[v] = servers[v];
+            head[v] = tail[v] = -1;
+        }
+        for (int64_t e = 0; e < n; e++)
+            out[e] = wait[e] = 0.0;
+        /* the first stays, in robot order (a heap built of them in that order pops as
+         * Python's heapify of the same list does: by time, then order made) */
+        for (int64_t r = 0; r < robots; r++) {
+            int64_t lo = first[r], hi = first[r + 1];
+            if (lo == hi)
+                continue;
+            for (int64_t e = lo; e < hi; e++)
+                last[e] = hi - 1;
+            free_[node[lo]]--;
+            Event ev = {start[r] + dur[lo], (int32_t)made++, (int32_t)lo};
+            push(heap, &size, ev);
+        }
+        while (size > 0) {
+            Event ev = pop(heap, &size);
+            const double t = ev.t;
+            const int64_t e = ev.stay;
+            out[e] = t;
+            if (e < last[e]) { /* it asks for its next node */
+                const int64_t f = e + 1, v = node[f];
+                if (free_[v] > 0) {
+                    free_[v]--;
+                    Event in = {t + dur[f], (int32_t)made++, (int32_t)f};
+                    push(heap, &size, in);
+                } else {
+                    asked[f] = t;
+                    next[f] = -1;
+                    if (tail[v] < 0)
+                        head[v] = f;
+                    else
+                        next[tail[v]] = f;
+                    tail[v] = f;
+                }
+            }
+            const int64_t u = node[e]; /* and frees its server here */
+            if (head[u] >= 0) {
+                const int64_t f = head[u];
+                head[u] = next[f];
+                if (head[u] < 0)
+                    tail[u] = -1;
+                wait[f] = t - asked[f];
                 Event in = {t + dur[f], (int32_t)made++, (int32_t)f};
                 push(heap, &size, in);
             } else {
-                asked[f] = t;
-                next[f] = -1;
-                if (tail[v] < 0)
-                    head[v] = f;
-                else
-                    next[tail[v]] = f;
-                tail[v] = f;
+                free_[u]++;
             }
         }
-        const int64_t u = node[e]; /* and frees its server here */
-        if (head[u] >= 0) {
-            const int64_t f = head[u];
-            head[u] = next[f];
-            if (head[u] < 0)
-                tail[u] = -1;
-            wait[f] = t - asked[f];
-            Event in = {t + dur[f], (int32_t)made++, (int32_t)f};
-            push(heap, &size, in);
-        } else {
-            free_[u]++;
-        }
     }
-    Py_END_ALLOW_THREADS
     PyMem_RawFree(heap), PyMem_RawFree(free_), PyMem_RawFree(head), PyMem_RawFree(tail);
     PyMem_RawFree(next), PyMem_RawFree(last), PyMem_RawFree(asked);
+    return ok ? 0 : -1;
+}
+
+#define AT(x, type) ((type)(uintptr_t)(x))
+
+/* ``leave_many``: the networks are taken by ``threads`` threads, each the next one not yet
+ * taken (the planner's predictor simulates one to three a candidate route, every candidate
+ * at once). */
+typedef struct {
+    const Net *nets;
+    int64_t m;
+    int64_t taken; /* (atomic) */
+    int failed;    /* (atomic) */
+} Pool;
+
+static void *work(void *arg) {
+    Pool *P = arg;
+    for (;;) {
+        int64_t i = __atomic_fetch_add(&P->taken, 1, __ATOMIC_RELAXED);
+        if (i >= P->m)
+            break;
+        if (simulate(&P->nets[i]) < 0)
+            __atomic_store_n(&P->failed, 1, __ATOMIC_RELAXED);
+    }
+    return NULL;
+}
+
+#define MAX_THREADS 64
+
+static PyObject *leave_many(PyObject *self, PyObject *args) {
+    Py_ssize_t m, threads;
+    unsigned long long at;
+    if (!PyArg_ParseTuple(args, "nnK", &m, &threads, &at))
+        return NULL;
+    const int64_t *spec = AT(at, const int64_t *); /* m rows of ten (see the top) */
+    Net *nets = PyMem_RawMalloc(sizeof(Net) * (size_t)(m > 0 ? m : 1));
+    if (!nets)
+        return PyErr_NoMemory();
+    for (Py_ssize_t i = 0; i < m; i++) {
+        const int64_t *r = spec + 10 * i;
+        if (r[0] >= INT32_MAX / 4) {
+            PyMem_RawFree(nets);
+            PyErr_SetString(PyExc_ValueError, "too many stays for the network of queues");
+            return NULL;
+        }
+        nets[i] = (Net){r[0], r[1], r[2], AT(r[3], const int64_t *), AT(r[6], const int64_t *),
+                        AT(r[7], const int64_t *), AT(r[4], const double *),
+                        AT(r[5], const double *), AT(r[8], double *), AT(r[9], double *)};
+    }
+    Pool P = {nets, m, 0, 0};
+    threads = threads < 1 ? 1 : threads > MAX_THREADS ? MAX_THREADS : threads;
+    if (threads > m)
+        threads = m > 0 ? m : 1;
+    Py_BEGIN_ALLOW_THREADS
+#ifdef HAVE_THREADS
+    pthread_t ids[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
+    for (Py_ssize_t t = 1; t < threads; t++)
+        started[t] = pthread_create(&ids[t], NULL, work, &P) == 0;
+    work(&P); /* (a thread that did not start leaves its networks to the others) */
+    for (Py_ssize_t t = 1; t < threads; t++)
+        if (started[t])
+            pthread_join(ids[t], NULL);
+#else
+    work(&P);
+#endif
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(nets);
+    if (P.failed)
+        return PyErr_NoMemory();
     Py_RETURN_NONE;
 }
 
+#undef AT
+
 static PyMethodDef methods[] = {
-    {"leave", leave, METH_VARARGS,
-     "leave(n, robots, floors, node, start, dur, first, servers, out, wait): the network of "
-     "queues' leave time and wait of every stay (addresses of contiguous buffers; see "
-     "network.c)."},
+    {"leave_many", leave_many, METH_VARARGS,
+     "leave_many(m, threads, spec): the network of queues' leave time and wait of every stay "
+     "of m networks, on up to ``threads`` threads at once; spec: the address of an (m, 10) "
+     "int64 array, a row a network (see network.c)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "network",

@@ -1,6 +1,7 @@
 """The floor as a network of queues (C: network.c)."""
 
-def leave(n: int, robots: int, floors: int, node: int, start: int, dur: int, first: int,
-          servers: int, out: int, wait: int) -> None:
-    """Every stay's leave time and wait, written to ``out`` and ``wait`` (addresses of
-    contiguous buffers; see network.c)."""
+def leave_many(m: int, threads: int, spec: int) -> None:
+    """Every stay's leave time and wait of ``m`` networks, on up to ``threads`` threads;
+    ``spec``: the address of an (m, 10) int64 array, a network a row: its stays, robots and
+    floor nodes, then the addresses of its node, start, dur, first, servers, leave and wait
+    buffers (see network.c)."""

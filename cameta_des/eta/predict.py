@@ -45,6 +45,7 @@ from .graph import (
     StaticLayer,
     Tensors,
     build_graph,
+    eta_networks,
     features_swapped,
     first_robots,
     to_tensors,
@@ -213,9 +214,14 @@ class EtaPredictor:
             graphs = [ref.graph, *(with_robot(graph, c, p, self.inv_speed, start)
                                    for c, p in zip(candidates[1:], prio[1:], strict=True))]
             common = len(graph.eta_robot)
+            # the network of queues simulates the whole fleet for each candidate: all of them
+            # at once, on the recurrence's threads
+            nets = (eta_networks(graphs[1:], threads=threads) if self.model.queue == "network"
+                    else [None] * (k - 1))
             feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
-                                      queue=self.model.queue, route_load=self.model.route_load)
-                     for g in graphs[1:]]
+                                      queue=self.model.queue, route_load=self.model.route_load,
+                                      network=net)
+                     for g, net in zip(graphs[1:], nets, strict=True)]
             states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common, threads)]
             self._pending = [(s, fleet_now.dispatched(c, p))
                              for (s, _), c, p in zip(states, candidates, prio, strict=True)]
