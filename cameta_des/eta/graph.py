@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -549,7 +549,8 @@ def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threa
                  ) -> list[npt.NDArray[np.float32]]:
     """:func:`eta_network` of each graph, its networks (three a graph) simulated on up to
     ``threads`` threads at once (in C, without Python's lock, where network.c is built)."""
-    jobs, naive = [], []
+    jobs: list[_Network] = []
+    outs = []
     for graph in graphs:
         rob = graph.eta_robot
         if np.any(rob[1:] < rob[:-1]):
@@ -562,42 +563,56 @@ def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threa
                               - graph.eta_dur[has].astype(np.float64))
         stays = (np.ascontiguousarray(graph.eta_node, dtype=np.int64), starts,
                  graph.eta_dur.astype(np.float64), np.ascontiguousarray(first, dtype=np.int64))
+        naive = graph.eta_naive.astype(np.float64)
         cells = _cells(graph, tile_cells)
-        jobs += [(*stays, np.maximum(1, np.floor(cells * k)).astype(np.int64))
-                 for k in NETWORK_SERVERS]
-        naive.append(graph.eta_naive.astype(np.float64))
-    runs = iter(_networks(jobs, threads))
-    outs = []
-    for times in naive:
-        out = np.zeros((len(times), len(NETWORK_SERVERS) + 1))
-        for j in range(len(NETWORK_SERVERS)):
-            leave, wait = next(runs)
-            out[:, j] = np.maximum(0.0, leave - times)
-            if j == NETWORK_WAIT:
-                out[:, -1] = wait
-        outs.append((np.log1p(out) / 5.0).astype(np.float32))
+        out = np.zeros((len(naive), len(NETWORK_SERVERS) + 1), dtype=np.float32)
+        jobs += [_Network(*stays, np.maximum(1, np.floor(cells * k)).astype(np.int64), naive,
+                          out, j, len(NETWORK_SERVERS) if j == NETWORK_WAIT else -1)
+                 for j, k in enumerate(NETWORK_SERVERS)]
+        outs.append(out)
+    _networks(jobs, threads)
     return outs
 
 
-_Network = tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64],
-                 npt.NDArray[np.int64], npt.NDArray[np.int64]]
+class _Network(NamedTuple):
+    """One network of queues to simulate (contiguous arrays: node, start, dur, first,
+    servers and each stay's naive leave time), and where its features go: column ``col``
+    of ``out`` (the delay) and ``wait_col`` (the wait; -1: none)."""
+
+    node: npt.NDArray[np.int64]
+    start: npt.NDArray[np.float64]
+    dur: npt.NDArray[np.float64]
+    first: npt.NDArray[np.int64]
+    servers: npt.NDArray[np.int64]
+    naive: npt.NDArray[np.float64]
+    out: npt.NDArray[np.float32]
+    col: int
+    wait_col: int
 
 
-def _networks(jobs: Sequence[_Network], threads: int
-              ) -> list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
-    """:func:`~cameta_des.eta.queueing.network_leave` of each job's stays (contiguous arrays:
-    node, start, dur, first, servers): in C where network.c is built, on up to ``threads``
+def _networks(jobs: Sequence[_Network], threads: int) -> None:
+    """Simulates the networks :func:`~cameta_des.eta.queueing.network_leave` and writes their
+    features, log(1 + seconds) / 5: in C where network.c is built, on up to ``threads``
     threads (the same events in the same order: tested equal)."""
     if networks_in_c is None:
-        slow = [network_leave(*(a.tolist() for a in job)) for job in jobs]  # type: ignore[unreachable]
-        return [(np.asarray(leave), np.asarray(wait)) for leave, wait in slow]
-    outs = [(np.empty(len(job[2])), np.empty(len(job[2]))) for job in jobs]
-    spec = np.array([[len(dur), len(starts), len(servers),
-                      *(x.ctypes.data for x in (node, starts, dur, first, servers, *out))]
-                     for (node, starts, dur, first, servers), out in zip(jobs, outs, strict=True)],
-                    dtype=np.int64).reshape(len(jobs), 10)
+        for job in jobs:  # type: ignore[unreachable]
+            leave, wait = network_leave(job.node.tolist(), job.start.tolist(), job.dur.tolist(),
+                                        job.first.tolist(), job.servers.tolist())
+            job.out[:, job.col] = _scaled(np.maximum(0.0, np.asarray(leave) - job.naive))
+            if job.wait_col >= 0:
+                job.out[:, job.wait_col] = _scaled(np.asarray(wait))
+        return
+    spec = np.array([[len(j.dur), len(j.start), len(j.servers),
+                      *(x.ctypes.data for x in (j.node, j.start, j.dur, j.first, j.servers,
+                                                j.naive, j.out)),
+                      j.out.shape[1], j.col, j.wait_col] for j in jobs],
+                    dtype=np.int64).reshape(len(jobs), 13)
     networks_in_c(len(jobs), threads, spec.ctypes.data)
-    return outs
+
+
+def _scaled(seconds: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
+    """log(1 + seconds) / 5, as network.c computes it."""
+    return (np.log1p(seconds) / 5.0).astype(np.float32)
 
 
 # which queue features the eta edges carry: none, the waits at each node alone

@@ -10,13 +10,16 @@
  * ends asks for the robot's next node (in at once if one of its servers[v] servers is free,
  * else queued there), and frees its own node's server: the first stay queued there goes in.
  * Events (a stay ends) are taken by time, ties in the order they were made. Writes each
- * stay's leave time and its wait to enter. A network is a row of ten int64 (``leave_many``'s
- * spec): its stays, robots and floor nodes, then the raw addresses of contiguous arrays:
- * node, start, dur, first, servers, leave and wait (node, first and servers int64, the
- * others float64). */
+ * stay's features: log(1 + its delay when it leaves) / 5, against its naive leave time, and
+ * log(1 + its wait to enter) / 5 (graph.py's eta_network's columns). A network is a row of
+ * 13 int64 (``leave_many``'s spec): its stays, robots and floor nodes; the raw addresses of
+ * contiguous arrays node, start, dur, first, servers, naive and feats (node, first and
+ * servers int64, feats float32 (stays, width), the others float64); then width, the column
+ * of the delay and that of the wait (-1: none). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdint.h>
 
 #if defined(__unix__) || defined(__APPLE__)
@@ -64,21 +67,26 @@ static inline Event pop(Event *heap, int64_t *n) {
     return top;
 }
 
-/* One network: its stays, robots and floor nodes, and its buffers. */
+/* One network: its stays, robots and floor nodes, its inputs, and where its features go. */
 typedef struct {
     int64_t n, robots, floors;
     const int64_t *node, *first, *servers;
-    const double *start, *dur;
-    double *out, *wait;
+    const double *start, *dur, *naive;
+    float *feats;
+    int64_t width, col, wait_col;
 } Net;
 
-/* Simulates one network (no Python: called without the lock); 0, or -1 out of memory. */
+/* log(1 + x) / 5 of x >= 0 (0 for 0: no call), as graph.py's numpy computes it. */
+static inline float scaled(double x) { return x > 0.0 ? (float)(log1p(x) / 5.0) : 0.0f; }
+
+/* Simulates one network and writes its features (no Python: called without the lock); 0,
+ * or -1 out of memory. */
 static int simulate(const Net *N) {
     const int64_t n = N->n, robots = N->robots, floors = N->floors;
     const int64_t *node = N->node, *first = N->first, *servers = N->servers;
     const double *start = N->start, *dur = N->dur;
-    double *out = N->out, *wait = N->wait;
     size_t ns = (size_t)(n > 0 ? n : 1), nf = (size_t)(floors > 0 ? floors : 1);
+    double *out = PyMem_RawMalloc(sizeof(double) * ns), *wait = PyMem_RawMalloc(sizeof(double) * ns);
     Event *heap = PyMem_RawMalloc(sizeof(Event) * ns);
     int64_t *free_ = PyMem_RawMalloc(sizeof(int64_t) * nf);
     int64_t *head = PyMem_RawMalloc(sizeof(int64_t) * nf); /* each node's queue: a list */
@@ -86,7 +94,7 @@ static int simulate(const Net *N) {
     int64_t *next = PyMem_RawMalloc(sizeof(int64_t) * ns);
     int64_t *last = PyMem_RawMalloc(sizeof(int64_t) * ns); /* its robot's last stay */
     double *asked = PyMem_RawMalloc(sizeof(double) * ns);
-    int ok = heap && free_ && head && tail && next && last && asked;
+    int ok = out && wait && heap && free_ && head && tail && next && last && asked;
     if (ok) {
         int64_t size = 0, made = 0;
         for (int64_t v = 0; v < floors; v++) {
@@ -142,6 +150,16 @@ static int simulate(const Net *N) {
             }
         }
     }
+    if (ok) { /* the delay against the naive leave time, and the wait */
+        float *f = N->feats;
+        const int64_t w = N->width, c = N->col, cw = N->wait_col;
+        for (int64_t e = 0; e < n; e++) {
+            f[e * w + c] = scaled(out[e] - N->naive[e]);
+            if (cw >= 0)
+                f[e * w + cw] = scaled(wait[e]);
+        }
+    }
+    PyMem_RawFree(out), PyMem_RawFree(wait);
     PyMem_RawFree(heap), PyMem_RawFree(free_), PyMem_RawFree(head), PyMem_RawFree(tail);
     PyMem_RawFree(next), PyMem_RawFree(last), PyMem_RawFree(asked);
     return ok ? 0 : -1;
@@ -172,18 +190,19 @@ static void *work(void *arg) {
 }
 
 #define MAX_THREADS 64
+#define SPEC 13 /* int64 a network in leave_many's spec */
 
 static PyObject *leave_many(PyObject *self, PyObject *args) {
     Py_ssize_t m, threads;
     unsigned long long at;
     if (!PyArg_ParseTuple(args, "nnK", &m, &threads, &at))
         return NULL;
-    const int64_t *spec = AT(at, const int64_t *); /* m rows of ten (see the top) */
+    const int64_t *spec = AT(at, const int64_t *); /* m rows of SPEC (see the top) */
     Net *nets = PyMem_RawMalloc(sizeof(Net) * (size_t)(m > 0 ? m : 1));
     if (!nets)
         return PyErr_NoMemory();
     for (Py_ssize_t i = 0; i < m; i++) {
-        const int64_t *r = spec + 10 * i;
+        const int64_t *r = spec + SPEC * i;
         if (r[0] >= INT32_MAX / 4) {
             PyMem_RawFree(nets);
             PyErr_SetString(PyExc_ValueError, "too many stays for the network of queues");
@@ -191,7 +210,8 @@ static PyObject *leave_many(PyObject *self, PyObject *args) {
         }
         nets[i] = (Net){r[0], r[1], r[2], AT(r[3], const int64_t *), AT(r[6], const int64_t *),
                         AT(r[7], const int64_t *), AT(r[4], const double *),
-                        AT(r[5], const double *), AT(r[8], double *), AT(r[9], double *)};
+                        AT(r[5], const double *), AT(r[8], const double *), AT(r[9], float *),
+                        r[10], r[11], r[12]};
     }
     Pool P = {nets, m, 0, 0};
     threads = threads < 1 ? 1 : threads > MAX_THREADS ? MAX_THREADS : threads;
@@ -221,9 +241,9 @@ static PyObject *leave_many(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"leave_many", leave_many, METH_VARARGS,
-     "leave_many(m, threads, spec): the network of queues' leave time and wait of every stay "
-     "of m networks, on up to ``threads`` threads at once; spec: the address of an (m, 10) "
-     "int64 array, a row a network (see network.c)."},
+     "leave_many(m, threads, spec): the network of queues' delay and wait of every stay of "
+     "m networks, as features, on up to ``threads`` threads at once; spec: the address of an "
+     "(m, 13) int64 array, a row a network (see network.c)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "network",
