@@ -1,8 +1,11 @@
 /* The floor as a network of first-come-first-served queues (queueing.py's network_leave,
  * which this is, event for event: the same events in the same order, so the same times;
  * tested equal). The planner's predictor runs it for every candidate route (graph.py's
- * eta_network): for a 1000-robot fleet (18,769 stays) about 22 ms a network compiled by
- * mypyc, 2.5-3.5 ms here (measured beside a training run on the same two cores).
+ * eta_networks): for a 1000-robot fleet (18,769 stays) about 22 ms a network compiled by
+ * mypyc, 2.5-3.5 ms here (measured beside a training run on the same two cores); the three
+ * networks of the standard 1000-robot fleet (22,187 stays) and their features 6.0 / 7.3 ms
+ * with the heap's comparisons without branches, against 7.8 / 8.7 ms with them (two runs,
+ * alternating, the machine otherwise idle).
  *
  * Stay e is robot r's visit of floor node node[e] (robot r's stays are first[r] ..
  * first[r + 1] - 1, along its route); once in, it lasts dur[e]. Every robot stands in its
@@ -32,9 +35,14 @@ typedef struct {
     int32_t made, stay; /* (a fleet's stays and events fit in 32 bits) */
 } Event;
 
+/* Whether event a comes before b: by time, then by the order made. Without branches (a
+ * heap's comparisons go either way as often: the branches' mispredictions were most of the
+ * time); a slot past the heap's end holds an event after every other (END). */
 static inline int before(const Event *a, const Event *b) {
-    return a->t < b->t || (a->t == b->t && a->made < b->made);
+    return (a->t < b->t) | ((a->t == b->t) & (a->made < b->made));
 }
+
+static const Event END = {INFINITY, INT32_MAX, -1};
 
 static inline void push(Event *heap, int64_t *n, Event ev) {
     int64_t i = (*n)++;
@@ -48,21 +56,29 @@ static inline void push(Event *heap, int64_t *n, Event ev) {
     heap[i] = ev;
 }
 
+/* The first event out. The hole it leaves goes down to a leaf along the earlier child, and
+ * the last event rises into it from there (it was a leaf, and most often stays one). The
+ * events' order is strict (no two are made at once), so any heap gives them back in the
+ * same order. The heap has room for one more than it holds (END, past its end). */
 static inline Event pop(Event *heap, int64_t *n) {
-    Event top = heap[0], last = heap[--(*n)];
-    int64_t i = 0;
-    for (;;) {
-        int64_t c = 2 * i + 1;
-        if (c >= *n)
-            break;
-        if (c + 1 < *n && before(&heap[c + 1], &heap[c]))
-            c++;
-        if (!before(&heap[c], &last))
-            break;
+    const Event top = heap[0];
+    const int64_t size = --(*n);
+    const Event last = heap[size];
+    heap[size] = END;
+    int64_t i = 0, c;
+    while ((c = 2 * i + 1) < size) {
+        c += before(&heap[c + 1], &heap[c]);
         heap[i] = heap[c];
         i = c;
     }
-    if (*n > 0)
+    while (i > 0) {
+        const int64_t up = (i - 1) / 2;
+        if (!before(&last, &heap[up]))
+            break;
+        heap[i] = heap[up];
+        i = up;
+    }
+    if (size > 0)
         heap[i] = last;
     return top;
 }
@@ -87,7 +103,7 @@ static int simulate(const Net *N) {
     const double *start = N->start, *dur = N->dur;
     size_t ns = (size_t)(n > 0 ? n : 1), nf = (size_t)(floors > 0 ? floors : 1);
     double *out = PyMem_RawMalloc(sizeof(double) * ns), *wait = PyMem_RawMalloc(sizeof(double) * ns);
-    Event *heap = PyMem_RawMalloc(sizeof(Event) * ns);
+    Event *heap = PyMem_RawMalloc(sizeof(Event) * (ns + 1));
     int64_t *free_ = PyMem_RawMalloc(sizeof(int64_t) * nf);
     int64_t *head = PyMem_RawMalloc(sizeof(int64_t) * nf); /* each node's queue: a list */
     int64_t *tail = PyMem_RawMalloc(sizeof(int64_t) * nf);
