@@ -173,9 +173,10 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
-    # runs of ~0.2 s each: the interrupt lands while the rest are still to come
+    # 16 runs of ~0.2 s each: the interrupt lands while the rest are still to come (with 8,
+    # on a machine loaded by four other processes, once all 8 were done before it did)
     spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
-                 "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
+                 "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 8\n")
     reference = tmp_path / "ref"
     run_sweep(load_sweep(spec), reference, jobs=1)
     out = tmp_path / "r"
@@ -191,9 +192,9 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
     assert p.returncode == 130, err
     assert "the same command goes on from there" in err
     done = len(_table(out))
-    assert 1 <= done < 8
+    assert 1 <= done < 16
     outcome = run_sweep(load_sweep(spec), out, jobs=1)
-    assert (outcome.skipped, outcome.ran) == (done, 8 - done)
+    assert (outcome.skipped, outcome.ran) == (done, 16 - done)
     assert _table(out) == _table(reference)  # deterministic, and in the spec's order
 
 
