@@ -7,13 +7,12 @@ change. Those are the robots whose features change (the load of a node either ro
 so the mean load along their route), the robots with a changed edge, and the robots that
 cross a floor node whose incoming messages change; of a model whose messages do not carry
 the queue features (``queue_messages``), a robot whose queue features alone change is
-decoded from its first changed edge, and reaches no one else. So the first candidate is predicted in
-full, and the others, in one batch, recompute just the features at the nodes the two routes
-cross, HEAT's terms of each node alone for the robots whose own features changed, the HEAT
-hop (and the edge updater's product of its output) at the nodes whose inputs changed and
-the recurrence of the robots they reach, keeping the first candidate's results for the
-rest. A robot reached only through a
-floor node is taken up at that node, from the decoder's state the first candidate left there
+decoded from its first changed edge, and reaches no one else. So the first candidate is
+predicted in full, and the others, in one batch, recompute just the features at the nodes
+the two routes cross, HEAT's terms of each node alone for the robots whose own features
+changed, the HEAT hop (and the edge updater's product of its output) at the nodes whose
+inputs changed and the recurrence of the robots they reach, keeping the first candidate's
+results for the rest. A robot reached only through a floor node is taken up at that node, from the decoder's state the first candidate left there
 (the steps before it read nothing that changed). It is the same model, not an approximation:
 tested equal to full passes.
 

@@ -126,8 +126,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     the eta edges carry (``none``, ``local``: :func:`~cameta_des.eta.graph.eta_queue`,
     ``network``: :func:`~cameta_des.eta.graph.eta_network`); ``queue_messages``: whether
     HEAT's messages carry them too (else only the edge updater, into the decoder, reads
-    them). ``average``: the checkpoint is
-    the mean of the last ``average`` epochs' weights (the module's note)."""
+    them). ``average``: the checkpoint is the mean of the last ``average`` epochs' weights
+    (the module's note)."""
     manifest = read_manifest(data)
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit, queue)
