@@ -12,9 +12,9 @@ predicted in full, and the others, in one batch, recompute just the features at 
 the two routes cross, HEAT's terms of each node alone for the robots whose own features
 changed, the HEAT hop (and the edge updater's product of its output) at the nodes whose
 inputs changed and the recurrence of the robots they reach, keeping the first candidate's
-results for the rest. A robot reached only through a floor node is taken up at that node, from the decoder's state the first candidate left there
-(the steps before it read nothing that changed). It is the same model, not an approximation:
-tested equal to full passes.
+results for the rest. A robot reached only through a floor node is taken up at that node,
+from the decoder's state the first candidate left there (the steps before it read nothing
+that changed). It is the same model, not an approximation: tested equal to full passes.
 
 The first candidate is itself reused: after :meth:`EtaPredictor.commit`, a dispatch whose
 first candidate makes exactly the committed fleet (robots dispatched one after another at the
