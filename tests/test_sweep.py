@@ -173,15 +173,17 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
-    # 16 runs of ~0.2 s each: the interrupt lands while the rest are still to come (with 8,
-    # on a machine loaded by four other processes, once all 8 were done before it did)
+    # runs of ~0.2 s each: the interrupt lands while the rest are still to come
     spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
-                 "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 8\n")
+                 "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
     reference = tmp_path / "ref"
     run_sweep(load_sweep(spec), reference, jobs=1)
     out = tmp_path / "r"
     cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "1", "--no-report"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child's Ctrl-C as a shell gives it: a test run before this one in the same worker
+    # can leave SIGINT ignored, which a child inherits (and then finishes every run)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     table = out / "results.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (
@@ -192,9 +194,9 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
     assert p.returncode == 130, err
     assert "the same command goes on from there" in err
     done = len(_table(out))
-    assert 1 <= done < 16
+    assert 1 <= done < 8
     outcome = run_sweep(load_sweep(spec), out, jobs=1)
-    assert (outcome.skipped, outcome.ran) == (done, 16 - done)
+    assert (outcome.skipped, outcome.ran) == (done, 8 - done)
     assert _table(out) == _table(reference)  # deterministic, and in the spec's order
 
 
