@@ -4,8 +4,9 @@
  * eta_networks): for a 1000-robot fleet (18,769 stays) about 22 ms a network compiled by
  * mypyc, 2.5-3.5 ms here (measured beside a training run on the same two cores); the three
  * networks of the standard 1000-robot fleet (22,187 stays) and their features 6.0 / 7.3 ms
- * with the heap's comparisons without branches, against 7.8 / 8.7 ms with them (two runs,
- * alternating, the machine otherwise idle).
+ * with the pop below (comparisons without branches), against 7.8 / 8.7 ms with a sift-down
+ * that branches (two runs, alternating, the machine otherwise idle; the hole sent down to a
+ * leaf alone, with branches, made no difference).
  *
  * Stay e is robot r's visit of floor node node[e] (robot r's stays are first[r] ..
  * first[r + 1] - 1, along its route); once in, it lasts dur[e]. Every robot stands in its
@@ -36,8 +37,9 @@ typedef struct {
 } Event;
 
 /* Whether event a comes before b: by time, then by the order made. Without branches (a
- * heap's comparisons go either way as often: the branches' mispredictions were most of the
- * time); a slot past the heap's end holds an event after every other (END). */
+ * heap's comparisons go either way as often: with branches, the pop's comparisons and jumps
+ * took a third of the simulation's samples, perf annotate); a slot past the heap's end
+ * holds an event after every other (END). */
 static inline int before(const Event *a, const Event *b) {
     return (a->t < b->t) | ((a->t == b->t) & (a->made < b->made));
 }
@@ -102,7 +104,8 @@ static int simulate(const Net *N) {
     const int64_t *node = N->node, *first = N->first, *servers = N->servers;
     const double *start = N->start, *dur = N->dur;
     size_t ns = (size_t)(n > 0 ? n : 1), nf = (size_t)(floors > 0 ? floors : 1);
-    double *out = PyMem_RawMalloc(sizeof(double) * ns), *wait = PyMem_RawMalloc(sizeof(double) * ns);
+    double *out = PyMem_RawMalloc(sizeof(double) * ns); /* each stay's leave time */
+    double *wait = PyMem_RawMalloc(sizeof(double) * ns);
     Event *heap = PyMem_RawMalloc(sizeof(Event) * (ns + 1));
     int64_t *free_ = PyMem_RawMalloc(sizeof(int64_t) * nf);
     int64_t *head = PyMem_RawMalloc(sizeof(int64_t) * nf); /* each node's queue: a list */
@@ -165,8 +168,7 @@ static int simulate(const Net *N) {
                 free_[u]++;
             }
         }
-    }
-    if (ok) { /* the delay against the naive leave time, and the wait */
+        /* the features: the delay against the naive leave time, and the wait */
         float *f = N->feats;
         const int64_t w = N->width, c = N->col, cw = N->wait_col;
         for (int64_t e = 0; e < n; e++) {

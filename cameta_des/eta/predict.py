@@ -547,9 +547,10 @@ def changes(ref: _View, cand: _View, common: int,
     own[rob[attr_changed]] = True  # their own edge (and its reverse message) changed
     never = np.iinfo(np.int64).max
     begin = np.where(own, 0, never)
-    hit = np.flatnonzero(floors[node])  # they cross a floor node with changed messages
+    crossed = floors[node]  # they cross a floor node with changed messages
     if decoded_only is not None:  # or have an edge whose attributes only the decoder reads
-        hit = np.flatnonzero(floors[node] | decoded_only)
+        crossed |= decoded_only
+    hit = np.flatnonzero(crossed)
     np.minimum.at(begin, rob[hit], cand.eta_step[hit])
     decode = np.flatnonzero(begin < never)
     return Changes(np.flatnonzero(x_changed), floors, np.flatnonzero(own), decode,

@@ -239,7 +239,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
 
 
 def _mean_weights(model: EtaModel, weights: list[dict[str, torch.Tensor]]
-                 ) -> dict[str, torch.Tensor]:
+                  ) -> dict[str, torch.Tensor]:
     """The mean of several state dicts of ``model``'s architecture (``AveragedModel``'s
     running mean, fed each in turn)."""
     from torch.optim.swa_utils import AveragedModel
