@@ -180,8 +180,9 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
     run_sweep(load_sweep(spec), reference, jobs=1)
     out = tmp_path / "r"
     cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "1", "--no-report"]
-    # the child's Ctrl-C as a shell gives it: a test run before this one in the same worker
-    # can leave SIGINT ignored, which a child inherits (and then finishes every run)
+    # the child's Ctrl-C as an interactive shell gives it: the tests run in the background of
+    # a script (`bash -c '... &'`) have SIGINT ignored, which the child would inherit (and then
+    # finish every run)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     table = out / "results.csv"
