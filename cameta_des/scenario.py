@@ -193,8 +193,9 @@ class Scenario(_Frozen):
             return self.noise.wait_s
         return 1.0 / self.fleet.speed_cells_s
 
-    def to_yaml(self) -> str:
-        """The resolved scenario as YAML (only the keys that apply to its map source)."""
+    def to_data(self) -> dict[str, Any]:
+        """The resolved scenario as plain data, only the keys that apply to its map source (a
+        map file's scenario with the generator's keys would not validate again)."""
         data = self.model_dump(mode="json", exclude_none=True)
         if self.map.generator is None:
             for key in GENERATOR_KEYS:
@@ -202,7 +203,11 @@ class Scenario(_Frozen):
         if self.map.image is None:
             data["map"].pop("threshold", None)
             data["map"].pop("negate", None)
-        return yaml.safe_dump(data, sort_keys=False)
+        return data
+
+    def to_yaml(self) -> str:
+        """The resolved scenario as YAML (:meth:`to_data`)."""
+        return yaml.safe_dump(self.to_data(), sort_keys=False)
 
 
 # -- loading ---------------------------------------------------------------------------------

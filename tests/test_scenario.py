@@ -97,10 +97,17 @@ def test_overrides_set_any_key_path() -> None:
         load_scenario(ROOT / "scenarios" / "demo.yaml", ["fleet.robots=0"])
 
 
-def test_config_is_frozen_and_round_trips_through_yaml(tmp_path: Path) -> None:
+def test_config_is_frozen() -> None:
     scn = load_scenario(ROOT / "scenarios" / "lifelong.yaml")
     with pytest.raises(Exception):  # noqa: B017 - pydantic's frozen-instance error
         scn.fleet.robots = 3  # type: ignore[misc]
+
+@pytest.mark.parametrize("name", sorted(f.name for f in (ROOT / "scenarios").glob("*.yaml")))
+def test_every_scenario_round_trips_through_its_data_and_yaml(tmp_path: Path, name: str) -> None:
+    from cameta_des.scenario import Scenario
+
+    scn = load_scenario(ROOT / "scenarios" / name)  # generated maps, map files, .scen tasks
+    assert Scenario.model_validate(scn.to_data()) == scn  # as a sweep hands a run over
     again = tmp_path / "again.yaml"
     again.write_text(scn.to_yaml())
     assert load_scenario(again) == scn

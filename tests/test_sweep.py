@@ -156,6 +156,27 @@ seeds: 2
     assert run_sweep(load_sweep(spec), out, retry_failed=True).ran == 2
 
 
+def test_a_sweep_over_a_map_file_runs_what_the_scenario_runs(tmp_path: Path) -> None:
+    # a map file's scenario holds none of the generator's keys: its runs must not get them
+    rows = ["." * 12] * 10
+    rows[4] = "." * 5 + "@@" + "." * 5
+    (tmp_path / "floor.map").write_text("type octile\nheight 10\nwidth 12\nmap\n"
+                                         + "\n".join(rows) + "\n")
+    base = tmp_path / "base.yaml"
+    base.write_text("seed: 5\nmap: {file: floor.map}\nfleet: {robots: 12}\n"
+                    "tasks: {kind: one_shot}\n")
+    out = tmp_path / "r"
+    outcome = run_sweep(sweep_of_scenario(base, ["noise.forced_wait_prob=0,0.05"], 2), out,
+                        jobs=1)
+    assert (outcome.total, outcome.failed) == (4, 0)
+    for row in _table(out):
+        scn = load_scenario(base, [f"seed={row['seed']}",
+                                   f"noise.forced_wait_prob={row['noise.forced_wait_prob']}"])
+        summary = simulate(scn).summary
+        assert float(row["makespan_s"]) == summary["makespan_s"]
+        assert int(row["arrived"]) == summary["robots_total"] == 12
+
+
 def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
     from cameta_des import records as R
     from cameta_des.logreader import LogReader

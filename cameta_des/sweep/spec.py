@@ -81,7 +81,7 @@ class Run:
     values: tuple[tuple[str, str], ...]  # (axis, value label), in grid order
     seed: int
     repeat: int
-    scenario: dict[str, Any]  # Scenario.model_dump(mode="json"), paths absolute
+    scenario: dict[str, Any]  # Scenario.to_data(), paths absolute
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,7 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
         for seed in seed_list:
             items = [*overrides, ("seeds", f"seed={seed}")]
             where = ", ".join([*(f"{a}={v}" for a, v in values), f"seed={seed}"])
-            dump = _resolve(base, base_data, source, items, where).model_dump(mode="json")
+            dump = _resolve(base, base_data, source, items, where).to_data()
             for rep in range(cfg.repeats):
                 runs.append(Run(_run_id(base_text, [o for _, o in items], rep), len(runs),
                                 values, seed, rep, dump))
