@@ -102,6 +102,7 @@ def test_config_is_frozen() -> None:
     with pytest.raises(Exception):  # noqa: B017 - pydantic's frozen-instance error
         scn.fleet.robots = 3  # type: ignore[misc]
 
+
 @pytest.mark.parametrize("name", sorted(f.name for f in (ROOT / "scenarios").glob("*.yaml")))
 def test_every_scenario_round_trips_through_its_data_and_yaml(tmp_path: Path, name: str) -> None:
     from cameta_des.scenario import Scenario
