@@ -1,5 +1,6 @@
-# The cameta rows of scenarios/sweeps/paper-noise.yaml alone, run again with the dms.pt shipped
-# on 2026-12-16 evening: cameta-des sweep docs/paper-noise/cameta-model-now.yaml --out DIR
+# The cameta rows of scenarios/sweeps/paper-noise.yaml alone, with the dms.pt that ships (run with
+# the one of 2026-12-16 and again with that of 2026-12-21): cameta-des sweep
+# docs/paper-noise/cameta-model-now.yaml --out DIR
 name: paper-noise-cameta-now
 base: ../../scenarios/warehouse-500.yaml
 set:
