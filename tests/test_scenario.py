@@ -9,7 +9,7 @@ import pytest
 from helpers import ROOT
 
 from cameta_des.errors import ScenarioError
-from cameta_des.scenario import load_scenario, scenario_from_dict
+from cameta_des.scenario import Scenario, load_scenario, scenario_from_dict
 
 GEN = {"generator": "warehouse", "width": 20, "height": 20}
 
@@ -105,8 +105,6 @@ def test_config_is_frozen() -> None:
 
 @pytest.mark.parametrize("name", sorted(f.name for f in (ROOT / "scenarios").glob("*.yaml")))
 def test_every_scenario_round_trips_through_its_data_and_yaml(tmp_path: Path, name: str) -> None:
-    from cameta_des.scenario import Scenario
-
     scn = load_scenario(ROOT / "scenarios" / name)  # generated maps, map files, .scen tasks
     assert Scenario.model_validate(scn.to_data()) == scn  # as a sweep hands a run over
     again = tmp_path / "again.yaml"
