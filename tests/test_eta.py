@@ -140,7 +140,7 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
                                      1.0, start[:len(fleet) + len(tail)])
                          for tail in (went, came))
         common = sum(len(leg.nodes) for leg in fleet)
-        for queue in ("none", "local", "network"):
+        for queue in ("none", "local", "network", "replay"):
             fast = features_swapped(features(before, queue)[0], before, after, common,
                                     queue=queue)
             slow = features(after, queue)
@@ -191,6 +191,54 @@ def test_network_features_by_hand() -> None:
         assert np.allclose(cols[:, j], expected, atol=1e-5), j
     attr, _ = features(g, queue="network")
     assert attr.shape == (6, EDGE_DIM + 4) and np.array_equal(attr[:, EDGE_DIM:], G.eta_network(g))
+
+
+def _replayed(free: list[int], legs: list[Leg], prio: list[float] | None = None,
+              start: list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`eta_replay` of ``legs`` on floor nodes of ``free`` free cells (of 16), as
+    seconds: each edge's delay on leaving its node and its wait to enter it."""
+    import cameta_des.eta.graph as G
+
+    floor_x = np.zeros((len(free), 10), np.float32)
+    floor_x[:, 0] = np.asarray(free) / 16
+    static = StaticLayer(floor_x, np.zeros((2, 0), np.int64))
+    g = build_graph(static, legs, prio or [0.0] * len(legs), 1.0, start)
+    cols = np.expm1(5.0 * G.eta_replay(g).astype(np.float64))
+    attr, _ = features(g, queue="replay")
+    assert attr.shape == (len(g.eta_node), EDGE_DIM + 6)
+    assert np.array_equal(attr[:, EDGE_DIM:EDGE_DIM + 4], G.eta_network(g))
+    assert np.array_equal(attr[:, EDGE_DIM + 4:], G.eta_replay(g))
+    return cols[:, 0], cols[:, 1]
+
+
+def test_replay_features_by_hand() -> None:
+    """The floor replayed by the engine's rules (``queueing.replay_leave``), four fleets.
+
+    Blocking: the network test's fleet. Robot 0 (2 -> 0 -> 1) waits in node 0 from 3 s for
+    robot 2 to leave node 1 (4 s), and holds node 0 meanwhile: robot 1, who wants node 0 from
+    2 s, goes in only at 4 s (2 s late; 1 s in the point queue, which does not block).
+    Priority: robots 1 and 2 wait for node 0, held until 5 s; robot 2 asked later but has the
+    lower key (the engine's slack order), so it goes first, and robot 1 when it leaves.
+    A cycle: three robots each in a one-robot node, each wanting the next one's: the third
+    wait closes the cycle and all three move on at once, in time. A swap of two robots where
+    the nodes admit one each never happens (as in the engine): they wait until the first one
+    is pushed through after ``REPLAY_PATIENCE``, and the second follows it."""
+    from cameta_des.eta.queueing import REPLAY_PATIENCE
+
+    late, wait = _replayed([1, 1, 16], [Leg([2, 0, 1], [1, 2, 2]), Leg([2, 0], [2, 2]),
+                                        Leg([1], [4])])
+    assert np.allclose(late, [0, 1, 1, 2, 2, 0], atol=1e-5)  # the edges robot by robot
+    assert np.allclose(wait, [0, 0, 1, 0, 2, 0], atol=1e-5)
+    late, wait = _replayed([1, 16, 16], [Leg([0], [5]), Leg([1, 0], [2, 1]), Leg([2, 0], [3, 1])],
+                           prio=[0.0, 0.0, -10.0])
+    assert np.allclose(late, [0, 4, 4, 2, 2], atol=1e-5)
+    assert np.allclose(wait, [0, 0, 4, 0, 2], atol=1e-5)
+    late, wait = _replayed([1, 1, 1], [Leg([0, 1], [1, 1]), Leg([1, 2], [1, 1]),
+                                       Leg([2, 0], [1, 1])])
+    assert np.allclose(late, 0.0, atol=1e-5) and np.allclose(wait, 0.0, atol=1e-5)
+    late, wait = _replayed([1, 1], [Leg([0, 1], [1, 1]), Leg([1, 0], [1, 1])])
+    p = REPLAY_PATIENCE
+    assert np.allclose(late, [p, p, p, p], atol=1e-4) and np.allclose(wait, [0, p, 0, p], atol=1e-4)
 
 
 def test_the_network_in_c_is_the_python_one(sample: object,
@@ -772,7 +820,8 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
         load_model(old)  # (read as "local": two more edge features than its weights have)
     blob["config"]["queue"] = "rounds"  # a kind this version does not know
     torch.save(blob, old)
-    with pytest.raises(UserError, match="expected one of none, local, network, found 'rounds'"):
+    with pytest.raises(UserError,
+                       match="expected one of none, local, network, replay, found 'rounds'"):
         load_model(old)
     state = tmp_path / "run.pt"  # a run resumed without the queue features is refused
     torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
@@ -884,7 +933,8 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("route_load", "queue", "messages", "n"), [
     (True, "none", True, 150), (False, "none", True, 150), (False, "local", True, 150),
-    (False, "network", True, 150), (False, "network", False, 300)])
+    (False, "network", True, 150), (False, "network", False, 300),
+    (False, "replay", False, 300)])
 def test_predictor_equals_full_passes_and_decodes_only_what_changes(
         route_load: bool, queue: str, messages: bool, n: int) -> None:
     """The planner's predictor: four candidates for one robot in one batch, decoding only the

@@ -28,7 +28,7 @@ import torch
 
 from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
-from .queueing import fifo_waits, network_leave
+from .queueing import fifo_waits, network_leave, replay_leave
 
 try:  # the edges into some nodes found in C (setup.py builds heat.c; PyTorch operations without)
     from .heat import into as fused_into
@@ -552,17 +552,7 @@ def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threa
     jobs: list[_Network] = []
     outs = []
     for graph in graphs:
-        rob = graph.eta_robot
-        if np.any(rob[1:] < rob[:-1]):
-            raise ValueError("eta_network: the eta edges must come robot by robot (as built)")
-        counts = np.bincount(rob, minlength=graph.robots)
-        first = np.r_[0, np.cumsum(counts)]
-        has = first[:-1][counts > 0]  # each robot's first edge: when its first stay begins
-        starts = np.zeros(graph.robots)
-        starts[counts > 0] = (graph.eta_naive[has].astype(np.float64)
-                              - graph.eta_dur[has].astype(np.float64))
-        stays = (np.ascontiguousarray(graph.eta_node, dtype=np.int64), starts,
-                 graph.eta_dur.astype(np.float64), np.ascontiguousarray(first, dtype=np.int64))
+        stays = _fleet_stays(graph)
         naive = graph.eta_naive.astype(np.float64)
         cells = _cells(graph, tile_cells)
         out = np.zeros((len(naive), len(NETWORK_SERVERS) + 1), dtype=np.float32)
@@ -572,6 +562,42 @@ def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threa
         outs.append(out)
     _networks(jobs, threads)
     return outs
+
+
+def _fleet_stays(graph: EtaGraph) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64],
+                                           npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """The fleet as the queue networks take it: every stay's node and duration, each robot's
+    first stay (``first[r]`` to ``first[r + 1]`` are robot r's) and when it begins."""
+    rob = graph.eta_robot
+    if np.any(rob[1:] < rob[:-1]):
+        raise ValueError("the queue networks: the eta edges must come robot by robot (as built)")
+    counts = np.bincount(rob, minlength=graph.robots)
+    first = np.r_[0, np.cumsum(counts)]
+    has = first[:-1][counts > 0]  # each robot's first edge: when its first stay begins
+    starts = np.zeros(graph.robots)
+    starts[counts > 0] = (graph.eta_naive[has].astype(np.float64)
+                          - graph.eta_dur[has].astype(np.float64))
+    return (np.ascontiguousarray(graph.eta_node, dtype=np.int64), starts,
+            graph.eta_dur.astype(np.float64), np.ascontiguousarray(first, dtype=np.int64))
+
+
+def eta_replay(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+    """For every eta edge, (E, 2): the robot's delay when it leaves the node (against its
+    naive time) and its wait to enter it, log(1 + seconds) / 5, if the floor were replayed
+    by the engine's rules without its noise (:func:`~cameta_des.eta.queueing.replay_leave`):
+    each floor node holds its free cells' worth of robots, a waiting robot holds its node,
+    the waiting go in by priority (the robots' ``robot_prio``, the engine's slack), wait-for
+    cycles rotate. The network of queues (:func:`eta_network`) lets a robot wait without
+    holding its node, so the queue at a bottleneck never reaches back into the aisles that
+    feed it; here it does, as on the floor. Like the network, it reads the whole fleet (the
+    planner computes it again for every candidate)."""
+    node, starts, dur, first = _fleet_stays(graph)
+    servers = np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
+    leave, wait = replay_leave(node.tolist(), starts.tolist(), dur.tolist(), first.tolist(),
+                               servers.tolist(), graph.robot_prio.astype(np.float64).tolist())
+    left = np.asarray(leave)
+    late = np.where(np.isnan(left), 0.0, np.maximum(0.0, left - graph.eta_naive))
+    return np.stack([_scaled(late), _scaled(np.asarray(wait))], axis=1)
 
 
 class _Network(NamedTuple):
@@ -616,8 +642,10 @@ def _scaled(seconds: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
 
 
 # which queue features the eta edges carry: none, the waits at each node alone
-# (:func:`eta_queue`), or the floor's network of queues (:func:`eta_network`)
-QUEUE_KINDS = {"none": 0, "local": len(QUEUE_SERVERS), "network": len(NETWORK_SERVERS) + 1}
+# (:func:`eta_queue`), the floor's network of queues (:func:`eta_network`), or that and the
+# floor replayed by the engine's rules (:func:`eta_replay`)
+QUEUE_KINDS = {"none": 0, "local": len(QUEUE_SERVERS), "network": len(NETWORK_SERVERS) + 1,
+               "replay": len(NETWORK_SERVERS) + 3}
 
 
 def queue_kind(value: object) -> str:
@@ -629,6 +657,17 @@ def queue_kind(value: object) -> str:
         raise ValueError(f"queue features: expected one of {', '.join(QUEUE_KINDS)}, "
                          f"found {value!r}")
     return str(value)
+
+
+def whole_fleet_features(graph: EtaGraph, queue: str, tile_cells: int = TILE_CELLS,
+                         network: npt.NDArray[np.float32] | None = None
+                         ) -> npt.NDArray[np.float32]:
+    """The queue features that read the whole fleet (kinds "network" and "replay"), (E,
+    ``QUEUE_KINDS[queue]``); ``network``: :func:`eta_network` of ``graph``, if known."""
+    net = eta_network(graph, tile_cells) if network is None else network
+    if queue == "network":
+        return net
+    return np.concatenate([net, eta_replay(graph, tile_cells)], axis=1)
 
 
 def edge_dim(queue: str) -> int:
@@ -665,9 +704,10 @@ def features(graph: EtaGraph, queue: str = "none"
     cols = [graph.eta_dur / 10.0, graph.eta_naive / TIME_SCALE, graph.eta_step / STEP_SCALE,
             load, eta_counterflow(graph)]
     attr = np.stack(cols, axis=1).astype(np.float32)
-    if queue != "none":
-        more = eta_queue(graph) if queue == "local" else eta_network(graph)
-        attr = np.concatenate([attr, more], axis=1)
+    if queue == "local":
+        attr = np.concatenate([attr, eta_queue(graph)], axis=1)
+    elif queue != "none":
+        attr = np.concatenate([attr, whole_fleet_features(graph, queue)], axis=1)
     return attr, robot_features(graph, load)
 
 
@@ -720,9 +760,9 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     that went (``ref``'s after ``common``) and with those that came (``graph``'s), and the
     stays that came are counted against every stay at their nodes: no sort of all the
     stays at the nodes involved. The queue features at each node (``queue`` "local") are
-    computed again at those nodes, from every stay there; the network's ("network"), which
-    read the whole fleet, for every edge (``network``: :func:`eta_network` of ``graph``, if
-    the caller has it). Equal to :func:`features` (tested); without ``route_load``
+    computed again at those nodes, from every stay there; those that read the whole fleet
+    ("network", "replay"), for every edge (``network``: :func:`whole_fleet_features` of
+    ``graph``, if the caller has them). Equal to :func:`features` (tested); without ``route_load``
     the robots' route load is left 0 (:func:`robot_features`: a sum over every edge, for a
     model that does not read it)."""
     n = len(graph.eta_node)
@@ -761,8 +801,9 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     if queue == "local":  # every stay at the nodes involved: the first edges there, those that came
         there = np.concatenate([sub, came_idx])
         attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
-    elif queue == "network":
-        attr[:, EDGE_DIM:] = eta_network(graph, tile_cells) if network is None else network
+    elif queue != "none":
+        attr[:, EDGE_DIM:] = (whole_fleet_features(graph, queue, tile_cells) if network is None
+                              else network)
     return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
 
@@ -853,11 +894,13 @@ __all__ = [
     "eta_network",
     "eta_networks",
     "eta_queue",
+    "eta_replay",
     "features",
     "features_swapped",
     "first_robots",
     "queue_kind",
     "robot_features",
     "to_tensors",
+    "whole_fleet_features",
     "with_robot",
 ]

@@ -48,6 +48,7 @@ from .graph import (
     features_swapped,
     first_robots,
     to_tensors,
+    whole_fleet_features,
     with_robot,
 )
 from .model import Decoded, EtaModel, NodeTerms, Resume
@@ -214,9 +215,12 @@ class EtaPredictor:
                                    for c, p in zip(candidates[1:], prio[1:], strict=True))]
             common = len(graph.eta_robot)
             # the network of queues simulates the whole fleet for each candidate: all of them
-            # at once, on the recurrence's threads
-            nets = (eta_networks(graphs[1:], threads=threads) if self.model.queue == "network"
-                    else [None] * (k - 1))
+            # at once, on the recurrence's threads (and the replay, one after another)
+            queue = self.model.queue
+            nets: list[npt.NDArray[np.float32] | None] = [None] * (k - 1)
+            if queue in ("network", "replay"):
+                nets = [whole_fleet_features(g, queue, network=net) for g, net in
+                        zip(graphs[1:], eta_networks(graphs[1:], threads=threads), strict=True)]
             feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
                                       queue=self.model.queue, route_load=self.model.route_load,
                                       network=net)
