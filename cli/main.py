@@ -272,8 +272,8 @@ def train(
         help="Queue features of the eta edges: none; local (each robot's wait to enter a "
              "node if the node were a first-come-first-served queue of its free cells); "
              "network (the floor a network of such queues: the delays travel along the "
-             "routes); replay (the network, and the floor replayed by the engine's rules "
-             "without its noise: blocking, priorities, rotated cycles).")] = "none",
+             "routes); replay (the floor replayed by the engine's rules without its "
+             "noise: blocking, priorities, rotated cycles); network-replay (both).")] = "none",
     queue_messages: Annotated[bool, typer.Option(
         help="Whether the queue features also travel in HEAT's messages (to the floor nodes "
              "and robots); without, only the decoder reads them, and a robot whose queue "

@@ -140,7 +140,7 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
                                      1.0, start[:len(fleet) + len(tail)])
                          for tail in (went, came))
         common = sum(len(leg.nodes) for leg in fleet)
-        for queue in ("none", "local", "network", "replay"):
+        for queue in ("none", "local", "network", "replay", "network-replay"):
             fast = features_swapped(features(before, queue)[0], before, after, common,
                                     queue=queue)
             slow = features(after, queue)
@@ -205,6 +205,8 @@ def _replayed(free: list[int], legs: list[Leg], prio: list[float] | None = None,
     g = build_graph(static, legs, prio or [0.0] * len(legs), 1.0, start)
     cols = np.expm1(5.0 * G.eta_replay(g).astype(np.float64))
     attr, _ = features(g, queue="replay")
+    assert np.array_equal(attr, np.concatenate([features(g)[0], G.eta_replay(g)], axis=1))
+    attr, _ = features(g, queue="network-replay")
     assert attr.shape == (len(g.eta_node), EDGE_DIM + 6)
     assert np.array_equal(attr[:, EDGE_DIM:EDGE_DIM + 4], G.eta_network(g))
     assert np.array_equal(attr[:, EDGE_DIM + 4:], G.eta_replay(g))
@@ -259,6 +261,26 @@ def test_the_network_in_c_is_the_python_one(sample: object,
         assert all(np.array_equal(a, b) for a, b in zip(batch, (fast, one, fast), strict=True))
     monkeypatch.setattr(G, "networks_in_c", None)
     assert np.array_equal(G.eta_network(sample), fast)  # type: ignore[arg-type]
+
+
+def test_the_replay_in_c_is_the_python_one(sample: object,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """network.c's replay takes queueing.replay_leave's events in the same order: the same
+    features, alone and in the planner's batch on threads."""
+    import cameta_des.eta.graph as G
+
+    if G.replays_in_c is None:
+        pytest.fail("network.c is not built: run `pip install -e .` again")
+    fast = G.eta_replay(sample)  # type: ignore[arg-type]
+    assert (fast[:, 1] > 0).mean() > 0.05  # robots wait: the two are put to the test
+    half = G.first_robots(sample, sample.robots // 2)  # type: ignore[attr-defined]
+    one = G.eta_replay(half)
+    for threads in (1, 3):
+        batch = G.eta_replays([sample, half, sample], threads=threads)  # type: ignore[list-item]
+        assert all(np.array_equal(a, b) for a, b in zip(batch, (fast, one, fast), strict=True))
+    monkeypatch.setattr(G, "replays_in_c", None)
+    assert np.array_equal(G.eta_replay(sample), fast)  # type: ignore[arg-type]
+    assert np.array_equal(G.eta_replay(half), one)
 
 
 @pytest.fixture(scope="module")
@@ -821,7 +843,8 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
     blob["config"]["queue"] = "rounds"  # a kind this version does not know
     torch.save(blob, old)
     with pytest.raises(UserError,
-                       match="expected one of none, local, network, replay, found 'rounds'"):
+                       match="expected one of none, local, network, replay, network-replay, "
+                             "found 'rounds'"):
         load_model(old)
     state = tmp_path / "run.pt"  # a run resumed without the queue features is refused
     torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))

@@ -28,16 +28,18 @@ import torch
 
 from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
-from .queueing import fifo_waits, network_leave, replay_leave
+from .queueing import REPLAY_PATIENCE, fifo_waits, network_leave, replay_leave
 
 try:  # the edges into some nodes found in C (setup.py builds heat.c; PyTorch operations without)
     from .heat import into as fused_into
 except ImportError:
     fused_into = None  # type: ignore[assignment]
-try:  # the network of queues in C (setup.py builds network.c; queueing.py's without)
+try:  # the network of queues and the replay in C (setup.py builds network.c; queueing.py's
+    # without)
     from .network import leave_many as networks_in_c
+    from .network import replay_many as replays_in_c
 except ImportError:
-    networks_in_c = None  # type: ignore[assignment]
+    networks_in_c = replays_in_c = None  # type: ignore[assignment]
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2
 FLOOR, ROBOT = 0, 1
@@ -590,14 +592,38 @@ def eta_replay(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.
     cycles rotate. The network of queues (:func:`eta_network`) lets a robot wait without
     holding its node, so the queue at a bottleneck never reaches back into the aisles that
     feed it; here it does, as on the floor. Like the network, it reads the whole fleet (the
-    planner computes it again for every candidate)."""
-    node, starts, dur, first = _fleet_stays(graph)
-    servers = np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
-    leave, wait = replay_leave(node.tolist(), starts.tolist(), dur.tolist(), first.tolist(),
-                               servers.tolist(), graph.robot_prio.astype(np.float64).tolist())
-    left = np.asarray(leave)
-    late = np.where(np.isnan(left), 0.0, np.maximum(0.0, left - graph.eta_naive))
-    return np.stack([_scaled(late), _scaled(np.asarray(wait))], axis=1)
+    planner computes it again for every candidate, :func:`eta_replays`)."""
+    return eta_replays([graph], tile_cells)[0]
+
+
+def eta_replays(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threads: int = 1
+                ) -> list[npt.NDArray[np.float32]]:
+    """:func:`eta_replay` of each graph, on up to ``threads`` threads at once (in C, without
+    Python's lock, where network.c is built; the same events in the same order: tested
+    equal)."""
+    outs, rows, alive = [], [], []
+    for graph in graphs:
+        node, starts, dur, first = _fleet_stays(graph)
+        servers = np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
+        key = graph.robot_prio.astype(np.float64)
+        naive = graph.eta_naive.astype(np.float64)
+        out = np.zeros((len(node), 2), dtype=np.float32)
+        outs.append(out)
+        if replays_in_c is None:
+            lists = [x.tolist() for x in (node, starts, dur, first, servers, key)]  # type: ignore[unreachable]
+            leave, wait = replay_leave(*lists)
+            left = np.asarray(leave)
+            out[:, 0] = _scaled(np.where(np.isnan(left), 0.0, np.maximum(0.0, left - naive)))
+            out[:, 1] = _scaled(np.asarray(wait))
+            continue
+        arrays = (node, starts, dur, first, servers, key, naive, out)
+        alive.append(arrays)
+        rows.append([len(node), graph.robots, graph.floors,
+                     *(x.ctypes.data for x in arrays), 2, 0])
+    if rows:
+        spec = np.array(rows, dtype=np.int64)
+        replays_in_c(len(rows), threads, spec.ctypes.data, REPLAY_PATIENCE)
+    return outs
 
 
 class _Network(NamedTuple):
@@ -642,10 +668,11 @@ def _scaled(seconds: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
 
 
 # which queue features the eta edges carry: none, the waits at each node alone
-# (:func:`eta_queue`), the floor's network of queues (:func:`eta_network`), or that and the
-# floor replayed by the engine's rules (:func:`eta_replay`)
+# (:func:`eta_queue`), the floor's network of queues (:func:`eta_network`), the floor
+# replayed by the engine's rules (:func:`eta_replay`), or both of the last two
 QUEUE_KINDS = {"none": 0, "local": len(QUEUE_SERVERS), "network": len(NETWORK_SERVERS) + 1,
-               "replay": len(NETWORK_SERVERS) + 3}
+               "replay": 2, "network-replay": len(NETWORK_SERVERS) + 3}
+WHOLE_FLEET = ("network", "replay", "network-replay")  # the kinds that read the whole fleet
 
 
 def queue_kind(value: object) -> str:
@@ -659,15 +686,18 @@ def queue_kind(value: object) -> str:
     return str(value)
 
 
-def whole_fleet_features(graph: EtaGraph, queue: str, tile_cells: int = TILE_CELLS,
-                         network: npt.NDArray[np.float32] | None = None
-                         ) -> npt.NDArray[np.float32]:
-    """The queue features that read the whole fleet (kinds "network" and "replay"), (E,
-    ``QUEUE_KINDS[queue]``); ``network``: :func:`eta_network` of ``graph``, if known."""
-    net = eta_network(graph, tile_cells) if network is None else network
+def whole_fleet_features(graphs: Sequence[EtaGraph], queue: str, tile_cells: int = TILE_CELLS,
+                         threads: int = 1) -> list[npt.NDArray[np.float32]]:
+    """The queue features that read the whole fleet (kinds ``WHOLE_FLEET``) of each graph,
+    (E, ``QUEUE_KINDS[queue]``): the graphs' networks and their replays, each on up to
+    ``threads`` threads."""
     if queue == "network":
-        return net
-    return np.concatenate([net, eta_replay(graph, tile_cells)], axis=1)
+        return eta_networks(graphs, tile_cells, threads)
+    replays = eta_replays(graphs, tile_cells, threads)
+    if queue == "replay":
+        return replays
+    return [np.concatenate([n, r], axis=1)
+            for n, r in zip(eta_networks(graphs, tile_cells, threads), replays, strict=True)]
 
 
 def edge_dim(queue: str) -> int:
@@ -707,7 +737,7 @@ def features(graph: EtaGraph, queue: str = "none"
     if queue == "local":
         attr = np.concatenate([attr, eta_queue(graph)], axis=1)
     elif queue != "none":
-        attr = np.concatenate([attr, whole_fleet_features(graph, queue)], axis=1)
+        attr = np.concatenate([attr, whole_fleet_features([graph], queue)[0]], axis=1)
     return attr, robot_features(graph, load)
 
 
@@ -802,8 +832,8 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
         there = np.concatenate([sub, came_idx])
         attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
     elif queue != "none":
-        attr[:, EDGE_DIM:] = (whole_fleet_features(graph, queue, tile_cells) if network is None
-                              else network)
+        attr[:, EDGE_DIM:] = (whole_fleet_features([graph], queue, tile_cells)[0]
+                              if network is None else network)
     return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
 
@@ -883,6 +913,7 @@ __all__ = [
     "ROBOT",
     "ROBOT_DIM",
     "ROUTE_LOAD",
+    "WHOLE_FLEET",
     "EtaGraph",
     "Leg",
     "StaticLayer",
@@ -895,6 +926,7 @@ __all__ = [
     "eta_networks",
     "eta_queue",
     "eta_replay",
+    "eta_replays",
     "features",
     "features_swapped",
     "first_robots",

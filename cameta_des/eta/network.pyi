@@ -5,3 +5,8 @@ def leave_many(m: int, threads: int, spec: int) -> None:
     ``spec``: the address of an (m, 10) int64 array, a network a row: its stays, robots and
     floor nodes, then the addresses of its node, start, dur, first, servers, leave and wait
     buffers (see network.c)."""
+
+def replay_many(m: int, threads: int, spec: int, patience: float) -> None:
+    """The floor replayed by the engine's rules (queueing.replay_leave) for ``m`` fleets, on
+    up to ``threads`` threads; ``spec``: the address of an (m, 13) int64 array, a fleet a
+    row (see network.c); ``patience``: seconds before a robot on a knot is pushed through."""

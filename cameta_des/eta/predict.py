@@ -39,12 +39,12 @@ import torch
 from ..routing import leg_arrays
 from .allocator import reuse_freed_memory
 from .graph import (
+    WHOLE_FLEET,
     EtaGraph,
     Leg,
     StaticLayer,
     Tensors,
     build_graph,
-    eta_networks,
     features_swapped,
     first_robots,
     to_tensors,
@@ -215,12 +215,11 @@ class EtaPredictor:
                                    for c, p in zip(candidates[1:], prio[1:], strict=True))]
             common = len(graph.eta_robot)
             # the network of queues simulates the whole fleet for each candidate: all of them
-            # at once, on the recurrence's threads (and the replay, one after another)
+            # at once, on the recurrence's threads (the networks, then the replays)
             queue = self.model.queue
-            nets: list[npt.NDArray[np.float32] | None] = [None] * (k - 1)
-            if queue in ("network", "replay"):
-                nets = [whole_fleet_features(g, queue, network=net) for g, net in
-                        zip(graphs[1:], eta_networks(graphs[1:], threads=threads), strict=True)]
+            nets: Sequence[npt.NDArray[np.float32] | None] = [None] * (k - 1)
+            if queue in WHOLE_FLEET:
+                nets = whole_fleet_features(graphs[1:], queue, threads=threads)
             feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
                                       queue=self.model.queue, route_load=self.model.route_load,
                                       network=net)

@@ -161,7 +161,7 @@ def replay_leave(node: list[int], start: list[float], dur: list[float], first: l
             continue
         wants[e] = v
         heapq.heappush(queued[v], (key[robot_of[e]], robot_of[e], e))
-        cycle = _replay_cycle(e, node, servers, wants, holders)
+        cycle = _replay_cycle(e, node, servers, wants, holders, queued)
         if cycle:
             for x in cycle:  # occupancies stay as they are
                 made = _replay_move(x, t, node, dur, leave, wait, asked, wants, holders,
@@ -218,12 +218,19 @@ REPLAY_CYCLE_LEN, REPLAY_CYCLE_SEEN = 4, 24  # the engine's bounds (localplanner
 
 
 def _replay_cycle(e: int, node: list[int], servers: list[int], wants: list[int],
-                  holders: list[set[int]]) -> list[int]:
+                  holders: list[set[int]], queued: list[list[tuple[float, int, int]]]
+                  ) -> list[int]:
     """The stays of the shortest wait-for cycle that stay ``e``'s wait closes, ``e`` first
     (empty: none): a breadth-first search through the waiting holders of the nodes waited
     for, holders in robot order, bounded as the engine's (``localplanner._cycle_from``: at
-    most ``REPLAY_CYCLE_LEN`` robots, ``REPLAY_CYCLE_SEEN`` visited)."""
+    most ``REPLAY_CYCLE_LEN`` robots, ``REPLAY_CYCLE_SEEN`` visited); ``queued``: who waits
+    for each node."""
     home = node[e]
+    # a cycle ends with a robot q waiting for e's node, and somebody waiting for q's (the
+    # engine's test too: most waits close no cycle)
+    if not any(wants[q] == home and any(wants[r] == node[q] for _, _, r in queued[node[q]])
+               for _, _, q in queued[home]):
+        return []
     parent = {e: e}
     frontier = [e]
     for _ in range(REPLAY_CYCLE_LEN):
@@ -244,5 +251,6 @@ def _replay_cycle(e: int, node: list[int], servers: list[int], wants: list[int],
             break
         frontier = nxt
     return []
+
 
 __all__ = ["REPLAY_PATIENCE", "fifo_waits", "network_leave", "replay_leave"]
