@@ -12,7 +12,7 @@ robot's stay (see :func:`eta_load`).
 For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``) then robots
 (``F .. F+R-1``), and every edge carries a 5-wide attribute (zeros on association edges);
 wider for a model that reads queue features (``QUEUE_KINDS``: :func:`eta_queue`'s 2,
-:func:`eta_network`'s 4).
+:func:`eta_network`'s 4, :func:`eta_replay`'s 2, or the last two together).
 """
 
 from __future__ import annotations
