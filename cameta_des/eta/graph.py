@@ -601,7 +601,7 @@ def eta_replays(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, thread
     """:func:`eta_replay` of each graph, on up to ``threads`` threads at once (in C, without
     Python's lock, where network.c is built; the same events in the same order: tested
     equal)."""
-    outs, rows, alive = [], [], []
+    outs, rows, alive = [], [], []  # (alive: the arrays C reads, kept until it is done)
     for graph in graphs:
         node, starts, dur, first = _fleet_stays(graph)
         servers = np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
@@ -791,7 +791,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     stays that came are counted against every stay at their nodes: no sort of all the
     stays at the nodes involved. The queue features at each node (``queue`` "local") are
     computed again at those nodes, from every stay there; those that read the whole fleet
-    ("network", "replay"), for every edge (``network``: :func:`whole_fleet_features` of
+    (``WHOLE_FLEET``), for every edge (``network``: :func:`whole_fleet_features` of
     ``graph``, if the caller has them). Equal to :func:`features` (tested); without ``route_load``
     the robots' route load is left 0 (:func:`robot_features`: a sum over every edge, for a
     model that does not read it)."""
