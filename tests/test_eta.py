@@ -194,14 +194,17 @@ def test_network_features_by_hand() -> None:
 
 
 def _replayed(free: list[int], legs: list[Leg], prio: list[float] | None = None,
-              start: list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`eta_replay` of ``legs`` on floor nodes of ``free`` free cells (of 16), as
-    seconds: each edge's delay on leaving its node and its wait to enter it."""
+              start: list[float] | None = None, capacity: list[int] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`eta_replay` of ``legs`` on floor nodes of ``free`` free cells (of 16; or of
+    ``capacity``, the tile graph's), as seconds: each edge's delay on leaving its node and
+    its wait to enter it."""
     import cameta_des.eta.graph as G
 
     floor_x = np.zeros((len(free), 10), np.float32)
     floor_x[:, 0] = np.asarray(free) / 16
-    static = StaticLayer(floor_x, np.zeros((2, 0), np.int64))
+    static = StaticLayer(floor_x, np.zeros((2, 0), np.int64),
+                         None if capacity is None else np.asarray(capacity, np.int64))
     g = build_graph(static, legs, prio or [0.0] * len(legs), 1.0, start)
     cols = np.expm1(5.0 * G.eta_replay(g).astype(np.float64))
     attr, _ = features(g, queue="replay")
@@ -227,10 +230,14 @@ def test_replay_features_by_hand() -> None:
     is pushed through after ``REPLAY_PATIENCE``, and the second follows it."""
     from cameta_des.eta.queueing import REPLAY_PATIENCE
 
-    late, wait = _replayed([1, 1, 16], [Leg([2, 0, 1], [1, 2, 2]), Leg([2, 0], [2, 2]),
-                                        Leg([1], [4])])
+    blocking = [Leg([2, 0, 1], [1, 2, 2]), Leg([2, 0], [2, 2]), Leg([1], [4])]
+    late, wait = _replayed([1, 1, 16], blocking)
     assert np.allclose(late, [0, 1, 1, 2, 2, 0], atol=1e-5)  # the edges robot by robot
     assert np.allclose(wait, [0, 0, 1, 0, 2, 0], atol=1e-5)
+    # the tile graph's capacities where the graph has them (at cell level a free cell holds
+    # one robot, not 16): the same fleet on nodes of 16 free cells that admit one each
+    assert np.array_equal(_replayed([16, 16, 16], blocking, capacity=[1, 1, 16])[0], late)
+    assert not _replayed([16, 16, 16], blocking)[0].any()
     late, wait = _replayed([1, 16, 16], [Leg([0], [5]), Leg([1, 0], [2, 1]), Leg([2, 0], [3, 1])],
                            prio=[0.0, 0.0, -10.0])
     assert np.allclose(late, [0, 4, 4, 2, 2], atol=1e-5)

@@ -54,10 +54,12 @@ class StaticLayer:
 
     floor_x: npt.NDArray[np.float32]  # (F, 10)
     assoc: npt.NDArray[np.int64]  # (2, A) source, destination
+    capacity: npt.NDArray[np.int64] | None = None  # (F,) robots a node admits (None: free cells)
 
     @classmethod
     def of(cls, tiles: TileGraph) -> StaticLayer:
-        return cls(tiles.features.astype(np.float32), tiles.edges.T.astype(np.int64).copy())
+        return cls(tiles.features.astype(np.float32), tiles.edges.T.astype(np.int64).copy(),
+                   np.ascontiguousarray(tiles.capacity, dtype=np.int64))
 
 
 @dataclass
@@ -81,6 +83,9 @@ class EtaGraph:
     eta_label: npt.NDArray[np.float32] | None = None
     eta_mask: npt.NDArray[np.bool_] | None = None
     fleet: int = 0  # robots on the floor, if more than the graph's (0: as many)
+    # robots each floor node admits (the tile graph's; None: its free cells, as at the tiles
+    # of 4 with a robot a cell that the datasets are made of): the replay's capacities
+    capacity: npt.NDArray[np.int64] | None = None
 
     @property
     def floors(self) -> int:
@@ -114,7 +119,7 @@ def build_graph(static: StaticLayer, routes: Sequence[Leg],
     ``start_s[i]`` seconds from now) with their priorities."""
     prio = np.asarray(priorities, dtype=np.float32)
     if not routes:
-        return _graph(static.floor_x, static.assoc, prio, _concat([]))
+        return _graph(static.floor_x, static.assoc, prio, _concat([]), capacity=static.capacity)
     arrays = [leg_arrays(r) for r in routes]
     counts = np.fromiter((len(n) for n, _ in arrays), dtype=np.int64, count=len(routes))
     robot = np.repeat(np.arange(len(routes)), counts)
@@ -127,7 +132,8 @@ def build_graph(static: StaticLayer, routes: Sequence[Leg],
     naive = total - before[robot] + t0[robot]
     step = np.arange(len(node)) - first[robot]
     return _graph(static.floor_x, static.assoc, prio,
-                  (robot, node, step, cost.astype(np.float32), naive.astype(np.float32)))
+                  (robot, node, step, cost.astype(np.float32), naive.astype(np.float32)),
+                  capacity=static.capacity)
 
 
 def with_robot(graph: EtaGraph, route: Leg, priority: float, inv_speed: float = 1.0,
@@ -140,7 +146,7 @@ def with_robot(graph: EtaGraph, route: Leg, priority: float, inv_speed: float = 
              (one.eta_robot + graph.robots, one.eta_node, one.eta_step, one.eta_dur,
               one.eta_naive)]
     return _graph(graph.floor_x, graph.assoc, np.append(graph.robot_prio, np.float32(priority)),
-                  _concat(parts), graph.fleet)
+                  _concat(parts), graph.fleet, graph.capacity)
 
 
 def first_robots(graph: EtaGraph, n: int) -> EtaGraph:
@@ -149,16 +155,18 @@ def first_robots(graph: EtaGraph, n: int) -> EtaGraph:
     cut = slice(0, edges)
     return EtaGraph(graph.floor_x, graph.assoc, graph.robot_prio[:n], graph.eta_robot[cut],
                     graph.eta_node[cut], graph.eta_step[cut], graph.eta_dur[cut],
-                    graph.eta_naive[cut], fleet=graph.fleet)
+                    graph.eta_naive[cut], fleet=graph.fleet, capacity=graph.capacity)
 
 
 _Edges = tuple[npt.NDArray[Any], ...]
 
 
 def _graph(floor_x: npt.NDArray[np.float32], assoc: npt.NDArray[np.int64],
-           prio: npt.NDArray[np.float32], edges: _Edges, fleet: int = 0) -> EtaGraph:
+           prio: npt.NDArray[np.float32], edges: _Edges, fleet: int = 0,
+           capacity: npt.NDArray[np.int64] | None = None) -> EtaGraph:
     robot, node, step, dur, naive = edges
-    return EtaGraph(floor_x, assoc, prio, robot, node, step, dur, naive, fleet=fleet)
+    return EtaGraph(floor_x, assoc, prio, robot, node, step, dur, naive, fleet=fleet,
+                    capacity=capacity)
 
 
 def _concat(parts: Sequence[_Edges]) -> _Edges:
@@ -587,7 +595,8 @@ def eta_replay(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.
     """For every eta edge, (E, 2): the robot's delay when it leaves the node (against its
     naive time) and its wait to enter it, log(1 + seconds) / 5, if the floor were replayed
     by the engine's rules without its noise (:func:`~cameta_des.eta.queueing.replay_leave`):
-    each floor node holds its free cells' worth of robots, a waiting robot holds its node,
+    each floor node holds its capacity in robots (the tile graph's, ``graph.capacity``; else
+    its free cells, as in the datasets: tiles of 4, a robot a cell), a waiting robot holds its node,
     the waiting go in by priority (the robots' ``robot_prio``, the engine's slack), wait-for
     cycles rotate. The network of queues (:func:`eta_network`) lets a robot wait without
     holding its node, so the queue at a bottleneck never reaches back into the aisles that
@@ -604,7 +613,8 @@ def eta_replays(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, thread
     outs, rows, alive = [], [], []  # (alive: the arrays C reads, kept until it is done)
     for graph in graphs:
         node, starts, dur, first = _fleet_stays(graph)
-        servers = np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
+        servers = (np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
+                   if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
         key = graph.robot_prio.astype(np.float64)
         naive = graph.eta_naive.astype(np.float64)
         out = np.zeros((len(node), 2), dtype=np.float32)
