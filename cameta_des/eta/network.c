@@ -19,7 +19,9 @@
  * 13 int64 (``leave_many``'s spec): its stays, robots and floor nodes; the raw addresses of
  * contiguous arrays node, start, dur, first, servers, naive and feats (node, first and
  * servers int64, feats float32 (stays, width), the others float64); then width, the column
- * of the delay and that of the wait (-1: none). */
+ * of the delay and that of the wait (-1: none).
+ *
+ * Below it, the floor replayed by the engine's rules (``replay_many``). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
