@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from helpers import ROOT, instance, run_checked
 
+import cameta_des
 from cameta_des import records as R
 from cameta_des.checker import validate_run
 from cameta_des.engine import ARRIVED, World
@@ -143,16 +144,23 @@ def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -
     assert report.arrived == 5
 
 
+HEAD_ON_ROWS = [".........", ".@@@.@@@.", ".........", ".@@@.@@@.", "........."]
+HEAD_ON = [((0, 0), (8, 0)), ((8, 0), (0, 0))]  # head-on along the top row: two detours
+NETWORK_MODEL = Path(cameta_des.__file__).parent / "models" / "dms-netdec.pt"
+
+
 @pytest.mark.parametrize("kind", ["cameta", "congestion"])
 def test_replan_lets_the_planner_choose_the_deadlock_detour(tmp_path: Path, kind: str) -> None:
     """``planner.replan``: when the local planner reroutes a robot around a deadlock, the
     planner agent chooses its new route (a Decision at that moment, its choice the route
     taken), among detours that all avoid the node it was stuck behind; without it, the local
     planner's detour, and no decision."""
-    rows = [".........", ".@@@.@@@.", ".........", ".@@@.@@@.", "........."]
-    pairs = [((0, 0), (8, 0)), ((8, 0), (0, 0))]  # head-on along the top row: two detours
+    # (cameta with the network-of-queues model: the shipped replay model foresees this
+    # deadlock and routes around it at dispatch, the next test)
+    extra = {"checkpoint": str(NETWORK_MODEL)} if kind == "cameta" else {}
     for replan in (False, True):
-        scn = instance(tmp_path, rows, pairs, planner={"kind": kind, "replan": replan})
+        scn = instance(tmp_path, HEAD_ON_ROWS, HEAD_ON, planner={"kind": kind, "replan": replan,
+                                                                 **extra})
         result, records, _ = run_checked(scn)
         assert result.summary["arrived"] == 2
         [reroute] = [r for r in records if isinstance(r, R.Reroute)]
@@ -169,6 +177,18 @@ def test_replan_lets_the_planner_choose_the_deadlock_detour(tmp_path: Path, kind
         assert blocked and all(not blocked & set(route) for route in decision.routes)
         if kind == "cameta":  # both detours weighed (the middle and the bottom row)
             assert len(decision.routes) == 2
+
+
+def test_the_shipped_model_foresees_a_head_on_deadlock(tmp_path: Path) -> None:
+    """The shipped DMS replays the floor by the engine's rules: two robots head-on along a
+    row of one-robot cells cannot swap, so the second one dispatched takes a detour at once,
+    and no deadlock happens (the network-of-queues model lets both in: the test above)."""
+    scn = instance(tmp_path, HEAD_ON_ROWS, HEAD_ON, planner={"kind": "cameta"})
+    result, records, _ = run_checked(scn)
+    assert result.summary["arrived"] == 2
+    assert not [r for r in records if isinstance(r, (R.Deadlock, R.Reroute))]
+    decisions = [r for r in records if isinstance(r, R.Decision)]
+    assert any(d.path_cost[d.chosen] > min(d.path_cost) for d in decisions)  # a detour
 
 
 def test_occupancy_counts_robot_seconds_per_node_within_the_horizon() -> None:
