@@ -789,7 +789,8 @@ def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
 
 def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
                      common: int, tile_cells: int = TILE_CELLS, queue: str = "none",
-                     route_load: bool = True, network: npt.NDArray[np.float32] | None = None
+                     route_load: bool = True,
+                     whole_fleet: npt.NDArray[np.float32] | None = None
                      ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """:func:`features` of ``graph`` from those of ``ref`` (its edge attributes
     ``ref_attr``): the two have the same first ``common`` eta edges (the same robots on the
@@ -801,7 +802,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     stays that came are counted against every stay at their nodes: no sort of all the
     stays at the nodes involved. The queue features at each node (``queue`` "local") are
     computed again at those nodes, from every stay there; those that read the whole fleet
-    (``WHOLE_FLEET``), for every edge (``network``: :func:`whole_fleet_features` of
+    (``WHOLE_FLEET``), for every edge (``whole_fleet``: :func:`whole_fleet_features` of
     ``graph``, if the caller has them). Equal to :func:`features` (tested); without ``route_load``
     the robots' route load is left 0 (:func:`robot_features`: a sum over every edge, for a
     model that does not read it)."""
@@ -843,7 +844,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
         attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
     elif queue != "none":
         attr[:, EDGE_DIM:] = (whole_fleet_features([graph], queue, tile_cells)[0]
-                              if network is None else network)
+                              if whole_fleet is None else whole_fleet)
     return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
 

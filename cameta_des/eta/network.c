@@ -479,15 +479,17 @@ static void *work(void *arg) {
     return NULL;
 }
 
+#define MAX_THREADS 64
+
 /* Runs the pool's jobs on up to ``threads`` threads, without Python's lock; 0 or -1. */
 static int run_pool(Pool *P, Py_ssize_t threads) {
-    threads = threads < 1 ? 1 : threads > 64 ? 64 : threads;
+    threads = threads < 1 ? 1 : threads > MAX_THREADS ? MAX_THREADS : threads;
     if (threads > P->m)
         threads = P->m > 0 ? P->m : 1;
     Py_BEGIN_ALLOW_THREADS
 #ifdef HAVE_THREADS
-    pthread_t ids[64];
-    int started[64] = {0};
+    pthread_t ids[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
     for (Py_ssize_t t = 1; t < threads; t++)
         started[t] = pthread_create(&ids[t], NULL, work, P) == 0;
     work(P); /* (a thread that did not start leaves its jobs to the others) */

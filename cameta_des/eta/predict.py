@@ -221,8 +221,8 @@ class EtaPredictor:
             if queue in WHOLE_FLEET:
                 nets = whole_fleet_features(graphs[1:], queue, threads=threads)
             feats = [features_swapped(ref.view.eta_attr, ref.graph, g, common,
-                                      queue=self.model.queue, route_load=self.model.route_load,
-                                      network=net)
+                                      queue=queue, route_load=self.model.route_load,
+                                      whole_fleet=net)
                      for g, net in zip(graphs[1:], nets, strict=True)]
             states = [(ref, n0), *self._partial(ref, graphs[1:], feats, common, threads)]
             self._pending = [(s, fleet_now.dispatched(c, p))

@@ -113,7 +113,9 @@ def replay_leave(node: list[int], start: list[float], dur: list[float], first: l
     leave = [nan] * n
     wait = [0.0] * n
     free = list(servers)
-    holders: list[set[int]] = [set() for _ in servers]  # the stays in each node
+    # each node's waiting holders: the stays in it whose robot waits for its next node (the
+    # cycle search follows them alone, as network.c does)
+    waiting: list[set[int]] = [set() for _ in servers]
     queued: list[list[tuple[float, int, int]]] = [[] for _ in servers]  # (key, robot, stay)
     wants = [-1] * n  # stay e done, its robot waiting in node[e] for this node (-1: not)
     asked = [0.0] * n
@@ -129,7 +131,6 @@ def replay_leave(node: list[int], start: list[float], dur: list[float], first: l
         if a == b:
             continue
         free[node[a]] -= 1
-        holders[node[a]].add(a)
         events.append((start[r] + dur[a], made, 0, a))
         made += 1
     heapq.heapify(events)
@@ -138,33 +139,33 @@ def replay_leave(node: list[int], start: list[float], dur: list[float], first: l
         if kind == 1:  # patience over: pushed through if it still waits
             if wants[e] >= 0:
                 free[wants[e]] -= 1
-                made = _replay_move(e, t, node, dur, leave, wait, asked, wants, holders,
+                made = _replay_move(e, t, node, dur, leave, wait, asked, wants, waiting,
                                     events, made)
                 made = _replay_release(node[e], t, node, dur, leave, wait, asked, wants,
-                                       holders, free, queued, events, made)
+                                       waiting, free, queued, events, made)
             continue
         u = node[e]
         if e == last[e]:  # arrived: off the floor
             leave[e] = t
-            holders[u].discard(e)
-            made = _replay_release(u, t, node, dur, leave, wait, asked, wants, holders, free,
+            made = _replay_release(u, t, node, dur, leave, wait, asked, wants, waiting, free,
                                    queued, events, made)
             continue
         v = node[e + 1]
         asked[e] = t
         if free[v] > 0:
             free[v] -= 1
-            made = _replay_move(e, t, node, dur, leave, wait, asked, wants, holders, events,
+            made = _replay_move(e, t, node, dur, leave, wait, asked, wants, waiting, events,
                                 made)
-            made = _replay_release(u, t, node, dur, leave, wait, asked, wants, holders, free,
+            made = _replay_release(u, t, node, dur, leave, wait, asked, wants, waiting, free,
                                    queued, events, made)
             continue
         wants[e] = v
+        waiting[u].add(e)
         heapq.heappush(queued[v], (key[robot_of[e]], robot_of[e], e))
-        cycle = _replay_cycle(e, node, servers, wants, holders, queued)
+        cycle = _replay_cycle(e, node, servers, wants, waiting, queued)
         if cycle:
             for x in cycle:  # occupancies stay as they are
-                made = _replay_move(x, t, node, dur, leave, wait, asked, wants, holders,
+                made = _replay_move(x, t, node, dur, leave, wait, asked, wants, waiting,
                                     events, made)
         else:
             heapq.heappush(events, (t + patience, made, 1, e))
@@ -174,23 +175,23 @@ def replay_leave(node: list[int], start: list[float], dur: list[float], first: l
 
 def _replay_move(e: int, t: float, node: list[int], dur: list[float], leave: list[float],
                  wait: list[float], asked: list[float], wants: list[int],
-                 holders: list[set[int]], events: list[tuple[float, int, int, int]],
+                 waiting: list[set[int]], events: list[tuple[float, int, int, int]],
                  made: int) -> int:
     """Stay ``e``'s robot (done, waiting or not) moves into its next node at ``t``; returns
     the events made so far."""
     f = e + 1
     leave[e] = t
     wait[f] = t - asked[e]
+    if wants[e] >= 0:
+        waiting[node[e]].discard(e)
     wants[e] = -1
-    holders[node[e]].discard(e)
-    holders[node[f]].add(f)
     heapq.heappush(events, (t + dur[f], made, 0, f))
     return made + 1
 
 
 def _replay_release(u: int, t: float, node: list[int], dur: list[float], leave: list[float],
                     wait: list[float], asked: list[float], wants: list[int],
-                    holders: list[set[int]], free: list[int],
+                    waiting: list[set[int]], free: list[int],
                     queued: list[list[tuple[float, int, int]]],
                     events: list[tuple[float, int, int, int]], made: int) -> int:
     """A robot left node ``u`` at ``t``: its slot goes to the first robot waiting for ``u``
@@ -210,7 +211,7 @@ def _replay_release(u: int, t: float, node: list[int], dur: list[float], leave: 
         if e < 0:
             free[u] += 1
             return made
-        made = _replay_move(e, t, node, dur, leave, wait, asked, wants, holders, events, made)
+        made = _replay_move(e, t, node, dur, leave, wait, asked, wants, waiting, events, made)
         u = node[e]
 
 
@@ -218,11 +219,11 @@ REPLAY_CYCLE_LEN, REPLAY_CYCLE_SEEN = 4, 24  # the engine's bounds (localplanner
 
 
 def _replay_cycle(e: int, node: list[int], servers: list[int], wants: list[int],
-                  holders: list[set[int]], queued: list[list[tuple[float, int, int]]]
+                  waiting: list[set[int]], queued: list[list[tuple[float, int, int]]]
                   ) -> list[int]:
     """The stays of the shortest wait-for cycle that stay ``e``'s wait closes, ``e`` first
     (empty: none): a breadth-first search through the waiting holders of the nodes waited
-    for, holders in robot order, bounded as the engine's (``localplanner._cycle_from``: at
+    for (``waiting``), in robot order, bounded as the engine's (``localplanner._cycle_from``: at
     most ``REPLAY_CYCLE_LEN`` robots, ``REPLAY_CYCLE_SEEN`` visited); ``queued``: who waits
     for each node."""
     home = node[e]
@@ -243,8 +244,8 @@ def _replay_cycle(e: int, node: list[int], servers: list[int], wants: list[int],
                 cycle.reverse()
                 if len(cycle) > 2 or (servers[home] >= 2 and servers[wants[e]] >= 2):
                     return cycle
-            for h in sorted(holders[wants[r]]):
-                if h not in parent and wants[h] >= 0:
+            for h in sorted(waiting[wants[r]]):
+                if h not in parent:
                     parent[h] = r
                     nxt.append(h)
         if not nxt or len(parent) > REPLAY_CYCLE_SEEN:
