@@ -19,14 +19,15 @@ from scipy.sparse.csgraph import connected_components
 
 from .gridmap import GridMap
 from .tasks import components
-from .tiles import TileGraph
+from .tiles import TileGraph, admits
 
 # picture colours (r, g, b)
 WALL, FLOOR, NARROW, CUT, STATION, TILE_LINE = ((40, 40, 48), (236, 236, 230), (250, 205, 120),
                                                 (230, 90, 70), (60, 120, 230), (200, 200, 192))
 
 
-def figures(grid: GridMap, tiles: TileGraph, robots: int | None = None) -> dict[str, Any]:
+def figures(grid: GridMap, tiles: TileGraph, robots: int | None = None,
+            rule: str | None = None) -> dict[str, Any]:
     """What the floor holds, as plain values (the ``--json`` of ``cameta-des map``)."""
     labels = components(grid, tiles.connectivity)
     sizes = np.bincount(labels)
@@ -47,6 +48,7 @@ def figures(grid: GridMap, tiles: TileGraph, robots: int | None = None) -> dict[
         "nodes": tiles.n_nodes,
         "stacked_nodes": int(per_tile[per_tile > 1].sum()),
         "capacity": int(tiles.capacity.sum()),
+        "node_capacity": admits(tiles, rule) if rule is not None else None,
         "narrow_nodes": int((tiles.capacity == 1).sum()),
         "cut_nodes": len(cut),
         "mean_degree": round(float(np.mean([len(n) for n in tiles.neighbours])), 3),

@@ -330,7 +330,7 @@ def _line_gridlock(r: R.Record) -> tuple[str, str] | None:
 def _line_start(r: R.Record) -> tuple[str, str] | None:
     assert isinstance(r, R.RunStart)
     return "info", (f"run {r.scenario}: {r.robots} robots, seed {r.seed}, planner "
-                    f"{r.planner}, {r.width}x{r.height} map, {r.nodes} nodes")
+                    f"{r.planner}, {r.width}x{r.height} map, {r.nodes} nodes ({r.capacity})")
 
 
 def _line_end(r: R.Record) -> tuple[str, str] | None:

@@ -41,6 +41,7 @@ class RunStart(Record):
     tile_size: int
     nodes: int
     task_kind: str
+    capacity: str  # what each floor node admits, in words
 
 
 @dataclass(slots=True)

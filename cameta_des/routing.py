@@ -93,6 +93,16 @@ class Route(KeepsArrays):
     straight: int
     diagonal: int
 
+    @cached_property
+    def done(self) -> tuple[float, ...]:
+        """``done[i]``: the cell lengths travelled once the robot stands in ``nodes[i]``
+        (those of the nodes before it and of its own stretch in it)."""
+        out, total = [], 0.0
+        for c in self.node_cost:
+            total += c
+            out.append(total)
+        return tuple(out)
+
     @property
     def cost(self) -> float:
         """Path length in cells (1 per straight move, √2 per diagonal move)."""

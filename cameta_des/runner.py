@@ -32,7 +32,7 @@ from .tasks import (
     random_starts,
     scen_one_shot,
 )
-from .tiles import TileGraph, build_tiles
+from .tiles import TileGraph, admits, build_tiles
 from .types import CellIndex
 
 
@@ -181,7 +181,8 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
                   stream, planner)
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
-                           scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind))
+                           scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
+                           admits(prep.tiles, scenario.tiles.describe())))
     with _frozen_heap():
         world.place()
         task_stream = None

@@ -74,13 +74,23 @@ class CellsPerRobot(_Frozen):
 
 class TilesConfig(_Frozen):
     size: int = Field(1, ge=1, le=64)
-    capacity: int | CellsPerRobot = Field(1)
+    # one robot per free cell: at tiles.size 1 one robot a cell (MAPF's rule)
+    capacity: int | CellsPerRobot = Field(
+        default_factory=lambda: CellsPerRobot(cells_per_robot=1))
 
     @model_validator(mode="after")
     def _positive(self) -> TilesConfig:
         if isinstance(self.capacity, int) and self.capacity < 1:
             raise ValueError(f"capacity|>= 1 or {{cells_per_robot: N}}|{self.capacity}")
         return self
+
+    def describe(self) -> str:
+        """What each floor node admits, in words."""
+        cap = self.capacity
+        if isinstance(cap, int):
+            return f"{cap} robot{'s' if cap != 1 else ''} a node"
+        per = cap.cells_per_robot
+        return ("1 robot per free cell" if per == 1 else f"1 robot per {per:g} free cells")
 
 
 class FleetConfig(_Frozen):
@@ -147,7 +157,7 @@ class PlannerConfig(_Frozen):
 class RunConfig(_Frozen):
     until_s: float = Field(36_000.0, gt=0)
     watchdog_s: float = Field(120.0, gt=0)
-    stall_s: float = Field(1800.0, gt=0)
+    stall_s: float = Field(600.0, gt=0)
     metrics_every_s: float = Field(10.0, gt=0)
 
 
@@ -174,7 +184,8 @@ class Scenario(_Frozen):
             raise ValueError(f"tasks.kind|one_shot {why}|{self.tasks.kind}")
         if self.tiles.size != 1:
             raise ValueError(f"tiles.size|1 {why}|{self.tiles.size}")
-        if self.tiles.capacity != 1:
+        cap = self.tiles.capacity  # one cell a node: one robot each
+        if cap != 1 if isinstance(cap, int) else cap.cells_per_robot <= 0.5:
             raise ValueError(f"tiles.capacity|1 {why}|{self.tiles.capacity}")
         if self.map.connectivity != 4:
             raise ValueError(f"map.connectivity|4 {why}|{self.map.connectivity}")

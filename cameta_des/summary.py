@@ -149,6 +149,7 @@ class SummarySink:
             "version": version,
             "tasks_kind": start.task_kind,
             "robots_total": start.robots,
+            "capacity": start.capacity,
             "end_reason": end.reason,
             "end_s": _num(end.t),
         }

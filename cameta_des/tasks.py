@@ -52,8 +52,17 @@ def random_starts(tiles: TileGraph, n: int, rng: np.random.Generator,
             out.append(c)
             if len(out) == n:
                 return out
-    raise TaskError(f"cannot place {n} robots: the map's floor nodes admit at most {len(out)} "
-                    "at once (fewer robots, a larger map, or a higher tiles.capacity)")
+    raise TaskError(f"cannot place {n} robots: {len(out):,} fit on this floor at once (its "
+                    f"{tiles.n_nodes:,} floor nodes admit {_admit_range(tiles)} each at "
+                    f"tiles.size {tiles.size}); lower fleet.robots (--robots) to {len(out)} "
+                    "or fewer, or let each node admit more with tiles.capacity (--capacity N, "
+                    "or --capacity cells:1 for one robot per free cell)")
+
+
+def _admit_range(tiles: TileGraph) -> str:
+    lo, hi = int(tiles.capacity.min()), int(tiles.capacity.max())
+    return ("1 robot" if hi == 1 else f"{lo}-{hi} robots") if lo != hi or hi == 1 \
+        else f"{hi} robots"
 
 
 def random_one_shot(grid: GridMap, tiles: TileGraph, connectivity: int, n: int,
@@ -102,8 +111,9 @@ def scen_one_shot(grid: GridMap, tiles: TileGraph, connectivity: int,
         if load[node] > tiles.capacity[node]:
             tx, ty = tiles.node_tile[node].tolist()
             raise TaskError(f"{source}:{e.line}: more robots start in tile ({tx}, {ty}) than "
-                            f"its capacity {int(tiles.capacity[node])} (use tiles.size 1 or a "
-                            "higher tiles.capacity)")
+                            f"it admits ({int(tiles.capacity[node])}: tiles.capacity); use "
+                            "tiles.size 1, or a higher tiles.capacity (--capacity N, or "
+                            "--capacity cells:1 for one robot per free cell)")
         starts.append(s)
         goals.append(g)
     return Placement(tuple(starts), tuple(goals))

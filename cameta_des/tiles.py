@@ -70,6 +70,13 @@ def capacities(node_size: npt.NDArray[np.int64], fixed: int | None,
     return np.maximum(1, np.floor(node_size / cells_per_robot)).astype(np.int64)
 
 
+def admits(tiles: TileGraph, rule: str) -> str:
+    """What the floor nodes admit, in words: the scenario's ``rule`` and the range it gives."""
+    lo, hi, total = int(tiles.capacity.min()), int(tiles.capacity.max()), int(tiles.capacity.sum())
+    each = f"{lo}" if lo == hi else f"{lo}-{hi}"
+    return f"{rule}: {each} a node, {total:,} in all"
+
+
 def build_tiles(grid: GridMap, size: int, connectivity: int = 4, capacity: int | None = 1,
                 cells_per_robot: float | None = None) -> TileGraph:
     """Cut ``grid`` into tiles of ``size`` cells and build the floor-node graph."""
@@ -151,4 +158,4 @@ def _features(grid: GridMap, size: int, cells: npt.NDArray[np.int64],
     return feats
 
 
-__all__ = ["FEATURE_NAMES", "TileGraph", "build_tiles", "capacities"]
+__all__ = ["FEATURE_NAMES", "TileGraph", "admits", "build_tiles", "capacities"]

@@ -28,7 +28,7 @@ def _fail(message: str, code: int = EXIT_USER) -> NoReturn:
 
 def _overrides(seed: int | None, planner: str | None, robots: int | None, noise: float | None,
                tile_size: int | None, connectivity: int | None, sets: list[str],
-               scen_mode: bool) -> list[str]:
+               scen_mode: bool, capacity: str | None = None) -> list[str]:
     out = []
     if seed is not None:
         out.append(f"seed={seed}")
@@ -42,7 +42,26 @@ def _overrides(seed: int | None, planner: str | None, robots: int | None, noise:
         out.append(f"tiles.size={tile_size}")
     if connectivity is not None:
         out.append(f"map.connectivity={connectivity}")
+    if capacity is not None:
+        out.append(f"tiles.capacity={_capacity(capacity)}")
     return out + list(sets)
+
+
+CAPACITY_HELP = "tiles.capacity: N robots a node, or cells:N (one robot per N free cells)"
+
+
+def _capacity(text: str) -> str:
+    """``--capacity``'s value as the YAML of ``tiles.capacity``."""
+    head, sep, per = text.strip().partition(":")
+    try:
+        if sep and head.strip() == "cells":
+            return f"{{cells_per_robot: {float(per)!r}}}"
+        if not sep:
+            return str(int(head))
+    except ValueError:
+        pass
+    _fail(f"--capacity: expected a number N (robots a node) or cells:N (one robot per N free "
+          f"cells), got {text!r}")
 
 
 @app.command()
@@ -57,6 +76,7 @@ def run(
     noise: Annotated[float | None, typer.Option(help="noise.forced_wait_prob")] = None,
     tile_size: Annotated[int | None, typer.Option(help="tiles.size")] = None,
     connectivity: Annotated[int | None, typer.Option(help="map.connectivity: 4 or 8")] = None,
+    capacity: Annotated[str | None, typer.Option(help=CAPACITY_HELP)] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
     headless: Annotated[bool, typer.Option(help="No dashboard: print the summary.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
@@ -78,7 +98,7 @@ def run(
     scen_mode = scen is not None or (scenario is not None and robots is not None
                                      and load_scenario(scenario).tasks.scen is not None)
     sets = _overrides(seed, planner, robots if agents is None else agents, noise, tile_size,
-                      connectivity, set_ or [], scen_mode=scen_mode)
+                      connectivity, set_ or [], scen_mode=scen_mode, capacity=capacity)
     scn = _scenario(scenario, map_file, sets, scen, default_agents=agents is None
                     and robots is None)
     if no_log and out is not None:
@@ -528,6 +548,7 @@ def map_(
     map_file: Annotated[Path | None, typer.Option("--map", help="A MovingAI .map file.")] = None,
     tile_size: Annotated[int | None, typer.Option(help="tiles.size")] = None,
     connectivity: Annotated[int | None, typer.Option(help="map.connectivity: 4 or 8")] = None,
+    capacity: Annotated[str | None, typer.Option(help=CAPACITY_HELP)] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
     out: Annotated[Path | None, typer.Option(
         help="Write the map as a MovingAI .map file (e.g. a generated one, to edit).")] = None,
@@ -542,12 +563,14 @@ def map_(
 
     if (scenario is None) == (map_file is None):
         _fail("give a scenario file or --map FILE (not both)")
-    sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False)
+    sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False,
+                      capacity)
     scn = _scenario(scenario, map_file, sets)
     grid = load_grid(scn.map, scn.seed)
     tiles = make_tiles(scn, grid)
     # a fleet only a scenario file names
-    info = figures(grid, tiles, scn.robots if scenario is not None else None)
+    info = figures(grid, tiles, scn.robots if scenario is not None else None,
+                   scn.tiles.describe())
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(map_text(grid), encoding="ascii")

@@ -179,3 +179,16 @@ def test_bench_planner_json_reports_plan_time_and_latency() -> None:
     assert 0 < figures["dispatch_p50_ms"] <= figures["dispatch_p95_ms"]
     bad = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "pibt")
     assert bad.returncode == 2 and "tiles.size: expected 1" in bad.stderr
+
+
+def test_capacity_shortcut_sets_what_a_node_admits(tmp_path: Path) -> None:
+    m = write_map(tmp_path, ["........", "........"])
+    p = cli("run", "--map", str(m), "--robots", "3", "--tile-size", "2", "--capacity",
+            "cells:2", "--headless", "--json", "--no-log")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["capacity"] == "1 robot per 2 free cells: 2 a node, 8 in all"
+    p = cli("map", "--map", str(m), "--tile-size", "2", "--capacity", "3", "--json")
+    assert json.loads(p.stdout)["node_capacity"] == "3 robots a node: 3 a node, 12 in all"
+    p = cli("run", "--map", str(m), "--capacity", "lots", "--headless")
+    assert p.returncode == 2 and "--capacity: expected a number N" in p.stderr
+    assert "Traceback" not in p.stderr

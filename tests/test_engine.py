@@ -167,3 +167,34 @@ def test_head_on_lines_in_a_one_wide_corridor_push_back(tmp_path: Path) -> None:
     assert s["end_reason"] == "done" and s["arrived"] == 6
     actions = [r.action for r in records if isinstance(r, R.Deadlock)]
     assert "push" in actions and "swap" not in actions
+
+
+def test_a_fleet_that_moves_without_progress_ends_with_a_stall_report(tmp_path: Path) -> None:
+    # a forced wait of 100 s on every step: the robot is busy, never waiting, and its
+    # remaining route stops shrinking; the progress watchdog ends the run after run.stall_s
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))],
+                   noise={"forced_wait_prob": 1.0, "wait_s": 100.0},
+                   run={"watchdog_s": 10, "stall_s": 50})
+    result, records, _ = run_checked(scn)
+    assert result.reason == "gridlock"
+    (report,) = [r for r in records if isinstance(r, R.Gridlock)]
+    assert report.t == 60.0  # the first check 50 s after the last new low (t = 10)
+    assert "no progress" in report.message and "run.stall_s" in report.message
+
+
+def test_progress_keeps_a_slow_fleet_running(tmp_path: Path) -> None:
+    # the same robot with waits of 20 s: its remaining route falls every 21 s, under stall_s
+    scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))],
+                   noise={"forced_wait_prob": 1.0, "wait_s": 20.0},
+                   run={"watchdog_s": 10, "stall_s": 50})
+    result, _, _ = run_checked(scn)
+    assert result.reason == "done" and result.summary["makespan_s"] == 105.0
+
+
+def test_the_gridlock_report_names_the_hot_nodes_and_robots(tmp_path: Path) -> None:
+    _, records, _ = run_checked(instance(tmp_path, [".."], [((0, 0), (1, 0)),
+                                                              ((1, 0), (0, 0))]))
+    (report,) = [r for r in records if isinstance(r, R.Gridlock)]
+    assert set(report.nodes) == {0, 1} and set(report.waiting) == {0, 1}
+    assert "node 0 at (0, 0), robots 1 wait for it, held by 0 (0 waits for node 1)" \
+        in report.message

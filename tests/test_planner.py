@@ -120,7 +120,7 @@ def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -
     world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
                   Stream([sink]))
     sink.records.append(R.RunStart(0.0, "hand", 0, "cameta", 5, 12, 5, 1,
-                                   prep.tiles.n_nodes, "one_shot"))
+                                   prep.tiles.n_nodes, "one_shot", "1 robot a node"))
     world.place()
     for i in range(4):  # the others are on their way already (shortest paths)
         robot = world.robots[i]

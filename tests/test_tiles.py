@@ -5,10 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from helpers import write_map
 
+from cameta_des.errors import TaskError
 from cameta_des.movingai import load_map
-from cameta_des.tiles import FEATURE_NAMES, build_tiles
+from cameta_des.runner import prepare
+from cameta_des.scenario import scenario_from_dict
+from cameta_des.tiles import FEATURE_NAMES, admits, build_tiles
 
 
 def test_a_wall_splits_a_tile_into_stacked_nodes(tmp_path: Path) -> None:
@@ -54,3 +58,24 @@ def test_static_features(tmp_path: Path) -> None:
     assert f["degree"] == 2 / 8
     assert np.all((tiles.features[:, 8:] > 0) & (tiles.features[:, 8:] < 1))
     assert tiles.cell_node[grid.index_of((3, 3))] == 3
+
+
+def test_a_node_admits_one_robot_per_free_cell_by_default(tmp_path: Path) -> None:
+    write_map(tmp_path, ["....@", "..@..", "....."])
+    scn = scenario_from_dict({"map": {"file": str(tmp_path / "m.map")}, "fleet": {"robots": 2},
+                              "tiles": {"size": 2}})
+    prep = prepare(scn)
+    assert prep.tiles.capacity.tolist() == prep.tiles.node_size.tolist()
+    assert admits(prep.tiles, scn.tiles.describe()) == \
+        f"1 robot per free cell: 1-4 a node, {prep.grid.n_free} in all"
+
+
+def test_too_many_robots_says_how_many_fit_and_which_key(tmp_path: Path) -> None:
+    write_map(tmp_path, ["........", "........"])
+    scn = scenario_from_dict({"map": {"file": str(tmp_path / "m.map")}, "fleet": {"robots": 5},
+                              "tiles": {"size": 2, "capacity": 1}})
+    with pytest.raises(TaskError) as err:
+        prepare(scn)
+    msg = str(err.value)
+    assert "cannot place 5 robots: 4 fit" in msg and "fleet.robots" in msg
+    assert "tiles.capacity" in msg and "--capacity" in msg

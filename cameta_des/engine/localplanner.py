@@ -126,6 +126,10 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
 
 def _record(world: World, ids: tuple[int, ...], nodes: tuple[int, ...], action: str,
             by: int, retry: bool) -> None:
+    trouble, involved = world.trouble, world.involved  # for the watchdog's report
+    for node in nodes:
+        trouble[node] = trouble.get(node, 0) + 1
+        involved.setdefault(node, set()).update(ids)
     if world.on_deadlock is not None:
         world.on_deadlock(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
 

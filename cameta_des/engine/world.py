@@ -86,6 +86,9 @@ class World:
         self.reason = ""
         self.stuck: set[int] = set()
         self.promised: dict[int, int] = {}  # node -> robot a yielding robot made way for
+        # node -> deadlocks there since the fleet last made progress, and the robots in them
+        self.trouble: dict[int, int] = {}
+        self.involved: dict[int, set[int]] = {}
         self._retrying = False
         self._stop = self.env.event()
         self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
@@ -380,36 +383,78 @@ class World:
                 and all(t.done_s is not None for t in self.tasks))
 
     def _watchdog(self) -> Generator[Any, Any, None]:
-        """Stop the run when robots wait and nothing has moved for ``run.watchdog_s``."""
+        """End the run (exit 3, with a report) when it cannot finish: robots wait and nothing
+        has moved for ``run.watchdog_s`` (a gridlock), or the fleet has made no progress for
+        ``run.stall_s`` though robots still move (a livelock). Progress is a new low of the
+        unfinished robots' summed remaining route length (one-shot), or an arrival (lifelong)."""
         period = self.scenario.run.watchdog_s
         stall = self.scenario.run.stall_s
         last = -1
-        last_arrivals, since = 0, 0.0
+        best, since = math.inf, 0.0
         while True:
             yield self.env.timeout(period)
             if self._lifelong_done():
                 self._finish("done")
                 return
             c = self.count
-            if c.arrivals != last_arrivals:
-                last_arrivals, since = c.arrivals, self.env.now
+            left = self.remaining() if self.one_shot else -float(c.arrivals)
+            if left < best - 1e-9:
+                best, since = left, self.env.now
+                self.trouble.clear()
+                self.involved.clear()
             progress = c.transitions + c.arrivals + c.reroutes
             if progress == last and any(r.state == WAITING for r in self.robots):
                 self._gridlock(f"no move for {period:g} s")
                 return
             if self.env.now - since >= stall and any(r.state in (MOVING, WAITING)
                                                      for r in self.robots):
-                self._gridlock(f"robots move but none arrived for {stall:g} s (livelock)")
+                what = (f"their remaining route length has not fallen below {best:,.0f} cells"
+                        if self.one_shot else "no task leg has been done")
+                self._gridlock(f"robots move but make no progress: {what} since "
+                               f"t={since:.1f} s ({stall:g} s, run.stall_s; a livelock)")
                 return
             last = progress
 
+    def remaining(self) -> float:
+        """The unfinished robots' remaining route lengths, added up (cells)."""
+        total = 0.0
+        for r in self.robots:
+            route = r.route
+            if r.state != ARRIVED and route is not None:
+                total += route.length - route.done[r.i]
+        return total
+
     def _gridlock(self, why: str) -> None:
-        waiting = tuple(r.id for r in self.robots if r.state == WAITING)
-        nodes = tuple(sorted({r.waiting_for for r in self.robots if r.waiting_for >= 0}))
+        """The report: the hot nodes (most robots waiting, most deadlocks since the fleet last
+        made progress), the robots waiting there and who holds them."""
+        robots = self.robots
+        waiting = tuple(r.id for r in robots if r.state == WAITING)
+        queued: dict[int, list[int]] = {}
+        for r in robots:
+            if r.state == WAITING and r.waiting_for >= 0:
+                queued.setdefault(r.waiting_for, []).append(r.id)
+        trouble = self.trouble
+        hot = sorted(set(queued) | set(trouble),
+                     key=lambda n: (-len(queued.get(n, ())), -trouble.get(n, 0), n))
+        parts = []
+        for node in hot[:5]:
+            x, y = self.xy[self.node_cells[node][0]]
+            held = sorted(self.holders[node])
+            words = [f"node {node} at ({x}, {y})"]
+            if node in queued:
+                words.append(f"robots {_ids(queued[node])} wait for it")
+            if held:
+                words.append(f"held by {_ids(held)} ({_doing(robots, held)})")
+            if trouble.get(node):
+                words.append(f"{trouble[node]} deadlocks there (robots "
+                             f"{_ids(sorted(self.involved[node]))})")
+            parts.append(", ".join(words))
         msg = (f"gridlock at t={self.env.now:.1f} s: {len(waiting)} robots waiting on "
-               f"{len(nodes)} nodes, {why}")
+               f"{len(queued)} nodes, {why}")
+        if parts:
+            msg += "; hot nodes: " + "; ".join(parts)
         if self._want[R.Gridlock]:
-            self.emit(R.Gridlock(self.env.now, waiting, nodes, msg))
+            self.emit(R.Gridlock(self.env.now, waiting, tuple(hot[:20]), msg))
         self._finish("gridlock")
 
     def _metrics(self) -> Generator[Any, Any, None]:
@@ -447,6 +492,23 @@ class World:
                     if knot is not None:
                         tried.update(r.id for r in knot)
         self._retrying = False
+
+
+def _ids(ids: Sequence[int]) -> str:
+    shown = ", ".join(str(i) for i in ids[:6])
+    return shown + (f" and {len(ids) - 6} more" if len(ids) > 6 else "")
+
+
+def _doing(robots: Sequence[Robot], ids: Sequence[int]) -> str:
+    """What the holders of a node are doing, in words."""
+    out = []
+    for i in ids[:6]:
+        r = robots[i]
+        if r.state == WAITING:
+            out.append(f"{i} waits for node {r.waiting_for}")
+        else:
+            out.append(f"{i} {('idle', 'moving', 'waiting', 'arrived')[r.state]}")
+    return "; ".join(out)
 
 
 __all__ = ["Counters", "World"]
