@@ -13,7 +13,8 @@ from setuptools.command.build_ext import build_ext
 METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
 # cameta_des.COMPILED_MODULES (a test keeps the two lists the same)
 COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
-            "cameta_des.engine.localplanner", "cameta_des.summary", "cameta_des.fleet",
+            "cameta_des.engine.localplanner", "cameta_des.engine.corridors",
+            "cameta_des.engine.jointplan", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
             "cameta_des.eta.queueing", "cameta_des.planner.statedb")
 # the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c, network.c):
@@ -21,9 +22,13 @@ COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
 # are the same
 FLAGS = [] if sys.platform == "win32" else ["-O3", "-fno-trapping-math", "-fno-math-errno",
                                             "-Wno-psabi"]
-KERNELS = tuple(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
-                          depends=["cameta_des/eta/vec.h"], extra_compile_args=FLAGS)
-                for name in ("gru", "heat", "network"))
+KERNELS = (*(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
+                      depends=["cameta_des/eta/vec.h"], extra_compile_args=FLAGS)
+             for name in ("gru", "heat", "network")),
+           # the local planner's detour search: plain IEEE arithmetic, as its Python twin's
+           Extension("cameta_des.gridsearch", ["cameta_des/gridsearch.c"],
+                     extra_compile_args=[] if sys.platform == "win32"
+                     else ["-O2", "-ffp-contract=off"]))
 
 
 class OptionalBuildExt(build_ext):
@@ -40,8 +45,10 @@ class OptionalBuildExt(build_ext):
         except Exception as err:
             if ext not in KERNELS:  # (a kernel alone may fail: nothing else needs it)
                 raise
-            print(f"cameta-des: {ext.sources[0]} not compiled ({err}); the ETA model runs it "
-                  "as PyTorch operations", file=sys.stderr)
+            instead = ("the local planner runs it in Python" if ext.name.endswith("gridsearch")
+                       else "the ETA model runs it as PyTorch operations")
+            print(f"cameta-des: {ext.sources[0]} not compiled ({err}); {instead}",
+                  file=sys.stderr)
             self.extensions = [e for e in self.extensions if e is not ext]  # nothing to copy
 
 

@@ -33,6 +33,14 @@ def standard_scenario(robots: int = 1000, size: int = 100, seed: int = 1) -> dic
     }
 
 
+def dense_scenario(seed: int = 1) -> dict[str, Any]:
+    """The dense bench scenario: 2,000 robots on a generated 128 x 128 warehouse at tiles of 4,
+    one robot per free cell, noise 1e-3; traffic that blocks and deadlocks a lot."""
+    data = standard_scenario(robots=2000, size=128, seed=seed)
+    data["name"] = "bench-dense-128x128-2000"
+    return data
+
+
 def peak_rss_mb() -> float:
     kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return kb / 1024.0 if sys.platform != "darwin" else kb / 1024.0 / 1024.0
@@ -53,15 +61,33 @@ def machine() -> dict[str, Any]:
 
 
 def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
-              repeat: int = 5) -> dict[str, Any]:
+              repeat: int = 5, dense: bool = True) -> dict[str, Any]:
     """Run the standard scenario with no sink but the summary; the simulation phase
     ``repeat`` times on the same plan (the best CPU time is the figure, as ``timeit`` does:
-    the others measure the machine's noise; the median is reported beside it)."""
+    the others measure the machine's noise; the median is reported beside it). ``dense``:
+    the dense scenario too, as the ``dense`` block (the cost of a move under congestion)."""
     wall0 = time.perf_counter()
     scenario = scenario_from_dict(standard_scenario(robots, size, seed))
+    out = _sim_figures(scenario, repeat)
+    out["wall_s"] = round(time.perf_counter() - wall0, 3)
+    out.update(robots=robots, map=f"{size}x{size}")
+    if dense:
+        wall0 = time.perf_counter()
+        crowded = scenario_from_dict(dense_scenario(seed))
+        figures = _sim_figures(crowded, max(1, repeat // 2))
+        figures["wall_s"] = round(time.perf_counter() - wall0, 3)
+        keep = ("scenario", "robots_total", "nodes", "arrived", "end_reason", "makespan_s",
+                "transitions", "deadlocks", "conflicts", "sim_cpu_s", "transitions_per_s",
+                "wall_s")
+        out["dense"] = {k: figures[k] for k in keep}
+        out["dense"]["robots"] = out["dense"].pop("robots_total")
+    out["peak_rss_mb"] = round(peak_rss_mb(), 1)
+    return out | {"engine": "compiled (mypyc)" if compiled() else "python", **machine()}
+
+
+def _sim_figures(scenario: Scenario, repeat: int) -> dict[str, Any]:
     prep = prepare(scenario)
     result = simulate(scenario, prepared=prep)
-    wall = time.perf_counter() - wall0
     cpu = [result.sim_cpu_s]
     for _ in range(repeat - 1):
         again = simulate(scenario, prepared=prep)
@@ -71,12 +97,14 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
     best, median = min(cpu), sorted(cpu)[len(cpu) // 2]
     return {
         "scenario": scenario.name,
-        "robots": robots,
-        "map": f"{size}x{size}",
+        "robots_total": s["robots_total"],
         "nodes": prep.tiles.n_nodes,
         "arrived": s["arrived"],
+        "end_reason": s["end_reason"],
         "makespan_s": s["makespan_s"],
         "transitions": s["transitions"],
+        "deadlocks": s["deadlocks"],
+        "conflicts": s["conflicts"],
         "events": s["events"],
         "plan_s": round(prep.plan_s, 3),
         "sim_cpu_s": round(best, 4),
@@ -84,10 +112,6 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
         "repeats": len(cpu),
         "transitions_per_s": round(s["transitions"] / max(best, 1e-9)),
         "transitions_per_s_median": round(s["transitions"] / max(median, 1e-9)),
-        "wall_s": round(wall, 3),
-        "peak_rss_mb": round(peak_rss_mb(), 1),
-        "engine": "compiled (mypyc)" if compiled() else "python",
-        **machine(),
     }
 
 
@@ -325,6 +349,7 @@ __all__ = [
     "bench_log",
     "bench_planner",
     "bench_sim",
+    "dense_scenario",
     "machine",
     "peak_rss_mb",
     "standard_scenario",

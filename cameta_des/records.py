@@ -169,7 +169,7 @@ class Deadlock(Record):
     kind: ClassVar[str] = "deadlock"
     robots: tuple[RobotId, ...]
     nodes: tuple[NodeId, ...]
-    action: str  # "rotate", "reroute", "backoff" or "unresolved"
+    action: str  # "rotate", "swap", "reroute", "backoff", "push", "plan" or "unresolved"
     by: RobotId  # the robot that adapted (-1 for rotate / unresolved)
     new: bool  # first time this deadlock was found (False: a retry of an unresolved one)
 

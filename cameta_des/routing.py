@@ -3,14 +3,13 @@
 Paths come from shared goal-rooted shortest-path trees computed at C level by scipy
 (breadth-first search for 4-connectivity, Dijkstra for octile 8-connectivity without corner
 cutting): one tree per distinct goal serves every robot heading there. Detours around blocked
-cells (the local planner's reroutes) use an A* whose heuristic is the exact unobstructed
-distance field of the goal, so it expands little more than the detour itself.
+cells (the local planner's reroutes) use a bounded A* in C (gridsearch.c) whose heuristic is
+the distance on an empty floor.
 """
 
 from __future__ import annotations
 
 import heapq
-import math
 from collections import OrderedDict
 from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass
@@ -27,6 +26,14 @@ from .tiles import TileGraph
 from .types import CellIndex, NodeId
 
 _NO_PRED = -9999  # scipy's marker for "no predecessor"
+
+avoiding_in_c: Callable[..., int] | None
+try:  # the detour search in C (setup.py builds gridsearch.c); the same search in Python else
+    from .gridsearch import avoiding as _avoiding
+
+    avoiding_in_c = _avoiding
+except ImportError:  # a build without a C compiler
+    avoiding_in_c = None
 
 
 class Leg(Protocol):
@@ -150,12 +157,20 @@ class Router:
         # goal trees and distance fields (arrays, 12 bytes a cell) kept for reuse within about
         # 64 MB; the detour A* keeps a few distance fields as Python lists besides
         self._cache_size = cache_size or max(64, min(4096, 64_000_000 // (12 * max(n, 1))))
-        self._list_cache_size = min(self._cache_size, 32)
         self._trees: OrderedDict[int, npt.NDArray[np.int32]] = OrderedDict()
         self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
-        self._dist_lists: OrderedDict[int, list[float]] = OrderedDict()
         self._adj: list[list[tuple[int, float]]] | None = None
         self._weighted: csr_matrix | None = None
+        # the detour search's work arrays (a generation stamp per cell: never cleared)
+        self._blocked = np.zeros(n, dtype=np.uint8)
+        self._work = (np.zeros(n, dtype=np.float64), np.zeros(n, dtype=np.int32),
+                      np.zeros(n, dtype=np.int32), np.zeros(max(n, 1), dtype=np.int32))
+        self._gen = 0
+        self._csr = (np.ascontiguousarray(self._graph.indptr, dtype=np.int32),
+                     np.ascontiguousarray(self._graph.indices, dtype=np.int32),
+                     np.ascontiguousarray(self._graph.data, dtype=np.float64),
+                     np.ascontiguousarray(self._xy, dtype=np.int64))
+        self._xy_list: list[list[int]] | None = None
 
     # -- goal-rooted trees -------------------------------------------------------------
     def tree(self, goal: CellIndex) -> npt.NDArray[np.int32]:
@@ -214,37 +229,77 @@ class Router:
 
     # -- detours -------------------------------------------------------------------------
     def path_avoiding(self, start: CellIndex, goal: CellIndex, forbidden: Collection[CellIndex],
-                      max_expanded: int = 512) -> list[CellIndex] | None:
+                      max_expanded: int = 2048) -> list[CellIndex] | None:
         """A shortest path that enters no cell of ``forbidden`` (``start`` itself is allowed);
-        None if there is none, or none within ``max_expanded`` expansions."""
+        None if there is none, or none within ``max_expanded`` expansions. A* with the
+        unobstructed distance as heuristic (no field per goal), in C where gridsearch.c is
+        built, else the same search in Python (the same paths)."""
         if goal in forbidden:
             return None
-        hl = self._distance_list(goal)
-        if not math.isfinite(hl[start]):
+        if start == goal:
+            return [start]
+        blocked = self._blocked
+        cells = np.fromiter(forbidden, dtype=np.int64, count=len(forbidden))
+        blocked[cells] = 1
+        blocked[start] = 0
+        try:
+            if avoiding_in_c is not None:
+                return self._avoiding_c(start, goal, max_expanded)
+            return self._avoiding_py(start, goal, max_expanded)
+        finally:
+            blocked[cells] = 0
+
+    def _avoiding_c(self, start: int, goal: int, max_expanded: int) -> list[CellIndex] | None:
+        (indptr, indices, weights, xy), w = self._csr, self._work
+        self._gen += 1
+        assert avoiding_in_c is not None
+        n = avoiding_in_c(indptr.ctypes.data, indices.ctypes.data, weights.ctypes.data,
+                             xy.ctypes.data, int(self.connectivity == 8),
+                             self._blocked.ctypes.data, w[0].ctypes.data, w[1].ctypes.data,
+                             w[2].ctypes.data, self._gen, start, goal, max_expanded,
+                             w[3].ctypes.data)
+        if n == 0:
             return None
+        out: list[CellIndex] = w[3][:n][::-1].tolist()
+        return out
+
+    def _avoiding_py(self, start: int, goal: int, max_expanded: int) -> list[CellIndex] | None:
+        """gridsearch.c's search, step for step."""
         adj = self.adjacency()
+        blocked = self._blocked
+        xy = self._xy.tolist() if self._xy_list is None else self._xy_list
+        self._xy_list = xy
+        gx, gy = xy[goal]
+        octile = self.connectivity == 8
+
+        def h(c: int) -> float:
+            dx, dy = float(abs(xy[c][0] - gx)), float(abs(xy[c][1] - gy))
+            return (dx + dy) + (SQRT2 - 2.0) * min(dx, dy) if octile else dx + dy
+
         g_best = {start: 0.0}
-        came: dict[int, int] = {}
-        heap = [(hl[start], 0.0, start)]
+        came: dict[int, int] = {start: start}
+        heap = [(h(start), -0.0, start)]
         while heap and max_expanded > 0:
             max_expanded -= 1
-            _, g, c = heapq.heappop(heap)
+            _, ng_neg, c = heapq.heappop(heap)
+            g = -ng_neg
             if c == goal:
                 path = [c]
                 while c != start:
                     c = came[c]
                     path.append(c)
                 return path[::-1]
-            if g > g_best.get(c, float("inf")):
+            if g > g_best[c]:
                 continue
             for nb, w in adj[c]:
-                if nb in forbidden:
+                if blocked[nb]:
                     continue
                 ng = g + w
-                if ng < g_best.get(nb, float("inf")) - 1e-12:
+                old = g_best.get(nb)
+                if old is None or ng < old - 1e-12:
                     g_best[nb] = ng
                     came[nb] = c
-                    heapq.heappush(heap, (ng + hl[nb], ng, nb))
+                    heapq.heappush(heap, (ng + h(nb), -ng, nb))
         return None
 
     def path_weighted(self, start: CellIndex, goal: CellIndex,
@@ -299,15 +354,6 @@ class Router:
                     nxt.append(nb)
             frontier = nxt
         return None
-
-    def _distance_list(self, goal: CellIndex) -> list[float]:
-        hit = self._dist_lists.get(goal)
-        if hit is None:
-            hit = self.distances(goal).tolist()
-            _remember(self._dist_lists, goal, hit, self._list_cache_size)
-        else:
-            self._dist_lists.move_to_end(goal)
-        return hit
 
     def adjacency(self) -> list[list[tuple[int, float]]]:
         if self._adj is None:

@@ -634,12 +634,14 @@ def bench_sim(
     size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
     repeat: Annotated[int, typer.Option(min=1, help="Simulation runs (best is the figure).")] = 5,
+    dense: Annotated[bool, typer.Option(
+        help="Also the dense scenario (2,000 robots, 128 x 128, tiles of 4).")] = True,
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
-    """The simulation core on the standard scenario (no logging)."""
+    """The simulation core on the standard scenario and a dense one (no logging)."""
     from cameta_des.bench import bench_sim as run_bench
 
-    figures = run_bench(robots, size, seed, repeat)
+    figures = run_bench(robots, size, seed, repeat, dense)
     _figures("bench sim", figures, json_out)
 
 

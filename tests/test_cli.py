@@ -147,7 +147,7 @@ def test_cameta_off_its_training_tiles_is_warned_about() -> None:
 
 
 def test_bench_sim_json_reports_the_figures() -> None:
-    p = cli("bench", "sim", "--robots", "200", "--size", "60", "--json")
+    p = cli("bench", "sim", "--robots", "200", "--size", "60", "--no-dense", "--json")
     assert p.returncode == 0, p.stderr
     figures = json.loads(p.stdout)
     for key in ("transitions", "events", "plan_s", "sim_cpu_s", "transitions_per_s",

@@ -13,12 +13,15 @@ step time; the world's watchdog reports a lasting gridlock.
 
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import records as R
+from ..gridmap import SQRT2
 from ..routing import Avoid, Route
+from . import jointplan
 from .robot import GRANTED, IDLE, MOVING, WAITING, Robot
 
 if TYPE_CHECKING:
@@ -27,6 +30,8 @@ if TYPE_CHECKING:
 
 MAX_VICTIMS = 8  # robots of one deadlock tried as the one to adapt, lowest priority first
 MAX_ADAPT_PER_INSTANT = 2  # route changes of one robot at one simulated time
+MAX_PUSHERS = 2  # robots of one deadlock tried as the head of a line pushed back
+REPEATED = 3  # deadlocks a robot has been in before its next one is planned jointly
 
 
 def on_block(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
@@ -52,7 +57,7 @@ def on_stuck(world: World, robot: Robot, retry: bool = False) -> list[Robot] | N
     """``robot`` waits and closes no cycle: if nobody it waits on can move, resolve the
     deadlock; returns it."""
     robots = world.robots
-    for h in world.holders[robot.waiting_for]:
+    for h in blockers(world, robot):
         if robots[h].state == MOVING:  # it will move on and free a slot
             return None
     knot = find_knot(world, robot)
@@ -62,6 +67,20 @@ def on_stuck(world: World, robot: Robot, retry: bool = False) -> list[Robot] | N
         world.count.deadlocks += 1
     resolve(world, robot, knot, retry)
     return knot
+
+
+def blockers(world: World, robot: Robot) -> set[int]:
+    """Whom a waiting robot waits for: the holders of the node it asked for and, where the
+    corridor rules keep it out, the robots coming the other way through the corridor."""
+    node = robot.waiting_for
+    held = world.holders[node]
+    if not world.special[node]:
+        return held
+    out = held | world.corridors.blockers(robot.id, robot.node, node)
+    order = world.order.get(node)
+    if order and order[0] != robot.id:  # a joint plan lets another robot in first
+        out.add(order[0])
+    return out
 
 
 def find_knot(world: World, start: Robot) -> list[Robot] | None:
@@ -75,7 +94,7 @@ def find_knot(world: World, start: Robot) -> list[Robot] | None:
             continue  # holds its node and waits for nothing: stuck until moved
         if r.state != WAITING:
             return None
-        for h in world.holders[r.waiting_for]:
+        for h in blockers(world, r):
             if h not in seen:
                 seen.add(h)
                 stack.append(robots[h])
@@ -93,16 +112,30 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
         if cycle is not None:
             _rotate(world, cycle, retry)
             return True
-    # idle robots first, then the lowest priority (largest buffer) first; a robot that can
-    # step out of everyone's way is preferred to one that only shuffles along their routes
-    order = sorted(knot, key=lambda r: (r.state != IDLE, tuple(-x for x in r.key)))
+    # idle robots first, then robots outside one-robot corridors (one inside could only back
+    # out the way it came), then the lowest priority (largest buffer) first; a robot that
+    # can step out of everyone's way is preferred to one that only shuffles along their routes
+    of = world.corridors.of
+    order = sorted(knot, key=lambda r: (r.state != IDLE, of[r.node] >= 0,
+                                        tuple(-x for x in r.key)))
     # bounded work per deadlock (a retry tries again), and no robot adapts over and over
     # within one instant: that would be a livelock that simulated time never sees
     now = world.env.now
     order = [r for r in order if r.adapted[0] != now or r.adapted[1] < MAX_ADAPT_PER_INSTANT]
     order = order[:MAX_VICTIMS]
     knot_nodes = set(nodes)
-    for victim in order:
+    if not retry:
+        for r in knot:
+            r.troubles += 1
+    # the same robots deadlocked again and again: back-offs undo each other; plan jointly
+    # (a search of the joint moves: when the deadlock is found, not on retries)
+    small = not retry and len(knot) <= jointplan.MAX_ROBOTS
+    if small and max(r.troubles for r in knot) >= REPEATED and _joint(world, knot, retry):
+        return True
+    free, neighbours = world.free, world.tiles.neighbours
+    # a robot can reroute or back off only into a free neighbouring node: none, no search
+    movable = [r for r in order if any(free[m] > 0 for m in neighbours[r.node])]
+    for victim in movable:
         # rerouting is a search of the map: tried when the deadlock is found, not on retries
         if not retry and victim.state != IDLE and _reroute(world, victim, knot, knot_nodes):
             _record(world, ids, nodes, "reroute", victim.id, retry)
@@ -110,15 +143,16 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
         if _back_off(world, victim, knot, out_of_the_way=True):
             _record(world, ids, nodes, "backoff", victim.id, retry)
             return True
-    for victim in order:
+    for victim in movable:
         if _back_off(world, victim, knot, out_of_the_way=False):
             _record(world, ids, nodes, "backoff", victim.id, retry)
             return True
-    for victim in order:
+    for victim in order[:MAX_PUSHERS]:
         if victim.state != IDLE and _push(world, victim, knot, retry):
             return True
-    world.stuck.add(start.id)
-    world.ensure_retry()
+    if small and _joint(world, knot, retry):
+        return True
+    world.watch_knot(start, knot)
     if not retry:
         _record(world, ids, nodes, "unresolved", -1, retry)
     return False
@@ -134,13 +168,13 @@ def _record(world: World, ids: tuple[int, ...], nodes: tuple[int, ...], action: 
         world.on_deadlock(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
 
 
-def _cycle_from(world: World, start: Robot, max_len: int = 4,
-                max_seen: int = 24) -> list[Robot] | None:
-    """The shortest wait-for cycle through ``start`` whose robots can all move on at once:
-    three or more robots, or two that swap nodes where both nodes admit two robots (so they
-    can pass each other; never at cell level). Each holder followed must stand in the node.
-    The search is bounded (``max_len`` robots, ``max_seen`` visited); what it misses is left
-    to the deadlock (knot) resolution."""
+def _cycle_from(world: World, start: Robot, max_len: int = 8,
+                max_seen: int = 32) -> list[Robot] | None:
+    """The shortest wait-for cycle through ``start`` whose robots can all move on at once,
+    searched over floor nodes: node X leads to node Y when a robot standing in X waits for Y.
+    Three or more robots rotate; two swap only where both nodes admit two robots (they pass
+    each other; never at cell level). Bounded (``max_len`` robots, ``max_seen`` nodes); what
+    it misses is left to the deadlock (knot) resolution."""
     here = start.node
     if start.state != WAITING or not world.waiters[here]:
         return None  # a cycle ends with a robot queued for start's node
@@ -148,41 +182,41 @@ def _cycle_from(world: World, start: Robot, max_len: int = 4,
     want = start.waiting_for
     cap = world.capacity
     swap = cap[here] >= 2 and cap[want] >= 2  # both nodes admit two: they may pass
-    first: list[Robot] = []
+    if not world.may_rotate(start, want):
+        return None
     for h in holders[want]:
         q = robots[h]
-        if q.state == WAITING and q.node == want:
-            if swap and q.waiting_for == here:  # the common case: a swap (what BFS finds)
-                return [start, q]
-            first.append(q)
-    if not first:  # nobody standing in the wanted node waits: no cycle through here
-        return None
-    # a longer cycle ends with robots r, q: q waits for start's node and r for q's node
+        if swap and q.state == WAITING and q.node == want and q.waiting_for == here \
+                and world.may_rotate(q, here):
+            return [start, q]  # the common case
+    # a longer cycle ends with a robot queued for start's node standing in a node that
+    # somebody waits for
     waiters = world.waiters
     if not any(waiters[robots[rid].node] for _, rid in waiters[here]):
         return None
-    parent: dict[int, Robot] = {q.id: start for q in first}
-    parent[start.id] = start
-    frontier = first
-    for _ in range(max_len - 1):
-        nxt: list[Robot] = []
-        for r in frontier:
-            want = r.waiting_for
-            if want == here:  # r waits for start's node: a cycle
-                cycle = [r]
-                while (p := parent[cycle[-1].id]) is not start:
-                    cycle.append(p)
-                cycle.append(start)
-                cycle.reverse()
-                if len(cycle) > 2 or (cap[cycle[0].node] >= 2 and cap[cycle[1].node] >= 2):
-                    return cycle
-            for h in holders[want]:
-                if h not in parent:
-                    q = robots[h]
-                    if q.state == WAITING and q.node == want:
-                        parent[h] = r
-                        nxt.append(q)
-        if not nxt or len(parent) > max_seen:  # a search of bounded cost: long cycles are rare
+    parent: dict[int, tuple[int, Robot]] = {want: (here, start)}  # Y -> (X, robot in X for Y)
+    frontier = [want]
+    for depth in range(1, max_len):
+        nxt: list[int] = []
+        for x in frontier:
+            for h in holders[x]:
+                q = robots[h]
+                if q.state != WAITING or q.node != x or not world.may_rotate(q, q.waiting_for):
+                    continue
+                y = q.waiting_for
+                if y == here:
+                    if depth >= 2:  # (depth 1: the two-robot swap, refused above)
+                        cycle = [q]
+                        node = x
+                        while node != here:
+                            node, r = parent[node]
+                            cycle.append(r)
+                        cycle.reverse()
+                        return cycle
+                elif y not in parent:
+                    parent[y] = (x, q)
+                    nxt.append(y)
+        if not nxt or len(parent) > max_seen:  # a search of bounded cost
             break
         frontier = nxt
     return None
@@ -216,6 +250,10 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
 def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) -> bool:
     """A detour to the goal around the deadlocked nodes, if its next node is free now."""
     here = victim.node
+    free = world.free
+    if not any(free[m] > 0 and m not in avoid and m != victim.waiting_for
+               for m in world.tiles.neighbours[here]):
+        return False  # its next node must be free now, and off the deadlocked nodes
     forbidden: set[int] = set()
     for node in avoid:
         if node != here:
@@ -239,9 +277,116 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
     return True
 
 
+def around_corridor(world: World, robot: Robot, node: int) -> bool:
+    """``robot`` must wait to enter ``node``'s corridor (robots come through it the other
+    way): it takes a detour that avoids the corridor instead, if one is no longer than its
+    route plus the corridor's length (about what the wait would cost)."""
+    corr = world.corridors
+    chain = corr.chains[corr.of[node]]
+    route = robot.route
+    if route is None or robot.goal in world.node_cells[node]:
+        return False
+    forbidden: set[int] = set()
+    for v in chain:
+        forbidden.update(world.node_cells[v])
+    if robot.goal in forbidden:
+        return False
+    path = world.router.path_avoiding(robot.cell, robot.goal, forbidden)
+    if path is None:
+        return False
+    detour = world.router.route(path, world.tiles)
+    left = route.length - route.done[robot.i]
+    if detour.cost > left + len(chain) * world.tiles.size or not _next_free(world, detour):
+        return False
+    world.replace_route(robot, detour, robot.goal, "corridor")
+    return True
+
+
+def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
+    """Plan the knot's robots (and the waiting or idle robots standing around them) jointly
+    on the floor nodes nearby (:mod:`.jointplan`), and send them along the plan: each enters
+    the plan's nodes in the plan's order."""
+    robots, holders, neighbours = world.robots, world.holders, world.tiles.neighbours
+    nodes = jointplan.region([r.node for r in knot], neighbours)
+    inside = set(nodes)
+    agents = [r for r in knot if r.state in (WAITING, IDLE)]
+    if len(agents) < len(knot):
+        return False
+    ids = {r.id for r in agents}
+    for v in nodes:
+        for h in sorted(holders[v]):
+            r = robots[h]
+            if len(agents) < jointplan.MAX_ROBOTS and h not in ids and r.node == v \
+                    and r.state in (WAITING, IDLE):
+                agents.append(r)
+                ids.add(h)
+    room = {v: int(world.capacity[v]) - sum(1 for h in holders[v] if h not in ids)
+            for v in nodes}
+    targets = [_target(r, inside) for r in agents]
+    moves = jointplan.solve([r.node for r in agents], targets, nodes, room, neighbours)
+    if not moves:
+        for r in knot:  # not again for them before they have deadlocked REPEATED times more
+            r.troubles = 0
+        return False
+    paths = {r.id: [r.node] for r in agents}
+    for j, v in moves:
+        paths[agents[j].id].append(v)
+    routes: list[tuple[Robot, Route, int]] = []
+    for r in agents:
+        steps = paths[r.id]
+        if len(steps) < 2:
+            continue
+        cells = [r.cell]
+        for a, b in pairwise(steps):
+            into = _into(world, cells[-1], a, b)
+            if into is None:
+                return False
+            cells += into[1:]
+        if r.state == IDLE:
+            routes.append((r, world.router.route(cells, world.tiles), cells[-1]))
+            continue
+        route = _onward(world, cells, r)
+        if route is None:
+            return False
+        routes.append((r, route, r.goal))
+    _record(world, tuple(r.id for r in agents), tuple(sorted({r.node for r in agents})),
+            "plan", -1, retry)
+    for r, route, goal in routes:
+        if r.state == IDLE:
+            r.leg = "aside"
+        world.replace_route(r, route, goal, "plan", ask=True)
+    world.plan([(agents[j].id, v) for j, v in moves])
+    return True
+
+
+def _target(robot: Robot, inside: set[int]) -> int:
+    """Where a robot of a joint plan must get to: its goal if its route stays in the region,
+    else the last node of its route before the route leaves the region (idle: anywhere)."""
+    route = robot.route
+    if robot.state == IDLE or route is None:
+        return jointplan.ANYWHERE
+    target = robot.node
+    for v in route.nodes[robot.i:]:
+        if v not in inside:
+            break
+        target = v
+    return target
+
+
 def _next_free(world: World, route: Route) -> bool:
-    """Whether a new route's next node has room now (or it has none)."""
-    return len(route.nodes) < 2 or world.free[route.nodes[1]] != 0
+    """Whether a new route's next node has room now (or it has none), and the corridor rules
+    let a robot in."""
+    if len(route.nodes) < 2:
+        return True
+    node = route.nodes[1]
+    if world.free[node] == 0:
+        return False
+    if not world.special[node]:
+        return True
+    corr = world.corridors
+    then = route.nodes[2] if len(route.nodes) > 2 else -1
+    return not corr.entry_blocked(-1, route.nodes[0], node) and \
+        not world.gate_full(node, then)
 
 
 def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bool) -> bool:
@@ -254,7 +399,6 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
     else:
         wanted = {r.waiting_for for r in knot}
         idle = victim.state == IDLE
-        dist = None if idle else world.router.distances(victim.goal)
         best: tuple[tuple[bool, float, int], list[int]] | None = None
         for m in world.tiles.neighbours[here]:
             if world.free[m] <= 0:
@@ -262,7 +406,7 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
             into = _into(world, victim.cell, here, m)
             if into is None:
                 continue
-            score = (m in wanted, float(dist[into[-1]]) if dist is not None else 0.0, m)
+            score = (m in wanted, 0.0 if idle else _far(world, into[-1], victim.goal), m)
             if best is None or score < best[0]:
                 best = (score, into)
         entry = best[1] if best is not None else None
@@ -270,13 +414,22 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
         return False
     idle = victim.state == IDLE
     route = world.router.route(entry, world.tiles) if idle else _onward(world, entry, victim)
-    if route is None or len(route.nodes) < 2 or world.free[route.nodes[1]] <= 0:
+    if route is None or len(route.nodes) < 2 or not _next_free(world, route):
         return False
     if idle:
         victim.leg = "aside"
     _make_way(world, victim, knot)
     world.replace_route(victim, route, entry[-1] if idle else victim.goal, "backoff")
     return True
+
+
+def _far(world: World, cell: int, goal: int) -> float:
+    """The distance from ``cell`` to ``goal`` on an empty floor (no field per goal)."""
+    (x, y), (gx, gy) = world.xy[cell], world.xy[goal]
+    dx, dy = abs(x - gx), abs(y - gy)
+    if world.tiles.connectivity == 4:
+        return float(dx + dy)
+    return max(dx, dy) + (SQRT2 - 1.0) * min(dx, dy)
 
 
 def _onward(world: World, entry: list[int], robot: Robot) -> Route | None:

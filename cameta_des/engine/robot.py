@@ -70,8 +70,8 @@ class Robot:
     __slots__ = (
         "adapted", "after_s", "ahead", "deadline", "entered", "event", "forced", "goal",
         "handed", "i", "id", "key",
-        "leg", "node", "route", "start", "state", "task", "wait_event", "wait_node",
-        "wait_since", "waiting_for", "world",
+        "leg", "node", "route", "start", "state", "task", "troubles", "wait_event",
+        "wait_node", "wait_since", "waiting_for", "world",
     )
 
     def __init__(self, world: World, rid: int, start: int, forced: ForcedWaits) -> None:
@@ -93,6 +93,7 @@ class Robot:
         self.wait_event: Any = world.env.event()
         self.handed = -1
         self.adapted = (-1.0, 0)  # (time, count) of the local planner's last route changes
+        self.troubles = 0  # deadlocks it has been in
         self.task = -1
         self.leg = ""
         self.deadline = math.inf
@@ -113,7 +114,8 @@ class Robot:
         inv_speed = w.inv_speed
         forced = self.forced
         # the tile resources: try_take, and release's common case, inlined
-        free, holders, waiters = w.free, w.holders, w.waiters
+        free, holders, waiters, watch = w.free, w.holders, w.waiters, w.watch
+        special = w.special  # corridor nodes and their gates: grants follow their rules
         count = w.count
         on_enter = w.on_enter
         plain_leave = w.on_leave is None  # no Leave record to emit
@@ -155,7 +157,7 @@ class Robot:
                     break
                 if self.ahead == i:
                     nxt = nodes[i + 1]
-                    if free[nxt] > 0:
+                    if free[nxt] > 0 and (not special[nxt] or w.allows(self, nxt)):
                         free[nxt] -= 1
                         holders[nxt].add(rid)
                     else:
@@ -177,11 +179,15 @@ class Robot:
                 count.transitions += 1
                 if on_enter is not None:
                     on_enter(R.Enter(now, rid, nxt, old, xy[route.cells[route.ends[i - 1] + 1]]))
+                if special[nxt] or special[old]:
+                    w.crossed(self, old, nxt)
                 ahead = self.ahead
                 if ahead == i or old not in nodes[i:ahead + 1]:
                     if plain_leave and self.handed != old and not waiters[old]:
                         holders[old].discard(rid)  # World.release's common case
                         free[old] += 1
+                        if watch and old in watch:
+                            w.wake(old)
                     else:
                         w.release(self, old)
                 if lookahead > 1:

@@ -23,12 +23,13 @@ from simpy.events import NORMAL, PENDING
 from .. import records as R
 from ..gridmap import GridMap
 from ..routing import Route, Router
-from ..scenario import Scenario
+from ..scenario import MAPF_PLANNERS, Scenario
 from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import Cell, CellIndex
 from . import lifelong, localplanner
+from .corridors import NONE, Corridors
 from .lifelong import Task
 from .robot import (
     ARRIVED,
@@ -43,6 +44,9 @@ from .robot import (
 
 if TYPE_CHECKING:
     from ..planner.agent import Planner
+
+
+RETRY_EVERY = 8  # step times between tries of every unresolved deadlock
 
 
 @dataclass
@@ -81,10 +85,23 @@ class World:
         bounds = np.searchsorted(tiles.cell_node[order], np.arange(n_nodes + 1))
         self.node_cells: list[list[int]] = [order[bounds[k]:bounds[k + 1]].tolist()
                                             for k in range(n_nodes)]
+        self.corridors = Corridors(tiles.neighbours, tiles.capacity,
+                                   rules=scenario.planner.kind not in MAPF_PLANNERS)
+        # nodes whose grants follow the traffic rules: corridors, gates, joint plans' nodes
+        self.special = list(self.corridors.special)
+        self.order: dict[int, deque[int]] = {}  # node -> robots to enter it, in a plan's order
+        self.planned: dict[int, list[int]] = {}  # robot -> nodes it has still to enter so
         self.events = 0
         self.count = Counters()
         self.reason = ""
+        # unresolved deadlocks: the robots they were found from, those to try at the next step
+        # and, per node, those that a free slot there wakes
+        self.stalled: set[int] = set()
         self.stuck: set[int] = set()
+        self.watch: dict[int, set[int]] = {}
+        self._rechecks: set[int] = set()
+        self._admits: set[int] = set()  # nodes whose free slots go to their waiters soon
+        self._rechecking = False
         self.promised: dict[int, int] = {}  # node -> robot a yielding robot made way for
         # node -> deadlocks there since the fleet last made progress, and the robots in them
         self.trouble: dict[int, int] = {}
@@ -145,17 +162,180 @@ class World:
         heap = self.waiters[node]
         if heap:
             rid = self.promised.pop(node, -1)
-            if rid >= 0 and self.robots[rid].waiting_for == node:
+            if rid >= 0 and self.robots[rid].waiting_for == node and (
+                    not self.special[node] or self.allows(self.robots[rid], node)):
                 self._unqueue(self.robots[rid], node)
-            else:
+            elif not self.special[node]:
                 _, rid = heapq.heappop(heap)
+            else:
+                rid = self._first_allowed(node)
+                if rid >= 0:
+                    self._unqueue(self.robots[rid], node)
+            if rid >= 0:
+                self._grant(self.robots[rid], node)
+                return
+        self.free[node] += 1
+        if node in self.watch:
+            self.wake(node)
+        if heap and self.special[node]:
+            self.admit(node)
+
+    def _grant(self, w: Robot, node: int) -> None:
+        self.holders[node].add(w.id)
+        self.corridors.unwait(w.id, w.node, node)
+        w.waiting_for = -1
+        w.state = MOVING
+        self.trigger(w.event, GRANTED)
+
+    def allows(self, robot: Robot, node: int) -> bool:
+        """The traffic rules: may ``robot`` take a slot of ``node``, the next node on its
+        route, now? A joint plan's order of entries into the node (:mod:`.jointplan`), then
+        the corridor rules (:mod:`.corridors`)."""
+        order = self.order.get(node)
+        if order:  # a joint plan keeps the corridor rules by itself
+            return order[0] == robot.id
+        corr = self.corridors
+        if corr.entry_blocked(robot.id, robot.node, node):
+            return False
+        route = robot.route
+        k = robot.i + 2
+        then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
+        return not self.gate_full(node, then)
+
+    def may_rotate(self, robot: Robot, node: int) -> bool:
+        """Whether ``robot`` may move into full ``node`` in a rotation (the node's occupancy
+        unchanged): a joint plan's order, and the gate rule, as for any entry."""
+        if not self.special[node]:
+            return True
+        order = self.order.get(node)
+        if order:
+            return order[0] == robot.id
+        route = robot.route
+        k = robot.i + 2
+        then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
+        return not self.gate_full(node, then)
+
+    def gate_full(self, node: int, then: int) -> bool:
+        """The gate rule (:mod:`.corridors`) for a robot entering ``node`` before ``then``."""
+        corr = self.corridors
+        if not corr.gate[node] or then < 0 or not corr.one[then]:
+            return False
+        return corr.gate_blocked(node, then, self._bound_in(node), self.capacity[node])
+
+    def _bound_in(self, node: int) -> int:
+        """How many of the robots holding ``node`` go from it into a one-robot node."""
+        one = self.corridors.one
+        robots = self.robots
+        n = 0
+        for h in self.holders[node]:
+            r = robots[h]
+            route = r.route
+            if route is None:
+                continue
+            nodes = route.nodes
+            j = r.i
+            while j < r.ahead and nodes[j] != node:
+                j += 1
+            if nodes[j] == node and j + 1 < len(nodes) and one[nodes[j + 1]]:
+                n += 1
+        return n
+
+    def _first_allowed(self, node: int) -> int:
+        """The highest-priority robot queued for ``node`` that the corridor rules let in."""
+        robots = self.robots
+        for _, rid in sorted(self.waiters[node]):
+            if self.allows(robots[rid], node):
+                return rid
+        return -1
+
+    def admit(self, node: int) -> None:
+        """Give ``node``'s free slots to the robots queued for it that may go in now."""
+        while self.free[node] > 0 and self.waiters[node]:
+            rid = self._first_allowed(node)
+            if rid < 0:
+                return
             w = self.robots[rid]
-            self.holders[node].add(rid)
-            w.waiting_for = -1
-            w.state = MOVING
-            self.trigger(w.event, GRANTED)
+            self._unqueue(w, node)
+            self.free[node] -= 1
+            self._grant(w, node)
+
+    def crossed(self, robot: Robot, old: int, node: int) -> None:
+        """``robot`` moved from ``old`` into ``node``, one of them a corridor node, a gate or
+        a node of a joint plan."""
+        order = self.order.get(node)
+        if order and order[0] == robot.id:
+            order.popleft()
+            self.planned[robot.id].remove(node)
+            if not order:
+                del self.order[node]
+                self.special[node] = self.corridors.special[node]
+            elif self.waiters[node]:
+                self.admit(node)
+        self._emptied(self.corridors.moved(robot.id, old, node))
+
+    def plan(self, moves: Sequence[tuple[int, int]]) -> None:
+        """A joint plan's moves ``(robot, node)``, in order: each node is entered in that order
+        (others keep out of it until the plan has gone through)."""
+        for rid, node in moves:
+            self.order.setdefault(node, deque()).append(rid)
+            self.planned.setdefault(rid, []).append(node)
+            self.special[node] = True
+
+    def unplan(self, rid: int) -> None:
+        """Drop what is left of a robot's joint plan (it got another route, or arrived); the
+        robots queued for its nodes may go in at this instant, after what happens now."""
+        nodes = self.planned.pop(rid, None)
+        if not nodes:
+            return
+        for node in set(nodes):
+            order = self.order[node]
+            kept = deque(r for r in order if r != rid)
+            if kept:
+                self.order[node] = kept
+            else:
+                del self.order[node]
+                self.special[node] = self.corridors.special[node]
+            if self.waiters[node]:
+                self._admits.add(node)
+        if self._admits and not self._rechecking:
+            self._rechecking = True
+            self.env.process(self._recheck())
+
+    def _emptied(self, c: int, later: bool = False) -> None:
+        """A robot is no longer counted in corridor ``c``: the robots waiting at its ends may
+        go in now (``later``: at this instant, after what is happening now), or (those who
+        waited for it) be stuck for another reason."""
+        if c == NONE:
+            return
+        corr = self.corridors
+        if later:
+            self._admits.update(corr.ends(c))
         else:
-            self.free[node] += 1
+            for end in corr.ends(c):
+                if self.waiters[end]:
+                    self.admit(end)
+        for side in corr.waiting[c]:
+            self._rechecks.update(side)
+        if (self._rechecks or self._admits) and not self._rechecking:
+            self._rechecking = True
+            self.env.process(self._recheck())
+
+    def _recheck(self) -> Generator[Any, Any, None]:
+        """Look for deadlocks again, at this instant but after what is happening now, from
+        robots whose blockers changed without their asking again."""
+        yield self.env.timeout(0)
+        while self._admits:
+            node = min(self._admits)
+            self._admits.discard(node)
+            if self.waiters[node]:
+                self.admit(node)
+        while self._rechecks:
+            rid = min(self._rechecks)
+            self._rechecks.discard(rid)
+            robot = self.robots[rid]
+            if robot.state == WAITING:
+                localplanner.on_stuck(self, robot)
+        self._rechecking = False
 
     def trigger(self, ev: Any, value: str) -> None:
         """``ev.succeed(value)`` for a robot's wait event, written out (SimPy's Event.succeed
@@ -183,12 +363,18 @@ class World:
         ev = robot.event = robot.wait_event
         ev.callbacks, ev._value = [], PENDING  # re-armed: one wait event per robot
         heapq.heappush(self.waiters[node], (robot.key, robot.id))
+        if self.special[node]:
+            self.corridors.wait(robot.id, robot.node, node)
+            if self.corridors.entry_blocked(robot.id, robot.node, node) \
+                    and localplanner.around_corridor(self, robot, node):
+                return ev  # (triggered: it goes along its detour)
         localplanner.on_stuck(self, robot)
         return ev
 
     def cancel_wait(self, robot: Robot) -> None:
         if robot.waiting_for >= 0:
             self._unqueue(robot, robot.waiting_for)
+            self.corridors.unwait(robot.id, robot.node, robot.waiting_for)
         robot.waiting_for = -1
 
     def _unqueue(self, robot: Robot, node: int) -> None:
@@ -210,6 +396,10 @@ class World:
             k = ahead + 1
             node = nodes[k]
             if node not in nodes[i:ahead + 1]:
+                if self.special[node] and (
+                        self.corridors.entry_blocked(robot.id, nodes[k - 1], node)
+                        or self.gate_full(node, nodes[k + 1] if k + 1 < len(nodes) else -1)):
+                    break
                 if not self.try_take(robot, node):
                     break
                 if self._on_reserve is not None:
@@ -239,27 +429,33 @@ class World:
         buffer = (deadline - eta) if math.isfinite(deadline) else -eta
         robot.key = (buffer, robot.id)
         robot.state = MOVING
+        self._emptied(self.corridors.start(robot.id, route.nodes))
         if self._want[R.Dispatch]:
             self.emit(R.Dispatch(now, robot.id, task, leg, self.xy[route.cells[0]],
                                  self.xy[goal], self.path_xy(route.cells), route.nodes,
                                  route.cost, naive, deadline, buffer))
 
     def replace_route(self, robot: Robot, route: Route, goal: int, reason: str,
-                      handed_over: bool = False) -> None:
+                      handed_over: bool = False, ask: bool = False) -> None:
         """The local planner's new route for a waiting or idle robot: its next node is taken
-        now (free), or was ``handed_over`` to it by the robot standing there."""
+        now (free), or was ``handed_over`` to it by the robot standing there, or (``ask``) it
+        asks for it as for any node."""
         self.cancel_wait(robot)
+        self.unplan(robot.id)
         robot.route = route
         robot.goal = goal
         robot.i = 0
         robot.ahead = 0
-        if len(route.nodes) > 1:
+        if len(route.nodes) > 1 and not ask:
             if handed_over:
                 self.holders[route.nodes[1]].add(robot.id)
             else:
                 ok = self.try_take(robot, route.nodes[1])
                 assert ok, "the local planner must pick a free next node"
             robot.ahead = 1
+        # (its corridor's waiting robots go in after this instant's other route changes: a
+        # grant now could reach a robot that is getting a new route in the same step)
+        self._emptied(self.corridors.start(robot.id, route.nodes), later=True)
         self.count.reroutes += 1
         now = self.env.now
         t, n = robot.adapted
@@ -288,6 +484,8 @@ class World:
                                robot.deadline, late))
         if self.one_shot:
             robot.state = ARRIVED
+            self.unplan(robot.id)
+            self._emptied(self.corridors.leave(robot.id))
             self.release(robot, node)
             if self.count.arrivals == len(self.robots):
                 self._finish("done")
@@ -472,25 +670,49 @@ class World:
                          states[ARRIVED], c.conflicts, c.deadlocks, c.transitions,
                          c.tasks_done, len(self.queue))
 
+    def watch_knot(self, robot: Robot, knot: list[Robot]) -> None:
+        """An unresolved deadlock is tried again when a slot frees in or next to its nodes
+        (where a robot of it could step), and in any case every ``RETRY_EVERY`` step times."""
+        watch = self.watch
+        neighbours = self.tiles.neighbours
+        nodes = {r.node for r in knot}
+        for node in list(nodes):
+            nodes.update(neighbours[node])
+        for node in nodes:
+            watch.setdefault(node, set()).add(robot.id)
+        self.stalled.add(robot.id)
+        self.ensure_retry()
+
+    def wake(self, node: int) -> None:
+        """A slot of ``node`` is free: the deadlocks watching it are tried at the next step."""
+        self.stuck.update(self.watch.pop(node))
+
     def ensure_retry(self) -> None:
-        """Retry unresolved deadlocks once per step time until they clear."""
         if not self._retrying:
             self._retrying = True
             self.env.process(self._retry())
 
     def _retry(self) -> Generator[Any, Any, None]:
-        while self.stuck:
+        tick = 0
+        while self.stalled:
             yield self.env.timeout(self.inv_speed)
-            tried: set[int] = set()  # one attempt per deadlock per tick
-            for rid in sorted(self.stuck):
+            tick += 1
+            if tick % RETRY_EVERY == 0:
+                self.stuck.update(self.stalled)
+            stuck, self.stuck = self.stuck, set()
+            tried: set[int] = set()  # one attempt per deadlock per step
+            for rid in sorted(stuck):
                 if rid in tried:
                     continue
-                self.stuck.discard(rid)
                 robot = self.robots[rid]
-                if robot.state == WAITING:
-                    knot = localplanner.on_block(self, robot, retry=True)
-                    if knot is not None:
-                        tried.update(r.id for r in knot)
+                if robot.state != WAITING:
+                    self.stalled.discard(rid)
+                    continue
+                knot = localplanner.on_block(self, robot, retry=True)
+                if knot is not None:
+                    tried.update(r.id for r in knot)
+                else:
+                    self.stalled.discard(rid)
         self._retrying = False
 
 

@@ -1,0 +1,3 @@
+def avoiding(indptr: int, indices: int, weights: int, xy: int, octile: int, blocked: int,
+             g: int, came: int, stamp: int, gen: int, start: int, goal: int,
+             max_expanded: int, out: int) -> int: ...
