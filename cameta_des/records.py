@@ -180,7 +180,7 @@ class Reroute(Record):
 
     kind: ClassVar[str] = "reroute"
     robot: RobotId
-    reason: str  # "deadlock" or "backoff"
+    reason: str  # "deadlock", "backoff", "plan" (a joint plan) or "detour" (round a narrow spot)
     path: tuple[Cell, ...]
     route: tuple[NodeId, ...]
 

@@ -22,6 +22,7 @@ from .. import records as R
 from ..gridmap import SQRT2
 from ..routing import Avoid, Route
 from . import jointplan
+from .corridors import NONE
 from .robot import GRANTED, IDLE, MOVING, WAITING, Robot
 
 if TYPE_CHECKING:
@@ -29,9 +30,11 @@ if TYPE_CHECKING:
 
 
 MAX_VICTIMS = 8  # robots of one deadlock tried as the one to adapt, lowest priority first
+MAX_KNOT = 256  # robots a deadlock search visits
 MAX_ADAPT_PER_INSTANT = 2  # route changes of one robot at one simulated time
 MAX_PUSHERS = 2  # robots of one deadlock tried as the head of a line pushed back
 REPEATED = 3  # deadlocks a robot has been in before its next one is planned jointly
+NEAR_STEPS = 4  # nodes ahead of robots nearby that a repeatedly deadlocked robot keeps off
 
 
 def on_block(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
@@ -84,11 +87,15 @@ def blockers(world: World, robot: Robot) -> set[int]:
 
 
 def find_knot(world: World, start: Robot) -> list[Robot] | None:
-    """Robots reachable from ``start`` by wait-for links, if none of them can move."""
+    """Robots reachable from ``start`` by wait-for links, if none of them can move; None too
+    past ``MAX_KNOT`` robots (a jam that large is not broken from one robot: its edges are,
+    from the robots there, and the watchdog ends one that lasts)."""
     robots = world.robots
     seen = {start.id}
     stack = [start]
     while stack:
+        if len(seen) > MAX_KNOT:
+            return None
         r = stack.pop()
         if r.state == IDLE:
             continue  # holds its node and waits for nothing: stuck until moved
@@ -114,15 +121,17 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
             return True
     # idle robots first, then robots outside one-robot corridors (one inside could only back
     # out the way it came), then the lowest priority (largest buffer) first; a robot that
-    # can step out of everyone's way is preferred to one that only shuffles along their routes
+    # can step out of everyone's way is preferred to one that only shuffles along their routes.
+    # Robots deadlocked again and again go by priority alone: the corridor preference mixed
+    # with priorities can make three robots give way to each other in turn for ever
     of = world.corridors.of
-    order = sorted(knot, key=lambda r: (r.state != IDLE, of[r.node] >= 0,
+    mixed = max(r.troubles for r in knot) < REPEATED
+    order = sorted(knot, key=lambda r: (r.state != IDLE, mixed and of[r.node] >= 0,
                                         tuple(-x for x in r.key)))
     # bounded work per deadlock (a retry tries again), and no robot adapts over and over
     # within one instant: that would be a livelock that simulated time never sees
     now = world.env.now
     order = [r for r in order if r.adapted[0] != now or r.adapted[1] < MAX_ADAPT_PER_INSTANT]
-    order = order[:MAX_VICTIMS]
     knot_nodes = set(nodes)
     if not retry:
         for r in knot:
@@ -130,11 +139,12 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     # the same robots deadlocked again and again: back-offs undo each other; plan jointly
     # (a search of the joint moves: when the deadlock is found, not on retries)
     small = not retry and len(knot) <= jointplan.MAX_ROBOTS
-    if small and max(r.troubles for r in knot) >= REPEATED and _joint(world, knot, retry):
+    if small and max(r.troubles - r.tried_joint for r in knot) >= REPEATED \
+            and _joint(world, knot, retry):
         return True
     free, neighbours = world.free, world.tiles.neighbours
     # a robot can reroute or back off only into a free neighbouring node: none, no search
-    movable = [r for r in order if any(free[m] > 0 for m in neighbours[r.node])]
+    movable = [r for r in order if any(free[m] > 0 for m in neighbours[r.node])][:MAX_VICTIMS]
     for victim in movable:
         # rerouting is a search of the map: tried when the deadlock is found, not on retries
         if not retry and victim.state != IDLE and _reroute(world, victim, knot, knot_nodes):
@@ -277,17 +287,28 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
     return True
 
 
-def around_corridor(world: World, robot: Robot, node: int) -> bool:
-    """``robot`` must wait to enter ``node``'s corridor (robots come through it the other
-    way): it takes a detour that avoids the corridor instead, if one is no longer than its
-    route plus the corridor's length (about what the wait would cost)."""
+def around(world: World, robot: Robot, node: int) -> bool:
+    """``robot`` must wait before ``node``: a traffic rule keeps it out (robots come through
+    ``node``'s corridor the other way, or the gate ``node`` has no room for one more robot
+    headed into a one-robot node), or ``node`` admits one robot and its holder waits too. It
+    takes a detour that avoids the corridor (or the one-robot node) instead, if one is no
+    longer than its route plus about what the wait would cost: a cell a robot ahead of it."""
     corr = world.corridors
-    chain = corr.chains[corr.of[node]]
     route = robot.route
-    if route is None or robot.goal in world.node_cells[node]:
+    if route is None:
         return False
+    c = corr.of[node]
+    if world.capacity[node] == 1 and world.free[node] == 0:
+        avoid, wait = [node], 1 + len(world.waiters[node])
+    elif c != NONE and corr.of[robot.node] != c:
+        avoid, wait = corr.chains[c], len(corr.chains[c])
+    else:
+        k = robot.i + 2
+        if k >= len(route.nodes):
+            return False
+        avoid, wait = [route.nodes[k]], int(world.capacity[node])
     forbidden: set[int] = set()
-    for v in chain:
+    for v in avoid:
         forbidden.update(world.node_cells[v])
     if robot.goal in forbidden:
         return False
@@ -296,9 +317,9 @@ def around_corridor(world: World, robot: Robot, node: int) -> bool:
         return False
     detour = world.router.route(path, world.tiles)
     left = route.length - route.done[robot.i]
-    if detour.cost > left + len(chain) * world.tiles.size or not _next_free(world, detour):
+    if detour.cost > left + wait * world.tiles.size or not _next_free(world, detour):
         return False
-    world.replace_route(robot, detour, robot.goal, "corridor")
+    world.replace_route(robot, detour, robot.goal, "detour")
     return True
 
 
@@ -326,7 +347,7 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
     moves = jointplan.solve([r.node for r in agents], targets, nodes, room, neighbours)
     if not moves:
         for r in knot:  # not again for them before they have deadlocked REPEATED times more
-            r.troubles = 0
+            r.tried_joint = r.troubles
         return False
     paths = {r.id: [r.node] for r in agents}
     for j, v in moves:
@@ -511,6 +532,18 @@ def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:
     for r in knot:
         if r is not victim and r.route is not None:
             in_way.update(r.route.nodes[r.i:])
+    if max(r.troubles for r in knot) >= REPEATED:
+        # deadlocked again and again: also keep off where the robots around are about to go
+        # (a robot moving now is in no knot, and a refuge in its way makes the next one)
+        robots, neighbours = world.robots, world.tiles.neighbours
+        near = {here, *neighbours[here]}
+        for v in list(near):
+            near.update(neighbours[v])
+        for v in near:
+            for h in world.holders[v]:
+                r = robots[h]
+                if r is not victim and r.route is not None:
+                    in_way.update(r.route.nodes[r.i:r.i + NEAR_STEPS])
     cell_node = world.tiles.cell_node
     free = world.free
     return world.router.nearest(

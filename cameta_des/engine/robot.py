@@ -70,7 +70,7 @@ class Robot:
     __slots__ = (
         "adapted", "after_s", "ahead", "deadline", "entered", "event", "forced", "goal",
         "handed", "i", "id", "key",
-        "leg", "node", "route", "start", "state", "task", "troubles", "wait_event",
+        "leg", "node", "route", "start", "state", "task", "tried_joint", "troubles", "wait_event",
         "wait_node", "wait_since", "waiting_for", "world",
     )
 
@@ -94,6 +94,7 @@ class Robot:
         self.handed = -1
         self.adapted = (-1.0, 0)  # (time, count) of the local planner's last route changes
         self.troubles = 0  # deadlocks it has been in
+        self.tried_joint = 0  # its troubles when a joint plan for it last failed
         self.task = -1
         self.leg = ""
         self.deadline = math.inf

@@ -202,6 +202,18 @@ class World:
         then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
         return not self.gate_full(node, then)
 
+    def _ruled_out(self, robot: Robot, node: int) -> bool:
+        """Whether a corridor rule (not a full node, nor a joint plan) keeps ``robot`` out of
+        ``node``."""
+        if self.free[node] == 0 or node in self.order:
+            return False
+        if self.corridors.entry_blocked(robot.id, robot.node, node):
+            return True
+        route = robot.route
+        k = robot.i + 2
+        return route is not None and k < len(route.nodes) and self.gate_full(node,
+                                                                              route.nodes[k])
+
     def may_rotate(self, robot: Robot, node: int) -> bool:
         """Whether ``robot`` may move into full ``node`` in a rotation (the node's occupancy
         unchanged): a joint plan's order, and the gate rule, as for any entry."""
@@ -365,9 +377,12 @@ class World:
         heapq.heappush(self.waiters[node], (robot.key, robot.id))
         if self.special[node]:
             self.corridors.wait(robot.id, robot.node, node)
-            if self.corridors.entry_blocked(robot.id, robot.node, node) \
-                    and localplanner.around_corridor(self, robot, node):
+            if self._ruled_out(robot, node) and localplanner.around(self, robot, node):
                 return ev  # (triggered: it goes along its detour)
+        if self.capacity[node] == 1 and self.capacity[robot.node] >= 2 and all(
+                self.robots[h].state == WAITING for h in self.holders[node]) \
+                and localplanner.around(self, robot, node):
+            return ev  # a narrow spot held by a waiting robot: round it, from an open node
         localplanner.on_stuck(self, robot)
         return ev
 
