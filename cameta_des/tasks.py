@@ -55,8 +55,8 @@ def random_starts(tiles: TileGraph, n: int, rng: np.random.Generator,
     raise TaskError(f"cannot place {n} robots: {len(out):,} fit on this floor at once (its "
                     f"{tiles.n_nodes:,} floor nodes admit {_admit_range(tiles)} each at "
                     f"tiles.size {tiles.size}); lower fleet.robots (--robots) to {len(out)} "
-                    "or fewer, or let each node admit more with tiles.capacity (--capacity N, "
-                    "or --capacity cells:1 for one robot per free cell)")
+                    "or fewer, or let each node admit more with tiles.capacity (--capacity N "
+                    "robots a node, or --capacity cells:N for one robot per N free cells)")
 
 
 def _admit_range(tiles: TileGraph) -> str:
@@ -112,8 +112,8 @@ def scen_one_shot(grid: GridMap, tiles: TileGraph, connectivity: int,
             tx, ty = tiles.node_tile[node].tolist()
             raise TaskError(f"{source}:{e.line}: more robots start in tile ({tx}, {ty}) than "
                             f"it admits ({int(tiles.capacity[node])}: tiles.capacity); use "
-                            "tiles.size 1, or a higher tiles.capacity (--capacity N, or "
-                            "--capacity cells:1 for one robot per free cell)")
+                            "tiles.size 1, or a higher tiles.capacity (--capacity N robots a "
+                            "node, or --capacity cells:N for one robot per N free cells)")
         starts.append(s)
         goals.append(g)
     return Placement(tuple(starts), tuple(goals))

@@ -7,15 +7,16 @@ ends. A *gate* is a node admitting two robots or more next to a node that admits
 corridor's end, or any other narrow spot). Two rules:
 
 1. **One way at a time.** A robot enters a corridor from one end only while no robot that
-   entered from the other end is still inside; and it does not join robots going its way while
-   robots wait at the other end (they go next: the corridor drains and turns).
+   entered from the other end is still inside (a robot counts as inside once it is let in);
+   and once robots wait at the other end, the side closes behind the robots going in: the
+   corridor drains and turns, and they go next.
 2. **Keep the gate clear.** At most all but one of a gate's robots are headed into one-robot
    nodes: a robot that would be one more waits before the gate, so a robot coming out of a
    narrow spot never finds the gate filled with robots waiting to go in.
 
 Pure bookkeeping over node ids; the world asks :meth:`Corridors.entry_blocked` and
-:meth:`Corridors.gate_blocked` before granting a node (and a rotation), and reports every move with
-:meth:`Corridors.moved`.
+:meth:`Corridors.gate_blocked` before granting a node (and a rotation), tells it whom it let
+in (:meth:`Corridors.enter`), and reports every move (:meth:`Corridors.moved`).
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ class Corridors:
         self.inside: list[tuple[set[int], set[int]]] = [(set(), set()) for _ in range(k)]
         self.waiting: list[tuple[set[int], set[int]]] = [(set(), set()) for _ in range(k)]
         self.way: dict[int, tuple[int, int]] = {}  # robot -> (corridor, side it entered from)
+        self.closed: list[int] = [NONE] * k  # per corridor: the side let in no more for now
 
     @staticmethod
     def _chain(v: int, neighbours: Sequence[Sequence[int]], narrow: list[bool],
@@ -111,8 +113,13 @@ class Corridors:
         return a, b
 
     # -- the rules -----------------------------------------------------------------------------
-    def side(self, c: int, frm: int) -> int:
-        """The end of corridor ``c`` a robot coming from node ``frm`` enters by (0 or 1)."""
+    def side(self, c: int, frm: int, to: int) -> int:
+        """The end of corridor ``c`` a robot enters by (0 or 1), coming from outside node
+        ``frm`` into its end node ``to`` (a one-node corridor: by the neighbour it comes
+        from)."""
+        chain = self.chains[c]
+        if len(chain) > 1:
+            return 0 if to == chain[0] else 1
         return 0 if frm in self.sides[c][0] else 1
 
     def entry_blocked(self, rid: int, frm: int, to: int) -> bool:
@@ -120,59 +127,79 @@ class Corridors:
         c = self.of[to]
         if c == NONE or self.of[frm] == c:
             return False
-        k = self.side(c, frm)
-        inside, waiting = self.inside[c], self.waiting[c]
-        if inside[1 - k]:
-            return True
-        # robots wait at the other end: do not join the ones going this way; they go next
-        return bool(waiting[1 - k]) and bool(inside[k]) and rid not in waiting[k]
+        way = self.way.get(rid)
+        if way is not None and way[0] == c:
+            return False  # it has been let in already (granted, not moved yet)
+        k = self.side(c, frm, to)
+        return bool(self.inside[c][1 - k]) or self.closed[c] == k
+
+    def blockers(self, rid: int, frm: int, to: int) -> set[int]:
+        """The robots inside ``to``'s corridor that keep a robot in ``frm`` out (rule 1): those
+        coming the other way, or those of its own side's batch while its side is closed."""
+        c = self.of[to]
+        if c == NONE or self.of[frm] == c:
+            return set()
+        k = self.side(c, frm, to)
+        other = self.inside[c][1 - k]
+        return other if other or self.closed[c] != k else self.inside[c][k]
 
     def gate_blocked(self, at: int, then: int, bound: int, capacity: int) -> bool:
         """Rule 2: whether a robot whose next node after gate ``at`` is ``then`` must keep out
         of ``at``, where ``bound`` of the robots holding it are headed into one-robot nodes."""
         return self.gate[at] and then >= 0 and self.one[then] and bound >= capacity - 1
 
-    def blockers(self, rid: int, frm: int, to: int) -> set[int]:
-        """The robots inside ``to``'s corridor that keep a robot in ``frm`` out (rule 1)."""
-        c = self.of[to]
-        if c == NONE or self.of[frm] == c:
-            return set()
-        return self.inside[c][1 - self.side(c, frm)]
-
     # -- bookkeeping ---------------------------------------------------------------------------
     def wait(self, rid: int, frm: int, to: int) -> None:
         c = self.of[to]
         if c != NONE and self.of[frm] != c:
-            self.waiting[c][self.side(c, frm)].add(rid)
+            self.waiting[c][self.side(c, frm, to)].add(rid)
 
     def unwait(self, rid: int, frm: int, to: int) -> None:
         c = self.of[to]
         if c != NONE and self.of[frm] != c:
-            self.waiting[c][self.side(c, frm)].discard(rid)
+            self.waiting[c][self.side(c, frm, to)].discard(rid)
+
+    def enter(self, rid: int, frm: int, to: int) -> None:
+        """A robot in ``frm`` is let into ``to``: inside its corridor from now (before it
+        moves, so that nobody is let in at the other end meanwhile). While robots wait at
+        the other end, its side closes behind it: they go next."""
+        c = self.of[to]
+        if c == NONE or self.of[frm] == c:
+            return
+        way = self.way.get(rid)
+        if way is not None and way[0] == c:
+            return
+        self.leave(rid)
+        k = self.side(c, frm, to)
+        self.inside[c][k].add(rid)
+        self.waiting[c][k].discard(rid)
+        self.way[rid] = (c, k)
+        if self.waiting[c][1 - k]:
+            self.closed[c] = k
 
     def moved(self, rid: int, frm: int, to: int) -> int:
         """A robot moved from ``frm`` into ``to``; returns the corridor it left, else -1."""
         cf, ct = self.of[frm] if frm >= 0 else NONE, self.of[to]
         if cf == ct:
             return NONE
-        emptied = NONE
+        left = NONE
         if cf != NONE:
-            emptied = self.leave(rid)
+            left = self.leave(rid)
         if ct != NONE:
-            k = self.side(ct, frm)
-            self.inside[ct][k].add(rid)
-            self.waiting[ct][k].discard(rid)
-            self.way[rid] = (ct, k)
-        return emptied
+            self.enter(rid, frm, to)
+        return left
 
     def leave(self, rid: int) -> int:
         """The robot is out of its corridor (left it, or left the floor): the corridor, else
-        -1."""
+        -1. A side left empty opens again."""
         got = self.way.pop(rid, None)
         if got is None:
             return NONE
         c, k = got
-        self.inside[c][k].discard(rid)
+        inside = self.inside[c][k]
+        inside.discard(rid)
+        if not inside and self.closed[c] == k:
+            self.closed[c] = NONE
         return c
 
     def ends(self, c: int) -> tuple[int, int]:
@@ -188,10 +215,12 @@ class Corridors:
         c = self.of[route[0]]
         if c == NONE:
             return emptied
-        out = next((v for v in route if self.of[v] != c), None)
-        if out is None:
+        j = next((j for j, v in enumerate(route) if self.of[v] != c), None)
+        if j is None:
             return emptied
-        k = 1 - self.side(c, out)  # it leaves by side k': as if it had entered by the other
+        # it leaves by side k' (from end node route[j - 1] to route[j]): as if it had entered
+        # by the other
+        k = 1 - self.side(c, route[j], route[j - 1])
         self.inside[c][k].add(rid)
         self.way[rid] = (c, k)
         return emptied

@@ -1,14 +1,18 @@
 """The local planner: finds deadlocks when a request blocks, and breaks them.
 
-A blocked robot waits for a node; that node's holders may wait in turn. Walking these
-wait-for links from the robot that just blocked, a *deadlock* is a closed set of robots none of
-which can move (every holder reached is waiting, or idle). It is broken, in this order, by
-rotating a wait-for cycle (each robot moves into the next one's node at once; two robots
-swap only where both nodes admit two robots), by rerouting the lowest-priority robot around
-the deadlocked nodes, or by backing it off: out of the other robots' way if it can, else
-into any free neighbouring node, else together with the line of robots queued behind it
-(one node back each, the last into a free node). What cannot be broken now is retried each
-step time; the world's watchdog reports a lasting gridlock.
+A blocked robot waits for a node; that node's holders (and, where a corridor rule keeps it
+out, the robots coming the other way) may wait in turn. Walking these wait-for links from the
+robot that just blocked, a *deadlock* is a closed set of robots none of which can move (every
+robot reached is waiting, or idle; the search gives up past ``MAX_KNOT`` robots). It is
+broken, in this order, by rotating a wait-for cycle found over floor nodes (each robot moves
+into the next one's node at once; two robots swap only where both nodes admit two robots), by
+planning the robots jointly if they have deadlocked again and again (:mod:`.jointplan`), by
+rerouting a robot around the deadlocked nodes, or by backing it off: out of the other robots'
+way if it can, else into any free neighbouring node, else together with the line of robots
+queued behind it (one node back each, the last into a free node). Robots that can move go
+first: idle ones, then those outside corridors, then the lowest priority. What cannot be
+broken now is tried again when a slot frees in or next to its nodes, and every few step
+times; the world's watchdog reports a lasting gridlock or livelock.
 """
 
 from __future__ import annotations
@@ -139,9 +143,10 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     # the same robots deadlocked again and again: back-offs undo each other; plan jointly
     # (a search of the joint moves: when the deadlock is found, not on retries)
     small = not retry and len(knot) <= jointplan.MAX_ROBOTS
-    if small and max(r.troubles - r.tried_joint for r in knot) >= REPEATED \
-            and _joint(world, knot, retry):
-        return True
+    if small and max(r.troubles - r.tried_joint for r in knot) >= REPEATED:
+        if _joint(world, knot, retry):
+            return True
+        small = False  # (not again below)
     free, neighbours = world.free, world.tiles.neighbours
     # a robot can reroute or back off only into a free neighbouring node: none, no search
     movable = [r for r in order if any(free[m] > 0 for m in neighbours[r.node])][:MAX_VICTIMS]
@@ -273,7 +278,7 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
     if path is None:
         return False
     route = world.router.route(path, world.tiles)
-    if not _next_free(world, route):
+    if not _next_free(world, route, victim.id):
         return False
     if world.planner is not None and world.scenario.planner.replan:
         # the planner agent chooses among this detour and others that avoid the same cells
@@ -281,7 +286,7 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
         cells[list(forbidden)] = True
         route = world.planner.route(world, victim, victim.cell, victim.goal, victim.deadline,
                                     victim.after_s, route,
-                                    Avoid(cells, lambda r: _next_free(world, r)))
+                                    Avoid(cells, lambda r: _next_free(world, r, victim.id)))
     _make_way(world, victim, knot)
     world.replace_route(victim, route, victim.goal, "deadlock")
     return True
@@ -317,7 +322,7 @@ def around(world: World, robot: Robot, node: int) -> bool:
         return False
     detour = world.router.route(path, world.tiles)
     left = route.length - route.done[robot.i]
-    if detour.cost > left + wait * world.tiles.size or not _next_free(world, detour):
+    if detour.cost > left + wait * world.tiles.size or not _next_free(world, detour, robot.id):
         return False
     world.replace_route(robot, detour, robot.goal, "detour")
     return True
@@ -370,6 +375,8 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
         if route is None:
             return False
         routes.append((r, route, r.goal))
+    for r in knot:  # the next joint plan for them after REPEATED more deadlocks
+        r.tried_joint = r.troubles
     _record(world, tuple(r.id for r in agents), tuple(sorted({r.node for r in agents})),
             "plan", -1, retry)
     for r, route, goal in routes:
@@ -394,9 +401,9 @@ def _target(robot: Robot, inside: set[int]) -> int:
     return target
 
 
-def _next_free(world: World, route: Route) -> bool:
-    """Whether a new route's next node has room now (or it has none), and the corridor rules
-    let a robot in."""
+def _next_free(world: World, route: Route, rid: int = -1) -> bool:
+    """Whether a new route's next node has room now (or it has none), and the traffic rules
+    let robot ``rid`` in."""
     if len(route.nodes) < 2:
         return True
     node = route.nodes[1]
@@ -404,9 +411,12 @@ def _next_free(world: World, route: Route) -> bool:
         return False
     if not world.special[node]:
         return True
+    order = world.order.get(node)
+    if order:
+        return order[0] == rid
     corr = world.corridors
     then = route.nodes[2] if len(route.nodes) > 2 else -1
-    return not corr.entry_blocked(-1, route.nodes[0], node) and \
+    return not corr.entry_blocked(rid, route.nodes[0], node) and \
         not world.gate_full(node, then)
 
 
@@ -435,7 +445,7 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
         return False
     idle = victim.state == IDLE
     route = world.router.route(entry, world.tiles) if idle else _onward(world, entry, victim)
-    if route is None or len(route.nodes) < 2 or not _next_free(world, route):
+    if route is None or len(route.nodes) < 2 or not _next_free(world, route, victim.id):
         return False
     if idle:
         victim.leg = "aside"

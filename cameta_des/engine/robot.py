@@ -161,6 +161,8 @@ class Robot:
                     if free[nxt] > 0 and (not special[nxt] or w.allows(self, nxt)):
                         free[nxt] -= 1
                         holders[nxt].add(rid)
+                        if special[nxt]:
+                            w.corridors.enter(rid, self.node, nxt)
                     else:
                         ev = w.block(self, nxt)
                         if ev is not None:

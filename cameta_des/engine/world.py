@@ -2,8 +2,10 @@
 
 Tiles are light capacity resources: a free-slot counter, the set of holders and a priority
 heap of waiters per floor node. A request that finds a free slot costs no event; a release
-hands the slot straight to the highest-priority waiter. Deadlock checks run only when a
-request actually blocks (see :mod:`.localplanner`).
+hands the slot straight to the highest-priority waiter the traffic rules let in
+(:mod:`.corridors`, and a joint plan's order of entries). Deadlock checks run when a request
+blocks, and again when what a waiting robot waits for changes without its asking (a corridor
+side empties, a slot frees next to an unresolved deadlock; see :mod:`.localplanner`).
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ if TYPE_CHECKING:
 
 
 RETRY_EVERY = 8  # step times between tries of every unresolved deadlock
+ARRIVAL_WEIGHT = 1e9  # cells an arrival counts for in the watchdog's measure of progress
 
 
 @dataclass
@@ -183,6 +186,7 @@ class World:
     def _grant(self, w: Robot, node: int) -> None:
         self.holders[node].add(w.id)
         self.corridors.unwait(w.id, w.node, node)
+        self.corridors.enter(w.id, w.node, node)
         w.waiting_for = -1
         w.state = MOVING
         self.trigger(w.event, GRANTED)
@@ -222,6 +226,8 @@ class World:
         order = self.order.get(node)
         if order:
             return order[0] == robot.id
+        if self.corridors.entry_blocked(robot.id, robot.node, node):
+            return False
         route = robot.route
         k = robot.i + 2
         then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
@@ -245,11 +251,12 @@ class World:
             if route is None:
                 continue
             nodes = route.nodes
-            j = r.i
-            while j < r.ahead and nodes[j] != node:
-                j += 1
-            if nodes[j] == node and j + 1 < len(nodes) and one[nodes[j + 1]]:
-                n += 1
+            # where node is on its route: where it stands, ahead, or granted (not moved yet)
+            for j in range(r.i, min(r.ahead + 2, len(nodes) - 1)):
+                if nodes[j] == node:
+                    if one[nodes[j + 1]]:
+                        n += 1
+                    break
         return n
 
     def _first_allowed(self, node: int) -> int:
@@ -281,7 +288,7 @@ class World:
             if not order:
                 del self.order[node]
                 self.special[node] = self.corridors.special[node]
-            elif self.waiters[node]:
+            if self.waiters[node]:
                 self.admit(node)
         self._emptied(self.corridors.moved(robot.id, old, node))
 
@@ -336,6 +343,11 @@ class World:
         """Look for deadlocks again, at this instant but after what is happening now, from
         robots whose blockers changed without their asking again."""
         yield self.env.timeout(0)
+        while self._admits or self._rechecks:
+            self._settle()
+        self._rechecking = False
+
+    def _settle(self) -> None:
         while self._admits:
             node = min(self._admits)
             self._admits.discard(node)
@@ -347,7 +359,6 @@ class World:
             robot = self.robots[rid]
             if robot.state == WAITING:
                 localplanner.on_stuck(self, robot)
-        self._rechecking = False
 
     def trigger(self, ev: Any, value: str) -> None:
         """``ev.succeed(value)`` for a robot's wait event, written out (SimPy's Event.succeed
@@ -412,11 +423,14 @@ class World:
             node = nodes[k]
             if node not in nodes[i:ahead + 1]:
                 if self.special[node] and (
-                        self.corridors.entry_blocked(robot.id, nodes[k - 1], node)
+                        (node in self.order and self.order[node][0] != robot.id)
+                        or self.corridors.entry_blocked(robot.id, nodes[k - 1], node)
                         or self.gate_full(node, nodes[k + 1] if k + 1 < len(nodes) else -1)):
                     break
                 if not self.try_take(robot, node):
                     break
+                if self.special[node]:
+                    self.corridors.enter(robot.id, nodes[k - 1], node)
                 if self._on_reserve is not None:
                     self._on_reserve(R.Reserve(self.env.now, robot.id, node))
             ahead = k
@@ -444,6 +458,7 @@ class World:
         buffer = (deadline - eta) if math.isfinite(deadline) else -eta
         robot.key = (buffer, robot.id)
         robot.state = MOVING
+        self.unplan(robot.id)
         self._emptied(self.corridors.start(robot.id, route.nodes))
         if self._want[R.Dispatch]:
             self.emit(R.Dispatch(now, robot.id, task, leg, self.xy[route.cells[0]],
@@ -471,6 +486,8 @@ class World:
         # (its corridor's waiting robots go in after this instant's other route changes: a
         # grant now could reach a robot that is getting a new route in the same step)
         self._emptied(self.corridors.start(robot.id, route.nodes), later=True)
+        if len(route.nodes) > 1 and not ask:
+            self.corridors.enter(robot.id, route.nodes[0], route.nodes[1])
         self.count.reroutes += 1
         now = self.env.now
         t, n = robot.adapted
@@ -518,6 +535,7 @@ class World:
         self.count.tasks_done += 1
         if self._lifelong_done():
             self._finish("done")
+        self.unplan(robot.id)
         robot.route = None
         robot.task = -1
         robot.state = IDLE
@@ -599,7 +617,7 @@ class World:
         """End the run (exit 3, with a report) when it cannot finish: robots wait and nothing
         has moved for ``run.watchdog_s`` (a gridlock), or the fleet has made no progress for
         ``run.stall_s`` though robots still move (a livelock). Progress is a new low of the
-        unfinished robots' summed remaining route length (one-shot), or an arrival (lifelong)."""
+        unfinished robots' summed remaining route length, or an arrival."""
         period = self.scenario.run.watchdog_s
         stall = self.scenario.run.stall_s
         last = -1
@@ -610,7 +628,8 @@ class World:
                 self._finish("done")
                 return
             c = self.count
-            left = self.remaining() if self.one_shot else -float(c.arrivals)
+            # an arrival is progress, and so is a new low of the routes left (a long leg)
+            left = self.remaining() - ARRIVAL_WEIGHT * c.arrivals
             if left < best - 1e-9:
                 best, since = left, self.env.now
                 self.trouble.clear()
@@ -621,8 +640,8 @@ class World:
                 return
             if self.env.now - since >= stall and any(r.state in (MOVING, WAITING)
                                                      for r in self.robots):
-                what = (f"their remaining route length has not fallen below {best:,.0f} cells"
-                        if self.one_shot else "no task leg has been done")
+                what = ("no robot arrived and their remaining route length has not fallen "
+                        f"below {best + ARRIVAL_WEIGHT * c.arrivals:,.0f} cells")
                 self._gridlock(f"robots move but make no progress: {what} since "
                                f"t={since:.1f} s ({stall:g} s, run.stall_s; a livelock)")
                 return
