@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SHARED, write_map
+from helpers import ROOT, SHARED, write_map
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from test_movingai import MAPS
@@ -95,3 +95,33 @@ def test_weighted_path_is_the_cheapest_under_the_penalty(connectivity: int) -> N
         assert got == full[::-1]
         cost = sum(weighted[a, b] for a, b in itertools.pairwise(got))
         assert cost == pytest.approx(dist[goal])
+
+
+def test_the_detour_search_in_c_and_in_python_find_the_same_paths() -> None:
+    from cameta_des import routing
+
+    if routing.avoiding_in_c is None:
+        pytest.fail("gridsearch.c is not built: run `pip install -e .` again")
+    for name, conn in (("Boston_0_256", 4), ("warehouse-10-20-10-2-1", 8)):
+        grid = load_map(ROOT / "scenarios" / "maps" / f"{name}.map")
+        router = Router(grid, conn)
+        rng = np.random.default_rng(7)
+        xy = grid.free_cells()
+        found = 0
+        for _ in range(60):
+            s = int(rng.integers(grid.n_free))
+            near = np.flatnonzero(np.abs(xy - xy[s]).sum(1) < 60)  # detours of bounded search
+            t = int(rng.choice(near))
+            forbidden = set(rng.integers(grid.n_free, size=1500).tolist()) - {s}
+            got = router.path_avoiding(s, t, forbidden)
+            cells = np.fromiter(forbidden, dtype=np.int64)
+            router._blocked[cells] = 1
+            try:
+                twin = None if t in forbidden else router._avoiding_py(s, t, 2048)
+            finally:
+                router._blocked[cells] = 0
+            assert got == twin
+            if got is not None:
+                found += 1
+                assert not set(got[1:]) & forbidden and got[0] == s and got[-1] == t
+        assert found >= 15  # the searches found detours, not only failures

@@ -11,8 +11,9 @@ corridor's end, or any other narrow spot). Two rules:
    and once robots wait at the other end, the side closes behind the robots going in: the
    corridor drains and turns, and they go next.
 2. **Keep the gate clear.** At most all but one of a gate's robots are headed into one-robot
-   nodes: a robot that would be one more waits before the gate, so a robot coming out of a
-   narrow spot never finds the gate filled with robots waiting to go in.
+   nodes: a robot that would be one more waits before the gate (unless it comes out of a
+   one-robot node itself), so a robot coming out of a narrow spot never finds the gate
+   filled with robots waiting to go in.
 
 Pure bookkeeping over node ids; the world asks :meth:`Corridors.entry_blocked` and
 :meth:`Corridors.gate_blocked` before granting a node (and a rotation), tells it whom it let

@@ -417,7 +417,7 @@ def _next_free(world: World, route: Route, rid: int = -1) -> bool:
     corr = world.corridors
     then = route.nodes[2] if len(route.nodes) > 2 else -1
     return not corr.entry_blocked(rid, route.nodes[0], node) and \
-        not world.gate_full(node, then)
+        not world.gate_full(route.nodes[0], node, then)
 
 
 def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bool) -> bool:

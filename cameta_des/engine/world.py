@@ -198,45 +198,32 @@ class World:
         order = self.order.get(node)
         if order:  # a joint plan keeps the corridor rules by itself
             return order[0] == robot.id
-        corr = self.corridors
-        if corr.entry_blocked(robot.id, robot.node, node):
-            return False
-        route = robot.route
-        k = robot.i + 2
-        then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
-        return not self.gate_full(node, then)
+        return not self._kept_out(robot, node)
 
-    def _ruled_out(self, robot: Robot, node: int) -> bool:
-        """Whether a corridor rule (not a full node, nor a joint plan) keeps ``robot`` out of
-        ``node``."""
-        if self.free[node] == 0 or node in self.order:
-            return False
+    def _kept_out(self, robot: Robot, node: int) -> bool:
+        """Whether a corridor rule keeps ``robot`` out of ``node``, the next on its route."""
         if self.corridors.entry_blocked(robot.id, robot.node, node):
             return True
         route = robot.route
         k = robot.i + 2
-        return route is not None and k < len(route.nodes) and self.gate_full(node,
-                                                                              route.nodes[k])
+        then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
+        return self.gate_full(robot.node, node, then)
+
+    def _ruled_out(self, robot: Robot, node: int) -> bool:
+        """Whether only a corridor rule (not a full node, nor a joint plan) keeps ``robot``
+        out of ``node``."""
+        return self.free[node] > 0 and node not in self.order and self._kept_out(robot, node)
 
     def may_rotate(self, robot: Robot, node: int) -> bool:
         """Whether ``robot`` may move into full ``node`` in a rotation (the node's occupancy
-        unchanged): a joint plan's order, and the gate rule, as for any entry."""
-        if not self.special[node]:
-            return True
-        order = self.order.get(node)
-        if order:
-            return order[0] == robot.id
-        if self.corridors.entry_blocked(robot.id, robot.node, node):
-            return False
-        route = robot.route
-        k = robot.i + 2
-        then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
-        return not self.gate_full(node, then)
+        unchanged): the traffic rules, as for any entry."""
+        return not self.special[node] or self.allows(robot, node)
 
-    def gate_full(self, node: int, then: int) -> bool:
-        """The gate rule (:mod:`.corridors`) for a robot entering ``node`` before ``then``."""
+    def gate_full(self, frm: int, node: int, then: int) -> bool:
+        """The gate rule (:mod:`.corridors`) for a robot entering ``node`` from ``frm`` before
+        ``then``: a robot coming out of a one-robot node is one the room is kept for."""
         corr = self.corridors
-        if not corr.gate[node] or then < 0 or not corr.one[then]:
+        if not corr.gate[node] or then < 0 or not corr.one[then] or corr.one[frm]:
             return False
         return corr.gate_blocked(node, then, self._bound_in(node), self.capacity[node])
 
@@ -425,7 +412,8 @@ class World:
                 if self.special[node] and (
                         (node in self.order and self.order[node][0] != robot.id)
                         or self.corridors.entry_blocked(robot.id, nodes[k - 1], node)
-                        or self.gate_full(node, nodes[k + 1] if k + 1 < len(nodes) else -1)):
+                        or self.gate_full(nodes[k - 1], node,
+                                          nodes[k + 1] if k + 1 < len(nodes) else -1)):
                     break
                 if not self.try_take(robot, node):
                     break
