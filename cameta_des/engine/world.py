@@ -93,7 +93,7 @@ class World:
         # nodes whose grants follow the traffic rules: corridors, gates, joint plans' nodes
         self.special = list(self.corridors.special)
         self.order: dict[int, deque[int]] = {}  # node -> robots to enter it, in a plan's order
-        self.planned: dict[int, list[int]] = {}  # robot -> nodes it has still to enter so
+        self.planned: dict[int, list[int]] = {}  # robot -> the plan's nodes it is to enter
         self.events = 0
         self.count = Counters()
         self.reason = ""
