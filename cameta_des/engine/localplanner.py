@@ -300,8 +300,9 @@ def around(world: World, robot: Robot, node: int) -> bool:
     longer than its route plus about what the wait would cost: a cell a robot ahead of it."""
     corr = world.corridors
     route = robot.route
-    if route is None:
-        return False
+    t, n = robot.adapted
+    if route is None or (t == world.env.now and n >= MAX_ADAPT_PER_INSTANT):
+        return False  # (no robot goes round and round within one instant)
     c = corr.of[node]
     if world.capacity[node] == 1 and world.free[node] == 0:
         avoid, wait = [node], 1 + len(world.waiters[node])
@@ -322,9 +323,12 @@ def around(world: World, robot: Robot, node: int) -> bool:
         return False
     detour = world.router.route(path, world.tiles)
     left = route.length - route.done[robot.i]
-    if detour.cost > left + wait * world.tiles.size or not _next_free(world, detour, robot.id):
+    if detour.cost > left + wait * world.tiles.size or len(detour.nodes) < 2:
         return False
-    world.replace_route(robot, detour, robot.goal, "detour")
+    # its next node free: it goes on at once; else it asks for it as for any node (it waits
+    # there instead of behind the narrow spot)
+    world.replace_route(robot, detour, robot.goal, "detour",
+                        ask=not _next_free(world, detour, robot.id))
     return True
 
 
