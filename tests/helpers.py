@@ -12,7 +12,8 @@ from cameta_des.scenario import Scenario, scenario_from_dict
 from cameta_des.sinks import ListSink
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
+MAP_DIR = ROOT / "scenarios" / "maps"  # MovingAI maps and scen files (their README says whence)
+SCHEMAS = ROOT / "tests" / "data" / "foxglove-jsonschema"  # Foxglove's published schemas
 
 
 def write_map(folder: Path, rows: list[str], name: str = "m") -> Path:

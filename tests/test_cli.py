@@ -9,7 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from helpers import ROOT, SHARED, write_map, write_scen
+from helpers import MAP_DIR, ROOT, write_map, write_scen
 
 EXE = [sys.executable, "-m", "cameta_des.cli.main"]
 
@@ -45,8 +45,8 @@ def test_run_prints_a_table_without_json() -> None:
 
 
 def test_run_a_movingai_instance_with_overrides() -> None:
-    p = cli("run", "--map", str(SHARED / "maps" / "warehouse-10-20-10-2-1.map"),
-            "--scen", str(SHARED / "maps" / "warehouse-10-20-10-2-1-random-1.scen"),
+    p = cli("run", "--map", str(MAP_DIR / "warehouse-10-20-10-2-1.map"),
+            "--scen", str(MAP_DIR / "warehouse-10-20-10-2-1-random-1.scen"),
             "--agents", "50", "--tile-size", "1", "--connectivity", "8", "--seed", "4",
             "--noise", "0.01", "--headless", "--json")
     assert p.returncode == 0, p.stderr
@@ -62,7 +62,7 @@ def test_robots_override_picks_scen_pairs_in_a_scen_scenario() -> None:
 
 
 def test_run_random_robots_on_a_map() -> None:
-    p = cli("run", "--map", str(SHARED / "maps" / "room-32-32-4.map"), "--robots", "30",
+    p = cli("run", "--map", str(MAP_DIR / "room-32-32-4.map"), "--robots", "30",
             "--headless", "--json", "--set", "tiles.capacity=1")
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["robots_total"] == 30
@@ -84,9 +84,9 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--robots", "100000"), "cannot place 100000 robots"),
         # a MovingAI file where a scenario goes
-        (("run", str(SHARED / "maps" / "warehouse-10-20-10-2-1.map")),
+        (("run", str(MAP_DIR / "warehouse-10-20-10-2-1.map")),
          "a MovingAI map: give it as --map FILE"),
-        (("map", str(SHARED / "maps" / "warehouse-10-20-10-2-1-random-1.scen")),
+        (("map", str(MAP_DIR / "warehouse-10-20-10-2-1-random-1.scen")),
          "a MovingAI scenario: give it as --scen FILE"),
         # output paths that cannot be written: a file stands where a folder must be made
         (("run", "scenarios/demo.yaml", "--headless", "--no-log", "--summary",

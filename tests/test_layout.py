@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from helpers import ROOT, SHARED, write_map
+from helpers import MAP_DIR, ROOT, write_map
 from PIL import Image
 
 from cameta_des.gridmap import GridMap
@@ -90,7 +90,7 @@ def test_map_command_writes_a_movingai_file_that_runs(tmp_path: Path) -> None:
 
 
 def test_map_command_on_a_movingai_map_and_bad_input(tmp_path: Path) -> None:
-    movingai = SHARED / "maps" / "warehouse-10-20-10-2-1.map"
+    movingai = MAP_DIR / "warehouse-10-20-10-2-1.map"
     p = subprocess.run([*EXE, "map", "--map", str(movingai), "--tile-size", "1"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr

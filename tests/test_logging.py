@@ -18,7 +18,7 @@ import jsonschema
 import numpy as np
 import pytest
 import yaml
-from helpers import ROOT, SHARED, instance
+from helpers import ROOT, SCHEMAS, instance
 from mcap.reader import make_reader
 
 from cameta_des import foxglove as fx
@@ -99,7 +99,7 @@ def _messages(path: Path) -> Iterator[tuple[str, str, bytes, bytes, int]]:
 
 def test_foxglove_messages_validate_against_the_published_schemas(
         logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
-    published = {f"foxglove.{n}": json.loads((SHARED / "foxglove-jsonschema" / f"{n}.json")
+    published = {f"foxglove.{n}": json.loads((SCHEMAS / f"{n}.json")
                                              .read_text()) for n in ("Grid", "SceneUpdate", "Log")}
     for name, schema in published.items():  # the package ships the published files unchanged
         assert json.loads(foxglove_schema(name.split(".")[1])) == schema

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SHARED, write_map
+from helpers import MAP_DIR, write_map
 
 from cameta_des.errors import MapError
 from cameta_des.gridmap import load_image
@@ -19,8 +19,8 @@ MAPS = ["empty-32-32", "maze-32-32-2", "random-32-32-10", "room-32-32-4",
 
 @pytest.mark.parametrize("name", MAPS)
 def test_benchmark_maps_and_scens_load(name: str) -> None:
-    grid = load_map(SHARED / "maps" / f"{name}.map")
-    entries = load_scen(SHARED / "maps" / f"{name}-random-1.scen", grid)
+    grid = load_map(MAP_DIR / f"{name}.map")
+    entries = load_scen(MAP_DIR / f"{name}-random-1.scen", grid)
     assert grid.width > 0 and grid.n_free > 0 and len(entries) > 100
     assert all(grid.is_free(e.start) and grid.is_free(e.goal) for e in entries)
 

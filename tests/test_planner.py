@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import ROOT, instance, run_checked
+from helpers import MAP_DIR, ROOT, instance, run_checked
 
 import cameta_des
 from cameta_des import records as R
@@ -224,11 +224,10 @@ def test_planner_runs_are_valid_and_reproducible(kind: str) -> None:
 def _movingai(agents: int) -> object:
     from cameta_des.scenario import scenario_from_dict
 
-    shared = ROOT.parent / "shared" / "maps"
     return prepare(scenario_from_dict({
-        "name": "mapf", "map": {"file": str(shared / "warehouse-10-20-10-2-1.map")},
+        "name": "mapf", "map": {"file": str(MAP_DIR / "warehouse-10-20-10-2-1.map")},
         "tiles": {"size": 1, "capacity": 1},
-        "tasks": {"scen": str(shared / "warehouse-10-20-10-2-1-random-1.scen"),
+        "tasks": {"scen": str(MAP_DIR / "warehouse-10-20-10-2-1-random-1.scen"),
                   "agents": agents}}))
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import ROOT, SHARED, write_map
+from helpers import MAP_DIR, write_map
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from test_movingai import MAPS
@@ -19,8 +19,8 @@ from cameta_des.tiles import build_tiles
 
 @pytest.mark.parametrize("name", MAPS)
 def test_octile_costs_equal_scen_optimal_lengths(name: str) -> None:
-    grid = load_map(SHARED / "maps" / f"{name}.map")
-    entries = load_scen(SHARED / "maps" / f"{name}-random-1.scen", grid)
+    grid = load_map(MAP_DIR / f"{name}.map")
+    entries = load_scen(MAP_DIR / f"{name}-random-1.scen", grid)
     router = Router(grid, 8)
     tiles = build_tiles(grid, 1, 8)
     pairs = [(grid.index_of(e.start), grid.index_of(e.goal)) for e in entries]
@@ -77,7 +77,7 @@ def test_detour_avoids_forbidden_cells_and_stays_shortest(tmp_path: Path) -> Non
 def test_weighted_path_is_the_cheapest_under_the_penalty(connectivity: int) -> None:
     """The penalised search stops at the cost of the shortest path under the penalty; the
     path it returns is a full Dijkstra's, and no path costs less."""
-    grid = load_map(SHARED / "maps" / "warehouse-10-20-10-2-1.map")
+    grid = load_map(MAP_DIR / "warehouse-10-20-10-2-1.map")
     router = Router(grid, connectivity)
     graph = router._graph
     rng = np.random.default_rng(0)
@@ -103,7 +103,7 @@ def test_the_detour_search_in_c_and_in_python_find_the_same_paths() -> None:
     if routing.avoiding_in_c is None:
         pytest.fail("gridsearch.c is not built: run `pip install -e .` again")
     for name, conn in (("Boston_0_256", 4), ("warehouse-10-20-10-2-1", 8)):
-        grid = load_map(ROOT / "scenarios" / "maps" / f"{name}.map")
+        grid = load_map(MAP_DIR / f"{name}.map")
         router = Router(grid, conn)
         rng = np.random.default_rng(7)
         xy = grid.free_cells()
