@@ -15,9 +15,10 @@ corridor's end, or any other narrow spot). Two rules:
    one-robot node itself), so a robot coming out of a narrow spot never finds the gate
    filled with robots waiting to go in.
 
-Pure bookkeeping over node ids; the world asks :meth:`Corridors.entry_blocked` and
-:meth:`Corridors.gate_blocked` before granting a node (and a rotation), tells it whom it let
-in (:meth:`Corridors.enter`), and reports every move (:meth:`Corridors.moved`).
+Pure bookkeeping over node ids; the world asks :meth:`Corridors.entry_blocked` (and applies
+the gate rule with :attr:`Corridors.gate` and :attr:`Corridors.one`) before granting a node or
+a rotation, tells it whom it let in (:meth:`Corridors.enter`), and reports every move
+(:meth:`Corridors.moved`).
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ class Corridors:
         k = self.side(c, frm, to)
         return bool(self.inside[c][1 - k]) or self.closed[c] == k
 
-    def blockers(self, rid: int, frm: int, to: int) -> set[int]:
+    def blockers(self, frm: int, to: int) -> set[int]:
         """The robots inside ``to``'s corridor that keep a robot in ``frm`` out (rule 1): those
         coming the other way, or those of its own side's batch while its side is closed."""
         c = self.of[to]
@@ -143,11 +144,6 @@ class Corridors:
         k = self.side(c, frm, to)
         other = self.inside[c][1 - k]
         return other if other or self.closed[c] != k else self.inside[c][k]
-
-    def gate_blocked(self, at: int, then: int, bound: int, capacity: int) -> bool:
-        """Rule 2: whether a robot whose next node after gate ``at`` is ``then`` must keep out
-        of ``at``, where ``bound`` of the robots holding it are headed into one-robot nodes."""
-        return self.gate[at] and then >= 0 and self.one[then] and bound >= capacity - 1
 
     # -- bookkeeping ---------------------------------------------------------------------------
     def wait(self, rid: int, frm: int, to: int) -> None:

@@ -83,7 +83,7 @@ def blockers(world: World, robot: Robot) -> set[int]:
     held = world.holders[node]
     if not world.special[node]:
         return held
-    out = held | world.corridors.blockers(robot.id, robot.node, node)
+    out = held | world.corridors.blockers(robot.node, node)
     order = world.order.get(node)
     if order and order[0] != robot.id:  # a joint plan lets another robot in first
         out.add(order[0])
@@ -413,15 +413,8 @@ def _next_free(world: World, route: Route, rid: int = -1) -> bool:
     node = route.nodes[1]
     if world.free[node] == 0:
         return False
-    if not world.special[node]:
-        return True
-    order = world.order.get(node)
-    if order:
-        return order[0] == rid
-    corr = world.corridors
     then = route.nodes[2] if len(route.nodes) > 2 else -1
-    return not corr.entry_blocked(rid, route.nodes[0], node) and \
-        not world.gate_full(route.nodes[0], node, then)
+    return not world.special[node] or world.admits(rid, route.nodes[0], node, then)
 
 
 def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bool) -> bool:

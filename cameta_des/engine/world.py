@@ -193,26 +193,23 @@ class World:
 
     def allows(self, robot: Robot, node: int) -> bool:
         """The traffic rules: may ``robot`` take a slot of ``node``, the next node on its
-        route, now? A joint plan's order of entries into the node (:mod:`.jointplan`), then
-        the corridor rules (:mod:`.corridors`)."""
+        route, now?"""
+        return self.admits(robot.id, robot.node, node, _then(robot))
+
+    def admits(self, rid: int, frm: int, node: int, then: int) -> bool:
+        """The traffic rules for robot ``rid`` going from ``frm`` into ``node`` and then
+        ``then`` (-1: none): a joint plan's order of entries into the node
+        (:mod:`.jointplan`), else the corridor rules (:mod:`.corridors`)."""
         order = self.order.get(node)
         if order:  # a joint plan keeps the corridor rules by itself
-            return order[0] == robot.id
-        return not self._kept_out(robot, node)
-
-    def _kept_out(self, robot: Robot, node: int) -> bool:
-        """Whether a corridor rule keeps ``robot`` out of ``node``, the next on its route."""
-        if self.corridors.entry_blocked(robot.id, robot.node, node):
-            return True
-        route = robot.route
-        k = robot.i + 2
-        then = route.nodes[k] if route is not None and k < len(route.nodes) else -1
-        return self.gate_full(robot.node, node, then)
+            return order[0] == rid
+        return not (self.corridors.entry_blocked(rid, frm, node)
+                    or self.gate_full(frm, node, then))
 
     def _ruled_out(self, robot: Robot, node: int) -> bool:
         """Whether only a corridor rule (not a full node, nor a joint plan) keeps ``robot``
         out of ``node``."""
-        return self.free[node] > 0 and node not in self.order and self._kept_out(robot, node)
+        return self.free[node] > 0 and node not in self.order and not self.allows(robot, node)
 
     def may_rotate(self, robot: Robot, node: int) -> bool:
         """Whether ``robot`` may move into full ``node`` in a rotation (the node's occupancy
@@ -221,11 +218,12 @@ class World:
 
     def gate_full(self, frm: int, node: int, then: int) -> bool:
         """The gate rule (:mod:`.corridors`) for a robot entering ``node`` from ``frm`` before
-        ``then``: a robot coming out of a one-robot node is one the room is kept for."""
+        ``then``: at most all but one of a gate's robots go on into one-robot nodes; a robot
+        coming out of a one-robot node is one the room is kept for."""
         corr = self.corridors
         if not corr.gate[node] or then < 0 or not corr.one[then] or corr.one[frm]:
             return False
-        return corr.gate_blocked(node, then, self._bound_in(node), self.capacity[node])
+        return self._bound_in(node) >= self.capacity[node] - 1
 
     def _bound_in(self, node: int) -> int:
         """How many of the robots holding ``node`` go from it into a one-robot node."""
@@ -409,11 +407,8 @@ class World:
             k = ahead + 1
             node = nodes[k]
             if node not in nodes[i:ahead + 1]:
-                if self.special[node] and (
-                        (node in self.order and self.order[node][0] != robot.id)
-                        or self.corridors.entry_blocked(robot.id, nodes[k - 1], node)
-                        or self.gate_full(nodes[k - 1], node,
-                                          nodes[k + 1] if k + 1 < len(nodes) else -1)):
+                if self.special[node] and not self.admits(
+                        robot.id, nodes[k - 1], node, nodes[k + 1] if k + 1 < len(nodes) else -1):
                     break
                 if not self.try_take(robot, node):
                     break
@@ -736,6 +731,13 @@ class World:
                 else:
                     self.stalled.discard(rid)
         self._retrying = False
+
+
+def _then(robot: Robot) -> int:
+    """The node after the one a robot asks for on its route (-1: none)."""
+    route = robot.route
+    k = robot.i + 2
+    return route.nodes[k] if route is not None and k < len(route.nodes) else -1
 
 
 def _ids(ids: Sequence[int]) -> str:
