@@ -42,6 +42,7 @@ class RunStart(Record):
     nodes: int
     task_kind: str
     capacity: str  # what each floor node admits, in words
+    tasks_until_s: float = 0.0  # lifelong: tasks are released until then (tasks.duration_s)
 
 
 @dataclass(slots=True)

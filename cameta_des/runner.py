@@ -182,7 +182,8 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
-                           admits(prep.tiles, scenario.tiles.describe())))
+                           admits(prep.tiles, scenario.tiles.describe()),
+                           scenario.tasks.duration_s if prep.goals is None else 0.0))
     with _frozen_heap():
         world.place()
         task_stream = None

@@ -158,24 +158,27 @@ class SummarySink:
             done = [t for t in tasks if t["done_s"] is not None]
             out["makespan_s"] = _num(max((t["done_s"] for t in done), default=0.0))
             out["sum_of_costs_s"] = _num(sum(t["done_s"] - t["released_s"] for t in done))
-            out["deadline_misses"] = sum(1 for t in tasks if t["late"]
-                                         or (t["done_s"] is None
-                                             and t["deadline_s"] < end.t))
-            horizon = max(end.t, 1e-9)
+            # a task not done by the end is a miss once its deadline has passed
+            overdue = sum(1 for t in tasks if t["done_s"] is None and t["deadline_s"] < end.t)
+            on_time = sum(1 for t in done if not t["late"])
+            out["deadline_misses"] = len(done) - on_time + overdue
             out["tasks_created"] = len(tasks)
             out["tasks_done"] = len(done)
-            out["throughput_per_h"] = _num(len(done) * 3600.0 / horizon, 3)
-            out["on_time_rate"] = _num(sum(1 for t in done if not t["late"]) / len(done)
-                                       if done else None, 4)
+            out["throughput_per_h"] = _num(throughput_per_h(
+                [t["done_s"] for t in done], start.tasks_until_s, end.t), 3)
+            decided = len(done) + overdue  # tasks whose lateness is known at the end
+            out["on_time_rate"] = _num(on_time / decided if decided else None, 4)
         else:
             arrived = [r["arrival_s"] for r in robots if r["arrival_s"] is not None]
             out["arrived"] = len(arrived)
             out["makespan_s"] = _num(max(arrived, default=0.0))
             out["sum_of_costs_s"] = _num(sum(arrived))
+            # a robot not arrived by the end (a run cut short) is a miss once its deadline
+            # has passed, not before
             out["deadline_misses"] = sum(
                 1 for r in robots if r["deadline_s"] is not None and math.isfinite(
-                    r["deadline_s"]) and (r["arrival_s"] is None
-                                          or r["arrival_s"] > r["deadline_s"] + 1e-9))
+                    r["deadline_s"]) and (end.t if r["arrival_s"] is None else r["arrival_s"])
+                > r["deadline_s"] + 1e-9)
         out.update({
             "conflicts": self.conflicts,
             "deadlocks": self.deadlocks,
@@ -208,6 +211,16 @@ def figure(summary: dict[str, Any], name: str) -> Any:
     return value.get(tail) if tail and isinstance(value, dict) else value
 
 
+def throughput_per_h(done_s: list[float], until_s: float, end_s: float) -> float:
+    """Lifelong tasks done an hour while tasks are released: those done by ``until_s``
+    (``tasks.duration_s``; the run's end if sooner) over that time (the drain after it, with
+    no new tasks, left out)."""
+    window = min(until_s, end_s) if until_s > 0 else end_s
+    if window <= 0:
+        return 0.0
+    return sum(1 for t in done_s if t <= window + 1e-9) * 3600.0 / window
+
+
 def latency_figures(ms: list[float]) -> dict[str, Any]:
     """The planner's time per dispatch (wall clock): median, 95th percentile, max, count."""
     if not ms:
@@ -230,4 +243,5 @@ def to_json(summary: dict[str, Any]) -> str:
 
 
 
-__all__ = ["FIGURES", "WALL_CLOCK", "SummarySink", "figure", "latency_figures", "to_json"]
+__all__ = ["FIGURES", "WALL_CLOCK", "SummarySink", "figure", "latency_figures",
+           "throughput_per_h", "to_json"]

@@ -157,6 +157,57 @@ async def test_heat_goals_zoom_pan_and_follow(demo_log: Path, kind: str) -> None
         src.stop()
 
 
+async def test_zoom_is_named_as_the_help_names_it_and_follow_zooms_in(demo_log: Path) -> None:
+    src = LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False, paused=True)
+    async with app.run_test(size=(200, 60)) as pilot:  # the map fits at more than ×2
+        top = app.query_one("#top")
+        assert "zoom fit" in str(top.render())
+        await pilot.press("z")
+        assert "zoom 1:1" in str(top.render()) and "zoom ×1" not in str(top.render())
+        await pilot.press("z")
+        assert "zoom ×2" in str(top.render())
+        await pilot.press("z", "z")  # ×4, then fit again
+        mapw = app.query_one(MapView)
+        fit = app.painter.scale(app.view, mapw.size.width, mapw.size.height)
+        await pilot.press("right_square_bracket", "f")
+        # from fit, following zooms in to the next level beyond the fit, not to a fixed one
+        zoom = app.view.zoom
+        assert "zoom ×4" in str(top.render())
+        assert fit > 2.0 and zoom == 4.0
+
+
+async def test_a_robot_without_a_task_shows_no_nan() -> None:
+    src = live(load_scenario(ROOT / "scenarios/lifelong.yaml"))
+    app = make_dashboard(src, wall_clock=False, paused=True)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("r", "3", "9", "enter")
+        text = str(app.query_one("#robot").render())
+        assert text.startswith("#39 ") and "no task yet" in text
+        assert "nan" not in text and "arrived -" not in text
+        src.stop()
+
+
+def test_lifelong_state_figures_match_the_summary() -> None:
+    """The live on-time rate and throughput are the summary's (unfinished late tasks count;
+    the drain after the releases stop does not)."""
+    from cameta_des.sinks import ListSink
+
+    scn = load_scenario(ROOT / "scenarios/lifelong.yaml",
+                        ["tasks.duration_s=200", "tasks.deadline_s=30"])
+    sink = ListSink()
+    summary = simulate(scn, [sink]).summary
+    start = sink.records[0]
+    assert isinstance(start, R.RunStart)
+    state = DashState.from_start(start)
+    state.apply(sink.records)
+    assert state.t > 200.0  # the run drained after the releases stopped
+    rate = state.on_time_rate()
+    assert rate is not None and round(rate, 4) == summary["on_time_rate"]
+    assert round(state.throughput_per_h(), 3) == summary["throughput_per_h"]
+    assert state.misses + state.overdue() == summary["deadline_misses"]
+
+
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_pick_a_robot_by_id_and_inspect_it(demo_log: Path, kind: str) -> None:
     src = source(kind, demo_log)

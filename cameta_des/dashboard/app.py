@@ -40,6 +40,13 @@ def speed_label(speed: float) -> str:
     return "max" if math.isinf(speed) else f"×{speed:g}"
 
 
+def zoom_label(zoom: str | float) -> str:
+    """As the help names the levels: fit, 1:1 (a cell a pixel), ×2, ×4."""
+    if zoom == "fit":
+        return "fit"
+    return "1:1" if zoom == 1.0 else f"×{zoom:g}"
+
+
 class MapView(Widget):
     """The map, drawn by a :class:`MapPainter` (which the app shares with the minimap)."""
 
@@ -149,7 +156,8 @@ class HelpScreen(ModalScreen[None]):
             ("space", "pause / resume"), ("+ / -", "speed ×0.25 … ×256, max"),
             (".", "one step (1 s) while paused"), ("h", "tile-occupancy heat overlay"),
             ("o", "show every robot's goal"), ("[ / ]", "select the previous / next robot"),
-            ("r", "select a robot by id (or click it)"), ("f", "follow the selected robot"),
+            ("r", "select a robot by id (or click it)"),
+            ("f", "follow the selected robot (from fit: zoomed in a step)"),
             ("z", "zoom: fit, 1:1, ×2, ×4"), ("w a s d", "pan"),
             ("/", "filter the event log (kind and/or robot id)"), ("q", "quit"),
         ]
@@ -416,7 +424,7 @@ class Dashboard(App[str]):
         status = ("finished", "bold") if self.results_shown else (
             ("PAUSED", "bold yellow") if self.paused else ("playing", "green"))
         err = self.source.error()
-        zoom = "fit" if self.view.zoom == "fit" else f"×{self.view.zoom:g}"
+        zoom = zoom_label(self.view.zoom)
         top = Text.assemble(
             ("cameta-des ", "bold"), (scene.label, "cyan"),
             f"   t = {self.clock:.1f} s   {speed_label(self.speed)}   ", status,
@@ -431,7 +439,7 @@ class Dashboard(App[str]):
             f"moving {c['moving']:>5}  waiting {c['waiting']:>5}  forced {c['forced']:>4}",
             f"late   {c['late']:>5}  arrived {c['arrived']:>5}  idle   {c['idle']:>4}",
             f"conflicts {st.conflicts:>7,}   deadlocks {st.deadlocks:>6,}",
-            f"deadline misses {st.misses:>5,}",
+            f"deadline misses {st.misses + (st.overdue() if scene.lifelong else 0):>5,}",
         ]
         if scene.lifelong:
             rate = st.on_time_rate()
@@ -470,19 +478,23 @@ class Dashboard(App[str]):
         f = st.fleet
         cell = f.cell[r]
         state = STATE_NAMES[f.state(r)]
-        eta = s.dispatched_s + s.naive_eta_s if not math.isnan(s.naive_eta_s) else math.nan
-        left = "-"
+        where = f"#{r} {state} at {list(cell) if cell else '-'}"
+        if math.isnan(s.dispatched_s):  # no route yet: nothing planned to show
+            return "\n".join([f"{where}, no task yet",
+                              f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}"])
+        eta = s.dispatched_s + s.naive_eta_s
+        left = ""
         if cell is not None and s.path and cell in s.path:
-            left = str(len(s.path) - 1 - s.path.index(cell))
-        arrival = f"{s.arrival_s:.1f} s" if s.arrival_s is not None else "-"
+            left = f" ({len(s.path) - 1 - s.path.index(cell)} to go)"
+        arrival = (f"arrived {s.arrival_s:.1f} s" if s.arrival_s is not None
+                   else "not arrived yet")
         predicted = ("" if math.isnan(s.predicted_eta_s) or s.predicted_eta_s == eta
                      else f", predicted {s.predicted_eta_s:.1f} s")
         deadline = f"{s.deadline_s:.1f} s" if math.isfinite(s.deadline_s) else "none"
         return "\n".join([
-            f"#{r} {state} at {list(cell) if cell else '-'}, goal "
-            f"{list(s.goal) if s.goal else '-'}",
-            f"route {len(s.path)} cells ({left} to go), priority {s.priority:.1f}",
-            f"naive ETA {eta:.1f} s{predicted}, arrived {arrival}, TC {deadline}",
+            f"{where}, goal {list(s.goal) if s.goal else '-'}",
+            f"route {len(s.path)} cells{left}, priority {s.priority:.1f}",
+            f"naive ETA {eta:.1f} s{predicted}, {arrival}, TC {deadline}",
             f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}, "
             f"reroutes {s.reroutes}",
         ])
@@ -586,8 +598,11 @@ class Dashboard(App[str]):
             v.follow = None
         elif v.selected is not None:
             v.follow = v.selected
-            if v.zoom == "fit":
-                v.zoom = 2.0
+            if v.zoom == "fit":  # in far enough that the view can move with the robot
+                m = self.query_one(MapView)
+                fit = self.painter.scale(v, m.size.width, m.size.height)
+                v.zoom = next((z for z in ZOOMS[1:] if isinstance(z, float) and z > fit),
+                              "fit")
         else:
             self.notify("select a robot first ([ ] r or click)")
         self._redraw()

@@ -72,6 +72,7 @@ class DashState:
     tasks_created: int = 0
     tasks_done: int = 0
     tasks_on_time: int = 0
+    tasks_done_released: int = 0  # done while tasks were still released (throughput)
     gridlock: str | None = None
     # (t, arrived (one-shot) or tasks done (lifelong), waiting)
     history: list[tuple[float, int, int]] = field(default_factory=list)
@@ -83,6 +84,7 @@ class DashState:
     events_total: int = 0
     _next_sample: float = 0.0
     _task_released: dict[int, float] = field(default_factory=dict)
+    _open_deadlines: dict[int, float] = field(default_factory=dict)  # tasks not done yet
 
     def __post_init__(self) -> None:
         self.fleet = FleetState(self.robots, self.nodes)
@@ -188,6 +190,7 @@ class DashState:
     def _task(self, rec: R.TaskCreated) -> None:
         self.tasks_created += 1
         self._task_released[rec.task] = rec.t
+        self._open_deadlines[rec.task] = rec.deadline_s
 
     def _arrive(self, rec: R.Arrive) -> None:
         s = self.stories[rec.robot]
@@ -201,6 +204,9 @@ class DashState:
         elif rec.leg == "drop":
             self.tasks_done += 1
             self.tasks_on_time += not late
+            until = self.started.tasks_until_s if self.started is not None else 0.0
+            self.tasks_done_released += until <= 0 or rec.t <= until + 1e-9
+            self._open_deadlines.pop(rec.task, None)
             self.misses += late
             self.makespan_s = max(self.makespan_s, rec.t)
             self.sum_of_costs_s += rec.t - self._task_released.get(rec.task, rec.t)
@@ -221,11 +227,20 @@ class DashState:
     def counts(self) -> dict[str, int]:
         return self.fleet.counts()
 
+    def overdue(self) -> int:
+        """Lifelong tasks not done yet whose deadline has passed (misses already)."""
+        return sum(1 for d in self._open_deadlines.values() if d < self.t)
+
     def throughput_per_h(self) -> float:
-        return self.tasks_done * 3600.0 / self.t if self.t > 0 else 0.0
+        """As the summary's: tasks done an hour while tasks are released."""
+        until = self.started.tasks_until_s if self.started is not None else 0.0
+        window = min(until, self.t) if until > 0 else self.t
+        return self.tasks_done_released * 3600.0 / window if window > 0 else 0.0
 
     def on_time_rate(self) -> float | None:
-        return self.tasks_on_time / self.tasks_done if self.tasks_done else None
+        """As the summary's: on time among the tasks done or already late."""
+        decided = self.tasks_done + self.overdue()
+        return self.tasks_on_time / decided if decided else None
 
     def copy(self) -> DashState:
         """An independent copy (replay keeps some, to seek quickly). Records and events are
@@ -238,6 +253,7 @@ class DashState:
         out.decisions = deque(self.decisions, maxlen=DISPATCHES_KEPT)
         out.stories = [copy.copy(s) for s in self.stories]
         out._task_released = dict(self._task_released)
+        out._open_deadlines = dict(self._open_deadlines)
         return out
 
     def fingerprint(self) -> dict[str, Any]:
