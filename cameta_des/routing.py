@@ -2,7 +2,10 @@
 
 Paths come from shared goal-rooted shortest-path trees computed at C level by scipy
 (breadth-first search for 4-connectivity, Dijkstra for octile 8-connectivity without corner
-cutting): one tree per distinct goal serves every robot heading there. Detours around blocked
+cutting): one tree per distinct goal serves every robot heading there. Where tiles leave narrow
+spots (nodes admitting one or two robots among nodes admitting four or more), entering one of
+their cells costs ``NARROW_COST`` cells more: routes keep off them where a way round costs
+little, and two-way traffic does not jam in them. Detours around blocked
 cells (the local planner's reroutes) use a bounded A* in C (gridsearch.c) whose heuristic is
 the distance on an empty floor.
 """
@@ -26,6 +29,7 @@ from .tiles import TileGraph
 from .types import CellIndex, NodeId
 
 _NO_PRED = -9999  # scipy's marker for "no predecessor"
+NARROW_COST = 3  # cells a route pays on top of the length for entering a narrow cell
 
 avoiding_in_c: Callable[..., int] | None
 try:  # the detour search in C (setup.py builds gridsearch.c); the same search in Python else
@@ -146,13 +150,21 @@ class Avoid:
 class Router:
     """Shortest paths on one map under one connectivity, with cached goal trees."""
 
-    def __init__(self, grid: GridMap, connectivity: int = 4, cache_size: int | None = None
-                 ) -> None:
+    def __init__(self, grid: GridMap, connectivity: int = 4, cache_size: int | None = None,
+                 narrow: npt.NDArray[np.bool_] | None = None) -> None:
         self.grid = grid
         self.connectivity = connectivity
-        src, dst, cost = grid.move_edges(connectivity)
+        src, dst, length = grid.move_edges(connectivity)
         n = grid.n_free
-        self._graph = csr_matrix((cost, (src, dst)), shape=(n, n))
+        # routes keep off narrow spots where a way round costs little: entering a cell of
+        # ``narrow`` (compact cell index) costs NARROW_COST cells more than its length
+        self.narrow = narrow if narrow is not None and narrow.any() else None
+        extra = (NARROW_COST * self.narrow[dst]) if self.narrow is not None else 0.0
+        self._graph = csr_matrix((length + extra, (src, dst)), shape=(n, n))
+        self._lengths = (csr_matrix((length, (src, dst)), shape=(n, n))
+                         if self.narrow is not None else self._graph)
+        self._tree_graph = (self._graph if self.narrow is None
+                            else _tree_graph(src, dst, length, self.narrow, connectivity))
         self._xy = grid.free_cells()
         # goal trees and distance fields (arrays, 12 bytes a cell) kept for reuse within about
         # 64 MB; the detour A* keeps a few distance fields as Python lists besides
@@ -179,22 +191,30 @@ class Router:
         if hit is not None:
             self._trees.move_to_end(goal)
             return hit
+        # searched from the goal over the moves reversed (the penalty is paid on entering)
+        n = self.grid.n_free
         if self.connectivity == 4:
-            _, pred = breadth_first_order(self._graph, goal, directed=True,
+            _, pred = breadth_first_order(self._tree_graph, goal, directed=True,
                                           return_predecessors=True)
         else:
-            _, pred = dijkstra(self._graph, indices=goal, return_predecessors=True)
+            _, pred = dijkstra(self._tree_graph, indices=goal, return_predecessors=True)
         tree = np.asarray(pred, dtype=np.int32)
+        if len(tree) > n:  # a step into a narrow cell runs through its chain of stand-ins
+            hop = np.flatnonzero(tree[:n] >= n)
+            for _ in range(NARROW_COST):
+                tree[hop] = tree[tree[hop]]
+            tree = tree[:n]
         _remember(self._trees, goal, tree, self._cache_size)
         return tree
 
     def distances(self, goal: CellIndex) -> npt.NDArray[np.float64]:
-        """Shortest-path length from every cell to ``goal`` (inf where unreachable)."""
+        """Shortest-path length from every cell to ``goal`` (inf where unreachable), in cells:
+        no penalty for narrow spots."""
         hit = self._dists.get(goal)
         if hit is not None:
             self._dists.move_to_end(goal)
             return hit
-        dist = np.asarray(dijkstra(self._graph, indices=goal), dtype=np.float64)
+        dist = np.asarray(dijkstra(self._lengths, indices=goal), dtype=np.float64)
         _remember(self._dists, goal, dist, self._cache_size)
         return dist
 
@@ -319,6 +339,8 @@ class Router:
         # a cheapest path costs no more than the shortest one does under the penalty: the
         # search need not go beyond that (what it finds within is what it would find anyway)
         moves = _move_lengths(self._xy[shortest])
+        if self.narrow is not None:
+            moves = moves + NARROW_COST * self.narrow[shortest[1:]]
         bound = float(np.sum(moves * (1.0 + extra[shortest[1:]])))
         _, pred = dijkstra(weighted, indices=start, return_predecessors=True,
                            limit=bound * (1.0 + 1e-6) + 1e-6)
@@ -388,6 +410,27 @@ class Router:
 
     def routes(self, paths: Iterable[Sequence[CellIndex]], tiles: TileGraph) -> list[Route]:
         return [self.route(p, tiles) for p in paths]
+
+
+def _tree_graph(src: npt.NDArray[np.int64], dst: npt.NDArray[np.int64],
+                length: npt.NDArray[np.float64], narrow: npt.NDArray[np.bool_],
+                connectivity: int) -> csr_matrix:
+    """The moves reversed, for goal trees searched from the goal, with entering a narrow cell
+    costing NARROW_COST more; at 4-connectivity as a chain of NARROW_COST stand-in cells
+    before it, so that a breadth-first search still measures that cost."""
+    n = len(narrow)
+    if connectivity != 4:
+        return csr_matrix((length + NARROW_COST * narrow[dst], (dst, src)), shape=(n, n))
+    k = np.flatnonzero(narrow)
+    chain = n + np.arange(len(k) * NARROW_COST).reshape(len(k), NARROW_COST)
+    first = np.full(n, -1, dtype=np.int64)
+    first[k] = chain[:, 0]
+    to = np.where(narrow[dst], first[dst], dst)  # a move into a narrow cell enters its chain
+    then = np.concatenate([chain[:, 1:], k[:, None]], axis=1)  # a stand-in's next cell
+    frm = np.concatenate([src, chain.ravel()])
+    into = np.concatenate([to, then.ravel()])
+    size = n + chain.size
+    return csr_matrix((np.ones(len(frm)), (into, frm)), shape=(size, size))
 
 
 def _move_lengths(xy: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:

@@ -32,7 +32,7 @@ from .tasks import (
     random_starts,
     scen_one_shot,
 )
-from .tiles import TileGraph, admits, build_tiles
+from .tiles import TileGraph, admits, build_tiles, narrow_cells
 from .types import CellIndex
 
 
@@ -79,7 +79,7 @@ def prepare(scenario: Scenario) -> Prepared:
     grid = load_grid(scenario.map, scenario.seed)
     tiles = make_tiles(scenario, grid)
     conn = scenario.map.connectivity
-    router = Router(grid, conn)
+    router = Router(grid, conn, narrow=narrow_cells(tiles))
     cfg = scenario.tasks
     rng = np.random.default_rng([task_seed(scenario), 0x7A5])
     if cfg.kind == "lifelong":

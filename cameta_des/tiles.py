@@ -70,6 +70,21 @@ def capacities(node_size: npt.NDArray[np.int64], fixed: int | None,
     return np.maximum(1, np.floor(node_size / cells_per_robot)).astype(np.int64)
 
 
+NARROW_CAPACITY = 2  # a node admitting at most this many robots is a narrow spot ...
+NARROW_AGAINST = 4  # ... on a floor whose nodes admit at least this many
+
+
+def narrow_cells(tiles: TileGraph) -> npt.NDArray[np.bool_]:
+    """The cells of narrow spots (compact cell index): nodes that admit one or two robots
+    where others admit four or more, such as the corner of a tile that a diagonal wall cuts
+    off. Two-way traffic through one jams; routes keep off them where a way round costs
+    little. None at cell level, nor where every node admits the same."""
+    cap = tiles.capacity
+    if len(cap) == 0 or int(cap.max()) < NARROW_AGAINST:
+        return np.zeros(len(tiles.cell_node), dtype=np.bool_)
+    return (cap <= NARROW_CAPACITY)[tiles.cell_node]
+
+
 def admits(tiles: TileGraph, rule: str) -> str:
     """What the floor nodes admit, in words: the scenario's ``rule`` and the range it gives."""
     lo, hi, total = int(tiles.capacity.min()), int(tiles.capacity.max()), int(tiles.capacity.sum())

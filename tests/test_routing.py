@@ -6,15 +6,17 @@ import itertools
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from helpers import MAP_DIR, write_map
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from test_movingai import MAPS
 
+from cameta_des.gridmap import GridMap
 from cameta_des.movingai import load_map, load_scen
-from cameta_des.routing import Router
-from cameta_des.tiles import build_tiles
+from cameta_des.routing import NARROW_COST, Router
+from cameta_des.tiles import build_tiles, narrow_cells
 
 
 @pytest.mark.parametrize("name", MAPS)
@@ -97,14 +99,66 @@ def test_weighted_path_is_the_cheapest_under_the_penalty(connectivity: int) -> N
         assert cost == pytest.approx(dist[goal])
 
 
-def test_the_detour_search_in_c_and_in_python_find_the_same_paths() -> None:
+def _narrow(grid: GridMap, size: int, connectivity: int) -> npt.NDArray[np.bool_]:
+    return narrow_cells(build_tiles(grid, size, connectivity, None, 1.0))
+
+
+def test_routes_keep_off_narrow_spots_where_a_way_round_costs_little(tmp_path: Path) -> None:
+    # tiles of 2: the top row's tile at x 4-5 keeps two cells (a node admitting two robots
+    # among nodes admitting four); straight along the top is 7 moves, round below 11
+    rows = ["........", "....@@..", "........", "........"]
+    grid = load_map(write_map(tmp_path, rows))
+    narrow = _narrow(grid, 2, 4)
+    assert {grid.cell_of(int(c)) for c in np.flatnonzero(narrow)} == {(4, 0), (5, 0)}
+    a, b = grid.index_of((0, 0)), grid.index_of((7, 0))
+    plain, kept = Router(grid, 4).path(a, b), Router(grid, 4, narrow=narrow).path(a, b)
+    assert plain is not None and len(plain) - 1 == 7
+    assert kept is not None and len(kept) - 1 == 11 and not narrow[kept].any()
+    tiles = build_tiles(grid, 2, 4, None, 1.0)
+    assert Router(grid, 4, narrow=narrow).route(kept, tiles).cost == 11.0  # lengths, no penalty
+    # at cell level, or where every node admits the same, nothing is narrow
+    assert not narrow_cells(build_tiles(grid, 1, 4, None, 1.0)).any()
+    assert not narrow_cells(build_tiles(grid, 2, 4, 1, None)).any()
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_goal_trees_under_the_narrow_penalty_give_the_cheapest_paths(connectivity: int) -> None:
+    """Entering a narrow cell costs NARROW_COST more (at 4-connectivity a breadth-first tree
+    through stand-in cells measures it): every tree path costs what Dijkstra finds, and the
+    distances stay plain lengths."""
+    grid = load_map(MAP_DIR / "Boston_0_256.map")
+    narrow = _narrow(grid, 4, connectivity)
+    assert narrow.sum() > 100
+    router = Router(grid, connectivity, narrow=narrow)
+    src, dst, length = grid.move_edges(connectivity)
+    n = grid.n_free
+    priced = csr_matrix((length + NARROW_COST * narrow[dst], (src, dst)), shape=(n, n))
+    plain = Router(grid, connectivity)
+    rng = np.random.default_rng(3)
+    detours = 0
+    for _ in range(15):
+        start, goal = (int(c) for c in rng.integers(n, size=2))
+        path = router.path(start, goal)
+        if path is None:
+            continue
+        cost = sum(priced[a, b] for a, b in itertools.pairwise(path))
+        assert cost == pytest.approx(dijkstra(priced, indices=start)[goal])
+        assert router.distances(goal)[start] == pytest.approx(plain.distances(goal)[start])
+        before = plain.path(start, goal)
+        assert before is not None
+        detours += int(narrow[path[1:]].sum() < narrow[before[1:]].sum())
+    assert detours >= 1  # the penalty kept some routes off narrow spots
+
+
+@pytest.mark.parametrize("narrow", [False, True])
+def test_the_detour_search_in_c_and_in_python_find_the_same_paths(narrow: bool) -> None:
     from cameta_des import routing
 
     if routing.avoiding_in_c is None:
         pytest.fail("gridsearch.c is not built: run `pip install -e .` again")
     for name, conn in (("Boston_0_256", 4), ("warehouse-10-20-10-2-1", 8)):
         grid = load_map(MAP_DIR / f"{name}.map")
-        router = Router(grid, conn)
+        router = Router(grid, conn, narrow=_narrow(grid, 4, conn) if narrow else None)
         rng = np.random.default_rng(7)
         xy = grid.free_cells()
         found = 0
