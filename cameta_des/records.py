@@ -99,6 +99,18 @@ class Decision(Record):
 
 
 @dataclass(slots=True)
+class PlanFallback(Record):
+    """A joint plan (``pibt``) stopped short: ``robots`` were not on their goals when it gave
+    up at ``step``, and finish on their shortest paths from where the plan left them."""
+
+    kind: ClassVar[str] = "plan_fallback"
+    planner: str
+    step: int
+    robots: tuple[RobotId, ...]
+    message: str
+
+
+@dataclass(slots=True)
 class Reserve(Record):
     """A robot takes a node ahead of it (lookahead > 1) without entering it yet."""
 
@@ -236,8 +248,8 @@ class RunEnd(Record):
 
 
 RECORD_TYPES: tuple[type[Record], ...] = (
-    RunStart, TaskCreated, Decision, Dispatch, Reserve, Enter, Leave, Conflict, Wait, ForcedWait,
-    Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
+    RunStart, TaskCreated, Decision, PlanFallback, Dispatch, Reserve, Enter, Leave, Conflict,
+    Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
 
@@ -254,6 +266,7 @@ __all__ = [
     "Gridlock",
     "Leave",
     "Metrics",
+    "PlanFallback",
     "Record",
     "Reroute",
     "Reserve",

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from . import records as R
+from .scenario import MAPF_PLANNERS
 
 WALL_CLOCK = ("wall_s", "dispatch_ms")  # the summary's figures that are not reproducible
 
@@ -25,12 +26,13 @@ class SummarySink:
 
     kinds: frozenset[type[R.Record]] | None = frozenset({
         R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
-        R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision})
+        R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.PlanFallback})
 
     def __init__(self) -> None:
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
+        self.fallback: R.PlanFallback | None = None
         self.robots: dict[int, dict[str, Any]] = {}
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
@@ -45,7 +47,7 @@ class SummarySink:
             R.Wait: self._wait, R.Conflict: self._conflict, R.Reroute: self._reroute,
             R.ForcedWait: self._forced, R.Deadlock: self._deadlock,
             R.Gridlock: self._gridlock, R.RunEnd: self._end, R.TaskCreated: self._task,
-            R.Decision: self._decision,
+            R.Decision: self._decision, R.PlanFallback: self._fallback,
         }
 
     def _robot(self, rid: int) -> dict[str, Any]:
@@ -118,6 +120,9 @@ class SummarySink:
     def _gridlock(self, rec: R.Gridlock) -> None:
         self.gridlock = rec
 
+    def _fallback(self, rec: R.PlanFallback) -> None:
+        self.fallback = rec
+
     def _arrive(self, rec: R.Arrive) -> None:
         r = self._robot(rec.robot)
         if rec.leg == "goal":
@@ -189,6 +194,10 @@ class SummarySink:
             "wall_s": round(wall_s, 3),
             "dispatch_ms": latency_figures(self._latency_ms),
         })
+        if start.planner in MAPF_PLANNERS:  # robots its joint plan left to shortest paths
+            fb = self.fallback
+            out["plan_fallback"] = None if fb is None else {
+                "step": fb.step, "robots": len(fb.robots), "message": fb.message}
         out["robots"] = [_robot_out(r, lifelong) for r in robots]
         if lifelong:
             out["tasks"] = [{k: (_num(v) if isinstance(v, float) else v) for k, v in t.items()}

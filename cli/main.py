@@ -177,6 +177,8 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         _print_summary(result.summary)
     if log is not None:
         typer.echo(f"log: {log.path}", err=True)
+    if result.summary.get("plan_fallback"):
+        typer.echo(f"cameta-des: note: {result.summary['plan_fallback']['message']}", err=True)
     if stopped:
         typer.echo("cameta-des: stopped by a signal; the log and summary are complete",
                    err=True)

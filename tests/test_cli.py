@@ -127,6 +127,17 @@ def test_gridlock_exits_3(tmp_path: Path) -> None:
     assert json.loads(p.stdout)["gridlock"] is True and "gridlock at t=" in p.stderr
 
 
+def test_pibt_stalled_is_said_on_the_terminal(tmp_path: Path) -> None:
+    rows = ["......", "@@.@@@"]
+    m = write_map(tmp_path, rows)
+    s = write_scen(tmp_path, m, [((5, 0), (0, 0)), ((3, 0), (3, 0)), ((1, 0), (2, 1))], rows)
+    p = cli("run", "--map", str(m), "--scen", str(s), "--agents", "3", "--tile-size", "1",
+            "--capacity", "1", "--connectivity", "4", "--planner", "pibt", "--headless",
+            "--no-log")
+    assert p.returncode == 0, p.stderr
+    assert "note: pibt stalled after" in p.stderr and "finish on shortest paths" in p.stderr
+
+
 def test_validate_prints_the_resolved_scenario() -> None:
     p = cli("validate", "scenarios/lifelong.yaml")
     assert p.returncode == 0

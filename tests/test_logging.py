@@ -86,7 +86,16 @@ def test_every_record_kind_round_trips(logs: dict[str, tuple[Path, list[R.Record
     written, _ = logged_run(jam, tmp_path / "jam.mcap")
     read, _ = read_all(tmp_path / "jam.mcap")
     assert read == written
-    kinds = {type(r) for _, recs in logs.values() for r in recs} | {type(r) for r in read}
+    # and a PIBT plan that stalls in a dead end, the plan_fallback record
+    (tmp_path / "pibt").mkdir()
+    stall = instance(tmp_path / "pibt", ["......", "@@.@@@"],
+                     [((5, 0), (0, 0)), ((3, 0), (3, 0)), ((1, 0), (2, 1))],
+                     planner={"kind": "pibt"})
+    written, _ = logged_run(stall, tmp_path / "stall.mcap")
+    fallback, _ = read_all(tmp_path / "stall.mcap")
+    assert fallback == written
+    kinds = ({type(r) for _, recs in logs.values() for r in recs} | {type(r) for r in read}
+             | {type(r) for r in fallback})
     assert kinds == set(R.RECORD_TYPES)
 
 
@@ -132,7 +141,7 @@ def test_cameta_batches_validate_against_their_own_schemas(
             v.validate(batch)
             assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in batch["t"])
             kinds.add(topic)
-    assert len(kinds) >= len(R.RECORD_TYPES) - 1  # all but gridlock
+    assert len(kinds) >= len(R.RECORD_TYPES) - 2  # all but gridlock and plan_fallback
 
 
 def test_foxglove_text_is_escaped_and_times_exact() -> None:

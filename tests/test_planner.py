@@ -312,6 +312,26 @@ def test_mapf_plans_run_in_the_engine_with_their_waits(tmp_path: Path, kind: str
     assert all(w.duration_s == 0 for w in records if isinstance(w, R.Wait))
 
 
+def test_pibt_stalled_says_which_robots_finish_on_shortest_paths(tmp_path: Path) -> None:
+    """In a dead end PIBT pushes robots off their goals for ever: it gives up, the robots left
+    over finish on shortest paths, and the record stream and the summary say so."""
+    rows = ["......", "@@.@@@"]
+    pairs = [((5, 0), (0, 0)), ((3, 0), (3, 0)), ((1, 0), (2, 1))]
+    scn = instance(tmp_path, rows, pairs, planner={"kind": "pibt"})
+    result, records, report = run_checked(scn)
+    assert report.arrived == 3
+    notes = [r for r in records if isinstance(r, R.PlanFallback)]
+    assert len(notes) == 1 and notes[0].planner == "pibt" and notes[0].robots
+    fallback = result.summary["plan_fallback"]
+    assert fallback["robots"] == len(notes[0].robots) and "stalled" in fallback["message"]
+    # a plan that reaches every goal says nothing
+    easy = instance(tmp_path, [".....", ".@.@.", "....."], [((0, 0), (4, 2))],
+                    planner={"kind": "pibt"})
+    result, records, _ = run_checked(easy)
+    assert result.summary["plan_fallback"] is None
+    assert not any(isinstance(r, R.PlanFallback) for r in records)
+
+
 def test_mapf_planners_need_cell_level_one_shot_runs() -> None:
     from cameta_des.errors import UserError
 

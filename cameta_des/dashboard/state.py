@@ -216,11 +216,15 @@ class DashState:
         self.gridlock = rec.message
         self._event(rec, rec.waiting, rec.message)
 
+    def _fallback(self, rec: R.PlanFallback) -> None:
+        self._event(rec, rec.robots, rec.message)
+
     _handlers: ClassVar[dict[type, Callable[[DashState, Any], None]]] = {
         R.RunStart: _start, R.RunEnd: _end, R.Dispatch: _dispatch, R.Decision: _decision,
         R.Conflict: _conflict,
         R.Wait: _wait, R.ForcedWait: _forced, R.Deadlock: _deadlock, R.Reroute: _reroute,
         R.TaskCreated: _task, R.Arrive: _arrive, R.Gridlock: _gridlock,
+        R.PlanFallback: _fallback,
     }
 
     # -- reading -----------------------------------------------------------------------------------

@@ -267,16 +267,24 @@ class MapfPlanner(_NothingAhead):
             plan, _ = pibt(router, starts, goals, self.seed)  # unfinished robots: below
         else:
             plan = cbs(router, starts, goals, self.time_limit_s)
-        routes = []
-        for path, g in zip(plan, goals, strict=True):
+        routes, left = [], []
+        for i, (path, g) in enumerate(zip(plan, goals, strict=True)):
             cells = trim(path, g)
             if cells[-1] != g:  # PIBT ran out of steps: the rest on the shortest path
                 rest = router.path(cells[-1], g)
                 assert rest is not None
                 cells = cells + rest[1:]
+                left.append(i)
             routes.append(timed_route(router, tiles, cells))
         self.routes = routes
         self.world = world
+        if left and world.wants(R.PlanFallback):
+            step = max((len(p) - 1 for p in plan), default=0)
+            world.emit(R.PlanFallback(
+                world.env.now, self.kind, step, tuple(left),
+                f"{self.kind} stalled after {step} steps with {len(left)} of {len(plan)} "
+                "robots off their goals (in dead ends they push each other off for ever); "
+                "those finish on shortest paths, their conflicts left to the local planner"))
 
 
 def occupancy(snap: Snapshot, n_nodes: int, inv_speed: float, horizon: float
