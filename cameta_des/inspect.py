@@ -1,14 +1,19 @@
-"""``cameta-des inspect``: what a run log holds, as one JSON-ready dict."""
+"""``cameta-des inspect``: what a run log holds, as one JSON-ready dict; its records, one a
+line."""
 
 from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import orjson
 from mcap.records import Message
 
+from . import records as R
+from .errors import UserError, did_you_mean
 from .logreader import LogReader
 
 SUMMARY_FIGURES = (
@@ -67,4 +72,44 @@ def describe(path: Path) -> dict[str, Any]:
         }
 
 
-__all__ = ["SUMMARY_FIGURES", "describe"]
+def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
+                 ) -> tuple[Iterator[str], list[str]]:
+    """The log's records in the order the engine emitted them, one a line: a JSON object each
+    with ``jsonl`` (``kind`` first, then the record's fields; non-finite floats ``null``), else
+    ``t kind field=value ...``; only those of ``kinds`` when given. The list returned gets the
+    problems met reading (a damaged chunk skipped) once the lines have been read.
+
+    Raises:
+        UserError: a kind that is not a record kind.
+    """
+    for k in kinds:
+        if k not in R.BY_KIND:
+            hint = did_you_mean(k, R.BY_KIND)
+            raise UserError(f"record kind {k!r}: expected one of {', '.join(R.BY_KIND)}"
+                            + (f"; {hint}" if hint else ""))
+    wanted = {R.BY_KIND[k] for k in kinds}
+    problems: list[str] = []
+
+    def lines() -> Iterator[str]:
+        with LogReader(path) as log:
+            try:
+                for rec in log.records():
+                    if not wanted or type(rec) in wanted:
+                        yield _jsonl(rec) if jsonl else _text(rec)
+            finally:
+                problems.extend(log.problems)
+
+    return lines(), problems
+
+
+def _jsonl(rec: R.Record) -> str:
+    return orjson.dumps({"kind": rec.kind, **rec.to_dict()}).decode()
+
+
+def _text(rec: R.Record) -> str:
+    fields = rec.to_dict()
+    t = fields.pop("t")
+    return f"{t:10.3f}  {rec.kind:<13} " + " ".join(f"{k}={v}" for k, v in fields.items())
+
+
+__all__ = ["SUMMARY_FIGURES", "describe", "record_lines"]

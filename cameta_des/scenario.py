@@ -14,8 +14,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .errors import ScenarioError, did_you_mean, raw
+from .types import PLANNERS
 
-PLANNERS = ("astar", "cameta", "congestion", "oracle", "pibt", "cbs")
 MAPF_PLANNERS = ("pibt", "cbs")  # one joint plan at cell level
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 Cell = tuple[int, int]
 """A grid cell as ``(x, y)``: x = column, y = row from the top (MovingAI convention)."""
 
@@ -14,4 +16,9 @@ NodeId = int
 RobotId = int
 """Index of a robot in the fleet (0-based)."""
 
-__all__ = ["Cell", "CellIndex", "NodeId", "RobotId"]
+PlannerKind = Literal["astar", "cameta", "congestion", "oracle", "pibt", "cbs"]
+"""A planner's name (``planner.kind``)."""
+
+PLANNERS: tuple[str, ...] = get_args(PlannerKind)
+
+__all__ = ["PLANNERS", "Cell", "CellIndex", "NodeId", "PlannerKind", "RobotId"]

@@ -9,14 +9,76 @@ import sys
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, Any, Literal, NoReturn
 
 import typer
+from typer.core import TyperCommand, TyperGroup, TyperOption
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Discrete-event simulation of warehouse robot fleets (CAMETA).")
-bench_app = typer.Typer(no_args_is_help=True, help="Measure speed and cost.")
+from cameta_des.types import PlannerKind
+
+# help placeholders in words, not Python types (<bool>, <list[str]>): a flag takes none
+_PLACEHOLDERS = {"int": "INTEGER", "float": "NUMBER", "str": "TEXT", "path": "PATH"}
+
+
+def _placeholders(params: list[Any], ctx: Any) -> list[Any]:
+    """Options' placeholders INTEGER, NUMBER, TEXT, PATH (or the option's own ``metavar``);
+    flags have none, choices are listed."""
+    for p in params:
+        if isinstance(p, TyperOption) and p.metavar is None:
+            if p.is_flag:
+                p.metavar = ""
+                if p.default is False:  # off unless given: no --no-X to list
+                    p.secondary_opts, p.show_default = [], False
+            elif not p.type_descriptor.is_choice:
+                label = p.display_type(ctx).strip("<>").removesuffix(" range")
+                label = label.removeprefix("list[").removesuffix("]")
+                p.metavar = _PLACEHOLDERS.get(label, label.upper())
+    return params
+
+
+class _Command(TyperCommand):
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _placeholders(super().get_params(ctx), ctx)
+
+
+class _Group(TyperGroup):
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _placeholders(super().get_params(ctx), ctx)
+
+
+class _Typer(typer.Typer):
+    """Help placeholders in words on every command; ``-h`` as well as ``--help``."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault("context_settings", {"help_option_names": ["-h", "--help"]})
+        super().__init__(cls=_Group, **kwargs)
+
+    def command(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault("cls", _Command)
+        return super().command(*args, **kwargs)
+
+
+app = _Typer(add_completion=False, no_args_is_help=True,
+             help="Discrete-event simulation of warehouse robot fleets (CAMETA).")
+bench_app = _Typer(no_args_is_help=True, help="Measure speed and cost.")
 app.add_typer(bench_app, name="bench")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from cameta_des import __version__
+
+        typer.echo(f"cameta-des {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option(
+        "--version", is_eager=True, callback=_version,
+        help="Print the version and exit.")] = False,
+) -> None:
+    """Discrete-event simulation of warehouse robot fleets (CAMETA)."""
 
 EXIT_USER, EXIT_GRIDLOCK, EXIT_INTERNAL = 2, 3, 1
 
@@ -28,8 +90,11 @@ def _fail(message: str, code: int = EXIT_USER) -> NoReturn:
 
 def _overrides(seed: int | None, planner: str | None, robots: int | None, noise: float | None,
                tile_size: int | None, connectivity: int | None, sets: list[str],
-               scen_mode: bool, capacity: str | None = None) -> list[str]:
+               scen_mode: bool, capacity: str | None = None,
+               until: float | None = None) -> list[str]:
     out = []
+    if until is not None:
+        out.append(f"run.until_s={until}")
     if seed is not None:
         out.append(f"seed={seed}")
     if planner is not None:
@@ -72,17 +137,22 @@ def run(
     agents: Annotated[int | None, typer.Option(help="First N pairs of --scen.")] = None,
     robots: Annotated[int | None, typer.Option(help="Fleet size (random one-shot tasks).")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
-    planner: Annotated[str | None, typer.Option(help="planner.kind")] = None,
+    planner: Annotated[PlannerKind | None, typer.Option(help="planner.kind")] = None,
     noise: Annotated[float | None, typer.Option(help="noise.forced_wait_prob")] = None,
+    until: Annotated[float | None, typer.Option(
+        metavar="SECONDS", help="run.until_s: stop the run at this simulated time.")] = None,
     tile_size: Annotated[int | None, typer.Option(help="tiles.size")] = None,
     connectivity: Annotated[int | None, typer.Option(help="map.connectivity: 4 or 8")] = None,
     capacity: Annotated[str | None, typer.Option(help=CAPACITY_HELP)] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
     headless: Annotated[bool, typer.Option(help="No dashboard: print the summary.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    summary: Annotated[Path | None, typer.Option(help="Write the summary JSON here.")] = None,
+    summary: Annotated[Path | None, typer.Option(
+        help="Write the summary JSON here (missing folders are made).")] = None,
     out: Annotated[Path | None, typer.Option(
-        help="Write the log here (default: logs/<scenario>-<UTC time>.mcap).")] = None,
+        help="Write the log here (default: logs/<scenario>-<UTC time>.mcap; missing folders "
+             "are made).")] = None,
     no_log: Annotated[bool, typer.Option("--no-log", help="Write no log.")] = False,
 ) -> None:
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
@@ -98,7 +168,8 @@ def run(
     scen_mode = scen is not None or (scenario is not None and robots is not None
                                      and load_scenario(scenario).tasks.scen is not None)
     sets = _overrides(seed, planner, robots if agents is None else agents, noise, tile_size,
-                      connectivity, set_ or [], scen_mode=scen_mode, capacity=capacity)
+                      connectivity, set_ or [], scen_mode=scen_mode, capacity=capacity,
+                      until=until)
     scn = _scenario(scenario, map_file, sets, scen, default_agents=agents is None
                     and robots is None)
     if no_log and out is not None:
@@ -211,6 +282,8 @@ def replay(
     log: Annotated[Path, typer.Argument(help="A run log (.mcap).")],
     speed: Annotated[float, typer.Option(help="Playback speed (simulated s per s).")] = 1.0,
     paused: Annotated[bool, typer.Option(help="Start paused.")] = False,
+    start: Annotated[float, typer.Option(
+        min=0.0, metavar="SECONDS", help="Start at this simulated time.")] = 0.0,
 ) -> None:
     """Replay a run log in the dashboard (seek with the arrow keys, g to go to a time)."""
     from cameta_des.dashboard import LogSource, make_dashboard
@@ -218,9 +291,11 @@ def replay(
     source = LogSource(log)
     for problem in source.problems:
         typer.echo(f"cameta-des: warning: {problem}", err=True)
+    if start > source.end_time():
+        _fail(f"--start {start:g}: the log ends at t={source.end_time():g} s")
     if not (sys.stdout.isatty() and sys.stdin.isatty()):
         _fail("replay needs a terminal (use `cameta-des inspect` for a text report)")
-    make_dashboard(source, speed=speed, paused=paused).run()
+    make_dashboard(source, speed=speed, paused=paused, start_s=start).run()
 
 
 @app.command()
@@ -272,7 +347,8 @@ def _int_list(text: str, name: str) -> list[int]:
 def train(
     data: Annotated[Path, typer.Option(help="A dataset folder (cameta-des dataset).")],
     out: Annotated[Path, typer.Option(help="The checkpoint to write.")] = Path("model.pt"),
-    method: Annotated[str, typer.Option(help="dms or ims.")] = "dms",
+    method: Annotated[Literal["dms", "ims"], typer.Option(
+        help="Direct (dms) or iterative (ims) multi-step decoding.")] = "dms",
     epochs: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     resume: Annotated[bool, typer.Option(help="Go on from the last saved epoch.")] = False,
@@ -311,8 +387,6 @@ def train(
     from cameta_des.eta.graph import QUEUE_KINDS
     from cameta_des.eta.train import train as run_train
 
-    if method not in ("dms", "ims"):
-        _fail(f"--method: expected dms or ims, found {method!r}")
     if queue not in QUEUE_KINDS:
         _fail(f"--queue: expected one of {', '.join(QUEUE_KINDS)}, found {queue!r}")
     with Progress() as bar:
@@ -418,7 +492,8 @@ def _print_eta_table(rows: list[dict[str, Any]]) -> None:
 @app.command()
 def validate(
     scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
-    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
 ) -> None:
     """Check a scenario and print it resolved (every default filled in)."""
     from cameta_des.scenario import load_scenario
@@ -439,13 +514,15 @@ def _warn_caveats(scn: Any) -> None:
 def sweep(
     spec: Annotated[Path, typer.Argument(help="A sweep spec (YAML with a base:), or a scenario.")],
     grid: Annotated[list[str] | None, typer.Option(
-        help="KEY.PATH=V1,V2,... : one more grid axis (repeatable).")] = None,
+        metavar="KEY.PATH=V1,V2,...", help="One more grid axis (repeatable).")] = None,
     seeds: Annotated[int | None, typer.Option(help="Seeds per grid cell.")] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE, every run.")
-                    ] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key in every run "
+                                               "(repeatable).")] = None,
     out: Annotated[Path | None, typer.Option(help="Results folder (default: results/<name>).")
                    ] = None,
-    executor: Annotated[str, typer.Option(help="local or ray.")] = "local",
+    executor: Annotated[Literal["local", "ray"], typer.Option(
+        help="Where the runs go: local processes or a Ray cluster.")] = "local",
     address: Annotated[str | None, typer.Option(
         help="Ray: an existing cluster's address ('auto': this machine's).")] = None,
     jobs: Annotated[int | None, typer.Option(help="Runs at once (default: cores).")] = None,
@@ -551,14 +628,14 @@ def map_(
     tile_size: Annotated[int | None, typer.Option(help="tiles.size")] = None,
     connectivity: Annotated[int | None, typer.Option(help="map.connectivity: 4 or 8")] = None,
     capacity: Annotated[str | None, typer.Option(help=CAPACITY_HELP)] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="KEY.PATH=VALUE")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
     out: Annotated[Path | None, typer.Option(
         help="Write the map as a MovingAI .map file (e.g. a generated one, to edit).")] = None,
     png: Annotated[Path | None, typer.Option(help="Draw the floor as a PNG.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
 ) -> None:
-    """A scenario's floor: cells, tiles, floor nodes, capacity and narrow places; as a
-    MovingAI file (--out) and a picture (--png)."""
+    """A scenario's floor: cells, tiles, nodes, capacity, narrow places (--out, --png)."""
     from cameta_des.layout import figures, picture
     from cameta_des.movingai import map_text
     from cameta_des.runner import load_grid, make_tiles
@@ -592,16 +669,42 @@ def map_(
 def inspect(
     log: Annotated[Path, typer.Argument(help="A run log (.mcap).")],
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+    records: Annotated[bool, typer.Option(
+        "--records", help="Print the log's records instead, one a line, in the order the "
+                          "engine emitted them.")] = False,
+    kind: Annotated[list[str] | None, typer.Option(
+        metavar="KIND", help="With --records: only this record kind (repeatable), e.g. "
+                             "arrive, dispatch, deadlock.")] = None,
+    jsonl: Annotated[bool, typer.Option(
+        "--jsonl", help="The records as JSON lines (implies --records).")] = False,
 ) -> None:
-    """What a log holds: scenario, seed, planner, time span, channels, summary figures."""
+    """What a log holds (scenario, seed, planner, channels, summary), or its records."""
     from cameta_des.inspect import describe
 
+    if records or jsonl or kind:
+        _print_records(log, kind or [], jsonl)
+        return
     info = describe(log)
     if json_out:
         sys.stdout.write(json.dumps(info, indent=2) + "\n")
     else:
         _print_inspect(info)
     for problem in info["problems"]:
+        typer.echo(f"cameta-des: warning: {problem}", err=True)
+
+
+def _print_records(log: Path, kinds: list[str], jsonl: bool) -> None:
+    from cameta_des.inspect import record_lines
+
+    lines, problems = record_lines(log, kinds, jsonl)
+    write = sys.stdout.write
+    try:
+        for line in lines:
+            write(line + "\n")
+    except BrokenPipeError:  # piped into head: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return
+    for problem in problems:
         typer.echo(f"cameta-des: warning: {problem}", err=True)
 
 
@@ -698,7 +801,7 @@ def bench_eta(
 def bench_planner(
     scenario: Annotated[list[Path] | None, typer.Option(
         help="One-shot scenarios to plan (default: the example warehouse-500 and -1000).")] = None,
-    planner: Annotated[str, typer.Option(help="planner.kind to measure.")] = "cameta",
+    planner: Annotated[PlannerKind, typer.Option(help="planner.kind to measure.")] = "cameta",
     checkpoint: Annotated[Path | None, typer.Option(help="A model (default: shipped).")] = None,
     repeat: Annotated[int, typer.Option(min=1, help="Plans of each fleet (the median is the "
                                         "figure; every run is listed).")] = 3,
@@ -743,19 +846,29 @@ def _progress_sink() -> Any:
     from cameta_des import records as R
 
     class ProgressSink:
-        kinds = frozenset({R.RunStart, R.Arrive, R.Metrics})
+        """One-shot: robots arrived of the fleet; lifelong: tasks done of those released."""
+
+        kinds = frozenset({R.RunStart, R.TaskCreated, R.Arrive, R.Metrics})
 
         def __init__(self) -> None:
             self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                                TextColumn("{task.completed:.0f}/{task.total:.0f} arrived"),
+                                TextColumn("{task.completed:.0f}/{task.total:.0f} "
+                                           "{task.fields[what]}"),
                                 TextColumn("t={task.fields[t]:.0f} s"), TimeElapsedColumn(),
                                 transient=True)
             self.task: Any = None
+            self.released = 0
 
         def emit(self, rec: R.Record) -> None:
             if isinstance(rec, R.RunStart):
                 self.bar.start()
-                self.task = self.bar.add_task(rec.scenario, total=rec.robots, t=0.0)
+                lifelong = rec.task_kind == "lifelong"
+                self.task = self.bar.add_task(
+                    rec.scenario, total=0 if lifelong else rec.robots, t=0.0,
+                    what="tasks done" if lifelong else "arrived")
+            elif isinstance(rec, R.TaskCreated):
+                self.released += 1
+                self.bar.update(self.task, total=self.released, t=rec.t)
             elif isinstance(rec, R.Arrive) and rec.leg in ("goal", "drop"):
                 self.bar.update(self.task, advance=1, t=rec.t)
             elif isinstance(rec, R.Metrics):

@@ -76,7 +76,9 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("validate", str(bad)), "did you mean 'robots'?"),
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"),
          "demo.yaml: tiles.size: expected 1 for planner.kind cbs"),
-        (("run", "scenarios/demo.yaml", "--planner", "astr"), "did you mean 'astar'?"),
+        (("run", "scenarios/demo.yaml", "--planner", "astr"),
+         "'astr' is not one of 'astar', 'cameta', 'congestion', 'oracle', 'pibt', 'cbs'"),
+        (("run", "scenarios/demo.yaml", "--set", "planner.kind=astr"), "did you mean 'astar'?"),
         (("validate", "scenarios/demo.yaml", "--set", "planner.kind=pibt", "--set",
           "planner.replan=true"), "planner.replan: expected false for pibt"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
@@ -203,3 +205,100 @@ def test_capacity_shortcut_sets_what_a_node_admits(tmp_path: Path) -> None:
     p = cli("run", "--map", str(m), "--capacity", "lots", "--headless")
     assert p.returncode == 2 and "--capacity: expected a number N" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_lifelong_progress_counts_tasks_done_of_those_released() -> None:
+    from cameta_des.cli.main import _progress_sink
+
+    from cameta_des import records as R
+
+    sink = _progress_sink()
+    sink.emit(R.RunStart(0.0, "life", 0, "astar", 40, 4, 1, 1, 4, "lifelong", "-", 600.0))
+    for i in range(3):
+        sink.emit(R.TaskCreated(float(i), i, (0, 0), (3, 0), 100.0))
+    for i in range(2):
+        sink.emit(R.Arrive(10.0 + i, 0, i, "pickup", (0, 0), 100.0, False))
+        sink.emit(R.Arrive(20.0 + i, 0, i, "drop", (3, 0), 100.0, False))
+    sink.stop()
+    task = sink.bar.tasks[0]
+    assert (task.completed, task.total) == (2, 3)  # not 2 of the 40 robots
+    assert str(sink.bar.columns[2].render(task)) == "2/3 tasks done"
+
+
+COMMANDS = ["run", "replay", "dataset", "train", "eval", "validate", "sweep", "report", "map",
+            "inspect", "bench", "bench sim", "bench log", "bench dashboard", "bench eta",
+            "bench planner"]
+
+
+def test_version_and_help_by_the_usual_conventions() -> None:
+    import cameta_des
+
+    p = cli("--version")
+    assert p.returncode == 0 and p.stdout == f"cameta-des {cameta_des.__version__}\n"
+    wide = dict(os.environ, COLUMNS="200")
+    for command in ["", *COMMANDS]:
+        for flag in ("-h", "--help"):
+            p = subprocess.run([*EXE, *command.split(), flag], capture_output=True, text=True,
+                               cwd=ROOT, timeout=60, env=wide)
+            assert p.returncode == 0 and "Usage:" in p.stdout, (command, flag, p.stderr)
+            # placeholders in words, not Python types
+            for python_type in ("<bool>", "<list[", "<int>", "<float>", "<str>"):
+                assert python_type not in p.stdout, (command, python_type)
+    run = subprocess.run([*EXE, "run", "-h"], capture_output=True, text=True, cwd=ROOT,
+                         timeout=60, env=wide).stdout
+    assert "<astar|cameta|congestion|oracle|pibt|cbs>" in run
+    assert "--no-headless" not in run and "KEY.PATH=VALUE" in run and "--until" in run
+    assert "missing folders are made" in run  # --summary and --out make their folders
+
+
+def test_until_stops_the_run_at_that_time() -> None:
+    p = cli("run", "scenarios/demo.yaml", "--until", "5", "--headless", "--json", "--no-log")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["end_reason"] == "until" and s["end_s"] <= 5.0 and s["arrived"] < 60
+
+
+def test_summary_folders_are_made(tmp_path: Path) -> None:
+    out = tmp_path / "a" / "b" / "s.json"
+    p = cli("run", "scenarios/demo.yaml", "--until", "2", "--headless", "--no-log",
+            "--summary", str(out))
+    assert p.returncode == 0, p.stderr
+    assert json.loads(out.read_text())["end_reason"] == "until"
+
+
+def _log(tmp_path: Path) -> Path:
+    log = tmp_path / "demo.mcap"
+    p = cli("run", "scenarios/demo.yaml", "--headless", "--json", "--out", str(log))
+    assert p.returncode == 0, p.stderr
+    return log
+
+
+def test_inspect_records_dumps_the_records_as_json_lines(tmp_path: Path) -> None:
+    log = _log(tmp_path)
+    info = json.loads(cli("inspect", str(log), "--json").stdout)
+    p = cli("inspect", str(log), "--jsonl")
+    assert p.returncode == 0, p.stderr
+    rows = [json.loads(line) for line in p.stdout.splitlines()]
+    assert len(rows) == info["records"]  # every record of every batch
+    assert rows[0]["kind"] == "run_start" and rows[-1]["kind"] == "run_end"
+    assert [r["t"] for r in rows] == sorted(r["t"] for r in rows)  # stream order
+    summary = json.loads(log.with_suffix(".json").read_text())
+    arrivals = cli("inspect", str(log), "--records", "--kind", "arrive", "--jsonl").stdout
+    arrive = [json.loads(line) for line in arrivals.splitlines()]
+    assert {r["kind"] for r in arrive} == {"arrive"} and len(arrive) == summary["arrived"]
+    assert arrive[0]["cell"] == list(arrive[0]["cell"]) and "late" in arrive[0]
+    text = cli("inspect", str(log), "--records", "--kind", "deadlock", "--kind", "run_end")
+    lines = text.stdout.splitlines()
+    assert lines and all(" deadlock " in x or " run_end " in x for x in lines)
+    assert lines[-1].split()[1] == "run_end" and "reason=done" in lines[-1]
+    bad = cli("inspect", str(log), "--records", "--kind", "arive")
+    assert bad.returncode == 2 and "did you mean 'arrive'?" in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_replay_start_past_the_end_is_a_clear_error(tmp_path: Path) -> None:
+    log = _log(tmp_path)
+    p = cli("replay", str(log), "--start", "100000")
+    assert p.returncode == 2 and "--start 100000: the log ends at t=" in p.stderr
+    p = cli("replay", str(log), "--start", "-1")
+    assert p.returncode == 2 and "Traceback" not in p.stderr

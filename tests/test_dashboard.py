@@ -208,6 +208,14 @@ def test_lifelong_state_figures_match_the_summary() -> None:
     assert state.misses + state.overdue() == summary["deadline_misses"]
 
 
+async def test_a_replay_can_start_at_a_time(demo_log: Path) -> None:
+    src = LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False, paused=True, start_s=30.0)
+    async with app.run_test(size=SIZE):
+        assert app.clock == pytest.approx(30.0) and app.state.t == pytest.approx(30.0)
+        assert "t = 30.0 s" in str(app.query_one("#top").render())
+
+
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_pick_a_robot_by_id_and_inspect_it(demo_log: Path, kind: str) -> None:
     src = source(kind, demo_log)

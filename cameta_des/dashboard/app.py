@@ -311,9 +311,10 @@ class Dashboard(App[str]):
     ]
 
     def __init__(self, source: Source, speed: float = 1.0, paused: bool = False,
-                 wall_clock: bool = True) -> None:
+                 wall_clock: bool = True, start_s: float = 0.0) -> None:
         super().__init__()
         self.source = source
+        self.start_s = start_s
         scene = source.scene
         self.painter = MapPainter(scene)
         self.view = View()
@@ -352,6 +353,8 @@ class Dashboard(App[str]):
 
     def on_mount(self) -> None:
         self.set_interval(1 / FPS, self._on_timer)
+        if self.start_s > 0:
+            self.seek(self.start_s)
         self._check_size()
         self._redraw()
 
@@ -702,9 +705,9 @@ class Dashboard(App[str]):
 
 
 def make_dashboard(source: Source, speed: float = 1.0, paused: bool = False,
-                   wall_clock: bool = True) -> Dashboard:
-    """The dashboard app for ``source`` (a live run or a log)."""
-    return Dashboard(source, speed, paused, wall_clock)
+                   wall_clock: bool = True, start_s: float = 0.0) -> Dashboard:
+    """The dashboard app for ``source`` (a live run or a log; a log from ``start_s``)."""
+    return Dashboard(source, speed, paused, wall_clock, start_s)
 
 
 __all__ = ["SPEEDS", "Dashboard", "make_dashboard"]
