@@ -491,13 +491,22 @@ def _print_eta_table(rows: list[dict[str, Any]]) -> None:
 
 @app.command()
 def validate(
-    scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    scenario: Annotated[Path, typer.Argument(help="Scenario YAML file, or a sweep spec.")],
     set_: Annotated[list[str] | None, typer.Option(
         "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
 ) -> None:
-    """Check a scenario and print it resolved (every default filled in)."""
-    from cameta_des.scenario import load_scenario
+    """Check a scenario and print it resolved (a sweep spec: every run's scenario, and what
+    the sweep runs)."""
+    import yaml
 
+    from cameta_des.scenario import load_scenario
+    from cameta_des.sweep import is_sweep_file, load_sweep
+
+    if is_sweep_file(scenario):
+        swp = load_sweep(scenario, [], None, set_ or [])
+        sys.stdout.write(yaml.safe_dump(swp.outline(), sort_keys=False,
+                                        default_flow_style=None, width=100))
+        return
     scn = load_scenario(scenario, set_ or [])
     sys.stdout.write(scn.to_yaml())
     _warn_caveats(scn)

@@ -146,6 +146,23 @@ def test_validate_prints_the_resolved_scenario() -> None:
     assert "kind: lifelong" in p.stdout and "watchdog_s: 120.0" in p.stdout
 
 
+def test_validate_checks_every_run_of_a_sweep_spec(tmp_path: Path) -> None:
+    import yaml
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text(f"base: {ROOT / 'scenarios/demo.yaml'}\nseeds: 2\n"
+                    "grid: {planner.kind: [astar, congestion]}\n")
+    p = cli("validate", str(spec))
+    assert p.returncode == 0, p.stderr
+    outline = yaml.safe_load(p.stdout)
+    assert outline["runs"] == 4 and outline["grid"] == {"planner.kind": ["astar", "congestion"]}
+    assert outline["seeds"] == [7, 8]  # from the base scenario's seed
+    spec.write_text(f"base: {ROOT / 'scenarios/demo.yaml'}\n"
+                    "grid: {noise.forced_wait_prob: [0, -1]}\n")
+    p = cli("validate", str(spec))
+    assert p.returncode == 2 and "grid.noise.forced_wait_prob[1]" in p.stderr, p.stderr
+
+
 def test_cameta_off_its_training_tiles_is_warned_about() -> None:
     """The ETA model's inputs are counted for the tiles it was trained on (4 x 4 cells): at
     cell level the user is told, at tiles of 4 not."""

@@ -94,6 +94,15 @@ class Sweep:
     metrics: tuple[str, ...]
     keep_logs: bool
 
+    def outline(self) -> dict[str, Any]:
+        """What the sweep runs, in short: its grid's values per axis, seeds, run count."""
+        return {"sweep": self.name, "base": str(self.base),
+                "grid": {a: list(dict.fromkeys(dict(r.values)[a] for r in self.runs))
+                         for a in self.axes},
+                "seeds": sorted({r.seed for r in self.runs}),
+                "repeats": max((r.repeat for r in self.runs), default=0) + 1,
+                "runs": len(self.runs), "metrics": list(self.metrics)}
+
     def manifest(self) -> dict[str, Any]:
         return {"name": self.name, "source": str(self.source), "base": str(self.base),
                 "axes": list(self.axes), "metrics": list(self.metrics),
