@@ -269,6 +269,33 @@ def test_report_on_a_stored_table(tmp_path: Path) -> None:
         build_report(folder, x="seed")
 
 
+def test_categories_along_x_are_points_not_lines(tmp_path: Path) -> None:
+    """Planners along x: nothing lies between two of them, so their means are points with
+    error bars, not a line and a band through them; the noise along x is drawn as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    folder = tmp_path / "rep"
+    folder.mkdir()
+    for name in ("manifest.json", "results.csv"):
+        (folder / name).write_text((FIXTURE / name).read_text())
+    by_planner = build_report(folder, x="planner", lines="noise.forced_wait_prob", plots=False)
+    assert not by_planner.x_is_numeric()
+    ax = Figure().subplots()
+    by_planner.draw(ax, "makespan_s")
+    assert ax.lines and all(line.get_linestyle() == "None" for line in ax.lines)
+    assert not any(isinstance(c, PolyCollection) for c in ax.collections)
+    by_noise = build_report(folder, plots=False)
+    assert by_noise.x_is_numeric()
+    ax = Figure().subplots()
+    by_noise.draw(ax, "makespan_s")
+    assert any(line.get_linestyle() == "-" for line in ax.lines)
+    assert any(isinstance(c, PolyCollection) for c in ax.collections)
+
+
 def test_report_command_prints_tables_and_a_plot(tmp_path: Path) -> None:
     folder = tmp_path / "rep"
     folder.mkdir()

@@ -3,7 +3,8 @@ confidence interval (Student's t), PNG plots with CI bands, a markdown report th
 them, and the same tables and a plot for the terminal.
 
 The plots put one grid axis along x (by default the noise), draw one line per value of
-another (by default the planner), and one panel per combination of the rest.
+another (by default the planner), and one panel per combination of the rest; along an x of
+categories (planners) the means are points with error bars, not joined.
 """
 
 from __future__ import annotations
@@ -105,8 +106,9 @@ class Report:
         plt.clear_figure()
         plt.plotsize(min(100, max(72, 20 + 12 * len(self._xs()))), 18)
         plt.theme("clear")
+        draw = plt.plot if self.x_is_numeric() else plt.scatter  # categories: no lines
         for label, xs, means, _ in self._series(metric, self._facets()[0]):
-            plt.plot(xs, means, label=label, marker="braille")
+            draw(xs, means, label=label, marker="braille")
         ticks = self._xs()
         plt.xticks(list(range(len(ticks))), ticks)
         plt.title(f"{LABELS.get(metric, metric)} against {self.x}")
@@ -142,6 +144,36 @@ class Report:
                             [0.0 if math.isnan(s.ci95) else s.ci95 for _, s in pts]))
         return out
 
+    def x_is_numeric(self) -> bool:
+        """Whether the x axis's values are numbers (the noise), not categories (planners)."""
+        return all(v not in ("", "true", "false") and not _is_text(v) for v in self._xs())
+
+    def draw(self, ax: Any, metric: str, facet: tuple[tuple[int, str], ...] = ()) -> None:
+        """One panel: each line's means with their 95 % CI, along a numeric x as lines and
+        bands; along categories as points with error bars side by side (nothing lies
+        between two planners to draw a line through)."""
+        series = self._series(metric, facet)
+        numeric = self.x_is_numeric()
+        width = 0.6 / max(len(series), 1)
+        for k, (label, xs, means, cis) in enumerate(series):
+            m, c = np.asarray(means), np.asarray(cis)
+            if numeric:
+                ax.plot(xs, m, marker="o", label=label or None)
+                ax.fill_between(xs, m - c, m + c, alpha=0.2)
+            else:
+                at = np.asarray(xs) + (k - (len(series) - 1) / 2) * width
+                ax.errorbar(at, m, yerr=c, fmt="o", capsize=3, label=label or None)
+        ticks = self._xs()
+        ax.set_xticks(range(len(ticks)), ticks)
+        ax.set_xlabel(self.x)
+        ax.set_ylabel(LABELS.get(metric, metric))
+        where = ", ".join(f"{self.axes[i]}={v}" for i, v in facet)
+        ax.set_title(f"{self.name}: {LABELS.get(metric, metric)}"
+                     + (f" ({where})" if where else "") + ", mean and 95 % CI")
+        ax.grid(alpha=0.3)
+        if self.lines is not None:
+            ax.legend(title=self.lines)
+
     def write_pngs(self) -> None:
         import matplotlib
 
@@ -155,20 +187,7 @@ class Report:
             fig, axs = plt.subplots(len(facets), 1, figsize=(7.5, 4.2 * len(facets)),
                                     squeeze=False)
             for ax, facet in zip(axs[:, 0], facets, strict=True):
-                for label, xs, means, cis in self._series(metric, facet):
-                    m, c = np.asarray(means), np.asarray(cis)
-                    ax.plot(xs, m, marker="o", label=label or None)
-                    ax.fill_between(xs, m - c, m + c, alpha=0.2)
-                ticks = self._xs()
-                ax.set_xticks(range(len(ticks)), ticks)
-                ax.set_xlabel(self.x)
-                ax.set_ylabel(LABELS.get(metric, metric))
-                where = ", ".join(f"{self.axes[i]}={v}" for i, v in facet)
-                ax.set_title(f"{self.name}: {LABELS.get(metric, metric)}"
-                             + (f" ({where})" if where else "") + ", mean and 95 % CI")
-                ax.grid(alpha=0.3)
-                if self.lines is not None:
-                    ax.legend(title=self.lines)
+                self.draw(ax, metric, facet)
             fig.tight_layout()
             path = self.folder / f"{metric}.png"
             fig.savefig(path, dpi=110)
