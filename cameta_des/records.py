@@ -193,7 +193,8 @@ class Reroute(Record):
 
     kind: ClassVar[str] = "reroute"
     robot: RobotId
-    reason: str  # "deadlock", "backoff", "plan" (a joint plan) or "detour" (round a narrow spot)
+    reason: str  # "deadlock", "backoff", "plan" (a joint plan), "detour" (round a narrow
+    # spot) or "jam" (round crowded nodes, when the fleet has stopped making progress)
     path: tuple[Cell, ...]
     route: tuple[NodeId, ...]
 

@@ -7,12 +7,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from helpers import instance, run_checked
+from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
 from cameta_des.engine import jointplan
 from cameta_des.engine.corridors import Corridors
 from cameta_des.runner import prepare
+from cameta_des.scenario import scenario_from_dict
 
 # a one-wide corridor (row 1, x 3..7) between two 3 x 3 rooms
 ROOMS = ["...@@@@@...", "...........", "...@@@@@..."]
@@ -105,3 +106,34 @@ def test_joint_plan_moves_one_robot_at_a_time_into_free_room() -> None:
     # no room at all: no plan
     assert jointplan.solve([0, 2], [2, 0], range(4), {v: 1 for v in range(4)},
                            neighbours) is None
+
+
+def test_robots_going_both_ways_keep_off_a_narrow_spot(tmp_path: Path) -> None:
+    # tiles of 2: the top row's tile at x 4-5 keeps two cells (a narrow spot among nodes
+    # admitting four); both robots go round below it, though straight along the top is
+    # shorter, and meet no deadlock there
+    rows = ["........", "....@@..", "........", "........"]
+    result, records, _ = run_checked(instance(
+        tmp_path, rows, [((0, 0), (7, 0)), ((7, 0), (0, 0))],
+        tiles={"size": 2, "capacity": {"cells_per_robot": 1}}))
+    assert result.summary["arrived"] == 2
+    entered = {r.cell for r in records if isinstance(r, R.Enter)}
+    assert not entered & {(4, 0), (5, 0)}
+    assert {(3, 2), (4, 2)} <= entered
+
+
+def test_a_jam_too_large_for_the_local_planner_is_routed_round(tmp_path: Path) -> None:
+    # 800 robots at cell level on a MovingAI warehouse: its aisles jam in two-way traffic
+    # beyond what deadlock searches reach; when the fleet has made no progress for a tenth of
+    # run.stall_s the waiting robots are routed round the crowded nodes, and all arrive
+    scenario = scenario_from_dict({
+        "name": "jam", "seed": 1, "map": {"file": str(MAP_DIR / "warehouse-10-20-10-2-1.map")},
+        "fleet": {"robots": 800}, "run": {"stall_s": 100}})
+    result, records, _ = run_checked(scenario)
+    assert result.summary["end_reason"] == "done" and result.summary["arrived"] == 800
+    jams = sorted({r.t for r in records if isinstance(r, R.Reroute) and r.reason == "jam"})
+    assert jams
+    arrivals = [r.t for r in records if isinstance(r, R.Arrive)]
+    for t in jams:  # each re-plan follows a tenth of stall_s without an arrival
+        assert t % 10.0 == 0.0
+        assert not [a for a in arrivals if t - 10.0 < a <= t]

@@ -5,7 +5,9 @@ heap of waiters per floor node. A request that finds a free slot costs no event;
 hands the slot straight to the highest-priority waiter the traffic rules let in
 (:mod:`.corridors`, and a joint plan's order of entries). Deadlock checks run when a request
 blocks, and again when what a waiting robot waits for changes without its asking (a corridor
-side empties, a slot frees next to an unresolved deadlock; see :mod:`.localplanner`).
+side empties, a slot frees next to an unresolved deadlock; see :mod:`.localplanner`). When
+the fleet stops making progress its waiting robots are routed round the jam
+(:mod:`.congestion`); the watchdog ends a run that cannot finish.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import Cell, CellIndex
 from . import lifelong, localplanner
+from .congestion import replan_jam
 from .corridors import NONE, Corridors
 from .lifelong import Task
 from .robot import (
@@ -572,6 +575,7 @@ class World:
         if task_stream is not None:
             env.process(lifelong.task_source(self, task_stream))
         env.process(self._watchdog())
+        env.process(self._unjam())
         if self._want[R.Metrics]:
             env.process(self._metrics())
         env.process(self._timer())
@@ -611,8 +615,7 @@ class World:
                 self._finish("done")
                 return
             c = self.count
-            # an arrival is progress, and so is a new low of the routes left (a long leg)
-            left = self.remaining() - ARRIVAL_WEIGHT * c.arrivals
+            left = self.left()
             if left < best - 1e-9:
                 best, since = left, self.env.now
                 self.trouble.clear()
@@ -629,6 +632,26 @@ class World:
                                f"t={since:.1f} s ({stall:g} s, run.stall_s; a livelock)")
                 return
             last = progress
+
+    def _unjam(self) -> Generator[Any, Any, None]:
+        """Every tenth of ``run.stall_s``: if the fleet has made no progress since the last
+        look, the waiting robots are routed again round the crowded nodes (a jam too large
+        for the local planner; :mod:`.congestion`)."""
+        period = self.scenario.run.stall_s / 10
+        best = math.inf
+        while True:
+            yield self.env.timeout(period)
+            left = self.left()
+            if left < best - 1e-9:
+                best = left
+            else:
+                replan_jam(self)
+
+    def left(self) -> float:
+        """The fleet's measure of progress, falling as it makes any: the unfinished robots'
+        remaining route lengths (cells), less ``ARRIVAL_WEIGHT`` per arrival (an arrival is
+        progress, and so is a new low of the routes left: a long leg)."""
+        return self.remaining() - ARRIVAL_WEIGHT * self.count.arrivals
 
     def remaining(self) -> float:
         """The unfinished robots' remaining route lengths, added up (cells)."""
