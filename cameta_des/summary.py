@@ -24,11 +24,12 @@ def _num(x: float | None, nd: int = 6) -> float | None:
 class SummarySink:
     """Collects what the summary needs; :meth:`summary` returns the JSON-ready dict."""
 
-    kinds: frozenset[type[R.Record]] | None = frozenset({
-        R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
-        R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.PlanFallback})
 
     def __init__(self) -> None:
+        # (set here, not as a class attribute's default: mypyc compiles this class)
+        self.kinds: frozenset[type[R.Record]] | None = frozenset({
+            R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
+            R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.PlanFallback})
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
@@ -201,7 +202,7 @@ class SummarySink:
         out["robots"] = [_robot_out(r, lifelong) for r in robots]
         if lifelong:
             out["tasks"] = [{k: (_num(v) if isinstance(v, float) else v) for k, v in t.items()}
-                            for t in (self.tasks[k] for k in sorted(self.tasks))]
+                            for _, t in sorted(self.tasks.items())]
         return out
 
 

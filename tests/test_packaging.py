@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
 
 from helpers import ROOT
@@ -17,6 +18,14 @@ from helpers import ROOT
 def test_every_package_folder_is_listed() -> None:
     conf = tomllib.loads((ROOT / "pyproject.toml").read_text())
     listed = set(conf["tool"]["setuptools"]["packages"])
+    # folders of package data only (the models, the schemas): listed, with their files named
+    data = {p for p in listed if not (ROOT / p.replace(".", "/") / "__init__.py").exists()
+            and p not in conf["tool"]["setuptools"]["package-dir"]}
+    for name in data:
+        patterns = conf["tool"]["setuptools"]["package-data"][name]
+        folder = ROOT / name.replace(".", "/")
+        assert all(any(folder.glob(pat)) for pat in patterns), name
+    listed -= data
     mapped = conf["tool"]["setuptools"]["package-dir"]
     found = set()
     for init in (ROOT / "cameta_des").rglob("__init__.py"):
@@ -30,6 +39,27 @@ def test_every_package_folder_is_listed() -> None:
             if rel.parts:
                 found.add(".".join((name, *rel.parts)))
     assert found == listed, f"not listed: {found - listed}; listed but missing: {listed - found}"
+
+
+def test_a_build_prints_no_setuptools_warning(tmp_path: Path) -> None:
+    """The package's configuration is one setuptools takes without a warning (a licence as a
+    TOML table is deprecated; a data folder left out of ``packages`` is ambiguous). Built
+    from a copy of the sources, as Python only, to be quick."""
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, tmp_path / name)
+    for folder in ("cameta_des", "cli"):
+        shutil.copytree(ROOT / folder, tmp_path / folder,
+                        ignore=shutil.ignore_patterns("*.so", "__pycache__"))
+    env = dict(os.environ, CAMETA_DES_PURE_PYTHON="1")
+    p = subprocess.run([sys.executable, "-c", "from setuptools import build_meta as b; "
+                        "print(b.build_wheel('dist'))"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "Warning" not in p.stderr + p.stdout, p.stderr
+    wheel = tmp_path / "dist" / p.stdout.split()[-1]
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "cameta_des/models/dms.pt" in names and "cameta_des/schemas/Grid.json" in names
+    assert any(n.endswith("licenses/LICENSE") for n in names)
 
 
 def test_cli_is_a_subpackage_never_a_bare_module(tmp_path: Path) -> None:
