@@ -48,19 +48,22 @@ from .logformat import (
     topic,
 )
 from .movingai import map_text
+from .outputs import file_name, open_locked
 from .scenario import Scenario
 from .tiles import TileGraph
 
 
 def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
     """``logs/<scenario>-<UTC time>.mcap`` (the folder: ``$CAMETA_DES_LOGS`` if set); a
-    second run within the same second gets ``-2``, ``-3``, ..."""
+    second run within the same second gets ``-2``, ``-3``, ... The scenario's name is made
+    a safe file name (it never leads out of the folder)."""
     folder = logs if logs is not None else Path(os.environ.get("CAMETA_DES_LOGS", "logs"))
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    path = folder / f"{scenario.name}-{stamp}.mcap"
+    name = file_name(scenario.name)
+    path = folder / f"{name}-{stamp}.mcap"
     n = 2
-    while path.exists():
-        path = folder / f"{scenario.name}-{stamp}-{n}.mcap"
+    while path.exists() or path.with_suffix(".json").exists():
+        path = folder / f"{name}-{stamp}-{n}.mcap"
         n += 1
     return path
 
@@ -82,8 +85,7 @@ class McapSink:
         self.tiles = tiles
         self.cell_m = scenario.map.cell_size_m
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
+            self._file = open_locked(path, "--out")  # closed in finish()
         except OSError as exc:
             raise UserError(f"{path}: cannot write the log there ({exc.strerror or exc}); "
                             "give another --out, or --no-log") from None

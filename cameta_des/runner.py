@@ -19,7 +19,7 @@ from .errors import TaskError
 from .generator import WarehouseParams, generate_warehouse
 from .gridmap import GridMap, load_image
 from .movingai import load_map, load_scen
-from .planner.agent import make_planner
+from .planner.agent import Planner, make_planner
 from .routing import Route, Router
 from .scenario import MapConfig, Scenario
 from .sinks import Sink, Stream
@@ -145,16 +145,44 @@ class RunResult:
 
 class StopSwitch:
     """Stops a running simulation cleanly from a signal handler: the run ends ``stopped`` at
-    the current simulated time, with its records, summary and log complete."""
+    the current simulated time, with its records, summary and log complete. Before the clock
+    runs (preparing, dispatching) the caller's handler raises ``KeyboardInterrupt`` instead,
+    and a planner asked for a route while a stop is requested raises it too (a run in a
+    worker thread, which no signal reaches): a dispatch stopped so ends the run at time 0."""
 
     def __init__(self) -> None:
         self.world: World | None = None
         self.requested = False
 
+    @property
+    def running(self) -> bool:
+        """Whether the clock runs (a request then stops the world where it is)."""
+        return self.world is not None
+
     def request(self) -> None:
         self.requested = True
         if self.world is not None:
             self.world.stop("stopped")
+
+
+class _Stoppable:
+    """A planner that stops the dispatch when a stop is requested."""
+
+    def __init__(self, planner: Planner, switch: StopSwitch) -> None:
+        self.planner = planner
+        self.switch = switch
+        self.kind = planner.kind
+
+    def route(self, world: World, robot: Any, start: CellIndex, goal: CellIndex,
+              deadline: float, after_s: float, shortest: Route | None = None,
+              avoid: Any = None) -> Route:
+        if self.switch.requested and not self.switch.running:
+            raise KeyboardInterrupt
+        return self.planner.route(world, robot, start, goal, deadline, after_s, shortest,
+                                  avoid)
+
+    def ahead(self, world: World, trips: Any) -> Any:
+        return self.planner.ahead(world, trips)
 
 
 @contextlib.contextmanager
@@ -170,13 +198,19 @@ def _frozen_heap() -> Iterator[None]:
 
 
 def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
-             prepared: Prepared | None = None, switch: StopSwitch | None = None) -> RunResult:
-    """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary."""
+             prepared: Prepared | None = None, switch: StopSwitch | None = None,
+             planner: Planner | None = None) -> RunResult:
+    """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary
+    (``planner``: one :func:`make_planner` built beforehand, e.g. to check a checkpoint before
+    any output is opened)."""
     wall0 = time.perf_counter()
     prep = prepared if prepared is not None else prepare(scenario)
     summary = SummarySink()
     stream = Stream([summary, *sinks])
-    planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
+    if planner is None:
+        planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
+    if switch is not None:
+        planner = _Stoppable(planner, switch)
     world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
                   stream, planner)
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
@@ -184,22 +218,23 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
                            admits(prep.tiles, scenario.tiles.describe()),
                            scenario.tasks.duration_s if prep.goals is None else 0.0))
+    cpu0 = time.process_time()
     with _frozen_heap():
-        world.place()
-        task_stream = None
-        if prep.goals is not None:
-            world.dispatch_one_shot(prep.routes, prep.deadlines)
-        else:
-            task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
-                                     np.random.default_rng([task_seed(scenario), 0x7A5C]))
-        if switch is not None:
-            switch.world = world
-            if switch.requested:
-                world.stop("stopped")
-        cpu0 = time.process_time()
         try:
+            world.place()
+            task_stream = None
+            if prep.goals is not None:
+                world.dispatch_one_shot(prep.routes, prep.deadlines)
+            else:
+                task_stream = TaskStream(prep.stations, scenario.tasks.rate_per_s,
+                                         np.random.default_rng([task_seed(scenario), 0x7A5C]))
+            if switch is not None:
+                switch.world = world
+                if switch.requested:
+                    world.stop("stopped")
+            cpu0 = time.process_time()
             reason = world.run(task_stream)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # stopped while dispatching (or by a signal's handler)
             world.reason = reason = "stopped"
         finally:
             sim_cpu = time.process_time() - cpu0

@@ -120,12 +120,17 @@ def build_tiles(grid: GridMap, size: int, connectivity: int = 4, capacity: int |
     msrc, mdst, _ = grid.move_edges(connectivity)
     a, b = cell_node[msrc], cell_node[mdst]
     cross = a != b
-    pairs = np.unique(np.stack([a[cross], b[cross]], axis=1), axis=0)
-    loops = np.stack([np.arange(n_nodes), np.arange(n_nodes)], axis=1)
-    edges = np.unique(np.concatenate([pairs, loops]), axis=0).astype(np.int64)
-    neighbours: list[list[int]] = [[] for _ in range(n_nodes)]
-    for u, v in pairs.tolist():
-        neighbours[u].append(v)
+    # node pairs as one integer each (u * n + v: sorted as the rows): a 1-D sort is far
+    # faster than unique rows, and a 4096 x 4096 map is cut in seconds
+    key = _sorted_unique(a[cross] * n_nodes + b[cross])
+    pairs = np.stack([key // n_nodes, key % n_nodes], axis=1)
+    ekey = _sorted_unique(np.concatenate([key, np.arange(n_nodes, dtype=np.int64)
+                                          * (n_nodes + 1)]))  # + self-loops
+    edges = np.stack([ekey // n_nodes, ekey % n_nodes], axis=1).astype(np.int64)
+    # each node's neighbours, sorted: a slice of the sorted pairs
+    bounds = np.searchsorted(pairs[:, 0], np.arange(n_nodes + 1)).tolist()
+    ends = pairs[:, 1].tolist()
+    neighbours = [ends[bounds[u]:bounds[u + 1]] for u in range(n_nodes)]
 
     features = _features(grid, size, cells, cell_node, node_size, node_tile, msrc, mdst,
                          neighbours, tile_id, node_first)
@@ -138,8 +143,15 @@ def build_tiles(grid: GridMap, size: int, connectivity: int = 4, capacity: int |
         capacity=capacities(node_size, capacity, cells_per_robot),
         edges=edges,
         features=features,
-        neighbours=tuple(tuple(sorted(nb)) for nb in neighbours),
+        neighbours=tuple(tuple(nb) for nb in neighbours),
     )
+
+
+def _sorted_unique(values: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """``np.unique`` by a plain sort (numpy's hashing unique is several times slower on
+    millions of values)."""
+    v = np.sort(values)
+    return v[np.concatenate([[True], v[1:] != v[:-1]])] if len(v) else v
 
 
 def _features(grid: GridMap, size: int, cells: npt.NDArray[np.int64],
@@ -161,8 +173,9 @@ def _features(grid: GridMap, size: int, cells: npt.NDArray[np.int64],
     out = (tile_id[msrc] != tile_id[mdst]) & ((dx == 0) | (dy == 0))
     for col, (ddx, ddy) in zip((2, 3, 4, 5), ((0, -1), (1, 0), (0, 1), (-1, 0)), strict=True):
         sel = out & (dx == ddx) & (dy == ddy)
-        uniq = np.unique(msrc[sel])
-        feats[:, col] = np.bincount(cell_node[uniq], minlength=n_nodes) / size
+        border = np.zeros(len(cells), dtype=np.bool_)  # each cell once (no sort needed)
+        border[msrc[sel]] = True
+        feats[:, col] = np.bincount(cell_node[border], minlength=n_nodes) / size
     feats[:, 6] = np.array([len(nb) for nb in neighbours], dtype=np.float64) / 8.0
     stacked = np.bincount(node_tile_id, minlength=int(tile_id.max()) + 1)
     feats[:, 7] = stacked[node_tile_id]

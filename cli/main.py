@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -177,7 +179,7 @@ def run(
     if no_log and out is not None:
         _fail("--out and --no-log do not go together")
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
-    _run_and_report(scn, out, no_log, summary, json_out, dashboard)
+    _run_and_report(scn, out, no_log, summary, json_out, dashboard, scenario)
 
 
 def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
@@ -197,53 +199,74 @@ def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,
-                    json_out: bool, dashboard: bool = False) -> None:
-    """Run, log, report; SIGINT / SIGTERM stop the run and still finish the log (130 / 143)."""
-    import signal
-
+                    json_out: bool, dashboard: bool = False,
+                    scenario_file: Path | None = None) -> None:
+    """Run, log, report. Every output is checked before anything is opened; SIGINT, SIGTERM
+    and SIGHUP stop the run (at once before the clock starts) and still finish the log and
+    the summary (exit 128 + the signal's number)."""
     from cameta_des.mcaplog import McapSink, default_log_path
+    from cameta_des.outputs import check_outputs, same_file, write_atomic
+    from cameta_des.planner.agent import make_planner
     from cameta_des.runner import StopSwitch, prepare, simulate
     from cameta_des.summary import to_json
 
     _warn_caveats(scn)
+    path = None if no_log else out if out is not None else default_log_path(scn)
+    beside = None if path is None else path.with_suffix(".json")
+    if out is not None and beside is not None and out.suffix == ".json":
+        _fail(f"--out {out}: the log's summary is written beside it as {beside}, the same "
+              "file; give the log another suffix (.mcap)")
+    if summary is not None and beside is not None and same_file(summary, beside):
+        summary = None  # the same text to the same file: written once
+    check_outputs({"--out": path, "the summary beside the log": beside, "--summary": summary},
+                  [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
+                   scn.planner.checkpoint])
     stopped: list[int] = []
     switch = StopSwitch()
+    on_stop: list[Any] = []  # what else a signal stops (the dashboard)
 
     def on_signal(signum: int, frame: Any) -> None:
-        if stopped:  # a second signal: stop at once
-            raise KeyboardInterrupt
+        if stopped:  # already stopping: the log and summary are still finished
+            typer.echo("cameta-des: stopping; finishing the log and summary …", err=True)
+            return
         stopped.append(signum)
         switch.request()
+        for stop in on_stop:
+            stop()
+        if not switch.running and not dashboard:
+            raise KeyboardInterrupt  # preparing or dispatching: stop where it is
 
-    old = signal.signal(signal.SIGTERM, on_signal)
-    old_int = signal.signal(signal.SIGINT, on_signal)
+    handled = (signal.SIGINT, signal.SIGTERM, *_HUP)
+    old = {s: signal.signal(s, on_signal) for s in handled}
     log: McapSink | None = None
     try:
-        prep = prepare(scn)
-        if not no_log:
-            path = out if out is not None else default_log_path(scn)
+        try:
+            prep = prepare(scn)
+            planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
+        except KeyboardInterrupt:
+            _fail("stopped by a signal before the run began; nothing was written",
+                  128 + (stopped[0] if stopped else signal.SIGINT))
+        if path is not None:  # checks done: the log is opened (and locked) only now
             log = McapSink(path, scn, prep.grid, prep.tiles)
         if dashboard:
-            result = _run_with_dashboard(scn, prep, log, switch)
+            result = _run_with_dashboard(scn, prep, log, switch, planner, on_stop)
         else:
             progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
             sinks = [s for s in (log, progress) if s is not None]
-            result = simulate(scn, sinks, prepared=prep, switch=switch)
+            result = simulate(scn, sinks, prepared=prep, switch=switch, planner=planner)
             if progress is not None:
                 progress.stop()
-        if log is not None:
+        text = to_json(result.summary)
+        if log is not None:  # beside the log while its lock is held
+            write_atomic(log.path.with_suffix(".json"), text)
             log.finish(result.summary)
+        if summary is not None:
+            write_atomic(summary, text)
     finally:
         if log is not None:
             log.finish()  # after an error: what was recorded stays readable
-        signal.signal(signal.SIGTERM, old)
-        signal.signal(signal.SIGINT, old_int)
-    text = to_json(result.summary)
-    if log is not None:
-        log.path.with_suffix(".json").write_text(text, encoding="utf-8")
-    if summary is not None:
-        summary.parent.mkdir(parents=True, exist_ok=True)
-        summary.write_text(text, encoding="utf-8")
+        for s, handler in old.items():  # stopped: the process ends; a late repeat is ignored
+            signal.signal(s, signal.SIG_IGN if stopped else handler)
     if json_out:
         sys.stdout.write(text)
     else:
@@ -261,14 +284,30 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         raise typer.Exit(EXIT_GRIDLOCK)
 
 
-def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any) -> Any:
-    """The live dashboard; the run goes on headless if the user closes it so."""
+# the terminal closed (not on Windows): stopped as SIGTERM
+_HUP = (signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()
+
+
+def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, planner: Any,
+                        on_stop: list[Any]) -> Any:
+    """The live dashboard; the run goes on headless if the user closes it so. A signal
+    closes the dashboard and stops the run."""
+    import asyncio
+
     from cameta_des.dashboard import LiveSource, make_dashboard
 
     source = LiveSource(scn, prep, [log] if log is not None else [],
-                        log.path if log is not None else None, switch=switch)
-    outcome = make_dashboard(source).run()
-    if outcome == "headless":
+                        log.path if log is not None else None, switch=switch,
+                        planner=planner)
+    app = make_dashboard(source)
+
+    def close() -> None:  # (in a signal handler, on the app's own loop: wake it safely)
+        with contextlib.suppress(RuntimeError):
+            asyncio.get_event_loop().call_soon_threadsafe(app.exit)
+
+    on_stop.append(close)
+    outcome = app.run()
+    if outcome == "headless" and not switch.requested:
         typer.echo("cameta-des: the run goes on without the dashboard …", err=True)
         source.free_run()
     elif outcome not in ("done",):
@@ -541,15 +580,14 @@ def sweep(
     report: Annotated[bool, typer.Option(help="Write the report when done.")] = True,
 ) -> None:
     """Run a grid of scenario overrides x seeds; rerun to go on where it stopped."""
-    import signal
-
+    from cameta_des.outputs import file_name
     from cameta_des.sweep import is_sweep_file, load_sweep, run_sweep, sweep_of_scenario
 
     if address is not None and executor != "ray":
         _fail("--address goes with --executor ray")
     load = load_sweep if is_sweep_file(spec) else sweep_of_scenario
     swp = load(spec, grid or [], seeds, set_ or [])
-    folder = out if out is not None else Path("results") / swp.name
+    folder = out if out is not None else Path("results") / file_name(swp.name)
     bar = _SweepProgress(swp.name)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops it as SIGINT
     try:
@@ -649,6 +687,7 @@ def map_(
     """A scenario's floor: cells, tiles, nodes, capacity, narrow places (--out, --png)."""
     from cameta_des.layout import figures, picture
     from cameta_des.movingai import map_text
+    from cameta_des.outputs import check_outputs
     from cameta_des.runner import load_grid, make_tiles
 
     if (scenario is None) == (map_file is None):
@@ -656,6 +695,9 @@ def map_(
     sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False,
                       capacity)
     scn = _scenario(scenario, map_file, sets)
+    if png is not None and png.suffix.lower() != ".png":
+        _fail(f"--png {png}: expected a file name ending in .png, got {png.suffix or 'none'}")
+    check_outputs({"--out": out, "--png": png}, [scenario, scn.map.file, scn.map.image])
     grid = load_grid(scn.map, scn.seed)
     tiles = make_tiles(scn, grid)
     # a fleet only a scenario file names

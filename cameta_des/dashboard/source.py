@@ -19,6 +19,7 @@ from ..errors import UserError
 from ..gridmap import GridMap, load_image
 from ..logreader import LogError, LogReader
 from ..movingai import load_map
+from ..planner.agent import Planner
 from ..runner import Prepared, RunResult, StopSwitch, make_tiles, simulate
 from ..scenario import Scenario, scenario_from_dict
 from ..sinks import Sink
@@ -118,8 +119,9 @@ class LiveSource:
 
     def __init__(self, scenario: Scenario, prepared: Prepared, sinks: list[Sink] | None = None,
                  log_path: Path | None = None, ahead_s: float = 30.0,
-                 switch: StopSwitch | None = None) -> None:
+                 switch: StopSwitch | None = None, planner: Planner | None = None) -> None:
         self.scenario = scenario
+        self.planner = planner
         self.prepared = prepared
         self.scene = Scene(scenario.name, f"live: {scenario.name}", prepared.grid,
                            prepared.tiles, len(prepared.starts),
@@ -136,7 +138,8 @@ class LiveSource:
     def _run(self) -> None:
         try:
             self.result = simulate(self.scenario, [self._buffer, *self._sinks],
-                                   prepared=self.prepared, switch=self.switch)
+                                   prepared=self.prepared, switch=self.switch,
+                                   planner=self.planner)
         except Exception as exc:  # shown on screen; the CLI reports it too
             self._error = f"{type(exc).__name__}: {exc}"
         finally:

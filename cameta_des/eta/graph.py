@@ -447,9 +447,8 @@ def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.fl
     one is (naive stays overlapping), per free cell of the node.
 
     HEAT aggregates with attention, a weighted mean: it cannot count how many robots share a
-    tile, and that count is what congestion is. This feature gives the model the count (we
-    measured: without it the trained model learned nothing over naive, val MAPE 8.75 % vs
-    8.74 % naive)."""
+    tile, and that count is what congestion is. This feature gives the model the count
+    (without it a trained model did no better than naive: ``docs/eta-error/experiments.md``)."""
     idx = np.arange(len(graph.eta_node))
     if len(idx) == 0:
         return np.zeros(0, dtype=np.float32)
@@ -522,9 +521,9 @@ def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.f
     The load counts who is in the node at the same moment; a queue also remembers who came
     before. Where a stream of robots crosses a narrow node faster than it drains, the queue
     grows, and the robots at its end wait longest, though each sees the same load: the
-    heavily delayed robots the model predicted too early (``docs/eta-error/``). Measured on
-    300 maps: 29.5 % under naive against 27.0 % without; on 900, the same average as without
-    (``cameta_des/models/README.md``).
+    heavily delayed robots the model predicted too early (``docs/eta-error/``). It helped a
+    model trained on 300 maps, not on average one trained on 900
+    (``docs/eta-error/experiments.md``).
     Like the load, it reads only the stays at the node, so a candidate route changes it only
     at the nodes it crosses; but there, for every robot queued behind it (at 1000 robots, a
     robot more or less changes the waits of up to 300 others)."""
@@ -545,10 +544,9 @@ def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np
     the node at 1.5: log(1 + seconds) / 5.
 
     Unlike :func:`eta_queue`, a robot's wait delays it at every later node and so moves it
-    in the queues there: the delays travel along the routes, as on the floor. Alone, as a
-    predictor of the arrivals, it is 0.50 / 3.96 / 14.81 % MAPE at 250 / 500 / 1000 robots
-    with the free cells (1.5: 0.51 / 3.87 / 13.28 %; naive: 0.61 / 4.61 / 16.68 %; the 20
-    held-out maps of ``cameta-des eval``). It reads the whole fleet: a candidate route
+    in the queues there: the delays travel along the routes, as on the floor (alone, it is
+    nearer the simulated arrivals than naive: ``docs/eta-error/experiments.md``). It reads
+    the whole fleet: a candidate route
     changes it wherever the delays it causes reach (the planner's predictor computes it
     again for every candidate, :func:`eta_networks`, and decodes the robots whose features
     changed)."""

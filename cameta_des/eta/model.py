@@ -204,10 +204,9 @@ class EtaModel(nn.Module):
         source, one of its destination and one of the edge, so the wide per-edge
         concatenations become node-sized products (the node terms), and the weighted sums of
         messages become one sparse (CSR) product per head. Equal to PyG's output up to float
-        rounding (tested); 3x faster. At inference, in C (:meth:`_heat_fused`): the 1000-robot
-        one-shot dispatch asks about 430 nodes and 19,000 edges at a time, in about half the
-        time of these PyTorch operations (20 such calls, alternating: 2.8-4.3 ms a call
-        against 6.7-9.1 ms)."""
+        rounding (tested), and faster; at inference faster still, in C (:meth:`_heat_fused`:
+        a one-shot dispatch of 1000 robots asks a few hundred nodes and some 20,000 edges at
+        a time)."""
         conv, heads, hid = self.conv, self.heads, self.hidden
         n_eta, n = int(t.eta_attr.shape[0]), int(terms.xp.shape[0])
         slope = conv.negative_slope

@@ -1,12 +1,9 @@
 /* The floor as a network of first-come-first-served queues (queueing.py's network_leave,
  * which this is, event for event: the same events in the same order, so the same times;
  * tested equal). The planner's predictor runs it for every candidate route (graph.py's
- * eta_networks): for a 1000-robot fleet (18,769 stays) about 22 ms a network compiled by
- * mypyc, 2.5-3.5 ms here (measured beside a training run on the same two cores); the three
- * networks of the standard 1000-robot fleet (22,187 stays) and their features 6.0 / 7.3 ms
- * with the pop below (comparisons without branches), against 7.8 / 8.7 ms with a sift-down
- * that branches (two runs, alternating, the machine otherwise idle; the hole sent down to a
- * leaf alone, with branches, made no difference).
+ * eta_networks), so it is here in C, several times faster than the Python compiled by mypyc;
+ * the heap's pop below compares without branches, which is faster than a sift-down that
+ * branches.
  *
  * Stay e is robot r's visit of floor node node[e] (robot r's stays are first[r] ..
  * first[r + 1] - 1, along its route); once in, it lasts dur[e]. Every robot stands in its

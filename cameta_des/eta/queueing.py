@@ -104,10 +104,8 @@ def replay_leave(node: list[int], start: list[float], dur: list[float], first: l
     node's capacity. A robot leaves the floor when its last stay ends (one-shot). Returns
     every stay's leave time and its wait to enter its node (NaN: never left).
 
-    Against the simulated arrivals of validation maps (``eta2700``'s, 20 of each fleet), alone:
-    MAPE 0.40 / 3.07 / 10.27 % at 250 / 500 / 1000 robots (naive 0.81 / 5.13 / 15.91 %,
-    :func:`network_leave` at 1.5 times the cells 0.70 / 4.11 / 12.65 %); ``patience`` 15,
-    22, 30, 45, 60 and 90 s gave 4.77, 4.61, 4.58, 4.60, 4.68 and 4.80 % on average."""
+    The shipped ``patience`` (30 s) is the one whose replay alone came nearest the simulated
+    arrivals of validation maps, never the held-out ones (``docs/eta-error/experiments.md``)."""
     n = len(node)
     nan = float("nan")
     leave = [nan] * n

@@ -1,11 +1,10 @@
 """Training the ETA model: MAPE loss, Adam (lr 1e-3, ×0.75 every 8 epochs, the paper's),
 batch size one graph, validation each epoch, resumable checkpoints, a curve and a model card.
 
-One change to the paper's recipe, measured: trained with MAPE from the start, the model
-collapses to the naive times (MAPE seeks a median, and most edges of most runs are not
-delayed; on 150 samples, three epochs: validation MAPE 8.75 % against 8.74 % naive). The first
+One change to the paper's recipe: trained with MAPE from the start, the model collapses to the
+naive times (MAPE seeks a median, and most edges of most runs are not delayed). The first
 ``warmup`` epochs therefore fit the delays with a Huber loss (seconds / 100), then MAPE takes
-over (the same 150 samples: 6.43 % against 7.84 % naive after one MAPE epoch).
+over (``docs/eta-error/experiments.md``).
 
 Files written for ``--out model.pt``: ``model.pt`` (the weights and config only: what
 ``load_model`` reads with ``weights_only=True``), ``model.pt.state`` (optimizer, schedule,
@@ -14,9 +13,9 @@ history: for ``--resume``), ``model.png`` (training curve), ``model.json`` and `
 
 ``average``: the checkpoint written at the end holds the mean of the last ``average`` epochs'
 weights (stochastic weight averaging, PyTorch's ``AveragedModel``), validated as the other
-epochs; the state keeps those epochs' weights for a resumed run. Measured on the network
-model (900 maps, 20 held-out maps): epochs 10, 11, 12 alone 37.3 / 37.7 / 36.9 % under naive,
-their mean 38.0 %: from one epoch to the next the weights wander about a better point.
+epochs; the state keeps those epochs' weights for a resumed run. From one epoch to the next
+the weights wander about a better point, which their mean comes nearer than any one epoch's
+(``docs/eta-error/experiments.md``).
 """
 
 from __future__ import annotations

@@ -108,9 +108,13 @@ class Lookahead:
         return chunk.result()[j]
 
     def close(self) -> None:
-        """Stop the worker (what it is searching is dropped)."""
+        """Stop the worker at once (what it is searching is dropped; left to finish, its
+        search would hold up the program's exit, e.g. after a signal)."""
         if self._pool is not None:
+            workers = list((getattr(self._pool, "_processes", None) or {}).values())
             self._pool.shutdown(wait=False, cancel_futures=True)
+            for proc in workers:  # no public way before Python 3.14's terminate_workers
+                proc.terminate()
             self._pool = None
         self._chunks = []
 

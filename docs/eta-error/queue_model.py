@@ -5,7 +5,7 @@ to the simulated arrivals at twice); a robot waits there when c robots are in it
 stays are shifted by the waits before them, and the queues are computed again (3 rounds). The
 features: the wait at the node (twice the cells), and the queue model's accumulated delay up
 to leaving it (at the cells and at twice), each log(1 + seconds) / 5. It trains DMS on a
-dataset with the recipe of the width test in ``cameta_des/models/README.md`` (6 epochs, 3 of
+dataset with the recipe of the width test in ``docs/eta-error/experiments.md`` (6 epochs, 3 of
 them the Huber warm-up, no route load) and prints the evaluation table on the 20 held-out
 maps, with the queue model's own arrival times beside naive.
 

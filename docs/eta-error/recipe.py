@@ -1,5 +1,5 @@
 """What the experiments here share: more eta-edge features for training and evaluation alike,
-and the recipe of the width test in ``cameta_des/models/README.md`` (DMS, 6 epochs, 3 of
+and the recipe of the width test in ``docs/eta-error/experiments.md`` (DMS, 6 epochs, 3 of
 them the Huber warm-up, no route load, width 64) with its table on the 20 held-out maps."""
 
 from __future__ import annotations

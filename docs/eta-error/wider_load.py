@@ -2,7 +2,7 @@
 sixth eta-edge feature, the load over a wider window (the robots that plan to be in the node
 within ``W`` seconds of this robot's naive stay, per free cell; ``W`` = 0 is the load feature
 itself, a huge ``W`` every robot that crosses the node at any time). It trains DMS on a dataset
-with the recipe of the width test in ``cameta_des/models/README.md`` (6 epochs, 3 of them the
+with the recipe of the width test in ``docs/eta-error/experiments.md`` (6 epochs, 3 of them the
 Huber warm-up, no route load) and prints the evaluation table on the 20 held-out maps.
 
 Run from the repository root (about 13 minutes on this machine)::

@@ -1,0 +1,108 @@
+"""Output files: names made safe, outputs checked against the inputs and each other before
+anything is written, a log locked while a run writes it, summaries replaced atomically."""
+
+from __future__ import annotations
+
+import os
+import re
+import stat
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import IO
+
+from .errors import UserError
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks; a second writer is not refused there
+    fcntl = None  # type: ignore[assignment]
+
+MAX_NAME = 100  # characters of a name used in a file name (file systems allow 255 bytes)
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+|\.{2,}")
+
+
+def file_name(name: str, default: str = "scenario") -> str:
+    """``name`` as one file name: letters, digits and ``._+-`` kept, anything else (a
+    separator, ``..``) one ``_``; no leading dot or ``_``; at most 100 characters."""
+    safe = re.sub("_+", "_", _UNSAFE.sub("_", name)).strip("._")[:MAX_NAME].rstrip("._")
+    return safe or default
+
+
+def same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (links and ``..`` resolved)."""
+    return _identity(a) == _identity(b)
+
+
+def _identity(path: Path) -> tuple[object, ...]:
+    """The same for two paths to one file (links, ``..``, hard links)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return ("path", os.path.realpath(path))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | None]) -> None:
+    """Refuse, before anything is opened, an output that is a folder or a special file, is
+    one of the run's inputs, or is the same file as another output. ``outputs`` maps how
+    each output was given (``--out``, ``--summary``, ...) to its path."""
+    given = {_identity(p): p for p in inputs if p is not None}
+    seen: dict[tuple[object, ...], str] = {}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        try:
+            mode = path.stat().st_mode
+        except OSError:
+            mode = None
+        if mode is not None and stat.S_ISDIR(mode):
+            raise UserError(f"{flag} {path}: expected a file to write, found a folder")
+        if mode is not None and not stat.S_ISREG(mode):
+            raise UserError(f"{flag} {path}: expected a regular file to write, found a "
+                            "device, FIFO or socket")
+        key = _identity(path)
+        if key in given:
+            raise UserError(f"{flag} {path}: that is an input of this run ({given[key]}); "
+                            "give another path")
+        if key in seen:
+            raise UserError(f"{flag} {path}: the same file as {seen[key]}; give another path")
+        seen[key] = f"{flag} {path}" if not flag.startswith("the ") else flag
+
+
+def open_locked(path: Path, flag: str) -> IO[bytes]:
+    """``path`` opened for writing under an exclusive lock, held until the file is closed
+    (or the process ends). The file is emptied only once the lock is held: a second run
+    given the same path is refused and leaves the first run's file as it is."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o666)
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise UserError(f"{flag} {path}: another run is writing this file; wait for "
+                                f"it to end or give another {flag}") from None
+        os.ftruncate(fd, 0)
+    except BaseException:
+        os.close(fd)
+        raise
+    return os.fdopen(fd, "wb")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it: a reader (or a run killed
+    meanwhile) sees the old file or the new one, never half of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+__all__ = ["MAX_NAME", "check_outputs", "file_name", "open_locked", "same_file",
+           "write_atomic"]

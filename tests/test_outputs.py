@@ -1,0 +1,166 @@
+"""Output paths: safe names, no output over an input or another output, a locked log."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from helpers import ROOT
+from test_cli import EXE, cli
+
+from cameta_des.errors import UserError
+from cameta_des.outputs import check_outputs, file_name, open_locked, write_atomic
+
+DEMO = ROOT / "scenarios" / "demo.yaml"
+
+
+def _scenario(folder: Path, name: str = "demo", **lines: str) -> Path:
+    text = DEMO.read_text().replace("name: demo", f"name: {json.dumps(name)}")
+    path = folder / "s.yaml"
+    path.write_text(text + "".join(f"{k}: {v}\n" for k, v in lines.items()))
+    return path
+
+
+@pytest.mark.parametrize(("name", "safe"), [
+    ("../../../x", "x"), ("demo", "demo"), ("warehouse-1.5", "warehouse-1.5"), ("..", "scenario"),
+    ("a/b\\c", "a_b_c"), (".hidden", "hidden"), ("a..b", "a_b"), ("x" * 300, "x" * 100),
+])
+def test_file_name_keeps_a_name_in_its_folder(name: str, safe: str) -> None:
+    assert file_name(name) == safe
+
+
+def test_a_scenario_name_never_leads_the_log_out_of_its_folder(tmp_path: Path) -> None:
+    logs, work = tmp_path / "logs", tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    p = cli("run", str(_scenario(tmp_path, "../../../escaped")), "--headless", "--json",
+            cwd=work, logs=logs)
+    assert p.returncode == 0, p.stderr
+    written = sorted(x.name for x in tmp_path.rglob("*escaped*"))
+    assert len(written) == 2 and all((logs / n).is_file() for n in written), written
+
+
+def test_a_sweep_name_never_leads_the_results_out_of_their_folder(tmp_path: Path) -> None:
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text(f"name: ../../escaped\nbase: {DEMO}\nseeds: 1\n"
+                    "set: {fleet.robots: 4}\n")
+    work = tmp_path / "w"
+    work.mkdir()
+    p = cli("sweep", str(spec), "--jobs", "1", "--no-report", cwd=work)
+    assert p.returncode == 0, p.stderr
+    assert (work / "results" / "escaped" / "results.csv").is_file()
+    assert not (tmp_path / "escaped").exists()
+
+
+def test_an_output_never_overwrites_an_input_or_another_output(tmp_path: Path) -> None:
+    scn = _scenario(tmp_path)
+    before = scn.read_text()
+    summary = tmp_path / "x.json"
+    for args, text in [
+        (("--out", str(scn)), "that is an input of this run"),
+        (("--out", str(tmp_path / "run.json")), "the log's summary is written beside it"),
+        (("--out", str(tmp_path / "r.mcap"), "--summary", str(tmp_path / "r.mcap")),
+         "the same file as --out"),
+        (("--no-log", "--summary", str(scn)), "that is an input of this run"),
+        (("--out", str(tmp_path)), "expected a file to write, found a folder"),
+        (("--out", "/dev/null"), "expected a regular file to write, found a device"),
+    ]:
+        p = cli("run", str(scn), "--headless", *args)
+        assert p.returncode == 2 and text in p.stderr, (args, p.stderr)
+    assert scn.read_text() == before and not summary.exists()
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["s.yaml"]
+    # the summary beside the log given again as --summary: the same text, written once
+    p = cli("run", str(scn), "--headless", "--out", str(tmp_path / "r.mcap"), "--summary",
+            str(tmp_path / "r.json"))
+    assert p.returncode == 0, p.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["scenario"] == "demo"
+
+
+def test_map_outputs_are_checked_before_anything_is_written(tmp_path: Path) -> None:
+    m = tmp_path / "m.map"
+    m.write_text("type octile\nheight 2\nwidth 2\nmap\n..\n..\n")
+    before = m.read_text()
+    for args, text in [
+        (("--out", str(m)), "that is an input of this run"),
+        (("--png", str(tmp_path / "x.txt")), "expected a file name ending in .png, got .txt"),
+        (("--png", str(tmp_path)), "expected a file name ending in .png"),
+        (("--png", str(tmp_path / "a.png"), "--out", str(tmp_path / "a.png")),
+         "the same file as --out"),
+    ]:
+        p = cli("map", "--map", str(m), *args)
+        assert p.returncode == 2 and text in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert m.read_text() == before and sorted(x.name for x in tmp_path.iterdir()) == ["m.map"]
+
+
+def test_a_run_refused_for_its_checkpoint_leaves_the_old_log_as_it_was(tmp_path: Path) -> None:
+    out = tmp_path / "old.mcap"
+    out.write_bytes(b"the log of an earlier run")
+    bad = tmp_path / "bad.pt"
+    bad.write_text("not a model")
+    p = cli("run", str(DEMO), "--headless", "--out", str(out), "--set", "planner.kind=cameta",
+            "--set", f"planner.checkpoint={bad}")
+    assert p.returncode == 2 and "bad.pt: not a cameta-des checkpoint" in p.stderr, p.stderr
+    assert out.read_bytes() == b"the log of an earlier run"
+    assert not out.with_suffix(".json").exists()
+
+
+def test_check_outputs_knows_a_file_by_any_of_its_paths(tmp_path: Path) -> None:
+    f = tmp_path / "in.yaml"
+    f.write_text("x")
+    (tmp_path / "sub").mkdir()
+    os.link(f, tmp_path / "hard.yaml")
+    for other in (tmp_path / "sub" / ".." / "in.yaml", tmp_path / "hard.yaml"):
+        with pytest.raises(UserError, match="that is an input of this run"):
+            check_outputs({"--out": other}, [f])
+    with pytest.raises(UserError, match="the same file as --a"):
+        check_outputs({"--a": tmp_path / "new", "--b": tmp_path / "sub" / ".." / "new"}, [])
+    check_outputs({"--a": tmp_path / "new", "--b": None}, [f, None])
+
+
+def test_a_locked_file_is_refused_to_a_second_writer_and_left_intact(tmp_path: Path) -> None:
+    path = tmp_path / "log.mcap"
+    first = open_locked(path, "--out")
+    first.write(b"first run")
+    first.flush()
+    with pytest.raises(UserError, match="another run is writing this file"):
+        open_locked(path, "--out")
+    assert path.read_bytes() == b"first run"
+    first.close()
+    second = open_locked(path, "--out")  # released: the next run may write it
+    second.close()
+    assert path.read_bytes() == b""
+
+
+def test_write_atomic_replaces_a_file_whole(tmp_path: Path) -> None:
+    path = tmp_path / "deep" / "s.json"
+    write_atomic(path, "one")
+    write_atomic(path, "two")
+    assert path.read_text() == "two" and os.listdir(path.parent) == ["s.json"]
+
+
+def test_a_second_run_on_the_same_out_refuses_while_the_first_writes(tmp_path: Path) -> None:
+    scn = tmp_path / "long.yaml"  # a lifelong run that goes on until it is stopped
+    scn.write_text((ROOT / "scenarios" / "lifelong.yaml").read_text()
+                   .replace("duration_s: 600", "duration_s: 100000")
+                   + "run: {until_s: 100000}\n")
+    out = tmp_path / "same.mcap"
+    first = subprocess.Popen([*EXE, "run", str(scn), "--headless", "--out", str(out)],
+                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while out.stat().st_size < 100_000 if out.exists() else True:
+            assert time.monotonic() < deadline and first.poll() is None
+            time.sleep(0.2)
+        p = cli("run", str(DEMO), "--headless", "--out", str(out))
+        assert p.returncode == 2, p.stderr
+        assert "another run is writing this file" in p.stderr
+    finally:
+        first.send_signal(2)
+        first.communicate(timeout=60)
+    assert first.returncode == 130
+    info = json.loads(cli("inspect", str(out), "--json").stdout)
+    assert info["complete"] and info["scenario"] == "lifelong" and not info["problems"]

@@ -1,0 +1,91 @@
+"""Signals: a run stopped by SIGINT, SIGTERM or SIGHUP, once or again, in any phase, ends
+soon with its log and summary complete (or, before the clock starts, writes nothing)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from helpers import ROOT
+from test_cli import EXE, cli
+
+
+def _long(folder: Path) -> Path:
+    """A lifelong run that goes on until it is stopped."""
+    scn = folder / "long.yaml"
+    scn.write_text((ROOT / "scenarios" / "lifelong.yaml").read_text()
+                   .replace("duration_s: 600", "duration_s: 100000")
+                   + "run: {until_s: 100000}\n")
+    return scn
+
+
+def _start(args: list[str], until: Path | None = None) -> subprocess.Popen[str]:
+    """The command line, once ``until`` holds 100 kB (the run is under way), if given."""
+    proc = subprocess.Popen([*EXE, *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while until is not None and (not until.exists() or until.stat().st_size < 100_000):
+        assert time.monotonic() < deadline and proc.poll() is None, proc.stderr
+        time.sleep(0.1)
+    return proc
+
+
+@pytest.mark.parametrize("signals", [
+    (signal.SIGINT, signal.SIGINT),  # a second Ctrl-C still finishes the log and summary
+    (signal.SIGHUP,),  # the terminal closed
+    (signal.SIGTERM, signal.SIGTERM, signal.SIGINT),
+])
+def test_a_stopped_run_finishes_its_log_and_summary(tmp_path: Path,
+                                                      signals: tuple[int, ...]) -> None:
+    out, summary = tmp_path / "run.mcap", tmp_path / "s.json"
+    proc = _start(["run", str(_long(tmp_path)), "--headless", "--out", str(out),
+                   "--summary", str(summary)], until=out)
+    for sig in signals:
+        proc.send_signal(sig)
+        time.sleep(0.02)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + signals[0], err
+    assert "the log and summary are complete" in err
+    assert json.loads(summary.read_text())["end_reason"] == "stopped"
+    assert json.loads(out.with_suffix(".json").read_text())["end_reason"] == "stopped"
+    info = json.loads(cli("inspect", str(out), "--json").stdout)
+    assert info["complete"] and info["summary"] is not None and not info["problems"]
+
+
+def test_a_signal_while_the_map_is_prepared_stops_at_once(tmp_path: Path) -> None:
+    scn = tmp_path / "big.yaml"  # about 10 s of map preparation
+    scn.write_text("name: big\nmap: {generator: warehouse, width: 3000, height: 3000}\n"
+                   "tiles: {size: 4}\nfleet: {robots: 10}\n")
+    out = tmp_path / "big.mcap"
+    proc = _start(["run", str(scn), "--headless", "--out", str(out)])
+    time.sleep(4)  # the map is being cut into tiles
+    assert proc.poll() is None
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 5.0, "the signal took effect late"
+    assert proc.returncode == 143 and "before the run began; nothing was written" in err, err
+    assert not out.exists()
+
+
+def test_a_signal_while_the_planner_dispatches_ends_the_run_at_time_0(tmp_path: Path) -> None:
+    out = tmp_path / "c.mcap"
+    proc = _start(["run", "scenarios/warehouse-1000.yaml", "--planner", "cameta",
+                   "--headless", "--json", "--out", str(out)])
+    deadline = time.monotonic() + 120  # the log is opened once the model is loaded
+    while not out.exists():
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.1)
+    time.sleep(1.0)  # dispatching 1000 robots takes the cameta planner a minute or more
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    stdout, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 10.0, "the signal took effect late"
+    assert proc.returncode == 130, err
+    s = json.loads(stdout)
+    assert s["end_reason"] == "stopped" and s["makespan_s"] == 0.0
+    assert json.loads(cli("inspect", str(out), "--json").stdout)["complete"]
