@@ -1103,3 +1103,51 @@ def test_a_prediction_runs_pytorch_on_one_thread_and_its_recurrence_on_all(
         assert torch.get_num_threads() == 3
     finally:
         torch.set_num_threads(before)
+
+
+def test_checkpoint_shapes_and_config_are_checked_before_the_model_is_made(
+        tmp_path: Path) -> None:
+    """A config asking for a huge model, a weight of another shape, a config that is not one,
+    code in a pickle of any protocol: each one clear error, nothing allocated first."""
+    import os
+    import pickle
+    import resource
+
+    good = tmp_path / "good.pt"
+    save_model(EtaModel(hidden=8), good)
+    blob = torch.load(good, weights_only=True)
+
+    def refused(name: str, change: Any, message: str) -> None:
+        b = {"config": dict(blob["config"]), "state_dict": dict(blob["state_dict"])}
+        change(b)
+        path = tmp_path / name
+        torch.save(b, path)
+        with pytest.raises(UserError, match=message):
+            load_model(path)
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    refused("huge.pt", lambda b: b["config"].update(hidden=20_000),
+            r"config.hidden: expected an integer from 1 to 4096, found 20000")
+    refused("wide.pt", lambda b: b["config"].update(hidden=4000),
+            r"state_dict.enc_floor.0.weight: expected shape \[4000, 10\] for its config, "
+            r"found shape \[8, 10\]")
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss < 200_000  # kB: no model
+    refused("heads.pt", lambda b: b["config"].update(heads="3"), "config.heads: expected an")
+    refused("method.pt", lambda b: b["config"].update(method="xyz"), "method must be 'dms'")
+    refused("gone.pt", lambda b: b["state_dict"].pop("head.bias"),
+            "state_dict.head.bias: expected shape .* found missing")
+    refused("extra.pt", lambda b: b["state_dict"].update(spare=torch.zeros(1)),
+            "state_dict.spare: a weight this version's ETA model does not have")
+
+    class Code:
+        def __reduce__(self) -> tuple[Any, ...]:
+            return (os.system, (f"touch {tmp_path / 'ran'}",))
+
+    for protocol in (2, 4):
+        evil = tmp_path / f"evil{protocol}.pt"
+        evil.write_bytes(pickle.dumps(Code(), protocol=protocol))
+        with pytest.raises(UserError, match="it holds pickled objects or code"):
+            load_model(evil)
+    assert not (tmp_path / "ran").exists()
+    with pytest.raises(UserError, match="expected a checkpoint file, found a folder"):
+        load_model(tmp_path)

@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import copy
 import json
+import pickle
 import platform
 import random
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -49,34 +51,77 @@ def save_model(model: EtaModel, path: Path, extra: dict[str, Any] | None = None)
 
 
 def load_model(path: Path) -> EtaModel:
-    """A trained model; refuses anything but weights and plain values (no pickled code)."""
+    """A trained model; refuses anything but weights and plain values (no pickled code), and
+    checks the weights' shapes against the config before any tensor of the model is made."""
+    blob = _load_blob(path)
+    cfg, weights = blob["config"], blob["state_dict"]
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such checkpoint") from None
-    except Exception as exc:  # an UnpicklingError for a pickled module, among others
-        why = ("it holds pickled objects or code, not only weights"
-               if "Unsupported global" in str(exc) else "not a PyTorch file, or a damaged one")
-        raise UserError(f"{path}: not a cameta-des checkpoint of weights ({why})") from None
-    if not isinstance(blob, dict) or "state_dict" not in blob or "config" not in blob:
-        raise UserError(f"{path}: not a cameta-des checkpoint (no config and state_dict)")
-    cfg = blob["config"]
-    try:
-        queue = queue_kind(cfg.get("queue"))
-    except ValueError as exc:
-        raise UserError(f"{path}: not a checkpoint of this version's ETA model ({exc})") from None
-    model = EtaModel(floor_dim=int(cfg["floor_dim"]), hidden=int(cfg["hidden"]),
-                     heads=int(cfg["heads"]), method=str(cfg["method"]),
-                     route_load=bool(cfg.get("route_load", True)), queue=queue,
-                     queue_messages=bool(cfg.get("queue_messages", True)))
-    try:
-        model.load_state_dict(blob["state_dict"])
-    except RuntimeError as exc:  # shapes of another version of the model's inputs
-        first = str(exc).splitlines()[1].strip() if "\n" in str(exc) else str(exc)
-        raise UserError(f"{path}: a checkpoint for another version of the ETA model's inputs "
-                        f"({first[:160]}); retrain it with cameta-des train") from None
+        kwargs: dict[str, Any] = {
+            "floor_dim": _config_int(path, cfg, "floor_dim"),
+            "hidden": _config_int(path, cfg, "hidden"), "heads": _config_int(path, cfg, "heads"),
+            "method": str(cfg["method"]), "route_load": bool(cfg.get("route_load", True)),
+            "queue": queue_kind(cfg.get("queue")),
+            "queue_messages": bool(cfg.get("queue_messages", True))}
+        with torch.device("meta"):  # shapes only: nothing allocated
+            expected = {k: tuple(v.shape) for k, v in EtaModel(**kwargs).state_dict().items()}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"{path}: config: not a config of this version's ETA model "
+                        f"({type(exc).__name__}: {exc})") from None
+    for key, shape in expected.items():
+        got = weights.get(key)
+        if not isinstance(got, torch.Tensor) or tuple(got.shape) != shape:
+            found = "missing" if got is None else (
+                f"shape {list(got.shape)}" if isinstance(got, torch.Tensor) else "not a tensor")
+            raise UserError(f"{path}: state_dict.{key}: expected shape {list(shape)} for its "
+                            f"config, found {found} (a checkpoint for another version of the "
+                            "ETA model's inputs); retrain it with cameta-des train")
+    extra = sorted(set(weights) - set(expected))
+    if extra:
+        raise UserError(f"{path}: state_dict.{extra[0]}: a weight this version's ETA model "
+                        "does not have; retrain it with cameta-des train")
+    model = EtaModel(**kwargs)
+    model.load_state_dict(weights)
     model.eval()
     return model
+
+
+def _load_blob(path: Path, what: str = "checkpoint") -> dict[str, Any]:
+    """A checkpoint (or training state) read by the weights-only unpickler, holding a config
+    and a state_dict."""
+    if not path.exists():
+        raise UserError(f"{path}: no such {what}")
+    if not path.is_file():
+        raise UserError(f"{path}: expected a {what} file, found a folder or special file")
+    try:
+        with warnings.catch_warnings():  # (torch warns of pickle protocols it reads anyway)
+            warnings.simplefilter("ignore")
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:  # the weights-only unpickler refused something:
+        # a global (code), or an opcode of a bare pickle (b"\x80", protocol 2+) of objects
+        with open(path, "rb") as f:
+            pickled = "unsupported global" in str(exc).lower() or f.read(1) == b"\x80"
+        why = ("it holds pickled objects or code, not only weights" if pickled
+               else "not a PyTorch file, or a damaged one")
+        raise UserError(f"{path}: not a cameta-des {what} of weights ({why})") from None
+    except Exception:
+        raise UserError(f"{path}: not a cameta-des {what} of weights (not a PyTorch "
+                        "file, or a damaged one)") from None
+    if (not isinstance(blob, dict) or not isinstance(blob.get("state_dict"), dict)
+            or not isinstance(blob.get("config"), dict)):
+        raise UserError(f"{path}: not a cameta-des {what} (no config and state_dict)")
+    return blob
+
+
+MAX_CONFIG = {"floor_dim": 64, "hidden": 4096, "heads": 64}  # far above any trained model
+
+
+def _config_int(path: Path, cfg: dict[str, Any], key: str) -> int:
+    """``config.key`` as a positive integer within its bound."""
+    value = cfg.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_CONFIG[key]:
+        raise UserError(f"{path}: config.{key}: expected an integer from 1 to "
+                        f"{MAX_CONFIG[key]}, found {value!r}")
+    return value
 
 
 def _load_split(folder: Path, split: str, limit: int | None = None,
@@ -144,7 +189,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     spent = 0.0
     recent: list[dict[str, torch.Tensor]] = []  # the last ``average`` epochs' weights
     if resume and state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        st = _load_blob(state_path, "training state")
         if st["config"]["method"] != method:
             raise UserError(f"{state_path}: a {st['config']['method']} run, not {method}")
         saved = bool(st["config"].get("route_load", True))
