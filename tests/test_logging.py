@@ -94,6 +94,9 @@ def test_every_record_kind_round_trips(logs: dict[str, tuple[Path, list[R.Record
     written, _ = logged_run(stall, tmp_path / "stall.mcap")
     fallback, _ = read_all(tmp_path / "stall.mcap")
     assert fallback == written
+    lines = [json.loads(data) for topic, _, _, data, _ in _messages(tmp_path / "stall.mcap")
+             if topic == "/log"]
+    assert any(m["level"] == 3 and "stalled" in m["message"] for m in lines)  # a warning
     kinds = ({type(r) for _, recs in logs.values() for r in recs} | {type(r) for r in read}
              | {type(r) for r in fallback})
     assert kinds == set(R.RECORD_TYPES)
