@@ -252,17 +252,23 @@ def test_version_and_help_by_the_usual_conventions() -> None:
 
     p = cli("--version")
     assert p.returncode == 0 and p.stdout == f"cameta-des {cameta_des.__version__}\n"
-    wide = dict(os.environ, COLUMNS="200")
+    from cameta_des.cli.main import app
+    from typer.testing import CliRunner
+
+    def help_of(*args: str) -> str:
+        r = CliRunner().invoke(app, list(args), env={"COLUMNS": "200"}, terminal_width=200)
+        assert r.exit_code == 0 and "Usage:" in r.output, (args, r.output)
+        return r.output
+
     for command in ["", *COMMANDS]:
         for flag in ("-h", "--help"):
-            p = subprocess.run([*EXE, *command.split(), flag], capture_output=True, text=True,
-                               cwd=ROOT, timeout=60, env=wide)
-            assert p.returncode == 0 and "Usage:" in p.stdout, (command, flag, p.stderr)
+            text = help_of(*command.split(), flag)
             # placeholders in words, not Python types
             for python_type in ("<bool>", "<list[", "<int>", "<float>", "<str>"):
-                assert python_type not in p.stdout, (command, python_type)
-    run = subprocess.run([*EXE, "run", "-h"], capture_output=True, text=True, cwd=ROOT,
-                         timeout=60, env=wide).stdout
+                assert python_type not in text, (command, python_type)
+    p = cli("run", "-h")  # and in a process of its own
+    assert p.returncode == 0 and "--until" in p.stdout
+    run = help_of("run", "-h")
     assert "<astar|cameta|congestion|oracle|pibt|cbs>" in run
     assert "--no-headless" not in run and "KEY.PATH=VALUE" in run and "--until" in run
     assert "missing folders are made" in run  # --summary and --out make their folders
