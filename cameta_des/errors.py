@@ -6,6 +6,8 @@ import difflib
 from collections.abc import Iterable
 from pathlib import Path
 
+MAX_FOUND = 120  # characters of a found value quoted in a message
+
 
 class CametaError(Exception):
     """Base of every error the library raises on purpose."""
@@ -36,7 +38,10 @@ class ScenarioError(UserError):
         self.hint = hint
         msg = f"{self.source}: {self.path}: expected {expected}"
         if found is not None:
-            msg += f", got {found!r}" if not isinstance(found, _Raw) else f", got {found}"
+            text = f"{found!r}" if not isinstance(found, _Raw) else f"{found}"
+            if len(text) > MAX_FOUND:  # one line, whatever was given
+                text = f"{text[:MAX_FOUND]}… ({len(text):,} characters)"
+            msg += f", got {' '.join(text.split())}"
         if hint:
             msg += f" ({hint})"
         super().__init__(msg)

@@ -8,19 +8,36 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from . import yamlfile
 from .errors import ScenarioError, did_you_mean, raw
+from .outputs import MAX_NAME
 from .types import PLANNERS
 
 MAPF_PLANNERS = ("pibt", "cbs")  # one joint plan at cell level
+MAX_TASKS = 1_000_000  # tasks of a lifelong run (rate_per_s x duration_s)
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+    # inf and nan are no sizes, speeds or times (an infinite speed made every makespan 0)
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True,
+                              allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_as_number(cls, data: Any) -> Any:
+        """true / false is no number (pydantic would read them as 1 / 0)."""
+        if isinstance(data, dict):
+            for key, value in data.items():
+                field = cls.model_fields.get(str(key))
+                if (isinstance(value, bool) and field is not None and field.annotation is not bool
+                        and bool not in get_args(field.annotation)):
+                    raise ValueError(f"{key}|a number, not true or false|{str(value).lower()}")
+        return data
 
 
 class MapConfig(_Frozen):
@@ -47,7 +64,7 @@ class MapConfig(_Frozen):
     door_width: int = Field(2, ge=1)
     open_areas: int = Field(1, ge=0)
     stations: int = Field(8, ge=0)
-    seed: int | None = None
+    seed: int | None = Field(None, ge=0)
 
     @model_validator(mode="after")
     def _one_source(self) -> MapConfig:
@@ -110,7 +127,7 @@ class TasksConfig(_Frozen):
     stations: Literal["map", "random"] | list[tuple[int, int]] = "map"
     duration_s: float = Field(600.0, gt=0)
     service_s: float = Field(0.0, ge=0)
-    seed: int | None = None
+    seed: int | None = Field(None, ge=0)
 
     @model_validator(mode="after")
     def _consistent(self) -> TasksConfig:
@@ -122,6 +139,11 @@ class TasksConfig(_Frozen):
         if self.agents is not None and self.scen is None:
             raise ValueError("agents|agents only with a scen file (else use fleet.robots)"
                              f"|agents: {self.agents}")
+        tasks = self.rate_per_s * self.duration_s
+        if self.kind == "lifelong" and tasks > MAX_TASKS:  # each task is kept: memory
+            raise ValueError(f"rate_per_s|at most {MAX_TASKS:,} tasks in duration_s "
+                             f"(rate_per_s x duration_s)|{self.rate_per_s:g} a second x "
+                             f"{self.duration_s:g} s = {tasks:.3g} tasks")
         return self
 
 
@@ -164,8 +186,8 @@ class RunConfig(_Frozen):
 class Scenario(_Frozen):
     """A whole scenario; ``source`` is the file it came from (for messages and paths)."""
 
-    name: str = "scenario"
-    seed: int = 0
+    name: str = Field("scenario", min_length=1, max_length=MAX_NAME)
+    seed: int = Field(0, ge=0)
     map: MapConfig
     tiles: TilesConfig = TilesConfig()
     fleet: FleetConfig = FleetConfig()
@@ -235,20 +257,8 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 
 def read_yaml(path: Path, what: str) -> dict[str, Any]:
     """A YAML file holding a mapping (an empty file: an empty one), or a clear error."""
-    if not path.is_file():
-        raise ScenarioError(path, "<file>", f"an existing {what} file", raw("no such file"))
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise ScenarioError(path, "<file>", "a UTF-8 text file", raw("binary data")) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "<file>"
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError(path, where, "valid YAML", raw(str(problem)),
-                            _movingai_hint(path, text)) from None
+    text = yamlfile.read_text(path, what)
+    data = yamlfile.load(text, path, _movingai_hint(path, text))
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -292,8 +302,10 @@ def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None
     for section, key in _PATH_KEYS:
         p = getattr(getattr(scen, section), key)
         if p is not None and not p.is_file():
+            why = "is a folder" if p.is_dir() else (
+                "is a device, FIFO or socket" if p.exists() else "does not exist")
             raise ScenarioError(source, f"{section}.{key}", "an existing file",
-                                raw(f"{p} does not exist"))
+                                raw(f"{p} {why}"))
     return scen
 
 
@@ -303,7 +315,7 @@ def apply_override(tree: dict[str, Any], item: str, source: str | Path | None = 
         raise ScenarioError(source, item, "an override KEY.PATH=VALUE", raw(item))
     key, _, text = item.partition("=")
     try:
-        value = yaml.safe_load(text) if text.strip() else None
+        value = yamlfile.load_text(text, source) if text.strip() else None
     except yaml.YAMLError:
         value = text
     parts = key.strip().split(".")
@@ -397,6 +409,9 @@ def _expected(kind: str, ctx: dict[str, Any], msg: str) -> str:
         "too_short": lambda: "a list [x, y]",
         "too_long": lambda: "a list [x, y]",
         "path_type": lambda: "a file path",
+        "finite_number": lambda: "a finite number",
+        "string_too_short": lambda: "a non-empty string",
+        "string_too_long": lambda: f"a string of at most {ctx.get('max_length')} characters",
     }
     if kind in table:
         return table[kind]()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -123,3 +124,42 @@ def test_a_path_set_on_the_command_line_is_relative_to_the_working_directory(
     monkeypatch.chdir(tmp_path)
     scn = load_scenario(folder / "s.yaml", ["planner.checkpoint=model.pt"])
     assert scn.planner.checkpoint == (tmp_path / "model.pt").resolve()
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("seed=-1", "seed: expected >= 0, got -1"),  # validate had accepted what run refused
+    ("map.seed=-3", "map.seed: expected >= 0, got -3"),
+    ("fleet.speed_cells_s=.inf", "fleet.speed_cells_s: expected a finite number, got inf"),
+    ("noise.forced_wait_prob=.nan", "noise.forced_wait_prob: expected a finite number"),
+    ("fleet.robots=true", "fleet.robots: expected a number, not true or false, got true"),
+    ("tiles.capacity=false", "tiles.capacity: expected a number, not true or false"),
+    ("name=", "name: expected a string"),
+    ("tasks.kind=lifelong", None),
+])
+def test_values_that_are_no_numbers_or_seeds_are_refused(override: str,
+                                                          message: str | None) -> None:
+    demo = ROOT / "scenarios" / "demo.yaml"
+    if message is None:
+        assert load_scenario(demo, [override, "tasks.stations=random"]).tasks.kind == "lifelong"
+        return
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_scenario(demo, [override])
+
+
+def test_a_lifelong_task_rate_past_what_a_run_can_hold_is_refused() -> None:
+    life = ROOT / "scenarios" / "lifelong.yaml"
+    with pytest.raises(ScenarioError, match=re.escape(
+            "tasks.rate_per_s: expected at most 1,000,000 tasks in duration_s (rate_per_s x "
+            "duration_s), got 1e+09 a second x 600 s = 6e+11 tasks")):
+        load_scenario(life, ["tasks.rate_per_s=1e9"])
+    assert load_scenario(life, ["tasks.rate_per_s=1000"]).tasks.rate_per_s == 1000
+
+
+def test_a_map_that_is_a_folder_or_a_fifo_is_named_so(tmp_path: Path) -> None:
+    fifo = tmp_path / "f.map"
+    os.mkfifo(fifo)
+    for path, why in [(tmp_path, "is a folder"), (fifo, "is a device, FIFO or socket"),
+                      (tmp_path / "none.map", "does not exist")]:
+        with pytest.raises(ScenarioError, match=f"map.file: expected an existing file, got "
+                                                f".* {why}"):
+            scenario_from_dict({"map": {"file": str(path)}})

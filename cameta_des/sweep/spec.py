@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from .. import yamlfile
 from ..errors import ScenarioError, did_you_mean, raw
 from ..scenario import Scenario, read_yaml, scenario_from_dict
 from ..summary import FIGURES
@@ -114,9 +115,9 @@ class Sweep:
 def is_sweep_file(path: Path) -> bool:
     """A sweep spec names a ``base`` scenario; anything else is taken for a scenario."""
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError, UnicodeDecodeError):
-        return False
+        data = yamlfile.load_text(yamlfile.read_text(path, "sweep"), path)
+    except (OSError, yaml.YAMLError, ScenarioError):
+        return False  # (read again as a scenario, which says what is wrong)
     return isinstance(data, dict) and "base" in data
 
 
@@ -227,7 +228,7 @@ def _grid_arg(item: str) -> tuple[str, list[Any]]:
 
 def _yaml_value(text: str) -> Any:
     try:
-        return _number(yaml.safe_load(text)) if text.strip() else None
+        return _number(yamlfile.load_text(text, "<command line>")) if text.strip() else None
     except yaml.YAMLError:
         return text
 
