@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -119,6 +120,10 @@ class GridMap:
         return np.concatenate(src), np.concatenate(dst), np.concatenate(cost)
 
 
+MAX_SIDE = 4096  # cells of a map's side, as the generator's (map.width, map.height)
+MAX_IMAGE_PIXELS = MAX_SIDE * MAX_SIDE  # a small PNG can decode to gigabytes
+
+
 def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> GridMap:
     """A PGM/PNG occupancy image: light pixels (>= threshold of full scale) are free.
 
@@ -129,9 +134,16 @@ def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> Grid
     if not path.is_file():
         raise MapError(path, "no such image file")
     try:
-        with Image.open(path) as img:
+        with warnings.catch_warnings():  # (PIL's bomb warning: the size is checked here)
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img = Image.open(path)  # reads the header: the size, before any pixel
+        with img:
+            w, h = img.size
+            if w * h > MAX_IMAGE_PIXELS:
+                raise MapError(path, f"expected an image of at most {MAX_IMAGE_PIXELS:,} "
+                               f"pixels ({MAX_SIDE} x {MAX_SIDE}), found {w} x {h}")
             gray = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
-    except (UnidentifiedImageError, OSError) as exc:
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
         raise MapError(path, f"not a readable PGM/PNG image ({exc})") from None
     free = gray >= threshold
     if negate:
@@ -141,4 +153,5 @@ def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> Grid
     return GridMap(free=free, name=path.stem, source=str(path))
 
 
-__all__ = ["MOVES_4", "MOVES_8", "SQRT2", "GridMap", "load_image"]
+__all__ = ["MAX_IMAGE_PIXELS", "MAX_SIDE", "MOVES_4", "MOVES_8", "SQRT2", "GridMap",
+           "load_image"]

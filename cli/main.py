@@ -589,7 +589,8 @@ def sweep(
     swp = load(spec, grid or [], seeds, set_ or [])
     folder = out if out is not None else Path("results") / file_name(swp.name)
     bar = _SweepProgress(swp.name)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops it as SIGINT
+    for sig in (signal.SIGTERM, *_HUP):  # stop it as SIGINT does
+        signal.signal(sig, signal.default_int_handler)
     try:
         outcome = run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
                             retry_failed=retry_failed, on_start=bar.start, on_row=bar.row)

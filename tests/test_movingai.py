@@ -80,3 +80,21 @@ def test_image_maps_threshold_and_negate(tmp_path: Path) -> None:
     bad.write_text("not an image")
     with pytest.raises(MapError, match="not a readable PGM/PNG image"):
         load_image(bad)
+
+
+def test_an_image_of_too_many_pixels_is_refused_from_its_header(tmp_path: Path) -> None:
+    import resource
+    import warnings
+
+    from PIL import Image
+
+    path = tmp_path / "huge.png"  # ~170 kB that decode to 144 million pixels
+    Image.new("L", (12000, 12000), 255).save(path, optimize=True)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # PIL's bomb warning is not shown either
+        with pytest.raises(MapError, match=r"huge.png: expected an image of at most "
+                                           r"16,777,216 pixels \(4096 x 4096\), "
+                                           r"found 12000 x 12000"):
+            load_image(path)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss < 100_000  # kB

@@ -321,3 +321,50 @@ def test_the_shipped_paper_sweep_is_the_papers_setting() -> None:
         (500, 2026, 2026, 180)}  # one map, the same tasks, one constant time constraint
     assert {s.tiles.size for s in scns if s.planner.kind == "pibt"} == {1}
     assert len({s.seed for s in scns}) == 20
+
+
+def test_a_grid_of_too_many_runs_is_refused_before_any_is_resolved(tmp_path: Path) -> None:
+    values = ",".join(str(i / 1e4) for i in range(1000))
+    t0 = time.monotonic()
+    with pytest.raises(ScenarioError, match=r"grid: expected at most 100,000 runs .*got "
+                                            r"1000 x 200 x 1 = 200,000"):
+        sweep_of_scenario(_base(tmp_path), [f"noise.forced_wait_prob={values}"], seeds=200)
+    with pytest.raises(ScenarioError, match="got 1000000000 x 1 = 1,000,000,000"):
+        sweep_of_scenario(_base(tmp_path), [], seeds=10**9)
+    assert time.monotonic() - t0 < 5.0
+
+
+def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
+                 "seeds: 200\n")
+    p = subprocess.Popen([*EXE, "sweep", str(spec), "--out", str(tmp_path / "r"), "--jobs",
+                          "2", "--no-report"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+
+    def workers() -> list[int]:
+        out = []
+        for proc in Path("/proc").iterdir():
+            try:
+                ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                if ppid == p.pid and b"spawn_main" in (proc / "cmdline").read_bytes():
+                    out.append(int(proc.name))
+            except (OSError, ValueError, IndexError):
+                continue  # not a process, or gone meanwhile
+        return out
+
+    deadline = time.monotonic() + 120
+    while len(workers()) < 2:
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.2)
+    started = workers()
+    p.kill()  # SIGKILL: nothing of the sweep runs to stop them
+    p.wait()
+    deadline = time.monotonic() + 10
+    alive = started
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        alive = [w for w in started if Path(f"/proc/{w}").exists()
+                 and Path(f"/proc/{w}/stat").read_text().split()[2] != "Z"]
+    for w in alive:  # (left running, they would hold the machine's cores)
+        os.kill(w, signal.SIGKILL)
+    assert not alive, "workers outlived the sweep"

@@ -8,6 +8,7 @@ it never stops the sweep.
 from __future__ import annotations
 
 import os
+import threading
 import time
 import traceback
 from collections.abc import Iterable, Iterator
@@ -85,7 +86,8 @@ def run_local(tasks: Iterable[Task], jobs: int) -> Iterator[Row]:
     ctx = get_context("spawn")  # no fork of a process that may hold torch threads
     while pending:
         broken = False
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_end_with,
+                                 initargs=(os.getpid(),)) as pool:
             running: dict[Future[Row], Task] = {}
             try:
                 while (pending or running) and not broken:
@@ -109,6 +111,18 @@ def run_local(tasks: Iterable[Task], jobs: int) -> Iterator[Row]:
                 for proc in workers:  # no public way before Python 3.14's terminate_workers
                     proc.terminate()
                 raise
+
+
+def _end_with(parent: int) -> None:
+    """A worker ends within a second of the sweep's process, however that ended (SIGKILL
+    included, where nothing can stop the workers): a thread watches its parent."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="cameta-parent-watch", daemon=True).start()
 
 
 def run_ray(tasks: Iterable[Task], address: str | None, jobs: int | None) -> Iterator[Row]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,9 @@ from ..summary import FIGURES
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
                    "deadlocks", "gridlock", "end_reason", "dispatch_ms.p50", "dispatch_ms.p95")
+
+
+MAX_RUNS = 100_000  # runs of one sweep
 
 
 class SweepConfig(BaseModel):
@@ -163,10 +167,16 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     base_text = base.read_text(encoding="utf-8")
     base_data = read_yaml(base, "scenario")
     base_scn = scenario_from_dict(base_data, source=base)
-    seed_list = (list(range(base_scn.seed, base_scn.seed + cfg.seeds))
-                 if isinstance(cfg.seeds, int) else list(cfg.seeds))
     axes = list(cfg.grid)
     choices = [_axis_choices(axis, cfg.grid[axis]) for axis in axes]
+    sizes = [*(len(c) for c in choices),
+             cfg.seeds if isinstance(cfg.seeds, int) else len(cfg.seeds), cfg.repeats]
+    if math.prod(sizes) > MAX_RUNS:  # checked before any run is resolved (a second each)
+        raise ScenarioError(source, "grid", f"at most {MAX_RUNS:,} runs (each axis's values "
+                            "x seeds x repeats)",
+                            raw(f"{' x '.join(map(str, sizes))} = {math.prod(sizes):,}"))
+    seed_list = (list(range(base_scn.seed, base_scn.seed + cfg.seeds))
+                 if isinstance(cfg.seeds, int) else list(cfg.seeds))
     fixed = [(f"set.{k}", f"{k}={_dump(v)}") for k, v in cfg.set.items()]
     runs: list[Run] = []
     for combo in itertools.product(*choices) if choices else [()]:
