@@ -30,6 +30,7 @@ def describe(path: Path) -> dict[str, Any]:
         run = log.metadata.get("run", {})
         records: Counter[str] = Counter()
         last_t = 0.0
+        last_seq = -1  # records are numbered 0, 1, ... in the order emitted: a gap was lost
         for ref in log.chunks:  # count records per batch topic (their "seq" columns)
             for rec in log.chunk_records(ref):
                 if isinstance(rec, Message):
@@ -38,6 +39,7 @@ def describe(path: Path) -> dict[str, Any]:
                         try:
                             batch = json.loads(rec.data)
                             records[ch.topic] += len(batch["seq"])
+                            last_seq = max(last_seq, max(batch["seq"], default=-1))
                             if batch["t"]:
                                 last_t = max(last_t, max(batch["t"]))
                         except (ValueError, KeyError, TypeError):
@@ -47,6 +49,13 @@ def describe(path: Path) -> dict[str, Any]:
                    else "" for ch in log.channels.values()}
         summary = log.summary
         start, _ = log.time_range()
+        lost = last_seq + 1 - sum(records.values())
+        if lost > 0:
+            log.problems.append(f"{lost:,} records lost (their numbers are missing between "
+                                "those read; more may be lost after the last one read)")
+        if "run" not in log.metadata:
+            log.problems.append("a foreign MCAP file: no run metadata, not a log written by "
+                                "cameta-des")
         return {
             "file": str(path),
             "size_mb": round(log.size / 1e6, 3),
@@ -64,11 +73,13 @@ def describe(path: Path) -> dict[str, Any]:
                           "records": records.get(t) if t.startswith("/cameta/") else None}
                          for t, n in counts.items()],
             "records": sum(records.values()),
+            "records_lost": max(lost, 0),
             "attachments": [{"name": a.name, "media_type": a.media_type, "size": a.size}
                             for a in log.attachments],
             "summary": ({k: summary[k] for k in SUMMARY_FIGURES if k in summary}
                         if summary is not None else None),
             "problems": list(log.problems),
+            "foreign": "run" not in log.metadata,
         }
 
 

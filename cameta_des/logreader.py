@@ -36,6 +36,9 @@ class LogError(UserError):
     """The file is not a log this reader can open."""
 
 
+MAX_CHUNK = 1 << 30  # bytes of a chunk once decompressed (the writer's are about 1 MiB)
+
+
 @dataclass(frozen=True)
 class ChunkRef:
     offset: int  # of the chunk record in the file
@@ -57,6 +60,10 @@ class LogReader:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        if not path.is_file():  # (a FIFO would block the read for ever)
+            found = ("a folder" if path.is_dir() else "a device, FIFO or socket"
+                     if path.exists() else "no such file")
+            raise LogError(f"{path}: expected a log file (.mcap), found {found}")
         try:
             self._f = open(path, "rb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
@@ -135,7 +142,7 @@ class LogReader:
                 start, end = struct.unpack("<QQ", f.read(16))
                 self.chunks.append(ChunkRef(pos, length, start, end))
             elif op in (Opcode.METADATA, Opcode.ATTACHMENT, Opcode.SCHEMA, Opcode.CHANNEL):
-                self._take(self._record(op, f.read(length)))
+                self._take(self._record(op, f.read(length), pos))
             elif op not in _KNOWN:
                 self.problems.append(f"unknown record (opcode {op}) at byte {pos}: the rest "
                                      "of the file is unreadable")
@@ -149,13 +156,18 @@ class LogReader:
                     if ch is not None:
                         self._counts[ch.topic] += 1
 
-    @staticmethod
-    def _record(op: int, body: bytes) -> Any:
+    def _record(self, op: int, body: bytes, pos: int) -> Any:
+        """One record outside the chunks (no checksum guards these), or None if damaged."""
         stream = ReadDataStream(io.BytesIO(body))
         readers: dict[int, Any] = {Opcode.METADATA: Metadata.read,
                                    Opcode.ATTACHMENT: Attachment.read,
                                    Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read}
-        return readers[op](stream)
+        try:
+            return readers[op](stream)
+        except Exception:  # (the mcap reader's struct, Unicode and value errors)
+            self.problems.append(f"a damaged {Opcode(op).name.lower()} record at byte {pos} "
+                                 "skipped")
+            return None
 
     def _take(self, rec: Any) -> None:
         if isinstance(rec, Metadata):
@@ -171,11 +183,20 @@ class LogReader:
     # -- chunks ----------------------------------------------------------------------------------
     def chunk_records(self, ref: ChunkRef) -> list[Any]:
         """The MCAP records in a chunk ([] if it is damaged: noted in ``problems``)."""
-        self._f.seek(ref.offset + 9)
-        body = self._f.read(ref.length)
         try:
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            if ref.offset < 0 or ref.offset + 9 + ref.length > self.size:  # a damaged index
+                raise ValueError("beyond the end of the file")
+            self._f.seek(ref.offset)
+            head = self._f.read(9)
+            op, length = struct.unpack("<BQ", head) if len(head) == 9 else (None, None)
+            if op != Opcode.CHUNK or length != ref.length:  # (zeroed or overwritten)
+                raise ValueError("not the chunk the index names")
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(self._f.read(ref.length))))
+            if chunk.uncompressed_size > MAX_CHUNK:  # (a damaged size: nothing allocated)
+                raise ValueError("an impossible size")
             out = breakup_chunk(chunk, validate_crc=True)
+            if not out:  # the writer never writes an empty chunk
+                raise ValueError("no records")
         except Exception as exc:
             note = (f"damaged chunk at byte {ref.offset} (t {sim_time(ref.start_ns):g}–"
                     f"{sim_time(ref.end_ns):g} s) skipped: {type(exc).__name__}")
@@ -203,7 +224,12 @@ class LogReader:
             found.sort(key=lambda x: x[0])
             for t_ns, data in found:
                 if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
-                    yield sim_time(t_ns), json.loads(data)
+                    try:
+                        batch = json.loads(data)
+                    except ValueError:  # (damaged in a chunk without a checksum)
+                        self.problems.append(f"a damaged message on {topic} skipped")
+                        continue
+                    yield sim_time(t_ns), batch
 
     def records(self, start: float | None = None,
                 end: float | None = None) -> Iterator[R.Record]:
@@ -240,12 +266,19 @@ class LogReader:
     # -- what is in it ---------------------------------------------------------------------------
     @property
     def complete(self) -> bool:
-        return self.indexed and "summary" in self.metadata
+        """Finished by its run (index and summary written) and read without a problem."""
+        return self.indexed and self.summary is not None and not self.problems
 
     @property
     def summary(self) -> dict[str, Any] | None:
         meta = self.metadata.get("summary")
-        return json.loads(meta["json"]) if meta is not None else None
+        if meta is None:
+            return None
+        try:
+            summary = json.loads(meta.get("json", ""))
+        except ValueError:  # damaged: the log is read as one whose run did not finish
+            return None
+        return summary if isinstance(summary, dict) else None
 
     def channel_counts(self) -> dict[str, int]:
         """Messages per topic (from the index; counted, for an unfinished file)."""

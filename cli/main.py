@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import json
+import math
 import os
 import signal
 import sys
@@ -329,6 +330,8 @@ def replay(
     """Replay a run log in the dashboard (seek with the arrow keys, g to go to a time)."""
     from cameta_des.dashboard import LogSource, make_dashboard
 
+    if not (math.isfinite(speed) and speed > 0):
+        _fail(f"--speed: expected a number of simulated seconds per second > 0, got {speed:g}")
     source = LogSource(log)
     for problem in source.problems:
         typer.echo(f"cameta-des: warning: {problem}", err=True)
@@ -549,6 +552,10 @@ def validate(
                                         default_flow_style=None, width=100))
         return
     scn = load_scenario(scenario, set_ or [])
+    if scn.planner.checkpoint is not None:  # as run would read it
+        from cameta_des.eta.train import load_model
+
+        load_model(scn.planner.checkpoint)
     sys.stdout.write(scn.to_yaml())
     _warn_caveats(scn)
 
@@ -782,6 +789,8 @@ def _print_inspect(info: dict[str, Any]) -> None:
                                      for a in info["attachments"]})
     if info["summary"] is not None:
         _print_table("summary", info["summary"])
+    elif info["foreign"]:
+        console.print("[yellow]a foreign MCAP file: no cameta-des run in it[/]")
     else:
         console.print("[yellow]no summary: the run did not finish (records up to "
                       f"t={info['end_s']} s were recovered)[/]")
@@ -981,6 +990,10 @@ def main() -> None:
             typer.echo(f"cameta-des: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
     except OSError as exc:  # a path given that cannot be read or written: bad input too
+        if exc.errno in _FULL and exc.filename is None:  # (a write to an open file)
+            typer.echo(f"cameta-des: cannot write the output ({exc.strerror}); free some "
+                       "space or write elsewhere", err=True)
+            sys.exit(EXIT_USER)
         if exc.errno not in _PATH_ERRNOS or exc.filename is None:
             _internal(exc)
         typer.echo(f"cameta-des: {exc.filename}: cannot read or write there ({exc.strerror})",
@@ -990,8 +1003,10 @@ def main() -> None:
         _internal(exc)
 
 
+_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}  # a full disk or quota: the user's to fix
 _PATH_ERRNOS = {errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENOTDIR,
-                errno.EROFS, errno.EEXIST}
+                errno.EROFS, errno.EEXIST, errno.ENAMETOOLONG, errno.ELOOP, errno.ENXIO,
+                *_FULL}
 
 
 def _internal(exc: Exception) -> NoReturn:

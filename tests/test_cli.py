@@ -325,3 +325,27 @@ def test_replay_start_past_the_end_is_a_clear_error(tmp_path: Path) -> None:
     assert p.returncode == 2 and "--start 100000: the log ends at t=" in p.stderr
     p = cli("replay", str(log), "--start", "-1")
     assert p.returncode == 2 and "Traceback" not in p.stderr
+
+
+def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
+    for speed in ("0", "-5", "nan", "inf"):  # checked before the log is read
+        p = cli("replay", str(tmp_path / "none.mcap"), "--speed", speed)
+        assert p.returncode == 2 and "--speed: expected a number of simulated seconds per " \
+            "second > 0" in p.stderr, p.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_text("not a model")
+    p = cli("validate", "scenarios/demo.yaml", "--set", "planner.kind=cameta", "--set",
+            f"planner.checkpoint={bad}")  # validate reads the checkpoint as run would
+    assert p.returncode == 2 and "bad.pt: not a cameta-des checkpoint" in p.stderr, p.stderr
+    # a full disk: a write that fails with ENOSPC, with or without the file's name
+    for error in ("OSError(errno.ENOSPC, 'No space left on device', str(path))",
+                  "OSError(errno.ENOSPC, 'No space left on device')"):
+        script = ("import errno, sys\nimport cameta_des.outputs as o\n"
+                  f"def full(path, text):\n    raise {error}\n"
+                  "o.write_atomic = full\nfrom cameta_des.cli.main import main\n"
+                  f"sys.argv = ['cameta-des', 'run', 'scenarios/demo.yaml', '--headless', "
+                  f"'--no-log', '--summary', {str(tmp_path / 's.json')!r}]\nmain()\n")
+        p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                           cwd=ROOT, timeout=300)
+        assert p.returncode == 2, p.stderr
+        assert "No space left on device" in p.stderr and "internal error" not in p.stderr

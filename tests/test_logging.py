@@ -362,3 +362,66 @@ def test_terminated_run_finishes_its_log(tmp_path: Path, sig: int, code: int) ->
         records = list(log.records())
     assert isinstance(records[-1], R.RunEnd) and records[-1].reason == "stopped"
     assert json.loads(out.with_suffix(".json").read_text()) == summary
+
+
+def test_a_zeroed_chunk_is_reported_with_the_records_lost_and_not_complete(
+        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+    from cameta_des.inspect import describe
+
+    path, written = logs["lifelong"]
+    with LogReader(path) as log:
+        chunk = log.chunks[1]
+    data = bytearray(path.read_bytes())
+    data[chunk.offset:chunk.offset + 9 + chunk.length] = bytes(9 + chunk.length)  # a disk's hole
+    bad = tmp_path / "zeroed.mcap"
+    bad.write_bytes(bytes(data))
+    read, problems = read_all(bad)
+    assert any("damaged chunk at byte" in p for p in problems) and len(read) < len(written)
+    info = describe(bad)
+    assert not info["complete"] and info["summary"] is not None
+    assert info["records_lost"] == len(written) - len(read) > 0
+    assert f"{info['records_lost']:,} records lost" in " ".join(info["problems"])
+    assert describe(path)["complete"] and describe(path)["records_lost"] == 0
+
+
+def test_damaged_records_outside_the_chunks_are_problems_not_crashes(
+        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+    """Metadata, schemas and the summary carry no checksum: bytes flipped there (or anywhere)
+    give exit 0 or 2 with a message, never an internal error."""
+    import random
+
+    path, _ = logs["demo"]
+    data = path.read_bytes()
+    rng = random.Random(2)
+    for i in range(12):
+        d = bytearray(data)
+        for _ in range(20):
+            d[rng.randrange(8, len(d))] = rng.randrange(256)
+        bad = tmp_path / f"bad{i}.mcap"
+        bad.write_bytes(bytes(d))
+        p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "inspect", str(bad),
+                            "--json"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert p.returncode in (0, 2) and "internal error" not in p.stderr, p.stderr
+        if p.returncode == 0 and json.loads(p.stdout)["complete"]:  # (the damage missed
+            assert "warning" not in p.stderr  # every record that is read): no problem met
+
+
+def test_a_foreign_mcap_and_a_fifo_are_named_so(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    from cameta_des.inspect import describe
+
+    foreign = tmp_path / "other.mcap"
+    with open(foreign, "wb") as f:
+        w = Writer(f)
+        w.start()
+        channel = w.register_channel("/x", "json", w.register_schema("x", "jsonschema", b"{}"))
+        w.add_message(channel, 1, b"{}", 1)
+        w.finish()
+    info = describe(foreign)
+    assert info["foreign"] and not info["complete"]
+    assert any("a foreign MCAP file" in p for p in info["problems"])
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)  # opening it to read would block for ever
+    with pytest.raises(LogError, match=r"expected a log file \(\.mcap\), found a device, FIFO"):
+        describe(fifo)
