@@ -368,3 +368,25 @@ def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
     for w in alive:  # (left running, they would hold the machine's cores)
         os.kill(w, signal.SIGKILL)
     assert not alive, "workers outlived the sweep"
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda t: t + t.splitlines()[1] + "\n", r"line 13: run r01 is in the table twice"),
+    (lambda t: t + "r99,astar,0\n", r"line 13: expected 13 fields, found 3"),
+    (lambda t: t + "zz" + t.splitlines()[1][3:] + "\n", r"run zz: not a run of this sweep"),
+    (lambda t: t.replace("planner", "plnr", 1), r"line 1: expected a column planner"),
+    (lambda t: t.replace("run_id", "id", 1), r"line 1: expected a header with the columns"),
+])
+def test_a_malformed_results_table_is_named_not_miscounted(
+        tmp_path: Path, change: object, message: str) -> None:
+    folder = tmp_path / "r"
+    folder.mkdir()
+    (folder / "manifest.json").write_bytes((FIXTURE / "manifest.json").read_bytes())
+    text = (FIXTURE / "results.csv").read_text()
+    assert callable(change)
+    (folder / "results.csv").write_text(change(text))
+    with pytest.raises(UserError, match=message):
+        build_report(folder, None, None, plots=False)
+    (folder / "results.csv").write_bytes(text.encode() + b"\xff\xfe\n")
+    with pytest.raises(UserError, match="not a sweep's results table"):
+        build_report(folder, None, None, plots=False)

@@ -233,12 +233,19 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
     manifest = read_manifest(folder)
     if not (folder / TABLE).is_file():
         raise UserError(f"{folder}: no {TABLE} here yet (the sweep has not run)")
-    _, rows = read_table(folder / TABLE)
+    header, rows = read_table(folder / TABLE)
     axes = tuple(manifest["axes"])
     planned = {r["run_id"]: r for r in manifest["runs"]}
-    rows = [r for r in rows if r["run_id"] in planned]
+    unknown = [r["run_id"] for r in rows if r["run_id"] not in planned]
+    if unknown:
+        raise UserError(f"{folder / TABLE}: run {unknown[0]}: not a run of this sweep "
+                        f"({MANIFEST} plans {len(planned)} runs)")
     metrics = tuple(m for m in manifest["metrics"]
                     if m not in WALL_COLUMNS or m.startswith("dispatch_ms"))
+    gone = [c for c in (*axes, *metrics) if c not in header]
+    if gone:
+        raise UserError(f"{folder / TABLE}: line 1: expected a column {gone[0]} (the "
+                        f"{'axis' if gone[0] in axes else 'metric'} {MANIFEST} names), found none")
     numeric = tuple(m for m in metrics if not any(_is_text(r[m]) for r in rows
                                                   if r["status"] == "ok"))
     x = _pick(x, axes, ("noise.forced_wait_prob",), "--x", 0)

@@ -118,14 +118,33 @@ def _cell(v: Any) -> str:
 
 
 def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
-    """Header and rows; a last line cut short by a kill is dropped."""
-    text = path.read_text(encoding="utf-8")
+    """Header and rows; a last line cut short by a kill is dropped, and anything else that is
+    not the table a sweep writes is an error naming the line."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a sweep's results table (binary data)") from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     with io.StringIO(text, newline="") as f:
-        reader = csv.DictReader(f)
-        header = list(reader.fieldnames or [])
-        rows = [r for r in reader if None not in r.values() and None not in r]
+        reader = csv.reader(f)
+        header = next(reader, [])
+        missing = [c for c in ("run_id", "status", "error") if c not in header]
+        if header and missing:
+            raise UserError(f"{path}: line 1: expected a header with the columns run_id, "
+                            f"status and error, found no {missing[0]}")
+        rows: list[dict[str, str]] = []
+        seen: set[str] = set()
+        for fields in reader:
+            if len(fields) != len(header):
+                raise UserError(f"{path}: line {reader.line_num}: expected {len(header)} "
+                                f"fields, found {len(fields)}")
+            row = dict(zip(header, fields, strict=True))
+            if row["run_id"] in seen:
+                raise UserError(f"{path}: line {reader.line_num}: run {row['run_id']} is in "
+                                "the table twice")
+            seen.add(row["run_id"])
+            rows.append(row)
     return header, rows
 
 
