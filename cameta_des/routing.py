@@ -147,6 +147,14 @@ class Avoid:
         return not bool(self.cells[list(route.cells)].any()) and self.usable(route)
 
 
+@dataclass(frozen=True)
+class Priced:
+    """A penalty field per cell and the move graph's costs under it."""
+
+    extra: npt.NDArray[np.float64]
+    costs: npt.NDArray[np.float64]
+
+
 class Router:
     """Shortest paths on one map under one connectivity, with cached goal trees."""
 
@@ -269,8 +277,28 @@ class Router:
         finally:
             blocked[cells] = 0
 
-    def _avoiding_c(self, start: int, goal: int, max_expanded: int) -> list[CellIndex] | None:
+    def priced(self, extra: npt.NDArray[np.float64]) -> Priced:
+        """A penalty field (as :meth:`path_weighted` takes) with the moves' costs under it,
+        for many searches by :meth:`path_priced`."""
+        g = self._graph
+        return Priced(extra, np.ascontiguousarray(g.data * (1.0 + extra[g.indices])))
+
+    def path_priced(self, start: CellIndex, goal: CellIndex,
+                    field: Priced) -> list[CellIndex] | None:
+        """A cheapest path under ``field``: :meth:`path_weighted`'s cost, found by the detour
+        A* in C, unbounded (ties may fall otherwise); :meth:`path_weighted` itself without
+        the C search."""
+        if start == goal:
+            return [start]
+        if avoiding_in_c is None:
+            return self.path_weighted(start, goal, field.extra)
+        return self._avoiding_c(start, goal, self.grid.n_free + 1, field.costs)
+
+    def _avoiding_c(self, start: int, goal: int, max_expanded: int,
+                    costs: npt.NDArray[np.float64] | None = None) -> list[CellIndex] | None:
         (indptr, indices, weights, xy), w = self._csr, self._work
+        if costs is not None:
+            weights = costs
         self._gen += 1
         assert avoiding_in_c is not None
         n = avoiding_in_c(indptr.ctypes.data, indices.ctypes.data, weights.ctypes.data,
@@ -446,4 +474,4 @@ def _remember(cache: OrderedDict[int, Any], key: int, value: Any, size: int) -> 
         cache.popitem(last=False)
 
 
-__all__ = ["Remaining", "Route", "Router"]
+__all__ = ["Priced", "Remaining", "Route", "Router"]

@@ -126,14 +126,18 @@ def test_a_jam_too_large_for_the_local_planner_is_routed_round(tmp_path: Path) -
     # 800 robots at cell level on a MovingAI warehouse: its aisles jam in two-way traffic
     # beyond what deadlock searches reach; when the fleet has made no progress for a tenth of
     # run.stall_s the waiting robots are routed round the crowded nodes, and all arrive
+    # (without: a livelock, about half of them arrived)
     scenario = scenario_from_dict({
         "name": "jam", "seed": 1, "map": {"file": str(MAP_DIR / "warehouse-10-20-10-2-1.map")},
         "fleet": {"robots": 800}, "run": {"stall_s": 100}})
     result, records, _ = run_checked(scenario)
     assert result.summary["end_reason"] == "done" and result.summary["arrived"] == 800
-    jams = sorted({r.t for r in records if isinstance(r, R.Reroute) and r.reason == "jam"})
-    assert jams
-    arrivals = [r.t for r in records if isinstance(r, R.Arrive)]
-    for t in jams:  # each re-plan follows a tenth of stall_s without an arrival
-        assert t % 10.0 == 0.0
-        assert not [a for a in arrivals if t - 10.0 < a <= t]
+    jams = [r for r in records if isinstance(r, R.Reroute) and r.reason == "jam"]
+    assert len(jams) >= 10
+    entered: dict[int, float] = {}
+    for r in records:
+        if isinstance(r, R.Enter):
+            entered[r.robot] = r.t
+        elif isinstance(r, R.Reroute) and r.reason == "jam":
+            # at a look every tenth of stall_s, a robot standing where it was: waiting
+            assert r.t % 10.0 == 0.0 and entered[r.robot] < r.t

@@ -179,3 +179,26 @@ def test_the_detour_search_in_c_and_in_python_find_the_same_paths(narrow: bool) 
                 found += 1
                 assert not set(got[1:]) & forbidden and got[0] == s and got[-1] == t
         assert found >= 15  # the searches found detours, not only failures
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_a_priced_path_costs_what_the_weighted_search_finds(connectivity: int) -> None:
+    """The A* over a priced field (the jam re-plans) finds paths as cheap as the penalised
+    Dijkstra's, with the narrow-spot penalty in the moves' costs too."""
+    grid = load_map(MAP_DIR / "Boston_0_256.map")
+    router = Router(grid, connectivity, narrow=_narrow(grid, 4, connectivity))
+    graph = router._graph
+    rng = np.random.default_rng(11)
+    n = grid.n_free
+    extra = rng.random(n) * 4.0
+    field = router.priced(extra)
+    weighted = csr_matrix((field.costs, graph.indices, graph.indptr), shape=graph.shape)
+    for _ in range(10):
+        start, goal = (int(c) for c in rng.integers(n, size=2))
+        got, want = router.path_priced(start, goal, field), router.path_weighted(start, goal, extra)
+        assert (got is None) == (want is None)
+        if got is None or want is None:
+            continue
+        assert got[0] == start and got[-1] == goal
+        cost = sum(weighted[a, b] for a, b in itertools.pairwise(got))
+        assert cost == pytest.approx(sum(weighted[a, b] for a, b in itertools.pairwise(want)))

@@ -41,11 +41,12 @@ def replan_jam(world: World) -> int:
     extra = (JAM_COST * queued / np.asarray(capacity, dtype=np.float64))[world.tiles.cell_node]
     waiting.sort(key=lambda r: (-queued[r.waiting_for], r.id))
     router, tiles = world.router, world.tiles
+    field = router.priced(extra)
     moved = 0
     for r in waiting[:MAX_REPLANS]:
         if r.state != WAITING:  # a route change earlier in this pass let it move
             continue
-        path = router.path_weighted(r.cell, r.goal, extra)
+        path = router.path_priced(r.cell, r.goal, field)
         if path is None:
             continue
         route = router.route(path, tiles)

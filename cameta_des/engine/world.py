@@ -626,8 +626,10 @@ class World:
                 return
             if self.env.now - since >= stall and any(r.state in (MOVING, WAITING)
                                                      for r in self.robots):
-                what = ("no robot arrived and their remaining route length has not fallen "
-                        f"below {best + ARRIVAL_WEIGHT * c.arrivals:,.0f} cells")
+                what = (f"the remaining route length has not fallen below {best:,.0f} cells"
+                        if self.one_shot else "no task leg done and the remaining route "
+                        "length has not fallen below "
+                        f"{best + ARRIVAL_WEIGHT * c.arrivals:,.0f} cells")
                 self._gridlock(f"robots move but make no progress: {what} since "
                                f"t={since:.1f} s ({stall:g} s, run.stall_s; a livelock)")
                 return
@@ -649,8 +651,12 @@ class World:
 
     def left(self) -> float:
         """The fleet's measure of progress, falling as it makes any: the unfinished robots'
-        remaining route lengths (cells), less ``ARRIVAL_WEIGHT`` per arrival (an arrival is
-        progress, and so is a new low of the routes left: a long leg)."""
+        remaining route lengths (cells); lifelong (new tasks add routes), less
+        ``ARRIVAL_WEIGHT`` per leg done. One-shot, arrivals are in it (an arriving robot's
+        route has run out), and detours taken count against it: a jam whose robots go round
+        and round while a few get through is no progress."""
+        if self.one_shot:
+            return self.remaining()
         return self.remaining() - ARRIVAL_WEIGHT * self.count.arrivals
 
     def remaining(self) -> float:
