@@ -296,7 +296,7 @@ class World:
             return
         for node in set(nodes):
             order = self.order[node]
-            kept = deque(r for r in order if r != rid)
+            kept = deque([r for r in order if r != rid])
             if kept:
                 self.order[node] = kept
             else:
