@@ -3,6 +3,7 @@ soon with its log and summary complete (or, before the clock starts, writes noth
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import subprocess
@@ -89,3 +90,45 @@ def test_a_signal_while_the_planner_dispatches_ends_the_run_at_time_0(tmp_path: 
     s = json.loads(stdout)
     assert s["end_reason"] == "stopped" and s["makespan_s"] == 0.0
     assert json.loads(cli("inspect", str(out), "--json").stdout)["complete"]
+
+
+def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path) -> None:
+    import os
+    import pty
+    import select
+
+    out = tmp_path / "dash.mcap"
+    pid, fd = pty.fork()  # a terminal: the run shows its dashboard
+    if pid == 0:  # (the child)
+        os.chdir(ROOT)
+        os.execv(EXE[0], [*EXE, "run", str(_long(tmp_path)), "--out", str(out)])
+
+    def drain(seconds: float) -> int | None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if select.select([fd], [], [], 0.1)[0]:
+                with contextlib.suppress(OSError):  # (the child closed the terminal)
+                    os.read(fd, 1 << 16)
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return os.waitstatus_to_exitcode(status)
+        return None
+
+    code = None
+    try:
+        deadline = time.monotonic() + 120
+        while not out.exists():  # opened once the run is prepared
+            code = drain(0.2)
+            assert code is None and time.monotonic() < deadline
+        code = drain(3.0)  # the dashboard shows the run
+        assert code is None
+        os.kill(pid, signal.SIGTERM)
+        code = drain(10.0)
+        assert code == 143  # (the dashboard had waited for q)
+    finally:
+        if code is None:  # still running: ended here
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        os.close(fd)
+    info = json.loads(cli("inspect", str(out), "--json").stdout)
+    assert info["complete"] and info["summary"]["end_reason"] == "stopped"
