@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MapError
-from .gridmap import GridMap
+from .gridmap import MAX_SIDE, GridMap
 from .types import Cell
 
 PASSABLE = frozenset(".GS")
@@ -36,9 +36,16 @@ class ScenEntry:
     line: int
 
 
+MAX_FILE_BYTES = 64 << 20  # a 4096 x 4096 map is 16 MiB; a .scen of 100,000 robots, ~10 MiB
+
+
 def _read_text(path: Path) -> list[str]:
     if not path.is_file():
         raise MapError(path, "no such file")
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise MapError(path, f"expected a file of at most {MAX_FILE_BYTES >> 20} MiB, found "
+                       f"{size / (1 << 20):,.0f} MiB")
     try:
         return path.read_text(encoding="ascii").splitlines()
     except UnicodeDecodeError as exc:
@@ -73,6 +80,9 @@ def load_map(path: Path) -> GridMap:
         width, height = _header_int(path, lines, 1, "width"), _header_int(path, lines, 2, "height")
     else:
         height, width = _header_int(path, lines, 1, "height"), _header_int(path, lines, 2, "width")
+    if width > MAX_SIDE or height > MAX_SIDE:
+        raise MapError(path, f"expected a map of at most {MAX_SIDE} x {MAX_SIDE} cells, found "
+                       f"{width} x {height}", 2)
     if len(lines) < 4 or lines[3].strip() != "map":
         raise MapError(path, "expected 'map' after the header", 4)
     rows = lines[4:]

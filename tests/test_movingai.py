@@ -98,3 +98,16 @@ def test_an_image_of_too_many_pixels_is_refused_from_its_header(tmp_path: Path) 
                                            r"found 12000 x 12000"):
             load_image(path)
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss < 100_000  # kB
+
+
+def test_a_map_past_the_size_limit_is_refused_from_its_header(tmp_path: Path) -> None:
+    wide = tmp_path / "wide.map"
+    wide.write_text("type octile\nheight 2\nwidth 5000\nmap\n" + ("." * 5000 + "\n") * 2)
+    with pytest.raises(MapError, match=r"wide.map:2: expected a map of at most 4096 x 4096 "
+                                       r"cells, found 5000 x 2"):
+        load_map(wide)
+    big = tmp_path / "big.map"
+    with open(big, "wb") as f:
+        f.truncate(65 << 20)  # sparse: nothing read
+    with pytest.raises(MapError, match="expected a file of at most 64 MiB, found 65 MiB"):
+        load_map(big)
