@@ -9,7 +9,8 @@ the fleet has made no progress (the watchdog's measure, :meth:`World.left`) for 
 cell of a node costs ``JAM_COST`` times the move's length for every robot that waits for the
 node, per robot the node admits, on top of the move. A robot whose cheapest route now leaves
 by another node takes it (it asks for its new next node as for any); the others keep theirs.
-The run's watchdog still ends a jam that lasts ``run.stall_s``.
+The run's watchdog still ends a jam that lasts ``run.stall_s``. Not for the pibt and cbs
+plans (their plan orders every robot, as for the traffic rules).
 """
 
 from __future__ import annotations

@@ -575,7 +575,8 @@ class World:
         if task_stream is not None:
             env.process(lifelong.task_source(self, task_stream))
         env.process(self._watchdog())
-        env.process(self._unjam())
+        if self.scenario.planner.kind not in MAPF_PLANNERS:  # (their plan orders every robot)
+            env.process(self._unjam())
         if self._want[R.Metrics]:
             env.process(self._metrics())
         env.process(self._timer())
