@@ -70,6 +70,10 @@ class TaskError(UserError):
     """Tasks that cannot be run on the map (unreachable goals, starts on walls, ...)."""
 
 
+class PlacementError(TaskError):
+    """More robots than the floor holds at once (the CLI adds the scenario file's name)."""
+
+
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
     """A "did you mean ...?" hint for ``word`` among ``choices`` (empty if nothing is close)."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
@@ -79,6 +83,7 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
 __all__ = [
     "CametaError",
     "MapError",
+    "PlacementError",
     "ScenarioError",
     "TaskError",
     "UserError",

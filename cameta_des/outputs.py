@@ -70,6 +70,42 @@ def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | No
         seen[key] = f"{flag} {path}" if not flag.startswith("the ") else flag
 
 
+def check_folder(flag: str, path: Path, inputs: Iterable[Path | None] = ()) -> None:
+    """Refuse, before anything is written, an output folder that is a file (an input or any
+    other), a device, FIFO or socket, or one of ``inputs``."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return  # made when written (a file in its way is named then)
+    if stat.S_ISDIR(mode):
+        given = {_identity(p): p for p in inputs if p is not None}
+        if _identity(path) in given:
+            raise UserError(f"{flag} {path}: that is an input of this run "
+                            f"({given[_identity(path)]}); give another folder")
+        return
+    found = "a file" if stat.S_ISREG(mode) else "a device, FIFO or socket"
+    raise UserError(f"{flag} {path}: expected a folder to write into, found {found}")
+
+
+LOCK = ".lock"  # the file in a folder that a writer of the folder holds locked
+
+
+def lock_folder(folder: Path, flag: str, who: str = "run") -> IO[bytes]:
+    """An exclusive lock on ``folder`` (on its ``.lock`` file), held until the file returned is
+    closed or the process ends: a second writer is refused with the flag's name; a killed
+    writer's lock goes with it (``flock``), so a lock file left behind blocks nothing."""
+    folder.mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder / LOCK, os.O_WRONLY | os.O_CREAT, 0o666)
+    if fcntl is not None:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise UserError(f"{flag} {folder}: another {who} is writing into this folder; "
+                            f"wait for it to end or give another {flag}") from None
+    return os.fdopen(fd, "wb")
+
+
 def open_locked(path: Path, flag: str) -> IO[bytes]:
     """``path`` opened for writing under an exclusive lock, held until the file is closed
     (or the process ends). The file is emptied only once the lock is held: a second run
@@ -104,5 +140,5 @@ def write_atomic(path: Path, text: str) -> None:
         raise
 
 
-__all__ = ["MAX_NAME", "check_outputs", "file_name", "open_locked", "same_file",
-           "write_atomic"]
+__all__ = ["LOCK", "MAX_NAME", "check_folder", "check_outputs", "file_name", "lock_folder",
+           "open_locked", "same_file", "write_atomic"]

@@ -14,7 +14,7 @@ import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import TaskError
+from .errors import PlacementError, TaskError
 from .gridmap import GridMap
 from .movingai import ScenEntry
 from .tiles import TileGraph
@@ -52,7 +52,7 @@ def random_starts(tiles: TileGraph, n: int, rng: np.random.Generator,
             out.append(c)
             if len(out) == n:
                 return out
-    raise TaskError(f"cannot place {n} robots: {len(out):,} fit on this floor at once (its "
+    raise PlacementError(f"cannot place {n} robots: {len(out):,} fit on this floor at once (its "
                     f"{tiles.n_nodes:,} floor nodes admit {_admit_range(tiles)} each at "
                     f"tiles.size {tiles.size}); lower fleet.robots (--robots) to {len(out)} "
                     "or fewer, or let each node admit more with tiles.capacity (--capacity N "

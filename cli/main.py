@@ -205,6 +205,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     """Run, log, report. Every output is checked before anything is opened; SIGINT, SIGTERM
     and SIGHUP stop the run (at once before the clock starts) and still finish the log and
     the summary (exit 128 + the signal's number)."""
+    from cameta_des.errors import PlacementError
     from cameta_des.mcaplog import McapSink, default_log_path
     from cameta_des.outputs import check_outputs, same_file, write_atomic
     from cameta_des.planner.agent import make_planner
@@ -244,6 +245,9 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         try:
             prep = prepare(scn)
             planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
+        except PlacementError as exc:  # named by its keys: the file they are in, too
+            source = scenario_file if scenario_file is not None else scn.map.file
+            _fail(f"{source}: {exc}" if source is not None else str(exc))
         except KeyboardInterrupt:
             _fail("stopped by a signal before the run began; nothing was written",
                   128 + (stopped[0] if stopped else signal.SIGINT))
@@ -356,6 +360,7 @@ def dataset(
 
     from cameta_des.eta.data import MAX_SIDE, generate, plan_specs
 
+    _check_dataset_out(out)
     fleets = _int_list(robots, "--robots")
     specs = plan_specs(maps, fleets, seed, noise)
     _check_room(specs, fleets, MAX_SIDE, "lower --robots")
@@ -367,6 +372,24 @@ def dataset(
     splits = {s: sum(1 for r in manifest["samples"] if r["split"] == s)
               for s in ("train", "val", "test")}
     typer.echo(f"{len(manifest['samples'])} samples in {out} ({splits})")
+
+
+def _check_dataset_out(out: Path) -> None:
+    """A new folder, or one a dataset was written into (resumed): never a file, a device or
+    a folder whose manifest.json is something else's."""
+    from cameta_des.outputs import check_folder, check_outputs
+
+    check_folder("--out", out)
+    manifest = out / "manifest.json"
+    check_outputs({"--out (its manifest.json)": manifest}, [])
+    if manifest.is_file():
+        try:
+            data = json.loads(manifest.read_text("utf-8"))
+        except (ValueError, UnicodeDecodeError):
+            data = None
+        if not (isinstance(data, dict) and isinstance(data.get("samples"), list)):
+            _fail(f"--out {out}: expected a new folder or a dataset's, found a manifest.json "
+                  "that is not a dataset's (it would be overwritten); give another --out")
 
 
 def _check_room(specs: Sequence[Any], fleets: Sequence[int], side: int, fix: str) -> None:

@@ -84,7 +84,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
         (("run", "--bogus"), "No such option: --bogus"),
         (("run",), "give a scenario file or --map FILE"),
-        (("run", "scenarios/demo.yaml", "--robots", "100000"), "cannot place 100000 robots"),
+        (("run", "scenarios/demo.yaml", "--robots", "100000"),
+         "scenarios/demo.yaml: cannot place 100000 robots"),
         # a MovingAI file where a scenario goes
         (("run", str(MAP_DIR / "warehouse-10-20-10-2-1.map")),
          "a MovingAI map: give it as --map FILE"),

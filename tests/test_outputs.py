@@ -164,3 +164,105 @@ def test_a_second_run_on_the_same_out_refuses_while_the_first_writes(tmp_path: P
     assert first.returncode == 130
     info = json.loads(cli("inspect", str(out), "--json").stdout)
     assert info["complete"] and info["scenario"] == "lifelong" and not info["problems"]
+
+
+def _dataset(folder: Path) -> Path:
+    data = folder / "data"
+    data.mkdir()
+    (data / "s1.npz").write_bytes(b"a sample")
+    (data / "manifest.json").write_text(json.dumps(
+        {"seed": 1, "samples": [{"file": "s1.npz", "split": "train"}]}))
+    return data
+
+
+def test_train_outputs_are_checked_against_the_dataset_before_anything_is_written(
+        tmp_path: Path) -> None:
+    from cameta_des.eta.train import train
+
+    data = _dataset(tmp_path)
+    before = {p.name: p.read_bytes() for p in data.iterdir()}
+    fifo = tmp_path / "fifo.pt"
+    os.mkfifo(fifo)
+    for out, message in [
+        (data, r"--out .*data: expected a file to write, found a folder"),
+        (data / "manifest.json", r"--out .*manifest.json: that is an input"),
+        (data / "s1.npz", r"--out .*s1.npz: that is an input"),
+        (fifo, r"--out .*fifo.pt: expected a regular file to write, found a device, FIFO"),
+        (tmp_path / "m.md", r"the card's text beside it .*m.md: the same file as --out"),
+    ]:
+        with pytest.raises(UserError, match=message):
+            train(data, out, epochs=1)
+    assert {p.name: p.read_bytes() for p in data.iterdir()} == before
+    p = cli("train", "--data", str(data), "--out", str(data / "manifest.json"))
+    assert p.returncode == 2 and "that is an input" in p.stderr, p.stderr
+    assert {p.name: p.read_bytes() for p in data.iterdir()} == before
+
+
+def test_dataset_out_is_a_folder_and_not_another_tools(tmp_path: Path) -> None:
+    taken = tmp_path / "notes.txt"
+    taken.write_text("mine")
+    foreign = tmp_path / "app"
+    foreign.mkdir()
+    (foreign / "manifest.json").write_text('{"name": "an app"}')
+    for out, text in [(taken, "expected a folder to write into, found a file"),
+                      (foreign, "a manifest.json that is not a dataset's")]:
+        p = cli("dataset", "--out", str(out), "--maps", "1", "--robots", "10")
+        assert p.returncode == 2, p.stderr
+        assert f"--out {out}: " in p.stderr and text in p.stderr, p.stderr
+    assert taken.read_text() == "mine"
+    assert (foreign / "manifest.json").read_text() == '{"name": "an app"}'
+    assert os.listdir(foreign) == ["manifest.json"]
+
+
+def test_sweep_and_report_outputs_never_overwrite_their_inputs(tmp_path: Path) -> None:
+    from cameta_des.sweep.report import build_report
+
+    spec = _scenario(tmp_path)
+    before = spec.read_text()
+    p = cli("sweep", str(spec), "--out", str(spec), "--no-report")
+    assert p.returncode == 2, p.stderr
+    assert f"--out {spec}: expected a folder to write into, found a file" in p.stderr
+    assert spec.read_text() == before
+    folder = tmp_path / "r"
+    folder.mkdir()
+    fixture = ROOT / "tests" / "golden" / "sweep"
+    for name in ("manifest.json", "results.csv"):
+        (folder / name).write_bytes((fixture / name).read_bytes())
+    (folder / "report.md").symlink_to(folder / "results.csv")
+    with pytest.raises(UserError, match=r"the report's report.md .*: that is an input"):
+        build_report(folder, plots=False)
+    assert (folder / "results.csv").read_bytes() == (fixture / "results.csv").read_bytes()
+
+
+def test_a_second_sweep_into_the_same_folder_refuses_while_the_first_holds_it(
+        tmp_path: Path) -> None:
+    from cameta_des.outputs import LOCK, lock_folder
+    from cameta_des.sweep import run_sweep, sweep_of_scenario
+
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text("name: tiny\nmap: {generator: warehouse, width: 32, height: 24, "
+                    "stations: 4}\ntiles: {size: 4}\nfleet: {robots: 10}\n")
+    out = tmp_path / "r"
+    held = lock_folder(out, "--out", "sweep")  # as a first sweep holds it
+    try:
+        p = cli("sweep", str(spec), "--out", str(out), "--no-report", "--jobs", "1")
+        assert p.returncode == 2, p.stderr
+        assert f"--out {out}: another sweep is writing into this folder" in p.stderr
+        assert sorted(os.listdir(out)) == [LOCK]  # nothing of the second one written
+    finally:
+        held.close()
+    # a holder killed (SIGKILL) leaves the lock file, and no lock: the next sweep runs
+    code = (f"from pathlib import Path; from cameta_des.outputs import lock_folder; "
+            f"f = lock_folder(Path({str(out)!r}), '--out'); print('held', flush=True); "
+            "import time; time.sleep(600)")
+    holder = subprocess.Popen([EXE[0], "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        with pytest.raises(UserError, match="another sweep is writing into this folder"):
+            run_sweep(sweep_of_scenario(spec, [], 1, []), out, jobs=1)
+    finally:
+        holder.kill()
+        holder.wait()
+    outcome = run_sweep(sweep_of_scenario(spec, [], 1, []), out, jobs=1)
+    assert (outcome.ran, outcome.failed) == (1, 0)
+    assert (out / LOCK).exists()

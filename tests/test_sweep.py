@@ -376,6 +376,8 @@ def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
     (lambda t: t + "zz" + t.splitlines()[1][3:] + "\n", r"run zz: not a run of this sweep"),
     (lambda t: t.replace("planner", "plnr", 1), r"line 1: expected a column planner"),
     (lambda t: t.replace("run_id", "id", 1), r"line 1: expected a header with the columns"),
+    (lambda t: t.replace(",ok,,10.0,", ",ok,,ten,", 1),
+     r"results.csv: line 2: column makespan_s: expected a number, found 'ten'"),
 ])
 def test_a_malformed_results_table_is_named_not_miscounted(
         tmp_path: Path, change: object, message: str) -> None:

@@ -37,6 +37,7 @@ from torch.nn import functional as F
 
 from .. import __version__
 from ..errors import UserError
+from ..outputs import check_outputs
 from .data import read_manifest, samples
 from .graph import Tensors, queue_kind, to_tensors
 from .model import EtaModel, mape
@@ -173,6 +174,15 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     them). ``average``: the checkpoint is the mean of the last ``average`` epochs' weights
     (the module's note)."""
     manifest = read_manifest(data)
+    state_path = out.with_name(out.name + ".state")
+    # the dataset's files are inputs: none is written over, nor is one output over another
+    check_outputs({"--out": out, "the training state beside it": state_path,
+                   "the curve beside it": out.with_suffix(".png"),
+                   "the card beside it": out.with_suffix(".json"),
+                   "the card's text beside it": out.with_suffix(".md")},
+                  [data, data / "manifest.json",
+                   *(data / str(r.get("file", "")) for r in manifest.get("samples", [])
+                     if isinstance(r, dict) and r.get("file"))])
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit, queue)
     val_set = _load_split(data, "val", limit, queue)
@@ -182,7 +192,6 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                      queue_messages=queue_messages)
     opt = torch.optim.Adam(model.parameters(), lr=LR)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=STEP_EPOCHS, gamma=GAMMA)
-    state_path = out.with_name(out.name + ".state")
     history: list[dict[str, Any]] = []
     first = 0
     started = time.time()

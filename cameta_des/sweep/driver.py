@@ -10,8 +10,9 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import UserError
+from ..outputs import check_folder, check_outputs, lock_folder
 from .execute import Row, Task, run_local, run_ray
-from .results import Results, row_text
+from .results import MANIFEST, TABLE, Results, row_text
 from .spec import Run, Sweep
 
 EXECUTORS = ("local", "ray")
@@ -35,6 +36,20 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", jobs: int | N
         raise UserError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
     if jobs is not None and jobs < 1:
         raise UserError(f"--jobs: expected >= 1, got {jobs}")
+    inputs = [sweep.source, sweep.base]
+    check_folder("--out", out, inputs)
+    check_outputs({f"--out (its {name})": out / name for name in (TABLE, MANIFEST)},
+                  inputs)
+    lock = lock_folder(out, "--out", "sweep")  # released at the end, or with the process
+    try:
+        return _run(sweep, out, executor, jobs, address, retry_failed, on_start, on_row)
+    finally:
+        lock.close()
+
+
+def _run(sweep: Sweep, out: Path, executor: str, jobs: int | None, address: str | None,
+         retry_failed: bool, on_start: Callable[[int, int], None] | None,
+         on_row: Callable[[dict[str, str]], None] | None) -> Outcome:
     results = Results.open(out, sweep)
     finished = results.finished(retry_failed)
     # seed by seed: a sweep cut short has every grid cell on the same seeds

@@ -20,9 +20,11 @@ import numpy as np
 from scipy import stats
 
 from ..errors import UserError
-from .results import MANIFEST, TABLE, WALL_COLUMNS, read_manifest, read_table
+from ..outputs import check_outputs
+from .results import MANIFEST, TABLE, WALL_COLUMNS, read_manifest, read_table_lines
 
 PLOTTED = ("makespan_s", "sum_of_costs_s", "deadline_misses")
+TEXT_FIGURES = ("end_reason",)  # the summary figures that are words, not numbers
 LABELS = {"makespan_s": "makespan (s)", "sum_of_costs_s": "sum of costs (s)",
           "deadline_misses": "deadline misses", "conflicts": "conflicts",
           "arrived": "robots arrived", "deadlocks": "deadlocks", "gridlock": "gridlocked runs",
@@ -233,7 +235,7 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
     manifest = read_manifest(folder)
     if not (folder / TABLE).is_file():
         raise UserError(f"{folder}: no {TABLE} here yet (the sweep has not run)")
-    header, rows = read_table(folder / TABLE)
+    header, rows, line_of = read_table_lines(folder / TABLE)
     axes = tuple(manifest["axes"])
     planned = {r["run_id"]: r for r in manifest["runs"]}
     unknown = [r["run_id"] for r in rows if r["run_id"] not in planned]
@@ -246,8 +248,12 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
     if gone:
         raise UserError(f"{folder / TABLE}: line 1: expected a column {gone[0]} (the "
                         f"{'axis' if gone[0] in axes else 'metric'} {MANIFEST} names), found none")
-    numeric = tuple(m for m in metrics if not any(_is_text(r[m]) for r in rows
-                                                  if r["status"] == "ok"))
+    numeric = tuple(m for m in metrics if m not in TEXT_FIGURES)
+    for r, line in zip(rows, line_of, strict=True):  # a number's column holds numbers only
+        bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r[m])), None)
+        if bad is not None:
+            raise UserError(f"{folder / TABLE}: line {line}: column {bad}: expected a number, "
+                            f"found {r[bad][:80]!r}")
     x = _pick(x, axes, ("noise.forced_wait_prob",), "--x", 0)
     lines = _pick(lines, tuple(a for a in axes if a != x), ("planner", "planner.kind"),
                   "--lines", 0) if len(axes) > 1 or lines else None
@@ -270,6 +276,11 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
                           {m: _stat([_float(r[m]) for r in ok]) for m in numeric}))
     rep = Report(folder, manifest.get("name", folder.name), axes, x, lines, numeric, cells,
                  len(planned), errors)
+    written = {"report.md": rep.markdown_path, "cells.csv": folder / "cells.csv",
+               **({f"{m}.png": folder / f"{m}.png" for m in PLOTTED if m in numeric}
+                  if plots else {})}
+    check_outputs({f"the report's {name}": path for name, path in written.items()},
+                  [folder / TABLE, folder / MANIFEST])
     if plots:
         rep.write_pngs()
     rep.write_cells_csv()
@@ -315,6 +326,17 @@ def _float(text: str) -> float | None:
         return float(text)
     except ValueError:
         return math.nan
+
+
+def _not_number(text: str) -> bool:
+    """Neither a number (``nan`` and ``inf`` included), a boolean nor empty."""
+    if text in ("true", "false", ""):
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return True
+    return False
 
 
 def _is_text(text: str) -> bool:

@@ -120,6 +120,12 @@ def _cell(v: Any) -> str:
 def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     """Header and rows; a last line cut short by a kill is dropped, and anything else that is
     not the table a sweep writes is an error naming the line."""
+    header, rows, _ = read_table_lines(path)
+    return header, rows
+
+
+def read_table_lines(path: Path) -> tuple[list[str], list[dict[str, str]], list[int]]:
+    """:func:`read_table`, and the line of the file each row starts on (for messages)."""
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
@@ -134,7 +140,9 @@ def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
             raise UserError(f"{path}: line 1: expected a header with the columns run_id, "
                             f"status and error, found no {missing[0]}")
         rows: list[dict[str, str]] = []
+        lines: list[int] = []
         seen: set[str] = set()
+        start = reader.line_num + 1
         for fields in reader:
             if len(fields) != len(header):
                 raise UserError(f"{path}: line {reader.line_num}: expected {len(header)} "
@@ -145,7 +153,9 @@ def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
                                 "the table twice")
             seen.add(row["run_id"])
             rows.append(row)
-    return header, rows
+            lines.append(start)
+            start = reader.line_num + 1
+    return header, rows, lines
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:
@@ -160,4 +170,4 @@ def read_manifest(folder: Path) -> dict[str, Any]:
 
 
 __all__ = ["MANIFEST", "TABLE", "WALL_COLUMNS", "Results", "columns", "read_manifest",
-           "read_table", "row_text"]
+           "read_table", "read_table_lines", "row_text"]
