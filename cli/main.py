@@ -988,17 +988,33 @@ def _print_table(title: str, figures: dict[str, Any]) -> None:
     Console().print(table)
 
 
+def _signalled(code: int) -> NoReturn:
+    """Exit at once after a signal stopped a command (its log and summary are written): the
+    exit handlers run, the interpreter's teardown does not (with PyTorch loaded it takes a
+    second or more, and the signal is to take effect within one)."""
+    import atexit
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    os._exit(code)
+
+
 def main() -> None:
     """Entry point: user errors are one line and exit 2; nothing prints a traceback."""
     from cameta_des.errors import UserError
 
     try:
         code = app(standalone_mode=False)  # click returns typer.Exit codes in this mode
+        if isinstance(code, int) and code > 128:
+            _signalled(code)
         sys.exit(code if isinstance(code, int) else 0)
     except UserError as exc:
         typer.echo(f"cameta-des: {exc}", err=True)
         sys.exit(EXIT_USER)
     except typer.Exit as exc:
+        if exc.exit_code > 128:
+            _signalled(exc.exit_code)
         sys.exit(exc.exit_code)
     except typer.Abort:
         typer.echo("cameta-des: aborted", err=True)
