@@ -621,19 +621,21 @@ def sweep(
     bar = _SweepProgress(swp.name)
     for sig in (signal.SIGTERM, *_HUP):  # stop it as SIGINT does
         signal.signal(sig, signal.default_int_handler)
+    def done(outcome: Any) -> None:  # (still holding the folder: the report is the sweep's)
+        bar.stop()
+        typer.echo(f"{folder}: {outcome.total} runs ({outcome.skipped} already there, "
+                   f"{outcome.ran} run now, {outcome.failed} failed)", err=True)
+        if report:
+            _report(folder, None, None, plots=True)
+
     try:
-        outcome = run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
-                            retry_failed=retry_failed, on_start=bar.start, on_row=bar.row)
+        run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
+                  retry_failed=retry_failed, on_start=bar.start, on_row=bar.row, then=done)
     except KeyboardInterrupt:
         bar.stop()
         typer.echo(f"cameta-des: interrupted; the finished runs are in {folder}; the same "
                    "command goes on from there", err=True)
         raise typer.Exit(130) from None
-    bar.stop()
-    typer.echo(f"{folder}: {outcome.total} runs ({outcome.skipped} already there, "
-               f"{outcome.ran} run now, {outcome.failed} failed)", err=True)
-    if report:
-        _report(folder, None, None, plots=True)
 
 
 class _SweepProgress:

@@ -266,3 +266,38 @@ def test_a_second_sweep_into_the_same_folder_refuses_while_the_first_holds_it(
     outcome = run_sweep(sweep_of_scenario(spec, [], 1, []), out, jobs=1)
     assert (outcome.ran, outcome.failed) == (1, 0)
     assert (out / LOCK).exists()
+
+
+def test_a_second_dataset_into_the_same_folder_refuses_while_the_first_writes(
+        tmp_path: Path) -> None:
+    from cameta_des.outputs import LOCK, lock_folder
+
+    out = tmp_path / "data"
+    held = lock_folder(out, "--out", "dataset")  # as a first dataset run holds it
+    try:
+        p = cli("dataset", "--out", str(out), "--maps", "1", "--robots", "10")
+        assert p.returncode == 2, p.stderr
+        assert f"--out {out}: another dataset is writing into this folder" in p.stderr
+        assert sorted(os.listdir(out)) == [LOCK]
+    finally:
+        held.close()
+
+
+def test_a_sweep_holds_its_folder_while_its_report_is_written(tmp_path: Path) -> None:
+    from cameta_des.outputs import lock_folder
+    from cameta_des.sweep import run_sweep, sweep_of_scenario
+
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text("name: tiny\nmap: {generator: warehouse, width: 32, height: 24, "
+                    "stations: 4}\ntiles: {size: 4}\nfleet: {robots: 10}\n")
+    out = tmp_path / "r"
+    refused: list[str] = []
+
+    def report(outcome: object) -> None:  # another writer, while the report would be made
+        with pytest.raises(UserError, match="another sweep is writing") as err:
+            lock_folder(out, "--out", "sweep")
+        refused.append(str(err.value))
+
+    run_sweep(sweep_of_scenario(spec, [], 1, []), out, jobs=1, then=report)
+    assert len(refused) == 1
+    lock_folder(out, "--out", "sweep").close()  # let go once the sweep has ended

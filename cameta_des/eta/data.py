@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import records as R
+from ..outputs import lock_folder
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
 from ..sinks import ListSink
@@ -170,8 +171,14 @@ def _make(args: tuple[SampleSpec, str]) -> dict[str, Any]:
 
 def generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: int | None = None,
              noise: float = 0.0, progress: Any = None) -> dict[str, Any]:
-    """Simulate the samples into ``folder`` (in parallel; resumable) and write the manifest."""
-    folder.mkdir(parents=True, exist_ok=True)
+    """Simulate the samples into ``folder`` (in parallel; resumable) and write the manifest;
+    one writer of a folder at a time (a second is refused while the first holds it)."""
+    with lock_folder(folder, "--out", "dataset"):
+        return _generate(folder, maps, fleets, seed, jobs, noise, progress)
+
+
+def _generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: int | None,
+              noise: float, progress: Any) -> dict[str, Any]:
     specs = plan_specs(maps, fleets, seed, noise)
     jobs = jobs or os.cpu_count() or 1
     rows: list[dict[str, Any]] = []

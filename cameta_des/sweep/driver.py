@@ -29,9 +29,11 @@ class Outcome:
 def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", jobs: int | None = None,
               address: str | None = None, retry_failed: bool = False,
               on_start: Callable[[int, int], None] | None = None,
-              on_row: Callable[[dict[str, str]], None] | None = None) -> Outcome:
-    """Run what ``out`` lacks; ``on_start(todo, total)``, then ``on_row`` per finished run.
-    Interrupted (KeyboardInterrupt), the rows so far are kept and the table is tidy."""
+              on_row: Callable[[dict[str, str]], None] | None = None,
+              then: Callable[[Outcome], None] | None = None) -> Outcome:
+    """Run what ``out`` lacks; ``on_start(todo, total)``, then ``on_row`` per finished run,
+    and ``then(outcome)`` at the end (the report), all while holding the folder. Interrupted
+    (KeyboardInterrupt), the rows so far are kept and the table is tidy."""
     if executor not in EXECUTORS:
         raise UserError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {executor!r}")
     if jobs is not None and jobs < 1:
@@ -42,7 +44,10 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", jobs: int | N
                   inputs)
     lock = lock_folder(out, "--out", "sweep")  # released at the end, or with the process
     try:
-        return _run(sweep, out, executor, jobs, address, retry_failed, on_start, on_row)
+        outcome = _run(sweep, out, executor, jobs, address, retry_failed, on_start, on_row)
+        if then is not None:
+            then(outcome)
+        return outcome
     finally:
         lock.close()
 
