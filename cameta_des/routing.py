@@ -171,8 +171,10 @@ class Router:
         self._graph = csr_matrix((length + extra, (src, dst)), shape=(n, n))
         self._lengths = (csr_matrix((length, (src, dst)), shape=(n, n))
                          if self.narrow is not None else self._graph)
+        # goal trees search the moves reversed (the penalty is paid on entering a cell)
         self._tree_graph = (self._graph if self.narrow is None
-                            else _tree_graph(src, dst, length, self.narrow, connectivity))
+                            else self._graph.transpose().tocsr() if connectivity != 4
+                            else _chained_reversed(src, dst, self.narrow))
         self._xy = grid.free_cells()
         # goal trees and distance fields (arrays, 12 bytes a cell) kept for reuse within about
         # 64 MB; the detour A* keeps a few distance fields as Python lists besides
@@ -199,7 +201,6 @@ class Router:
         if hit is not None:
             self._trees.move_to_end(goal)
             return hit
-        # searched from the goal over the moves reversed (the penalty is paid on entering)
         n = self.grid.n_free
         if self.connectivity == 4:
             _, pred = breadth_first_order(self._tree_graph, goal, directed=True,
@@ -440,15 +441,12 @@ class Router:
         return [self.route(p, tiles) for p in paths]
 
 
-def _tree_graph(src: npt.NDArray[np.int64], dst: npt.NDArray[np.int64],
-                length: npt.NDArray[np.float64], narrow: npt.NDArray[np.bool_],
-                connectivity: int) -> csr_matrix:
-    """The moves reversed, for goal trees searched from the goal, with entering a narrow cell
-    costing NARROW_COST more; at 4-connectivity as a chain of NARROW_COST stand-in cells
-    before it, so that a breadth-first search still measures that cost."""
+def _chained_reversed(src: npt.NDArray[np.int64], dst: npt.NDArray[np.int64],
+                      narrow: npt.NDArray[np.bool_]) -> csr_matrix:
+    """The 4-connected moves reversed, unweighted, with a chain of NARROW_COST stand-in cells
+    before each narrow cell: a breadth-first search from the goal then measures entering one
+    as costing NARROW_COST moves more."""
     n = len(narrow)
-    if connectivity != 4:
-        return csr_matrix((length + NARROW_COST * narrow[dst], (dst, src)), shape=(n, n))
     k = np.flatnonzero(narrow)
     chain = n + np.arange(len(k) * NARROW_COST).reshape(len(k), NARROW_COST)
     first = np.full(n, -1, dtype=np.int64)
