@@ -122,22 +122,23 @@ def test_robots_going_both_ways_keep_off_a_narrow_spot(tmp_path: Path) -> None:
     assert {(3, 2), (4, 2)} <= entered
 
 
-def test_a_jam_too_large_for_the_local_planner_is_routed_round(tmp_path: Path) -> None:
+def test_a_jam_too_large_for_the_local_planner_is_planned_jointly(tmp_path: Path) -> None:
     # 800 robots at cell level on a MovingAI warehouse: its aisles jam in two-way traffic
     # beyond what deadlock searches reach; when the fleet has made no progress for a tenth of
-    # run.stall_s the waiting robots are routed round the crowded nodes, and all arrive
-    # (without: a livelock, about half of them arrived)
+    # run.stall_s, every robot on the floor is planned at once, and all arrive (with the
+    # local planner alone: a livelock, about half of them arrived)
     scenario = scenario_from_dict({
         "name": "jam", "seed": 1, "map": {"file": str(MAP_DIR / "warehouse-10-20-10-2-1.map")},
         "fleet": {"robots": 800}, "run": {"stall_s": 100}})
     result, records, _ = run_checked(scenario)
     assert result.summary["end_reason"] == "done" and result.summary["arrived"] == 800
-    jams = [r for r in records if isinstance(r, R.Reroute) and r.reason == "jam"]
-    assert len(jams) >= 10
-    entered: dict[int, float] = {}
+    arrived = 0
+    plans: dict[float, int] = {}
     for r in records:
-        if isinstance(r, R.Enter):
-            entered[r.robot] = r.t
+        if isinstance(r, R.Arrive):
+            arrived += 1
         elif isinstance(r, R.Reroute) and r.reason == "jam":
-            # at a look every tenth of stall_s, a robot standing where it was: waiting
-            assert r.t % 10.0 == 0.0 and entered[r.robot] < r.t
+            assert r.t % 10.0 == 0.0  # at a look every tenth of stall_s
+            plans[r.t] = plans.get(r.t, 0) + 1
+            on_floor = 800 - arrived
+    assert plans and max(plans.values()) >= on_floor // 2  # the fleet, not a few robots

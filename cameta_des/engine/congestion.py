@@ -1,5 +1,10 @@
-"""Re-planning around a jam: when the fleet has stopped making progress, the waiting robots
-take routes that keep off the crowded nodes.
+"""Re-planning a jam: when most of the fleet waits, or it has stopped making progress, the
+robots are planned jointly (one-shot runs) or routed round the crowded nodes (lifelong).
+
+One-shot runs: every robot on the floor is planned at once by PIBT on the floor nodes
+(:mod:`.pibt`) and sent along its plan: its moves are the plan's, each node entered in the
+plan's order (the traffic rules and the local planner leave these robots alone: the plan
+cannot deadlock), then on to its goal by a shortest path where the plan stops short of it.
 
 The local planner breaks deadlocks where they form; a jam of hundreds of robots (two-way
 traffic through a bottleneck, a block of streets gridlocked) holds more than one deadlock
@@ -15,17 +20,107 @@ plans (their plan orders every robot, as for the traffic rules).
 
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .robot import WAITING
+from . import pibt
+from .robot import ARRIVED, MOVING, WAITING
 
 if TYPE_CHECKING:
+    from .robot import Robot
     from .world import World
 
+JAM_FLOW = 0.05  # a jam: the fleet gets on less than this share of what free-flowing robots do
 JAM_COST = 4.0  # extra cost of a node's cells per waiting robot per robot it admits
 MAX_REPLANS = 1000  # robots routed again at one time, those at the longest queues first
+
+
+def plan_fleet(world: World) -> int:
+    """Plan every robot on the floor jointly (PIBT) and send it along its plan; returns how
+    many robots move in the plan."""
+    before = world.remaining()
+    for rid in list(world.planned):  # what is left of earlier plans gives way to this one
+        world.unplan(rid)
+    tiles, router = world.tiles, world.router
+    cell_node = tiles.cell_node
+    # a robot that holds a node ahead (or has just been granted one) goes on as it is: the
+    # plan keeps out of the nodes it holds
+    robots, room = [], list(world.capacity)
+    for r in world.robots:
+        if r.state == ARRIVED or r.route is None:
+            continue
+        if r.ahead > r.i or (r.state == MOVING and _granted(r)):
+            for v in _held(world, r):
+                room[v] -= 1
+        else:
+            robots.append(r)
+    if not robots:
+        return 0
+    robots.sort(key=lambda r: r.key)  # most urgent first
+    plan = pibt.plan([r.node for r in robots], [int(cell_node[r.goal]) for r in robots],
+                     tiles.neighbours, room, seed=world.scenario.seed)
+    adj = router.adjacency()
+    cells_of = cell_node.tolist()
+    sent: set[int] = set()
+    for j, (r, path) in enumerate(zip(robots, plan.paths, strict=True)):
+        cells = [r.cell]
+        for a, b in pairwise(path):
+            if a != b:
+                hop = _hop(adj, cells_of, cells[-1], a, b)
+                assert hop is not None, "neighbouring nodes share an edge of cells"
+                cells += hop[1:]
+        rest = router.path(cells[-1], r.goal) if len(cells) > 1 else None
+        if rest is None:
+            continue  # it waits where it is in the plan: its route stays
+        world.replace_route(r, router.route(cells + rest[1:], tiles), r.goal, "jam", ask=True)
+        world.fleet_plan.add(r.id)
+        sent.add(j)
+    world.plan([(robots[j].id, v) for _, j, v in plan.moves if j in sent])
+    world.plan_credit += world.remaining() - before
+    return len(sent)
+
+
+def _granted(robot: Robot) -> bool:
+    """Whether a robot has been granted its next node and not moved into it yet."""
+    ev = robot.event
+    return ev is not None and ev.callbacks is not None and ev.triggered
+
+
+def _held(world: World, robot: Robot) -> list[int]:
+    route = robot.route
+    assert route is not None
+    held = set(route.nodes[robot.i:robot.ahead + 1])
+    if robot.state == MOVING and robot.i + 1 < len(route.nodes) and robot.id in \
+            world.holders[route.nodes[robot.i + 1]]:
+        held.add(route.nodes[robot.i + 1])
+    return sorted(held)
+
+
+def _hop(adj: list[list[tuple[int, float]]], cell_node: list[int], start: int, here: int,
+         target: int) -> list[int] | None:
+    """Shortest cell path from ``start`` (in node ``here``) to the nearest cell of
+    neighbouring node ``target``, through the cells of the two nodes."""
+    prev = {start: start}
+    frontier = [start]
+    while frontier:
+        nxt = []
+        for c in frontier:
+            for nb, _ in adj[c]:
+                if nb in prev:
+                    continue
+                node = cell_node[nb]
+                if node == target:
+                    path = [nb, c]
+                    while path[-1] != start:
+                        path.append(prev[path[-1]])
+                    return path[::-1]
+                if node == here:
+                    prev[nb] = c
+                    nxt.append(nb)
+        frontier = nxt
+    return None
 
 
 def replan_jam(world: World) -> int:

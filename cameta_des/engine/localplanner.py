@@ -135,14 +135,18 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     # bounded work per deadlock (a retry tries again), and no robot adapts over and over
     # within one instant: that would be a livelock that simulated time never sees
     now = world.env.now
-    order = [r for r in order if r.adapted[0] != now or r.adapted[1] < MAX_ADAPT_PER_INSTANT]
+    # robots on a fleet plan keep to it (it is what moves the others on)
+    fleet = world.fleet_plan
+    order = [r for r in order if (r.adapted[0] != now or r.adapted[1] < MAX_ADAPT_PER_INSTANT)
+             and r.id not in fleet]
     knot_nodes = set(nodes)
     if not retry:
         for r in knot:
             r.troubles += 1
     # the same robots deadlocked again and again: back-offs undo each other; plan jointly
     # (a search of the joint moves: when the deadlock is found, not on retries)
-    small = not retry and len(knot) <= jointplan.MAX_ROBOTS
+    small = not retry and len(knot) <= jointplan.MAX_ROBOTS and not any(
+        r.id in fleet for r in knot)
     if small and max(r.troubles - r.tried_joint for r in knot) >= REPEATED:
         if _joint(world, knot, retry):
             return True
@@ -347,7 +351,7 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
         for h in sorted(holders[v]):
             r = robots[h]
             if len(agents) < jointplan.MAX_ROBOTS and h not in ids and r.node == v \
-                    and r.state in (WAITING, IDLE):
+                    and r.state in (WAITING, IDLE) and h not in world.fleet_plan:
                 agents.append(r)
                 ids.add(h)
     room = {v: int(world.capacity[v]) - sum(1 for h in holders[v] if h not in ids)
@@ -494,12 +498,15 @@ def _push(world: World, victim: Robot, knot: list[Robot], retry: bool) -> bool:
             return None
         (h,) = holders[node]
         r = robots[h]
-        return r if r.state == WAITING and r.node == node and r is not victim else None
+        return r if r.state == WAITING and r.node == node and r is not victim \
+            and h not in world.fleet_plan else None
 
     here = victim.node
+    order = world.order  # (a joint plan's nodes are entered in its order only)
     path = world.router.nearest(
         victim.cell,
         enter=lambda c: (int(cell_node[c]) == here or int(cell_node[c]) not in in_knot)
+        and int(cell_node[c]) not in order
         and (free[cell_node[c]] > 0 or standing(int(cell_node[c])) is not None),
         done=lambda c: int(cell_node[c]) != here and free[cell_node[c]] > 0,
         max_cells=256)

@@ -154,6 +154,8 @@ class Robot:
                     heapq.heappush(queue, (env._now + dur, NORMAL, next(eid), step))
                     yield step
                     w.events += 1
+                    if self.route is not route:  # a new route while it moved (a fleet plan)
+                        break
                 if i == last:
                     break
                 if self.ahead == i:

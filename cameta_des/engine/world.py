@@ -33,7 +33,7 @@ from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import Cell, CellIndex
 from . import lifelong, localplanner
-from .congestion import replan_jam
+from .congestion import JAM_FLOW, plan_fleet, replan_jam
 from .corridors import NONE, Corridors
 from .lifelong import Task
 from .robot import (
@@ -97,6 +97,8 @@ class World:
         self.special = list(self.corridors.special)
         self.order: dict[int, deque[int]] = {}  # node -> robots to enter it, in a plan's order
         self.planned: dict[int, list[int]] = {}  # robot -> the plan's nodes it is to enter
+        self.fleet_plan: set[int] = set()  # robots on a plan of the whole fleet (congestion)
+        self.plan_credit = 0.0  # what fleet plans added to the remaining route length (cells)
         self.events = 0
         self.count = Counters()
         self.reason = ""
@@ -272,7 +274,11 @@ class World:
         order = self.order.get(node)
         if order and order[0] == robot.id:
             order.popleft()
-            self.planned[robot.id].remove(node)
+            mine = self.planned[robot.id]
+            mine.remove(node)
+            if not mine:  # through its plan: the local planner's again
+                del self.planned[robot.id]
+                self.fleet_plan.discard(robot.id)
             if not order:
                 del self.order[node]
                 self.special[node] = self.corridors.special[node]
@@ -292,6 +298,7 @@ class World:
         """Drop what is left of a robot's joint plan (it got another route, or arrived); the
         robots queued for its nodes may go in at this instant, after what happens now."""
         nodes = self.planned.pop(rid, None)
+        self.fleet_plan.discard(rid)
         if not nodes:
             return
         for node in set(nodes):
@@ -374,6 +381,8 @@ class World:
         ev = robot.event = robot.wait_event
         ev.callbacks, ev._value = [], PENDING  # re-armed: one wait event per robot
         heapq.heappush(self.waiters[node], (robot.key, robot.id))
+        if robot.id in self.fleet_plan:
+            return ev  # the plan cannot deadlock: it waits its turn
         if self.special[node]:
             self.corridors.wait(robot.id, robot.node, node)
             if self._ruled_out(robot, node) and localplanner.around(self, robot, node):
@@ -453,9 +462,10 @@ class World:
 
     def replace_route(self, robot: Robot, route: Route, goal: int, reason: str,
                       handed_over: bool = False, ask: bool = False) -> None:
-        """The local planner's new route for a waiting or idle robot: its next node is taken
+        """A new route for a robot (from the node it stands in): its next node is taken
         now (free), or was ``handed_over`` to it by the robot standing there, or (``ask``) it
-        asks for it as for any node."""
+        asks for it as for any node. A robot moving through its node (and holding none ahead)
+        takes the new route when it gets to the end of its stretch (``robot.cell``)."""
         self.cancel_wait(robot)
         self.unplan(robot.id)
         robot.route = route
@@ -605,7 +615,7 @@ class World:
         """End the run (exit 3, with a report) when it cannot finish: robots wait and nothing
         has moved for ``run.watchdog_s`` (a gridlock), or the fleet has made no progress for
         ``run.stall_s`` though robots still move (a livelock). Progress is a new low of the
-        unfinished robots' summed remaining route length, or an arrival."""
+        unfinished robots' summed remaining route length (:meth:`left`), or an arrival."""
         period = self.scenario.run.watchdog_s
         stall = self.scenario.run.stall_s
         last = -1
@@ -637,27 +647,39 @@ class World:
             last = progress
 
     def _unjam(self) -> Generator[Any, Any, None]:
-        """Every tenth of ``run.stall_s``: if the fleet has made no progress since the last
-        look, the waiting robots are routed again round the crowded nodes (a jam too large
-        for the local planner; :mod:`.congestion`)."""
+        """Every tenth of ``run.stall_s``, a look for a jam too large for the local planner
+        (:mod:`.congestion`). One-shot: if the fleet has made no progress since the last look,
+        or (no fleet plan running) it got on less than ``JAM_FLOW`` of what as many robots
+        would free-flowing, every robot is planned jointly. Lifelong: if it has made no
+        progress, the waiting robots are routed round the crowded nodes."""
         period = self.scenario.run.stall_s / 10
-        best = math.inf
+        free_flow = period * self.scenario.fleet.speed_cells_s  # cells a robot could go
+        best = last = math.inf
         while True:
             yield self.env.timeout(period)
             left = self.left()
-            if left < best - 1e-9:
+            progress = left < best - 1e-9
+            if progress:
                 best = left
-            else:
-                replan_jam(self)
+            if not self.one_shot:
+                if not progress:
+                    replan_jam(self)
+            elif any(r.state == WAITING for r in self.robots) and (
+                    not progress or (not self.fleet_plan and last - left < JAM_FLOW * free_flow
+                                     * sum(r.state != ARRIVED for r in self.robots))):
+                plan_fleet(self)
+            last = left
 
     def left(self) -> float:
         """The fleet's measure of progress, falling as it makes any: the unfinished robots'
         remaining route lengths (cells); lifelong (new tasks add routes), less
         ``ARRIVAL_WEIGHT`` per leg done. One-shot, arrivals are in it (an arriving robot's
         route has run out), and detours taken count against it: a jam whose robots go round
-        and round while a few get through is no progress."""
+        and round while a few get through is no progress. The routes of a plan of the whole
+        fleet count as long as those they replaced (``plan_credit``): the fleet must get on
+        along them."""
         if self.one_shot:
-            return self.remaining()
+            return self.remaining() - self.plan_credit
         return self.remaining() - ARRIVAL_WEIGHT * self.count.arrivals
 
     def remaining(self) -> float:
