@@ -156,6 +156,15 @@ seeds: 2
     assert run_sweep(load_sweep(spec), out, retry_failed=True).ran == 2
 
 
+def test_a_run_with_more_robots_than_fit_names_its_grid_values(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, "grid: {fleet.robots: [5, 100000]}\n")
+    out = tmp_path / "r"
+    outcome = run_sweep(load_sweep(spec), out, jobs=1)
+    assert (outcome.ran, outcome.failed) == (2, 1)
+    (failed,) = [r for r in _table(out) if r["status"] == "error"]
+    assert failed["error"].startswith("fleet.robots=100000, seed 3: cannot place 100000 robots")
+
+
 def test_a_sweep_over_a_map_file_runs_what_the_scenario_runs(tmp_path: Path) -> None:
     # a map file's scenario holds none of the generator's keys: its runs must not get them
     rows = ["." * 12] * 10

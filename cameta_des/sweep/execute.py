@@ -18,7 +18,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from ..errors import CametaError, UserError
+from ..errors import CametaError, PlacementError, UserError
 from ..summary import figure
 from .spec import Run
 
@@ -46,6 +46,8 @@ def run_one(run: Run, metrics: tuple[str, ...], log_dir: str | None) -> Row:
             log.finish(result.summary)
             log.path.with_suffix(".json").write_text(to_json(result.summary), "utf-8")
         row.update({m: figure(result.summary, m) for m in metrics})
+    except PlacementError as exc:  # named by the run's grid values, where its keys come from
+        row.update(status="error", error=_message(exc, _values(run)))
     except (CametaError, MemoryError, RecursionError) as exc:
         row.update(status="error", error=_message(exc))
     except Exception as exc:  # a bug in a run is that run's failure, not the sweep's
@@ -65,9 +67,15 @@ def _one_thread() -> None:
         torch.set_num_threads(1)
 
 
-def _message(exc: BaseException) -> str:
+def _message(exc: BaseException, context: str = "") -> str:
     text = str(exc) if isinstance(exc, UserError) else f"{type(exc).__name__}: {exc}"
-    return " ".join(text.split())[:2000]
+    return " ".join(f"{context}{text}".split())[:2000]
+
+
+def _values(run: Run) -> str:
+    """The run's grid values and seed, as a prefix: ``fleet.robots=900, seed 2: ``."""
+    return ", ".join([f"{axis}={value}" for axis, value in run.values] + [f"seed {run.seed}"]) \
+        + ": "
 
 
 def _where(exc: BaseException) -> str:
