@@ -89,8 +89,8 @@ class _Pibt:
         self.alive = [s != g for s, g in zip(starts, goals, strict=True)]
         # one step's state
         self.nxt: list[int] = []
-        self.slots: list[int] = []
-        self.leavers: list[list[int]] = []
+        self.slots: dict[int, int] = {}
+        self.leavers: dict[int, list[int]] = {}
         self.at: dict[int, list[int]] = {}
         self.chain: list[int] = []  # the nodes of the robots pushing the one deciding
         self.decided: list[int] = []  # the robots that move this step, in decision order
@@ -108,13 +108,11 @@ class _Pibt:
         while any(self.alive) and step < limit and step - last_arrival <= stall:
             step += 1
             live = [i for i in range(n) if self.alive[i]]
-            load = [0] * len(self.cap)
             self.at = {}
             for i in live:
-                load[self.cur[i]] += 1
                 self.at.setdefault(self.cur[i], []).append(i)
-            self.slots = [c - k for c, k in zip(self.cap, load, strict=True)]
-            self.leavers = [[] for _ in self.cap]
+            self.slots = {}  # (per node touched: its capacity less the robots in it)
+            self.leavers = {}
             self.nxt = [-1] * n
             self.decided = []
             for i in sorted(live, key=lambda a: -self.prio[a]):
@@ -138,8 +136,9 @@ class _Pibt:
         here, d = self.cur[i], self.dist[i]
         options = [*self.nbrs[here], here]
         self.rng.shuffle(options)  # random ties, then by distance to the goal
-        options.sort(key=lambda v: d[v])
+        options.sort(key=d.__getitem__)
         self.chain.append(here)
+        slots, leavers = self.slots, self.leavers
         for v in options:
             if v == here:
                 if pushed:
@@ -147,17 +146,20 @@ class _Pibt:
                 break
             if d[v] >= FAR:
                 continue
-            if self.slots[v] > 0:  # room that nobody has to leave for
-                self.slots[v] -= 1
-            elif self.leavers[v] and v not in self.chain:
-                self.leavers[v].pop()  # in place of a robot that leaves it this step
+            room = slots.get(v)
+            if room is None:
+                room = slots[v] = self.cap[v] - len(self.at.get(v, ()))
+            if room > 0:  # room that nobody has to leave for
+                slots[v] = room - 1
+            elif leavers.get(v) and v not in self.chain:
+                leavers[v].pop()  # in place of a robot that leaves it this step
             elif v not in self.chain and self._push_out(v, i):
-                self.leavers[v].pop()
+                leavers[v].pop()
             else:
                 continue
             self.nxt[i] = v
             self.decided.append(i)
-            self.leavers[here].append(i)
+            leavers.setdefault(here, []).append(i)
             self.chain.pop()
             return True
         self.nxt[i] = here
