@@ -189,12 +189,13 @@ class Deadlock(Record):
 
 @dataclass(slots=True)
 class Reroute(Record):
-    """The local planner changed a robot's route."""
+    """A robot's route changed (the local planner, or a plan of the whole fleet). The path
+    starts where the robot is at the end of its stretch of the node it is in."""
 
     kind: ClassVar[str] = "reroute"
     robot: RobotId
     reason: str  # "deadlock", "backoff", "plan" (a joint plan), "detour" (round a narrow
-    # spot) or "jam" (round crowded nodes, when the fleet has stopped making progress)
+    # spot) or "jam" (a jam: one-shot, the fleet's joint plan; lifelong, round crowded nodes)
     path: tuple[Cell, ...]
     route: tuple[NodeId, ...]
 

@@ -9,8 +9,9 @@ import math
 import os
 import signal
 import sys
+import threading
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, NoReturn
 
@@ -243,14 +244,14 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     log: McapSink | None = None
     try:
         try:
-            prep = prepare(scn)
-            planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
+            with _prompt_stop():
+                prep = prepare(scn)
+                planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
         except PlacementError as exc:  # named by its keys: the file they are in, too
             source = scenario_file if scenario_file is not None else scn.map.file
             _fail(f"{source}: {exc}" if source is not None else str(exc))
         except KeyboardInterrupt:
-            _fail("stopped by a signal before the run began; nothing was written",
-                  128 + (stopped[0] if stopped else signal.SIGINT))
+            _fail(_BEFORE, 128 + (stopped[0] if stopped else signal.SIGINT))
         if path is not None:  # checks done: the log is opened (and locked) only now
             log = McapSink(path, scn, prep.grid, prep.tiles)
         if dashboard:
@@ -291,6 +292,37 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
 
 # the terminal closed (not on Windows): stopped as SIGTERM
 _HUP = (signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()
+_BEFORE = "stopped by a signal before the run began; nothing was written"
+
+
+@contextlib.contextmanager
+def _prompt_stop() -> Iterator[None]:
+    """While nothing is written yet, a handled signal ends the process at once, even in the
+    middle of one long call into compiled code (cutting a huge map into tiles), where Python
+    runs its handlers only after the call: the signal's byte on a wake-up pipe (written by
+    the interpreter as the signal arrives) wakes a thread that exits (128 + the signal)."""
+    read, write = os.pipe()
+    os.set_blocking(write, False)
+    old = signal.set_wakeup_fd(write)
+    done = threading.Event()
+
+    def watch() -> None:
+        byte = os.read(read, 1)  # (b"" once the pipe closes)
+        if byte and not done.is_set():
+            sys.stderr.write(f"cameta-des: {_BEFORE}\n")
+            sys.stderr.flush()
+            os._exit(128 + byte[0])
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        done.set()
+        signal.set_wakeup_fd(old)
+        os.close(write)
+        watcher.join()
+        os.close(read)
 
 
 def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, planner: Any,

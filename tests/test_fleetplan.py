@@ -88,6 +88,39 @@ def test_pibt_plans_within_capacity_and_its_entry_order_cannot_deadlock(seed: in
         assert _execute(plan, goals, cap, random.Random(trial)), f"deadlock in trial {trial}"
 
 
+def test_the_oracle_finds_the_deadlocks_of_entries_in_step_and_robot_order() -> None:
+    # the same plans with each step's moves in robot order instead of decision order
+    stuck = 0
+    for seed in range(3):
+        rng = random.Random(seed)
+        walls = {(x, y) for x in range(1, 11, 3) for y in range(1, 9) if y != 4}
+        nbrs, _ = _grid(12, 10, walls)
+        cap = [rng.choice((1, 1, 1, 2)) for _ in nbrs]
+        starts, room = [], list(cap)
+        for v in rng.sample(range(len(nbrs)), len(nbrs)):
+            if len(starts) < 60 and room[v] > 0:
+                room[v] -= 1
+                starts.append(v)
+        goals = [rng.randrange(len(nbrs)) for _ in starts]
+        plan = pibt.plan(starts, goals, nbrs, cap, seed=seed)
+        by_robot = pibt.Plan(plan.paths, sorted(plan.moves, key=lambda m: (m[0], m[1])))
+        stuck += sum(not _execute(by_robot, goals, cap, random.Random(t)) for t in range(10))
+    assert stuck > 0
+
+
+def test_a_line_of_robots_is_pushed_on_at_once() -> None:
+    # one corridor, the most urgent robot at the back of a line of 500 to be pushed on (a push
+    # recurses once per robot: past Python's default limit)
+    n = 560
+    nbrs = [[m for m in (v - 1, v + 1) if 0 <= m < n] for v in range(n)]
+    starts = list(range(500))
+    goals = [59 + k for k in range(500)]  # (in line order: nobody has to pass anybody)
+    plan = pibt.plan(starts, goals, nbrs, [1] * n)
+    assert all(p[-1] == g for p, g in zip(plan.paths, goals, strict=True))
+    assert max(len(p) for p in plan.paths) == 60  # the whole line moves every step
+    assert _execute(plan, goals, [1] * n, random.Random(0))
+
+
 def test_the_breadth_first_hops_are_the_graph_distances() -> None:
     nbrs, ids = _grid(5, 4, {(1, 1), (2, 1), (3, 1)})
     goal = ids[(2, 0)]
@@ -95,18 +128,21 @@ def test_the_breadth_first_hops_are_the_graph_distances() -> None:
     assert row[ids[(2, 2)]] == 6 and row[ids[(0, 3)]] == 5 and row[goal] == 0
 
 
-@pytest.mark.parametrize("noise", [0.0, 0.05])
+@pytest.mark.parametrize(("noise", "lookahead"), [(0.0, 1), (0.05, 1), (0.0, 3)])
 def test_a_fleet_at_one_robot_a_tile_is_planned_jointly_and_every_robot_arrives(
-        noise: float) -> None:
-    # 500 robots on a MovingAI warehouse at tiles of 4 admitting one robot each (60 % of its
-    # nodes): the local planner alone trickles; the fleet plan moves them all, and its order
-    # holds under forced waits
+        noise: float, lookahead: int) -> None:
+    # 500 robots on a MovingAI warehouse at tiles of 4 admitting one robot each (69 % of its
+    # nodes): the local planner alone trickles (makespan 2,288 s); the fleet plan moves them
+    # all, its order holds under forced waits and with nodes held ahead
     scenario = scenario_from_dict({
         "name": "dense", "seed": 2, "map": {"file": str(MAP_DIR / "warehouse-10-20-10-2-1.map")},
-        "tiles": {"size": 4, "capacity": 1}, "fleet": {"robots": 500},
+        "tiles": {"size": 4, "capacity": 1}, "fleet": {"robots": 500, "lookahead": lookahead},
         "noise": {"forced_wait_prob": noise}})
     result, records, report = run_checked(scenario)
     assert result.summary["end_reason"] == "done" and report.arrived == 500
+    assert result.summary["makespan_s"] < 1_500
+    world = result.world
+    assert not world.order and not world.planned and not world.fleet_plan  # nothing left over
     plans: dict[float, set[int]] = {}
     for r in records:
         if isinstance(r, R.Reroute) and r.reason == "jam":

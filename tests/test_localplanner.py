@@ -133,12 +133,12 @@ def test_a_jam_too_large_for_the_local_planner_is_planned_jointly(tmp_path: Path
     result, records, _ = run_checked(scenario)
     assert result.summary["end_reason"] == "done" and result.summary["arrived"] == 800
     arrived = 0
-    plans: dict[float, int] = {}
+    plans: dict[float, list[int]] = {}  # t -> [robots rerouted, robots on the floor]
     for r in records:
         if isinstance(r, R.Arrive):
             arrived += 1
         elif isinstance(r, R.Reroute) and r.reason == "jam":
             assert r.t % 10.0 == 0.0  # at a look every tenth of stall_s
-            plans[r.t] = plans.get(r.t, 0) + 1
-            on_floor = 800 - arrived
-    assert plans and max(plans.values()) >= on_floor // 2  # the fleet, not a few robots
+            plans.setdefault(r.t, [0, 800 - arrived])[0] += 1
+    # the fleet, not a few robots
+    assert plans and all(2 * sent >= on_floor for sent, on_floor in plans.values())

@@ -1,21 +1,27 @@
-"""Re-planning a jam: when most of the fleet waits, or it has stopped making progress, the
-robots are planned jointly (one-shot runs) or routed round the crowded nodes (lifelong).
-
-One-shot runs: every robot on the floor is planned at once by PIBT on the floor nodes
-(:mod:`.pibt`) and sent along its plan: its moves are the plan's, each node entered in the
-plan's order (the traffic rules and the local planner leave these robots alone: the plan
-cannot deadlock), then on to its goal by a shortest path where the plan stops short of it.
+"""A jam too large for the local planner, and what the engine does about it.
 
 The local planner breaks deadlocks where they form; a jam of hundreds of robots (two-way
-traffic through a bottleneck, a block of streets gridlocked) holds more than one deadlock
-search reaches, and its robots keep trading places without getting nearer their goals. When
-the fleet has made no progress (the watchdog's measure, :meth:`World.left`) for a tenth of
-``run.stall_s``, every waiting robot is routed again over a congestion field: entering a
-cell of a node costs ``JAM_COST`` times the move's length for every robot that waits for the
-node, per robot the node admits, on top of the move. A robot whose cheapest route now leaves
-by another node takes it (it asks for its new next node as for any); the others keep theirs.
-The run's watchdog still ends a jam that lasts ``run.stall_s``. Not for the pibt and cbs
-plans (their plan orders every robot, as for the traffic rules).
+traffic through a bottleneck, a block of streets gridlocked, a floor at one robot a tile)
+holds more than one deadlock search reaches, and its robots keep trading places without
+getting nearer their goals. :meth:`World._unjam` looks every tenth of ``run.stall_s``.
+
+One-shot runs (:func:`plan_fleet`): when robots wait and the fleet has made no progress
+since the last look (the watchdog's measure, :meth:`World.left`), or, no fleet plan running,
+it got on less than ``JAM_FLOW`` of what as many free-flowing robots would, the robots on
+the floor are planned at once by PIBT on the floor nodes (:mod:`.pibt`): each takes the
+plan's moves, every node entered in the plan's order (the traffic rules and the local
+planner leave these robots alone: the plan cannot deadlock), then goes on to its goal by a
+shortest path where the plan stops short of it. A robot that holds a node ahead, or has just
+been granted one, goes on as it was; the plan keeps out of the nodes it holds.
+
+Lifelong runs (:func:`replan_jam`): when the fleet has made no progress, every waiting robot
+is routed again over a congestion field: entering a cell of a node costs ``JAM_COST`` times
+the move's length for every robot that waits for the node, per robot the node admits, on top
+of the move. A robot whose cheapest route now leaves by another node takes it (it asks for
+its new next node as for any); the others keep theirs.
+
+The run's watchdog still ends a jam that lasts ``run.stall_s``. Neither runs under the pibt
+and cbs plans (their plan orders every robot, as for the traffic rules).
 """
 
 from __future__ import annotations
@@ -71,19 +77,22 @@ def plan_fleet(world: World) -> int:
                 hop = _hop(adj, cells_of, cells[-1], a, b)
                 assert hop is not None, "neighbouring nodes share an edge of cells"
                 cells += hop[1:]
-        rest = router.path(cells[-1], r.goal) if len(cells) > 1 else None
-        if rest is None:
+        if len(cells) == 1:
             continue  # it waits where it is in the plan: its route stays
+        rest = router.path(cells[-1], r.goal)
+        assert rest is not None, "a plan stays in the robot's part of the floor"
         world.replace_route(r, router.route(cells + rest[1:], tiles), r.goal, "jam", ask=True)
         world.fleet_plan.add(r.id)
         sent.add(j)
     world.plan([(robots[j].id, v) for _, j, v in plan.moves if j in sent])
     world.plan_credit += world.remaining() - before
+    world.fleet_plans += 1
     return len(sent)
 
 
 def _granted(robot: Robot) -> bool:
-    """Whether a robot has been granted its next node and not moved into it yet."""
+    """Whether a robot has been woken (granted its next node, or rerouted) and has not
+    moved on yet: it goes on as it was told."""
     ev = robot.event
     return ev is not None and ev.callbacks is not None and ev.triggered
 

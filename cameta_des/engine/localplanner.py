@@ -505,8 +505,8 @@ def _push(world: World, victim: Robot, knot: list[Robot], retry: bool) -> bool:
     order = world.order  # (a joint plan's nodes are entered in its order only)
     path = world.router.nearest(
         victim.cell,
-        enter=lambda c: (int(cell_node[c]) == here or int(cell_node[c]) not in in_knot)
-        and int(cell_node[c]) not in order
+        enter=lambda c: (int(cell_node[c]) == here or (int(cell_node[c]) not in in_knot
+                                                        and int(cell_node[c]) not in order))
         and (free[cell_node[c]] > 0 or standing(int(cell_node[c])) is not None),
         done=lambda c: int(cell_node[c]) != here and free[cell_node[c]] > 0,
         max_cells=256)

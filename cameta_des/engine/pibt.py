@@ -10,10 +10,11 @@ priority each step, so every robot is eventually the most urgent and gets throug
 The plan is for execution in continuous time, where robots move at different moments. So a
 step's moves must not depend on each other in a circle: a robot enters a full node only in
 place of a robot that has already decided to leave it that step, or that it pushes out
-itself, and never in place of one of the robots that pushed it there (no swaps, no
-rotations). The moves are listed step by step, in the order the robots decided them within
-a step: each depends only on moves before it. Executed with every node entered in that
-order and no node over its capacity, the plan cannot deadlock, whatever the delays.
+itself, and never in place of one of the robots that pushed it there (so no swap or
+rotation needs its robots to move at once). The moves are listed step by step, in the order
+the robots decided them within a step: each depends only on moves before it. Executed with
+every node entered in that order and no node over its capacity, the plan cannot deadlock,
+whatever the delays.
 
 Pure: node ids in, each robot's node sequence out.
 """
@@ -21,6 +22,7 @@ Pure: node ids in, each robot's node sequence out.
 from __future__ import annotations
 
 import random
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -67,7 +69,14 @@ def plan(starts: Sequence[int], goals: Sequence[int], neighbours: Sequence[Seque
     It stops when every robot is on its goal, when none has reached its goal for as many
     steps as the longest distance (at least 50), or after ``max_steps`` (default: 4 times
     the longest distance, plus 200)."""
-    return _Pibt(starts, goals, neighbours, capacity, seed).run(max_steps)
+    # a push recurses once per robot pushed: a line of all the robots may be pushed at once
+    # (Python-to-Python calls only, which take no C stack)
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(limit, 3 * len(starts) + 1000))
+    try:
+        return _Pibt(starts, goals, neighbours, capacity, seed).run(max_steps)
+    finally:
+        sys.setrecursionlimit(limit)
 
 
 class _Pibt:
@@ -170,8 +179,10 @@ class _Pibt:
         """Push one of the robots standing in ``v`` that has not moved yet (the least urgent
         first) out of it; True if one leaves."""
         waiting = [k for k in self.at.get(v, ()) if self.nxt[k] < 0 and k != by]
-        # (the pushed robot decides now: it inherits by's turn)
-        return any(self.decide(k, pushed=True) for k in sorted(waiting, key=lambda a: self.prio[a]))
+        for k in sorted(waiting, key=lambda a: self.prio[a]):  # noqa: SIM110 (see plan)
+            if self.decide(k, pushed=True):  # (it decides now: it inherits by's turn)
+                return True
+        return False
 
 
 __all__ = ["FAR", "Plan", "hops", "plan"]

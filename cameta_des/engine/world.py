@@ -5,9 +5,9 @@ heap of waiters per floor node. A request that finds a free slot costs no event;
 hands the slot straight to the highest-priority waiter the traffic rules let in
 (:mod:`.corridors`, and a joint plan's order of entries). Deadlock checks run when a request
 blocks, and again when what a waiting robot waits for changes without its asking (a corridor
-side empties, a slot frees next to an unresolved deadlock; see :mod:`.localplanner`). When
-the fleet stops making progress its waiting robots are routed round the jam
-(:mod:`.congestion`); the watchdog ends a run that cannot finish.
+side empties, a slot frees next to an unresolved deadlock; see :mod:`.localplanner`). A jam
+too large for that is planned for the whole fleet, or routed round (:mod:`.congestion`); the
+watchdog ends a run that cannot finish.
 """
 
 from __future__ import annotations
@@ -99,6 +99,7 @@ class World:
         self.planned: dict[int, list[int]] = {}  # robot -> the plan's nodes it is to enter
         self.fleet_plan: set[int] = set()  # robots on a plan of the whole fleet (congestion)
         self.plan_credit = 0.0  # what fleet plans added to the remaining route length (cells)
+        self.fleet_plans = 0  # plans of the whole fleet made (congestion.plan_fleet)
         self.events = 0
         self.count = Counters()
         self.reason = ""
@@ -428,6 +429,8 @@ class World:
                     self.corridors.enter(robot.id, nodes[k - 1], node)
                 if self._on_reserve is not None:
                     self._on_reserve(R.Reserve(self.env.now, robot.id, node))
+            elif node in self.order:
+                break  # a plan's node entered again is asked for again, in its turn
             ahead = k
         robot.ahead = ahead
 
@@ -615,11 +618,14 @@ class World:
         """End the run (exit 3, with a report) when it cannot finish: robots wait and nothing
         has moved for ``run.watchdog_s`` (a gridlock), or the fleet has made no progress for
         ``run.stall_s`` though robots still move (a livelock). Progress is a new low of the
-        unfinished robots' summed remaining route length (:meth:`left`), or an arrival."""
+        unfinished robots' summed remaining route length (:meth:`left`), or an arrival. After
+        a plan of the whole fleet, no arrival for ``run.stall_s`` is a livelock too (moving
+        along a plan's detours shortens the remaining routes without getting anywhere)."""
         period = self.scenario.run.watchdog_s
         stall = self.scenario.run.stall_s
         last = -1
         best, since = math.inf, 0.0
+        arrivals, arrived_at, plans = 0, 0.0, 0  # fleet plans since the last arrival
         while True:
             yield self.env.timeout(period)
             if self._lifelong_done():
@@ -627,10 +633,18 @@ class World:
                 return
             c = self.count
             left = self.left()
+            if c.arrivals != arrivals:
+                arrivals, arrived_at, plans = c.arrivals, self.env.now, self.fleet_plans
             if left < best - 1e-9:
                 best, since = left, self.env.now
                 self.trouble.clear()
                 self.involved.clear()
+            if self.fleet_plans != plans and self.env.now - arrived_at >= stall:
+                # fleet plans and no arrival for so long: moving along them is no progress
+                self._gridlock(f"robots move but make no progress: planned jointly, none has "
+                               f"arrived since t={arrived_at:.1f} s ({stall:g} s, run.stall_s; "
+                               "a livelock)")
+                return
             progress = c.transitions + c.arrivals + c.reroutes
             if progress == last and any(r.state == WAITING for r in self.robots):
                 self._gridlock(f"no move for {period:g} s")
@@ -774,7 +788,7 @@ class World:
                 if rid in tried:
                     continue
                 robot = self.robots[rid]
-                if robot.state != WAITING:
+                if robot.state != WAITING or rid in self.fleet_plan:  # (a plan's: its turn)
                     self.stalled.discard(rid)
                     continue
                 knot = localplanner.on_block(self, robot, retry=True)
