@@ -143,9 +143,10 @@ class _Pibt:
     def decide(self, i: int, pushed: bool) -> bool:
         """Robot i picks its next node; True if it moves (or, not ``pushed``, stays)."""
         here, d = self.cur[i], self.dist[i]
-        options = [*self.nbrs[here], here]
-        self.rng.shuffle(options)  # random ties, then by distance to the goal
-        options.sort(key=d.__getitem__)
+        # by distance to the goal, ties in a random order (one draw: a scrambled node order)
+        salt = self.rng.getrandbits(16)
+        options = sorted((*self.nbrs[here], here),
+                         key=lambda v: (d[v] << 16) | (((v * 40503) ^ salt) & 0xFFFF))
         self.chain.append(here)
         slots, leavers = self.slots, self.leavers
         for v in options:
