@@ -98,6 +98,7 @@ def _granted(robot: Robot) -> bool:
 
 
 def _held(world: World, robot: Robot) -> list[int]:
+    """The nodes a robot holds: where it stands, those ahead, and one just granted to it."""
     route = robot.route
     assert route is not None
     held = set(route.nodes[robot.i:robot.ahead + 1])
