@@ -29,6 +29,22 @@ def _grid(w: int, h: int, walls: set[tuple[int, int]]) -> tuple[list[list[int]],
     return nbrs, ids
 
 
+def _instance(seed: int, n: int = 60) -> tuple[list[list[int]], list[int], list[int], list[int]]:
+    """A 12 x 10 grid with four walls broken at mid-height, capacities of one or two, ``n``
+    robots placed within them and goals anywhere: (neighbours, capacity, starts, goals)."""
+    rng = random.Random(seed)
+    walls = {(x, y) for x in range(1, 11, 3) for y in range(1, 9) if y != 4}
+    nbrs, _ = _grid(12, 10, walls)
+    cap = [rng.choice((1, 1, 1, 2)) for _ in nbrs]
+    starts, room = [], list(cap)
+    for v in rng.sample(range(len(nbrs)), len(nbrs)):
+        if len(starts) < n and room[v] > 0:
+            room[v] -= 1
+            starts.append(v)
+    goals = [rng.randrange(len(nbrs)) for _ in starts]
+    return nbrs, cap, starts, goals
+
+
 def _execute(plan: pibt.Plan, goals: list[int], cap: list[int], rng: random.Random) -> bool:
     """Run the plan asynchronously, the moves in a random order among those allowed: a robot
     moves on (its waits skipped) when its next node is its turn in that node's order and has
@@ -59,18 +75,7 @@ def _execute(plan: pibt.Plan, goals: list[int], cap: list[int], rng: random.Rand
 
 @pytest.mark.parametrize("seed", range(6))
 def test_pibt_plans_within_capacity_and_its_entry_order_cannot_deadlock(seed: int) -> None:
-    rng = random.Random(seed)
-    walls = {(x, y) for x in range(1, 11, 3) for y in range(1, 9) if y != 4}
-    nbrs, _ = _grid(12, 10, walls)
-    cap = [rng.choice((1, 1, 1, 2)) for _ in nbrs]
-    n = 60
-    starts, goals = [], []
-    room = list(cap)
-    for v in rng.sample(range(len(nbrs)), len(nbrs)):
-        if len(starts) < n and room[v] > 0:
-            room[v] -= 1
-            starts.append(v)
-    goals = [rng.randrange(len(nbrs)) for _ in starts]
+    nbrs, cap, starts, goals = _instance(seed)
     plan = pibt.plan(starts, goals, nbrs, cap, seed=seed)
     paths = plan.paths
     assert all(p[0] == s for p, s in zip(paths, starts, strict=True))
@@ -92,16 +97,7 @@ def test_the_oracle_finds_the_deadlocks_of_entries_in_step_and_robot_order() -> 
     # the same plans with each step's moves in robot order instead of decision order
     stuck = 0
     for seed in range(3):
-        rng = random.Random(seed)
-        walls = {(x, y) for x in range(1, 11, 3) for y in range(1, 9) if y != 4}
-        nbrs, _ = _grid(12, 10, walls)
-        cap = [rng.choice((1, 1, 1, 2)) for _ in nbrs]
-        starts, room = [], list(cap)
-        for v in rng.sample(range(len(nbrs)), len(nbrs)):
-            if len(starts) < 60 and room[v] > 0:
-                room[v] -= 1
-                starts.append(v)
-        goals = [rng.randrange(len(nbrs)) for _ in starts]
+        nbrs, cap, starts, goals = _instance(seed)
         plan = pibt.plan(starts, goals, nbrs, cap, seed=seed)
         by_robot = pibt.Plan(plan.paths, sorted(plan.moves, key=lambda m: (m[0], m[1])))
         stuck += sum(not _execute(by_robot, goals, cap, random.Random(t)) for t in range(10))

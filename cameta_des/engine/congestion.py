@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import pibt
+from .localplanner import cells_into
 from .robot import ARRIVED, MOVING, WAITING
 
 if TYPE_CHECKING:
@@ -67,14 +68,12 @@ def plan_fleet(world: World) -> int:
     robots.sort(key=lambda r: r.key)  # most urgent first
     plan = pibt.plan([r.node for r in robots], [int(cell_node[r.goal]) for r in robots],
                      tiles.neighbours, room, seed=world.scenario.seed)
-    adj = router.adjacency()
-    cells_of = cell_node.tolist()
     sent: set[int] = set()
     for j, (r, path) in enumerate(zip(robots, plan.paths, strict=True)):
         cells = [r.cell]
         for a, b in pairwise(path):
             if a != b:
-                hop = _hop(adj, cells_of, cells[-1], a, b)
+                hop = cells_into(world, cells[-1], a, b)
                 assert hop is not None, "neighbouring nodes share an edge of cells"
                 cells += hop[1:]
         if len(cells) == 1:
@@ -106,31 +105,6 @@ def _held(world: World, robot: Robot) -> list[int]:
             world.holders[route.nodes[robot.i + 1]]:
         held.add(route.nodes[robot.i + 1])
     return sorted(held)
-
-
-def _hop(adj: list[list[tuple[int, float]]], cell_node: list[int], start: int, here: int,
-         target: int) -> list[int] | None:
-    """Shortest cell path from ``start`` (in node ``here``) to the nearest cell of
-    neighbouring node ``target``, through the cells of the two nodes."""
-    prev = {start: start}
-    frontier = [start]
-    while frontier:
-        nxt = []
-        for c in frontier:
-            for nb, _ in adj[c]:
-                if nb in prev:
-                    continue
-                node = cell_node[nb]
-                if node == target:
-                    path = [nb, c]
-                    while path[-1] != start:
-                        path.append(prev[path[-1]])
-                    return path[::-1]
-                if node == here:
-                    prev[nb] = c
-                    nxt.append(nb)
-        frontier = nxt
-    return None
 
 
 def replan_jam(world: World) -> int:

@@ -372,7 +372,7 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
             continue
         cells = [r.cell]
         for a, b in pairwise(steps):
-            into = _into(world, cells[-1], a, b)
+            into = cells_into(world, cells[-1], a, b)
             if into is None:
                 return False
             cells += into[1:]
@@ -435,7 +435,7 @@ def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bo
         for m in world.tiles.neighbours[here]:
             if world.free[m] <= 0:
                 continue
-            into = _into(world, victim.cell, here, m)
+            into = cells_into(world, victim.cell, here, m)
             if into is None:
                 continue
             score = (m in wanted, 0.0 if idle else _far(world, into[-1], victim.goal), m)
@@ -522,7 +522,7 @@ def _push(world: World, victim: Robot, knot: list[Robot], retry: bool) -> bool:
     chain: list[Robot] = [r for r in line if r is not None]
     routes = []
     for j, r in enumerate(chain):
-        into = _into(world, r.cell, int(cell_node[steps[j]]), int(cell_node[steps[j + 1]]))
+        into = cells_into(world, r.cell, int(cell_node[steps[j]]), int(cell_node[steps[j + 1]]))
         route = _onward(world, into, r) if into is not None else None
         if route is None:
             return False
@@ -566,7 +566,7 @@ def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:
         done=lambda c: int(cell_node[c]) not in in_way)
 
 
-def _into(world: World, start: int, here: int, target: int) -> list[int] | None:
+def cells_into(world: World, start: int, here: int, target: int) -> list[int] | None:
     """Shortest cell path from ``start`` (in node ``here``) to the nearest cell of ``target``,
     through cells of those two nodes only."""
     cell_node = world.tiles.cell_node
@@ -574,4 +574,4 @@ def _into(world: World, start: int, here: int, target: int) -> list[int] | None:
                                 done=lambda c: cell_node[c] == target)
 
 
-__all__ = ["break_cycle", "find_knot", "on_block", "on_stuck", "resolve"]
+__all__ = ["break_cycle", "cells_into", "find_knot", "on_block", "on_stuck", "resolve"]
