@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +73,13 @@ class GridMap:
         """All free cells as an ``(n_free, 2)`` array of ``(x, y)``, in compact-index order."""
         ys, xs = np.nonzero(self.free)
         return np.stack([xs, ys], axis=1).astype(np.int64)
+
+    @cached_property
+    def cell_xy(self) -> list[Cell]:
+        """``(x, y)`` of every free cell as Python ints, in compact-index order (the engine's
+        table for its records; built once per map, when the map is prepared)."""
+        ys, xs = np.nonzero(self.free)
+        return list(zip(xs.tolist(), ys.tolist(), strict=True))
 
     @property
     def index_grid(self) -> npt.NDArray[np.int64]:

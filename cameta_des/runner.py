@@ -78,6 +78,9 @@ def prepare(scenario: Scenario) -> Prepared:
     """Load the map, cut tiles, draw or read tasks and plan the first routes."""
     grid = load_grid(scenario.map, scenario.seed)
     tiles = make_tiles(scenario, grid)
+    # the engine's tables of the map, built here (a signal ends preparing at once; inside the
+    # World's compiled construction it would wait for the end)
+    _tables = grid.cell_xy, tiles.cells_of
     conn = scenario.map.connectivity
     router = Router(grid, conn, narrow=narrow_cells(tiles))
     cfg = scenario.tasks
@@ -153,6 +156,9 @@ class StopSwitch:
     def __init__(self) -> None:
         self.world: World | None = None
         self.requested = False
+        # while the World is built (compiled code: a handler runs only after it) a request
+        # waits for it to be built, and the run then ends stopped at time 0
+        self.building = False
 
     @property
     def running(self) -> bool:
@@ -197,6 +203,20 @@ def _frozen_heap() -> Iterator[None]:
         gc.unfreeze()
 
 
+@contextlib.contextmanager
+def _uncollected() -> Iterator[None]:
+    """No collection while the World is built: its millions of small containers (one set and
+    list per node) would set off full passes over the map's tables (2-7 x the time on a
+    4096 x 4096 map)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
              prepared: Prepared | None = None, switch: StopSwitch | None = None,
              planner: Planner | None = None) -> RunResult:
@@ -211,8 +231,11 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
     if switch is not None:
         planner = _Stoppable(planner, switch)
-    world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                  stream, planner)
+    if switch is not None:
+        switch.building = True  # until the run's try below, which ends a stopped run cleanly
+    with _uncollected():
+        world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                      stream, planner)
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
@@ -221,6 +244,8 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     cpu0 = time.process_time()
     with _frozen_heap():
         try:
+            if switch is not None:
+                switch.building = False  # a request made meanwhile stops the dispatch
             world.place()
             task_stream = None
             if prep.goals is not None:

@@ -8,7 +8,9 @@ every node. Pure numpy/scipy: no simulation here.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -16,7 +18,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .gridmap import GridMap
-from .types import NodeId
+from .types import CellIndex, NodeId
 
 FEATURE_NAMES: tuple[str, ...] = (
     "free_fraction",   # component cells / tile cells
@@ -55,6 +57,14 @@ class TileGraph:
     @property
     def n_nodes(self) -> int:
         return len(self.node_size)
+
+    @cached_property
+    def cells_of(self) -> list[list[CellIndex]]:
+        """Every node's cells (compact indices), as Python lists (built once per map)."""
+        order = np.argsort(self.cell_node, kind="stable")
+        bounds = np.searchsorted(self.cell_node[order], np.arange(self.n_nodes + 1)).tolist()
+        flat = order.tolist()
+        return [flat[a:b] for a, b in itertools.pairwise(bounds)]
 
     def node_cells(self, node: NodeId) -> npt.NDArray[np.int64]:
         """Compact indices of the cells of ``node``."""

@@ -236,7 +236,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         switch.request()
         for stop in on_stop:
             stop()
-        if not switch.running and not dashboard:
+        if not switch.running and not switch.building and not dashboard:
             raise KeyboardInterrupt  # preparing or dispatching: stop where it is
 
     handled = (signal.SIGINT, signal.SIGTERM, *_HUP)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import signal
 import subprocess
 import time
@@ -71,6 +72,33 @@ def test_a_signal_while_the_map_is_prepared_stops_at_once(tmp_path: Path) -> Non
     assert time.monotonic() - t0 < 5.0, "the signal took effect late"
     assert proc.returncode == 143 and "before the run began; nothing was written" in err, err
     assert not out.exists()
+
+
+def test_a_signal_while_the_world_is_built_ends_the_run_at_time_0(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The World is built in compiled code, where the handler runs only once it is built:
+    the run then ends stopped at time 0 with its summary and log (not an exit 130 with
+    neither)."""
+    from cameta_des.cli.main import app
+    from typer.testing import CliRunner
+
+    import cameta_des.runner as runner
+
+    build = runner.World
+
+    def built_as_a_signal_comes(*args: object, **kwargs: object) -> object:
+        world = build(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return world
+
+    monkeypatch.setattr(runner, "World", built_as_a_signal_comes)
+    out = tmp_path / "run.mcap"
+    res = CliRunner().invoke(app, ["run", "scenarios/demo.yaml", "--headless", "--json",
+                                   "--out", str(out)])
+    assert res.exit_code == 143, res.output
+    s = json.loads(res.stdout)
+    assert s["end_reason"] == "stopped" and s["makespan_s"] == 0.0
+    assert json.loads(out.with_suffix(".json").read_text())["end_reason"] == "stopped"
 
 
 def test_a_signal_while_the_planner_dispatches_ends_the_run_at_time_0(tmp_path: Path) -> None:

@@ -20,7 +20,6 @@ from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import simpy
 from simpy.events import NORMAL, PENDING
 
@@ -81,16 +80,13 @@ class World:
         self.inv_speed = 1.0 / scenario.fleet.speed_cells_s
         self.wait_s = scenario.wait_s
         self.lookahead = scenario.fleet.lookahead
-        self.xy: list[Cell] = [(int(x), int(y)) for x, y in grid.free_cells().tolist()]
+        self.xy: list[Cell] = grid.cell_xy
         n_nodes = tiles.n_nodes
         self.capacity: list[int] = tiles.capacity.tolist()
         self.free: list[int] = list(self.capacity)
         self.holders: list[set[int]] = [set() for _ in range(n_nodes)]
         self.waiters: list[list[tuple[tuple[float, int], int]]] = [[] for _ in range(n_nodes)]
-        order = np.argsort(tiles.cell_node, kind="stable")
-        bounds = np.searchsorted(tiles.cell_node[order], np.arange(n_nodes + 1))
-        self.node_cells: list[list[int]] = [order[bounds[k]:bounds[k + 1]].tolist()
-                                            for k in range(n_nodes)]
+        self.node_cells: list[list[int]] = tiles.cells_of
         self.corridors = Corridors(tiles.neighbours, tiles.capacity,
                                    rules=scenario.planner.kind not in MAPF_PLANNERS)
         # nodes whose grants follow the traffic rules: corridors, gates, joint plans' nodes
