@@ -124,7 +124,7 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
                 if rec.robot in done:
                     bad(rec.t, f"robot {rec.robot} arrives twice")
                 done.add(rec.robot)
-        elif isinstance(rec, R.Deadlock) and rec.action in ("rotate", "swap"):
+        elif isinstance(rec, R.Deadlock) and rec.action in ("rotate", "swap", "planned"):
             k = len(rec.robots)
             for j, rid in enumerate(rec.robots):
                 here, there = rec.nodes[j], rec.nodes[(j + 1) % k]

@@ -312,8 +312,8 @@ def _line_decision(r: R.Record) -> tuple[str, str] | None:
 
 def _line_deadlock(r: R.Record) -> tuple[str, str] | None:
     assert isinstance(r, R.Deadlock)
-    if r.action == "swap":
-        return None  # routine: two robots pass each other (the batch has them all)
+    if r.action in ("swap", "planned"):
+        return None  # routine: robots pass each other, or move as their plan says
     level = "error" if r.action == "unresolved" else "info"
     by = f" by robot {r.by}" if r.by >= 0 else ""
     return level, f"deadlock of robots {list(r.robots)}: {r.action}{by}"

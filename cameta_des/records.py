@@ -99,6 +99,19 @@ class Decision(Record):
 
 
 @dataclass(slots=True)
+class JointPlan(Record):
+    """The joint plan of every robot (``pibt``, ``cbs``, ``lacam``), made at the first
+    dispatch: its makespan and sum of costs as MAPF counts them (each robot's last arrival
+    on its goal), in seconds at the fleet's speed. The engine keeps the plan's order of
+    robots through every node; at noise 0 the run is the plan."""
+
+    kind: ClassVar[str] = "joint_plan"
+    planner: str
+    makespan_s: float
+    sum_of_costs_s: float
+
+
+@dataclass(slots=True)
 class PlanFallback(Record):
     """A joint plan (``pibt``) stopped short: ``robots`` were not on their goals when it gave
     up at ``step``, and finish on their shortest paths from where the plan left them."""
@@ -173,17 +186,28 @@ class ForcedWait(Record):
 
 @dataclass(slots=True)
 class Deadlock(Record):
-    """A wait-for cycle (a set of robots none of which can move) and how it was broken.
+    """A wait-for cycle (a set of robots none of which can move) and how it was broken, or a
+    rotation a joint plan asks for (``planned``: not a deadlock, not counted as one).
 
-    For ``rotate`` and ``swap`` the robots and the nodes they stand in are in cycle order
-    (robot j moves into node j + 1 at once); otherwise both are sorted.
+    Actions: ``rotate`` (three or more robots of a wait-for cycle move into the next one's
+    node at once), ``swap`` (two robots pass each other, where both nodes admit two),
+    ``planned`` (a rotation of robots on a joint plan, each entering its planned next node),
+    ``plan`` (the robots, deadlocked again and again, are planned jointly on the nodes
+    around them), ``reroute`` (``by`` takes a detour round the deadlocked nodes), ``backoff``
+    (``by`` steps out of the others' way, or into any free neighbouring node, then goes on),
+    ``push`` (``by`` and the line of robots queued behind it each move one node back, the
+    last into a free node), ``unresolved`` (nothing works now: tried again when a slot frees
+    nearby, and every few step times).
+
+    For ``rotate``, ``swap`` and ``planned`` the robots and the nodes they stand in are in
+    cycle order (robot j moves into node j + 1 at once); otherwise both are sorted.
     """
 
     kind: ClassVar[str] = "deadlock"
     robots: tuple[RobotId, ...]
     nodes: tuple[NodeId, ...]
-    action: str  # "rotate", "swap", "reroute", "backoff", "push", "plan" or "unresolved"
-    by: RobotId  # the robot that adapted (-1 for rotate / unresolved)
+    action: str  # see above
+    by: RobotId  # the robot that adapted (-1 for rotate, swap, planned, unresolved)
     new: bool  # first time this deadlock was found (False: a retry of an unresolved one)
 
 
@@ -250,8 +274,8 @@ class RunEnd(Record):
 
 
 RECORD_TYPES: tuple[type[Record], ...] = (
-    RunStart, TaskCreated, Decision, PlanFallback, Dispatch, Reserve, Enter, Leave, Conflict,
-    Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
+    RunStart, TaskCreated, Decision, JointPlan, PlanFallback, Dispatch, Reserve, Enter, Leave,
+    Conflict, Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
 
@@ -266,6 +290,7 @@ __all__ = [
     "Enter",
     "ForcedWait",
     "Gridlock",
+    "JointPlan",
     "Leave",
     "Metrics",
     "PlanFallback",

@@ -18,7 +18,7 @@ from .errors import ScenarioError, did_you_mean, raw
 from .outputs import MAX_NAME
 from .types import PLANNERS
 
-MAPF_PLANNERS = ("pibt", "cbs")  # one joint plan at cell level
+MAPF_PLANNERS: tuple[str, ...] = ("pibt", "cbs", "lacam")  # one joint plan at cell level
 MAX_TASKS = 1_000_000  # tasks of a lifelong run (rate_per_s x duration_s)
 
 
@@ -170,7 +170,7 @@ class PlannerConfig(_Frozen):
             hint = did_you_mean(self.kind, PLANNERS)
             raise ValueError(f"kind|one of {', '.join(PLANNERS)}|{self.kind!r}"
                              + (f" ({hint})" if hint else ""))
-        if self.replan and self.kind in ("pibt", "cbs"):
+        if self.replan and self.kind in MAPF_PLANNERS:
             raise ValueError(f"replan|false for {self.kind} (its plan is one joint plan; "
                              "replanning is for planners that route one robot at a time)|true")
         return self

@@ -29,11 +29,13 @@ class SummarySink:
         # (set here, not as a class attribute's default: mypyc compiles this class)
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
-            R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.PlanFallback})
+            R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.JointPlan,
+            R.PlanFallback})
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
         self.fallback: R.PlanFallback | None = None
+        self.joint: R.JointPlan | None = None
         self.robots: dict[int, dict[str, Any]] = {}
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
@@ -48,7 +50,8 @@ class SummarySink:
             R.Wait: self._wait, R.Conflict: self._conflict, R.Reroute: self._reroute,
             R.ForcedWait: self._forced, R.Deadlock: self._deadlock,
             R.Gridlock: self._gridlock, R.RunEnd: self._end, R.TaskCreated: self._task,
-            R.Decision: self._decision, R.PlanFallback: self._fallback,
+            R.Decision: self._decision, R.JointPlan: self._joint,
+            R.PlanFallback: self._fallback,
         }
 
     def _robot(self, rid: int) -> dict[str, Any]:
@@ -106,7 +109,7 @@ class SummarySink:
                                 "late": None}
 
     def _deadlock(self, rec: R.Deadlock) -> None:
-        self.deadlocks += rec.new
+        self.deadlocks += rec.new and rec.action != "planned"
 
     def _start(self, rec: R.RunStart) -> None:
         self.start = rec
@@ -120,6 +123,9 @@ class SummarySink:
 
     def _gridlock(self, rec: R.Gridlock) -> None:
         self.gridlock = rec
+
+    def _joint(self, rec: R.JointPlan) -> None:
+        self.joint = rec
 
     def _fallback(self, rec: R.PlanFallback) -> None:
         self.fallback = rec
@@ -195,7 +201,10 @@ class SummarySink:
             "wall_s": round(wall_s, 3),
             "dispatch_ms": latency_figures(self._latency_ms),
         })
-        if start.planner in MAPF_PLANNERS:  # robots its joint plan left to shortest paths
+        if start.planner in MAPF_PLANNERS:  # the plan's own figures; robots it left over
+            jp = self.joint
+            out["plan_makespan_s"] = None if jp is None else _num(jp.makespan_s)
+            out["plan_sum_of_costs_s"] = None if jp is None else _num(jp.sum_of_costs_s)
             fb = self.fallback
             out["plan_fallback"] = None if fb is None else {
                 "step": fb.step, "robots": len(fb.robots), "message": fb.message}

@@ -16,7 +16,8 @@ NodeId = int
 RobotId = int
 """Index of a robot in the fleet (0-based)."""
 
-PlannerKind = Literal["astar", "cameta", "congestion", "oracle", "pibt", "cbs"]
+PlannerKind = Literal["astar", "cameta", "congestion", "oracle", "pibt", "cbs",
+                      "lacam"]
 """A planner's name (``planner.kind``)."""
 
 PLANNERS: tuple[str, ...] = get_args(PlannerKind)

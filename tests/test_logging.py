@@ -144,7 +144,7 @@ def test_cameta_batches_validate_against_their_own_schemas(
             v.validate(batch)
             assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in batch["t"])
             kinds.add(topic)
-    assert len(kinds) >= len(R.RECORD_TYPES) - 2  # all but gridlock and plan_fallback
+    assert len(kinds) >= len(R.RECORD_TYPES) - 3  # all but gridlock and the joint plan's two
 
 
 def test_foxglove_text_is_escaped_and_times_exact() -> None:

@@ -291,8 +291,8 @@ def test_cbs_says_when_it_runs_out_of_time() -> None:
 @pytest.mark.parametrize("kind", ["pibt", "cbs"])
 def test_mapf_plans_run_in_the_engine_with_their_waits(tmp_path: Path, kind: str) -> None:
     """Without noise the engine executes a plan as planned: every robot arrives when its plan
-    says (waits included), though robots following each other into a cell show up as
-    conflicts of no duration."""
+    says (waits included); robots following each other into a cell neither wait nor
+    conflict."""
     from cameta_des.planner.mapf import cbs, pibt, trim
 
     rows = [".....", ".@.@.", "....."]
@@ -309,7 +309,7 @@ def test_mapf_plans_run_in_the_engine_with_their_waits(tmp_path: Path, kind: str
     assert report.arrived == 4
     arrivals = {r.robot: r.t for r in records if isinstance(r, R.Arrive)}
     assert [arrivals[i] for i in range(4)] == pytest.approx(planned)
-    assert all(w.duration_s == 0 for w in records if isinstance(w, R.Wait))
+    assert not any(isinstance(r, (R.Wait, R.Conflict)) for r in records)
 
 
 def test_pibt_stalled_says_which_robots_finish_on_shortest_paths(tmp_path: Path) -> None:

@@ -177,7 +177,7 @@ class DashState:
         self._event(rec, (rec.robot,), f"forced wait x{rec.count} ({rec.duration_s:g} s)")
 
     def _deadlock(self, rec: R.Deadlock) -> None:
-        self.deadlocks += rec.new
+        self.deadlocks += rec.new and rec.action != "planned"
         by = f" by robot {rec.by}" if rec.by >= 0 else ""
         self._event(rec, rec.robots, f"deadlock {rec.action}{by}")
 

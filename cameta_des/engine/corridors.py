@@ -48,7 +48,7 @@ class Corridors:
 
     def __init__(self, neighbours: Sequence[Sequence[int]],
                  capacity: npt.NDArray[np.int64], rules: bool = True) -> None:
-        """``rules``: False where a joint plan (pibt, cbs) already orders every robot: no
+        """``rules``: False where a joint plan (pibt, cbs, lacam) already orders every robot: no
         corridors then."""
         n = len(neighbours)
         narrow = [rules and int(capacity[v]) == 1 and _passage(v, neighbours)

@@ -38,6 +38,7 @@ MAX_KNOT = 256  # robots a deadlock search visits
 MAX_ADAPT_PER_INSTANT = 2  # route changes of one robot at one simulated time
 MAX_PUSHERS = 2  # robots of one deadlock tried as the head of a line pushed back
 REPEATED = 3  # deadlocks a robot has been in before its next one is planned jointly
+PLAN_CYCLE = 1024  # robots in a rotation a joint plan may ask for
 NEAR_STEPS = 4  # nodes ahead of robots nearby that a repeatedly deadlocked robot keeps off
 
 
@@ -54,10 +55,17 @@ def break_cycle(world: World, robot: Robot, retry: bool = False) -> bool:
     cycle = _cycle_from(world, robot)
     if cycle is None:
         return False
-    if not retry:
+    if not retry and not _planned(world, cycle):
         world.count.deadlocks += 1
     _rotate(world, cycle, retry)
     return True
+
+
+def _planned(world: World, cycle: list[Robot]) -> bool:
+    """Whether a joint plan asks for this rotation (every robot in it enters its next node
+    on the plan, in the plan's order): a planned move, not a deadlock."""
+    planned = world.planned
+    return all(r.id in planned for r in cycle)
 
 
 def on_stuck(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
@@ -187,13 +195,14 @@ def _record(world: World, ids: tuple[int, ...], nodes: tuple[int, ...], action: 
         world.on_deadlock(R.Deadlock(world.env.now, ids, nodes, action, by, not retry))
 
 
-def _cycle_from(world: World, start: Robot, max_len: int = 8,
-                max_seen: int = 32) -> list[Robot] | None:
+def _cycle_from(world: World, start: Robot) -> list[Robot] | None:
     """The shortest wait-for cycle through ``start`` whose robots can all move on at once,
     searched over floor nodes: node X leads to node Y when a robot standing in X waits for Y.
     Three or more robots rotate; two swap only where both nodes admit two robots (they pass
-    each other; never at cell level). Bounded (``max_len`` robots, ``max_seen`` nodes); what
-    it misses is left to the deadlock (knot) resolution."""
+    each other; never at cell level). Bounded (robots, nodes seen); what it misses is left to
+    the deadlock (knot) resolution. A joint plan's robot searches far: a plan may rotate
+    robots round a whole block (22 on a room map), all at once."""
+    max_len, max_seen = (PLAN_CYCLE, 4 * PLAN_CYCLE) if start.id in world.planned else (8, 32)
     here = start.node
     if start.state != WAITING or not world.waiters[here]:
         return None  # a cycle ends with a robot queued for start's node
@@ -248,8 +257,8 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
     moves into node ``j + 1``. A robot with no event is the one whose request has just
     closed the cycle: it is not queued, and goes on without waiting.
     """
-    _record(world, tuple(r.id for r in cycle), tuple(r.node for r in cycle),
-            "rotate" if len(cycle) > 2 else "swap", -1, retry)
+    action = "planned" if _planned(world, cycle) else "rotate" if len(cycle) > 2 else "swap"
+    _record(world, tuple(r.id for r in cycle), tuple(r.node for r in cycle), action, -1, retry)
     k = len(cycle)
     for j, r in enumerate(cycle):
         nxt = cycle[(j + 1) % k]

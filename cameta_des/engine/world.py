@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import simpy
-from simpy.events import NORMAL, PENDING
+from simpy.events import NORMAL, PENDING, EventPriority
 
 from .. import records as R
 from ..gridmap import GridMap
@@ -51,6 +51,7 @@ if TYPE_CHECKING:
 
 
 RETRY_EVERY = 8  # step times between tries of every unresolved deadlock
+LATE = EventPriority(NORMAL + 1)  # SimPy priority: after everything else at an instant
 ARRIVAL_WEIGHT = 1e9  # cells an arrival counts for in the watchdog's measure of progress
 
 
@@ -119,6 +120,8 @@ class World:
         self.on_leave = stream.emitter(R.Leave)
         self._on_reserve = stream.emitter(R.Reserve)
         self._on_conflict = stream.emitter(R.Conflict)
+        # requests for full nodes at this instant: (robot, node, holders), judged at its end
+        self._asked: list[tuple[int, int, tuple[int, ...]]] = []
         self._on_wait = stream.emitter(R.Wait)
         self._on_forced = stream.emitter(R.ForcedWait)
         self.on_deadlock = stream.emitter(R.Deadlock)
@@ -365,9 +368,9 @@ class World:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
         None if its request closed a wait-for cycle and it moves on at once."""
         now = self.env._now
-        self.count.conflicts += 1
-        if self._on_conflict is not None:
-            self._on_conflict(R.Conflict(now, robot.id, node, tuple(sorted(self.holders[node]))))
+        self._asked.append((robot.id, node, tuple(sorted(self.holders[node]))))
+        if len(self._asked) == 1:
+            self._after_instant(self._conflicts)
         robot.state = WAITING
         robot.waiting_for = robot.wait_node = node
         robot.wait_since = now
@@ -402,9 +405,35 @@ class World:
         heap.remove((robot.key, robot.id))
         heapq.heapify(heap)
 
+    def _after_instant(self, callback: Any) -> None:
+        """``callback(event)`` once everything else at this simulated instant has happened
+        (an event of a priority after SimPy's NORMAL)."""
+        env = self.env
+        ev = env.event()
+        ev._ok, ev._value = True, None
+        ev.callbacks.append(callback)
+        heapq.heappush(env._queue, (env._now, LATE, next(env._eid), ev))
+
+    def _conflicts(self, _: Any) -> None:
+        """The requests for full nodes made at this instant that still wait at its end are
+        conflicts; one granted at the same instant (its node was being left) is not."""
+        now = self.env._now
+        robots = self.robots
+        on_conflict = self._on_conflict
+        counted: set[int] = set()
+        for rid, node, blockers in self._asked:
+            r = robots[rid]
+            if r.state == WAITING and r.waiting_for == node and r.wait_since == now \
+                    and rid not in counted:
+                counted.add(rid)
+                self.count.conflicts += 1
+                if on_conflict is not None:
+                    on_conflict(R.Conflict(now, rid, node, blockers))
+        self._asked.clear()
+
     def end_wait(self, robot: Robot) -> None:
         now = self.env.now
-        if self._on_wait is not None:
+        if self._on_wait is not None and now > robot.wait_since:  # (0 s: no wait)
             self._on_wait(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
                              now - robot.wait_since))
 

@@ -29,6 +29,7 @@ import numpy.typing as npt
 from .. import records as R
 from ..errors import UserError
 from ..routing import Avoid, Route, leg_length
+from ..scenario import MAPF_PLANNERS
 from ..types import CellIndex
 from .candidates import AVOIDED, candidate_routes
 from .lookahead import Lookahead, Trip
@@ -235,9 +236,11 @@ class CongestionPlanner(_NothingAhead):
 
 
 class MapfPlanner(_NothingAhead):
-    """The MAPF baselines (``pibt``, ``cbs``): at the first dispatch, one joint plan of every
-    robot on the cell grid; each robot is then dispatched on its timed path (planned waits
-    included). The first decision's latency is the whole plan's."""
+    """The MAPF baselines (``pibt``, ``cbs``, ``lacam``): at the first dispatch, one joint
+    plan of every robot on the cell grid; each robot is then dispatched on its timed path
+    (planned waits included), and the world keeps the plan's order of robots through every
+    cell (so at noise 0 the run is the plan; under noise each robot keeps its turn). The
+    first decision's latency is the whole plan's."""
 
     def __init__(self, kind: str, time_limit_s: float, seed: int) -> None:
         self.kind = kind
@@ -245,6 +248,16 @@ class MapfPlanner(_NothingAhead):
         self.seed = seed
         self.world: World | None = None
         self.routes: list[Route] = []
+        self.entries: list[tuple[int, int]] = []  # (robot, node) in the plan's order
+
+    @contextmanager
+    def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[None]:
+        """Every robot dispatched on its path, the world is given the plan's order of
+        robots through every node (a dispatch drops what a robot had of a plan before)."""
+        yield
+        if self.world is world:
+            world.plan(self.entries)
+            world.fleet_plan.update({i for i, _ in self.entries})
 
     def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
@@ -258,18 +271,28 @@ class MapfPlanner(_NothingAhead):
         return route
 
     def _plan(self, world: World) -> None:
-        from .mapf import cbs, pibt, timed_route, trim
+        from .lacam import lacam
+        from .mapf import cbs, entries, pibt, timed_route, trim
 
         router, tiles = world.router, world.tiles
         starts = [r.start for r in world.robots]
         goals = world.goals
         if self.kind == "pibt":
             plan, _ = pibt(router, starts, goals, self.seed)  # unfinished robots: below
+        elif self.kind == "lacam":
+            plan = lacam(router, starts, goals, self.seed, self.time_limit_s)
         else:
             plan = cbs(router, starts, goals, self.time_limit_s)
         routes, left = [], []
-        for i, (path, g) in enumerate(zip(plan, goals, strict=True)):
-            cells = trim(path, g)
+        trimmed = [trim(path, g) for path, g in zip(plan, goals, strict=True)]
+        node = tiles.cell_node
+        self.entries = [(i, int(node[c])) for i, c in entries(trimmed)]
+        if world.wants(R.JointPlan):
+            inv = world.inv_speed
+            world.emit(R.JointPlan(world.env.now, self.kind,
+                                   max((len(p) - 1 for p in trimmed), default=0) * inv,
+                                   sum(len(p) - 1 for p in trimmed) * inv))
+        for i, (cells, g) in enumerate(zip(trimmed, goals, strict=True)):
             if cells[-1] != g:  # PIBT ran out of steps: the rest on the shortest path
                 rest = router.path(cells[-1], g)
                 assert rest is not None
@@ -336,7 +359,7 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":
         return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s)
-    if cfg.kind in ("pibt", "cbs"):  # the scenario checked the cell level, one-shot tasks
+    if cfg.kind in MAPF_PLANNERS:  # the scenario checked the cell level, one-shot tasks
         return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
     return AstarPlanner()
 

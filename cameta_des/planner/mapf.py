@@ -271,9 +271,21 @@ def timed_route(router: Router, tiles: TileGraph, cells: Sequence[CellIndex]) ->
     return replace(route, node_cost=cost)
 
 
+def entries(plan: Plan) -> list[tuple[int, CellIndex]]:
+    """Every move of a plan as ``(robot, cell entered)``, step by step (robots in id order
+    within a step): the order of robots through each cell."""
+    out = []
+    for t in range(1, max((len(p) for p in plan), default=0)):
+        for i, p in enumerate(plan):
+            if t < len(p) and p[t] != p[t - 1]:
+                out.append((i, p[t]))
+    return out
+
+
 def trim(path: list[CellIndex], goal: CellIndex) -> list[CellIndex]:
     """The path up to its last arrival on the goal (the rest is standing there)."""
     return path[:_arrival(path, goal) + 1]
 
 
-__all__ = ["Plan", "cbs", "check_plan", "neighbours", "pibt", "timed_route", "trim"]
+__all__ = ["Plan", "cbs", "check_plan", "entries", "neighbours", "pibt", "timed_route",
+           "trim"]

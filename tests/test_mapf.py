@@ -1,0 +1,117 @@
+"""MAPF at cell level: joint plans executed as planned (at noise 0 exactly, under noise in the
+plan's order through every cell), honest counters (no 0 s waits, planned rotations are no
+deadlocks), and LaCAM, complete where PIBT stalls. Every run goes through the run checker."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+from helpers import MAP_DIR, instance, run_checked
+
+from cameta_des import records as R
+from cameta_des.errors import UserError
+from cameta_des.planner.lacam import lacam
+from cameta_des.planner.mapf import check_plan, entries, pibt, trim
+from cameta_des.runner import prepare
+from cameta_des.scenario import Scenario, scenario_from_dict
+
+
+def _movingai(name: str, agents: int, kind: str, noise: float = 0.0) -> Scenario:
+    return scenario_from_dict({
+        "name": name, "seed": 0, "map": {"file": str(MAP_DIR / f"{name}.map")},
+        "tiles": {"size": 1, "capacity": 1}, "noise": {"forced_wait_prob": noise},
+        "tasks": {"scen": str(MAP_DIR / f"{name}-random-1.scen"), "agents": agents},
+        "planner": {"kind": kind}})
+
+
+@pytest.mark.parametrize("kind", ["pibt", "lacam"])
+def test_a_joint_plan_runs_exactly_as_planned_at_noise_0(kind: str) -> None:
+    """250 robots in a room map: the plan rotates whole rings of robots round a block at once
+    (22 robots in one); the run is the plan, with nothing counted as a conflict or deadlock."""
+    result, records, report = run_checked(_movingai("room-32-32-4", 250, kind))
+    s = result.summary
+    assert report.arrived == 250 and s["arrived"] == 250
+    assert s["plan_makespan_s"] is not None and s["plan_sum_of_costs_s"] is not None
+    assert s["makespan_s"] == s["plan_makespan_s"]
+    assert s["sum_of_costs_s"] == s["plan_sum_of_costs_s"]
+    assert s["conflicts"] == 0 and s["deadlocks"] == 0
+    assert not any(isinstance(r, (R.Reroute, R.Wait, R.Conflict)) for r in records)
+    rotations = [r for r in records if isinstance(r, R.Deadlock)]
+    assert rotations and all(r.action == "planned" for r in rotations)
+    assert max(len(r.robots) for r in rotations) > 8  # past the local planner's own search
+
+
+def test_under_noise_every_cell_is_entered_in_the_plans_order() -> None:
+    scn = _movingai("room-32-32-4", 250, "pibt", noise=0.05)
+    prep = prepare(scn)
+    plan, done = pibt(prep.router, prep.starts, prep.goals, seed=scn.seed)
+    assert done
+    planned: dict[int, list[int]] = defaultdict(list)
+    for rid, cell in entries([trim(p, g) for p, g in zip(plan, prep.goals, strict=True)]):
+        planned[int(prep.tiles.cell_node[cell])].append(rid)
+    result, records, report = run_checked(scn)
+    assert report.arrived == 250 and result.summary["deadlocks"] == 0
+    entered: dict[int, list[int]] = defaultdict(list)
+    for r in records:
+        if isinstance(r, R.Enter) and r.prev >= 0:
+            entered[r.node].append(r.robot)
+    assert entered == planned
+    assert result.summary["makespan_s"] > result.summary["plan_makespan_s"]  # the noise's
+
+
+def test_a_wait_of_no_time_is_no_wait_and_no_conflict(tmp_path: Path) -> None:
+    """Robots in a line, each right behind the next, the last one first to ask: each asks for
+    a cell at the instant it is left. With forced waits on, robots do wait for each other:
+    every such wait is one conflict record and one wait record of some duration."""
+    rows = ["........"]
+    pairs = [((0, 0), (5, 0)), ((1, 0), (6, 0)), ((2, 0), (7, 0))]
+    result, records, _ = run_checked(instance(tmp_path, rows, pairs))
+    assert result.summary["conflicts"] == 0
+    assert not any(isinstance(r, (R.Wait, R.Conflict)) for r in records)
+    noisy = instance(tmp_path, rows, pairs, noise={"forced_wait_prob": 0.5})
+    result, records, _ = run_checked(noisy)
+    waits = [r for r in records if isinstance(r, R.Wait)]
+    conflicts = [r for r in records if isinstance(r, R.Conflict)]
+    assert waits and len(waits) == len(conflicts) == result.summary["conflicts"]
+    assert all(w.duration_s > 0 for w in waits)
+    assert sum(r["waits"] for r in result.summary["robots"]) == len(waits)
+
+
+def test_lacam_finishes_where_one_shot_pibt_stalls(tmp_path: Path) -> None:
+    rows = ["......", "@@.@@@"]  # a dead end below the corridor
+    pairs = [((5, 0), (0, 0)), ((3, 0), (3, 0)), ((1, 0), (2, 1))]
+    prep = prepare(instance(tmp_path, rows, pairs, planner={"kind": "lacam"}))
+    _, done = pibt(prep.router, prep.starts, prep.goals, seed=0)
+    assert not done
+    plan = [trim(p, g) for p, g in zip(lacam(prep.router, prep.starts, prep.goals),
+                                        prep.goals, strict=True)]
+    assert check_plan(plan, prep.router, prep.starts, prep.goals) == []
+    result, _, report = run_checked(instance(tmp_path, rows, pairs, planner={"kind": "lacam"}))
+    assert report.arrived == 3 and result.summary["plan_fallback"] is None
+    assert result.summary["sum_of_costs_s"] == sum(len(p) - 1 for p in plan)
+
+
+def test_lacam_passes_robots_face_to_face_through_a_pocket(tmp_path: Path) -> None:
+    rows = ["@@.@@", "....."]  # CBS's optimum here is 11 (see test_planner)
+    prep = prepare(instance(tmp_path, rows, [((0, 1), (4, 1)), ((4, 1), (0, 1))]))
+    plan = [trim(p, g) for p, g in zip(lacam(prep.router, prep.starts, prep.goals),
+                                        prep.goals, strict=True)]
+    assert check_plan(plan, prep.router, prep.starts, prep.goals) == []
+    assert sum(len(p) - 1 for p in plan) >= 11
+
+
+def test_lacam_says_when_an_instance_has_no_solution(tmp_path: Path) -> None:
+    prep = prepare(instance(tmp_path, ["....."], [((0, 0), (4, 0)), ((4, 0), (0, 0))]))
+    with pytest.raises(UserError, match="lacam: the instance has no solution"):
+        lacam(prep.router, prep.starts, prep.goals)
+
+
+def test_lacam_solves_a_movingai_warehouse_with_400_robots() -> None:
+    prep = prepare(_movingai("warehouse-10-20-10-2-1", 400, "lacam"))
+    plan = [trim(p, g) for p, g in zip(lacam(prep.router, prep.starts, prep.goals),
+                                        prep.goals, strict=True)]
+    assert check_plan(plan, prep.router, prep.starts, prep.goals) == []
+    lower = sum(r.cost for r in prep.routes)
+    assert lower <= sum(len(p) - 1 for p in plan)
