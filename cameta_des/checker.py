@@ -72,6 +72,8 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             start = rec
         elif isinstance(rec, R.Enter):
             rid, node = rec.robot, rec.node
+            if start is not None and start.at_goal == "stay":
+                done.discard(rid)  # (parked on its goal, it leaves it)
             if rec.prev < 0:
                 if rid in where:
                     bad(rec.t, f"robot {rid} placed twice")
@@ -108,6 +110,8 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             holders.discard(rec.robot)
         elif isinstance(rec, (R.Dispatch, R.Reroute)):
             _check_path(rec, grid, tiles, where, bad)
+            if start is not None and start.at_goal == "stay":
+                done.discard(rec.robot)  # (parked on its goal, it is sent off it)
             if isinstance(rec, R.Dispatch):
                 goal[rec.robot] = rec.goal
             elif rec.path:  # a reroute keeps the goal (an idle robot stepping aside has none)

@@ -33,6 +33,7 @@ class FleetState:
         self.waiting = [False] * robots
         self.forced_until = [-math.inf] * robots
         self.arrived = [False] * robots
+        self.stay = False  # one-shot robots stay on their goals (fleet.at_goal)
         self.held: list[set[int]] = [set() for _ in range(robots)]
         self.occupancy = [0] * nodes  # robots holding each node
         self.dirty: set[int] = set()
@@ -49,7 +50,7 @@ class FleetState:
     def copy(self) -> FleetState:
         """An independent copy (cheap: lists and small sets)."""
         out = FleetState(0, 0)
-        out.t = self.t
+        out.t, out.stay = self.t, self.stay
         out.cell, out.goal = list(self.cell), list(self.goal)
         out.deadline, out.waiting = list(self.deadline), list(self.waiting)
         out.forced_until, out.arrived = list(self.forced_until), list(self.arrived)
@@ -61,7 +62,9 @@ class FleetState:
 
     @classmethod
     def from_start(cls, start: R.RunStart) -> FleetState:
-        return cls(start.robots, start.nodes)
+        out = cls(start.robots, start.nodes)
+        out.stay = start.at_goal == "stay"
+        return out
 
     def fold(self, rec: R.Record) -> None:
         """Fold one record (and set the clock to its time)."""
@@ -122,15 +125,17 @@ class FleetState:
 
     def _reroute(self, rec: R.Reroute) -> None:
         self.waiting[rec.robot] = False
+        self.arrived[rec.robot] = False  # (parked: it steps aside)
         self.dirty.add(rec.robot)
 
     def _arrive(self, rec: R.Arrive) -> None:
         r = rec.robot
         self.waiting[r] = False
-        if rec.leg == "goal":  # one-shot: the robot leaves the floor
+        if rec.leg == "goal":  # one-shot: the robot leaves the floor, or parks on its goal
             self.arrived[r] = True
-            self.cell[r] = None
-            self.goal[r] = None
+            if not self.stay:
+                self.cell[r] = None
+                self.goal[r] = None
         elif rec.leg == "drop":  # lifelong: idle until the next task
             self.goal[r] = None
             self.deadline[r] = math.inf

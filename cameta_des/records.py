@@ -43,6 +43,7 @@ class RunStart(Record):
     task_kind: str
     capacity: str  # what each floor node admits, in words
     tasks_until_s: float = 0.0  # lifelong: tasks are released until then (tasks.duration_s)
+    at_goal: str = "leave"  # one-shot: a robot at its goal leaves the floor, or stays on it
 
 
 @dataclass(slots=True)

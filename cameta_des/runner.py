@@ -240,7 +240,8 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
                            admits(prep.tiles, scenario.tiles.describe()),
-                           scenario.tasks.duration_s if prep.goals is None else 0.0))
+                           scenario.tasks.duration_s if prep.goals is None else 0.0,
+                           scenario.at_goal))
     cpu0 = time.process_time()
     with _frozen_heap():
         try:

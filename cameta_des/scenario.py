@@ -114,6 +114,9 @@ class FleetConfig(_Frozen):
     robots: int = Field(10, ge=1, le=100_000)
     speed_cells_s: float = Field(1.0, gt=0)
     lookahead: int = Field(1, ge=1, le=16)
+    # one-shot runs: a robot at its goal leaves the floor, or stays on it (MAPF's rule);
+    # None: stay under the MAPF planners, leave under the others
+    at_goal: Literal["leave", "stay"] | None = None
 
 
 class TasksConfig(_Frozen):
@@ -199,9 +202,14 @@ class Scenario(_Frozen):
     @model_validator(mode="after")
     def _mapf_at_cell_level(self) -> Scenario:
         kind = self.planner.kind
+        if self.fleet.at_goal is not None and self.tasks.kind != "one_shot":
+            raise ValueError(f"fleet.at_goal|no setting for tasks.kind {self.tasks.kind} (a "
+                             f"lifelong robot idles where its task ends)|{self.fleet.at_goal}")
         if kind not in MAPF_PLANNERS:
             return self
         why = f"for planner.kind {kind} (MAPF: one joint plan at cell level)"
+        if self.fleet.at_goal == "leave":
+            raise ValueError(f"fleet.at_goal|stay {why}|leave")
         if self.tasks.kind != "one_shot":
             raise ValueError(f"tasks.kind|one_shot {why}|{self.tasks.kind}")
         if self.tiles.size != 1:
@@ -218,6 +226,13 @@ class Scenario(_Frozen):
         """The fleet: ``tasks.agents`` of a ``.scen`` file, else ``fleet.robots``."""
         agents = self.tasks.agents
         return agents if agents is not None and self.tasks.scen is not None else self.fleet.robots
+
+    @property
+    def at_goal(self) -> str:
+        """What a one-shot robot does at its goal: ``leave`` the floor or ``stay`` on it."""
+        if self.fleet.at_goal is not None:
+            return self.fleet.at_goal
+        return "stay" if self.planner.kind in MAPF_PLANNERS else "leave"
 
     @property
     def wait_s(self) -> float:

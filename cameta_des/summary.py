@@ -96,7 +96,11 @@ class SummarySink:
             counts[b] += 1
 
     def _reroute(self, rec: R.Reroute) -> None:
-        self._robot(rec.robot)["reroutes"] += 1
+        r = self._robot(rec.robot)
+        r["reroutes"] += 1
+        if r["arrival_s"] is not None and self.start is not None \
+                and self.start.at_goal == "stay":
+            r["arrival_s"] = None  # parked, it steps aside: its arrival is the next one
 
     def _forced(self, rec: R.ForcedWait) -> None:
         self._robot(rec.robot)["forced_waits"] += rec.count
@@ -201,6 +205,8 @@ class SummarySink:
             "wall_s": round(wall_s, 3),
             "dispatch_ms": latency_figures(self._latency_ms),
         })
+        if start.task_kind == "one_shot":
+            out["at_goal"] = start.at_goal
         if start.planner in MAPF_PLANNERS:  # the plan's own figures; robots it left over
             jp = self.joint
             out["plan_makespan_s"] = None if jp is None else _num(jp.makespan_s)

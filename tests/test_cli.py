@@ -270,7 +270,7 @@ def test_version_and_help_by_the_usual_conventions() -> None:
     p = cli("run", "-h")  # and in a process of its own
     assert p.returncode == 0 and "--until" in p.stdout
     run = help_of("run", "-h")
-    assert "<astar|cameta|congestion|oracle|pibt|cbs>" in run
+    assert "<astar|cameta|congestion|oracle|pibt|cbs|lacam>" in run
     assert "--no-headless" not in run and "KEY.PATH=VALUE" in run and "--until" in run
     assert "missing folders are made" in run  # --summary and --out make their folders
 

@@ -11,19 +11,20 @@ import pytest
 from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
-from cameta_des.errors import UserError
+from cameta_des.errors import ScenarioError, UserError
 from cameta_des.planner.lacam import lacam
 from cameta_des.planner.mapf import check_plan, entries, pibt, trim
 from cameta_des.runner import prepare
 from cameta_des.scenario import Scenario, scenario_from_dict
 
 
-def _movingai(name: str, agents: int, kind: str, noise: float = 0.0) -> Scenario:
+def _movingai(name: str, agents: int, kind: str, noise: float = 0.0,
+              **fleet: str) -> Scenario:
     return scenario_from_dict({
         "name": name, "seed": 0, "map": {"file": str(MAP_DIR / f"{name}.map")},
         "tiles": {"size": 1, "capacity": 1}, "noise": {"forced_wait_prob": noise},
         "tasks": {"scen": str(MAP_DIR / f"{name}-random-1.scen"), "agents": agents},
-        "planner": {"kind": kind}})
+        "planner": {"kind": kind}, "fleet": fleet})
 
 
 @pytest.mark.parametrize("kind", ["pibt", "lacam"])
@@ -115,3 +116,38 @@ def test_lacam_solves_a_movingai_warehouse_with_400_robots() -> None:
     assert check_plan(plan, prep.router, prep.starts, prep.goals) == []
     lower = sum(r.cost for r in prep.routes)
     assert lower <= sum(len(p) - 1 for p in plan)
+
+
+def test_a_robot_that_stays_on_its_goal_steps_aside_and_comes_back(tmp_path: Path) -> None:
+    """fleet.at_goal stay: robot 0 parks on its goal in a corridor, robot 1 must pass
+    through it; robot 0 steps aside into the pocket and comes back. The run is done with
+    both on their goals, and robot 0's arrival is its last one (MAPF's sum of costs)."""
+    rows = ["@@.@@@", "......"]
+    pairs = [((1, 1), (2, 1)), ((0, 1), (5, 1))]
+    result, records, report = run_checked(instance(tmp_path, rows, pairs,
+                                                   fleet={"at_goal": "stay"}))
+    s = result.summary
+    assert s["end_reason"] == "done" and s["at_goal"] == "stay" and report.arrived == 2
+    arrivals = [r.t for r in records if isinstance(r, R.Arrive) and r.robot == 0
+                and r.leg == "goal"]
+    assert len(arrivals) == 2 and s["robots"][0]["arrival_s"] == arrivals[-1] > arrivals[0]
+    assert s["sum_of_costs_s"] == arrivals[-1] + s["robots"][1]["arrival_s"]
+    assert not any(isinstance(r, R.Leave) and r.robot == 0 and r.t == arrivals[-1]
+                   for r in records)  # it holds its goal to the end
+    # the same with robots leaving the floor: robot 1 drives through the goal cell
+    (tmp_path / "leave").mkdir()
+    result, records, _ = run_checked(instance(tmp_path / "leave", rows, pairs))
+    assert result.summary["at_goal"] == "leave"
+    assert sum(isinstance(r, R.Arrive) for r in records) == 2
+
+
+def test_stay_on_a_movingai_map_with_100_robots_under_astar() -> None:
+    result, _, report = run_checked(_movingai("room-32-32-4", 100, "astar", at_goal="stay"))
+    assert result.summary["end_reason"] == "done" and report.arrived == 100
+
+
+def test_mapf_planners_stay_on_their_goals() -> None:
+    assert _movingai("room-32-32-4", 10, "lacam").at_goal == "stay"
+    assert _movingai("room-32-32-4", 10, "astar").at_goal == "leave"
+    with pytest.raises(ScenarioError, match=r"fleet\.at_goal: expected stay for planner\.kind"):
+        _movingai("room-32-32-4", 10, "pibt", at_goal="leave")

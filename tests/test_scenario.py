@@ -23,8 +23,8 @@ def err(data: dict, source: str = "s.yaml") -> str:
 
 @pytest.mark.parametrize("data, expected", [
     ({"map": GEN, "fleet": {"robtos": 3}},
-     "s.yaml: fleet.robtos: expected one of the keys robots, speed_cells_s, lookahead, got "
-     "unknown key 'robtos' (did you mean 'robots'?)"),
+     "s.yaml: fleet.robtos: expected one of the keys robots, speed_cells_s, lookahead, at_goal, "
+     "got unknown key 'robtos' (did you mean 'robots'?)"),
     ({"map": GEN, "fleet": {"robots": -1}}, "s.yaml: fleet.robots: expected >= 1, got -1"),
     ({"map": GEN, "fleet": {"speed_cells_s": "fast"}},
      "s.yaml: fleet.speed_cells_s: expected a number, got 'fast'"),

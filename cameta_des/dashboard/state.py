@@ -93,6 +93,7 @@ class DashState:
     @classmethod
     def from_start(cls, start: R.RunStart) -> DashState:
         state = cls(start.robots, start.nodes, start.task_kind == "lifelong")
+        state.fleet = FleetState.from_start(start)
         return state
 
     # -- folding ---------------------------------------------------------------------------------

@@ -55,8 +55,15 @@ def plan_fleet(world: World) -> int:
     # a robot that holds a node ahead (or has just been granted one) goes on as it is: the
     # plan keeps out of the nodes it holds
     robots, room = [], list(world.capacity)
+    stay = world.stay
     for r in world.robots:
-        if r.state == ARRIVED or r.route is None:
+        if r.state == ARRIVED:
+            continue
+        if r.route is None:  # idle: parked on its goal, or aside to let others by
+            if stay:
+                robots.append(r)  # planned too: it may have to make way, and comes back
+            else:
+                room[r.node] -= 1
             continue
         if r.ahead > r.i or (r.state == MOVING and _granted(r)):
             for v in _held(world, r):
@@ -66,8 +73,9 @@ def plan_fleet(world: World) -> int:
     if not robots:
         return 0
     robots.sort(key=lambda r: r.key)  # most urgent first
-    plan = pibt.plan([r.node for r in robots], [int(cell_node[r.goal]) for r in robots],
-                     tiles.neighbours, room, seed=world.scenario.seed)
+    goals = [world.goals[r.id] if stay else r.goal for r in robots]
+    plan = pibt.plan([r.node for r in robots], [int(cell_node[g]) for g in goals],
+                     tiles.neighbours, room, seed=world.scenario.seed, stay=stay)
     sent: set[int] = set()
     for j, (r, path) in enumerate(zip(robots, plan.paths, strict=True)):
         cells = [r.cell]
@@ -78,9 +86,12 @@ def plan_fleet(world: World) -> int:
                 cells += hop[1:]
         if len(cells) == 1:
             continue  # it waits where it is in the plan: its route stays
-        rest = router.path(cells[-1], r.goal)
+        goal = goals[j]
+        rest = router.path(cells[-1], goal)
         assert rest is not None, "a plan stays in the robot's part of the floor"
-        world.replace_route(r, router.route(cells + rest[1:], tiles), r.goal, "jam", ask=True)
+        if r.route is None:
+            r.leg = "goal"  # (an idle robot: back on its way to its goal)
+        world.replace_route(r, router.route(cells + rest[1:], tiles), goal, "jam", ask=True)
         world.fleet_plan.add(r.id)
         sent.add(j)
     world.plan([(robots[j].id, v) for _, j, v in plan.moves if j in sent])

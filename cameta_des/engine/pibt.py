@@ -1,7 +1,8 @@
 """PIBT on the floor nodes: a joint plan that moves a whole jammed fleet at once.
 
 Priority inheritance with backtracking (Okumura et al., 2019/2022), on the floor-node graph
-with capacities, for robots that leave the floor at their goal. Each step every robot, most
+with capacities, for robots that leave the floor at their goal (or, ``stay``, stay on it:
+pushed off it, a robot comes back). Each step every robot, most
 urgent first, takes the neighbouring node nearest to its goal (in hops) that has room, or
 stays; a robot standing where a more urgent one wants to go inherits its priority and must
 move first, or the more urgent one tries its next option. A robot that has waited gains
@@ -64,17 +65,19 @@ class Plan:
 
 
 def plan(starts: Sequence[int], goals: Sequence[int], neighbours: Sequence[Sequence[int]],
-         capacity: Sequence[int], seed: int = 0, max_steps: int | None = None) -> Plan:
+         capacity: Sequence[int], seed: int = 0, max_steps: int | None = None,
+         stay: bool = False) -> Plan:
     """The plan for robots listed most urgent first (their starts within the capacities).
     It stops when every robot is on its goal, when none has reached its goal for as many
     steps as the longest distance (at least 50), or after ``max_steps`` (default: 4 times
-    the longest distance, plus 200)."""
+    the longest distance, plus 200). ``stay``: robots stay on their goals (the least urgent
+    there, so any other may push them off)."""
     # a push recurses once per robot pushed: a line of all the robots may be pushed at once
     # (Python-to-Python calls only, which take no C stack)
     limit = sys.getrecursionlimit()
     sys.setrecursionlimit(max(limit, 3 * len(starts) + 1000))
     try:
-        return _Pibt(starts, goals, neighbours, capacity, seed).run(max_steps)
+        return _Pibt(starts, goals, neighbours, capacity, seed, stay).run(max_steps)
     finally:
         sys.setrecursionlimit(limit)
 
@@ -82,8 +85,9 @@ def plan(starts: Sequence[int], goals: Sequence[int], neighbours: Sequence[Seque
 class _Pibt:
     def __init__(self, starts: Sequence[int], goals: Sequence[int],
                  neighbours: Sequence[Sequence[int]], capacity: Sequence[int],
-                 seed: int) -> None:
+                 seed: int, stay: bool = False) -> None:
         self.rng = random.Random(seed)
+        self.stay = stay
         self.nbrs = [list(row) for row in neighbours]
         self.cap = list(capacity)
         self.goals = list(goals)
@@ -93,9 +97,11 @@ class _Pibt:
         self.dist = [row[g] for g in goals]
         n = len(starts)
         # most urgent first, then by how long a robot has gone without moving on
-        self.prio = [1.0 - k / max(n, 1) for k in range(n)]
+        self.base = [1.0 - k / max(n, 1) for k in range(n)]
+        self.prio = [p - 1.0 if stay and s == g else p
+                     for p, s, g in zip(self.base, starts, goals, strict=True)]
         self.cur = list(starts)
-        self.alive = [s != g for s, g in zip(starts, goals, strict=True)]
+        self.alive = [stay or s != g for s, g in zip(starts, goals, strict=True)]
         # one step's state
         self.nxt: list[int] = []
         self.slots: dict[int, int] = {}
@@ -114,7 +120,7 @@ class _Pibt:
         stall = max(50, longest)
         last_arrival = 0
         step = 0
-        while any(self.alive) and step < limit and step - last_arrival <= stall:
+        while self._going() and step < limit and step - last_arrival <= stall:
             step += 1
             live = [i for i in range(n) if self.alive[i]]
             self.at = {}
@@ -133,12 +139,22 @@ class _Pibt:
                 v = self.nxt[i]
                 paths[i].append(v)
                 if v == self.goals[i]:
-                    self.alive[i] = False
-                    last_arrival = step
+                    if v != self.cur[i]:
+                        last_arrival = step
+                    if self.stay:  # on its goal, it gives way to every robot off theirs
+                        self.prio[i] = self.base[i] - 1.0
+                    else:
+                        self.alive[i] = False
                 elif v == self.cur[i]:
                     self.prio[i] += 1.0
                 self.cur[i] = v
         return Plan(paths, moves)
+
+    def _going(self) -> bool:
+        """Whether a robot is still to reach its goal."""
+        if self.stay:
+            return self.cur != self.goals
+        return any(self.alive)
 
     def decide(self, i: int, pushed: bool) -> bool:
         """Robot i picks its next node; True if it moves (or, not ``pushed``, stays)."""

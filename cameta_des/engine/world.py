@@ -130,6 +130,11 @@ class World:
         self.robots = [Robot(self, rid, s, ForcedWaits(p, seed * 1_000_003 + rid + 1))
                        for rid, s in enumerate(starts)]
         self.one_shot = goals is not None
+        # one-shot, fleet.at_goal stay: a robot parks on its goal (holding it) and, made to
+        # step aside, comes back; the run is done when every robot is on its goal at once
+        self.stay = self.one_shot and scenario.at_goal == "stay"
+        self.on_goal: set[int] = set()
+        self._asides: dict[int, int] = {}  # robot -> times it stepped aside off its goal
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
         self.queue: deque[int] = deque()
@@ -496,6 +501,7 @@ class World:
         takes the new route when it gets to the end of its stretch (``robot.cell``)."""
         self.cancel_wait(robot)
         self.unplan(robot.id)
+        self.on_goal.discard(robot.id)
         robot.route = route
         robot.goal = goal
         robot.i = 0
@@ -528,6 +534,14 @@ class World:
         now = self.env.now
         node = robot.route.nodes[robot.i] if robot.route is not None else -1
         leg = robot.leg
+        if leg == "aside" and self.stay:  # a parked robot stepped out of the way
+            robot.route = None
+            robot.state = IDLE
+            self._idle_in(node)
+            n = self._asides.get(robot.id, 0)
+            self._asides[robot.id] = n + 1
+            self.env.process(self._back_later(robot, self.inv_speed * 2 ** min(n + 1, 6)))
+            return
         if leg == "aside":  # an idle robot stepped out of the way
             robot.route = None
             robot.state = IDLE
@@ -538,6 +552,9 @@ class World:
         if self._want[R.Arrive]:
             self.emit(R.Arrive(now, robot.id, robot.task, leg, self.xy[robot.goal],
                                robot.deadline, late))
+        if self.stay:
+            self._park(robot, node)
+            return
         if self.one_shot:
             robot.state = ARRIVED
             self.unplan(robot.id)
@@ -568,6 +585,37 @@ class World:
             lifelong.assign(self, robot, self.tasks[self.queue.popleft()])
         else:
             self._idle_in(node)
+
+    def _park(self, robot: Robot, node: int) -> None:
+        """A robot parks on its goal: it holds the node, idle, the lowest priority (the local
+        planner moves idle robots first), outside any corridor's count."""
+        self.unplan(robot.id)
+        self._emptied(self.corridors.leave(robot.id))
+        robot.route = None
+        robot.state = IDLE
+        robot.key = (math.inf, robot.id)
+        self.on_goal.add(robot.id)
+        if len(self.on_goal) == len(self.robots):
+            self._finish("done")
+        else:
+            self._idle_in(node)
+
+    def _back_later(self, robot: Robot, after_s: float) -> Generator[Any, Any, None]:
+        """A parked robot that stepped aside goes back to its goal (shortest path) once it
+        has let the others by: after 2, 4, ... 64 step times, longer each time it is made to
+        step aside (going back at once, it would stand in their way again)."""
+        yield self.env.timeout(after_s)
+        self.events += 1
+        if robot.state != IDLE or robot.route is not None or self._stop.triggered:
+            return  # (moved on meanwhile: it comes back at the end of that)
+        goal = self._goals[robot.id]
+        path = self.router.path(robot.cell, goal)
+        assert path is not None, "the robot came from its goal"
+        self.dispatch(robot, self.router.route(path, self.tiles), goal, robot.id, "goal",
+                      robot.deadline)
+        ev = robot.event
+        if ev is not None and not ev.triggered:
+            self.trigger(ev, GRANTED)
 
     def _idle_in(self, node: int) -> None:
         """A robot now idles in ``node``: robots already queued there may be deadlocked on
