@@ -292,8 +292,9 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
     ``scenarios`` (default: 500 and 1000 robots of the standard scenario) run as given, each
     planned ``repeat`` times from the same start: the median is the figure (as in ``bench
     eta``), every run beside it (this machine's speed drifts by 10-20 % within an hour), and
-    whether every run made the same choices. ``progress(label, done, total)``: after each
-    dispatch."""
+    whether every run made the same choices; for the MAPF planners, also the plan's sum of
+    costs against its lower bound (every robot on its shortest path, as if alone).
+    ``progress(label, done, total)``: after each dispatch."""
     import statistics
 
     from .engine import World
@@ -316,7 +317,7 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
         ms: list[float] = []
         for i in range(repeat):
             planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
-            sink = ListSink([R.Decision])
+            sink = ListSink([R.Decision, R.JointPlan])
             sinks: list[Sink] = [sink]
             if progress is not None:
                 sinks.append(_Dispatches(progress, f"{sc.name}, run {i + 1} of {repeat}",
@@ -331,6 +332,13 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
             choices.append([r.chosen for r in decisions])
             ms += [r.latency_ms for r in decisions]
         n = len(prep.routes)
+        joint = [r for r in sink.records if isinstance(r, R.JointPlan)]
+        if joint:  # (of the last run: every run makes the same plan)
+            lower = sum(r.cost for r in prep.routes) / sc.fleet.speed_cells_s
+            out[f"plan_sum_of_costs_s_{n}"] = round(joint[-1].sum_of_costs_s, 1)
+            out[f"lower_bound_s_{n}"] = round(lower, 1)
+            out[f"over_lower_bound_pct_{n}"] = round(100 * (joint[-1].sum_of_costs_s / lower
+                                                            - 1), 1)
         out[f"plan_s_{n}"] = round(statistics.median(seconds), 2)
         out[f"plan_s_{n}_runs"] = [round(t, 2) for t in seconds]
         out[f"same_choices_{n}"] = all(c == choices[0] for c in choices)

@@ -11,7 +11,7 @@ import pytest
 from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
-from cameta_des.errors import ScenarioError, UserError
+from cameta_des.errors import ScenarioError, TaskError, UserError
 from cameta_des.planner.lacam import lacam
 from cameta_des.planner.mapf import check_plan, entries, pibt, trim
 from cameta_des.runner import prepare
@@ -151,3 +151,68 @@ def test_mapf_planners_stay_on_their_goals() -> None:
     assert _movingai("room-32-32-4", 10, "astar").at_goal == "leave"
     with pytest.raises(ScenarioError, match=r"fleet\.at_goal: expected stay for planner\.kind"):
         _movingai("room-32-32-4", 10, "pibt", at_goal="leave")
+
+
+def _optimum(nbrs: list[list[int]], starts: list[int], goals: list[int]) -> int:
+    """The least sum of costs, by Dijkstra over joint states: every robot's cell and whether
+    it has finished (it stays on its goal for good from then on; until then it pays one a
+    step). Vertex and swap conflicts are not allowed."""
+    import heapq
+    import itertools
+
+    n = len(starts)
+    start = (tuple(starts), (False,) * n)
+    best = {start: 0}
+    heap = [(0, start)]
+    while heap:
+        cost, (cells, done) = heapq.heappop(heap)
+        if all(done):
+            return cost
+        if cost > best[(cells, done)]:
+            continue
+        options = [[c] if done[i] else [*nbrs[c], c] for i, c in enumerate(cells)]
+        for nxt in itertools.product(*options):
+            if len(set(nxt)) < n or any(
+                    nxt[i] == cells[j] and nxt[j] == cells[i] and i < j
+                    for i in range(n) for j in range(n) if i != j):
+                continue
+            # robots on their goals may finish now: each choice is a state of its own
+            can = [i for i in range(n) if not done[i] and nxt[i] == goals[i]]
+            pay = sum(not d for d in done)
+            for k in range(len(can) + 1):
+                for finish in itertools.combinations(can, k):
+                    state = (nxt, tuple(d or i in finish for i, d in enumerate(done)))
+                    if cost + pay < best.get(state, cost + pay + 1):
+                        best[state] = cost + pay
+                        heapq.heappush(heap, (cost + pay, state))
+    raise AssertionError("no solution")
+
+
+def test_cbs_finds_the_optimum_of_small_instances_found_by_exhaustive_search(
+        tmp_path: Path) -> None:
+    import random
+
+    from cameta_des.planner.mapf import cbs, neighbours
+
+    rng = random.Random(7)
+    checked = 0
+    for k in range(12):
+        rows = ["".join("@" if rng.random() < 0.2 else "." for _ in range(4)) for _ in range(3)]
+        free = [(x, y) for y, row in enumerate(rows) for x, ch in enumerate(row) if ch == "."]
+        if len(free) < 7:
+            continue
+        cells = rng.sample(free, 6)
+        pairs = [(cells[i], cells[3 + i]) for i in range(3)]
+        folder = tmp_path / str(k)
+        folder.mkdir()
+        try:
+            prep = prepare(instance(folder, rows, pairs))
+        except TaskError:  # a goal walled off from its start
+            continue
+        optimum = _optimum(neighbours(prep.router), list(prep.starts), list(prep.goals))
+        plan = cbs(prep.router, prep.starts, prep.goals, time_limit_s=30)
+        trimmed = [trim(p, g) for p, g in zip(plan, prep.goals, strict=True)]
+        assert check_plan(trimmed, prep.router, prep.starts, prep.goals) == []
+        assert sum(len(p) - 1 for p in trimmed) == optimum, (rows, pairs)
+        checked += 1
+    assert checked >= 6

@@ -118,42 +118,64 @@ class _Constraint:
     prev: CellIndex = -1  # >= 0: an edge constraint, prev -> cell arriving at t
 
 
+@dataclass(frozen=True)
+class _Conflict:
+    a: int
+    b: int
+    cell: CellIndex
+    prev: CellIndex  # >= 0: a swap, a moves prev -> cell while b moves cell -> prev
+    t: int
+
+
 def cbs(router: Router, starts: Sequence[CellIndex], goals: Sequence[CellIndex],
         time_limit_s: float = 30.0) -> Plan:
     """CBS: optimal (sum of costs) conflict-free paths, a space-time A* per robot under the
-    constraints of each node of a conflict tree, vertex and edge (swap) conflicts. Raises a
-    :class:`UserError` past ``time_limit_s`` (CBS is for small instances)."""
+    constraints of each node of a conflict tree, vertex and edge (swap) conflicts, with the
+    standard improvements (ICBS, Boyarski et al., 2015): cardinal conflicts split first
+    (found from each robot's MDD, every optimal path under its constraints), a child of the
+    same cost and fewer conflicts taken in place of its parent (bypassing), and a low level
+    that breaks ties by fewer conflicts with the other robots' paths (a conflict-avoidance
+    table). Raises a :class:`UserError` past ``time_limit_s`` (CBS is for small
+    instances)."""
     t0 = time.perf_counter()
-    nbrs = neighbours(router)
-    dist = [router.distances(g) for g in goals]
+    search = _Cbs(neighbours(router), [router.distances(g) for g in goals], starts, goals)
     n = len(starts)
-    paths = [_low_level(nbrs, dist[i], starts[i], goals[i], ()) for i in range(n)]
-    if any(p is None for p in paths):
-        raise UserError("cbs: a goal cannot be reached")
+    root: Plan = []
+    for i in range(n):
+        path = search.low_level(i, (), root)
+        if path is None:
+            raise UserError("cbs: a goal cannot be reached")
+        root.append(path)
     tie = itertools.count()
-    root: Plan = [p for p in paths if p is not None]
-    heap: list[tuple[int, int, int, Plan, tuple[_Constraint, ...]]] = [
-        (_soc(root, goals), 0, next(tie), root, ())]
+    found = _conflicts(root)
+    heap: list[tuple[int, int, int, Plan, tuple[_Constraint, ...], list[_Conflict]]] = [
+        (_soc(root, goals), len(found), next(tie), root, (), found)]
     while heap:
         if time.perf_counter() - t0 > time_limit_s:
             raise UserError(f"cbs: no solution within planner.time_limit_s = {time_limit_s:g} s "
-                            f"for {n} robots (CBS is for small instances; try pibt)")
-        _, _, _, plan, cons = heapq.heappop(heap)
-        conflict = _first_conflict(plan)
-        if conflict is None:
+                            f"for {n} robots (CBS is for small instances; try lacam)")
+        cost, _, _, plan, cons, found = heapq.heappop(heap)
+        if not found:
             return plan
-        a, b, cell, prev_a, t = conflict
-        for robot, c in ((a, _Constraint(a, cell, t, prev_a)),
-                         (b, _Constraint(b, prev_a if prev_a >= 0 else cell, t,
-                                         cell if prev_a >= 0 else -1))):
-            new = (*cons, c)
-            mine = tuple(x for x in new if x.robot == robot)
-            path = _low_level(nbrs, dist[robot], starts[robot], goals[robot], mine)
+        c = search.choose(plan, cons, found)
+        children = []
+        for robot, con in ((c.a, _Constraint(c.a, c.cell, c.t, c.prev)),
+                           (c.b, _Constraint(c.b, c.prev if c.prev >= 0 else c.cell, c.t,
+                                             c.cell if c.prev >= 0 else -1))):
+            new = (*cons, con)
+            path = search.low_level(robot, tuple(x for x in new if x.robot == robot), plan)
             if path is None:
                 continue
             child = list(plan)
             child[robot] = path
-            heapq.heappush(heap, (_soc(child, goals), len(new), next(tie), child, new))
+            child_found = _conflicts(child)
+            child_cost = _soc(child, goals)
+            if child_cost == cost and len(child_found) < len(found):  # bypass
+                children = [(cost, len(child_found), next(tie), child, cons, child_found)]
+                break
+            children.append((child_cost, len(child_found), next(tie), child, new, child_found))
+        for child_node in children:
+            heapq.heappush(heap, child_node)
     raise UserError("cbs: the instance has no solution")
 
 
@@ -173,17 +195,19 @@ def _at(path: list[CellIndex], t: int) -> CellIndex:
     return path[t] if t < len(path) else path[-1]
 
 
-def _first_conflict(plan: Plan) -> tuple[int, int, CellIndex, CellIndex, int] | None:
-    """(a, b, cell, prev, t): a vertex conflict (prev = -1: both in ``cell`` at t) or an edge
-    conflict (a moves prev -> cell while b moves cell -> prev, arriving at t)."""
-    horizon = max(len(p) for p in plan)
-    for t in range(horizon):
+def _conflicts(plan: Plan) -> list[_Conflict]:
+    """Every vertex conflict (both in ``cell`` at t) and swap of a plan, in time order
+    (robots stay on their goals after their paths end)."""
+    out = []
+    for t in range(max(len(p) for p in plan)):
         seen: dict[CellIndex, int] = {}
         for i, p in enumerate(plan):
             c = _at(p, t)
-            if c in seen:
-                return seen[c], i, c, -1, t
-            seen[c] = i
+            j = seen.get(c)
+            if j is not None:
+                out.append(_Conflict(j, i, c, -1, t))
+            else:
+                seen[c] = i
         if t == 0:
             continue
         moves = {(_at(p, t - 1), _at(p, t)): i for i, p in enumerate(plan)
@@ -191,43 +215,134 @@ def _first_conflict(plan: Plan) -> tuple[int, int, CellIndex, CellIndex, int] | 
         for (u, v), i in moves.items():
             j = moves.get((v, u))
             if j is not None and i < j:
-                return i, j, v, u, t
-    return None
+                out.append(_Conflict(i, j, v, u, t))
+    return out
 
 
-def _low_level(nbrs: list[list[CellIndex]], dist: np.ndarray, start: CellIndex,
-               goal: CellIndex, cons: tuple[_Constraint, ...]) -> list[CellIndex] | None:
-    """Space-time A* (h = the exact distance to the goal) under one robot's constraints; the
-    path ends once the robot can stay on its goal for good."""
-    vertex = {(c.cell, c.t) for c in cons if c.prev < 0}
-    edge = {(c.prev, c.cell, c.t) for c in cons if c.prev >= 0}
-    last = max((c.t for c in cons if c.cell == goal and c.prev < 0), default=-1)
-    if not np.isfinite(dist[start]):
-        return None
-    horizon = int(dist[start]) + len(cons) + len(nbrs) + 1
-    tie = itertools.count()
-    heap = [(float(dist[start]), next(tie), 0, start)]
-    came: dict[tuple[CellIndex, int], tuple[CellIndex, int]] = {}
-    seen = {(start, 0)}
-    while heap:
-        _, _, t, c = heapq.heappop(heap)
-        if c == goal and t > last:
-            path = [c]
-            key = (c, t)
-            while key in came:
-                key = came[key]
-                path.append(key[0])
-            return path[::-1]
-        if t >= horizon:
-            continue
-        for v in (*nbrs[c], c):
-            key = (v, t + 1)
-            if key in seen or key in vertex or (c, v, t + 1) in edge:
+class _Cbs:
+    def __init__(self, nbrs: list[list[CellIndex]], dist: list[np.ndarray],
+                 starts: Sequence[CellIndex], goals: Sequence[CellIndex]) -> None:
+        self.nbrs = nbrs
+        self.dist = dist
+        self.starts = list(starts)
+        self.goals = list(goals)
+
+    def choose(self, plan: Plan, cons: tuple[_Constraint, ...],
+               found: list[_Conflict]) -> _Conflict:
+        """The conflict to split on: a cardinal one (both robots' costs must rise), else a
+        semi-cardinal one, else the earliest (of the first 64)."""
+        widths: dict[int, list[int]] = {}
+
+        def forced(robot: int, t: int) -> bool:  # every optimal path of it is there then
+            w = widths.get(robot)
+            if w is None:
+                mine = tuple(x for x in cons if x.robot == robot)
+                w = widths[robot] = self.mdd_widths(robot, mine,
+                                                    _arrival(plan[robot], self.goals[robot]))
+            return t >= len(w) or w[t] == 1
+
+        best, best_key = found[0], (0, found[0].t)
+        for c in found[:64]:
+            if c.prev >= 0:  # a swap: forced to move at t, from where it was at t - 1
+                ka = forced(c.a, c.t) and forced(c.a, c.t - 1)
+                kb = forced(c.b, c.t) and forced(c.b, c.t - 1)
+            else:
+                ka, kb = forced(c.a, c.t), forced(c.b, c.t)
+            key = (-(ka + kb), c.t)
+            if key < best_key:
+                best, best_key = c, key
+            if ka and kb:
+                break
+        return best
+
+    def mdd_widths(self, robot: int, cons: tuple[_Constraint, ...], cost: int) -> list[int]:
+        """How many cells the robot's MDD (every path of length ``cost`` to its goal under
+        its constraints) has at each step 0..cost."""
+        d = self.dist[robot]
+        vertex = {(c.cell, c.t) for c in cons if c.prev < 0}
+        edge = {(c.prev, c.cell, c.t) for c in cons if c.prev >= 0}
+        layers = [{self.starts[robot]}]
+        for t in range(1, cost + 1):
+            layers.append({v for c in layers[-1] for v in (*self.nbrs[c], c)
+                           if t + d[v] <= cost and (v, t) not in vertex
+                           and (c, v, t) not in edge})
+        keep: list[set[CellIndex]] = [set() for _ in layers]
+        keep[cost] = {self.goals[robot]} & layers[cost]
+        for t in range(cost, 0, -1):
+            keep[t - 1] = {c for c in layers[t - 1]
+                           if any(v in keep[t] and (c, v, t) not in edge
+                                  for v in (*self.nbrs[c], c))}
+        return [len(k) for k in keep]
+
+    def low_level(self, robot: int, cons: tuple[_Constraint, ...], plan: Plan
+                  ) -> list[CellIndex] | None:
+        """Space-time A* (h = the exact distance to the goal) under one robot's constraints,
+        ties broken by fewer conflicts with the other robots' paths in ``plan``, then the
+        deeper state; the path ends once the robot can stay on its goal for good."""
+        d, nbrs = self.dist[robot], self.nbrs
+        start, goal = self.starts[robot], self.goals[robot]
+        vertex = {(c.cell, c.t) for c in cons if c.prev < 0}
+        edge = {(c.prev, c.cell, c.t) for c in cons if c.prev >= 0}
+        last = max((c.t for c in cons if c.cell == goal and c.prev < 0), default=-1)
+        if not np.isfinite(d[start]):
+            return None
+        at: dict[tuple[CellIndex, int], int] = {}  # the others: robots in a cell at t
+        moving: set[tuple[CellIndex, CellIndex, int]] = set()
+        parked: dict[CellIndex, int] = {}  # goal -> from when its robot stays there
+        for j, p in enumerate(plan):
+            if j == robot:
                 continue
-            seen.add(key)
-            came[key] = (c, t)
-            heapq.heappush(heap, (t + 1 + float(dist[v]), next(tie), t + 1, v))
-    return None
+            for t, c in enumerate(p):
+                at[(c, t)] = at.get((c, t), 0) + 1
+                if t and p[t - 1] != c:
+                    moving.add((p[t - 1], c, t))
+            parked[p[-1]] = len(p) - 1
+
+        def hits(c: CellIndex, v: CellIndex, t: int) -> int:
+            k = at.get((v, t), 0)
+            if not k and parked.get(v, t) < t:
+                k = 1
+            return k + ((v, c, t) in moving)
+
+        horizon = int(d[start]) + len(cons) + len(nbrs) + 1
+        tie = itertools.count()
+        heap = [(float(d[start]), 0, 0, next(tie), start)]  # f, conflicts, -t, tie, cell
+        came: dict[tuple[CellIndex, int], tuple[CellIndex, int]] = {}
+        best = {(start, 0): 0}
+        while heap:
+            _, k, neg_t, _, c = heapq.heappop(heap)
+            t = -neg_t
+            if best[(c, t)] < k:
+                continue
+            if c == goal and t > last:
+                path = [c]
+                key = (c, t)
+                while key in came:
+                    key = came[key]
+                    path.append(key[0])
+                return path[::-1]
+            if t >= horizon:
+                continue
+            for v in (*nbrs[c], c):
+                key = (v, t + 1)
+                if key in vertex or (c, v, t + 1) in edge:
+                    continue
+                nk = k + hits(c, v, t + 1)
+                if nk >= best.get(key, nk + 1):
+                    continue
+                best[key] = nk
+                came[key] = (c, t)
+                heapq.heappush(heap, (t + 1 + float(d[v]), nk, -(t + 1), next(tie), v))
+        return None
+
+
+def _first_conflict(plan: Plan) -> tuple[int, int, CellIndex, CellIndex, int] | None:
+    """(a, b, cell, prev, t) of the earliest conflict (see :func:`_conflicts`), or None."""
+    found = _conflicts(plan)
+    if not found:
+        return None
+    c = found[0]
+    return c.a, c.b, c.cell, c.prev, c.t
 
 
 def check_plan(plan: Plan, router: Router, starts: Sequence[CellIndex],
