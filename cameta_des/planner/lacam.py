@@ -158,8 +158,11 @@ class _Lacam:
         d = self.dist[i]
         cands = [*self.nbrs[v], v]
         self.rng.shuffle(cands)  # ties at random, drawn afresh (fixed ties can cycle)
-        cands.sort(key=d.__getitem__)
         occ_now, occ_next = self.occ_now, self.occ_next
+        goals = self.goals
+        # among cells as near, one that no robot on its goal stands in
+        cands.sort(key=lambda u: 2 * d[u] + (occ_now[u] != NIL and u == goals[occ_now[u]]
+                                             and occ_now[u] != i))
         puller = self._swap_partner(i, v, cands[0], q_to)
         if puller != NIL:
             cands.reverse()
