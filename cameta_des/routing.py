@@ -103,6 +103,7 @@ class Route(KeepsArrays):
     node_steps: tuple[int, ...]
     straight: int
     diagonal: int
+    waits: int = 0  # planned waits (a joint plan's), each one step, in ``node_cost`` too
 
     @cached_property
     def done(self) -> tuple[float, ...]:
@@ -118,6 +119,11 @@ class Route(KeepsArrays):
     def cost(self) -> float:
         """Path length in cells (1 per straight move, √2 per diagonal move)."""
         return self.straight + self.diagonal * SQRT2
+
+    @property
+    def planned(self) -> float:
+        """The route's time at full speed, in cell lengths: its length and planned waits."""
+        return self.cost + self.waits
 
     @property
     def moves(self) -> int:

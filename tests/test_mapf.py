@@ -39,6 +39,8 @@ def test_a_joint_plan_runs_exactly_as_planned_at_noise_0(kind: str) -> None:
     assert s["sum_of_costs_s"] == s["plan_sum_of_costs_s"]
     assert s["conflicts"] == 0 and s["deadlocks"] == 0
     assert not any(isinstance(r, (R.Reroute, R.Wait, R.Conflict)) for r in records)
+    # a planned robot's naive ETA is its plan's arrival: its planned waits included
+    assert all(r["naive_eta_s"] == pytest.approx(r["arrival_s"]) for r in s["robots"])
     rotations = [r for r in records if isinstance(r, R.Deadlock)]
     assert rotations and all(r.action == "planned" for r in rotations)
     assert max(len(r.robots) for r in rotations) > 8  # past the local planner's own search

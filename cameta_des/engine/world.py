@@ -473,7 +473,7 @@ class World:
                  deadline: float, eta_after_s: float = 0.0) -> None:
         """Give ``robot`` a new route (it is in ``route.nodes[0]``) and its priority."""
         now = self.env.now
-        naive = route.cost * self.inv_speed
+        naive = route.planned * self.inv_speed  # (a joint plan's waits included)
         robot.route = route
         robot.i = 0
         robot.ahead = 0

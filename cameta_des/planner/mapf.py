@@ -383,7 +383,7 @@ def timed_route(router: Router, tiles: TileGraph, cells: Sequence[CellIndex]) ->
     node_of_position = np.searchsorted(np.asarray(route.ends), np.arange(len(path)))
     extra = np.bincount(node_of_position, weights=waits, minlength=len(route.nodes))
     cost = tuple(float(c + e) for c, e in zip(route.node_cost, extra, strict=True))
-    return replace(route, node_cost=cost)
+    return replace(route, node_cost=cost, waits=sum(waits))
 
 
 def entries(plan: Plan) -> list[tuple[int, CellIndex]]:
