@@ -63,6 +63,28 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
                    f"capacity {int(cap[node])}")
 
     handover: dict[int, tuple[int, int]] = {}  # robot -> (node it leaves, node it enters)
+    # cell level: every move (from, to) -> when it ends and whose it is, for MAPF's swap and
+    # crossing conflicts; robot -> the cell it stands on
+    moves: dict[tuple[Cell, Cell], tuple[float, int]] = {}
+    at: dict[int, Cell] = {}
+    cell_level = tiles.size == 1
+
+    def move(t: float, rid: int, a: Cell, b: Cell) -> None:
+        """Robot ``rid`` moves from cell ``a`` into ``b`` at ``t``: no robot moves the other
+        way at the same time (a swap), nor across the same 2 x 2 square's other diagonal."""
+        other = moves.get((b, a))
+        if other is not None and other[0] > t + 1e-9:
+            bad(t, f"robots {other[1]} and {rid} swap cells {list(a)} and {list(b)}")
+        diagonal = a[0] != b[0] and a[1] != b[1]
+        if diagonal:
+            s1, s2 = (a[0], b[1]), (b[0], a[1])
+            for crossing in ((s1, s2), (s2, s1)):
+                other = moves.get(crossing)
+                if other is not None and other[0] > t + 1e-9:
+                    bad(t, f"robots {other[1]} and {rid} cross on the diagonals of the square "
+                           f"{list(a)}-{list(b)}")
+        speed = start.speed_cells_s if start is not None else 1.0
+        moves[(a, b)] = (t + (1.4142135623730951 if diagonal else 1.0) / speed, rid)
 
     for rec in records:
         if rec.t < last_t - 1e-9:
@@ -72,6 +94,10 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             start = rec
         elif isinstance(rec, R.Enter):
             rid, node = rec.robot, rec.node
+            if cell_level:
+                if rec.prev >= 0 and rid in at:
+                    move(rec.t, rid, at[rid], rec.cell)
+                at[rid] = rec.cell
             if start is not None and start.at_goal == "stay":
                 done.discard(rid)  # (parked on its goal, it leaves it)
             if rec.prev < 0:

@@ -241,7 +241,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
                            admits(prep.tiles, scenario.tiles.describe()),
                            scenario.tasks.duration_s if prep.goals is None else 0.0,
-                           scenario.at_goal))
+                           scenario.at_goal, scenario.fleet.speed_cells_s))
     cpu0 = time.process_time()
     with _frozen_heap():
         try:

@@ -218,3 +218,43 @@ def test_cbs_finds_the_optimum_of_small_instances_found_by_exhaustive_search(
         assert sum(len(p) - 1 for p in trimmed) == optimum, (rows, pairs)
         checked += 1
     assert checked >= 6
+
+
+def test_8_connected_robots_never_cross_on_the_diagonals_of_a_square(tmp_path: Path) -> None:
+    """Two robots whose shortest moves are the two diagonals of one 2 x 2 square, at the same
+    instant: one goes, the other waits until it is through (a conflict), and the run checker
+    sees no crossing. The checker itself catches one: the same moves at once."""
+    rows = ["....", "....", "...."]
+    pairs = [((1, 0), (2, 1)), ((2, 0), (1, 1))]
+    scn = instance(tmp_path, rows, pairs, map={"connectivity": 8})
+    result, records, report = run_checked(scn)
+    assert report.arrived == 2
+    arrivals = sorted(r.t for r in records if isinstance(r, R.Arrive))
+    assert arrivals[0] == pytest.approx(2 ** 0.5) and arrivals[1] == pytest.approx(2 * 2 ** 0.5)
+    assert result.summary["conflicts"] == 1
+    waits = [r for r in records if isinstance(r, R.Wait)]
+    assert len(waits) == 1 and waits[0].duration_s == pytest.approx(2 ** 0.5)
+    # both moves at t = 0, as an engine without the rule made them
+    from cameta_des.checker import RunInvalid, validate_run
+
+    prep = prepare(scn)
+    node = {xy: int(prep.tiles.cell_node[prep.grid.index_of(xy)]) for xy in
+            [(1, 0), (2, 1), (2, 0), (1, 1)]}
+    crossing = [
+        next(r for r in records if isinstance(r, R.RunStart)),
+        R.Enter(0.0, 0, node[(1, 0)], -1, (1, 0)), R.Enter(0.0, 1, node[(2, 0)], -1, (2, 0)),
+        R.Enter(0.0, 0, node[(2, 1)], node[(1, 0)], (2, 1)),
+        R.Leave(0.0, 0, node[(1, 0)]),
+        R.Enter(0.0, 1, node[(1, 1)], node[(2, 0)], (1, 1)),
+        R.Leave(0.0, 1, node[(2, 0)]),
+        R.RunEnd(1.5, "until", 2, 4)]
+    with pytest.raises(RunInvalid, match="cross on the diagonals"):
+        validate_run(crossing, prep.grid, prep.tiles)
+
+
+def test_a_dense_8_connected_warehouse_runs_without_crossings() -> None:
+    scn = scenario_from_dict({**_movingai("warehouse-10-20-10-2-1", 400, "astar").to_data(),
+                              "map": {"file": str(MAP_DIR / "warehouse-10-20-10-2-1.map"),
+                                      "connectivity": 8}})
+    result, _, report = run_checked(scn)
+    assert report.arrived == 400 and result.summary["end_reason"] == "done"

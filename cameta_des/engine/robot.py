@@ -121,6 +121,7 @@ class Robot:
         on_enter = w.on_enter
         plain_leave = w.on_leave is None  # no Leave record to emit
         lookahead = w.lookahead
+        crossing = w.crossing  # cell level, 8-connected: diagonals of a square do not cross
         xy = w.xy
         rid = self.id
         # one timeout event re-armed for every node: SimPy's Timeout without an allocation,
@@ -175,6 +176,16 @@ class Robot:
                                 break
                         w.end_wait(self)
                     self.ahead = i + 1
+                if crossing:
+                    a, b = route.cells[route.ends[i]], route.cells[route.ends[i] + 1]
+                    late = w.cross(self, a, b, nodes[i + 1])
+                    if late > 0.0:  # a robot crosses the square the other way: after it
+                        step.callbacks = []
+                        heapq.heappush(queue, (env._now + late, NORMAL, next(eid), step))
+                        yield step
+                        w.events += 1
+                        w.end_wait(self)
+                        w.cross(self, a, b, nodes[i + 1])
                 # into nodes[i + 1]; out of nodes[i] unless it holds it further on
                 old = nodes[i]
                 i += 1

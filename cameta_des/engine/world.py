@@ -24,7 +24,7 @@ import simpy
 from simpy.events import NORMAL, PENDING, EventPriority
 
 from .. import records as R
-from ..gridmap import GridMap
+from ..gridmap import SQRT2, GridMap
 from ..routing import Route, Router
 from ..scenario import MAPF_PLANNERS, Scenario
 from ..sinks import Stream
@@ -135,6 +135,11 @@ class World:
         self.stay = self.one_shot and scenario.at_goal == "stay"
         self.on_goal: set[int] = set()
         self._asides: dict[int, int] = {}  # robot -> times it stepped aside off its goal
+        # cell level, 8-connected: a diagonal move sweeps its square's two other cells, and no
+        # robot takes the square's other diagonal meanwhile (MAPF's crossing conflict); per
+        # cell entered diagonally: the cell it came from, when the move ends, the robot
+        self.crossing = tiles.size == 1 and tiles.connectivity == 8
+        self._diagonals: dict[int, tuple[int, float, int]] = {}
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
         self.queue: deque[int] = deque()
@@ -409,6 +414,27 @@ class World:
         heap = self.waiters[node]
         heap.remove((robot.key, robot.id))
         heapq.heapify(heap)
+
+    def cross(self, robot: Robot, a: int, b: int, node: int) -> float:
+        """``robot`` is to move from cell ``a`` into ``b`` (floor ``node``): 0 if it may go
+        now (a diagonal move is then recorded), else the seconds until a robot crossing the
+        same 2 x 2 square on its other diagonal is through (a conflict: it waits)."""
+        (xa, ya), (xb, yb) = self.xy[a], self.xy[b]
+        if xa == xb or ya == yb:
+            return 0.0
+        index = self.grid.index_grid
+        s1, s2 = int(index[yb, xa]), int(index[ya, xb])  # (free: no corner cutting)
+        now = self.env._now
+        for c, d in ((s1, s2), (s2, s1)):
+            got = self._diagonals.get(d)
+            if got is not None and got[0] == c and got[1] > now + 1e-9:
+                self.count.conflicts += 1
+                robot.wait_node, robot.wait_since = node, now
+                if self._on_conflict is not None:
+                    self._on_conflict(R.Conflict(now, robot.id, node, (got[2],)))
+                return got[1] - now
+        self._diagonals[b] = (a, now + SQRT2 * self.inv_speed, robot.id)
+        return 0.0
 
     def _after_instant(self, callback: Any) -> None:
         """``callback(event)`` once everything else at this simulated instant has happened
