@@ -63,11 +63,11 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
                    f"capacity {int(cap[node])}")
 
     handover: dict[int, tuple[int, int]] = {}  # robot -> (node it leaves, node it enters)
-    # cell level: every move (from, to) -> when it ends and whose it is, for MAPF's swap and
-    # crossing conflicts; robot -> the cell it stands on
+    # one robot a cell (MAPF's floor): every move (from, to) -> when it ends and whose it is,
+    # for MAPF's swap and crossing conflicts; robot -> the cell it stands on
     moves: dict[tuple[Cell, Cell], tuple[float, int]] = {}
     at: dict[int, Cell] = {}
-    cell_level = tiles.size == 1
+    cell_level = tiles.size == 1 and bool((cap == 1).all())
 
     def move(t: float, rid: int, a: Cell, b: Cell) -> None:
         """Robot ``rid`` moves from cell ``a`` into ``b`` at ``t``: no robot moves the other

@@ -135,10 +135,11 @@ class World:
         self.stay = self.one_shot and scenario.at_goal == "stay"
         self.on_goal: set[int] = set()
         self._asides: dict[int, int] = {}  # robot -> times it stepped aside off its goal
-        # cell level, 8-connected: a diagonal move sweeps its square's two other cells, and no
+        # one robot a cell, 8-connected: a diagonal move sweeps its square's two other cells, no
         # robot takes the square's other diagonal meanwhile (MAPF's crossing conflict); per
         # cell entered diagonally: the cell it came from, when the move ends, the robot
-        self.crossing = tiles.size == 1 and tiles.connectivity == 8
+        self.crossing = tiles.size == 1 and tiles.connectivity == 8 and max(
+            self.capacity, default=1) == 1
         self._diagonals: dict[int, tuple[int, float, int]] = {}
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
