@@ -321,14 +321,14 @@ def test_report_command_prints_tables_and_a_plot(tmp_path: Path) -> None:
 def test_the_shipped_paper_sweep_is_the_papers_setting() -> None:
     sweep = load_sweep(ROOT / "scenarios" / "sweeps" / "paper-noise.yaml")
     scns = [Scenario.model_validate(r.scenario) for r in sweep.runs]
-    assert len(sweep.runs) == 5 * 7 * 20
-    assert {s.planner.kind for s in scns} == {"astar", "pibt", "congestion", "cameta"}
+    assert len(sweep.runs) == 6 * 7 * 20
+    assert {s.planner.kind for s in scns} == {"astar", "pibt", "lacam", "congestion", "cameta"}
     assert {s.planner.lateness_tolerance_s for s in scns if s.planner.kind == "cameta"} == {
         0.0, 0.5}  # the default and the paper's exact rule, side by side
     assert {s.noise.forced_wait_prob for s in scns} == {0, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2}
     assert {(s.fleet.robots, s.map.seed, s.tasks.seed, s.tasks.deadline_s) for s in scns} == {
         (500, 2026, 2026, 180)}  # one map, the same tasks, one constant time constraint
-    assert {s.tiles.size for s in scns if s.planner.kind == "pibt"} == {1}
+    assert {s.tiles.size for s in scns if s.planner.kind in ("pibt", "lacam")} == {1}
     assert len({s.seed for s in scns}) == 20
 
 

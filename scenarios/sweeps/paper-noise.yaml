@@ -10,9 +10,10 @@ set:
   tasks.seed: 2026        # the same tasks for every planner and seed
   tasks.deadline_s: 180   # tight enough that naive routes make some robots late
 grid:
-  planner:                # named override sets: pibt is MAPF, so it runs at cell level
+  planner:                # named override sets: pibt and lacam are MAPF: at cell level
     astar: {planner.kind: astar}
     pibt: {planner.kind: pibt, tiles.size: 1, tiles.capacity: 1}
+    lacam: {planner.kind: lacam, tiles.size: 1, tiles.capacity: 1}
     congestion: {planner.kind: congestion}
     cameta: {planner.kind: cameta}   # lateness within 0.5 s of the least counts as equal
     cameta-exact: {planner.kind: cameta, planner.lateness_tolerance_s: 0}  # the paper's rule
