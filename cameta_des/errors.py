@@ -46,6 +46,10 @@ class ScenarioError(UserError):
             msg += f" ({hint})"
         super().__init__(msg)
 
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:
+        # rebuilt from its parts (a worker process hands it back pickled)
+        return type(self), (self.source, self.path, self.expected, self.found, self.hint)
+
 
 class _Raw(str):
     """A 'found' value printed as is (not repr'd)."""
@@ -62,8 +66,12 @@ class MapError(UserError):
     def __init__(self, source: str | Path, problem: str, line: int | None = None) -> None:
         self.source = str(source)
         self.line = line
+        self.problem = problem
         where = f"{self.source}:{line}" if line is not None else self.source
         super().__init__(f"{where}: {problem}")
+
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:
+        return type(self), (self.source, self.problem, self.line)
 
 
 class TaskError(UserError):

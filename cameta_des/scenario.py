@@ -18,6 +18,8 @@ from .errors import ScenarioError, did_you_mean, raw
 from .outputs import MAX_NAME
 from .types import PLANNERS
 
+STEPS_WATCHED = 5  # moves a robot can make within run.watchdog_s and run.stall_s, at least
+MAX_SEED = 2**32 - 1  # seeds are unsigned 32-bit numbers (each robot's stream is derived)
 MAPF_PLANNERS: tuple[str, ...] = ("pibt", "cbs", "lacam")  # one joint plan at cell level
 MAX_TASKS = 1_000_000  # tasks of a lifelong run (rate_per_s x duration_s)
 
@@ -64,7 +66,7 @@ class MapConfig(_Frozen):
     door_width: int = Field(2, ge=1)
     open_areas: int = Field(1, ge=0)
     stations: int = Field(8, ge=0)
-    seed: int | None = Field(None, ge=0)
+    seed: int | None = Field(None, ge=0, le=MAX_SEED)
 
     @model_validator(mode="after")
     def _one_source(self) -> MapConfig:
@@ -112,7 +114,7 @@ class TilesConfig(_Frozen):
 
 class FleetConfig(_Frozen):
     robots: int = Field(10, ge=1, le=100_000)
-    speed_cells_s: float = Field(1.0, gt=0)
+    speed_cells_s: float = Field(1.0, gt=0, le=1000)
     lookahead: int = Field(1, ge=1, le=16)
     # one-shot runs: a robot at its goal leaves the floor, or stays on it (MAPF's rule);
     # None: stay under the MAPF planners, leave under the others
@@ -130,7 +132,7 @@ class TasksConfig(_Frozen):
     stations: Literal["map", "random"] | list[tuple[int, int]] = "map"
     duration_s: float = Field(600.0, gt=0)
     service_s: float = Field(0.0, ge=0)
-    seed: int | None = Field(None, ge=0)
+    seed: int | None = Field(None, ge=0, le=MAX_SEED)
 
     @model_validator(mode="after")
     def _consistent(self) -> TasksConfig:
@@ -190,7 +192,7 @@ class Scenario(_Frozen):
     """A whole scenario; ``source`` is the file it came from (for messages and paths)."""
 
     name: str = Field("scenario", min_length=1, max_length=MAX_NAME)
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     map: MapConfig
     tiles: TilesConfig = TilesConfig()
     fleet: FleetConfig = FleetConfig()
@@ -198,6 +200,20 @@ class Scenario(_Frozen):
     noise: NoiseConfig = NoiseConfig()
     planner: PlannerConfig = PlannerConfig()
     run: RunConfig = RunConfig()
+
+    @model_validator(mode="after")
+    def _clocks_fit_the_speed(self) -> Scenario:
+        """The watchdog's clocks must give a robot a few moves: slower, every run would be
+        called a gridlock or livelock."""
+        step = 1.0 / self.fleet.speed_cells_s
+        for key in ("watchdog_s", "stall_s"):
+            value = getattr(self.run, key)
+            if value < STEPS_WATCHED * step:
+                raise ValueError(f"run.{key}|at least {STEPS_WATCHED} moves' time at "
+                                 f"fleet.speed_cells_s {self.fleet.speed_cells_s:g} "
+                                 f"({STEPS_WATCHED * step:,.6g} s; raise run.{key} or the "
+                                 f"speed)|{value:g}")
+        return self
 
     @model_validator(mode="after")
     def _mapf_at_cell_level(self) -> Scenario:

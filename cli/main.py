@@ -87,6 +87,8 @@ def _main(
     """Discrete-event simulation of warehouse robot fleets (CAMETA)."""
 
 EXIT_USER, EXIT_GRIDLOCK, EXIT_INTERNAL = 2, 3, 1
+MAX_DATASET_MAPS = 100_000
+MAX_SEED = 2**32 - 1  # (as scenario.MAX_SEED: the CLI imports the library late)
 
 
 def _fail(message: str, code: int = EXIT_USER) -> NoReturn:
@@ -381,9 +383,11 @@ def replay(
 @app.command()
 def dataset(
     out: Annotated[Path, typer.Option(help="Folder for the samples and manifest.json.")],
-    maps: Annotated[int, typer.Option(min=1, help="Generated warehouse maps.")] = 200,
+    maps: Annotated[int, typer.Option(min=1, max=MAX_DATASET_MAPS,
+                                      help="Generated warehouse maps.")] = 200,
     robots: Annotated[str, typer.Option(help="Fleet sizes, comma-separated.")] = "250,500,1000",
-    seed: Annotated[int, typer.Option(help="Seed of the whole dataset.")] = 1,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="Seed of the whole dataset.")] = 1,
     noise: Annotated[float, typer.Option(help="noise.forced_wait_prob of the runs.")] = 0.0,
     jobs: Annotated[int | None, typer.Option(help="Worker processes (default: cores).")] = None,
 ) -> None:
@@ -392,6 +396,8 @@ def dataset(
 
     from cameta_des.eta.data import MAX_SIDE, generate, plan_specs
 
+    if not 0.0 <= noise <= 1.0:  # (nan too)
+        _fail(f"--noise: expected a probability from 0 to 1, got {noise}")
     _check_dataset_out(out)
     fleets = _int_list(robots, "--robots")
     specs = plan_specs(maps, fleets, seed, noise)
@@ -463,7 +469,7 @@ def train(
                     "collapses to the naive times under MAPE: give it --warmup >= --epochs)."
     )] = 3,
     hidden: Annotated[int, typer.Option(
-        min=4, help="Width of the model's layers (the shipped models: 64; the planner's "
+        min=4, max=4096, help="Width of the model's layers (the shipped models: 64; the planner's "
                     "time grows with it).")] = 64,
     queue: Annotated[str, typer.Option(
         help="Queue features of the eta edges: none; local (each robot's wait to enter a "
@@ -875,7 +881,7 @@ def bench_log(
     robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
     size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
-    repeat: Annotated[int, typer.Option(help="Runs of each (best is reported).")] = 3,
+    repeat: Annotated[int, typer.Option(min=1, help="Runs of each (best is reported).")] = 3,
     scenario: Annotated[Path | None, typer.Option(
         help="Also log this scenario and report its log size.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
@@ -898,6 +904,10 @@ def bench_dashboard(
 ) -> None:
     """The dashboard's frame rate on a live 1000-robot run, and replay seek times."""
     from cameta_des.bench import bench_dashboard as run_bench
+
+    for flag, value in (("--speed", speed), ("--seconds", seconds)):
+        if not 0.0 < value < math.inf:  # (nan too)
+            _fail(f"{flag}: expected a number above 0, got {value}")
 
     figures = run_bench(robots, speed=speed, seconds=seconds,
                         scenario_file=_example(scenario))

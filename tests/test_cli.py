@@ -77,7 +77,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=cbs"),
          "demo.yaml: tiles.size: expected 1 for planner.kind cbs"),
         (("run", "scenarios/demo.yaml", "--planner", "astr"),
-         "'astr' is not one of 'astar', 'cameta', 'congestion', 'oracle', 'pibt', 'cbs'"),
+         "'astr' is not one of 'astar', 'cameta', 'congestion', 'oracle', 'pibt', 'cbs', "
+         "'lacam'"),
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=astr"), "did you mean 'astar'?"),
         (("validate", "scenarios/demo.yaml", "--set", "planner.kind=pibt", "--set",
           "planner.replan=true"), "planner.replan: expected false for pibt"),
@@ -96,6 +97,22 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
           str(bad / "s.json")), f"{bad}: cannot read or write there"),
         (("map", "scenarios/demo.yaml", "--png", str(bad / "x.png")),
          f"{bad}: cannot read or write there"),
+        # limits and bounds, checked before the work
+        (("run", "scenarios/demo.yaml", "--seed", str(2**64), "--out", str(tmp_path / "l.mcap")),
+         "seed: expected <= 4294967295"),
+        (("run", "scenarios/demo.yaml", "--set", "fleet.speed_cells_s=1e6"),
+         "fleet.speed_cells_s: expected <= 1000"),
+        (("run", "scenarios/demo.yaml", "--set", "fleet.speed_cells_s=1e-5"),
+         "run.watchdog_s: expected at least 5 moves' time"),
+        (("dataset", "--out", str(tmp_path / "d"), "--maps", "2", "--noise", "5"),
+         "--noise: expected a probability from 0 to 1, got 5.0"),
+        (("dataset", "--out", str(tmp_path / "d"), "--noise", "nan"), "got nan"),
+        (("dataset", "--out", str(tmp_path / "d"), "--maps", "100000000"), "'--maps'"),
+        (("train", "--data", str(tmp_path), "--out", str(tmp_path / "m.pt"), "--hidden",
+          "100000"), "'--hidden'"),
+        (("bench", "log", "--repeat", "0"), "'--repeat'"),
+        (("bench", "dashboard", "--speed", "-1"), "--speed: expected a number above 0"),
+        (("bench", "dashboard", "--seconds", "nan"), "--seconds: expected a number above 0"),
     ]:
         p = cli(*args)
         assert p.returncode == 2, (args, p.stderr)

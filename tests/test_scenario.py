@@ -163,3 +163,16 @@ def test_a_map_that_is_a_folder_or_a_fifo_is_named_so(tmp_path: Path) -> None:
         with pytest.raises(ScenarioError, match=f"map.file: expected an existing file, got "
                                                 f".* {why}"):
             scenario_from_dict({"map": {"file": str(path)}})
+
+
+def test_errors_keep_their_parts_through_a_worker_process() -> None:
+    """A worker hands an error back pickled: it comes back whole (before, rebuilding a
+    ScenarioError from its message failed in the pool's thread, and the command hung)."""
+    import pickle
+
+    from cameta_des.errors import MapError, ScenarioError
+
+    for exc in (ScenarioError("s.yaml", "noise.forced_wait_prob", "<= 1", 5.0),
+                MapError("m.map", "a line too short", line=7)):
+        back = pickle.loads(pickle.dumps(exc))
+        assert type(back) is type(exc) and str(back) == str(exc)
