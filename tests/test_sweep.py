@@ -386,7 +386,11 @@ def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
     (lambda t: t.replace("planner", "plnr", 1), r"line 1: expected a column planner"),
     (lambda t: t.replace("run_id", "id", 1), r"line 1: expected a header with the columns"),
     (lambda t: t.replace(",ok,,10.0,", ",ok,,ten,", 1),
-     r"results.csv: line 2: column makespan_s: expected a number, found 'ten'"),
+     r"results.csv: line 2: column makespan_s: expected a finite number, found 'ten'"),
+    (lambda t: t.replace(",ok,,10.0,", ",ok,,inf,", 1),
+     r"results.csv: line 2: column makespan_s: expected a finite number, found 'inf'"),
+    (lambda t: t.replace(",ok,,10.0,", ",weird,,10.0,", 1),
+     r"results.csv: line 2: column status: expected ok or error, found 'weird'"),
 ])
 def test_a_malformed_results_table_is_named_not_miscounted(
         tmp_path: Path, change: object, message: str) -> None:
@@ -401,3 +405,8 @@ def test_a_malformed_results_table_is_named_not_miscounted(
     (folder / "results.csv").write_bytes(text.encode() + b"\xff\xfe\n")
     with pytest.raises(UserError, match="not a sweep's results table"):
         build_report(folder, None, None, plots=False)
+    (folder / "results.csv").write_text(text)
+    for manifest in ("[1, 2]", '{"axes": [], "metrics": [], "runs": [1]}'):
+        (folder / "manifest.json").write_text(manifest)
+        with pytest.raises(UserError, match=r"manifest\.json: expected a sweep's manifest"):
+            build_report(folder, None, None, plots=False)

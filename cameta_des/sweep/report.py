@@ -250,10 +250,13 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
                         f"{'axis' if gone[0] in axes else 'metric'} {MANIFEST} names), found none")
     numeric = tuple(m for m in metrics if m not in TEXT_FIGURES)
     for r, line in zip(rows, line_of, strict=True):  # a number's column holds numbers only
+        if r["status"] not in ("ok", "error"):
+            raise UserError(f"{folder / TABLE}: line {line}: column status: expected ok or "
+                            f"error, found {r['status'][:80]!r}")
         bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r[m])), None)
         if bad is not None:
-            raise UserError(f"{folder / TABLE}: line {line}: column {bad}: expected a number, "
-                            f"found {r[bad][:80]!r}")
+            raise UserError(f"{folder / TABLE}: line {line}: column {bad}: expected a finite "
+                            f"number, found {r[bad][:80]!r}")
     x = _pick(x, axes, ("noise.forced_wait_prob",), "--x", 0)
     lines = _pick(lines, tuple(a for a in axes if a != x), ("planner", "planner.kind"),
                   "--lines", 0) if len(axes) > 1 or lines else None
@@ -329,14 +332,13 @@ def _float(text: str) -> float | None:
 
 
 def _not_number(text: str) -> bool:
-    """Neither a number (``nan`` and ``inf`` included), a boolean nor empty."""
+    """Neither a finite number, a boolean nor empty (a run writes no ``nan`` or ``inf``)."""
     if text in ("true", "false", ""):
         return False
     try:
-        float(text)
+        return not math.isfinite(float(text))
     except ValueError:
         return True
-    return False
 
 
 def _is_text(text: str) -> bool:

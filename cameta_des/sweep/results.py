@@ -166,6 +166,15 @@ def read_manifest(folder: Path) -> dict[str, Any]:
         data: dict[str, Any] = json.loads(path.read_text("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UserError(f"{path}: not a readable manifest ({exc})") from None
+    runs = data.get("runs") if isinstance(data, dict) else None
+    if not (isinstance(data, dict) and isinstance(data.get("axes"), list)
+            and isinstance(data.get("metrics"), list) and isinstance(runs, list)
+            and all(isinstance(r, dict) and isinstance(r.get("run_id"), str)
+                    and isinstance(r.get("values"), dict) for r in runs)):
+        raise UserError(f"{path}: expected a sweep's manifest (an object with axes, metrics "
+                        f"and runs, each run with run_id and values), found "
+                        f"{type(data).__name__ if not isinstance(data, dict) else 'another'}"
+                        f"{' object' if isinstance(data, dict) else ''}")
     return data
 
 
