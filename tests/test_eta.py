@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import subprocess
 import sys
@@ -1138,6 +1139,13 @@ def test_checkpoint_shapes_and_config_are_checked_before_the_model_is_made(
             "state_dict.head.bias: expected shape .* found missing")
     refused("extra.pt", lambda b: b["state_dict"].update(spare=torch.zeros(1)),
             "state_dict.spare: a weight this version's ETA model does not have")
+    refused("unknown.pt", lambda b: b["config"].update(dropout=0.1),
+            "config.dropout: a setting this version's ETA model does not have")
+
+    def diverged(b: dict[str, Any]) -> None:
+        b["state_dict"]["head.bias"] = torch.full_like(b["state_dict"]["head.bias"], math.nan)
+
+    refused("nan.pt", diverged, "state_dict.head.bias: expected finite weights, found nan")
 
     class Code:
         def __reduce__(self) -> tuple[Any, ...]:

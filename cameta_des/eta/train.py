@@ -64,10 +64,15 @@ def load_model(path: Path) -> EtaModel:
             "queue": queue_kind(cfg.get("queue")),
             "queue_messages": bool(cfg.get("queue_messages", True))}
         with torch.device("meta"):  # shapes only: nothing allocated
-            expected = {k: tuple(v.shape) for k, v in EtaModel(**kwargs).state_dict().items()}
+            shape_of = EtaModel(**kwargs)
+            expected = {k: tuple(v.shape) for k, v in shape_of.state_dict().items()}
     except (KeyError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: config: not a config of this version's ETA model "
                         f"({type(exc).__name__}: {exc})") from None
+    unknown = sorted(set(cfg) - set(shape_of.config()))
+    if unknown:
+        raise UserError(f"{path}: config.{unknown[0]}: a setting this version's ETA model does "
+                        "not have (a checkpoint of another version?)")
     for key, shape in expected.items():
         got = weights.get(key)
         if not isinstance(got, torch.Tensor) or tuple(got.shape) != shape:
@@ -80,6 +85,10 @@ def load_model(path: Path) -> EtaModel:
     if extra:
         raise UserError(f"{path}: state_dict.{extra[0]}: a weight this version's ETA model "
                         "does not have; retrain it with cameta-des train")
+    broken = next((k for k in expected if not bool(torch.isfinite(weights[k]).all())), None)
+    if broken is not None:
+        raise UserError(f"{path}: state_dict.{broken}: expected finite weights, found nan or "
+                        "inf (a training run that diverged?)")
     model = EtaModel(**kwargs)
     model.load_state_dict(weights)
     model.eval()
