@@ -20,7 +20,7 @@ from helpers import ROOT, write_map
 from torch.nn import functional as F
 
 from cameta_des.errors import UserError
-from cameta_des.eta.data import generate, load_graph, read_manifest, simulate_sample
+from cameta_des.eta.data import generate, load_graph, read_manifest, samples, simulate_sample
 from cameta_des.eta.evaluate import table
 from cameta_des.eta.graph import (
     ASSOCIATION,
@@ -623,6 +623,49 @@ def test_dataset_is_split_by_map_and_reproducible(tiny: Path, tmp_path: Path) ->
     a, b = load_graph(tiny / first), load_graph(again / first)
     assert np.array_equal(a.eta_label, b.eta_label, equal_nan=True)  # type: ignore[arg-type]
     assert not any(p.suffix == ".pkl" for p in tiny.iterdir())
+
+
+def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> None:
+    """A manifest that is not one, a sample without its split, a file outside the folder, a
+    truncated or junk sample: each one clear error (train, eval); resuming makes a damaged
+    sample again."""
+    import shutil
+
+    manifest = json.loads((tiny / "manifest.json").read_text())
+    first = manifest["samples"][0]
+
+    def damaged(name: str, text: str | None = None, sample: bytes | None = None) -> Path:
+        folder = tmp_path / name
+        shutil.copytree(tiny, folder)
+        if text is not None:
+            (folder / "manifest.json").write_text(text)
+        if sample is not None:
+            (folder / first["file"]).write_bytes(sample)
+        return folder
+
+    cases = [
+        (damaged("notjson", "{"), "manifest.json: not a readable manifest"),
+        (damaged("list", "[1, 2]"), "manifest.json: samples: expected a list of samples"),
+        (damaged("nosplit", json.dumps({**manifest, "samples": [
+            {k: v for k, v in first.items() if k != "split"}]})), r"samples\[0\]: expected a"),
+        (damaged("escape", json.dumps({**manifest, "samples": [
+            {**first, "file": "../../../etc/passwd"}]})),
+         r"samples\[0\]\.file: expected a file name in the dataset's folder"),
+        (damaged("junk", sample=b"not a zip at all"), "not a readable sample"),
+        (damaged("cut", sample=(tiny / first["file"]).read_bytes()[:200]),
+         "not a readable sample"),
+    ]
+    for folder, message in cases:
+        with pytest.raises(UserError, match=message):
+            list(samples(folder, first["split"]))
+    p = cli("eval", "--data", str(tmp_path / "junk"), "--checkpoint",
+            str(ROOT / "cameta_des" / "models" / "dms.pt"))
+    assert p.returncode == 2 and "not a readable sample" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    cut = tmp_path / "cut"
+    generate(cut, maps=4, fleets=(150,), seed=5, jobs=1)  # resumed: made again
+    assert load_graph(cut / first["file"]).eta_label.shape == load_graph(
+        tiny / first["file"]).eta_label.shape
 
 
 def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ import json
 import math
 import multiprocessing
 import os
+import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from .. import records as R
+from ..errors import UserError
 from ..outputs import lock_folder
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
@@ -152,21 +154,32 @@ def save_graph(graph: EtaGraph, path: Path) -> None:
 
 
 def load_graph(path: Path) -> EtaGraph:
-    with np.load(path, allow_pickle=False) as z:
-        return EtaGraph(**{k: z[k] for k in z.files})
+    """A sample written by :func:`save_graph`; a damaged or foreign file is a
+    :class:`UserError` naming it."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return EtaGraph(**{k: z[k] for k in z.files})
+    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise UserError(f"{path}: not a readable sample of this version "
+                        f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); "
+                        "make the dataset again with cameta-des dataset") from None
 
 
 def _make(args: tuple[SampleSpec, str]) -> dict[str, Any]:
     spec, folder = args
     path = Path(folder) / f"{spec.name}.npz"
-    if not path.exists():  # resumable: samples already on disk are kept
+    graph = None
+    if path.exists():  # resumable: samples already on disk are kept, unless damaged
+        try:
+            graph = load_graph(path)
+        except UserError:
+            graph = None
+    if graph is None:
         graph = simulate_sample(spec)
         tmp = path.with_suffix(".tmp.npz")
         save_graph(graph, tmp)
         os.replace(tmp, path)
-    with np.load(path, allow_pickle=False) as z:
-        edges, robots = len(z["eta_robot"]), len(z["robot_prio"])
-    return {"file": path.name, "edges": edges, "robots_n": robots}
+    return {"file": path.name, "edges": len(graph.eta_robot), "robots_n": len(graph.robot_prio)}
 
 
 def generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: int | None = None,
@@ -195,11 +208,27 @@ def _generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: i
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:
+    """A dataset's manifest, checked: every sample a file of the folder, with its split."""
     path = folder / "manifest.json"
     if not path.is_file():
-        from ..errors import UserError
         raise UserError(f"{folder}: no manifest.json (make one with `cameta-des dataset`)")
-    data: dict[str, Any] = json.loads(path.read_text())
+    try:
+        data: dict[str, Any] = json.loads(path.read_text("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: not a readable manifest ({exc})") from None
+    rows = data.get("samples") if isinstance(data, dict) else None
+    if not isinstance(rows, list):
+        raise UserError(f"{path}: samples: expected a list of samples, found "
+                        f"{type(rows).__name__ if isinstance(data, dict) else type(data).__name__}")
+    for k, row in enumerate(rows):
+        name = row.get("file") if isinstance(row, dict) else None
+        if not isinstance(row, dict) or row.get("split") not in SPLITS \
+                or not isinstance(row.get("robots"), int):
+            raise UserError(f"{path}: samples[{k}]: expected a sample with its file, split "
+                            f"({', '.join(SPLITS)}) and robots, found {str(row)[:80]}")
+        if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
+            raise UserError(f"{path}: samples[{k}].file: expected a file name in the "
+                            f"dataset's folder, found {str(name)[:80]!r}")
     return data
 
 
