@@ -398,8 +398,8 @@ def dataset(
 
     if not 0.0 <= noise <= 1.0:  # (nan too)
         _fail(f"--noise: expected a probability from 0 to 1, got {noise}")
-    _check_dataset_out(out)
     fleets = _int_list(robots, "--robots")
+    _check_dataset_out(out, {"seed": seed, "fleets": list(fleets), "noise": noise})
     specs = plan_specs(maps, fleets, seed, noise)
     _check_room(specs, fleets, MAX_SIDE, "lower --robots")
     total = len(specs)
@@ -412,9 +412,10 @@ def dataset(
     typer.echo(f"{len(manifest['samples'])} samples in {out} ({splits})")
 
 
-def _check_dataset_out(out: Path) -> None:
-    """A new folder, or one a dataset was written into (resumed): never a file, a device or
-    a folder whose manifest.json is something else's."""
+def _check_dataset_out(out: Path, settings: dict[str, Any]) -> None:
+    """A new folder, or one a dataset of the same ``settings`` (seed, fleets, noise: what its
+    samples depend on) was written into (resumed): never a file, a device or a folder whose
+    manifest.json is something else's."""
     from cameta_des.outputs import check_folder, check_outputs
 
     check_folder("--out", out)
@@ -428,6 +429,12 @@ def _check_dataset_out(out: Path) -> None:
         if not (isinstance(data, dict) and isinstance(data.get("samples"), list)):
             _fail(f"--out {out}: expected a new folder or a dataset's, found a manifest.json "
                   "that is not a dataset's (it would be overwritten); give another --out")
+        flags = {"seed": "--seed", "fleets": "--robots", "noise": "--noise"}
+        for key, value in settings.items():
+            if data.get(key) != value:
+                _fail(f"--out {out}: a dataset made with {key} {data.get(key)}, not {value}: "
+                      f"its samples would not be this dataset's; give another --out, or the "
+                      f"same {flags[key]}")
 
 
 def _check_room(specs: Sequence[Any], fleets: Sequence[int], side: int, fix: str) -> None:

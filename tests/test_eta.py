@@ -668,6 +668,18 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
         tiny / first["file"]).eta_label.shape
 
 
+def test_a_dataset_resumes_only_with_the_settings_it_was_made_with(tiny: Path) -> None:
+    before = (tiny / "manifest.json").read_text()
+    for flag, value, what in (("--seed", "6", "seed 5, not 6"),
+                              ("--robots", "150,300", "fleets [150], not [150, 300]"),
+                              ("--noise", "0.01", "noise 0.0, not 0.01")):
+        args = {"--seed": "5", "--robots": "150", "--noise": "0", flag: value}
+        p = cli("dataset", "--out", str(tiny), "--maps", "4",
+                *(x for kv in args.items() for x in kv))
+        assert p.returncode == 2 and f"a dataset made with {what}" in p.stderr, p.stderr
+    assert (tiny / "manifest.json").read_text() == before
+
+
 def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
     p = cli("dataset", "--out", str(tmp_path / "d"), "--maps", "2", "--robots", "250,5000")
     assert p.returncode == 2
