@@ -171,7 +171,7 @@ def _dataset(folder: Path) -> Path:
     data.mkdir()
     (data / "s1.npz").write_bytes(b"a sample")
     (data / "manifest.json").write_text(json.dumps(
-        {"seed": 1, "samples": [{"file": "s1.npz", "split": "train"}]}))
+        {"seed": 1, "samples": [{"file": "s1.npz", "split": "train", "robots": 5}]}))
     return data
 
 

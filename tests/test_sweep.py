@@ -410,3 +410,31 @@ def test_a_malformed_results_table_is_named_not_miscounted(
         (folder / "manifest.json").write_text(manifest)
         with pytest.raises(UserError, match=r"manifest\.json: expected a sweep's manifest"):
             build_report(folder, None, None, plots=False)
+
+
+def test_a_results_folder_takes_more_runs_but_not_another_sweeps_or_tools(
+        tmp_path: Path) -> None:
+    base = _base(tmp_path)
+    out = tmp_path / "r"
+    run_sweep(sweep_of_scenario(base, ["noise.forced_wait_prob=0,0.05"], 1), out, jobs=1)
+    before = (out / "results.csv").read_text()
+    # a grid that adds a value adds runs; one that drops a value is another sweep
+    assert run_sweep(sweep_of_scenario(base, ["noise.forced_wait_prob=0,0.05,0.1"], 1), out,
+                     jobs=1).ran == 1
+    with pytest.raises(UserError, match=r"results\.csv: 1 of its runs are not runs of this "
+                                        r"sweep \(run \w+: noise\.forced_wait_prob=0\.1"):
+        run_sweep(sweep_of_scenario(base, ["noise.forced_wait_prob=0,0.05"], 1), out, jobs=1)
+    assert (out / "results.csv").read_text().startswith(before.splitlines()[0])
+    # a folder another tool wrote: a dataset's manifest, or a report and plots of its own
+    dataset = tmp_path / "d"
+    dataset.mkdir()
+    (dataset / "manifest.json").write_text('{"seed": 1, "samples": []}')
+    with pytest.raises(UserError, match=r"manifest\.json: expected a sweep's manifest"):
+        run_sweep(sweep_of_scenario(base, [], 1), dataset, jobs=1)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "report.md").write_text("my notes")
+    with pytest.raises(UserError, match=r"--out .*mine: expected a new or empty folder"):
+        run_sweep(sweep_of_scenario(base, [], 1), mine, jobs=1)
+    assert (mine / "report.md").read_text() == "my notes"
+    assert (dataset / "manifest.json").read_text() == '{"seed": 1, "samples": []}'

@@ -10,9 +10,9 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import UserError
-from ..outputs import check_folder, check_outputs, lock_folder
+from ..outputs import LOCK, check_folder, check_outputs, lock_folder
 from .execute import Row, Task, run_local, run_ray
-from .results import MANIFEST, TABLE, Results, row_text
+from .results import MANIFEST, TABLE, Results, read_manifest, row_text
 from .spec import Run, Sweep
 
 EXECUTORS = ("local", "ray")
@@ -40,6 +40,13 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", jobs: int | N
         raise UserError(f"--jobs: expected >= 1, got {jobs}")
     inputs = [sweep.source, sweep.base]
     check_folder("--out", out, inputs)
+    if (out / MANIFEST).is_file():
+        read_manifest(out)  # a sweep's, or refused: another tool's folder
+    elif out.is_dir() and any(p.name not in (TABLE, LOCK) for p in out.iterdir()):
+        raise UserError(f"--out {out}: expected a new or empty folder, or a sweep's results "
+                        f"folder; found other files there "
+                        f"({', '.join(sorted(p.name for p in out.iterdir())[:3])}), which its "
+                        "report would overwrite; give another --out")
     check_outputs({f"--out (its {name})": out / name for name in (TABLE, MANIFEST)},
                   inputs)
     lock = lock_folder(out, "--out", "sweep")  # released at the end, or with the process

@@ -12,6 +12,7 @@ import io
 import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,13 @@ class Results:
                 raise UserError(f"{path}: its columns ({', '.join(old_header)}) are not this "
                                 f"sweep's ({', '.join(header)}); give another --out")
             rows = {r["run_id"]: r for r in old_rows}
+            planned = {r.run_id for r in sweep.runs}
+            stale = [k for k in rows if k not in planned]
+            if stale:
+                raise UserError(f"{path}: {len(stale)} of its runs are not runs of this sweep "
+                                f"(run {stale[0]}: {_values(rows[stale[0]], sweep.axes)}): "
+                                "the spec has changed since; give another --out (a spec may "
+                                "add runs to a folder, not drop them)")
         results = cls(folder, header, rows)
         if rows:
             results.rewrite(sweep)  # a clean file to append to
@@ -156,6 +164,10 @@ def read_table_lines(path: Path) -> tuple[list[str], list[dict[str, str]], list[
             lines.append(start)
             start = reader.line_num + 1
     return header, rows, lines
+
+
+def _values(row: dict[str, str], axes: Sequence[str]) -> str:
+    return ", ".join(f"{a}={row.get(a, '')}" for a in axes) + f", seed {row.get('seed', '')}"
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:
