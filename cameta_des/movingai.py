@@ -41,7 +41,9 @@ MAX_FILE_BYTES = 64 << 20  # a 4096 x 4096 map is 16 MiB; a .scen of 100,000 rob
 
 def _read_text(path: Path) -> list[str]:
     if not path.is_file():
-        raise MapError(path, "no such file")
+        raise MapError(path, "expected a file, found a folder" if path.is_dir() else (
+            "expected a file, found a device, FIFO or socket" if path.exists()
+            else "no such file"))
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise MapError(path, f"expected a file of at most {MAX_FILE_BYTES >> 20} MiB, found "

@@ -113,6 +113,10 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("bench", "log", "--repeat", "0"), "'--repeat'"),
         (("bench", "dashboard", "--speed", "-1"), "--speed: expected a number above 0"),
         (("bench", "dashboard", "--seconds", "nan"), "--seconds: expected a number above 0"),
+        (("eval", "--map", str(tmp_path), "--robots", "10"),
+         f"{tmp_path}: expected a file, found a folder"),
+        (("eval", "--map", "/dev/zero", "--robots", "10"),
+         "/dev/zero: expected a file, found a device, FIFO or socket"),
     ]:
         p = cli(*args)
         assert p.returncode == 2, (args, p.stderr)
