@@ -377,7 +377,24 @@ def replay(
         _fail(f"--start {start:g}: the log ends at t={source.end_time():g} s")
     if not (sys.stdout.isatty() and sys.stdin.isatty()):
         _fail("replay needs a terminal (use `cameta-des inspect` for a text report)")
-    make_dashboard(source, speed=speed, paused=paused, start_s=start).run()
+    import asyncio
+
+    app = make_dashboard(source, speed=speed, paused=paused, start_s=start)
+    stopped: list[int] = []
+
+    def on_signal(signum: int, frame: Any) -> None:  # the terminal is given back first
+        stopped.append(signum)
+        with contextlib.suppress(RuntimeError):
+            asyncio.get_event_loop().call_soon_threadsafe(app.exit)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, *_HUP)}
+    try:
+        app.run()
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    if stopped:
+        raise typer.Exit(128 + stopped[0])
 
 
 @app.command()

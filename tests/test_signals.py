@@ -160,3 +160,44 @@ def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path)
         os.close(fd)
     info = json.loads(cli("inspect", str(out), "--json").stdout)
     assert info["complete"] and info["summary"]["end_reason"] == "stopped"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_ends_a_replay_and_gives_the_terminal_back(tmp_path: Path, sig: int) -> None:
+    import os
+    import pty
+    import select
+
+    log = tmp_path / "demo.mcap"
+    assert cli("run", "scenarios/demo.yaml", "--headless", "--out", str(log)).returncode == 0
+    pid, fd = pty.fork()
+    if pid == 0:  # (the child: a replay on a terminal)
+        os.chdir(ROOT)
+        os.execv(EXE[0], [*EXE, "replay", str(log)])
+    shown = bytearray()
+
+    def drain(seconds: float) -> int | None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if select.select([fd], [], [], 0.1)[0]:
+                with contextlib.suppress(OSError):
+                    shown.extend(os.read(fd, 1 << 16))
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return os.waitstatus_to_exitcode(status)
+        return None
+
+    code = None
+    try:
+        code = drain(8.0)  # the dashboard replays
+        assert code is None
+        assert b"\x1b[?1049h" in shown  # (the dashboard's own screen)
+        os.kill(pid, sig)
+        code = drain(10.0)
+        assert code == 128 + sig
+        assert shown.rfind(b"\x1b[?1049l") > shown.rfind(b"\x1b[?1049h")  # screen given back
+    finally:
+        if code is None:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        os.close(fd)
