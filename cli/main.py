@@ -625,9 +625,12 @@ def validate(
         "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
 ) -> None:
     """Check a scenario and print it resolved (a sweep spec: every run's scenario, and what
-    the sweep runs)."""
+    the sweep runs). A scenario's map, tiles, robots and routes are made as a run makes them:
+    what a run refuses, validate refuses."""
     import yaml
 
+    from cameta_des.errors import PlacementError
+    from cameta_des.runner import prepare
     from cameta_des.scenario import load_scenario
     from cameta_des.sweep import is_sweep_file, load_sweep
 
@@ -641,6 +644,11 @@ def validate(
         from cameta_des.eta.train import load_model
 
         load_model(scn.planner.checkpoint)
+    try:
+        with _prompt_stop():
+            prepare(scn)
+    except PlacementError as exc:  # named by its keys: the file they are in, too
+        _fail(f"{scenario}: {exc}")
     sys.stdout.write(scn.to_yaml())
     _warn_caveats(scn)
 

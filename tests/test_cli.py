@@ -87,6 +87,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--robots", "100000"),
          "scenarios/demo.yaml: cannot place 100000 robots"),
+        (("validate", "scenarios/demo.yaml", "--set", "fleet.robots=100000"),
+         "scenarios/demo.yaml: cannot place 100000 robots"),  # what run refuses, validate too
         # a MovingAI file where a scenario goes
         (("run", str(MAP_DIR / "warehouse-10-20-10-2-1.map")),
          "a MovingAI map: give it as --map FILE"),
