@@ -88,6 +88,7 @@ def _main(
 
 EXIT_USER, EXIT_GRIDLOCK, EXIT_INTERNAL = 2, 3, 1
 MAX_DATASET_MAPS = 100_000
+MAX_MAP_SIDE = 4096  # (as gridmap.MAX_SIDE)
 MAX_SEED = 2**32 - 1  # (as scenario.MAX_SEED: the CLI imports the library late)
 
 
@@ -545,7 +546,8 @@ def eval_(
     robots: Annotated[str, typer.Option(help="Fleet sizes, comma-separated.")] = "250,500,1000",
     seed: Annotated[int, typer.Option(help="Seed of the held-out maps.")] = 99,
     max_size: Annotated[int, typer.Option(
-        min=20, help="The held-out maps' largest side in cells (smaller: denser fleets).")] = 100,
+        min=20, max=MAX_MAP_SIDE,
+        help="The held-out maps' largest side in cells (smaller: denser fleets).")] = 100,
     map_file: Annotated[Path | None, typer.Option(
         "--map", help="Evaluate on this map file instead (random tasks, 3 runs a fleet).")] = None,
     data: Annotated[Path | None, typer.Option(
@@ -894,7 +896,8 @@ def _print_inspect(info: dict[str, Any]) -> None:
 @bench_app.command("sim")
 def bench_sim(
     robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
-    size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
+    size: Annotated[int, typer.Option(min=8, max=MAX_MAP_SIDE,
+                                      help="Map side in cells.")] = 100,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
     repeat: Annotated[int, typer.Option(min=1, help="Simulation runs (best is the figure).")] = 5,
     dense: Annotated[bool, typer.Option(
@@ -911,7 +914,8 @@ def bench_sim(
 @bench_app.command("log")
 def bench_log(
     robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
-    size: Annotated[int, typer.Option(help="Map side in cells.")] = 100,
+    size: Annotated[int, typer.Option(min=8, max=MAX_MAP_SIDE,
+                                      help="Map side in cells.")] = 100,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
     repeat: Annotated[int, typer.Option(min=1, help="Runs of each (best is reported).")] = 3,
     scenario: Annotated[Path | None, typer.Option(

@@ -113,6 +113,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("train", "--data", str(tmp_path), "--out", str(tmp_path / "m.pt"), "--hidden",
           "100000"), "'--hidden'"),
         (("bench", "log", "--repeat", "0"), "'--repeat'"),
+        (("bench", "sim", "--size", "100000"), "'--size'"),
+        (("eval", "--max-size", "100000"), "'--max-size'"),
         (("bench", "dashboard", "--speed", "-1"), "--speed: expected a number above 0"),
         (("bench", "dashboard", "--seconds", "nan"), "--seconds: expected a number above 0"),
         (("eval", "--map", str(tmp_path), "--robots", "10"),
