@@ -120,27 +120,44 @@ def test_a_signal_while_the_planner_dispatches_ends_the_run_at_time_0(tmp_path: 
     assert json.loads(cli("inspect", str(out), "--json").stdout)["complete"]
 
 
-def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path) -> None:
+def _in_a_terminal(args: list[str]) -> tuple[int, int]:
+    """The command line started on a terminal of its own: (its pid, the terminal)."""
     import os
     import pty
-    import select
 
-    out = tmp_path / "dash.mcap"
-    pid, fd = pty.fork()  # a terminal: the run shows its dashboard
+    pid, fd = pty.fork()
     if pid == 0:  # (the child)
         os.chdir(ROOT)
-        os.execv(EXE[0], [*EXE, "run", str(_long(tmp_path)), "--out", str(out)])
+        os.execv(EXE[0], [*EXE, *args])
+    return pid, fd
+
+
+def _drain(pid: int, fd: int, seconds: float, shown: bytearray | None = None) -> int | None:
+    """Read what the terminal shows for up to ``seconds``; the exit code once it ends."""
+    import os
+    import select
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if select.select([fd], [], [], 0.1)[0]:
+            with contextlib.suppress(OSError):  # (the child closed the terminal)
+                data = os.read(fd, 1 << 16)
+                if shown is not None:
+                    shown.extend(data)
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return os.waitstatus_to_exitcode(status)
+    return None
+
+
+def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path) -> None:
+    import os
+
+    out = tmp_path / "dash.mcap"
+    pid, fd = _in_a_terminal(["run", str(_long(tmp_path)), "--out", str(out)])
 
     def drain(seconds: float) -> int | None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            if select.select([fd], [], [], 0.1)[0]:
-                with contextlib.suppress(OSError):  # (the child closed the terminal)
-                    os.read(fd, 1 << 16)
-            done, status = os.waitpid(pid, os.WNOHANG)
-            if done:
-                return os.waitstatus_to_exitcode(status)
-        return None
+        return _drain(pid, fd, seconds)
 
     code = None
     try:
@@ -165,27 +182,14 @@ def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_ends_a_replay_and_gives_the_terminal_back(tmp_path: Path, sig: int) -> None:
     import os
-    import pty
-    import select
 
     log = tmp_path / "demo.mcap"
     assert cli("run", "scenarios/demo.yaml", "--headless", "--out", str(log)).returncode == 0
-    pid, fd = pty.fork()
-    if pid == 0:  # (the child: a replay on a terminal)
-        os.chdir(ROOT)
-        os.execv(EXE[0], [*EXE, "replay", str(log)])
+    pid, fd = _in_a_terminal(["replay", str(log)])
     shown = bytearray()
 
     def drain(seconds: float) -> int | None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            if select.select([fd], [], [], 0.1)[0]:
-                with contextlib.suppress(OSError):
-                    shown.extend(os.read(fd, 1 << 16))
-            done, status = os.waitpid(pid, os.WNOHANG)
-            if done:
-                return os.waitstatus_to_exitcode(status)
-        return None
+        return _drain(pid, fd, seconds, shown)
 
     code = None
     try:
