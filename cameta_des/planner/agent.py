@@ -235,7 +235,7 @@ class CongestionPlanner(_NothingAhead):
         return route
 
 
-class MapfPlanner(_NothingAhead):
+class MapfPlanner:
     """The MAPF baselines (``pibt``, ``cbs``, ``lacam``): at the first dispatch, one joint
     plan of every robot on the cell grid; each robot is then dispatched on its timed path
     (planned waits included), and the world keeps the plan's order of robots through every
