@@ -438,3 +438,21 @@ def test_a_results_folder_takes_more_runs_but_not_another_sweeps_or_tools(
         run_sweep(sweep_of_scenario(base, [], 1), mine, jobs=1)
     assert (mine / "report.md").read_text() == "my notes"
     assert (dataset / "manifest.json").read_text() == '{"seed": 1, "samples": []}'
+
+
+def test_a_base_that_is_no_scenario_is_named(tmp_path: Path) -> None:
+    import os
+
+    (tmp_path / "self.yaml").write_text("base: self.yaml\n")
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "f.yaml").write_text("base: fifo\n")
+    for name, message in (("self", r"base: expected a scenario file \(not a sweep spec\), "
+                                   r"got .*self\.yaml, a sweep spec \(this one\)"),
+                          ("a", r"base: expected a scenario file \(not a sweep spec\), got "
+                                r".*b\.yaml, a sweep spec"),
+                          ("f", r"base: expected an existing scenario file, got .*fifo is a "
+                                r"device, FIFO or socket")):
+        with pytest.raises(ScenarioError, match=message):
+            load_sweep(tmp_path / f"{name}.yaml")

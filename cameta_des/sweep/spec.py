@@ -162,8 +162,13 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
         raise _convert(exc, source) from None
     base = cfg.base if cfg.base.is_absolute() else (source.parent / cfg.base).resolve()
     if not base.is_file():
-        raise ScenarioError(source, "base", "an existing scenario file",
-                            raw(f"{base} does not exist"))
+        why = "is a folder" if base.is_dir() else (
+            "is a device, FIFO or socket" if base.exists() else "does not exist")
+        raise ScenarioError(source, "base", "an existing scenario file", raw(f"{base} {why}"))
+    if base.resolve() == source.resolve() or is_sweep_file(base):
+        raise ScenarioError(source, "base", "a scenario file (not a sweep spec)",
+                            raw(f"{base}, a sweep spec" + (" (this one)" if base.resolve()
+                                                            == source.resolve() else "")))
     base_text = base.read_text(encoding="utf-8")
     base_data = read_yaml(base, "scenario")
     base_scn = scenario_from_dict(base_data, source=base)
