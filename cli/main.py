@@ -582,8 +582,9 @@ def eval_(
         source = on_map(map_file, fleets, seed)
         total = 3 * len(fleets)
     elif data is not None:
-        rows_ = [r for r in __import__("json").loads((data / "manifest.json").read_text())[
-            "samples"] if r["split"] == "test"]
+        from cameta_des.eta.data import read_manifest
+
+        rows_ = [r for r in read_manifest(data)["samples"] if r["split"] == "test"]
         source = ((row["robots"], g) for row, g in samples(data, "test"))
         total = len(rows_)
     else:
@@ -593,9 +594,15 @@ def eval_(
         _check_room(specs, fleets, max_size, "lower --robots or raise --max-size")
         source = held_out(maps, fleets, seed, max_size)
         total = len(specs)
-    with Progress(transient=True) as bar:
-        task = bar.add_task("evaluating", total=total)
-        rows = table(source, models, progress=lambda: bar.advance(task))
+    from cameta_des.errors import PlacementError
+
+    try:
+        with Progress(transient=True) as bar:
+            task = bar.add_task("evaluating", total=total)
+            rows = table(source, models, progress=lambda: bar.advance(task))
+    except PlacementError as exc:  # (eval has no --capacity: only the fleet can change)
+        where = f"--map {map_file}: " if map_file is not None else ""
+        _fail(f"{where}{str(exc).split('; lower', 1)[0]}; lower --robots")
     if json_out:
         sys.stdout.write(json.dumps({"rows": rows}, indent=2) + "\n")
         return

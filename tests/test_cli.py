@@ -69,6 +69,8 @@ def test_run_random_robots_on_a_map() -> None:
 
 
 def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> None:
+    small = tmp_path / "small.map"
+    small.write_text("type octile\nheight 6\nwidth 6\nmap\n" + "......\n" * 6)
     bad = tmp_path / "bad.yaml"
     bad.write_text("map: {generator: warehouse}\nfleet: {robtos: 4}\n")
     for args, text in [
@@ -121,6 +123,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          f"{tmp_path}: expected a file, found a folder"),
         (("eval", "--map", "/dev/zero", "--robots", "10"),
          "/dev/zero: expected a file, found a device, FIFO or socket"),
+        (("eval", "--map", str(small), "--robots", "50"),
+         f"--map {small}: cannot place 50 robots: 36 fit on this floor at once"),
     ]:
         p = cli(*args)
         assert p.returncode == 2, (args, p.stderr)
