@@ -13,7 +13,7 @@ from itertools import pairwise
 
 from . import records as R
 from .errors import CametaError
-from .gridmap import GridMap
+from .gridmap import SQRT2, GridMap
 from .tiles import TileGraph
 from .types import Cell
 
@@ -68,6 +68,7 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
     moves: dict[tuple[Cell, Cell], tuple[float, int]] = {}
     at: dict[int, Cell] = {}
     cell_level = tiles.size == 1 and bool((cap == 1).all())
+    stay = False
 
     def move(t: float, rid: int, a: Cell, b: Cell) -> None:
         """Robot ``rid`` moves from cell ``a`` into ``b`` at ``t``: no robot moves the other
@@ -84,7 +85,7 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
                     bad(t, f"robots {other[1]} and {rid} cross on the diagonals of the square "
                            f"{list(a)}-{list(b)}")
         speed = start.speed_cells_s if start is not None else 1.0
-        moves[(a, b)] = (t + (1.4142135623730951 if diagonal else 1.0) / speed, rid)
+        moves[(a, b)] = (t + (SQRT2 if diagonal else 1.0) / speed, rid)
 
     for rec in records:
         if rec.t < last_t - 1e-9:
@@ -92,13 +93,14 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
         last_t = max(last_t, rec.t)
         if isinstance(rec, R.RunStart):
             start = rec
+            stay = rec.at_goal == "stay"  # robots stay on their goals: they may arrive again
         elif isinstance(rec, R.Enter):
             rid, node = rec.robot, rec.node
             if cell_level:
                 if rec.prev >= 0 and rid in at:
                     move(rec.t, rid, at[rid], rec.cell)
                 at[rid] = rec.cell
-            if start is not None and start.at_goal == "stay":
+            if stay:
                 done.discard(rid)  # (parked on its goal, it leaves it)
             if rec.prev < 0:
                 if rid in where:
@@ -136,7 +138,7 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             holders.discard(rec.robot)
         elif isinstance(rec, (R.Dispatch, R.Reroute)):
             _check_path(rec, grid, tiles, where, bad)
-            if start is not None and start.at_goal == "stay":
+            if stay:
                 done.discard(rec.robot)  # (parked on its goal, it is sent off it)
             if isinstance(rec, R.Dispatch):
                 goal[rec.robot] = rec.goal

@@ -212,6 +212,12 @@ class Deadlock(Record):
     by: RobotId  # the robot that adapted (-1 for rotate, swap, planned, unresolved)
     new: bool  # first time this deadlock was found (False: a retry of an unresolved one)
 
+    @property
+    def counted(self) -> bool:
+        """Whether it counts as a deadlock: found for the first time, and not a rotation a
+        joint plan asks for."""
+        return self.new and self.action != "planned"
+
 
 @dataclass(slots=True)
 class Reroute(Record):

@@ -113,7 +113,7 @@ class SummarySink:
                                 "late": None}
 
     def _deadlock(self, rec: R.Deadlock) -> None:
-        self.deadlocks += rec.new and rec.action != "planned"
+        self.deadlocks += rec.counted
 
     def _start(self, rec: R.RunStart) -> None:
         self.start = rec

@@ -379,3 +379,13 @@ def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
                            cwd=ROOT, timeout=300)
         assert p.returncode == 2, p.stderr
         assert "No space left on device" in p.stderr and "internal error" not in p.stderr
+
+
+def test_the_clis_bounds_are_the_librarys() -> None:
+    """The CLI states a few limits itself (it imports the library late): the same numbers."""
+    from cameta_des.cli import main as cli_main
+
+    from cameta_des.gridmap import MAX_SIDE
+    from cameta_des.scenario import MAX_SEED
+
+    assert cli_main.MAX_SEED == MAX_SEED and cli_main.MAX_MAP_SIDE == MAX_SIDE

@@ -178,7 +178,7 @@ class DashState:
         self._event(rec, (rec.robot,), f"forced wait x{rec.count} ({rec.duration_s:g} s)")
 
     def _deadlock(self, rec: R.Deadlock) -> None:
-        self.deadlocks += rec.new and rec.action != "planned"
+        self.deadlocks += rec.counted
         by = f" by robot {rec.by}" if rec.by >= 0 else ""
         self._event(rec, rec.robots, f"deadlock {rec.action}{by}")
 

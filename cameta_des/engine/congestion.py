@@ -20,8 +20,8 @@ the move's length for every robot that waits for the node, per robot the node ad
 of the move. A robot whose cheapest route now leaves by another node takes it (it asks for
 its new next node as for any); the others keep theirs.
 
-The run's watchdog still ends a jam that lasts ``run.stall_s``. Neither runs under the pibt
-and cbs plans (their plan orders every robot, as for the traffic rules).
+The run's watchdog still ends a jam that lasts ``run.stall_s``. Neither runs under the MAPF
+planners' plans (their plan orders every robot, as for the traffic rules).
 """
 
 from __future__ import annotations

@@ -55,9 +55,8 @@ def break_cycle(world: World, robot: Robot, retry: bool = False) -> bool:
     cycle = _cycle_from(world, robot)
     if cycle is None:
         return False
-    if not retry and not _planned(world, cycle):
+    if _rotate(world, cycle, retry) != "planned" and not retry:
         world.count.deadlocks += 1
-    _rotate(world, cycle, retry)
     return True
 
 
@@ -250,12 +249,13 @@ def _cycle_from(world: World, start: Robot) -> list[Robot] | None:
     return None
 
 
-def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
+def _rotate(world: World, cycle: list[Robot], retry: bool) -> str:
     """Everyone in the cycle moves into the next one's node at once (occupancy unchanged).
 
     The record lists the robots and the nodes they stand in in cycle order: robot ``j``
     moves into node ``j + 1``. A robot with no event is the one whose request has just
-    closed the cycle: it is not queued, and goes on without waiting.
+    closed the cycle: it is not queued, and goes on without waiting. Returns the action
+    recorded (``planned``: a joint plan's rotation, no deadlock).
     """
     action = "planned" if _planned(world, cycle) else "rotate" if len(cycle) > 2 else "swap"
     _record(world, tuple(r.id for r in cycle), tuple(r.node for r in cycle), action, -1, retry)
@@ -273,6 +273,7 @@ def _rotate(world: World, cycle: list[Robot], retry: bool) -> None:
         r.state = MOVING
         if r.event is not None:
             world.trigger(r.event, GRANTED)
+    return action
 
 
 def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) -> bool:

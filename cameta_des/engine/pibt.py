@@ -22,9 +22,10 @@ Pure: node ids in, each robot's node sequence out.
 
 from __future__ import annotations
 
+import contextlib
 import random
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,12 +73,18 @@ def plan(starts: Sequence[int], goals: Sequence[int], neighbours: Sequence[Seque
     steps as the longest distance (at least 50), or after ``max_steps`` (default: 4 times
     the longest distance, plus 200). ``stay``: robots stay on their goals (the least urgent
     there, so any other may push them off)."""
-    # a push recurses once per robot pushed: a line of all the robots may be pushed at once
-    # (Python-to-Python calls only, which take no C stack)
-    limit = sys.getrecursionlimit()
-    sys.setrecursionlimit(max(limit, 3 * len(starts) + 1000))
-    try:
+    with deep_pushes(len(starts)):
         return _Pibt(starts, goals, neighbours, capacity, seed, stay).run(max_steps)
+
+
+@contextlib.contextmanager
+def deep_pushes(robots: int) -> Iterator[None]:
+    """Room for PIBT's recursion: a push recurses once per robot pushed, and a line of all
+    the robots may be pushed at once (Python-to-Python calls only, which take no C stack)."""
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(limit, 3 * robots + 1000))
+    try:
+        yield
     finally:
         sys.setrecursionlimit(limit)
 
@@ -202,4 +209,4 @@ class _Pibt:
         return False
 
 
-__all__ = ["FAR", "Plan", "hops", "plan"]
+__all__ = ["FAR", "Plan", "deep_pushes", "hops", "plan"]

@@ -379,7 +379,8 @@ class World:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
         None if its request closed a wait-for cycle and it moves on at once."""
         now = self.env._now
-        self._asked.append((robot.id, node, tuple(sorted(self.holders[node]))))
+        blockers = tuple(sorted(self.holders[node])) if self._on_conflict is not None else ()
+        self._asked.append((robot.id, node, blockers))
         if len(self._asked) == 1:
             self._after_instant(self._conflicts)
         robot.state = WAITING

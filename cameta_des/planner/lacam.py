@@ -13,13 +13,12 @@ a solution (complete), and in practice PIBT's configurations lead straight to th
 from __future__ import annotations
 
 import random
-import sys
 import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from ..engine.pibt import FAR, hops
+from ..engine.pibt import FAR, deep_pushes, hops
 from ..errors import UserError
 from ..routing import Router
 from ..types import CellIndex
@@ -45,13 +44,8 @@ def lacam(router: Router, starts: Sequence[CellIndex], goals: Sequence[CellIndex
     """Conflict-free paths (no two robots in a cell, no swaps) from ``starts`` to ``goals``,
     one cell per step, each path ending on its goal for good. Raises a :class:`UserError`
     when the instance has no solution, or none is found within ``time_limit_s``."""
-    # a push recurses once per robot pushed: a line of every robot may be pushed at once
-    limit = sys.getrecursionlimit()
-    sys.setrecursionlimit(max(limit, 3 * len(starts) + 1000))
-    try:
+    with deep_pushes(len(starts)):
         return _Lacam(router, starts, goals, seed).solve(time_limit_s)
-    finally:
-        sys.setrecursionlimit(limit)
 
 
 class _Lacam:
