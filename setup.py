@@ -16,7 +16,8 @@ COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.engine.corridors",
             "cameta_des.engine.jointplan", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
-            "cameta_des.eta.queueing", "cameta_des.planner.statedb")
+            "cameta_des.eta.queueing", "cameta_des.planner.statedb",
+            "cameta_des.planner.scatter")
 # the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c, network.c):
 # the flags let their loops vectorize (no traps, no errno: as PyTorch is built); the results
 # are the same
@@ -28,7 +29,13 @@ KERNELS = (*(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
            # the local planner's detour search: plain IEEE arithmetic, as its Python twin's
            Extension("cameta_des.gridsearch", ["cameta_des/gridsearch.c"],
                      extra_compile_args=[] if sys.platform == "win32"
-                     else ["-O2", "-ffp-contract=off"]))
+                     else ["-O2", "-ffp-contract=off"]),
+           # the MAPF refiner's search (integers only)
+           Extension("cameta_des.planner.spacetime", ["cameta_des/planner/spacetime.c"],
+                     extra_compile_args=[] if sys.platform == "win32" else ["-O2"]))
+# what runs instead of a kernel that does not build
+INSTEAD = {"cameta_des.gridsearch": "the local planner runs it in Python",
+           "cameta_des.planner.spacetime": "the MAPF refiner runs it in Python"}
 
 
 class OptionalBuildExt(build_ext):
@@ -45,8 +52,7 @@ class OptionalBuildExt(build_ext):
         except Exception as err:
             if ext not in KERNELS:  # (a kernel alone may fail: nothing else needs it)
                 raise
-            instead = ("the local planner runs it in Python" if ext.name.endswith("gridsearch")
-                       else "the ETA model runs it as PyTorch operations")
+            instead = INSTEAD.get(ext.name, "the ETA model runs it as PyTorch operations")
             print(f"cameta-des: {ext.sources[0]} not compiled ({err}); {instead}",
                   file=sys.stderr)
             self.extensions = [e for e in self.extensions if e is not ext]  # nothing to copy

@@ -4,16 +4,20 @@ deadlocks), and LaCAM, complete where PIBT stalls. Every run goes through the ru
 
 from __future__ import annotations
 
+import time
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
 from cameta_des.errors import ScenarioError, TaskError, UserError
-from cameta_des.planner.lacam import lacam
+from cameta_des.planner.lacam import _Lacam, lacam
 from cameta_des.planner.mapf import check_plan, entries, pibt, trim
+from cameta_des.planner.refine import refine
+from cameta_des.planner.scatter import MARGIN, scatter
 from cameta_des.runner import prepare
 from cameta_des.scenario import Scenario, scenario_from_dict
 
@@ -30,7 +34,8 @@ def _movingai(name: str, agents: int, kind: str, noise: float = 0.0,
 @pytest.mark.parametrize("kind", ["pibt", "lacam"])
 def test_a_joint_plan_runs_exactly_as_planned_at_noise_0(kind: str) -> None:
     """250 robots in a room map: the plan rotates whole rings of robots round a block at once
-    (22 robots in one); the run is the plan, with nothing counted as a conflict or deadlock."""
+    (PIBT's: 22 robots in one); the run is the plan, with nothing counted as a conflict or
+    deadlock."""
     result, records, report = run_checked(_movingai("room-32-32-4", 250, kind))
     s = result.summary
     assert report.arrived == 250 and s["arrived"] == 250
@@ -43,7 +48,8 @@ def test_a_joint_plan_runs_exactly_as_planned_at_noise_0(kind: str) -> None:
     assert all(r["naive_eta_s"] == pytest.approx(r["arrival_s"]) for r in s["robots"])
     rotations = [r for r in records if isinstance(r, R.Deadlock)]
     assert rotations and all(r.action == "planned" for r in rotations)
-    assert max(len(r.robots) for r in rotations) > 8  # past the local planner's own search
+    if kind == "pibt":  # (LaCAM's refined plan rotates fewer at once)
+        assert max(len(r.robots) for r in rotations) > 8  # past the local planner's own search
 
 
 def test_under_noise_every_cell_is_entered_in_the_plans_order() -> None:
@@ -111,13 +117,79 @@ def test_lacam_says_when_an_instance_has_no_solution(tmp_path: Path) -> None:
         lacam(prep.router, prep.starts, prep.goals)
 
 
-def test_lacam_solves_a_movingai_warehouse_with_400_robots() -> None:
+def test_lacam_solves_a_movingai_warehouse_with_400_robots_within_15_percent() -> None:
+    """The issue's target (lacam3's first solution: 15.5 % over the lower bound)."""
     prep = prepare(_movingai("warehouse-10-20-10-2-1", 400, "lacam"))
     plan = [trim(p, g) for p, g in zip(lacam(prep.router, prep.starts, prep.goals),
                                         prep.goals, strict=True)]
     assert check_plan(plan, prep.router, prep.starts, prep.goals) == []
     lower = sum(r.cost for r in prep.routes)
-    assert lower <= sum(len(p) - 1 for p in plan)
+    assert lower <= sum(len(p) - 1 for p in plan) <= 1.15 * lower
+
+
+def test_scattered_paths_spread_robots_over_parallel_aisles(tmp_path: Path) -> None:
+    """Three robots go right and three left, along the middle row of a block with a one-cell
+    aisle above and below, both as short: shortest paths alone send all six through one
+    aisle, head on; scattered, the aisles carry one way each, with no path longer than the
+    margin allows."""
+    rows = ["...........", "...@@@@@...", "...@@@@@...", "...@@@@@...", "..........."]
+    pairs = [((x, 2), (x + 8, 2)) for x in range(3)] + [((x + 8, 2), (x, 2)) for x in range(3)]
+    prep = prepare(instance(tmp_path, rows, pairs))
+    xy = prep.grid.free_cells()
+    middle = {int(c) for c in np.flatnonzero(xy[:, 0] == 5)}
+
+    def lanes(path: list[int]) -> set[int]:
+        return {int(xy[c, 1]) for c in path if c in middle}
+
+    shortest = [prep.router.path(s, g) for s, g in zip(prep.starts, prep.goals, strict=True)]
+    assert len(set().union(*(lanes(p) for p in shortest if p is not None))) == 1
+    solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
+    guide = scatter(solver.nbrs, solver.starts, solver.goals, solver.dist, 0,
+                    time.perf_counter() + 30)
+    used = []
+    for i, nxt in enumerate(guide):
+        path = [prep.starts[i]]
+        while path[-1] in nxt:
+            path.append(nxt[path[-1]])
+        assert path[-1] == prep.goals[i]
+        assert len(path) - 1 <= solver.dist[i][prep.starts[i]] + MARGIN
+        used.append(lanes(path))
+    assert len(set().union(*used[:3])) == len(set().union(*used[3:])) == 1
+    assert used[0] != used[3]
+
+
+def test_refining_shortens_a_plan_and_keeps_it_valid(tmp_path: Path) -> None:
+    """Robot 0 waits 5 steps at its start for nothing (robot 1 keeps to its own row): the
+    refined plan sends it at once, the optimum (5 + 5 steps)."""
+    rows = ["......", "......"]
+    prep = prepare(instance(tmp_path, rows, [((0, 0), (5, 0)), ((5, 1), (0, 1))]))
+    row0, row1 = prep.router.path(prep.starts[0], prep.goals[0]), \
+        prep.router.path(prep.starts[1], prep.goals[1])
+    assert row0 is not None and row1 is not None
+    slow = [[row0[0]] * 5 + row0, row1]
+    assert check_plan(slow, prep.router, prep.starts, prep.goals) == []
+    solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
+    for in_c in (True, False):
+        better = refine(slow, prep.goals, solver.nbrs, solver.dist, time.perf_counter() + 30,
+                        in_c=in_c)
+        assert check_plan(better, prep.router, prep.starts, prep.goals) == []
+        assert [len(p) - 1 for p in better] == [5, 5]
+
+
+def test_the_refiners_search_in_c_and_in_python_give_the_same_plans() -> None:
+    from cameta_des.planner import refine as refiner
+
+    if refiner.earliest_in_c is None:
+        pytest.fail("spacetime.c is not built: run `pip install -e .` again")
+    prep = prepare(_movingai("room-32-32-4", 150, "pibt"))
+    slow, done = pibt(prep.router, prep.starts, prep.goals, seed=0)
+    assert done
+    slow = [trim(p, g) for p, g in zip(slow, prep.goals, strict=True)]
+    solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
+    got = [refine(slow, prep.goals, solver.nbrs, solver.dist, time.perf_counter() + 60,
+                  in_c=in_c) for in_c in (True, False)]
+    assert got[0] == got[1] != slow
+    assert check_plan(got[0], prep.router, prep.starts, prep.goals) == []
 
 
 def test_a_robot_that_stays_on_its_goal_steps_aside_and_comes_back(tmp_path: Path) -> None:

@@ -8,6 +8,10 @@ pushes the result (depth first; a configuration met before is pushed again, LaCA
 re-insertion). A node's constraint tree ends with every robot's every move fixed, so every
 successor of every configuration is tried in the end: on a solvable instance the search finds
 a solution (complete), and in practice PIBT's configurations lead straight to the goals.
+
+As in LaCAM3, PIBT prefers each robot's next cell on a path planned first to keep clear of
+the others' (:mod:`.scatter`), and the solution found is then refined (:mod:`.refine`), both
+within ``planner.time_limit_s``.
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ from ..engine.pibt import FAR, deep_pushes, hops
 from ..errors import UserError
 from ..routing import Router
 from ..types import CellIndex
-from .mapf import Plan, neighbours
+from .mapf import Plan, neighbours, trim
+from .refine import refine
+from .scatter import scatter
 
 Config = tuple[CellIndex, ...]
 NIL = -1
@@ -63,21 +69,27 @@ class _Lacam:
                 raise UserError(f"lacam: robot {i}'s goal cannot be reached from its start")
         self.occ_now = [NIL] * n_cells
         self.occ_next = [NIL] * n_cells
+        self.seed = seed
+        self.guide: list[dict[CellIndex, CellIndex]] = [{} for _ in self.starts]
 
     def solve(self, time_limit_s: float) -> Plan:
         t0 = time.perf_counter()
         n = len(self.starts)
+        deadline = t0 + time_limit_s
+        self.guide = scatter(self.nbrs, self.starts, self.goals, self.dist, self.seed,
+                             t0 + time_limit_s / 2)
         prio = [self.dist[i][self.starts[i]] / max(1, len(self.nbrs)) for i in range(n)]
         root = _Node(self.starts, None, self._order(prio), prio)
         explored: dict[Config, _Node] = {root.config: root}
         stack = [root]
         while stack:
-            if time.perf_counter() - t0 > time_limit_s:
+            if time.perf_counter() > deadline:
                 raise UserError(f"lacam: no solution within planner.time_limit_s = "
                                 f"{time_limit_s:g} s for {n} robots")
             node = stack[-1]
             if node.config == self.goals:
-                return self._paths(node)
+                paths = [trim(p, g) for p, g in zip(self._paths(node), self.goals, strict=True)]
+                return refine(paths, self.goals, self.nbrs, self.dist, deadline)
             if not node.tree:
                 stack.pop()
                 continue
@@ -161,9 +173,11 @@ class _Lacam:
         self.rng.shuffle(cands)  # ties at random, drawn afresh (fixed ties can cycle)
         occ_now, occ_next = self.occ_now, self.occ_next
         goals = self.goals
-        # among cells as near, one that no robot on its goal stands in
-        cands.sort(key=lambda u: 2 * d[u] + (occ_now[u] != NIL and u == goals[occ_now[u]]
-                                             and occ_now[u] != i))
+        # its scattered path's next cell first; then among cells as near, one that no
+        # robot on its goal stands in
+        guide = self.guide[i].get(v, NIL)
+        cands.sort(key=lambda u: -1 if u == guide else
+                   2 * d[u] + (occ_now[u] != NIL and u == goals[occ_now[u]] and occ_now[u] != i))
         puller = self._swap_partner(i, v, cands[0], q_to)
         if puller != NIL:
             cands.reverse()
