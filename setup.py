@@ -16,8 +16,7 @@ COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
             "cameta_des.engine.localplanner", "cameta_des.engine.corridors",
             "cameta_des.engine.jointplan", "cameta_des.summary", "cameta_des.fleet",
             "cameta_des.foxglove", "cameta_des.mcaplog",
-            "cameta_des.eta.queueing", "cameta_des.planner.statedb",
-            "cameta_des.planner.scatter")
+            "cameta_des.eta.queueing", "cameta_des.planner.statedb")
 # the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c, network.c):
 # the flags let their loops vectorize (no traps, no errno: as PyTorch is built); the results
 # are the same

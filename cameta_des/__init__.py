@@ -16,8 +16,7 @@ COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
                     "cameta_des.engine.jointplan",
                     "cameta_des.summary", "cameta_des.fleet",
                     "cameta_des.foxglove", "cameta_des.mcaplog",
-                    "cameta_des.eta.queueing", "cameta_des.planner.statedb",
-                    "cameta_des.planner.scatter")
+                    "cameta_des.eta.queueing", "cameta_des.planner.statedb")
 
 
 def compiled() -> bool:

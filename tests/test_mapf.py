@@ -144,7 +144,7 @@ def test_scattered_paths_spread_robots_over_parallel_aisles(tmp_path: Path) -> N
     shortest = [prep.router.path(s, g) for s, g in zip(prep.starts, prep.goals, strict=True)]
     assert len(set().union(*(lanes(p) for p in shortest if p is not None))) == 1
     solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
-    guide = scatter(solver.nbrs, solver.starts, solver.goals, solver.dist, 0,
+    guide = scatter(solver.nbrs, solver.starts, solver.goals, solver.table, 0,
                     time.perf_counter() + 30)
     used = []
     for i, nxt in enumerate(guide):
@@ -170,7 +170,7 @@ def test_refining_shortens_a_plan_and_keeps_it_valid(tmp_path: Path) -> None:
     assert check_plan(slow, prep.router, prep.starts, prep.goals) == []
     solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
     for in_c in (True, False):
-        better = refine(slow, prep.goals, solver.nbrs, solver.dist, time.perf_counter() + 30,
+        better = refine(slow, prep.goals, solver.nbrs, solver.table, time.perf_counter() + 30,
                         in_c=in_c)
         assert check_plan(better, prep.router, prep.starts, prep.goals) == []
         assert [len(p) - 1 for p in better] == [5, 5]
@@ -186,7 +186,7 @@ def test_the_refiners_search_in_c_and_in_python_give_the_same_plans() -> None:
     assert done
     slow = [trim(p, g) for p, g in zip(slow, prep.goals, strict=True)]
     solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
-    got = [refine(slow, prep.goals, solver.nbrs, solver.dist, time.perf_counter() + 60,
+    got = [refine(slow, prep.goals, solver.nbrs, solver.table, time.perf_counter() + 60,
                   in_c=in_c) for in_c in (True, False)]
     assert got[0] == got[1] != slow
     assert check_plan(got[0], prep.router, prep.starts, prep.goals) == []

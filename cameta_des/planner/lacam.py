@@ -62,8 +62,8 @@ class _Lacam:
         self.starts = tuple(starts)
         self.goals = tuple(goals)
         n_cells = len(self.nbrs)
-        self.dist: list[list[int]] = [row.tolist() for row in hops(self.nbrs, self.goals)] \
-            if goals else []
+        self.table = hops(self.nbrs, self.goals)  # hops to each robot's goal, a row a robot
+        self.dist: list[list[int]] = self.table.tolist()
         for i, s in enumerate(self.starts):
             if self.dist[i][s] >= FAR:
                 raise UserError(f"lacam: robot {i}'s goal cannot be reached from its start")
@@ -76,7 +76,7 @@ class _Lacam:
         t0 = time.perf_counter()
         n = len(self.starts)
         deadline = t0 + time_limit_s
-        self.guide = scatter(self.nbrs, self.starts, self.goals, self.dist, self.seed,
+        self.guide = scatter(self.nbrs, self.starts, self.goals, self.table, self.seed,
                              t0 + time_limit_s / 2)
         prio = [self.dist[i][self.starts[i]] / max(1, len(self.nbrs)) for i in range(n)]
         root = _Node(self.starts, None, self._order(prio), prio)
@@ -89,7 +89,7 @@ class _Lacam:
             node = stack[-1]
             if node.config == self.goals:
                 paths = [trim(p, g) for p, g in zip(self._paths(node), self.goals, strict=True)]
-                return refine(paths, self.goals, self.nbrs, self.dist, deadline)
+                return refine(paths, self.goals, self.nbrs, self.table, deadline)
             if not node.tree:
                 stack.pop()
                 continue

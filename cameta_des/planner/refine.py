@@ -14,6 +14,9 @@ import time
 from array import array
 from collections.abc import Callable, Sequence
 
+import numpy as np
+import numpy.typing as npt
+
 from ..types import CellIndex
 
 MAX_EXPANDED = 20_000  # space-time states one robot's search may expand
@@ -29,11 +32,12 @@ except ImportError:  # a build without a C compiler
 
 
 def refine(paths: list[list[CellIndex]], goals: Sequence[CellIndex],
-           nbrs: Sequence[Sequence[CellIndex]], dist: Sequence[Sequence[int]],
+           nbrs: Sequence[Sequence[CellIndex]], dist: npt.NDArray[np.int32],
            deadline: float, max_passes: int = 8, in_c: bool = True) -> list[list[CellIndex]]:
-    """``paths`` (each ending on its goal, where the robot then stays) made shorter in sum;
-    stops after ``max_passes``, a pass that gains little, or at ``deadline``
-    (``time.perf_counter()``). ``in_c``: the C search where it is built."""
+    """``paths`` (each ending on its goal, where the robot then stays) made shorter in sum
+    (``dist``: hops to each robot's goal, a row a robot); stops after ``max_passes``, a pass
+    that gains little, or at ``deadline`` (``time.perf_counter()``). ``in_c``: the C search
+    where it is built."""
     return _Refiner(paths, goals, nbrs, dist, in_c and earliest_in_c is not None).run(
         deadline, max_passes)
 
@@ -42,7 +46,7 @@ class _Refiner:
     # flat tables over (step, cell): key = t * n_cells + cell, steps up to the longest path
     # (int32 arrays: the C search reads them as they are)
     def __init__(self, paths: list[list[CellIndex]], goals: Sequence[CellIndex],
-                 nbrs: Sequence[Sequence[CellIndex]], dist: Sequence[Sequence[int]],
+                 nbrs: Sequence[Sequence[CellIndex]], dist: npt.NDArray[np.int32],
                  in_c: bool) -> None:
         self.paths = [list(p) for p in paths]
         self.goals = list(goals)
@@ -51,8 +55,8 @@ class _Refiner:
         for row in self.nbrs:
             self.indptr.append(self.indptr[-1] + len(row))
         self.indices = array("i", [c for row in self.nbrs for c in row])
-        self.dist = dist
-        self.rows: dict[int, array[int]] = {}  # the robots' distances, as searched
+        self.table = np.ascontiguousarray(dist, dtype=np.int32)
+        self.rows: dict[int, list[int]] = {}  # the robots' distances, as searched (Python)
         self.in_c = in_c
         self.n_cells = n = len(nbrs)
         self.steps = max((len(p) for p in paths), default=1)  # no path grows
@@ -83,7 +87,7 @@ class _Refiner:
     def run(self, deadline: float, max_passes: int) -> list[list[CellIndex]]:
         for _ in range(max_passes):
             before = sum(len(p) - 1 for p in self.paths)
-            delay = [len(p) - 1 - self.dist[i][p[0]] for i, p in enumerate(self.paths)]
+            delay = [len(p) - 1 - int(self.table[i, p[0]]) for i, p in enumerate(self.paths)]
             for i in sorted(range(len(self.paths)), key=lambda k: (-delay[k], k)):
                 if delay[i] <= 0:
                     break
@@ -105,17 +109,17 @@ class _Refiner:
         n, occ = self.n_cells, self.occ
         return all(occ[s * n + g] < 0 for s in range(t, self.steps))
 
-    def _row(self, i: int) -> array[int]:
+    def _row(self, i: int) -> list[int]:
         row = self.rows.get(i)
         if row is None:
-            row = self.rows[i] = array("i", self.dist[i])
+            row = self.rows[i] = self.table[i].tolist()
         return row
 
     def _search_c(self, i: int, bound: int) -> list[CellIndex] | None:
         """:meth:`_search` in C (spacetime.c)."""
         assert earliest_in_c is not None
         self.search_id += 1
-        length = earliest_in_c(self.indptr, self.indices, self._row(i), self.occ, self.parked,
+        length = earliest_in_c(self.indptr, self.indices, self.table[i], self.occ, self.parked,
                                self.seen, self.came, self.out, self.n_cells, self.steps,
                                self.paths[i][0], self.goals[i], bound, self.search_id,
                                MAX_EXPANDED)

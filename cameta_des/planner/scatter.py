@@ -7,7 +7,8 @@ in the one that is shortest for each.
 Paths are planned one robot at a time, in a random order, against the others' (the robot
 counted at its goal for good once its path ends there); rounds repeat while they lower the
 count of meetings (at most ``ROUNDS``; the deadline only cuts them short). Pure: cells in,
-for each robot its path as "next cell after this one".
+for each robot its path as "next cell after this one". In C where spacetime.c is built, else
+the same search in Python (the same paths).
 """
 
 from __future__ import annotations
@@ -16,20 +17,52 @@ import heapq
 import itertools
 import random
 import time
-from collections.abc import Sequence
+from array import array
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import numpy.typing as npt
 
 from ..types import CellIndex
 
 MARGIN = 20  # steps a path may be longer than the shortest (longer paths are not considered)
 ROUNDS = 10  # at most (they stop when one does not lower the meetings)
 
+scatter_in_c: Callable[..., int] | None
+try:  # the search in C (setup.py builds spacetime.c); the same search in Python else
+    from .spacetime import scatter as _scatter
+
+    scatter_in_c = _scatter
+except ImportError:  # a build without a C compiler
+    scatter_in_c = None
+
 
 def scatter(nbrs: Sequence[Sequence[CellIndex]], starts: Sequence[CellIndex],
-            goals: Sequence[CellIndex], dist: Sequence[Sequence[int]], seed: int,
-            deadline: float, margin: int = MARGIN) -> list[dict[CellIndex, CellIndex]]:
-    """For each robot, its path's next cell after each cell of it; empty for a robot not
-    planned by ``deadline`` (``time.perf_counter()``)."""
-    return _Scatter(nbrs, starts, goals, dist, seed, margin).run(deadline)
+            goals: Sequence[CellIndex], dist: npt.NDArray[np.int32], seed: int,
+            deadline: float, margin: int = MARGIN,
+            in_c: bool = True) -> list[dict[CellIndex, CellIndex]]:
+    """For each robot, its path's next cell after each cell of it (``dist``: hops to each
+    robot's goal, a row a robot); empty for a robot not planned by ``deadline``
+    (``time.perf_counter()``). ``in_c``: the C search where it is built."""
+    rng = random.Random(seed)
+    orders = []
+    for _ in range(ROUNDS):
+        order = list(range(len(starts)))
+        rng.shuffle(order)
+        orders.append(order)
+    if not (in_c and scatter_in_c is not None) or not starts:
+        return _Scatter(nbrs, starts, goals, dist, margin).run(orders, deadline)
+    indptr = array("i", [0])
+    for row in nbrs:
+        indptr.append(indptr[-1] + len(row))
+    longest = int(max(int(dist[i, s]) for i, s in enumerate(starts))) + margin + 1
+    out = np.zeros((len(starts), longest), dtype=np.int32)
+    lengths = np.zeros(len(starts), dtype=np.int32)
+    scatter_in_c(indptr, array("i", [c for row in nbrs for c in row]),
+                 np.ascontiguousarray(dist, dtype=np.int32), array("i", starts),
+                 array("i", goals), array("i", [i for order in orders for i in order]),
+                 margin, max(0.0, deadline - time.perf_counter()), out, lengths)
+    return _guide([row[:k].tolist() for row, k in zip(out, lengths.tolist(), strict=True)])
 
 
 def _guide(paths: list[list[CellIndex]]) -> list[dict[CellIndex, CellIndex]]:
@@ -38,25 +71,21 @@ def _guide(paths: list[list[CellIndex]]) -> list[dict[CellIndex, CellIndex]]:
 
 class _Scatter:
     def __init__(self, nbrs: Sequence[Sequence[CellIndex]], starts: Sequence[CellIndex],
-                 goals: Sequence[CellIndex], dist: Sequence[Sequence[int]], seed: int,
-                 margin: int) -> None:
+                 goals: Sequence[CellIndex], dist: npt.NDArray[np.int32], margin: int) -> None:
         self.nbrs: list[list[int]] = [list(row) for row in nbrs]
         self.starts: list[int] = list(starts)
         self.goals: list[int] = list(goals)
-        self.dist: list[list[int]] = [list(row) for row in dist]
-        self.rng = random.Random(seed)
+        self.dist: list[list[int]] = dist.tolist()
         self.margin = margin
         self.n_cells = len(nbrs)
         self.body: dict[int, list[int]] = {}  # t * n_cells + cell -> robots there at t
         self.ended: list[int] = [-1] * len(nbrs)  # per cell: the step a path ends in it
         self.paths: list[list[CellIndex]] = [[] for _ in starts]
 
-    def run(self, deadline: float) -> list[dict[CellIndex, CellIndex]]:
+    def run(self, orders: list[list[int]], deadline: float) -> list[dict[CellIndex, CellIndex]]:
         best = [list(p) for p in self.paths]
         before = None
-        for _ in range(ROUNDS):
-            order = list(range(len(self.starts)))
-            self.rng.shuffle(order)
+        for order in orders:
             for i in order:
                 if time.perf_counter() > deadline:
                     return _guide(self.paths)  # (each path is whole)

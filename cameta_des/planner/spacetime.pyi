@@ -1,6 +1,8 @@
-from array import array
+# (int32 buffers: arrays with the buffer protocol)
+Buffer = object
 
-def earliest(indptr: array[int], indices: array[int], dist: array[int], occ: array[int],
-             parked: array[int], seen: array[int], came: array[int], out: array[int], n: int,
-             steps: int, start: int, goal: int, bound: int, sid: int,
-             max_expanded: int) -> int: ...
+def earliest(indptr: Buffer, indices: Buffer, dist: Buffer, occ: Buffer, parked: Buffer,
+             seen: Buffer, came: Buffer, out: Buffer, n: int, steps: int, start: int,
+             goal: int, bound: int, sid: int, max_expanded: int) -> int: ...
+def scatter(indptr: Buffer, indices: Buffer, dist: Buffer, starts: Buffer, goals: Buffer,
+            orders: Buffer, margin: int, seconds: float, out: Buffer, lengths: Buffer) -> int: ...
