@@ -176,6 +176,19 @@ def test_refining_shortens_a_plan_and_keeps_it_valid(tmp_path: Path) -> None:
         assert [len(p) - 1 for p in better] == [5, 5]
 
 
+def test_the_scatter_in_c_and_in_python_gives_the_same_paths() -> None:
+    from cameta_des.planner import scatter as scattering
+
+    if scattering.scatter_in_c is None:
+        pytest.fail("spacetime.c is not built: run `pip install -e .` again")
+    prep = prepare(_movingai("warehouse-10-20-10-2-1", 150, "lacam"))
+    solver = _Lacam(prep.router, prep.starts, prep.goals, 0)
+    got = [scatter(solver.nbrs, solver.starts, solver.goals, solver.table, 3,
+                   time.perf_counter() + 60, in_c=in_c) for in_c in (True, False)]
+    assert got[0] == got[1]
+    assert sum(map(len, got[0])) >= sum(solver.dist[i][s] for i, s in enumerate(solver.starts))
+
+
 def test_the_refiners_search_in_c_and_in_python_give_the_same_plans() -> None:
     from cameta_des.planner import refine as refiner
 

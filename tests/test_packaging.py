@@ -99,7 +99,7 @@ def test_mypy_is_clean() -> None:
 def test_the_compiled_modules_are_built_from_the_current_source() -> None:
     """setup.py compiles exactly the listed hot modules, and a compiled module (which Python
     imports in preference to its source) is not older than the source it was built from; the
-    ETA model's kernels (C) are built, from their current sources."""
+    C kernels are built, from their current sources."""
     import cameta_des
 
     listed = re.search(r"COMPILED = \(([^)]*)\)", (ROOT / "setup.py").read_text())
@@ -112,8 +112,10 @@ def test_the_compiled_modules_are_built_from_the_current_source() -> None:
             f"{built.name} is older than {source.name}: run `pip install -e .` again")
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return  # (nothing compiled: the decoder's recurrence runs as PyTorch operations)
-    for kernel in ("gru", "heat", "network"):  # the recurrence, HEAT's hop, the queues: in C
-        built = Path(str(importlib.import_module(f"cameta_des.eta.{kernel}").__file__))
-        for source in (ROOT / f"cameta_des/eta/{kernel}.c", ROOT / "cameta_des/eta/vec.h"):
+    kernels = [(f"eta.{k}", (f"eta/{k}.c", "eta/vec.h")) for k in ("gru", "heat", "network")]
+    kernels += [("gridsearch", ("gridsearch.c",)), ("planner.spacetime", ("planner/spacetime.c",))]
+    for kernel, sources in kernels:  # the ETA model's, the detour search, LaCAM's: in C
+        built = Path(str(importlib.import_module(f"cameta_des.{kernel}").__file__))
+        for source in (ROOT / "cameta_des" / name for name in sources):
             assert built.stat().st_mtime >= source.stat().st_mtime, (
                 f"{built.name} is older than {source.name}: run `pip install -e .` again")
