@@ -29,12 +29,12 @@ KERNELS = (*(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
            Extension("cameta_des.gridsearch", ["cameta_des/gridsearch.c"],
                      extra_compile_args=[] if sys.platform == "win32"
                      else ["-O2", "-ffp-contract=off"]),
-           # the MAPF refiner's search (integers only)
-           Extension("cameta_des.planner.spacetime", ["cameta_des/planner/spacetime.c"],
+           # LaCAM's searches (integers only)
+           Extension("cameta_des.engine.spacetime", ["cameta_des/engine/spacetime.c"],
                      extra_compile_args=[] if sys.platform == "win32" else ["-O2"]))
 # what runs instead of a kernel that does not build
 INSTEAD = {"cameta_des.gridsearch": "the local planner runs it in Python",
-           "cameta_des.planner.spacetime": "the MAPF refiner runs it in Python"}
+           "cameta_des.engine.spacetime": "LaCAM runs them in Python"}
 
 
 class OptionalBuildExt(build_ext):

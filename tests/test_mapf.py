@@ -13,11 +13,11 @@ import pytest
 from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
+from cameta_des.engine.lacam import _Lacam, lacam
+from cameta_des.engine.refine import refine
+from cameta_des.engine.scatter import MARGIN, scatter
 from cameta_des.errors import ScenarioError, TaskError, UserError
-from cameta_des.planner.lacam import _Lacam, lacam
 from cameta_des.planner.mapf import check_plan, entries, pibt, trim
-from cameta_des.planner.refine import refine
-from cameta_des.planner.scatter import MARGIN, scatter
 from cameta_des.runner import prepare
 from cameta_des.scenario import Scenario, scenario_from_dict
 
@@ -177,7 +177,7 @@ def test_refining_shortens_a_plan_and_keeps_it_valid(tmp_path: Path) -> None:
 
 
 def test_the_scatter_in_c_and_in_python_gives_the_same_paths() -> None:
-    from cameta_des.planner import scatter as scattering
+    from cameta_des.engine import scatter as scattering
 
     if scattering.scatter_in_c is None:
         pytest.fail("spacetime.c is not built: run `pip install -e .` again")
@@ -190,7 +190,7 @@ def test_the_scatter_in_c_and_in_python_gives_the_same_paths() -> None:
 
 
 def test_the_refiners_search_in_c_and_in_python_give_the_same_plans() -> None:
-    from cameta_des.planner import refine as refiner
+    from cameta_des.engine import refine as refiner
 
     if refiner.earliest_in_c is None:
         pytest.fail("spacetime.c is not built: run `pip install -e .` again")
@@ -203,6 +203,18 @@ def test_the_refiners_search_in_c_and_in_python_give_the_same_plans() -> None:
                   in_c=in_c) for in_c in (True, False)]
     assert got[0] == got[1] != slow
     assert check_plan(got[0], prep.router, prep.starts, prep.goals) == []
+
+
+def test_robots_staying_on_their_goals_in_one_cell_aisles_all_get_there() -> None:
+    """400 robots of warehouse-10-20-10-2-1 under astar with fleet.at_goal stay: parked
+    robots fill aisles one cell wide, where a jam plan by PIBT pushes them off their goals for
+    ever (a livelock, exit 3, 13 robots off their goals); the engine's jam plan is LaCAM's
+    there, and every robot ends on its goal."""
+    scn = _movingai("warehouse-10-20-10-2-1", 400, "astar", at_goal="stay")
+    result, _, report = run_checked(scn)
+    s = result.summary
+    assert s["end_reason"] == "done" and s["at_goal"] == "stay"
+    assert report.arrived == 400 and s["arrived"] == 400
 
 
 def test_a_robot_that_stays_on_its_goal_steps_aside_and_comes_back(tmp_path: Path) -> None:

@@ -8,7 +8,9 @@ getting nearer their goals. :meth:`World._unjam` looks every tenth of ``run.stal
 One-shot runs (:func:`plan_fleet`): when robots wait and the fleet has made no progress
 since the last look (the watchdog's measure, :meth:`World.left`), or, no fleet plan running,
 it got on less than ``JAM_FLOW`` of what as many free-flowing robots would, the robots on
-the floor are planned at once by PIBT on the floor nodes (:mod:`.pibt`): each takes the
+the floor are planned at once by PIBT on the floor nodes (:mod:`.pibt`; by LaCAM,
+:mod:`.lacam`, where MAPF's rules hold: robots staying on their goals at one robot a cell,
+4-connected, where PIBT can push them off their goals for ever): each takes the
 plan's moves, every node entered in the plan's order (the traffic rules and the local
 planner leave these robots alone: the plan cannot deadlock), then goes on to its goal by a
 shortest path where the plan stops short of it. A robot that holds a node ahead, or has just
@@ -31,7 +33,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import UserError
 from . import pibt
+from .lacam import lacam
 from .localplanner import cells_into
 from .robot import ARRIVED, MOVING, WAITING
 
@@ -42,11 +46,12 @@ if TYPE_CHECKING:
 JAM_FLOW = 0.05  # a jam: the fleet gets on less than this share of what free-flowing robots do
 JAM_COST = 4.0  # extra cost of a node's cells per waiting robot per robot it admits
 MAX_REPLANS = 1000  # robots routed again at one time, those at the longest queues first
+JAM_PLAN_S = 10.0  # LaCAM's time for a plan of the fleet (then PIBT's)
 
 
 def plan_fleet(world: World) -> int:
-    """Plan every robot on the floor jointly (PIBT) and send it along its plan; returns how
-    many robots move in the plan."""
+    """Plan every robot on the floor jointly (PIBT, or LaCAM) and send it along its plan;
+    returns how many robots move in the plan."""
     before = world.remaining()
     for rid in list(world.planned):  # what is left of earlier plans gives way to this one
         world.unplan(rid)
@@ -74,8 +79,12 @@ def plan_fleet(world: World) -> int:
         return 0
     robots.sort(key=lambda r: r.key)  # most urgent first
     goals = [world.goals[r.id] if stay else r.goal for r in robots]
-    plan = pibt.plan([r.node for r in robots], [int(cell_node[g]) for g in goals],
-                     tiles.neighbours, room, seed=world.scenario.seed, stay=stay)
+    plan = None
+    if stay and tiles.size == 1 and max(world.capacity) == 1 and tiles.connectivity == 4:
+        plan = _lacam_plan(world, robots, goals, room)
+    if plan is None:
+        plan = pibt.plan([r.node for r in robots], [int(cell_node[g]) for g in goals],
+                         tiles.neighbours, room, seed=world.scenario.seed, stay=stay)
     sent: set[int] = set()
     for j, (r, path) in enumerate(zip(robots, plan.paths, strict=True)):
         cells = [r.cell]
@@ -98,6 +107,26 @@ def plan_fleet(world: World) -> int:
     world.plan_credit += world.remaining() - before
     world.fleet_plans += 1
     return len(sent)
+
+
+def _lacam_plan(world: World, robots: list[Robot], goals: list[int],
+                room: list[int]) -> pibt.Plan | None:
+    """The fleet's plan by LaCAM where MAPF's rules hold (robots staying on their goals, one a
+    cell, 4-connected): complete, where PIBT can push robots off their goals for ever in
+    aisles one cell wide. The nodes held by robots left as they are are walls to it. None if
+    it finds no plan within ``JAM_PLAN_S``."""
+    tiles = world.tiles
+    node, cells = tiles.cell_node, tiles.cells_of
+    blocked = [cells[v][0] for v, r in enumerate(room) if r <= 0]
+    try:
+        paths = lacam(world.router, [r.cell for r in robots], goals, world.scenario.seed,
+                      JAM_PLAN_S, blocked)
+    except UserError:
+        return None
+    nodes = [[int(node[c]) for c in p] for p in paths]
+    moves = [(t, j, p[t]) for t in range(1, max(map(len, nodes), default=0))
+             for j, p in enumerate(nodes) if t < len(p) and p[t] != p[t - 1]]
+    return pibt.Plan(nodes, moves)
 
 
 def _granted(robot: Robot) -> bool:

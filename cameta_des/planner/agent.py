@@ -271,7 +271,7 @@ class MapfPlanner:
         return route
 
     def _plan(self, world: World) -> None:
-        from .lacam import lacam
+        from ..engine.lacam import lacam
         from .mapf import cbs, entries, pibt, timed_route, trim
 
         router, tiles = world.router, world.tiles

@@ -18,17 +18,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..engine.lacam import Plan, neighbours
 from ..errors import UserError
 from ..routing import Route, Router
 from ..tiles import TileGraph
 from ..types import CellIndex
-
-Plan = list[list[CellIndex]]  # per robot: its cell at t = 0, 1, 2, ...
-
-
-def neighbours(router: Router) -> list[list[CellIndex]]:
-    """The cells one move from each cell (the grid's moves, both ways)."""
-    return [[nb for nb, _ in row] for row in router.adjacency()]
 
 
 def pibt(router: Router, starts: Sequence[CellIndex], goals: Sequence[CellIndex],

@@ -19,19 +19,24 @@ from __future__ import annotations
 import random
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 
-from ..engine.pibt import FAR, deep_pushes, hops
 from ..errors import UserError
 from ..routing import Router
 from ..types import CellIndex
-from .mapf import Plan, neighbours, trim
+from .pibt import FAR, deep_pushes, hops
 from .refine import refine
 from .scatter import scatter
 
 Config = tuple[CellIndex, ...]
+Plan = list[list[CellIndex]]  # per robot: its cell at t = 0, 1, 2, ...
 NIL = -1
+
+
+def neighbours(router: Router) -> list[list[CellIndex]]:
+    """The cells one move from each cell (the grid's moves, both ways)."""
+    return [[nb for nb, _ in row] for row in router.adjacency()]
 
 
 @dataclass(eq=False)
@@ -46,19 +51,26 @@ class _Node:
 
 
 def lacam(router: Router, starts: Sequence[CellIndex], goals: Sequence[CellIndex],
-          seed: int = 0, time_limit_s: float = 30.0) -> Plan:
+          seed: int = 0, time_limit_s: float = 30.0,
+          blocked: Collection[CellIndex] = ()) -> Plan:
     """Conflict-free paths (no two robots in a cell, no swaps) from ``starts`` to ``goals``,
-    one cell per step, each path ending on its goal for good. Raises a :class:`UserError`
-    when the instance has no solution, or none is found within ``time_limit_s``."""
+    one cell per step, each path ending on its goal for good, entering no cell of
+    ``blocked``. Raises a :class:`UserError` when the instance has no solution, or none is
+    found within ``time_limit_s``."""
     with deep_pushes(len(starts)):
-        return _Lacam(router, starts, goals, seed).solve(time_limit_s)
+        return _Lacam(router, starts, goals, seed, blocked).solve(time_limit_s)
 
 
 class _Lacam:
     def __init__(self, router: Router, starts: Sequence[CellIndex],
-                 goals: Sequence[CellIndex], seed: int) -> None:
+                 goals: Sequence[CellIndex], seed: int,
+                 blocked: Collection[CellIndex] = ()) -> None:
         self.rng = random.Random(seed)
         self.nbrs = neighbours(router)
+        if blocked:  # (no move leads into a blocked cell)
+            out = set(blocked)
+            self.nbrs = [[] if c in out else [u for u in row if u not in out]
+                         for c, row in enumerate(self.nbrs)]
         self.starts = tuple(starts)
         self.goals = tuple(goals)
         n_cells = len(self.nbrs)
@@ -88,7 +100,7 @@ class _Lacam:
                                 f"{time_limit_s:g} s for {n} robots")
             node = stack[-1]
             if node.config == self.goals:
-                paths = [trim(p, g) for p, g in zip(self._paths(node), self.goals, strict=True)]
+                paths = [_trim(p, g) for p, g in zip(self._paths(node), self.goals, strict=True)]
                 return refine(paths, self.goals, self.nbrs, self.table, deadline)
             if not node.tree:
                 stack.pop()
@@ -265,4 +277,12 @@ class _Lacam:
         return [list(col) for col in zip(*configs, strict=True)]
 
 
-__all__ = ["lacam"]
+def _trim(path: list[CellIndex], goal: CellIndex) -> list[CellIndex]:
+    """The path up to its arrival on the goal for good."""
+    end = len(path)
+    while end > 1 and path[end - 2] == goal:
+        end -= 1
+    return path[:end]
+
+
+__all__ = ["Plan", "lacam", "neighbours"]
