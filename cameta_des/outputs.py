@@ -3,11 +3,13 @@ anything is written, a log locked while a run writes it, summaries replaced atom
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
 import re
 import stat
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import IO
 
@@ -126,19 +128,71 @@ def open_locked(path: Path, flag: str) -> IO[bytes]:
     return os.fdopen(fd, "wb")
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file beside it: a reader (or a run killed
-    meanwhile) sees the old file or the new one, never half of it."""
+@contextlib.contextmanager
+def locked_target(path: Path, flag: str) -> Iterator[None]:
+    """Hold ``path`` for one writer while the block runs (a file written whole at the end, as
+    :func:`write_atomic` does, not kept open): a second run given it meanwhile is refused with
+    the flag's name. The lock is a hidden file beside it (``.NAME.lock``), removed after; one
+    left by a killed run blocks nothing."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    lock = path.parent / f".{path.name}{LOCK}"
+    fd = os.open(lock, os.O_WRONLY | os.O_CREAT, 0o666)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise UserError(f"{flag} {path}: another run is writing this file; wait for "
+                                f"it to end or give another {flag}") from None
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
+    finally:
+        os.close(fd)
+
+
+FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}  # a full disk or quota: the user's to fix
+
+
+@contextlib.contextmanager
+def writing(path: Path, flag: str | None = None) -> Iterator[None]:
+    """Writes to ``path`` in the block; a full disk (or quota) is named with the file and
+    the flag that gave it (a :class:`UserError`, exit 2)."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno not in FULL:
+            raise
+        what = f"{flag} {path}" if flag else str(path)
+        raise UserError(f"{what}: cannot write it ({exc.strerror}); free some space or write "
+                        "elsewhere") from None
+
+
+def save_atomic(path: Path, save: Callable[[Path], object], flag: str | None = None) -> None:
+    """``save(temporary)`` writes the file, then it replaces ``path``: a reader, a run killed
+    meanwhile or a full disk leaves the old file or the new one, never half of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        with writing(path, flag):
+            save(tmp)
+            os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
+def write_atomic(path: Path, text: str | bytes, flag: str | None = None) -> None:
+    """Write ``text`` to ``path`` whole (:func:`save_atomic`)."""
+    if isinstance(text, str):
+        save_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), flag)
+    else:
+        save_atomic(path, lambda tmp: tmp.write_bytes(text), flag)
+
+
 __all__ = ["LOCK", "MAX_NAME", "check_folder", "check_outputs", "file_name", "lock_folder",
-           "open_locked", "same_file", "write_atomic"]
+           "locked_target", "open_locked", "same_file", "save_atomic", "write_atomic",
+           "writing"]

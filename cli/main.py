@@ -19,6 +19,7 @@ import typer
 from typer.core import TyperCommand, TyperGroup, TyperOption
 from typer.models import CommandFunctionType
 
+from cameta_des.outputs import FULL
 from cameta_des.types import PlannerKind
 
 # help placeholders in words, not Python types (<bool>, <list[str]>): a flag takes none
@@ -211,7 +212,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     the summary (exit 128 + the signal's number)."""
     from cameta_des.errors import PlacementError
     from cameta_des.mcaplog import McapSink, default_log_path
-    from cameta_des.outputs import check_outputs, same_file, write_atomic
+    from cameta_des.outputs import check_outputs, locked_target, same_file, write_atomic, writing
     from cameta_des.planner.agent import make_planner
     from cameta_des.runner import StopSwitch, prepare, simulate
     from cameta_des.summary import to_json
@@ -245,7 +246,10 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     handled = (signal.SIGINT, signal.SIGTERM, *_HUP)
     old = {s: signal.signal(s, on_signal) for s in handled}
     log: McapSink | None = None
+    held = contextlib.ExitStack()
     try:
+        if summary is not None:  # one run at a time writes it (it is written at the end)
+            held.enter_context(locked_target(summary, "--summary"))
         try:
             with _prompt_stop():
                 prep = prepare(scn)
@@ -256,6 +260,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         except KeyboardInterrupt:
             _fail(_BEFORE, 128 + (stopped[0] if stopped else signal.SIGINT))
         if path is not None:  # checks done: the log is opened (and locked) only now
+            held.enter_context(writing(path, "--out"))  # (a full disk: named)
             log = McapSink(path, scn, prep.grid, prep.tiles)
         if dashboard:
             result = _run_with_dashboard(scn, prep, log, switch, planner, on_stop)
@@ -267,13 +272,15 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                 progress.stop()
         text = to_json(result.summary)
         if log is not None:  # beside the log while its lock is held
-            write_atomic(log.path.with_suffix(".json"), text)
+            write_atomic(log.path.with_suffix(".json"), text, "--out")
             log.finish(result.summary)
         if summary is not None:
-            write_atomic(summary, text)
+            write_atomic(summary, text, "--summary")
     finally:
-        if log is not None:
-            log.finish()  # after an error: what was recorded stays readable
+        if log is not None:  # after an error: what was recorded stays readable
+            with contextlib.suppress(OSError):  # (a full disk: as far as it would go)
+                log.finish()
+        held.close()
         for s, handler in old.items():  # stopped: the process ends; a late repeat is ignored
             signal.signal(s, signal.SIG_IGN if stopped else handler)
     if json_out:
@@ -799,7 +806,7 @@ def map_(
     """A scenario's floor: cells, tiles, nodes, capacity, narrow places (--out, --png)."""
     from cameta_des.layout import figures, picture
     from cameta_des.movingai import map_text
-    from cameta_des.outputs import check_outputs
+    from cameta_des.outputs import check_outputs, write_atomic
     from cameta_des.runner import load_grid, make_tiles
 
     if (scenario is None) == (map_file is None):
@@ -816,8 +823,7 @@ def map_(
     info = figures(grid, tiles, scn.robots if scenario is not None else None,
                    scn.tiles.describe())
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(map_text(grid), encoding="ascii")
+        write_atomic(out, map_text(grid), "--out")
         info["written"] = str(out)
     if png is not None:
         w, h = picture(grid, tiles, png)
@@ -1116,7 +1122,7 @@ def main() -> None:
             typer.echo(f"cameta-des: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
     except OSError as exc:  # a path given that cannot be read or written: bad input too
-        if exc.errno in _FULL and exc.filename is None:  # (a write to an open file)
+        if exc.errno in FULL and exc.filename is None:  # (a write to an open file)
             typer.echo(f"cameta-des: cannot write the output ({exc.strerror}); free some "
                        "space or write elsewhere", err=True)
             sys.exit(EXIT_USER)
@@ -1129,10 +1135,9 @@ def main() -> None:
         _internal(exc)
 
 
-_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}  # a full disk or quota: the user's to fix
 _PATH_ERRNOS = {errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENOTDIR,
                 errno.EROFS, errno.EEXIST, errno.ENAMETOOLONG, errno.ELOOP, errno.ENXIO,
-                *_FULL}
+                *FULL}
 
 
 def _internal(exc: Exception) -> NoReturn:

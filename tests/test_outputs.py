@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import subprocess
@@ -13,7 +14,14 @@ from helpers import ROOT
 from test_cli import EXE, cli
 
 from cameta_des.errors import UserError
-from cameta_des.outputs import check_outputs, file_name, open_locked, write_atomic
+from cameta_des.outputs import (
+    check_outputs,
+    file_name,
+    locked_target,
+    open_locked,
+    save_atomic,
+    write_atomic,
+)
 
 DEMO = ROOT / "scenarios" / "demo.yaml"
 
@@ -139,6 +147,37 @@ def test_write_atomic_replaces_a_file_whole(tmp_path: Path) -> None:
     write_atomic(path, "one")
     write_atomic(path, "two")
     assert path.read_text() == "two" and os.listdir(path.parent) == ["s.json"]
+
+
+def test_a_full_disk_keeps_the_old_file_and_names_the_new_one(tmp_path: Path) -> None:
+    path = tmp_path / "m.map"
+    path.write_text("the old map")
+
+    def full(tmp: Path) -> None:
+        tmp.write_text("half a ma")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(UserError, match=r"--out .*m\.map: cannot write it \(No space left"):
+        save_atomic(path, full, "--out")
+    assert path.read_text() == "the old map" and os.listdir(tmp_path) == ["m.map"]
+
+
+def test_a_summary_being_written_is_refused_to_a_second_run(tmp_path: Path) -> None:
+    """Two runs given one --summary: the second is refused while the first runs (the summary
+    is written whole at the end, so the first's would be lost); after it, the lock is gone."""
+    summary = tmp_path / "s.json"
+    with locked_target(summary, "--summary"):  # (as a first run holds it)
+        p = cli("run", str(DEMO), "--headless", "--summary", str(summary),
+                "--out", str(tmp_path / "b.mcap"))
+        assert p.returncode == 2, p.stderr
+        assert "--summary" in p.stderr and "another run is writing this file" in p.stderr
+        assert not summary.exists()
+    assert os.listdir(tmp_path) == []  # (the refused run wrote nothing)
+    p = cli("run", str(DEMO), "--headless", "--summary", str(summary),
+            "--out", str(tmp_path / "b.mcap"))
+    assert p.returncode == 0, p.stderr
+    assert json.loads(summary.read_text())["arrived"] > 0
+    assert sorted(os.listdir(tmp_path)) == ["b.json", "b.mcap", "s.json"]
 
 
 def test_a_second_run_on_the_same_out_refuses_while_the_first_writes(tmp_path: Path) -> None:

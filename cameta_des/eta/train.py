@@ -21,6 +21,7 @@ the weights wander about a better point, which their mean comes nearer than any 
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import pickle
 import platform
@@ -37,7 +38,7 @@ from torch.nn import functional as F
 
 from .. import __version__
 from ..errors import UserError
-from ..outputs import check_outputs
+from ..outputs import check_outputs, save_atomic, write_atomic
 from .data import read_manifest, samples
 from .graph import Tensors, queue_kind, to_tensors
 from .model import EtaModel, mape
@@ -45,10 +46,15 @@ from .model import EtaModel, mape
 LR, GAMMA, STEP_EPOCHS = 1e-3, 0.75, 8
 
 
+def _save(obj: dict[str, Any], path: Path) -> None:
+    torch.save(obj, path)
+
+
 def save_model(model: EtaModel, path: Path, extra: dict[str, Any] | None = None) -> None:
     """Weights and config as plain tensors and values (loadable with weights_only=True)."""
-    torch.save({"config": model.config(), "state_dict": model.state_dict(),
-                "meta": extra or {}}, path)
+    checkpoint = {"config": model.config(), "state_dict": model.state_dict(),
+                  "meta": extra or {}}
+    save_atomic(path, functools.partial(_save, checkpoint), "--out")
 
 
 def load_model(path: Path) -> EtaModel:
@@ -279,10 +285,10 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         log(f"epoch {epoch + 1} ({'huber' if epoch < warmup else 'mape'}): train loss "
             f"{np.mean(losses):.4f}, val MAPE {100 * val:.2f} %")
         recent = [*recent, copy.deepcopy(model.state_dict())][-average:] if average > 1 else []
-        torch.save({"config": model.config(), "state_dict": model.state_dict(),
-                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "history": history, "epoch": epoch + 1, "train_s": spent,
-                    "recent": recent}, state_path)
+        state = {"config": model.config(), "state_dict": model.state_dict(),
+                 "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                 "history": history, "epoch": epoch + 1, "train_s": spent, "recent": recent}
+        save_atomic(state_path, functools.partial(_save, state), "--out")
         save_model(model, out, {"epochs": epoch + 1})
     averaged: dict[str, Any] | None = None
     if average > 1:
@@ -340,7 +346,7 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float,
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path)
+    save_atomic(path, lambda tmp: fig.savefig(tmp, format="png"), "--out")
     plt.close(fig)
 
 
@@ -373,7 +379,7 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
         "val_mape": (averaged or (history[-1] if history else {})).get("val_mape"),
         "naive_val_mape": naive,
     }
-    out.with_suffix(".json").write_text(json.dumps(card, indent=1))
+    write_atomic(out.with_suffix(".json"), json.dumps(card, indent=1), "--out")
     last = history[-1] if history else {}
     weight = (f" (+ {arrival_weight:g} x the arrivals MAPE)"
               if arrival_weight and not huber_only else "")
@@ -398,7 +404,7 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
              f"{100 * averaged['val_mape']:.2f} %"] if averaged else []),
           f"- curve: `{out.with_suffix('.png').name}`; the evaluation table: "
           "`cameta-des eval --checkpoint " + out.name + "`", ""]
-    out.with_suffix(".md").write_text("\n".join(md))
+    write_atomic(out.with_suffix(".md"), "\n".join(md), "--out")
     return card
 
 
