@@ -7,8 +7,8 @@ import contextlib
 import errno
 import os
 import re
+import secrets
 import stat
-import tempfile
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import IO
@@ -173,9 +173,11 @@ def save_atomic(path: Path, save: Callable[[Path], object], flag: str | None = N
     """``save(temporary)`` writes the file, then it replaces ``path``: a reader, a run killed
     meanwhile or a full disk leaves the old file or the new one, never half of it."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(name)
+    while True:  # (made as open() makes files: the umask's permissions, not mkstemp's 0600)
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        with contextlib.suppress(FileExistsError):
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
     try:
         with writing(path, flag):
             save(tmp)

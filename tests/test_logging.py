@@ -256,6 +256,33 @@ def test_damaged_chunk_is_skipped_and_the_rest_read(
     assert after and read[-len(after):] == after  # everything after the damage is still there
 
 
+def test_replay_of_a_log_whose_start_is_damaged_says_what_can_still_be_read(
+        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+    """The chunk with the run's start damaged: replay cannot begin (it folds the run from its
+    start) and says so, with the records that inspect still reads (it said "holds no run")."""
+    from cameta_des.dashboard import LogSource
+
+    path, written = logs["lifelong"]
+    with LogReader(path) as log:
+        chunks = list(log.chunks)
+    for chunk in chunks:  # the first chunk whose damage takes the run's start with it
+        data = bytearray(path.read_bytes())
+        data[chunk.offset + 9 + 100] ^= 0xFF
+        bad = tmp_path / "bad.mcap"
+        bad.write_bytes(bytes(data))
+        read, _ = read_all(bad)
+        if read and not isinstance(read[0], R.RunStart):
+            break
+    else:
+        pytest.fail("no chunk holds the run's start")
+    with pytest.raises(LogError) as err:
+        LogSource(bad)
+    message = str(err.value)
+    assert "the run's start cannot be read" in message and "damaged chunk" in message
+    assert f"{len(read):,} later records" in message and "inspect" in message
+    assert 0 < len(read) < len(written)
+
+
 def test_not_an_mcap_file_is_a_clear_error(tmp_path: Path) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_text("hello")

@@ -147,6 +147,9 @@ def test_write_atomic_replaces_a_file_whole(tmp_path: Path) -> None:
     write_atomic(path, "one")
     write_atomic(path, "two")
     assert path.read_text() == "two" and os.listdir(path.parent) == ["s.json"]
+    plain = tmp_path / "plain.json"  # as open() makes it: the umask's permissions (not 0600)
+    plain.write_text("x")
+    assert path.stat().st_mode == plain.stat().st_mode
 
 
 def test_a_full_disk_keeps_the_old_file_and_names_the_new_one(tmp_path: Path) -> None:

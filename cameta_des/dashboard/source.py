@@ -222,8 +222,17 @@ class LogSource:
             self.records = list(log.records())
             self.problems = list(log.problems)
             self._summary = log.summary
-        if not self.records or not isinstance(self.records[0], R.RunStart):
-            raise LogError(f"{path}: the log holds no run (no records could be read)")
+        if not self.records:
+            damaged = f" ({self.problems[0]})" if self.problems else ""
+            raise LogError(f"{path}: the log holds no run: none of its records could be "
+                           f"read{damaged}")
+        if not isinstance(self.records[0], R.RunStart):  # its first chunk is damaged
+            why = self.problems[0] if self.problems else "it is missing"
+            raise LogError(
+                f"{path}: the run's start cannot be read ({why}); replay starts from it, so "
+                f"it cannot show this log. {len(self.records):,} later records from "
+                f"t={self.records[0].t:g} s are readable: `cameta-des inspect {path} "
+                "--records` lists them")
         start = self.records[0]
         assert isinstance(start, R.RunStart)
         self.start = start
