@@ -78,8 +78,13 @@ class TaskError(UserError):
     """Tasks that cannot be run on the map (unreachable goals, starts on walls, ...)."""
 
 
-class PlacementError(TaskError):
-    """More robots than the floor holds at once (the CLI adds the scenario file's name)."""
+class KeyedTaskError(TaskError):
+    """Tasks that cannot be run, named by the scenario's keys (the CLI adds the scenario
+    file's name)."""
+
+
+class PlacementError(KeyedTaskError):
+    """More robots than the floor holds at once."""
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
@@ -90,6 +95,7 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
 
 __all__ = [
     "CametaError",
+    "KeyedTaskError",
     "MapError",
     "PlacementError",
     "ScenarioError",

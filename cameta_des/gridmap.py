@@ -129,7 +129,6 @@ class GridMap:
 
 
 MAX_SIDE = 4096  # cells of a map's side, as the generator's (map.width, map.height)
-MAX_IMAGE_PIXELS = MAX_SIDE * MAX_SIDE  # a small PNG can decode to gigabytes
 
 
 def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> GridMap:
@@ -147,9 +146,9 @@ def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> Grid
             img = Image.open(path)  # reads the header: the size, before any pixel
         with img:
             w, h = img.size
-            if w * h > MAX_IMAGE_PIXELS:
-                raise MapError(path, f"expected an image of at most {MAX_IMAGE_PIXELS:,} "
-                               f"pixels ({MAX_SIDE} x {MAX_SIDE}), found {w} x {h}")
+            if w > MAX_SIDE or h > MAX_SIDE:  # (as a .map's sides, and the generator's)
+                raise MapError(path, f"expected an image of at most {MAX_SIDE} x {MAX_SIDE} "
+                               f"pixels, found {w} x {h}")
             gray = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
     except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
         raise MapError(path, f"not a readable PGM/PNG image ({exc})") from None
@@ -161,5 +160,5 @@ def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> Grid
     return GridMap(free=free, name=path.stem, source=str(path))
 
 
-__all__ = ["MAX_IMAGE_PIXELS", "MAX_SIDE", "MOVES_4", "MOVES_8", "SQRT2", "GridMap",
+__all__ = ["MAX_SIDE", "MOVES_4", "MOVES_8", "SQRT2", "GridMap",
            "load_image"]

@@ -14,7 +14,7 @@ import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import PlacementError, TaskError
+from .errors import KeyedTaskError, PlacementError, TaskError
 from .gridmap import GridMap
 from .movingai import ScenEntry
 from .tiles import TileGraph
@@ -124,10 +124,10 @@ def check_cells(grid: GridMap, cells: Sequence[Cell], what: str) -> list[CellInd
     out = []
     for i, cell in enumerate(cells):
         if not grid.in_bounds(cell):
-            raise TaskError(f"{what}[{i}] {list(cell)} is outside the "
-                            f"{grid.width}x{grid.height} map")
+            raise KeyedTaskError(f"{what}[{i}] {list(cell)} is outside the "
+                                 f"{grid.width}x{grid.height} map")
         if not grid.is_free(cell):
-            raise TaskError(f"{what}[{i}] {list(cell)} is on an obstacle")
+            raise KeyedTaskError(f"{what}[{i}] {list(cell)} is on an obstacle")
         out.append(grid.index_of(cell))
     return out
 

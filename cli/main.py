@@ -210,7 +210,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     """Run, log, report. Every output is checked before anything is opened; SIGINT, SIGTERM
     and SIGHUP stop the run (at once before the clock starts) and still finish the log and
     the summary (exit 128 + the signal's number)."""
-    from cameta_des.errors import PlacementError
+    from cameta_des.errors import KeyedTaskError
     from cameta_des.mcaplog import McapSink, default_log_path
     from cameta_des.outputs import check_outputs, locked_target, same_file, write_atomic, writing
     from cameta_des.planner.agent import make_planner
@@ -254,7 +254,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
             with _prompt_stop():
                 prep = prepare(scn)
                 planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
-        except PlacementError as exc:  # named by its keys: the file they are in, too
+        except KeyedTaskError as exc:  # named by its keys: the file they are in, too
             source = scenario_file if scenario_file is not None else scn.map.file
             _fail(f"{source}: {exc}" if source is not None else str(exc))
         except KeyboardInterrupt:
@@ -645,7 +645,7 @@ def validate(
     what a run refuses, validate refuses."""
     import yaml
 
-    from cameta_des.errors import PlacementError
+    from cameta_des.errors import KeyedTaskError
     from cameta_des.runner import prepare
     from cameta_des.scenario import load_scenario
     from cameta_des.sweep import is_sweep_file, load_sweep
@@ -663,7 +663,7 @@ def validate(
     try:
         with _prompt_stop():
             prepare(scn)
-    except PlacementError as exc:  # named by its keys: the file they are in, too
+    except KeyedTaskError as exc:  # named by its keys: the file they are in, too
         _fail(f"{scenario}: {exc}")
     sys.stdout.write(scn.to_yaml())
     _warn_caveats(scn)

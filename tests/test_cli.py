@@ -176,6 +176,18 @@ def test_validate_prints_the_resolved_scenario() -> None:
     assert "kind: lifelong" in p.stdout and "watchdog_s: 120.0" in p.stdout
 
 
+def test_stations_off_the_map_name_the_scenario_file(tmp_path: Path) -> None:
+    scn = tmp_path / "ll.yaml"
+    scn.write_text("name: ll\nmap: {generator: warehouse, width: 64, height: 40}\n"
+                   "tasks: {kind: lifelong, duration_s: 60, stations: [[1, 1], [500, 3]]}\n")
+    for command in ("run", "validate"):
+        p = cli(command, str(scn), *(["--headless", "--out", str(tmp_path / "x.mcap")]
+                                     if command == "run" else []))
+        assert p.returncode == 2, p.stderr
+        assert f"{scn}: tasks.stations[1] [500, 3] is outside the 64x40 map" in p.stderr
+    assert not (tmp_path / "x.mcap").exists()
+
+
 def test_validate_checks_every_run_of_a_sweep_spec(tmp_path: Path) -> None:
     import yaml
 

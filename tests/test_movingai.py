@@ -94,10 +94,14 @@ def test_an_image_of_too_many_pixels_is_refused_from_its_header(tmp_path: Path) 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # PIL's bomb warning is not shown either
         with pytest.raises(MapError, match=r"huge.png: expected an image of at most "
-                                           r"16,777,216 pixels \(4096 x 4096\), "
-                                           r"found 12000 x 12000"):
+                                           r"4096 x 4096 pixels, found 12000 x 12000"):
             load_image(path)
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss < 100_000  # kB
+    long = tmp_path / "long.png"  # few pixels, but a side past a .map's (it was accepted)
+    Image.new("L", (5000, 10), 255).save(long)
+    with pytest.raises(MapError, match=r"long.png: expected an image of at most 4096 x 4096 "
+                                       r"pixels, found 5000 x 10"):
+        load_image(long)
 
 
 def test_a_map_past_the_size_limit_is_refused_from_its_header(tmp_path: Path) -> None:
