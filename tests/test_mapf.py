@@ -211,10 +211,19 @@ def test_robots_staying_on_their_goals_in_one_cell_aisles_all_get_there() -> Non
     ever (a livelock, exit 3, 13 robots off their goals); the engine's jam plan is LaCAM's
     there, and every robot ends on its goal."""
     scn = _movingai("warehouse-10-20-10-2-1", 400, "astar", at_goal="stay")
-    result, _, report = run_checked(scn)
+    result, records, report = run_checked(scn)
     s = result.summary
     assert s["end_reason"] == "done" and s["at_goal"] == "stay"
     assert report.arrived == 400 and s["arrived"] == 400
+    # an arrival is a move on to the goal: none again without one (a robot back on its goal
+    # was sent there again from it, and its arrival counted twice)
+    moved: set[int] = set()
+    for r in records:
+        if isinstance(r, R.Enter):
+            moved.add(r.robot)
+        elif isinstance(r, R.Arrive):
+            assert r.robot in moved, f"robot {r.robot} arrives at t={r.t} without moving"
+            moved.discard(r.robot)
 
 
 def test_a_robot_that_stays_on_its_goal_steps_aside_and_comes_back(tmp_path: Path) -> None:

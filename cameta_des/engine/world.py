@@ -634,8 +634,9 @@ class World:
         step aside (going back at once, it would stand in their way again)."""
         yield self.env.timeout(after_s)
         self.events += 1
-        if robot.state != IDLE or robot.route is not None or self._stop.triggered:
-            return  # (moved on meanwhile: it comes back at the end of that)
+        if (robot.state != IDLE or robot.route is not None or robot.id in self.on_goal
+                or self._stop.triggered):
+            return  # (moved on meanwhile, or back already: it comes back at the end of that)
         goal = self._goals[robot.id]
         path = self.router.path(robot.cell, goal)
         assert path is not None, "the robot came from its goal"
