@@ -293,7 +293,8 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
     planned ``repeat`` times from the same start: the median is the figure (as in ``bench
     eta``), every run beside it (this machine's speed drifts by 10-20 % within an hour), and
     whether every run made the same choices; for the MAPF planners, also the plan's sum of
-    costs against its lower bound (every robot on its shortest path, as if alone).
+    costs against its lower bound (every robot on its shortest path, as if alone), and
+    whether the plan takes every robot to its goal.
     ``progress(label, done, total)``: after each dispatch."""
     import statistics
 
@@ -317,7 +318,7 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
         ms: list[float] = []
         for i in range(repeat):
             planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
-            sink = ListSink([R.Decision, R.JointPlan])
+            sink = ListSink([R.Decision, R.JointPlan, R.PlanFallback])
             sinks: list[Sink] = [sink]
             if progress is not None:
                 sinks.append(_Dispatches(progress, f"{sc.name}, run {i + 1} of {repeat}",
@@ -339,6 +340,9 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
             out[f"lower_bound_s_{n}"] = round(lower, 1)
             out[f"over_lower_bound_pct_{n}"] = round(100 * (joint[-1].sum_of_costs_s / lower
                                                             - 1), 1)
+            # every robot ends on its goal in the plan (one-shot PIBT may stall short of it)
+            out[f"plan_reaches_every_goal_{n}"] = not any(
+                isinstance(r, R.PlanFallback) for r in sink.records)
         out[f"plan_s_{n}"] = round(statistics.median(seconds), 2)
         out[f"plan_s_{n}_runs"] = [round(t, 2) for t in seconds]
         out[f"same_choices_{n}"] = all(c == choices[0] for c in choices)

@@ -253,6 +253,18 @@ def test_bench_planner_json_reports_plan_time_and_latency() -> None:
     assert bad.returncode == 2 and "tiles.size: expected 1" in bad.stderr
 
 
+def test_bench_planner_reports_a_mapf_plan_against_its_lower_bound() -> None:
+    p = cli("bench", "planner", "--scenario", "scenarios/movingai-warehouse-cell.yaml",
+            "--planner", "lacam", "--repeat", "1", "--json")
+    assert p.returncode == 0, p.stderr
+    f = json.loads(p.stdout)
+    assert f["plan_reaches_every_goal_400"] is True
+    assert f["lower_bound_s_400"] <= f["plan_sum_of_costs_s_400"]
+    over = 100 * (f["plan_sum_of_costs_s_400"] / f["lower_bound_s_400"] - 1)
+    assert abs(f["over_lower_bound_pct_400"] - over) <= 0.06
+    assert f["over_lower_bound_pct_400"] <= 15
+
+
 def test_capacity_shortcut_sets_what_a_node_admits(tmp_path: Path) -> None:
     m = write_map(tmp_path, ["........", "........"])
     p = cli("run", "--map", str(m), "--robots", "3", "--tile-size", "2", "--capacity",
