@@ -13,6 +13,7 @@ from . import records as R
 from .scenario import MAPF_PLANNERS
 
 WALL_CLOCK = ("wall_s", "dispatch_ms")  # the summary's figures that are not reproducible
+MAX_TASK_ROWS = 10_000  # a lifelong summary lists its tasks up to this many (the log: all)
 
 
 def _num(x: float | None, nd: int = 6) -> float | None:
@@ -215,9 +216,10 @@ class SummarySink:
             out["plan_fallback"] = None if fb is None else {
                 "step": fb.step, "robots": len(fb.robots), "message": fb.message}
         out["robots"] = [_robot_out(r, lifelong) for r in robots]
-        if lifelong:
+        if lifelong:  # (past MAX_TASK_ROWS: null; the log's task records hold every one)
             out["tasks"] = [{k: (_num(v) if isinstance(v, float) else v) for k, v in t.items()}
-                            for _, t in sorted(self.tasks.items())]
+                            for _, t in sorted(self.tasks.items())] \
+                if len(self.tasks) <= MAX_TASK_ROWS else None
         return out
 
 
@@ -268,5 +270,5 @@ def to_json(summary: dict[str, Any]) -> str:
 
 
 
-__all__ = ["FIGURES", "WALL_CLOCK", "SummarySink", "figure", "latency_figures",
+__all__ = ["FIGURES", "MAX_TASK_ROWS", "WALL_CLOCK", "SummarySink", "figure", "latency_figures",
            "throughput_per_h", "to_json"]

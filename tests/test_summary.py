@@ -96,3 +96,16 @@ def test_lifelong_run_counts_unfinished_late_tasks() -> None:
     on_time = sum(1 for t in done if not t["late"])
     assert overdue > 0 and s["deadline_misses"] == len(done) - on_time + overdue
     assert s["on_time_rate"] == round(on_time / (len(done) + overdue), 4)
+
+
+def test_a_lifelong_summary_lists_its_tasks_up_to_a_limit() -> None:
+    """Past MAX_TASK_ROWS the per-task rows are left to the log (600,000 tasks made a 112 MB
+    summary, written three times after a stop); the figures still count every task."""
+    from cameta_des.summary import MAX_TASK_ROWS
+
+    scn = load_scenario(ROOT / "scenarios/lifelong.yaml",
+                        ["tasks.rate_per_s=100", "tasks.duration_s=120", "run.until_s=120"])
+    s = simulate(scn).summary
+    assert s["tasks_created"] > MAX_TASK_ROWS and s["tasks"] is None
+    assert 0 < s["tasks_done"] < s["tasks_created"] and s["throughput_per_h"] > 0
+
