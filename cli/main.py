@@ -168,10 +168,11 @@ def run(
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
     from cameta_des.scenario import load_scenario
 
+    if map_file is None and (scen is not None or agents is not None):
+        _fail("--scen and --agents go with --map FILE (the map the .scen file's start/goal "
+              "pairs are on)")
     if (scenario is None) == (map_file is None):
         _fail("give a scenario file or --map FILE (not both)")
-    if map_file is None and (scen is not None or agents is not None):
-        _fail("--scen and --agents go with --map")
     if scen is None and agents is not None:
         _fail("--agents needs --scen")
     # --robots picks the first N pairs when the tasks come from a .scen file
@@ -228,6 +229,9 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     check_outputs({"--out": path, "the summary beside the log": beside, "--summary": summary},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint])
+    if summary is not None and summary.suffix != ".json":  # (never over a scenario or a map)
+        _fail(f"--summary {summary}: expected a file name ending in .json, got "
+              f"{summary.suffix or 'none'}")
     stopped: list[int] = []
     switch = StopSwitch()
     on_stop: list[Any] = []  # what else a signal stops (the dashboard)

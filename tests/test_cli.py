@@ -391,18 +391,24 @@ def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
     p = cli("validate", "scenarios/demo.yaml", "--set", "planner.kind=cameta", "--set",
             f"planner.checkpoint={bad}")  # validate reads the checkpoint as run would
     assert p.returncode == 2 and "bad.pt: not a cameta-des checkpoint" in p.stderr, p.stderr
-    # a full disk: a write that fails with ENOSPC, with or without the file's name
-    for error in ("OSError(errno.ENOSPC, 'No space left on device', str(path))",
+    # a full disk: the summary's write fails with ENOSPC (with or without the file's name):
+    # named with its flag, nothing half written left
+    for error in ("OSError(errno.ENOSPC, 'No space left on device', str(self))",
                   "OSError(errno.ENOSPC, 'No space left on device')"):
-        script = ("import errno, sys\nimport cameta_des.outputs as o\n"
-                  f"def full(path, text):\n    raise {error}\n"
-                  "o.write_atomic = full\nfrom cameta_des.cli.main import main\n"
+        script = ("import errno, pathlib, sys\nreal = pathlib.Path.write_text\n"
+                  "def full(self, *a, **k):\n"
+                  f"    if self.name.startswith('.s.json'):\n        raise {error}\n"
+                  "    return real(self, *a, **k)\n"
+                  "pathlib.Path.write_text = full\nfrom cameta_des.cli.main import main\n"
                   f"sys.argv = ['cameta-des', 'run', 'scenarios/demo.yaml', '--headless', "
                   f"'--no-log', '--summary', {str(tmp_path / 's.json')!r}]\nmain()\n")
         p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                            cwd=ROOT, timeout=300)
         assert p.returncode == 2, p.stderr
-        assert "No space left on device" in p.stderr and "internal error" not in p.stderr
+        assert f"--summary {tmp_path / 's.json'}: cannot write it (No space left on " \
+            "device)" in p.stderr and "internal error" not in p.stderr, p.stderr
+        assert not [f for f in os.listdir(tmp_path) if f.startswith(".s.json") or
+                    f == "s.json"]
 
 
 def test_the_clis_bounds_are_the_librarys() -> None:

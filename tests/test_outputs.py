@@ -231,6 +231,7 @@ def test_train_outputs_are_checked_against_the_dataset_before_anything_is_writte
         (data / "s1.npz", r"--out .*s1.npz: that is an input"),
         (fifo, r"--out .*fifo.pt: expected a regular file to write, found a device, FIFO"),
         (tmp_path / "m.md", r"the card's text beside it .*m.md: the same file as --out"),
+        (tmp_path / "demo.yaml", r"--out .*demo.yaml: expected a checkpoint name ending in .pt"),
     ]:
         with pytest.raises(UserError, match=message):
             train(data, out, epochs=1)
@@ -238,6 +239,20 @@ def test_train_outputs_are_checked_against_the_dataset_before_anything_is_writte
     p = cli("train", "--data", str(data), "--out", str(data / "manifest.json"))
     assert p.returncode == 2 and "that is an input" in p.stderr, p.stderr
     assert {p.name: p.read_bytes() for p in data.iterdir()} == before
+
+
+def test_a_summary_is_a_json_file_never_a_scenario_or_a_map(tmp_path: Path) -> None:
+    other = tmp_path / "other.yaml"  # not this run's input, but no summary either
+    other.write_text("name: mine")
+    for target in (other, tmp_path / "plain"):
+        p = cli("run", str(DEMO), "--headless", "--no-log", "--summary", str(target))
+        assert p.returncode == 2 and "expected a file name ending in .json" in p.stderr
+    assert other.read_text() == "name: mine"
+
+
+def test_scen_without_a_map_says_what_it_needs() -> None:
+    p = cli("run", "--scen", "scenarios/maps/room-32-32-4-random-1.scen", "--headless")
+    assert p.returncode == 2 and "--scen and --agents go with --map FILE" in p.stderr
 
 
 def test_dataset_out_is_a_folder_and_not_another_tools(tmp_path: Path) -> None:

@@ -198,6 +198,9 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                   [data, data / "manifest.json",
                    *(data / str(r.get("file", "")) for r in manifest.get("samples", [])
                      if isinstance(r, dict) and r.get("file"))])
+    if out.suffix != ".pt":  # (its card and curve go beside it: never over other files)
+        raise UserError(f"--out {out}: expected a checkpoint name ending in .pt, got "
+                        f"{out.suffix or 'none'}")
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit, queue)
     val_set = _load_split(data, "val", limit, queue)
