@@ -92,6 +92,11 @@ class LogReader:
             self.problems.append("no index: the file does not end with the MCAP footer (the "
                                  "run was cut off); read record by record")
             return False
+        end = self._log_end()
+        if end is not None:  # (mcap's reader would take the last log's index as the file's)
+            self.problems.append(f"the file goes on past its log's end (at byte {end}): two "
+                                 "logs joined, or data appended; read up to it")
+            return False
         try:
             self._f.seek(0)
             reader = SeekingReader(self._f)
@@ -116,6 +121,29 @@ class LogReader:
             self.problems.append(f"index unreadable ({type(exc).__name__}: {exc}); "
                                  "read the file record by record")
             return False
+
+    def _log_end(self) -> int | None:
+        """Where the log ends if the file holds more after it, else None: the summary section
+        the footer points to must run on, record by record, to the footer itself."""
+        footer = self.size - len(MAGIC) - 9 - 20  # (opcode, length; 2 offsets and a CRC)
+        if footer < len(MAGIC):
+            return None
+        self._f.seek(footer)
+        head = self._f.read(9 + 8)
+        op, length, start = struct.unpack("<BQQ", head)
+        if op != Opcode.FOOTER or length != 20 or not len(MAGIC) <= start <= footer:
+            return None  # (no summary section, or a damaged footer: the reader says so)
+        pos = start
+        while pos < footer:
+            self._f.seek(pos)
+            head = self._f.read(9)
+            if len(head) < 9:
+                return None
+            op, length = struct.unpack("<BQ", head)
+            if op == Opcode.FOOTER:
+                return int(pos + 9 + length + len(MAGIC))  # another log's footer, and magic
+            pos += 9 + length
+        return None
 
     def _scan(self) -> None:
         f = self._f

@@ -283,6 +283,22 @@ def test_replay_of_a_log_whose_start_is_damaged_says_what_can_still_be_read(
     assert 0 < len(read) < len(written)
 
 
+def test_two_logs_joined_are_read_as_the_first_and_not_called_complete(
+        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+    """``cat a.mcap b.mcap``: the file ends as a whole log would, so the footer's index (the
+    second log's, its offsets those of the first) made it look complete."""
+    path, written = logs["lifelong"]
+    joined = tmp_path / "joined.mcap"
+    joined.write_bytes(path.read_bytes() * 2)
+    with LogReader(joined) as log:
+        assert not log.complete
+        assert any(f"past its log's end (at byte {path.stat().st_size})" in p
+                   for p in log.problems)
+        assert list(log.records()) == written  # the first log, whole
+    with LogReader(path) as log:
+        assert log.complete
+
+
 def test_not_an_mcap_file_is_a_clear_error(tmp_path: Path) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_text("hello")
