@@ -709,8 +709,16 @@ def sweep(
     swp = load(spec, grid or [], seeds, set_ or [])
     folder = out if out is not None else Path("results") / file_name(swp.name)
     bar = _SweepProgress(swp.name)
-    for sig in (signal.SIGTERM, *_HUP):  # stop it as SIGINT does
-        signal.signal(sig, signal.default_int_handler)
+    got: list[int] = []
+
+    def stop(signum: int, frame: Any) -> None:  # all as SIGINT; the exit code says which
+        got.append(signum)
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGINT, signal.SIGTERM, *_HUP):
+        if signal.getsignal(sig) is not signal.SIG_IGN:  # (a background job's SIGINT)
+            signal.signal(sig, stop)
+
     def done(outcome: Any) -> None:  # (still holding the folder: the report is the sweep's)
         bar.stop()
         typer.echo(f"{folder}: {outcome.total} runs ({outcome.skipped} already there, "
@@ -725,7 +733,7 @@ def sweep(
         bar.stop()
         typer.echo(f"cameta-des: interrupted; the finished runs are in {folder}; the same "
                    "command goes on from there", err=True)
-        raise typer.Exit(130) from None
+        raise typer.Exit(128 + (got[0] if got else signal.SIGINT)) from None
 
 
 class _SweepProgress:
@@ -1101,8 +1109,18 @@ def main() -> None:
     """Entry point: user errors are one line and exit 2; nothing prints a traceback."""
     from cameta_des.errors import UserError
 
+    interrupted: list[int] = []
+
+    def on_interrupt(signum: int, frame: Any) -> None:  # as Python's own, but remembered
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, on_interrupt)  # (commands that stop cleanly replace it)
     try:
         code = app(standalone_mode=False)  # click returns typer.Exit codes in this mode
+        if interrupted and code == 130:  # (typer ends a KeyboardInterrupt so, silently)
+            typer.echo("cameta-des: stopped by a signal", err=True)
         if isinstance(code, int) and code > 128:
             _signalled(code)
         sys.exit(code if isinstance(code, int) else 0)

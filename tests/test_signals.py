@@ -205,3 +205,22 @@ def test_a_signal_ends_a_replay_and_gives_the_terminal_back(tmp_path: Path, sig:
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
         os.close(fd)
+
+
+def test_ctrl_c_in_a_command_without_a_log_says_it_stopped(tmp_path: Path) -> None:
+    """`map` of a 4096 x 4096 floor, interrupted while it is cut into tiles: exit 130 with
+    a line saying so (it ended silently), nothing written."""
+    scn = tmp_path / "big.yaml"
+    scn.write_text("name: big\nmap: {generator: warehouse, width: 4096, height: 4096}\n"
+                   "tiles: {size: 4}\n")
+    png = tmp_path / "big.png"
+    # (SIGINT as an interactive shell gives it: a background test run has it ignored)
+    proc = subprocess.Popen([*EXE, "map", str(scn), "--png", str(png)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(2)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "stopped by a signal" in err, err
+    assert not png.exists()

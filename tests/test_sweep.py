@@ -202,7 +202,9 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
         reader.close()
 
 
-def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
+def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int) -> None:
+    """Stopped by Ctrl-C, or the terminal closing (SIGHUP: exit 129, as a run's)."""
     # runs of ~0.2 s each: the interrupt lands while the rest are still to come
     spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
                  "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
@@ -220,9 +222,9 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path) -> None:
     while time.monotonic() < deadline and (
             not table.exists() or len(table.read_text().splitlines()) < 2):
         time.sleep(0.01)
-    p.send_signal(signal.SIGINT)
+    p.send_signal(sig)
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 130, err
+    assert p.returncode == 128 + sig, err
     assert "the same command goes on from there" in err
     done = len(_table(out))
     assert 1 <= done < 8
