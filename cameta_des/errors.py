@@ -39,8 +39,9 @@ class ScenarioError(UserError):
         msg = f"{self.source}: {self.path}: expected {expected}"
         if found is not None:
             text = f"{found!r}" if not isinstance(found, _Raw) else f"{found}"
-            if len(text) > MAX_FOUND:  # one line, whatever was given
-                text = f"{text[:MAX_FOUND]}… ({len(text):,} characters)"
+            if len(text) > MAX_FOUND:  # one line, whatever was given (its own length)
+                size = len(found) if isinstance(found, str) else len(text)
+                text = f"{text[:MAX_FOUND]}… ({size:,} characters)"
             msg += f", got {' '.join(text.split())}"
         if hint:
             msg += f" ({hint})"

@@ -98,6 +98,9 @@ def load_text(text: str, source: str | Path | None) -> Any:
         loader.dispose()
 
 
+SIMPLE_KEY = 1024  # characters of a plain key YAML reads
+
+
 def read_text(path: Path, what: str) -> str:
     """A YAML file's text: an existing regular file, at most 10 MiB, UTF-8."""
     if not path.exists():
@@ -123,6 +126,12 @@ def load(text: str, source: str | Path, hint: str = "") -> Any:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "<file>"
         problem = getattr(exc, "problem", None) or str(exc)
+        if problem == "could not find expected ':'" and mark is not None:
+            lines = text.splitlines()[max(0, mark.line - 1):mark.line + 1]
+            longest = max(map(len, lines), default=0)
+            if longest > SIMPLE_KEY:  # (PyYAML's limit for a key without quotes)
+                problem = (f"a line of {longest:,} characters: a key is at most "
+                           f"{SIMPLE_KEY:,} long")
         raise ScenarioError(source, where, "valid YAML", raw(str(problem)), hint) from None
 
 

@@ -66,7 +66,11 @@ def test_a_very_long_value_is_refused_in_one_short_line(tmp_path: Path) -> None:
         load_scenario(path)
     message = str(err.value)
     assert "name: expected a string of at most 100 characters" in message
-    assert len(message) < 400 and "(5,002 characters)" in message
+    assert len(message) < 400 and "(5,000 characters)" in message  # the name's own
+    path.write_text(HEAD + "k" * 100_000 + ": 1\n")  # a key past YAML's limit for one
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert "a line of 100,003 characters: a key is at most 1,024 long" in str(err.value)
 
 
 def test_a_huge_file_or_one_that_is_not_a_file_is_refused_unread(tmp_path: Path) -> None:
