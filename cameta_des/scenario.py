@@ -382,7 +382,7 @@ def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
     # prefer the most specific error of a union (e.g. tiles.capacity)
     err = min(errors, key=lambda e: (e["type"] in ("int_type", "int_parsing", "model_type"),
                                      -len(e["loc"])))
-    loc = [p for p in err["loc"] if not _is_union_tag(p)]
+    loc = [p for p in err["loc"] if not is_union_tag(p)]
     where = _dotted(loc)
     kind, ctx, found = err["type"], err.get("ctx") or {}, err.get("input")
     if kind == "extra_forbidden":
@@ -409,7 +409,8 @@ def _dotted(loc: Sequence[object]) -> str:
     return out
 
 
-def _is_union_tag(part: object) -> bool:
+def is_union_tag(part: object) -> bool:
+    """Whether a pydantic error location's part names a union's member, not a key."""
     return isinstance(part, str) and (part in ("int", "CellsPerRobot") or "[" in part
                                       or part.startswith("function-"))
 
@@ -459,6 +460,7 @@ __all__ = [
     "TasksConfig",
     "TilesConfig",
     "apply_override",
+    "is_union_tag",
     "load_scenario",
     "read_yaml",
     "scenario_from_dict",

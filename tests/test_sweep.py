@@ -106,6 +106,8 @@ repeats: 2
     ("metrics: [makespan]\n", "metrics[0]", "did you mean 'makespan_s'"),
     ("seeds: 0\n", "seeds", ">= 1"),
     ("grid: {fleet.robots: [10, 10]}\n", "grid.fleet.robots", "distinct values"),
+    ("grid: {noise.forced_wait_prob: 0.1}\n", "grid.noise.forced_wait_prob",
+     "expected a list of values, or a mapping of named override sets, got 0.1"),
 ])
 def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: str,
                                              says: str) -> None:

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .. import yamlfile
 from ..errors import ScenarioError, did_you_mean, raw
-from ..scenario import Scenario, read_yaml, scenario_from_dict
+from ..scenario import Scenario, is_union_tag, read_yaml, scenario_from_dict
 from ..summary import FIGURES
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
@@ -280,7 +280,11 @@ def _run_id(base_text: str, overrides: Sequence[str], repeat: int) -> str:
 
 def _convert(exc: ValidationError, source: Path) -> ScenarioError:
     err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    parts = [p for p in err["loc"] if not is_union_tag(p)]
+    loc = ".".join(str(p) for p in parts)
+    if parts and parts[0] == "grid" and len(parts) == 2:  # an axis: its values, or named sets
+        return ScenarioError(source, loc, "a list of values, or a mapping of named override "
+                             "sets", err.get("input"))
     if err["type"] == "extra_forbidden":
         key = str(err["loc"][-1])
         hint = did_you_mean(key, SweepConfig.model_fields)
