@@ -24,7 +24,7 @@ import numpy as np
 
 from .. import records as R
 from ..errors import UserError
-from ..outputs import lock_folder
+from ..outputs import lock_folder, save_atomic, write_atomic
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
 from ..sinks import ListSink
@@ -150,7 +150,12 @@ def simulate_scenario(scenario: Scenario) -> EtaGraph:
 
 def save_graph(graph: EtaGraph, path: Path) -> None:
     arrays = {k: v for k, v in vars(graph).items() if v is not None}
-    np.savez_compressed(path, **arrays)
+
+    def save(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # (a file object: numpy adds no .npz to the name)
+            np.savez_compressed(f, **arrays)
+
+    save_atomic(path, save, "--out")
 
 
 def load_graph(path: Path) -> EtaGraph:
@@ -176,9 +181,7 @@ def _make(args: tuple[SampleSpec, str]) -> dict[str, Any]:
             graph = None
     if graph is None:
         graph = simulate_sample(spec)
-        tmp = path.with_suffix(".tmp.npz")
-        save_graph(graph, tmp)
-        os.replace(tmp, path)
+        save_graph(graph, path)  # (whole or not at all)
     return {"file": path.name, "edges": len(graph.eta_robot), "robots_n": len(graph.robot_prio)}
 
 
@@ -203,7 +206,7 @@ def _generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: i
                 progress()
     manifest = {"seed": seed, "maps": maps, "fleets": list(fleets), "noise": noise,
                 "samples": rows}
-    (folder / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    write_atomic(folder / "manifest.json", json.dumps(manifest, indent=1), "--out")
     return manifest
 
 

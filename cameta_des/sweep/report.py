@@ -9,6 +9,7 @@ categories (planners) the means are points with error bars, not joined.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Sequence
@@ -20,7 +21,7 @@ import numpy as np
 from scipy import stats
 
 from ..errors import UserError
-from ..outputs import check_outputs
+from ..outputs import check_outputs, save_atomic, write_atomic
 from .results import MANIFEST, TABLE, WALL_COLUMNS, read_manifest, read_table_lines
 
 PLOTTED = ("makespan_s", "sum_of_costs_s", "deadline_misses")
@@ -192,7 +193,7 @@ class Report:
                 self.draw(ax, metric, facet)
             fig.tight_layout()
             path = self.folder / f"{metric}.png"
-            fig.savefig(path, dpi=110)
+            save_atomic(path, functools.partial(fig.savefig, dpi=110, format="png"), "--out")
             plt.close(fig)
             self.pngs.append(path)
 
@@ -213,7 +214,7 @@ class Report:
             lines += ["## Failed runs", ""]
             lines += [f"- {n} × {e}" for e, n in self.errors.items()]
             lines.append("")
-        self.markdown_path.write_text("\n".join(lines), encoding="utf-8")
+        write_atomic(self.markdown_path, "\n".join(lines), "--out")
 
     def write_cells_csv(self) -> None:
         import csv

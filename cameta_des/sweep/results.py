@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
+from ..outputs import write_atomic
 from .execute import Row
 from .spec import Sweep
 
@@ -71,7 +72,7 @@ class Results:
         for key in ("source", "base"):  # relative to the folder: it can move with its files
             if not Path(data[key]).name.startswith("<"):
                 data[key] = os.path.relpath(Path(data[key]).resolve(), self.folder.resolve())
-        (self.folder / MANIFEST).write_text(json.dumps(data, indent=1) + "\n", "utf-8")
+        write_atomic(self.folder / MANIFEST, json.dumps(data, indent=1) + "\n", "--out")
 
     def appender(self) -> _Appender:
         return _Appender(self)
