@@ -109,6 +109,9 @@ def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
                         yield _jsonl(rec) if jsonl else _text(rec)
             finally:
                 problems.extend(log.problems)
+                if log.lost:
+                    problems.append(f"{log.lost:,} records lost (their numbers are missing "
+                                    "between those read; more may be lost after the last)")
 
     return lines(), problems
 

@@ -80,6 +80,7 @@ class LogReader:
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
         self.chunks: list[ChunkRef] = []
+        self.lost = 0  # records found missing by reading them all (records())
         self.indexed = self._read_index()
         if not self.indexed:
             self._scan()
@@ -267,6 +268,8 @@ class LogReader:
         read (a frame's batches start at its beginning, so one frame before ``start``)."""
         frame = float(self.metadata.get("run", {}).get("frame_s", "1.0"))
         lo = log_time(start - frame) if start is not None else None
+        whole = start is None and end is None
+        last = -1  # records are numbered 0, 1, ... as emitted: a gap read whole was lost
         for ref in self.chunks:
             if lo is not None and ref.end_ns < lo:
                 continue
@@ -287,7 +290,10 @@ class LogReader:
                                          f"{sim_time(rec.log_time):g} s skipped: {exc}")
             heapq.heapify(batch)
             while batch:
-                _, r = heapq.heappop(batch)
+                seq, r = heapq.heappop(batch)
+                if whole and seq > last + 1:
+                    self.lost += seq - last - 1
+                last = max(last, seq)
                 if (start is None or r.t >= start) and (end is None or r.t < end):
                     yield r
 

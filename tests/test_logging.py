@@ -254,6 +254,8 @@ def test_damaged_chunk_is_skipped_and_the_rest_read(
     assert 0 < len(written) - len(read) <= len(lost)
     after = [r for r in written if log_time(r.t) >= hi + frame]
     assert after and read[-len(after):] == after  # everything after the damage is still there
+    with LogReader(bad) as log:  # the records lost are counted (inspect --records says so)
+        assert len(list(log.records())) == len(read) and log.lost == len(written) - len(read)
 
 
 def test_replay_of_a_log_whose_start_is_damaged_says_what_can_still_be_read(
