@@ -27,10 +27,12 @@ KERNELS = (*(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
              for name in ("gru", "heat", "network")),
            # the local planner's detour search: plain IEEE arithmetic, as its Python twin's
            Extension("cameta_des.gridsearch", ["cameta_des/gridsearch.c"],
+                     depends=["cameta_des/heap.h"],
                      extra_compile_args=[] if sys.platform == "win32"
                      else ["-O2", "-ffp-contract=off"]),
            # LaCAM's searches (integers only)
            Extension("cameta_des.engine.spacetime", ["cameta_des/engine/spacetime.c"],
+                     depends=["cameta_des/heap.h"],
                      extra_compile_args=[] if sys.platform == "win32" else ["-O2"]))
 # what runs instead of a kernel that does not build
 INSTEAD = {"cameta_des.gridsearch": "the local planner runs it in Python",

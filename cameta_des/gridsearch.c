@@ -15,6 +15,8 @@
 #include <stdint.h>
 #include <stdlib.h>
 
+#include "heap.h"
+
 #define AT(x, type) ((type)(uintptr_t)(x))
 
 typedef struct {
@@ -30,50 +32,7 @@ static int before(const Item *a, const Item *b) {
     return a->cell < b->cell;
 }
 
-typedef struct {
-    Item *items;
-    Py_ssize_t n, cap;
-} Heap;
-
-static int push(Heap *h, Item it) {
-    if (h->n == h->cap) {
-        Py_ssize_t cap = h->cap ? 2 * h->cap : 256;
-        Item *grown = realloc(h->items, sizeof(Item) * (size_t)cap);
-        if (!grown)
-            return -1;
-        h->items = grown;
-        h->cap = cap;
-    }
-    Py_ssize_t i = h->n++;
-    while (i > 0) {
-        Py_ssize_t up = (i - 1) / 2;
-        if (!before(&it, &h->items[up]))
-            break;
-        h->items[i] = h->items[up];
-        i = up;
-    }
-    h->items[i] = it;
-    return 0;
-}
-
-static Item pop(Heap *h) {
-    Item top = h->items[0], last = h->items[--h->n];
-    Py_ssize_t i = 0;
-    for (;;) {
-        Py_ssize_t c = 2 * i + 1;
-        if (c >= h->n)
-            break;
-        if (c + 1 < h->n && before(&h->items[c + 1], &h->items[c]))
-            c++;
-        if (!before(&h->items[c], &last))
-            break;
-        h->items[i] = h->items[c];
-        i = c;
-    }
-    if (h->n > 0)
-        h->items[i] = last;
-    return top;
-}
+DEFINE_HEAP(Heap, Item, before, 256)
 
 static double heuristic(const int64_t *xy, int octile, int32_t a, int32_t b) {
     double dx = (double)llabs(xy[2 * a] - xy[2 * b]), dy = (double)llabs(xy[2 * a + 1] - xy[2 * b + 1]);
@@ -109,11 +68,11 @@ static PyObject *avoiding(PyObject *self, PyObject *args) {
     stamp[start] = (int32_t)gen;
     g[start] = 0.0;
     came[start] = (int32_t)start;
-    failed = push(&h, (Item){heuristic(xy, octile, (int32_t)start, (int32_t)goal), 0.0,
+    failed = Heap_push(&h, (Item){heuristic(xy, octile, (int32_t)start, (int32_t)goal), 0.0,
                                  (int32_t)start});
     while (!failed && h.n > 0 && max_exp > 0) {
         max_exp--;
-        Item it = pop(&h);
+        Item it = Heap_pop(&h);
         int32_t c = it.cell;
         if (c == goal) {
             found = 1;
@@ -130,7 +89,7 @@ static PyObject *avoiding(PyObject *self, PyObject *args) {
                 stamp[nb] = (int32_t)gen;
                 g[nb] = ng;
                 came[nb] = c;
-                if (push(&h, (Item){ng + heuristic(xy, octile, nb, (int32_t)goal), ng, nb})) {
+                if (Heap_push(&h, (Item){ng + heuristic(xy, octile, nb, (int32_t)goal), ng, nb})) {
                     failed = 1;
                     break;
                 }

@@ -108,6 +108,17 @@ def lock_folder(folder: Path, flag: str, who: str = "run") -> IO[bytes]:
     return os.fdopen(fd, "wb")
 
 
+def _lock_file(fd: int, path: Path, flag: str) -> None:
+    """An exclusive lock on the open file ``fd`` for the writer of ``path``, or the second
+    writer is refused with the flag's name."""
+    if fcntl is not None:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(f"{flag} {path}: another run is writing this file; wait for it "
+                            f"to end or give another {flag}") from None
+
+
 def open_locked(path: Path, flag: str) -> IO[bytes]:
     """``path`` opened for writing under an exclusive lock, held until the file is closed
     (or the process ends). The file is emptied only once the lock is held: a second run
@@ -115,12 +126,7 @@ def open_locked(path: Path, flag: str) -> IO[bytes]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o666)
     try:
-        if fcntl is not None:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise UserError(f"{flag} {path}: another run is writing this file; wait for "
-                                f"it to end or give another {flag}") from None
+        _lock_file(fd, path, flag)
         os.ftruncate(fd, 0)
     except BaseException:
         os.close(fd)
@@ -138,12 +144,7 @@ def locked_target(path: Path, flag: str) -> Iterator[None]:
     lock = path.parent / f".{path.name}{LOCK}"
     fd = os.open(lock, os.O_WRONLY | os.O_CREAT, 0o666)
     try:
-        if fcntl is not None:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise UserError(f"{flag} {path}: another run is writing this file; wait for "
-                                f"it to end or give another {flag}") from None
+        _lock_file(fd, path, flag)
         try:
             yield
         finally:

@@ -113,7 +113,8 @@ def test_the_compiled_modules_are_built_from_the_current_source() -> None:
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return  # (nothing compiled: the decoder's recurrence runs as PyTorch operations)
     kernels = [(f"eta.{k}", (f"eta/{k}.c", "eta/vec.h")) for k in ("gru", "heat", "network")]
-    kernels += [("gridsearch", ("gridsearch.c",)), ("engine.spacetime", ("engine/spacetime.c",))]
+    kernels += [("gridsearch", ("gridsearch.c", "heap.h")),
+                ("engine.spacetime", ("engine/spacetime.c", "heap.h"))]
     for kernel, sources in kernels:  # the ETA model's, the detour search, LaCAM's: in C
         built = Path(str(importlib.import_module(f"cameta_des.{kernel}").__file__))
         for source in (ROOT / "cameta_des" / name for name in sources):

@@ -16,6 +16,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "../heap.h"
+
 typedef struct {
     int64_t f, t, cell; /* the order: f, then the later t, then the lower cell */
 } Item;
@@ -28,50 +30,7 @@ static int before(const Item *a, const Item *b) {
     return a->cell < b->cell;
 }
 
-typedef struct {
-    Item *items;
-    Py_ssize_t n, cap;
-} Heap;
-
-static int push(Heap *h, Item it) {
-    if (h->n == h->cap) {
-        Py_ssize_t cap = h->cap ? 2 * h->cap : 1024;
-        Item *grown = realloc(h->items, sizeof(Item) * (size_t)cap);
-        if (!grown)
-            return -1;
-        h->items = grown;
-        h->cap = cap;
-    }
-    Py_ssize_t i = h->n++;
-    while (i > 0) {
-        Py_ssize_t up = (i - 1) / 2;
-        if (!before(&it, &h->items[up]))
-            break;
-        h->items[i] = h->items[up];
-        i = up;
-    }
-    h->items[i] = it;
-    return 0;
-}
-
-static Item pop(Heap *h) {
-    Item top = h->items[0], last = h->items[--h->n];
-    Py_ssize_t i = 0;
-    for (;;) {
-        Py_ssize_t c = 2 * i + 1;
-        if (c >= h->n)
-            break;
-        if (c + 1 < h->n && before(&h->items[c + 1], &h->items[c]))
-            c++;
-        if (!before(&h->items[c], &last))
-            break;
-        h->items[i] = h->items[c];
-        i = c;
-    }
-    if (h->n > 0)
-        h->items[i] = last;
-    return top;
-}
+DEFINE_HEAP(Heap, Item, before, 1024)
 
 static int sized(Py_buffer *b, const char *name, Py_ssize_t count) {
     if (b->len != count * (Py_ssize_t)sizeof(int32_t) || b->itemsize != sizeof(int32_t)) {
@@ -119,10 +78,10 @@ static PyObject *earliest(PyObject *self, PyObject *args) {
     Py_ssize_t found_t = -1;
     Py_BEGIN_ALLOW_THREADS
     seen[start] = (int32_t)sid;
-    failed = push(&h, (Item){d[start], 0, start});
+    failed = Heap_push(&h, (Item){d[start], 0, start});
     Py_ssize_t expanded = 0;
     while (!failed && h.n > 0 && expanded < max_expanded) {
-        Item it = pop(&h);
+        Item it = Heap_pop(&h);
         if (it.f >= bound)
             break;
         Py_ssize_t t = it.t, c = it.cell;
@@ -155,7 +114,7 @@ static PyObject *earliest(PyObject *self, PyObject *args) {
             }
             seen[key] = (int32_t)sid;
             came[key] = (int32_t)here;
-            if (push(&h, (Item){t1 + d[v], t1, v})) {
+            if (Heap_push(&h, (Item){t1 + d[v], t1, v})) {
                 failed = 1;
                 break;
             }
@@ -265,50 +224,7 @@ static int node_before(const Node *a, const Node *b) {
     return a->parent < b->parent;
 }
 
-typedef struct {
-    Node *items;
-    Py_ssize_t n, cap;
-} NodeHeap;
-
-static int node_push(NodeHeap *h, Node it) {
-    if (h->n == h->cap) {
-        Py_ssize_t cap = h->cap ? 2 * h->cap : 1024;
-        Node *grown = realloc(h->items, sizeof(Node) * (size_t)cap);
-        if (!grown)
-            return -1;
-        h->items = grown;
-        h->cap = cap;
-    }
-    Py_ssize_t i = h->n++;
-    while (i > 0) {
-        Py_ssize_t up = (i - 1) / 2;
-        if (!node_before(&it, &h->items[up]))
-            break;
-        h->items[i] = h->items[up];
-        i = up;
-    }
-    h->items[i] = it;
-    return 0;
-}
-
-static Node node_pop(NodeHeap *h) {
-    Node top = h->items[0], last = h->items[--h->n];
-    Py_ssize_t i = 0;
-    for (;;) {
-        Py_ssize_t c = 2 * i + 1;
-        if (c >= h->n)
-            break;
-        if (c + 1 < h->n && node_before(&h->items[c + 1], &h->items[c]))
-            c++;
-        if (!node_before(&h->items[c], &last))
-            break;
-        h->items[i] = h->items[c];
-        i = c;
-    }
-    if (h->n > 0)
-        h->items[i] = last;
-    return top;
-}
+DEFINE_HEAP(NodeHeap, Node, node_before, 1024)
 
 typedef struct {
     const int32_t *indptr, *indices, *dist, *starts, *goals;
@@ -378,10 +294,10 @@ static int search(Scatter *sc, Py_ssize_t i, Py_ssize_t margin) {
     Py_ssize_t bound = d[s] + margin;
     sc->gen++;
     sc->heap.n = 0;
-    if (node_push(&sc->heap, (Node){0, d[s], s, s}))
+    if (NodeHeap_push(&sc->heap, (Node){0, d[s], s, s}))
         return -1;
     while (sc->heap.n > 0) {
-        Node it = node_pop(&sc->heap);
+        Node it = NodeHeap_pop(&sc->heap);
         Py_ssize_t v = it.cell;
         if (sc->stamp[v] == sc->gen)
             continue;
@@ -403,7 +319,7 @@ static int search(Scatter *sc, Py_ssize_t i, Py_ssize_t margin) {
             Py_ssize_t u = sc->indices[k], f1 = d[u] + t1;
             if (u == s || f1 > bound || sc->stamp[u] == sc->gen)
                 continue;
-            if (node_push(&sc->heap, (Node){it.m + meet(sc, v, u, t), f1, u, v}))
+            if (NodeHeap_push(&sc->heap, (Node){it.m + meet(sc, v, u, t), f1, u, v}))
                 return -1;
         }
     }
