@@ -115,6 +115,8 @@ def _lacam_plan(world: World, robots: list[Robot], goals: list[int],
     cell, 4-connected): complete, where PIBT can push robots off their goals for ever in
     aisles one cell wide. The nodes held by robots left as they are are walls to it. None if
     it finds no plan within ``JAM_PLAN_S``."""
+    if len(set(goals)) < len(goals):
+        return None  # (two robots for one goal: no configuration has both on theirs)
     tiles = world.tiles
     node, cells = tiles.cell_node, tiles.cells_of
     blocked = [cells[v][0] for v, r in enumerate(room) if r <= 0]

@@ -21,6 +21,7 @@ from ..types import CellIndex
 
 MAX_EXPANDED = 20_000  # space-time states one robot's search may expand
 MIN_GAIN = 0.005  # a pass that gains less than this share of the sum of costs is the last
+MAX_TABLE = 32_000_000  # (step, cell) entries of its tables (three of int32): past, no refining
 
 earliest_in_c: Callable[..., int] | None
 try:  # the search in C (setup.py builds spacetime.c); the same search in Python else
@@ -37,7 +38,10 @@ def refine(paths: list[list[CellIndex]], goals: Sequence[CellIndex],
     """``paths`` (each ending on its goal, where the robot then stays) made shorter in sum
     (``dist``: hops to each robot's goal, a row a robot); stops after ``max_passes``, a pass
     that gains little, or at ``deadline`` (``time.perf_counter()``). ``in_c``: the C search
-    where it is built."""
+    where it is built. Plans too long on maps too large for its tables (``MAX_TABLE``) are
+    left as they are."""
+    if max((len(p) for p in paths), default=1) * len(nbrs) > MAX_TABLE:
+        return [list(p) for p in paths]
     return _Refiner(paths, goals, nbrs, dist, in_c and earliest_in_c is not None).run(
         deadline, max_passes)
 
