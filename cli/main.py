@@ -219,6 +219,9 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     from cameta_des.summary import to_json
 
     _warn_caveats(scn)
+    for flag, given in (("--out", out), ("--summary", summary)):
+        if given is not None and not given.name:  # ("" is the current folder)
+            _fail(f"{flag}: expected a file name, got {str(given)!r}")
     path = None if no_log else out if out is not None else default_log_path(scn)
     beside = None if path is None else path.with_suffix(".json")
     if out is not None and beside is not None and out.suffix == ".json":
@@ -252,8 +255,11 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     log: McapSink | None = None
     held = contextlib.ExitStack()
     try:
-        if summary is not None:  # one run at a time writes it (it is written at the end)
+        # one run at a time writes a summary (it is written at the end), beside a log too
+        if summary is not None:
             held.enter_context(locked_target(summary, "--summary"))
+        if beside is not None:
+            held.enter_context(locked_target(beside, "--out (the summary beside it)"))
         try:
             with _prompt_stop():
                 prep = prepare(scn)

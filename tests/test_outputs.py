@@ -181,6 +181,14 @@ def test_a_summary_being_written_is_refused_to_a_second_run(tmp_path: Path) -> N
     assert p.returncode == 0, p.stderr
     assert json.loads(summary.read_text())["arrived"] > 0
     assert sorted(os.listdir(tmp_path)) == ["b.json", "b.mcap", "s.json"]
+    # the summary beside a log is held as well: a run whose --summary is another's
+    # R.json is refused while that run writes R.mcap (and the other way round)
+    with locked_target(tmp_path / "R.json", "--out (the summary beside it)"):
+        p = cli("run", str(DEMO), "--headless", "--out", str(tmp_path / "R.mcap"))
+        assert p.returncode == 2 and "R.json: another run is writing this file" in p.stderr
+        assert not (tmp_path / "R.mcap").exists()
+    p = cli("run", str(DEMO), "--headless", "--out", "")
+    assert p.returncode == 2 and "--out: expected a file name" in p.stderr, p.stderr
 
 
 def test_a_second_run_on_the_same_out_refuses_while_the_first_writes(tmp_path: Path) -> None:
