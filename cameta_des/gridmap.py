@@ -150,7 +150,10 @@ def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> Grid
                 raise MapError(path, f"expected an image of at most {MAX_SIDE} x {MAX_SIDE} "
                                f"pixels, found {w} x {h}")
             gray = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
-    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
+    except Image.DecompressionBombError:  # (Pillow's own limit, past ours: too large)
+        raise MapError(path, f"expected an image of at most {MAX_SIDE} x {MAX_SIDE} pixels, "
+                       "found one far larger") from None
+    except (UnidentifiedImageError, OSError, ValueError) as exc:  # (ValueError: bad pixels)
         raise MapError(path, f"not a readable PGM/PNG image ({exc})") from None
     free = gray >= threshold
     if negate:

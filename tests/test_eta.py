@@ -625,6 +625,12 @@ def test_dataset_is_split_by_map_and_reproducible(tiny: Path, tmp_path: Path) ->
     assert not any(p.suffix == ".pkl" for p in tiny.iterdir())
 
 
+def _flipped(data: bytes) -> bytes:
+    """The bytes with 64 of the middle ones inverted."""
+    mid = len(data) // 2
+    return data[:mid] + bytes(b ^ 0xFF for b in data[mid:mid + 64]) + data[mid + 64:]
+
+
 def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> None:
     """A manifest that is not one, a sample without its split, a file outside the folder, a
     truncated or junk sample: each one clear error (train, eval); resuming makes a damaged
@@ -654,6 +660,8 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
         (damaged("junk", sample=b"not a zip at all"), "not a readable sample"),
         (damaged("cut", sample=(tiny / first["file"]).read_bytes()[:200]),
          "not a readable sample"),
+        (damaged("flipped", sample=_flipped((tiny / first["file"]).read_bytes())),
+         "not a readable sample"),  # (inside a compressed member: zlib's error)
     ]
     for folder, message in cases:
         with pytest.raises(UserError, match=message):

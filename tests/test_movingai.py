@@ -102,6 +102,13 @@ def test_an_image_of_too_many_pixels_is_refused_from_its_header(tmp_path: Path) 
     with pytest.raises(MapError, match=r"long.png: expected an image of at most 4096 x 4096 "
                                        r"pixels, found 5000 x 10"):
         load_image(long)
+    for name, data, says in (  # PGMs Pillow refuses: named, not a crash
+            ("huge.pgm", b"P5\n99999 99999\n255\n" + bytes(100), "at most 4096 x 4096"),
+            ("neg.pgm", b"P2\n3 2\n255\n0 255 -9\n255 255 255\n", "Channel value is negative"),
+            ("max0.pgm", b"P5\n3 2\n0\n" + bytes(6), "maxval must be greater than 0")):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(MapError, match=f"{name}: .*{says}"):
+            load_image(tmp_path / name)
 
 
 def test_a_map_past_the_size_limit_is_refused_from_its_header(tmp_path: Path) -> None:

@@ -15,6 +15,7 @@ import math
 import multiprocessing
 import os
 import zipfile
+import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -164,7 +165,8 @@ def load_graph(path: Path) -> EtaGraph:
     try:
         with np.load(path, allow_pickle=False) as z:
             return EtaGraph(**{k: z[k] for k in z.files})
-    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile,
+            zlib.error) as exc:  # (zlib: a compressed member with damaged bytes)
         raise UserError(f"{path}: not a readable sample of this version "
                         f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); "
                         "make the dataset again with cameta-des dataset") from None
