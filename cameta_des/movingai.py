@@ -19,6 +19,7 @@ from .gridmap import MAX_SIDE, GridMap
 from .types import Cell
 
 PASSABLE = frozenset(".GS")
+CELLS = frozenset(".GS@OTW")  # MovingAI's terrain: free (. G S), walls (@ O T), water (W)
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,11 @@ def load_map(path: Path) -> GridMap:
         if len(row) != width:
             raise MapError(path, f"expected a row of {width} characters (width), "
                            f"found {len(row)}", 5 + y)
+        unknown = set(row) - CELLS
+        if unknown:
+            ch = min(unknown)
+            raise MapError(path, f"unknown cell {ch!r} at x = {row.index(ch)} (expected one of "
+                           f"{' '.join(sorted(CELLS))})", 5 + y)
         free[y] = [ch in PASSABLE for ch in row]
     if not free.any():
         raise MapError(path, "the map has no free cell")

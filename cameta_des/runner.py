@@ -15,7 +15,7 @@ import numpy as np
 from . import __version__
 from . import records as R
 from .engine import World
-from .errors import TaskError
+from .errors import KeyedTaskError, TaskError
 from .generator import WarehouseParams, generate_warehouse
 from .gridmap import GridMap, load_image
 from .movingai import load_map, load_scen
@@ -122,13 +122,14 @@ def _stations(scenario: Scenario, grid: GridMap, main: np.ndarray) -> list[CellI
         return np.flatnonzero(main).tolist()
     if st == "map":
         if not grid.stations:
-            raise TaskError(f"tasks.stations is 'map', but map {grid.name} has no stations "
-                            "(use tasks.stations: random, or a list of [x, y] cells)")
+            raise KeyedTaskError(f"tasks.stations is 'map', but map {grid.name} has no stations "
+                                 "(use tasks.stations: random, or a list of [x, y] cells)")
         cells = check_cells(grid, list(grid.stations), "map stations")
     else:
         cells = check_cells(grid, [tuple(c) for c in st], "tasks.stations")  # type: ignore[misc]
     if len(set(cells)) < 2:
-        raise TaskError("tasks.stations: a lifelong run needs at least two distinct stations")
+        raise KeyedTaskError("tasks.stations: a lifelong run needs at least two distinct "
+                             "stations")
     off = [grid.cell_of(c) for c in cells if not main[c]]
     if off:
         raise TaskError(f"tasks.stations: station {list(off[0])} cannot be reached from the "

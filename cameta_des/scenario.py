@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, model_validator
 
 from . import yamlfile
 from .errors import ScenarioError, did_you_mean, raw
@@ -129,7 +129,7 @@ class TasksConfig(_Frozen):
     deadline_slack: float | None = Field(None, ge=1)
     # lifelong
     rate_per_s: float = Field(0.5, gt=0)
-    stations: Literal["map", "random"] | list[tuple[int, int]] = "map"
+    stations: Literal["map", "random"] | list[tuple[StrictInt, StrictInt]] = "map"
     duration_s: float = Field(600.0, gt=0)
     service_s: float = Field(0.0, ge=0)
     seed: int | None = Field(None, ge=0, le=MAX_SEED)

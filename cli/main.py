@@ -381,13 +381,15 @@ def replay(
     speed: Annotated[float, typer.Option(help="Playback speed (simulated s per s).")] = 1.0,
     paused: Annotated[bool, typer.Option(help="Start paused.")] = False,
     start: Annotated[float, typer.Option(
-        min=0.0, metavar="SECONDS", help="Start at this simulated time.")] = 0.0,
+        metavar="SECONDS", help="Start at this simulated time (>= 0).")] = 0.0,
 ) -> None:
     """Replay a run log in the dashboard (seek with the arrow keys, g to go to a time)."""
     from cameta_des.dashboard import LogSource, make_dashboard
 
     if not (math.isfinite(speed) and speed > 0):
         _fail(f"--speed: expected a number of simulated seconds per second > 0, got {speed:g}")
+    if not (math.isfinite(start) and start >= 0):
+        _fail(f"--start: expected a simulated time in seconds >= 0, got {start:g}")
     source = LogSource(log)
     for problem in source.problems:
         typer.echo(f"cameta-des: warning: {problem}", err=True)
@@ -602,6 +604,9 @@ def eval_(
         from cameta_des.eta.data import read_manifest
 
         rows_ = [r for r in read_manifest(data)["samples"] if r["split"] == "test"]
+        if not rows_:
+            _fail(f"--data {data}: the dataset has no test samples (its maps are split "
+                  "train / val / test by map); give a larger dataset")
         source = ((row["robots"], g) for row, g in samples(data, "test"))
         total = len(rows_)
     else:

@@ -186,6 +186,16 @@ def test_stations_off_the_map_name_the_scenario_file(tmp_path: Path) -> None:
         assert p.returncode == 2, p.stderr
         assert f"{scn}: tasks.stations[1] [500, 3] is outside the 64x40 map" in p.stderr
     assert not (tmp_path / "x.mcap").exists()
+    for stations, says in (("[[true, 1], [2, 2]]", "tasks.stations"),  # (was read as [1, 1])
+                           ("[[1, 1], [1, 1]]", f"{scn}: tasks.stations: a lifelong run needs "
+                                                "at least two distinct stations")):
+        scn.write_text("name: ll\nmap: {generator: warehouse, width: 64, height: 40}\n"
+                       f"tasks: {{kind: lifelong, duration_s: 60, stations: {stations}}}\n")
+        p = cli("validate", str(scn))
+        assert p.returncode == 2 and says in p.stderr, p.stderr
+    p = cli("replay", str(tmp_path / "none.mcap"), "--start", "nan")
+    assert p.returncode == 2 and "--start: expected a simulated time in seconds >= 0, got " \
+        "nan" in p.stderr, p.stderr
 
 
 def test_validate_checks_every_run_of_a_sweep_spec(tmp_path: Path) -> None:

@@ -669,6 +669,11 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
     p = cli("eval", "--data", str(tmp_path / "junk"), "--checkpoint",
             str(ROOT / "cameta_des" / "models" / "dms.pt"))
     assert p.returncode == 2 and "not a readable sample" in p.stderr, p.stderr
+    untested = damaged("untested", json.dumps({**manifest, "samples": [
+        {**r, "split": "train"} for r in manifest["samples"]]}))
+    p = cli("eval", "--data", str(untested), "--checkpoint",
+            str(ROOT / "cameta_des" / "models" / "dms.pt"))  # (a table of nan, exit 0)
+    assert p.returncode == 2 and "the dataset has no test samples" in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
     cut = tmp_path / "cut"
     generate(cut, maps=4, fleets=(150,), seed=5, jobs=1)  # resumed: made again

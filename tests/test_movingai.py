@@ -111,6 +111,14 @@ def test_an_image_of_too_many_pixels_is_refused_from_its_header(tmp_path: Path) 
             load_image(tmp_path / name)
 
 
+def test_a_cell_that_is_no_movingai_terrain_is_named(tmp_path: Path) -> None:
+    odd = tmp_path / "odd.map"  # (it was read as a wall without a word)
+    odd.write_text("type octile\nheight 2\nwidth 4\nmap\n....\n..Z.\n")
+    with pytest.raises(MapError, match=r"odd.map:6: unknown cell 'Z' at x = 2 \(expected one "
+                                       r"of \. @ G O S T W\)"):
+        load_map(odd)
+
+
 def test_a_map_past_the_size_limit_is_refused_from_its_header(tmp_path: Path) -> None:
     wide = tmp_path / "wide.map"
     wide.write_text("type octile\nheight 2\nwidth 5000\nmap\n" + ("." * 5000 + "\n") * 2)
