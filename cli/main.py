@@ -255,42 +255,42 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     log: McapSink | None = None
     held = contextlib.ExitStack()
     try:
-        # one run at a time writes a summary (it is written at the end), beside a log too
-        if summary is not None:
-            held.enter_context(locked_target(summary, "--summary"))
-        if beside is not None:
-            held.enter_context(locked_target(beside, "--out (the summary beside it)"))
-        try:
-            with _prompt_stop():
-                prep = prepare(scn)
-                planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
-        except KeyedTaskError as exc:  # named by its keys: the file they are in, too
-            source = scenario_file if scenario_file is not None else scn.map.file
-            _fail(f"{source}: {exc}" if source is not None else str(exc))
-        except KeyboardInterrupt:
-            _fail(_BEFORE, 128 + (stopped[0] if stopped else signal.SIGINT))
-        if path is not None:  # checks done: the log is opened (and locked) only now
-            held.enter_context(writing(path, "--out"))  # (a full disk: named)
-            log = McapSink(path, scn, prep.grid, prep.tiles)
-        if dashboard:
-            result = _run_with_dashboard(scn, prep, log, switch, planner, on_stop)
-        else:
-            progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
-            sinks = [s for s in (log, progress) if s is not None]
-            result = simulate(scn, sinks, prepared=prep, switch=switch, planner=planner)
-            if progress is not None:
-                progress.stop()
-        text = to_json(result.summary)
-        if log is not None:  # beside the log while its lock is held
-            write_atomic(log.path.with_suffix(".json"), text, "--out")
-            log.finish(result.summary)
-        if summary is not None:
-            write_atomic(summary, text, "--summary")
+        with held:  # (its contexts see what the run raises: a full disk is named)
+            # one run at a time writes a summary (it is written at the end), beside a log too
+            if summary is not None:
+                held.enter_context(locked_target(summary, "--summary"))
+            if beside is not None:
+                held.enter_context(locked_target(beside, "--out (the summary beside it)"))
+            try:
+                with _prompt_stop():
+                    prep = prepare(scn)
+                    planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
+            except KeyedTaskError as exc:  # named by its keys: the file they are in, too
+                source = scenario_file if scenario_file is not None else scn.map.file
+                _fail(f"{source}: {exc}" if source is not None else str(exc))
+            except KeyboardInterrupt:
+                _fail(_BEFORE, 128 + (stopped[0] if stopped else signal.SIGINT))
+            if path is not None:  # checks done: the log is opened (and locked) only now
+                held.enter_context(writing(path, "--out"))  # (a full disk: named)
+                log = McapSink(path, scn, prep.grid, prep.tiles)
+            if dashboard:
+                result = _run_with_dashboard(scn, prep, log, switch, planner, on_stop)
+            else:
+                progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
+                sinks = [s for s in (log, progress) if s is not None]
+                result = simulate(scn, sinks, prepared=prep, switch=switch, planner=planner)
+                if progress is not None:
+                    progress.stop()
+            text = to_json(result.summary)
+            if log is not None:  # beside the log while its lock is held
+                write_atomic(log.path.with_suffix(".json"), text, "--out")
+                log.finish(result.summary)
+            if summary is not None:
+                write_atomic(summary, text, "--summary")
     finally:
         if log is not None:  # after an error: what was recorded stays readable
             with contextlib.suppress(OSError):  # (a full disk: as far as it would go)
                 log.finish()
-        held.close()
         for s, handler in old.items():  # stopped: the process ends; a late repeat is ignored
             signal.signal(s, signal.SIG_IGN if stopped else handler)
     if json_out:

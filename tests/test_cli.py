@@ -419,6 +419,24 @@ def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
             "device)" in p.stderr and "internal error" not in p.stderr, p.stderr
         assert not [f for f in os.listdir(tmp_path) if f.startswith(".s.json") or
                     f == "s.json"]
+    # the log's disk fills during the run: named with --out; what was written stays
+    script = ("import errno, io, sys\nimport cameta_des.mcaplog as m\nreal = m.open_locked\n"
+              "class Full(io.BufferedWriter):\n    written = 0\n"
+              "    def write(self, b):\n        Full.written += len(b)\n"
+              "        if Full.written > 20000:\n"
+              "            raise OSError(errno.ENOSPC, 'No space left on device')\n"
+              "        return super().write(b)\n"
+              "def full(path, flag):\n    f = real(path, flag)\n    Full.keep = f\n"
+              "    return Full(f.raw)\n"
+              "m.open_locked = full\nfrom cameta_des.cli.main import main\n"
+              f"sys.argv = ['cameta-des', 'run', 'scenarios/lifelong.yaml', '--headless', "
+              f"'--out', {str(tmp_path / 'l.mcap')!r}]\nmain()\n")
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       cwd=ROOT, timeout=300)
+    assert p.returncode == 2, p.stderr
+    assert f"--out {tmp_path / 'l.mcap'}: cannot write it (No space left on device)" \
+        in p.stderr, p.stderr
+    assert (tmp_path / "l.mcap").stat().st_size > 0 and not (tmp_path / "l.json").exists()
 
 
 def test_the_clis_bounds_are_the_librarys() -> None:
