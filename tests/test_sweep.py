@@ -206,28 +206,33 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
 def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int) -> None:
-    """Stopped by Ctrl-C, or the terminal closing (SIGHUP: exit 129, as a run's)."""
+    """Stopped by Ctrl-C, or the terminal closing (SIGHUP to the whole process group, its
+    workers and multiprocessing's tracker too: exit 129, as a run's, and no traceback)."""
     # runs of ~0.2 s each: the interrupt lands while the rest are still to come
     spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
                  "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
     reference = tmp_path / "ref"
     run_sweep(load_sweep(spec), reference, jobs=1)
     out = tmp_path / "r"
-    cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "1", "--no-report"]
+    cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "2", "--no-report"]
     # the child's Ctrl-C as an interactive shell gives it: the tests run in the background of
     # a script (`bash -c '... &'`) have SIGINT ignored, which the child would inherit (and then
     # finish every run)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                         start_new_session=True)
     table = out / "results.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (
             not table.exists() or len(table.read_text().splitlines()) < 2):
         time.sleep(0.01)
-    p.send_signal(sig)
+    if sig == signal.SIGHUP:
+        os.killpg(p.pid, sig)
+    else:
+        p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + sig, err
-    assert "the same command goes on from there" in err
+    assert "the same command goes on from there" in err and "Traceback" not in err, err
     done = len(_table(out))
     assert 1 <= done < 8
     outcome = run_sweep(load_sweep(spec), out, jobs=1)

@@ -8,6 +8,7 @@ it never stops the sweep.
 from __future__ import annotations
 
 import os
+import signal
 import threading
 import time
 import traceback
@@ -91,6 +92,7 @@ def run_local(tasks: Iterable[Task], jobs: int) -> Iterator[Row]:
     run with it: the pool is rebuilt and the sweep goes on)."""
     pending = list(tasks)
     pending.reverse()
+    _tracker_deaf_to_hangups()
     ctx = get_context("spawn")  # no fork of a process that may hold torch threads
     while pending:
         broken = False
@@ -121,9 +123,28 @@ def run_local(tasks: Iterable[Task], jobs: int) -> Iterator[Row]:
                 raise
 
 
+def _tracker_deaf_to_hangups() -> None:
+    """multiprocessing's resource tracker (one process for the pools) is made deaf to SIGHUP
+    as it is to SIGINT and SIGTERM: a closed terminal hangs up the whole process group, and a
+    dead tracker fills the sweep's end with tracebacks. (It keeps the ignored signal.)"""
+    from multiprocessing import resource_tracker
+
+    if not hasattr(signal, "SIGHUP") or threading.current_thread() is not threading.main_thread():
+        return
+    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.signal(signal.SIGHUP, old)
+
+
 def _end_with(parent: int) -> None:
     """A worker ends within a second of the sweep's process, however that ended (SIGKILL
-    included, where nothing can stop the workers): a thread watches its parent."""
+    included, where nothing can stop the workers): a thread watches its parent. A hang-up or
+    Ctrl-C (sent to the whole process group) is the sweep's to handle: it ends the workers."""
+    for sig in (signal.SIGINT, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            signal.signal(sig, signal.SIG_IGN)
 
     def watch() -> None:
         while os.getppid() == parent:
