@@ -213,6 +213,12 @@ class Scenario(_Frozen):
                                  f"fleet.speed_cells_s {self.fleet.speed_cells_s:g} "
                                  f"({STEPS_WATCHED * step:,.6g} s; raise run.{key} or the "
                                  f"speed)|{value:g}")
+        wait = self.noise.wait_s
+        limit = min(self.run.watchdog_s, self.run.stall_s) / STEPS_WATCHED
+        if wait is not None and wait > limit:  # (one forced wait would read as a gridlock)
+            raise ValueError(f"noise.wait_s|at most {limit:,.6g} s, a fifth of the shorter of "
+                             f"run.watchdog_s and run.stall_s (raise those for longer waits)|"
+                             f"{wait:g}")
         return self
 
     @model_validator(mode="after")

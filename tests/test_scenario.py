@@ -54,6 +54,8 @@ def err(data: dict, source: str = "s.yaml") -> str:
      "s.yaml: tasks.kind: expected one of 'one_shot' or 'lifelong', got 'sometimes'"),
     ({"map": GEN, "noise": {"forced_wait_prob": 2}},
      "s.yaml: noise.forced_wait_prob: expected <= 1, got 2"),
+    ({"map": GEN, "noise": {"wait_s": 1e300}},
+     "s.yaml: noise.wait_s: expected at most 24 s, a fifth of the shorter of run.watchdog_s"),
     ({"map": GEN, "tasks": {"agents": 3}}, "s.yaml: tasks.agents: expected agents only with a "
      "scen file"),
     ({"map": {"file": "x.map", "width": 30}},
