@@ -140,7 +140,9 @@ def locked_target(path: Path, flag: str) -> Iterator[None]:
     :func:`write_atomic` does, not kept open): a second run given it meanwhile is refused with
     the flag's name. The lock is a hidden file beside it (``.NAME.lock``), removed after; one
     left by a killed run blocks nothing."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.parent.is_dir():  # (made by the run's own writes, which say what is wrong)
+        yield
+        return
     lock = path.parent / f".{path.name}{LOCK}"
     fd = os.open(lock, os.O_WRONLY | os.O_CREAT, 0o666)
     try:

@@ -19,6 +19,7 @@ from .outputs import MAX_NAME
 from .types import PLANNERS
 
 STEPS_WATCHED = 5  # moves a robot can make within run.watchdog_s and run.stall_s, at least
+MAX_WAIT_S = 86_400.0  # a forced wait (noise.wait_s): a day at most
 MAX_SEED = 2**32 - 1  # seeds are unsigned 32-bit numbers (each robot's stream is derived)
 MAPF_PLANNERS: tuple[str, ...] = ("pibt", "cbs", "lacam")  # one joint plan at cell level
 MAX_TASKS = 1_000_000  # tasks of a lifelong run (rate_per_s x duration_s)
@@ -154,7 +155,7 @@ class TasksConfig(_Frozen):
 
 class NoiseConfig(_Frozen):
     forced_wait_prob: float = Field(0.0, ge=0, le=1)
-    wait_s: float | None = Field(None, gt=0)
+    wait_s: float | None = Field(None, gt=0, le=MAX_WAIT_S)
 
 
 class PlannerConfig(_Frozen):
@@ -213,12 +214,6 @@ class Scenario(_Frozen):
                                  f"fleet.speed_cells_s {self.fleet.speed_cells_s:g} "
                                  f"({STEPS_WATCHED * step:,.6g} s; raise run.{key} or the "
                                  f"speed)|{value:g}")
-        wait = self.noise.wait_s
-        limit = min(self.run.watchdog_s, self.run.stall_s) / STEPS_WATCHED
-        if wait is not None and wait > limit:  # (one forced wait would read as a gridlock)
-            raise ValueError(f"noise.wait_s|at most {limit:,.6g} s, a fifth of the shorter of "
-                             f"run.watchdog_s and run.stall_s (raise those for longer waits)|"
-                             f"{wait:g}")
         return self
 
     @model_validator(mode="after")

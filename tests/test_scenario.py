@@ -55,7 +55,7 @@ def err(data: dict, source: str = "s.yaml") -> str:
     ({"map": GEN, "noise": {"forced_wait_prob": 2}},
      "s.yaml: noise.forced_wait_prob: expected <= 1, got 2"),
     ({"map": GEN, "noise": {"wait_s": 1e300}},
-     "s.yaml: noise.wait_s: expected at most 24 s, a fifth of the shorter of run.watchdog_s"),
+     "s.yaml: noise.wait_s: expected <= 86400, got 1e+300"),
     ({"map": GEN, "tasks": {"agents": 3}}, "s.yaml: tasks.agents: expected agents only with a "
      "scen file"),
     ({"map": {"file": "x.map", "width": 30}},
