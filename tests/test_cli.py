@@ -391,6 +391,15 @@ def test_replay_start_past_the_end_is_a_clear_error(tmp_path: Path) -> None:
     assert p.returncode == 2 and "Traceback" not in p.stderr
 
 
+def _patched_run(patch: str, args: list[str]) -> subprocess.CompletedProcess[str]:
+    """``cameta-des run --headless ARGS`` in a Python whose library ``patch`` (source, with
+    errno imported) has changed first: a full disk made to order."""
+    script = (f"import errno, sys\n{patch}from cameta_des.cli.main import main\n"
+              f"sys.argv = ['cameta-des', 'run', '--headless', *{args!r}]\nmain()\n")
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+
+
 def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
     for speed in ("0", "-5", "nan", "inf"):  # checked before the log is read
         p = cli("replay", str(tmp_path / "none.mcap"), "--speed", speed)
@@ -405,34 +414,29 @@ def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
     # named with its flag, nothing half written left
     for error in ("OSError(errno.ENOSPC, 'No space left on device', str(self))",
                   "OSError(errno.ENOSPC, 'No space left on device')"):
-        script = ("import errno, pathlib, sys\nreal = pathlib.Path.write_text\n"
-                  "def full(self, *a, **k):\n"
-                  f"    if self.name.startswith('.s.json'):\n        raise {error}\n"
-                  "    return real(self, *a, **k)\n"
-                  "pathlib.Path.write_text = full\nfrom cameta_des.cli.main import main\n"
-                  f"sys.argv = ['cameta-des', 'run', 'scenarios/demo.yaml', '--headless', "
-                  f"'--no-log', '--summary', {str(tmp_path / 's.json')!r}]\nmain()\n")
-        p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                           cwd=ROOT, timeout=300)
+        p = _patched_run("import pathlib\nreal = pathlib.Path.write_text\n"
+                         "def full(self, *a, **k):\n"
+                         f"    if self.name.startswith('.s.json'):\n        raise {error}\n"
+                         "    return real(self, *a, **k)\n"
+                         "pathlib.Path.write_text = full\n",
+                         ["scenarios/demo.yaml", "--no-log", "--summary",
+                          str(tmp_path / "s.json")])
         assert p.returncode == 2, p.stderr
         assert f"--summary {tmp_path / 's.json'}: cannot write it (No space left on " \
             "device)" in p.stderr and "internal error" not in p.stderr, p.stderr
         assert not [f for f in os.listdir(tmp_path) if f.startswith(".s.json") or
                     f == "s.json"]
     # the log's disk fills during the run: named with --out; what was written stays
-    script = ("import errno, io, sys\nimport cameta_des.mcaplog as m\nreal = m.open_locked\n"
-              "class Full(io.BufferedWriter):\n    written = 0\n"
-              "    def write(self, b):\n        Full.written += len(b)\n"
-              "        if Full.written > 20000:\n"
-              "            raise OSError(errno.ENOSPC, 'No space left on device')\n"
-              "        return super().write(b)\n"
-              "def full(path, flag):\n    f = real(path, flag)\n    Full.keep = f\n"
-              "    return Full(f.raw)\n"
-              "m.open_locked = full\nfrom cameta_des.cli.main import main\n"
-              f"sys.argv = ['cameta-des', 'run', 'scenarios/lifelong.yaml', '--headless', "
-              f"'--out', {str(tmp_path / 'l.mcap')!r}]\nmain()\n")
-    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                       cwd=ROOT, timeout=300)
+    p = _patched_run("import io\nimport cameta_des.mcaplog as m\nreal = m.open_locked\n"
+                     "class Full(io.BufferedWriter):\n    written = 0\n"
+                     "    def write(self, b):\n        Full.written += len(b)\n"
+                     "        if Full.written > 20000:\n"
+                     "            raise OSError(errno.ENOSPC, 'No space left on device')\n"
+                     "        return super().write(b)\n"
+                     "def full(path, flag):\n    f = real(path, flag)\n    Full.keep = f\n"
+                     "    return Full(f.raw)\n"
+                     "m.open_locked = full\n",
+                     ["scenarios/lifelong.yaml", "--out", str(tmp_path / "l.mcap")])
     assert p.returncode == 2, p.stderr
     assert f"--out {tmp_path / 'l.mcap'}: cannot write it (No space left on device)" \
         in p.stderr, p.stderr
