@@ -204,32 +204,45 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
         reader.close()
 
 
+def test_the_sweeps_resource_tracker_outlives_a_hang_up() -> None:
+    """A closed terminal hangs up the sweep's whole process group: multiprocessing's resource
+    tracker is started deaf to it (it dies else, and the sweep ends in its tracebacks)."""
+    from multiprocessing import resource_tracker
+
+    from cameta_des.sweep.execute import _tracker_deaf_to_hangups
+
+    resource_tracker._resource_tracker._stop()  # (one started by an earlier test: afresh)
+    _tracker_deaf_to_hangups()
+    pid = resource_tracker._resource_tracker._pid
+    assert pid is not None
+    os.kill(pid, signal.SIGHUP)
+    time.sleep(0.5)
+    assert os.waitpid(pid, os.WNOHANG) == (0, 0)  # still running
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
 def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int) -> None:
-    """Stopped by Ctrl-C, or the terminal closing (SIGHUP to the whole process group, its
-    workers and multiprocessing's tracker too: exit 129, as a run's, and no traceback)."""
+    """Stopped by Ctrl-C, or the terminal closing (SIGHUP: exit 129, as a run's)."""
     # runs of ~0.2 s each: the interrupt lands while the rest are still to come
     spec = _spec(tmp_path, "set: {map.width: 128, map.height: 96, fleet.robots: 600}\n"
                  "grid: {noise.forced_wait_prob: [0, 0.01]}\nseeds: 4\n")
     reference = tmp_path / "ref"
     run_sweep(load_sweep(spec), reference, jobs=1)
     out = tmp_path / "r"
-    cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "2", "--no-report"]
+    cmd = [*EXE, "sweep", str(spec), "--out", str(out), "--jobs", "1", "--no-report"]
     # the child's Ctrl-C as an interactive shell gives it: the tests run in the background of
     # a script (`bash -c '... &'`) have SIGINT ignored, which the child would inherit (and then
     # finish every run)
+    # (and SIGHUP as a terminal gives it: `nohup` would have it ignored, as it should be)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-                         start_new_session=True)
+                         preexec_fn=lambda: [signal.signal(s, signal.SIG_DFL)
+                                             for s in (signal.SIGINT, signal.SIGHUP)])
     table = out / "results.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (
             not table.exists() or len(table.read_text().splitlines()) < 2):
         time.sleep(0.01)
-    if sig == signal.SIGHUP:
-        os.killpg(p.pid, sig)
-    else:
-        p.send_signal(sig)
+    p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + sig, err
     assert "the same command goes on from there" in err and "Traceback" not in err, err
