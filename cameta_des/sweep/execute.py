@@ -140,11 +140,7 @@ def _tracker_deaf_to_hangups() -> None:
 
 def _end_with(parent: int) -> None:
     """A worker ends within a second of the sweep's process, however that ended (SIGKILL
-    included, where nothing can stop the workers): a thread watches its parent. A hang-up or
-    Ctrl-C (sent to the whole process group) is the sweep's to handle: it ends the workers."""
-    for sig in (signal.SIGINT, getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            signal.signal(sig, signal.SIG_IGN)
+    included, where nothing can stop the workers): a thread watches its parent."""
 
     def watch() -> None:
         while os.getppid() == parent:
