@@ -140,7 +140,9 @@ def _tracker_deaf_to_hangups() -> None:
 
 def _end_with(parent: int) -> None:
     """A worker ends within a second of the sweep's process, however that ended (SIGKILL
-    included, where nothing can stop the workers): a thread watches its parent."""
+    included, where nothing can stop the workers): a thread watches its parent. SIGTERM ends
+    a worker whatever its parent inherited (an ignored SIGTERM would outlive terminate())."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     def watch() -> None:
         while os.getppid() == parent:
