@@ -149,7 +149,7 @@ class _Scatter:
         cells, each cell reached once, its step the path's length to it)."""
         s, g = self.starts[i], self.goals[i]
         d: list[int] = self.dist[i]
-        nbrs, n, body, ended = self.nbrs, self.n_cells, self.body, self.ended
+        nbrs, n, cost = self.nbrs, self.n_cells, self._cost
         bound = d[s] + self.margin
         parent: dict[int, int] = {}
         # one int a node: (meetings, f, cell, parent cell), in that order (its step: f - d)
@@ -171,24 +171,11 @@ class _Scatter:
                 return path[::-1]
             t = f - d[v]
             t1 = t + 1
-            leaving = body.get(t1 * n + v)
             for u in nbrs[v]:
                 f1 = d[u] + t1
                 if u == s or f1 > bound or u in parent:
                     continue
-                # the move's meetings: robots in u then, one coming the other way, a robot
-                # whose path ended in u
-                m = c
-                there = body.get(t1 * n + u)
-                if there:
-                    m += len(there)
-                if leaving:
-                    coming = body.get(t * n + u)
-                    if coming:
-                        m += sum(1 for j in coming if j in leaving)
-                e = ended[u]
-                if 0 <= e <= t:
-                    m += 1
+                m = c + cost(v, u, t)
                 heapq.heappush(heap, ((m * fs + f1) * n + u) * n + v)
         return None
 
