@@ -33,10 +33,15 @@ KERNELS = (*(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
            # LaCAM's searches (integers only)
            Extension("cameta_des.engine.spacetime", ["cameta_des/engine/spacetime.c"],
                      depends=["cameta_des/heap.h"],
-                     extra_compile_args=[] if sys.platform == "win32" else ["-O2"]))
+                     extra_compile_args=[] if sys.platform == "win32" else ["-O2"]),
+           # a signal's prompt exit while nothing is written (POSIX only)
+           *(() if sys.platform == "win32" else
+             (Extension("cameta_des.quickexit", ["cameta_des/quickexit.c"]),)))
 # what runs instead of a kernel that does not build
 INSTEAD = {"cameta_des.gridsearch": "the local planner runs it in Python",
-           "cameta_des.engine.spacetime": "LaCAM runs them in Python"}
+           "cameta_des.engine.spacetime": "LaCAM runs them in Python",
+           "cameta_des.quickexit": "a signal while preparing waits for the compiled step "
+                                   "in progress"}
 
 
 class OptionalBuildExt(build_ext):

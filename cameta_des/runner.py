@@ -218,25 +218,34 @@ def _uncollected() -> Iterator[None]:
             gc.enable()
 
 
+def build_world(scenario: Scenario, prep: Prepared, planner: Planner | None = None) -> World:
+    """The World of a prepared run, not yet connected to its records' sinks: built (it may
+    take seconds on a huge map) before any output is opened, then handed to :func:`simulate`
+    (``planner``: None makes the scenario's)."""
+    if planner is None:
+        planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
+    with _uncollected():
+        return World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                     Stream(), planner)
+
+
 def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
              prepared: Prepared | None = None, switch: StopSwitch | None = None,
-             planner: Planner | None = None) -> RunResult:
+             planner: Planner | None = None, world: World | None = None) -> RunResult:
     """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary
     (``planner``: one :func:`make_planner` built beforehand, e.g. to check a checkpoint before
-    any output is opened)."""
+    any output is opened; ``world``: one :func:`build_world` built from ``prepared``)."""
     wall0 = time.perf_counter()
     prep = prepared if prepared is not None else prepare(scenario)
     summary = SummarySink()
     stream = Stream([summary, *sinks])
-    if planner is None:
-        planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
-    if switch is not None:
-        planner = _Stoppable(planner, switch)
-    if switch is not None:
-        switch.building = True  # until the run's try below, which ends a stopped run cleanly
-    with _uncollected():
-        world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                      stream, planner)
+    if world is None:
+        if switch is not None:
+            switch.building = True  # until the run's try below, which ends it cleanly
+        world = build_world(scenario, prep, planner)
+    if switch is not None and world.planner is not None:
+        world.planner = _Stoppable(world.planner, switch)
+    world.connect(stream)
     stream.emit(R.RunStart(0.0, scenario.name, scenario.seed, scenario.planner.kind,
                            len(prep.starts), prep.grid.width, prep.grid.height,
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
@@ -273,5 +282,5 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     return RunResult(result, reason, world, prep.plan_s, sim_cpu, wall)
 
 
-__all__ = ["Prepared", "RunResult", "StopSwitch", "load_grid", "make_tiles", "prepare",
-           "simulate"]
+__all__ = ["Prepared", "RunResult", "StopSwitch", "build_world", "load_grid", "make_tiles",
+           "prepare", "simulate"]

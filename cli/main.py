@@ -9,7 +9,6 @@ import math
 import os
 import signal
 import sys
-import threading
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -215,7 +214,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     from cameta_des.mcaplog import McapSink, default_log_path
     from cameta_des.outputs import check_outputs, locked_target, same_file, write_atomic, writing
     from cameta_des.planner.agent import make_planner
-    from cameta_des.runner import StopSwitch, prepare, simulate
+    from cameta_des.runner import StopSwitch, build_world, prepare, simulate
     from cameta_des.summary import to_json
 
     _warn_caveats(scn)
@@ -265,6 +264,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                 with _prompt_stop():
                     prep = prepare(scn)
                     planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
+                    world = build_world(scn, prep, planner)
             except KeyedTaskError as exc:  # named by its keys: the file they are in, too
                 source = scenario_file if scenario_file is not None else scn.map.file
                 _fail(f"{source}: {exc}" if source is not None else str(exc))
@@ -274,11 +274,11 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                 held.enter_context(writing(path, "--out"))  # (a full disk: named)
                 log = McapSink(path, scn, prep.grid, prep.tiles)
             if dashboard:
-                result = _run_with_dashboard(scn, prep, log, switch, planner, on_stop)
+                result = _run_with_dashboard(scn, prep, log, switch, world, on_stop)
             else:
                 progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
                 sinks = [s for s in (log, progress) if s is not None]
-                result = simulate(scn, sinks, prepared=prep, switch=switch, planner=planner)
+                result = simulate(scn, sinks, prepared=prep, switch=switch, world=world)
                 if progress is not None:
                     progress.stop()
             text = to_json(result.summary)
@@ -317,35 +317,23 @@ _BEFORE = "stopped by a signal before the run began; nothing was written"
 
 @contextlib.contextmanager
 def _prompt_stop() -> Iterator[None]:
-    """While nothing is written yet, a handled signal ends the process at once, even in the
-    middle of one long call into compiled code (cutting a huge map into tiles), where Python
-    runs its handlers only after the call: the signal's byte on a wake-up pipe (written by
-    the interpreter as the signal arrives) wakes a thread that exits (128 + the signal)."""
-    read, write = os.pipe()
-    os.set_blocking(write, False)
-    old = signal.set_wakeup_fd(write)
-    done = threading.Event()
-
-    def watch() -> None:
-        byte = os.read(read, 1)  # (b"" once the pipe closes)
-        if byte and not done.is_set():
-            sys.stderr.write(f"cameta-des: {_BEFORE}\n")
-            sys.stderr.flush()
-            os._exit(128 + byte[0])
-
-    watcher = threading.Thread(target=watch, daemon=True)
-    watcher.start()
+    """While nothing is written yet, a handled signal ends the process at once (128 + the
+    signal), even in the middle of one long call into compiled code (building the World of a
+    huge map), where Python runs its handlers only after the call: quickexit.c's handler
+    does it. Without that module (not compiled), Python's handlers do it between bytecodes."""
+    try:
+        from cameta_des import quickexit
+    except ImportError:
+        yield
+        return
+    quickexit.arm(f"cameta-des: {_BEFORE}\n".encode(), (signal.SIGINT, signal.SIGTERM, *_HUP))
     try:
         yield
     finally:
-        done.set()
-        signal.set_wakeup_fd(old)
-        os.close(write)
-        watcher.join()
-        os.close(read)
+        quickexit.disarm()
 
 
-def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, planner: Any,
+def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, world: Any,
                         on_stop: list[Any]) -> Any:
     """The live dashboard; the run goes on headless if the user closes it so. A signal
     closes the dashboard and stops the run."""
@@ -355,7 +343,7 @@ def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, planner: Any
 
     source = LiveSource(scn, prep, [log] if log is not None else [],
                         log.path if log is not None else None, switch=switch,
-                        planner=planner)
+                        world=world)
     app = make_dashboard(source)
 
     def close() -> None:  # (in a signal handler, on the app's own loop: wake it safely)

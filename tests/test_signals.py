@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -74,31 +75,37 @@ def test_a_signal_while_the_map_is_prepared_stops_at_once(tmp_path: Path) -> Non
     assert not out.exists()
 
 
-def test_a_signal_while_the_world_is_built_ends_the_run_at_time_0(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The World is built in compiled code, where the handler runs only once it is built:
-    the run then ends stopped at time 0 with its summary and log (not an exit 130 with
-    neither)."""
-    from cameta_des.cli.main import app
-    from typer.testing import CliRunner
+# the World as a huge map's takes to build: one long call into C (here a sum, which runs no
+# Python handler until it returns: about a minute), with a signal arriving a second into it
+_SLOW_WORLD = """
+import os, subprocess, sys
+import cameta_des.runner as runner
+build = runner.World
+def slow_world(*args, **kwargs):
+    world = build(*args, **kwargs)
+    subprocess.Popen(["sh", "-c", f"sleep 1; kill -TERM {os.getpid()}"])
+    sum(range(4 * 10**9))
+    return world
+runner.World = slow_world
+from cameta_des.cli.main import main
+sys.argv = ["cameta-des", *sys.argv[1:]]
+main()
+"""
 
-    import cameta_des.runner as runner
 
-    build = runner.World
-
-    def built_as_a_signal_comes(*args: object, **kwargs: object) -> object:
-        world = build(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGTERM)
-        return world
-
-    monkeypatch.setattr(runner, "World", built_as_a_signal_comes)
+def test_a_signal_while_the_world_is_built_ends_the_run_at_once(tmp_path: Path) -> None:
+    """Python runs its handlers only after a call into compiled code returns: the World of a
+    huge map (seconds of mypyc's C) would keep a signal waiting; nothing is written yet, so
+    the process ends at once, saying so."""
     out = tmp_path / "run.mcap"
-    res = CliRunner().invoke(app, ["run", "scenarios/demo.yaml", "--headless", "--json",
-                                   "--out", str(out)])
-    assert res.exit_code == 143, res.output
-    s = json.loads(res.stdout)
-    assert s["end_reason"] == "stopped" and s["makespan_s"] == 0.0
-    assert json.loads(out.with_suffix(".json").read_text())["end_reason"] == "stopped"
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", _SLOW_WORLD, "run", "scenarios/demo.yaml",
+                           "--headless", "--out", str(out)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert time.monotonic() - t0 < 30.0, "the signal waited for the World"
+    assert proc.returncode == 143, proc.stderr
+    assert "before the run began; nothing was written" in proc.stderr
+    assert not out.exists() and not out.with_suffix(".json").exists()
 
 
 def test_a_signal_while_the_planner_dispatches_ends_the_run_at_time_0(tmp_path: Path) -> None:
@@ -122,7 +129,6 @@ def test_a_signal_while_the_planner_dispatches_ends_the_run_at_time_0(tmp_path: 
 
 def _in_a_terminal(args: list[str]) -> tuple[int, int]:
     """The command line started on a terminal of its own: (its pid, the terminal)."""
-    import os
     import pty
 
     pid, fd = pty.fork()
@@ -134,7 +140,6 @@ def _in_a_terminal(args: list[str]) -> tuple[int, int]:
 
 def _drain(pid: int, fd: int, seconds: float, shown: bytearray | None = None) -> int | None:
     """Read what the terminal shows for up to ``seconds``; the exit code once it ends."""
-    import os
     import select
 
     end = time.monotonic() + seconds
@@ -151,7 +156,6 @@ def _drain(pid: int, fd: int, seconds: float, shown: bytearray | None = None) ->
 
 
 def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path) -> None:
-    import os
 
     out = tmp_path / "dash.mcap"
     pid, fd = _in_a_terminal(["run", str(_long(tmp_path)), "--out", str(out)])
@@ -181,7 +185,6 @@ def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path)
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_ends_a_replay_and_gives_the_terminal_back(tmp_path: Path, sig: int) -> None:
-    import os
 
     log = tmp_path / "demo.mcap"
     assert cli("run", "scenarios/demo.yaml", "--headless", "--out", str(log)).returncode == 0

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 import yaml
 
 from .. import records as R
+from ..engine.world import World
 from ..errors import UserError
 from ..gridmap import GridMap, load_image
 from ..logreader import LogError, LogReader
@@ -119,9 +120,11 @@ class LiveSource:
 
     def __init__(self, scenario: Scenario, prepared: Prepared, sinks: list[Sink] | None = None,
                  log_path: Path | None = None, ahead_s: float = 30.0,
-                 switch: StopSwitch | None = None, planner: Planner | None = None) -> None:
+                 switch: StopSwitch | None = None, planner: Planner | None = None,
+                 world: World | None = None) -> None:
         self.scenario = scenario
         self.planner = planner
+        self.world = world  # (one built beforehand: see runner.build_world)
         self.prepared = prepared
         self.scene = Scene(scenario.name, f"live: {scenario.name}", prepared.grid,
                            prepared.tiles, len(prepared.starts),
@@ -139,7 +142,7 @@ class LiveSource:
         try:
             self.result = simulate(self.scenario, [self._buffer, *self._sinks],
                                    prepared=self.prepared, switch=self.switch,
-                                   planner=self.planner)
+                                   planner=self.planner, world=self.world)
         except Exception as exc:  # shown on screen; the CLI reports it too
             self._error = f"{type(exc).__name__}: {exc}"
         finally:

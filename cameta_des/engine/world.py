@@ -75,7 +75,6 @@ class World:
         self.grid = grid
         self.tiles = tiles
         self.router = router
-        self.stream = stream
         self.planner = planner  # None: dispatch on the routes given (shortest paths)
         self.env = simpy.Environment()
         self.inv_speed = 1.0 / scenario.fleet.speed_cells_s
@@ -114,17 +113,9 @@ class World:
         self.involved: dict[int, set[int]] = {}
         self._retrying = False
         self._stop = self.env.event()
-        self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
-        # the per-event kinds go straight to their subscriber (None: nobody wants them)
-        self.on_enter = stream.emitter(R.Enter)
-        self.on_leave = stream.emitter(R.Leave)
-        self._on_reserve = stream.emitter(R.Reserve)
-        self._on_conflict = stream.emitter(R.Conflict)
+        self.connect(stream)
         # requests for full nodes at this instant: (robot, node, holders), judged at its end
         self._asked: list[tuple[int, int, tuple[int, ...]]] = []
-        self._on_wait = stream.emitter(R.Wait)
-        self._on_forced = stream.emitter(R.ForcedWait)
-        self.on_deadlock = stream.emitter(R.Deadlock)
         seed = scenario.seed
         p = scenario.noise.forced_wait_prob
         self.robots = [Robot(self, rid, s, ForcedWaits(p, seed * 1_000_003 + rid + 1))
@@ -146,6 +137,20 @@ class World:
         self.queue: deque[int] = deque()
         # one-shot robots not dispatched yet (they start at once): their shortest routes
         self.pending: dict[int, tuple[Route, float]] = {}
+
+    def connect(self, stream: Stream) -> None:
+        """Send the records to ``stream`` (a World built before its run's sinks are opened,
+        e.g. so that a signal can end the building of a huge map at once, is connected then)."""
+        self.stream = stream
+        self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
+        # the per-event kinds go straight to their subscriber (None: nobody wants them)
+        self.on_enter = stream.emitter(R.Enter)
+        self.on_leave = stream.emitter(R.Leave)
+        self._on_reserve = stream.emitter(R.Reserve)
+        self._on_conflict = stream.emitter(R.Conflict)
+        self._on_wait = stream.emitter(R.Wait)
+        self._on_forced = stream.emitter(R.ForcedWait)
+        self.on_deadlock = stream.emitter(R.Deadlock)
 
     @property
     def goals(self) -> list[CellIndex]:
