@@ -36,7 +36,8 @@ class FleetState:
         self.stay = False  # one-shot robots stay on their goals (fleet.at_goal)
         self.held: list[set[int]] = [set() for _ in range(robots)]
         self.occupancy = [0] * nodes  # robots holding each node
-        self.dirty: set[int] = set()
+        self.dirty: set[int] = set()  # robots that changed (cleared by whoever draws them)
+        self.touched: set[int] = set()  # nodes whose occupancy changed (likewise)
         self._timers: list[tuple[float, int]] = []
         # one small method per kind, looked up by the record's class (this runs for every
         # record of a log)
@@ -56,7 +57,7 @@ class FleetState:
         out.forced_until, out.arrived = list(self.forced_until), list(self.arrived)
         out.held = [set(h) for h in self.held]
         out.occupancy = list(self.occupancy)
-        out.dirty = set(self.dirty)
+        out.dirty, out.touched = set(self.dirty), set(self.touched)
         out._timers = list(self._timers)
         return out
 
@@ -87,6 +88,7 @@ class FleetState:
         if rec.node not in held:
             held.add(rec.node)
             self.occupancy[rec.node] += 1
+            self.touched.add(rec.node)
         self.dirty.add(r)
 
     def _leave(self, rec: R.Leave) -> None:
@@ -94,12 +96,14 @@ class FleetState:
         if rec.node in held:
             held.discard(rec.node)
             self.occupancy[rec.node] -= 1
+            self.touched.add(rec.node)
 
     def _reserve(self, rec: R.Reserve) -> None:
         held = self.held[rec.robot]
         if rec.node not in held:
             held.add(rec.node)
             self.occupancy[rec.node] += 1
+            self.touched.add(rec.node)
 
     def _conflict(self, rec: R.Conflict) -> None:
         self.waiting[rec.robot] = True

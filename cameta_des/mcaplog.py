@@ -2,9 +2,10 @@
 
 Records are gathered per *frame* of simulated time (``frame_s``) and written when the stream
 passes the frame's end: one batch message per record kind (see :mod:`.logformat`), the tile
-occupancy as a ``foxglove.Grid``, the robots and goals that changed as a
-``foxglove.SceneUpdate`` (all of them every ``keyframe_s``, so a viewer that seeks finds
-everyone), and readable lines as ``foxglove.Log``. The map is a ``foxglove.Grid`` at time 0.
+occupancy as a ``foxglove.Grid`` (every few frames on a floor of over 2^18 tiles), the robots
+and goals that changed as a ``foxglove.SceneUpdate`` (all of them every ``keyframe_s``, so a
+viewer that seeks finds everyone), and readable lines as ``foxglove.Log``. The map is a
+``foxglove.Grid`` at time 0.
 
 A chunk is closed and flushed to the operating system at the first frame end after
 ``chunk_bytes`` of messages or ``flush_s`` of wall time, so a run killed at any moment leaves
@@ -52,6 +53,9 @@ from .outputs import file_name, open_locked
 from .scenario import Scenario
 from .tiles import TileGraph
 
+# the most tiles the occupancy picture has before it is written less often than every frame
+OCCUPANCY_PIXELS = 1 << 18
+
 
 def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
     """``logs/<scenario>-<UTC time>.mcap`` (the folder: ``$CAMETA_DES_LOGS`` if set); a
@@ -75,7 +79,7 @@ class McapSink:
 
     def __init__(self, path: Path, scenario: Scenario, grid: GridMap, tiles: TileGraph, *,
                  frame_s: float = 1.0, keyframe_s: float = 30.0, chunk_bytes: int = 1 << 20,
-                 flush_s: float = 1.0) -> None:
+                 flush_s: float = 1.0, occupancy_pixels: int = OCCUPANCY_PIXELS) -> None:
         self.path = path
         self.frame_s = frame_s
         self.keyframe_s = keyframe_s
@@ -122,13 +126,22 @@ class McapSink:
         walls = np.where(grid.free, 0, 100).astype(np.uint8)
         self._w.add_message(self._map_ch, log_time(0.0), fx.grid(log_time(0.0), walls,
                                                                    self.cell_m), log_time(0.0))
-        # tile occupancy: node -> tile pixel; capacity per tile
+        # tile occupancy: node -> tile pixel; capacity per tile; the picture kept up to date
+        # at the nodes whose occupancy changed (a floor of a million tiles is not recounted
+        # every frame), and written every frame, or every few on floors of over 2^18 tiles
         size = tiles.size
         self._tile_shape = (-(-grid.height // size), -(-grid.width // size))
         tx, ty = tiles.node_tile[:, 0], tiles.node_tile[:, 1]
-        self._node_pixel = ty * self._tile_shape[1] + tx
+        node_pixel = ty * self._tile_shape[1] + tx
         n_pix = self._tile_shape[0] * self._tile_shape[1]
-        self._tile_cap = np.bincount(self._node_pixel, weights=tiles.capacity, minlength=n_pix)
+        self._node_pixel: list[int] = node_pixel.tolist()
+        self._tile_cap: list[float] = np.bincount(node_pixel, weights=tiles.capacity,
+                                                  minlength=n_pix).tolist()
+        self._tile_occ = [0] * n_pix
+        self._node_occ = [0] * tiles.n_nodes  # as the picture shows it
+        self._pct = np.zeros(self._tile_shape, dtype=np.uint8)
+        self._occ_every = max(1, -(-n_pix // occupancy_pixels))
+        self._occ_frames = 0
         self._scene = fx.Scene(grid.height, self.cell_m)
         self.fleet: FleetState | None = None
         # what the last scene showed, per robot: its cell and state (-1: not shown), its goal
@@ -159,6 +172,7 @@ class McapSink:
         """Called by the stream at the end of the run: write what is pending (the file is
         completed by :meth:`finish`)."""
         if not self.finished and self._pending:
+            self._occ_frames = 0  # (the last picture is always written)
             self._write_frame(self._pending[-1].t)
 
     # -- frames ----------------------------------------------------------------------------------
@@ -207,13 +221,12 @@ class McapSink:
         fleet = self.fleet
         assert fleet is not None
         t_ns = log_time(end)
-        occ = np.bincount(self._node_pixel, weights=fleet.occupancy,
-                          minlength=len(self._tile_cap))
-        pct = np.where(self._tile_cap > 0, 100.0 * occ / np.maximum(self._tile_cap, 1), 0.0)
-        pct = np.minimum(np.rint(pct), 100).astype(np.uint8).reshape(self._tile_shape)
-        data = fx.grid(t_ns, pct, self.cell_m * self.tiles.size)
-        self._w.add_message(self._occ_ch, t_ns, data, t_ns)
-        self._bytes += len(data)
+        self._update_occupancy(fleet)
+        if self._occ_frames % self._occ_every == 0:
+            data = fx.grid(t_ns, self._pct, self.cell_m * self.tiles.size)
+            self._w.add_message(self._occ_ch, t_ns, data, t_ns)
+            self._bytes += len(data)
+        self._occ_frames += 1
         key = end >= self._next_key
         if key:
             self._next_key = end + self.keyframe_s
@@ -258,6 +271,20 @@ class McapSink:
             data = self._scene.goals(t_ns, goals, gone, clear=key)
             self._w.add_message(self._goal_ch, t_ns, data, t_ns)
             self._bytes += len(data)
+
+    def _update_occupancy(self, fleet: FleetState) -> None:
+        """The picture's pixels (percent of the tile's capacity held) where nodes changed."""
+        occupancy, shown, pixel = fleet.occupancy, self._node_occ, self._node_pixel
+        tile_occ, cap, pct = self._tile_occ, self._tile_cap, self._pct.reshape(-1)
+        for node in fleet.touched:
+            d = occupancy[node] - shown[node]
+            if d:
+                shown[node] += d
+                p = pixel[node]
+                tile_occ[p] += d
+                c = cap[p]
+                pct[p] = min(round(100.0 * tile_occ[p] / c), 100) if c > 0 else 0
+        fleet.touched.clear()
 
     def _log_lines(self, recs: list[R.Record]) -> None:
         for rec in recs:

@@ -140,6 +140,7 @@ def locked_target(path: Path, flag: str) -> Iterator[None]:
     :func:`write_atomic` does, not kept open): a second run given it meanwhile is refused with
     the flag's name. The lock is a hidden file beside it (``.NAME.lock``), removed after; one
     left by a killed run blocks nothing."""
+    path = Path(os.path.realpath(path))  # (a link: its target is what is written)
     if not path.parent.is_dir():  # (made by the run's own writes, which say what is wrong)
         yield
         return
@@ -174,7 +175,9 @@ def writing(path: Path, flag: str | None = None) -> Iterator[None]:
 
 def save_atomic(path: Path, save: Callable[[Path], object], flag: str | None = None) -> None:
     """``save(temporary)`` writes the file, then it replaces ``path``: a reader, a run killed
-    meanwhile or a full disk leaves the old file or the new one, never half of it."""
+    meanwhile or a full disk leaves the old file or the new one, never half of it. A link is
+    written through (its target replaced, the link kept), as ``open`` would."""
+    path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     while True:  # (made as open() makes files: the umask's permissions, not mkstemp's 0600)
         tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"

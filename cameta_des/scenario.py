@@ -380,8 +380,10 @@ _MODELS: dict[str, type[BaseModel]] = {
 def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
     """The first pydantic error as one clear ScenarioError."""
     errors = exc.errors()
-    # prefer the most specific error of a union (e.g. tiles.capacity)
-    err = min(errors, key=lambda e: (e["type"] in ("int_type", "int_parsing", "model_type"),
+    # prefer the most specific error of a union: one inside the member whose shape the value
+    # has (tasks.stations: a list, wrong within), else not a plain type mismatch
+    err = min(errors, key=lambda e: (-_inside_member(e["loc"]),
+                                     e["type"] in ("int_type", "int_parsing", "model_type"),
                                      -len(e["loc"])))
     loc = [p for p in err["loc"] if not is_union_tag(p)]
     where = _dotted(loc)
@@ -392,6 +394,8 @@ def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
         known = ", ".join(model.model_fields)
         return ScenarioError(source, where, f"one of the keys {known}",
                              raw(f"unknown key {loc[-1]!r}"), hint)
+    if kind == "missing" and loc and isinstance(loc[-1], int):  # a pair given one number
+        return ScenarioError(source, _dotted(loc[:-1]), "a list [x, y]", found)
     if kind == "missing":
         return ScenarioError(source, where, "a value (this key is required)", raw("nothing"))
     if kind == "value_error":
@@ -401,6 +405,12 @@ def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
         return ScenarioError(source, _dotted([*loc, sub] if sub else loc), expected,
                              raw(got) if got else None)
     return ScenarioError(source, where, _expected(kind, ctx, err["msg"]), found)
+
+
+def _inside_member(loc: Sequence[object]) -> int:
+    """How deep an error lies inside the union member its location names (0: none)."""
+    tags = [i for i, part in enumerate(loc) if is_union_tag(part)]
+    return len(loc) - tags[-1] - 1 if tags else 0
 
 
 def _dotted(loc: Sequence[object]) -> str:

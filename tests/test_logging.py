@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import json
+import math
 import os
 import signal
 import subprocess
@@ -173,6 +174,43 @@ def test_map_grid_starts_at_the_bottom_left(tmp_path: Path) -> None:
     walls = np.array([[c == "@" for c in row] for row in rows])
     assert ((cells == 100) == walls[::-1]).all()  # data row 0 = the map's last row
     assert grid["pose"]["position"] == {"x": 0.0, "y": 0.0, "z": 0.0}
+
+
+def test_the_occupancy_picture_is_the_tiles_occupancy_and_thinned_on_huge_floors(
+        tmp_path: Path) -> None:
+    """The picture is kept up to date where nodes changed; each one written equals the tiles'
+    occupancy counted afresh from the records up to its time. A floor of more tiles than
+    ``occupancy_pixels`` gets one every few frames (here every 3rd, and the last)."""
+    from cameta_des.fleet import FleetState
+
+    scn = load_scenario(ROOT / "scenarios/warehouse-250.yaml")
+    prep = prepare(scn)
+    path, records = tmp_path / "o.mcap", ListSink()
+    shape = (-(-prep.grid.height // scn.tiles.size), -(-prep.grid.width // scn.tiles.size))
+    n_pix = shape[0] * shape[1]
+    log = McapSink(path, scn, prep.grid, prep.tiles, occupancy_pixels=-(-n_pix // 3))
+    log.finish(simulate(scn, [records, log], prepared=prep).summary)
+    pixel = prep.tiles.node_tile[:, 1] * shape[1] + prep.tiles.node_tile[:, 0]
+    cap = np.bincount(pixel, weights=prep.tiles.capacity, minlength=n_pix)
+    recs = records.records
+    fleet, i = FleetState.from_start(recs[0]), 0
+    times = []
+    for topic, _, _, data, t_ns in _messages(path):
+        if topic != "/tiles/occupancy":
+            continue
+        t = (t_ns - EPOCH_NS) / 1e9
+        # (a frame holds the records before its end; the last one, all)
+        while i < len(recs) and (recs[i].t < t or t == recs[-1].t):
+            fleet.fold(recs[i])
+            i += 1
+        occ = np.bincount(pixel, weights=fleet.occupancy, minlength=n_pix)
+        want = np.minimum(np.rint(np.where(cap > 0, 100 * occ / np.maximum(cap, 1), 0)), 100)
+        got = np.frombuffer(base64.b64decode(json.loads(data)["data"]), dtype=np.uint8)
+        assert (got.reshape(shape)[::-1] == want.reshape(shape)).all(), t
+        times.append(t)
+    makespan = recs[-1].t
+    assert times[:3] == [1.0, 4.0, 7.0] and times[-1] == makespan
+    assert len(times) == math.ceil(math.ceil(makespan) / 3) + (makespan % 3 != 1)
 
 
 def test_metadata_attachments_and_summary(logs: dict[str, tuple[Path, list[R.Record]]],

@@ -152,6 +152,21 @@ def test_write_atomic_replaces_a_file_whole(tmp_path: Path) -> None:
     assert path.stat().st_mode == plain.stat().st_mode
 
 
+def test_a_summary_given_as_a_link_is_written_through_it(tmp_path: Path) -> None:
+    """As open() does: the link stays, its target (dangling or not) gets the file."""
+    elsewhere = tmp_path / "results"
+    elsewhere.mkdir()
+    dangling, kept = tmp_path / "s.json", tmp_path / "k.json"
+    dangling.symlink_to(elsewhere / "s.json")
+    (elsewhere / "k.json").write_text("old")
+    kept.symlink_to(elsewhere / "k.json")
+    assert cli("run", str(DEMO), "--no-log", "--summary", str(dangling)).returncode == 0
+    write_atomic(kept, "new")
+    assert dangling.is_symlink() and kept.is_symlink()
+    assert json.loads((elsewhere / "s.json").read_text())["end_reason"] == "done"
+    assert (elsewhere / "k.json").read_text() == "new"
+
+
 def test_a_full_disk_keeps_the_old_file_and_names_the_new_one(tmp_path: Path) -> None:
     path = tmp_path / "m.map"
     path.write_text("the old map")
