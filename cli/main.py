@@ -92,6 +92,22 @@ MAX_MAP_SIDE = 4096  # (as gridmap.MAX_SIDE)
 MAX_SEED = 2**32 - 1  # (as scenario.MAX_SEED: the CLI imports the library late)
 
 
+# the floor that dataset and eval simulate on (eta.data.Resolution)
+TileSize = Annotated[int, typer.Option(
+    "--tile-size", min=1, max=64, help="Tile side in cells (1: cell level).")]
+Capacity = Annotated[int | None, typer.Option(
+    min=1, help="Robots a floor node admits (default: one a free cell).")]
+Connectivity = Annotated[int, typer.Option(help="4 or 8 (diagonal moves).")]
+
+
+def _resolution(tile_size: int, capacity: int | None, connectivity: int) -> Any:
+    from cameta_des.eta.data import Resolution
+
+    if connectivity not in (4, 8):
+        _fail(f"--connectivity: expected 4 or 8, got {connectivity}")
+    return Resolution(tile_size, capacity, connectivity)
+
+
 def _fail(message: str, code: int = EXIT_USER) -> NoReturn:
     typer.echo(f"cameta-des: {message}", err=True)
     raise typer.Exit(code)
@@ -414,27 +430,45 @@ def dataset(
     seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
                                       help="Seed of the whole dataset.")] = 1,
     noise: Annotated[float, typer.Option(help="noise.forced_wait_prob of the runs.")] = 0.0,
+    tile_size: TileSize = 4,
+    capacity: Capacity = None,
+    connectivity: Connectivity = 4,
+    max_size: Annotated[int, typer.Option(
+        min=20, max=MAX_MAP_SIDE, help="The generated maps' largest side in cells.")] = 100,
+    map_file: Annotated[list[Path] | None, typer.Option(
+        "--map", help="A map file to add samples on (repeatable; random tasks).")] = None,
+    map_runs: Annotated[int, typer.Option(
+        min=1, max=10_000, help="Task sets of each fleet size on each --map.")] = 8,
     jobs: Annotated[int | None, typer.Option(help="Worker processes (default: cores).")] = None,
 ) -> None:
     """Simulate training data for the ETA model (resumable: existing samples are kept)."""
+    from dataclasses import asdict
+
     from rich.progress import Progress
 
-    from cameta_des.eta.data import MAX_SIDE, generate, plan_specs
+    from cameta_des.eta.data import generate, plan_specs
+    from cameta_des.movingai import load_map
 
     if not 0.0 <= noise <= 1.0:  # (nan too)
         _fail(f"--noise: expected a probability from 0 to 1, got {noise}")
     fleets = _int_list(robots, "--robots")
-    _check_dataset_out(out, {"seed": seed, "fleets": list(fleets), "noise": noise})
-    specs = plan_specs(maps, fleets, seed, noise)
-    _check_room(specs, fleets, MAX_SIDE, "lower --robots")
-    total = len(specs)
+    res = _resolution(tile_size, capacity, connectivity)
+    files = [p.resolve() for p in map_file or []]
+    for p in files:
+        load_map(p)  # a clear error before any simulation
+    settings = {"maps": maps, "fleets": list(fleets), "noise": noise,
+                "resolution": asdict(res), "max_size": max_size,
+                "map_files": [str(p) for p in files], "map_runs": map_runs if files else 0}
+    _check_dataset_out(out, {"seed": seed, **{k: v for k, v in settings.items() if k != "maps"}})
+    specs = plan_specs(maps, fleets, seed, noise, max_size, res, files, map_runs)
+    _check_room(specs, fleets, max_size, "lower --robots or raise --max-size")
     with Progress() as bar:
-        task = bar.add_task("simulating samples", total=total)
-        manifest = generate(out, maps, fleets, seed, jobs, noise,
-                            progress=lambda: bar.advance(task))
+        task = bar.add_task("simulating samples", total=len(specs))
+        manifest = generate(out, specs, seed, jobs, progress=lambda: bar.advance(task),
+                            settings=settings)
     splits = {s: sum(1 for r in manifest["samples"] if r["split"] == s)
               for s in ("train", "val", "test")}
-    typer.echo(f"{len(manifest['samples'])} samples in {out} ({splits})")
+    typer.echo(f"{len(manifest['samples'])} samples in {out} ({res.describe()}; {splits})")
 
 
 def _check_dataset_out(out: Path, settings: dict[str, Any]) -> None:
@@ -454,7 +488,9 @@ def _check_dataset_out(out: Path, settings: dict[str, Any]) -> None:
         if not (isinstance(data, dict) and isinstance(data.get("samples"), list)):
             _fail(f"--out {out}: expected a new folder or a dataset's, found a manifest.json "
                   "that is not a dataset's (it would be overwritten); give another --out")
-        flags = {"seed": "--seed", "fleets": "--robots", "noise": "--noise"}
+        flags = {"seed": "--seed", "fleets": "--robots", "noise": "--noise",
+                 "resolution": "--tile-size, --capacity and --connectivity",
+                 "max_size": "--max-size", "map_files": "--map", "map_runs": "--map-runs"}
         for key, value in settings.items():
             if data.get(key) != value:
                 _fail(f"--out {out}: a dataset made with {key} {data.get(key)}, not {value}: "
@@ -559,9 +595,13 @@ def eval_(
         "--map", help="Evaluate on this map file instead (random tasks, 3 runs a fleet).")] = None,
     data: Annotated[Path | None, typer.Option(
         help="Evaluate on a dataset's test split instead.")] = None,
+    tile_size: TileSize = 4,
+    capacity: Capacity = None,
+    connectivity: Connectivity = 4,
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
-    """Arrival-time RMSE, MAPE and MAE of the naive ETA and of the models (the paper's table)."""
+    """Arrival-time RMSE, MAPE and MAE of the naive ETA and of the models (the paper's table),
+    at the resolution given (a dataset's: its own)."""
     from rich.progress import Progress
 
     from cameta_des.eta.data import samples
@@ -582,16 +622,25 @@ def eval_(
             _fail(f"--checkpoint {p}: no label for it that another model does not have")
         models[label] = m
     fleets = _int_list(robots, "--robots")
+    res = _resolution(tile_size, capacity, connectivity)
     if map_file is not None:
         from cameta_des.movingai import load_map
 
         load_map(map_file)  # a clear error before any simulation
-        source = on_map(map_file, fleets, seed)
+        source = on_map(map_file, fleets, seed, resolution=res)
         total = 3 * len(fleets)
     elif data is not None:
-        from cameta_des.eta.data import read_manifest
+        from cameta_des.eta.data import TILES_OF_4, Resolution, read_manifest
 
-        rows_ = [r for r in read_manifest(data)["samples"] if r["split"] == "test"]
+        manifest = read_manifest(data)
+        if res != TILES_OF_4:
+            _fail(f"--data {data}: its samples were simulated at their own resolution; give "
+                  "--tile-size, --capacity and --connectivity only without --data")
+        made = manifest.get("resolution")
+        if isinstance(made, dict):
+            with contextlib.suppress(TypeError):
+                res = Resolution(**made)
+        rows_ = [r for r in manifest["samples"] if r["split"] == "test"]
         if not rows_:
             _fail(f"--data {data}: the dataset has no test samples (its maps are split "
                   "train / val / test by map); give a larger dataset")
@@ -600,9 +649,9 @@ def eval_(
     else:
         from cameta_des.eta.data import plan_specs
 
-        specs = plan_specs(maps, fleets, seed, max_size=max_size)
+        specs = plan_specs(maps, fleets, seed, max_size=max_size, resolution=res)
         _check_room(specs, fleets, max_size, "lower --robots or raise --max-size")
-        source = held_out(maps, fleets, seed, max_size)
+        source = held_out(maps, fleets, seed, max_size, res)
         total = len(specs)
     from cameta_des.errors import PlacementError
 
@@ -610,21 +659,24 @@ def eval_(
         with Progress(transient=True) as bar:
             task = bar.add_task("evaluating", total=total)
             rows = table(source, models, progress=lambda: bar.advance(task))
-    except PlacementError as exc:  # (eval has no --capacity: only the fleet can change)
+    except PlacementError as exc:
         where = f"--map {map_file}: " if map_file is not None else ""
         _fail(f"{where}{str(exc).split('; lower', 1)[0]}; lower --robots")
     if json_out:
-        sys.stdout.write(json.dumps({"rows": rows}, indent=2) + "\n")
+        from dataclasses import asdict
+
+        sys.stdout.write(json.dumps({"resolution": {**asdict(res), "describe": res.describe()},
+                                     "rows": rows}, indent=2) + "\n")
         return
-    _print_eta_table(rows)
+    _print_eta_table(rows, res.describe())
 
 
-def _print_eta_table(rows: list[dict[str, Any]]) -> None:
+def _print_eta_table(rows: list[dict[str, Any]], resolution: str) -> None:
     from rich.console import Console
     from rich.table import Table
 
     fleets = list(dict.fromkeys(str(r["robots"]) for r in rows))
-    table = Table(title="arrival time: RMSE / MAPE % / MAE (s)")
+    table = Table(title=f"arrival time: RMSE / MAPE % / MAE (s); {resolution}")
     table.add_column("method", style="bold")
     for f in fleets:
         table.add_column(f if f == "average" else f"{f} robots", justify="right")

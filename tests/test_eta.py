@@ -4,6 +4,7 @@ dataset -> train -> eval run, and safe checkpoint loading."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -20,7 +21,14 @@ from helpers import ROOT, write_map
 from torch.nn import functional as F
 
 from cameta_des.errors import UserError
-from cameta_des.eta.data import generate, load_graph, read_manifest, samples, simulate_sample
+from cameta_des.eta.data import (
+    generate,
+    load_graph,
+    plan_specs,
+    read_manifest,
+    samples,
+    simulate_sample,
+)
 from cameta_des.eta.evaluate import table
 from cameta_des.eta.graph import (
     ASSOCIATION,
@@ -43,7 +51,7 @@ from cameta_des.tiles import build_tiles
 
 def corridor(tmp_path: Path) -> tuple[StaticLayer, Router, object]:
     grid = load_map(write_map(tmp_path, ["........", "@@@@@@@@", "@@@@@@@@", "@@@@@@@@"]))
-    tiles = build_tiles(grid, 4, 4, 1)
+    tiles = build_tiles(grid, 4, 4, None, 1.0)  # one robot a free cell: four a node
     return StaticLayer.of(tiles), Router(grid, 4), (grid, tiles)
 
 
@@ -113,6 +121,13 @@ def test_load_and_counterflow_features_by_hand(tmp_path: Path) -> None:
     # robots: priority / 100, mean load along the route, 10 x robots per free cell (4 / 8)
     assert np.allclose(x_robot, [[1.0, 0.25, 5.0], [0.0, 0.375, 5.0], [0.0, 0.5, 5.0],
                                  [0.0, 0.25, 5.0]])
+    # the counts are per robot a node admits: two each, twice the figures; at cell level
+    # (one cell a node, one robot) the plain counts
+    for capacity, scale in ((2, 2.0), (4, 1.0)):
+        halved = dataclasses.replace(g, capacity=np.full(2, capacity, np.int64))
+        again, x_again = features(halved)
+        assert np.array_equal(again[:, 3:5], attr[:, 3:5] * scale)
+        assert np.allclose(x_again[:, 2], 10 * 4 / (2 * capacity))
 
 
 def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> None:
@@ -605,7 +620,7 @@ def test_ims_feeds_back_actual_delays(sample: object) -> None:
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("eta") / "data"
-    generate(folder, maps=4, fleets=(150,), seed=5, jobs=1)
+    generate(folder, plan_specs(4, (150,), 5), 5, jobs=1)
     return folder
 
 
@@ -618,7 +633,7 @@ def test_dataset_is_split_by_map_and_reproducible(tiny: Path, tmp_path: Path) ->
         by_map.setdefault(r["map_id"], set()).add(r["split"])
     assert all(len(s) == 1 for s in by_map.values())
     again = tmp_path / "again"
-    generate(again, maps=1, fleets=(150,), seed=5, jobs=1)
+    generate(again, plan_specs(1, (150,), 5), 5, jobs=1)
     first = read_manifest(again)["samples"][0]["file"]
     a, b = load_graph(tiny / first), load_graph(again / first)
     assert np.array_equal(a.eta_label, b.eta_label, equal_nan=True)  # type: ignore[arg-type]
@@ -676,7 +691,7 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
     assert p.returncode == 2 and "the dataset has no test samples" in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
     cut = tmp_path / "cut"
-    generate(cut, maps=4, fleets=(150,), seed=5, jobs=1)  # resumed: made again
+    generate(cut, plan_specs(4, (150,), 5), 5, jobs=1)  # resumed: made again
     assert load_graph(cut / first["file"]).eta_label.shape == load_graph(
         tiny / first["file"]).eta_label.shape
 

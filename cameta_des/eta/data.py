@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import records as R
 from ..errors import UserError
+from ..movingai import load_map
 from ..outputs import lock_folder, save_atomic, write_atomic
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
@@ -37,8 +38,37 @@ SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
 
 @dataclass(frozen=True)
+class Resolution:
+    """The floor the runs are simulated on: tiles of ``tile_size`` x ``tile_size`` cells,
+    ``capacity`` robots a floor node (None: one a free cell), ``connectivity`` 4 or 8."""
+
+    tile_size: int = TILE_SIDE
+    capacity: int | None = None
+    connectivity: int = 4
+
+    def tiles(self) -> dict[str, Any]:
+        """The scenario's ``tiles`` block."""
+        cap: Any = {"cells_per_robot": 1} if self.capacity is None else self.capacity
+        return {"size": self.tile_size, "capacity": cap}
+
+    def describe(self) -> str:
+        if self.tile_size == 1:
+            where = "cell level" if self.capacity in (None, 1) else \
+                f"cell level, {self.capacity} robots a cell"
+        else:
+            side = f"tiles of {self.tile_size} x {self.tile_size}"
+            where = f"{side}, " + ("one robot a free cell" if self.capacity is None
+                                   else f"{self.capacity} robots a tile")
+        return f"{where}, {self.connectivity}-connected"
+
+
+TILES_OF_4 = Resolution()  # the paper's floor, and the datasets' by default
+
+
+@dataclass(frozen=True)
 class SampleSpec:
-    """What to simulate for one sample (reproducible from these fields alone)."""
+    """What to simulate for one sample (reproducible from these fields alone): a generated
+    warehouse, or the map file ``map_file`` (then the layout fields are unused)."""
 
     map_id: int
     map_seed: int
@@ -51,19 +81,31 @@ class SampleSpec:
     bottlenecks: int
     open_areas: int
     noise: float = 0.0
+    tile_size: int = TILE_SIDE
+    capacity: int | None = None
+    connectivity: int = 4
+    map_file: str | None = None
 
     @property
     def name(self) -> str:
-        return f"map{self.map_id:05d}-r{self.robots}"
+        return f"map{self.map_id:05d}-r{self.robots}" + (
+            f"-s{self.seed}" if self.map_file is not None else "")
+
+    @property
+    def resolution(self) -> Resolution:
+        return Resolution(self.tile_size, self.capacity, self.connectivity)
 
     def scenario(self) -> Scenario:
+        floor: dict[str, Any] = (
+            {"file": self.map_file} if self.map_file is not None else
+            {"generator": "warehouse", "width": self.width, "height": self.height,
+             "shelf_length": self.shelf_length, "aisle_width": self.aisle_width,
+             "cross_aisle_width": self.aisle_width, "bottlenecks": self.bottlenecks,
+             "open_areas": self.open_areas, "seed": self.map_seed})
         return scenario_from_dict({
             "name": self.name, "seed": self.seed,
-            "map": {"generator": "warehouse", "width": self.width, "height": self.height,
-                    "shelf_length": self.shelf_length, "aisle_width": self.aisle_width,
-                    "cross_aisle_width": self.aisle_width, "bottlenecks": self.bottlenecks,
-                    "open_areas": self.open_areas, "seed": self.map_seed},
-            "tiles": {"size": TILE_SIDE, "capacity": {"cells_per_robot": 1}},
+            "map": {**floor, "connectivity": self.connectivity},
+            "tiles": self.resolution.tiles(),
             "fleet": {"robots": self.robots},
             "tasks": {"kind": "one_shot"},
             "noise": {"forced_wait_prob": self.noise},
@@ -72,11 +114,15 @@ class SampleSpec:
 
 
 def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
-               max_size: int = MAX_SIDE) -> list[SampleSpec]:
+               max_size: int = MAX_SIDE, resolution: Resolution = TILES_OF_4,
+               map_files: Sequence[Path] = (), map_runs: int = 8) -> list[SampleSpec]:
     """``maps`` varied warehouse layouts, each with every fleet size that fits it (a fleet
-    needs room: the map's side grows with the fleet, up to ``max_size``)."""
+    needs room: the map's side grows with the fleet, up to ``max_size``); then ``map_runs``
+    random task sets of every fleet size on each of ``map_files`` (each a map of its own
+    for the split), where the fleet fits."""
     rng = np.random.default_rng([seed, 0xE7A])
     out = []
+    res = resolution
     for m in range(maps):
         map_seed = int(rng.integers(0, 2**31 - 1))
         big = max(fleets)
@@ -84,16 +130,30 @@ def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
         side = int(rng.integers(low, max_size + 1))
         width = side
         height = int(np.clip(side * rng.uniform(0.7, 1.0), 40, max_size))
-        shape = dict(width=width, height=height, shelf_length=int(rng.integers(6, 14)),
-                     aisle_width=int(rng.integers(1, 3)), bottlenecks=int(rng.integers(0, 4)),
-                     open_areas=int(rng.integers(0, 3)))
+        shape: dict[str, Any] = dict(
+            width=width, height=height, shelf_length=int(rng.integers(6, 14)),
+            aisle_width=int(rng.integers(1, 3)), bottlenecks=int(rng.integers(0, 4)),
+            open_areas=int(rng.integers(0, 3)))
         for robots in fleets:
             cells = width * height * 0.5  # about half the floor is free
             if robots > 0.3 * cells:
                 continue
             out.append(SampleSpec(map_id=m, map_seed=map_seed, robots=robots,
                                   seed=int(rng.integers(0, 2**31 - 1)), noise=noise,
-                                  **shape))
+                                  tile_size=res.tile_size, capacity=res.capacity,
+                                  connectivity=res.connectivity, **shape))
+    for i, path in enumerate(map_files):
+        free = int(load_map(path).free.sum())
+        for robots in fleets:
+            if robots > 0.3 * free:
+                continue
+            for _ in range(map_runs):
+                out.append(SampleSpec(map_id=maps + i, map_seed=0, robots=robots,
+                                      seed=int(rng.integers(0, 2**31 - 1)), width=0, height=0,
+                                      shelf_length=0, aisle_width=0, bottlenecks=0,
+                                      open_areas=0, noise=noise, tile_size=res.tile_size,
+                                      capacity=res.capacity, connectivity=res.connectivity,
+                                      map_file=str(path.resolve())))
     return out
 
 
@@ -187,29 +247,23 @@ def _make(args: tuple[SampleSpec, str]) -> dict[str, Any]:
     return {"file": path.name, "edges": len(graph.eta_robot), "robots_n": len(graph.robot_prio)}
 
 
-def generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: int | None = None,
-             noise: float = 0.0, progress: Any = None) -> dict[str, Any]:
-    """Simulate the samples into ``folder`` (in parallel; resumable) and write the manifest;
-    one writer of a folder at a time (a second is refused while the first holds it)."""
+def generate(folder: Path, specs: Sequence[SampleSpec], seed: int, jobs: int | None = None,
+             progress: Any = None, settings: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Simulate ``specs`` (:func:`plan_specs` of ``seed``) into ``folder`` (in parallel;
+    resumable: samples already there are kept) and write the manifest, which records
+    ``settings`` too; one writer of a folder at a time (a second is refused while the first
+    holds it)."""
     with lock_folder(folder, "--out", "dataset"):
-        return _generate(folder, maps, fleets, seed, jobs, noise, progress)
-
-
-def _generate(folder: Path, maps: int, fleets: Sequence[int], seed: int, jobs: int | None,
-              noise: float, progress: Any) -> dict[str, Any]:
-    specs = plan_specs(maps, fleets, seed, noise)
-    jobs = jobs or os.cpu_count() or 1
-    rows: list[dict[str, Any]] = []
-    with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-        for spec, info in zip(specs, pool.imap(_make, [(s, str(folder)) for s in specs]),
-                              strict=True):
-            rows.append({**asdict(spec), **info, "split": split_of(spec.map_id, seed)})
-            if progress is not None:
-                progress()
-    manifest = {"seed": seed, "maps": maps, "fleets": list(fleets), "noise": noise,
-                "samples": rows}
-    write_atomic(folder / "manifest.json", json.dumps(manifest, indent=1), "--out")
-    return manifest
+        rows: list[dict[str, Any]] = []
+        with multiprocessing.get_context("spawn").Pool(jobs or os.cpu_count() or 1) as pool:
+            for spec, info in zip(specs, pool.imap(_make, [(s, str(folder)) for s in specs]),
+                                  strict=True):
+                rows.append({**asdict(spec), **info, "split": split_of(spec.map_id, seed)})
+                if progress is not None:
+                    progress()
+        manifest = {"seed": seed, **(settings or {}), "samples": rows}
+        write_atomic(folder / "manifest.json", json.dumps(manifest, indent=1), "--out")
+        return manifest
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:
@@ -243,6 +297,6 @@ def samples(folder: Path, split: str) -> Iterator[tuple[dict[str, Any], EtaGraph
             yield row, load_graph(folder / row["file"])
 
 
-__all__ = ["FLEETS", "MAX_SIDE", "SampleSpec", "generate", "load_graph", "plan_specs",
-           "read_manifest", "samples", "save_graph", "simulate_sample", "simulate_scenario",
-           "split_of"]
+__all__ = ["FLEETS", "MAX_SIDE", "TILES_OF_4", "Resolution", "SampleSpec", "generate",
+           "load_graph", "plan_specs", "read_manifest", "samples", "save_graph",
+           "simulate_sample", "simulate_scenario", "split_of"]

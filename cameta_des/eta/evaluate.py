@@ -12,8 +12,8 @@ import numpy as np
 import torch
 
 from ..scenario import Scenario, scenario_from_dict
-from .data import MAX_SIDE, plan_specs, simulate_sample, simulate_scenario
-from .graph import TILE_SIDE, EtaGraph, to_tensors
+from .data import MAX_SIDE, TILES_OF_4, Resolution, plan_specs, simulate_sample, simulate_scenario
+from .graph import EtaGraph, to_tensors
 from .model import EtaModel
 
 SHIPPED = ("dms.pt", "ims.pt")
@@ -25,30 +25,32 @@ def shipped_models() -> list[Path]:
     return [Path(str(folder / name)) for name in SHIPPED if (folder / name).is_file()]
 
 
-def map_scenario(map_file: Path, robots: int, seed: int) -> Scenario:
+def map_scenario(map_file: Path, robots: int, seed: int,
+                 resolution: Resolution = TILES_OF_4) -> Scenario:
     return scenario_from_dict({
         "name": f"{map_file.stem}-r{robots}", "seed": seed,
-        "map": {"file": str(map_file.resolve())},
-        "tiles": {"size": TILE_SIDE, "capacity": {"cells_per_robot": 1}},
+        "map": {"file": str(map_file.resolve()), "connectivity": resolution.connectivity},
+        "tiles": resolution.tiles(),
         "fleet": {"robots": robots}, "tasks": {"kind": "one_shot"},
         "run": {"until_s": 20_000.0},
     })
 
 
-def held_out(maps: int, fleets: Sequence[int], seed: int,
-             max_size: int = MAX_SIDE) -> Iterable[tuple[int, EtaGraph]]:
+def held_out(maps: int, fleets: Sequence[int], seed: int, max_size: int = MAX_SIDE,
+             resolution: Resolution = TILES_OF_4) -> Iterable[tuple[int, EtaGraph]]:
     """Fresh generated maps (a seed the training data did not use), simulated now; sides up
     to ``max_size`` cells (smaller maps make the same fleet denser)."""
-    for spec in plan_specs(maps, fleets, seed, max_size=max_size):
+    for spec in plan_specs(maps, fleets, seed, max_size=max_size, resolution=resolution):
         yield spec.robots, simulate_sample(spec)
 
 
-def on_map(map_file: Path, fleets: Sequence[int], seed: int,
-           runs: int = 3) -> Iterable[tuple[int, EtaGraph]]:
+def on_map(map_file: Path, fleets: Sequence[int], seed: int, runs: int = 3,
+           resolution: Resolution = TILES_OF_4) -> Iterable[tuple[int, EtaGraph]]:
     """Random one-shot tasks on a given map file, ``runs`` seeds per fleet size."""
     for robots in fleets:
         for k in range(runs):
-            yield robots, simulate_scenario(map_scenario(map_file, robots, seed * 1000 + k))
+            yield robots, simulate_scenario(map_scenario(map_file, robots, seed * 1000 + k,
+                                                         resolution))
 
 
 def predict_goals(model: EtaModel, graph: EtaGraph) -> np.ndarray:

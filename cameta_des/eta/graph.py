@@ -411,23 +411,26 @@ def _stays(graph: EtaGraph, idx: npt.NDArray[np.int64]
     return end - graph.eta_dur[idx].astype(np.float64), end
 
 
-# the load features count robots per free cell of a tile of TILE_CELLS cells: the tiles of 4 x 4
-# cells that the training data (``cameta-des dataset``) is simulated on
+# the tiles of 4 x 4 cells, one robot a free cell, that ``cameta-des dataset`` simulates by default
 TILE_SIDE = 4
 TILE_CELLS = TILE_SIDE * TILE_SIDE
 
 
-def _cells(graph: EtaGraph, tile_cells: int) -> npt.NDArray[np.float64]:
-    """Free cells of every floor node (at least 1)."""
+def _cells(graph: EtaGraph) -> npt.NDArray[np.float64]:
+    """Robots each floor node admits (at least 1): what the load features count per, and the
+    servers of the queues. A graph without capacities is one of the datasets' tiles of 4 x 4
+    with a robot a free cell, whose capacities are their free cells."""
+    if graph.capacity is not None:
+        return np.maximum(1.0, graph.capacity.astype(np.float64))
     out: npt.NDArray[np.float64] = np.maximum(1.0, graph.floor_x[:, 0].astype(np.float64)
-                                              * tile_cells)
+                                              * TILE_CELLS)
     return out
 
 
-def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[Any],
-              tile_cells: int) -> npt.NDArray[np.float32]:
+def _per_cell(graph: EtaGraph, node: npt.NDArray[np.int64], count: npt.NDArray[Any]
+              ) -> npt.NDArray[np.float32]:
     out: npt.NDArray[np.float32] = (np.maximum(count, 0)
-                                    / _cells(graph, tile_cells)[node]).astype(np.float32)
+                                    / _cells(graph)[node]).astype(np.float32)
     return out
 
 
@@ -442,7 +445,7 @@ def _neighbours(graph: EtaGraph, idx: npt.NDArray[np.int64]
             np.where((idx < n - 1) & (rob[after] == mine), node[after], -1))
 
 
-def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+def eta_load(graph: EtaGraph) -> npt.NDArray[np.float32]:
     """For every eta edge: how many other robots plan to be in the same floor node while this
     one is (naive stays overlapping), per free cell of the node.
 
@@ -456,10 +459,10 @@ def eta_load(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.fl
     node = graph.eta_node
     stays = _Axis(node, start, end, *_Axis.bounds(start, end))
     count = _overlapping(stays, stays) - 1
-    return _per_cell(graph, node, count, tile_cells)
+    return _per_cell(graph, node, count)
 
 
-def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+def eta_counterflow(graph: EtaGraph) -> npt.NDArray[np.float32]:
     """For every eta edge: how many robots plan to cross the same floor node the other way
     while this one is in it (they come from the node this one goes to, or go to the node it
     came from), per free cell. Head-on traffic is what deadlocks narrow aisles, and the
@@ -476,14 +479,14 @@ def eta_counterflow(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArra
     # by the other's queries
     came, going = (_Axis(node * width + via + 1, start, end, *bounds) for via in (prev, nxt))
     count = _overlapping(came, going, nxt >= 0) + _overlapping(going, came, prev >= 0)
-    return _per_cell(graph, node, count, tile_cells)
+    return _per_cell(graph, node, count)
 
 
 # the queue features (:func:`eta_queue`): a node's servers are its free cells times these
 QUEUE_SERVERS = (1.0, 2.0)
 
 
-def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64], tile_cells: int
+def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64]
                  ) -> npt.NDArray[np.float32]:
     """:func:`eta_queue` of the eta edges ``idx`` (ascending), which hold every stay at their
     nodes: the queue at a node reads the stays there and nothing else."""
@@ -497,7 +500,7 @@ def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64], tile_cells: int
         stays = _Axis(node, start, end, *_Axis.bounds(start, end))
         peak = np.zeros(graph.floors, dtype=np.int64)
         np.maximum.at(peak, node, _overlapping(stays, stays))
-        cells = _cells(graph, tile_cells)
+        cells = _cells(graph)
         servers = [np.maximum(1, np.floor(cells * k)).astype(np.int64) for k in QUEUE_SERVERS]
         for j, c in enumerate(servers):
             queued = peak > c  # the nodes where somebody waits
@@ -513,7 +516,7 @@ def _queue_waits(graph: EtaGraph, idx: npt.NDArray[np.int64], tile_cells: int
     return (np.log1p(out) / 5.0).astype(np.float32)
 
 
-def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+def eta_queue(graph: EtaGraph) -> npt.NDArray[np.float32]:
     """For every eta edge, (E, 2): how long the robot would wait to enter the node if the
     node were a first-come-first-served queue whose servers are its free cells (and twice
     as many), fed the naive stays of every robot that crosses it: log(1 + seconds) / 5.
@@ -527,7 +530,7 @@ def eta_queue(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.f
     Like the load, it reads only the stays at the node, so a candidate route changes it only
     at the nodes it crosses; but there, for every robot queued behind it (at 1000 robots, a
     robot more or less changes the waits of up to 300 others)."""
-    return _queue_waits(graph, np.arange(len(graph.eta_node)), tile_cells)
+    return _queue_waits(graph, np.arange(len(graph.eta_node)))
 
 
 # the floor as a network of queues (:func:`eta_network`): each node's servers are its free
@@ -536,7 +539,7 @@ NETWORK_SERVERS = (1.0, 1.5, 2.0)
 NETWORK_WAIT = 1  # the one of them whose waits are a feature too
 
 
-def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+def eta_network(graph: EtaGraph) -> npt.NDArray[np.float32]:
     """For every eta edge, (E, 4): the robot's delay when it leaves the node (against its
     naive time) if the floor were a network of first-come-first-served queues, one per floor
     node whose servers are its free cells (times 1, 1.5 and 2), crossed by every robot along
@@ -550,10 +553,10 @@ def eta_network(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np
     changes it wherever the delays it causes reach (the planner's predictor computes it
     again for every candidate, :func:`eta_networks`, and decodes the robots whose features
     changed)."""
-    return eta_networks([graph], tile_cells)[0]
+    return eta_networks([graph])[0]
 
 
-def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threads: int = 1
+def eta_networks(graphs: Sequence[EtaGraph], threads: int = 1
                  ) -> list[npt.NDArray[np.float32]]:
     """:func:`eta_network` of each graph, its networks (three a graph) simulated on up to
     ``threads`` threads at once (in C, without Python's lock, where network.c is built)."""
@@ -562,7 +565,7 @@ def eta_networks(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threa
     for graph in graphs:
         stays = _fleet_stays(graph)
         naive = graph.eta_naive.astype(np.float64)
-        cells = _cells(graph, tile_cells)
+        cells = _cells(graph)
         out = np.zeros((len(naive), len(NETWORK_SERVERS) + 1), dtype=np.float32)
         jobs += [_Network(*stays, np.maximum(1, np.floor(cells * k)).astype(np.int64), naive,
                           out, j, len(NETWORK_SERVERS) if j == NETWORK_WAIT else -1)
@@ -589,7 +592,7 @@ def _fleet_stays(graph: EtaGraph) -> tuple[npt.NDArray[np.int64], npt.NDArray[np
             graph.eta_dur.astype(np.float64), np.ascontiguousarray(first, dtype=np.int64))
 
 
-def eta_replay(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.float32]:
+def eta_replay(graph: EtaGraph) -> npt.NDArray[np.float32]:
     """For every eta edge, (E, 2): the robot's delay when it leaves the node (against its
     naive time) and its wait to enter it, log(1 + seconds) / 5, if the floor were replayed
     by the engine's rules without its noise (:func:`~cameta_des.eta.queueing.replay_leave`):
@@ -600,10 +603,10 @@ def eta_replay(graph: EtaGraph, tile_cells: int = TILE_CELLS) -> npt.NDArray[np.
     holding its node, so the queue at a bottleneck never reaches back into the aisles that
     feed it; here it does, as on the floor. Like the network, it reads the whole fleet (the
     planner computes it again for every candidate, :func:`eta_replays`)."""
-    return eta_replays([graph], tile_cells)[0]
+    return eta_replays([graph])[0]
 
 
-def eta_replays(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, threads: int = 1
+def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1
                 ) -> list[npt.NDArray[np.float32]]:
     """:func:`eta_replay` of each graph, on up to ``threads`` threads at once (in C, without
     Python's lock, where network.c is built; the same events in the same order: tested
@@ -611,7 +614,7 @@ def eta_replays(graphs: Sequence[EtaGraph], tile_cells: int = TILE_CELLS, thread
     outs, rows, alive = [], [], []  # (alive: the arrays C reads, kept until it is done)
     for graph in graphs:
         node, starts, dur, first = _fleet_stays(graph)
-        servers = (np.maximum(1, np.floor(_cells(graph, tile_cells))).astype(np.int64)
+        servers = (np.maximum(1, np.floor(_cells(graph))).astype(np.int64)
                    if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
         key = graph.robot_prio.astype(np.float64)
         naive = graph.eta_naive.astype(np.float64)
@@ -694,18 +697,18 @@ def queue_kind(value: object) -> str:
     return str(value)
 
 
-def whole_fleet_features(graphs: Sequence[EtaGraph], queue: str, tile_cells: int = TILE_CELLS,
+def whole_fleet_features(graphs: Sequence[EtaGraph], queue: str,
                          threads: int = 1) -> list[npt.NDArray[np.float32]]:
     """The queue features that read the whole fleet (kinds ``WHOLE_FLEET``) of each graph,
     (E, ``QUEUE_KINDS[queue]``): the graphs' networks and their replays, each on up to
     ``threads`` threads."""
     if queue == "network":
-        return eta_networks(graphs, tile_cells, threads)
-    replays = eta_replays(graphs, tile_cells, threads)
+        return eta_networks(graphs, threads)
+    replays = eta_replays(graphs, threads)
     if queue == "replay":
         return replays
     return [np.concatenate([n, r], axis=1)
-            for n, r in zip(eta_networks(graphs, tile_cells, threads), replays, strict=True)]
+            for n, r in zip(eta_networks(graphs, threads), replays, strict=True)]
 
 
 def edge_dim(queue: str) -> int:
@@ -728,7 +731,7 @@ def robot_features(graph: EtaGraph, load: npt.NDArray[np.float32] | None
     if load is not None:
         sums = np.bincount(graph.eta_robot, weights=load, minlength=r)
         route_load = sums / np.maximum(1, np.bincount(graph.eta_robot, minlength=r))
-    free = max(1.0, float(graph.floor_x[:, 0].sum()) * TILE_CELLS)
+    free = max(1.0, float(_cells(graph).sum()))
     density = np.full(r, (graph.fleet or r) / free)
     return np.stack([graph.robot_prio / PRIORITY_SCALE, route_load, 10 * density],
                     axis=1).astype(np.float32)
@@ -786,7 +789,7 @@ def _met(q: _Stays, s: _Stays) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.in
 
 
 def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: EtaGraph,
-                     common: int, tile_cells: int = TILE_CELLS, queue: str = "none",
+                     common: int, queue: str = "none",
                      route_load: bool = True,
                      whole_fleet: npt.NDArray[np.float32] | None = None
                      ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
@@ -812,7 +815,7 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     touched[went.node] = touched[came.node] = True
     sub = np.flatnonzero(touched[graph.eta_node[:common]])  # first edges at those nodes
     first = _Stays.of(graph, sub)
-    cells = _cells(graph, tile_cells)[first.node]
+    cells = _cells(graph)[first.node]
     # their counts as ``ref`` had them (stored per free cell: whole numbers again, exactly)
     load, flow = np.rint(ref_attr[sub, 3] * cells), np.rint(ref_attr[sub, 4] * cells)
     m = len(came_idx)
@@ -835,13 +838,13 @@ def features_swapped(ref_attr: npt.NDArray[np.float32], ref: EtaGraph, graph: Et
     attr[came_idx, 2] = graph.eta_step[common:] / STEP_SCALE
     for at, node, ld, fl in ((sub, first.node, load, flow),
                              (came_idx, came.node, came_load, came_flow)):
-        attr[at, 3] = _per_cell(graph, node, ld.astype(np.int64), tile_cells)
-        attr[at, 4] = _per_cell(graph, node, fl.astype(np.int64), tile_cells)
+        attr[at, 3] = _per_cell(graph, node, ld.astype(np.int64))
+        attr[at, 4] = _per_cell(graph, node, fl.astype(np.int64))
     if queue == "local":  # every stay at the nodes involved: the first edges there, those that came
         there = np.concatenate([sub, came_idx])
-        attr[there, EDGE_DIM:] = _queue_waits(graph, there, tile_cells)
+        attr[there, EDGE_DIM:] = _queue_waits(graph, there)
     elif queue != "none":
-        attr[:, EDGE_DIM:] = (whole_fleet_features([graph], queue, tile_cells)[0]
+        attr[:, EDGE_DIM:] = (whole_fleet_features([graph], queue)[0]
                               if whole_fleet is None else whole_fleet)
     return attr, robot_features(graph, attr[:, 3] if route_load else None)
 
