@@ -620,7 +620,9 @@ def test_ims_feeds_back_actual_delays(sample: object) -> None:
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("eta") / "data"
-    generate(folder, plan_specs(4, (150,), 5), 5, jobs=1)
+    p = cli("dataset", "--out", str(folder), "--maps", "4", "--robots", "150", "--seed", "5",
+            "--jobs", "1")
+    assert p.returncode == 0, p.stderr
     return folder
 
 
@@ -700,12 +702,45 @@ def test_a_dataset_resumes_only_with_the_settings_it_was_made_with(tiny: Path) -
     before = (tiny / "manifest.json").read_text()
     for flag, value, what in (("--seed", "6", "seed 5, not 6"),
                               ("--robots", "150,300", "fleets [150], not [150, 300]"),
-                              ("--noise", "0.01", "noise 0.0, not 0.01")):
-        args = {"--seed": "5", "--robots": "150", "--noise": "0", flag: value}
+                              ("--noise", "0.01", "noise 0.0, not 0.01"),
+                              ("--tile-size", "1", "resolution {'tile_size': 4,")):
+        args = {"--seed": "5", "--robots": "150", "--noise": "0", "--jobs": "1", flag: value}
         p = cli("dataset", "--out", str(tiny), "--maps", "4",
                 *(x for kv in args.items() for x in kv))
         assert p.returncode == 2 and f"a dataset made with {what}" in p.stderr, p.stderr
     assert (tiny / "manifest.json").read_text() == before
+
+
+def test_dataset_and_eval_at_cell_level_on_generated_maps_and_a_map_file(
+        tmp_path: Path) -> None:
+    """At --tile-size 1 every floor node is one cell admitting one robot, the samples on a
+    map file are on that map, and eval says the resolution it ran at."""
+    room = ROOT / "scenarios" / "maps" / "room-32-32-4.map"
+    out = tmp_path / "cell"
+    p = cli("dataset", "--out", str(out), "--maps", "2", "--robots", "60", "--seed", "3",
+            "--tile-size", "1", "--max-size", "40", "--map", str(room), "--map-runs", "2",
+            "--jobs", "1")
+    assert p.returncode == 0 and "cell level, 4-connected" in p.stdout, p.stderr
+    manifest = read_manifest(out)
+    assert manifest["resolution"] == {"tile_size": 1, "capacity": None, "connectivity": 4}
+    on_room = [r for r in manifest["samples"] if r["map_file"] is not None]
+    assert len(on_room) == 2 and len(manifest["samples"]) == 4
+    free = int(load_map(room).free.sum())
+    for row in manifest["samples"]:
+        g = load_graph(out / row["file"])
+        assert g.capacity is not None and (g.capacity == 1).all()
+        assert (g.floor_x[:, 0] == 1.0).all()  # each node its one free cell
+        if row["map_file"] is not None:
+            assert g.floors == free and row["split"] == on_room[0]["split"]
+    dms = str(ROOT / "cameta_des" / "models" / "dms.pt")
+    p = cli("eval", "--map", str(room), "--tile-size", "1", "--robots", "40", "--checkpoint",
+            dms, "--json")
+    assert p.returncode == 0, p.stderr
+    report = json.loads(p.stdout)
+    assert report["resolution"]["describe"] == "cell level, 4-connected"
+    assert {r["method"] for r in report["rows"]} == {"naive", "dms"}
+    p = cli("eval", "--data", str(out), "--tile-size", "2", "--checkpoint", dms)
+    assert p.returncode == 2 and "only without --data" in p.stderr, p.stderr
 
 
 def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
