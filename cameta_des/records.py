@@ -45,6 +45,7 @@ class RunStart(Record):
     tasks_until_s: float = 0.0  # lifelong: tasks are released until then (tasks.duration_s)
     at_goal: str = "leave"  # one-shot: a robot at its goal leaves the floor, or stays on it
     speed_cells_s: float = 1.0  # the fleet's speed (a move of one cell length takes 1 / it)
+    eta_model: str = ""  # the ETA model a predicting planner uses (its file name; "": none)
 
 
 @dataclass(slots=True)

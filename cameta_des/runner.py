@@ -19,7 +19,7 @@ from .errors import KeyedTaskError, TaskError
 from .generator import WarehouseParams, generate_warehouse
 from .gridmap import GridMap, load_image
 from .movingai import load_map, load_scen
-from .planner.agent import Planner, make_planner
+from .planner.agent import Planner, checkpoint_of, make_planner
 from .routing import Route, Router
 from .scenario import MapConfig, Scenario
 from .sinks import Sink, Stream
@@ -218,6 +218,11 @@ def _uncollected() -> Iterator[None]:
             gc.enable()
 
 
+def _eta_model(scenario: Scenario) -> str:
+    path = checkpoint_of(scenario)
+    return "" if path is None else path.name
+
+
 def build_world(scenario: Scenario, prep: Prepared, planner: Planner | None = None) -> World:
     """The World of a prepared run, not yet connected to its records' sinks: built (it may
     take seconds on a huge map) before any output is opened, then handed to :func:`simulate`
@@ -251,7 +256,8 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
                            admits(prep.tiles, scenario.tiles.describe()),
                            scenario.tasks.duration_s if prep.goals is None else 0.0,
-                           scenario.at_goal, scenario.fleet.speed_cells_s))
+                           scenario.at_goal, scenario.fleet.speed_cells_s,
+                           _eta_model(scenario)))
     cpu0 = time.process_time()
     with _frozen_heap():
         try:

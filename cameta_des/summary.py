@@ -163,6 +163,7 @@ class SummarySink:
             "scenario": start.scenario,
             "seed": start.seed,
             "planner": start.planner,
+            **({"eta_model": start.eta_model} if start.eta_model else {}),
             "version": version,
             "tasks_kind": start.task_kind,
             "robots_total": start.robots,

@@ -820,7 +820,8 @@ def test_average_saves_the_mean_of_the_last_epochs_weights(tiny: Path, tmp_path:
         fourth = torch.load(tmp_path / "plain.pt", weights_only=True)["state_dict"]
         card = train(tiny, tmp_path / "mean.pt", "dms", epochs=4, average=2, **quiet)
     mean = torch.load(tmp_path / "mean.pt", weights_only=True)
-    assert mean["meta"] == {"epochs": 4, "averaged": 2}
+    assert mean["meta"] == {"epochs": 4, "averaged": 2, "resolution": {
+        "tile_size": 4, "capacity": None, "connectivity": 4}}  # (the dataset's)
     w = mean["state_dict"]
     assert all(torch.allclose(w[k], (third[k] + fourth[k]) / 2, atol=1e-6) for k in w)
     assert not all(torch.equal(w[k], fourth[k]) for k in w)

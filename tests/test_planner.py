@@ -429,3 +429,33 @@ def test_planners_route_lifelong_legs(kind: str) -> None:
     assert result.summary["tasks_done"] == result.summary["tasks_created"] > 0
     assert {d.leg for d in legs} == {"pickup", "drop"} and all(d.planner == kind for d in legs)
     assert len(legs) == 2 * result.summary["tasks_done"]
+
+
+def test_cameta_predicts_with_the_shipped_model_of_the_runs_tile_size(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without planner.checkpoint the planner takes the shipped DMS trained at the run's tile
+    size (dms.pt, at tiles of 4, when none is), says so in the summary, and warns only when
+    the model's tiles are not the run's."""
+    import torch
+
+    import cameta_des.eta.evaluate as evaluate
+    from cameta_des.planner.agent import caveats, checkpoint_of
+    from cameta_des.runner import simulate
+
+    models = ROOT / "cameta_des" / "models"
+    blob = torch.load(models / "dms.pt", weights_only=True)
+    cell = tmp_path / "dms-cell.pt"
+    torch.save({**blob, "meta": {**blob["meta"], "resolution": {
+        "tile_size": 1, "capacity": None, "connectivity": 4}}}, cell)
+    monkeypatch.setattr(evaluate, "shipped_models", lambda: [models / "dms.pt", cell])
+    at_cells = load_scenario(ROOT / "scenarios/movingai-warehouse-cell.yaml",
+                             ["planner.kind=cameta", "planner.checkpoint=null"])
+    at_tiles = load_scenario(ROOT / "scenarios/demo.yaml", ["planner.kind=cameta"])
+    assert checkpoint_of(at_cells) == cell and caveats(at_cells) == []
+    assert checkpoint_of(at_tiles) == models / "dms.pt" and caveats(at_tiles) == []
+    monkeypatch.setattr(evaluate, "shipped_models", lambda: [models / "dms.pt"])
+    assert checkpoint_of(at_cells) == models / "dms.pt"
+    assert "(dms.pt) was trained on runs at tiles of 4 x 4" in caveats(at_cells)[0]
+    assert checkpoint_of(load_scenario(ROOT / "scenarios/demo.yaml")) is None  # astar
+    assert simulate(at_tiles).summary["eta_model"] == "dms.pt"
+    assert "eta_model" not in simulate(load_scenario(ROOT / "scenarios/demo.yaml")).summary

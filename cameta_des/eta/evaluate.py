@@ -16,7 +16,7 @@ from .data import MAX_SIDE, TILES_OF_4, Resolution, plan_specs, simulate_sample,
 from .graph import EtaGraph, to_tensors
 from .model import EtaModel
 
-SHIPPED = ("dms.pt", "ims.pt")
+SHIPPED = ("dms.pt", "dms-cell.pt", "ims.pt")  # DMS first: the planner's choice
 
 
 def shipped_models() -> list[Path]:

@@ -29,6 +29,7 @@ import random
 import time
 import warnings
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +40,8 @@ from torch.nn import functional as F
 from .. import __version__
 from ..errors import UserError
 from ..outputs import check_outputs, save_atomic, write_atomic
-from .data import read_manifest, samples
-from .graph import Tensors, queue_kind, to_tensors
+from .data import TILES_OF_4, read_manifest, samples
+from .graph import TILE_SIDE, Tensors, queue_kind, to_tensors
 from .model import EtaModel, mape
 
 LR, GAMMA, STEP_EPOCHS = 1e-3, 0.75, 8
@@ -55,6 +56,15 @@ def save_model(model: EtaModel, path: Path, extra: dict[str, Any] | None = None)
     checkpoint = {"config": model.config(), "state_dict": model.state_dict(),
                   "meta": extra or {}}
     save_atomic(path, functools.partial(_save, checkpoint), "--out")
+
+
+def trained_tile_size(path: Path) -> int:
+    """The tile side of the runs the model at ``path`` was trained on (what its checkpoint
+    records; the datasets' tiles of 4 for a checkpoint that records none)."""
+    meta = _load_blob(path).get("meta")
+    res = meta.get("resolution") if isinstance(meta, dict) else None
+    size = res.get("tile_size") if isinstance(res, dict) else None
+    return size if isinstance(size, int) and not isinstance(size, bool) else TILE_SIDE
 
 
 def load_model(path: Path) -> EtaModel:
@@ -189,6 +199,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     them). ``average``: the checkpoint is the mean of the last ``average`` epochs' weights
     (the module's note)."""
     manifest = read_manifest(data)
+    resolution = manifest.get("resolution") or asdict(TILES_OF_4)  # (what the model saw)
     state_path = out.with_name(out.name + ".state")
     # the dataset's files are inputs: none is written over, nor is one output over another
     check_outputs({"--out": out, "the training state beside it": state_path,
@@ -292,7 +303,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                  "history": history, "epoch": epoch + 1, "train_s": spent, "recent": recent}
         save_atomic(state_path, functools.partial(_save, state), "--out")
-        save_model(model, out, {"epochs": epoch + 1})
+        save_model(model, out, {"epochs": epoch + 1, "resolution": resolution})
     averaged: dict[str, Any] | None = None
     if average > 1:
         n = min(average, len(recent))
@@ -301,7 +312,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         averaged = {"epochs": [len(history) - n + 1, len(history)], "val_mape": val}
         log(f"the mean of epochs {len(history) - n + 1}-{len(history)}'s weights: "
             f"val MAPE {100 * val:.2f} %")
-        save_model(model, out, {"epochs": len(history), "averaged": n})
+        save_model(model, out, {"epochs": len(history), "averaged": n,
+                                "resolution": resolution})
     naive = naive_loss(val_set)
     card = _card(out, model, manifest, data, history, spent, epochs, seed, started, warmup,
                  arrival_weight, naive, averaged)

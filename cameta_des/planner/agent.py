@@ -323,35 +323,50 @@ def occupancy(snap: Snapshot, n_nodes: int, inv_speed: float, horizon: float
     return out / horizon
 
 
+def checkpoint_of(scenario: Scenario) -> Path | None:
+    """The ETA model a ``cameta`` planner predicts with (None for other planners):
+    ``planner.checkpoint``, else the shipped DMS trained at the scenario's tile size, else
+    the first shipped (``dms.pt``)."""
+    cfg = scenario.planner
+    if cfg.kind != "cameta":
+        return None
+    if cfg.checkpoint is not None:
+        return Path(cfg.checkpoint)
+    from ..eta.evaluate import shipped_models
+    from ..eta.train import trained_tile_size
+
+    shipped = shipped_models()
+    if not shipped:
+        raise UserError("planner.kind is cameta, but no ETA model ships with this "
+                        "installation: name one with planner.checkpoint")
+    return next((p for p in shipped if trained_tile_size(p) == scenario.tiles.size), shipped[0])
+
+
 def caveats(scenario: Scenario) -> list[str]:
     """What a user should know before trusting the planner on this scenario (the CLI prints
     these as warnings)."""
-    if scenario.planner.kind != "cameta":
+    path = checkpoint_of(scenario)
+    if path is None:
         return []
-    from ..eta.graph import TILE_SIDE
+    from ..eta.train import trained_tile_size
 
-    size = scenario.tiles.size
-    if size == TILE_SIDE:
+    trained, size = trained_tile_size(path), scenario.tiles.size
+    if size == trained:
         return []
-    return [f"planner cameta: its ETA model counts robots per free cell of a {TILE_SIDE} x "
-            f"{TILE_SIDE} tile, the tiles it was trained on; at tiles.size {size} its inputs, "
-            "and so its ETAs, are outside what it was trained and evaluated on"]
+    return [f"planner cameta: its ETA model ({path.name}) was trained on runs at tiles of "
+            f"{trained} x {trained} cells; at tiles.size {size} its inputs, and so its ETAs, "
+            "are outside what it was trained and evaluated on"]
 
 
 def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
     """The planner ``scenario.planner`` names (the ETA model is loaded here, once)."""
     cfg = scenario.planner
-    if cfg.kind == "cameta":
-        from ..eta.evaluate import shipped_models
+    path = checkpoint_of(scenario)
+    if path is not None:
         from ..eta.graph import StaticLayer
         from ..eta.predict import EtaPredictor
         from ..eta.train import load_model
 
-        shipped = shipped_models()
-        if cfg.checkpoint is None and not shipped:
-            raise UserError("planner.kind is cameta, but no ETA model ships with this "
-                            "installation: name one with planner.checkpoint")
-        path = Path(cfg.checkpoint) if cfg.checkpoint is not None else shipped[0]
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
         return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,
                              cfg.lateness_tolerance_s)
@@ -365,4 +380,5 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
 
 
 __all__ = ["AstarPlanner", "CametaPlanner", "CandidatePlanner", "CongestionPlanner",
-           "MapfPlanner", "OraclePlanner", "Planner", "caveats", "make_planner", "occupancy"]
+           "MapfPlanner", "OraclePlanner", "Planner", "caveats", "checkpoint_of", "make_planner",
+           "occupancy"]
