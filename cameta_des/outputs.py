@@ -140,7 +140,6 @@ def locked_target(path: Path, flag: str) -> Iterator[None]:
     :func:`write_atomic` does, not kept open): a second run given it meanwhile is refused with
     the flag's name. The lock is a hidden file beside it (``.NAME.lock``), removed after; one
     left by a killed run blocks nothing."""
-    path = Path(os.path.realpath(path))  # (a link: its target is what is written)
     if not path.parent.is_dir():  # (made by the run's own writes, which say what is wrong)
         yield
         return
@@ -173,11 +172,17 @@ def writing(path: Path, flag: str | None = None) -> Iterator[None]:
                         "elsewhere") from None
 
 
+def followed(path: Path) -> Path:
+    """A path the user gave, with its links followed (dangling ones too): written as ``open``
+    would write it, the link kept."""
+    return Path(os.path.realpath(path))
+
+
 def save_atomic(path: Path, save: Callable[[Path], object], flag: str | None = None) -> None:
     """``save(temporary)`` writes the file, then it replaces ``path``: a reader, a run killed
-    meanwhile or a full disk leaves the old file or the new one, never half of it. A link is
-    written through (its target replaced, the link kept), as ``open`` would."""
-    path = Path(os.path.realpath(path))
+    meanwhile or a full disk leaves the old file or the new one, never half of it. A link at
+    ``path`` is replaced, never written through (a folder's files, named by the tool, lead
+    nowhere else); a link the user names is resolved by the caller (:func:`followed`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     while True:  # (made as open() makes files: the umask's permissions, not mkstemp's 0600)
         tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
@@ -201,6 +206,18 @@ def write_atomic(path: Path, text: str | bytes, flag: str | None = None) -> None
         save_atomic(path, lambda tmp: tmp.write_bytes(text), flag)
 
 
-__all__ = ["LOCK", "MAX_NAME", "check_folder", "check_outputs", "file_name", "lock_folder",
-           "locked_target", "open_locked", "same_file", "save_atomic", "write_atomic",
-           "writing"]
+__all__ = [
+    "LOCK",
+    "MAX_NAME",
+    "check_folder",
+    "check_outputs",
+    "file_name",
+    "followed",
+    "lock_folder",
+    "locked_target",
+    "open_locked",
+    "same_file",
+    "save_atomic",
+    "write_atomic",
+    "writing",
+]

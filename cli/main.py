@@ -228,8 +228,18 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     the summary (exit 128 + the signal's number)."""
     from cameta_des.errors import KeyedTaskError
     from cameta_des.mcaplog import McapSink, default_log_path
-    from cameta_des.outputs import check_outputs, locked_target, same_file, write_atomic, writing
+    from cameta_des.outputs import (
+        check_outputs,
+        followed,
+        locked_target,
+        same_file,
+        write_atomic,
+        writing,
+    )
     from cameta_des.planner.agent import make_planner
+
+    if summary is not None:  # (the user's link: written through; none of the tool's is)
+        summary = followed(summary)
     from cameta_des.runner import StopSwitch, build_world, prepare, simulate
     from cameta_des.summary import to_json
 

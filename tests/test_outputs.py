@@ -17,6 +17,7 @@ from cameta_des.errors import UserError
 from cameta_des.outputs import (
     check_outputs,
     file_name,
+    followed,
     locked_target,
     open_locked,
     save_atomic,
@@ -161,7 +162,7 @@ def test_a_summary_given_as_a_link_is_written_through_it(tmp_path: Path) -> None
     (elsewhere / "k.json").write_text("old")
     kept.symlink_to(elsewhere / "k.json")
     assert cli("run", str(DEMO), "--no-log", "--summary", str(dangling)).returncode == 0
-    write_atomic(kept, "new")
+    write_atomic(followed(kept), "new")
     assert dangling.is_symlink() and kept.is_symlink()
     assert json.loads((elsewhere / "s.json").read_text())["end_reason"] == "done"
     assert (elsewhere / "k.json").read_text() == "new"
@@ -312,6 +313,39 @@ def test_sweep_and_report_outputs_never_overwrite_their_inputs(tmp_path: Path) -
     with pytest.raises(UserError, match=r"the report's report.md .*: that is an input"):
         build_report(folder, plots=False)
     assert (folder / "results.csv").read_bytes() == (fixture / "results.csv").read_bytes()
+
+
+def test_links_in_a_results_folder_lead_nowhere_else(tmp_path: Path) -> None:
+    """A report's files, the sweep's table and the summary beside a log are the tool's own:
+    a link already there is replaced (or, the table, refused), its target left as it was."""
+    from cameta_des.sweep.report import build_report
+
+    victim, other = tmp_path / "victim", tmp_path / "other"
+    victim.write_text("ORIGINAL")
+    other.write_text("OTHER")
+    folder = tmp_path / "r"
+    folder.mkdir()
+    fixture = ROOT / "tests" / "golden" / "sweep"
+    for name in ("manifest.json", "results.csv"):
+        (folder / name).write_bytes((fixture / name).read_bytes())
+    (folder / "report.md").symlink_to(victim)
+    (folder / "cells.csv").symlink_to(other)
+    build_report(folder, plots=False)
+    assert victim.read_text() == "ORIGINAL" and other.read_text() == "OTHER"
+    assert not (folder / "report.md").is_symlink() and (folder / "cells.csv").is_file()
+    swept = tmp_path / "s"
+    swept.mkdir()
+    empty = tmp_path / "empty"
+    empty.write_text("")
+    (swept / "results.csv").symlink_to(empty)
+    p = cli("sweep", str(DEMO), "--seeds", "1", "--jobs", "1", "--out", str(swept),
+            "--no-report")
+    assert p.returncode == 2 and "a link, not the sweep's table" in p.stderr, p.stderr
+    assert empty.read_text() == ""
+    log = tmp_path / "run.mcap"
+    log.with_suffix(".json").symlink_to(victim)
+    assert cli("run", str(DEMO), "--headless", "--out", str(log)).returncode == 0
+    assert victim.read_text() == "ORIGINAL" and json.loads(log.with_suffix(".json").read_text())
 
 
 def test_a_second_sweep_into_the_same_folder_refuses_while_the_first_holds_it(

@@ -10,6 +10,7 @@ categories (planners) the means are points with error bars, not joined.
 from __future__ import annotations
 
 import functools
+import io
 import itertools
 import math
 from collections.abc import Sequence
@@ -219,14 +220,15 @@ class Report:
     def write_cells_csv(self) -> None:
         import csv
 
-        with (self.folder / "cells.csv").open("w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f, lineterminator="\n")
-            w.writerow([*self.axes, "runs", "failed",
-                        *(f"{m}_{s}" for m in self.metrics for s in ("mean", "std", "ci95"))])
-            for c in self.cells:
-                w.writerow([*c.values, c.runs, c.failed,
-                            *(_num(getattr(c.stats[m], s)) for m in self.metrics
-                              for s in ("mean", "std", "ci95"))])
+        text = io.StringIO()
+        w = csv.writer(text, lineterminator="\n")
+        w.writerow([*self.axes, "runs", "failed",
+                    *(f"{m}_{s}" for m in self.metrics for s in ("mean", "std", "ci95"))])
+        for c in self.cells:
+            w.writerow([*c.values, c.runs, c.failed,
+                        *(_num(getattr(c.stats[m], s)) for m in self.metrics
+                          for s in ("mean", "std", "ci95"))])
+        write_atomic(self.folder / "cells.csv", text.getvalue(), "--out")
 
 
 def build_report(folder: Path, x: str | None = None, lines: str | None = None, *,

@@ -8,6 +8,7 @@ spec gives the same table (but for the wall-clock columns, :data:`WALL_COLUMNS`)
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
@@ -24,6 +25,7 @@ from .spec import Sweep
 
 WALL_COLUMNS = ("run_wall_s", "wall_s", "dispatch_ms.p50", "dispatch_ms.p95", "dispatch_ms.max")
 TABLE, MANIFEST = "results.csv", "manifest.json"
+_A_LINK = "{path}: a link, not the sweep's table; remove it or give another --out"
 
 
 def columns(axes: tuple[str, ...], metrics: tuple[str, ...]) -> list[str]:
@@ -46,6 +48,8 @@ class Results:
         header = columns(sweep.axes, sweep.metrics)
         rows: dict[str, dict[str, str]] = {}
         path = folder / TABLE
+        if path.is_symlink():
+            raise UserError(_A_LINK.format(path=path))
         if path.exists():
             old_header, old_rows = read_table(path)
             if old_header != header:
@@ -82,12 +86,11 @@ class Results:
         order = {r.run_id: r.index for r in sweep.runs}
         rows = sorted(self.rows.values(),
                       key=lambda r: (order.get(r["run_id"], math.inf), r["run_id"]))
-        tmp = self.folder / (TABLE + ".tmp")
-        with tmp.open("w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, self.header, lineterminator="\n")
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(self.folder / TABLE)
+        text = io.StringIO()
+        w = csv.DictWriter(text, self.header, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        write_atomic(self.folder / TABLE, text.getvalue(), "--out")
 
 
 class _Appender:
@@ -95,7 +98,13 @@ class _Appender:
         self.results = results
         path = results.folder / TABLE
         new = not path.exists() or path.stat().st_size == 0
-        self._file = path.open("a", newline="", encoding="utf-8")
+        try:  # (never through a link: the folder's files lead nowhere else)
+            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+        except OSError as exc:
+            if exc.errno != errno.ELOOP:
+                raise
+            raise UserError(_A_LINK.format(path=path)) from None
+        self._file = os.fdopen(fd, "a", newline="", encoding="utf-8")
         self._w = csv.DictWriter(self._file, results.header, lineterminator="\n")
         if new:
             self._w.writeheader()
