@@ -89,7 +89,10 @@ GENERATOR_KEYS = ("width", "height", "shelf_length", "shelf_depth", "aisle_width
 
 
 class CellsPerRobot(_Frozen):
-    cells_per_robot: float = Field(gt=0)
+    cells_per_robot: float = Field(ge=1e-3, le=1e6)
+
+
+MAX_CAPACITY = 1_000_000  # robots a node (a tile of 64 x 64 holds 4,096 cells)
 
 
 class TilesConfig(_Frozen):
@@ -100,8 +103,9 @@ class TilesConfig(_Frozen):
 
     @model_validator(mode="after")
     def _positive(self) -> TilesConfig:
-        if isinstance(self.capacity, int) and self.capacity < 1:
-            raise ValueError(f"capacity|>= 1 or {{cells_per_robot: N}}|{self.capacity}")
+        if isinstance(self.capacity, int) and not 1 <= self.capacity <= MAX_CAPACITY:
+            raise ValueError(f"capacity|from 1 to {MAX_CAPACITY:,} robots, or "
+                             f"{{cells_per_robot: N}}|{self.capacity}")
         return self
 
     def describe(self) -> str:
@@ -186,7 +190,7 @@ class RunConfig(_Frozen):
     until_s: float = Field(36_000.0, gt=0)
     watchdog_s: float = Field(120.0, gt=0)
     stall_s: float = Field(600.0, gt=0)
-    metrics_every_s: float = Field(10.0, gt=0)
+    metrics_every_s: float = Field(10.0, ge=0.1)  # (finer: a record a step, a huge log)
 
 
 class Scenario(_Frozen):

@@ -449,7 +449,8 @@ def dataset(
         "--map", help="A map file to add samples on (repeatable; random tasks).")] = None,
     map_runs: Annotated[int, typer.Option(
         min=1, max=10_000, help="Task sets of each fleet size on each --map.")] = 8,
-    jobs: Annotated[int | None, typer.Option(help="Worker processes (default: cores).")] = None,
+    jobs: Annotated[int | None, typer.Option(
+        min=1, max=256, help="Worker processes (default: cores).")] = None,
 ) -> None:
     """Simulate training data for the ETA model (resumable: existing samples are kept)."""
     from dataclasses import asdict
@@ -597,7 +598,8 @@ def eval_(
     ] = None,
     maps: Annotated[int, typer.Option(min=1, help="Held-out generated maps.")] = 20,
     robots: Annotated[str, typer.Option(help="Fleet sizes, comma-separated.")] = "250,500,1000",
-    seed: Annotated[int, typer.Option(help="Seed of the held-out maps.")] = 99,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="Seed of the held-out maps.")] = 99,
     max_size: Annotated[int, typer.Option(
         min=20, max=MAX_MAP_SIDE,
         help="The held-out maps' largest side in cells (smaller: denser fleets).")] = 100,

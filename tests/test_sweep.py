@@ -108,6 +108,13 @@ repeats: 2
     ("grid: {fleet.robots: [10, 10]}\n", "grid.fleet.robots", "distinct values"),
     ("grid: {noise.forced_wait_prob: 0.1}\n", "grid.noise.forced_wait_prob",
      "expected a list of values, or a mapping of named override sets, got 0.1"),
+    # the seed is the sweep's own (seeds:): an axis or override of it was ignored
+    ("grid: {seed: [1, 2]}\n", "grid.seed", "does not set the seed"),
+    ("grid: {s: {a: {seed: 5}}}\n", "grid.s", "does not set the seed"),
+    ("set: {seed: 5}\n", "set.seed", "no seed here"),
+    # two axes on one key: the table recorded one value, the run used the other
+    ("grid: {fleet.robots: [3], cells: {a: {fleet.robots: 4}}}\n", "grid.cells",
+     "(fleet.robots is grid.fleet.robots's)"),
 ])
 def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: str,
                                              says: str) -> None:

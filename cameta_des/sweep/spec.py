@@ -174,6 +174,7 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     base_scn = scenario_from_dict(base_data, source=base)
     axes = list(cfg.grid)
     choices = [_axis_choices(axis, cfg.grid[axis]) for axis in axes]
+    _check_keys(source, cfg, choices)
     sizes = [*(len(c) for c in choices),
              cfg.seeds if isinstance(cfg.seeds, int) else len(cfg.seeds), cfg.repeats]
     if math.prod(sizes) > MAX_RUNS:  # checked before any run is resolved (a second each)
@@ -203,6 +204,26 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     name = cfg.name or base_scn.name
     return Sweep(name, source, base, tuple(axes), tuple(runs), tuple(cfg.metrics),
                  cfg.keep_logs)
+
+
+def _check_keys(source: Path, cfg: SweepConfig,
+                choices: list[list[tuple[str, list[tuple[str, str]]]]]) -> None:
+    """No axis or ``set`` sets the seed (``seeds`` does: the table records those), and no two
+    axes set the same key (the table would record one value and the run use the other)."""
+    if "seed" in cfg.set:
+        raise ScenarioError(source, "set.seed", "no seed here (seeds: N or a list sets the "
+                            "runs' seeds)", raw(str(cfg.set["seed"])))
+    owner: dict[str, str] = {}
+    for axis, axis_choices in zip(cfg.grid, choices, strict=True):
+        keys = {o.partition("=")[0] for _, items in axis_choices for _, o in items}
+        for key in sorted(keys):
+            if key == "seed":
+                raise ScenarioError(source, f"grid.{axis}", "an axis that does not set the "
+                                    "seed (seeds: N or a list sets the runs' seeds)",
+                                    raw("seed"))
+            if owner.setdefault(key, axis) != axis:
+                raise ScenarioError(source, f"grid.{axis}", f"an axis that sets no key another "
+                                    f"axis sets ({key} is grid.{owner[key]}'s)", raw(key))
 
 
 def _axis_choices(axis: str, values: list[Any] | dict[str, dict[str, Any]]
