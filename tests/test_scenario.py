@@ -29,9 +29,10 @@ def err(data: dict, source: str = "s.yaml") -> str:
     ({"map": GEN, "fleet": {"speed_cells_s": "fast"}},
      "s.yaml: fleet.speed_cells_s: expected a number, got 'fast'"),
     ({"map": GEN, "tiles": {"capacity": 0}},
-     "s.yaml: tiles.capacity: expected >= 1 or {cells_per_robot: N}, got 0"),
+     "s.yaml: tiles.capacity: expected from 1 to 1,000,000 robots, or {cells_per_robot: N}, "
+     "got 0"),
     ({"map": GEN, "tiles": {"capacity": {"cells_per_robot": -2}}},
-     "s.yaml: tiles.capacity.cells_per_robot: expected > 0, got -2"),
+     "s.yaml: tiles.capacity.cells_per_robot: expected >= 0.001, got -2"),
     ({"map": {"generator": "warehouse", "file": "a.map"}},
      "s.yaml: map: expected exactly one of generator, file, image, got generator, file"),
     ({"map": {"generator": "warehous"}},
