@@ -533,15 +533,15 @@ def train(
     out: Annotated[Path, typer.Option(help="The checkpoint to write.")] = Path("model.pt"),
     method: Annotated[Literal["dms", "ims"], typer.Option(
         help="Direct (dms) or iterative (ims) multi-step decoding.")] = "dms",
-    epochs: Annotated[int, typer.Option(min=1)] = 20,
-    seed: Annotated[int, typer.Option()] = 0,
+    epochs: Annotated[int, typer.Option(min=1, max=100_000)] = 20,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED)] = 0,
     resume: Annotated[bool, typer.Option(help="Go on from the last saved epoch.")] = False,
     route_load: Annotated[bool, typer.Option(
         help="Give the model each robot's mean load along its route (without it, a candidate "
              "route changes fewer robots' predictions: faster planning).")] = True,
     arrival_weight: Annotated[float, typer.Option(
-        min=0.0, help="Weight of the arrivals' MAPE added to the loss (every leave time's) "
-                      "in the MAPE epochs.")] = 0.0,
+        min=0.0, max=1e6, help="Weight of the arrivals' MAPE added to the loss (every "
+                                "leave time's) in the MAPE epochs.")] = 0.0,
     warmup: Annotated[int, typer.Option(
         min=0, help="Epochs of Huber loss on the delays before MAPE takes over (MAPE from "
                     "the start learns nothing; an IMS model, fed the actual delays, "
@@ -573,7 +573,9 @@ def train(
 
     if queue not in QUEUE_KINDS:
         _fail(f"--queue: expected one of {', '.join(QUEUE_KINDS)}, found {queue!r}")
-    with Progress() as bar:
+    from cameta_des.outputs import locked_target
+
+    with locked_target(out, "--out"), Progress() as bar:  # (one training a checkpoint)
         task = bar.add_task("training", total=None)
 
         def step(label: str, done: int, total: int) -> None:

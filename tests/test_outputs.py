@@ -397,6 +397,16 @@ def test_a_second_dataset_into_the_same_folder_refuses_while_the_first_writes(
         held.close()
 
 
+def test_a_second_training_onto_the_same_checkpoint_refuses_while_the_first_writes(
+        tmp_path: Path) -> None:
+    out = tmp_path / "m.pt"
+    with locked_target(out, "--out"):  # as a first training holds it
+        p = cli("train", "--data", str(tmp_path / "data"), "--out", str(out))
+    assert p.returncode == 2, p.stderr
+    assert f"--out {out}: another run is writing this file" in p.stderr
+    assert not out.exists()
+
+
 def test_a_sweep_holds_its_folder_while_its_report_is_written(tmp_path: Path) -> None:
     from cameta_des.outputs import lock_folder
     from cameta_des.sweep import run_sweep, sweep_of_scenario
