@@ -14,6 +14,7 @@ from typing import Any
 
 from . import compiled
 from . import records as R
+from .errors import UserError
 from .mcaplog import McapSink
 from .runner import prepare, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict
@@ -309,6 +310,10 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
     files = [f for f in scenarios if f is not None]
     runs = ([load_scenario(f, over) for f in files] if files
             else [scenario_from_dict(standard_scenario(n), overrides=over) for n in (500, 1000)])
+    for f, sc in zip(files, runs, strict=False):
+        if sc.tasks.kind != "one_shot":  # (lifelong legs are dispatched as the run goes)
+            raise UserError(f"--scenario {f}: expected a one-shot scenario (the planning at "
+                            f"the start is what is timed), got tasks.kind {sc.tasks.kind}")
     out: dict[str, Any] = {"planner": kind, "repeat": repeat}
     latency: list[float] = []
     for sc in runs:

@@ -54,14 +54,13 @@ def describe(path: Path) -> dict[str, Any]:
             log.problems.append(f"{lost:,} records lost (their numbers are missing between "
                                 "those read; more may be lost after the last one read)")
         if "run" not in log.metadata:
-            log.problems.append("a foreign MCAP file: no run metadata, not a log written by "
-                                "cameta-des")
+            log.problems.append(FOREIGN)
         return {
             "file": str(path),
             "size_mb": round(log.size / 1e6, 3),
             "complete": log.complete,
             "scenario": run.get("scenario"),
-            "seed": int(run["seed"]) if "seed" in run else None,
+            "seed": int(run["seed"]) if str(run.get("seed", "")).isdigit() else None,
             "planner": run.get("planner"),
             "version": run.get("version"),
             "started_utc": run.get("started_utc"),
@@ -81,6 +80,9 @@ def describe(path: Path) -> dict[str, Any]:
             "problems": list(log.problems),
             "foreign": "run" not in log.metadata,
         }
+
+
+FOREIGN = "a foreign MCAP file: no run metadata, not a log written by cameta-des"
 
 
 def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
@@ -109,6 +111,8 @@ def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
                         yield _jsonl(rec) if jsonl else _text(rec)
             finally:
                 problems.extend(log.problems)
+                if "run" not in log.metadata:
+                    problems.append(FOREIGN)
                 if log.lost:
                     problems.append(f"{log.lost:,} records lost (their numbers are missing "
                                     "between those read; more may be lost after the last)")

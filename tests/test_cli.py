@@ -261,6 +261,9 @@ def test_bench_planner_json_reports_plan_time_and_latency() -> None:
     assert 0 < figures["dispatch_p50_ms"] <= figures["dispatch_p95_ms"]
     bad = cli("bench", "planner", "--scenario", "scenarios/demo.yaml", "--planner", "pibt")
     assert bad.returncode == 2 and "tiles.size: expected 1" in bad.stderr
+    bad = cli("bench", "planner", "--scenario", "scenarios/lifelong.yaml", "--planner",
+              "astar", "--repeat", "1")
+    assert bad.returncode == 2 and "expected a one-shot scenario" in bad.stderr, bad.stderr
 
 
 def test_bench_planner_reports_a_mapf_plan_against_its_lower_bound() -> None:

@@ -1260,6 +1260,9 @@ def test_checkpoint_shapes_and_config_are_checked_before_the_model_is_made(
             "state_dict.spare: a weight this version's ETA model does not have")
     refused("unknown.pt", lambda b: b["config"].update(dropout=0.1),
             "config.dropout: a setting this version's ETA model does not have")
+    refused("sparse.pt", lambda b: b["state_dict"].update(
+        {"head.bias": b["state_dict"]["head.bias"].to_sparse()}),
+        "state_dict.head.bias: expected shape .* found a sparse_coo tensor")
 
     def diverged(b: dict[str, Any]) -> None:
         b["state_dict"]["head.bias"] = torch.full_like(b["state_dict"]["head.bias"], math.nan)

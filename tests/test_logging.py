@@ -504,6 +504,16 @@ def test_a_foreign_mcap_and_a_fifo_are_named_so(tmp_path: Path) -> None:
     info = describe(foreign)
     assert info["foreign"] and not info["complete"]
     assert any("a foreign MCAP file" in p for p in info["problems"])
+    p = subprocess.run([*EXE, "inspect", str(foreign), "--records"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout == "" and "a foreign MCAP file" in p.stderr
+    odd = tmp_path / "odd.mcap"  # run metadata of another kind of file
+    with open(odd, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.add_metadata("run", {"seed": "x", "scenario": "s"})
+        w.finish()
+    assert describe(odd)["seed"] is None
     fifo = tmp_path / "pipe.mcap"
     os.mkfifo(fifo)  # opening it to read would block for ever
     with pytest.raises(LogError, match=r"expected a log file \(\.mcap\), found a device, FIFO"):

@@ -109,6 +109,7 @@ repeats: 2
     ("grid: {noise.forced_wait_prob: 0.1}\n", "grid.noise.forced_wait_prob",
      "expected a list of values, or a mapping of named override sets, got 0.1"),
     # the seed is the sweep's own (seeds:): an axis or override of it was ignored
+    ("set: [1, 2]\n", "set", "a mapping of scenario keys to values, got [1, 2]"),
     ("grid: {seed: [1, 2]}\n", "grid.seed", "does not set the seed"),
     ("grid: {s: {a: {seed: 5}}}\n", "grid.s", "does not set the seed"),
     ("set: {seed: 5}\n", "set.seed", "no seed here"),

@@ -91,9 +91,12 @@ def load_model(path: Path) -> EtaModel:
                         "not have (a checkpoint of another version?)")
     for key, shape in expected.items():
         got = weights.get(key)
-        if not isinstance(got, torch.Tensor) or tuple(got.shape) != shape:
+        if not isinstance(got, torch.Tensor) or got.layout != torch.strided \
+                or tuple(got.shape) != shape:
             found = "missing" if got is None else (
-                f"shape {list(got.shape)}" if isinstance(got, torch.Tensor) else "not a tensor")
+                "not a tensor" if not isinstance(got, torch.Tensor) else
+                f"a {str(got.layout).removeprefix('torch.')} tensor"
+                if got.layout != torch.strided else f"shape {list(got.shape)}")
             raise UserError(f"{path}: state_dict.{key}: expected shape {list(shape)} for its "
                             f"config, found {found} (a checkpoint for another version of the "
                             "ETA model's inputs); retrain it with cameta-des train")

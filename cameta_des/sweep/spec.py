@@ -144,6 +144,10 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
            set_args: Sequence[str]) -> Sweep:
     data = dict(data)
     cli = Path("<command line>")
+    for key in ("grid", "set"):  # (the command line's are added to them)
+        if not isinstance(data.get(key) or {}, dict):
+            raise ScenarioError(source, key, "a mapping of scenario keys to values",
+                                raw(str(data[key])[:80]))
     data["grid"] = dict(data.get("grid") or {})
     for item in grid_args:
         key, given = _grid_arg(item)
