@@ -35,14 +35,21 @@ Trip = tuple[CellIndex, CellIndex]  # (start, goal)
 _worker: tuple[Router, TileGraph, int, float] | None = None  # in the worker process
 
 
+# signals held back from the fork until the worker has its own handlers (born with the
+# run's, a ^C in between would interrupt its start)
+_HELD = {signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ())}
+
+
 def _start(router: Router, tiles: TileGraph, k: int, penalty: float) -> None:
     global _worker
+    # the run's signal handlers are the run's: a ^C at the terminal or a hang-up (sent to the
+    # worker too) is the run's to handle, and it stops the worker; a SIGTERM ends it at once
+    for sig in _HELD - {signal.SIGTERM}:
+        signal.signal(sig, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
     os.nice(19)  # the planner agent's threads first: the worker takes what they leave idle
     gc.freeze()  # what it inherited is the run's: never collected (finalized) here
-    # the run's signal handlers are the run's: a ^C at the terminal (sent to the worker too)
-    # is the run's to handle, and it stops the worker; a SIGTERM ends the worker at once
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _worker = (router, tiles, k, penalty)
 
 
@@ -76,12 +83,15 @@ class Lookahead:
         with warnings.catch_warnings():  # (Python 3.12+: forking a process that has threads;
             # the worker runs no thread of its own and nothing of PyTorch's)
             warnings.simplefilter("ignore", DeprecationWarning)
+            held = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)  # (the fork is here)
             try:
                 self._chunks = [pool.submit(_search, self.trips[i:i + self.CHUNK])
                                 for i in range(0, len(self.trips), self.CHUNK)]
             except OSError:  # no process to be had: the same (nothing kept of the chunks)
                 pool.shutdown(wait=False, cancel_futures=True)
                 return
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
         self._pool = pool
 
     @property
