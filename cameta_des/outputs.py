@@ -63,6 +63,9 @@ def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | No
         if mode is not None and not stat.S_ISREG(mode):
             raise UserError(f"{flag} {path}: expected a regular file to write, found a "
                             "device, FIFO or socket")
+        if mode is not None and not os.access(path, os.W_OK):  # (replaced whole, it would be)
+            raise UserError(f"{flag} {path}: a file its permissions keep from being written; "
+                            "give another path")
         key = _identity(path)
         if key in given:
             raise UserError(f"{flag} {path}: that is an input of this run ({given[key]}); "

@@ -96,6 +96,15 @@ def prepare(scenario: Scenario) -> Prepared:
         placement = scen_one_shot(grid, tiles, conn, entries, scenario.robots, str(cfg.scen))
     else:
         placement = random_one_shot(grid, tiles, conn, scenario.fleet.robots, rng)
+    if scenario.at_goal == "stay":  # parked on its goal, a robot keeps every other off it
+        first: dict[CellIndex, int] = {}
+        for i, goal in enumerate(placement.goals):
+            j = first.setdefault(goal, i)
+            if j != i:
+                raise KeyedTaskError(
+                    f"tasks: robots {j} and {i} share the goal {list(grid.cell_of(goal))}, and "
+                    f"fleet.at_goal is stay ({scenario.planner.kind}): expected a goal of "
+                    "its own for each robot (or fleet.at_goal: leave)")
     t0 = time.perf_counter()
     paths = router.paths(list(zip(placement.starts, placement.goals, strict=True)))
     routes: list[Route] = []

@@ -207,6 +207,14 @@ class Scenario(_Frozen):
     run: RunConfig = RunConfig()
 
     @model_validator(mode="after")
+    def _printable_name(self) -> Scenario:  # (it is shown on terminals and in file names)
+        bad = next((c for c in self.name if not c.isprintable()), None)
+        if bad is not None:
+            raise ValueError(f"name|printable characters (no control character)|"
+                             f"{self.name[:40]!r}, with {bad!r}")
+        return self
+
+    @model_validator(mode="after")
     def _clocks_fit_the_speed(self) -> Scenario:
         """The watchdog's clocks must give a robot a few moves: slower, every run would be
         called a gridlock or livelock."""

@@ -364,3 +364,21 @@ def test_a_dense_8_connected_warehouse_runs_without_crossings() -> None:
                                       "connectivity": 8}})
     result, _, report = run_checked(scn)
     assert report.arrived == 400 and result.summary["end_reason"] == "done"
+
+
+@pytest.mark.parametrize("kind", ["lacam", "pibt", "cbs"])
+def test_robots_staying_on_one_goal_are_refused_before_the_run(tmp_path: Path,
+                                                                  kind: str) -> None:
+    """Parked on its goal, a robot keeps every other off it: two robots given one goal can
+    never be all on their goals (the planners searched until their time ran out, or the run
+    until its watchdog); refused at once, naming the robots and the cell."""
+    from cameta_des.errors import KeyedTaskError
+    from cameta_des.runner import prepare
+
+    scn = instance(tmp_path, ["....", "....", "...."], [((0, 0), (2, 2)), ((3, 0), (2, 2))],
+                   planner={"kind": kind})
+    with pytest.raises(KeyedTaskError, match=r"robots 0 and 1 share the goal \[2, 2\]"):
+        prepare(scn)
+    leave = instance(tmp_path, ["....", "....", "...."], [((0, 0), (2, 2)), ((3, 0), (2, 2))],
+                     fleet={"at_goal": "leave"})
+    assert len(prepare(leave).routes) == 2  # leaving the floor there, both may

@@ -116,6 +116,18 @@ def test_a_run_refused_for_its_checkpoint_leaves_the_old_log_as_it_was(tmp_path:
     assert not out.with_suffix(".json").exists()
 
 
+def test_an_output_its_permissions_keep_from_being_written_is_refused(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Replaced whole (a new file renamed over it), a read-only file of another user would go:
+    it is refused instead (as root every file is writable: the permission check is faked)."""
+    kept = tmp_path / "theirs.json"
+    kept.write_text("theirs")
+    monkeypatch.setattr(os, "access", lambda p, mode: Path(p) != kept)
+    with pytest.raises(UserError, match="its permissions keep from being written"):
+        check_outputs({"--summary": kept}, [])
+    check_outputs({"--summary": tmp_path / "new.json"}, [])
+
+
 def test_check_outputs_knows_a_file_by_any_of_its_paths(tmp_path: Path) -> None:
     f = tmp_path / "in.yaml"
     f.write_text("x")

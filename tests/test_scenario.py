@@ -28,6 +28,7 @@ def err(data: dict, source: str = "s.yaml") -> str:
     ({"map": GEN, "fleet": {"robots": -1}}, "s.yaml: fleet.robots: expected >= 1, got -1"),
     ({"map": GEN, "fleet": {"speed_cells_s": "fast"}},
      "s.yaml: fleet.speed_cells_s: expected a number, got 'fast'"),
+    ({"map": GEN, "name": "a\nb\x1b[31m"}, "s.yaml: name: expected printable characters"),
     ({"map": GEN, "tiles": {"capacity": 0}},
      "s.yaml: tiles.capacity: expected from 1 to 1,000,000 robots, or {cells_per_robot: N}, "
      "got 0"),
