@@ -1180,12 +1180,18 @@ def main() -> None:
         interrupted.append(signum)
         raise KeyboardInterrupt
 
+    # SIGTERM and a hang-up as Ctrl-C (their default ended a command without a word); the
+    # commands that stop cleanly replace these, and ignored signals stay ignored
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, on_interrupt)  # (commands that stop cleanly replace it)
+        signal.signal(signal.SIGINT, on_interrupt)
+    for sig in (signal.SIGTERM, *_HUP):
+        if signal.getsignal(sig) is signal.SIG_DFL:
+            signal.signal(sig, on_interrupt)
     try:
         code = app(standalone_mode=False)  # click returns typer.Exit codes in this mode
         if interrupted and code == 130:  # (typer ends a KeyboardInterrupt so, silently)
             typer.echo("cameta-des: stopped by a signal", err=True)
+            code = 128 + interrupted[0]
         if isinstance(code, int) and code > 128:
             _signalled(code)
         sys.exit(code if isinstance(code, int) else 0)
@@ -1200,7 +1206,7 @@ def main() -> None:
         typer.echo("cameta-des: aborted", err=True)
         sys.exit(130)
     except KeyboardInterrupt:
-        sys.exit(130)
+        sys.exit(128 + interrupted[0] if interrupted else 130)
     except typer.TyperException as exc:  # usage errors: typer's message, exit 2
         show = getattr(exc, "show", None)
         if callable(show):

@@ -210,9 +210,10 @@ def test_a_signal_ends_a_replay_and_gives_the_terminal_back(tmp_path: Path, sig:
         os.close(fd)
 
 
-def test_ctrl_c_in_a_command_without_a_log_says_it_stopped(tmp_path: Path) -> None:
-    """`map` of a 4096 x 4096 floor, interrupted while it is cut into tiles: exit 130 with
-    a line saying so (it ended silently), nothing written."""
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_ctrl_c_in_a_command_without_a_log_says_it_stopped(tmp_path: Path, sig: int) -> None:
+    """`map` of a 4096 x 4096 floor, interrupted while it is cut into tiles: exit 128 + the
+    signal with a line saying so (it ended silently), nothing written."""
     scn = tmp_path / "big.yaml"
     scn.write_text("name: big\nmap: {generator: warehouse, width: 4096, height: 4096}\n"
                    "tiles: {size: 4}\n")
@@ -223,7 +224,7 @@ def test_ctrl_c_in_a_command_without_a_log_says_it_stopped(tmp_path: Path) -> No
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(2)
     assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "stopped by a signal" in err, err
+    assert proc.returncode == 128 + sig and "stopped by a signal" in err, err
     assert not png.exists()
