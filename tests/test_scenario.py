@@ -104,6 +104,12 @@ def test_overrides_set_any_key_path() -> None:
     assert (scn.fleet.robots, scn.noise.forced_wait_prob, scn.tiles.size) == (12, 0.01, 2)
     with pytest.raises(ScenarioError, match=re.escape("fleet.robots: expected >= 1, got 0")):
         load_scenario(ROOT / "scenarios" / "demo.yaml", ["fleet.robots=0"])
+    # a path of keys only: a list is set whole (an index was read as a key, and the message
+    # then named the section: "unknown key 'tasks' (did you mean 'tasks'?)")
+    for bad in ("tasks.stations[0]=[1, 2]", "tasks..kind=lifelong"):
+        with pytest.raises(ScenarioError, match=re.escape(
+                f"{bad.partition('=')[0]}: expected a path of keys (a list is set whole")):
+            load_scenario(ROOT / "scenarios" / "lifelong.yaml", [bad])
 
 
 def test_config_is_frozen() -> None:
