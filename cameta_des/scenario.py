@@ -39,7 +39,9 @@ class _Frozen(BaseModel):
                 field = cls.model_fields.get(str(key))
                 if (isinstance(value, bool) and field is not None and field.annotation is not bool
                         and bool not in get_args(field.annotation)):
-                    raise ValueError(f"{key}|a number, not true or false|{str(value).lower()}")
+                    what = "a string" if field.annotation is str else "a number"
+                    raise ValueError(f"{key}|{what}, not true or false (YAML reads on, off, yes "
+                                     f"and no so: quote it)|{str(value).lower()}")
         return data
 
 

@@ -145,8 +145,10 @@ def test_a_path_set_on_the_command_line_is_relative_to_the_working_directory(
     ("map.seed=-3", "map.seed: expected >= 0, got -3"),
     ("fleet.speed_cells_s=.inf", "fleet.speed_cells_s: expected a finite number, got inf"),
     ("noise.forced_wait_prob=.nan", "noise.forced_wait_prob: expected a finite number"),
-    ("fleet.robots=true", "fleet.robots: expected a number, not true or false, got true"),
+    ("fleet.robots=true", "fleet.robots: expected a number, not true or false (YAML reads "
+     "on, off, yes and no so: quote it), got true"),
     ("tiles.capacity=false", "tiles.capacity: expected a number, not true or false"),
+    ("planner.kind=on", "planner.kind: expected a string, not true or false"),  # (a number?)
     ("name=", "name: expected a string"),
     ("tasks.kind=lifelong", None),
 ])
