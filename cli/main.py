@@ -792,13 +792,17 @@ def sweep(
             _report(folder, None, None, plots=True)
 
     try:
-        run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
-                  retry_failed=retry_failed, on_start=bar.start, on_row=bar.row, then=done)
+        outcome = run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
+                            retry_failed=retry_failed, on_start=bar.start, on_row=bar.row,
+                            then=done)
     except KeyboardInterrupt:
         bar.stop()
         typer.echo(f"cameta-des: interrupted; the finished runs are in {folder}; the same "
                    "command goes on from there", err=True)
         raise typer.Exit(128 + (got[0] if got else signal.SIGINT)) from None
+    if outcome.failed:  # (a script must not take a table of errors for results)
+        _fail(f"{outcome.failed} of the {outcome.ran} runs made now failed; their errors are "
+              f"in {folder / 'results.csv'} (--retry-failed runs them again)")
 
 
 class _SweepProgress:

@@ -135,6 +135,20 @@ def test_bad_spec_exits_2_without_traceback(tmp_path: Path) -> None:
     assert "Traceback" not in p.stderr and "grid.noise.forced_wai_prob[0]" in p.stderr
 
 
+def test_a_sweep_with_failed_runs_exits_2_and_says_where_their_errors_are(
+        tmp_path: Path) -> None:
+    """Every row an error (no floor holds the fleets) exited 0: a script took the table of
+    errors for results."""
+    out = tmp_path / "r"
+    p = subprocess.run([*EXE, "sweep", str(_base(tmp_path)), "--grid",
+                        "fleet.robots=100000,99999", "--out", str(out), "--no-report"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2, p.stderr
+    assert f"2 of the 2 runs made now failed; their errors are in {out / 'results.csv'}" \
+        in p.stderr
+    assert {r["status"] for r in _table(out)} == {"error"}
+
+
 def test_summary_figures_are_what_a_summary_holds(tmp_path: Path) -> None:
     result = simulate(load_scenario(_base(tmp_path)))
     lifelong_only = {"tasks_created", "tasks_done", "throughput_per_h", "on_time_rate"}
