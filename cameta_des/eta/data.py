@@ -122,7 +122,7 @@ def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
     for the split), where the fleet fits."""
     rng = np.random.default_rng([seed, 0xE7A])
     out = []
-    res = resolution
+    res = asdict(resolution)  # (a SampleSpec's fields of the same names)
     for m in range(maps):
         map_seed = int(rng.integers(0, 2**31 - 1))
         big = max(fleets)
@@ -140,8 +140,7 @@ def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
                 continue
             out.append(SampleSpec(map_id=m, map_seed=map_seed, robots=robots,
                                   seed=int(rng.integers(0, 2**31 - 1)), noise=noise,
-                                  tile_size=res.tile_size, capacity=res.capacity,
-                                  connectivity=res.connectivity, **shape))
+                                  **shape, **res))
     for i, path in enumerate(map_files):
         free = int(load_map(path).free.sum())
         for robots in fleets:
@@ -151,8 +150,7 @@ def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
                 out.append(SampleSpec(map_id=maps + i, map_seed=0, robots=robots,
                                       seed=int(rng.integers(0, 2**31 - 1)), width=0, height=0,
                                       shelf_length=0, aisle_width=0, bottlenecks=0,
-                                      open_areas=0, noise=noise, tile_size=res.tile_size,
-                                      capacity=res.capacity, connectivity=res.connectivity,
+                                      open_areas=0, noise=noise, **res,
                                       map_file=str(path.resolve())))
     return out
 
