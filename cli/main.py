@@ -370,7 +370,8 @@ def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, world: Any,
     source = LiveSource(scn, prep, [log] if log is not None else [],
                         log.path if log is not None else None, switch=switch,
                         world=world)
-    app = make_dashboard(source)
+    # Ctrl-C in the dashboard is a key; raised as SIGINT it stops the run as it does headless.
+    app = make_dashboard(source, on_interrupt=lambda: signal.raise_signal(signal.SIGINT))
 
     def close() -> None:  # (in a signal handler, on the app's own loop: wake it safely)
         with contextlib.suppress(RuntimeError):

@@ -298,6 +298,21 @@ async def test_quit_a_live_run_asks_and_stops_it() -> None:
     assert summary is not None and summary["end_reason"] == "stopped"
 
 
+async def test_ctrl_c_stops_a_live_run_and_closes_a_replay(demo_log: Path) -> None:
+    src = live(demo("fleet.robots=200"))
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("ctrl+c")
+    assert app.return_value == "stopped"
+    assert src.wait(30)
+    summary = src.summary()
+    assert summary is not None and summary["end_reason"] == "stopped"
+    app = make_dashboard(LogSource(demo_log), wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("ctrl+c")
+    assert app.return_value == "quit"
+
+
 async def test_a_live_run_can_go_on_headless() -> None:
     src = live(demo("fleet.robots=200"))
     app = make_dashboard(src, wall_clock=False)

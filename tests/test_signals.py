@@ -155,7 +155,10 @@ def _drain(pid: int, fd: int, seconds: float, shown: bytearray | None = None) ->
     return None
 
 
-def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path) -> None:
+@pytest.mark.parametrize("how", ["SIGTERM", "ctrl-c"])
+def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path,
+                                                                  how: str) -> None:
+    """SIGTERM, or Ctrl-C typed into the dashboard (a key there, the terminal being raw)."""
 
     out = tmp_path / "dash.mcap"
     pid, fd = _in_a_terminal(["run", str(_long(tmp_path)), "--out", str(out)])
@@ -171,9 +174,12 @@ def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path)
             assert code is None and time.monotonic() < deadline
         code = drain(3.0)  # the dashboard shows the run
         assert code is None
-        os.kill(pid, signal.SIGTERM)
+        if how == "SIGTERM":
+            os.kill(pid, signal.SIGTERM)
+        else:
+            os.write(fd, b"\x03")
         code = drain(10.0)
-        assert code == 143  # (the dashboard had waited for q)
+        assert code == (143 if how == "SIGTERM" else 130)  # (the dashboard had waited for q)
     finally:
         if code is None:  # still running: ended here
             os.kill(pid, signal.SIGKILL)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 from rich.table import Table
@@ -165,7 +166,8 @@ class HelpScreen(ModalScreen[None]):
             rows += [("← / →", "seek 1 s (shift: 10 s)"), ("home / end", "start / end"),
                      ("g", "go to a time")]
         else:
-            rows += [("x", "close the dashboard; the run goes on to the end, headless")]
+            rows += [("x", "close the dashboard; the run goes on to the end, headless"),
+                     ("ctrl+c", "stop the run now (the log and summary are kept)")]
         table = Table.grid(padding=(0, 2))
         for k, v in rows:
             table.add_row(Text(k, style="bold"), v)
@@ -308,12 +310,16 @@ class Dashboard(App[str]):
         Binding("x", "headless", "Headless", show=False),
         Binding("question_mark", "help", "Help"),
         Binding("q", "quit_dashboard", "Quit"),
+        # The terminal is raw while the app runs: Ctrl-C is a key, not SIGINT.
+        Binding("ctrl+c", "interrupt", show=False, priority=True),
     ]
 
     def __init__(self, source: Source, speed: float = 1.0, paused: bool = False,
-                 wall_clock: bool = True, start_s: float = 0.0) -> None:
+                 wall_clock: bool = True, start_s: float = 0.0,
+                 on_interrupt: Callable[[], None] | None = None) -> None:
         super().__init__()
         self.source = source
+        self.on_interrupt = on_interrupt
         self.start_s = start_s
         scene = source.scene
         self.painter = MapPainter(scene)
@@ -703,11 +709,24 @@ class Dashboard(App[str]):
     def action_quit_now(self) -> None:
         self.exit(self.outcome)
 
+    def action_interrupt(self) -> None:
+        """Ctrl-C: a live run stops as on SIGINT (``on_interrupt``, else at once, keeping the
+        log and summary); a replay closes."""
+        if self.source.seekable or self.source.finished():
+            self.exit(self.outcome)
+        elif self.on_interrupt is not None:
+            self.on_interrupt()
+        else:
+            self.source.stop()
+            self.exit("stopped")
+
 
 def make_dashboard(source: Source, speed: float = 1.0, paused: bool = False,
-                   wall_clock: bool = True, start_s: float = 0.0) -> Dashboard:
-    """The dashboard app for ``source`` (a live run or a log; a log from ``start_s``)."""
-    return Dashboard(source, speed, paused, wall_clock, start_s)
+                   wall_clock: bool = True, start_s: float = 0.0,
+                   on_interrupt: Callable[[], None] | None = None) -> Dashboard:
+    """The dashboard app for ``source`` (a live run or a log; a log from ``start_s``).
+    ``on_interrupt`` is what Ctrl-C does to a live run (the CLI raises SIGINT)."""
+    return Dashboard(source, speed, paused, wall_clock, start_s, on_interrupt)
 
 
 __all__ = ["SPEEDS", "Dashboard", "make_dashboard"]
