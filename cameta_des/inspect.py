@@ -49,10 +49,11 @@ def describe(path: Path) -> dict[str, Any]:
                    else "" for ch in log.channels.values()}
         summary = log.summary
         start, _ = log.time_range()
-        lost = last_seq + 1 - sum(records.values())
+        total = log.recorded
+        lost = (last_seq + 1 if total is None else max(total, last_seq + 1)) \
+            - sum(records.values())
         if lost > 0:
-            log.problems.append(f"{lost:,} records lost (their numbers are missing between "
-                                "those read; more may be lost after the last one read)")
+            log.problems.append(_lost(lost, total))
         if "run" not in log.metadata:
             log.problems.append(FOREIGN)
         return {
@@ -80,6 +81,13 @@ def describe(path: Path) -> dict[str, Any]:
             "problems": list(log.problems),
             "foreign": "run" not in log.metadata,
         }
+
+
+def _lost(lost: int, total: int | None) -> str:
+    """The problem of ``lost`` records (of ``total``, when the log's end says it)."""
+    return f"{lost:,} records lost" + (
+        " (their numbers are missing between those read; more may be lost after the last one "
+        "read)" if total is None else f" of the {total:,} the run wrote")
 
 
 FOREIGN = "a foreign MCAP file: no run metadata, not a log written by cameta-des"
@@ -114,8 +122,7 @@ def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
                 if "run" not in log.metadata:
                     problems.append(FOREIGN)
                 if log.lost:
-                    problems.append(f"{log.lost:,} records lost (their numbers are missing "
-                                    "between those read; more may be lost after the last)")
+                    problems.append(_lost(log.lost, log.recorded))
 
     return lines(), problems
 

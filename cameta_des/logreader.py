@@ -296,6 +296,15 @@ class LogReader:
                 last = max(last, seq)
                 if (start is None or r.t >= start) and (end is None or r.t < end):
                     yield r
+        if whole and self.recorded is not None and self.recorded > last + 1:
+            self.lost += self.recorded - last - 1  # (the last chunks' records)
+
+    @property
+    def recorded(self) -> int | None:
+        """How many records the run wrote, as its log's end says (None: not said, as in a
+        log cut off before its end)."""
+        count = self.metadata.get("records", {}).get("count", "")
+        return int(count) if count.isdigit() else None
 
     # -- what is in it ---------------------------------------------------------------------------
     @property

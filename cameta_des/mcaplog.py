@@ -302,11 +302,14 @@ class McapSink:
         self._last_flush = time.monotonic()
 
     def finish(self, summary: dict[str, Any] | None = None) -> None:
-        """Write what is pending, the summary (as metadata ``summary``) and the index."""
+        """Write what is pending, the number of records (metadata ``records``: a reader
+        knows how many it lost, past the last it read too), the summary (metadata
+        ``summary``) and the index."""
         if self.finished:
             return
         self.close()
         self.finished = True
+        self._w.add_metadata("records", {"count": str(self._seq)})
         if summary is not None:
             self._w.add_metadata("summary", {"json": json.dumps(summary, sort_keys=True)})
         self._w.finish()  # type: ignore[no-untyped-call]

@@ -54,6 +54,7 @@ def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | No
     for flag, path in outputs.items():
         if path is None:
             continue
+        check_place(flag, path)
         try:
             mode = path.stat().st_mode
         except OSError:
@@ -75,9 +76,33 @@ def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | No
         seen[key] = f"{flag} {path}" if not flag.startswith("the ") else flag
 
 
+# a file's hidden companions (".NAME.lock", ".NAME.<12 hex>.tmp") must fit the name limit too
+_COMPANION = len(".") + len(".000000000000.tmp")
+
+
+def check_place(flag: str, path: Path) -> None:
+    """Refuse an output whose folders cannot be made (a file stands where one would be) or
+    whose name is longer than the file system takes (with room for its hidden companions)."""
+    limit = 255
+    with contextlib.suppress(OSError, AttributeError, ValueError):
+        limit = os.pathconf(next((p for p in path.absolute().parents if p.is_dir()), "/"),
+                            "PC_NAME_MAX")
+    for part in (*path.parent.parts, path.name):
+        if len(os.fsencode(part)) > limit - (_COMPANION if part == path.name else 0):
+            most = limit - (_COMPANION if part == path.name else 0)
+            raise UserError(f"{flag} {path}: the name {part[:40]}… is "
+                            f"{len(os.fsencode(part))} bytes long; this file system takes "
+                            f"at most {most} there")
+    for folder in reversed(path.parents):
+        if folder.exists() and not folder.is_dir():
+            raise UserError(f"{flag} {path}: {folder} is a file, not a folder; give another "
+                            "path")
+
+
 def check_folder(flag: str, path: Path, inputs: Iterable[Path | None] = ()) -> None:
     """Refuse, before anything is written, an output folder that is a file (an input or any
     other), a device, FIFO or socket, or one of ``inputs``."""
+    check_place(flag, path / "x")
     try:
         mode = path.stat().st_mode
     except OSError:
@@ -214,6 +239,7 @@ __all__ = [
     "MAX_NAME",
     "check_folder",
     "check_outputs",
+    "check_place",
     "file_name",
     "followed",
     "lock_folder",

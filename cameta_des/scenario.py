@@ -364,6 +364,8 @@ def apply_override(tree: dict[str, Any], item: str, source: str | Path | None = 
         value = yamlfile.load_text(text, source) if text.strip() else None
     except yaml.YAMLError:
         value = text
+    except ScenarioError as exc:  # (past a limit: the value's own line is no line of the file)
+        raise ScenarioError(source, f"{key.strip()} (--set)", exc.expected, exc.found) from None
     parts = key.strip().split(".")
     if any("[" in p or "]" in p or not p for p in parts):
         raise ScenarioError(source, key.strip(), "a path of keys (a list is set whole: "
@@ -388,10 +390,27 @@ def _deep_copy(data: Any) -> Any:
     return data
 
 
-_MODELS: dict[str, type[BaseModel]] = {
-    "": Scenario, "map": MapConfig, "tiles": TilesConfig, "fleet": FleetConfig,
-    "tasks": TasksConfig, "noise": NoiseConfig, "planner": PlannerConfig, "run": RunConfig,
-}
+def _model_at(loc: Sequence[object]) -> type[BaseModel]:
+    """The section (model) a pydantic error location's last key lies in (union members by
+    their tags; a key holding one model, that model)."""
+    model: type[BaseModel] = Scenario
+    choices: list[type[BaseModel]] = []  # the models the last key may hold
+    for part in loc:
+        field = model.model_fields.get(part) if isinstance(part, str) else None
+        if field is not None:
+            choices = _models_in(field.annotation)
+            if len(choices) == 1:
+                model = choices[0]
+        elif is_union_tag(part):
+            model = next((m for m in choices if m.__name__ == part), model)
+    return model
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The models an annotation holds (itself, a union's or a list's members)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for a in get_args(annotation) for m in _models_in(a)]
 
 
 def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
@@ -406,7 +425,7 @@ def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
     where = _dotted(loc)
     kind, ctx, found = err["type"], err.get("ctx") or {}, err.get("input")
     if kind == "extra_forbidden":
-        model = _MODELS.get(_dotted(loc[:-1]), Scenario)
+        model = _model_at(err["loc"][:-1])
         hint = did_you_mean(str(loc[-1]), model.model_fields)
         known = ", ".join(model.model_fields)
         return ScenarioError(source, where, f"one of the keys {known}",
@@ -421,7 +440,7 @@ def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
         expected, _, got = rest.partition("|")
         return ScenarioError(source, _dotted([*loc, sub] if sub else loc), expected,
                              raw(got) if got else None)
-    return ScenarioError(source, where, _expected(kind, ctx, err["msg"]), found)
+    return ScenarioError(source, where, expected_of(kind, ctx, err["msg"]), found)
 
 
 def _inside_member(loc: Sequence[object]) -> int:
@@ -447,7 +466,8 @@ def _g(value: object) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def _expected(kind: str, ctx: dict[str, Any], msg: str) -> str:
+def expected_of(kind: str, ctx: dict[str, Any], msg: str) -> str:
+    """What a pydantic error of type ``kind`` expected, in the messages' words."""
     table: dict[str, Callable[[], str]] = {
         "greater_than": lambda: f"> {_g(ctx.get('gt'))}",
         "greater_than_equal": lambda: f">= {_g(ctx.get('ge'))}",
@@ -488,6 +508,7 @@ __all__ = [
     "TasksConfig",
     "TilesConfig",
     "apply_override",
+    "expected_of",
     "is_union_tag",
     "load_scenario",
     "read_yaml",

@@ -52,6 +52,11 @@ def random_starts(tiles: TileGraph, n: int, rng: np.random.Generator,
             out.append(c)
             if len(out) == n:
                 return out
+    cells = len(tiles.cell_node) if allowed is None else int(np.count_nonzero(allowed))
+    if len(out) == cells:  # the cells, not the nodes' capacity, are what run out
+        raise PlacementError(f"cannot place {n} robots: each starts on a free cell of its own "
+                             f"and this floor has {cells:,} (where a robot can move); lower "
+                             f"fleet.robots (--robots) to {cells} or fewer, or use a larger map")
     raise PlacementError(f"cannot place {n} robots: {len(out):,} fit on this floor at once (its "
                     f"{tiles.n_nodes:,} floor nodes admit {_admit_range(tiles)} each at "
                     f"tiles.size {tiles.size}); lower fleet.robots (--robots) to {len(out)} "

@@ -1,6 +1,7 @@
 """YAML read within limits: the file's size, nesting depth, string length and the size the
 document has once its aliases are expanded are bounded (a "billion laughs" is refused, not
-expanded), and a key given twice in one mapping is an error, not the last one winning."""
+expanded), a key given twice in one mapping is an error, not the last one winning, and so is
+an integer with a leading 0 (YAML 1.1 reads 017 as 15)."""
 
 from __future__ import annotations
 
@@ -51,6 +52,18 @@ class _Loader(yaml.SafeLoader):
                                  f"{key.value!r} given twice")
                 seen.add(key.value)
         return super().construct_mapping(node, deep)
+
+    def construct_yaml_int(self, node: ScalarNode) -> int:
+        value = super().construct_yaml_int(node)
+        digits = node.value.lstrip("+-").replace("_", "")
+        if len(digits) > 1 and digits[0] == "0" and digits.isdigit():  # (not 0x..., 0b...)
+            raise _Limit(node.start_mark, "a number without a leading 0",
+                         f"{node.value} (YAML reads it as the octal number {value}; quote "
+                         "it if it is text)")
+        return int(value)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_yaml_int)
 
 
 def _expanded(node: Node, sizes: dict[int, int], open_: set[int]) -> int:

@@ -12,7 +12,7 @@ import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal, NoReturn
+from typing import Annotated, Any, Literal, NoReturn, overload
 
 import typer
 from typer.core import TyperCommand, TyperGroup, TyperOption
@@ -173,11 +173,12 @@ def run(
         "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
     headless: Annotated[bool, typer.Option(help="No dashboard: print the summary.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    summary: Annotated[Path | None, typer.Option(
-        help="Write the summary JSON here (missing folders are made).")] = None,
-    out: Annotated[Path | None, typer.Option(
-        help="Write the log here (default: logs/<scenario>-<UTC time>.mcap; missing folders "
-             "are made).")] = None,
+    summary: Annotated[str | None, typer.Option(
+        metavar="PATH", help="Write the summary JSON here (missing folders are made).")] = None,
+    out: Annotated[str | None, typer.Option(
+        metavar="PATH", help="Write the log here (default: logs/<scenario>-<UTC time>.mcap; "
+                             "a folder, or a path ending in /, gets that name in it; missing "
+                             "folders are made).")] = None,
     no_log: Annotated[bool, typer.Option("--no-log", help="Write no log.")] = False,
 ) -> None:
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
@@ -200,8 +201,35 @@ def run(
                     and robots is None)
     if no_log and out is not None:
         _fail("--out and --no-log do not go together")
+    log = None
+    if out is not None:
+        from cameta_des.mcaplog import default_log_path
+
+        log = (default_log_path(scn, Path(out)) if out.endswith(("/", os.sep))
+               or os.path.isdir(out) else _file_out("--out", out))
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
-    _run_and_report(scn, out, no_log, summary, json_out, dashboard, scenario)
+    _run_and_report(scn, log, no_log, _file_out("--summary", summary), json_out, dashboard,
+                    scenario)
+
+
+@overload
+def _file_out(flag: str, given: str) -> Path:
+    ...
+
+
+@overload
+def _file_out(flag: str, given: str | None) -> Path | None:
+    ...
+
+
+def _file_out(flag: str, given: str | None) -> Path | None:
+    """A file output given on the command line; one ending in a separator (a folder) is
+    refused (``Path`` would drop the separator and write a file of the folder's name)."""
+    if given is None:
+        return None
+    if given.endswith(("/", os.sep)) or not Path(given).name:
+        _fail(f"{flag} {given}: expected a file name, got a folder")
+    return Path(given)
 
 
 def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
@@ -217,7 +245,7 @@ def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
         base["tasks"] = {"scen": str(scen.resolve())}
         if default_agents:
             base["tasks"]["agents"] = 100
-    return scenario_from_dict(base, source=Path.cwd() / "<command line>", overrides=sets)
+    return scenario_from_dict(base, source=Path("<command line>"), overrides=sets)
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,
@@ -244,9 +272,6 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     from cameta_des.summary import to_json
 
     _warn_caveats(scn)
-    for flag, given in (("--out", out), ("--summary", summary)):
-        if given is not None and not given.name:  # ("" is the current folder)
-            _fail(f"{flag}: expected a file name, got {str(given)!r}")
     path = None if no_log else out if out is not None else default_log_path(scn)
     beside = None if path is None else path.with_suffix(".json")
     if out is not None and beside is not None and out.suffix == ".json":
@@ -531,7 +556,8 @@ def _int_list(text: str, name: str) -> list[int]:
 @app.command()
 def train(
     data: Annotated[Path, typer.Option(help="A dataset folder (cameta-des dataset).")],
-    out: Annotated[Path, typer.Option(help="The checkpoint to write.")] = Path("model.pt"),
+    out_: Annotated[str, typer.Option("--out", metavar="PATH",
+                                      help="The checkpoint to write.")] = "model.pt",
     method: Annotated[Literal["dms", "ims"], typer.Option(
         help="Direct (dms) or iterative (ims) multi-step decoding.")] = "dms",
     epochs: Annotated[int, typer.Option(min=1, max=100_000)] = 20,
@@ -576,6 +602,7 @@ def train(
         _fail(f"--queue: expected one of {', '.join(QUEUE_KINDS)}, found {queue!r}")
     from cameta_des.outputs import locked_target
 
+    out = _file_out("--out", out_)
     with locked_target(out, "--out"), Progress() as bar:  # (one training a checkpoint)
         task = bar.add_task("training", total=None)
 
@@ -722,6 +749,7 @@ def validate(
 
     if is_sweep_file(scenario):
         swp = load_sweep(scenario, [], None, set_ or [])
+        _prepare_runs(scenario, swp)
         sys.stdout.write(yaml.safe_dump(swp.outline(), sort_keys=False,
                                         default_flow_style=None, width=100))
         return
@@ -737,6 +765,23 @@ def validate(
         _fail(f"{scenario}: {exc}")
     sys.stdout.write(scn.to_yaml())
     _warn_caveats(scn)
+
+
+def _prepare_runs(spec: Path, swp: Any) -> None:
+    """Every run of a sweep prepared as it would be (its map, tiles, robots and routes):
+    what a run would fail on, validate refuses, naming the run."""
+    from rich.progress import Progress
+
+    from cameta_des.errors import UserError
+    from cameta_des.runner import prepare
+    from cameta_des.scenario import Scenario
+
+    with _prompt_stop(), Progress(console=_stderr_console(), transient=True) as bar:
+        for run in bar.track(swp.runs, description="preparing the runs"):
+            try:
+                prepare(Scenario.model_validate(run.scenario))
+            except UserError as exc:
+                _fail(f"{spec}: the run {run.label()}: {exc}")
 
 
 def _warn_caveats(scn: Any) -> None:
@@ -880,9 +925,11 @@ def map_(
     capacity: Annotated[str | None, typer.Option(help=CAPACITY_HELP)] = None,
     set_: Annotated[list[str] | None, typer.Option(
         "--set", metavar="KEY.PATH=VALUE", help="Override a scenario key (repeatable).")] = None,
-    out: Annotated[Path | None, typer.Option(
+    out_: Annotated[str | None, typer.Option(
+        "--out", metavar="PATH",
         help="Write the map as a MovingAI .map file (e.g. a generated one, to edit).")] = None,
-    png: Annotated[Path | None, typer.Option(help="Draw the floor as a PNG.")] = None,
+    png_: Annotated[str | None, typer.Option(
+        "--png", metavar="PATH", help="Draw the floor as a PNG.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
 ) -> None:
     """A scenario's floor: cells, tiles, nodes, capacity, narrow places (--out, --png)."""
@@ -896,6 +943,7 @@ def map_(
     sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False,
                       capacity)
     scn = _scenario(scenario, map_file, sets)
+    out, png = _file_out("--out", out_), _file_out("--png", png_)
     if png is not None and png.suffix.lower() != ".png":
         _fail(f"--png {png}: expected a file name ending in .png, got {png.suffix or 'none'}")
     check_outputs({"--out": out, "--png": png}, [scenario, scn.map.file, scn.map.image])

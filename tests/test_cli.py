@@ -85,6 +85,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("validate", "scenarios/demo.yaml", "--set", "planner.kind=pibt", "--set",
           "planner.replan=true"), "planner.replan: expected false for pibt"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
+        (("run", "--map", str(tmp_path)), f"cameta-des: <command line>: map.file: expected an "
+         f"existing file, got {tmp_path} is a folder"),
         (("run", "--bogus"), "No such option: --bogus"),
         (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--robots", "100000"),
@@ -98,9 +100,9 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          "a MovingAI scenario: give it as --scen FILE"),
         # output paths that cannot be written: a file stands where a folder must be made
         (("run", "scenarios/demo.yaml", "--headless", "--no-log", "--summary",
-          str(bad / "s.json")), f"{bad}: cannot read or write there"),
+          str(bad / "s.json")), f"--summary {bad / 's.json'}: {bad} is a file, not a folder"),
         (("map", "scenarios/demo.yaml", "--png", str(bad / "x.png")),
-         f"{bad}: cannot read or write there"),
+         f"{bad} is a file, not a folder"),
         # limits and bounds, checked before the work
         (("run", "scenarios/demo.yaml", "--seed", str(2**64), "--out", str(tmp_path / "l.mcap")),
          "seed: expected <= 4294967295"),
@@ -124,7 +126,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("eval", "--map", "/dev/zero", "--robots", "10"),
          "/dev/zero: expected a file, found a device, FIFO or socket"),
         (("eval", "--map", str(small), "--robots", "50"),
-         f"--map {small}: cannot place 50 robots: 36 fit on this floor at once"),
+         f"--map {small}: cannot place 50 robots: each starts on a free cell of its own and "
+         "this floor has 36"),
     ]:
         p = cli(*args)
         assert p.returncode == 2, (args, p.stderr)

@@ -367,7 +367,7 @@ def test_run_logs_by_default_with_the_summary_beside(tmp_path: Path) -> None:
     blocked.parent.write_text("")
     p = _cli("run", "scenarios/demo.yaml", "--headless", "--out", str(blocked), logs=tmp_path)
     assert p.returncode == 2 and "Traceback" not in p.stderr
-    assert f"{blocked}: cannot write the log there" in p.stderr
+    assert f"{blocked}: {blocked.parent} is a file, not a folder" in p.stderr
 
 
 def test_inspect_reports_and_warns_on_a_cut_file(
@@ -465,6 +465,20 @@ def test_a_zeroed_chunk_is_reported_with_the_records_lost_and_not_complete(
     assert info["records_lost"] == len(written) - len(read) > 0
     assert f"{info['records_lost']:,} records lost" in " ".join(info["problems"])
     assert describe(path)["complete"] and describe(path)["records_lost"] == 0
+    # the last chunk lost: no gap shows it, the count at the log's end does
+    with LogReader(path) as log:
+        chunk = log.chunks[-1]
+    data = bytearray(path.read_bytes())
+    data[chunk.offset:chunk.offset + 9 + chunk.length] = bytes(9 + chunk.length)
+    bad.write_bytes(bytes(data))
+    read, problems = read_all(bad)
+    info = describe(bad)
+    assert info["records_lost"] == len(written) - len(read) > 0
+    assert f"{info['records_lost']:,} records lost of the {len(written):,} the run wrote" \
+        in " ".join(info["problems"])
+    with LogReader(bad) as log:
+        assert log.recorded == len(written)
+        assert len(list(log.records())) == len(read) and log.lost == len(written) - len(read)
 
 
 def test_damaged_records_outside_the_chunks_are_problems_not_crashes(

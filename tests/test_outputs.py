@@ -437,3 +437,36 @@ def test_a_sweep_holds_its_folder_while_its_report_is_written(tmp_path: Path) ->
     run_sweep(sweep_of_scenario(spec, [], 1, []), out, jobs=1, then=report)
     assert len(refused) == 1
     lock_folder(out, "--out", "sweep").close()  # let go once the sweep has ended
+
+
+def test_out_as_a_folder_gets_the_logs_own_name_and_file_outputs_need_a_name(
+        tmp_path: Path) -> None:
+    for given in (f"{tmp_path / 'new'}/", str(tmp_path / "new")):  # made, then existing
+        p = cli("run", str(DEMO), "--headless", "--json", "--out", given)
+        assert p.returncode == 0, p.stderr
+        log = Path(p.stderr.split("log: ")[-1].strip())
+        assert log.parent == tmp_path / "new" and log.name.startswith("demo-")
+        assert log.suffix == ".mcap" and log.with_suffix(".json").exists()
+    assert len(list((tmp_path / "new").glob("*.mcap"))) == 2
+    for args in (["run", str(DEMO), "--headless", "--summary", f"{tmp_path / 's'}/"],
+                 ["map", str(DEMO), "--png", f"{tmp_path / 'p'}/"],
+                 ["train", "--data", str(tmp_path), "--out", f"{tmp_path / 'm'}/"]):
+        p = cli(*args)
+        assert p.returncode == 2 and "expected a file name, got a folder" in p.stderr, p.stderr
+    assert sorted(os.listdir(tmp_path)) == ["new"]  # (nothing written for a refused output)
+
+
+def test_an_output_under_a_file_or_with_too_long_a_name_is_refused_before_the_run(
+        tmp_path: Path) -> None:
+    (tmp_path / "afile").write_text("kept")
+    p = cli("map", str(DEMO), "--out", str(tmp_path / "afile" / "x.map"))
+    assert p.returncode == 2, p.stderr
+    assert f"{tmp_path / 'afile'} is a file, not a folder" in p.stderr, p.stderr
+    long = tmp_path / ("a" * 250 + ".mcap")  # fits, but its hidden lock file would not
+    p = cli("run", str(DEMO), "--headless", "--out", str(long))
+    assert p.returncode == 2 and "bytes long; this file system takes at most" in p.stderr
+    assert str(long) in p.stderr and ".lock" not in p.stderr, p.stderr
+    p = cli("run", str(DEMO), "--headless", "--out", str(tmp_path / ("b" * 300) / "x.mcap"))
+    assert p.returncode == 2 and "300 bytes long" in p.stderr, p.stderr
+    assert sorted(os.listdir(tmp_path)) == ["afile"]
+    assert (tmp_path / "afile").read_text() == "kept"

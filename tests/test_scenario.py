@@ -34,6 +34,8 @@ def err(data: dict, source: str = "s.yaml") -> str:
      "got 0"),
     ({"map": GEN, "tiles": {"capacity": {"cells_per_robot": -2}}},
      "s.yaml: tiles.capacity.cells_per_robot: expected >= 0.001, got -2"),
+    ({"map": GEN, "tiles": {"capacity": {"cells_per_robot": 1, "x": 2}}},
+     "s.yaml: tiles.capacity.x: expected one of the keys cells_per_robot, got unknown key 'x'"),
     ({"map": {"generator": "warehouse", "file": "a.map"}},
      "s.yaml: map: expected exactly one of generator, file, image, got generator, file"),
     ({"map": {"generator": "warehous"}},

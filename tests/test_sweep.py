@@ -127,12 +127,32 @@ def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: s
     assert says in message, message
 
 
+def test_a_base_that_is_no_path_says_a_file_path(tmp_path: Path) -> None:
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text("base: [1]\ngrid: {fleet.robots: [3]}\n")
+    with pytest.raises(ScenarioError, match=r"sweep.yaml: base: expected a file path, got \[1\]$"):
+        load_sweep(spec)
+
+
 def test_bad_spec_exits_2_without_traceback(tmp_path: Path) -> None:
     spec = _spec(tmp_path, "grid: {noise.forced_wai_prob: [0]}\n")
     p = subprocess.run([*EXE, "sweep", str(spec), "--out", str(tmp_path / "r")],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "grid.noise.forced_wai_prob[0]" in p.stderr
+
+
+def test_validate_prepares_every_run_and_names_the_one_that_would_fail(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, "grid: {fleet.robots: [3, 100000]}\nseeds: 2\n")
+    p = subprocess.run([*EXE, "validate", str(spec)], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert f"{spec}: the run fleet.robots=100000, seed " in p.stderr
+    assert "cannot place 100000 robots" in p.stderr and not p.stdout
+    spec = _spec(tmp_path, "grid: {fleet.robots: [3, 4]}\nseeds: 2\n")
+    p = subprocess.run([*EXE, "validate", str(spec)], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0 and "runs: 4" in p.stdout, p.stderr
 
 
 def test_a_sweep_with_failed_runs_exits_2_and_says_where_their_errors_are(

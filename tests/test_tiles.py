@@ -79,3 +79,11 @@ def test_too_many_robots_says_how_many_fit_and_which_key(tmp_path: Path) -> None
     msg = str(err.value)
     assert "cannot place 5 robots: 4 fit" in msg and "fleet.robots" in msg
     assert "tiles.capacity" in msg and "--capacity" in msg
+    # as many robots as a node admits, past the cells: more capacity would not help
+    scn = scenario_from_dict({"map": {"file": str(tmp_path / "m.map")}, "fleet": {"robots": 17},
+                              "tiles": {"size": 2, "capacity": 1000}})
+    with pytest.raises(TaskError) as err:
+        prepare(scn)
+    msg = str(err.value)
+    assert "cannot place 17 robots: each starts on a free cell of its own and this floor " \
+        "has 16" in msg and "fleet.robots" in msg and "--capacity" not in msg

@@ -55,6 +55,23 @@ def test_a_key_given_twice_is_refused(tmp_path: Path) -> None:
     _refused(tmp_path, HEAD + "fleet: {robots: 3, robots: 5}\n", "'robots' given twice")
 
 
+def test_an_integer_with_a_leading_zero_is_refused_not_read_as_octal(tmp_path: Path) -> None:
+    _refused(tmp_path, HEAD + "fleet: {robots: 017}\n", "line 2: expected a number without a "
+             r"leading 0, got 017 \(YAML reads it as the octal number 15")
+    assert load_text("a: [0, 10, 0x1f, '017', 0.5, 09.5, -0]", None) == {
+        "a": [0, 10, 31, "017", 0.5, 9.5, 0]}
+
+
+def test_a_limit_met_in_a_set_value_names_the_set_not_a_line(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(HEAD)
+    for item, message in (("fleet={robots: 1, robots: 2}", "'robots' given twice"),
+                          ("fleet.robots=017", "octal"), ("name=&a [*a]", "recursive")):
+        with pytest.raises(ScenarioError, match=message) as err:
+            load_scenario(path, [item])
+        assert err.value.path == f"{item.partition('=')[0]} (--set)"
+
+
 def test_a_very_long_value_is_refused_in_one_short_line(tmp_path: Path) -> None:
     path = tmp_path / "s.yaml"
     path.write_text(HEAD + "name: " + "x" * 200_000 + "\n")

@@ -75,8 +75,7 @@ def _message(exc: BaseException, context: str = "") -> str:
 
 def _values(run: Run) -> str:
     """The run's grid values and seed, as a prefix: ``fleet.robots=900, seed 2: ``."""
-    return ", ".join([f"{axis}={value}" for axis, value in run.values] + [f"seed {run.seed}"]) \
-        + ": "
+    return run.label() + ": "
 
 
 def _where(exc: BaseException) -> str:

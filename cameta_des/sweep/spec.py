@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .. import yamlfile
 from ..errors import ScenarioError, did_you_mean, raw
-from ..scenario import Scenario, is_union_tag, read_yaml, scenario_from_dict
+from ..scenario import Scenario, expected_of, is_union_tag, read_yaml, scenario_from_dict
 from ..summary import FIGURES
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
@@ -87,6 +87,11 @@ class Run:
     seed: int
     repeat: int
     scenario: dict[str, Any]  # Scenario.to_data(), paths absolute
+
+    def label(self) -> str:
+        """The run's grid values and seed: ``fleet.robots=900, seed 2``."""
+        return ", ".join([f"{axis}={value}" for axis, value in self.values]
+                         + [f"seed {self.seed}"])
 
 
 @dataclass(frozen=True)
@@ -323,7 +328,8 @@ def _convert(exc: ValidationError, source: Path) -> ScenarioError:
         expected, _, got = rest.partition("|")
         where = loc + (sub if sub.startswith("[") else (f".{sub}" if sub else ""))
         return ScenarioError(source, where, expected, raw(got) if got else None)
-    return ScenarioError(source, loc, err["msg"].lower(), err.get("input"))
+    return ScenarioError(source, loc, expected_of(err["type"], err.get("ctx") or {},
+                                                  err["msg"]), err.get("input"))
 
 
 __all__ = ["DEFAULT_METRICS", "Run", "Sweep", "SweepConfig", "is_sweep_file", "load_sweep",
