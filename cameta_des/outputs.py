@@ -102,7 +102,7 @@ def check_place(flag: str, path: Path) -> None:
 def check_folder(flag: str, path: Path, inputs: Iterable[Path | None] = ()) -> None:
     """Refuse, before anything is written, an output folder that is a file (an input or any
     other), a device, FIFO or socket, or one of ``inputs``."""
-    check_place(flag, path / "x")
+    check_place(flag, path)
     try:
         mode = path.stat().st_mode
     except OSError:

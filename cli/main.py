@@ -205,8 +205,8 @@ def run(
     if out is not None:
         from cameta_des.mcaplog import default_log_path
 
-        log = (default_log_path(scn, Path(out)) if out.endswith(("/", os.sep))
-               or os.path.isdir(out) else _file_out("--out", out))
+        log = (default_log_path(scn, Path(out)) if out and (out.endswith(("/", os.sep))
+               or os.path.isdir(out)) else _file_out("--out", out))
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
     _run_and_report(scn, log, no_log, _file_out("--summary", summary), json_out, dashboard,
                     scenario)
@@ -227,6 +227,8 @@ def _file_out(flag: str, given: str | None) -> Path | None:
     refused (``Path`` would drop the separator and write a file of the folder's name)."""
     if given is None:
         return None
+    if not given:
+        _fail(f"{flag}: expected a file name, got ''")
     if given.endswith(("/", os.sep)) or not Path(given).name:
         _fail(f"{flag} {given}: expected a file name, got a folder")
     return Path(given)

@@ -74,7 +74,7 @@ def test_an_output_never_overwrites_an_input_or_another_output(tmp_path: Path) -
         (("--out", str(tmp_path / "r.mcap"), "--summary", str(tmp_path / "r.mcap")),
          "the same file as --out"),
         (("--no-log", "--summary", str(scn)), "that is an input of this run"),
-        (("--out", str(tmp_path)), "expected a file to write, found a folder"),
+        (("--summary", str(tmp_path)), "expected a file to write, found a folder"),
         (("--out", "/dev/null"), "expected a regular file to write, found a device"),
     ]:
         p = cli("run", str(scn), "--headless", *args)
