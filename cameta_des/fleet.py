@@ -10,11 +10,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from . import records as R
-from .types import Cell
-
-# robot states as the pictures show them (the engine's own states plus noise and lateness)
-IDLE, MOVING, WAITING, FORCED, ARRIVED, LATE = range(6)
-STATE_NAMES = ("idle", "moving", "waiting", "forced", "arrived", "late")
+from .types import ARRIVED, FORCED, IDLE, LATE, MOVING, STATE_NAMES, WAITING, Cell
 
 
 class FleetState:
@@ -177,5 +173,4 @@ class FleetState:
         return out
 
 
-__all__ = ["ARRIVED", "FORCED", "IDLE", "LATE", "MOVING", "STATE_NAMES", "WAITING",
-           "FleetState"]
+__all__ = ["FleetState"]

@@ -15,9 +15,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .fleet import FORCED, IDLE, LATE, MOVING, WAITING
 from .logformat import FRAME_ID
-from .types import Cell
+from .types import FORCED, IDLE, LATE, MOVING, WAITING, Cell
 
 # robot colours by state (r, g, b)
 COLOURS: dict[int, tuple[float, float, float]] = {

@@ -31,7 +31,7 @@ from . import __version__
 from . import foxglove as fx
 from . import records as R
 from .errors import UserError
-from .fleet import ARRIVED, LATE, FleetState
+from .fleet import FleetState
 from .gridmap import GridMap
 from .logformat import (
     EPOCH_ISO,
@@ -52,6 +52,7 @@ from .movingai import map_text
 from .outputs import file_name, open_locked
 from .scenario import Scenario
 from .tiles import TileGraph
+from .types import ARRIVED, LATE
 
 # the most tiles the occupancy picture has before it is written less often than every frame
 OCCUPANCY_PIXELS = 1 << 18

@@ -164,6 +164,12 @@ class Conflict(Record):
     node: NodeId
     blockers: tuple[RobotId, ...]
 
+    @property
+    def parties(self) -> tuple[RobotId, ...]:
+        """The robots the conflict counts for (a robot's ``conflicts`` everywhere): the one
+        that waits and those that block it."""
+        return (self.robot, *self.blockers)
+
 
 @dataclass(slots=True)
 class Wait(Record):

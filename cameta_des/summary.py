@@ -92,9 +92,8 @@ class SummarySink:
     def _conflict(self, rec: R.Conflict) -> None:
         self.conflicts += 1
         counts = self._conflicts
-        counts[rec.robot] += 1
-        for b in rec.blockers:
-            counts[b] += 1
+        for r in rec.parties:
+            counts[r] += 1
 
     def _reroute(self, rec: R.Reroute) -> None:
         r = self._robot(rec.robot)

@@ -22,4 +22,10 @@ PlannerKind = Literal["astar", "cameta", "congestion", "oracle", "pibt", "cbs",
 
 PLANNERS: tuple[str, ...] = get_args(PlannerKind)
 
-__all__ = ["PLANNERS", "Cell", "CellIndex", "NodeId", "PlannerKind", "RobotId"]
+# A robot's state: the engine's robots are idle, moving, waiting or arrived; the fleet's
+# picture, folded from the records, also tells a forced wait and a late robot apart.
+IDLE, MOVING, WAITING, FORCED, ARRIVED, LATE = range(6)
+STATE_NAMES = ("idle", "moving", "waiting", "forced", "arrived", "late")
+
+__all__ = ["ARRIVED", "FORCED", "IDLE", "LATE", "MOVING", "PLANNERS", "STATE_NAMES", "WAITING",
+           "Cell", "CellIndex", "NodeId", "PlannerKind", "RobotId"]

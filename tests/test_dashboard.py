@@ -427,6 +427,10 @@ def test_the_state_counts_match_the_summary(demo_log: Path) -> None:
     summary = src.summary()
     assert summary is not None
     assert state.conflicts == summary["conflicts"] and state.arrived == summary["arrived"]
+    # a robot's conflicts: those it waited in and those it blocked, in both folds
+    per_robot = [s.conflicts for s in state.stories]
+    assert per_robot == [r["conflicts"] for r in summary["robots"]]
+    assert any(c > 0 for c in per_robot)
     assert isinstance(src.records[-1], R.RunEnd)
     assert json.loads(json.dumps(summary)) == summary
 

@@ -11,7 +11,7 @@ import pytest
 from helpers import instance, run_checked
 
 from cameta_des import records as R
-from cameta_des.engine.robot import WAITING
+from cameta_des.types import WAITING
 
 
 def test_single_robot_arrives_after_its_path_length(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ from helpers import MAP_DIR, ROOT, instance, run_checked
 import cameta_des
 from cameta_des import records as R
 from cameta_des.checker import validate_run
-from cameta_des.engine import ARRIVED, World
+from cameta_des.engine import World
 from cameta_des.eta.graph import Leg
 from cameta_des.eta.predict import Prediction
 from cameta_des.planner.agent import CametaPlanner, occupancy
@@ -27,6 +27,7 @@ from cameta_des.runner import prepare
 from cameta_des.scenario import load_scenario
 from cameta_des.sinks import ListSink, Stream
 from cameta_des.summary import WALL_CLOCK, to_json
+from cameta_des.types import ARRIVED
 
 
 def test_cost_validity_and_choice_by_hand() -> None:

@@ -22,7 +22,7 @@ from textual.strip import Strip
 from textual.widget import Widget
 from textual.widgets import Footer, Input, RichLog, Sparkline, Static
 
-from ..fleet import STATE_NAMES
+from ..types import STATE_NAMES
 from .mapview import GLYPHS, PALETTE, ZOOMS, MapPainter, View
 from .source import Source
 from .state import DashState, Event

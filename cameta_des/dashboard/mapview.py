@@ -15,7 +15,7 @@ from rich.segment import Segment
 from rich.style import Style
 from textual.strip import Strip
 
-from ..fleet import ARRIVED, FORCED, IDLE, LATE, MOVING, WAITING
+from ..types import ARRIVED, FORCED, IDLE, LATE, MOVING, WAITING
 from .source import Scene
 from .state import DashState
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from .. import records as R
-from ..fleet import STATE_NAMES, FleetState
-from ..types import Cell
+from ..fleet import FleetState
+from ..types import STATE_NAMES, Cell
 
 HISTORY_S = 1.0  # one history sample per simulated second
 EVENTS_KEPT = 2000
@@ -163,7 +163,8 @@ class DashState:
     def _conflict(self, rec: R.Conflict) -> None:
         self.conflicts += 1
         self.waiting += 1
-        self.stories[rec.robot].conflicts += 1
+        for r in rec.parties:
+            self.stories[r].conflicts += 1
         self._event(rec, (rec.robot, *rec.blockers),
                     f"waits for node {rec.node} (held by {', '.join(map(str, rec.blockers))})")
 

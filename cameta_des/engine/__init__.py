@@ -7,8 +7,7 @@ Its hot modules are compiled to C by mypyc when the package is installed (see
 from __future__ import annotations
 
 from .lifelong import Task
-from .robot import ARRIVED, IDLE, MOVING, STATE_NAMES, WAITING, ForcedWaits, Robot
+from .robot import ForcedWaits, Robot
 from .world import World
 
-__all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot",
-           "Task", "World"]
+__all__ = ["ForcedWaits", "Robot", "Task", "World"]

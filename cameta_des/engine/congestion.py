@@ -34,10 +34,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import UserError
+from ..types import ARRIVED, MOVING, WAITING
 from . import pibt
 from .lacam import lacam
 from .localplanner import cells_into
-from .robot import ARRIVED, MOVING, WAITING
 
 if TYPE_CHECKING:
     from .robot import Robot

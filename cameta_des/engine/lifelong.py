@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING, Any
 
 from .. import records as R
 from ..tasks import TaskStream
-from ..types import CellIndex
-from .robot import ASSIGNED, IDLE, Robot
+from ..types import IDLE, CellIndex
+from .robot import ASSIGNED, Robot
 
 if TYPE_CHECKING:
     from .world import World

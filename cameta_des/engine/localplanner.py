@@ -25,9 +25,10 @@ import numpy as np
 from .. import records as R
 from ..gridmap import SQRT2
 from ..routing import Avoid, Route
+from ..types import IDLE, MOVING, WAITING
 from . import jointplan
 from .corridors import NONE
-from .robot import GRANTED, IDLE, MOVING, WAITING, Robot
+from .robot import GRANTED, Robot
 
 if TYPE_CHECKING:
     from .world import World

@@ -12,12 +12,11 @@ from simpy.events import NORMAL
 
 from .. import records as R
 from ..routing import Route
+from ..types import ARRIVED, IDLE
 
 if TYPE_CHECKING:
     from .world import World
 
-IDLE, MOVING, WAITING, ARRIVED = 0, 1, 2, 3
-STATE_NAMES = ("idle", "moving", "waiting", "arrived")
 
 GRANTED = "granted"
 REROUTED = "rerouted"
@@ -215,4 +214,4 @@ class Robot:
                 return
 
 
-__all__ = ["ARRIVED", "IDLE", "MOVING", "STATE_NAMES", "WAITING", "ForcedWaits", "Robot"]
+__all__ = ["ForcedWaits", "Robot"]

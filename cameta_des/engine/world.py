@@ -30,21 +30,12 @@ from ..scenario import MAPF_PLANNERS, Scenario
 from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
-from ..types import Cell, CellIndex
+from ..types import ARRIVED, IDLE, MOVING, STATE_NAMES, WAITING, Cell, CellIndex
 from . import lifelong, localplanner
 from .congestion import JAM_FLOW, plan_fleet, replan_jam
 from .corridors import NONE, Corridors
 from .lifelong import Task
-from .robot import (
-    ARRIVED,
-    GRANTED,
-    IDLE,
-    MOVING,
-    REROUTED,
-    WAITING,
-    ForcedWaits,
-    Robot,
-)
+from .robot import GRANTED, REROUTED, ForcedWaits, Robot
 
 if TYPE_CHECKING:
     from ..planner.agent import Planner
@@ -852,7 +843,7 @@ class World:
             yield self.env.timeout(period)
 
     def metrics(self) -> R.Metrics:
-        states = [0, 0, 0, 0]
+        states = [0] * len(STATE_NAMES)
         for r in self.robots:
             states[r.state] += 1
         c = self.count
@@ -926,7 +917,7 @@ def _doing(robots: Sequence[Robot], ids: Sequence[int]) -> str:
         if r.state == WAITING:
             out.append(f"{i} waits for node {r.waiting_for}")
         else:
-            out.append(f"{i} {('idle', 'moving', 'waiting', 'arrived')[r.state]}")
+            out.append(f"{i} {STATE_NAMES[r.state]}")
     return "; ".join(out)
 
 

@@ -19,9 +19,9 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import records as R
-from ..engine.robot import ARRIVED
 from ..routing import Route
 from ..sinks import ListSink, Stream
+from ..types import ARRIVED
 
 if TYPE_CHECKING:
     from ..engine.robot import Robot

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from ..engine.robot import ARRIVED
 from ..routing import Leg, Remaining
+from ..types import ARRIVED
 
 if TYPE_CHECKING:
     from ..engine.world import World
