@@ -3,6 +3,7 @@ it can (pure Python and PyTorch operations otherwise)."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -11,32 +12,33 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 METADATA_ONLY = {"egg_info", "dist_info", "sdist"}
-# cameta_des.COMPILED_MODULES (a test keeps the two lists the same)
-COMPILED = ("cameta_des.engine.robot", "cameta_des.engine.world",
-            "cameta_des.engine.localplanner", "cameta_des.engine.corridors",
-            "cameta_des.engine.jointplan", "cameta_des.summary", "cameta_des.fleet",
-            "cameta_des.foxglove", "cameta_des.mcaplog",
-            "cameta_des.eta.queueing", "cameta_des.planner.statedb")
+# the lists of what is compiled, and the record of the sources built (read without importing
+# the package, whose dependencies need not be installed yet)
+_spec = importlib.util.spec_from_file_location("buildinfo", "cameta_des/buildinfo.py")
+assert _spec is not None and _spec.loader is not None
+buildinfo = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(buildinfo)
+COMPILED = buildinfo.COMPILED_MODULES
+
+
+def _kernel(name: str, flags: list[str]) -> Extension:
+    files = [f"cameta_des/{f}" for f in buildinfo.KERNELS[name]]
+    return Extension(name, files[:1], depends=files[1:], extra_compile_args=flags)
+
+
 # the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c, network.c):
 # the flags let their loops vectorize (no traps, no errno: as PyTorch is built); the results
 # are the same
 FLAGS = [] if sys.platform == "win32" else ["-O3", "-fno-trapping-math", "-fno-math-errno",
                                             "-Wno-psabi"]
-KERNELS = (*(Extension(f"cameta_des.eta.{name}", [f"cameta_des/eta/{name}.c"],
-                      depends=["cameta_des/eta/vec.h"], extra_compile_args=FLAGS)
-             for name in ("gru", "heat", "network")),
+WIN = sys.platform == "win32"
+KERNELS = (*(_kernel(f"cameta_des.eta.{name}", FLAGS) for name in ("gru", "heat", "network")),
            # the local planner's detour search: plain IEEE arithmetic, as its Python twin's
-           Extension("cameta_des.gridsearch", ["cameta_des/gridsearch.c"],
-                     depends=["cameta_des/heap.h"],
-                     extra_compile_args=[] if sys.platform == "win32"
-                     else ["-O2", "-ffp-contract=off"]),
+           _kernel("cameta_des.gridsearch", [] if WIN else ["-O2", "-ffp-contract=off"]),
            # LaCAM's searches (integers only)
-           Extension("cameta_des.engine.spacetime", ["cameta_des/engine/spacetime.c"],
-                     depends=["cameta_des/heap.h"],
-                     extra_compile_args=[] if sys.platform == "win32" else ["-O2"]),
+           _kernel("cameta_des.engine.spacetime", [] if WIN else ["-O2"]),
            # a signal's prompt exit while nothing is written (POSIX only)
-           *(() if sys.platform == "win32" else
-             (Extension("cameta_des.quickexit", ["cameta_des/quickexit.c"]),)))
+           *(() if WIN else (_kernel("cameta_des.quickexit", []),)))
 # what runs instead of a kernel that does not build
 INSTEAD = {"cameta_des.gridsearch": "the local planner runs it in Python",
            "cameta_des.engine.spacetime": "LaCAM runs them in Python",
@@ -81,6 +83,7 @@ def ext_modules() -> list:
     _remove_old_builds()
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return []
+    buildinfo.record()  # (the sources built now: a build older than its sources is not run)
     try:
         from mypyc.build import mypycify
     except ImportError:

@@ -13,6 +13,8 @@ from helpers import instance, run_checked
 from cameta_des import records as R
 from cameta_des.types import WAITING
 
+pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
+
 
 def test_single_robot_arrives_after_its_path_length(tmp_path: Path) -> None:
     scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))])

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
@@ -14,6 +15,8 @@ from cameta_des.engine import jointplan
 from cameta_des.engine.corridors import Corridors
 from cameta_des.runner import prepare
 from cameta_des.scenario import scenario_from_dict
+
+pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
 
 # a one-wide corridor (row 1, x 3..7) between two 3 x 3 rooms
 ROOMS = ["...@@@@@...", "...........", "...@@@@@..."]

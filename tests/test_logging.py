@@ -31,6 +31,8 @@ from cameta_des.runner import prepare, simulate
 from cameta_des.scenario import Scenario, load_scenario, scenario_from_dict
 from cameta_des.sinks import ListSink
 
+pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
+
 EXE = [sys.executable, "-m", "cameta_des.cli.main"]
 
 

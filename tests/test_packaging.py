@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -97,26 +96,52 @@ def test_mypy_is_clean() -> None:
 
 
 def test_the_compiled_modules_are_built_from_the_current_source() -> None:
-    """setup.py compiles exactly the listed hot modules, and a compiled module (which Python
-    imports in preference to its source) is not older than the source it was built from; the
-    C kernels are built, from their current sources."""
+    """What is built is built from the sources as they are (a stale build is not run, and
+    this install has none), and the hot modules and the C kernels are built."""
     import cameta_des
+    from cameta_des import buildinfo
 
-    listed = re.search(r"COMPILED = \(([^)]*)\)", (ROOT / "setup.py").read_text())
-    assert listed is not None
-    assert tuple(re.findall(r'"([\w.]+)"', listed.group(1))) == cameta_des.COMPILED_MODULES
-    for name in cameta_des.COMPILED_MODULES:
-        built = Path(str(importlib.import_module(name).__file__))
-        source = ROOT / (name.replace(".", "/") + ".py")
-        assert built == source or built.stat().st_mtime >= source.stat().st_mtime, (
-            f"{built.name} is older than {source.name}: run `pip install -e .` again")
+    assert buildinfo.stale() == [] and cameta_des.STALE == []
     if os.environ.get("CAMETA_DES_PURE_PYTHON"):
         return  # (nothing compiled: the decoder's recurrence runs as PyTorch operations)
-    kernels = [(f"eta.{k}", (f"eta/{k}.c", "eta/vec.h")) for k in ("gru", "heat", "network")]
-    kernels += [("gridsearch", ("gridsearch.c", "heap.h")),
-                ("engine.spacetime", ("engine/spacetime.c", "heap.h"))]
-    for kernel, sources in kernels:  # the ETA model's, the detour search, LaCAM's: in C
-        built = Path(str(importlib.import_module(f"cameta_des.{kernel}").__file__))
-        for source in (ROOT / "cameta_des" / name for name in sources):
-            assert built.stat().st_mtime >= source.stat().st_mtime, (
-                f"{built.name} is older than {source.name}: run `pip install -e .` again")
+    assert cameta_des.compiled()
+    for kernel in buildinfo.KERNELS:  # the ETA model's, the detour search, LaCAM's: in C
+        built = Path(str(importlib.import_module(kernel).__file__))
+        assert built.suffix in (".so", ".pyd"), kernel
+
+
+def test_a_build_older_than_its_source_is_not_run(tmp_path: Path) -> None:
+    """A copy of the package whose builds are garbage: as long as their sources are those
+    recorded, Python imports the builds (and fails); once a source is edited, its source runs
+    (all the mypyc modules, as one build) and a stale kernel is not loaded."""
+    from importlib.machinery import EXTENSION_SUFFIXES
+
+    from cameta_des import buildinfo
+
+    pkg = tmp_path / "cameta_des"
+    shutil.copytree(ROOT / "cameta_des", pkg,
+                    ignore=shutil.ignore_patterns("*.so", "*.pyd", "models", "__pycache__"))
+    for module in ("cameta_des.summary", "cameta_des.fleet", "cameta_des.gridsearch"):
+        stem = pkg / module.removeprefix("cameta_des.").replace(".", "/")
+        stem.with_name(stem.name + EXTENSION_SUFFIXES[0]).write_bytes(b"not a build")
+    buildinfo.record(pkg)
+
+    def imports(code: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              cwd=tmp_path, env={**{k: v for k, v in os.environ.items()
+                                                    if k != "CAMETA_DES_PURE_PYTHON"},
+                                                 "PYTHONPATH": str(tmp_path)})
+
+    fleet = "import cameta_des.fleet as m; print(m.__file__)"
+    assert "ImportError" in imports(fleet).stderr  # (the garbage build, as recorded)
+    with open(pkg / "summary.py", "a") as f:
+        f.write("# edited\n")
+    p = imports(fleet)  # another module of the one mypyc build: its source runs too
+    assert p.returncode == 0 and p.stdout.split()[0] == str(pkg / "fleet.py"), p.stderr
+    assert "summary.py changed since compiled" in p.stderr and "pip install -e ." in p.stderr
+    with open(pkg / "heap.h", "a") as f:
+        f.write("/* edited */\n")
+    p = imports("import cameta_des.gridsearch")
+    assert "its build is older than its sources" in p.stderr, p.stderr
+    p = imports("import cameta_des.routing as r; print(r.avoiding_in_c)")
+    assert p.returncode == 0 and p.stdout.strip() == "None", p.stderr  # (Python runs it)

@@ -3,12 +3,15 @@ and from runs cut short."""
 
 from __future__ import annotations
 
+import pytest
 from helpers import ROOT
 
 from cameta_des import records as R
 from cameta_des.runner import simulate
 from cameta_des.scenario import load_scenario
 from cameta_des.summary import SummarySink, throughput_per_h
+
+pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
 
 
 def _start(kind: str, robots: int, tasks_until_s: float = 0.0) -> R.RunStart:

@@ -14,6 +14,8 @@ from cameta_des.runner import prepare
 from cameta_des.scenario import scenario_from_dict
 from cameta_des.tiles import FEATURE_NAMES, admits, build_tiles
 
+pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
+
 
 def test_a_wall_splits_a_tile_into_stacked_nodes(tmp_path: Path) -> None:
     grid = load_map(write_map(tmp_path, ["..@...", "..@...", "......"]))
