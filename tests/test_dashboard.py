@@ -89,8 +89,10 @@ def _settle(app: Any, src: Source, t: float = 10.0) -> None:
     """A live source runs ahead in its thread; wait until it has records for ``t``."""
     import time
 
-    deadline = time.monotonic() + 30
-    while src.available() < t and not src.finished() and time.monotonic() < deadline:
+    deadline = time.monotonic() + 120
+    while src.available() < t and not src.finished():
+        assert time.monotonic() < deadline, f"the live run had no records for t = {t:g} s " \
+            "after 120 s"
         src.playhead(t)
         time.sleep(0.01)
 

@@ -8,6 +8,7 @@ import dataclasses
 import json
 import math
 import os
+import platform
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -900,6 +901,8 @@ def test_train_hidden_sets_the_width_and_a_resume_must_keep_it(tiny: Path, tmp_p
     assert p.returncode == 2 and "resume it with --hidden 8" in p.stderr, p.stderr
 
 
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc",
+                    reason="the predictor tunes glibc's malloc (mallopt): Linux with glibc only")
 def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
     """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
     over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""

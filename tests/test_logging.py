@@ -404,16 +404,19 @@ def _start(out: Path) -> subprocess.Popen[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
-def _wait_for_chunks(out: Path, size: int = 200_000) -> None:
-    deadline = time.monotonic() + 60
-    while (not out.exists() or out.stat().st_size < size) and time.monotonic() < deadline:
+def _wait_for_chunks(out: Path, proc: subprocess.Popen[str], size: int = 200_000) -> None:
+    """Until the run (50,000 simulated seconds: it never ends first) has logged ``size``."""
+    deadline = time.monotonic() + 180
+    while not out.exists() or out.stat().st_size < size:
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, f"the run logged under {size:,} bytes in 180 s"
         time.sleep(0.05)
 
 
 def test_killed_run_leaves_a_readable_prefix(tmp_path: Path) -> None:
     out = tmp_path / "killed.mcap"
     proc = _start(out)
-    _wait_for_chunks(out)
+    _wait_for_chunks(out, proc)
     proc.kill()
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
@@ -436,7 +439,7 @@ def _no_clock(records: list[R.Record]) -> list[R.Record]:
 def test_terminated_run_finishes_its_log(tmp_path: Path, sig: int, code: int) -> None:
     out = tmp_path / "stopped.mcap"
     proc = _start(out)
-    _wait_for_chunks(out)
+    _wait_for_chunks(out, proc)
     proc.send_signal(sig)
     proc.wait(timeout=60)
     assert proc.returncode == code, proc.stderr.read() if proc.stderr else ""

@@ -284,9 +284,9 @@ def test_cbs_says_when_it_runs_out_of_time() -> None:
     from cameta_des.errors import UserError
     from cameta_des.planner.mapf import cbs
 
-    prep = _movingai(120)
-    with pytest.raises(UserError, match="cbs: no solution within"):
-        cbs(prep.router, prep.starts, prep.goals, time_limit_s=0.5)  # type: ignore[attr-defined]
+    prep = _movingai(120)  # (the limit is checked before each node: past it on any machine)
+    with pytest.raises(UserError, match=r"cbs: no solution within planner\.time_limit_s = 1e-09"):
+        cbs(prep.router, prep.starts, prep.goals, time_limit_s=1e-9)  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("kind", ["pibt", "cbs"])
