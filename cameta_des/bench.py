@@ -227,11 +227,10 @@ def bench_eta(robots: int = 1000, size: int = 100, seed: int = 1, repeat: int = 
 
     import torch
 
-    from .eta.evaluate import shipped_models
+    from .eta.checkpoint import load_model, shipped_models
     from .eta.graph import StaticLayer
     from .eta.model import EtaModel
     from .eta.predict import EtaPredictor
-    from .eta.train import load_model
 
     scenario = scenario_from_dict(standard_scenario(robots, size, seed))
     prep = prepare(scenario)

@@ -648,9 +648,9 @@ def eval_(
     at the resolution given (a dataset's: its own)."""
     from rich.progress import Progress
 
+    from cameta_des.eta.checkpoint import load_model, shipped_models
     from cameta_des.eta.data import samples
-    from cameta_des.eta.evaluate import held_out, on_map, shipped_models, table
-    from cameta_des.eta.train import load_model
+    from cameta_des.eta.evaluate import held_out, on_map, table
 
     paths = checkpoint or shipped_models()
     if not paths:
@@ -757,7 +757,7 @@ def validate(
         return
     scn = load_scenario(scenario, set_ or [])
     if scn.planner.checkpoint is not None:  # as run would read it
-        from cameta_des.eta.train import load_model
+        from cameta_des.eta.checkpoint import load_model
 
         load_model(scn.planner.checkpoint)
     try:

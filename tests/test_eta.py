@@ -22,6 +22,7 @@ from helpers import ROOT, write_map
 from torch.nn import functional as F
 
 from cameta_des.errors import UserError
+from cameta_des.eta.checkpoint import load_model, save_model
 from cameta_des.eta.data import (
     generate,
     load_graph,
@@ -44,7 +45,7 @@ from cameta_des.eta.graph import (
     to_tensors,
 )
 from cameta_des.eta.model import DELAY_SCALE, EtaModel, mape
-from cameta_des.eta.train import load_model, save_model, train
+from cameta_des.eta.train import train
 from cameta_des.movingai import load_map
 from cameta_des.routing import Router
 from cameta_des.tiles import build_tiles

@@ -439,7 +439,7 @@ def test_cameta_predicts_with_the_shipped_model_of_the_runs_tile_size(
     the model's tiles are not the run's."""
     import torch
 
-    import cameta_des.eta.evaluate as evaluate
+    import cameta_des.eta.checkpoint as checkpoint
     from cameta_des.planner.agent import caveats, checkpoint_of
     from cameta_des.runner import simulate
 
@@ -448,13 +448,13 @@ def test_cameta_predicts_with_the_shipped_model_of_the_runs_tile_size(
     cell = tmp_path / "dms-cell.pt"
     torch.save({**blob, "meta": {**blob["meta"], "resolution": {
         "tile_size": 1, "capacity": None, "connectivity": 4}}}, cell)
-    monkeypatch.setattr(evaluate, "shipped_models", lambda: [models / "dms.pt", cell])
+    monkeypatch.setattr(checkpoint, "shipped_models", lambda: [models / "dms.pt", cell])
     at_cells = load_scenario(ROOT / "scenarios/movingai-warehouse-cell.yaml",
                              ["planner.kind=cameta", "planner.checkpoint=null"])
     at_tiles = load_scenario(ROOT / "scenarios/demo.yaml", ["planner.kind=cameta"])
     assert checkpoint_of(at_cells) == cell and caveats(at_cells) == []
     assert checkpoint_of(at_tiles) == models / "dms.pt" and caveats(at_tiles) == []
-    monkeypatch.setattr(evaluate, "shipped_models", lambda: [models / "dms.pt"])
+    monkeypatch.setattr(checkpoint, "shipped_models", lambda: [models / "dms.pt"])
     assert checkpoint_of(at_cells) == models / "dms.pt"
     assert "(dms.pt) was trained on runs at tiles of 4 x 4" in caveats(at_cells)[0]
     assert checkpoint_of(load_scenario(ROOT / "scenarios/demo.yaml")) is None  # astar

@@ -4,7 +4,6 @@ paper's table layout (RMSE / MAPE % / MAE per fleet size, and their average)."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -15,14 +14,6 @@ from ..scenario import Scenario, scenario_from_dict
 from .data import MAX_SIDE, TILES_OF_4, Resolution, plan_specs, simulate_sample, simulate_scenario
 from .graph import EtaGraph, to_tensors
 from .model import EtaModel
-
-SHIPPED = ("dms.pt", "dms-cell.pt", "ims.pt")  # DMS first: the planner's choice
-
-
-def shipped_models() -> list[Path]:
-    """The checkpoints that ship in the package (DMS first)."""
-    folder = resources.files("cameta_des") / "models"
-    return [Path(str(folder / name)) for name in SHIPPED if (folder / name).is_file()]
 
 
 def map_scenario(map_file: Path, robots: int, seed: int,
@@ -102,4 +93,4 @@ def table(samples: Iterable[tuple[int, EtaGraph]], models: dict[str, EtaModel],
     return rows
 
 
-__all__ = ["held_out", "map_scenario", "on_map", "predict_goals", "shipped_models", "table"]
+__all__ = ["held_out", "map_scenario", "on_map", "predict_goals", "table"]

@@ -7,9 +7,9 @@ naive times (MAPE seeks a median, and most edges of most runs are not delayed). 
 over (``docs/eta-error/experiments.md``).
 
 Files written for ``--out model.pt``: ``model.pt`` (the weights and config only: what
-``load_model`` reads with ``weights_only=True``), ``model.pt.state`` (optimizer, schedule,
-history: for ``--resume``), ``model.png`` (training curve), ``model.json`` and ``model.md``
-(the card).
+:func:`.checkpoint.load_model` reads with ``weights_only=True``), ``model.pt.state``
+(optimizer, schedule, history: for ``--resume``), ``model.png`` (training curve),
+``model.json`` and ``model.md`` (the card).
 
 ``average``: the checkpoint written at the end holds the mean of the last ``average`` epochs'
 weights (stochastic weight averaging, PyTorch's ``AveragedModel``), validated as the other
@@ -21,13 +21,10 @@ the weights wander about a better point, which their mean comes nearer than any 
 from __future__ import annotations
 
 import copy
-import functools
 import json
-import pickle
 import platform
 import random
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -40,117 +37,12 @@ from torch.nn import functional as F
 from .. import __version__
 from ..errors import UserError
 from ..outputs import check_outputs, save_atomic, write_atomic
+from .checkpoint import load_blob, save_blob, save_model
 from .data import TILES_OF_4, read_manifest, samples
-from .graph import TILE_SIDE, Tensors, queue_kind, to_tensors
+from .graph import Tensors, queue_kind, to_tensors
 from .model import EtaModel, mape
 
 LR, GAMMA, STEP_EPOCHS = 1e-3, 0.75, 8
-
-
-def _save(obj: dict[str, Any], path: Path) -> None:
-    torch.save(obj, path)
-
-
-def save_model(model: EtaModel, path: Path, extra: dict[str, Any] | None = None) -> None:
-    """Weights and config as plain tensors and values (loadable with weights_only=True)."""
-    checkpoint = {"config": model.config(), "state_dict": model.state_dict(),
-                  "meta": extra or {}}
-    save_atomic(path, functools.partial(_save, checkpoint), "--out")
-
-
-def trained_tile_size(path: Path) -> int:
-    """The tile side of the runs the model at ``path`` was trained on (what its checkpoint
-    records; the datasets' tiles of 4 for a checkpoint that records none)."""
-    meta = _load_blob(path).get("meta")
-    res = meta.get("resolution") if isinstance(meta, dict) else None
-    size = res.get("tile_size") if isinstance(res, dict) else None
-    return size if isinstance(size, int) and not isinstance(size, bool) else TILE_SIDE
-
-
-def load_model(path: Path) -> EtaModel:
-    """A trained model; refuses anything but weights and plain values (no pickled code), and
-    checks the weights' shapes against the config before any tensor of the model is made."""
-    blob = _load_blob(path)
-    cfg, weights = blob["config"], blob["state_dict"]
-    try:
-        kwargs: dict[str, Any] = {
-            "floor_dim": _config_int(path, cfg, "floor_dim"),
-            "hidden": _config_int(path, cfg, "hidden"), "heads": _config_int(path, cfg, "heads"),
-            "method": str(cfg["method"]), "route_load": bool(cfg.get("route_load", True)),
-            "queue": queue_kind(cfg.get("queue")),
-            "queue_messages": bool(cfg.get("queue_messages", True))}
-        with torch.device("meta"):  # shapes only: nothing allocated
-            shape_of = EtaModel(**kwargs)
-            expected = {k: tuple(v.shape) for k, v in shape_of.state_dict().items()}
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: config: not a config of this version's ETA model "
-                        f"({type(exc).__name__}: {exc})") from None
-    unknown = sorted(set(cfg) - set(shape_of.config()))
-    if unknown:
-        raise UserError(f"{path}: config.{unknown[0]}: a setting this version's ETA model does "
-                        "not have (a checkpoint of another version?)")
-    for key, shape in expected.items():
-        got = weights.get(key)
-        if not isinstance(got, torch.Tensor) or got.layout != torch.strided \
-                or tuple(got.shape) != shape:
-            found = "missing" if got is None else (
-                "not a tensor" if not isinstance(got, torch.Tensor) else
-                f"a {str(got.layout).removeprefix('torch.')} tensor"
-                if got.layout != torch.strided else f"shape {list(got.shape)}")
-            raise UserError(f"{path}: state_dict.{key}: expected shape {list(shape)} for its "
-                            f"config, found {found} (a checkpoint for another version of the "
-                            "ETA model's inputs); retrain it with cameta-des train")
-    extra = sorted(set(weights) - set(expected))
-    if extra:
-        raise UserError(f"{path}: state_dict.{extra[0]}: a weight this version's ETA model "
-                        "does not have; retrain it with cameta-des train")
-    broken = next((k for k in expected if not bool(torch.isfinite(weights[k]).all())), None)
-    if broken is not None:
-        raise UserError(f"{path}: state_dict.{broken}: expected finite weights, found nan or "
-                        "inf (a training run that diverged?)")
-    model = EtaModel(**kwargs)
-    model.load_state_dict(weights)
-    model.eval()
-    return model
-
-
-def _load_blob(path: Path, what: str = "checkpoint") -> dict[str, Any]:
-    """A checkpoint (or training state) read by the weights-only unpickler, holding a config
-    and a state_dict."""
-    if not path.exists():
-        raise UserError(f"{path}: no such {what}")
-    if not path.is_file():
-        raise UserError(f"{path}: expected a {what} file, found a folder or special file")
-    try:
-        with warnings.catch_warnings():  # (torch warns of pickle protocols it reads anyway)
-            warnings.simplefilter("ignore")
-            blob = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as exc:  # the weights-only unpickler refused something:
-        # a global (code), or an opcode of a bare pickle (b"\x80", protocol 2+) of objects
-        with open(path, "rb") as f:
-            pickled = "unsupported global" in str(exc).lower() or f.read(1) == b"\x80"
-        why = ("it holds pickled objects or code, not only weights" if pickled
-               else "not a PyTorch file, or a damaged one")
-        raise UserError(f"{path}: not a cameta-des {what} of weights ({why})") from None
-    except Exception:
-        raise UserError(f"{path}: not a cameta-des {what} of weights (not a PyTorch "
-                        "file, or a damaged one)") from None
-    if (not isinstance(blob, dict) or not isinstance(blob.get("state_dict"), dict)
-            or not isinstance(blob.get("config"), dict)):
-        raise UserError(f"{path}: not a cameta-des {what} (no config and state_dict)")
-    return blob
-
-
-MAX_CONFIG = {"floor_dim": 64, "hidden": 4096, "heads": 64}  # far above any trained model
-
-
-def _config_int(path: Path, cfg: dict[str, Any], key: str) -> int:
-    """``config.key`` as a positive integer within its bound."""
-    value = cfg.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_CONFIG[key]:
-        raise UserError(f"{path}: config.{key}: expected an integer from 1 to "
-                        f"{MAX_CONFIG[key]}, found {value!r}")
-    return value
 
 
 def _load_split(folder: Path, split: str, limit: int | None = None,
@@ -230,7 +122,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     spent = 0.0
     recent: list[dict[str, torch.Tensor]] = []  # the last ``average`` epochs' weights
     if resume and state_path.exists():
-        st = _load_blob(state_path, "training state")
+        st = load_blob(state_path, "training state")
         if st["config"]["method"] != method:
             raise UserError(f"{state_path}: a {st['config']['method']} run, not {method}")
         saved = bool(st["config"].get("route_load", True))
@@ -305,7 +197,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         state = {"config": model.config(), "state_dict": model.state_dict(),
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                  "history": history, "epoch": epoch + 1, "train_s": spent, "recent": recent}
-        save_atomic(state_path, functools.partial(_save, state), "--out")
+        save_blob(state, state_path)
         save_model(model, out, {"epochs": epoch + 1, "resolution": resolution})
     averaged: dict[str, Any] | None = None
     if average > 1:
@@ -426,4 +318,4 @@ def _card(out: Path, model: EtaModel, manifest: dict[str, Any], data: Path,
     return card
 
 
-__all__ = ["evaluate_loss", "load_model", "save_model", "train"]
+__all__ = ["evaluate_loss", "train"]

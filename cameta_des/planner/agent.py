@@ -332,8 +332,7 @@ def checkpoint_of(scenario: Scenario) -> Path | None:
         return None
     if cfg.checkpoint is not None:
         return Path(cfg.checkpoint)
-    from ..eta.evaluate import shipped_models
-    from ..eta.train import trained_tile_size
+    from ..eta.checkpoint import shipped_models, trained_tile_size
 
     shipped = shipped_models()
     if not shipped:
@@ -348,7 +347,7 @@ def caveats(scenario: Scenario) -> list[str]:
     path = checkpoint_of(scenario)
     if path is None:
         return []
-    from ..eta.train import trained_tile_size
+    from ..eta.checkpoint import trained_tile_size
 
     trained, size = trained_tile_size(path), scenario.tiles.size
     if size == trained:
@@ -363,9 +362,9 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
     cfg = scenario.planner
     path = checkpoint_of(scenario)
     if path is not None:
+        from ..eta.checkpoint import load_model
         from ..eta.graph import StaticLayer
         from ..eta.predict import EtaPredictor
-        from ..eta.train import load_model
 
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
         return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,

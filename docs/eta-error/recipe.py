@@ -33,8 +33,9 @@ def train_and_report(data: Path, out: Path, resume: bool = False, epochs: int = 
     """Train (unless ``out`` is there, or to ``resume``) and print the table; the held-out
     samples, for more figures. ``epochs``: 6 is the width test's recipe, 10 the shipped
     model's (3 of them the Huber warm-up either way)."""
+    from cameta_des.eta.checkpoint import load_model
     from cameta_des.eta.evaluate import held_out, table
-    from cameta_des.eta.train import load_model, train
+    from cameta_des.eta.train import train
 
     if not out.exists() or resume:
         train(data, out, "dms", epochs=epochs, seed=0, warmup=3, route_load=False, resume=resume)

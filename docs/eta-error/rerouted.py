@@ -14,9 +14,9 @@ import numpy as np
 import torch
 
 from cameta_des import records as R
+from cameta_des.eta.checkpoint import load_model, shipped_models
 from cameta_des.eta.data import plan_specs, simulate_scenario
-from cameta_des.eta.evaluate import predict_goals, shipped_models
-from cameta_des.eta.train import load_model
+from cameta_des.eta.evaluate import predict_goals
 from cameta_des.runner import prepare, simulate
 from cameta_des.scenario import Scenario
 from cameta_des.sinks import ListSink
