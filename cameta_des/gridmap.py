@@ -7,6 +7,7 @@ import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -131,6 +132,15 @@ class GridMap:
 MAX_SIDE = 4096  # cells of a map's side, as the generator's (map.width, map.height)
 
 
+def _gray(img: Any) -> npt.NDArray[np.float64]:
+    """Each pixel's lightness, 0 to 1 of the image's full scale (16-bit images by their own:
+    Pillow's "L" clips them to 255)."""
+    if img.mode in ("I;16", "I;16B", "I;16L", "I"):
+        wide = np.asarray(img, dtype=np.float64)
+        return wide / (65535.0 if img.mode != "I" or wide.max() > 255 else 255.0)
+    return np.asarray(img.convert("L"), dtype=np.float64) / 255.0
+
+
 def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> GridMap:
     """A PGM/PNG occupancy image: light pixels (>= threshold of full scale) are free.
 
@@ -149,7 +159,7 @@ def load_image(path: Path, threshold: float = 0.5, negate: bool = False) -> Grid
             if w > MAX_SIDE or h > MAX_SIDE:  # (as a .map's sides, and the generator's)
                 raise MapError(path, f"expected an image of at most {MAX_SIDE} x {MAX_SIDE} "
                                f"pixels, found {w} x {h}")
-            gray = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
+            gray = _gray(img)
     except Image.DecompressionBombError:  # (Pillow's own limit, past ours: too large)
         raise MapError(path, f"expected an image of at most {MAX_SIDE} x {MAX_SIDE} pixels, "
                        "found one far larger") from None

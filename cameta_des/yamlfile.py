@@ -1,7 +1,8 @@
 """YAML read within limits: the file's size, nesting depth, string length and the size the
 document has once its aliases are expanded are bounded (a "billion laughs" is refused, not
 expanded), a key given twice in one mapping is an error, not the last one winning, and so is
-an integer with a leading 0 (YAML 1.1 reads 017 as 15)."""
+an integer with a leading 0 or a number in base 60 (YAML 1.1 reads 017 as 15, 1:30 as
+90)."""
 
 from __future__ import annotations
 
@@ -60,10 +61,25 @@ class _Loader(yaml.SafeLoader):
             raise _Limit(node.start_mark, "a number without a leading 0",
                          f"{node.value} (YAML reads it as the octal number {value}; quote "
                          "it if it is text)")
+        _no_sexagesimal(node, value)
         return int(value)
+
+    def construct_yaml_float(self, node: ScalarNode) -> float:
+        value = super().construct_yaml_float(node)
+        _no_sexagesimal(node, value)
+        return float(value)
+
+
+def _no_sexagesimal(node: ScalarNode, value: object) -> None:
+    """YAML 1.1 reads ``1:30`` as 90 (base 60): refused, as no one means that here."""
+    if ":" in node.value:
+        raise _Limit(node.start_mark, "a number without ':'",
+                     f"{node.value} (YAML reads it as {value}, in base 60; quote it if it is "
+                     "text)")
 
 
 _Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_yaml_int)
+_Loader.add_constructor("tag:yaml.org,2002:float", _Loader.construct_yaml_float)
 
 
 def _expanded(node: Node, sizes: dict[int, int], open_: set[int]) -> int:

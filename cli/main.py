@@ -1227,8 +1227,11 @@ def _signalled(code: int) -> NoReturn:
 
 def main() -> None:
     """Entry point: user errors are one line and exit 2; nothing prints a traceback."""
+    from rich.console import Console
+
     from cameta_des.errors import UserError
 
+    Console.on_broken_pipe = _broken_pipe  # type: ignore[method-assign]
     interrupted: list[int] = []
 
     def on_interrupt(signum: int, frame: Any) -> None:  # as Python's own, but remembered
@@ -1281,6 +1284,13 @@ def main() -> None:
         sys.exit(EXIT_USER)
     except Exception as exc:
         _internal(exc)
+
+
+def _broken_pipe(console: object) -> None:
+    """Piped into ``head`` (help too): the reader has what it wanted; exit 0 as ``cat`` would
+    (rich exits 1)."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    raise SystemExit(0)
 
 
 _PATH_ERRNOS = {errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENOTDIR,

@@ -76,6 +76,13 @@ def test_image_maps_threshold_and_negate(tmp_path: Path) -> None:
         assert grid.free.tolist() == [[True, False, True], [True, False, False]]
         assert load_image(path, 0.5, negate=True).free.tolist() == \
             [[False, True, False], [False, True, True]]
+    # 16-bit images by their own full scale (a 1.5 % grey block is dark, not clipped to white)
+    wide = np.full((16, 16), 65535, dtype=np.uint16)
+    wide[2:7, 2:7] = 1000
+    Image.fromarray(wide).save(tmp_path / "w.png")
+    (tmp_path / "w.pgm").write_bytes(b"P5 16 16 65535\n" + wide.astype(">u2").tobytes())
+    for name in ("w.png", "w.pgm"):
+        assert int(load_image(tmp_path / name).free.sum()) == 256 - 25, name
     bad = tmp_path / "x.png"
     bad.write_text("not an image")
     with pytest.raises(MapError, match="not a readable PGM/PNG image"):

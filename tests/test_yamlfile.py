@@ -58,8 +58,11 @@ def test_a_key_given_twice_is_refused(tmp_path: Path) -> None:
 def test_an_integer_with_a_leading_zero_is_refused_not_read_as_octal(tmp_path: Path) -> None:
     _refused(tmp_path, HEAD + "fleet: {robots: 017}\n", "line 2: expected a number without a "
              r"leading 0, got 017 \(YAML reads it as the octal number 15")
-    assert load_text("a: [0, 10, 0x1f, '017', 0.5, 09.5, -0]", None) == {
-        "a": [0, 10, 31, "017", 0.5, 9.5, 0]}
+    assert load_text("a: [0, 10, 0x1f, '017', 0.5, 09.5, -0, '1:30', a:b]", None) == {
+        "a": [0, 10, 31, "017", 0.5, 9.5, 0, "1:30", "a:b"]}
+    _refused(tmp_path, HEAD + "fleet: {robots: 1:30}\n", "line 2: expected a number without "
+             r"':', got 1:30 \(YAML reads it as 90, in base 60")
+    _refused(tmp_path, HEAD + "noise: {forced_wait_prob: 1:0.5}\n", "base 60")
 
 
 def test_a_limit_met_in_a_set_value_names_the_set_not_a_line(tmp_path: Path) -> None:
