@@ -234,3 +234,27 @@ def test_ctrl_c_in_a_command_without_a_log_says_it_stopped(tmp_path: Path, sig: 
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + sig and "stopped by a signal" in err, err
     assert not png.exists()
+
+
+def test_ctrl_c_while_the_command_line_loads_ends_it_with_a_line() -> None:
+    """The SIGINT lands in the middle of importing typer (as a ^C in the first tenth of a
+    second does): one line, exit 130, no traceback of the interrupted import."""
+    code = ("import builtins, os, signal, sys\nreal = builtins.__import__\n"
+            "def hit(name, *a, **k):\n"
+            "    if name == 'typer':\n        os.kill(os.getpid(), signal.SIGINT)\n"
+            "    return real(name, *a, **k)\n"
+            "builtins.__import__ = hit\nsys.argv = ['cameta-des', '--help']\n"
+            "from cameta_des.cli import entry\nentry()\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert p.returncode == 130 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr == "cameta-des: stopped before it began; nothing was written\n"
+
+
+def test_help_piped_into_head_exits_0() -> None:
+    p = subprocess.Popen([*EXE, "--help"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         cwd=ROOT)
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.close()  # (as head does once it has its lines: before the help is written)
+    assert p.wait(timeout=60) == 0
+    assert p.stderr.read() == b""
