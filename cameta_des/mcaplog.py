@@ -59,10 +59,10 @@ OCCUPANCY_PIXELS = 1 << 18
 
 
 def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
-    """``logs/<scenario>-<UTC time>.mcap`` (the folder: ``$CAMETA_DES_LOGS`` if set); a
-    second run within the same second gets ``-2``, ``-3``, ... The scenario's name is made
-    a safe file name (it never leads out of the folder)."""
-    folder = logs if logs is not None else Path(os.environ.get("CAMETA_DES_LOGS", "logs"))
+    """``logs/<scenario>-<UTC time>.mcap`` (the folder: ``$CAMETA_DES_LOGS`` if set and not
+    empty); a second run within the same second gets ``-2``, ``-3``, ... The scenario's name
+    is made a safe file name (it never leads out of the folder)."""
+    folder = logs if logs is not None else Path(os.environ.get("CAMETA_DES_LOGS") or "logs")
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     name = file_name(scenario.name)
     path = folder / f"{name}-{stamp}.mcap"

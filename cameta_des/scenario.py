@@ -440,7 +440,8 @@ def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
         expected, _, got = rest.partition("|")
         return ScenarioError(source, _dotted([*loc, sub] if sub else loc), expected,
                              raw(got) if got else None)
-    return ScenarioError(source, where, expected_of(kind, ctx, err["msg"]), found)
+    return ScenarioError(source, where, expected_of(kind, ctx, err["msg"]),
+                         raw("nothing (null)") if found is None else found)
 
 
 def _inside_member(loc: Sequence[object]) -> int:

@@ -53,6 +53,10 @@ def random_starts(tiles: TileGraph, n: int, rng: np.random.Generator,
             if len(out) == n:
                 return out
     cells = len(tiles.cell_node) if allowed is None else int(np.count_nonzero(allowed))
+    if cells == 0:
+        raise PlacementError(f"cannot place {n} robots: no free cell of this floor lets a "
+                             "robot move (each is cut off from the others); give a map with "
+                             "room")
     if len(out) == cells:  # the cells, not the nodes' capacity, are what run out
         raise PlacementError(f"cannot place {n} robots: each starts on a free cell of its own "
                              f"and this floor has {cells:,} (where a robot can move); lower "
@@ -94,8 +98,9 @@ def scen_one_shot(grid: GridMap, tiles: TileGraph, connectivity: int,
                   entries: Sequence[ScenEntry], agents: int, source: str) -> Placement:
     """The first ``agents`` start/goal pairs of a ``.scen`` file, checked."""
     if agents > len(entries):
-        raise TaskError(f"{source}: tasks.agents is {agents}, but the file lists only "
-                        f"{len(entries)} start/goal pairs")
+        raise TaskError(f"{source}: tasks.agents (--agents) is {agents}, but the file lists "
+                        f"only {len(entries)} start/goal pairs; give --agents "
+                        f"{len(entries)} or fewer")
     chosen = entries[:agents]
     labels = components(grid, connectivity)
     seen: dict[Cell, int] = {}

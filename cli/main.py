@@ -159,7 +159,8 @@ def run(
     scenario: Annotated[Path | None, typer.Argument(help="Scenario YAML file.")] = None,
     map_file: Annotated[Path | None, typer.Option("--map", help="A MovingAI .map file.")] = None,
     scen: Annotated[Path | None, typer.Option(help="A MovingAI .scen file (with --map).")] = None,
-    agents: Annotated[int | None, typer.Option(help="First N pairs of --scen.")] = None,
+    agents: Annotated[int | None, typer.Option(
+        help="First N pairs of --scen (default 100).")] = None,
     robots: Annotated[int | None, typer.Option(help="Fleet size (random one-shot tasks).")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
     planner: Annotated[PlannerKind | None, typer.Option(help="planner.kind")] = None,
@@ -187,8 +188,7 @@ def run(
     if map_file is None and (scen is not None or agents is not None):
         _fail("--scen and --agents go with --map FILE (the map the .scen file's start/goal "
               "pairs are on)")
-    if (scenario is None) == (map_file is None):
-        _fail("give a scenario file or --map FILE (not both)")
+    _one_source(scenario, map_file)
     if scen is None and agents is not None:
         _fail("--agents needs --scen")
     # --robots picks the first N pairs when the tasks come from a .scen file
@@ -232,6 +232,14 @@ def _file_out(flag: str, given: str | None) -> Path | None:
     if given.endswith(("/", os.sep)) or not Path(given).name:
         _fail(f"{flag} {given}: expected a file name, got a folder")
     return Path(given)
+
+
+def _one_source(scenario: Path | None, map_file: Path | None) -> None:
+    """A scenario file or a map, one of the two."""
+    if scenario is None and map_file is None:
+        _fail("give a scenario file or --map FILE")
+    if scenario is not None and map_file is not None:
+        _fail("give a scenario file or --map FILE, not both")
 
 
 def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
@@ -618,8 +626,9 @@ def train(
     val = card["val_mape"]
     mean = card["averaged"]
     saved = f" (the mean of epochs {mean['epochs'][0]}-{mean['epochs'][1]})" if mean else ""
-    typer.echo(f"{out}: {len(card['history'])} epochs, validation MAPE "
-               f"{100 * (float('nan') if val is None else val):.2f} %{saved}; "
+    measured = ("validation MAPE not measured (the dataset has no validation split)"
+                if val is None or val != val else f"validation MAPE {100 * val:.2f} %")
+    typer.echo(f"{out}: {len(card['history'])} epochs, {measured}{saved}; "
                f"card {out.with_suffix('.md')}")
 
 
@@ -652,6 +661,9 @@ def eval_(
     from cameta_des.eta.data import samples
     from cameta_des.eta.evaluate import held_out, on_map, table
 
+    if data is not None and map_file is not None:
+        _fail("--data and --map do not go together: evaluate on a dataset's test split or on "
+              "a map's runs")
     paths = checkpoint or shipped_models()
     if not paths:
         _fail("no checkpoint given and none ships in the package")
@@ -940,8 +952,7 @@ def map_(
     from cameta_des.outputs import check_outputs, write_atomic
     from cameta_des.runner import load_grid, make_tiles
 
-    if (scenario is None) == (map_file is None):
-        _fail("give a scenario file or --map FILE (not both)")
+    _one_source(scenario, map_file)
     sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False,
                       capacity)
     scn = _scenario(scenario, map_file, sets)

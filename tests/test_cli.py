@@ -71,6 +71,8 @@ def test_run_random_robots_on_a_map() -> None:
 def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> None:
     small = tmp_path / "small.map"
     small.write_text("type octile\nheight 6\nwidth 6\nmap\n" + "......\n" * 6)
+    cell = tmp_path / "cell.map"  # (one free cell: nowhere to move)
+    cell.write_text("type octile\nheight 1\nwidth 3\nmap\n.@@\n")
     bad = tmp_path / "bad.yaml"
     bad.write_text("map: {generator: warehouse}\nfleet: {robtos: 4}\n")
     for args, text in [
@@ -89,6 +91,14 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          f"existing file, got {tmp_path} is a folder"),
         (("run", "--bogus"), "No such option: --bogus"),
         (("run",), "give a scenario file or --map FILE"),
+        (("run", "scenarios/demo.yaml", "--map", str(small)),
+         "give a scenario file or --map FILE, not both"),
+        (("run", "--map", str(cell), "--robots", "1"), "cannot place 1 robots: no free cell "
+         "of this floor lets a robot move"),
+        (("validate", "scenarios/demo.yaml", "--set", "seed="),
+         "seed: expected an integer, got nothing (null)"),
+        (("eval", "--data", str(tmp_path), "--map", str(small)),
+         "--data and --map do not go together"),
         (("run", "scenarios/demo.yaml", "--robots", "100000"),
          "scenarios/demo.yaml: cannot place 100000 robots"),
         (("validate", "scenarios/demo.yaml", "--set", "fleet.robots=100000"),

@@ -880,6 +880,24 @@ def test_train_warmup_as_long_as_the_run_trains_on_the_huber_loss_alone(
         assert 0 <= card["naive_val_mape"] < 1 and f"{100 * card['naive_val_mape']:.2f} %" in md
 
 
+def test_training_without_a_validation_split_says_so_not_nan(tiny: Path, tmp_path: Path) -> None:
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(tiny, data)
+    manifest = read_manifest(data)
+    for r in manifest["samples"]:
+        r["split"] = "train"
+    (data / "manifest.json").write_text(json.dumps(manifest))
+    p = subprocess.run([sys.executable, "-m", "cameta_des.cli.main", "train", "--data",
+                        str(data), "--epochs", "1", "--hidden", "8", "--out",
+                        str(tmp_path / "m.pt")], capture_output=True, text=True, cwd=ROOT,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "validation MAPE not measured (the dataset has no validation split)" in p.stdout
+    assert "nan" not in p.stdout
+
+
 def test_train_hidden_sets_the_width_and_a_resume_must_keep_it(tiny: Path, tmp_path: Path
                                                                 ) -> None:
     """``--hidden`` is the width of every layer, saved in the checkpoint (so it loads and

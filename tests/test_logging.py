@@ -362,6 +362,13 @@ def test_run_logs_by_default_with_the_summary_beside(tmp_path: Path) -> None:
     assert json.loads(logs[0].with_suffix(".json").read_text()) == json.loads(p.stdout)
     p = _cli("run", "scenarios/demo.yaml", "--headless", "--no-log", logs=tmp_path / "logs")
     assert p.returncode == 0 and len(list((tmp_path / "logs").glob("*.mcap"))) == 1
+    here = tmp_path / "here"  # CAMETA_DES_LOGS set but empty: logs/, not the current folder
+    here.mkdir()
+    p = subprocess.run([*EXE, "run", str(ROOT / "scenarios/demo.yaml"), "--headless"],
+                       capture_output=True, text=True, cwd=here, timeout=300,
+                       env=dict(os.environ, CAMETA_DES_LOGS="", PYTHONPATH=str(ROOT)))
+    assert p.returncode == 0, p.stderr
+    assert len(list((here / "logs").glob("demo-*.mcap"))) == 1 and not list(here.glob("*.mcap"))
     out = tmp_path / "runs" / "a.mcap"
     p = _cli("run", "scenarios/demo.yaml", "--headless", "--out", str(out), logs=tmp_path)
     assert p.returncode == 0 and out.is_file() and out.with_suffix(".json").is_file()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import platform
 import random
 import time
@@ -192,7 +193,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                         "val_mape": val, "lr": float(opt.param_groups[0]["lr"]),
                         "seconds": time.time() - t0})
         log(f"epoch {epoch + 1} ({'huber' if epoch < warmup else 'mape'}): train loss "
-            f"{np.mean(losses):.4f}, val MAPE {100 * val:.2f} %")
+            f"{np.mean(losses):.4f}, {_val_text(val)}")
         recent = [*recent, copy.deepcopy(model.state_dict())][-average:] if average > 1 else []
         state = {"config": model.config(), "state_dict": model.state_dict(),
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
@@ -206,7 +207,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         val = evaluate_loss(model, val_set)
         averaged = {"epochs": [len(history) - n + 1, len(history)], "val_mape": val}
         log(f"the mean of epochs {len(history) - n + 1}-{len(history)}'s weights: "
-            f"val MAPE {100 * val:.2f} %")
+            f"{_val_text(val)}")
         save_model(model, out, {"epochs": len(history), "averaged": n,
                                 "resolution": resolution})
     naive = naive_loss(val_set)
@@ -214,6 +215,10 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                  arrival_weight, naive, averaged)
     _curve(out.with_suffix(".png"), history, method, naive, averaged)
     return card
+
+
+def _val_text(val: float) -> str:
+    return "no validation split" if math.isnan(val) else f"val MAPE {100 * val:.2f} %"
 
 
 def _mean_weights(model: EtaModel, weights: list[dict[str, torch.Tensor]]
