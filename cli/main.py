@@ -1297,7 +1297,7 @@ def main() -> None:
         _internal(exc)
 
 
-def _broken_pipe(console: Any) -> None:
+def _broken_pipe(self: Any) -> None:
     """Piped into ``head`` (help too): the reader has what it wanted; exit 0 as ``cat`` would
     (rich exits 1)."""
     os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
