@@ -117,24 +117,42 @@ def _overrides(seed: int | None, planner: str | None, robots: int | None, noise:
                tile_size: int | None, connectivity: int | None, sets: list[str],
                scen_mode: bool, capacity: str | None = None,
                until: float | None = None) -> list[str]:
-    out = []
-    if until is not None:
-        out.append(f"run.until_s={until}")
-    if seed is not None:
-        out.append(f"seed={seed}")
-    if planner is not None:
-        out.append(f"planner.kind={planner}")
-    if robots is not None:
-        out.append(f"tasks.agents={robots}" if scen_mode else f"fleet.robots={robots}")
-    if noise is not None:
-        out.append(f"noise.forced_wait_prob={noise}")
-    if tile_size is not None:
-        out.append(f"tiles.size={tile_size}")
-    if connectivity is not None:
-        out.append(f"map.connectivity={connectivity}")
-    if capacity is not None:
-        out.append(f"tiles.capacity={_capacity(capacity)}")
+    out: list[str] = []
+    for flag, key, value in (
+            ("--until", "run.until_s", until), ("--seed", "seed", seed),
+            ("--planner", "planner.kind", planner),
+            ("--robots", "tasks.agents" if scen_mode else "fleet.robots", robots),
+            ("--noise", "noise.forced_wait_prob", noise), ("--tile-size", "tiles.size", tile_size),
+            ("--connectivity", "map.connectivity", connectivity),
+            ("--capacity", "tiles.capacity", None if capacity is None else _capacity(capacity))):
+        if value is not None:
+            out.append(_FlagItem(f"{key}={value}", flag))
     return out + list(sets)
+
+
+class _FlagItem(str):
+    """An override a flag made (``--robots 5``: ``fleet.robots=5``): errors name the flag."""
+
+    flag: str
+
+    def __new__(cls, item: str, flag: str) -> _FlagItem:
+        self = super().__new__(cls, item)
+        self.flag = flag
+        return self
+
+
+def _blamed(exc: Any, sets: list[str]) -> Any:
+    """A scenario error in a key the command line set, said of the flag or --set that set it
+    (not of the scenario file, which holds another value or none)."""
+    from cameta_des.errors import ScenarioError
+
+    for item in reversed(sets):
+        key = item.partition("=")[0].strip()
+        if exc.path == key or exc.path.startswith((key + ".", key + "[")):
+            where = f"{item.flag} ({exc.path})" if isinstance(item, _FlagItem) \
+                else f"--set {exc.path}"
+            return ScenarioError("<command line>", where, exc.expected, exc.found, exc.hint)
+    return exc
 
 
 CAPACITY_HELP = "tiles.capacity: N robots a node, or cells:N (one robot per N free cells)"
@@ -245,6 +263,16 @@ def _one_source(scenario: Path | None, map_file: Path | None) -> None:
 def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
               scen: Path | None = None, default_agents: bool = True) -> Any:
     """The scenario file with ``sets``, or a MovingAI map (and .scen) with defaults."""
+    from cameta_des.errors import ScenarioError
+
+    try:
+        return _load(scenario, map_file, sets, scen, default_agents)
+    except ScenarioError as exc:
+        raise _blamed(exc, sets) from None
+
+
+def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: Path | None,
+          default_agents: bool) -> Any:
     from cameta_des.scenario import load_scenario, scenario_from_dict
 
     if scenario is not None:

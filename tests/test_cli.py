@@ -115,7 +115,12 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          f"{bad} is a file, not a folder"),
         # limits and bounds, checked before the work
         (("run", "scenarios/demo.yaml", "--seed", str(2**64), "--out", str(tmp_path / "l.mcap")),
-         "seed: expected <= 4294967295"),
+         "<command line>: --seed (seed): expected <= 4294967295"),
+        # a flag's or --set's value: said of the command line, not of the file
+        (("run", "scenarios/demo.yaml", "--robots=-1"),
+         "cameta-des: <command line>: --robots (fleet.robots): expected >= 1, got -1"),
+        (("map", "scenarios/demo.yaml", "--set", "tiles.size=0"),
+         "cameta-des: <command line>: --set tiles.size: expected >= 1, got 0"),
         (("run", "scenarios/demo.yaml", "--set", "fleet.speed_cells_s=1e6"),
          "fleet.speed_cells_s: expected <= 1000"),
         (("run", "scenarios/demo.yaml", "--set", "fleet.speed_cells_s=1e-5"),
