@@ -305,6 +305,10 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     from cameta_des.planner.agent import make_planner
 
     if summary is not None:  # (the user's link: written through; none of the tool's is)
+        for name in (summary, followed(summary)):  # (never over a scenario or a map)
+            if name.suffix != ".json":
+                _fail(f"--summary {name}: expected a file name ending in .json, got "
+                      f"{name.suffix or 'none'}")
         summary = followed(summary)
     from cameta_des.runner import StopSwitch, build_world, prepare, simulate
     from cameta_des.summary import to_json
@@ -320,9 +324,6 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     check_outputs({"--out": path, "the summary beside the log": beside, "--summary": summary},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint])
-    if summary is not None and summary.suffix != ".json":  # (never over a scenario or a map)
-        _fail(f"--summary {summary}: expected a file name ending in .json, got "
-              f"{summary.suffix or 'none'}")
     stopped: list[int] = []
     switch = StopSwitch()
     on_stop: list[Any] = []  # what else a signal stops (the dashboard)
