@@ -304,11 +304,8 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     )
     from cameta_des.planner.agent import make_planner
 
+    given = summary  # (named so in messages; its links followed by the checks' stat)
     if summary is not None:  # (the user's link: written through; none of the tool's is)
-        for name in (summary, followed(summary)):  # (never over a scenario or a map)
-            if name.suffix != ".json":
-                _fail(f"--summary {name}: expected a file name ending in .json, got "
-                      f"{name.suffix or 'none'}")
         summary = followed(summary)
     from cameta_des.runner import StopSwitch, build_world, prepare, simulate
     from cameta_des.summary import to_json
@@ -320,10 +317,14 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         _fail(f"--out {out}: the log's summary is written beside it as {beside}, the same "
               "file; give the log another suffix (.mcap)")
     if summary is not None and beside is not None and same_file(summary, beside):
-        summary = None  # the same text to the same file: written once
-    check_outputs({"--out": path, "the summary beside the log": beside, "--summary": summary},
+        summary = given = None  # the same text to the same file: written once
+    check_outputs({"--out": path, "the summary beside the log": beside, "--summary": given},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint])
+    for name in (given, summary):  # (never over a scenario or a map)
+        if name is not None and name.suffix != ".json":
+            _fail(f"--summary {name}: expected a file name ending in .json, got "
+                  f"{name.suffix or 'none'}")
     stopped: list[int] = []
     switch = StopSwitch()
     on_stop: list[Any] = []  # what else a signal stops (the dashboard)

@@ -72,12 +72,12 @@ def test_an_output_never_overwrites_an_input_or_another_output(tmp_path: Path) -
         (("--out", str(scn)), "that is an input of this run"),
         (("--out", str(tmp_path / "run.json")), "the log's summary is written beside it"),
         (("--out", str(tmp_path / "r.mcap"), "--summary", str(tmp_path / "r.mcap")),
-         "expected a file name ending in .json"),
+         "the same file as --out"),
         (("--no-log", "--summary", str(scn)), "that is an input of this run"),
         (("--summary", str(tmp_path)), "expected a file to write, found a folder"),
         (("--out", "/dev/null"), "expected a regular file to write, found a device"),
         (("--no-log", "--summary", "/dev/stdout"),  # (named as given, not as /proc/... )
-         "--summary /dev/stdout: expected a file name ending in .json, got none"),
+         "--summary /dev/stdout: expected a regular file to write, found a device, FIFO"),
     ]:
         p = cli("run", str(scn), "--headless", *args)
         assert p.returncode == 2 and text in p.stderr, (args, p.stderr)
