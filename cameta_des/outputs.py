@@ -87,9 +87,9 @@ def check_place(flag: str, path: Path) -> None:
     with contextlib.suppress(OSError, AttributeError, ValueError):
         limit = os.pathconf(next((p for p in path.absolute().parents if p.is_dir()), "/"),
                             "PC_NAME_MAX")
-    for part in (*path.parent.parts, path.name):
-        if len(os.fsencode(part)) > limit - (_COMPANION if part == path.name else 0):
-            most = limit - (_COMPANION if part == path.name else 0)
+    parts = [(p, limit) for p in path.parent.parts] + [(path.name, limit - _COMPANION)]
+    for part, most in parts:
+        if len(os.fsencode(part)) > most:
             raise UserError(f"{flag} {path}: the name {part[:40]}… is "
                             f"{len(os.fsencode(part))} bytes long; this file system takes "
                             f"at most {most} there")
