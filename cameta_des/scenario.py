@@ -82,6 +82,10 @@ class MapConfig(_Frozen):
             if gen_keys:
                 raise ValueError(f"{sorted(gen_keys)[0]}|no generator parameter with "
                                  f"map.{given[0]}|{', '.join(sorted(gen_keys))}")
+        image_keys = {"threshold", "negate"} & self.model_fields_set
+        if self.image is None and image_keys:  # (they would be ignored)
+            raise ValueError(f"{sorted(image_keys)[0]}|no image parameter with "
+                             f"map.{given[0]}|{', '.join(sorted(image_keys))}")
         return self
 
 

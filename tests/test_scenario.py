@@ -38,6 +38,8 @@ def err(data: dict, source: str = "s.yaml") -> str:
      "s.yaml: tiles.capacity.x: expected one of the keys cells_per_robot, got unknown key 'x'"),
     ({"map": {"generator": "warehouse", "file": "a.map"}},
      "s.yaml: map: expected exactly one of generator, file, image, got generator, file"),
+    ({"map": {"generator": "warehouse", "threshold": 0.3}},
+     "s.yaml: map.threshold: expected no image parameter with map.generator, got threshold"),
     ({"map": {"generator": "warehous"}},
      "s.yaml: map.generator: expected one of 'warehouse', got 'warehous'"),
     ({"map": GEN, "map2": 1}, "did you mean 'map'?"),

@@ -105,6 +105,7 @@ repeats: 2
     ("seed: 3\n", "seed", "did you mean 'seeds'"),
     ("metrics: [makespan]\n", "metrics[0]", "did you mean 'makespan_s'"),
     ("seeds: 0\n", "seeds", ">= 1"),
+    ("name: ''\n", "name", "a non-empty string"),
     ("grid: {fleet.robots: [10, 10]}\n", "grid.fleet.robots", "distinct values"),
     ("grid: {noise.forced_wait_prob: 0.1}\n", "grid.noise.forced_wait_prob",
      "expected a list of values, or a mapping of named override sets, got 0.1"),

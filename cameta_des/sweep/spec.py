@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .. import yamlfile
 from ..errors import ScenarioError, did_you_mean, raw
+from ..outputs import MAX_NAME
 from ..scenario import Scenario, expected_of, is_union_tag, read_yaml, scenario_from_dict
 from ..summary import FIGURES
 
@@ -37,7 +38,7 @@ class SweepConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    name: str | None = None
+    name: str | None = Field(None, min_length=1, max_length=MAX_NAME)
     base: Path
     set: dict[str, Any] = Field(default_factory=dict)
     grid: dict[str, list[Any] | dict[str, dict[str, Any]]] = Field(default_factory=dict)
