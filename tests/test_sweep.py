@@ -128,6 +128,16 @@ def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: s
     assert says in message, message
 
 
+def test_a_bad_set_from_the_command_line_is_said_of_it_not_of_the_spec(tmp_path: Path) -> None:
+    spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0]}\n")
+    with pytest.raises(ScenarioError) as err:
+        load_sweep(spec, sets=["fleet.robots=-1"])
+    assert str(err.value).startswith("<command line>: --set fleet.robots: expected >= 1"), err
+    (tmp_path / "sweep.yaml").write_text("base: base.yaml\nset: {fleet.robots: -2}\n")
+    with pytest.raises(ScenarioError, match=r"sweep.yaml: set\.fleet\.robots: expected >= 1"):
+        load_sweep(tmp_path / "sweep.yaml")
+
+
 def test_a_base_that_is_no_path_says_a_file_path(tmp_path: Path) -> None:
     spec = tmp_path / "sweep.yaml"
     spec.write_text("base: [1]\ngrid: {fleet.robots: [3]}\n")

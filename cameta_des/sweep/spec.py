@@ -159,11 +159,13 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
         key, given = _grid_arg(item)
         data["grid"][key] = given
     data["set"] = dict(data.get("set") or {})
+    from_cli: set[str] = set()  # the keys --set gave (its errors are the command line's)
     for item in set_args:
         key, sep, text = item.partition("=")
         if not sep:
             raise ScenarioError(cli, item, "an override KEY.PATH=VALUE", raw(item))
         data["set"][key.strip()] = _yaml_value(text)
+        from_cli.add(key.strip())
     if seeds is not None:
         data["seeds"] = seeds
     try:
@@ -193,7 +195,8 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
                             raw(f"{' x '.join(map(str, sizes))} = {math.prod(sizes):,}"))
     seed_list = (list(range(base_scn.seed, base_scn.seed + cfg.seeds))
                  if isinstance(cfg.seeds, int) else list(cfg.seeds))
-    fixed = [(f"set.{k}", f"{k}={_dump(v)}") for k, v in cfg.set.items()]
+    fixed = [(f"--set {k}" if k in from_cli else f"set.{k}", f"{k}={_dump(v)}")
+             for k, v in cfg.set.items()]
     runs: list[Run] = []
     for combo in itertools.product(*choices) if choices else [()]:
         overrides = list(fixed)
@@ -258,8 +261,9 @@ def _resolve(base: Path, data: dict[str, Any], source: Path, overrides: list[tup
             key = item.partition("=")[0]
             if exc.path == key or exc.path.startswith(key + ".") or (
                     exc.source == str(base) and key.startswith(exc.path + ".")):
-                raise ScenarioError(source, where, f"{exc.expected} (at {exc.path})",
-                                    exc.found, exc.hint) from None
+                raise ScenarioError(Path("<command line>") if where.startswith("--") else source,
+                                    where, f"{exc.expected} (at {exc.path})", exc.found,
+                                    exc.hint) from None
         raise ScenarioError(source, f"the run {run}", f"{exc.expected} (at {exc.path})",
                             exc.found, exc.hint) from None
 
