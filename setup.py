@@ -29,9 +29,8 @@ def _kernel(name: str, flags: list[str]) -> Extension:
 # the ETA model's inference kernels, written in C (cameta_des/eta/gru.c, heat.c, network.c):
 # the flags let their loops vectorize (no traps, no errno: as PyTorch is built); the results
 # are the same
-FLAGS = [] if sys.platform == "win32" else ["-O3", "-fno-trapping-math", "-fno-math-errno",
-                                            "-Wno-psabi"]
 WIN = sys.platform == "win32"
+FLAGS = [] if WIN else ["-O3", "-fno-trapping-math", "-fno-math-errno", "-Wno-psabi"]
 KERNELS = (*(_kernel(f"cameta_des.eta.{name}", FLAGS) for name in ("gru", "heat", "network")),
            # the local planner's detour search: plain IEEE arithmetic, as its Python twin's
            _kernel("cameta_des.gridsearch", [] if WIN else ["-O2", "-ffp-contract=off"]),

@@ -7,6 +7,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 MAX_FOUND = 120  # characters of a found value quoted in a message
+COMMAND_LINE = "<command line>"  # the source named for what flags and --set give
 
 
 class CametaError(Exception):
@@ -95,6 +96,7 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
 
 
 __all__ = [
+    "COMMAND_LINE",
     "CametaError",
     "KeyedTaskError",
     "MapError",

@@ -19,7 +19,7 @@ from .errors import KeyedTaskError, TaskError
 from .generator import WarehouseParams, generate_warehouse
 from .gridmap import GridMap, load_image
 from .movingai import load_map, load_scen
-from .planner.agent import Planner, checkpoint_of, make_planner
+from .planner.agent import CametaPlanner, Planner, make_planner
 from .routing import Route, Router
 from .scenario import MapConfig, Scenario
 from .sinks import Sink, Stream
@@ -227,11 +227,6 @@ def _uncollected() -> Iterator[None]:
             gc.enable()
 
 
-def _eta_model(scenario: Scenario) -> str:
-    path = checkpoint_of(scenario)
-    return "" if path is None else path.name
-
-
 def build_world(scenario: Scenario, prep: Prepared, planner: Planner | None = None) -> World:
     """The World of a prepared run, not yet connected to its records' sinks: built (it may
     take seconds on a huge map) before any output is opened, then handed to :func:`simulate`
@@ -257,6 +252,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         if switch is not None:
             switch.building = True  # until the run's try below, which ends it cleanly
         world = build_world(scenario, prep, planner)
+    eta_model = world.planner.eta_model if isinstance(world.planner, CametaPlanner) else ""
     if switch is not None and world.planner is not None:
         world.planner = _Stoppable(world.planner, switch)
     world.connect(stream)
@@ -265,8 +261,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
                            scenario.tiles.size, prep.tiles.n_nodes, scenario.tasks.kind,
                            admits(prep.tiles, scenario.tiles.describe()),
                            scenario.tasks.duration_s if prep.goals is None else 0.0,
-                           scenario.at_goal, scenario.fleet.speed_cells_s,
-                           _eta_model(scenario)))
+                           scenario.at_goal, scenario.fleet.speed_cells_s, eta_model))
     cpu0 = time.process_time()
     with _frozen_heap():
         try:

@@ -144,14 +144,14 @@ class _FlagItem(str):
 def _blamed(exc: Any, sets: list[str]) -> Any:
     """A scenario error in a key the command line set, said of the flag or --set that set it
     (not of the scenario file, which holds another value or none)."""
-    from cameta_des.errors import ScenarioError
+    from cameta_des.errors import COMMAND_LINE, ScenarioError
 
     for item in reversed(sets):
         key = item.partition("=")[0].strip()
         if exc.path == key or exc.path.startswith((key + ".", key + "[")):
             where = f"{item.flag} ({exc.path})" if isinstance(item, _FlagItem) \
                 else f"--set {exc.path}"
-            return ScenarioError("<command line>", where, exc.expected, exc.found, exc.hint)
+            return ScenarioError(COMMAND_LINE, where, exc.expected, exc.found, exc.hint)
     return exc
 
 
@@ -273,6 +273,7 @@ def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
 
 def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: Path | None,
           default_agents: bool) -> Any:
+    from cameta_des.errors import COMMAND_LINE
     from cameta_des.scenario import load_scenario, scenario_from_dict
 
     if scenario is not None:
@@ -283,7 +284,7 @@ def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: P
         base["tasks"] = {"scen": str(scen.resolve())}
         if default_agents:
             base["tasks"]["agents"] = 100
-    return scenario_from_dict(base, source=Path("<command line>"), overrides=sets)
+    return scenario_from_dict(base, source=Path(COMMAND_LINE), overrides=sets)
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,

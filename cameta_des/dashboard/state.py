@@ -165,7 +165,7 @@ class DashState:
         self.waiting += 1
         for r in rec.parties:
             self.stories[r].conflicts += 1
-        self._event(rec, (rec.robot, *rec.blockers),
+        self._event(rec, rec.parties,
                     f"waits for node {rec.node} (held by {', '.join(map(str, rec.blockers))})")
 
     def _wait(self, rec: R.Wait) -> None:

@@ -155,9 +155,10 @@ class CametaPlanner(CandidatePlanner):
     kind = "cameta"
 
     def __init__(self, predictor: EtaPredictor, k: int, penalty: float,
-                 tolerance_s: float) -> None:
+                 tolerance_s: float, eta_model: str = "") -> None:
         super().__init__(k, penalty, tolerance_s)
         self.predictor = predictor
+        self.eta_model = eta_model  # the checkpoint's file name (the summary's eta_model)
 
     @contextmanager
     def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[object]:
@@ -368,7 +369,7 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
 
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
         return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,
-                             cfg.lateness_tolerance_s)
+                             cfg.lateness_tolerance_s, path.name)
     if cfg.kind == "congestion":
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":

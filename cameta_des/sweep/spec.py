@@ -21,7 +21,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .. import yamlfile
-from ..errors import ScenarioError, did_you_mean, raw
+from ..errors import COMMAND_LINE, ScenarioError, did_you_mean, raw
 from ..outputs import MAX_NAME
 from ..scenario import Scenario, expected_of, is_union_tag, read_yaml, scenario_from_dict
 from ..summary import FIGURES
@@ -142,14 +142,14 @@ def sweep_of_scenario(path: Path, grid: Sequence[str] = (), seeds: int | None = 
                       sets: Sequence[str] = ()) -> Sweep:
     """A sweep given on the command line over one scenario file."""
     read_yaml(path, "scenario")  # a missing or unreadable file: named as the user gave it
-    return _build({"base": str(path.resolve())}, Path("<command line>"), grid, seeds,
+    return _build({"base": str(path.resolve())}, Path(COMMAND_LINE), grid, seeds,
                   sets)
 
 
 def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: int | None,
            set_args: Sequence[str]) -> Sweep:
     data = dict(data)
-    cli = Path("<command line>")
+    cli = Path(COMMAND_LINE)
     for key in ("grid", "set"):  # (the command line's are added to them)
         if not isinstance(data.get(key) or {}, dict):
             raise ScenarioError(source, key, "a mapping of scenario keys to values",
@@ -261,7 +261,7 @@ def _resolve(base: Path, data: dict[str, Any], source: Path, overrides: list[tup
             key = item.partition("=")[0]
             if exc.path == key or exc.path.startswith(key + ".") or (
                     exc.source == str(base) and key.startswith(exc.path + ".")):
-                raise ScenarioError(Path("<command line>") if where.startswith("--") else source,
+                raise ScenarioError(Path(COMMAND_LINE) if where.startswith("--") else source,
                                     where, f"{exc.expected} (at {exc.path})", exc.found,
                                     exc.hint) from None
         raise ScenarioError(source, f"the run {run}", f"{exc.expected} (at {exc.path})",
@@ -271,14 +271,14 @@ def _resolve(base: Path, data: dict[str, Any], source: Path, overrides: list[tup
 def _grid_arg(item: str) -> tuple[str, list[Any]]:
     key, sep, text = item.partition("=")
     if not sep or not key.strip() or not text.strip():
-        raise ScenarioError(Path("<command line>"), f"--grid {item}",
+        raise ScenarioError(Path(COMMAND_LINE), f"--grid {item}",
                             "KEY.PATH=VALUE1,VALUE2,...", raw(item))
     return key.strip(), [_yaml_value(t) for t in text.split(",")]
 
 
 def _yaml_value(text: str) -> Any:
     try:
-        return _number(yamlfile.load_text(text, "<command line>")) if text.strip() else None
+        return _number(yamlfile.load_text(text, COMMAND_LINE)) if text.strip() else None
     except yaml.YAMLError:
         return text
 
