@@ -10,7 +10,7 @@ passable, everything else (``@``, ``T``, ``O``, ``W``) is blocked. A scenario st
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePath
 
 import numpy as np
 
@@ -143,6 +143,11 @@ def load_scen(path: Path, grid: GridMap | None = None) -> list[ScenEntry]:
 
 
 def _check_entry(path: Path, e: ScenEntry, grid: GridMap) -> None:
+    named = PurePath(e.map_name.strip().replace("\\", "/")).name
+    if grid.source is not None and Path(grid.source).suffix == ".map" and \
+            named != Path(grid.source).name:
+        raise MapError(path, f"the line is for the map {named!r} (its second field), but "
+                       f"the scenario's map is {Path(grid.source).name!r}", e.line)
     if (e.width, e.height) != (grid.width, grid.height):
         raise MapError(path, f"the line is for a {e.width}x{e.height} map, but "
                        f"{grid.name} is {grid.width}x{grid.height}", e.line)

@@ -82,11 +82,27 @@ class MapConfig(_Frozen):
             if gen_keys:
                 raise ValueError(f"{sorted(gen_keys)[0]}|no generator parameter with "
                                  f"map.{given[0]}|{', '.join(sorted(gen_keys))}")
+        if self.generator is not None:
+            self._room_for_shelves()
         image_keys = {"threshold", "negate"} & self.model_fields_set
         if self.image is None and image_keys:  # (they would be ignored)
             raise ValueError(f"{sorted(image_keys)[0]}|no image parameter with "
                              f"map.{given[0]}|{', '.join(sorted(image_keys))}")
         return self
+
+    def _room_for_shelves(self) -> None:
+        """The generator's floor holds one shelf block at least inside its wall and border
+        (else the border or the shelf takes it all and the warehouse has no shelves)."""
+        for side, size, shelf in (("width", self.width, "shelf_length"),
+                                  ("height", self.height, "shelf_depth")):
+            inner = size - 2 - 2 * self.border
+            if inner < 1:
+                raise ValueError(f"border|at most {(size - 3) // 2} for a {side} of {size} "
+                                 f"(the wall and the border on both sides)|{self.border}")
+            if getattr(self, shelf) > inner:
+                raise ValueError(f"{shelf}|at most {inner}: the {side} of {size} less the "
+                                 f"wall and a border of {self.border} on both sides"
+                                 f"|{getattr(self, shelf)}")
 
 
 GENERATOR_KEYS = ("width", "height", "shelf_length", "shelf_depth", "aisle_width",

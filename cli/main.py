@@ -558,6 +558,15 @@ def _check_dataset_out(out: Path, settings: dict[str, Any]) -> None:
     check_folder("--out", out)
     manifest = out / "manifest.json"
     check_outputs({"--out (its manifest.json)": manifest}, [])
+    if out.is_dir() and not manifest.exists():
+        from cameta_des.eta.data import is_sample_file
+
+        others = sorted(p.name for p in out.iterdir()
+                        if not (is_sample_file(p.name) or p.name.startswith(".")))
+        if others:
+            _fail(f"--out {out}: expected a new or empty folder or a dataset's, found "
+                  f"{len(others)} other file{'s' if len(others) > 1 else ''} in it (such as "
+                  f"{others[0]!r}): the samples would be mixed in with them; give another --out")
     if manifest.is_file():
         try:
             data = json.loads(manifest.read_text("utf-8"))
@@ -875,8 +884,11 @@ def sweep(
         if signal.getsignal(sig) is not signal.SIG_IGN:  # (a background job's SIGINT)
             signal.signal(sig, stop)
 
+    ran: list[Any] = []
+
     def done(outcome: Any) -> None:  # (still holding the folder: the report is the sweep's)
         bar.stop()
+        ran.append(outcome)
         typer.echo(f"{folder}: {outcome.total} runs ({outcome.skipped} already there, "
                    f"{outcome.ran} run now, {outcome.failed} failed)", err=True)
         if report:
@@ -888,7 +900,9 @@ def sweep(
                             then=done)
     except KeyboardInterrupt:
         bar.stop()
-        typer.echo(f"cameta-des: interrupted; the finished runs are in {folder}; the same "
+        typer.echo(f"cameta-des: interrupted while writing the report; every run is in "
+                   f"{folder}; `cameta-des report {folder}` writes it" if ran else
+                   f"cameta-des: interrupted; the finished runs are in {folder}; the same "
                    "command goes on from there", err=True)
         raise typer.Exit(128 + (got[0] if got else signal.SIGINT)) from None
     if outcome.failed:  # (a script must not take a table of errors for results)

@@ -55,6 +55,10 @@ def test_malformed_maps_are_rejected_with_line_numbers(tmp_path: Path, text: str
     ("0\tm.map\t3\t1\ta\t0\t2\t0\t1", "expected integers and a number"),
     ("0\tm.map\t4\t1\t0\t0\t2\t0\t1", "the line is for a 4x1 map"),
     ("0\tm.map\t3\t1\t1\t0\t2\t0\t1", "start [1, 0] is on an obstacle"),
+    # a .scen made for another map of the same size was taken as this map's
+    ("0\tother.map\t3\t1\t0\t0\t2\t0\t1",
+     "the line is for the map 'other.map' (its second field), but the scenario's map is "
+     "'m.map'"),
 ])
 def test_malformed_scen_lines(tmp_path: Path, row: str, problem: str) -> None:
     grid = load_map(write_map(tmp_path, [".@."]))

@@ -299,14 +299,21 @@ def test_dataset_out_is_a_folder_and_not_another_tools(tmp_path: Path) -> None:
     foreign = tmp_path / "app"
     foreign.mkdir()
     (foreign / "manifest.json").write_text('{"name": "an app"}')
+    home = tmp_path / "home"  # a folder of other files: the samples went in among them
+    home.mkdir()
+    (home / "map00000-r10.npz").write_bytes(b"")  # (a sample of a killed run is no bar)
+    (home / "thesis.tex").write_text("mine")
     for out, text in [(taken, "expected a folder to write into, found a file"),
-                      (foreign, "a manifest.json that is not a dataset's")]:
+                      (foreign, "a manifest.json that is not a dataset's"),
+                      (home, "expected a new or empty folder or a dataset's, found 1 other "
+                             "file in it (such as 'thesis.tex')")]:
         p = cli("dataset", "--out", str(out), "--maps", "1", "--robots", "10")
         assert p.returncode == 2, p.stderr
         assert f"--out {out}: " in p.stderr and text in p.stderr, p.stderr
     assert taken.read_text() == "mine"
     assert (foreign / "manifest.json").read_text() == '{"name": "an app"}'
     assert os.listdir(foreign) == ["manifest.json"]
+    assert sorted(os.listdir(home)) == ["map00000-r10.npz", "thesis.tex"]
 
 
 def test_sweep_and_report_outputs_never_overwrite_their_inputs(tmp_path: Path) -> None:

@@ -40,6 +40,13 @@ def err(data: dict, source: str = "s.yaml") -> str:
      "s.yaml: map: expected exactly one of generator, file, image, got generator, file"),
     ({"map": {"generator": "warehouse", "threshold": 0.3}},
      "s.yaml: map.threshold: expected no image parameter with map.generator, got threshold"),
+    # a border or shelf that leaves no room for a shelf block made a floor without shelves
+    ({"map": {**GEN, "border": 9}},
+     "s.yaml: map.border: expected at most 8 for a width of 20 (the wall and the border on "
+     "both sides), got 9"),
+    ({"map": {**GEN, "shelf_length": 13}},
+     "s.yaml: map.shelf_length: expected at most 12: the width of 20 less the wall and a "
+     "border of 3 on both sides, got 13"),
     ({"map": {"generator": "warehous"}},
      "s.yaml: map.generator: expected one of 'warehouse', got 'warehous'"),
     ({"map": GEN, "map2": 1}, "did you mean 'map'?"),

@@ -306,6 +306,27 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int)
     assert _table(out) == _table(reference)  # deterministic, and in the spec's order
 
 
+def test_a_sweep_interrupted_in_its_report_says_every_run_is_done(tmp_path: Path) -> None:
+    """It said "the finished runs are in ...; the same command goes on from there" of a
+    sweep with nothing left to run."""
+    spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\n")
+    out = tmp_path / "r"
+    run_sweep(load_sweep(spec), out, jobs=1)
+    p = subprocess.Popen([*EXE, "sweep", str(spec), "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert p.stderr is not None
+    seen = []
+    while not seen or " runs (2 already there, 0 run now" not in seen[-1]:
+        seen.append(p.stderr.readline())
+        assert seen[-1], seen
+    p.send_signal(signal.SIGINT)  # (the report and its plots take a second or more)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert f"interrupted while writing the report; every run is in {out}; `cameta-des " \
+        f"report {out}` writes it" in err and "Traceback" not in err, err
+
+
 def test_local_and_ray_executors_give_the_same_table(tmp_path: Path) -> None:
     pytest.importorskip("ray")  # a test extra: installed in CI
     spec = _spec(tmp_path, """\
@@ -531,3 +552,12 @@ def test_a_base_that_is_no_scenario_is_named(tmp_path: Path) -> None:
                                 r"device, FIFO or socket")):
         with pytest.raises(ScenarioError, match=message):
             load_sweep(tmp_path / f"{name}.yaml")
+
+
+def test_a_grid_value_that_is_a_list_keeps_its_commas(tmp_path: Path) -> None:
+    """``--grid tasks.stations=[[1,1],[2,2]],map`` was split at every comma into five values."""
+    cli = sweep_of_scenario(_base(tmp_path), ["tasks.stations=[[1, 1], [2, 2]],map",
+                                                    "noise.forced_wait_prob=0,1e-3"], seeds=1)
+    assert sorted({dict(r.values)["tasks.stations"] for r in cli.runs}) == [
+        "[[1, 1], [2, 2]]", "map"]
+    assert {dict(r.values)["noise.forced_wait_prob"] for r in cli.runs} == {"0", "0.001"}

@@ -14,6 +14,7 @@ import json
 import math
 import multiprocessing
 import os
+import re
 import zipfile
 import zlib
 from collections.abc import Iterator, Sequence
@@ -131,7 +132,7 @@ def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
         width = side
         height = int(np.clip(side * rng.uniform(0.7, 1.0), 40, max_size))
         shape: dict[str, Any] = dict(
-            width=width, height=height, shelf_length=int(rng.integers(6, 14)),
+            width=width, height=height, shelf_length=min(int(rng.integers(6, 14)), width - 8),
             aisle_width=int(rng.integers(1, 3)), bottlenecks=int(rng.integers(0, 4)),
             open_areas=int(rng.integers(0, 3)))
         for robots in fleets:
@@ -230,6 +231,11 @@ def load_graph(path: Path) -> EtaGraph:
                         "make the dataset again with cameta-des dataset") from None
 
 
+def is_sample_file(name: str) -> bool:
+    """A name :func:`generate` writes a sample under (``SampleSpec.name`` + ``.npz``)."""
+    return re.fullmatch(r"map\d{5,}-r\d+(-s\d+)?\.npz", name) is not None
+
+
 def _make(args: tuple[SampleSpec, str]) -> dict[str, Any]:
     spec, folder = args
     path = Path(folder) / f"{spec.name}.npz"
@@ -252,6 +258,9 @@ def generate(folder: Path, specs: Sequence[SampleSpec], seed: int, jobs: int | N
     ``settings`` too; one writer of a folder at a time (a second is refused while the first
     holds it)."""
     with lock_folder(folder, "--out", "dataset"):
+        if not (folder / "manifest.json").exists():  # (a resumed run is checked against it)
+            write_atomic(folder / "manifest.json",
+                         json.dumps({"seed": seed, **(settings or {}), "samples": []}), "--out")
         rows: list[dict[str, Any]] = []
         with multiprocessing.get_context("spawn").Pool(jobs or os.cpu_count() or 1) as pool:
             for spec, info in zip(specs, pool.imap(_make, [(s, str(folder)) for s in specs]),

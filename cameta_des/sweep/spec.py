@@ -273,7 +273,19 @@ def _grid_arg(item: str) -> tuple[str, list[Any]]:
     if not sep or not key.strip() or not text.strip():
         raise ScenarioError(Path(COMMAND_LINE), f"--grid {item}",
                             "KEY.PATH=VALUE1,VALUE2,...", raw(item))
-    return key.strip(), [_yaml_value(t) for t in text.split(",")]
+    return key.strip(), _grid_values(text)
+
+
+def _grid_values(text: str) -> list[Any]:
+    """``V1,V2,...`` read as one YAML flow list, so a comma inside ``[...]`` or quotes stays in
+    its value; what does not read so is split at every comma."""
+    try:
+        values = yamlfile.load_text(f"[{text}]", COMMAND_LINE)
+    except (yaml.YAMLError, ScenarioError):
+        values = None
+    if isinstance(values, list) and None not in values:
+        return [_number(v) for v in values]
+    return [_yaml_value(t) for t in text.split(",")]
 
 
 def _yaml_value(text: str) -> Any:

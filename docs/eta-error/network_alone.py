@@ -99,14 +99,15 @@ def add(err: Errors, robots: int, preds: dict[str, npt.NDArray[np.float64]],
 def print_table(err: Errors, stuck: dict[tuple[str, int], list[float]] | None = None) -> None:
     """The MAPE table (markdown), one row per predictor."""
     stuck = stuck or {}
-    print("| predictor | " + " | ".join(f"{r} robots" for r in FLEETS) + " | average |")
-    print("|---|" + "---|" * (len(FLEETS) + 1))
+    fleets = sorted({r for _, r in err})
+    print("| predictor | " + " | ".join(f"{r} robots" for r in fleets) + " | average |")
+    print("|---|" + "---|" * (len(fleets) + 1))
     for name in dict.fromkeys(name for name, _ in err):
-        each = [100 * float(np.concatenate(err[(name, r)]).mean()) for r in FLEETS]
+        each = [100 * float(np.concatenate(err[(name, r)]).mean()) for r in fleets]
         cells = [f"{x:.2f}" for x in each]
-        if (name, FLEETS[0]) in stuck:
+        if (name, fleets[0]) in stuck:
             cells = [f"{c} ({100 * np.mean(stuck[(name, r)]):.1f} % deadlocked)"
-                     for c, r in zip(cells, FLEETS, strict=True)]
+                     for c, r in zip(cells, fleets, strict=True)]
         print(f"| {name} | " + " | ".join(cells) + f" | {np.mean(each):.2f} |")
 
 

@@ -40,7 +40,7 @@ def validation(folder: Path, per_fleet: int = 20) -> Iterator[tuple[int, G.EtaGr
 def replayed(g: G.EtaGraph, patience: float) -> np.ndarray:
     """Every stay's leave time in the replay (NaN: never left)."""
     node, starts, dur, first = G._fleet_stays(g)
-    servers = np.maximum(1, np.floor(G._cells(g, G.TILE_CELLS))).astype(np.int64)
+    servers = np.maximum(1, np.floor(G._cells(g))).astype(np.int64)
     leave, _ = replay_leave(node.tolist(), starts.tolist(), dur.tolist(), first.tolist(),
                             servers.tolist(), g.robot_prio.astype(np.float64).tolist(), patience)
     return np.asarray(leave)
