@@ -7,7 +7,7 @@ import signal
 
 
 def _stopped_early(signum: int, frame: object) -> None:
-    os.write(2, b"cameta-des: stopped before it began; nothing was written\n")
+    os.write(2, b"cameta-des: stopped by a signal before it began; nothing was written\n")
     os._exit(128 + signum)
 
 

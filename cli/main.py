@@ -404,7 +404,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
 
 # the terminal closed (not on Windows): stopped as SIGTERM
 _HUP = (signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()
-_BEFORE = "stopped by a signal before the run began; nothing was written"
+_BEFORE = "stopped by a signal before it began; nothing was written"
 
 
 @contextlib.contextmanager
@@ -645,6 +645,7 @@ def train(
     """Train the ETA model (progress bar; resumable; curve and model card beside it)."""
     from rich.progress import Progress
 
+    from cameta_des.eta.data import read_manifest
     from cameta_des.eta.graph import QUEUE_KINDS
     from cameta_des.eta.train import train as run_train
 
@@ -653,6 +654,7 @@ def train(
     from cameta_des.outputs import locked_target
 
     out = _file_out("--out", out_)
+    read_manifest(data)  # (a missing dataset said before the progress bar starts)
     with locked_target(out, "--out"), Progress() as bar:  # (one training a checkpoint)
         task = bar.add_task("training", total=None)
 
@@ -1302,7 +1304,7 @@ def main() -> None:
         if signal.getsignal(sig) is signal.SIG_DFL:
             signal.signal(sig, on_interrupt)
     try:
-        code = app(standalone_mode=False)  # click returns typer.Exit codes in this mode
+        code = app(prog_name="cameta-des", standalone_mode=False)  # (typer.Exit codes returned)
         if interrupted and code == 130:  # (typer ends a KeyboardInterrupt so, silently)
             typer.echo("cameta-des: stopped by a signal", err=True)
             code = 128 + interrupted[0]
@@ -1321,12 +1323,11 @@ def main() -> None:
         sys.exit(130)
     except KeyboardInterrupt:
         sys.exit(128 + interrupted[0] if interrupted else 130)
-    except typer.TyperException as exc:  # usage errors: typer's message, exit 2
-        show = getattr(exc, "show", None)
-        if callable(show):
-            show()
-        else:
-            typer.echo(f"cameta-des: {exc.format_message()}", err=True)
+    except typer.TyperException as exc:  # usage errors: one line (click's are four), exit 2
+        ctx = getattr(exc, "ctx", None)
+        where = ctx.command_path if ctx is not None else "cameta-des"
+        see = f"; see {where} -h" if ctx is not None else ""
+        typer.echo(f"{where}: {exc.format_message().rstrip('.')}{see}", err=True)
         sys.exit(exc.exit_code)
     except OSError as exc:  # a path given that cannot be read or written: bad input too
         if exc.errno in FULL and exc.filename is None:  # (a write to an open file)

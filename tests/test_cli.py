@@ -89,7 +89,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
         (("run", "--map", str(tmp_path)), f"cameta-des: <command line>: map.file: expected an "
          f"existing file, got {tmp_path} is a folder"),
-        (("run", "--bogus"), "No such option: --bogus"),
+        (("run", "--bogus"), "cameta-des run: No such option: --bogus (Possible options: "
+         "--out, --robots); see cameta-des run -h\n"),  # (one line: click's usage took four)
         (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--map", str(small)),
          "give a scenario file or --map FILE, not both"),
@@ -147,6 +148,12 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
         p = cli(*args)
         assert p.returncode == 2, (args, p.stderr)
         assert text in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_a_training_without_its_dataset_says_so_before_any_progress(tmp_path: Path) -> None:
+    p = cli("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.pt"))
+    assert (p.returncode, p.stderr) == (2, f"cameta-des: {tmp_path / 'none'}: no manifest.json "
+                                           "(make one with `cameta-des dataset`)\n")
 
 
 def test_malformed_map_exits_2_with_line(tmp_path: Path) -> None:

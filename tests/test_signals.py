@@ -71,7 +71,8 @@ def test_a_signal_while_the_map_is_prepared_stops_at_once(tmp_path: Path) -> Non
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert time.monotonic() - t0 < 5.0, "the signal took effect late"
-    assert proc.returncode == 143 and "before the run began; nothing was written" in err, err
+    assert proc.returncode == 143 and \
+        "stopped by a signal before it began; nothing was written" in err, err
     assert not out.exists()
 
 
@@ -104,7 +105,7 @@ def test_a_signal_while_the_world_is_built_ends_the_run_at_once(tmp_path: Path) 
                           text=True, timeout=300)
     assert time.monotonic() - t0 < 30.0, "the signal waited for the World"
     assert proc.returncode == 143, proc.stderr
-    assert "before the run began; nothing was written" in proc.stderr
+    assert "stopped by a signal before it began; nothing was written" in proc.stderr
     assert not out.exists() and not out.with_suffix(".json").exists()
 
 
@@ -248,7 +249,7 @@ def test_ctrl_c_while_the_command_line_loads_ends_it_with_a_line() -> None:
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        cwd=ROOT, timeout=120)
     assert p.returncode == 130 and "Traceback" not in p.stderr, p.stderr
-    assert p.stderr == "cameta-des: stopped before it began; nothing was written\n"
+    assert p.stderr == "cameta-des: stopped by a signal before it began; nothing was written\n"
 
 
 def test_help_piped_into_head_exits_0() -> None:
