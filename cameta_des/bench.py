@@ -16,7 +16,7 @@ from . import compiled
 from . import records as R
 from .errors import UserError
 from .mcaplog import McapSink
-from .runner import prepare, simulate
+from .runner import prepare, scenario_planner, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict
 
 
@@ -165,8 +165,9 @@ def bench_dashboard(robots: int = 1000, size: int = 100, seed: int = 1, seconds:
     import asyncio
     import random
 
-    from .dashboard import LiveSource, LogSource, make_dashboard
+    from .dashboard import LogSource, make_dashboard
     from .dashboard.app import MapView
+    from .live import LiveSource
 
     scenario = scenario_from_dict(standard_scenario(robots, size, seed))
     source = LiveSource(scenario, prepare(scenario))
@@ -299,7 +300,6 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
     import statistics
 
     from .engine import World
-    from .planner.agent import make_planner
     from .sinks import ListSink, Sink, Stream
     from .summary import latency_figures
 
@@ -321,7 +321,7 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
         choices: list[list[int]] = []
         ms: list[float] = []
         for i in range(repeat):
-            planner = make_planner(sc, 1.0 / sc.fleet.speed_cells_s, prep.tiles)
+            planner = scenario_planner(sc, prep)
             sink = ListSink([R.Decision, R.JointPlan, R.PlanFallback])
             sinks: list[Sink] = [sink]
             if progress is not None:

@@ -15,13 +15,14 @@ import numpy as np
 from . import __version__
 from . import records as R
 from .engine import World
+from .engine.ports import Planner, TwinFactory
 from .errors import KeyedTaskError, TaskError
-from .generator import WarehouseParams, generate_warehouse
-from .gridmap import GridMap, load_image
-from .movingai import load_map, load_scen
-from .planner.agent import CametaPlanner, Planner, make_planner
+from .floor import load_grid, make_tiles
+from .gridmap import GridMap
+from .movingai import load_scen
+from .planner.agent import CametaPlanner, make_planner
 from .routing import Route, Router
-from .scenario import MapConfig, Scenario
+from .scenario import Scenario
 from .sinks import Sink, Stream
 from .summary import SummarySink
 from .tasks import (
@@ -32,25 +33,8 @@ from .tasks import (
     random_starts,
     scen_one_shot,
 )
-from .tiles import TileGraph, admits, build_tiles, narrow_cells
+from .tiles import TileGraph, admits, narrow_cells
 from .types import CellIndex
-
-
-def load_grid(cfg: MapConfig, seed: int) -> GridMap:
-    """The occupancy grid a scenario's ``map`` block names."""
-    if cfg.file is not None:
-        return load_map(cfg.file)
-    if cfg.image is not None:
-        return load_image(cfg.image, cfg.threshold, cfg.negate)
-    params = WarehouseParams(**{k: getattr(cfg, k) for k in WarehouseParams.__dataclass_fields__})
-    return generate_warehouse(params, cfg.seed if cfg.seed is not None else seed)
-
-
-def make_tiles(scenario: Scenario, grid: GridMap) -> TileGraph:
-    cap = scenario.tiles.capacity
-    fixed = cap if isinstance(cap, int) else None
-    per = None if isinstance(cap, int) else cap.cells_per_robot
-    return build_tiles(grid, scenario.tiles.size, scenario.map.connectivity, fixed, per)
 
 
 @dataclass
@@ -227,12 +211,25 @@ def _uncollected() -> Iterator[None]:
             gc.enable()
 
 
+def twin_factory(prep: Prepared) -> TwinFactory:
+    """New Worlds on ``prep``'s floor (what a planner that simulates ahead is handed)."""
+    def twin(scenario: Scenario, starts: list[CellIndex], stream: Stream) -> World:
+        return World(scenario, prep.grid, prep.tiles, prep.router, starts, None, stream)
+    return twin
+
+
+def scenario_planner(scenario: Scenario, prep: Prepared) -> Planner:
+    """The planner the scenario names, for a run on ``prep``."""
+    return make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles,
+                        twin_factory(prep))
+
+
 def build_world(scenario: Scenario, prep: Prepared, planner: Planner | None = None) -> World:
     """The World of a prepared run, not yet connected to its records' sinks: built (it may
     take seconds on a huge map) before any output is opened, then handed to :func:`simulate`
     (``planner``: None makes the scenario's)."""
     if planner is None:
-        planner = make_planner(scenario, 1.0 / scenario.fleet.speed_cells_s, prep.tiles)
+        planner = scenario_planner(scenario, prep)
     with _uncollected():
         return World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
                      Stream(), planner)
@@ -242,7 +239,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
              prepared: Prepared | None = None, switch: StopSwitch | None = None,
              planner: Planner | None = None, world: World | None = None) -> RunResult:
     """Run ``scenario`` to the end, feeding every record to ``sinks`` and the summary
-    (``planner``: one :func:`make_planner` built beforehand, e.g. to check a checkpoint before
+    (``planner``: one :func:`scenario_planner` built beforehand, e.g. to check a checkpoint before
     any output is opened; ``world``: one :func:`build_world` built from ``prepared``)."""
     wall0 = time.perf_counter()
     prep = prepared if prepared is not None else prepare(scenario)
@@ -292,5 +289,13 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     return RunResult(result, reason, world, prep.plan_s, sim_cpu, wall)
 
 
-__all__ = ["Prepared", "RunResult", "StopSwitch", "build_world", "load_grid", "make_tiles",
-           "prepare", "simulate"]
+__all__ = [
+    "Prepared",
+    "RunResult",
+    "StopSwitch",
+    "build_world",
+    "prepare",
+    "scenario_planner",
+    "simulate",
+    "twin_factory",
+]

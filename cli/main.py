@@ -303,12 +303,11 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         write_atomic,
         writing,
     )
-    from cameta_des.planner.agent import make_planner
 
     given = summary  # (named so in messages; its links followed by the checks' stat)
     if summary is not None:  # (the user's link: written through; none of the tool's is)
         summary = followed(summary)
-    from cameta_des.runner import StopSwitch, build_world, prepare, simulate
+    from cameta_des.runner import StopSwitch, build_world, prepare, scenario_planner, simulate
     from cameta_des.summary import to_json
 
     _warn_caveats(scn)
@@ -355,7 +354,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
             try:
                 with _prompt_stop():
                     prep = prepare(scn)
-                    planner = make_planner(scn, 1.0 / scn.fleet.speed_cells_s, prep.tiles)
+                    planner = scenario_planner(scn, prep)
                     world = build_world(scn, prep, planner)
             except KeyedTaskError as exc:  # named by its keys: the file they are in, too
                 source = scenario_file if scenario_file is not None else scn.map.file
@@ -431,7 +430,8 @@ def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, world: Any,
     closes the dashboard and stops the run."""
     import asyncio
 
-    from cameta_des.dashboard import LiveSource, make_dashboard
+    from cameta_des.dashboard import make_dashboard
+    from cameta_des.live import LiveSource
 
     source = LiveSource(scn, prep, [log] if log is not None else [],
                         log.path if log is not None else None, switch=switch,
@@ -524,7 +524,7 @@ def dataset(
 
     from rich.progress import Progress
 
-    from cameta_des.eta.data import generate, plan_specs
+    from cameta_des.lab.dataset import generate, plan_specs
     from cameta_des.movingai import load_map
 
     if not 0.0 <= noise <= 1.0:  # (nan too)
@@ -559,7 +559,7 @@ def _check_dataset_out(out: Path, settings: dict[str, Any]) -> None:
     manifest = out / "manifest.json"
     check_outputs({"--out (its manifest.json)": manifest}, [])
     if out.is_dir() and not manifest.exists():
-        from cameta_des.eta.data import is_sample_file
+        from cameta_des.lab.dataset import is_sample_file
 
         others = sorted(p.name for p in out.iterdir()
                         if not (is_sample_file(p.name) or p.name.startswith(".")))
@@ -701,7 +701,8 @@ def eval_(
 
     from cameta_des.eta.checkpoint import load_model, shipped_models
     from cameta_des.eta.data import samples
-    from cameta_des.eta.evaluate import held_out, on_map, table
+    from cameta_des.eta.evaluate import table
+    from cameta_des.lab.heldout import held_out, on_map
 
     if data is not None and map_file is not None:
         _fail("--data and --map do not go together: evaluate on a dataset's test split or on "
@@ -745,7 +746,7 @@ def eval_(
         source = ((row["robots"], g) for row, g in samples(data, "test"))
         total = len(rows_)
     else:
-        from cameta_des.eta.data import plan_specs
+        from cameta_des.lab.dataset import plan_specs
 
         specs = plan_specs(maps, fleets, seed, max_size=max_size, resolution=res)
         _check_room(specs, fleets, max_size, "lower --robots or raise --max-size")
@@ -994,10 +995,10 @@ def map_(
     json_out: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
 ) -> None:
     """A scenario's floor: cells, tiles, nodes, capacity, narrow places (--out, --png)."""
+    from cameta_des.floor import load_grid, make_tiles
     from cameta_des.layout import figures, picture
     from cameta_des.movingai import map_text
     from cameta_des.outputs import check_outputs, write_atomic
-    from cameta_des.runner import load_grid, make_tiles
 
     _one_source(scenario, map_file)
     sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False,

@@ -17,7 +17,7 @@ import pytest
 from helpers import ROOT
 
 from cameta_des import records as R
-from cameta_des.dashboard import DashState, LiveSource, LogSource, make_dashboard
+from cameta_des.dashboard import DashState, LogSource, make_dashboard
 from cameta_des.dashboard.app import (
     SPEEDS,
     AskScreen,
@@ -28,6 +28,7 @@ from cameta_des.dashboard.app import (
 )
 from cameta_des.dashboard.source import Source
 from cameta_des.fleet import FleetState
+from cameta_des.live import LiveSource
 from cameta_des.mcaplog import McapSink
 from cameta_des.runner import prepare, simulate
 from cameta_des.scenario import Scenario, load_scenario

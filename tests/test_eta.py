@@ -23,14 +23,7 @@ from torch.nn import functional as F
 
 from cameta_des.errors import UserError
 from cameta_des.eta.checkpoint import load_model, save_model
-from cameta_des.eta.data import (
-    generate,
-    load_graph,
-    plan_specs,
-    read_manifest,
-    samples,
-    simulate_sample,
-)
+from cameta_des.eta.data import load_graph, read_manifest, samples
 from cameta_des.eta.evaluate import table
 from cameta_des.eta.graph import (
     ASSOCIATION,
@@ -46,6 +39,7 @@ from cameta_des.eta.graph import (
 )
 from cameta_des.eta.model import DELAY_SCALE, EtaModel, mape
 from cameta_des.eta.train import train
+from cameta_des.lab.dataset import generate, plan_specs, simulate_sample
 from cameta_des.movingai import load_map
 from cameta_des.routing import Router
 from cameta_des.tiles import build_tiles
@@ -310,7 +304,7 @@ def test_the_replay_in_c_is_the_python_one(sample: object,
 
 @pytest.fixture(scope="module")
 def sample() -> object:
-    from cameta_des.eta.data import plan_specs
+    from cameta_des.lab.dataset import plan_specs
 
     spec = plan_specs(1, (120,), seed=3, max_size=50)[0]
     return simulate_sample(spec)

@@ -11,10 +11,10 @@ import numpy as np
 from helpers import MAP_DIR, ROOT, write_map
 from PIL import Image
 
+from cameta_des.floor import load_grid, make_tiles
 from cameta_des.gridmap import GridMap
 from cameta_des.layout import cut_nodes, figures, picture, splits
 from cameta_des.movingai import load_map
-from cameta_des.runner import load_grid, make_tiles
 from cameta_des.scenario import load_scenario
 from cameta_des.tiles import build_tiles
 

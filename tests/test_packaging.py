@@ -95,6 +95,14 @@ def test_mypy_is_clean() -> None:
     assert p.returncode == 0, p.stdout + p.stderr
 
 
+def test_the_imports_keep_the_designs_arrows() -> None:
+    """The contracts in pyproject.toml ([tool.importlinter]): no circle between packages, and
+    none of the forbidden arrows (function-level and TYPE_CHECKING imports counted)."""
+    exe = shutil.which("lint-imports", path=str(Path(sys.executable).parent)) or "lint-imports"
+    p = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0 and "0 broken" in p.stdout, p.stdout + p.stderr
+
+
 def test_the_compiled_modules_are_built_from_the_current_source() -> None:
     """What is built is built from the sources as they are (a stale build is not run, and
     this install has none), and the hot modules and the C kernels are built."""

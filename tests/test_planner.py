@@ -23,7 +23,7 @@ from cameta_des.planner.candidates import candidate_routes
 from cameta_des.planner.oracle import forward_arrivals
 from cameta_des.planner.selection import choose
 from cameta_des.planner.statedb import StateDB
-from cameta_des.runner import prepare
+from cameta_des.runner import prepare, twin_factory
 from cameta_des.scenario import load_scenario
 from cameta_des.sinks import ListSink, Stream
 from cameta_des.summary import WALL_CLOCK, to_json
@@ -381,7 +381,7 @@ def test_the_oracle_forward_copy_leaves_out_robots_that_arrived(tmp_path: Path) 
                 assert rest is not None
                 predicted.extend(forward_arrivals(
                     world, walker, world.router.route(rest, world.tiles), walker.deadline,
-                    np.zeros(0, dtype=np.int64)))
+                    np.zeros(0, dtype=np.int64), twin_factory(prep)))
 
     sink = AskOnEntering([R.Enter, R.Arrive])
     world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,

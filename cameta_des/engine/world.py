@@ -38,7 +38,7 @@ from .lifelong import Task
 from .robot import GRANTED, REROUTED, ForcedWaits, Robot
 
 if TYPE_CHECKING:
-    from ..planner.agent import Planner
+    from .ports import Planner
 
 
 RETRY_EVERY = 8  # step times between tries of every unresolved deadlock

@@ -1,47 +1,17 @@
-"""``cameta-des eval``: arrival-time accuracy of the naive ETA and of trained models, in the
-paper's table layout (RMSE / MAPE % / MAE per fleet size, and their average)."""
+"""Arrival-time accuracy of the naive ETA and of trained models on labelled samples, in the
+paper's table layout (RMSE / MAPE % / MAE per fleet size, and their average); the held-out
+samples ``cameta-des eval`` scores are simulated by ``cameta_des.lab.heldout``."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
-from pathlib import Path
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
 import torch
 
-from ..scenario import Scenario, scenario_from_dict
-from .data import MAX_SIDE, TILES_OF_4, Resolution, plan_specs, simulate_sample, simulate_scenario
 from .graph import EtaGraph, to_tensors
 from .model import EtaModel
-
-
-def map_scenario(map_file: Path, robots: int, seed: int,
-                 resolution: Resolution = TILES_OF_4) -> Scenario:
-    return scenario_from_dict({
-        "name": f"{map_file.stem}-r{robots}", "seed": seed,
-        "map": {"file": str(map_file.resolve()), "connectivity": resolution.connectivity},
-        "tiles": resolution.tiles(),
-        "fleet": {"robots": robots}, "tasks": {"kind": "one_shot"},
-        "run": {"until_s": 20_000.0},
-    })
-
-
-def held_out(maps: int, fleets: Sequence[int], seed: int, max_size: int = MAX_SIDE,
-             resolution: Resolution = TILES_OF_4) -> Iterable[tuple[int, EtaGraph]]:
-    """Fresh generated maps (a seed the training data did not use), simulated now; sides up
-    to ``max_size`` cells (smaller maps make the same fleet denser)."""
-    for spec in plan_specs(maps, fleets, seed, max_size=max_size, resolution=resolution):
-        yield spec.robots, simulate_sample(spec)
-
-
-def on_map(map_file: Path, fleets: Sequence[int], seed: int, runs: int = 3,
-           resolution: Resolution = TILES_OF_4) -> Iterable[tuple[int, EtaGraph]]:
-    """Random one-shot tasks on a given map file, ``runs`` seeds per fleet size."""
-    for robots in fleets:
-        for k in range(runs):
-            yield robots, simulate_scenario(map_scenario(map_file, robots, seed * 1000 + k,
-                                                         resolution))
 
 
 def predict_goals(model: EtaModel, graph: EtaGraph) -> np.ndarray:
@@ -93,4 +63,4 @@ def table(samples: Iterable[tuple[int, EtaGraph]], models: dict[str, EtaModel],
     return rows
 
 
-__all__ = ["held_out", "map_scenario", "on_map", "predict_goals", "table"]
+__all__ = ["predict_goals", "table"]

@@ -21,18 +21,19 @@ import time
 from collections.abc import Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager, nullcontext
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
 from .. import records as R
+from ..engine.ports import Planner, Trip, TwinFactory
 from ..errors import UserError
 from ..routing import Avoid, Route, leg_length
 from ..scenario import MAPF_PLANNERS
 from ..types import CellIndex
 from .candidates import AVOIDED, candidate_routes
-from .lookahead import Lookahead, Trip
+from .lookahead import Lookahead
 from .selection import Choice, choose
 from .statedb import Snapshot, StateDB
 
@@ -41,23 +42,6 @@ if TYPE_CHECKING:
     from ..engine.world import World
     from ..eta.predict import EtaPredictor
     from ..scenario import Scenario
-
-
-class Planner(Protocol):
-    kind: str
-
-    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
-              deadline: float, after_s: float, shortest: Route | None = None,
-              avoid: Avoid | None = None) -> Route:
-        """The route to dispatch ``robot`` on (``shortest``: the shortest path, if known).
-        With ``avoid`` (a reroute around a deadlock), ``shortest`` is the local planner's
-        detour and every route considered keeps to what ``avoid`` allows."""
-        ...
-
-    def ahead(self, world: World, trips: Sequence[Trip]) -> AbstractContextManager[object]:
-        """While it lasts, the engine dispatches ``trips`` (start, goal), in that order (a
-        one-shot fleet): what a planner may prepare for."""
-        ...
 
 
 def _shortest(world: World, start: CellIndex, goal: CellIndex) -> Route:
@@ -198,11 +182,15 @@ class OraclePlanner(CandidatePlanner):
 
     kind = "oracle"
 
+    def __init__(self, k: int, penalty: float, tolerance: float, twin_of: TwinFactory) -> None:
+        super().__init__(k, penalty, tolerance)
+        self.twin_of = twin_of
+
     def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
                  deadline: float) -> npt.NDArray[np.float64]:
         from .oracle import forward_arrivals
 
-        return np.array([forward_arrivals(world, robot, r, deadline, snap.robots)
+        return np.array([forward_arrivals(world, robot, r, deadline, snap.robots, self.twin_of)
                          for r in routes])
 
 
@@ -358,8 +346,10 @@ def caveats(scenario: Scenario) -> list[str]:
             "are outside what it was trained and evaluated on"]
 
 
-def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
-    """The planner ``scenario.planner`` names (the ETA model is loaded here, once)."""
+def make_planner(scenario: Scenario, inv_speed: float, tiles: Any,
+                 twin_of: TwinFactory | None = None) -> Planner:
+    """The planner ``scenario.planner`` names (the ETA model is loaded here, once; the oracle
+    simulates ahead in worlds ``twin_of`` makes)."""
     cfg = scenario.planner
     path = checkpoint_of(scenario)
     if path is not None:
@@ -373,12 +363,15 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any) -> Planner:
     if cfg.kind == "congestion":
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":
-        return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s)
+        if twin_of is None:
+            raise ValueError("the oracle planner simulates ahead: hand it a world factory")
+        return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s,
+                             twin_of)
     if cfg.kind in MAPF_PLANNERS:  # the scenario checked the cell level, one-shot tasks
         return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
     return AstarPlanner()
 
 
 __all__ = ["AstarPlanner", "CametaPlanner", "CandidatePlanner", "CongestionPlanner",
-           "MapfPlanner", "OraclePlanner", "Planner", "caveats", "checkpoint_of", "make_planner",
+           "MapfPlanner", "OraclePlanner", "caveats", "checkpoint_of", "make_planner",
            "occupancy"]

@@ -25,12 +25,11 @@ from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from types import TracebackType
 
+from ..engine.ports import Trip
 from ..routing import Route, Router
 from ..tiles import TileGraph
 from ..types import CellIndex
 from .candidates import candidate_routes
-
-Trip = tuple[CellIndex, CellIndex]  # (start, goal)
 
 _worker: tuple[Router, TileGraph, int, float] | None = None  # in the worker process
 
@@ -136,4 +135,4 @@ class Lookahead:
         self.close()
 
 
-__all__ = ["Lookahead", "Trip"]
+__all__ = ["Lookahead"]

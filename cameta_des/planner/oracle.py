@@ -24,17 +24,17 @@ from ..sinks import ListSink, Stream
 from ..types import ARRIVED
 
 if TYPE_CHECKING:
+    from ..engine.ports import TwinFactory
     from ..engine.robot import Robot
     from ..engine.world import World
 
 
 def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: float,
-                     others: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+                     others: npt.NDArray[np.int64], twin_of: TwinFactory
+                     ) -> npt.NDArray[np.float64]:
     """Arrival times (simulated, absolute) of ``others`` (robot ids on routes) and then of
-    ``robot`` on ``candidate`` (towards ``deadline``), simulating a copy of the world from
-    now to the end (priorities as in the world: by deadline buffer)."""
-    from ..engine.world import World
-
+    ``robot`` on ``candidate`` (towards ``deadline``), simulating a copy of the world (made
+    by ``twin_of``) from now to the end (priorities as in the world: by deadline buffer)."""
     now = world.env.now
     starts, legs = [], {}
     moving = set(others.tolist())
@@ -57,7 +57,7 @@ def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: flo
     until = world.scenario.run.until_s - now
     scenario = world.scenario.model_copy(update={"run": world.scenario.run.model_copy(
         update={"until_s": max(until, 1.0)})})
-    twin = World(scenario, world.grid, world.tiles, world.router, starts, None, Stream([sink]))
+    twin = twin_of(scenario, starts, Stream([sink]))
     twin.one_shot = True  # ends when the robots on routes have arrived
     for r, t in zip(world.robots, twin.robots, strict=True):
         t.forced = r.forced.copy()

@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 import cameta_des.eta.graph as G
-from cameta_des.eta.evaluate import held_out
+from cameta_des.lab.heldout import held_out
 
 FLEETS = (250, 500, 1000)
 

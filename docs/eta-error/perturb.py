@@ -12,8 +12,8 @@ import sys
 
 import numpy as np
 
-from cameta_des.eta.data import plan_specs, simulate_scenario
 from cameta_des.eta.graph import EtaGraph
+from cameta_des.lab.dataset import plan_specs, simulate_scenario
 
 
 def arrivals(graph: EtaGraph) -> tuple[np.ndarray, np.ndarray]:

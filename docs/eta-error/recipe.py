@@ -34,8 +34,9 @@ def train_and_report(data: Path, out: Path, resume: bool = False, epochs: int = 
     samples, for more figures. ``epochs``: 6 is the width test's recipe, 10 the shipped
     model's (3 of them the Huber warm-up either way)."""
     from cameta_des.eta.checkpoint import load_model
-    from cameta_des.eta.evaluate import held_out, table
+    from cameta_des.eta.evaluate import table
     from cameta_des.eta.train import train
+    from cameta_des.lab.heldout import held_out
 
     if not out.exists() or resume:
         train(data, out, "dms", epochs=epochs, seed=0, warmup=3, route_load=False, resume=resume)

@@ -15,8 +15,8 @@ import torch
 
 from cameta_des import records as R
 from cameta_des.eta.checkpoint import load_model, shipped_models
-from cameta_des.eta.data import plan_specs, simulate_scenario
 from cameta_des.eta.evaluate import predict_goals
+from cameta_des.lab.dataset import plan_specs, simulate_scenario
 from cameta_des.runner import prepare, simulate
 from cameta_des.scenario import Scenario
 from cameta_des.sinks import ListSink

@@ -12,7 +12,8 @@ import numpy as np
 import torch
 
 from cameta_des.eta.checkpoint import load_model, shipped_models
-from cameta_des.eta.evaluate import held_out, predict_goals
+from cameta_des.eta.evaluate import predict_goals
+from cameta_des.lab.heldout import held_out
 
 SCALES = (0.8, 1.0, 1.2, 1.5, 2.0)
 BANDS = ((-1.0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 100.0))  # delay / actual arrival
