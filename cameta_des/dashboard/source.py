@@ -1,5 +1,5 @@
-"""Where the dashboard's records come from: a live run (the engine in a worker thread) or a
-log (through the MCAP reader). Both offer the same small interface; the app never asks which.
+"""Where the dashboard's records come from: the interface every source offers (a live run,
+``cameta_des.live.LiveSource``, or a log, :class:`LogSource` here); the app never asks which.
 """
 
 from __future__ import annotations
