@@ -317,7 +317,7 @@ def test_capacity_shortcut_sets_what_a_node_admits(tmp_path: Path) -> None:
 
 
 def test_lifelong_progress_counts_tasks_done_of_those_released() -> None:
-    from cameta_des.cli.main import _progress_sink
+    from cameta_des.cli.runs import _progress_sink
 
     from cameta_des import records as R
 
@@ -473,9 +473,9 @@ def test_bad_flags_and_unwritable_outputs_exit_2(tmp_path: Path) -> None:
 
 def test_the_clis_bounds_are_the_librarys() -> None:
     """The CLI states a few limits itself (it imports the library late): the same numbers."""
-    from cameta_des.cli import main as cli_main
+    from cameta_des.cli import common
 
     from cameta_des.gridmap import MAX_SIDE
     from cameta_des.scenario import MAX_SEED
 
-    assert cli_main.MAX_SEED == MAX_SEED and cli_main.MAX_MAP_SIDE == MAX_SIDE
+    assert common.MAX_SEED == MAX_SEED and common.MAX_MAP_SIDE == MAX_SIDE
