@@ -14,6 +14,7 @@ from .scenario import MAPF_PLANNERS
 
 WALL_CLOCK = ("wall_s", "dispatch_ms")  # the summary's figures that are not reproducible
 MAX_TASK_ROWS = 10_000  # a lifelong summary lists its tasks up to this many (the log: all)
+ROUNDING = {"throughput_per_h": 3, "on_time_rate": 4}  # decimals (others: 6)
 
 
 def _num(x: float | None, nd: int = 6) -> float | None:
@@ -41,6 +42,8 @@ class SummarySink:
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
         self.conflicts = 0
+        self.arrived = 0  # robots on their goals (one-shot), tasks done (lifelong): so far
+        self.done = 0
         self._waits: list[int] = []
         self._wait_s: list[float] = []
         self._conflicts: list[int] = []
@@ -101,6 +104,7 @@ class SummarySink:
         if r["arrival_s"] is not None and self.start is not None \
                 and self.start.at_goal == "stay":
             r["arrival_s"] = None  # parked, it steps aside: its arrival is the next one
+            self.arrived -= 1
 
     def _forced(self, rec: R.ForcedWait) -> None:
         self._robot(rec.robot)["forced_waits"] += rec.count
@@ -137,15 +141,72 @@ class SummarySink:
     def _arrive(self, rec: R.Arrive) -> None:
         r = self._robot(rec.robot)
         if rec.leg == "goal":
+            if r["arrival_s"] is None:
+                self.arrived += 1
             r["arrival_s"] = rec.t
         elif rec.leg == "pickup" and rec.task in self.tasks:
             self.tasks[rec.task]["picked_s"] = rec.t
         elif rec.leg == "drop" and rec.task in self.tasks:
+            self.done += 1
             r["tasks_done"] += 1
             self.tasks[rec.task].update(done_s=rec.t, late=rec.late)
 
     def close(self) -> None:
         pass
+
+    def figures(self, now: float) -> dict[str, Any]:
+        """The headline figures as of simulated time ``now``: the summary's at the run's end,
+        the dashboard's while it runs (one definition for both). One-shot: the robots
+        arrived, the makespan and sum of costs of their arrivals, the deadline misses (late
+        arrivals, and robots not arrived whose deadline has passed); lifelong: the same of
+        the tasks done, the tasks created and done, throughput and on-time rate."""
+        out: dict[str, Any] = {"conflicts": self.conflicts, "deadlocks": self.deadlocks,
+                               "arrived": 0, "makespan_s": 0.0, "sum_of_costs_s": 0.0,
+                               "deadline_misses": 0, "tasks_created": 0, "tasks_done": 0,
+                               "throughput_per_h": 0.0, "on_time_rate": None}
+        start = self.start
+        if start is None:
+            return out
+        if start.task_kind == "lifelong":
+            tasks = [self.tasks[k] for k in sorted(self.tasks)]
+            done = [t for t in tasks if t["done_s"] is not None]
+            # a task not done yet is a miss once its deadline has passed
+            overdue = sum(1 for t in tasks if t["done_s"] is None and t["deadline_s"] < now)
+            on_time = sum(1 for t in done if not t["late"])
+            decided = len(done) + overdue  # tasks whose lateness is known
+            out.update(
+                makespan_s=max((t["done_s"] for t in done), default=0.0),
+                sum_of_costs_s=sum(t["done_s"] - t["released_s"] for t in done),
+                deadline_misses=len(done) - on_time + overdue, tasks_created=len(tasks),
+                tasks_done=len(done),
+                throughput_per_h=throughput_per_h([t["done_s"] for t in done],
+                                                  start.tasks_until_s, now),
+                on_time_rate=on_time / decided if decided else None)
+            return out
+        robots = [self._robot(i) for i in range(start.robots)]
+        arrived = [r["arrival_s"] for r in robots if r["arrival_s"] is not None]
+        out.update(
+            arrived=len(arrived), makespan_s=max(arrived, default=0.0),
+            sum_of_costs_s=sum(arrived),
+            # a robot not arrived yet is a miss once its deadline has passed, not before
+            deadline_misses=sum(
+                1 for r in robots if r["deadline_s"] is not None and math.isfinite(
+                    r["deadline_s"]) and (now if r["arrival_s"] is None else r["arrival_s"])
+                > r["deadline_s"] + 1e-9))
+        return out
+
+    def copy(self) -> SummarySink:
+        """An independent copy of what it has folded (the dashboard keeps some, to seek)."""
+        out = SummarySink()
+        out.start, out.end, out.gridlock = self.start, self.end, self.gridlock
+        out.fallback, out.joint = self.fallback, self.joint
+        out.robots = {k: dict(v) for k, v in self.robots.items()}
+        out.tasks = {k: dict(v) for k, v in self.tasks.items()}
+        out.deadlocks, out.conflicts = self.deadlocks, self.conflicts
+        out.arrived, out.done = self.arrived, self.done
+        out._waits, out._wait_s = list(self._waits), list(self._wait_s)
+        out._conflicts, out._latency_ms = list(self._conflicts), list(self._latency_ms)
+        return out
 
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
         """The summary dict (same scenario and seed ⇒ same dict apart from the wall-clock
@@ -170,32 +231,12 @@ class SummarySink:
             "end_reason": end.reason,
             "end_s": _num(end.t),
         }
-        if lifelong:
-            tasks = [self.tasks[k] for k in sorted(self.tasks)]
-            done = [t for t in tasks if t["done_s"] is not None]
-            out["makespan_s"] = _num(max((t["done_s"] for t in done), default=0.0))
-            out["sum_of_costs_s"] = _num(sum(t["done_s"] - t["released_s"] for t in done))
-            # a task not done by the end is a miss once its deadline has passed
-            overdue = sum(1 for t in tasks if t["done_s"] is None and t["deadline_s"] < end.t)
-            on_time = sum(1 for t in done if not t["late"])
-            out["deadline_misses"] = len(done) - on_time + overdue
-            out["tasks_created"] = len(tasks)
-            out["tasks_done"] = len(done)
-            out["throughput_per_h"] = _num(throughput_per_h(
-                [t["done_s"] for t in done], start.tasks_until_s, end.t), 3)
-            decided = len(done) + overdue  # tasks whose lateness is known at the end
-            out["on_time_rate"] = _num(on_time / decided if decided else None, 4)
-        else:
-            arrived = [r["arrival_s"] for r in robots if r["arrival_s"] is not None]
-            out["arrived"] = len(arrived)
-            out["makespan_s"] = _num(max(arrived, default=0.0))
-            out["sum_of_costs_s"] = _num(sum(arrived))
-            # a robot not arrived by the end (a run cut short) is a miss once its deadline
-            # has passed, not before
-            out["deadline_misses"] = sum(
-                1 for r in robots if r["deadline_s"] is not None and math.isfinite(
-                    r["deadline_s"]) and (end.t if r["arrival_s"] is None else r["arrival_s"])
-                > r["deadline_s"] + 1e-9)
+        f = self.figures(end.t)
+        for key in (("makespan_s", "sum_of_costs_s", "deadline_misses", "tasks_created",
+                     "tasks_done", "throughput_per_h", "on_time_rate") if lifelong else
+                    ("arrived", "makespan_s", "sum_of_costs_s", "deadline_misses")):
+            value = f[key]
+            out[key] = _num(value, ROUNDING.get(key, 6)) if isinstance(value, float) else value
         out.update({
             "conflicts": self.conflicts,
             "deadlocks": self.deadlocks,

@@ -205,10 +205,11 @@ def test_lifelong_state_figures_match_the_summary() -> None:
     state = DashState.from_start(start)
     state.apply(sink.records)
     assert state.t > 200.0  # the run drained after the releases stopped
-    rate = state.on_time_rate()
-    assert rate is not None and round(rate, 4) == summary["on_time_rate"]
-    assert round(state.throughput_per_h(), 3) == summary["throughput_per_h"]
-    assert state.misses + state.overdue() == summary["deadline_misses"]
+    f = state.figures()
+    assert f["on_time_rate"] is not None and round(f["on_time_rate"], 4) == \
+        summary["on_time_rate"]
+    assert round(f["throughput_per_h"], 3) == summary["throughput_per_h"]
+    assert f["deadline_misses"] == summary["deadline_misses"]
 
 
 async def test_a_replay_can_start_at_a_time(demo_log: Path) -> None:
@@ -346,8 +347,9 @@ async def test_end_of_run_shows_the_summary(demo_log: Path, kind: str) -> None:
         assert isinstance(app.screen, ResultsScreen)
         summary = src.summary()
         assert summary is not None and summary["arrived"] == 60
-        assert app.state.arrived == 60 and app.state.makespan_s == summary["makespan_s"]
-        assert app.state.sum_of_costs_s == pytest.approx(summary["sum_of_costs_s"])
+        f = app.state.figures()
+        assert f["arrived"] == 60 and f["makespan_s"] == summary["makespan_s"]
+        assert f["sum_of_costs_s"] == pytest.approx(summary["sum_of_costs_s"])
         await pilot.press("q")
     assert app.return_value == "done"
 
@@ -365,7 +367,7 @@ async def test_seek_keys_and_go_to(demo_log: Path) -> None:
         await pilot.press("end")
         assert app.clock == src.end_time()
         await pilot.press("home")
-        assert app.clock == 0.0 and app.state.arrived == 0
+        assert app.clock == 0.0 and app.state.figures()["arrived"] == 0
         await pilot.press("g")
         for ch in "30.5":
             await pilot.press(ch)
@@ -424,12 +426,40 @@ def test_replay_of_a_bad_file_is_a_clear_error(tmp_path: Path) -> None:
         assert str(target) in p.stderr
 
 
+def test_a_run_cut_short_shows_the_summarys_misses_and_arrivals() -> None:
+    """The dashboard counted only late arrivals as misses: a robot still on its way past its
+    deadline when the run stopped was one in the summary only. And a parked robot that steps
+    aside (at_goal stay) was counted as arrived twice."""
+    from cameta_des.sinks import ListSink
+
+    for sets in (["run.until_s=25", "tasks.deadline_s=10", "tasks.deadline_slack=null"],
+                 ["fleet.at_goal=stay", "tiles.size=1", "tiles.capacity=1", "fleet.robots=80",
+                  "planner.kind=astar"]):
+        scn = load_scenario(ROOT / "scenarios/demo.yaml", sets)
+        sink = ListSink()
+        summary = simulate(scn, [sink]).summary
+        start = sink.records[0]
+        assert isinstance(start, R.RunStart)
+        state = DashState.from_start(start)
+        state.apply(sink.records)
+        f = state.figures()
+        for key in ("arrived", "makespan_s", "sum_of_costs_s", "deadline_misses", "conflicts",
+                    "deadlocks"):
+            assert f[key] == pytest.approx(summary[key]), (sets, key)
+        arrivals = [r for r in sink.records if isinstance(r, R.Arrive) and r.leg == "goal"]
+        # (what the old counts were: every goal arrival, and late ones as the misses)
+        assert (len(arrivals), sum(r.late for r in arrivals)) != (
+            summary["arrived"], summary["deadline_misses"])
+
+
 def test_the_state_counts_match_the_summary(demo_log: Path) -> None:
     src = LogSource(demo_log)
     state = src.seek(src.end_time())
     summary = src.summary()
     assert summary is not None
-    assert state.conflicts == summary["conflicts"] and state.arrived == summary["arrived"]
+    f = state.figures()
+    assert (f["conflicts"], f["arrived"], f["deadline_misses"]) == (
+        summary["conflicts"], summary["arrived"], summary["deadline_misses"])
     # a robot's conflicts: those it waited in and those it blocked, in both folds
     per_robot = [s.conflicts for s in state.stories]
     assert per_robot == [r["conflicts"] for r in summary["robots"]]

@@ -441,23 +441,23 @@ class Dashboard(App[str]):
             (f"   following #{self.view.follow}" if self.view.follow is not None else ""),
             (f"   error: {err}" if err else "", "bold red"))
         self.query_one("#top", Static).update(top)
-        c = st.counts()
+        c, f = st.counts(), st.figures()
         self.query_one("#t-fleet", Static).update(
             f"fleet: {scene.robots} robots · {st.records:,} records")
         lines = [
             f"moving {c['moving']:>5}  waiting {c['waiting']:>5}  forced {c['forced']:>4}",
             f"late   {c['late']:>5}  arrived {c['arrived']:>5}  idle   {c['idle']:>4}",
-            f"conflicts {st.conflicts:>7,}   deadlocks {st.deadlocks:>6,}",
-            f"deadline misses {st.misses + (st.overdue() if scene.lifelong else 0):>5,}",
+            f"conflicts {f['conflicts']:>7,}   deadlocks {f['deadlocks']:>6,}",
+            f"deadline misses {f['deadline_misses']:>5,}",
         ]
         if scene.lifelong:
-            rate = st.on_time_rate()
-            lines.append(f"tasks {st.tasks_done:,}/{st.tasks_created:,} done · on time "
+            rate = f["on_time_rate"]
+            lines.append(f"tasks {f['tasks_done']:,}/{f['tasks_created']:,} done · on time "
                          f"{'-' if rate is None else f'{100 * rate:.1f} %'}")
-            lines.append(f"throughput {st.throughput_per_h():,.1f} /h")
+            lines.append(f"throughput {f['throughput_per_h']:,.1f} /h")
         else:
-            lines.append(f"makespan so far {st.makespan_s:,.1f} s")
-            lines.append(f"sum of costs {st.sum_of_costs_s:,.1f} s")
+            lines.append(f"makespan so far {f['makespan_s']:,.1f} s")
+            lines.append(f"sum of costs {f['sum_of_costs_s']:,.1f} s")
         if st.gridlock:
             lines.append(f"GRIDLOCK: {st.gridlock[:80]}")
         self.query_one("#fleet", Static).update("\n".join(lines))

@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 
 from .. import records as R
 from ..fleet import FleetState
+from ..summary import SummarySink
 from ..types import STATE_NAMES, Cell
 
 HISTORY_S = 1.0  # one history sample per simulated second
@@ -62,18 +63,10 @@ class DashState:
     t: float = 0.0
     started: R.RunStart | None = None
     ended: R.RunEnd | None = None
-    arrived: int = 0
     waiting: int = 0
-    makespan_s: float = 0.0
-    sum_of_costs_s: float = 0.0
-    conflicts: int = 0
-    deadlocks: int = 0
-    misses: int = 0
-    tasks_created: int = 0
-    tasks_done: int = 0
-    tasks_on_time: int = 0
-    tasks_done_released: int = 0  # done while tasks were still released (throughput)
     gridlock: str | None = None
+    # the summary's own fold: the figures on screen are the summary's as of the clock
+    tally: SummarySink = field(default_factory=SummarySink)
     # (t, arrived (one-shot) or tasks done (lifelong), waiting)
     history: list[tuple[float, int, int]] = field(default_factory=list)
     events: deque[Event] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))
@@ -83,8 +76,7 @@ class DashState:
     records: int = 0
     events_total: int = 0
     _next_sample: float = 0.0
-    _task_released: dict[int, float] = field(default_factory=dict)
-    _open_deadlines: dict[int, float] = field(default_factory=dict)  # tasks not done yet
+    _figures: tuple[int, float, dict[str, Any]] | None = None  # (records, t, figures)
 
     def __post_init__(self) -> None:
         self.fleet = FleetState(self.robots, self.nodes)
@@ -104,10 +96,13 @@ class DashState:
             return
         handlers = self._handlers
         fold = self.fleet.fold
+        tally, tallied = self.tally.emit, self.tally.kinds
         for rec in recs:
             if rec.t >= self._next_sample:
                 self._sample(rec.t)
             fold(rec)
+            if tallied is None or type(rec) in tallied:
+                tally(rec)
             handler = handlers.get(type(rec))
             if handler is not None:
                 handler(self, rec)
@@ -123,7 +118,7 @@ class DashState:
         self.fleet.t = self.t
 
     def _sample(self, t: float) -> None:
-        done = self.tasks_done if self.lifelong else self.arrived
+        done = self.tally.done if self.lifelong else self.tally.arrived
         while self._next_sample <= t:
             self.history.append((self._next_sample, done, self.waiting))
             self._next_sample += HISTORY_S
@@ -161,7 +156,6 @@ class DashState:
                         f"{rec.late[c]} late")
 
     def _conflict(self, rec: R.Conflict) -> None:
-        self.conflicts += 1
         self.waiting += 1
         for r in rec.parties:
             self.stories[r].conflicts += 1
@@ -179,7 +173,6 @@ class DashState:
         self._event(rec, (rec.robot,), f"forced wait x{rec.count} ({rec.duration_s:g} s)")
 
     def _deadlock(self, rec: R.Deadlock) -> None:
-        self.deadlocks += rec.counted
         by = f" by robot {rec.by}" if rec.by >= 0 else ""
         self._event(rec, rec.robots, f"deadlock {rec.action}{by}")
 
@@ -189,30 +182,10 @@ class DashState:
         s.path = rec.path
         self._event(rec, (rec.robot,), f"rerouted ({rec.reason})")
 
-    def _task(self, rec: R.TaskCreated) -> None:
-        self.tasks_created += 1
-        self._task_released[rec.task] = rec.t
-        self._open_deadlines[rec.task] = rec.deadline_s
-
     def _arrive(self, rec: R.Arrive) -> None:
-        s = self.stories[rec.robot]
-        late = rec.late
         if rec.leg == "goal":
-            self.arrived += 1
-            s.arrival_s = rec.t
-            self.makespan_s = max(self.makespan_s, rec.t)
-            self.sum_of_costs_s += rec.t
-            self.misses += late
-        elif rec.leg == "drop":
-            self.tasks_done += 1
-            self.tasks_on_time += not late
-            until = self.started.tasks_until_s if self.started is not None else 0.0
-            self.tasks_done_released += until <= 0 or rec.t <= until + 1e-9
-            self._open_deadlines.pop(rec.task, None)
-            self.misses += late
-            self.makespan_s = max(self.makespan_s, rec.t)
-            self.sum_of_costs_s += rec.t - self._task_released.get(rec.task, rec.t)
-        self._event(rec, (rec.robot,), f"{rec.leg} reached{' LATE' if late else ''}")
+            self.stories[rec.robot].arrival_s = rec.t
+        self._event(rec, (rec.robot,), f"{rec.leg} reached{' LATE' if rec.late else ''}")
 
     def _gridlock(self, rec: R.Gridlock) -> None:
         self.gridlock = rec.message
@@ -225,7 +198,7 @@ class DashState:
         R.RunStart: _start, R.RunEnd: _end, R.Dispatch: _dispatch, R.Decision: _decision,
         R.Conflict: _conflict,
         R.Wait: _wait, R.ForcedWait: _forced, R.Deadlock: _deadlock, R.Reroute: _reroute,
-        R.TaskCreated: _task, R.Arrive: _arrive, R.Gridlock: _gridlock,
+        R.Arrive: _arrive, R.Gridlock: _gridlock,
         R.PlanFallback: _fallback,
     }
 
@@ -233,20 +206,14 @@ class DashState:
     def counts(self) -> dict[str, int]:
         return self.fleet.counts()
 
-    def overdue(self) -> int:
-        """Lifelong tasks not done yet whose deadline has passed (misses already)."""
-        return sum(1 for d in self._open_deadlines.values() if d < self.t)
-
-    def throughput_per_h(self) -> float:
-        """As the summary's: tasks done an hour while tasks are released."""
-        until = self.started.tasks_until_s if self.started is not None else 0.0
-        window = min(until, self.t) if until > 0 else self.t
-        return self.tasks_done_released * 3600.0 / window if window > 0 else 0.0
-
-    def on_time_rate(self) -> float | None:
-        """As the summary's: on time among the tasks done or already late."""
-        decided = self.tasks_done + self.overdue()
-        return self.tasks_on_time / decided if decided else None
+    def figures(self) -> dict[str, Any]:
+        """The summary's headline figures as of the clock (``SummarySink.figures``): the
+        robots arrived, makespan and sum of costs so far, deadline misses, conflicts,
+        deadlocks; lifelong: tasks created and done, throughput and on-time rate."""
+        key = (self.records, self.t)
+        if self._figures is None or self._figures[:2] != key:
+            self._figures = (*key, self.tally.figures(self.t))
+        return self._figures[2]
 
     def copy(self) -> DashState:
         """An independent copy (replay keeps some, to seek quickly). Records and events are
@@ -258,8 +225,7 @@ class DashState:
         out.dispatches = deque(self.dispatches, maxlen=DISPATCHES_KEPT)
         out.decisions = deque(self.decisions, maxlen=DISPATCHES_KEPT)
         out.stories = [copy.copy(s) for s in self.stories]
-        out._task_released = dict(self._task_released)
-        out._open_deadlines = dict(self._open_deadlines)
+        out.tally = self.tally.copy()
         return out
 
     def fingerprint(self) -> dict[str, Any]:
@@ -268,10 +234,8 @@ class DashState:
         return {
             "t": self.t, "cells": list(f.cell), "states": [STATE_NAMES[f.state(r)]
                                                           for r in range(self.robots)],
-            "occupancy": list(f.occupancy), "arrived": self.arrived, "waiting": self.waiting,
-            "makespan_s": self.makespan_s, "sum_of_costs_s": self.sum_of_costs_s,
-            "conflicts": self.conflicts, "deadlocks": self.deadlocks, "misses": self.misses,
-            "tasks_done": self.tasks_done, "history": list(self.history),
+            "occupancy": list(f.occupancy), "waiting": self.waiting, **self.figures(),
+            "history": list(self.history),
             "events": [(e.t, e.kind, e.robots, e.text) for e in self.events],
             "stories": [vars(s) for s in self.stories],
         }
