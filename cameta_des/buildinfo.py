@@ -25,8 +25,8 @@ from types import ModuleType
 
 # the hot modules that setup.py compiles to C with mypyc where it can
 COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
-                    "cameta_des.engine.localplanner", "cameta_des.engine.corridors",
-                    "cameta_des.engine.jointplan",
+                    "cameta_des.engine.clock", "cameta_des.engine.localplanner",
+                    "cameta_des.engine.corridors", "cameta_des.engine.jointplan",
                     "cameta_des.summary", "cameta_des.fleet",
                     "cameta_des.foxglove", "cameta_des.mcaplog",
                     "cameta_des.eta.queueing", "cameta_des.planner.statedb")

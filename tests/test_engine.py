@@ -6,6 +6,7 @@ Every run goes through the run checker (capacity, adjacency, hold-before-leave, 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 from helpers import instance, run_checked
@@ -200,3 +201,57 @@ def test_the_gridlock_report_names_the_hot_nodes_and_robots(tmp_path: Path) -> N
     assert set(report.nodes) == {0, 1} and set(report.waiting) == {0, 1}
     assert "node 0 at (0, 0), robots 1 wait for it, held by 0 (0 waits for node 1)" \
         in report.message
+
+
+def test_the_clock_schedules_as_simpy_does() -> None:
+    """The engine's shortcuts past SimPy's API (engine/clock.py) order events exactly as
+    SimPy's own timeouts and succeed do: by time, then the order made; the end-of-instant
+    event after everything else at its time; a re-armed event fires again."""
+    import simpy
+
+    from cameta_des.engine.clock import Clock
+
+    env = simpy.Environment()
+    clock = Clock(env)
+    seen: list[tuple[float, str]] = []
+
+    def ours(name: str, delays: list[float]) -> Any:  # a re-armed step event, as a robot's
+        step = clock.step_event()
+        for d in delays:
+            clock.after(step, d)
+            yield step
+            seen.append((clock.now(), name))
+
+    def simpys(name: str, delays: list[float]) -> Any:
+        for d in delays:
+            yield env.timeout(d)
+            seen.append((env.now, name))
+
+    wake = env.event()
+
+    def waiter() -> Any:
+        for _ in range(2):
+            value = yield wake
+            seen.append((env.now, f"woken {value}"))
+            clock.rearm(wake)
+
+    def waker() -> Any:
+        for value in ("x", "y"):
+            yield env.timeout(1.0)
+            clock.at_instant_end(lambda _: seen.append((env.now, "instant end")))
+            clock.succeed(wake, value)
+            with pytest.raises(RuntimeError, match="already been triggered"):
+                clock.succeed(wake, value)
+
+    env.process(ours("a", [1.0, 0.5, 2.0]))
+    env.process(simpys("b", [1.0, 0.5, 2.0]))
+    env.process(ours("c", [1.5, 2.0]))
+    env.process(waiter())
+    env.process(waker())
+    env.run()
+    assert seen == sorted(seen, key=lambda x: x[0])  # never back in time
+    assert [n for t, n in seen if t == 1.0] == ["a", "b", "woken x", "instant end"]
+    # (c's event was made at 0, a's and b's at 1: the order made)
+    assert [n for t, n in seen if t == 1.5] == ["c", "a", "b"]
+    assert [n for t, n in seen if t == 2.0] == ["woken y", "instant end"]
+    assert [n for t, n in seen if t == 3.5] == ["c", "a", "b"]

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import heapq
 import math
 import random
 from collections.abc import Generator
 from typing import TYPE_CHECKING, Any
-
-from simpy.events import NORMAL
 
 from .. import records as R
 from ..routing import Route
@@ -123,11 +120,8 @@ class Robot:
         crossing = w.crossing  # cell level, 8-connected: diagonals of a square do not cross
         xy = w.xy
         rid = self.id
-        # one timeout event re-armed for every node: SimPy's Timeout without an allocation,
-        # scheduled as Environment.schedule does (written out: one call less per node)
-        step = env.event()
-        step._ok, step._value = True, None
-        queue, eid = env._queue, env._eid
+        clock = w.clock
+        step = clock.step_event()  # one timeout re-armed for every node
         while True:
             route = self.route
             if route is None:
@@ -150,8 +144,7 @@ class Robot:
                 else:
                     forced.gap -= steps
                 if dur > 0.0:
-                    step.callbacks = []
-                    heapq.heappush(queue, (env._now + dur, NORMAL, next(eid), step))
+                    clock.after(step, dur)
                     yield step
                     w.events += 1
                     if self.route is not route:  # a new route while it moved (a fleet plan)
@@ -179,8 +172,7 @@ class Robot:
                     a, b = route.cells[route.ends[i]], route.cells[route.ends[i] + 1]
                     late = w.cross(self, a, b, nodes[i + 1])
                     if late > 0.0:  # a robot crosses the square the other way: after it
-                        step.callbacks = []
-                        heapq.heappush(queue, (env._now + late, NORMAL, next(eid), step))
+                        clock.after(step, late)
                         yield step
                         w.events += 1
                         w.end_wait(self)
@@ -190,7 +182,7 @@ class Robot:
                 i += 1
                 self.node = nxt = nodes[i]
                 self.i = i
-                self.entered = now = env._now
+                self.entered = now = clock.now()
                 count.transitions += 1
                 if on_enter is not None:
                     on_enter(R.Enter(now, rid, nxt, old, xy[route.cells[route.ends[i - 1] + 1]]))

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import simpy
-from simpy.events import NORMAL, PENDING, EventPriority
 
 from .. import records as R
 from ..gridmap import SQRT2, GridMap
@@ -32,6 +31,7 @@ from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import ARRIVED, IDLE, MOVING, STATE_NAMES, WAITING, Cell, CellIndex
 from . import lifelong, localplanner
+from .clock import Clock
 from .congestion import JAM_FLOW, plan_fleet, replan_jam
 from .corridors import NONE, Corridors
 from .lifelong import Task
@@ -42,7 +42,6 @@ if TYPE_CHECKING:
 
 
 RETRY_EVERY = 8  # step times between tries of every unresolved deadlock
-LATE = EventPriority(NORMAL + 1)  # SimPy priority: after everything else at an instant
 ARRIVAL_WEIGHT = 1e9  # cells an arrival counts for in the watchdog's measure of progress
 
 
@@ -68,6 +67,7 @@ class World:
         self.router = router
         self.planner = planner  # None: dispatch on the routes given (shortest paths)
         self.env = simpy.Environment()
+        self.clock = Clock(self.env)
         self.inv_speed = 1.0 / scenario.fleet.speed_cells_s
         self.wait_s = scenario.wait_s
         self.lookahead = scenario.fleet.lookahead
@@ -363,18 +363,13 @@ class World:
                 localplanner.on_stuck(self, robot)
 
     def trigger(self, ev: Any, value: str) -> None:
-        """``ev.succeed(value)`` for a robot's wait event, written out (SimPy's Event.succeed
-        and Environment.schedule: two Python calls less per granted wait)."""
-        if ev._value is not PENDING:
-            raise RuntimeError(f"{ev} has already been triggered")
-        ev._ok, ev._value = True, value
-        env = self.env
-        heapq.heappush(env._queue, (env._now, NORMAL, next(env._eid), ev))
+        """``ev.succeed(value)`` for a robot's wait event."""
+        self.clock.succeed(ev, value)
 
     def block(self, robot: Robot, node: int) -> Any:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
         None if its request closed a wait-for cycle and it moves on at once."""
-        now = self.env._now
+        now = self.clock.now()
         blockers = tuple(sorted(self.holders[node])) if self._on_conflict is not None else ()
         self._asked.append((robot.id, node, blockers))
         if len(self._asked) == 1:
@@ -387,7 +382,7 @@ class World:
         if self.waiters[robot.node] and localplanner.break_cycle(self, robot):
             return None
         ev = robot.event = robot.wait_event
-        ev.callbacks, ev._value = [], PENDING  # re-armed: one wait event per robot
+        self.clock.rearm(ev)  # one wait event per robot
         heapq.heappush(self.waiters[node], (robot.key, robot.id))
         if robot.id in self.fleet_plan:
             return ev  # the plan cannot deadlock: it waits its turn
@@ -422,7 +417,7 @@ class World:
             return 0.0
         index = self.grid.index_grid
         s1, s2 = int(index[yb, xa]), int(index[ya, xb])  # (free: no corner cutting)
-        now = self.env._now
+        now = self.clock.now()
         for c, d in ((s1, s2), (s2, s1)):
             got = self._diagonals.get(d)
             if got is not None and got[0] == c and got[1] > now + 1e-9:
@@ -437,16 +432,12 @@ class World:
     def _after_instant(self, callback: Any) -> None:
         """``callback(event)`` once everything else at this simulated instant has happened
         (an event of a priority after SimPy's NORMAL)."""
-        env = self.env
-        ev = env.event()
-        ev._ok, ev._value = True, None
-        ev.callbacks.append(callback)
-        heapq.heappush(env._queue, (env._now, LATE, next(env._eid), ev))
+        self.clock.at_instant_end(callback)
 
     def _conflicts(self, _: Any) -> None:
         """The requests for full nodes made at this instant that still wait at its end are
         conflicts; one granted at the same instant (its node was being left) is not."""
-        now = self.env._now
+        now = self.clock.now()
         robots = self.robots
         on_conflict = self._on_conflict
         counted: set[int] = set()
