@@ -28,6 +28,7 @@ import torch
 
 from ..routing import Leg, leg_arrays
 from ..tiles import TileGraph
+from .kernels import address, refuse
 from .queueing import REPLAY_PATIENCE, fifo_waits, network_leave, replay_leave
 
 try:  # the edges into some nodes found in C (setup.py builds heat.c; PyTorch operations without)
@@ -342,10 +343,26 @@ class Tensors:
         crow = torch.empty(len(rows) + 1, dtype=torch.int64)
         most = n_assoc + 2 * n_eta  # (every edge into some row)
         order, src = torch.empty(most, dtype=torch.int64), torch.empty(most, dtype=torch.int64)
-        n = fused_into(len(rows), self.floors, n_assoc, n_eta, rows.data_ptr(),
-                       assoc_src.data_ptr(), a_order.data_ptr(), a_crow.data_ptr(),
-                       node.data_ptr(), robot.data_ptr(), first.data_ptr(), crow.data_ptr(),
-                       order.data_ptr(), src.data_ptr())
+        # what heat.c reads and writes: the rows, each node once (a node twice would write
+        # its edges twice, past ``most``), the floors' association edges by assoc_crow and
+        # assoc_order, the robots' eta edges by first (R + 1 offsets) and eta_node
+        k, m, n_floor, n_robot = "heat.into", len(rows), self.floors, len(first) - 1
+        at_rows = address(k, "rows", rows, "int64", (m,), within=(0, n_floor + n_robot))
+        if m and int((count := np.bincount(rows.numpy())).max()) > 1:
+            raise refuse(k, "rows", "each node once", f"node {int(count.argmax())} twice")
+        n = fused_into(m, n_floor, n_assoc, n_eta, at_rows,
+                       address(k, "assoc_src", assoc_src, "int64", (n_assoc,)),
+                       address(k, "assoc_order", a_order, "int64", (n_assoc,),
+                               within=(0, n_assoc)),
+                       address(k, "assoc_crow", a_crow, "int64", (n_floor + 1,),
+                               within=(0, n_assoc + 1), order="rising"),
+                       address(k, "eta_node", node, "int64", (n_eta,), within=(0, n_floor)),
+                       address(k, "eta_robot", robot, "int64", (n_eta,)),
+                       address(k, "first", first, "int64", (None,), within=(0, n_eta + 1),
+                               order="rising"),
+                       address(k, "crow", crow, "int64", (m + 1,)),
+                       address(k, "order", order, "int64", (most,)),
+                       address(k, "src", src, "int64", (most,)))
         return crow, order[:n], src[:n]
 
 
@@ -627,13 +644,25 @@ def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1
             out[:, 0] = _scaled(np.where(np.isnan(left), 0.0, np.maximum(0.0, left - naive)))
             out[:, 1] = _scaled(np.asarray(wait))
             continue
-        arrays = (node, starts, dur, first, servers, key, naive, out)
-        alive.append(arrays)
-        rows.append([len(node), graph.robots, graph.floors,
-                     *(x.ctypes.data for x in arrays), 2, 0])
+        alive.append((node, starts, dur, first, servers, key, naive, out))
+        # what network.c reads: n stays of R robots (first: R + 1 offsets) on F floor nodes,
+        # and it writes columns 0 and 1 of out
+        k, n, robots, floors = "network.replay_many", len(node), graph.robots, graph.floors
+        rows.append([n, robots, floors,
+                     address(k, "node", node, "int64", (n,), within=(0, floors)),
+                     address(k, "start", starts, "float64", (robots,)),
+                     address(k, "dur", dur, "float64", (n,)),
+                     address(k, "first", first, "int64", (robots + 1,), within=(0, n + 1),
+                             order="rising"),
+                     address(k, "servers", servers, "int64", (floors,)),
+                     address(k, "key", key, "float64", (robots,)),
+                     address(k, "naive", naive, "float64", (n,)),
+                     address(k, "feats", out, "float32", (n, 2)), 2, 0])
     if rows:
         spec = np.array(rows, dtype=np.int64)
-        replays_in_c(len(rows), threads, spec.ctypes.data, REPLAY_PATIENCE)
+        replays_in_c(len(rows), threads,
+                     address("network.replay_many", "spec", spec, "int64", (len(rows), 13)),
+                     REPLAY_PATIENCE)
     return outs
 
 
@@ -665,12 +694,29 @@ def _networks(jobs: Sequence[_Network], threads: int) -> None:
             if job.wait_col >= 0:
                 job.out[:, job.wait_col] = _scaled(np.asarray(wait))
         return
-    spec = np.array([[len(j.dur), len(j.start), len(j.servers),
-                      *(x.ctypes.data for x in (j.node, j.start, j.dur, j.first, j.servers,
-                                                j.naive, j.out)),
-                      j.out.shape[1], j.col, j.wait_col] for j in jobs],
-                    dtype=np.int64).reshape(len(jobs), 13)
-    networks_in_c(len(jobs), threads, spec.ctypes.data)
+    # what network.c reads of each network: n stays of R robots (first: R + 1 offsets) on F
+    # floor nodes; it writes columns col and wait_col (-1: none) of out
+    k, rows = "network.leave_many", []
+    for j in jobs:
+        n, robots, floors = len(j.dur), len(j.start), len(j.servers)
+        row = [n, robots, floors,
+               address(k, "node", j.node, "int64", (n,), within=(0, floors)),
+               address(k, "start", j.start, "float64", (robots,)),
+               address(k, "dur", j.dur, "float64", (n,)),
+               address(k, "first", j.first, "int64", (robots + 1,), within=(0, n + 1),
+                       order="rising"),
+               address(k, "servers", j.servers, "int64", (floors,)),
+               address(k, "naive", j.naive, "float64", (n,)),
+               address(k, "feats", j.out, "float32", (n, None))]
+        width = int(j.out.shape[1])
+        if not 0 <= j.col < width:
+            raise refuse(k, "col", f"a column of feats, in [0, {width})", str(j.col))
+        if not -1 <= j.wait_col < width:
+            raise refuse(k, "wait_col", f"-1 or a column of feats, in [0, {width})",
+                         str(j.wait_col))
+        rows.append([*row, width, j.col, j.wait_col])
+    spec = np.array(rows, dtype=np.int64).reshape(len(jobs), 13)
+    networks_in_c(len(jobs), threads, address(k, "spec", spec, "int64", (len(jobs), 13)))
 
 
 def _scaled(seconds: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:

@@ -34,6 +34,7 @@ from torch_geometric.nn import HEATConv
 from torch_geometric.utils import softmax as pyg_softmax
 
 from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim, queue_kind
+from .kernels import address, refuse
 
 try:  # the decoder's recurrence in C (setup.py builds it; PyTorch operations without it)
     from .gru import recur as fused_recur
@@ -282,12 +283,32 @@ class EtaModel(nn.Module):
              bias(emb, int(emb.weight.shape[0])), wa[:, 2 * hid + n_type:], a_type,
              wl[:, hid:].T, bias(conv.lin, hid)))
         out = xp.new_empty((m, heads * hid))
-        fused_hop(m, hid, heads, int(attr.shape[1]), int(w_emb_t.shape[1]), t.assoc_edges,
-                  int(attr.shape[0]), float(conv.negative_slope), crow.data_ptr(),
-                  order.data_ptr(), src.data_ptr(), 0 if dst is None else dst.data_ptr(),
-                  att_dst.data_ptr(), att_src.data_ptr(), msg.data_ptr(), xp.data_ptr(),
-                  attr.data_ptr(), w_emb_t.data_ptr(), b_emb.data_ptr(), wa_emb.data_ptr(),
-                  a_type.data_ptr(), w_lin_emb_t.data_ptr(), b_lin.data_ptr(), out.data_ptr())
+        # what heat.c reads: n nodes' terms, each row's edges crow[i]:crow[i + 1] of order
+        # and src (joint edge ids, source nodes), E eta edges' attributes
+        k, n, edges = "heat.hop", int(xp.shape[0]), int(order.shape[0])
+        n_assoc, n_eta, attrs, embs = (t.assoc_edges, int(attr.shape[0]), int(attr.shape[1]),
+                                       int(w_emb_t.shape[1]))
+        if dst is None and m > n:  # (row i is node i)
+            raise refuse(k, "crow", f"at most {n + 1} entries (row i is node i, of {n})",
+                         f"{m + 1}")
+        fused_hop(m, hid, heads, attrs, embs, n_assoc, n_eta, float(conv.negative_slope),
+                  address(k, "crow", crow, "int64", (m + 1,), within=(0, edges + 1)),
+                  address(k, "order", order, "int64", (None,),
+                          within=(0, n_assoc + 2 * n_eta)),
+                  address(k, "src", src, "int64", (edges,), within=(0, n)),
+                  0 if dst is None else address(k, "dst", dst, "int64", (m,), within=(0, n)),
+                  address(k, "att_dst", att_dst, "float32", (n, heads)),
+                  address(k, "att_src", att_src, "float32", (n, heads)),
+                  address(k, "msg", msg, "float32", (n, hid)),
+                  address(k, "xp", xp, "float32", (n, hid)),
+                  address(k, "eta_attr", attr, "float32", (n_eta, attrs)),
+                  address(k, "w_emb_t", w_emb_t, "float32", (attrs, embs)),
+                  address(k, "b_emb", b_emb, "float32", (embs,)),
+                  address(k, "wa_emb", wa_emb, "float32", (heads, embs)),
+                  address(k, "a_type", a_type, "float32", (3, heads)),
+                  address(k, "w_lin_emb_t", w_lin_emb_t, "float32", (embs, hid)),
+                  address(k, "b_lin", b_lin, "float32", (hid,)),
+                  address(k, "out", out, "float32", (m, heads * hid)))
         return out
 
     def forward(self, t: Tensors, teacher: bool | None = None,
@@ -414,15 +435,37 @@ class EtaModel(nn.Module):
              t.eta_attr, first.weight.T, first.bias, w_2t, b_2, up, cell.weight_ih[:, :hid].T,
              cell.bias_ih, cell.weight_ih[:, hid], cell.weight_hh.T, cell.bias_hh,
              self.head.weight[0], state, delay))
-        fused_recur(len(steps), hid, int(attr.shape[1]), t.floors, steps.data_ptr(),
-                    edge_ids.data_ptr(), robot.data_ptr(), node.data_ptr(), attr.data_ptr(),
-                    w_1t.data_ptr(), b_1.data_ptr(), w_2t.data_ptr(), b_2.data_ptr(),
-                    up.data_ptr(), w_ih_t.data_ptr(), b_ih.data_ptr(), w_fed.data_ptr(),
-                    w_hh_t.data_ptr(), b_hh.data_ptr(), w_head.data_ptr(),
-                    float(self.head.bias.detach()[0]), state.data_ptr(), delay.data_ptr(),
-                    0 if actual is None else actual.data_ptr(),
-                    0 if known is None else known.data_ptr(), states.data_ptr(),
-                    delays.data_ptr(), threads if threads is not None else torch.get_num_threads())
+        # what gru.c reads: step k's rows are the first steps[k] robots' (of the R' of
+        # ``state``), step-major, each on eta edge edge_ids[row] (of E), whose robot's and
+        # node's rows of ``up`` it adds (robots after the F floor nodes)
+        k, n_eta, attrs, floors = "gru.recur", int(attr.shape[0]), int(attr.shape[1]), t.floors
+        rows, robots, nodes = int(steps.sum()), int(state.shape[0]), int(up.shape[0])
+        fused_recur(len(steps), hid, attrs, floors,
+                    address(k, "active", steps, "int64", (len(steps),), within=(0, robots + 1),
+                            order="falling"),
+                    address(k, "edges", edge_ids, "int64", (rows,), within=(0, n_eta)),
+                    address(k, "robot", robot, "int64", (n_eta,), within=(0, nodes - floors)),
+                    address(k, "node", node, "int64", (n_eta,), within=(0, floors)),
+                    address(k, "attr", attr, "float32", (n_eta, attrs)),
+                    address(k, "w_1t", w_1t, "float32", (attrs, hid)),
+                    address(k, "b_1", b_1, "float32", (hid,)),
+                    address(k, "w_2t", w_2t, "float32", (hid, hid)),
+                    address(k, "b_2", b_2, "float32", (hid,)),
+                    address(k, "up", up, "float32", (nodes, hid)),
+                    address(k, "w_ih_t", w_ih_t, "float32", (hid, 3 * hid)),
+                    address(k, "b_ih", b_ih, "float32", (3 * hid,)),
+                    address(k, "w_fed", w_fed, "float32", (3 * hid,)),
+                    address(k, "w_hh_t", w_hh_t, "float32", (hid, 3 * hid)),
+                    address(k, "b_hh", b_hh, "float32", (3 * hid,)),
+                    address(k, "w_head", w_head, "float32", (hid,)),
+                    float(self.head.bias.detach()[0]),
+                    address(k, "state0", state, "float32", (robots, hid)),
+                    address(k, "delay0", delay, "float32", (robots,)),
+                    0 if actual is None else address(k, "actual", actual, "float32", (rows,)),
+                    0 if known is None else address(k, "known", known, "bool", (rows,)),
+                    address(k, "states", states, "float32", (rows, hid)),
+                    address(k, "delays", delays, "float32", (rows,)),
+                    threads if threads is not None else torch.get_num_threads())
         return states, delays
 
 

@@ -2,9 +2,9 @@
 
 def leave_many(m: int, threads: int, spec: int) -> None:
     """Every stay's leave time and wait of ``m`` networks, on up to ``threads`` threads;
-    ``spec``: the address of an (m, 10) int64 array, a network a row: its stays, robots and
-    floor nodes, then the addresses of its node, start, dur, first, servers, leave and wait
-    buffers (see network.c)."""
+    ``spec``: the address of an (m, 13) int64 array, a network a row: its stays, robots and
+    floor nodes, the addresses of its buffers, the features' width and the columns it
+    writes (see network.c)."""
 
 def replay_many(m: int, threads: int, spec: int, patience: float) -> None:
     """The floor replayed by the engine's rules (queueing.replay_leave) for ``m`` fleets, on
