@@ -15,7 +15,7 @@ import numpy as np
 from . import __version__
 from . import records as R
 from .engine import World
-from .engine.ports import Planner, TwinFactory
+from .engine.ports import FleetView, Planner, TwinFactory
 from .errors import KeyedTaskError, TaskError
 from .floor import load_grid, make_tiles
 from .gridmap import GridMap
@@ -173,7 +173,7 @@ class _Stoppable:
         self.switch = switch
         self.kind = planner.kind
 
-    def route(self, world: World, robot: Any, start: CellIndex, goal: CellIndex,
+    def route(self, world: FleetView, robot: Any, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Any = None) -> Route:
         if self.switch.requested and not self.switch.running:
@@ -181,7 +181,7 @@ class _Stoppable:
         return self.planner.route(world, robot, start, goal, deadline, after_s, shortest,
                                   avoid)
 
-    def ahead(self, world: World, trips: Any) -> Any:
+    def ahead(self, world: FleetView, trips: Any) -> Any:
         return self.planner.ahead(world, trips)
 
 

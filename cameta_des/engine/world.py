@@ -149,6 +149,10 @@ class World:
         return self._goals
 
     # -- records -----------------------------------------------------------------------------
+    def now(self) -> float:
+        """The simulated time."""
+        return self.clock.now()
+
     def wants(self, cls: type[R.Record]) -> bool:
         return self._want[cls]
 
@@ -300,6 +304,11 @@ class World:
             self.order.setdefault(node, deque()).append(rid)
             self.planned.setdefault(rid, []).append(node)
             self.special[node] = True
+
+    def plan_fleet(self, moves: Sequence[tuple[int, int]]) -> None:
+        """A planner's joint plan (MAPF): :meth:`plan`, its robots kept to it."""
+        self.plan(moves)
+        self.fleet_plan.update({rid for rid, _ in moves})
 
     def unplan(self, rid: int) -> None:
         """Drop what is left of a robot's joint plan (it got another route, or arrived); the

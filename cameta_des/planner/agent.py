@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import records as R
-from ..engine.ports import Planner, Trip, TwinFactory
+from ..engine.ports import FleetView, Planner, RobotView, Trip, TwinFactory
 from ..errors import UserError
 from ..routing import Avoid, Route, leg_length
 from ..scenario import MAPF_PLANNERS
@@ -38,34 +38,32 @@ from .selection import Choice, choose
 from .statedb import Snapshot, StateDB
 
 if TYPE_CHECKING:
-    from ..engine.robot import Robot
-    from ..engine.world import World
     from ..eta.predict import EtaPredictor
     from ..scenario import Scenario
 
 
-def _shortest(world: World, start: CellIndex, goal: CellIndex) -> Route:
+def _shortest(world: FleetView, start: CellIndex, goal: CellIndex) -> Route:
     path = world.router.path(start, goal)
     assert path is not None, "goals are checked reachable before the run"
     return world.router.route(path, world.tiles)
 
 
-def _decide(world: World, robot: Robot, planner: str, fleet: int, routes: list[Route],
+def _decide(world: FleetView, robot: RobotView, planner: str, fleet: int, routes: list[Route],
             eta: npt.NDArray[np.float64], choice: Choice, t0: float) -> None:
     """Emit the Decision record (``eta``: (k, fleet + 1), the robot itself last)."""
     if world.wants(R.Decision):
         world.emit(R.Decision(
-            world.env.now, robot.id, robot.task, robot.leg, planner, fleet,
+            world.now(), robot.id, robot.task, robot.leg, planner, fleet,
             tuple(r.nodes for r in routes), tuple(r.cost for r in routes),
             tuple(float(x) for x in eta[:, -1]), tuple(float(x) for x in eta.max(axis=1)),
             choice.cost, choice.late, choice.lateness_s, choice.valid, choice.index,
             (time.perf_counter() - t0) * 1000.0))
 
 
-def _decide_one(world: World, robot: Robot, planner: str, fleet: int, route: Route,
+def _decide_one(world: FleetView, robot: RobotView, planner: str, fleet: int, route: Route,
                 cells: float, deadline: float, after_s: float, t0: float) -> None:
     """The Decision of a planner with one route, arriving after ``cells`` cell lengths."""
-    eta = np.array([[world.env.now + cells * world.inv_speed]])
+    eta = np.array([[world.now() + cells * world.inv_speed]])
     _decide(world, robot, planner, fleet, [route], eta,
             choose(eta, np.array([deadline - after_s])), t0)
 
@@ -73,7 +71,7 @@ def _decide_one(world: World, robot: Robot, planner: str, fleet: int, route: Rou
 class _NothingAhead:
     """A planner that prepares nothing for the trips ahead."""
 
-    def ahead(self, world: World, trips: Sequence[Trip]) -> AbstractContextManager[object]:
+    def ahead(self, world: FleetView, trips: Sequence[Trip]) -> AbstractContextManager[object]:
         return nullcontext()
 
 
@@ -82,7 +80,7 @@ class AstarPlanner(_NothingAhead):
 
     kind = "astar"
 
-    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+    def route(self, world: FleetView, robot: RobotView, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
@@ -103,7 +101,7 @@ class CandidatePlanner(_NothingAhead):
         self.tolerance_s = tolerance_s
         self._ahead: Lookahead | None = None  # the candidates searched ahead, if any
 
-    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+    def route(self, world: FleetView, robot: RobotView, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
@@ -123,7 +121,7 @@ class CandidatePlanner(_NothingAhead):
         _decide(world, robot, self.kind, len(snap), routes, eta, choice, t0)
         return routes[choice.index]
 
-    def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
+    def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
                  deadline: float) -> npt.NDArray[np.float64]:
         """(k, len(snap) + 1): arrival times (absolute) of the snapshot's robots, then of
         ``robot``, under each candidate."""
@@ -145,7 +143,7 @@ class CametaPlanner(CandidatePlanner):
         self.eta_model = eta_model  # the checkpoint's file name (the summary's eta_model)
 
     @contextmanager
-    def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[object]:
+    def ahead(self, world: FleetView, trips: Sequence[Trip]) -> Iterator[object]:
         """The trips' candidates searched ahead by a worker process (:mod:`.lookahead`) on a
         core the prediction leaves idle: where PyTorch may use more than one (a sweep's runs
         have one CPU each, and no idle core)."""
@@ -161,7 +159,7 @@ class CametaPlanner(CandidatePlanner):
             finally:
                 self._ahead = None
 
-    def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
+    def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
                  deadline: float) -> npt.NDArray[np.float64]:
         inv = world.inv_speed
         # the model's robot feature: minus the naive time to go (the priority the training
@@ -170,7 +168,7 @@ class CametaPlanner(CandidatePlanner):
         own = [-leg_length(r) * inv for r in routes]
         pred = self.predictor.predict(snap.legs, prio, routes, own, fleet=len(world.robots),
                                       ids=snap.robots, robot_id=robot.id)
-        return world.env.now + pred.arrival
+        return world.now() + pred.arrival
 
     def chosen(self, index: int) -> None:
         self.predictor.commit(index)
@@ -186,7 +184,7 @@ class OraclePlanner(CandidatePlanner):
         super().__init__(k, penalty, tolerance)
         self.twin_of = twin_of
 
-    def arrivals(self, world: World, robot: Robot, routes: list[Route], snap: Snapshot,
+    def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
                  deadline: float) -> npt.NDArray[np.float64]:
         from .oracle import forward_arrivals
 
@@ -203,7 +201,7 @@ class CongestionPlanner(_NothingAhead):
     def __init__(self, weight: float) -> None:
         self.weight = weight
 
-    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+    def route(self, world: FleetView, robot: RobotView, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
@@ -235,20 +233,19 @@ class MapfPlanner:
         self.kind = kind
         self.time_limit_s = time_limit_s
         self.seed = seed
-        self.world: World | None = None
+        self.world: FleetView | None = None
         self.routes: list[Route] = []
         self.entries: list[tuple[int, int]] = []  # (robot, node) in the plan's order
 
     @contextmanager
-    def ahead(self, world: World, trips: Sequence[Trip]) -> Iterator[None]:
+    def ahead(self, world: FleetView, trips: Sequence[Trip]) -> Iterator[None]:
         """Every robot dispatched on its path, the world is given the plan's order of
         robots through every node (a dispatch drops what a robot had of a plan before)."""
         yield
         if self.world is world:
-            world.plan(self.entries)
-            world.fleet_plan.update({i for i, _ in self.entries})
+            world.plan_fleet(self.entries)
 
-    def route(self, world: World, robot: Robot, start: CellIndex, goal: CellIndex,
+    def route(self, world: FleetView, robot: RobotView, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
@@ -259,7 +256,7 @@ class MapfPlanner:
                     t0)
         return route
 
-    def _plan(self, world: World) -> None:
+    def _plan(self, world: FleetView) -> None:
         from ..engine.lacam import lacam
         from .mapf import cbs, entries, pibt, timed_route, trim
 
@@ -278,7 +275,7 @@ class MapfPlanner:
         self.entries = [(i, int(node[c])) for i, c in entries(trimmed)]
         if world.wants(R.JointPlan):
             inv = world.inv_speed
-            world.emit(R.JointPlan(world.env.now, self.kind,
+            world.emit(R.JointPlan(world.now(), self.kind,
                                    max((len(p) - 1 for p in trimmed), default=0) * inv,
                                    sum(len(p) - 1 for p in trimmed) * inv))
         for i, (cells, g) in enumerate(zip(trimmed, goals, strict=True)):
@@ -293,7 +290,7 @@ class MapfPlanner:
         if left and world.wants(R.PlanFallback):
             step = max((len(p) - 1 for p in plan), default=0)
             world.emit(R.PlanFallback(
-                world.env.now, self.kind, step, tuple(left),
+                world.now(), self.kind, step, tuple(left),
                 f"{self.kind} stalled after {step} steps with {len(left)} of {len(plan)} "
                 "robots off their goals (in dead ends they push each other off for ever); "
                 "those finish on shortest paths, their conflicts left to the local planner"))

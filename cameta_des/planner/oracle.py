@@ -24,18 +24,16 @@ from ..sinks import ListSink, Stream
 from ..types import ARRIVED
 
 if TYPE_CHECKING:
-    from ..engine.ports import TwinFactory
-    from ..engine.robot import Robot
-    from ..engine.world import World
+    from ..engine.ports import FleetView, RobotView, TwinFactory
 
 
-def forward_arrivals(world: World, robot: Robot, candidate: Route, deadline: float,
+def forward_arrivals(world: FleetView, robot: RobotView, candidate: Route, deadline: float,
                      others: npt.NDArray[np.int64], twin_of: TwinFactory
                      ) -> npt.NDArray[np.float64]:
     """Arrival times (simulated, absolute) of ``others`` (robot ids on routes) and then of
     ``robot`` on ``candidate`` (towards ``deadline``), simulating a copy of the world (made
     by ``twin_of``) from now to the end (priorities as in the world: by deadline buffer)."""
-    now = world.env.now
+    now = world.now()
     starts, legs = [], {}
     moving = set(others.tolist())
     for r in world.robots:

@@ -19,7 +19,7 @@ from ..routing import Leg, Remaining
 from ..types import ARRIVED
 
 if TYPE_CHECKING:
-    from ..engine.world import World
+    from ..engine.ports import FleetView
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class Snapshot:
 class StateDB:
     """The planner's view of the world's committed routes."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: FleetView) -> None:
         self.world = world
 
     def snapshot(self, exclude: int = -1) -> Snapshot:
@@ -47,7 +47,7 @@ class StateDB:
         robots still waiting for their dispatch at the start (they set off at the same
         moment) count on their shortest routes."""
         w = self.world
-        now, speed = w.env.now, 1.0 / w.inv_speed
+        now, speed = w.now(), 1.0 / w.inv_speed
         ids: list[int] = []
         legs: list[Leg] = []
         tc: list[float] = []
