@@ -166,7 +166,7 @@ def bench_dashboard(robots: int = 1000, size: int = 100, seed: int = 1, seconds:
     import random
 
     from .dashboard import LogSource, make_dashboard
-    from .dashboard.app import MapView
+    from .dashboard.mapview import MapView
     from .live import LiveSource
 
     scenario = scenario_from_dict(standard_scenario(robots, size, seed))

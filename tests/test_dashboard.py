@@ -18,14 +18,9 @@ from helpers import ROOT
 
 from cameta_des import records as R
 from cameta_des.dashboard import DashState, LogSource, make_dashboard
-from cameta_des.dashboard.app import (
-    SPEEDS,
-    AskScreen,
-    HelpScreen,
-    MapView,
-    QuitScreen,
-    ResultsScreen,
-)
+from cameta_des.dashboard.app import SPEEDS
+from cameta_des.dashboard.mapview import MapView
+from cameta_des.dashboard.screens import AskScreen, HelpScreen, QuitScreen, ResultsScreen
 from cameta_des.dashboard.source import Source
 from cameta_des.fleet import FleetState
 from cameta_des.live import LiveSource
@@ -236,6 +231,23 @@ async def test_pick_a_robot_by_id_and_inspect_it(demo_log: Path, kind: str) -> N
         await pilot.press("r", "9", "9", "9", "enter")
         assert app.view.selected == 17  # no robot 999: a warning, nothing changes
         src.stop()
+
+
+async def test_a_click_on_the_map_selects_the_robot_there(demo_log: Path) -> None:
+    src = LogSource(demo_log)
+    app = make_dashboard(src, wall_clock=False)
+    async with app.run_test(size=SIZE) as pilot:
+        app.tick(20.0)
+        await pilot.pause()
+        view = app.query_one(MapView)
+        w, h = view.size.width, view.size.height
+        robot, cell = next((r, c) for r, c in enumerate(app.state.fleet.cell)
+                           if c is not None and r > 0)
+        x, y = next((x, y) for y in range(h) for x in range(w)
+                    if view.painter.cell_at(view.view, w, h, x, y) == cell)
+        await pilot.click(MapView, offset=(x, y))
+        chosen = app.state.fleet.cell[app.view.selected]
+        assert chosen == cell, (robot, app.view.selected)
 
 
 @pytest.mark.parametrize("kind", ["live", "log"])

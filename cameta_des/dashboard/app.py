@@ -9,32 +9,25 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import ClassVar
 
-from rich.table import Table
 from rich.text import Text
 from textual import events
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen
-from textual.strip import Strip
-from textual.widget import Widget
-from textual.widgets import Footer, Input, RichLog, Sparkline, Static
+from textual.widgets import Footer, RichLog, Sparkline, Static
 
 from ..types import STATE_NAMES
-from .mapview import GLYPHS, PALETTE, ZOOMS, MapPainter, View
+from .mapview import ZOOMS, MapPainter, MapView, Minimap, View
+from .screens import AskScreen, HelpScreen, QuitScreen, ResultsScreen
 from .source import Source
 from .state import DashState, Event
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, math.inf)
 FPS = 20
 MIN_SIZE = (80, 24)
-SUMMARY_KEYS = (
-    "scenario", "seed", "planner", "end_reason", "robots_total", "arrived", "tasks_created",
-    "tasks_done", "makespan_s", "sum_of_costs_s", "deadline_misses", "on_time_rate",
-    "throughput_per_h", "conflicts", "deadlocks", "gridlock", "transitions", "events", "wall_s",
-)
+
 
 
 def speed_label(speed: float) -> str:
@@ -46,224 +39,6 @@ def zoom_label(zoom: str | float) -> str:
     if zoom == "fit":
         return "fit"
     return "1:1" if zoom == 1.0 else f"×{zoom:g}"
-
-
-class MapView(Widget):
-    """The map, drawn by a :class:`MapPainter` (which the app shares with the minimap)."""
-
-    DEFAULT_CSS = "MapView { width: 1fr; height: 1fr; }"
-
-    def __init__(self, painter: MapPainter, view: View, **kw: Any) -> None:
-        super().__init__(**kw)
-        self.painter = painter
-        self.view = view
-        self.state: DashState | None = None
-        self._strips: list[Strip] = []
-        self._dirty = True
-        self.frames = 0
-
-    def redraw(self, state: DashState) -> None:
-        """Show ``state`` (painted when the widget next draws, at its size then)."""
-        self.state = state
-        self._dirty = True
-        self.refresh()
-
-    def _paint(self) -> None:
-        cols, rows = self.size.width, self.size.height
-        if self.state is None or cols <= 0 or rows <= 0:
-            self._strips = []
-            return
-        v, state = self.view, self.state
-        if v.follow is not None and state.fleet.cell[v.follow] is not None:
-            self.painter.centre(v, state.fleet.cell[v.follow], cols, rows)  # type: ignore[arg-type]
-        self.painter.clamp(v, cols, rows)
-        self._strips = self.painter.strips(state, v, cols, rows)
-        self._dirty = False
-        self.frames += 1
-
-    def on_resize(self, event: events.Resize) -> None:
-        self._dirty = True
-
-    def lines(self) -> list[Strip]:
-        """The rows on screen (painted now if the state or the size changed)."""
-        if self._dirty or len(self._strips) != self.size.height:
-            self._paint()
-        return self._strips
-
-    def render_line(self, y: int) -> Strip:
-        strips = self.lines()
-        if 0 <= y < len(strips):
-            return strips[y]
-        return Strip.blank(self.size.width)
-
-    def on_click(self, event: events.Click) -> None:
-        cell = self.painter.cell_at(self.view, self.size.width, self.size.height,
-                                    event.x, event.y)
-        app = self.app
-        if cell is not None and isinstance(app, Dashboard):
-            app.select_near(cell)
-
-
-class Minimap(Static):
-    """The whole map, with the viewport's outline, when the map is larger than the view."""
-
-    def __init__(self, painter: MapPainter, **kw: Any) -> None:
-        super().__init__(**kw)
-        self.painter = painter
-
-    def draw(self, state: DashState, view: View, view_cols: int, view_rows: int) -> None:
-        cols, rows = 36, 9
-        small = View(heat=view.heat)
-        strips = self.painter.strips(state, small, cols, rows)
-        z = self.painter.scale(view, view_cols, view_rows)
-        zs = self.painter.scale(small, cols, rows)
-        self.painter.clamp(small, cols, rows)
-        x0 = int((view.x0 - small.x0) * zs)
-        x1 = int((view.x0 + view_cols / z - small.x0) * zs)
-        y0 = int((view.y0 - small.y0) * zs / 2)
-        y1 = int((view.y0 + 2 * view_rows / z - small.y0) * zs / 2)
-        text = Text()
-        for r, strip in enumerate(strips):
-            for seg in strip:
-                text.append(seg.text, seg.style)
-            if r < rows - 1:
-                text.append("\n")
-        # the viewport's outline, in white
-        lines = text.split("\n")
-        xa, xb = max(0, x0), min(cols - 1, x1)
-        for r in range(max(0, y0), min(rows, y1 + 1)):
-            line = lines[r]
-            if r in (y0, y1):
-                line.stylize("on white", xa, xb + 1)
-            for x in (x0, x1):
-                if 0 <= x < cols:
-                    line.stylize("on white", x, x + 1)
-        self.update(Text("\n").join(lines))
-
-
-class HelpScreen(ModalScreen[None]):
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("escape,q,question_mark", "close", "Close")]
-    DEFAULT_CSS = """
-    HelpScreen { align: center middle; }
-    #help { width: 72; height: auto; border: round $accent; background: $panel; padding: 1 2; }
-    """
-
-    def __init__(self, seekable: bool) -> None:
-        super().__init__()
-        self.seekable = seekable
-
-    def compose(self) -> ComposeResult:
-        rows = [
-            ("space", "pause / resume"), ("+ / -", "speed ×0.25 … ×256, max"),
-            (".", "one step (1 s) while paused"), ("h", "tile-occupancy heat overlay"),
-            ("o", "show every robot's goal"), ("[ / ]", "select the previous / next robot"),
-            ("r", "select a robot by id (or click it)"),
-            ("f", "follow the selected robot (from fit: zoomed in a step)"),
-            ("z", "zoom: fit, 1:1, ×2, ×4"), ("w a s d", "pan"),
-            ("/", "filter the event log (kind and/or robot id)"), ("q", "quit"),
-        ]
-        if self.seekable:
-            rows += [("← / →", "seek 1 s (shift: 10 s)"), ("home / end", "start / end"),
-                     ("g", "go to a time")]
-        else:
-            rows += [("x", "close the dashboard; the run goes on to the end, headless"),
-                     ("ctrl+c", "stop the run now (the log and summary are kept)")]
-        table = Table.grid(padding=(0, 2))
-        for k, v in rows:
-            table.add_row(Text(k, style="bold"), v)
-        legend = Text("robots: ")
-        for state, glyph in GLYPHS.items():
-            legend.append(f"{glyph} {STATE_NAMES[state]}  ",
-                          style=PALETTE[11 + state])
-        yield Vertical(Static(Text("cameta-des dashboard — keys", style="bold")),
-                       Static(table), Static(legend), id="help")
-
-    def action_close(self) -> None:
-        self.dismiss(None)
-
-
-class AskScreen(ModalScreen[str | None]):
-    """A one-line question (a time to go to, a robot, an event filter)."""
-
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "cancel", "Cancel")]
-    DEFAULT_CSS = """
-    AskScreen { align: center middle; }
-    #ask { width: 60; height: auto; border: round $accent; background: $panel; padding: 0 1; }
-    """
-
-    def __init__(self, prompt: str, value: str = "") -> None:
-        super().__init__()
-        self.prompt, self.value = prompt, value
-
-    def compose(self) -> ComposeResult:
-        yield Vertical(Static(self.prompt), Input(value=self.value, id="answer"), id="ask")
-
-    def on_input_submitted(self, event: Input.Submitted) -> None:
-        self.dismiss(event.value)
-
-    def action_cancel(self) -> None:
-        self.dismiss(None)
-
-
-class QuitScreen(ModalScreen[str | None]):
-    """Quitting while a live run is still going."""
-
-    BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("s", "choose('stop')", "Stop the run"),
-        Binding("c", "choose('headless')", "Go on headless"),
-        Binding("escape", "choose('')", "Back"),
-    ]
-    DEFAULT_CSS = """
-    QuitScreen { align: center middle; }
-    #quit { width: 64; height: auto; border: round $warning; background: $panel; padding: 1 2; }
-    """
-
-    def compose(self) -> ComposeResult:
-        yield Static("The run is not over.\n\n[b]s[/b]  stop it now (the log and summary are "
-                     "kept)\n[b]c[/b]  close the dashboard and let it run to the end\n"
-                     "[b]esc[/b] back to the dashboard", id="quit")
-
-    def action_choose(self, what: str) -> None:
-        self.dismiss(what or None)
-
-
-class ResultsScreen(ModalScreen[None]):
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("q", "app.quit_now", "Quit"),
-                                             Binding("escape", "close", "Back")]
-    DEFAULT_CSS = """
-    ResultsScreen { align: center middle; }
-    #results { width: 70; height: auto; max-height: 90%; border: round $success;
-               background: $panel; padding: 1 2; }
-    """
-
-    def __init__(self, summary: dict[str, Any] | None, log: str | None,
-                 error: str | None) -> None:
-        super().__init__()
-        self.summary, self.log_path, self.error = summary, log, error
-
-    def compose(self) -> ComposeResult:
-        table = Table(show_header=False, box=None)
-        table.add_column(style="bold")
-        table.add_column(justify="right")
-        for k in SUMMARY_KEYS:
-            if self.summary is not None and k in self.summary:
-                v = self.summary[k]
-                table.add_row(k, f"{v:,.3f}" if isinstance(v, float) else str(v))
-        parts: list[Any] = [Static(Text("Run finished — summary", style="bold"))]
-        if self.error:
-            parts.append(Static(Text(f"error: {self.error}", style="bold red")))
-        if self.summary is None:
-            parts.append(Static("no summary (the run did not finish)"))
-        else:
-            parts.append(Static(table))
-        if self.summary is not None and self.summary.get("gridlock_report"):
-            parts.append(Static(Text(self.summary["gridlock_report"], style="red")))
-        parts.append(Static(f"log: {self.log_path}" if self.log_path else "log: none"))
-        parts.append(Static(Text("q quit · esc back to the dashboard", style="dim")))
-        yield Vertical(*parts, id="results")
-
-    def action_close(self) -> None:
-        self.dismiss(None)
 
 
 class Dashboard(App[str]):
@@ -625,6 +400,9 @@ class Dashboard(App[str]):
         if self.view.follow is not None:
             self.view.follow = self.view.selected
         self._redraw()
+
+    def on_map_view_clicked(self, message: MapView.Clicked) -> None:
+        self.select_near(message.cell)
 
     def select_near(self, cell: tuple[int, int]) -> None:
         best, dist = None, 3.0

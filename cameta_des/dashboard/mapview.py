@@ -8,14 +8,20 @@ robots costs a few milliseconds; :class:`MapView` is the Textual widget around i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from rich.segment import Segment
 from rich.style import Style
+from rich.text import Text
+from textual import events
+from textual.message import Message
 from textual.strip import Strip
+from textual.widget import Widget
+from textual.widgets import Static
 
-from ..types import ARRIVED, FORCED, IDLE, LATE, MOVING, WAITING
+from ..types import ARRIVED, FORCED, IDLE, LATE, MOVING, WAITING, Cell
 from .source import Scene
 from .state import DashState
 
@@ -217,4 +223,103 @@ class MapPainter:
         return None
 
 
-__all__ = ["GLYPHS", "PALETTE", "ZOOMS", "MapPainter", "View"]
+class MapView(Widget):
+    """The map, drawn by a :class:`MapPainter` (which the app shares with the minimap)."""
+
+    DEFAULT_CSS = "MapView { width: 1fr; height: 1fr; }"
+
+    class Clicked(Message):
+        """A cell of the map was clicked (the app selects the robot nearest it)."""
+
+        def __init__(self, cell: Cell) -> None:
+            super().__init__()
+            self.cell = cell
+
+    def __init__(self, painter: MapPainter, view: View, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.painter = painter
+        self.view = view
+        self.state: DashState | None = None
+        self._strips: list[Strip] = []
+        self._dirty = True
+        self.frames = 0
+
+    def redraw(self, state: DashState) -> None:
+        """Show ``state`` (painted when the widget next draws, at its size then)."""
+        self.state = state
+        self._dirty = True
+        self.refresh()
+
+    def _paint(self) -> None:
+        cols, rows = self.size.width, self.size.height
+        if self.state is None or cols <= 0 or rows <= 0:
+            self._strips = []
+            return
+        v, state = self.view, self.state
+        if v.follow is not None and state.fleet.cell[v.follow] is not None:
+            self.painter.centre(v, state.fleet.cell[v.follow], cols, rows)  # type: ignore[arg-type]
+        self.painter.clamp(v, cols, rows)
+        self._strips = self.painter.strips(state, v, cols, rows)
+        self._dirty = False
+        self.frames += 1
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._dirty = True
+
+    def lines(self) -> list[Strip]:
+        """The rows on screen (painted now if the state or the size changed)."""
+        if self._dirty or len(self._strips) != self.size.height:
+            self._paint()
+        return self._strips
+
+    def render_line(self, y: int) -> Strip:
+        strips = self.lines()
+        if 0 <= y < len(strips):
+            return strips[y]
+        return Strip.blank(self.size.width)
+
+    def on_click(self, event: events.Click) -> None:
+        cell = self.painter.cell_at(self.view, self.size.width, self.size.height,
+                                    event.x, event.y)
+        if cell is not None:
+            self.post_message(self.Clicked(cell))
+
+
+class Minimap(Static):
+    """The whole map, with the viewport's outline, when the map is larger than the view."""
+
+    def __init__(self, painter: MapPainter, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.painter = painter
+
+    def draw(self, state: DashState, view: View, view_cols: int, view_rows: int) -> None:
+        cols, rows = 36, 9
+        small = View(heat=view.heat)
+        strips = self.painter.strips(state, small, cols, rows)
+        z = self.painter.scale(view, view_cols, view_rows)
+        zs = self.painter.scale(small, cols, rows)
+        self.painter.clamp(small, cols, rows)
+        x0 = int((view.x0 - small.x0) * zs)
+        x1 = int((view.x0 + view_cols / z - small.x0) * zs)
+        y0 = int((view.y0 - small.y0) * zs / 2)
+        y1 = int((view.y0 + 2 * view_rows / z - small.y0) * zs / 2)
+        text = Text()
+        for r, strip in enumerate(strips):
+            for seg in strip:
+                text.append(seg.text, seg.style)
+            if r < rows - 1:
+                text.append("\n")
+        # the viewport's outline, in white
+        lines = text.split("\n")
+        xa, xb = max(0, x0), min(cols - 1, x1)
+        for r in range(max(0, y0), min(rows, y1 + 1)):
+            line = lines[r]
+            if r in (y0, y1):
+                line.stylize("on white", xa, xb + 1)
+            for x in (x0, x1):
+                if 0 <= x < cols:
+                    line.stylize("on white", x, x + 1)
+        self.update(Text("\n").join(lines))
+
+
+__all__ = ["GLYPHS", "PALETTE", "ZOOMS", "MapPainter", "MapView", "Minimap", "View"]
