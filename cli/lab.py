@@ -164,7 +164,7 @@ def train(
     from rich.progress import Progress
 
     from cameta_des.eta.data import read_manifest
-    from cameta_des.eta.graph import QUEUE_KINDS
+    from cameta_des.eta.queues import QUEUE_KINDS
     from cameta_des.eta.train import train as run_train
 
     if queue not in QUEUE_KINDS:

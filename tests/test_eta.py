@@ -25,6 +25,7 @@ from cameta_des.errors import UserError
 from cameta_des.eta.checkpoint import load_model, save_model
 from cameta_des.eta.data import load_graph, read_manifest, samples
 from cameta_des.eta.evaluate import table
+from cameta_des.eta.features import features
 from cameta_des.eta.graph import (
     ASSOCIATION,
     EDGE_DIM,
@@ -34,10 +35,9 @@ from cameta_des.eta.graph import (
     ROUTE_LOAD,
     StaticLayer,
     build_graph,
-    features,
-    to_tensors,
 )
 from cameta_des.eta.model import DELAY_SCALE, EtaModel, mape
+from cameta_des.eta.tensors import to_tensors
 from cameta_des.eta.train import train
 from cameta_des.lab.dataset import generate, plan_specs, simulate_sample
 from cameta_des.movingai import load_map
@@ -130,7 +130,7 @@ def test_features_counted_again_from_a_swapped_fleet_equal_a_full_count() -> Non
     """Random fleets on a few floor nodes (routes that revisit a node and turn back, stays
     that touch or overlap): the features of the fleet with some robots swapped for others,
     counted from those of the fleet before, are those counted afresh, bit for bit."""
-    from cameta_des.eta.graph import features_swapped
+    from cameta_des.eta.features import features_swapped
 
     rng = np.random.default_rng(0)
 
@@ -170,7 +170,7 @@ def test_queue_features_by_hand(tmp_path: Path) -> None:
     """Six robots want node 0 (four free cells) for 2 s: five at once, one a second later.
     Four go in; the fifth waits until one leaves (2 s), the sixth, who came later, 1 s. With
     twice the servers (8) nobody waits; node 1 holds one robot, who never waits."""
-    from cameta_des.eta.graph import eta_queue
+    from cameta_des.eta.queues import eta_queue
 
     static, _, _ = corridor(tmp_path)
     legs = [Leg([0], [2])] * 5 + [Leg([0], [2]), Leg([1], [3])]
@@ -189,20 +189,20 @@ def test_network_features_by_hand() -> None:
     at 2 s and waits for robot 0 to leave node 0 (at 3 s); robot 0 then waits for node 1
     until robot 2 leaves it (4 s): a point queue, it does not hold node 0 meanwhile. Each is
     a second late. With twice the servers, nobody waits."""
-    import cameta_des.eta.graph as G
+    import cameta_des.eta.queues as Q
 
     floor_x = np.zeros((3, 10), np.float32)
     floor_x[:, 0] = [1 / 16, 1 / 16, 1.0]
     static = StaticLayer(floor_x, np.zeros((2, 0), np.int64))
     legs = [Leg([2, 0, 1], [1, 2, 2]), Leg([2, 0], [2, 2]), Leg([1], [4])]
     g = build_graph(static, legs, [0.0] * 3)
-    cols = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
+    cols = np.expm1(5.0 * Q.eta_network(g).astype(np.float64))
     late = [0, 0, 1, 0, 1, 0]  # the edges robot by robot
-    assert G.NETWORK_SERVERS == (1.0, 1.5, 2.0) and G.NETWORK_WAIT == 1
+    assert Q.NETWORK_SERVERS == (1.0, 1.5, 2.0) and Q.NETWORK_WAIT == 1
     for j, expected in enumerate([late, late, [0] * 6, late]):  # delays at 1, 1.5, 2; wait
         assert np.allclose(cols[:, j], expected, atol=1e-5), j
     attr, _ = features(g, queue="network")
-    assert attr.shape == (6, EDGE_DIM + 4) and np.array_equal(attr[:, EDGE_DIM:], G.eta_network(g))
+    assert attr.shape == (6, EDGE_DIM + 4) and np.array_equal(attr[:, EDGE_DIM:], Q.eta_network(g))
 
 
 def _replayed(free: list[int], legs: list[Leg], prio: list[float] | None = None,
@@ -211,20 +211,20 @@ def _replayed(free: list[int], legs: list[Leg], prio: list[float] | None = None,
     """:func:`eta_replay` of ``legs`` on floor nodes of ``free`` free cells (of 16; or of
     ``capacity``, the tile graph's), as seconds: each edge's delay on leaving its node and
     its wait to enter it."""
-    import cameta_des.eta.graph as G
+    import cameta_des.eta.queues as Q
 
     floor_x = np.zeros((len(free), 10), np.float32)
     floor_x[:, 0] = np.asarray(free) / 16
     static = StaticLayer(floor_x, np.zeros((2, 0), np.int64),
                          None if capacity is None else np.asarray(capacity, np.int64))
     g = build_graph(static, legs, prio or [0.0] * len(legs), 1.0, start)
-    cols = np.expm1(5.0 * G.eta_replay(g).astype(np.float64))
+    cols = np.expm1(5.0 * Q.eta_replay(g).astype(np.float64))
     attr, _ = features(g, queue="replay")
-    assert np.array_equal(attr, np.concatenate([features(g)[0], G.eta_replay(g)], axis=1))
+    assert np.array_equal(attr, np.concatenate([features(g)[0], Q.eta_replay(g)], axis=1))
     attr, _ = features(g, queue="network-replay")
     assert attr.shape == (len(g.eta_node), EDGE_DIM + 6)
-    assert np.array_equal(attr[:, EDGE_DIM:EDGE_DIM + 4], G.eta_network(g))
-    assert np.array_equal(attr[:, EDGE_DIM + 4:], G.eta_replay(g))
+    assert np.array_equal(attr[:, EDGE_DIM:EDGE_DIM + 4], Q.eta_network(g))
+    assert np.array_equal(attr[:, EDGE_DIM + 4:], Q.eta_replay(g))
     return cols[:, 0], cols[:, 1]
 
 
@@ -267,19 +267,20 @@ def test_the_network_in_c_is_the_python_one(sample: object,
     """network.c takes the same events in the same order as queueing.py: the same times; the
     planner's batch of networks (several graphs, on threads) gives each graph's own."""
     import cameta_des.eta.graph as G
+    import cameta_des.eta.queues as Q
 
-    if G.networks_in_c is None:
+    if Q.networks_in_c is None:
         pytest.fail("network.c is not built: run `pip install -e .` again")
-    fast = G.eta_network(sample)  # type: ignore[arg-type]
+    fast = Q.eta_network(sample)  # type: ignore[arg-type]
     assert (fast > 0).mean() > 0.05  # the sample queues: the two are put to the test
     half = G.first_robots(sample, sample.robots // 2)  # type: ignore[attr-defined]
-    one = G.eta_network(half)
+    one = Q.eta_network(half)
     assert not np.array_equal(one, fast[:len(one)])  # (the other half's queues move it)
     for threads in (1, 2, 5):
-        batch = G.eta_networks([sample, half, sample], threads=threads)  # type: ignore[list-item]
+        batch = Q.eta_networks([sample, half, sample], threads=threads)  # type: ignore[list-item]
         assert all(np.array_equal(a, b) for a, b in zip(batch, (fast, one, fast), strict=True))
-    monkeypatch.setattr(G, "networks_in_c", None)
-    assert np.array_equal(G.eta_network(sample), fast)  # type: ignore[arg-type]
+    monkeypatch.setattr(Q, "networks_in_c", None)
+    assert np.array_equal(Q.eta_network(sample), fast)  # type: ignore[arg-type]
 
 
 def test_the_replay_in_c_is_the_python_one(sample: object,
@@ -287,19 +288,20 @@ def test_the_replay_in_c_is_the_python_one(sample: object,
     """network.c's replay takes queueing.replay_leave's events in the same order: the same
     features, alone and in the planner's batch on threads."""
     import cameta_des.eta.graph as G
+    import cameta_des.eta.queues as Q
 
-    if G.replays_in_c is None:
+    if Q.replays_in_c is None:
         pytest.fail("network.c is not built: run `pip install -e .` again")
-    fast = G.eta_replay(sample)  # type: ignore[arg-type]
+    fast = Q.eta_replay(sample)  # type: ignore[arg-type]
     assert (fast[:, 1] > 0).mean() > 0.05  # robots wait: the two are put to the test
     half = G.first_robots(sample, sample.robots // 2)  # type: ignore[attr-defined]
-    one = G.eta_replay(half)
+    one = Q.eta_replay(half)
     for threads in (1, 3):
-        batch = G.eta_replays([sample, half, sample], threads=threads)  # type: ignore[list-item]
+        batch = Q.eta_replays([sample, half, sample], threads=threads)  # type: ignore[list-item]
         assert all(np.array_equal(a, b) for a, b in zip(batch, (fast, one, fast), strict=True))
-    monkeypatch.setattr(G, "replays_in_c", None)
-    assert np.array_equal(G.eta_replay(sample), fast)  # type: ignore[arg-type]
-    assert np.array_equal(G.eta_replay(half), one)
+    monkeypatch.setattr(Q, "replays_in_c", None)
+    assert np.array_equal(Q.eta_replay(sample), fast)  # type: ignore[arg-type]
+    assert np.array_equal(Q.eta_replay(half), one)
 
 
 @pytest.fixture(scope="module")
@@ -340,7 +342,7 @@ def test_model_shapes_and_batching(sample: object, tmp_path: Path) -> None:
 def test_edges_sorted_by_destination_as_a_stable_sort(sample: object) -> None:
     """HEAT's CSR order: every edge of a batch by destination, ties in edge order; radix on
     16-bit keys, robots taken as they come when in order, a full sort otherwise."""
-    from cameta_des.eta.graph import _by_destination
+    from cameta_des.eta.tensors import _by_destination
 
     t = to_tensors([sample, sample])  # type: ignore[list-item]
     assert torch.equal(t.csr_order, torch.argsort(t.edge_index[1], stable=True))
@@ -1045,7 +1047,8 @@ def test_building_a_model_leaves_no_file_in_the_temporary_folder(tmp_path: Path)
     # PyG writes the layer's rendered ``propagate`` to a file there and keeps it; a model
     # built in a fresh process must still predict once its file is gone
     code = ("from cameta_des.eta.model import EtaModel\n"
-            "from cameta_des.eta.graph import StaticLayer, build_graph, to_tensors\n"
+            "from cameta_des.eta.graph import StaticLayer, build_graph\n"
+            "from cameta_des.eta.tensors import to_tensors\n"
             "from types import SimpleNamespace\n"
             "import numpy as np\n"
             "static = StaticLayer(np.ones((3, 10), np.float32),\n"
@@ -1111,7 +1114,8 @@ def test_predictor_equals_full_passes_and_decodes_only_what_changes(
     fewer edges than one whose messages do; 300 robots: a candidate there delays robots that
     delay others, away from its route, and only the decoder sees it)."""
     from cameta_des.bench import standard_scenario
-    from cameta_des.eta.graph import features, features_swapped, with_robot
+    from cameta_des.eta.features import features, features_swapped
+    from cameta_des.eta.graph import with_robot
     from cameta_des.eta.predict import EtaPredictor
     from cameta_des.planner.candidates import candidate_routes
     from cameta_des.runner import prepare

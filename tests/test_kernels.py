@@ -17,12 +17,14 @@ import numpy as np
 import pytest
 import torch
 
-import cameta_des.eta.graph as G
 import cameta_des.eta.model as M
+import cameta_des.eta.queues as Q
+import cameta_des.eta.tensors as TN
 from cameta_des.eta import kernels
-from cameta_des.eta.graph import EtaGraph, StaticLayer, Tensors, build_graph, to_tensors
+from cameta_des.eta.graph import EtaGraph, StaticLayer, build_graph
 from cameta_des.eta.kernels import address
 from cameta_des.eta.model import EtaModel
+from cameta_des.eta.tensors import Tensors, to_tensors
 
 FLOORS = 6
 
@@ -76,8 +78,8 @@ def _calls(floor: tuple[EtaGraph, Tensors, EtaModel]) -> dict[str, Callable[[], 
     return {"heat.hop": hop(None), "heat.hop/some": hop(some),
             "heat.into": lambda: t.edges_into(some, with_row=False)[:3],
             "gru.recur": recur,
-            "network.leave_many": lambda: G.eta_networks([g, g]),
-            "network.replay_many": lambda: G.eta_replays([g])}
+            "network.leave_many": lambda: Q.eta_networks([g, g]),
+            "network.replay_many": lambda: Q.eta_replays([g])}
 
 
 # each kernel's buffers, in the order of its C signature
@@ -101,9 +103,9 @@ BOUNDED = {"heat.hop": ["crow", "order", "src", "dst"],
            "network.leave_many": ["node", "first"], "network.replay_many": ["node", "first"]}
 ORDERED = {"heat.into": ["assoc_crow", "first"], "gru.recur": ["active"],
            "network.leave_many": ["first"], "network.replay_many": ["first"]}
-KERNEL = {"heat.hop": (M, "fused_hop"), "heat.into": (G, "fused_into"),
-          "gru.recur": (M, "fused_recur"), "network.leave_many": (G, "networks_in_c"),
-          "network.replay_many": (G, "replays_in_c")}
+KERNEL = {"heat.hop": (M, "fused_hop"), "heat.into": (TN, "fused_into"),
+          "gru.recur": (M, "fused_recur"), "network.leave_many": (Q, "networks_in_c"),
+          "network.replay_many": (Q, "replays_in_c")}
 CASES = ["heat.hop", "heat.hop/some", "heat.into", "gru.recur", "network.leave_many",
          "network.replay_many"]
 
@@ -149,7 +151,8 @@ def _spy(monkeypatch: pytest.MonkeyPatch, tamper: Callable[[Check], Any] | None 
         return addresses[-1]
 
     monkeypatch.setattr(M, "address", spied)
-    monkeypatch.setattr(G, "address", spied)
+    monkeypatch.setattr(Q, "address", spied)
+    monkeypatch.setattr(TN, "address", spied)
     return seen, addresses
 
 
@@ -343,7 +346,8 @@ def test_a_checked_call_gives_what_the_unchecked_one_gave(
     run = _calls(floor)[case]
     checked = run()
     monkeypatch.setattr(M, "address", _bare)
-    monkeypatch.setattr(G, "address", _bare)
+    monkeypatch.setattr(Q, "address", _bare)
+    monkeypatch.setattr(TN, "address", _bare)
     assert _same(run(), checked)
     monkeypatch.setattr(*KERNEL[kernel], None)
     assert _close(run(), checked)
@@ -391,18 +395,18 @@ def test_inconsistent_inputs_from_the_call_paths_are_refused(floor: Any) -> None
     other = dataclasses.replace(g, capacity=np.ones(FLOORS - 1, np.int64))
     with pytest.raises(ValueError, match=re.escape(
             f"network.replay_many: servers: expected shape ({FLOORS},), found ({FLOORS - 1},)")):
-        G.eta_replays([g, other])
-    node, start, dur, first = G._fleet_stays(g)
+        Q.eta_replays([g, other])
+    node, start, dur, first = Q._fleet_stays(g)
     out = np.zeros((len(node), 4), np.float32)
     servers = np.ones(FLOORS, np.int64)
     naive = g.eta_naive.astype(np.float64)
-    G._networks([G._Network(node, start, dur, first, servers, naive, out, 3, -1)], 1)
+    Q._networks([Q._Network(node, start, dur, first, servers, naive, out, 3, -1)], 1)
     with pytest.raises(ValueError, match=re.escape(
             "network.leave_many: col: expected a column of feats, in [0, 4), found 4")):
-        G._networks([G._Network(node, start, dur, first, servers, naive, out, 4, -1)], 1)
+        Q._networks([Q._Network(node, start, dur, first, servers, naive, out, 4, -1)], 1)
     with pytest.raises(ValueError, match=re.escape(
             "network.leave_many: wait_col: expected -1 or a column of feats, in [0, 4), found -2")):
-        G._networks([G._Network(node, start, dur, first, servers, naive, out, 0, -2)], 1)
+        Q._networks([Q._Network(node, start, dur, first, servers, naive, out, 0, -2)], 1)
 
 
 def test_the_check_itself() -> None:

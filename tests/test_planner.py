@@ -16,13 +16,13 @@ import cameta_des
 from cameta_des import records as R
 from cameta_des.checker import validate_run
 from cameta_des.engine import World
-from cameta_des.eta.graph import Leg
 from cameta_des.eta.predict import Prediction
 from cameta_des.planner.agent import CametaPlanner, occupancy
 from cameta_des.planner.candidates import candidate_routes
 from cameta_des.planner.oracle import forward_arrivals
 from cameta_des.planner.selection import choose
 from cameta_des.planner.statedb import StateDB
+from cameta_des.routing import Leg
 from cameta_des.runner import prepare, twin_factory
 from cameta_des.scenario import load_scenario
 from cameta_des.sinks import ListSink, Stream

@@ -16,8 +16,9 @@ import torch
 
 from ..errors import UserError
 from ..outputs import save_atomic
-from .graph import TILE_SIDE, queue_kind
+from .graph import TILE_SIDE
 from .model import EtaModel
+from .queues import queue_kind
 
 SHIPPED = ("dms.pt", "dms-cell.pt", "ims.pt")  # DMS first: the planner's choice
 

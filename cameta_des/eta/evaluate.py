@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from .graph import EtaGraph, to_tensors
+from .graph import EtaGraph
 from .model import EtaModel
+from .tensors import to_tensors
 
 
 def predict_goals(model: EtaModel, graph: EtaGraph) -> np.ndarray:

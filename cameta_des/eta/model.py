@@ -33,8 +33,10 @@ from torch.nn import functional as F
 from torch_geometric.nn import HEATConv
 from torch_geometric.utils import softmax as pyg_softmax
 
-from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE, Tensors, edge_dim, queue_kind
+from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE
 from .kernels import address, refuse
+from .queues import edge_dim, queue_kind
+from .tensors import Tensors
 
 try:  # the decoder's recurrence in C (setup.py builds it; PyTorch operations without it)
     from .gru import recur as fused_recur

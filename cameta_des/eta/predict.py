@@ -36,22 +36,13 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from ..routing import leg_arrays
+from ..routing import Leg, leg_arrays
 from .allocator import reuse_freed_memory
-from .graph import (
-    WHOLE_FLEET,
-    EtaGraph,
-    Leg,
-    StaticLayer,
-    Tensors,
-    build_graph,
-    features_swapped,
-    first_robots,
-    to_tensors,
-    whole_fleet_features,
-    with_robot,
-)
+from .features import features_swapped
+from .graph import EtaGraph, StaticLayer, build_graph, first_robots, with_robot
 from .model import Decoded, EtaModel, NodeTerms, Resume
+from .queues import WHOLE_FLEET, whole_fleet_features
+from .tensors import Tensors, to_tensors
 
 _T = TypeVar("_T", bound=np.generic)
 

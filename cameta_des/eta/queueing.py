@@ -1,5 +1,5 @@
 """First-come-first-served queues of several servers: the queue features of the ETA model
-(:func:`cameta_des.eta.graph.eta_queue`, one queue at a time; :func:`cameta_des.eta.graph.
+(:func:`cameta_des.eta.queues.eta_queue`, one queue at a time; :func:`cameta_des.eta.queues.
 eta_network`, the whole floor's queues together). Compiled with mypyc (the planner runs them
 for every candidate route); plain Python where it is not."""
 

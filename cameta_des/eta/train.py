@@ -40,8 +40,9 @@ from ..errors import UserError
 from ..outputs import check_outputs, save_atomic, write_atomic
 from .checkpoint import load_blob, save_blob, save_model
 from .data import TILES_OF_4, read_manifest, samples
-from .graph import Tensors, queue_kind, to_tensors
 from .model import EtaModel, mape
+from .queues import queue_kind
+from .tensors import Tensors, to_tensors
 
 LR, GAMMA, STEP_EPOCHS = 1e-3, 0.75, 8
 
@@ -89,8 +90,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     what ``cameta-des eval`` and the planner's cost read) is added to the loss with this
     weight, on top of the MAPE of every leave time. ``hidden``: the width of every layer
     (the shipped models: 64; the planner's time grows with it). ``queue``: the queue features
-    the eta edges carry (``none``, ``local``: :func:`~cameta_des.eta.graph.eta_queue`,
-    ``network``: :func:`~cameta_des.eta.graph.eta_network`); ``queue_messages``: whether
+    the eta edges carry (``none``, ``local``: :func:`~cameta_des.eta.queues.eta_queue`,
+    ``network``: :func:`~cameta_des.eta.queues.eta_network`); ``queue_messages``: whether
     HEAT's messages carry them too (else only the edge updater, into the decoder, reads
     them). ``average``: the checkpoint is the mean of the last ``average`` epochs' weights
     (the module's note)."""

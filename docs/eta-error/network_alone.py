@@ -1,5 +1,5 @@
 """The floor as a network of queues, alone, as a predictor of the arrivals (issue 5): how close
-:func:`cameta_des.eta.graph.eta_network` comes to the simulated arrival times on the 20
+:func:`cameta_des.eta.queues.eta_network` comes to the simulated arrival times on the 20
 held-out maps of ``cameta-des eval --maps 20 --robots 250,500,1000 --seed 99``, at each of its
 server counts (the free cells times 1, 1.5, 2), beside naive.
 
@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 import cameta_des.eta.graph as G
+import cameta_des.eta.queues as Q
 from cameta_des.lab.heldout import held_out
 
 FLEETS = (250, 500, 1000)
@@ -115,9 +116,9 @@ def main() -> None:
     err: Errors = {}
     stuck: dict[tuple[str, int], list[float]] = {}
     for robots, g, goal, y, naive in arrivals():
-        delays = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
+        delays = np.expm1(5.0 * Q.eta_network(g).astype(np.float64))
         preds = {"naive": naive}
-        for j, k in enumerate(G.NETWORK_SERVERS):
+        for j, k in enumerate(Q.NETWORK_SERVERS):
             preds[f"network, {k:g} x the cells"] = naive + delays[goal, j]
         for k in (1.0, 2.0):
             b = blocking(g, k)

@@ -15,7 +15,7 @@ Run from the repository root (about 15 minutes on this machine)::
     python docs/eta-error/queue_model.py data/eta300 out/queue.pt [--local [--ahead]] [--epochs N]
 
 ``--local``: only the two waits at the node (the cells and twice), one round: the features
-of ``cameta-des train --queue local`` (``cameta_des.eta.graph.eta_queue``), computed here again;
+of ``cameta-des train --queue local`` (``cameta_des.eta.queues.eta_queue``), computed here again;
 ``--ahead``: and the same two at the next node of the route (what delays leaving this one).
 """
 

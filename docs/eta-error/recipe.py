@@ -11,9 +11,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+import cameta_des.eta.features as FE
 import cameta_des.eta.graph as G
 
-_features = G.features
+_features = FE.features
 
 
 def add_edge_features(extra: Callable[[G.EtaGraph], npt.NDArray[np.float32]],
@@ -24,7 +25,7 @@ def add_edge_features(extra: Callable[[G.EtaGraph], npt.NDArray[np.float32]],
         attr, robots = _features(graph)
         return np.concatenate([attr, extra(graph)], axis=1), robots
 
-    G.features = features  # what to_tensors reads: training and evaluation alike
+    FE.features = features  # what to_tensors reads: training and evaluation alike
     G.EDGE_DIM += width  # the model's encoders read it (graph.edge_dim)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from network_alone import Errors, add, arrivals, print_table  # (this folder's)
 
 import cameta_des.eta.graph as G
+import cameta_des.eta.queues as Q
 from cameta_des.eta.data import load_graph
 from cameta_des.eta.queueing import REPLAY_PATIENCE, replay_leave
 
@@ -39,7 +40,7 @@ def validation(folder: Path, per_fleet: int = 20) -> Iterator[tuple[int, G.EtaGr
 
 def replayed(g: G.EtaGraph, patience: float) -> np.ndarray:
     """Every stay's leave time in the replay (NaN: never left)."""
-    node, starts, dur, first = G._fleet_stays(g)
+    node, starts, dur, first = Q._fleet_stays(g)
     servers = np.maximum(1, np.floor(G._cells(g))).astype(np.int64)
     leave, _ = replay_leave(node.tolist(), starts.tolist(), dur.tolist(), first.tolist(),
                             servers.tolist(), g.robot_prio.astype(np.float64).tolist(), patience)
@@ -62,7 +63,7 @@ def main() -> None:
         ok = np.isfinite(y) & (y > 0)
         goal, y = goal[ok], y[ok]
         naive = g.eta_naive[goal].astype(np.float64)
-        net = np.expm1(5.0 * G.eta_network(g)[goal, 1].astype(np.float64))  # (1.5 x)
+        net = np.expm1(5.0 * Q.eta_network(g)[goal, 1].astype(np.float64))  # (1.5 x)
         preds = {"naive": naive, "network, 1.5 x the cells": naive + net}
         for p in patiences:
             left = replayed(g, p)[goal]

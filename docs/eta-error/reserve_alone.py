@@ -2,7 +2,7 @@
 arrivals (issue 5): a candidate route would change no other robot's features if each robot
 yielded to those before it (robot i plans its stays around robots 0 .. i-1's, which never see
 it), as it does in the first-come-first-served network of
-:func:`cameta_des.eta.graph.eta_network`. How close does that come to the simulated arrivals,
+:func:`cameta_des.eta.queues.eta_network`. How close does that come to the simulated arrivals,
 beside the first-come-first-served network and naive? The 20 held-out maps of ``cameta-des
 eval --maps 20 --robots 250,500,1000 --seed 99``; MAPE % of the arrivals.
 
@@ -23,6 +23,7 @@ import numpy.typing as npt
 from network_alone import Errors, add, arrivals, print_table  # (this folder's)
 
 import cameta_des.eta.graph as G
+import cameta_des.eta.queues as Q
 
 
 def reserve(g: G.EtaGraph, scale: float,
@@ -58,7 +59,7 @@ def main() -> None:
     err: Errors = {}
     rng = np.random.default_rng(0)
     for robots, g, goal, y, naive in arrivals():
-        fifo = np.expm1(5.0 * G.eta_network(g).astype(np.float64))
+        fifo = np.expm1(5.0 * Q.eta_network(g).astype(np.float64))
         preds = {"naive": naive, "first come, first served, 1.5 x the cells": naive + fifo[goal, 1]}
         for k in (1.0, 1.5, 2.0):
             preds[f"reservation order, {k:g} x the cells"] = reserve(g, k)[goal]
