@@ -3,6 +3,9 @@ decoding only what changes."""
 
 from __future__ import annotations
 
+import platform
+import subprocess
+import sys
 from typing import Any
 
 import numpy as np
@@ -162,3 +165,28 @@ def test_a_prediction_runs_pytorch_on_one_thread_and_its_recurrence_on_all(
         assert torch.get_num_threads() == 3
     finally:
         torch.set_num_threads(before)
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc",
+                    reason="the predictor tunes glibc's malloc (mallopt): Linux with glibc only")
+def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
+    """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
+    over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""
+    code = """
+import resource, torch
+from cameta_des.eta.predict import EtaPredictor
+from cameta_des.eta.model import EtaModel
+from cameta_des.eta.graph import StaticLayer
+import numpy as np
+EtaPredictor(EtaModel(), StaticLayer(np.zeros((1, 10), np.float32), np.zeros((2, 0), np.int64)))
+torch.ones(1)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(20):
+    held = [torch.ones(1_250_000 + 1000 * k) for k in range(20)]
+    del held
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    pages = 20 * 1_260_000 * 4 // 4096  # one round of tensors
+    assert int(out.stdout) < 2 * pages  # the first round only (about 20 x that by default)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import platform
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -325,31 +324,6 @@ def test_train_hidden_sets_the_width_and_a_resume_must_keep_it(tiny: Path, tmp_p
     p = subprocess.run([*exe, "--epochs", "2", "--hidden", "16", "--resume"],
                        capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert p.returncode == 2 and "resume it with --hidden 8" in p.stderr, p.stderr
-
-
-@pytest.mark.skipif(platform.libc_ver()[0] != "glibc",
-                    reason="the predictor tunes glibc's malloc (mallopt): Linux with glibc only")
-def test_freed_tensor_memory_is_reused_without_page_faults() -> None:
-    """The predictor sets glibc's malloc to keep freed blocks: tensors made and freed over and
-    over touch fresh pages only the first time (by default every ~5 MB tensor is mapped anew)."""
-    code = """
-import resource, torch
-from cameta_des.eta.predict import EtaPredictor
-from cameta_des.eta.model import EtaModel
-from cameta_des.eta.graph import StaticLayer
-import numpy as np
-EtaPredictor(EtaModel(), StaticLayer(np.zeros((1, 10), np.float32), np.zeros((2, 0), np.int64)))
-torch.ones(1)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(20):
-    held = [torch.ones(1_250_000 + 1000 * k) for k in range(20)]
-    del held
-print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
-"""
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    pages = 20 * 1_260_000 * 4 // 4096  # one round of tensors
-    assert int(out.stdout) < 2 * pages  # the first round only (about 20 x that by default)
 
 
 def test_eval_command_prints_the_table(tmp_path: Path) -> None:

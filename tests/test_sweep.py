@@ -288,6 +288,7 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int)
     # finish every run)
     # (and SIGHUP as a terminal gives it: `nohup` would have it ignored, as it should be)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True,
                          preexec_fn=lambda: [signal.signal(s, signal.SIG_DFL)
                                              for s in (signal.SIGINT, signal.SIGHUP)])
     table = out / "results.csv"
@@ -295,12 +296,17 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int)
     while time.monotonic() < deadline and (
             not table.exists() or len(table.read_text().splitlines()) < 2):
         time.sleep(0.01)
+    # the sweep and its worker held still while the signal is sent: it lands with one run
+    # done and at most the one in flight to finish, whatever the machine's speed
+    os.killpg(p.pid, signal.SIGSTOP)
+    done_before = len(_table(out))
     p.send_signal(sig)
+    os.killpg(p.pid, signal.SIGCONT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + sig, err
     assert "the same command goes on from there" in err and "Traceback" not in err, err
     done = len(_table(out))
-    assert 1 <= done < 8
+    assert 1 <= done_before <= done <= done_before + 1 < 8
     outcome = run_sweep(load_sweep(spec), out, jobs=1)
     assert (outcome.skipped, outcome.ran) == (done, 8 - done)
     assert _table(out) == _table(reference)  # deterministic, and in the spec's order
