@@ -262,64 +262,80 @@ class EtaPredictor:
                  common: int, threads: int) -> list[tuple[_State, _Work]]:
         """Candidates against ``ref`` (the same fleet with the dispatched robot on another
         route), in one batch: their states and what each decoded (the recurrence on
-        ``threads`` threads)."""
+        ``threads`` threads). Only what a candidate changes is computed again: the nodes
+        whose features or messages changed, and each robot's recurrence from the first step
+        whose input changed (taken up from the reference's memory of the step before)."""
         if not graphs:
             return []
         k, n_floor, n = len(graphs), ref.graph.floors, graphs[0].robots  # n: with the robot
-        t = to_tensors(graphs, feats)
-        views = [_View.of(t, g, graphs) for g in range(k)]
+        tensors = to_tensors(graphs, feats)
+        views = [_View.of(tensors, g, graphs) for g in range(k)]
         first_edge = np.cumsum([0] + [len(g.eta_robot) for g in graphs])
         found = [changes(ref.view, v, common, self.model.robot_cols, self.model.message_cols)
                  for v in views]
         robots_at = k * n_floor  # where the batch's robot nodes begin
-        rn = ref.nodes  # the reference's, for every graph; then, computed again, what changed
+        # the reference's node tables for every candidate, floors first, then robots
+        rn = ref.nodes
         terms = NodeTerms.cat([rn.terms_floor] * k + [rn.terms_robot] * k)
-        h = torch.cat([rn.h_floor] * k + [rn.h_robot] * k)
-        up = torch.cat([rn.up_floor] * k + [rn.up_robot] * k)
-        floors = np.concatenate([np.flatnonzero(c.floors) + g * n_floor
-                                 for g, c in enumerate(found)])
-        own = np.concatenate([c.nodes + g * n for g, c in enumerate(found)])
-        feat = np.concatenate([c.features + g * n for g, c in enumerate(found)])
-        decode = np.concatenate([c.decode + g * n for g, c in enumerate(found)])
-        begin = np.concatenate([c.begin for c in found])
+        hidden = torch.cat([rn.h_floor] * k + [rn.h_robot] * k)
+        updater = torch.cat([rn.up_floor] * k + [rn.up_robot] * k)
+
+        def batched(part: str) -> npt.NDArray[np.int64]:  # a changes' field, batch indices
+            return np.concatenate([getattr(c, part) + g * n for g, c in enumerate(found)])
+
+        changed_floors = np.concatenate([np.flatnonzero(c.floors) + g * n_floor
+                                         for g, c in enumerate(found)])
+        own, featured, decoded_robots = batched("nodes"), batched("features"), batched("decode")
+        first_steps = np.concatenate([c.begin for c in found])
         assert ref.memory.patch is None, "a reference's memory is whole"
         with torch.inference_mode():
-            at = torch.from_numpy(feat + robots_at)  # robots whose own features changed
-            terms.put(at, self.model.node_terms(t, at))
-            sel = torch.from_numpy(np.concatenate([floors, own + robots_at]))
-            h_sel = self.model.nodes(t, sel, terms)
-            h[sel] = h_sel
-            up[sel] = self.model.updater_parts(h_sel, len(floors))
-            robots, steps = torch.from_numpy(decode), torch.from_numpy(begin)
-            later = steps > 0  # taken up half-way: from the reference's memory of the step before
-            before = t.seq[robots[later], steps[later] - 1]
-            before -= torch.from_numpy(first_edge[:-1])[t.graph_of_robot[robots[later]]]
-            state = ref.memory.state.new_zeros((len(decode), int(ref.memory.state.shape[1])))
-            delay = ref.memory.delay.new_zeros(len(decode))
-            state[later] = torch.index_select(ref.memory.state, 0, before)
-            delay[later] = torch.index_select(ref.memory.delay, 0, before)
-            d = self.model.decode(t, teacher=False, robots=robots, h=h,
-                                  resume=Resume(steps, state, delay), parts=up,
-                                  threads=threads)
-        out = d.out.numpy()
-        n_edges = np.bincount(np.searchsorted(first_edge, d.edges.numpy(), side="right") - 1,
-                              minlength=k)
+            refeatured = torch.from_numpy(featured + robots_at)  # own features changed
+            terms.put(refeatured, self.model.node_terms(tensors, refeatured))
+            changed = torch.from_numpy(np.concatenate([changed_floors, own + robots_at]))
+            hidden_changed = self.model.nodes(tensors, changed, terms)
+            hidden[changed] = hidden_changed
+            updater[changed] = self.model.updater_parts(hidden_changed, len(changed_floors))
+            robots, steps = torch.from_numpy(decoded_robots), torch.from_numpy(first_steps)
+            resume = self._resumed(ref, tensors, robots, steps, first_edge)
+            decoded = self.model.decode(tensors, teacher=False, robots=robots, h=hidden,
+                                        resume=resume, parts=updater, threads=threads)
+        out = decoded.out.numpy()
+        edges_of = np.bincount(
+            np.searchsorted(first_edge, decoded.edges.numpy(), side="right") - 1, minlength=k)
         never = np.iinfo(np.int64).max
         states = []
         for g, (cand, view) in enumerate(zip(graphs, views, strict=True)):
             lo, hi = int(first_edge[g]), int(first_edge[g + 1])
             mine = out[lo:hi].copy()
+            # the edges before a robot's first decoded step keep the reference's times
             start = np.full(n, never)
             start[found[g].decode] = found[g].begin
-            reuse = cand.eta_step[:common] < start[cand.eta_robot[:common]]
-            mine[:common][reuse] = ref.out[:common][reuse]
+            kept = cand.eta_step[:common] < start[cand.eta_robot[:common]]
+            mine[:common][kept] = ref.out[:common][kept]
             first = robots_at + g * n
-            memory = _Memory(ref.memory.state, ref.memory.delay, _Patch(common, hi - lo, lo, d))
-            nodes = _Nodes.of(terms, h, up, (g * n_floor, (g + 1) * n_floor),
+            memory = _Memory(ref.memory.state, ref.memory.delay,
+                             _Patch(common, hi - lo, lo, decoded))
+            nodes = _Nodes.of(terms, hidden, updater, (g * n_floor, (g + 1) * n_floor),
                               (first, first + n))
             states.append((_State(cand, mine, view, nodes, memory),
-                           _Work(len(found[g].decode), int(n_edges[g]))))
+                           _Work(len(found[g].decode), int(edges_of[g]))))
         return states
+
+    @staticmethod
+    def _resumed(ref: _State, tensors: Tensors, robots: torch.Tensor, steps: torch.Tensor,
+                 first_edge: npt.NDArray[np.int64]) -> Resume:
+        """Where each decoded robot's recurrence resumes: at step ``steps`` (0: from the
+        start), with the reference's state and delay after the step before (its edge in the
+        reference, the batch's edge less the candidate's first)."""
+        later = steps > 0
+        before = tensors.seq[robots[later], steps[later] - 1]
+        before -= torch.from_numpy(first_edge[:-1])[tensors.graph_of_robot[robots[later]]]
+        width = int(ref.memory.state.shape[1])
+        state = ref.memory.state.new_zeros((len(robots), width))
+        delay = ref.memory.delay.new_zeros(len(robots))
+        state[later] = torch.index_select(ref.memory.state, 0, before)
+        delay[later] = torch.index_select(ref.memory.delay, 0, before)
+        return Resume(steps, state, delay)
 
     def _full(self, graph: EtaGraph, threads: int) -> tuple[_State, _Work]:
         t = to_tensors([graph], queue=self.model.queue)
