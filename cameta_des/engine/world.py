@@ -29,20 +29,19 @@ from ..scenario import MAPF_PLANNERS, Scenario
 from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
-from ..types import ARRIVED, IDLE, MOVING, STATE_NAMES, WAITING, Cell, CellIndex
-from . import lifelong, localplanner
+from ..types import ARRIVED, IDLE, MOVING, WAITING, Cell, CellIndex
+from . import lifelong, localplanner, watchdog
 from .clock import Clock
-from .congestion import JAM_FLOW, plan_fleet, replan_jam
 from .corridors import NONE, Corridors
 from .lifelong import Task
 from .robot import GRANTED, REROUTED, ForcedWaits, Robot
+from .watchdog import ARRIVAL_WEIGHT
 
 if TYPE_CHECKING:
     from .ports import Planner
 
 
 RETRY_EVERY = 8  # step times between tries of every unresolved deadlock
-ARRIVAL_WEIGHT = 1e9  # cells an arrival counts for in the watchdog's measure of progress
 
 
 @dataclass
@@ -598,7 +597,7 @@ class World:
             return
         task.done_s = self.env.now
         self.count.tasks_done += 1
-        if self._lifelong_done():
+        if self.lifelong_done():
             self._finish("done")
         self.unplan(robot.id)
         robot.route = None
@@ -685,11 +684,11 @@ class World:
             env.process(robot.process())
         if task_stream is not None:
             env.process(lifelong.task_source(self, task_stream))
-        env.process(self._watchdog())
+        env.process(watchdog.watch(self))
         if self.scenario.planner.kind not in MAPF_PLANNERS:  # (their plan orders every robot)
-            env.process(self._unjam())
+            env.process(watchdog.unjam(self))
         if self._want[R.Metrics]:
-            env.process(self._metrics())
+            env.process(watchdog.report_metrics(self))
         env.process(self._timer())
         if self.one_shot and not self.robots:
             self._finish("done")
@@ -708,79 +707,9 @@ class World:
         yield self.env.timeout(self.scenario.run.until_s)
         self._finish("until")
 
-    def _lifelong_done(self) -> bool:
+    def lifelong_done(self) -> bool:
         return (not self.one_shot and self.env.now > self.scenario.tasks.duration_s
                 and all(t.done_s is not None for t in self.tasks))
-
-    def _watchdog(self) -> Generator[Any, Any, None]:
-        """End the run (exit 3, with a report) when it cannot finish: robots wait and nothing
-        has moved for ``run.watchdog_s`` (a gridlock), or the fleet has made no progress for
-        ``run.stall_s`` though robots still move (a livelock). Progress is a new low of the
-        unfinished robots' summed remaining route length (:meth:`left`), or an arrival. After
-        a plan of the whole fleet, no arrival for ``run.stall_s`` is a livelock too (moving
-        along a plan's detours shortens the remaining routes without getting anywhere)."""
-        period = self.scenario.run.watchdog_s
-        stall = self.scenario.run.stall_s
-        last = -1
-        best, since = math.inf, 0.0
-        arrivals, arrived_at, plans = 0, 0.0, 0  # fleet plans since the last arrival
-        while True:
-            yield self.env.timeout(period)
-            if self._lifelong_done():
-                self._finish("done")
-                return
-            c = self.count
-            left = self.left()
-            if c.arrivals != arrivals:
-                arrivals, arrived_at, plans = c.arrivals, self.env.now, self.fleet_plans
-            if left < best - 1e-9:
-                best, since = left, self.env.now
-                self.trouble.clear()
-                self.involved.clear()
-            if self.fleet_plans != plans and self.env.now - arrived_at >= stall:
-                # fleet plans and no arrival for so long: moving along them is no progress
-                self._gridlock(f"robots move but make no progress: planned jointly, none has "
-                               f"arrived since t={arrived_at:.1f} s ({stall:g} s, run.stall_s; "
-                               "a livelock)")
-                return
-            progress = c.transitions + c.arrivals + c.reroutes
-            if progress == last and any(r.state == WAITING for r in self.robots):
-                self._gridlock(f"no move for {period:g} s")
-                return
-            if self.env.now - since >= stall and any(r.state in (MOVING, WAITING)
-                                                     for r in self.robots):
-                what = (f"the remaining route length has not fallen below {best:,.0f} cells"
-                        if self.one_shot else "no task leg done and the remaining route "
-                        "length has not fallen below "
-                        f"{best + ARRIVAL_WEIGHT * c.arrivals:,.0f} cells")
-                self._gridlock(f"robots move but make no progress: {what} since "
-                               f"t={since:.1f} s ({stall:g} s, run.stall_s; a livelock)")
-                return
-            last = progress
-
-    def _unjam(self) -> Generator[Any, Any, None]:
-        """Every tenth of ``run.stall_s``, a look for a jam too large for the local planner
-        (:mod:`.congestion`). One-shot: if the fleet has made no progress since the last look,
-        or (no fleet plan running) it got on less than ``JAM_FLOW`` of what as many robots
-        would free-flowing, every robot is planned jointly. Lifelong: if it has made no
-        progress, the waiting robots are routed round the crowded nodes."""
-        period = self.scenario.run.stall_s / 10
-        free_flow = period * self.scenario.fleet.speed_cells_s  # cells a robot could go
-        best = last = math.inf
-        while True:
-            yield self.env.timeout(period)
-            left = self.left()
-            progress = left < best - 1e-9
-            if progress:
-                best = left
-            if not self.one_shot:
-                if not progress:
-                    replan_jam(self)
-            elif any(r.state == WAITING for r in self.robots) and (
-                    not progress or (not self.fleet_plan and last - left < JAM_FLOW * free_flow
-                                     * sum(r.state != ARRIVED for r in self.robots))):
-                plan_fleet(self)
-            last = left
 
     def left(self) -> float:
         """The fleet's measure of progress, falling as it makes any: the unfinished robots'
@@ -802,54 +731,6 @@ class World:
             if r.state != ARRIVED and route is not None:
                 total += route.length - route.done[r.i]
         return total
-
-    def _gridlock(self, why: str) -> None:
-        """The report: the hot nodes (most robots waiting, most deadlocks since the fleet last
-        made progress), the robots waiting there and who holds them."""
-        robots = self.robots
-        waiting = tuple(r.id for r in robots if r.state == WAITING)
-        queued: dict[int, list[int]] = {}
-        for r in robots:
-            if r.state == WAITING and r.waiting_for >= 0:
-                queued.setdefault(r.waiting_for, []).append(r.id)
-        trouble = self.trouble
-        hot = sorted(set(queued) | set(trouble),
-                     key=lambda n: (-len(queued.get(n, ())), -trouble.get(n, 0), n))
-        parts = []
-        for node in hot[:5]:
-            x, y = self.xy[self.node_cells[node][0]]
-            held = sorted(self.holders[node])
-            words = [f"node {node} at ({x}, {y})"]
-            if node in queued:
-                words.append(f"robots {_ids(queued[node])} wait for it")
-            if held:
-                words.append(f"held by {_ids(held)} ({_doing(robots, held)})")
-            if trouble.get(node):
-                words.append(f"{trouble[node]} deadlocks there (robots "
-                             f"{_ids(sorted(self.involved[node]))})")
-            parts.append(", ".join(words))
-        msg = (f"gridlock at t={self.env.now:.1f} s: {len(waiting)} robots waiting on "
-               f"{len(queued)} nodes, {why}")
-        if parts:
-            msg += "; hot nodes: " + "; ".join(parts)
-        if self._want[R.Gridlock]:
-            self.emit(R.Gridlock(self.env.now, waiting, tuple(hot[:20]), msg))
-        self._finish("gridlock")
-
-    def _metrics(self) -> Generator[Any, Any, None]:
-        period = self.scenario.run.metrics_every_s
-        while True:
-            self.emit(self.metrics())
-            yield self.env.timeout(period)
-
-    def metrics(self) -> R.Metrics:
-        states = [0] * len(STATE_NAMES)
-        for r in self.robots:
-            states[r.state] += 1
-        c = self.count
-        return R.Metrics(self.env.now, states[MOVING], states[WAITING], states[IDLE],
-                         states[ARRIVED], c.conflicts, c.deadlocks, c.transitions,
-                         c.tasks_done, len(self.queue))
 
     def watch_knot(self, robot: Robot, knot: list[Robot]) -> None:
         """An unresolved deadlock is tried again when a slot frees in or next to its nodes
@@ -902,23 +783,6 @@ def _then(robot: Robot) -> int:
     route = robot.route
     k = robot.i + 2
     return route.nodes[k] if route is not None and k < len(route.nodes) else -1
-
-
-def _ids(ids: Sequence[int]) -> str:
-    shown = ", ".join(str(i) for i in ids[:6])
-    return shown + (f" and {len(ids) - 6} more" if len(ids) > 6 else "")
-
-
-def _doing(robots: Sequence[Robot], ids: Sequence[int]) -> str:
-    """What the holders of a node are doing, in words."""
-    out = []
-    for i in ids[:6]:
-        r = robots[i]
-        if r.state == WAITING:
-            out.append(f"{i} waits for node {r.waiting_for}")
-        else:
-            out.append(f"{i} {STATE_NAMES[r.state]}")
-    return "; ".join(out)
 
 
 __all__ = ["Counters", "World"]
