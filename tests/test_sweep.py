@@ -561,7 +561,14 @@ def test_a_base_that_is_no_scenario_is_named(tmp_path: Path) -> None:
 
 
 def test_a_grid_value_that_is_a_list_keeps_its_commas(tmp_path: Path) -> None:
-    """``--grid tasks.stations=[[1,1],[2,2]],map`` was split at every comma into five values."""
+    """``--grid KEY=V1,V2`` reads as one YAML flow list: a list value keeps its commas, a
+    quoted value stays a string (and reaches the scenario as one), null is a value."""
+    from cameta_des.sweep.spec import _grid_values
+
+    assert _grid_values('[1, 2],null,"yes",no,"1",1e-3') == [[1, 2], None, "yes", False, "1",
+                                                              0.001]
+    named = sweep_of_scenario(_base(tmp_path), ['name="1"'], seeds=1)
+    assert named.runs[0].scenario["name"] == "1"
     cli = sweep_of_scenario(_base(tmp_path), ["tasks.stations=[[1, 1], [2, 2]],map",
                                                     "noise.forced_wait_prob=0,1e-3"], seeds=1)
     assert sorted({dict(r.values)["tasks.stations"] for r in cli.runs}) == [

@@ -12,6 +12,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -278,14 +279,17 @@ def _grid_arg(item: str) -> tuple[str, list[Any]]:
 
 def _grid_values(text: str) -> list[Any]:
     """``V1,V2,...`` read as one YAML flow list, so a comma inside ``[...]`` or quotes stays in
-    its value; what does not read so is split at every comma."""
+    its value and a quoted value stays a string; what does not read so is split at every
+    comma."""
     try:
         values = yamlfile.load_text(f"[{text}]", COMMAND_LINE)
     except (yaml.YAMLError, ScenarioError):
         values = None
-    if isinstance(values, list) and None not in values:
-        return [_number(v) for v in values]
-    return [_yaml_value(t) for t in text.split(",")]
+    if not isinstance(values, list):
+        return [_yaml_value(t) for t in text.split(",")]
+    node = yaml.compose(f"[{text}]", Loader=yaml.SafeLoader)  # (within the limits: read above)
+    quoted = [isinstance(n, yaml.ScalarNode) and n.style in ("'", '"') for n in node.value]
+    return [v if q else _number(v) for v, q in zip(values, quoted, strict=True)]
 
 
 def _yaml_value(text: str) -> Any:
@@ -295,19 +299,27 @@ def _yaml_value(text: str) -> Any:
         return text
 
 
+_EXPONENT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def _number(value: Any) -> Any:
-    """``1e-3`` is a string to YAML 1.1 (it wants ``1.0e-3``): take it for the number."""
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
+    """``1e-3`` is a string to YAML 1.1 (it wants ``1.0e-3``): take it for the number (any
+    other string stays one)."""
+    if isinstance(value, str) and _EXPONENT.fullmatch(value.strip()):
+        return float(value)
     return value
 
 
 def _dump(value: Any) -> str:
-    """A value as it goes into an override (flow YAML, read back by the scenario loader)."""
-    return json.dumps(value) if not isinstance(value, str) else value
+    """A value as it goes into an override (flow YAML, read back by the scenario loader): a
+    string that YAML would read as another value (``yes``, ``1``, ``a: b``) quoted."""
+    if not isinstance(value, str):
+        return json.dumps(value)
+    try:
+        same = yamlfile.load_text(value, COMMAND_LINE) == value
+    except (yaml.YAMLError, ScenarioError):
+        same = False
+    return value if same else json.dumps(value)
 
 
 def _label(value: Any) -> str:

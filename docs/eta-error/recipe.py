@@ -13,6 +13,8 @@ import numpy.typing as npt
 
 import cameta_des.eta.features as FE
 import cameta_des.eta.graph as G
+import cameta_des.eta.queues as Q
+import cameta_des.eta.tensors as TN
 
 _features = FE.features
 
@@ -25,8 +27,8 @@ def add_edge_features(extra: Callable[[G.EtaGraph], npt.NDArray[np.float32]],
         attr, robots = _features(graph)
         return np.concatenate([attr, extra(graph)], axis=1), robots
 
-    FE.features = features  # what to_tensors reads: training and evaluation alike
-    G.EDGE_DIM += width  # the model's encoders read it (graph.edge_dim)
+    TN.features = features  # what to_tensors reads: training and evaluation alike
+    Q.EDGE_DIM += width  # the model's encoders read it (queues.edge_dim)
 
 
 def train_and_report(data: Path, out: Path, resume: bool = False, epochs: int = 6
