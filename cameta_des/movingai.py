@@ -144,10 +144,11 @@ def load_scen(path: Path, grid: GridMap | None = None) -> list[ScenEntry]:
 
 def _check_entry(path: Path, e: ScenEntry, grid: GridMap) -> None:
     named = PurePath(e.map_name.strip().replace("\\", "/")).name
-    if grid.source is not None and Path(grid.source).suffix == ".map" and \
+    if named and grid.source is not None and Path(grid.source).suffix == ".map" and \
             named != Path(grid.source).name:
         raise MapError(path, f"the line is for the map {named!r} (its second field), but "
-                       f"the scenario's map is {Path(grid.source).name!r}", e.line)
+                       f"the scenario's map is {Path(grid.source).name!r} (a copy of that "
+                       f"map: name it {named!r}, or give the .scen of this map)", e.line)
     if (e.width, e.height) != (grid.width, grid.height):
         raise MapError(path, f"the line is for a {e.width}x{e.height} map, but "
                        f"{grid.name} is {grid.width}x{grid.height}", e.line)

@@ -92,17 +92,24 @@ class MapConfig(_Frozen):
 
     def _room_for_shelves(self) -> None:
         """The generator's floor holds one shelf block at least inside its wall and border
-        (else the border or the shelf takes it all and the warehouse has no shelves)."""
+        (else the border or the shelf takes it all and the warehouse has no shelves). The
+        key blamed is the one the scenario set; of both, the border while one of 1 leaves
+        room."""
         for side, size, shelf in (("width", self.width, "shelf_length"),
                                   ("height", self.height, "shelf_depth")):
-            inner = size - 2 - 2 * self.border
-            if inner < 1:
-                raise ValueError(f"border|at most {(size - 3) // 2} for a {side} of {size} "
-                                 f"(the wall and the border on both sides)|{self.border}")
-            if getattr(self, shelf) > inner:
-                raise ValueError(f"{shelf}|at most {inner}: the {side} of {size} less the "
-                                 f"wall and a border of {self.border} on both sides"
-                                 f"|{getattr(self, shelf)}")
+            long = getattr(self, shelf)
+            if long + 2 * self.border + 2 <= size:
+                continue
+            if shelf in self.model_fields_set and "border" not in self.model_fields_set:
+                raise ValueError(f"{shelf}|at most {size - 2 - 2 * self.border}: the {side} "
+                                 f"of {size} less the wall and a border of {self.border} "
+                                 f"on both sides|{long}")
+            if long + 4 > size:
+                raise ValueError(f"{shelf}|at most {size - 4}: the {side} of {size} less the "
+                                 f"wall and a border of 1 on both sides|{long}")
+            raise ValueError(f"border|at most {(size - 2 - long) // 2} for a {side} of {size} "
+                             f"with a {shelf} of {long} (the wall and the border on both "
+                             f"sides)|{self.border}")
 
 
 GENERATOR_KEYS = ("width", "height", "shelf_length", "shelf_depth", "aisle_width",

@@ -39,6 +39,14 @@ class _Command(TyperCommand):
     def get_params(self, ctx: Any) -> list[Any]:
         return _placeholders(super().get_params(ctx), ctx)
 
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
+        try:
+            return super().parse_args(ctx, args)
+        except typer.TyperException as exc:  # (the parser's own lack the command: name it)
+            if hasattr(exc, "ctx") and exc.ctx is None:
+                exc.ctx = ctx
+            raise
+
 
 # the commands in the order a user meets them (help lists them so)
 ORDER = ("run", "replay", "dataset", "train", "eval", "validate", "sweep", "report", "map",

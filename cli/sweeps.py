@@ -50,7 +50,8 @@ def sweep(
         if signal.getsignal(sig) is not signal.SIG_IGN:  # (a background job's SIGINT)
             signal.signal(sig, stop)
 
-    ran: list[Any] = []
+    ran: list[Any] = []  # the sweep's outcome, once every run is made
+    reporting: list[bool] = []
 
     def done(outcome: Any) -> None:  # (still holding the folder: the report is the sweep's)
         bar.stop()
@@ -58,7 +59,9 @@ def sweep(
         typer.echo(f"{folder}: {outcome.total} runs ({outcome.skipped} already there, "
                    f"{outcome.ran} run now, {outcome.failed} failed)", err=True)
         if report:
+            reporting.append(True)
             _report(folder, None, None, plots=True)
+            reporting.clear()
 
     try:
         outcome = run_sweep(swp, folder, executor=executor, jobs=jobs, address=address,
@@ -66,10 +69,14 @@ def sweep(
                             then=done)
     except KeyboardInterrupt:
         bar.stop()
-        typer.echo(f"cameta-des: interrupted while writing the report; every run is in "
-                   f"{folder}; `cameta-des report {folder}` writes it" if ran else
-                   f"cameta-des: interrupted; the finished runs are in {folder}; the same "
-                   "command goes on from there", err=True)
+        if ran:
+            failed = f" ({ran[0].failed} of them failed)" if ran[0].failed else ""
+            during = " while writing the report" if reporting else ""
+            typer.echo(f"cameta-des: interrupted{during}; every run is in {folder}{failed}; "
+                       f"`cameta-des report {folder}` writes the report", err=True)
+        else:
+            typer.echo(f"cameta-des: interrupted; the finished runs are in {folder}; the same "
+                       "command goes on from there", err=True)
         raise typer.Exit(128 + (got[0] if got else signal.SIGINT)) from None
     if outcome.failed:  # (a script must not take a table of errors for results)
         _fail(f"{outcome.failed} of the {outcome.ran} runs made now failed; their errors are "

@@ -91,6 +91,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          f"existing file, got {tmp_path} is a folder"),
         (("run", "--bogus"), "cameta-des run: No such option: --bogus (Possible options: "
          "--out, --robots); see cameta-des run -h\n"),  # (one line: click's usage took four)
+        (("sweep", "x.yaml", "--grid"), "cameta-des sweep: Option '--grid' requires an "
+         "argument; see cameta-des sweep -h\n"),
         (("run",), "give a scenario file or --map FILE"),
         (("run", "scenarios/demo.yaml", "--map", str(small)),
          "give a scenario file or --map FILE, not both"),

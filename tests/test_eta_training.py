@@ -360,3 +360,22 @@ def test_eval_command_prints_the_table(tmp_path: Path) -> None:
     dense = {r["method"]: r for r in json.loads(p.stdout)["rows"] if r["robots"] == 120}
     sparse = {r["method"]: r for r in rows if r["robots"] == 120}
     assert dense["naive"]["n"] == 120 and dense["naive"]["mape"] > sparse["naive"]["mape"]
+
+
+def test_an_unfinished_dataset_is_said_so_and_the_same_command_finishes_it(
+        tiny: Path, tmp_path: Path) -> None:
+    """A dataset run writes its manifest first, marked unfinished, so a stopped run is known
+    as one (not as a dataset with no samples) and resumes only with its own settings."""
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(tiny, data)
+    manifest = json.loads((data / "manifest.json").read_text())
+    (data / "manifest.json").write_text(json.dumps({**manifest, "complete": False,
+                                                    "samples": []}))
+    p = cli("train", "--data", str(data), "--out", str(tmp_path / "m.pt"))
+    assert p.returncode == 2 and f"{data}: an unfinished dataset" in p.stderr, p.stderr
+    p = cli("dataset", "--out", str(data), "--maps", "4", "--robots", "150", "--seed", "5",
+            "--jobs", "1")
+    assert p.returncode == 0, p.stderr
+    assert read_manifest(data)["samples"] == manifest["samples"]

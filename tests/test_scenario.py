@@ -42,11 +42,19 @@ def err(data: dict, source: str = "s.yaml") -> str:
      "s.yaml: map.threshold: expected no image parameter with map.generator, got threshold"),
     # a border or shelf that leaves no room for a shelf block made a floor without shelves
     ({"map": {**GEN, "border": 9}},
-     "s.yaml: map.border: expected at most 8 for a width of 20 (the wall and the border on "
-     "both sides), got 9"),
+     "s.yaml: map.border: expected at most 4 for a width of 20 with a shelf_length of 10 (the "
+     "wall and the border on both sides), got 9"),
     ({"map": {**GEN, "shelf_length": 13}},
      "s.yaml: map.shelf_length: expected at most 12: the width of 20 less the wall and a "
      "border of 3 on both sides, got 13"),
+    ({"map": {**GEN, "width": 14}},  # (the defaults: a shelf of 10 fits a border of 1)
+     "s.yaml: map.border: expected at most 1 for a width of 14 with a shelf_length of 10"),
+    ({"map": {**GEN, "width": 12}},  # (no border leaves room for a shelf of 10)
+     "s.yaml: map.shelf_length: expected at most 8: the width of 12 less the wall and a "
+     "border of 1 on both sides, got 10"),
+    ({"map": {**GEN, "width": 12, "border": 1, "shelf_length": 9}},
+     "s.yaml: map.shelf_length: expected at most 8: the width of 12 less the wall and a "
+     "border of 1 on both sides, got 9"),
     ({"map": {"generator": "warehous"}},
      "s.yaml: map.generator: expected one of 'warehouse', got 'warehous'"),
     ({"map": GEN, "map2": 1}, "did you mean 'map'?"),

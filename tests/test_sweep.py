@@ -313,8 +313,8 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tmp_path: Path, sig: int)
 
 
 def test_a_sweep_interrupted_in_its_report_says_every_run_is_done(tmp_path: Path) -> None:
-    """It said "the finished runs are in ...; the same command goes on from there" of a
-    sweep with nothing left to run."""
+    """Stopped in its report, a sweep with nothing left to run says so, and how to write
+    the report."""
     spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\n")
     out = tmp_path / "r"
     run_sweep(load_sweep(spec), out, jobs=1)
@@ -330,7 +330,7 @@ def test_a_sweep_interrupted_in_its_report_says_every_run_is_done(tmp_path: Path
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert f"interrupted while writing the report; every run is in {out}; `cameta-des " \
-        f"report {out}` writes it" in err and "Traceback" not in err, err
+        f"report {out}` writes the report" in err and "Traceback" not in err, err
 
 
 def test_local_and_ray_executors_give_the_same_table(tmp_path: Path) -> None:

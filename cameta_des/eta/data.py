@@ -86,6 +86,9 @@ def read_manifest(folder: Path) -> dict[str, Any]:
         data: dict[str, Any] = json.loads(path.read_text("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise UserError(f"{path}: not a readable manifest ({exc})") from None
+    if isinstance(data, dict) and data.get("complete") is False:
+        raise UserError(f"{folder}: an unfinished dataset (its `cameta-des dataset` run was "
+                        "stopped): run the same command again to finish it")
     rows = data.get("samples") if isinstance(data, dict) else None
     if not isinstance(rows, list):
         raise UserError(f"{path}: samples: expected a list of samples, found "

@@ -7,12 +7,12 @@ visit: duration in the node, naive time of leaving it, timestamp = position alon
 and ``reverse`` (floor -> robot, the same pairs: so robots hear about the tiles they will cross;
 HEAT's messages only reach the destination node). The static layer (floor nodes, association
 edges) is built once per map. Each eta edge also carries the *load* of its node during the
-robot's stay (see :func:`eta_load`).
+robot's stay (``features.eta_load``).
 
 For ``HEATConv`` every node lives in one index space, floors first (``0 .. F-1``) then robots
 (``F .. F+R-1``), and every edge carries a 5-wide attribute (zeros on association edges);
-wider for a model that reads queue features (``QUEUE_KINDS``: :func:`eta_queue`'s 2,
-:func:`eta_network`'s 4, :func:`eta_replay`'s 2, or the last two together).
+wider for a model that reads queue features (``queues.QUEUE_KINDS``: ``eta_queue``'s 2,
+``eta_network``'s 4, ``eta_replay``'s 2, or the last two together).
 
 The features on the eta edges are made in :mod:`.features` and :mod:`.queues`; the
 tensors the model reads, in :mod:`.tensors`.

@@ -86,7 +86,7 @@ class EtaModel(nn.Module):
         self.robot_cols = list(range(ROBOT_DIM)) if route_load else [
             c for c in range(ROBOT_DIM) if c != ROUTE_LOAD]
         self.enc_floor = _mlp(floor_dim, hidden)
-        # ``queue``: which queue features the eta edges carry (graph.QUEUE_KINDS)
+        # ``queue``: which queue features the eta edges carry (queues.QUEUE_KINDS)
         self.queue = queue_kind(queue)
         width = edge_dim(self.queue)
         # ``queue_messages``: whether HEAT's messages carry the queue features too; without,

@@ -31,7 +31,7 @@ class Tensors:
     x_floor: torch.Tensor  # (F, 10)
     x_robot: torch.Tensor  # (R, ROBOT_DIM) priority, route load, fleet density
     eta_attr: torch.Tensor  # (E, 5) duration, naive leave time, step, load, counterflow
-    # (E, 7) with the queue features: the two waits of :func:`eta_queue`
+    # wider with the queue features (queues.QUEUE_KINDS)
     assoc: torch.Tensor  # (2, A) association edges (floor indices)
     eta_robot: torch.Tensor  # (E,) robot index (0..R-1)
     eta_node: torch.Tensor  # (E,) floor index

@@ -204,8 +204,9 @@ def generate(folder: Path, specs: Sequence[SampleSpec], seed: int, jobs: int | N
     holds it)."""
     with lock_folder(folder, "--out", "dataset"):
         if not (folder / "manifest.json").exists():  # (a resumed run is checked against it)
-            write_atomic(folder / "manifest.json",
-                         json.dumps({"seed": seed, **(settings or {}), "samples": []}), "--out")
+            write_atomic(folder / "manifest.json", json.dumps(
+                {"seed": seed, **(settings or {}), "complete": False, "samples": []},
+                indent=1), "--out")
         rows: list[dict[str, Any]] = []
         with multiprocessing.get_context("spawn").Pool(jobs or os.cpu_count() or 1) as pool:
             for spec, info in zip(specs, pool.imap(_make, [(s, str(folder)) for s in specs]),

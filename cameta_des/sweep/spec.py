@@ -288,6 +288,7 @@ def _grid_values(text: str) -> list[Any]:
     if not isinstance(values, list):
         return [_yaml_value(t) for t in text.split(",")]
     node = yaml.compose(f"[{text}]", Loader=yaml.SafeLoader)  # (within the limits: read above)
+    assert isinstance(node, yaml.SequenceNode)
     quoted = [isinstance(n, yaml.ScalarNode) and n.style in ("'", '"') for n in node.value]
     return [v if q else _number(v) for v, q in zip(values, quoted, strict=True)]
 
