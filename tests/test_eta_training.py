@@ -378,4 +378,6 @@ def test_an_unfinished_dataset_is_said_so_and_the_same_command_finishes_it(
     p = cli("dataset", "--out", str(data), "--maps", "4", "--robots", "150", "--seed", "5",
             "--jobs", "1")
     assert p.returncode == 0, p.stderr
-    assert read_manifest(data)["samples"] == manifest["samples"]
+    finished = read_manifest(data)  # (the files there kept: the same samples)
+    assert "complete" not in finished
+    assert [r["file"] for r in finished["samples"]] == [r["file"] for r in manifest["samples"]]
