@@ -93,6 +93,19 @@ def _settle(app: Any, src: Source, t: float = 10.0) -> None:
         time.sleep(0.01)
 
 
+def _folded(scn: Scenario) -> tuple[dict[str, Any], list[R.Record], DashState]:
+    """A run's summary, its records, and the dashboard's state folded from them."""
+    from cameta_des.sinks import ListSink
+
+    sink = ListSink()
+    summary = simulate(scn, [sink]).summary
+    start = sink.records[0]
+    assert isinstance(start, R.RunStart)
+    state = DashState.from_start(start)
+    state.apply(sink.records)
+    return summary, sink.records, state
+
+
 @pytest.mark.parametrize("kind", ["live", "log"])
 async def test_step_moves_one_second_only_while_paused(demo_log: Path, kind: str) -> None:
     src = source(kind, demo_log)
@@ -189,16 +202,9 @@ async def test_a_robot_without_a_task_shows_no_nan() -> None:
 def test_lifelong_state_figures_match_the_summary() -> None:
     """The live on-time rate and throughput are the summary's (unfinished late tasks count;
     the drain after the releases stop does not)."""
-    from cameta_des.sinks import ListSink
 
-    scn = load_scenario(ROOT / "scenarios/lifelong.yaml",
-                        ["tasks.duration_s=200", "tasks.deadline_s=30"])
-    sink = ListSink()
-    summary = simulate(scn, [sink]).summary
-    start = sink.records[0]
-    assert isinstance(start, R.RunStart)
-    state = DashState.from_start(start)
-    state.apply(sink.records)
+    summary, _, state = _folded(load_scenario(ROOT / "scenarios/lifelong.yaml",
+                                              ["tasks.duration_s=200", "tasks.deadline_s=30"]))
     assert state.t > 200.0  # the run drained after the releases stopped
     f = state.figures()
     assert f["on_time_rate"] is not None and round(f["on_time_rate"], 4) == \
@@ -442,23 +448,16 @@ def test_a_run_cut_short_shows_the_summarys_misses_and_arrivals() -> None:
     """The dashboard counted only late arrivals as misses: a robot still on its way past its
     deadline when the run stopped was one in the summary only. And a parked robot that steps
     aside (at_goal stay) was counted as arrived twice."""
-    from cameta_des.sinks import ListSink
 
     for sets in (["run.until_s=25", "tasks.deadline_s=10", "tasks.deadline_slack=null"],
                  ["fleet.at_goal=stay", "tiles.size=1", "tiles.capacity=1", "fleet.robots=80",
                   "planner.kind=astar"]):
-        scn = load_scenario(ROOT / "scenarios/demo.yaml", sets)
-        sink = ListSink()
-        summary = simulate(scn, [sink]).summary
-        start = sink.records[0]
-        assert isinstance(start, R.RunStart)
-        state = DashState.from_start(start)
-        state.apply(sink.records)
+        summary, records, state = _folded(load_scenario(ROOT / "scenarios/demo.yaml", sets))
         f = state.figures()
         for key in ("arrived", "makespan_s", "sum_of_costs_s", "deadline_misses", "conflicts",
                     "deadlocks"):
             assert f[key] == pytest.approx(summary[key]), (sets, key)
-        arrivals = [r for r in sink.records if isinstance(r, R.Arrive) and r.leg == "goal"]
+        arrivals = [r for r in records if isinstance(r, R.Arrive) and r.leg == "goal"]
         # (what the old counts were: every goal arrival, and late ones as the misses)
         assert (len(arrivals), sum(r.late for r in arrivals)) != (
             summary["arrived"], summary["deadline_misses"])

@@ -255,16 +255,21 @@ def test_a_buffer_of_the_wrong_dtype_layout_or_shape_is_refused(
     _built(kernel)
     run = _calls(floor)[case]
     checks = _checks(kernel, run, monkeypatch)
+    _never_run(kernel, monkeypatch)
+    for check in checks:
+        for fault, (make, says) in FAULTS.items():
+            mine, message = _refused(kernel, check[1], run, make, monkeypatch)
+            assert message.startswith(f"{kernel}: {check[1]}: {says(mine)}"), (fault, message)
+
+
+def _never_run(kernel: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``kernel`` replaced by a call that fails the test (a refused call must not reach C)."""
     module, attr = KERNEL[kernel]
 
     def never(*args: Any) -> None:
         raise AssertionError(f"{kernel} ran")
 
     monkeypatch.setattr(module, attr, never)
-    for check in checks:
-        for fault, (make, says) in FAULTS.items():
-            mine, message = _refused(kernel, check[1], run, make, monkeypatch)
-            assert message.startswith(f"{kernel}: {check[1]}: {says(mine)}"), (fault, message)
 
 
 def _past(c: Check) -> Any:
@@ -291,12 +296,7 @@ def test_an_index_out_of_bounds_or_offsets_out_of_order_are_refused(
     _built(kernel)
     run = _calls(floor)[case]
     checks = _checks(kernel, run, monkeypatch)
-    module, attr = KERNEL[kernel]
-
-    def never(*args: Any) -> None:
-        raise AssertionError(f"{kernel} ran")
-
-    monkeypatch.setattr(module, attr, never)
+    _never_run(kernel, monkeypatch)
     bounded = [c for c in checks if c[5] is not None]
     ordered = [c[1] for c in checks if c[6] is not None]
     assert [c[1] for c in bounded] == [n for n in BOUNDED[kernel] if n != "dst" or
