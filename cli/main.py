@@ -1,6 +1,6 @@
-"""``cameta-des``: the entry point. The commands live by family beside it (runs, logs, lab,
-sweeps, benches); here, user errors become one line and exit 2, signals their exit codes, and
-nothing prints a traceback."""
+"""``cameta-des``: the entry point. The commands live by family beside it (runs, checks, logs,
+lab, sweeps, benches); here, user errors become one line and exit 2, signals their exit
+codes, and nothing prints a traceback."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import typer
 
 from cameta_des.outputs import FULL
 
-from . import benches, lab, logs, runs, sweeps  # noqa: F401  (they add their commands to the app)
+from . import benches, checks, lab, logs, runs, sweeps  # noqa: F401  (they add their commands)
 from .common import _HUP, EXIT_INTERNAL, EXIT_USER, app
 
 
