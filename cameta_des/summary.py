@@ -42,8 +42,9 @@ class SummarySink:
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
         self.conflicts = 0
-        self.arrived = 0  # robots on their goals (one-shot), tasks done (lifelong): so far
-        self.done = 0
+        # so far, for the dashboard's history (figures() counts the same from the records)
+        self.arrived = 0  # robots on their goals (one-shot)
+        self.done = 0  # tasks done (lifelong)
         self._waits: list[int] = []
         self._wait_s: list[float] = []
         self._conflicts: list[int] = []
