@@ -26,6 +26,9 @@ from types import ModuleType
 # the hot modules that setup.py compiles to C with mypyc where it can
 COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
                     "cameta_des.engine.clock", "cameta_des.engine.localplanner",
+                    "cameta_des.engine.backoff", "cameta_des.engine.conflicts",
+                    "cameta_des.engine.legs", "cameta_des.engine.retries",
+                    "cameta_des.engine.rules",
                     "cameta_des.engine.corridors", "cameta_des.engine.jointplan",
                     "cameta_des.summary", "cameta_des.fleet",
                     "cameta_des.foxglove", "cameta_des.mcaplog",

@@ -21,7 +21,8 @@ from .floor import load_grid, make_tiles
 from .gridmap import GridMap
 from .movingai import load_scen
 from .planner.agent import CametaPlanner, make_planner
-from .routing import Route, Router
+from .route import Route
+from .routing import Router
 from .scenario import Scenario
 from .sinks import Sink, Stream
 from .summary import SummarySink

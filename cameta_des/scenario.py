@@ -6,7 +6,7 @@ the nearest key for a typo. Relative paths resolve against the scenario file's f
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, get_args
 
@@ -17,6 +17,7 @@ from . import yamlfile
 from .errors import ScenarioError, did_you_mean, raw
 from .outputs import MAX_NAME
 from .types import PLANNERS
+from .validation import scenario_error
 
 STEPS_WATCHED = 5  # moves a robot can make within run.watchdog_s and run.stall_s, at least
 MAX_WAIT_S = 86_400.0  # a forced wait (noise.wait_s): a day at most
@@ -371,7 +372,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None
     try:
         scen = Scenario.model_validate(tree)
     except ValidationError as exc:
-        raise _convert(exc, source) from None
+        raise scenario_error(exc, source, Scenario) from None
     for section, key in _PATH_KEYS:
         p = getattr(getattr(scen, section), key)
         if p is not None and not p.is_file():
@@ -417,115 +418,6 @@ def _deep_copy(data: Any) -> Any:
     return data
 
 
-def _model_at(loc: Sequence[object]) -> type[BaseModel]:
-    """The section (model) a pydantic error location's last key lies in (union members by
-    their tags; a key holding one model, that model)."""
-    model: type[BaseModel] = Scenario
-    choices: list[type[BaseModel]] = []  # the models the last key may hold
-    for part in loc:
-        field = model.model_fields.get(part) if isinstance(part, str) else None
-        if field is not None:
-            choices = _models_in(field.annotation)
-            if len(choices) == 1:
-                model = choices[0]
-        elif is_union_tag(part):
-            model = next((m for m in choices if m.__name__ == part), model)
-    return model
-
-
-def _models_in(annotation: Any) -> list[type[BaseModel]]:
-    """The models an annotation holds (itself, a union's or a list's members)."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    return [m for a in get_args(annotation) for m in _models_in(a)]
-
-
-def _convert(exc: ValidationError, source: str | Path | None) -> ScenarioError:
-    """The first pydantic error as one clear ScenarioError."""
-    errors = exc.errors()
-    # prefer the most specific error of a union: one inside the member whose shape the value
-    # has (tasks.stations: a list, wrong within), else not a plain type mismatch
-    err = min(errors, key=lambda e: (-_inside_member(e["loc"]),
-                                     e["type"] in ("int_type", "int_parsing", "model_type"),
-                                     -len(e["loc"])))
-    loc = [p for p in err["loc"] if not is_union_tag(p)]
-    where = _dotted(loc)
-    kind, ctx, found = err["type"], err.get("ctx") or {}, err.get("input")
-    if kind == "extra_forbidden":
-        model = _model_at(err["loc"][:-1])
-        hint = did_you_mean(str(loc[-1]), model.model_fields)
-        known = ", ".join(model.model_fields)
-        return ScenarioError(source, where, f"one of the keys {known}",
-                             raw(f"unknown key {loc[-1]!r}"), hint)
-    if kind == "missing" and loc and isinstance(loc[-1], int):  # a pair given one number
-        return ScenarioError(source, _dotted(loc[:-1]), "a list [x, y]", found)
-    if kind == "missing":
-        return ScenarioError(source, where, "a value (this key is required)", raw("nothing"))
-    if kind == "value_error":
-        msg = str(ctx.get("error", err["msg"]))
-        sub, _, rest = msg.partition("|")
-        expected, _, got = rest.partition("|")
-        return ScenarioError(source, _dotted([*loc, sub] if sub else loc), expected,
-                             raw(got) if got else None)
-    return ScenarioError(source, where, expected_of(kind, ctx, err["msg"]),
-                         raw("nothing (null)") if found is None else found)
-
-
-def _inside_member(loc: Sequence[object]) -> int:
-    """How deep an error lies inside the union member its location names (0: none)."""
-    tags = [i for i, part in enumerate(loc) if is_union_tag(part)]
-    return len(loc) - tags[-1] - 1 if tags else 0
-
-
-def _dotted(loc: Sequence[object]) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def is_union_tag(part: object) -> bool:
-    """Whether a pydantic error location's part names a union's member, not a key."""
-    return isinstance(part, str) and (part in ("int", "CellsPerRobot") or "[" in part
-                                      or part.startswith("function-"))
-
-
-def _g(value: object) -> str:
-    return f"{value:g}" if isinstance(value, float) else str(value)
-
-
-def expected_of(kind: str, ctx: dict[str, Any], msg: str) -> str:
-    """What a pydantic error of type ``kind`` expected, in the messages' words."""
-    table: dict[str, Callable[[], str]] = {
-        "greater_than": lambda: f"> {_g(ctx.get('gt'))}",
-        "greater_than_equal": lambda: f">= {_g(ctx.get('ge'))}",
-        "less_than": lambda: f"< {_g(ctx.get('lt'))}",
-        "less_than_equal": lambda: f"<= {_g(ctx.get('le'))}",
-        "int_parsing": lambda: "an integer",
-        "int_type": lambda: "an integer",
-        "int_from_float": lambda: "an integer",
-        "float_parsing": lambda: "a number",
-        "float_type": lambda: "a number",
-        "bool_parsing": lambda: "true or false",
-        "bool_type": lambda: "true or false",
-        "string_type": lambda: "a string",
-        "literal_error": lambda: f"one of {ctx.get('expected')}",
-        "model_type": lambda: "a mapping of keys",
-        "dict_type": lambda: "a mapping of keys",
-        "list_type": lambda: "a list",
-        "tuple_type": lambda: "a list [x, y]",
-        "too_short": lambda: "a list [x, y]",
-        "too_long": lambda: "a list [x, y]",
-        "path_type": lambda: "a file path",
-        "finite_number": lambda: "a finite number",
-        "string_too_short": lambda: "a non-empty string",
-        "string_too_long": lambda: f"a string of at most {ctx.get('max_length')} characters",
-    }
-    if kind in table:
-        return table[kind]()
-    return msg.removeprefix("Input should be ").removeprefix("Value error, ")
-
-
 __all__ = [
     "FleetConfig",
     "MapConfig",
@@ -536,8 +428,6 @@ __all__ = [
     "TasksConfig",
     "TilesConfig",
     "apply_override",
-    "expected_of",
-    "is_union_tag",
     "load_scenario",
     "read_yaml",
     "scenario_from_dict",

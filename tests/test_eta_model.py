@@ -18,6 +18,7 @@ from helpers import ROOT
 from torch.nn import functional as F
 
 from cameta_des.errors import UserError
+from cameta_des.eta import fused
 from cameta_des.eta.checkpoint import load_model, save_model
 from cameta_des.eta.data import load_graph
 from cameta_des.eta.graph import (
@@ -142,8 +143,8 @@ def test_fast_inference_is_the_trained_model(sample: object) -> None:
 
 
 def _counted(name: str, source: str) -> tuple[Callable[..., None], list[object]]:
-    """model.py's kernel ``name`` (built from ``source``), wrapped to count its calls."""
-    from cameta_des.eta import model as model_module
+    """The model's kernel ``name`` (built from ``source``), wrapped to count its calls."""
+    from cameta_des.eta import fused as model_module
 
     real = getattr(model_module, name)
     assert real is not None, f"{source} is not built: run `pip install -e .` again"
@@ -162,7 +163,7 @@ def test_the_hop_in_c_is_the_pytorch_one(sample: object, monkeypatch: pytest.Mon
     it gives :meth:`EtaModel.heat`'s PyTorch operations, the queue features' widths too (and
     without them in the messages); with
     autograd (training's gradients) the PyTorch operations run."""
-    from cameta_des.eta import model as model_module
+    from cameta_des.eta import fused as model_module
 
     counted, calls = _counted("fused_hop", "heat.c")
     for queue, messages in (("none", True), ("local", True), ("network", True),
@@ -191,7 +192,7 @@ def test_decoder_taken_up_half_way_continues_the_recurrence(sample: object) -> N
     """A robot taken up at step k of its route, from the GRU state and delay the decoder had
     after step k - 1, gives the same predictions from k on as the whole recurrence, and
     decodes only those steps (the predictor resumes robots so)."""
-    from cameta_des.eta.model import Resume
+    from cameta_des.eta.terms import Resume
 
     torch.manual_seed(4)
     model = EtaModel(method="dms").eval()
@@ -250,15 +251,17 @@ def _recurrences(seed: int, width: int = 64) -> tuple[EtaModel, list[dict[str, A
 def _fused(model: EtaModel, case: dict[str, Any], fed: Any
            ) -> tuple[torch.Tensor, torch.Tensor]:
     with torch.no_grad():
-        return model._recur_fused(case["t"], case["h"], case["edges"], None, case["state"],
-                                  case["delay"], case["active"], fed)
+        up = model.updater_parts(case["h"], case["t"].floors)
+        return fused.recur(model.cell, model.head, model.edge_layers(), up, case["t"],
+                           case["edges"], case["state"], case["delay"], case["active"], fed,
+                           torch.get_num_threads())
 
 
 def test_the_fused_recurrence_is_the_pytorch_one() -> None:
     """The decoder's recurrence in C (gru.c, what inference runs: the edge updater, then the
     GRU cell's steps) gives the PyTorch modules' states and delays, with and without the
     actual delays fed back (IMS), at the shipped width and another."""
-    from cameta_des.eta.model import fused_recur
+    from cameta_des.eta.fused import fused_recur
 
     assert fused_recur is not None, "gru.c is not built: run `pip install -e .` again"
     for width in (64, 24):
@@ -297,7 +300,7 @@ def test_inference_decodes_in_c_and_training_in_pytorch(sample: object,
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """Without autograd (inference: the planner, eval) the decoder runs gru.c; with it
     (training) the PyTorch modules, whose gradients it needs."""
-    from cameta_des.eta import model as model_module
+    from cameta_des.eta import fused as model_module
 
     counted, calls = _counted("fused_recur", "gru.c")
     monkeypatch.setattr(model_module, "fused_recur", counted)

@@ -134,7 +134,7 @@ def test_a_prediction_runs_pytorch_on_one_thread_and_its_recurrence_on_all(
     """The planner's predictor runs PyTorch's operations on one thread and gives PyTorch's
     threads to the recurrence in C, then hands them back to PyTorch (also when it fails)."""
     from cameta_des.bench import standard_scenario
-    from cameta_des.eta import model as model_module
+    from cameta_des.eta import fused as model_module
     from cameta_des.eta.predict import EtaPredictor
     from cameta_des.planner.candidates import candidate_routes
     from cameta_des.runner import prepare

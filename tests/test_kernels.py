@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-import cameta_des.eta.model as M
+import cameta_des.eta.fused as M
 import cameta_des.eta.queues as Q
 import cameta_des.eta.tensors as TN
 from cameta_des.eta import kernels
@@ -25,6 +25,7 @@ from cameta_des.eta.graph import EtaGraph, StaticLayer, build_graph
 from cameta_des.eta.kernels import address
 from cameta_des.eta.model import EtaModel
 from cameta_des.eta.tensors import Tensors, to_tensors
+from cameta_des.eta.terms import NodeTerms
 
 FLOORS = 6
 
@@ -365,7 +366,7 @@ def test_inconsistent_inputs_from_the_call_paths_are_refused(floor: Any) -> None
     n = t.floors + t.robots
     with torch.no_grad():
         terms = model.node_terms(t)
-        short = M.NodeTerms(terms.xp, terms.att_dst, terms.att_src, terms.msg[:-1])
+        short = NodeTerms(terms.xp, terms.att_dst, terms.att_src, terms.msg[:-1])
         with pytest.raises(ValueError, match=re.escape(
                 f"heat.hop: msg: expected shape ({n}, 16), found ({n - 1}, 16)")):
             model.heat(t, short)
@@ -385,13 +386,19 @@ def test_inconsistent_inputs_from_the_call_paths_are_refused(floor: Any) -> None
         state, delay = torch.zeros(t.robots, 16), torch.zeros(t.robots)
         active = [4, 3, 2, 1]
         assert len(edges) == sum(active)
-        model._recur_fused(t, h, edges, None, state, delay, active, None)
+        up = model.updater_parts(h, t.floors)
+
+        def recur(edges: torch.Tensor, state: torch.Tensor, delay: torch.Tensor) -> Any:
+            return M.recur(model.cell, model.head, model.edge_layers(), up, t, edges, state,
+                           delay, active, None, 1)
+
+        recur(edges, state, delay)
         with pytest.raises(ValueError, match=re.escape(
                 "gru.recur: active: expected values in [0, 4), found values from 1 to 4")):
-            model._recur_fused(t, h, edges, None, state[:3], delay[:3], active, None)
+            recur(edges, state[:3], delay[:3])
         with pytest.raises(ValueError, match=re.escape(
                 "gru.recur: edges: expected shape (10,), found (9,)")):
-            model._recur_fused(t, h, edges[:-1], None, state, delay, active, None)
+            recur(edges[:-1], state, delay)
     other = dataclasses.replace(g, capacity=np.ones(FLOORS - 1, np.int64))
     with pytest.raises(ValueError, match=re.escape(
             f"network.replay_many: servers: expected shape ({FLOORS},), found ({FLOORS - 1},)")):

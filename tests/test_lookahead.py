@@ -13,7 +13,7 @@ from helpers import ROOT, run_checked
 from cameta_des import records as R
 from cameta_des.planner.candidates import candidate_routes
 from cameta_des.planner.lookahead import Lookahead
-from cameta_des.routing import Route
+from cameta_des.route import Route
 from cameta_des.runner import Prepared, prepare
 from cameta_des.scenario import load_scenario
 

@@ -22,7 +22,7 @@ from cameta_des.planner.candidates import candidate_routes
 from cameta_des.planner.oracle import forward_arrivals
 from cameta_des.planner.selection import choose
 from cameta_des.planner.statedb import StateDB
-from cameta_des.routing import Leg
+from cameta_des.route import Leg
 from cameta_des.runner import prepare, twin_factory
 from cameta_des.scenario import load_scenario
 from cameta_des.sinks import ListSink, Stream
@@ -194,7 +194,7 @@ def test_the_shipped_model_foresees_a_head_on_deadlock(tmp_path: Path) -> None:
 
 def test_occupancy_counts_robot_seconds_per_node_within_the_horizon() -> None:
     from cameta_des.planner.statedb import Snapshot
-    from cameta_des.routing import Remaining
+    from cameta_des.route import Remaining
 
     legs = (Remaining((0, 1, 2), (1.0, 2.0, 4.0)), Remaining((1,), (10.0,)))
     snap = Snapshot(0.0, np.array([0, 1]), legs, np.array([9.0, 9.0]), np.array([7.0, 10.0]))

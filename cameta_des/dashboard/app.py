@@ -18,11 +18,11 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Footer, RichLog, Sparkline, Static
 
-from ..types import STATE_NAMES
 from .mapview import ZOOMS, MapPainter, MapView, Minimap, View
+from .panels import dispatch_text, fleet_lines, matches, robot_text
 from .screens import AskScreen, HelpScreen, QuitScreen, ResultsScreen
 from .source import Source
-from .state import DashState, Event
+from .state import DashState
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, math.inf)
 FPS = 20
@@ -216,25 +216,9 @@ class Dashboard(App[str]):
             (f"   following #{self.view.follow}" if self.view.follow is not None else ""),
             (f"   error: {err}" if err else "", "bold red"))
         self.query_one("#top", Static).update(top)
-        c, f = st.counts(), st.figures()
         self.query_one("#t-fleet", Static).update(
             f"fleet: {scene.robots} robots · {st.records:,} records")
-        lines = [
-            f"moving {c['moving']:>5}  waiting {c['waiting']:>5}  forced {c['forced']:>4}",
-            f"late   {c['late']:>5}  arrived {c['arrived']:>5}  idle   {c['idle']:>4}",
-            f"conflicts {f['conflicts']:>7,}   deadlocks {f['deadlocks']:>6,}",
-            f"deadline misses {f['deadline_misses']:>5,}",
-        ]
-        if scene.lifelong:
-            rate = f["on_time_rate"]
-            lines.append(f"tasks {f['tasks_done']:,}/{f['tasks_created']:,} done · on time "
-                         f"{'-' if rate is None else f'{100 * rate:.1f} %'}")
-            lines.append(f"throughput {f['throughput_per_h']:,.1f} /h")
-        else:
-            lines.append(f"makespan so far {f['makespan_s']:,.1f} s")
-            lines.append(f"sum of costs {f['sum_of_costs_s']:,.1f} s")
-        if st.gridlock:
-            lines.append(f"GRIDLOCK: {st.gridlock[:80]}")
+        lines = fleet_lines(st, scene.lifelong)
         self.query_one("#fleet", Static).update("\n".join(lines))
         done = "tasks done" if scene.lifelong else "arrived"
         self.query_one("#t-plot", Static).update(
@@ -242,8 +226,8 @@ class Dashboard(App[str]):
         hist = st.history[-120:] or [(0.0, 0, 0)]
         self.query_one("#spark-arrived", Sparkline).data = [h[1] for h in hist]
         self.query_one("#spark-waiting", Sparkline).data = [h[2] for h in hist]
-        self.query_one("#robot", Static).update(self._robot_text())
-        self.query_one("#dispatch", Static).update(self._dispatch_text())
+        self.query_one("#robot", Static).update(robot_text(st, self.view.selected))
+        self.query_one("#dispatch", Static).update(dispatch_text(st))
         mini = self.query_one(Minimap)
         z = self.painter.scale(self.view, mapw.size.width, mapw.size.height)
         larger = (self.painter.width * z > mapw.size.width
@@ -252,73 +236,6 @@ class Dashboard(App[str]):
         if larger:
             mini.draw(st, self.view, mapw.size.width, mapw.size.height)
         self._update_events()
-
-    def _robot_text(self) -> str:
-        r = self.view.selected
-        st = self.state
-        if r is None:
-            return "none selected: press [ ] or r, or click one"
-        s = st.stories[r]
-        f = st.fleet
-        cell = f.cell[r]
-        state = STATE_NAMES[f.state(r)]
-        where = f"#{r} {state} at {list(cell) if cell else '-'}"
-        if math.isnan(s.dispatched_s):  # no route yet: nothing planned to show
-            return "\n".join([f"{where}, no task yet",
-                              f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}"])
-        eta = s.dispatched_s + s.naive_eta_s
-        left = ""
-        if cell is not None and s.path and cell in s.path:
-            left = f" ({len(s.path) - 1 - s.path.index(cell)} to go)"
-        arrival = (f"arrived {s.arrival_s:.1f} s" if s.arrival_s is not None
-                   else "not arrived yet")
-        predicted = ("" if math.isnan(s.predicted_eta_s) or s.predicted_eta_s == eta
-                     else f", predicted {s.predicted_eta_s:.1f} s")
-        deadline = f"{s.deadline_s:.1f} s" if math.isfinite(s.deadline_s) else "none"
-        return "\n".join([
-            f"{where}, goal {list(s.goal) if s.goal else '-'}",
-            f"route {len(s.path)} cells{left}, priority {s.priority:.1f}",
-            f"naive ETA {eta:.1f} s{predicted}, {arrival}, TC {deadline}",
-            f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}, "
-            f"reroutes {s.reroutes}",
-        ])
-
-    def _dispatch_text(self) -> str:
-        """The latest decision among candidates (each: length, predicted ETA of the robot,
-        robots late, cost; the choice marked), then the latest dispatches."""
-        out = []
-        decisions = self.state.decisions
-        if decisions:
-            dec = decisions[-1]
-            out.append(f"{dec.t:6.1f} #{dec.robot} {dec.planner}, {len(dec.routes)} routes "
-                       f"× {dec.fleet + 1} robots, {dec.latency_ms:.0f} ms")
-            for c in range(len(dec.routes)):
-                mark = "→" if c == dec.chosen else " "
-                ok = "ok" if dec.valid[c] else f"{dec.late[c]} late"
-                out.append(f" {mark}{c + 1} {dec.path_cost[c]:5.0f} cells ETA "
-                           f"{dec.eta_s[c]:6.1f} cost {dec.cost[c]:.3g} {ok}")
-        recent = list(self.state.dispatches)[-(2 if decisions else 4):]
-        if not recent and not out:
-            return "-"
-        for d in reversed(recent):
-            dl = f"{d.deadline_s:.0f}" if math.isfinite(d.deadline_s) else "∞"
-            out.append(f"{d.t:6.1f} #{d.robot:<4} {list(d.goal)!s:<10} "
-                       f"ETA {d.t + d.naive_eta_s:6.1f} TC {dl}")
-        return "\n".join(out)
-
-    def _matches(self, e: Event) -> bool:
-        text = self.filter_text.strip().lower()
-        if not text:
-            return True
-        for word in text.split():
-            key, _, value = word.partition(":")
-            if not value:
-                key, value = ("robot", key) if key.isdigit() else ("kind", key)
-            if key == "robot" and (not value.isdigit() or int(value) not in e.robots):
-                return False
-            if key == "kind" and value not in e.kind:
-                return False
-        return True
 
     def _update_events(self, rebuild: bool = False) -> None:
         log = self.query_one("#events", RichLog)
@@ -329,7 +246,7 @@ class Dashboard(App[str]):
             new = len(st.events)
         fresh = list(itertools.islice(st.events, max(0, len(st.events) - new), None))
         for e in fresh:
-            if self._matches(e):
+            if matches(self.filter_text, e):
                 who = ",".join(map(str, e.robots[:4])) + ("…" if len(e.robots) > 4 else "")
                 log.write(Text.assemble((f"{e.t:9.1f} ", "dim"), (f"{e.kind:<12}", "cyan"),
                                         (f"{who:<16} ", "bold"), e.text))

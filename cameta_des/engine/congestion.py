@@ -35,9 +35,9 @@ import numpy as np
 
 from ..errors import UserError
 from ..types import ARRIVED, MOVING, WAITING
-from . import pibt
+from . import legs, pibt
+from .backoff import cells_into
 from .lacam import lacam
-from .localplanner import cells_into
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -100,7 +100,7 @@ def plan_fleet(world: World) -> int:
         assert rest is not None, "a plan stays in the robot's part of the floor"
         if r.route is None:
             r.leg = "goal"  # (an idle robot: back on its way to its goal)
-        world.replace_route(r, router.route(cells + rest[1:], tiles), goal, "jam", ask=True)
+        legs.replace_route(world, r, router.route(cells + rest[1:], tiles), goal, "jam", ask=True)
         world.fleet_plan.add(r.id)
         sent.add(j)
     world.plan([(robots[j].id, v) for _, j, v in plan.moves if j in sent])
@@ -174,6 +174,6 @@ def replan_jam(world: World) -> int:
         route = router.route(path, tiles)
         if len(route.nodes) < 2 or route.nodes[1] == r.waiting_for:
             continue
-        world.replace_route(r, route, r.goal, "jam", ask=True)
+        legs.replace_route(world, r, route, r.goal, "jam", ask=True)
         moved += 1
     return moved

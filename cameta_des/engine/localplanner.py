@@ -17,16 +17,17 @@ times; the world's watchdog reports a lasting gridlock or livelock.
 
 from __future__ import annotations
 
+from functools import partial
 from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import records as R
-from ..gridmap import SQRT2
-from ..routing import Avoid, Route
+from ..route import Route
+from ..routing import Avoid
 from ..types import IDLE, MOVING, WAITING
-from . import jointplan
+from . import backoff, jointplan, legs, rules
 from .corridors import NONE
 from .robot import GRANTED, Robot
 
@@ -38,9 +39,7 @@ MAX_VICTIMS = 8  # robots of one deadlock tried as the one to adapt, lowest prio
 MAX_KNOT = 256  # robots a deadlock search visits
 MAX_ADAPT_PER_INSTANT = 2  # route changes of one robot at one simulated time
 MAX_PUSHERS = 2  # robots of one deadlock tried as the head of a line pushed back
-REPEATED = 3  # deadlocks a robot has been in before its next one is planned jointly
 PLAN_CYCLE = 1024  # robots in a rotation a joint plan may ask for
-NEAR_STEPS = 4  # nodes ahead of robots nearby that a repeatedly deadlocked robot keeps off
 
 
 def on_block(world: World, robot: Robot, retry: bool = False) -> list[Robot] | None:
@@ -137,7 +136,7 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     # Robots deadlocked again and again go by priority alone: the corridor preference mixed
     # with priorities can make three robots give way to each other in turn for ever
     of = world.corridors.of
-    mixed = max(r.troubles for r in knot) < REPEATED
+    mixed = max(r.troubles for r in knot) < backoff.REPEATED
     order = sorted(knot, key=lambda r: (r.state != IDLE, mixed and of[r.node] >= 0,
                                         tuple(-x for x in r.key)))
     # bounded work per deadlock (a retry tries again), and no robot adapts over and over
@@ -155,7 +154,7 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
     # (a search of the joint moves: when the deadlock is found, not on retries)
     small = not retry and len(knot) <= jointplan.MAX_ROBOTS and not any(
         r.id in fleet for r in knot)
-    if small and max(r.troubles - r.tried_joint for r in knot) >= REPEATED:
+    if small and max(r.troubles - r.tried_joint for r in knot) >= backoff.REPEATED:
         if _joint(world, knot, retry):
             return True
         small = False  # (not again below)
@@ -167,15 +166,16 @@ def resolve(world: World, start: Robot, knot: list[Robot], retry: bool) -> bool:
         if not retry and victim.state != IDLE and _reroute(world, victim, knot, knot_nodes):
             _record(world, ids, nodes, "reroute", victim.id, retry)
             return True
-        if _back_off(world, victim, knot, out_of_the_way=True):
+        if backoff.back_off(world, victim, knot, out_of_the_way=True):
             _record(world, ids, nodes, "backoff", victim.id, retry)
             return True
     for victim in movable:
-        if _back_off(world, victim, knot, out_of_the_way=False):
+        if backoff.back_off(world, victim, knot, out_of_the_way=False):
             _record(world, ids, nodes, "backoff", victim.id, retry)
             return True
     for victim in order[:MAX_PUSHERS]:
-        if victim.state != IDLE and _push(world, victim, knot, retry):
+        found = partial(_record, world, action="push", by=victim.id, retry=retry)
+        if victim.state != IDLE and backoff.push(world, victim, knot, found):
             return True
     if small and _joint(world, knot, retry):
         return True
@@ -210,12 +210,12 @@ def _cycle_from(world: World, start: Robot) -> list[Robot] | None:
     want = start.waiting_for
     cap = world.capacity
     swap = cap[here] >= 2 and cap[want] >= 2  # both nodes admit two: they may pass
-    if not world.may_rotate(start, want):
+    if not rules.may_rotate(world, start, want):
         return None
     for h in holders[want]:
         q = robots[h]
         if swap and q.state == WAITING and q.node == want and q.waiting_for == here \
-                and world.may_rotate(q, here):
+                and rules.may_rotate(world, q, here):
             return [start, q]  # the common case
     # a longer cycle ends with a robot queued for start's node standing in a node that
     # somebody waits for
@@ -229,7 +229,8 @@ def _cycle_from(world: World, start: Robot) -> list[Robot] | None:
         for x in frontier:
             for h in holders[x]:
                 q = robots[h]
-                if q.state != WAITING or q.node != x or not world.may_rotate(q, q.waiting_for):
+                if (q.state != WAITING or q.node != x
+                        or not rules.may_rotate(world, q, q.waiting_for)):
                     continue
                 y = q.waiting_for
                 if y == here:
@@ -293,7 +294,7 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
     if path is None:
         return False
     route = world.router.route(path, world.tiles)
-    if not _next_free(world, route, victim.id):
+    if not backoff.next_free(world, route, victim.id):
         return False
     if world.planner is not None and world.scenario.planner.replan:
         # the planner agent chooses among this detour and others that avoid the same cells
@@ -301,9 +302,9 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
         cells[list(forbidden)] = True
         route = world.planner.route(world, victim, victim.cell, victim.goal, victim.deadline,
                                     victim.after_s, route,
-                                    Avoid(cells, lambda r: _next_free(world, r, victim.id)))
-    _make_way(world, victim, knot)
-    world.replace_route(victim, route, victim.goal, "deadlock")
+                                    Avoid(cells, lambda r: backoff.next_free(world, r, victim.id)))
+    backoff.make_way(world, victim, knot)
+    legs.replace_route(world, victim, route, victim.goal, "deadlock")
     return True
 
 
@@ -342,8 +343,8 @@ def around(world: World, robot: Robot, node: int) -> bool:
         return False
     # its next node free: it goes on at once; else it asks for it as for any node (it waits
     # there instead of behind the narrow spot)
-    world.replace_route(robot, detour, robot.goal, "detour",
-                        ask=not _next_free(world, detour, robot.id))
+    legs.replace_route(world, robot, detour, robot.goal, "detour",
+                        ask=not backoff.next_free(world, detour, robot.id))
     return True
 
 
@@ -383,14 +384,14 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
             continue
         cells = [r.cell]
         for a, b in pairwise(steps):
-            into = cells_into(world, cells[-1], a, b)
+            into = backoff.cells_into(world, cells[-1], a, b)
             if into is None:
                 return False
             cells += into[1:]
         if r.state == IDLE:
             routes.append((r, world.router.route(cells, world.tiles), cells[-1]))
             continue
-        route = _onward(world, cells, r)
+        route = backoff.onward(world, cells, r)
         if route is None:
             return False
         routes.append((r, route, r.goal))
@@ -401,7 +402,7 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
     for r, route, goal in routes:
         if r.state == IDLE:
             r.leg = "aside"
-        world.replace_route(r, route, goal, "plan", ask=True)
+        legs.replace_route(world, r, route, goal, "plan", ask=True)
     world.plan([(agents[j].id, v) for j, v in moves])
     return True
 
@@ -420,169 +421,4 @@ def _target(robot: Robot, inside: set[int]) -> int:
     return target
 
 
-def _next_free(world: World, route: Route, rid: int = -1) -> bool:
-    """Whether a new route's next node has room now (or it has none), and the traffic rules
-    let robot ``rid`` in."""
-    if len(route.nodes) < 2:
-        return True
-    node = route.nodes[1]
-    if world.free[node] == 0:
-        return False
-    then = route.nodes[2] if len(route.nodes) > 2 else -1
-    return not world.special[node] or world.admits(rid, route.nodes[0], node, then)
-
-
-def _back_off(world: World, victim: Robot, knot: list[Robot], out_of_the_way: bool) -> bool:
-    """Move aside: to the nearest cell off the other robots' routes (``out_of_the_way``),
-    through nodes with a free slot, or else into any free neighbouring node; then head for
-    the goal again."""
-    here = victim.node
-    if out_of_the_way:
-        entry = _refuge(world, victim, knot)
-    else:
-        wanted = {r.waiting_for for r in knot}
-        idle = victim.state == IDLE
-        best: tuple[tuple[bool, float, int], list[int]] | None = None
-        for m in world.tiles.neighbours[here]:
-            if world.free[m] <= 0:
-                continue
-            into = cells_into(world, victim.cell, here, m)
-            if into is None:
-                continue
-            score = (m in wanted, 0.0 if idle else _far(world, into[-1], victim.goal), m)
-            if best is None or score < best[0]:
-                best = (score, into)
-        entry = best[1] if best is not None else None
-    if entry is None:
-        return False
-    idle = victim.state == IDLE
-    route = world.router.route(entry, world.tiles) if idle else _onward(world, entry, victim)
-    if route is None or len(route.nodes) < 2 or not _next_free(world, route, victim.id):
-        return False
-    if idle:
-        victim.leg = "aside"
-    _make_way(world, victim, knot)
-    world.replace_route(victim, route, entry[-1] if idle else victim.goal, "backoff")
-    return True
-
-
-def _far(world: World, cell: int, goal: int) -> float:
-    """The distance from ``cell`` to ``goal`` on an empty floor (no field per goal)."""
-    (x, y), (gx, gy) = world.xy[cell], world.xy[goal]
-    dx, dy = abs(x - gx), abs(y - gy)
-    if world.tiles.connectivity == 4:
-        return float(dx + dy)
-    return max(dx, dy) + (SQRT2 - 1.0) * min(dx, dy)
-
-
-def _onward(world: World, entry: list[int], robot: Robot) -> Route | None:
-    """The route along ``entry`` (a cell path from where the robot stands), then on to its
-    goal by a shortest path."""
-    rest = world.router.path(entry[-1], robot.goal)
-    return None if rest is None else world.router.route(entry + rest[1:], world.tiles)
-
-
-def _make_way(world: World, victim: Robot, knot: list[Robot]) -> None:
-    """The node a yielding robot leaves goes to the knot robot it made way for (the
-    highest-priority one waiting for it), not to whoever else queues there."""
-    here = victim.node
-    waiting = [r for r in knot if r.waiting_for == here and r is not victim]
-    if waiting:
-        world.promised[here] = min(waiting, key=lambda r: r.key).id
-
-
-def _push(world: World, victim: Robot, knot: list[Robot], retry: bool) -> bool:
-    """Back off along a line of waiting robots: the victim and the robots queued behind it
-    (each alone in its node) all step one node back at once, the last into a free node.
-
-    This clears a head-on jam in a one-robot-wide corridor, where no single robot has a free
-    neighbour. The record lists the robots in order and the nodes they stand in, plus the
-    free node: robot j moves into node j + 1.
-    """
-    tiles, free, holders, robots = world.tiles, world.free, world.holders, world.robots
-    cell_node = tiles.cell_node
-    in_knot = {r.node for r in knot}
-
-    def standing(node: int) -> Robot | None:
-        """The one waiting robot that stands alone in a full single-slot ``node``."""
-        if tiles.capacity[node] != 1 or len(holders[node]) != 1:
-            return None
-        (h,) = holders[node]
-        r = robots[h]
-        return r if r.state == WAITING and r.node == node and r is not victim \
-            and h not in world.fleet_plan else None
-
-    here = victim.node
-    order = world.order  # (a joint plan's nodes are entered in its order only)
-    path = world.router.nearest(
-        victim.cell,
-        enter=lambda c: (int(cell_node[c]) == here or (int(cell_node[c]) not in in_knot
-                                                        and int(cell_node[c]) not in order))
-        and (free[cell_node[c]] > 0 or standing(int(cell_node[c])) is not None),
-        done=lambda c: int(cell_node[c]) != here and free[cell_node[c]] > 0,
-        max_cells=256)
-    if path is None:
-        return False
-    steps = [path[0]]  # one cell per node change: where each robot of the line goes
-    for c in path[1:]:
-        if cell_node[c] != cell_node[steps[-1]]:
-            steps.append(c)
-    line = [victim] + [standing(int(cell_node[c])) for c in steps[1:-1]]
-    if any(r is None for r in line):
-        return False
-    chain: list[Robot] = [r for r in line if r is not None]
-    routes = []
-    for j, r in enumerate(chain):
-        into = cells_into(world, r.cell, int(cell_node[steps[j]]), int(cell_node[steps[j + 1]]))
-        route = _onward(world, into, r) if into is not None else None
-        if route is None:
-            return False
-        routes.append(route)
-    nodes = tuple(int(cell_node[c]) for c in steps)
-    _record(world, tuple(r.id for r in chain), nodes, "push", victim.id, retry)
-    _make_way(world, victim, knot)
-    for j in range(len(chain) - 1, -1, -1):  # the last robot takes the free slot first
-        r = chain[j]
-        if j < len(chain) - 1:
-            chain[j + 1].handed = nodes[j + 1]
-        world.replace_route(r, routes[j], r.goal, "backoff", handed_over=j < len(chain) - 1)
-    return True
-
-
-def _refuge(world: World, victim: Robot, knot: list[Robot]) -> list[int] | None:
-    """Cell path to the nearest cell whose node is on no other knot robot's remaining route,
-    through cells of nodes that have a free slot now (breadth-first, bounded)."""
-    here = victim.node
-    in_way: set[int] = {here}
-    for r in knot:
-        if r is not victim and r.route is not None:
-            in_way.update(r.route.nodes[r.i:])
-    if max(r.troubles for r in knot) >= REPEATED:
-        # deadlocked again and again: also keep off where the robots around are about to go
-        # (a robot moving now is in no knot, and a refuge in its way makes the next one)
-        robots, neighbours = world.robots, world.tiles.neighbours
-        near = {here, *neighbours[here]}
-        for v in list(near):
-            near.update(neighbours[v])
-        for v in near:
-            for h in world.holders[v]:
-                r = robots[h]
-                if r is not victim and r.route is not None:
-                    in_way.update(r.route.nodes[r.i:r.i + NEAR_STEPS])
-    cell_node = world.tiles.cell_node
-    free = world.free
-    return world.router.nearest(
-        victim.cell,
-        enter=lambda c: cell_node[c] == here or free[cell_node[c]] > 0,
-        done=lambda c: int(cell_node[c]) not in in_way)
-
-
-def cells_into(world: World, start: int, here: int, target: int) -> list[int] | None:
-    """Shortest cell path from ``start`` (in node ``here``) to the nearest cell of ``target``,
-    through cells of those two nodes only."""
-    cell_node = world.tiles.cell_node
-    return world.router.nearest(start, enter=lambda c: cell_node[c] in (here, target),
-                                done=lambda c: cell_node[c] == target)
-
-
-__all__ = ["break_cycle", "cells_into", "find_knot", "on_block", "on_stuck", "resolve"]
+__all__ = ["break_cycle", "find_knot", "on_block", "on_stuck", "resolve"]

@@ -9,7 +9,8 @@ from contextlib import AbstractContextManager
 from typing import TYPE_CHECKING, Protocol
 
 from .. import records as R
-from ..routing import Avoid, Route, Router
+from ..route import Route
+from ..routing import Avoid, Router
 from ..types import CellIndex
 
 if TYPE_CHECKING:

@@ -8,8 +8,9 @@ from collections.abc import Generator
 from typing import TYPE_CHECKING, Any
 
 from .. import records as R
-from ..routing import Route
+from ..route import Route
 from ..types import ARRIVED, IDLE
+from . import conflicts, rules
 
 if TYPE_CHECKING:
     from .world import World
@@ -140,7 +141,7 @@ class Robot:
                 if forced.gap <= steps:
                     n = forced.count(steps)
                     dur += n * wait_s
-                    w.on_forced(self, nodes[i], n)
+                    conflicts.forced(w, self, nodes[i], n)
                 else:
                     forced.gap -= steps
                 if dur > 0.0:
@@ -153,7 +154,7 @@ class Robot:
                     break
                 if self.ahead == i:
                     nxt = nodes[i + 1]
-                    if free[nxt] > 0 and (not special[nxt] or w.allows(self, nxt)):
+                    if free[nxt] > 0 and (not special[nxt] or rules.allows(w, self, nxt)):
                         free[nxt] -= 1
                         holders[nxt].add(rid)
                         if special[nxt]:
@@ -164,19 +165,19 @@ class Robot:
                             outcome = yield ev
                             w.events += 1
                             if outcome == REROUTED:
-                                w.end_wait(self)
+                                conflicts.end_wait(w, self)
                                 break
-                        w.end_wait(self)
+                        conflicts.end_wait(w, self)
                     self.ahead = i + 1
                 if crossing:
                     a, b = route.cells[route.ends[i]], route.cells[route.ends[i] + 1]
-                    late = w.cross(self, a, b, nodes[i + 1])
+                    late = conflicts.cross(w, self, a, b, nodes[i + 1])
                     if late > 0.0:  # a robot crosses the square the other way: after it
                         clock.after(step, late)
                         yield step
                         w.events += 1
-                        w.end_wait(self)
-                        w.cross(self, a, b, nodes[i + 1])
+                        conflicts.end_wait(w, self)
+                        conflicts.cross(w, self, a, b, nodes[i + 1])
                 # into nodes[i + 1]; out of nodes[i] unless it holds it further on
                 old = nodes[i]
                 i += 1

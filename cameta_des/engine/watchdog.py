@@ -23,7 +23,7 @@ def watch(world: World) -> Generator[Any, Any, None]:
     """End the run (exit 3, with a report) when it cannot finish: robots wait and nothing
     has moved for ``run.watchdog_s`` (a gridlock), or the fleet has made no progress for
     ``run.stall_s`` though robots still move (a livelock). Progress is a new low of the
-    unfinished robots' summed remaining route length (``World.left``), or an arrival. After
+    unfinished robots' summed remaining route length (:func:`left`), or an arrival. After
     a plan of the whole fleet, no arrival for ``run.stall_s`` is a livelock too (moving
     along a plan's detours shortens the remaining routes without getting anywhere)."""
     period = world.scenario.run.watchdog_s
@@ -37,11 +37,11 @@ def watch(world: World) -> Generator[Any, Any, None]:
             world.stop("done")
             return
         c = world.count
-        left = world.left()
+        remains = left(world)
         if c.arrivals != arrivals:
             arrivals, arrived_at, plans = c.arrivals, world.env.now, world.fleet_plans
-        if left < best - 1e-9:
-            best, since = left, world.env.now
+        if remains < best - 1e-9:
+            best, since = remains, world.env.now
             world.trouble.clear()
             world.involved.clear()
         if world.fleet_plans != plans and world.env.now - arrived_at >= stall:
@@ -77,18 +77,18 @@ def unjam(world: World) -> Generator[Any, Any, None]:
     best = last = math.inf
     while True:
         yield world.env.timeout(period)
-        left = world.left()
-        progress = left < best - 1e-9
+        remains = left(world)
+        progress = remains < best - 1e-9
         if progress:
-            best = left
+            best = remains
         if not world.one_shot:
             if not progress:
                 replan_jam(world)
         elif any(r.state == WAITING for r in world.robots) and (
-                not progress or (not world.fleet_plan and last - left < JAM_FLOW * free_flow
+                not progress or (not world.fleet_plan and last - remains < JAM_FLOW * free_flow
                                  * sum(r.state != ARRIVED for r in world.robots))):
             plan_fleet(world)
-        last = left
+        last = remains
 
 
 def gridlock(world: World, why: str) -> None:
@@ -157,6 +157,19 @@ def _doing(robots: Sequence[Robot], ids: Sequence[int]) -> str:
         else:
             out.append(f"{i} {STATE_NAMES[r.state]}")
     return "; ".join(out)
+
+
+def left(world: World) -> float:
+    """The fleet's measure of progress, falling as it makes any: the unfinished robots'
+    remaining route lengths (cells); lifelong (new tasks add routes), less
+    ``ARRIVAL_WEIGHT`` per leg done. One-shot, arrivals are in it (an arriving robot's
+    route has run out), and detours taken count against it: a jam whose robots go round
+    and round while a few get through is no progress. The routes of a plan of the whole
+    fleet count as long as those they replaced (``plan_credit``): the fleet must get on
+    along them."""
+    if world.one_shot:
+        return world.remaining() - world.plan_credit
+    return world.remaining() - ARRIVAL_WEIGHT * world.count.arrivals
 
 
 __all__ = ["gridlock", "metrics", "report_metrics", "unjam", "watch"]

@@ -3,11 +3,12 @@
 Tiles are light capacity resources: a free-slot counter, the set of holders and a priority
 heap of waiters per floor node. A request that finds a free slot costs no event; a release
 hands the slot straight to the highest-priority waiter the traffic rules let in
-(:mod:`.corridors`, and a joint plan's order of entries). Deadlock checks run when a request
-blocks, and again when what a waiting robot waits for changes without its asking (a corridor
-side empties, a slot frees next to an unresolved deadlock; see :mod:`.localplanner`). A jam
-too large for that is planned for the whole fleet, or routed round (:mod:`.congestion`); the
-watchdog ends a run that cannot finish.
+(:mod:`.rules`: the corridors' and a joint plan's order of entries). Deadlock checks run when
+a request blocks, and again when what a waiting robot waits for changes without its asking
+(a corridor side empties, a slot frees next to an unresolved deadlock; see
+:mod:`.localplanner` and :mod:`.retries`). A jam too large for that is planned for the whole
+fleet, or routed round (:mod:`.congestion`); the watchdog ends a run that cannot finish.
+What ends a leg is in :mod:`.legs`; the conflict and wait records in :mod:`.conflicts`.
 """
 
 from __future__ import annotations
@@ -23,25 +24,22 @@ from typing import TYPE_CHECKING, Any
 import simpy
 
 from .. import records as R
-from ..gridmap import SQRT2, GridMap
-from ..routing import Route, Router
+from ..gridmap import GridMap
+from ..route import Route
+from ..routing import Router
 from ..scenario import MAPF_PLANNERS, Scenario
 from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
-from ..types import ARRIVED, IDLE, MOVING, WAITING, Cell, CellIndex
-from . import lifelong, localplanner, watchdog
+from ..types import ARRIVED, MOVING, WAITING, Cell, CellIndex
+from . import conflicts, legs, lifelong, localplanner, retries, rules, watchdog
 from .clock import Clock
 from .corridors import NONE, Corridors
 from .lifelong import Task
-from .robot import GRANTED, REROUTED, ForcedWaits, Robot
-from .watchdog import ARRIVAL_WEIGHT
+from .robot import GRANTED, ForcedWaits, Robot
 
 if TYPE_CHECKING:
     from .ports import Planner
-
-
-RETRY_EVERY = 8  # step times between tries of every unresolved deadlock
 
 
 @dataclass
@@ -181,12 +179,12 @@ class World:
         if heap:
             rid = self.promised.pop(node, -1)
             if rid >= 0 and self.robots[rid].waiting_for == node and (
-                    not self.special[node] or self.allows(self.robots[rid], node)):
+                    not self.special[node] or rules.allows(self, self.robots[rid], node)):
                 self._unqueue(self.robots[rid], node)
             elif not self.special[node]:
                 _, rid = heapq.heappop(heap)
             else:
-                rid = self._first_allowed(node)
+                rid = rules.first_allowed(self, node)
                 if rid >= 0:
                     self._unqueue(self.robots[rid], node)
             if rid >= 0:
@@ -206,71 +204,10 @@ class World:
         w.state = MOVING
         self.trigger(w.event, GRANTED)
 
-    def allows(self, robot: Robot, node: int) -> bool:
-        """The traffic rules: may ``robot`` take a slot of ``node``, the next node on its
-        route, now?"""
-        return self.admits(robot.id, robot.node, node, _then(robot))
-
-    def admits(self, rid: int, frm: int, node: int, then: int) -> bool:
-        """The traffic rules for robot ``rid`` going from ``frm`` into ``node`` and then
-        ``then`` (-1: none): a joint plan's order of entries into the node
-        (:mod:`.jointplan`), else the corridor rules (:mod:`.corridors`)."""
-        order = self.order.get(node)
-        if order:  # a joint plan keeps the corridor rules by itself
-            return order[0] == rid
-        return not (self.corridors.entry_blocked(rid, frm, node)
-                    or self.gate_full(frm, node, then))
-
-    def _ruled_out(self, robot: Robot, node: int) -> bool:
-        """Whether only a corridor rule (not a full node, nor a joint plan) keeps ``robot``
-        out of ``node``."""
-        return self.free[node] > 0 and node not in self.order and not self.allows(robot, node)
-
-    def may_rotate(self, robot: Robot, node: int) -> bool:
-        """Whether ``robot`` may move into full ``node`` in a rotation (the node's occupancy
-        unchanged): the traffic rules, as for any entry."""
-        return not self.special[node] or self.allows(robot, node)
-
-    def gate_full(self, frm: int, node: int, then: int) -> bool:
-        """The gate rule (:mod:`.corridors`) for a robot entering ``node`` from ``frm`` before
-        ``then``: at most all but one of a gate's robots go on into one-robot nodes; a robot
-        coming out of a one-robot node is one the room is kept for."""
-        corr = self.corridors
-        if not corr.gate[node] or then < 0 or not corr.one[then] or corr.one[frm]:
-            return False
-        return self._bound_in(node) >= self.capacity[node] - 1
-
-    def _bound_in(self, node: int) -> int:
-        """How many of the robots holding ``node`` go from it into a one-robot node."""
-        one = self.corridors.one
-        robots = self.robots
-        n = 0
-        for h in self.holders[node]:
-            r = robots[h]
-            route = r.route
-            if route is None:
-                continue
-            nodes = route.nodes
-            # where node is on its route: where it stands, ahead, or granted (not moved yet)
-            for j in range(r.i, min(r.ahead + 2, len(nodes) - 1)):
-                if nodes[j] == node:
-                    if one[nodes[j + 1]]:
-                        n += 1
-                    break
-        return n
-
-    def _first_allowed(self, node: int) -> int:
-        """The highest-priority robot queued for ``node`` that the corridor rules let in."""
-        robots = self.robots
-        for _, rid in sorted(self.waiters[node]):
-            if self.allows(robots[rid], node):
-                return rid
-        return -1
-
     def admit(self, node: int) -> None:
         """Give ``node``'s free slots to the robots queued for it that may go in now."""
         while self.free[node] > 0 and self.waiters[node]:
-            rid = self._first_allowed(node)
+            rid = rules.first_allowed(self, node)
             if rid < 0:
                 return
             w = self.robots[rid]
@@ -328,7 +265,7 @@ class World:
                 self._admits.add(node)
         if self._admits and not self._rechecking:
             self._rechecking = True
-            self.env.process(self._recheck())
+            self.env.process(retries.recheck(self))
 
     def _emptied(self, c: int, later: bool = False) -> None:
         """A robot is no longer counted in corridor ``c``: the robots waiting at its ends may
@@ -347,28 +284,7 @@ class World:
             self._rechecks.update(side)
         if (self._rechecks or self._admits) and not self._rechecking:
             self._rechecking = True
-            self.env.process(self._recheck())
-
-    def _recheck(self) -> Generator[Any, Any, None]:
-        """Look for deadlocks again, at this instant but after what is happening now, from
-        robots whose blockers changed without their asking again."""
-        yield self.env.timeout(0)
-        while self._admits or self._rechecks:
-            self._settle()
-        self._rechecking = False
-
-    def _settle(self) -> None:
-        while self._admits:
-            node = min(self._admits)
-            self._admits.discard(node)
-            if self.waiters[node]:
-                self.admit(node)
-        while self._rechecks:
-            rid = min(self._rechecks)
-            self._rechecks.discard(rid)
-            robot = self.robots[rid]
-            if robot.state == WAITING:
-                localplanner.on_stuck(self, robot)
+            self.env.process(retries.recheck(self))
 
     def trigger(self, ev: Any, value: str) -> None:
         """``ev.succeed(value)`` for a robot's wait event."""
@@ -378,10 +294,7 @@ class World:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
         None if its request closed a wait-for cycle and it moves on at once."""
         now = self.clock.now()
-        blockers = tuple(sorted(self.holders[node])) if self._on_conflict is not None else ()
-        self._asked.append((robot.id, node, blockers))
-        if len(self._asked) == 1:
-            self._after_instant(self._conflicts)
+        conflicts.asked(self, robot, node)
         robot.state = WAITING
         robot.waiting_for = robot.wait_node = node
         robot.wait_since = now
@@ -396,7 +309,7 @@ class World:
             return ev  # the plan cannot deadlock: it waits its turn
         if self.special[node]:
             self.corridors.wait(robot.id, robot.node, node)
-            if self._ruled_out(robot, node) and localplanner.around(self, robot, node):
+            if rules.ruled_out(self, robot, node) and localplanner.around(self, robot, node):
                 return ev  # (triggered: it goes along its detour)
         if self.capacity[node] == 1 and self.capacity[robot.node] >= 2 and all(
                 self.robots[h].state == WAITING for h in self.holders[node]) \
@@ -416,55 +329,6 @@ class World:
         heap.remove((robot.key, robot.id))
         heapq.heapify(heap)
 
-    def cross(self, robot: Robot, a: int, b: int, node: int) -> float:
-        """``robot`` is to move from cell ``a`` into ``b`` (floor ``node``): 0 if it may go
-        now (a diagonal move is then recorded), else the seconds until a robot crossing the
-        same 2 x 2 square on its other diagonal is through (a conflict: it waits)."""
-        (xa, ya), (xb, yb) = self.xy[a], self.xy[b]
-        if xa == xb or ya == yb:
-            return 0.0
-        index = self.grid.index_grid
-        s1, s2 = int(index[yb, xa]), int(index[ya, xb])  # (free: no corner cutting)
-        now = self.clock.now()
-        for c, d in ((s1, s2), (s2, s1)):
-            got = self._diagonals.get(d)
-            if got is not None and got[0] == c and got[1] > now + 1e-9:
-                self.count.conflicts += 1
-                robot.wait_node, robot.wait_since = node, now
-                if self._on_conflict is not None:
-                    self._on_conflict(R.Conflict(now, robot.id, node, (got[2],)))
-                return got[1] - now
-        self._diagonals[b] = (a, now + SQRT2 * self.inv_speed, robot.id)
-        return 0.0
-
-    def _after_instant(self, callback: Any) -> None:
-        """``callback(event)`` once everything else at this simulated instant has happened
-        (an event of a priority after SimPy's NORMAL)."""
-        self.clock.at_instant_end(callback)
-
-    def _conflicts(self, _: Any) -> None:
-        """The requests for full nodes made at this instant that still wait at its end are
-        conflicts; one granted at the same instant (its node was being left) is not."""
-        now = self.clock.now()
-        robots = self.robots
-        on_conflict = self._on_conflict
-        counted: set[int] = set()
-        for rid, node, blockers in self._asked:
-            r = robots[rid]
-            if r.state == WAITING and r.waiting_for == node and r.wait_since == now \
-                    and rid not in counted:
-                counted.add(rid)
-                self.count.conflicts += 1
-                if on_conflict is not None:
-                    on_conflict(R.Conflict(now, rid, node, blockers))
-        self._asked.clear()
-
-    def end_wait(self, robot: Robot) -> None:
-        now = self.env.now
-        if self._on_wait is not None and now > robot.wait_since:  # (0 s: no wait)
-            self._on_wait(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
-                             now - robot.wait_since))
-
     def hold_ahead(self, robot: Robot, nodes: tuple[int, ...], i: int) -> None:
         """Take the free nodes up to ``fleet.lookahead`` ahead of node ``i``."""
         ahead = robot.ahead
@@ -473,7 +337,7 @@ class World:
             k = ahead + 1
             node = nodes[k]
             if node not in nodes[i:ahead + 1]:
-                if self.special[node] and not self.admits(
+                if self.special[node] and not rules.admits(self,
                         robot.id, nodes[k - 1], node, nodes[k + 1] if k + 1 < len(nodes) else -1):
                     break
                 if not self.try_take(robot, node):
@@ -486,10 +350,6 @@ class World:
                 break  # a plan's node entered again is asked for again, in its turn
             ahead = k
         robot.ahead = ahead
-
-    def on_forced(self, robot: Robot, node: int, n: int) -> None:
-        if self._on_forced is not None:
-            self._on_forced(R.ForcedWait(self.env.now, robot.id, node, n, n * self.wait_s))
 
     # -- dispatch ----------------------------------------------------------------------------
     def dispatch(self, robot: Robot, route: Route, goal: int, task: int, leg: str,
@@ -516,137 +376,16 @@ class World:
                                  self.xy[goal], self.path_xy(route.cells), route.nodes,
                                  route.cost, naive, deadline, buffer))
 
-    def replace_route(self, robot: Robot, route: Route, goal: int, reason: str,
-                      handed_over: bool = False, ask: bool = False) -> None:
-        """A new route for a robot (from the node it stands in): its next node is taken
-        now (free), or was ``handed_over`` to it by the robot standing there, or (``ask``) it
-        asks for it as for any node. A robot moving through its node (and holding none ahead)
-        takes the new route when it gets to the end of its stretch (``robot.cell``)."""
-        self.cancel_wait(robot)
-        self.unplan(robot.id)
-        self.on_goal.discard(robot.id)
-        robot.route = route
-        robot.goal = goal
-        robot.i = 0
-        robot.ahead = 0
-        if len(route.nodes) > 1 and not ask:
-            if handed_over:
-                self.holders[route.nodes[1]].add(robot.id)
-            else:
-                ok = self.try_take(robot, route.nodes[1])
-                assert ok, "the local planner must pick a free next node"
-            robot.ahead = 1
-        # (its corridor's waiting robots go in after this instant's other route changes: a
-        # grant now could reach a robot that is getting a new route in the same step)
-        self._emptied(self.corridors.start(robot.id, route.nodes), later=True)
-        if len(route.nodes) > 1 and not ask:
-            self.corridors.enter(robot.id, route.nodes[0], route.nodes[1])
-        self.count.reroutes += 1
-        now = self.env.now
-        t, n = robot.adapted
-        robot.adapted = (now, n + 1 if t == now else 1)
-        robot.state = MOVING
-        if self._want[R.Reroute]:
-            self.emit(R.Reroute(self.env.now, robot.id, reason, self.path_xy(route.cells),
-                                route.nodes))
-        ev = robot.event
-        if ev is not None and not ev.triggered:
-            self.trigger(ev, REROUTED)
-
-    def arrive(self, robot: Robot) -> Generator[Any, Any, None]:
-        now = self.env.now
-        node = robot.route.nodes[robot.i] if robot.route is not None else -1
-        leg = robot.leg
-        if leg == "aside" and self.stay:  # a parked robot stepped out of the way
-            robot.route = None
-            robot.state = IDLE
-            self._idle_in(node)
-            n = self._asides.get(robot.id, 0)
-            self._asides[robot.id] = n + 1
-            self.env.process(self._back_later(robot, self.inv_speed * 2 ** min(n + 1, 6)))
-            return
-        if leg == "aside":  # an idle robot stepped out of the way
-            robot.route = None
-            robot.state = IDLE
-            self._idle_in(node)
-            return
-        late = now > robot.deadline + 1e-9
-        self.count.arrivals += 1
-        if self._want[R.Arrive]:
-            self.emit(R.Arrive(now, robot.id, robot.task, leg, self.xy[robot.goal],
-                               robot.deadline, late))
-        if self.stay:
-            self._park(robot, node)
-            return
-        if self.one_shot:
-            robot.state = ARRIVED
-            self.unplan(robot.id)
-            self._emptied(self.corridors.leave(robot.id))
-            self.release(robot, node)
-            if self.count.arrivals == len(self.robots):
-                self._finish("done")
-            return
-        task = self.tasks[robot.task]
-        if leg == "pickup":
-            task.picked_s = now
-            service = self.scenario.tasks.service_s
-            if service > 0:
-                yield self.env.timeout(service)
-                self.events += 1
-            lifelong.dispatch_leg(self, robot, task, "drop")
-            return
-        task.done_s = self.env.now
-        self.count.tasks_done += 1
-        if self.lifelong_done():
-            self._finish("done")
-        self.unplan(robot.id)
-        robot.route = None
-        robot.task = -1
-        robot.state = IDLE
-        robot.key = (math.inf, robot.id)
-        if self.queue:
-            lifelong.assign(self, robot, self.tasks[self.queue.popleft()])
-        else:
-            self._idle_in(node)
-
-    def _park(self, robot: Robot, node: int) -> None:
-        """A robot parks on its goal: it holds the node, idle, the lowest priority (the local
-        planner moves idle robots first), outside any corridor's count."""
-        self.unplan(robot.id)
-        self._emptied(self.corridors.leave(robot.id))
-        robot.route = None
-        robot.state = IDLE
-        robot.key = (math.inf, robot.id)
-        self.on_goal.add(robot.id)
-        if len(self.on_goal) == len(self.robots):
-            self._finish("done")
-        else:
-            self._idle_in(node)
-
-    def _back_later(self, robot: Robot, after_s: float) -> Generator[Any, Any, None]:
-        """A parked robot that stepped aside goes back to its goal (shortest path) once it
-        has let the others by: after 2, 4, ... 64 step times, longer each time it is made to
-        step aside (going back at once, it would stand in their way again)."""
-        yield self.env.timeout(after_s)
-        self.events += 1
-        if (robot.state != IDLE or robot.route is not None or robot.id in self.on_goal
-                or self._stop.triggered):
-            return  # (moved on meanwhile, or back already: it comes back at the end of that)
-        goal = self._goals[robot.id]
-        path = self.router.path(robot.cell, goal)
-        assert path is not None, "the robot came from its goal"
-        self.dispatch(robot, self.router.route(path, self.tiles), goal, robot.id, "goal",
-                      robot.deadline)
-        ev = robot.event
-        if ev is not None and not ev.triggered:
-            self.trigger(ev, GRANTED)
-
-    def _idle_in(self, node: int) -> None:
+    def idle_in(self, node: int) -> None:
         """A robot now idles in ``node``: robots already queued there may be deadlocked on
         it (a holder that will not move), which their own request could not see."""
         heap = self.waiters[node]
         if heap:
             localplanner.on_block(self, self.robots[min(heap)[1]])
+
+    def arrive(self, robot: Robot) -> Generator[Any, Any, None]:
+        """The end of a robot's leg (:func:`.legs.arrive`)."""
+        return legs.arrive(self, robot)
 
     # -- running -----------------------------------------------------------------------------
     def place(self, absent: frozenset[int] = frozenset()) -> None:
@@ -711,18 +450,6 @@ class World:
         return (not self.one_shot and self.env.now > self.scenario.tasks.duration_s
                 and all(t.done_s is not None for t in self.tasks))
 
-    def left(self) -> float:
-        """The fleet's measure of progress, falling as it makes any: the unfinished robots'
-        remaining route lengths (cells); lifelong (new tasks add routes), less
-        ``ARRIVAL_WEIGHT`` per leg done. One-shot, arrivals are in it (an arriving robot's
-        route has run out), and detours taken count against it: a jam whose robots go round
-        and round while a few get through is no progress. The routes of a plan of the whole
-        fleet count as long as those they replaced (``plan_credit``): the fleet must get on
-        along them."""
-        if self.one_shot:
-            return self.remaining() - self.plan_credit
-        return self.remaining() - ARRIVAL_WEIGHT * self.count.arrivals
-
     def remaining(self) -> float:
         """The unfinished robots' remaining route lengths, added up (cells)."""
         total = 0.0
@@ -734,7 +461,8 @@ class World:
 
     def watch_knot(self, robot: Robot, knot: list[Robot]) -> None:
         """An unresolved deadlock is tried again when a slot frees in or next to its nodes
-        (where a robot of it could step), and in any case every ``RETRY_EVERY`` step times."""
+        (where a robot of it could step), and in any case every ``retries.RETRY_EVERY`` step
+        times."""
         watch = self.watch
         neighbours = self.tiles.neighbours
         nodes = {r.node for r in knot}
@@ -752,37 +480,7 @@ class World:
     def ensure_retry(self) -> None:
         if not self._retrying:
             self._retrying = True
-            self.env.process(self._retry())
-
-    def _retry(self) -> Generator[Any, Any, None]:
-        tick = 0
-        while self.stalled:
-            yield self.env.timeout(self.inv_speed)
-            tick += 1
-            if tick % RETRY_EVERY == 0:
-                self.stuck.update(self.stalled)
-            stuck, self.stuck = self.stuck, set()
-            tried: set[int] = set()  # one attempt per deadlock per step
-            for rid in sorted(stuck):
-                if rid in tried:
-                    continue
-                robot = self.robots[rid]
-                if robot.state != WAITING or rid in self.fleet_plan:  # (a plan's: its turn)
-                    self.stalled.discard(rid)
-                    continue
-                knot = localplanner.on_block(self, robot, retry=True)
-                if knot is not None:
-                    tried.update(r.id for r in knot)
-                else:
-                    self.stalled.discard(rid)
-        self._retrying = False
-
-
-def _then(robot: Robot) -> int:
-    """The node after the one a robot asks for on its route (-1: none)."""
-    route = robot.route
-    k = robot.i + 2
-    return route.nodes[k] if route is not None and k < len(route.nodes) else -1
+            self.env.process(retries.retry(self))
 
 
 __all__ = ["Counters", "World"]

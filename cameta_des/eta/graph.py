@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..routing import Leg, leg_arrays
+from ..route import Leg, leg_arrays
 from ..tiles import TileGraph
 
 ASSOCIATION, ETA, REVERSE = 0, 1, 2

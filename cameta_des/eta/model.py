@@ -24,7 +24,6 @@ from __future__ import annotations
 import sys
 import tempfile
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -33,19 +32,11 @@ from torch.nn import functional as F
 from torch_geometric.nn import HEATConv
 from torch_geometric.utils import softmax as pyg_softmax
 
+from . import fused
 from .graph import FLOOR, ROBOT, ROBOT_DIM, ROUTE_LOAD, TIME_SCALE
-from .kernels import address, refuse
 from .queues import edge_dim, queue_kind
 from .tensors import Tensors
-
-try:  # the decoder's recurrence in C (setup.py builds it; PyTorch operations without it)
-    from .gru import recur as fused_recur
-except ImportError:
-    fused_recur = None  # type: ignore[assignment]
-try:  # HEAT's hop at inference in C (the same: PyTorch operations without it)
-    from .heat import hop as fused_hop
-except ImportError:
-    fused_hop = None  # type: ignore[assignment]
+from .terms import Decoded, NodeTerms, Resume
 
 DELAY_SCALE = 10.0  # seconds of delay per model unit
 
@@ -184,13 +175,13 @@ class EtaModel(nn.Module):
         if edges is not None:
             pick = torch.index_select
             attr, rob, node = pick(attr, 0, edges), pick(rob, 0, edges), pick(node, 0, edges)
-        first, w_2t, b_2 = self._edge_layers()
+        first, w_2t, b_2 = self.edge_layers()
         upd = torch.addmm(b_2, F.relu(first(attr), inplace=True), w_2t)
         upd += torch.index_select(up[t.floors:], 0, rob)
         upd += torch.index_select(up, 0, node)
         return F.relu(upd, inplace=True)  # (in place: nothing else holds these products)
 
-    def _edge_layers(self) -> tuple[nn.Linear, torch.Tensor, torch.Tensor]:
+    def edge_layers(self) -> tuple[nn.Linear, torch.Tensor, torch.Tensor]:
         """The eta edge's encoder's first layer, then its last layer and the updater's part
         for it folded into one product: its weights (H, H), to multiply from the right, and
         its bias."""
@@ -207,7 +198,7 @@ class EtaModel(nn.Module):
         source, one of its destination and one of the edge, so the wide per-edge
         concatenations become node-sized products (the node terms), and the weighted sums of
         messages become one sparse (CSR) product per head. Equal to PyG's output up to float
-        rounding (tested), and faster; at inference faster still, in C (:meth:`_heat_fused`:
+        rounding (tested), and faster; at inference faster still, in C (``fused.hop``:
         a one-shot dispatch of 1000 robots asks a few hundred nodes and some 20,000 edges at
         a time)."""
         conv, heads, hid = self.conv, self.heads, self.hidden
@@ -217,14 +208,14 @@ class EtaModel(nn.Module):
         n_type = conv.edge_type_emb.weight.shape[1]
         a_type = F.leaky_relu(conv.edge_type_emb.weight, slope) @ wa[:, 2 * hid:2 * hid + n_type].T
         pick = torch.index_select  # (faster than indexing with a tensor)
-        fused = (fused_hop is not None and not torch.is_grad_enabled() and hid % 8 == 0
-                 and hid <= 512 and heads <= 8 and n_eta > 0)  # in C (heat.c): what it takes
+        in_c = fused.hop_takes(hid, heads, n_eta)
         if rows is None:  # edges sorted by destination: node v's are crow[v]:crow[v + 1]
             crow, order, src = t.csr_crow, t.csr_order, t.csr_src
         else:  # the edges into ``rows``, in CSR order, and each one's row
-            crow, order, src, dst_row = t.edges_into(rows, with_row=not fused)
-        if fused:
-            return self._heat_fused(t, terms, rows, (crow, order, src), a_type)
+            crow, order, src, dst_row = t.edges_into(rows, with_row=not in_c)
+        if in_c:
+            return fused.hop(conv, heads, hid, t, self.message_attr(t), terms, rows,
+                             (crow, order, src), a_type)
         if rows is None:
             kind = t.csr_type
             dst = pick(t.edge_index[1], 0, order)
@@ -260,58 +251,6 @@ class EtaModel(nn.Module):
                                                   check_invariants=False)
                 out.append(by_src @ terms.msg + (by_edge @ emb) @ wl[:, hid:].T + root)
         return torch.stack(out, 1).view(m, heads * hid)
-
-    def _heat_fused(self, t: Tensors, terms: NodeTerms, rows: torch.Tensor | None,
-                    csr: tuple[torch.Tensor, torch.Tensor, torch.Tensor], a_type: torch.Tensor
-                    ) -> torch.Tensor:
-        """:meth:`heat` at inference, in C (``heat.c``): each destination node's edges in one
-        pass (``csr``: their CSR, as :meth:`heat` finds it; ``a_type``: each edge type's
-        attention term)."""
-        conv, heads, hid = self.conv, self.heads, self.hidden
-        n_type = conv.edge_type_emb.weight.shape[1]
-        crow, order, src = (x.to(torch.int64).contiguous() for x in csr)
-        dst = None if rows is None else rows.to(torch.int64).contiguous()
-        m = int(crow.shape[0]) - 1
-        emb, wa, wl = conv.edge_attr_emb, conv.att.weight, conv.lin.weight
-
-        def bias(layer: nn.Module, width: int) -> torch.Tensor:  # (PyG's may have none)
-            b = getattr(layer, "bias", None)
-            return b if isinstance(b, torch.Tensor) else wa.new_zeros(width)
-
-        (att_dst, att_src, msg, xp, attr, w_emb_t, b_emb, wa_emb, a_type, w_lin_emb_t,
-         b_lin) = (x.detach().float().contiguous() for x in (  # (alive while C reads them)
-             terms.att_dst, terms.att_src, terms.msg, terms.xp, self.message_attr(t),
-             emb.weight.T,
-             bias(emb, int(emb.weight.shape[0])), wa[:, 2 * hid + n_type:], a_type,
-             wl[:, hid:].T, bias(conv.lin, hid)))
-        out = xp.new_empty((m, heads * hid))
-        # what heat.c reads: n nodes' terms, each row's edges crow[i]:crow[i + 1] of order
-        # and src (joint edge ids, source nodes), E eta edges' attributes
-        k, n, edges = "heat.hop", int(xp.shape[0]), int(order.shape[0])
-        n_assoc, n_eta, attrs, embs = (t.assoc_edges, int(attr.shape[0]), int(attr.shape[1]),
-                                       int(w_emb_t.shape[1]))
-        if dst is None and m > n:  # (row i is node i)
-            raise refuse(k, "crow", f"at most {n + 1} entries (row i is node i, of {n})",
-                         f"{m + 1}")
-        fused_hop(m, hid, heads, attrs, embs, n_assoc, n_eta, float(conv.negative_slope),
-                  address(k, "crow", crow, "int64", (m + 1,), within=(0, edges + 1)),
-                  address(k, "order", order, "int64", (None,),
-                          within=(0, n_assoc + 2 * n_eta)),
-                  address(k, "src", src, "int64", (edges,), within=(0, n)),
-                  0 if dst is None else address(k, "dst", dst, "int64", (m,), within=(0, n)),
-                  address(k, "att_dst", att_dst, "float32", (n, heads)),
-                  address(k, "att_src", att_src, "float32", (n, heads)),
-                  address(k, "msg", msg, "float32", (n, hid)),
-                  address(k, "xp", xp, "float32", (n, hid)),
-                  address(k, "eta_attr", attr, "float32", (n_eta, attrs)),
-                  address(k, "w_emb_t", w_emb_t, "float32", (attrs, embs)),
-                  address(k, "b_emb", b_emb, "float32", (embs,)),
-                  address(k, "wa_emb", wa_emb, "float32", (heads, embs)),
-                  address(k, "a_type", a_type, "float32", (3, heads)),
-                  address(k, "w_lin_emb_t", w_lin_emb_t, "float32", (embs, hid)),
-                  address(k, "b_lin", b_lin, "float32", (hid,)),
-                  address(k, "out", out, "float32", (m, heads * hid)))
-        return out
 
     def forward(self, t: Tensors, teacher: bool | None = None,
                 robots: torch.Tensor | None = None, h: torch.Tensor | None = None
@@ -367,10 +306,11 @@ class EtaModel(nn.Module):
             delay = torch.where(later, resume.delay, 0.0)
         state, delay = torch.index_select(state, 0, order), torch.index_select(delay, 0, order)
         fed = None if actual is None or known is None else (actual, known)
-        if (fused_recur is not None and not torch.is_grad_enabled()
-                and hid % 8 == 0 and hid <= 512):  # (the widths gru.c takes)
-            all_states, delays = self._recur_fused(t, h, edges, parts, state, delay, active, fed,
-                                                   threads)
+        if fused.recur_takes(hid):
+            up = parts if parts is not None else self.updater_parts(h, t.floors)
+            all_states, delays = fused.recur(
+                cell, self.head, self.edge_layers(), up, t, edges, state, delay, active, fed,
+                threads if threads is not None else torch.get_num_threads())
         else:
             upd = self.edges(t, h, edges, parts)
             gate_in = torch.addmm(cell.bias_ih, upd, cell.weight_ih[:, :hid].T)  # (E', 3H)
@@ -413,124 +353,10 @@ class EtaModel(nn.Module):
             return gate_in.new_zeros((0, hid)), gate_in.new_zeros(0)
         return torch.cat(states), torch.cat(values)
 
-    def _recur_fused(self, t: Tensors, h: torch.Tensor, edges: torch.Tensor,
-                     parts: torch.Tensor | None, state: torch.Tensor, delay: torch.Tensor,
-                     active: list[int], fed: tuple[torch.Tensor, torch.Tensor] | None,
-                     threads: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`edges` (of ``edges``, from ``h`` or its ``parts``) then :meth:`_recur`, at
-        inference, in C (``gru.c``): every step in one pass over each robot's row, the
-        edge updater included, the robots shared out among ``threads`` threads (default:
-        PyTorch's; the decoding of the 1000-robot one-shot dispatch: 30.8 s against 43.8 s as
-        PyTorch operations)."""
-        cell, hid = self.cell, self.hidden
-        up = parts if parts is not None else self.updater_parts(h, t.floors)
-        first, w_2t, b_2 = self._edge_layers()
-        n_out = int(edges.shape[0])
-        states, delays = h.new_empty((n_out, hid)), h.new_empty(n_out)
-        steps = torch.tensor([n for n in active if n > 0], dtype=torch.int64)
-        edge_ids, robot, node = (x.to(torch.int64).contiguous()
-                                 for x in (edges, t.eta_robot, t.eta_node))
-        actual, known = (None, None) if fed is None else (
-            fed[0].float().contiguous(), fed[1].to(torch.bool).contiguous())
-        (attr, w_1t, b_1, w_2t, b_2, up, w_ih_t, b_ih, w_fed, w_hh_t, b_hh, w_head, state,
-         delay) = (x.detach().float().contiguous() for x in (  # (alive while C reads them)
-             t.eta_attr, first.weight.T, first.bias, w_2t, b_2, up, cell.weight_ih[:, :hid].T,
-             cell.bias_ih, cell.weight_ih[:, hid], cell.weight_hh.T, cell.bias_hh,
-             self.head.weight[0], state, delay))
-        # what gru.c reads: step k's rows are the first steps[k] robots' (of the R' of
-        # ``state``), step-major, each on eta edge edge_ids[row] (of E), whose robot's and
-        # node's rows of ``up`` it adds (robots after the F floor nodes)
-        k, n_eta, attrs, floors = "gru.recur", int(attr.shape[0]), int(attr.shape[1]), t.floors
-        rows, robots, nodes = int(steps.sum()), int(state.shape[0]), int(up.shape[0])
-        fused_recur(len(steps), hid, attrs, floors,
-                    address(k, "active", steps, "int64", (len(steps),), within=(0, robots + 1),
-                            order="falling"),
-                    address(k, "edges", edge_ids, "int64", (rows,), within=(0, n_eta)),
-                    address(k, "robot", robot, "int64", (n_eta,), within=(0, nodes - floors)),
-                    address(k, "node", node, "int64", (n_eta,), within=(0, floors)),
-                    address(k, "attr", attr, "float32", (n_eta, attrs)),
-                    address(k, "w_1t", w_1t, "float32", (attrs, hid)),
-                    address(k, "b_1", b_1, "float32", (hid,)),
-                    address(k, "w_2t", w_2t, "float32", (hid, hid)),
-                    address(k, "b_2", b_2, "float32", (hid,)),
-                    address(k, "up", up, "float32", (nodes, hid)),
-                    address(k, "w_ih_t", w_ih_t, "float32", (hid, 3 * hid)),
-                    address(k, "b_ih", b_ih, "float32", (3 * hid,)),
-                    address(k, "w_fed", w_fed, "float32", (3 * hid,)),
-                    address(k, "w_hh_t", w_hh_t, "float32", (hid, 3 * hid)),
-                    address(k, "b_hh", b_hh, "float32", (3 * hid,)),
-                    address(k, "w_head", w_head, "float32", (hid,)),
-                    float(self.head.bias.detach()[0]),
-                    address(k, "state0", state, "float32", (robots, hid)),
-                    address(k, "delay0", delay, "float32", (robots,)),
-                    0 if actual is None else address(k, "actual", actual, "float32", (rows,)),
-                    0 if known is None else address(k, "known", known, "bool", (rows,)),
-                    address(k, "states", states, "float32", (rows, hid)),
-                    address(k, "delays", delays, "float32", (rows,)),
-                    threads if threads is not None else torch.get_num_threads())
-        return states, delays
-
-
-@dataclass(frozen=True)
-class NodeTerms:
-    """What HEAT computes of each node alone (N nodes, inference): its projection ``xp``
-    (N, H), its attention terms as an edge's destination and as its source (N, heads), and
-    the message it sends (N, H). Each row depends on that node's features only, so rows
-    can be kept, gathered and joined as the nodes are."""
-
-    xp: torch.Tensor
-    att_dst: torch.Tensor
-    att_src: torch.Tensor
-    msg: torch.Tensor
-
-    def tensors(self) -> tuple[torch.Tensor, ...]:
-        return self.xp, self.att_dst, self.att_src, self.msg
-
-    def part(self, lo: int, hi: int) -> NodeTerms:
-        """Rows ``lo:hi`` (views)."""
-        return NodeTerms(*(f[lo:hi] for f in self.tensors()))
-
-    def rows(self, idx: torch.Tensor) -> NodeTerms:
-        return NodeTerms(*(torch.index_select(f, 0, idx) for f in self.tensors()))
-
-    @staticmethod
-    def cat(parts: list[NodeTerms]) -> NodeTerms:
-        return NodeTerms(*(torch.cat(col) for col in zip(*(p.tensors() for p in parts),
-                                                          strict=True)))
-
-    def put(self, idx: torch.Tensor, new: NodeTerms) -> None:
-        """Rows ``idx`` replaced by ``new`` (in place)."""
-        for mine, theirs in zip(self.tensors(), new.tensors(), strict=True):
-            mine[idx] = theirs
-
-
-@dataclass(frozen=True)
-class Resume:
-    """Where :meth:`EtaModel.decode` takes each robot up: its first step to decode (0: from
-    the start), and its GRU state (R', H) and accumulated delay (R',) after the step before
-    (read where ``begin`` > 0)."""
-
-    begin: torch.Tensor
-    state: torch.Tensor
-    delay: torch.Tensor
-
-
-@dataclass(frozen=True)
-class Decoded:
-    """What :meth:`EtaModel.decode` computed: ``out`` the predicted leave time of every eta
-    edge (E,), seconds; ``edges`` the edges it decoded (E',), and after each of them the GRU
-    state (E', H) and the accumulated delay (E',), in model units."""
-
-    out: torch.Tensor
-    edges: torch.Tensor
-    state: torch.Tensor
-    delay: torch.Tensor
-
-
 def mape(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean absolute percentage error over the known labels (as a fraction)."""
     y = label[mask]
     return ((pred[mask] - y).abs() / y.clamp(min=1e-6)).mean()
 
 
-__all__ = ["DELAY_SCALE", "TIME_SCALE", "Decoded", "EtaModel", "NodeTerms", "Resume", "mape"]
+__all__ = ["DELAY_SCALE", "TIME_SCALE", "EtaModel", "mape"]

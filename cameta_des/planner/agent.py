@@ -29,7 +29,8 @@ import numpy.typing as npt
 from .. import records as R
 from ..engine.ports import FleetView, Planner, RobotView, Trip, TwinFactory
 from ..errors import UserError
-from ..routing import Avoid, Route, leg_length
+from ..route import Route, leg_length
+from ..routing import Avoid
 from ..scenario import MAPF_PLANNERS
 from ..types import CellIndex
 from .candidates import AVOIDED, candidate_routes

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..routing import Route, Router
+from ..route import Route
+from ..routing import Router
 from ..tiles import TileGraph
 from ..types import CellIndex
 

@@ -26,7 +26,8 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from types import TracebackType
 
 from ..engine.ports import Trip
-from ..routing import Route, Router
+from ..route import Route
+from ..routing import Router
 from ..tiles import TileGraph
 from ..types import CellIndex
 from .candidates import candidate_routes

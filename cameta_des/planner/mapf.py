@@ -20,7 +20,8 @@ import numpy as np
 
 from ..engine.lacam import Plan, neighbours
 from ..errors import UserError
-from ..routing import Route, Router
+from ..route import Route
+from ..routing import Router
 from ..tiles import TileGraph
 from ..types import CellIndex
 

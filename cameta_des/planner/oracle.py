@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import records as R
-from ..routing import Route
+from ..route import Route
 from ..sinks import ListSink, Stream
 from ..types import ARRIVED
 

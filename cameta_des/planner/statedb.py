@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from ..routing import Leg, Remaining
+from ..route import Leg, Remaining
 from ..types import ARRIVED
 
 if TYPE_CHECKING:

@@ -24,8 +24,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .. import yamlfile
 from ..errors import COMMAND_LINE, ScenarioError, did_you_mean, raw
 from ..outputs import MAX_NAME
-from ..scenario import Scenario, expected_of, is_union_tag, read_yaml, scenario_from_dict
+from ..scenario import Scenario, read_yaml, scenario_from_dict
 from ..summary import FIGURES
+from ..validation import expected_of, is_union_tag
 
 DEFAULT_METRICS = ("makespan_s", "sum_of_costs_s", "deadline_misses", "arrived", "conflicts",
                    "deadlocks", "gridlock", "end_reason", "dispatch_ms.p50", "dispatch_ms.p95")
