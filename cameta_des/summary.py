@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from . import records as R
+from .delays import Delays
 from .scenario import MAPF_PLANNERS
 
 WALL_CLOCK = ("wall_s", "dispatch_ms")  # the summary's figures that are not reproducible
@@ -27,7 +28,7 @@ class SummarySink:
     """Collects what the summary needs; :meth:`summary` returns the JSON-ready dict."""
 
 
-    def __init__(self) -> None:
+    def __init__(self, detail: bool = False) -> None:
         # (set here, not as a class attribute's default: mypyc compiles this class)
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
@@ -49,6 +50,7 @@ class SummarySink:
         self._wait_s: list[float] = []
         self._conflicts: list[int] = []
         self._latency_ms: list[float] = []
+        self.delays = Delays(detail)  # who delayed whom (``detail``: every delay kept)
         # one small method per kind, looked up by the record's class
         self._handlers: dict[type[R.Record], Callable[[Any], None]] = {
             R.RunStart: self._start, R.Dispatch: self._dispatch, R.Arrive: self._arrive,
@@ -92,9 +94,11 @@ class SummarySink:
     def _wait(self, rec: R.Wait) -> None:
         self._waits[rec.robot] += 1
         self._wait_s[rec.robot] += rec.duration_s
+        self.delays.wait(rec)
 
     def _conflict(self, rec: R.Conflict) -> None:
         self.conflicts += 1
+        self.delays.conflict(rec)
         counts = self._conflicts
         for r in rec.parties:
             counts[r] += 1
@@ -109,6 +113,7 @@ class SummarySink:
 
     def _forced(self, rec: R.ForcedWait) -> None:
         self._robot(rec.robot)["forced_waits"] += rec.count
+        self.delays.forced(rec)
 
     def _task(self, rec: R.TaskCreated) -> None:
         self.tasks[rec.task] = {"id": rec.task, "pickup": list(rec.pickup),
@@ -119,6 +124,7 @@ class SummarySink:
 
     def _deadlock(self, rec: R.Deadlock) -> None:
         self.deadlocks += rec.counted
+        self.delays.deadlock(rec)
 
     def _start(self, rec: R.RunStart) -> None:
         self.start = rec
@@ -198,7 +204,7 @@ class SummarySink:
 
     def copy(self) -> SummarySink:
         """An independent copy of what it has folded (the dashboard keeps some, to seek)."""
-        out = SummarySink()
+        out = SummarySink(self.delays.detail)
         out.start, out.end, out.gridlock = self.start, self.end, self.gridlock
         out.fallback, out.joint = self.fallback, self.joint
         out.robots = {k: dict(v) for k, v in self.robots.items()}
@@ -207,6 +213,7 @@ class SummarySink:
         out.arrived, out.done = self.arrived, self.done
         out._waits, out._wait_s = list(self._waits), list(self._wait_s)
         out._conflicts, out._latency_ms = list(self._conflicts), list(self._latency_ms)
+        out.delays = self.delays.copy()
         return out
 
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
@@ -218,7 +225,9 @@ class SummarySink:
         robots = [self._robot(i) for i in range(start.robots)]
         for r in robots:
             i = r["id"]
-            r.update(waits=self._waits[i], wait_s=self._wait_s[i], conflicts=self._conflicts[i])
+            r.update(waits=self._waits[i], wait_s=self._wait_s[i], conflicts=self._conflicts[i],
+                     delayed_by=[{"robot": h, "wait_s": _num(s)}
+                                 for h, s in self.delays.delayers(i)])
         lifelong = start.task_kind == "lifelong"
         out: dict[str, Any] = {
             "scenario": start.scenario,
@@ -241,6 +250,8 @@ class SummarySink:
         out.update({
             "conflicts": self.conflicts,
             "deadlocks": self.deadlocks,
+            "hot_nodes": [{"node": n, "wait_s": _num(s), "waits": k, "robots": rs}
+                          for n, s, k, rs in self.delays.hot_nodes()],
             "gridlock": self.gridlock is not None,
             "gridlock_report": self.gridlock.message if self.gridlock else None,
             "transitions": end.transitions,

@@ -49,8 +49,8 @@ class _Command(TyperCommand):
 
 
 # the commands in the order a user meets them (help lists them so)
-ORDER = ("run", "replay", "dataset", "train", "eval", "validate", "sweep", "report", "map",
-         "inspect", "bench")
+ORDER = ("run", "replay", "why", "dataset", "train", "eval", "validate", "sweep", "report",
+         "map", "inspect", "bench")
 
 
 class _Group(TyperGroup):

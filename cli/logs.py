@@ -126,3 +126,78 @@ def _print_inspect(info: dict[str, Any]) -> None:
     else:
         console.print("[yellow]no summary: the run did not finish (records up to "
                       f"t={info['end_s']} s were recovered)[/]")
+
+
+@app.command()
+def why(
+    log: Annotated[Path, typer.Argument(help="A run log (.mcap).")],
+    robot: Annotated[int | None, typer.Option(
+        help="The robot whose delays to explain.")] = None,
+    late: Annotated[bool, typer.Option(
+        "--late", help="Every late robot, latest first, with its main causes.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Why a robot was late: its waits, who held what it asked for, and the chains behind
+    them down to their root causes (from the log alone)."""
+    from cameta_des.explain import fold, late_report, robot_report
+
+    if (robot is None) == (not late):
+        _fail("why: give --robot N or --late (one of them)")
+    sink, problems = fold(log)
+    report = late_report(sink) if late else robot_report(sink, robot or 0)
+    if json_out:
+        sys.stdout.write(json.dumps(report, indent=2) + "\n")
+    elif late:
+        _print_late(report)
+    else:
+        _print_why(report)
+    for problem in problems:
+        typer.echo(f"cameta-des: warning: {problem}", err=True)
+
+
+SHOWN = 15  # delays (the longest) and late robots a text report shows; --json has all
+
+
+def _print_why(rep: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    arrival = "not arrived" if rep["arrival_s"] is None else f"arrived {rep['arrival_s']:g} s"
+    deadline = "" if rep["deadline_s"] is None else f", deadline {rep['deadline_s']:g} s"
+    late = f", {rep['lateness_s']:g} s late" if rep["lateness_s"] else ""
+    console.print(f"[bold]robot {rep['robot']}[/]: {arrival}{deadline}{late}; waited "
+                  f"{rep['wait_s']:g} s, forced waits {rep['forced_s']:g} s")
+    table = Table(title="root causes (seconds of its delays that end there)")
+    for col in ("robot", "how", "seconds"):
+        table.add_column(col, justify="right" if col != "how" else "left")
+    for c in rep["root_causes"]:
+        table.add_row(str(c["robot"]), c["how"], f"{c['seconds']:,.1f}")
+    console.print(table)
+    longest = sorted(rep["delays"], key=lambda d: -d["seconds"])[:SHOWN]
+    table = Table(title=f"its longest delays ({len(longest)} of {len(rep['delays'])}; "
+                        "--json for all)")
+    for col in ("t", "node", "seconds", "cause", "holders", "roots"):
+        table.add_column(col, justify="right" if col in ("t", "node", "seconds") else "left")
+    for d in sorted(longest, key=lambda d: d["t"]):
+        table.add_row(f"{d['t']:.1f}", str(d["node"]), f"{d['seconds']:.1f}", d["cause"],
+                      ", ".join(map(str, d["holders"])) or "-",
+                      ", ".join(f"{c['robot']} {c['how']}" for c in d["roots"][:3]))
+    console.print(table)
+
+
+def _print_late(rep: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    rows = rep["late"]
+    table = Table(title=f"late robots: {len(rows)} of {rep['robots']} (latest first"
+                        + (f"; {SHOWN} shown, --json for all)" if len(rows) > SHOWN else ")"))
+    for col in ("robot", "late s", "waited s", "forced s", "main causes"):
+        table.add_column(col, justify="left" if col == "main causes" else "right")
+    for r in rows[:SHOWN]:
+        table.add_row(str(r["robot"]), f"{r['lateness_s']:,.1f}", f"{r['wait_s']:,.1f}",
+                      f"{r['forced_s']:,.1f}",
+                      ", ".join(f"{c['robot']} {c['how']} {c['seconds']:.0f} s"
+                                for c in r["main_causes"]))
+    Console().print(table)

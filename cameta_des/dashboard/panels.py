@@ -58,7 +58,16 @@ def robot_text(st: DashState, r: int | None) -> str:
         f"naive ETA {eta:.1f} s{predicted}, {arrival}, TC {deadline}",
         f"waits {s.waits} ({s.wait_s:.1f} s), conflicts {s.conflicts}, "
         f"reroutes {s.reroutes}",
+        _delayed_by(st, r),
     ])
+
+
+def _delayed_by(st: DashState, r: int) -> str:
+    """Who held what robot ``r`` asked for, longest first (the summary's ``delayed_by``)."""
+    top = st.tally.delays.delayers(r)
+    if not top:
+        return "delayed by nobody yet"
+    return "delayed by " + ", ".join(f"#{h} {s:.0f} s" for h, s in top)
 
 
 def dispatch_text(st: DashState) -> str:

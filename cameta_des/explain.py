@@ -1,0 +1,110 @@
+"""``cameta-des why``: a robot's delays from a run log, each followed to its root causes, and
+the late robots ranked with their main causes (JSON-ready dicts)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from .delays import roots
+from .errors import UserError
+from .logreader import LogReader
+from .summary import SummarySink, _num
+
+TOP_CAUSES = 5  # root causes a robot's report lists, most seconds first
+
+
+def fold(path: Path) -> tuple[SummarySink, list[str]]:
+    """The log's records folded into a summary's sink that keeps every delay, and the
+    problems met reading it."""
+    sink = SummarySink(detail=True)
+    kinds = sink.kinds
+    with LogReader(path) as log:
+        if "run" not in log.metadata:
+            raise UserError(f"{path}: a foreign MCAP file: no cameta-des run in it")
+        for rec in log.records():
+            if kinds is None or type(rec) in kinds:
+                sink.emit(rec)
+        problems = list(log.problems)
+        if log.lost:
+            problems.append(f"{log.lost} records were lost (a damaged log): delays may be "
+                            "missing")
+    if sink.start is None:
+        raise UserError(f"{path}: the log holds no run_start record")
+    return sink, problems
+
+
+def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
+    """Robot ``robot``'s delays in time order, each with its holders, cause and roots; its
+    root causes added up; its arrival against its deadline."""
+    start = sink.start
+    assert start is not None
+    if not 0 <= robot < start.robots:
+        raise UserError(f"--robot {robot}: expected a robot of this run, 0 to "
+                        f"{start.robots - 1}, found {robot}")
+    delays = sink.delays
+    mine = delays.delays.get(robot, [])
+    out_delays: list[dict[str, Any]] = []
+    total: dict[tuple[int, str], float] = {}
+    for d in mine:
+        got = roots(delays, robot, d)
+        for key, s in got.items():
+            total[key] = total.get(key, 0.0) + s
+        out_delays.append({"t": _num(d.t), "node": d.node, "seconds": _num(d.seconds),
+                           "holders": list(d.holders), "cause": d.cause,
+                           "roots": _causes(got)})
+    r = sink._robot(robot)
+    wait_s = sum(d.seconds for d in mine if d.cause != "forced")
+    return {
+        "robot": robot,
+        "wait_s": _num(wait_s),
+        "forced_s": _num(delays.forced_s.get(robot, 0.0)),
+        "arrival_s": _num(r["arrival_s"]) if r["arrival_s"] is not None else None,
+        "deadline_s": _num(r["deadline_s"]) if r["deadline_s"] is not None else None,
+        "lateness_s": _num(_lateness(sink, robot)),
+        "delayed_by": [{"robot": h, "wait_s": _num(s)} for h, s in delays.delayers(robot)],
+        "root_causes": _causes(total)[:TOP_CAUSES],
+        "delays": out_delays,
+    }
+
+
+def late_report(sink: SummarySink) -> dict[str, Any]:
+    """The late robots, latest first: how late, what they waited, their main root causes."""
+    start = sink.start
+    assert start is not None
+    rows = []
+    for rid in range(start.robots):
+        late = _lateness(sink, rid)
+        if late > 0:
+            rep = robot_report(sink, rid)
+            rows.append({k: rep[k] for k in ("robot", "lateness_s", "arrival_s", "deadline_s",
+                                              "wait_s", "forced_s")}
+                        | {"main_causes": rep["root_causes"][:3]})
+    rows.sort(key=lambda r: (-r["lateness_s"], r["robot"]))
+    return {"robots": start.robots, "late": rows}
+
+
+def _lateness(sink: SummarySink, robot: int) -> float:
+    """Seconds past its deadline: one-shot, its arrival's (or, not arrived, the run's end's);
+    lifelong, its late drops' added up."""
+    start, end = sink.start, sink.end
+    assert start is not None
+    end_t = end.t if end is not None else 0.0
+    if start.task_kind == "lifelong":
+        return sum(t["done_s"] - t["deadline_s"] for t in sink.tasks.values()
+                   if t["robot"] == robot and t["late"] and t["done_s"] is not None)
+    r = sink._robot(robot)
+    deadline = r["deadline_s"]
+    if deadline is None or not math.isfinite(deadline):
+        return 0.0
+    at = r["arrival_s"] if r["arrival_s"] is not None else end_t
+    return max(0.0, at - deadline) if at > deadline + 1e-9 else 0.0
+
+
+def _causes(got: dict[tuple[int, str], float]) -> list[dict[str, Any]]:
+    return [{"robot": rid, "how": how, "seconds": _num(s)}
+            for (rid, how), s in sorted(got.items(), key=lambda kv: (-kv[1], kv[0]))]
+
+
+__all__ = ["fold", "late_report", "robot_report"]
