@@ -10,6 +10,7 @@ from typing import Any
 
 from . import records as R
 from .dashboard import DashState, Scene
+from .dashboard.marks import Marks
 from .engine.ports import Planner
 from .engine.world import World
 from .errors import UserError
@@ -72,6 +73,7 @@ class LiveSource:
                            scenario.tasks.kind == "lifelong", log_path)
         self.switch = switch if switch is not None else StopSwitch()
         self._buffer = _Buffer(ahead_s, self.switch)
+        self.marks = Marks()  # the bookmarks of the records taken so far
         self._sinks = list(sinks or [])
         self.result: RunResult | None = None
         self._error: str | None = None
@@ -105,6 +107,7 @@ class LiveSource:
         out = []
         while q and q[0].t <= until:
             out.append(q.popleft())
+        self.marks.add(out)
         return out
 
     def seek(self, t: float) -> DashState:

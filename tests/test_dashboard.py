@@ -394,6 +394,53 @@ async def test_seek_keys_and_go_to(demo_log: Path) -> None:
         assert app.state.fingerprint() == src.seek(30.5).fingerprint()
 
 
+@pytest.fixture(scope="module")
+def dense_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The first 40 s of the MovingAI warehouse at cell level, deadlines of 30 s: reroutes,
+    deadlocks and late arrivals to mark."""
+    path = tmp_path_factory.mktemp("marks") / "cell.mcap"
+    scn = load_scenario(ROOT / "scenarios/movingai-warehouse-cell.yaml",
+                        ["run.until_s=40", "tasks.deadline_s=30"])
+    prep = prepare(scn)
+    log = McapSink(path, scn, prep.grid, prep.tiles)
+    log.finish(simulate(scn, [log], prepared=prep).summary)
+    return path
+
+
+async def test_n_and_shift_n_jump_between_the_marks_the_filter_lets_through(
+        dense_log: Path) -> None:
+    """The bookmarks are the log's counted deadlocks, reroutes, late arrivals and gridlock,
+    in order; n goes to the next one (its robot selected), N back, and only to those the
+    event filter lets through; the timeline under the header marks them."""
+    src = LogSource(dense_log)
+    notable = [r for r in src.records if (isinstance(r, R.Deadlock) and r.counted)
+               or isinstance(r, R.Reroute | R.Gridlock) or (isinstance(r, R.Arrive) and r.late)]
+    assert [m.t for m in src.marks.marks] == [r.t for r in notable]
+    kinds = {m.kind for m in src.marks.marks}
+    assert {"deadlock", "reroute", "late"} <= kinds
+    times = sorted({m.t for m in src.marks.marks if m.t > 0})
+    app = make_dashboard(src, wall_clock=False, paused=True)
+    async with app.run_test(size=(160, 45)) as pilot:
+        await pilot.press("n")
+        assert app.clock == times[0]
+        first = next(m for m in src.marks.marks if m.t == times[0])
+        assert app.view.selected == first.robots[0]
+        await pilot.press("n", "n")
+        assert app.clock == times[2]
+        await pilot.press("N")
+        assert app.clock == times[1]
+        assert app.state.fingerprint() == src.seek(times[1]).fingerprint()
+        app.filter_text = "late"
+        await pilot.press("home", "n")
+        late = [m.t for m in src.marks.marks if m.kind == "late"]
+        assert app.clock == late[0] > times[0]
+        timeline = str(app.query_one("#timeline").render())
+        assert len(timeline) == 160 and "┃" in timeline and "▮" in timeline
+        app.filter_text = "gridlock"  # none: the clock stays
+        await pilot.press("n")
+        assert app.clock == late[0]
+
+
 async def test_live_runs_ignore_seek_keys() -> None:
     src = live()
     app = make_dashboard(src, wall_clock=False)

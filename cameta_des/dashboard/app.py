@@ -49,6 +49,7 @@ class Dashboard(App[str]):
     CSS = """
     Screen { layout: vertical; }
     #top { height: 1; background: $boost; }
+    #timeline { height: 1; }
     #main { height: 1fr; }
     #side { width: 50; }
     #side Static { margin: 0 0 0 1; }
@@ -82,6 +83,8 @@ class Dashboard(App[str]):
         Binding("home", "seek_to('start')", show=False),
         Binding("end", "seek_to('end')", show=False),
         Binding("g", "goto", "Go to", show=False),
+        Binding("n", "mark(1)", "Next mark", show=False),
+        Binding("N", "mark(-1)", "Prev mark", show=False),
         Binding("x", "headless", "Headless", show=False),
         Binding("question_mark", "help", "Help"),
         Binding("q", "quit_dashboard", "Quit"),
@@ -113,6 +116,7 @@ class Dashboard(App[str]):
     # -- layout ------------------------------------------------------------------------------------
     def compose(self) -> ComposeResult:
         yield Static(id="top")
+        yield Static(id="timeline")
         with Horizontal(id="main"):
             yield MapView(self.painter, self.view, id="map")
             with Vertical(id="side"):
@@ -216,6 +220,9 @@ class Dashboard(App[str]):
             (f"   following #{self.view.follow}" if self.view.follow is not None else ""),
             (f"   error: {err}" if err else "", "bold red"))
         self.query_one("#top", Static).update(top)
+        end = self._end_time if math.isfinite(self._end_time) else self.clock
+        self.query_one("#timeline", Static).update(self.source.marks.timeline(
+            self.clock, end, self.size.width, lambda e: matches(self.filter_text, e)))
         self.query_one("#t-fleet", Static).update(
             f"fleet: {scene.robots} robots · {st.records:,} records")
         lines = fleet_lines(st, scene.lifelong)
@@ -366,6 +373,25 @@ class Dashboard(App[str]):
             self.results_shown = False
         self._update_events(rebuild=True)
         self._redraw()
+
+    def action_mark(self, step: int) -> None:
+        """Go to the next (``step`` 1) or previous (-1) bookmark the event filter lets
+        through, its robot selected."""
+        if not self.source.seekable:
+            self.notify("a live run cannot seek: replay its log to jump between marks")
+            return
+        mark = self.source.marks.after(self.clock, step,
+                                       lambda e: matches(self.filter_text, e))
+        if mark is None:
+            self.notify(f"no {'later' if step > 0 else 'earlier'} mark"
+                        + (f" matching {self.filter_text!r}" if self.filter_text.strip() else ""))
+            return
+        self.paused = True
+        if mark.robots:
+            self.view.selected = mark.robots[0]
+        self.seek(mark.t)
+        self.notify(f"t = {mark.t:.1f} s: {mark.text}"
+                    + (f", robot {mark.robots[0]}" if mark.robots else ""))
 
     def action_goto(self) -> None:
         if not self.source.seekable:

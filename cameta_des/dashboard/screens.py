@@ -46,7 +46,9 @@ class HelpScreen(ModalScreen[None]):
         ]
         if self.seekable:
             rows += [("← / →", "seek 1 s (shift: 10 s)"), ("home / end", "start / end"),
-                     ("g", "go to a time")]
+                     ("g", "go to a time"),
+                     ("n / N", "next / previous deadlock, reroute, late arrival, gridlock "
+                               "(those / lets through)")]
         else:
             rows += [("x", "close the dashboard; the run goes on to the end, headless"),
                      ("ctrl+c", "stop the run now (the log and summary are kept)")]

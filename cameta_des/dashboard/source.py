@@ -19,6 +19,7 @@ from ..logreader import LogError, LogReader
 from ..movingai import load_map
 from ..scenario import Scenario, scenario_from_dict
 from ..tiles import TileGraph
+from .marks import Marks
 from .state import DashState
 
 
@@ -40,6 +41,7 @@ class Source(Protocol):
 
     scene: Scene
     seekable: bool
+    marks: Marks  # the bookmarks: a log's all, a live run's so far
 
     def available(self) -> float:
         """Records up to this simulated time can be taken now."""
@@ -125,6 +127,7 @@ class LogSource:
                            start.task_kind == "lifelong", path)
         self._next = 0
         self._snapshots: list[tuple[int, DashState]] = []  # (records folded, state)
+        self.marks = Marks(self.records)
 
     def available(self) -> float:
         return float("inf")
