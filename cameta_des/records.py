@@ -102,6 +102,18 @@ class Decision(Record):
 
 
 @dataclass(slots=True)
+class EtaPrediction(Record):
+    """What a predicting planner foresaw at a dispatch, under the route it chose: when each
+    robot it predicted reaches the end of its current leg (simulated time; the robot being
+    dispatched last). Held against the arrivals: the summary's ``eta_error``."""
+
+    kind: ClassVar[str] = "eta_prediction"
+    robot: RobotId
+    robots: tuple[RobotId, ...]
+    eta_s: tuple[float, ...]
+
+
+@dataclass(slots=True)
 class JointPlan(Record):
     """The joint plan of every robot (``pibt``, ``cbs``, ``lacam``), made at the first
     dispatch: its makespan and sum of costs as MAPF counts them (each robot's last arrival
@@ -289,8 +301,9 @@ class RunEnd(Record):
 
 
 RECORD_TYPES: tuple[type[Record], ...] = (
-    RunStart, TaskCreated, Decision, JointPlan, PlanFallback, Dispatch, Reserve, Enter, Leave,
-    Conflict, Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock, RunEnd,
+    RunStart, TaskCreated, Decision, EtaPrediction, JointPlan, PlanFallback, Dispatch, Reserve,
+    Enter, Leave, Conflict, Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock,
+    RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
 
@@ -303,6 +316,7 @@ __all__ = [
     "Decision",
     "Dispatch",
     "Enter",
+    "EtaPrediction",
     "ForcedWait",
     "Gridlock",
     "JointPlan",

@@ -11,6 +11,7 @@ import numpy as np
 
 from . import records as R
 from .delays import Delays
+from .etaerror import EtaErrors
 from .scenario import MAPF_PLANNERS
 
 WALL_CLOCK = ("wall_s", "dispatch_ms")  # the summary's figures that are not reproducible
@@ -33,7 +34,7 @@ class SummarySink:
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
             R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.JointPlan,
-            R.PlanFallback})
+            R.PlanFallback, R.EtaPrediction})
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
@@ -51,6 +52,7 @@ class SummarySink:
         self._conflicts: list[int] = []
         self._latency_ms: list[float] = []
         self.delays = Delays(detail)  # who delayed whom (``detail``: every delay kept)
+        self.eta = EtaErrors()  # the predictions held against the arrivals
         # one small method per kind, looked up by the record's class
         self._handlers: dict[type[R.Record], Callable[[Any], None]] = {
             R.RunStart: self._start, R.Dispatch: self._dispatch, R.Arrive: self._arrive,
@@ -58,7 +60,7 @@ class SummarySink:
             R.ForcedWait: self._forced, R.Deadlock: self._deadlock,
             R.Gridlock: self._gridlock, R.RunEnd: self._end, R.TaskCreated: self._task,
             R.Decision: self._decision, R.JointPlan: self._joint,
-            R.PlanFallback: self._fallback,
+            R.PlanFallback: self._fallback, R.EtaPrediction: self._predicted,
         }
 
     def _robot(self, rid: int) -> dict[str, Any]:
@@ -80,6 +82,7 @@ class SummarySink:
         return self._handlers[cls]
 
     def _dispatch(self, rec: R.Dispatch) -> None:
+        self.eta.dispatched(rec)
         r = self._robot(rec.robot)
         if r["start"] is None:  # the route first planned at dispatch
             r.update(start=list(rec.start), goal=list(rec.goal), path_cells=len(rec.path),
@@ -87,6 +90,9 @@ class SummarySink:
                      deadline_s=rec.deadline_s)
         if rec.task in self.tasks and rec.leg == "pickup":
             self.tasks[rec.task].update(robot=rec.robot, assigned_s=rec.t)
+
+    def _predicted(self, rec: R.EtaPrediction) -> None:
+        self.eta.predicted(rec)
 
     def _decision(self, rec: R.Decision) -> None:
         self._latency_ms.append(rec.latency_ms)
@@ -146,6 +152,7 @@ class SummarySink:
         self.fallback = rec
 
     def _arrive(self, rec: R.Arrive) -> None:
+        self.eta.arrived(rec)
         r = self._robot(rec.robot)
         if rec.leg == "goal":
             if r["arrival_s"] is None:
@@ -214,6 +221,7 @@ class SummarySink:
         out._waits, out._wait_s = list(self._waits), list(self._wait_s)
         out._conflicts, out._latency_ms = list(self._conflicts), list(self._latency_ms)
         out.delays = self.delays.copy()
+        out.eta = self.eta.copy()
         return out
 
     def summary(self, version: str, wall_s: float) -> dict[str, Any]:
@@ -259,6 +267,8 @@ class SummarySink:
             "wall_s": round(wall_s, 3),
             "dispatch_ms": latency_figures(self._latency_ms),
         })
+        if self.eta.predictions:  # a predicting planner's ETAs against the arrivals
+            out["eta_error"] = self.eta.figures()
         if start.task_kind == "one_shot":
             out["at_goal"] = start.at_goal
         if start.planner in MAPF_PLANNERS:  # the plan's own figures; robots it left over

@@ -247,10 +247,11 @@ async def test_a_click_on_the_map_selects_the_robot_there(demo_log: Path) -> Non
         await pilot.pause()
         view = app.query_one(MapView)
         w, h = view.size.width, view.size.height
+        at = {view.painter.cell_at(view.view, w, h, x, y): (x, y)
+              for y in range(h) for x in range(w)}  # (at fit, a pixel shows one of its cells)
         robot, cell = next((r, c) for r, c in enumerate(app.state.fleet.cell)
-                           if c is not None and r > 0)
-        x, y = next((x, y) for y in range(h) for x in range(w)
-                    if view.painter.cell_at(view.view, w, h, x, y) == cell)
+                           if c is not None and r > 0 and c in at)
+        x, y = at[cell]
         await pilot.click(MapView, offset=(x, y))
         chosen = app.state.fleet.cell[app.view.selected]
         assert chosen == cell, (robot, app.view.selected)

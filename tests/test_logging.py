@@ -59,6 +59,7 @@ CASES = {
     "lifelong": ("scenarios/lifelong.yaml", []),
     "warehouse-250": ("scenarios/warehouse-250.yaml", []),
     "movingai": ("scenarios/movingai-warehouse.yaml", ["tasks.agents=120"]),
+    "cameta": ("scenarios/demo.yaml", ["planner.kind=cameta"]),  # its predictions
 }
 
 

@@ -26,6 +26,11 @@ def fleet_lines(st: DashState, lifelong: bool) -> list[str]:
     else:
         lines.append(f"makespan so far {f['makespan_s']:,.1f} s")
         lines.append(f"sum of costs {f['sum_of_costs_s']:,.1f} s")
+    eta = st.tally.eta.all
+    if eta.n:
+        e = eta.figures()
+        mape = "-" if e["mape"] is None else f"{e['mape']:.1f} %"
+        lines.append(f"ETA error {mape} over {e['n']:,} (bias {e['bias_s']:+.1f} s)")
     if st.gridlock:
         lines.append(f"GRIDLOCK: {st.gridlock[:80]}")
     return lines
@@ -51,6 +56,8 @@ def robot_text(st: DashState, r: int | None) -> str:
                else "not arrived yet")
     predicted = ("" if math.isnan(s.predicted_eta_s) or s.predicted_eta_s == eta
                  else f", predicted {s.predicted_eta_s:.1f} s")
+    if predicted and s.arrival_s is not None:
+        predicted += f" ({s.predicted_eta_s - s.arrival_s:+.1f})"
     deadline = f"{s.deadline_s:.1f} s" if math.isfinite(s.deadline_s) else "none"
     return "\n".join([
         f"{where}, goal {list(s.goal) if s.goal else '-'}",

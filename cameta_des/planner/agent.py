@@ -120,6 +120,10 @@ class CandidatePlanner(_NothingAhead):
         choice = choose(eta, tc, self.tolerance_s)
         self.chosen(choice.index)
         _decide(world, robot, self.kind, len(snap), routes, eta, choice, t0)
+        if world.wants(R.EtaPrediction):
+            world.emit(R.EtaPrediction(world.now(), robot.id,
+                                       (*snap.robots.tolist(), robot.id),
+                                       tuple(eta[choice.index].tolist())))
         return routes[choice.index]
 
     def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
