@@ -37,12 +37,16 @@ def same_file(a: Path, b: Path) -> bool:
 
 
 def _identity(path: Path) -> tuple[object, ...]:
-    """The same for two paths to one file (links, ``..``, hard links)."""
-    try:
-        st = path.stat()
-    except OSError:
-        return ("path", os.path.realpath(path))
-    return ("inode", st.st_dev, st.st_ino)
+    """The same for two paths to one file (links, ``..``, hard links). A path through a
+    folder not made yet (``new/../run.yaml``) is the file it will reach once it is made."""
+    real = os.path.realpath(path)
+    for p in (path, real):
+        try:
+            st = os.stat(p)
+        except (OSError, ValueError):
+            continue
+        return ("inode", st.st_dev, st.st_ino)
+    return ("path", real)
 
 
 def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | None]) -> None:

@@ -150,6 +150,14 @@ def _file_out(flag: str, given: str | None) -> Path | None:
 _HUP = (signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()
 
 
+def stop_signals() -> tuple[int, ...]:
+    """The signals that stop a command: SIGINT and SIGTERM always (a script's ``cmd &``
+    starts with SIGINT ignored, and a ``kill -INT`` is still meant), a hang-up unless it is
+    ignored (``nohup``: the command is to outlive its terminal)."""
+    hup = tuple(s for s in _HUP if signal.getsignal(s) is not signal.SIG_IGN)
+    return (signal.SIGINT, signal.SIGTERM, *hup)
+
+
 def _int_list(text: str, name: str) -> list[int]:
     try:
         values = [int(v) for v in text.split(",") if v.strip()]

@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
-from .common import _HUP, _fail, _print_table, app
+from .common import _fail, _print_table, app, stop_signals
 
 
 @app.command()
@@ -48,7 +48,7 @@ def replay(
         with contextlib.suppress(RuntimeError):
             asyncio.get_event_loop().call_soon_threadsafe(app.exit)
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, *_HUP)}
+    old = {s: signal.signal(s, on_signal) for s in stop_signals() if s != signal.SIGINT}
     try:
         app.run()
     finally:

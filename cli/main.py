@@ -16,7 +16,7 @@ import typer
 from cameta_des.outputs import FULL
 
 from . import benches, checks, lab, logs, runs, sweeps  # noqa: F401  (they add their commands)
-from .common import _HUP, EXIT_INTERNAL, EXIT_USER, app
+from .common import EXIT_INTERNAL, EXIT_USER, app, stop_signals
 
 
 def _signalled(code: int) -> NoReturn:
@@ -45,11 +45,10 @@ def main() -> None:
         raise KeyboardInterrupt
 
     # SIGTERM and a hang-up as Ctrl-C (their default ended a command without a word); the
-    # commands that stop cleanly replace these, and ignored signals stay ignored
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, on_interrupt)
-    for sig in (signal.SIGTERM, *_HUP):
-        if signal.getsignal(sig) is signal.SIG_DFL:
+    # commands that stop cleanly replace these; an ignored hang-up stays ignored (nohup)
+    for sig in stop_signals():
+        if signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL,
+                                     signal.SIG_IGN):
             signal.signal(sig, on_interrupt)
     try:
         code = app(prog_name="cameta-des", standalone_mode=False)  # (typer.Exit codes returned)

@@ -16,13 +16,13 @@ import typer
 from cameta_des.types import PlannerKind
 
 from .common import (
-    _HUP,
     EXIT_GRIDLOCK,
     _fail,
     _file_out,
     _print_table,
     _warn_caveats,
     app,
+    stop_signals,
 )
 
 
@@ -231,7 +231,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         if not switch.running and not switch.building and not dashboard:
             raise KeyboardInterrupt  # preparing or dispatching: stop where it is
 
-    handled = (signal.SIGINT, signal.SIGTERM, *_HUP)
+    handled = stop_signals()
     old = {s: signal.signal(s, on_signal) for s in handled}
     log: McapSink | None = None
     held = contextlib.ExitStack()
@@ -304,7 +304,7 @@ def _prompt_stop() -> Iterator[None]:
     except ImportError:
         yield
         return
-    quickexit.arm(f"cameta-des: {_BEFORE}\n".encode(), (signal.SIGINT, signal.SIGTERM, *_HUP))
+    quickexit.arm(f"cameta-des: {_BEFORE}\n".encode(), stop_signals())
     try:
         yield
     finally:

@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 
 import typer
 
-from .common import _HUP, _fail, _stderr_console, app
+from .common import _fail, _stderr_console, app, stop_signals
 
 
 @app.command()
@@ -46,9 +46,8 @@ def sweep(
         got.append(signum)
         raise KeyboardInterrupt
 
-    for sig in (signal.SIGINT, signal.SIGTERM, *_HUP):
-        if signal.getsignal(sig) is not signal.SIG_IGN:  # (a background job's SIGINT)
-            signal.signal(sig, stop)
+    for sig in stop_signals():
+        signal.signal(sig, stop)
 
     ran: list[Any] = []  # the sweep's outcome, once every run is made
     reporting: list[bool] = []

@@ -70,6 +70,9 @@ def test_an_output_never_overwrites_an_input_or_another_output(tmp_path: Path) -
     summary = tmp_path / "x.json"
     for args, text in [
         (("--out", str(scn)), "that is an input of this run"),
+        (("--out", str(tmp_path / "new" / ".." / scn.name)), "that is an input of this run"),
+        (("--no-log", "--summary", str(tmp_path / "a" / "b" / ".." / ".." / scn.name)),
+         "that is an input of this run"),
         (("--out", str(tmp_path / "run.json")), "the log's summary is written beside it"),
         (("--out", str(tmp_path / "r.mcap"), "--summary", str(tmp_path / "r.mcap")),
          "the same file as --out"),
@@ -96,6 +99,7 @@ def test_map_outputs_are_checked_before_anything_is_written(tmp_path: Path) -> N
     before = m.read_text()
     for args, text in [
         (("--out", str(m)), "that is an input of this run"),
+        (("--out", str(tmp_path / "sub" / ".." / "m.map")), "that is an input of this run"),
         (("--png", str(tmp_path / "x.txt")), "expected a file name ending in .png, got .txt"),
         (("--png", str(tmp_path)), "expected a file name ending in .png"),
         (("--png", str(tmp_path / "a.png"), "--out", str(tmp_path / "a.png")),

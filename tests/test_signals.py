@@ -259,3 +259,41 @@ def test_help_piped_into_head_exits_0() -> None:
     p.stdout.close()  # (as head does once it has its lines: before the help is written)
     assert p.wait(timeout=60) == 0
     assert p.stderr.read() == b""
+
+
+@pytest.mark.parametrize("command", ["validate", "map", "train"])
+def test_sigint_stops_a_command_started_with_it_ignored(tmp_path: Path, command: str,
+                                                        tiny: Path) -> None:
+    """A script's ``cmd &`` starts with SIGINT ignored; a ``kill -INT`` still stops every
+    command within a second (exit 130), as it stops ``run``."""
+    scn = tmp_path / "big.yaml"
+    scn.write_text("name: big\nmap: {generator: warehouse, width: 4096, height: 4096}\n"
+                   "tiles: {size: 1}\nfleet: {robots: 10}\n")
+    args = {"validate": ["validate", str(scn)], "map": ["map", str(scn)],
+            "train": ["train", "--data", str(tiny), "--out", str(tmp_path / "m.pt"),
+                      "--epochs", "100000"]}[command]
+    proc = subprocess.Popen([*EXE, *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    time.sleep(5)
+    assert proc.poll() is None, proc.communicate()
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 2.0, "the signal took effect late"
+    assert proc.returncode == 130 and "stopped by a signal" in err, err
+
+
+def test_an_ignored_hang_up_stays_ignored(tmp_path: Path) -> None:
+    """Under ``nohup`` (SIGHUP ignored) the run outlives its terminal: a hang-up changes
+    nothing, and the run ends done."""
+    out = tmp_path / "run.mcap"
+    proc = subprocess.Popen([*EXE, "run", "scenarios/warehouse-250.yaml", "--headless",
+                             "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    time.sleep(2)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert json.loads(out.with_suffix(".json").read_text())["end_reason"] == "done"
