@@ -16,6 +16,7 @@ from . import compiled
 from . import records as R
 from .errors import UserError
 from .mcaplog import McapSink
+from .paths import real
 from .runner import prepare, scenario_planner, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -305,7 +306,7 @@ def bench_planner(scenarios: Sequence[Path | None] = (), kind: str = "cameta",
 
     over = [f"planner.kind={kind}"]
     if checkpoint is not None:
-        over.append(f"planner.checkpoint={checkpoint.resolve()}")
+        over.append(f"planner.checkpoint={real(checkpoint)}")
     files = [f for f in scenarios if f is not None]
     runs = ([load_scenario(f, over) for f in files] if files
             else [scenario_from_dict(standard_scenario(n), overrides=over) for n in (500, 1000)])

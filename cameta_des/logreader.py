@@ -27,6 +27,7 @@ from mcap.stream_reader import breakup_chunk
 from . import records as R
 from .errors import UserError
 from .logformat import decode_batch, log_time, sim_time
+from .paths import missing
 
 MAGIC = b"\x89MCAP0\r\n"
 _BY_TOPIC = {f"/cameta/{cls.kind}": cls for cls in R.RECORD_TYPES}
@@ -61,8 +62,7 @@ class LogReader:
     def __init__(self, path: Path) -> None:
         self.path = path
         if not path.is_file():  # (a FIFO would block the read for ever)
-            found = ("a folder" if path.is_dir() else "a device, FIFO or socket"
-                     if path.exists() else "no such file")
+            found = missing(path)
             raise LogError(f"{path}: expected a log file (.mcap), found {found}")
         try:
             self._f = open(path, "rb")  # noqa: SIM115 - closed in close()

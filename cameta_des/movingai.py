@@ -16,6 +16,7 @@ import numpy as np
 
 from .errors import MapError
 from .gridmap import MAX_SIDE, GridMap
+from .paths import missing
 from .types import Cell
 
 PASSABLE = frozenset(".GS")
@@ -42,9 +43,9 @@ MAX_FILE_BYTES = 64 << 20  # a 4096 x 4096 map is 16 MiB; a .scen of 100,000 rob
 
 def _read_text(path: Path) -> list[str]:
     if not path.is_file():
-        raise MapError(path, "expected a file, found a folder" if path.is_dir() else (
-            "expected a file, found a device, FIFO or socket" if path.exists()
-            else "no such file"))
+        found = missing(path)
+        raise MapError(path, found if found == "no such file" else f"expected a file, found "
+                       f"{found}")
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise MapError(path, f"expected a file of at most {MAX_FILE_BYTES >> 20} MiB, found "

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, m
 from . import yamlfile
 from .errors import ScenarioError, did_you_mean, raw
 from .outputs import MAX_NAME
+from .paths import missing, real
 from .types import PLANNERS
 from .validation import scenario_error
 
@@ -362,13 +363,13 @@ def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None
             sec = tree.get(section)
             if (dotted == f"{section}.{key}" and isinstance(sec, dict)
                     and isinstance(sec.get(key), str)):
-                sec[key] = str(Path(sec[key]).expanduser().resolve())
+                sec[key] = str(real(sec[key]))
     base = Path(source).parent if source is not None else Path.cwd()
     for section, key in _PATH_KEYS:
         sec = tree.get(section)
         if isinstance(sec, dict) and isinstance(sec.get(key), str):
             p = Path(sec[key]).expanduser()
-            sec[key] = str(p if p.is_absolute() else (base / p).resolve())
+            sec[key] = str(p if p.is_absolute() else real(base / p))
     try:
         scen = Scenario.model_validate(tree)
     except ValidationError as exc:
@@ -376,8 +377,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None
     for section, key in _PATH_KEYS:
         p = getattr(getattr(scen, section), key)
         if p is not None and not p.is_file():
-            why = "is a folder" if p.is_dir() else (
-                "is a device, FIFO or socket" if p.exists() else "does not exist")
+            why = missing(p, "does not exist")
+            why = why if why == "does not exist" else f"is {why}"
             raise ScenarioError(source, f"{section}.{key}", "an existing file",
                                 raw(f"{p} {why}"))
     return scen

@@ -13,6 +13,7 @@ import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from .errors import ScenarioError, raw
+from .paths import missing
 
 MAX_BYTES = 10 << 20  # a scenario or sweep file is a few kB
 MAX_DEPTH = 64
@@ -133,7 +134,7 @@ SIMPLE_KEY = 1024  # characters of a plain key YAML reads
 def read_text(path: Path, what: str) -> str:
     """A YAML file's text: an existing regular file, at most 10 MiB, UTF-8."""
     if not path.exists():
-        raise ScenarioError(path, "<file>", f"an existing {what} file", raw("no such file"))
+        raise ScenarioError(path, "<file>", f"an existing {what} file", raw(missing(path)))
     if not path.is_file():
         raise ScenarioError(path, "<file>", f"an existing {what} file",
                             raw("a folder or special file"))

@@ -54,12 +54,13 @@ def dataset(
 
     from cameta_des.lab.dataset import generate, plan_specs
     from cameta_des.movingai import load_map
+    from cameta_des.paths import real
 
     if not 0.0 <= noise <= 1.0:  # (nan too)
         _fail(f"--noise: expected a probability from 0 to 1, got {noise}")
     fleets = _int_list(robots, "--robots")
     res = _resolution(tile_size, capacity, connectivity)
-    files = [p.resolve() for p in map_file or []]
+    files = [real(p) for p in map_file or []]
     for p in files:
         load_map(p)  # a clear error before any simulation
     settings = {"maps": maps, "fleets": list(fleets), "noise": noise,
@@ -222,6 +223,7 @@ def eval_(
     from cameta_des.eta.data import samples
     from cameta_des.eta.evaluate import table
     from cameta_des.lab.heldout import held_out, on_map
+    from cameta_des.paths import real
 
     if data is not None and map_file is not None:
         _fail("--data and --map do not go together: evaluate on a dataset's test split or on "
@@ -229,7 +231,7 @@ def eval_(
     paths = checkpoint or shipped_models()
     if not paths:
         _fail("no checkpoint given and none ships in the package")
-    if len({p.resolve() for p in paths}) < len(paths):
+    if len({real(p) for p in paths}) < len(paths):
         _fail("--checkpoint: a file given twice")
     models = {}
     for p in paths:  # labelled by method; two of a method by file name, then by path

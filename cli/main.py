@@ -38,6 +38,10 @@ def main() -> None:
     from cameta_des.errors import UserError
 
     Console.on_broken_pipe = _broken_pipe  # type: ignore[method-assign]
+    for stream in (sys.stdout, sys.stderr):  # (an ASCII terminal: names it cannot show escaped)
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(errors="backslashreplace")
     interrupted: list[int] = []
 
     def on_interrupt(signum: int, frame: Any) -> None:  # as Python's own, but remembered

@@ -165,14 +165,15 @@ def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
 def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: Path | None,
           default_agents: bool) -> Any:
     from cameta_des.errors import COMMAND_LINE
+    from cameta_des.paths import real
     from cameta_des.scenario import load_scenario, scenario_from_dict
 
     if scenario is not None:
         return load_scenario(scenario, sets)
     assert map_file is not None
-    base: dict[str, Any] = {"name": map_file.stem, "map": {"file": str(map_file.resolve())}}
+    base: dict[str, Any] = {"name": map_file.stem, "map": {"file": str(real(map_file))}}
     if scen is not None:
-        base["tasks"] = {"scen": str(scen.resolve())}
+        base["tasks"] = {"scen": str(real(scen))}
         if default_agents:
             base["tasks"]["agents"] = 100
     return scenario_from_dict(base, source=Path(COMMAND_LINE), overrides=sets)

@@ -481,3 +481,34 @@ def test_the_clis_bounds_are_the_librarys() -> None:
     from cameta_des.scenario import MAX_SEED
 
     assert common.MAX_SEED == MAX_SEED and common.MAX_MAP_SIDE == MAX_SIDE
+
+
+def test_a_link_loop_given_as_an_input_is_named_not_a_crash(tmp_path: Path) -> None:
+    """A symbolic link loop at any input path: exit 2 saying so (it raised RuntimeError)."""
+    loop = tmp_path / "l1.map"
+    os.symlink(tmp_path / "l2.map", loop)
+    os.symlink(loop, tmp_path / "l2.map")
+    scn = tmp_path / "s.yaml"
+    scn.write_text(f"name: s\nmap: {{file: {loop}}}\n")
+    real_map = str(ROOT / "scenarios/maps/warehouse-10-20-10-2-1.map")
+    for args in (["run", "--map", str(loop), "--headless"], ["validate", str(scn)],
+                 ["run", "--map", real_map, "--set", f"tasks.scen={loop}", "--headless"],
+                 ["run", str(scn), "--set", f"planner.checkpoint={loop}", "--headless"],
+                 ["inspect", str(loop)], ["eval", "--checkpoint", str(loop)],
+                 ["dataset", "--out", str(tmp_path / "ds"), "--map", str(loop)],
+                 ["validate", str(loop)]):
+        p = cli(*args)
+        assert p.returncode == 2, (args, p.stderr)
+        assert "a symbolic link that leads nowhere" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_a_name_an_ascii_terminal_cannot_show_is_escaped(tmp_path: Path) -> None:
+    scn = tmp_path / "e.yaml"
+    scn.write_text('name: "\\U0001F916 robo"\nmap: {generator: warehouse, width: 30, '
+                   'height: 20}\nfleet: {robots: 5}\n', encoding="utf-8")
+    env = dict(os.environ, PYTHONIOENCODING="ascii")
+    p = subprocess.run([*EXE, "run", str(scn), "--headless", "--no-log"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=300, env=env, encoding="ascii",
+                       errors="replace")
+    assert p.returncode == 0, p.stderr
+    assert "\\U0001f916 robo" in p.stdout

@@ -16,6 +16,7 @@ import torch
 
 from ..errors import UserError
 from ..outputs import save_atomic
+from ..paths import missing
 from .graph import TILE_SIDE
 from .model import EtaModel
 from .queues import queue_kind
@@ -104,7 +105,9 @@ def load_blob(path: Path, what: str = "checkpoint") -> dict[str, Any]:
     """A checkpoint (or training state) read by the weights-only unpickler, holding a config
     and a state_dict."""
     if not path.exists():
-        raise UserError(f"{path}: no such {what}")
+        found = missing(path)
+        raise UserError(f"{path}: no such {what}" if found == "no such file"
+                        else f"{path}: expected a {what} file, found {found}")
     if not path.is_file():
         raise UserError(f"{path}: expected a {what} file, found a folder or special file")
     try:

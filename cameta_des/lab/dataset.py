@@ -26,6 +26,7 @@ from ..eta.data import SPLITS, TILES_OF_4, Resolution, load_graph, save_graph
 from ..eta.graph import TILE_SIDE, EtaGraph, StaticLayer, build_graph
 from ..movingai import load_map
 from ..outputs import lock_folder, write_atomic
+from ..paths import real
 from ..runner import prepare, simulate
 from ..scenario import Scenario, scenario_from_dict
 from ..sinks import ListSink
@@ -120,7 +121,7 @@ def plan_specs(maps: int, fleets: Sequence[int], seed: int, noise: float = 0.0,
                                       seed=int(rng.integers(0, 2**31 - 1)), width=0, height=0,
                                       shelf_length=0, aisle_width=0, bottlenecks=0,
                                       open_areas=0, noise=noise, **res,
-                                      map_file=str(path.resolve())))
+                                      map_file=str(real(path))))
     return out
 
 

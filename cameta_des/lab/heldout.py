@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..eta.data import TILES_OF_4, Resolution
 from ..eta.graph import EtaGraph
+from ..paths import real
 from ..scenario import Scenario, scenario_from_dict
 from .dataset import MAX_SIDE, plan_specs, simulate_sample, simulate_scenario
 
@@ -16,7 +17,7 @@ def map_scenario(map_file: Path, robots: int, seed: int,
                  resolution: Resolution = TILES_OF_4) -> Scenario:
     return scenario_from_dict({
         "name": f"{map_file.stem}-r{robots}", "seed": seed,
-        "map": {"file": str(map_file.resolve()), "connectivity": resolution.connectivity},
+        "map": {"file": str(real(map_file)), "connectivity": resolution.connectivity},
         "tiles": resolution.tiles(),
         "fleet": {"robots": robots}, "tasks": {"kind": "one_shot"},
         "run": {"until_s": 20_000.0},

@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .. import yamlfile
 from ..errors import COMMAND_LINE, ScenarioError, did_you_mean, raw
 from ..outputs import MAX_NAME
+from ..paths import missing, real
 from ..scenario import Scenario, read_yaml, scenario_from_dict
 from ..summary import FIGURES
 from ..validation import expected_of, is_union_tag
@@ -144,7 +145,7 @@ def sweep_of_scenario(path: Path, grid: Sequence[str] = (), seeds: int | None = 
                       sets: Sequence[str] = ()) -> Sweep:
     """A sweep given on the command line over one scenario file."""
     read_yaml(path, "scenario")  # a missing or unreadable file: named as the user gave it
-    return _build({"base": str(path.resolve())}, Path(COMMAND_LINE), grid, seeds,
+    return _build({"base": str(real(path))}, Path(COMMAND_LINE), grid, seeds,
                   sets)
 
 
@@ -174,15 +175,15 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
         cfg = SweepConfig.model_validate(data)
     except ValidationError as exc:
         raise _convert(exc, source) from None
-    base = cfg.base if cfg.base.is_absolute() else (source.parent / cfg.base).resolve()
+    base = cfg.base if cfg.base.is_absolute() else real(source.parent / cfg.base)
     if not base.is_file():
-        why = "is a folder" if base.is_dir() else (
-            "is a device, FIFO or socket" if base.exists() else "does not exist")
+        why = missing(base, "does not exist")
+        why = why if why == "does not exist" else f"is {why}"
         raise ScenarioError(source, "base", "an existing scenario file", raw(f"{base} {why}"))
-    if base.resolve() == source.resolve() or is_sweep_file(base):
+    if real(base) == real(source) or is_sweep_file(base):
         raise ScenarioError(source, "base", "a scenario file (not a sweep spec)",
-                            raw(f"{base}, a sweep spec" + (" (this one)" if base.resolve()
-                                                            == source.resolve() else "")))
+                            raw(f"{base}, a sweep spec" + (" (this one)" if real(base)
+                                                            == real(source) else "")))
     base_text = base.read_text(encoding="utf-8")
     base_data = read_yaml(base, "scenario")
     base_scn = scenario_from_dict(base_data, source=base)
