@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -574,3 +575,20 @@ def test_a_grid_value_that_is_a_list_keeps_its_commas(tmp_path: Path) -> None:
     assert sorted({dict(r.values)["tasks.stations"] for r in cli.runs}) == [
         "[[1, 1], [2, 2]]", "map"]
     assert {dict(r.values)["noise.forced_wait_prob"] for r in cli.runs} == {"0", "0.001"}
+
+
+@pytest.mark.parametrize(("body", "message"), [
+    ("grid:\n  noise.forced_wait_prob: [0]\n  noise: [{forced_wait_prob: 1.0}]\n",
+     "grid.noise: expected an axis that sets no key another axis sets (noise: "
+     "grid.noise.forced_wait_prob sets noise.forced_wait_prob)"),
+    ("grid:\n  noise: [{forced_wait_prob: 1.0}]\n  noise.forced_wait_prob: [0]\n",
+     "grid.noise.forced_wait_prob: expected an axis that sets no key another axis sets"),
+    ("set: {noise.forced_wait_prob: 1.0}\ngrid:\n  noise: [{wait_s: 1}]\n",
+     "grid.noise: expected an axis that keeps set.noise.forced_wait_prob"),
+])
+def test_axes_that_set_a_key_and_one_inside_it_are_refused(tmp_path: Path, body: str,
+                                                           message: str) -> None:
+    """Whichever of ``noise`` and ``noise.forced_wait_prob`` came last won, and the table
+    recorded the other; an axis that replaces the mapping a ``set`` key is in dropped it."""
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_sweep(_spec(tmp_path, body))

@@ -237,9 +237,24 @@ def _check_keys(source: Path, cfg: SweepConfig,
                 raise ScenarioError(source, f"grid.{axis}", "an axis that does not set the "
                                     "seed (seeds: N or a list sets the runs' seeds)",
                                     raw("seed"))
-            if owner.setdefault(key, axis) != axis:
+            # a key and one inside it (noise, noise.wait_s) are the same key: the one set
+            # last would win, whatever the table says
+            other = next((k for k in owner if owner[k] != axis and _overlap(k, key)), None)
+            if other is not None:
                 raise ScenarioError(source, f"grid.{axis}", f"an axis that sets no key another "
-                                    f"axis sets ({key} is grid.{owner[key]}'s)", raw(key))
+                                    f"axis sets ({key}: grid.{owner[other]} sets {other})",
+                                    raw(key))
+            owner.setdefault(key, axis)
+            lost = next((k for k in cfg.set if k.startswith(key + ".")), None)
+            if lost is not None:  # (the axis replaces the mapping the set key is in)
+                raise ScenarioError(source, f"grid.{axis}", f"an axis that keeps set.{lost} "
+                                    f"(it sets all of {key}: give {lost} in each value, or "
+                                    f"set only keys inside {key})", raw(key))
+
+
+def _overlap(a: str, b: str) -> bool:
+    """Whether two key paths set the same value (one is the other, or inside it)."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
 
 
 def _axis_choices(axis: str, values: list[Any] | dict[str, dict[str, Any]]
