@@ -159,12 +159,17 @@ def stop_signals() -> tuple[int, ...]:
 
 
 def _int_list(text: str, name: str) -> list[int]:
+    """Distinct positive integers, comma-separated (each names its own runs and files)."""
+    items = text.split(",")
     try:
-        values = [int(v) for v in text.split(",") if v.strip()]
+        values = [int(v) for v in items]
     except ValueError:
         _fail(f"{name}: expected comma-separated integers, found {text!r}")
     if not values or any(v <= 0 for v in values):
         _fail(f"{name}: expected positive integers, found {text!r}")
+    if len(set(values)) < len(values):
+        twice = next(v for v in values if values.count(v) > 1)
+        _fail(f"{name}: expected distinct values, found {twice} twice in {text!r}")
     return values
 
 

@@ -381,3 +381,36 @@ def test_an_unfinished_dataset_is_said_so_and_the_same_command_finishes_it(
     finished = read_manifest(data)  # (the files there kept: the same samples)
     assert "complete" not in finished
     assert [r["file"] for r in finished["samples"]] == [r["file"] for r in manifest["samples"]]
+
+
+def test_a_fleet_size_given_twice_or_empty_is_refused(tmp_path: Path) -> None:
+    """``--robots 10,10`` listed two samples in one file (the second overwrote the first)."""
+    for robots, what in (("10,10", "expected distinct values, found 10 twice"),
+                         ("10,,20", "expected comma-separated integers")):
+        p = cli("dataset", "--out", str(tmp_path / "ds"), "--maps", "1", "--robots", robots)
+        assert p.returncode == 2 and what in p.stderr, p.stderr
+    assert not (tmp_path / "ds").exists()
+
+
+def test_training_resumes_only_on_its_dataset_and_needs_every_sample(tiny: Path,
+                                                                    tmp_path: Path) -> None:
+    """A resumed run on another dataset is refused (its card would describe the wrong
+    one); a dataset with a sample file gone is named, not trained on as if whole."""
+    import shutil
+
+    out = tmp_path / "m.pt"
+    args = ["--out", str(out), "--hidden", "8"]
+    p = cli("train", "--data", str(tiny), "--epochs", "1", *args)
+    assert p.returncode == 0, p.stderr
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny, copy)  # the same dataset elsewhere: it resumes
+    p = cli("train", "--data", str(copy), "--epochs", "2", "--resume", *args)
+    assert p.returncode == 0 and "resuming after epoch 1" in p.stdout + p.stderr, p.stderr
+    manifest = json.loads((copy / "manifest.json").read_text())
+    manifest["samples"] = manifest["samples"][1:]  # another dataset
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    p = cli("train", "--data", str(copy), "--epochs", "3", "--resume", *args)
+    assert p.returncode == 2 and "a run on another dataset" in p.stderr, p.stderr
+    (copy / manifest["samples"][0]["file"]).unlink()
+    p = cli("train", "--data", str(copy), "--out", str(tmp_path / "n.pt"), "--epochs", "1")
+    assert p.returncode == 2 and "samples are missing (first " in p.stderr, p.stderr

@@ -9,6 +9,7 @@ size, split and seed.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import zipfile
 import zlib
@@ -102,7 +103,18 @@ def read_manifest(folder: Path) -> dict[str, Any]:
         if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
             raise UserError(f"{path}: samples[{k}].file: expected a file name in the "
                             f"dataset's folder, found {str(name)[:80]!r}")
+    gone = [row["file"] for row in rows if not (folder / row["file"]).is_file()]
+    if gone:
+        raise UserError(f"{folder}: {len(gone)} of the manifest's {len(rows)} samples are "
+                        f"missing (first {gone[0]}): run the `cameta-des dataset` command "
+                        "that made it again to make them")
     return data
+
+
+def manifest_digest(folder: Path) -> str:
+    """What identifies a dataset's content: its manifest's digest (a copy elsewhere is the
+    same dataset, one grown or made again is another)."""
+    return hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()[:16]
 
 
 def samples(folder: Path, split: str) -> Iterator[tuple[dict[str, Any], EtaGraph]]:
@@ -111,5 +123,5 @@ def samples(folder: Path, split: str) -> Iterator[tuple[dict[str, Any], EtaGraph
             yield row, load_graph(folder / row["file"])
 
 
-__all__ = ["SPLITS", "TILES_OF_4", "Resolution", "load_graph", "read_manifest", "samples",
-           "save_graph"]
+__all__ = ["SPLITS", "TILES_OF_4", "Resolution", "load_graph", "manifest_digest", "read_manifest",
+           "samples", "save_graph"]

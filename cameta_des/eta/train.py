@@ -39,7 +39,7 @@ from .. import __version__
 from ..errors import UserError
 from ..outputs import check_outputs, save_atomic, write_atomic
 from .checkpoint import load_blob, save_blob, save_model
-from .data import TILES_OF_4, read_manifest, samples
+from .data import TILES_OF_4, manifest_digest, read_manifest, samples
 from .model import EtaModel, mape
 from .queues import queue_kind
 from .tensors import Tensors, to_tensors
@@ -142,6 +142,11 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         if int(st["config"]["hidden"]) != hidden:
             raise UserError(f"{state_path}: a run with --hidden {st['config']['hidden']}; "
                             f"resume it with --hidden {st['config']['hidden']}")
+        kept = st.get("data")
+        was: dict[str, Any] = kept if isinstance(kept, dict) else {}
+        if was.get("digest") not in (None, manifest_digest(data)):
+            raise UserError(f"{state_path}: a run on another dataset ({was.get('path')}); "
+                            "resume it with that --data, or train afresh without --resume")
         model.load_state_dict(st["state_dict"])
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
@@ -198,7 +203,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         recent = [*recent, copy.deepcopy(model.state_dict())][-average:] if average > 1 else []
         state = {"config": model.config(), "state_dict": model.state_dict(),
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                 "history": history, "epoch": epoch + 1, "train_s": spent, "recent": recent}
+                 "history": history, "epoch": epoch + 1, "train_s": spent, "recent": recent,
+                 "data": {"path": str(data), "digest": manifest_digest(data)}}
         save_blob(state, state_path)
         save_model(model, out, {"epochs": epoch + 1, "resolution": resolution})
     averaged: dict[str, Any] | None = None
