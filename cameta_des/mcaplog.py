@@ -49,7 +49,7 @@ from .logformat import (
     topic,
 )
 from .movingai import map_text
-from .outputs import file_name, open_locked
+from .outputs import LOCK, file_name, open_locked
 from .scenario import Scenario
 from .tiles import TileGraph
 from .types import ARRIVED, LATE
@@ -67,7 +67,8 @@ def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
     name = file_name(scenario.name)
     path = folder / f"{name}-{stamp}.mcap"
     n = 2
-    while path.exists() or path.with_suffix(".json").exists():
+    while any(p.exists() for p in (path, path.with_suffix(".json"),
+                                   folder / f".{path.stem}.json{LOCK}")):  # (one a run holds)
         path = folder / f"{name}-{stamp}-{n}.mcap"
         n += 1
     return path

@@ -241,8 +241,8 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
             # one run at a time writes a summary (it is written at the end), beside a log too
             if summary is not None:
                 held.enter_context(locked_target(summary, "--summary"))
-            if beside is not None:
-                held.enter_context(locked_target(beside, "--out (the summary beside it)"))
+            if path is not None and beside is not None:
+                path, beside = _hold_beside(held, path, beside, out is None, scn)
             try:
                 with _prompt_stop():
                     prep = prepare(scn)
@@ -292,6 +292,26 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         typer.echo(f"cameta-des: {result.summary['gridlock_report']}", err=True)
         raise typer.Exit(EXIT_GRIDLOCK)
 _BEFORE = "stopped by a signal before it began; nothing was written"
+
+
+def _hold_beside(held: contextlib.ExitStack, path: Path, beside: Path, default: bool,
+                 scn: Any) -> tuple[Path, Path]:
+    """Lock the summary beside the log; a default name another run took meanwhile (runs of
+    one scenario started in the same second) gives way to the next one."""
+    from cameta_des.errors import UserError
+    from cameta_des.mcaplog import default_log_path
+    from cameta_des.outputs import locked_target
+
+    for _ in range(100):
+        try:
+            held.enter_context(locked_target(beside, "--out (the summary beside it)"))
+            return path, beside
+        except UserError:
+            if not default:
+                raise
+            path = default_log_path(scn)
+            beside = path.with_suffix(".json")
+    raise UserError(f"{path.parent}: no free log name in it for this second; give --out")
 
 
 @contextlib.contextmanager

@@ -483,3 +483,19 @@ def test_an_output_under_a_file_or_with_too_long_a_name_is_refused_before_the_ru
     assert p.returncode == 2 and "300 bytes long" in p.stderr, p.stderr
     assert sorted(os.listdir(tmp_path)) == ["afile"]
     assert (tmp_path / "afile").read_text() == "kept"
+
+
+def test_runs_started_in_the_same_second_take_distinct_default_logs(tmp_path: Path) -> None:
+    """Runs of one scenario with no --out, started together: each gets its own log name
+    (one was refused, told to change an --out it never gave)."""
+    scn = _scenario(tmp_path)
+    env = dict(os.environ, CAMETA_DES_LOGS=str(tmp_path / "logs"))
+    procs = [subprocess.Popen([*EXE, "run", str(scn), "--headless", "--seed", str(i)],
+                              cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for i in range(4)]
+    errs = [p.communicate(timeout=300)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, errs
+    logs = sorted((tmp_path / "logs").glob("*.mcap"))
+    assert len(logs) == 4 and all(p.with_suffix(".json").exists() for p in logs)
+    assert {json.loads(p.with_suffix(".json").read_text())["seed"] for p in logs} == set(
+        range(4))

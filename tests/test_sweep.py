@@ -489,9 +489,12 @@ def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
     (lambda t: t.replace("planner", "plnr", 1), r"line 1: expected a column planner"),
     (lambda t: t.replace("run_id", "id", 1), r"line 1: expected a header with the columns"),
     (lambda t: t.replace(",ok,,10.0,", ",ok,,ten,", 1),
-     r"results.csv: line 2: column makespan_s: expected a finite number, found 'ten'"),
+     r"results.csv: line 2: column makespan_s: expected a finite number of at most 1e\+15 "
+     r"in size, found 'ten'"),
     (lambda t: t.replace(",ok,,10.0,", ",ok,,inf,", 1),
-     r"results.csv: line 2: column makespan_s: expected a finite number, found 'inf'"),
+     r"results.csv: line 2: column makespan_s: expected a finite number .* found 'inf'"),
+    (lambda t: t.replace(",ok,,10.0,", ",ok,,1e308,", 1),  # (its mean and band overflowed)
+     r"results.csv: line 2: column makespan_s: expected a finite number .* found '1e308'"),
     (lambda t: t.replace(",ok,,10.0,", ",weird,,10.0,", 1),
      r"results.csv: line 2: column status: expected ok or error, found 'weird'"),
 ])

@@ -26,6 +26,7 @@ from ..outputs import check_outputs, save_atomic, write_atomic
 from .results import MANIFEST, TABLE, WALL_COLUMNS, read_manifest, read_table_lines
 
 PLOTTED = ("makespan_s", "sum_of_costs_s", "deadline_misses")
+MAX_VALUE = 1e15  # the largest figure a table may hold (no run's comes near it)
 TEXT_FIGURES = ("end_reason",)  # the summary figures that are words, not numbers
 LABELS = {"makespan_s": "makespan (s)", "sum_of_costs_s": "sum of costs (s)",
           "deadline_misses": "deadline misses", "conflicts": "conflicts",
@@ -259,7 +260,7 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
         bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r[m])), None)
         if bad is not None:
             raise UserError(f"{folder / TABLE}: line {line}: column {bad}: expected a finite "
-                            f"number, found {r[bad][:80]!r}")
+                            f"number of at most {MAX_VALUE:g} in size, found {r[bad][:80]!r}")
     x = _pick(x, axes, ("noise.forced_wait_prob",), "--x", 0)
     lines = _pick(lines, tuple(a for a in axes if a != x), ("planner", "planner.kind"),
                   "--lines", 0) if len(axes) > 1 or lines else None
@@ -335,11 +336,12 @@ def _float(text: str) -> float | None:
 
 
 def _not_number(text: str) -> bool:
-    """Neither a finite number, a boolean nor empty (a run writes no ``nan`` or ``inf``)."""
+    """Neither a number within :data:`MAX_VALUE`, a boolean nor empty (a run writes no
+    ``nan``, ``inf`` or anything near a float's limit, where means and bands overflow)."""
     if text in ("true", "false", ""):
         return False
     try:
-        return not math.isfinite(float(text))
+        return not abs(float(text)) <= MAX_VALUE
     except ValueError:
         return True
 
