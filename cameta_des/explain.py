@@ -9,6 +9,7 @@ from typing import Any
 
 from .delays import roots
 from .errors import UserError
+from .inspect import not_a_run
 from .logreader import LogReader
 from .summary import SummarySink, _num
 
@@ -22,7 +23,7 @@ def fold(path: Path) -> tuple[SummarySink, list[str]]:
     kinds = sink.kinds
     with LogReader(path) as log:
         if "run" not in log.metadata:
-            raise UserError(f"{path}: a foreign MCAP file: no cameta-des run in it")
+            raise UserError(f"{path}: {not_a_run(log)}")
         for rec in log.records():
             if kinds is None or type(rec) in kinds:
                 sink.emit(rec)

@@ -14,6 +14,7 @@ from mcap.records import Message
 
 from . import records as R
 from .errors import UserError, did_you_mean
+from .logformat import PROFILE
 from .logreader import LogReader
 
 SUMMARY_FIGURES = (
@@ -55,7 +56,7 @@ def describe(path: Path) -> dict[str, Any]:
         if lost > 0:
             log.problems.append(_lost(lost, total))
         if "run" not in log.metadata:
-            log.problems.append(FOREIGN)
+            log.problems.append(not_a_run(log))
         return {
             "file": str(path),
             "size_mb": round(log.size / 1e6, 3),
@@ -79,7 +80,7 @@ def describe(path: Path) -> dict[str, Any]:
             "summary": ({k: summary[k] for k in SUMMARY_FIGURES if k in summary}
                         if summary is not None else None),
             "problems": list(log.problems),
-            "foreign": "run" not in log.metadata,
+            "foreign": "run" not in log.metadata and log.profile != PROFILE,
         }
 
 
@@ -91,6 +92,13 @@ def _lost(lost: int, total: int | None) -> str:
 
 
 FOREIGN = "a foreign MCAP file: no run metadata, not a log written by cameta-des"
+CUT = ("a cameta-des log cut off before its run metadata (the run was stopped as it began, "
+       "or the file was truncated)")
+
+
+def not_a_run(log: LogReader) -> str:
+    """What a log without run metadata is: ours cut off early, or another program's."""
+    return CUT if log.profile == PROFILE else FOREIGN
 
 
 def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
@@ -120,7 +128,7 @@ def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
             finally:
                 problems.extend(log.problems)
                 if "run" not in log.metadata:
-                    problems.append(FOREIGN)
+                    problems.append(not_a_run(log))
                 if log.lost:
                     problems.append(_lost(log.lost, log.recorded))
 
@@ -137,4 +145,4 @@ def _text(rec: R.Record) -> str:
     return f"{t:10.3f}  {rec.kind:<13} " + " ".join(f"{k}={v}" for k, v in fields.items())
 
 
-__all__ = ["SUMMARY_FIGURES", "describe", "record_lines"]
+__all__ = ["SUMMARY_FIGURES", "describe", "not_a_run", "record_lines"]

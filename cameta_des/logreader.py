@@ -75,6 +75,7 @@ class LogReader:
                            "bytes); give a log written by `cameta-des run`")
         self.size = path.stat().st_size
         self.problems: list[str] = []
+        self.profile = ""  # the MCAP profile its header names ("cameta": ours)
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: list[AttachmentInfo] = []
         self.channels: dict[int, Channel] = {}
@@ -167,7 +168,11 @@ class LogReader:
                 break
             if op in (Opcode.DATA_END, Opcode.FOOTER):
                 break
-            if op == Opcode.CHUNK:
+            if op == Opcode.HEADER:  # (profile, library: who wrote it)
+                body = f.read(min(length, 4096))
+                n = struct.unpack("<I", body[:4])[0] if len(body) >= 4 else 0
+                self.profile = body[4:4 + n].decode("utf-8", "replace")
+            elif op == Opcode.CHUNK:
                 start, end = struct.unpack("<QQ", f.read(16))
                 self.chunks.append(ChunkRef(pos, length, start, end))
             elif op in (Opcode.METADATA, Opcode.ATTACHMENT, Opcode.SCHEMA, Opcode.CHANNEL):

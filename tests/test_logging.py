@@ -534,6 +534,14 @@ def test_a_foreign_mcap_and_a_fifo_are_named_so(tmp_path: Path) -> None:
     p = subprocess.run([*EXE, "inspect", str(foreign), "--records"], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 0 and p.stdout == "" and "a foreign MCAP file" in p.stderr
+    log = tmp_path / "demo.mcap"
+    scn = load_scenario(ROOT / "scenarios" / "demo.yaml")
+    logged_run(scn, log)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[:300])
+    info = describe(cut)
+    assert not info["foreign"] and any("a cameta-des log cut off before its run metadata" in p
+                                       for p in info["problems"]), info["problems"]
     odd = tmp_path / "odd.mcap"  # run metadata of another kind of file
     with open(odd, "wb") as f:
         w = Writer(f)
