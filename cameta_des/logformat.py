@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import zlib
 from collections.abc import Callable, Iterator, Sequence
 from functools import cache
 from importlib import resources
@@ -31,6 +32,25 @@ EPOCH_ISO = "2000-01-01T00:00:00Z"
 MAP_TOPIC, OCCUPANCY_TOPIC, LOG_TOPIC = "/map", "/tiles/occupancy", "/log"
 ROBOTS_TOPIC, GOALS_TOPIC = "/robots", "/goals"
 FRAME_ID = "map"
+
+
+SEAL = "crc32"  # the metadata entry that checks the others (MCAP guards only the chunks)
+
+
+def sealed(meta: dict[str, str]) -> dict[str, str]:
+    """A metadata record's entries with their checksum added."""
+    return {**meta, SEAL: str(_crc(meta))}
+
+
+def seal_broken(meta: dict[str, str]) -> bool:
+    """Whether a metadata record's entries no longer match their checksum (one without a
+    checksum, of an older log, is taken as it is)."""
+    kept = meta.get(SEAL)
+    return kept is not None and kept != str(_crc({k: v for k, v in meta.items() if k != SEAL}))
+
+
+def _crc(meta: dict[str, str]) -> int:
+    return zlib.crc32(json.dumps(meta, sort_keys=True).encode())
 
 
 def log_time(t: float) -> int:

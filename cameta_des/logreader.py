@@ -26,7 +26,7 @@ from mcap.stream_reader import breakup_chunk
 
 from . import records as R
 from .errors import UserError
-from .logformat import decode_batch, log_time, sim_time
+from .logformat import SEAL, decode_batch, log_time, seal_broken, sim_time
 from .paths import missing
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -111,7 +111,7 @@ class LogReader:
                                     c.message_start_time, c.message_end_time)
                            for c in summary.chunk_indexes]
             for m in reader.iter_metadata():
-                self.metadata[m.name] = dict(m.metadata)
+                self._take(m)
             for a in reader.iter_attachments():
                 self.attachments.append(AttachmentInfo(a.name, a.media_type, len(a.data),
                                                        a.data))
@@ -205,7 +205,13 @@ class LogReader:
 
     def _take(self, rec: Any) -> None:
         if isinstance(rec, Metadata):
-            self.metadata[rec.name] = dict(rec.metadata)
+            meta = dict(rec.metadata)
+            if seal_broken(meta):  # (a damaged summary is none: the log is not complete)
+                self.problems.append(f"the {rec.name} metadata is damaged (its checksum does "
+                                     "not match): left out")
+                return
+            meta.pop(SEAL, None)
+            self.metadata[rec.name] = meta
         elif isinstance(rec, Attachment):
             self.attachments.append(AttachmentInfo(rec.name, rec.media_type, len(rec.data),
                                                    rec.data))

@@ -46,6 +46,7 @@ from .logformat import (
     log_time,
     record_schema,
     schema_name,
+    sealed,
     topic,
 )
 from .movingai import map_text
@@ -108,13 +109,13 @@ class McapSink:
         self._scene_ch = self._w.register_channel(ROBOTS_TOPIC, "json", fox["SceneUpdate"])
         self._goal_ch = self._w.register_channel(GOALS_TOPIC, "json", fox["SceneUpdate"])
         self._log_ch = self._w.register_channel(LOG_TOPIC, "json", fox["Log"])
-        self._w.add_metadata("run", {
+        self._w.add_metadata("run", sealed({
             "scenario": scenario.name, "seed": str(scenario.seed),
             "planner": scenario.planner.kind, "version": __version__,
             "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             "log_time_epoch": EPOCH_ISO, "frame_s": repr(frame_s),
             "scenario_yaml": scenario.to_yaml(),
-        })
+        }))
         now = time.time_ns()
         self._w.add_attachment(now, log_time(0.0), "scenario.yaml", "application/yaml",
                                scenario.to_yaml().encode())
@@ -311,9 +312,10 @@ class McapSink:
             return
         self.close()
         self.finished = True
-        self._w.add_metadata("records", {"count": str(self._seq)})
+        self._w.add_metadata("records", sealed({"count": str(self._seq)}))
         if summary is not None:
-            self._w.add_metadata("summary", {"json": json.dumps(summary, sort_keys=True)})
+            self._w.add_metadata("summary", sealed({"json": json.dumps(summary,
+                                                                       sort_keys=True)}))
         self._w.finish()  # type: ignore[no-untyped-call]
         self._file.close()
 

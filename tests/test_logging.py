@@ -553,3 +553,22 @@ def test_a_foreign_mcap_and_a_fifo_are_named_so(tmp_path: Path) -> None:
     os.mkfifo(fifo)  # opening it to read would block for ever
     with pytest.raises(LogError, match=r"expected a log file \(\.mcap\), found a device, FIFO"):
         describe(fifo)
+
+
+def test_an_edited_summary_in_a_log_is_damage_not_a_complete_log(tmp_path: Path) -> None:
+    """MCAP guards its chunks only: a changed digit in the summary metadata passed as a
+    complete log with another makespan. Its checksum now says it is damaged."""
+    from cameta_des.inspect import describe
+
+    log = tmp_path / "demo.mcap"
+    logged_run(load_scenario(ROOT / "scenarios" / "demo.yaml"), log)
+    assert describe(log)["complete"]
+    data = log.read_bytes()
+    at = data.rindex(b'\\"makespan_s\\": ') if b'\\"makespan_s\\": ' in data else data.rindex(
+        b'"makespan_s": ')
+    digit = data.index(b"6", at)
+    edited = tmp_path / "edited.mcap"
+    edited.write_bytes(data[:digit] + b"9" + data[digit + 1:])
+    info = describe(edited)
+    assert not info["complete"] and info["summary"] is None
+    assert any("the summary metadata is damaged" in p for p in info["problems"])
