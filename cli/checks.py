@@ -34,7 +34,6 @@ def validate(
 
     from cameta_des.errors import KeyedTaskError
     from cameta_des.runner import prepare
-    from cameta_des.scenario import load_scenario
     from cameta_des.sweep import is_sweep_file, load_sweep
 
     if is_sweep_file(scenario):
@@ -43,7 +42,7 @@ def validate(
         sys.stdout.write(yaml.safe_dump(swp.outline(), sort_keys=False,
                                         default_flow_style=None, width=100))
         return
-    scn = load_scenario(scenario, set_ or [])
+    scn = _scenario(scenario, None, set_ or [])
     if scn.planner.checkpoint is not None:  # as run would read it
         from cameta_des.eta.checkpoint import load_model
 

@@ -29,18 +29,22 @@ from .common import (
 def _overrides(seed: int | None, planner: str | None, robots: int | None, noise: float | None,
                tile_size: int | None, connectivity: int | None, sets: list[str],
                scen_mode: bool, capacity: str | None = None,
-               until: float | None = None) -> list[str]:
-    out: list[str] = []
+               until: float | None = None, robots_flag: str = "--robots") -> list[str]:
+    out: list[_FlagItem] = []
     for flag, key, value in (
             ("--until", "run.until_s", until), ("--seed", "seed", seed),
             ("--planner", "planner.kind", planner),
-            ("--robots", "tasks.agents" if scen_mode else "fleet.robots", robots),
+            (robots_flag, "tasks.agents" if scen_mode else "fleet.robots", robots),
             ("--noise", "noise.forced_wait_prob", noise), ("--tile-size", "tiles.size", tile_size),
             ("--connectivity", "map.connectivity", connectivity),
             ("--capacity", "tiles.capacity", None if capacity is None else _capacity(capacity))):
         if value is not None:
             out.append(_FlagItem(f"{key}={value}", flag))
-    return out + list(sets)
+    for item in out:  # (the --set would win without a word)
+        key = item.partition("=")[0]
+        if any(s.partition("=")[0].strip() == key for s in sets):
+            _fail(f"{item.flag} and --set {key} both set {key}: give one of them")
+    return [*out, *sets]
 
 
 class _FlagItem(str):
@@ -122,12 +126,14 @@ def run(
     _one_source(scenario, map_file)
     if scen is None and agents is not None:
         _fail("--agents needs --scen")
+    if agents is not None and robots is not None:
+        _fail("--agents and --robots both pick how many robots of --scen run: give one")
     # --robots picks the first N pairs when the tasks come from a .scen file
     scen_mode = scen is not None or (scenario is not None and robots is not None
                                      and load_scenario(scenario).tasks.scen is not None)
     sets = _overrides(seed, planner, robots if agents is None else agents, noise, tile_size,
                       connectivity, set_ or [], scen_mode=scen_mode, capacity=capacity,
-                      until=until)
+                      until=until, robots_flag="--robots" if agents is None else "--agents")
     scn = _scenario(scenario, map_file, sets, scen, default_agents=agents is None
                     and robots is None)
     if no_log and out is not None:

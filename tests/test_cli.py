@@ -512,3 +512,21 @@ def test_a_name_an_ascii_terminal_cannot_show_is_escaped(tmp_path: Path) -> None
                        errors="replace")
     assert p.returncode == 0, p.stderr
     assert "\\U0001f916 robo" in p.stdout
+
+
+def test_errors_and_clashes_of_the_command_line_name_the_flag(tmp_path: Path) -> None:
+    """What a flag or --set caused is said of it, not of the scenario file; two that set one
+    key are refused (one won without a word)."""
+    scen = ["--map", str(ROOT / "scenarios/maps/warehouse-10-20-10-2-1.map"), "--scen",
+            str(ROOT / "scenarios/maps/warehouse-10-20-10-2-1-random-1.scen")]
+    for args, message in (
+            (["validate", "scenarios/demo.yaml", "--set", "map.width=7"],
+             "<command line>: --set map.width: expected >= 8, got 7"),
+            (["run", *scen, "--agents", "0", "--headless"],
+             "--agents (tasks.agents): expected >= 1, got 0"),
+            (["run", "scenarios/demo.yaml", "--robots", "5", "--set", "fleet.robots=7"],
+             "--robots and --set fleet.robots both set fleet.robots: give one of them"),
+            (["run", *scen, "--agents", "3", "--robots", "2"],
+             "--agents and --robots both pick how many robots of --scen run: give one")):
+        p = cli(*args)
+        assert p.returncode == 2 and message in p.stderr, (args, p.stderr)
