@@ -124,12 +124,24 @@ def check_folder(flag: str, path: Path, inputs: Iterable[Path | None] = ()) -> N
 LOCK = ".lock"  # the file in a folder that a writer of the folder holds locked
 
 
+def _open_beside(companion: Path, path: Path, flag: str | None, flags: int) -> int:
+    """Open a hidden companion of ``path`` (its lock, its temporary); a folder it cannot be
+    made in is said of ``path`` and its flag, not of the hidden file."""
+    try:
+        return os.open(companion, flags, 0o666)
+    except FileExistsError:
+        raise
+    except OSError as exc:
+        given = f"{flag} {path}" if flag else str(path)
+        raise UserError(f"{given}: cannot write there ({exc.strerror})") from None
+
+
 def lock_folder(folder: Path, flag: str, who: str = "run") -> IO[bytes]:
     """An exclusive lock on ``folder`` (on its ``.lock`` file), held until the file returned is
     closed or the process ends: a second writer is refused with the flag's name; a killed
     writer's lock goes with it (``flock``), so a lock file left behind blocks nothing."""
     folder.mkdir(parents=True, exist_ok=True)
-    fd = os.open(folder / LOCK, os.O_WRONLY | os.O_CREAT, 0o666)
+    fd = _open_beside(folder / LOCK, folder, flag, os.O_WRONLY | os.O_CREAT)
     if fcntl is not None:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -176,7 +188,7 @@ def locked_target(path: Path, flag: str) -> Iterator[None]:
         yield
         return
     lock = path.parent / f".{path.name}{LOCK}"
-    fd = os.open(lock, os.O_WRONLY | os.O_CREAT, 0o666)
+    fd = _open_beside(lock, path, flag, os.O_WRONLY | os.O_CREAT)
     try:
         _lock_file(fd, path, flag)
         try:
@@ -219,7 +231,7 @@ def save_atomic(path: Path, save: Callable[[Path], object], flag: str | None = N
     while True:  # (made as open() makes files: the umask's permissions, not mkstemp's 0600)
         tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
         with contextlib.suppress(FileExistsError):
-            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            os.close(_open_beside(tmp, path, flag, os.O_WRONLY | os.O_CREAT | os.O_EXCL))
             break
     try:
         with writing(path, flag):

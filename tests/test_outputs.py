@@ -499,3 +499,17 @@ def test_runs_started_in_the_same_second_take_distinct_default_logs(tmp_path: Pa
     assert len(logs) == 4 and all(p.with_suffix(".json").exists() for p in logs)
     assert {json.loads(p.with_suffix(".json").read_text())["seed"] for p in logs} == set(
         range(4))
+
+
+def test_a_folder_that_cannot_be_written_is_said_of_the_path_given(tmp_path: Path) -> None:
+    """A write refused where the output goes names the path and flag the user gave, not the
+    hidden lock or temporary file beside it."""
+    scn = _scenario(tmp_path)
+    for args, message in (
+            (["--no-log", "--summary", "/proc/self/s.json"], "--summary /proc/"),
+            (["--out", "/proc/self/x.mcap"], "--out (the summary beside it) /proc/self/x.json"),
+    ):
+        p = cli("run", str(scn), "--headless", *args)
+        assert p.returncode == 2 and message in p.stderr, p.stderr
+        assert "cannot write there" in p.stderr and ".lock" not in p.stderr
+        assert ".tmp" not in p.stderr
