@@ -16,6 +16,7 @@ from . import records as R
 from .errors import UserError, did_you_mean
 from .logformat import PROFILE
 from .logreader import LogReader
+from .outputs import being_written
 
 SUMMARY_FIGURES = (
     "end_reason", "robots_total", "arrived", "tasks_done", "makespan_s", "sum_of_costs_s",
@@ -55,7 +56,10 @@ def describe(path: Path) -> dict[str, Any]:
             - sum(records.values())
         if lost > 0:
             log.problems.append(_lost(lost, total))
-        if "run" not in log.metadata:
+        writing = not log.complete and being_written(path)
+        if writing:  # (its end is not written yet: nothing is wrong with it)
+            log.problems[:] = [WRITING]
+        elif "run" not in log.metadata:
             log.problems.append(not_a_run(log))
         return {
             "file": str(path),
@@ -80,7 +84,8 @@ def describe(path: Path) -> dict[str, Any]:
             "summary": ({k: summary[k] for k in SUMMARY_FIGURES if k in summary}
                         if summary is not None else None),
             "problems": list(log.problems),
-            "foreign": "run" not in log.metadata and log.profile != PROFILE,
+            "foreign": "run" not in log.metadata and log.profile != PROFILE and not writing,
+            "writing": writing,
         }
 
 
@@ -92,6 +97,7 @@ def _lost(lost: int, total: int | None) -> str:
 
 
 FOREIGN = "a foreign MCAP file: no run metadata, not a log written by cameta-des"
+WRITING = "a run is still writing this log: what it holds so far is read"
 CUT = ("a cameta-des log cut off before its run metadata (the run was stopped as it began, "
        "or the file was truncated)")
 

@@ -163,6 +163,20 @@ def _lock_file(fd: int, path: Path, flag: str) -> None:
                             f"to end or give another {flag}") from None
 
 
+def being_written(path: Path) -> bool:
+    """Whether a run holds ``path`` locked for writing now (a live log)."""
+    if fcntl is None:  # (no locks without fcntl)
+        return False  # type: ignore[unreachable]
+    try:
+        with open(path, "rb") as f:
+            fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
 def open_locked(path: Path, flag: str) -> IO[bytes]:
     """``path`` opened for writing under an exclusive lock, held until the file is closed
     (or the process ends). The file is emptied only once the lock is held: a second run
@@ -253,6 +267,7 @@ def write_atomic(path: Path, text: str | bytes, flag: str | None = None) -> None
 __all__ = [
     "LOCK",
     "MAX_NAME",
+    "being_written",
     "check_folder",
     "check_outputs",
     "check_place",

@@ -121,6 +121,9 @@ def _print_inspect(info: dict[str, Any]) -> None:
                                      for a in info["attachments"]})
     if info["summary"] is not None:
         _print_table("summary", info["summary"])
+    elif info["writing"]:
+        console.print(f"[yellow]no summary yet: a run is still writing this log (records up to "
+                      f"t={info['end_s']} s so far)[/]")
     elif info["foreign"]:
         console.print("[yellow]a foreign MCAP file: no cameta-des run in it[/]")
     else:

@@ -572,3 +572,22 @@ def test_an_edited_summary_in_a_log_is_damage_not_a_complete_log(tmp_path: Path)
     info = describe(edited)
     assert not info["complete"] and info["summary"] is None
     assert any("the summary metadata is damaged" in p for p in info["problems"])
+
+
+def test_a_log_a_run_is_still_writing_is_said_to_be_so(tmp_path: Path) -> None:
+    """inspect on a live log: a run is writing it (it was called cut off, not finished)."""
+    from test_signals import _long, _start
+
+    from cameta_des.inspect import describe
+
+    out = tmp_path / "live.mcap"
+    proc = _start(["run", str(_long(tmp_path)), "--headless", "--out", str(out)], until=out)
+    try:
+        info = describe(out)
+        assert info["writing"] and not info["complete"] and not info["foreign"]
+        assert info["problems"] == ["a run is still writing this log: what it holds so far "
+                                    "is read"]
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=60)
+    assert not describe(out)["writing"] and describe(out)["complete"]
