@@ -85,6 +85,8 @@ def map_(
     out, png = _file_out("--out", out_), _file_out("--png", png_)
     if png is not None and png.suffix.lower() != ".png":
         _fail(f"--png {png}: expected a file name ending in .png, got {png.suffix or 'none'}")
+    if out is not None and out.suffix.lower() != ".map":  # (a MovingAI map's text)
+        _fail(f"--out {out}: expected a file name ending in .map, got {out.suffix or 'none'}")
     check_outputs({"--out": out, "--png": png}, [scenario, scn.map.file, scn.map.image])
     grid = load_grid(scn.map, scn.seed)
     tiles = make_tiles(scn, grid)

@@ -75,7 +75,7 @@ def inspect(
     from cameta_des.inspect import describe
 
     if records or jsonl or kind:
-        _print_records(log, kind or [], jsonl)
+        _print_records(log, kind or [], jsonl or json_out)  # (--records --json: JSON lines)
         return
     info = describe(log)
     if json_out:

@@ -38,6 +38,10 @@ def main() -> None:
     from cameta_des.errors import UserError
 
     Console.on_broken_pipe = _broken_pipe  # type: ignore[method-assign]
+    for name in ("COLUMNS", "LINES"):  # (0 or junk: rich printed nothing at all)
+        value = os.environ.get(name)
+        if value is not None and not (value.isdigit() and int(value) > 0):
+            del os.environ[name]
     for stream in (sys.stdout, sys.stderr):  # (an ASCII terminal: names it cannot show escaped)
         reconfigure = getattr(stream, "reconfigure", None)
         if reconfigure is not None:

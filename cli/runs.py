@@ -219,6 +219,9 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     check_outputs({"--out": path, "the summary beside the log": beside, "--summary": given},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint])
+    if out is not None and path is not None and path.is_file() and not _is_log(path):
+        _fail(f"--out {path}: an existing file that is not a run log (.mcap); give another "
+              "path, or remove it first")
     for name in (given, summary):  # (never over a scenario or a map)
         if name is not None and name.suffix != ".json":
             _fail(f"--summary {name}: expected a file name ending in .json, got "
@@ -298,6 +301,15 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         typer.echo(f"cameta-des: {result.summary['gridlock_report']}", err=True)
         raise typer.Exit(EXIT_GRIDLOCK)
 _BEFORE = "stopped by a signal before it began; nothing was written"
+
+
+def _is_log(path: Path) -> bool:
+    """Whether ``path`` holds an MCAP file (a log a run may replace), or nothing yet."""
+    from cameta_des.logreader import MAGIC
+
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+    return not head or head == MAGIC
 
 
 def _hold_beside(held: contextlib.ExitStack, path: Path, beside: Path, default: bool,

@@ -530,3 +530,24 @@ def test_errors_and_clashes_of_the_command_line_name_the_flag(tmp_path: Path) ->
              "--agents and --robots both pick how many robots of --scen run: give one")):
         p = cli(*args)
         assert p.returncode == 2 and message in p.stderr, (args, p.stderr)
+
+
+def test_small_things_once_accepted_without_a_word(tmp_path: Path) -> None:
+    """COLUMNS=0 printed nothing; map --out wrote a map's text under any name; run --out
+    replaced any file; inspect --records --json ignored --json."""
+    env = dict(os.environ, COLUMNS="0")
+    p = subprocess.run([*EXE, "run", "scenarios/demo.yaml", "--headless", "--no-log"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+    assert p.returncode == 0 and "makespan_s" in p.stdout
+    p = cli("map", "scenarios/demo.yaml", "--out", str(tmp_path / "floor.png"))
+    assert p.returncode == 2 and "expected a file name ending in .map, got .png" in p.stderr
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    p = cli("run", "scenarios/demo.yaml", "--headless", "--out", str(notes))
+    assert p.returncode == 2 and "an existing file that is not a run log" in p.stderr
+    assert notes.read_text() == "mine"
+    log = tmp_path / "run.mcap"
+    assert cli("run", "scenarios/demo.yaml", "--headless", "--out", str(log)).returncode == 0
+    assert cli("run", "scenarios/demo.yaml", "--headless", "--out", str(log)).returncode == 0
+    p = cli("inspect", str(log), "--records", "--json", "--kind", "arrive")
+    assert p.returncode == 0 and json.loads(p.stdout.splitlines()[0])["kind"] == "arrive"
