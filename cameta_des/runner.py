@@ -20,7 +20,7 @@ from .errors import KeyedTaskError, TaskError
 from .floor import load_grid, make_tiles
 from .gridmap import GridMap
 from .movingai import load_scen
-from .planner.agent import CametaPlanner, make_planner
+from .planner.agent import make_planner
 from .route import Route
 from .routing import Router
 from .scenario import Scenario
@@ -250,7 +250,7 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
         if switch is not None:
             switch.building = True  # until the run's try below, which ends it cleanly
         world = build_world(scenario, prep, planner)
-    eta_model = world.planner.eta_model if isinstance(world.planner, CametaPlanner) else ""
+    eta_model = str(getattr(world.planner, "eta_model", ""))  # (a predicting planner's model)
     if switch is not None and world.planner is not None:
         world.planner = _Stoppable(world.planner, switch)
     world.connect(stream)

@@ -116,9 +116,23 @@ def run(
                              "a folder, or a path ending in /, gets that name in it; missing "
                              "folders are made).")] = None,
     no_log: Annotated[bool, typer.Option("--no-log", help="Write no log.")] = False,
+    from_log: Annotated[Path | None, typer.Option(
+        "--from", metavar="LOG", help="Branch a logged run at --at: rebuilt from the log to "
+                                      "then, on from there with --planner, --noise, --until "
+                                      "or --set planner.*.")] = None,
+    at: Annotated[float | None, typer.Option(
+        metavar="SECONDS", help="With --from: the simulated time to branch at.")] = None,
 ) -> None:
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
     from cameta_des.scenario import load_scenario
+
+    if from_log is not None or at is not None:
+        _branch(from_log, at, scenario, map_file, planner, noise, until, set_ or [],
+                {"--map": map_file, "--scen": scen, "--agents": agents, "--robots": robots,
+                 "--seed": seed, "--tile-size": tile_size, "--connectivity": connectivity,
+                 "--capacity": capacity},
+                headless, json_out, summary, out, no_log)
+        return
 
     if map_file is None and (scen is not None or agents is not None):
         _fail("--scen and --agents go with --map FILE (the map the .scen file's start/goal "
@@ -147,6 +161,42 @@ def run(
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
     _run_and_report(scn, log, no_log, _file_out("--summary", summary), json_out, dashboard,
                     scenario)
+
+
+def _branch(log: Path | None, at: float | None, scenario: Path | None, map_file: Path | None,
+            planner: str | None, noise: float | None, until: float | None, sets: list[str],
+            kept: dict[str, Any], headless: bool, json_out: bool, summary: str | None,
+            out: str | None, no_log: bool) -> None:
+    """``run --from LOG --at T``: the logged run rebuilt to ``T``, then on with the changes."""
+    from cameta_des.branch import Branch
+    from cameta_des.errors import ScenarioError
+
+    if log is None or at is None:
+        _fail("--from LOG and --at SECONDS go together")
+    if scenario is not None:
+        _fail("--from branches the logged run: give no scenario file")
+    for flag, value in kept.items():
+        if value is not None:
+            _fail(f"{flag}: a branch keeps the logged run's floor, fleet, tasks and seed; it "
+                  "may change --planner, --noise, --until and --set planner.*")
+    items = _overrides(None, planner, None, noise, None, None, sets, scen_mode=False,
+                       until=until)
+    try:
+        branch = Branch(log, at, items)
+    except ScenarioError as exc:
+        raise _blamed(exc, items) from None
+    try:
+        path = None
+        if out is not None:
+            from cameta_des.mcaplog import default_log_path
+
+            path = (default_log_path(branch.scenario, Path(out)) if out and (
+                out.endswith(("/", os.sep)) or os.path.isdir(out)) else _file_out("--out", out))
+        dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
+        _run_and_report(branch.scenario, path, no_log, _file_out("--summary", summary),
+                        json_out, dashboard, None, branch)
+    finally:
+        branch.close()
 
 
 def _one_source(scenario: Path | None, map_file: Path | None) -> None:
@@ -187,7 +237,7 @@ def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: P
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,
                     json_out: bool, dashboard: bool = False,
-                    scenario_file: Path | None = None) -> None:
+                    scenario_file: Path | None = None, branch: Any = None) -> None:
     """Run, log, report. Every output is checked before anything is opened; SIGINT, SIGTERM
     and SIGHUP stop the run (at once before the clock starts) and still finish the log and
     the summary (exit 128 + the signal's number)."""
@@ -218,7 +268,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
         summary = given = None  # the same text to the same file: written once
     check_outputs({"--out": path, "the summary beside the log": beside, "--summary": given},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
-                   scn.planner.checkpoint])
+                   scn.planner.checkpoint, branch.log if branch is not None else None])
     if out is not None and path is not None and path.is_file() and not _is_log(path):
         _fail(f"--out {path}: an existing file that is not a run log (.mcap); give another "
               "path, or remove it first")
@@ -254,9 +304,14 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                 path, beside = _hold_beside(held, path, beside, out is None, scn)
             try:
                 with _prompt_stop():
-                    prep = prepare(scn)
-                    planner = scenario_planner(scn, prep)
-                    world = build_world(scn, prep, planner)
+                    if branch is None:
+                        prep = prepare(scn)
+                        planner = scenario_planner(scn, prep)
+                        world = build_world(scn, prep, planner)
+                    else:  # the logged world, its choices taken from the log to the branch
+                        prep = prepare(branch.base)
+                        world = build_world(branch.base, prep, branch.planner(prep))
+                        world.env.process(branch.at_branch(world))
             except KeyedTaskError as exc:  # named by its keys: the file they are in, too
                 source = scenario_file if scenario_file is not None else scn.map.file
                 _fail(f"{source}: {exc}" if source is not None else str(exc))
@@ -265,14 +320,18 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
             if path is not None:  # checks done: the log is opened (and locked) only now
                 held.enter_context(writing(path, "--out"))  # (a full disk: named)
                 log = McapSink(path, scn, prep.grid, prep.tiles)
+            extra = [] if branch is None else [branch.check, branch.since]
+            ran = scn if branch is None else branch.base
             if dashboard:
-                result = _run_with_dashboard(scn, prep, log, switch, world, on_stop)
+                result = _run_with_dashboard(ran, prep, log, switch, world, on_stop, extra)
             else:
                 progress = _progress_sink() if not json_out and sys.stderr.isatty() else None
-                sinks = [s for s in (log, progress) if s is not None]
-                result = simulate(scn, sinks, prepared=prep, switch=switch, world=world)
+                sinks = [s for s in (log, progress, *extra) if s is not None]
+                result = simulate(ran, sinks, prepared=prep, switch=switch, world=world)
                 if progress is not None:
                     progress.stop()
+            if branch is not None:
+                result.summary = branch.finish(result.summary)
             text = to_json(result.summary)
             if log is not None:  # beside the log while its lock is held
                 write_atomic(log.path.with_suffix(".json"), text, "--out")
@@ -351,7 +410,7 @@ def _prompt_stop() -> Iterator[None]:
 
 
 def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, world: Any,
-                        on_stop: list[Any]) -> Any:
+                        on_stop: list[Any], extra: list[Any]) -> Any:
     """The live dashboard; the run goes on headless if the user closes it so. A signal
     closes the dashboard and stops the run."""
     import asyncio
@@ -359,7 +418,7 @@ def _run_with_dashboard(scn: Any, prep: Any, log: Any, switch: Any, world: Any,
     from cameta_des.dashboard import make_dashboard
     from cameta_des.live import LiveSource
 
-    source = LiveSource(scn, prep, [log] if log is not None else [],
+    source = LiveSource(scn, prep, [*([log] if log is not None else []), *extra],
                         log.path if log is not None else None, switch=switch,
                         world=world)
     # Ctrl-C in the dashboard is a key; raised as SIGINT it stops the run as it does headless.
@@ -430,3 +489,15 @@ def _print_summary(s: dict[str, Any]) -> None:
             "makespan_s", "sum_of_costs_s", "deadline_misses", "conflicts", "deadlocks",
             "gridlock", "throughput_per_h", "on_time_rate", "transitions", "events", "wall_s"]
     _print_table(f"summary: {s['scenario']}", {k: s[k] for k in keys if k in s})
+    branch = s.get("branch")
+    if branch is not None:  # the two runs from the branch on, side by side
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title=f"from t = {branch['at_s']:g} s: logged against this branch "
+                            f"({'; '.join(branch['changed']) or 'no change'})")
+        for col in ("figure", "logged", "branch"):
+            table.add_column(col, justify="left" if col == "figure" else "right")
+        for k, v in branch["logged"].items():
+            table.add_row(k, str(v), str(branch["branch"].get(k)))
+        Console().print(table)

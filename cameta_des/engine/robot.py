@@ -38,6 +38,12 @@ class ForcedWaits:
             return 1.0
         return float(int(math.log(1.0 - self._rng.random()) / self._log1mp) + 1)
 
+    def reprobe(self, p: float) -> None:
+        """Another probability from here on, the same stream: the wait to the next forced
+        wait is drawn again (a geometric one has no memory of the old)."""
+        self._log1mp = math.log1p(-p) if 0.0 < p < 1.0 else (0.0 if p == 0.0 else -math.inf)
+        self.gap = self._draw()
+
     def copy(self) -> ForcedWaits:
         """An independent copy: the same draws from here on."""
         out = ForcedWaits(0.0, 0)

@@ -106,14 +106,7 @@ class CandidatePlanner(_NothingAhead):
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
-        if avoid is None:
-            ready = self._ahead.take(start, goal) if self._ahead is not None else None
-            routes = ready if ready is not None else candidate_routes(
-                world.router, world.tiles, start, goal, self.k, self.penalty)
-        else:  # the local planner's detour, then detours of it that keep to ``avoid``
-            routes = [r for r in candidate_routes(world.router, world.tiles, start, goal, self.k,
-                                                  self.penalty, avoid.cells, shortest)
-                      if r is shortest or avoid.allows(r)]
+        routes = self.candidates(world, start, goal, shortest, avoid)
         snap = StateDB(world).snapshot(exclude=robot.id)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
@@ -125,6 +118,18 @@ class CandidatePlanner(_NothingAhead):
                                        (*snap.robots.tolist(), robot.id),
                                        tuple(eta[choice.index].tolist())))
         return routes[choice.index]
+
+    def candidates(self, world: FleetView, start: CellIndex, goal: CellIndex,
+                   shortest: Route | None = None, avoid: Avoid | None = None) -> list[Route]:
+        """The routes it weighs: diverse ones (searched ahead, if they were), or the local
+        planner's detour and detours of it that keep to ``avoid``."""
+        if avoid is None:
+            ready = self._ahead.take(start, goal) if self._ahead is not None else None
+            return ready if ready is not None else candidate_routes(
+                world.router, world.tiles, start, goal, self.k, self.penalty)
+        return [r for r in candidate_routes(world.router, world.tiles, start, goal, self.k,
+                                            self.penalty, avoid.cells, shortest)
+                if r is shortest or avoid.allows(r)]
 
     def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
                  deadline: float) -> npt.NDArray[np.float64]:
