@@ -238,6 +238,29 @@ def test_replay_features_by_hand() -> None:
     assert np.allclose(late, [p, p, p, p], atol=1e-4) and np.allclose(wait, [0, p, 0, p], atol=1e-4)
 
 
+def test_the_cell_level_replay_pushes_a_knot_through_sooner(sample: object,
+                                                            monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    """``replay-cell`` is the replay with a patience of 2 s: the swap that the tiles' replay
+    holds for 30 s is through in 2; in C and in Python alike; a model of that kind reads it."""
+    import cameta_des.eta.queues as Q
+    from cameta_des.eta.graph import EtaGraph
+
+    assert Q.PATIENCE["replay-cell"] == 2.0 and Q.edge_dim("replay-cell") == Q.edge_dim("replay")
+    floor_x = np.zeros((2, 10), np.float32)
+    floor_x[:, 0] = 1 / 16  # two one-cell nodes, one robot in each, swapping
+    static = StaticLayer(floor_x, np.zeros((2, 0), np.int64), None)
+    two = build_graph(static, [Leg([0, 1], [1, 1]), Leg([1, 0], [1, 1])], [0.0, 0.0], 1.0)
+    short = np.expm1(5.0 * Q.whole_fleet_features([two], "replay-cell")[0].astype(np.float64))
+    long = np.expm1(5.0 * Q.whole_fleet_features([two], "replay")[0].astype(np.float64))
+    assert np.allclose(short[:, 0], [2, 2, 2, 2], atol=1e-4)
+    assert np.allclose(long[:, 0], [30, 30, 30, 30], atol=1e-3)
+    g: EtaGraph = sample  # type: ignore[assignment]
+    fast = Q.whole_fleet_features([g], "replay-cell")[0]
+    monkeypatch.setattr(Q, "replays_in_c", None)
+    assert np.array_equal(Q.whole_fleet_features([g], "replay-cell")[0], fast)
+
+
 def test_the_network_in_c_is_the_python_one(sample: object,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     """network.c takes the same events in the same order as queueing.py: the same times; the

@@ -146,8 +146,8 @@ def eta_replay(graph: EtaGraph) -> npt.NDArray[np.float32]:
     return eta_replays([graph])[0]
 
 
-def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1
-                ) -> list[npt.NDArray[np.float32]]:
+def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1,
+                patience: float = REPLAY_PATIENCE) -> list[npt.NDArray[np.float32]]:
     """:func:`eta_replay` of each graph, on up to ``threads`` threads at once (in C, without
     Python's lock, where network.c is built; the same events in the same order: tested
     equal)."""
@@ -162,7 +162,7 @@ def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1
         outs.append(out)
         if replays_in_c is None:
             lists = [x.tolist() for x in (node, starts, dur, first, servers, key)]  # type: ignore[unreachable]
-            leave, wait = replay_leave(*lists)
+            leave, wait = replay_leave(*lists, patience=patience)
             left = np.asarray(leave)
             out[:, 0] = _scaled(np.where(np.isnan(left), 0.0, np.maximum(0.0, left - naive)))
             out[:, 1] = _scaled(np.asarray(wait))
@@ -185,7 +185,7 @@ def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1
         spec = np.array(rows, dtype=np.int64)
         replays_in_c(len(rows), threads,
                      address("network.replay_many", "spec", spec, "int64", (len(rows), 13)),
-                     REPLAY_PATIENCE)
+                     patience)
     return outs
 
 
@@ -251,8 +251,11 @@ def _scaled(seconds: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
 # (:func:`eta_queue`), the floor's network of queues (:func:`eta_network`), the floor
 # replayed by the engine's rules (:func:`eta_replay`), or both of the last two
 QUEUE_KINDS = {"none": 0, "local": len(QUEUE_SERVERS), "network": len(NETWORK_SERVERS) + 1,
-               "replay": 2, "network-replay": len(NETWORK_SERVERS) + 3}
-WHOLE_FLEET = ("network", "replay", "network-replay")  # the kinds that read the whole fleet
+               "replay": 2, "network-replay": len(NETWORK_SERVERS) + 3, "replay-cell": 2}
+WHOLE_FLEET = ("network", "replay", "network-replay", "replay-cell")  # read the whole fleet
+# how long a replayed robot waits on a knot before it is pushed through, by kind: at one robot
+# a cell the floor's own deadlocks break within a few moves (docs/eta-error/replay_alone.py)
+PATIENCE = {"replay": REPLAY_PATIENCE, "network-replay": REPLAY_PATIENCE, "replay-cell": 2.0}
 
 
 def queue_kind(value: object) -> str:
@@ -273,8 +276,8 @@ def whole_fleet_features(graphs: Sequence[EtaGraph], queue: str,
     ``threads`` threads."""
     if queue == "network":
         return eta_networks(graphs, threads)
-    replays = eta_replays(graphs, threads)
-    if queue == "replay":
+    replays = eta_replays(graphs, threads, PATIENCE[queue])
+    if queue in ("replay", "replay-cell"):
         return replays
     return [np.concatenate([n, r], axis=1)
             for n, r in zip(eta_networks(graphs, threads), replays, strict=True)]
@@ -285,6 +288,6 @@ def edge_dim(queue: str) -> int:
     return EDGE_DIM + QUEUE_KINDS[queue]
 
 
-__all__ = ["NETWORK_SERVERS", "NETWORK_WAIT", "QUEUE_KINDS", "QUEUE_SERVERS", "WHOLE_FLEET",
-           "edge_dim", "eta_network", "eta_networks", "eta_queue", "eta_replay", "eta_replays",
-           "queue_kind", "whole_fleet_features"]
+__all__ = ["NETWORK_SERVERS", "NETWORK_WAIT", "PATIENCE", "QUEUE_KINDS", "QUEUE_SERVERS",
+           "WHOLE_FLEET", "edge_dim", "eta_network", "eta_networks", "eta_queue", "eta_replay",
+           "eta_replays", "queue_kind", "whole_fleet_features"]
