@@ -17,7 +17,7 @@ from . import records as R
 from .errors import UserError
 from .mcaplog import McapSink
 from .paths import real
-from .runner import prepare, scenario_planner, simulate
+from .runner import RunResult, prepare, scenario_planner, simulate
 from .scenario import Scenario, load_scenario, scenario_from_dict
 
 
@@ -87,12 +87,19 @@ def bench_sim(robots: int = 1000, size: int = 100, seed: int = 1,
     return out | {"engine": "compiled (mypyc)" if compiled() else "python", **machine()}
 
 
+def _unstopped(result: RunResult) -> RunResult:
+    """A run a signal stopped (the engine ends it ``stopped``) stops the bench too."""
+    if result.reason == "stopped":
+        raise KeyboardInterrupt
+    return result
+
+
 def _sim_figures(scenario: Scenario, repeat: int) -> dict[str, Any]:
     prep = prepare(scenario)
-    result = simulate(scenario, prepared=prep)
+    result = _unstopped(simulate(scenario, prepared=prep))
     cpu = [result.sim_cpu_s]
     for _ in range(repeat - 1):
-        again = simulate(scenario, prepared=prep)
+        again = _unstopped(simulate(scenario, prepared=prep))
         assert again.summary["transitions"] == result.summary["transitions"]
         cpu.append(again.sim_cpu_s)
     s = result.summary

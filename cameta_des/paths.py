@@ -15,6 +15,13 @@ def real(path: str | Path) -> Path:
     return Path(os.path.realpath(Path(path).expanduser()))
 
 
+def reached(path: Path) -> Path:
+    """The path an output written at ``path`` will reach: a ``..`` after a folder not made
+    yet (``new/../runs``) is resolved as the kernel will once the folder is made, so every
+    check sees the file or folder that is really written."""
+    return real(path) if ".." in path.parts else path
+
+
 def missing(path: Path, absent: str = "no such file") -> str:
     """Why ``path`` (not a regular file) cannot be read: ``absent`` if nothing is there."""
     if path.is_dir():
@@ -24,4 +31,4 @@ def missing(path: Path, absent: str = "no such file") -> str:
     return DANGLING if path.is_symlink() else absent
 
 
-__all__ = ["DANGLING", "missing", "real"]
+__all__ = ["DANGLING", "missing", "reached", "real"]

@@ -143,7 +143,9 @@ def _file_out(flag: str, given: str | None) -> Path | None:
         _fail(f"{flag}: expected a file name, got ''")
     if given.endswith(("/", os.sep)) or not Path(given).name:
         _fail(f"{flag} {given}: expected a file name, got a folder")
-    return Path(given)
+    from cameta_des.paths import reached
+
+    return reached(Path(given))
 
 
 # the terminal closed (not on Windows): stopped as SIGTERM

@@ -54,13 +54,16 @@ def dataset(
 
     from cameta_des.lab.dataset import generate, plan_specs
     from cameta_des.movingai import load_map
-    from cameta_des.paths import real
+    from cameta_des.paths import reached, real
 
     if not 0.0 <= noise <= 1.0:  # (nan too)
         _fail(f"--noise: expected a probability from 0 to 1, got {noise}")
     fleets = _int_list(robots, "--robots")
     res = _resolution(tile_size, capacity, connectivity)
+    out = reached(out)  # (new/../data is the folder data)
     files = [real(p) for p in map_file or []]
+    if len(set(files)) < len(files):
+        _fail("--map: a map file given twice")
     for p in files:
         load_map(p)  # a clear error before any simulation
     settings = {"maps": maps, "fleets": list(fleets), "noise": noise,

@@ -379,12 +379,14 @@ def _hold_beside(held: contextlib.ExitStack, path: Path, beside: Path, default: 
     from cameta_des.mcaplog import default_log_path
     from cameta_des.outputs import locked_target
 
+    if default:  # (the logs folder made first: a lock needs its folder to be there)
+        beside.parent.mkdir(parents=True, exist_ok=True)
     for _ in range(100):
         try:
             held.enter_context(locked_target(beside, "--out (the summary beside it)"))
             return path, beside
-        except UserError:
-            if not default:
+        except UserError as exc:
+            if not default or "another run is writing" not in str(exc):
                 raise
             path = default_log_path(scn)
             beside = path.with_suffix(".json")

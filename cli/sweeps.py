@@ -8,6 +8,8 @@ from typing import Annotated, Any, Literal
 
 import typer
 
+from cameta_des.paths import reached
+
 from .common import _fail, _stderr_console, app, stop_signals
 
 
@@ -38,7 +40,7 @@ def sweep(
         _fail("--address goes with --executor ray")
     load = load_sweep if is_sweep_file(spec) else sweep_of_scenario
     swp = load(spec, grid or [], seeds, set_ or [])
-    folder = out if out is not None else Path("results") / file_name(swp.name)
+    folder = reached(out) if out is not None else Path("results") / file_name(swp.name)
     bar = _SweepProgress(swp.name)
     got: list[int] = []
 

@@ -492,13 +492,13 @@ def test_runs_started_in_the_same_second_take_distinct_default_logs(tmp_path: Pa
     env = dict(os.environ, CAMETA_DES_LOGS=str(tmp_path / "logs"))
     procs = [subprocess.Popen([*EXE, "run", str(scn), "--headless", "--seed", str(i)],
                               cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True) for i in range(4)]
+                              stderr=subprocess.PIPE, text=True) for i in range(8)]
     errs = [p.communicate(timeout=300)[1] for p in procs]
-    assert [p.returncode for p in procs] == [0] * 4, errs
+    assert [p.returncode for p in procs] == [0] * 8, errs
     logs = sorted((tmp_path / "logs").glob("*.mcap"))
-    assert len(logs) == 4 and all(p.with_suffix(".json").exists() for p in logs)
+    assert len(logs) == 8 and all(p.with_suffix(".json").exists() for p in logs)
     assert {json.loads(p.with_suffix(".json").read_text())["seed"] for p in logs} == set(
-        range(4))
+        range(8))
 
 
 def test_a_folder_that_cannot_be_written_is_said_of_the_path_given(tmp_path: Path) -> None:

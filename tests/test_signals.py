@@ -297,3 +297,17 @@ def test_an_ignored_hang_up_stays_ignored(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert json.loads(out.with_suffix(".json").read_text())["end_reason"] == "done"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_sim_bench_with_its_code(sig: int) -> None:
+    """``bench sim`` stopped mid-run: 128 + the signal (its stopped run failed an assertion
+    that two runs agree: exit 1)."""
+    proc = subprocess.Popen([*EXE, "bench", "sim"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(4)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig and "stopped by a signal" in err, err
+    assert "internal error" not in err
