@@ -372,6 +372,13 @@ def scenario_from_dict(data: Mapping[str, Any], source: str | Path | None = None
     """Validate a scenario given as a mapping (paths resolve against ``source``'s folder;
     paths in ``overrides``, from the command line, against the working directory)."""
     tree = _deep_copy(data)
+    keys = [item.partition("=")[0].strip() for item in overrides]
+    for i, key in enumerate(keys):  # a later key that replaces the mapping an earlier one is in
+        lost = next((k for k in keys[:i] if k.startswith(key + ".")), None)
+        if lost is not None:
+            raise ScenarioError(source, key, f"a key that keeps {lost} set before it (it "
+                                f"sets all of {key}: set {lost} after it, or inside it)",
+                                raw(f"{key} after {lost}"))
     for item in overrides:
         apply_override(tree, item, source)
         dotted = item.partition("=")[0].strip()

@@ -414,3 +414,24 @@ def test_training_resumes_only_on_its_dataset_and_needs_every_sample(tiny: Path,
     (copy / manifest["samples"][0]["file"]).unlink()
     p = cli("train", "--data", str(copy), "--out", str(tmp_path / "n.pt"), "--epochs", "1")
     assert p.returncode == 2 and "samples are missing (first " in p.stderr, p.stderr
+
+
+def test_training_writes_over_only_its_own_checkpoint_and_card(tiny: Path,
+                                                               tmp_path: Path) -> None:
+    """``train --out m.pt`` replaced any m.json, m.md, m.png and m.pt there without a word."""
+    mine = tmp_path / "m.json"
+    mine.write_text('{"mine": 1}')
+    p = cli("train", "--data", str(tiny), "--out", str(tmp_path / "m.pt"), "--epochs", "1",
+            "--hidden", "8")
+    assert p.returncode == 2 and "m.json beside it is not this model's card" in p.stderr
+    assert mine.read_text() == '{"mine": 1}'
+    text = tmp_path / "t.pt"
+    text.write_text("notes")
+    p = cli("train", "--data", str(tiny), "--out", str(text), "--epochs", "1", "--hidden", "8")
+    assert p.returncode == 2 and "an existing file that is not a checkpoint" in p.stderr
+    assert text.read_text() == "notes"
+    out = tmp_path / "ok.pt"
+    for _ in range(2):  # its own checkpoint and card: trained again over them
+        p = cli("train", "--data", str(tiny), "--out", str(out), "--epochs", "1",
+                "--hidden", "8")
+        assert p.returncode == 0, p.stderr

@@ -229,3 +229,14 @@ def test_the_watchdog_outlasts_a_service_or_a_forced_wait(sets: list[str], key: 
     fine = scenario_from_dict(base, overrides=[*sets, "run.watchdog_s=5000",
                                                "run.stall_s=5000"])
     assert fine.run.stall_s == 5000
+
+
+def test_an_override_that_replaces_the_mapping_of_an_earlier_one_is_refused() -> None:
+    """``--set noise.forced_wait_prob=0.5 --set noise={wait_s: 3}``: the second wiped the
+    first without a word (the probability became the default); the other order refines."""
+    base = {"name": "o", "map": {"generator": "warehouse", "width": 30, "height": 20}}
+    with pytest.raises(ScenarioError, match=r"noise: expected a key that keeps "
+                                            r"noise.forced_wait_prob set before it"):
+        scenario_from_dict(base, overrides=["noise.forced_wait_prob=0.5", "noise={wait_s: 3}"])
+    s = scenario_from_dict(base, overrides=["noise={wait_s: 3}", "noise.forced_wait_prob=0.5"])
+    assert s.noise.forced_wait_prob == 0.5 and s.noise.wait_s == 3.0

@@ -109,6 +109,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
     if out.suffix != ".pt":  # (its card and curve go beside it: never over other files)
         raise UserError(f"--out {out}: expected a checkpoint name ending in .pt, got "
                         f"{out.suffix or 'none'}")
+    _only_its_own(out)
     torch.manual_seed(seed)
     train_set = _load_split(data, "train", limit, queue)
     val_set = _load_split(data, "val", limit, queue)
@@ -222,6 +223,26 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                  arrival_weight, naive, averaged)
     _curve(out.with_suffix(".png"), history, method, naive, averaged)
     return card
+
+
+def _only_its_own(out: Path) -> None:
+    """A training replaces a checkpoint, and the card and curve beside it, only if they are
+    a checkpoint and this checkpoint's card (a file of the same name is not written over)."""
+    card = out.with_suffix(".json")
+    try:
+        ours = card.is_file() and json.loads(card.read_text("utf-8")).get("model") == out.name
+    except (ValueError, UnicodeDecodeError, AttributeError):
+        ours = False
+    if out.is_file():
+        with open(out, "rb") as f:
+            if f.read(4) != b"PK\x03\x04":  # (torch.save writes a zip archive)
+                raise UserError(f"--out {out}: an existing file that is not a checkpoint; "
+                                "give another --out, or remove it first")
+    for other in (card, out.with_suffix(".md"), out.with_suffix(".png")):
+        if other.exists() and not ours:
+            raise UserError(f"--out {out}: {other.name} beside it is not this model's card "
+                            "(a training writes its card and curve there); give another "
+                            "--out, or remove it first")
 
 
 def _val_text(val: float) -> str:
