@@ -21,7 +21,6 @@ from .types import PLANNERS
 from .validation import scenario_error
 
 STEPS_WATCHED = 5  # moves a robot can make within run.watchdog_s and run.stall_s, at least
-HOLDS_WATCHED = 2  # services or forced waits that fit within them, more than
 MAX_WAIT_S = 86_400.0  # a forced wait (noise.wait_s): a day at most
 MAX_SEED = 2**32 - 1  # seeds are unsigned 32-bit numbers (each robot's stream is derived)
 MAPF_PLANNERS: tuple[str, ...] = ("pibt", "cbs", "lacam")  # one joint plan at cell level
@@ -258,21 +257,6 @@ class Scenario(_Frozen):
                                  f"fleet.speed_cells_s {self.fleet.speed_cells_s:g} "
                                  f"({STEPS_WATCHED * step:,.6g} s; raise run.{key} or the "
                                  f"speed)|{value:g}")
-        # a robot serving a task or in a forced wait holds its node and moves no one: the
-        # watchdog's clocks must outlast two such holds (forced waits can come two at once)
-        service = self.tasks.service_s if self.tasks.kind == "lifelong" else 0.0
-        forced = self.wait_s if self.noise.forced_wait_prob > 0 else 0.0
-        hold = service + forced
-        for key in ("watchdog_s", "stall_s"):
-            value = getattr(self.run, key)
-            if value <= HOLDS_WATCHED * hold:
-                what = " + ".join(f"{k} {v:g} s" for k, v in (
-                    ("tasks.service_s", service), ("noise.wait_s", forced)) if v > 0)
-                raise ValueError(f"run.{key}|more than {HOLDS_WATCHED} x the longest hold "
-                                 f"of a node without a move ({what}: more than "
-                                 f"{HOLDS_WATCHED * hold:,.6g} s; a robot serving or in a "
-                                 f"forced wait moves no one, and the watchdog would call "
-                                 f"it a gridlock or livelock)|{value:g}")
         return self
 
     @model_validator(mode="after")

@@ -172,17 +172,16 @@ def test_head_on_lines_in_a_one_wide_corridor_push_back(tmp_path: Path) -> None:
     assert "push" in actions and "swap" not in actions
 
 
-def test_a_fleet_that_moves_without_progress_ends_with_a_stall_report(tmp_path: Path) -> None:
-    # a forced wait of 100 s on every step: the robot is busy, never waiting, and its
-    # remaining route stops shrinking; the progress watchdog ends the run after run.stall_s
+def test_a_robot_held_by_long_forced_waits_is_slow_not_stuck(tmp_path: Path) -> None:
+    # a forced wait of 100 s on every step, the watchdog's clocks 10 and 50 s: the robot
+    # holds its node longer than they last, but moves on each time; it was called a livelock
     scn = instance(tmp_path, ["......"], [((0, 0), (5, 0))],
                    noise={"forced_wait_prob": 1.0, "wait_s": 100.0},
                    run={"watchdog_s": 10, "stall_s": 50})
     result, records, _ = run_checked(scn)
-    assert result.reason == "gridlock"
-    (report,) = [r for r in records if isinstance(r, R.Gridlock)]
-    assert report.t == 60.0  # the first check 50 s after the last new low (t = 10)
-    assert "no progress" in report.message and "run.stall_s" in report.message
+    assert result.reason == "done" and not any(isinstance(r, R.Gridlock) for r in records)
+    (arrive,) = [r for r in records if isinstance(r, R.Arrive)]
+    assert arrive.t == 5 * 101.0  # five moves, each one step and a forced wait
 
 
 def test_progress_keeps_a_slow_fleet_running(tmp_path: Path) -> None:
@@ -255,3 +254,22 @@ def test_the_clock_schedules_as_simpy_does() -> None:
     assert [n for t, n in seen if t == 1.5] == ["c", "a", "b"]
     assert [n for t, n in seen if t == 2.0] == ["woken y", "instant end"]
     assert [n for t, n in seen if t == 3.5] == ["c", "a", "b"]
+
+
+@pytest.mark.parametrize("sets", [
+    ["noise.forced_wait_prob=0.6", "noise.wait_s=100", "run.watchdog_s=201",
+     "run.stall_s=201"],  # many forced waits on one node: holds far past the clocks
+    ["tasks.kind=lifelong", "tasks.service_s=300", "tasks.duration_s=400",
+     "tasks.rate_per_s=0.05"],  # a service longer than run.watchdog_s
+])
+def test_a_long_hold_without_a_move_is_no_gridlock(sets: list[str]) -> None:
+    """A robot in a long forced wait or service holds its node and moves no one: the run
+    was called a gridlock or livelock (exit 3); the watchdog allows for the hold."""
+    from helpers import run_checked
+
+    from cameta_des.scenario import scenario_from_dict
+
+    base = {"name": "hold", "seed": 2, "map": {"generator": "warehouse", "width": 30,
+                                               "height": 20}, "fleet": {"robots": 8}}
+    result, _, _ = run_checked(scenario_from_dict(base, overrides=sets))
+    assert result.reason == "done" and not result.summary["gridlock"]

@@ -213,24 +213,6 @@ def test_errors_keep_their_parts_through_a_worker_process() -> None:
         assert type(back) is type(exc) and str(back) == str(exc)
 
 
-@pytest.mark.parametrize(("sets", "key"), [
-    (["tasks.kind=lifelong", "tasks.service_s=700"], "run.watchdog_s"),
-    (["noise.forced_wait_prob=0.05", "noise.wait_s=1000", "run.watchdog_s=5000"],
-     "run.stall_s"),
-])
-def test_the_watchdog_outlasts_a_service_or_a_forced_wait(sets: list[str], key: str) -> None:
-    """A hold of a node longer than the watchdog's clocks would be called a gridlock or a
-    livelock (exit 3, a valid run): refused before the run, naming the keys."""
-    base = {"name": "w", "map": {"generator": "warehouse", "width": 30, "height": 20},
-            "fleet": {"robots": 5}}
-    with pytest.raises(ScenarioError) as got:
-        scenario_from_dict(base, overrides=sets)
-    assert got.value.path == key and "longest hold of a node" in str(got.value)
-    fine = scenario_from_dict(base, overrides=[*sets, "run.watchdog_s=5000",
-                                               "run.stall_s=5000"])
-    assert fine.run.stall_s == 5000
-
-
 def test_an_override_that_replaces_the_mapping_of_an_earlier_one_is_refused() -> None:
     """``--set noise.forced_wait_prob=0.5 --set noise={wait_s: 3}``: the second wiped the
     first without a word (the probability became the default); the other order refines."""

@@ -73,6 +73,8 @@ def end_wait(world: World, robot: Robot) -> None:
 
 
 def forced(world: World, robot: Robot, node: int, n: int) -> None:
+    """``robot`` draws ``n`` forced waits crossing ``node``: a hold the watchdog allows for."""
+    world.held(n * world.wait_s)
     if world._on_forced is not None:
         world._on_forced(R.ForcedWait(world.env.now, robot.id, node, n, n * world.wait_s))
 

@@ -95,6 +95,7 @@ def arrive(world: World, robot: Robot) -> Generator[Any, Any, None]:
         task.picked_s = now
         service = world.scenario.tasks.service_s
         if service > 0:
+            world.held(service)
             yield world.env.timeout(service)
             world.events += 1
         lifelong.dispatch_leg(world, robot, task, "drop")

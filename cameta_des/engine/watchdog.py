@@ -44,18 +44,21 @@ def watch(world: World) -> Generator[Any, Any, None]:
             best, since = remains, world.env.now
             world.trouble.clear()
             world.involved.clear()
-        if world.fleet_plans != plans and world.env.now - arrived_at >= stall:
+        if world.fleet_plans != plans and world.env.now - arrived_at >= stall + world.hold_max:
             # fleet plans and no arrival for so long: moving along them is no progress
             gridlock(world, f"robots move but make no progress: planned jointly, none has "
                      f"arrived since t={arrived_at:.1f} s ({stall:g} s, run.stall_s; "
                      "a livelock)")
             return
         progress = c.transitions + c.arrivals + c.reroutes
-        if progress == last and any(r.state == WAITING for r in world.robots):
+        # a robot held without moving (a forced wait, a service) moves on when it ends: no
+        # gridlock while one is under way, and the livelock clock allows for the longest
+        if progress == last and world.env.now >= world.hold_end and any(
+                r.state == WAITING for r in world.robots):
             gridlock(world, f"no move for {period:g} s")
             return
-        if world.env.now - since >= stall and any(r.state in (MOVING, WAITING)
-                                                 for r in world.robots):
+        if world.env.now - since >= stall + world.hold_max and any(
+                r.state in (MOVING, WAITING) for r in world.robots):
             what = (f"the remaining route length has not fallen below {best:,.0f} cells"
                     if world.one_shot else "no task leg done and the remaining route "
                     "length has not fallen below "

@@ -100,6 +100,10 @@ class World:
         self.trouble: dict[int, int] = {}
         self.involved: dict[int, set[int]] = {}
         self._retrying = False
+        # holds of a node without a move (forced waits, a service): the longest yet, and when
+        # the last under way ends (the watchdog allows for them)
+        self.hold_max = 0.0
+        self.hold_end = 0.0
         self._stop = self.env.event()
         self.connect(stream)
         # requests for full nodes at this instant: (robot, node, holders), judged at its end
@@ -382,6 +386,14 @@ class World:
         heap = self.waiters[node]
         if heap:
             localplanner.on_block(self, self.robots[min(heap)[1]])
+
+    def held(self, seconds: float) -> None:
+        """A robot holds its node ``seconds`` without moving (a forced wait, a service)."""
+        if seconds > self.hold_max:
+            self.hold_max = seconds
+        end = self.env.now + seconds
+        if end > self.hold_end:
+            self.hold_end = end
 
     def arrive(self, robot: Robot) -> Generator[Any, Any, None]:
         """The end of a robot's leg (:func:`.legs.arrive`)."""
