@@ -273,3 +273,38 @@ def test_a_long_hold_without_a_move_is_no_gridlock(sets: list[str]) -> None:
                                                "height": 20}, "fleet": {"robots": 8}}
     result, _, _ = run_checked(scenario_from_dict(base, overrides=sets))
     assert result.reason == "done" and not result.summary["gridlock"]
+
+
+def test_a_fleet_that_moves_without_progress_is_a_livelock(monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    """The watchdog alone, on a fleet that keeps moving (transitions rise) while its remaining
+    route length never falls: a livelock once run.stall_s (and the longest hold, 7 s) have
+    passed since the last new low, not before."""
+    from types import SimpleNamespace
+
+    import simpy
+
+    from cameta_des.engine import watchdog
+    from cameta_des.types import MOVING
+
+    env = simpy.Environment()
+    count = SimpleNamespace(transitions=0, arrivals=0, reroutes=0)
+    world = SimpleNamespace(
+        env=env, count=count, robots=[SimpleNamespace(state=MOVING)], one_shot=True,
+        plan_credit=0.0, fleet_plans=0, trouble={}, involved={}, hold_max=7.0, hold_end=0.0,
+        scenario=SimpleNamespace(run=SimpleNamespace(watchdog_s=10.0, stall_s=50.0)),
+        lifelong_done=lambda: False, remaining=lambda: 100.0)
+    said: list[tuple[float, str]] = []
+    monkeypatch.setattr(watchdog, "gridlock", lambda w, msg: said.append((env.now, msg)))
+
+    def moving() -> Any:
+        while True:
+            yield env.timeout(1.0)
+            count.transitions += 1
+
+    env.process(moving())
+    env.process(watchdog.watch(world))  # type: ignore[arg-type]
+    env.run(until=200)
+    (at, message), = said
+    assert at == 70.0  # the first check 57 s or more after the new low at t = 10
+    assert "robots move but make no progress" in message and "run.stall_s" in message
