@@ -7,10 +7,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+from . import records as R
 from .delays import roots
 from .errors import UserError
-from .inspect import not_a_run
+from .inspect import CUT, not_a_run
+from .logformat import PROFILE
 from .logreader import LogReader
+from .outputs import being_written
 from .summary import SummarySink, _num
 
 TOP_CAUSES = 5  # root causes a robot's report lists, most seconds first
@@ -21,18 +24,25 @@ def fold(path: Path) -> tuple[SummarySink, list[str]]:
     problems met reading it."""
     sink = SummarySink(detail=True)
     kinds = sink.kinds
+    last = 0.0
     with LogReader(path) as log:
         if "run" not in log.metadata:
             raise UserError(f"{path}: {not_a_run(log)}")
         for rec in log.records():
+            last = rec.t
             if kinds is None or type(rec) in kinds:
                 sink.emit(rec)
         problems = list(log.problems)
-        if log.lost:
+        if being_written(path):  # (its end is not written yet: nothing is wrong with it)
+            problems = [f"a run is still writing this log: the delays up to t={last:g} s"]
+        elif log.lost:
             problems.append(f"{log.lost} records were lost (a damaged log): delays may be "
                             "missing")
     if sink.start is None:
-        raise UserError(f"{path}: the log holds no run_start record")
+        raise UserError(f"{path}: {CUT}" if log.profile == PROFILE
+                        else f"{path}: the log holds no run_start record")
+    if sink.end is None:  # (cut off, or still written: lateness as of its last record)
+        sink.end = R.RunEnd(last, "unfinished", 0, 0)
     return sink, problems
 
 
@@ -57,12 +67,16 @@ def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
                            "roots": _causes(got)})
     r = sink._robot(robot)
     wait_s = sum(d.seconds for d in mine if d.cause != "forced")
+    lifelong = start.task_kind == "lifelong"
+    tasks = [t for t in sink.tasks.values() if t["robot"] == robot and t["done_s"] is not None]
+    one_shot = {"arrival_s": _num(r["arrival_s"]) if r["arrival_s"] is not None else None,
+                "deadline_s": _num(r["deadline_s"]) if r["deadline_s"] is not None else None}
     return {
         "robot": robot,
         "wait_s": _num(wait_s),
         "forced_s": _num(delays.forced_s.get(robot, 0.0)),
-        "arrival_s": _num(r["arrival_s"]) if r["arrival_s"] is not None else None,
-        "deadline_s": _num(r["deadline_s"]) if r["deadline_s"] is not None else None,
+        **({"tasks_done": len(tasks), "late_tasks": sum(1 for t in tasks if t["late"])}
+           if lifelong else one_shot),
         "lateness_s": _num(_lateness(sink, robot)),
         "delayed_by": [{"robot": h, "wait_s": _num(s)} for h, s in delays.delayers(robot)],
         "root_causes": _causes(total)[:TOP_CAUSES],
@@ -80,7 +94,8 @@ def late_report(sink: SummarySink) -> dict[str, Any]:
         if late > 0:
             rep = robot_report(sink, rid)
             rows.append({k: rep[k] for k in ("robot", "lateness_s", "arrival_s", "deadline_s",
-                                              "wait_s", "forced_s")}
+                                              "tasks_done", "late_tasks", "wait_s",
+                                              "forced_s") if k in rep}
                         | {"main_causes": rep["root_causes"][:3]})
     rows.sort(key=lambda r: (-r["lateness_s"], r["robot"]))
     return {"robots": start.robots, "late": rows}

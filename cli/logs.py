@@ -166,9 +166,14 @@ def _print_why(rep: dict[str, Any]) -> None:
     from rich.table import Table
 
     console = Console()
-    arrival = "not arrived" if rep["arrival_s"] is None else f"arrived {rep['arrival_s']:g} s"
-    deadline = "" if rep["deadline_s"] is None else f", deadline {rep['deadline_s']:g} s"
-    late = f", {rep['lateness_s']:g} s late" if rep["lateness_s"] else ""
+    if "tasks_done" in rep:  # lifelong: its tasks, and how late the late ones were in all
+        arrival, deadline = f"{rep['tasks_done']} tasks done, {rep['late_tasks']} late", ""
+        late = f" ({rep['lateness_s']:g} s past their deadlines)" if rep["lateness_s"] else ""
+    else:
+        arrival = ("not arrived" if rep["arrival_s"] is None
+                   else f"arrived {rep['arrival_s']:g} s")
+        deadline = "" if rep["deadline_s"] is None else f", deadline {rep['deadline_s']:g} s"
+        late = f", {rep['lateness_s']:g} s late" if rep["lateness_s"] else ""
     console.print(f"[bold]robot {rep['robot']}[/]: {arrival}{deadline}{late}; waited "
                   f"{rep['wait_s']:g} s, forced waits {rep['forced_s']:g} s")
     table = Table(title="root causes (seconds of its delays that end there)")

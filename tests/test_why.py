@@ -35,7 +35,7 @@ def _logged(scn: Scenario, log: Path) -> tuple[dict, list[R.Record]]:
     result = simulate(scn, [sink, mcap], prepared=prep)
     mcap.finish(result.summary)
     report = validate_run(sink.records, prep.grid, prep.tiles)  # (raises if broken)
-    assert report.arrived == report.robots == len(prep.routes)
+    assert prep.goals is None or report.arrived == report.robots == len(prep.routes)
     return result.summary, sink.records
 
 
@@ -178,3 +178,25 @@ def test_why_calls_a_foreign_mcap_foreign(tmp_path: Path) -> None:
         w.finish()
     p = _why(str(path), "--late")
     assert p.returncode == 2 and "foreign" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_why_tells_a_lifelong_robot_by_its_tasks(tmp_path: Path) -> None:
+    """A lifelong robot has tasks, not one arrival: its report counts them and their
+    lateness added up (it said "not arrived, deadline ..." of a run that ended done)."""
+    log = tmp_path / "life.mcap"
+    scn = load_scenario(ROOT / "scenarios" / "lifelong.yaml",
+                        ["tasks.deadline_s=20", "run.until_s=300"])
+    summary, _ = _logged(scn, log)
+    done = [t for t in summary["tasks"] if t["done_s"] is not None]
+    late = [t for t in done if t["late"]]
+    assert late, "the deadlines are tight enough for some to be late"
+    robot = late[0]["robot"]
+    p = _why(str(log), "--robot", str(robot), "--json")
+    rep = json.loads(p.stdout)
+    assert "arrival_s" not in rep and rep["tasks_done"] == sum(
+        1 for t in done if t["robot"] == robot)
+    assert rep["late_tasks"] == sum(1 for t in late if t["robot"] == robot)
+    assert rep["lateness_s"] == pytest.approx(sum(t["done_s"] - t["deadline_s"]
+                                                  for t in late if t["robot"] == robot))
+    text = _why(str(log), "--robot", str(robot)).stdout
+    assert f"robot {robot}: {rep['tasks_done']} tasks done, {rep['late_tasks']} late" in text
