@@ -90,6 +90,8 @@ def _print_records(log: Path, kinds: list[str], jsonl: bool) -> None:
     from cameta_des.inspect import record_lines
 
     lines, problems = record_lines(log, kinds, jsonl)
+    if jsonl and (sys.stdout.encoding or "").lower().replace("-", "") != "utf8":
+        lines = (json.dumps(json.loads(line)) for line in lines)  # (JSON's own escapes)
     write = sys.stdout.write
     try:
         for line in lines:
