@@ -103,7 +103,7 @@ def test_map_outputs_are_checked_before_anything_is_written(tmp_path: Path) -> N
         (("--png", str(tmp_path / "x.txt")), "expected a file name ending in .png, got .txt"),
         (("--png", str(tmp_path)), "expected a file name ending in .png"),
         (("--png", str(tmp_path / "a.png"), "--out", str(tmp_path / "a.png")),
-         "the same file as --out"),
+         "expected a file name ending in .map, got .png"),  # (so never the same file)
     ]:
         p = cli("map", "--map", str(m), *args)
         assert p.returncode == 2 and text in p.stderr and "Traceback" not in p.stderr, p.stderr

@@ -117,7 +117,7 @@ repeats: 2
     ("set: {seed: 5}\n", "set.seed", "no seed here"),
     # two axes on one key: the table recorded one value, the run used the other
     ("grid: {fleet.robots: [3], cells: {a: {fleet.robots: 4}}}\n", "grid.cells",
-     "(fleet.robots is grid.fleet.robots's)"),
+     "(fleet.robots: grid.fleet.robots sets fleet.robots)"),
 ])
 def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: str,
                                              says: str) -> None:
