@@ -127,11 +127,13 @@ def run(
     from cameta_des.scenario import load_scenario
 
     if from_log is not None or at is not None:
-        _branch(from_log, at, scenario, map_file, planner, noise, until, set_ or [],
-                {"--map": map_file, "--scen": scen, "--agents": agents, "--robots": robots,
-                 "--seed": seed, "--tile-size": tile_size, "--connectivity": connectivity,
-                 "--capacity": capacity},
-                headless, json_out, summary, out, no_log)
+        from .branching import branch_run
+
+        branch_run(from_log, at, scenario, planner, noise, until, set_ or [],
+                   {"--map": map_file, "--scen": scen, "--agents": agents, "--robots": robots,
+                    "--seed": seed, "--tile-size": tile_size, "--connectivity": connectivity,
+                    "--capacity": capacity},
+                   headless, json_out, summary, out, no_log)
         return
 
     if map_file is None and (scen is not None or agents is not None):
@@ -161,42 +163,6 @@ def run(
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
     _run_and_report(scn, log, no_log, _file_out("--summary", summary), json_out, dashboard,
                     scenario)
-
-
-def _branch(log: Path | None, at: float | None, scenario: Path | None, map_file: Path | None,
-            planner: str | None, noise: float | None, until: float | None, sets: list[str],
-            kept: dict[str, Any], headless: bool, json_out: bool, summary: str | None,
-            out: str | None, no_log: bool) -> None:
-    """``run --from LOG --at T``: the logged run rebuilt to ``T``, then on with the changes."""
-    from cameta_des.branch import Branch
-    from cameta_des.errors import ScenarioError
-
-    if log is None or at is None:
-        _fail("--from LOG and --at SECONDS go together")
-    if scenario is not None:
-        _fail("--from branches the logged run: give no scenario file")
-    for flag, value in kept.items():
-        if value is not None:
-            _fail(f"{flag}: a branch keeps the logged run's floor, fleet, tasks and seed; it "
-                  "may change --planner, --noise, --until and --set planner.*")
-    items = _overrides(None, planner, None, noise, None, None, sets, scen_mode=False,
-                       until=until)
-    try:
-        branch = Branch(log, at, items)
-    except ScenarioError as exc:
-        raise _blamed(exc, items) from None
-    try:
-        path = None
-        if out is not None:
-            from cameta_des.mcaplog import default_log_path
-
-            path = (default_log_path(branch.scenario, Path(out)) if out and (
-                out.endswith(("/", os.sep)) or os.path.isdir(out)) else _file_out("--out", out))
-        dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
-        _run_and_report(branch.scenario, path, no_log, _file_out("--summary", summary),
-                        json_out, dashboard, None, branch)
-    finally:
-        branch.close()
 
 
 def _one_source(scenario: Path | None, map_file: Path | None) -> None:
@@ -491,15 +457,7 @@ def _print_summary(s: dict[str, Any]) -> None:
             "makespan_s", "sum_of_costs_s", "deadline_misses", "conflicts", "deadlocks",
             "gridlock", "throughput_per_h", "on_time_rate", "transitions", "events", "wall_s"]
     _print_table(f"summary: {s['scenario']}", {k: s[k] for k in keys if k in s})
-    branch = s.get("branch")
-    if branch is not None:  # the two runs from the branch on, side by side
-        from rich.console import Console
-        from rich.table import Table
+    if s.get("branch") is not None:
+        from .branching import print_branch
 
-        table = Table(title=f"from t = {branch['at_s']:g} s: logged against this branch "
-                            f"({'; '.join(branch['changed']) or 'no change'})")
-        for col in ("figure", "logged", "branch"):
-            table.add_column(col, justify="left" if col == "figure" else "right")
-        for k, v in branch["logged"].items():
-            table.add_row(k, str(v), str(branch["branch"].get(k)))
-        Console().print(table)
+        print_branch(s["branch"])
