@@ -205,7 +205,7 @@ class Robot:
                     else:
                         w.release(self, old)
                 if lookahead > 1:
-                    w.hold_ahead(self, nodes, i)
+                    rules.hold_ahead(w, self, nodes, i)
             if self.route is not route:  # rerouted while it waited: along the new route
                 continue
             yield from w.arrive(self)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from .. import records as R
+
 if TYPE_CHECKING:
     from .robot import Robot
     from .world import World
@@ -79,6 +81,30 @@ def first_allowed(world: World, node: int) -> int:
     return -1
 
 
+def hold_ahead(world: World, robot: Robot, nodes: tuple[int, ...], i: int) -> None:
+    """Take the free nodes up to ``fleet.lookahead`` ahead of node ``i`` that the rules let
+    ``robot`` into."""
+    ahead = robot.ahead
+    limit = min(i + world.lookahead - 1, len(nodes) - 1)
+    while ahead < limit:
+        k = ahead + 1
+        node = nodes[k]
+        if node not in nodes[i:ahead + 1]:
+            then = nodes[k + 1] if k + 1 < len(nodes) else -1
+            if world.special[node] and not admits(world, robot.id, nodes[k - 1], node, then):
+                break
+            if not world.try_take(robot, node):
+                break
+            if world.special[node]:
+                world.corridors.enter(robot.id, nodes[k - 1], node)
+            if world._on_reserve is not None:
+                world._on_reserve(R.Reserve(world.env.now, robot.id, node))
+        elif node in world.order:
+            break  # a plan's node entered again is asked for again, in its turn
+        ahead = k
+    robot.ahead = ahead
+
+
 def _then(robot: Robot) -> int:
     """The node after the one a robot asks for on its route (-1: none)."""
     route = robot.route
@@ -86,4 +112,5 @@ def _then(robot: Robot) -> int:
     return route.nodes[k] if route is not None and k < len(route.nodes) else -1
 
 
-__all__ = ["admits", "allows", "first_allowed", "gate_full", "may_rotate", "ruled_out"]
+__all__ = ["admits", "allows", "first_allowed", "gate_full", "hold_ahead", "may_rotate",
+           "ruled_out"]

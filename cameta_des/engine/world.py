@@ -333,27 +333,6 @@ class World:
         heap.remove((robot.key, robot.id))
         heapq.heapify(heap)
 
-    def hold_ahead(self, robot: Robot, nodes: tuple[int, ...], i: int) -> None:
-        """Take the free nodes up to ``fleet.lookahead`` ahead of node ``i``."""
-        ahead = robot.ahead
-        limit = min(i + self.lookahead - 1, len(nodes) - 1)
-        while ahead < limit:
-            k = ahead + 1
-            node = nodes[k]
-            if node not in nodes[i:ahead + 1]:
-                if self.special[node] and not rules.admits(self,
-                        robot.id, nodes[k - 1], node, nodes[k + 1] if k + 1 < len(nodes) else -1):
-                    break
-                if not self.try_take(robot, node):
-                    break
-                if self.special[node]:
-                    self.corridors.enter(robot.id, nodes[k - 1], node)
-                if self._on_reserve is not None:
-                    self._on_reserve(R.Reserve(self.env.now, robot.id, node))
-            elif node in self.order:
-                break  # a plan's node entered again is asked for again, in its turn
-            ahead = k
-        robot.ahead = ahead
 
     # -- dispatch ----------------------------------------------------------------------------
     def dispatch(self, robot: Robot, route: Route, goal: int, task: int, leg: str,
