@@ -57,10 +57,11 @@ def sweep(
     def done(outcome: Any) -> None:  # (still holding the folder: the report is the sweep's)
         bar.stop()
         ran.append(outcome)
+        if report:  # (from before the line that says the runs are done: a signal after it
+            reporting.append(True)  # is one in the report)
         typer.echo(f"{folder}: {outcome.total} runs ({outcome.skipped} already there, "
                    f"{outcome.ran} run now, {outcome.failed} failed)", err=True)
         if report:
-            reporting.append(True)
             _report(folder, None, None, plots=True)
             reporting.clear()
 
