@@ -17,6 +17,7 @@ from .outputs import being_written
 from .summary import SummarySink, _num
 
 TOP_CAUSES = 5  # root causes a robot's report lists, most seconds first
+MIN_DETOUR_S = 1.0  # moving beyond the first route that counts as a cause of lateness
 
 
 def fold(path: Path) -> tuple[SummarySink, list[str]]:
@@ -70,7 +71,8 @@ def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
     lifelong = start.task_kind == "lifelong"
     tasks = [t for t in sink.tasks.values() if t["robot"] == robot and t["done_s"] is not None]
     one_shot = {"arrival_s": _num(r["arrival_s"]) if r["arrival_s"] is not None else None,
-                "deadline_s": _num(r["deadline_s"]) if r["deadline_s"] is not None else None}
+                "deadline_s": _num(r["deadline_s"]) if r["deadline_s"] is not None else None,
+                **_moving(sink, robot, wait_s)}
     return {
         "robot": robot,
         "wait_s": _num(wait_s),
@@ -84,6 +86,21 @@ def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
     }
 
 
+def _moving(sink: SummarySink, robot: int, wait_s: float) -> dict[str, Any]:
+    """A one-shot robot's time beside its delays: dispatched at the start, it spent its
+    first route's naive time, its delays, and the rest moving beyond that route (detours,
+    reroutes, back and forth); not arrived, how the run ended."""
+    start, end = sink.start, sink.end
+    assert start is not None
+    r = sink._robot(robot)
+    until = r["arrival_s"] if r["arrival_s"] is not None else (end.t if end else start.t)
+    forced = sink.delays.forced_s.get(robot, 0.0)
+    extra = until - start.t - r["naive_eta_s"] - wait_s - forced
+    return {"naive_s": _num(r["naive_eta_s"]), "moving_extra_s": _num(max(0.0, extra)),
+            **({"run_ended": end.reason if end else "unfinished"}
+               if r["arrival_s"] is None else {})}
+
+
 def late_report(sink: SummarySink) -> dict[str, Any]:
     """The late robots, latest first: how late, what they waited, their main root causes."""
     start = sink.start
@@ -93,10 +110,15 @@ def late_report(sink: SummarySink) -> dict[str, Any]:
         late = _lateness(sink, rid)
         if late > 0:
             rep = robot_report(sink, rid)
+            causes = rep["root_causes"]
+            if rep.get("moving_extra_s", 0.0) >= MIN_DETOUR_S:  # (its own moving, no wait)
+                causes = sorted([*causes, {"robot": rid, "how": "detours",
+                                           "seconds": rep["moving_extra_s"]}],
+                                key=lambda c: -c["seconds"])
             rows.append({k: rep[k] for k in ("robot", "lateness_s", "arrival_s", "deadline_s",
-                                              "tasks_done", "late_tasks", "wait_s",
-                                              "forced_s") if k in rep}
-                        | {"main_causes": rep["root_causes"][:3]})
+                                              "run_ended", "tasks_done", "late_tasks",
+                                              "wait_s", "forced_s", "moving_extra_s")
+                         if k in rep} | {"main_causes": causes[:3]})
     rows.sort(key=lambda r: (-r["lateness_s"], r["robot"]))
     return {"robots": start.robots, "late": rows}
 

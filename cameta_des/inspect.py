@@ -59,7 +59,7 @@ def describe(path: Path) -> dict[str, Any]:
         writing = not log.complete and being_written(path)
         if writing:  # (its end is not written yet: nothing is wrong with it)
             log.problems[:] = [WRITING]
-        elif "run" not in log.metadata:
+        elif "run" not in log.metadata and "run" not in log.damaged:  # (said already)
             log.problems.append(not_a_run(log))
         return {
             "file": str(path),
@@ -84,7 +84,9 @@ def describe(path: Path) -> dict[str, Any]:
             "summary": ({k: summary[k] for k in SUMMARY_FIGURES if k in summary}
                         if summary is not None else None),
             "problems": list(log.problems),
-            "foreign": "run" not in log.metadata and log.profile != PROFILE and not writing,
+            "headerless": log.profile is None,
+            "foreign": ("run" not in log.metadata and log.profile not in (PROFILE, None)
+                        and not writing),
             "writing": writing,
         }
 
@@ -103,7 +105,14 @@ CUT = ("a cameta-des log cut off before its run metadata (the run was stopped as
 
 
 def not_a_run(log: LogReader) -> str:
-    """What a log without run metadata is: ours cut off early, or another program's."""
+    """What a log without run metadata is: ours with it damaged or cut off early, cut off
+    before its header says whose it is, or another program's."""
+    if "run" in log.damaged:
+        return ("its run metadata is damaged (its checksum does not match): which scenario, "
+                "seed and planner made the log is not known")
+    if log.profile is None:
+        return (f"an MCAP file cut off inside its header ({log.size} bytes): nothing in it can "
+                "be read, nor whose log it is")
     return CUT if log.profile == PROFILE else FOREIGN
 
 

@@ -18,6 +18,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .gridmap import GridMap
+from .outputs import save_atomic
 from .tasks import components
 from .tiles import TileGraph, admits
 
@@ -119,7 +120,8 @@ def splits(tiles: TileGraph, node: int) -> int:
     return len(np.unique(labels(keep)[part & keep]))
 
 
-def picture(grid: GridMap, tiles: TileGraph, path: Path, scale: int = 0) -> tuple[int, int]:
+def picture(grid: GridMap, tiles: TileGraph, path: Path, scale: int = 0,
+            flag: str | None = None) -> tuple[int, int]:
     """A PNG of the floor: walls dark, tile borders thin lines, nodes that admit one robot
     amber, cut nodes red, stations blue. ``scale``: pixels per cell (default: about 800
     pixels across). Returns the image size."""
@@ -150,8 +152,7 @@ def picture(grid: GridMap, tiles: TileGraph, path: Path, scale: int = 0) -> tupl
         for k in range(step, img.shape[0], step):
             row = img[k]
             row[(row == FLOOR).all(axis=1)] = TILE_LINE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(img, "RGB").save(path)
+    save_atomic(path, lambda tmp: Image.fromarray(img, "RGB").save(tmp, format="PNG"), flag)
     return int(img.shape[1]), int(img.shape[0])
 
 

@@ -75,7 +75,9 @@ class LogReader:
                            "bytes); give a log written by `cameta-des run`")
         self.size = path.stat().st_size
         self.problems: list[str] = []
-        self.profile = ""  # the MCAP profile its header names ("cameta": ours)
+        self.profile: str | None = None  # its header's MCAP profile ("cameta": ours); None: no
+        self._read_header()             # whole header, the file cut off before it ends
+        self.damaged: set[str] = set()  # the metadata records left out for a broken checksum
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: list[AttachmentInfo] = []
         self.channels: dict[int, Channel] = {}
@@ -87,6 +89,18 @@ class LogReader:
             self._scan()
 
     # -- opening -----------------------------------------------------------------------------
+    def _read_header(self) -> None:
+        """The profile of the header record, which follows the magic bytes."""
+        head = self._f.read(9)
+        if len(head) < 9:
+            return
+        op, length = struct.unpack("<BQ", head)
+        body = self._f.read(min(length, 4096))
+        if op != Opcode.HEADER or len(body) < min(length, 4096) or len(body) < 4:
+            return
+        n = struct.unpack("<I", body[:4])[0]
+        self.profile = body[4:4 + n].decode("utf-8", "replace")
+
     def _read_index(self) -> bool:
         """Use the file's summary section; False if there is none (an unfinished file)."""
         self._f.seek(max(0, self.size - len(MAGIC)))
@@ -168,11 +182,7 @@ class LogReader:
                 break
             if op in (Opcode.DATA_END, Opcode.FOOTER):
                 break
-            if op == Opcode.HEADER:  # (profile, library: who wrote it)
-                body = f.read(min(length, 4096))
-                n = struct.unpack("<I", body[:4])[0] if len(body) >= 4 else 0
-                self.profile = body[4:4 + n].decode("utf-8", "replace")
-            elif op == Opcode.CHUNK:
+            if op == Opcode.CHUNK:
                 start, end = struct.unpack("<QQ", f.read(16))
                 self.chunks.append(ChunkRef(pos, length, start, end))
             elif op in (Opcode.METADATA, Opcode.ATTACHMENT, Opcode.SCHEMA, Opcode.CHANNEL):
@@ -209,6 +219,7 @@ class LogReader:
             if seal_broken(meta):  # (a damaged summary is none: the log is not complete)
                 self.problems.append(f"the {rec.name} metadata is damaged (its checksum does "
                                      "not match): left out")
+                self.damaged.add(rec.name)
                 return
             meta.pop(SEAL, None)
             self.metadata[rec.name] = meta

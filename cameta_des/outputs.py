@@ -103,6 +103,18 @@ def check_place(flag: str, path: Path) -> None:
                             "path")
 
 
+def check_replaceable(flag: str, path: Path | None, magic: bytes, what: str) -> None:
+    """Refuse an existing file at ``path`` that does not start with ``magic`` (is not
+    ``what``, the kind of file the output is): the user's other file is never replaced."""
+    if path is None or not path.is_file():
+        return
+    with open(path, "rb") as f:
+        head = f.read(len(magic))
+    if head and head != magic:
+        raise UserError(f"{flag} {path}: an existing file that is not {what}; give another "
+                        "path, or remove it first")
+
+
 def check_folder(flag: str, path: Path, inputs: Iterable[Path | None] = ()) -> None:
     """Refuse, before anything is written, an output folder that is a file (an input or any
     other), a device, FIFO or socket, or one of ``inputs``."""
@@ -124,6 +136,21 @@ def check_folder(flag: str, path: Path, inputs: Iterable[Path | None] = ()) -> N
 LOCK = ".lock"  # the file in a folder that a writer of the folder holds locked
 
 
+def make_folder(folder: Path, flag: str | None, given: Path | None = None) -> None:
+    """Make ``folder`` (and its parents) for an output; one that cannot be made is said of
+    the output and its flag (``given``: the output, when ``folder`` is its parent)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:  # (a link leading nowhere, or in a loop)
+        what = f"{flag} {given or folder}" if flag else str(given or folder)
+        raise UserError(f"{what}: cannot make the folder {folder}: a link that leads nowhere "
+                        "or in a loop is in its way; give another path") from None
+    except OSError as exc:
+        what = f"{flag} {given or folder}" if flag else str(given or folder)
+        raise UserError(f"{what}: cannot make the folder {folder} ({exc.strerror}); give "
+                        "another path") from None
+
+
 def _open_beside(companion: Path, path: Path, flag: str | None, flags: int) -> int:
     """Open a hidden companion of ``path`` (its lock, its temporary); a folder it cannot be
     made in is said of ``path`` and its flag, not of the hidden file."""
@@ -140,7 +167,7 @@ def lock_folder(folder: Path, flag: str, who: str = "run") -> IO[bytes]:
     """An exclusive lock on ``folder`` (on its ``.lock`` file), held until the file returned is
     closed or the process ends: a second writer is refused with the flag's name; a killed
     writer's lock goes with it (``flock``), so a lock file left behind blocks nothing."""
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folder(folder, flag)
     fd = _open_beside(folder / LOCK, folder, flag, os.O_WRONLY | os.O_CREAT)
     if fcntl is not None:
         try:
@@ -181,7 +208,7 @@ def open_locked(path: Path, flag: str) -> IO[bytes]:
     """``path`` opened for writing under an exclusive lock, held until the file is closed
     (or the process ends). The file is emptied only once the lock is held: a second run
     given the same path is refused and leaves the first run's file as it is."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent, flag, path)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o666)
     try:
         _lock_file(fd, path, flag)
@@ -241,7 +268,7 @@ def save_atomic(path: Path, save: Callable[[Path], object], flag: str | None = N
     meanwhile or a full disk leaves the old file or the new one, never half of it. A link at
     ``path`` is replaced, never written through (a folder's files, named by the tool, lead
     nowhere else); a link the user names is resolved by the caller (:func:`followed`)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent, flag, path)
     while True:  # (made as open() makes files: the umask's permissions, not mkstemp's 0600)
         tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
         with contextlib.suppress(FileExistsError):
@@ -271,10 +298,12 @@ __all__ = [
     "check_folder",
     "check_outputs",
     "check_place",
+    "check_replaceable",
     "file_name",
     "followed",
     "lock_folder",
     "locked_target",
+    "make_folder",
     "open_locked",
     "same_file",
     "save_atomic",

@@ -3,8 +3,10 @@ model, the planner)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -12,15 +14,32 @@ import typer
 
 from cameta_des.types import PlannerKind
 
-from .common import MAX_MAP_SIDE, _fail, _figures, bench_app
+from .common import MAX_MAP_SIDE, MAX_SEED, _fail, _figures, bench_app
+
+Robots = Annotated[int, typer.Option(min=1, max=100_000, help="Fleet size.")]
+
+
+@contextlib.contextmanager
+def _fleet_fits(robots: int, fix: str = "lower --robots or raise --size") -> Iterator[None]:
+    """A fleet of ``--robots`` the bench's floor cannot hold is said of the bench's flags
+    (the scenario's keys are the bench's own)."""
+    from cameta_des.errors import PlacementError
+
+    try:
+        yield
+    except PlacementError as exc:
+        head = str(exc).split("; lower", 1)[0]
+        if not head.startswith(f"cannot place {robots} robots"):
+            raise
+        _fail(f"--robots {robots}: {head}; {fix}")
 
 
 @bench_app.command("sim")
 def bench_sim(
-    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
-    size: Annotated[int, typer.Option(min=8, max=MAX_MAP_SIDE,
+    robots: Robots = 1000,
+    size: Annotated[int, typer.Option(min=20, max=MAX_MAP_SIDE,
                                       help="Map side in cells.")] = 100,
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Random seed.")] = 1,
     repeat: Annotated[int, typer.Option(min=1, help="Simulation runs (best is the figure).")] = 5,
     dense: Annotated[bool, typer.Option(
         help="Also the dense scenario (2,000 robots, 128 x 128, tiles of 4).")] = True,
@@ -29,16 +48,17 @@ def bench_sim(
     """The simulation core on the standard scenario and a dense one (no logging)."""
     from cameta_des.bench import bench_sim as run_bench
 
-    figures = run_bench(robots, size, seed, repeat, dense)
+    with _fleet_fits(robots):
+        figures = run_bench(robots, size, seed, repeat, dense)
     _figures("bench sim", figures, json_out)
 
 
 @bench_app.command("log")
 def bench_log(
-    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
-    size: Annotated[int, typer.Option(min=8, max=MAX_MAP_SIDE,
+    robots: Robots = 1000,
+    size: Annotated[int, typer.Option(min=20, max=MAX_MAP_SIDE,
                                       help="Map side in cells.")] = 100,
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Random seed.")] = 1,
     repeat: Annotated[int, typer.Option(min=1, help="Runs of each (best is reported).")] = 3,
     scenario: Annotated[Path | None, typer.Option(
         help="Also log this scenario and report its log size.")] = None,
@@ -47,13 +67,14 @@ def bench_log(
     """The cost of logging: the standard scenario with and without its MCAP log."""
     from cameta_des.bench import bench_log as run_bench
 
-    figures = run_bench(robots, size, seed, repeat, _example(scenario))
+    with _fleet_fits(robots):
+        figures = run_bench(robots, size, seed, repeat, _example(scenario))
     _figures("bench log", figures, json_out)
 
 
 @bench_app.command("dashboard")
 def bench_dashboard(
-    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
+    robots: Robots = 1000,
     speed: Annotated[float, typer.Option(help="Playback speed while measuring.")] = 16.0,
     seconds: Annotated[float, typer.Option(help="How long to watch.")] = 5.0,
     scenario: Annotated[Path | None, typer.Option(
@@ -67,21 +88,23 @@ def bench_dashboard(
         if not 0.0 < value < math.inf:  # (nan too)
             _fail(f"{flag}: expected a number above 0, got {value}")
 
-    figures = run_bench(robots, speed=speed, seconds=seconds,
-                        scenario_file=_example(scenario))
+    with _fleet_fits(robots, "lower --robots"):
+        figures = run_bench(robots, speed=speed, seconds=seconds,
+                            scenario_file=_example(scenario))
     _figures("bench dashboard", figures, json_out)
 
 
 @bench_app.command("eta")
 def bench_eta(
-    robots: Annotated[int, typer.Option(help="Fleet size.")] = 1000,
+    robots: Robots = 1000,
     checkpoint: Annotated[Path | None, typer.Option(help="A model (default: shipped).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """ETA model inference time on a 1000-robot state (one and four candidate routes)."""
     from cameta_des.bench import bench_eta as run_bench
 
-    figures = run_bench(robots, checkpoint=checkpoint)
+    with _fleet_fits(robots, "lower --robots"):
+        figures = run_bench(robots, checkpoint=checkpoint)
     _figures("bench eta", figures, json_out)
 
 

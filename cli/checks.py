@@ -76,7 +76,7 @@ def map_(
     from cameta_des.floor import load_grid, make_tiles
     from cameta_des.layout import figures, picture
     from cameta_des.movingai import map_text
-    from cameta_des.outputs import check_outputs, write_atomic
+    from cameta_des.outputs import check_outputs, check_replaceable, write_atomic
 
     _one_source(scenario, map_file)
     sets = _overrides(None, None, None, None, tile_size, connectivity, set_ or [], False,
@@ -88,6 +88,8 @@ def map_(
     if out is not None and out.suffix.lower() != ".map":  # (a MovingAI map's text)
         _fail(f"--out {out}: expected a file name ending in .map, got {out.suffix or 'none'}")
     check_outputs({"--out": out, "--png": png}, [scenario, scn.map.file, scn.map.image])
+    check_replaceable("--out", out, b"type ", "a MovingAI map (.map)")
+    check_replaceable("--png", png, b"\x89PNG", "a PNG picture")
     grid = load_grid(scn.map, scn.seed)
     tiles = make_tiles(scn, grid)
     # a fleet only a scenario file names
@@ -97,7 +99,7 @@ def map_(
         write_atomic(out, map_text(grid), "--out")
         info["written"] = str(out)
     if png is not None:
-        w, h = picture(grid, tiles, png)
+        w, h = picture(grid, tiles, png, flag="--png")
         info["picture"] = f"{png} ({w} x {h} px)"
     if json_out:
         sys.stdout.write(json.dumps(info, indent=2) + "\n")

@@ -54,6 +54,7 @@ def dataset(
 
     from cameta_des.lab.dataset import generate, plan_specs
     from cameta_des.movingai import load_map
+    from cameta_des.outputs import make_folder
     from cameta_des.paths import reached, real
 
     if not 0.0 <= noise <= 1.0:  # (nan too)
@@ -72,6 +73,8 @@ def dataset(
     _check_dataset_out(out, {"seed": seed, **{k: v for k, v in settings.items() if k != "maps"}})
     specs = plan_specs(maps, fleets, seed, noise, max_size, res, files, map_runs)
     _check_room(specs, fleets, max_size, "lower --robots or raise --max-size")
+    _check_map_room(specs, fleets, files)
+    make_folder(out, "--out")  # (before the bar: a folder that cannot be made is said alone)
     with Progress() as bar:
         task = bar.add_task("simulating samples", total=len(specs))
         manifest = generate(out, specs, seed, jobs, progress=lambda: bar.advance(task),
@@ -123,6 +126,23 @@ def _check_room(specs: Sequence[Any], fleets: Sequence[int], side: int, fix: str
     if room:
         _fail(f"--robots {','.join(map(str, room))}: no generated map of at most {side} x {side} "
               f"cells has room for that fleet (robots may take 30 % of the free cells); {fix}")
+
+
+def _check_map_room(specs: Sequence[Any], fleets: Sequence[int], files: Sequence[Path]) -> None:
+    """Fail for a ``--map`` with room for none of the fleets; warn of the fleets one has no
+    room for (they are left out on it)."""
+    for path in files:
+        fits = {s.robots for s in specs if s.map_file == str(path)}
+        left = [f for f in fleets if f not in fits]
+        if not left:
+            continue
+        sizes = ",".join(map(str, left))
+        if not fits:
+            _fail(f"--map {path}: no room for --robots {sizes} on it (robots may take 30 % of "
+                  "its free cells); lower --robots or give a larger map")
+        typer.echo(f"cameta-des: warning: --map {path}: no room for --robots {sizes} on it "
+                   "(robots may take 30 % of its free cells): those fleets are left out on it",
+                   err=True)
 
 
 @app.command()
@@ -277,7 +297,15 @@ def eval_(
         source = held_out(maps, fleets, seed, max_size, res)
         total = len(specs)
     from cameta_des.errors import PlacementError
+    from cameta_des.eta.checkpoint import trained_tile_size
 
+    for p, label in zip(paths, models, strict=True):
+        trained = trained_tile_size(p)
+        if trained != res.tile_size:  # (its scores here are off the ground it was fit on)
+            typer.echo(f"cameta-des: warning: --checkpoint {p} ({label}) was trained on runs "
+                       f"at tiles of {trained} x {trained} cells; at --tile-size "
+                       f"{res.tile_size} its inputs are outside what it was trained on",
+                       err=True)
     try:
         with Progress(transient=True) as bar:
             task = bar.add_task("evaluating", total=total)

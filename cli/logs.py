@@ -128,6 +128,8 @@ def _print_inspect(info: dict[str, Any]) -> None:
                       f"t={info['end_s']} s so far)[/]")
     elif info["foreign"]:
         console.print("[yellow]a foreign MCAP file: no cameta-des run in it[/]")
+    elif info["headerless"]:
+        console.print("[yellow]nothing to read: the file was cut off inside its header[/]")
     else:
         console.print("[yellow]no summary: the run did not finish (records up to "
                       f"t={info['end_s']} s were recovered)[/]")
@@ -136,7 +138,7 @@ def _print_inspect(info: dict[str, Any]) -> None:
 @app.command()
 def why(
     log: Annotated[Path, typer.Argument(help="A run log (.mcap).")],
-    robot: Annotated[int | None, typer.Option(
+    robot: Annotated[list[int] | None, typer.Option(
         help="The robot whose delays to explain.")] = None,
     late: Annotated[bool, typer.Option(
         "--late", help="Every late robot, latest first, with its main causes.")] = False,
@@ -146,10 +148,13 @@ def why(
     them down to their root causes (from the log alone)."""
     from cameta_des.explain import fold, late_report, robot_report
 
-    if (robot is None) == (not late):
+    if (not robot) == (not late):
         _fail("why: give --robot N or --late (one of them)")
+    if robot and len(robot) > 1:
+        _fail(f"--robot: given {len(robot)} times ({', '.join(map(str, robot))}); give one "
+              "robot (or --late for every late one)")
     sink, problems = fold(log)
-    report = late_report(sink) if late else robot_report(sink, robot or 0)
+    report = late_report(sink) if late else robot_report(sink, robot[0] if robot else 0)
     if json_out:
         sys.stdout.write(json.dumps(report, indent=2) + "\n")
     elif late:
@@ -172,12 +177,15 @@ def _print_why(rep: dict[str, Any]) -> None:
         arrival, deadline = f"{rep['tasks_done']} tasks done, {rep['late_tasks']} late", ""
         late = f" ({rep['lateness_s']:g} s past their deadlines)" if rep["lateness_s"] else ""
     else:
-        arrival = ("not arrived" if rep["arrival_s"] is None
-                   else f"arrived {rep['arrival_s']:g} s")
+        arrival = (f"not arrived (the run ended: {rep['run_ended']})"
+                   if rep["arrival_s"] is None else f"arrived {rep['arrival_s']:g} s")
         deadline = "" if rep["deadline_s"] is None else f", deadline {rep['deadline_s']:g} s"
         late = f", {rep['lateness_s']:g} s late" if rep["lateness_s"] else ""
     console.print(f"[bold]robot {rep['robot']}[/]: {arrival}{deadline}{late}; waited "
                   f"{rep['wait_s']:g} s, forced waits {rep['forced_s']:g} s")
+    if rep.get("moving_extra_s"):
+        console.print(f"moved {rep['moving_extra_s']:,g} s beyond its first route's "
+                      f"{rep['naive_s']:,g} s (detours, reroutes, back and forth)")
     table = Table(title="root causes (seconds of its delays that end there)")
     for col in ("robot", "how", "seconds"):
         table.add_column(col, justify="right" if col != "how" else "left")
@@ -203,11 +211,14 @@ def _print_late(rep: dict[str, Any]) -> None:
     rows = rep["late"]
     table = Table(title=f"late robots: {len(rows)} of {rep['robots']} (latest first"
                         + (f"; {SHOWN} shown, --json for all)" if len(rows) > SHOWN else ")"))
-    for col in ("robot", "late s", "waited s", "forced s", "main causes"):
+    moving = any("moving_extra_s" in r for r in rows)  # (one-shot runs)
+    for col in ("robot", "late s", "waited s", "forced s", *(("detours s",) if moving else ()),
+                "main causes"):
         table.add_column(col, justify="left" if col == "main causes" else "right")
     for r in rows[:SHOWN]:
         table.add_row(str(r["robot"]), f"{r['lateness_s']:,.1f}", f"{r['wait_s']:,.1f}",
                       f"{r['forced_s']:,.1f}",
+                      *((f"{r.get('moving_extra_s', 0.0):,.1f}",) if moving else ()),
                       ", ".join(f"{c['robot']} {c['how']} {c['seconds']:.0f} s"
                                 for c in r["main_causes"]))
     Console().print(table)

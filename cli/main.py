@@ -31,6 +31,20 @@ def _signalled(code: int) -> NoReturn:
     os._exit(code)
 
 
+MIN_COLUMNS = 60  # the narrowest output is drawn for (a narrower terminal wraps it)
+
+
+def _width() -> int:
+    """The terminal's width as rich takes it: ``COLUMNS``, else the terminal's, else 80."""
+    value = os.environ.get("COLUMNS")
+    if value is not None:
+        return int(value)
+    try:
+        return os.get_terminal_size(sys.stdout.fileno()).columns or 80
+    except (OSError, ValueError):
+        return 80
+
+
 def main() -> None:
     """Entry point: user errors are one line and exit 2; nothing prints a traceback."""
     from rich.console import Console
@@ -42,6 +56,8 @@ def main() -> None:
         value = os.environ.get(name)
         if value is not None and not (value.isdigit() and int(value) > 0):
             del os.environ[name]
+    if _width() < MIN_COLUMNS:  # (narrower, rich's tables and help are a letter a line)
+        os.environ["COLUMNS"] = str(MIN_COLUMNS)
     for stream in (sys.stdout, sys.stderr):  # (an ASCII terminal: names it cannot show escaped)
         reconfigure = getattr(stream, "reconfigure", None)
         if reconfigure is not None:

@@ -208,9 +208,11 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     and SIGHUP stop the run (at once before the clock starts) and still finish the log and
     the summary (exit 128 + the signal's number)."""
     from cameta_des.errors import KeyedTaskError
+    from cameta_des.logreader import MAGIC
     from cameta_des.mcaplog import McapSink, default_log_path
     from cameta_des.outputs import (
         check_outputs,
+        check_replaceable,
         followed,
         locked_target,
         same_file,
@@ -235,13 +237,13 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     check_outputs({"--out": path, "the summary beside the log": beside, "--summary": given},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint, branch.log if branch is not None else None])
-    if out is not None and path is not None and path.is_file() and not _is_log(path):
-        _fail(f"--out {path}: an existing file that is not a run log (.mcap); give another "
-              "path, or remove it first")
+    if out is not None:
+        check_replaceable("--out", path, MAGIC, "a run log (.mcap)")
     for name in (given, summary):  # (never over a scenario or a map)
         if name is not None and name.suffix != ".json":
             _fail(f"--summary {name}: expected a file name ending in .json, got "
                   f"{name.suffix or 'none'}")
+        check_replaceable("--summary", name, b"{", "a summary (JSON)")
     stopped: list[int] = []
     switch = StopSwitch()
     on_stop: list[Any] = []  # what else a signal stops (the dashboard)
@@ -328,25 +330,16 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
 _BEFORE = "stopped by a signal before it began; nothing was written"
 
 
-def _is_log(path: Path) -> bool:
-    """Whether ``path`` holds an MCAP file (a log a run may replace), or nothing yet."""
-    from cameta_des.logreader import MAGIC
-
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-    return not head or head == MAGIC
-
-
 def _hold_beside(held: contextlib.ExitStack, path: Path, beside: Path, default: bool,
                  scn: Any) -> tuple[Path, Path]:
     """Lock the summary beside the log; a default name another run took meanwhile (runs of
     one scenario started in the same second) gives way to the next one."""
     from cameta_des.errors import UserError
     from cameta_des.mcaplog import default_log_path
-    from cameta_des.outputs import locked_target
+    from cameta_des.outputs import locked_target, make_folder
 
     if default:  # (the logs folder made first: a lock needs its folder to be there)
-        beside.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(beside.parent, "--out", beside)
     for _ in range(100):
         try:
             held.enter_context(locked_target(beside, "--out (the summary beside it)"))

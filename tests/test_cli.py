@@ -266,6 +266,20 @@ def test_bench_sim_json_reports_the_figures() -> None:
     assert figures["cores"] == os.cpu_count() and figures["cpu"]  # what ran it
 
 
+def test_bench_flags_are_checked_and_named_not_the_benchs_scenario_keys() -> None:
+    for args, message in (
+            (["sim", "--robots", "0"], "Invalid value for '--robots'"),
+            (["sim", "--size", "8"], "Invalid value for '--size'"),
+            (["log", "--seed", "-1"], "Invalid value for '--seed'"),
+            (["sim", "--robots", "1000", "--size", "20", "--no-dense"],
+             "--robots 1000: cannot place 1000 robots: each starts on a free cell of its own "
+             "and this floor has 270 (where a robot can move); lower --robots or raise --size"),
+    ):
+        p = cli("bench", *args)
+        assert p.returncode == 2 and message in p.stderr, p.stderr
+        assert "fleet.robots" not in p.stderr and "<scenario>" not in p.stderr
+
+
 def test_bench_eta_json_reports_latency_and_work() -> None:
     p = cli("bench", "eta", "--robots", "200", "--json")
     assert p.returncode == 0, p.stderr
@@ -539,6 +553,11 @@ def test_small_things_once_accepted_without_a_word(tmp_path: Path) -> None:
     p = subprocess.run([*EXE, "run", "scenarios/demo.yaml", "--headless", "--no-log"],
                        capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
     assert p.returncode == 0 and "makespan_s" in p.stdout
+    for narrow in ("1", "20"):  # (a letter a line: drawn at 60 columns, wrapped if need be)
+        p = subprocess.run([*EXE, "--help"], capture_output=True, text=True, cwd=ROOT,
+                           timeout=300, env=dict(os.environ, COLUMNS=narrow))
+        assert p.returncode == 0 and "Usage: cameta-des" in p.stdout
+        assert "Run a scenario" in p.stdout and max(map(len, p.stdout.splitlines())) == 60
     p = cli("map", "scenarios/demo.yaml", "--out", str(tmp_path / "floor.png"))
     assert p.returncode == 2 and "expected a file name ending in .map, got .png" in p.stderr
     notes = tmp_path / "notes.txt"

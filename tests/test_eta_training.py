@@ -88,6 +88,11 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
         (damaged("flipped", sample=_flipped((tiny / first["file"]).read_bytes())),
          "not a readable sample"),  # (inside a compressed member: zlib's error)
     ]
+    other = next(r for r in manifest["samples"] if r["edges"] != first["edges"])
+    swapped = damaged("swapped", sample=(tiny / other["file"]).read_bytes())
+    cases.append((swapped, rf"{first['file']}: holds a sample of 150 robots and "
+                           rf"{other['edges']} eta edges, but manifest.json says 150 and "
+                           rf"{first['edges']}: the file was changed or swapped"))
     for folder, message in cases:
         with pytest.raises(UserError, match=message):
             list(samples(folder, first["split"]))
@@ -147,6 +152,8 @@ def test_dataset_and_eval_at_cell_level_on_generated_maps_and_a_map_file(
     report = json.loads(p.stdout)
     assert report["resolution"]["describe"] == "cell level, 4-connected"
     assert {r["method"] for r in report["rows"]} == {"naive", "dms"}
+    assert (f"warning: --checkpoint {dms} (dms) was trained on runs at tiles of 4 x 4 cells; "
+            "at --tile-size 1 its inputs are outside what it was trained on") in p.stderr
     p = cli("eval", "--data", str(out), "--tile-size", "2", "--checkpoint", dms)
     assert p.returncode == 2 and "only without --data" in p.stderr, p.stderr
 
@@ -156,6 +163,17 @@ def test_dataset_refuses_a_fleet_no_map_has_room_for(tmp_path: Path) -> None:
     assert p.returncode == 2
     assert "--robots 5000: no generated map of at most 100 x 100 cells" in p.stderr
     assert not (tmp_path / "d").exists()  # nothing simulated
+    small = ROOT / "scenarios" / "maps" / "empty-32-32.map"  # (1,024 free cells)
+    p = cli("dataset", "--out", str(tmp_path / "d"), "--maps", "1", "--robots", "400",
+            "--map", str(small))
+    assert p.returncode == 2 and not (tmp_path / "d").exists()
+    assert f"--map {small}: no room for --robots 400 on it" in p.stderr, p.stderr
+    p = cli("dataset", "--out", str(tmp_path / "d"), "--maps", "1", "--robots", "10,400",
+            "--map", str(small), "--map-runs", "1", "--jobs", "1")
+    assert p.returncode == 0, p.stderr
+    assert f"warning: --map {small}: no room for --robots 400 on it" in p.stderr
+    assert {(r["map_file"] is not None, r["robots"]) for r in read_manifest(
+        tmp_path / "d")["samples"]} == {(True, 10), (False, 10), (False, 400)}
 
 
 @contextlib.contextmanager

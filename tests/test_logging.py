@@ -555,6 +555,40 @@ def test_a_foreign_mcap_and_a_fifo_are_named_so(tmp_path: Path) -> None:
         describe(fifo)
 
 
+def test_a_log_cut_inside_its_header_or_with_its_run_metadata_damaged_is_named_so(
+        tmp_path: Path) -> None:
+    """Cut before its header ends, whose log it is cannot be told (not "foreign"); its run
+    metadata damaged, it is said damaged (once), not foreign, by inspect, why and replay."""
+    from cameta_des.inspect import describe
+
+    log = tmp_path / "demo.mcap"
+    logged_run(load_scenario(ROOT / "scenarios" / "demo.yaml"), log)
+    data = log.read_bytes()
+    for size in (8, 20):
+        cut = tmp_path / f"cut{size}.mcap"
+        cut.write_bytes(data[:size])
+        info = describe(cut)
+        assert not info["foreign"] and info["headerless"]
+        assert any(f"cut off inside its header ({size} bytes)" in p for p in info["problems"])
+        p = subprocess.run([*EXE, "replay", str(cut)], capture_output=True, text=True,
+                           timeout=120, cwd=ROOT)
+        assert p.returncode == 2 and "cut off inside its header" in p.stderr, p.stderr
+    at = data.index(b"scenario_yaml")
+    flipped = bytearray(data)
+    flipped[data.index(b"demo", at)] ^= 1
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(flipped))
+    info = describe(bad)
+    assert not info["foreign"]
+    assert [p for p in info["problems"] if "run" in p] == [
+        "the run metadata is damaged (its checksum does not match): left out"]
+    for args in (["why", str(bad), "--late"], ["replay", str(bad)]):
+        p = subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=120,
+                           cwd=ROOT)
+        assert p.returncode == 2 and "its run metadata is damaged" in p.stderr, p.stderr
+        assert "foreign" not in p.stderr
+
+
 def test_an_edited_summary_in_a_log_is_damage_not_a_complete_log(tmp_path: Path) -> None:
     """MCAP guards its chunks only: a changed digit in the summary metadata passed as a
     complete log with another makespan. Its checksum now says it is damaged."""

@@ -513,3 +513,51 @@ def test_a_folder_that_cannot_be_written_is_said_of_the_path_given(tmp_path: Pat
         assert p.returncode == 2 and message in p.stderr, p.stderr
         assert "cannot write there" in p.stderr and ".lock" not in p.stderr
         assert ".tmp" not in p.stderr
+
+
+def test_a_folder_that_cannot_be_made_is_said_of_the_flag_that_gave_it(tmp_path: Path) -> None:
+    """An output folder in a place that takes none, or behind a link in a loop, is named with
+    its flag before any work (the dataset's bar not started)."""
+    scn = _scenario(tmp_path)
+    (tmp_path / "a").symlink_to("b")
+    (tmp_path / "b").symlink_to("a")
+    loop = str(tmp_path / "a" / "x")
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(f"base: {scn.name}\ngrid: {{noise.forced_wait_prob: [0]}}\n")
+    for args, message in (
+            (["map", str(scn), "--png", "/proc/self/new/x.png"],
+             "--png /proc/self/new/x.png: cannot make the folder /proc/self/new"),
+            (["sweep", str(sweep), "--out", "/proc/self/new"],
+             "--out /proc/self/new: cannot make the folder /proc/self/new"),
+            (["dataset", "--out", "/proc/self/new", "--maps", "1", "--robots", "10"],
+             "--out /proc/self/new: cannot make the folder /proc/self/new"),
+            (["run", str(scn), "--headless", "--out", loop + ".mcap"],
+             "a link that leads nowhere or in a loop is in its way"),
+            (["map", str(scn), "--png", loop + ".png"],
+             "a link that leads nowhere or in a loop is in its way"),
+    ):
+        p = cli(*args)
+        assert p.returncode == 2 and message in p.stderr, p.stderr
+        assert "simulating" not in p.stderr and "File exists" not in p.stderr
+
+
+def test_an_existing_file_of_another_kind_is_never_replaced(tmp_path: Path) -> None:
+    """An output's path holding the user's other file (notes under a map's, a picture's, a
+    summary's or a log's name) is refused and left as it was; the tool's own file of that
+    kind is replaced."""
+    scn = _scenario(tmp_path)
+    for flag, name, what in (("--out", "notes.map", "a MovingAI map"),
+                             ("--png", "notes.png", "a PNG picture")):
+        notes = tmp_path / name
+        notes.write_text("my notes\n")
+        p = cli("map", str(scn), flag, str(notes))
+        assert p.returncode == 2 and f"an existing file that is not {what}" in p.stderr
+        assert notes.read_text() == "my notes\n"
+        notes.unlink()
+        assert cli("map", str(scn), flag, str(notes)).returncode == 0
+        assert cli("map", str(scn), flag, str(notes)).returncode == 0  # (its own: replaced)
+    notes = tmp_path / "notes.json"
+    notes.write_text("my notes\n")
+    p = cli("run", str(scn), "--headless", "--no-log", "--summary", str(notes))
+    assert p.returncode == 2 and "an existing file that is not a summary" in p.stderr
+    assert notes.read_text() == "my notes\n"

@@ -37,6 +37,22 @@ def _start(args: list[str], until: Path | None = None) -> subprocess.Popen[str]:
     return proc
 
 
+def _wait_catching(proc: subprocess.Popen[str], sig: int = signal.SIGTERM) -> None:
+    """Until the command catches ``sig`` (its handler is installed: Linux's
+    /proc/PID/status), so a signal sent next is the command's to handle, not Python's
+    start-up's. (SIGTERM: the command's entry point catches it with SIGINT, which Python
+    catches from its start.)"""
+    deadline = time.monotonic() + 120
+    status = Path(f"/proc/{proc.pid}/status")
+    while True:
+        caught = next((int(line.split()[1], 16) for line in status.read_text().splitlines()
+                       if line.startswith("SigCgt:")), 0)
+        if caught >> (sig - 1) & 1:
+            return
+        assert time.monotonic() < deadline and proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+
+
 @pytest.mark.parametrize("signals", [
     (signal.SIGINT, signal.SIGINT),  # a second Ctrl-C still finishes the log and summary
     (signal.SIGHUP,),  # the terminal closed
@@ -303,9 +319,10 @@ def test_an_ignored_hang_up_stays_ignored(tmp_path: Path) -> None:
 def test_a_signal_stops_the_sim_bench_with_its_code(sig: int) -> None:
     """``bench sim`` stopped mid-run: 128 + the signal (its stopped run failed an assertion
     that two runs agree: exit 1)."""
-    proc = subprocess.Popen([*EXE, "bench", "sim"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(4)
+    proc = subprocess.Popen([*EXE, "bench", "sim", "--repeat", "100000"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_catching(proc)
+    time.sleep(0.5)  # (into its runs, which a machine of any speed does not end meanwhile)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)

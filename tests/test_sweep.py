@@ -258,6 +258,23 @@ def test_kept_logs_hold_each_run(tmp_path: Path) -> None:
         reader.close()
 
 
+def test_a_sweep_resumed_with_keep_logs_makes_the_logs_its_runs_lack(tmp_path: Path) -> None:
+    """Rows made without a log are made again when the sweep goes on keeping logs; the
+    table holds each run once."""
+    out = tmp_path / "r"
+    grid = "grid: {noise.forced_wait_prob: [0, 0.01]}\n"
+    first = run_sweep(load_sweep(_spec(tmp_path, grid)), out, jobs=1)
+    assert first.ran == 2 and not (out / "logs").exists()
+    again = run_sweep(load_sweep(_spec(tmp_path, grid + "keep_logs: true\n")), out, jobs=1)
+    rows = _table(out)
+    assert (again.skipped, again.ran) == (0, 2) and len(rows) == 2
+    assert len({r["run_id"] for r in rows}) == 2
+    assert all((out / "logs" / f"{r['run_id']}.mcap").is_file() for r in rows)
+    (out / "logs" / f"{rows[0]['run_id']}.mcap").unlink()
+    third = run_sweep(load_sweep(_spec(tmp_path, grid + "keep_logs: true\n")), out, jobs=1)
+    assert (third.skipped, third.ran) == (1, 1) and len(_table(out)) == 2
+
+
 def test_the_sweeps_resource_tracker_outlives_a_hang_up() -> None:
     """A closed terminal hangs up the sweep's whole process group: multiprocessing's resource
     tracker is started deaf to it (it dies else, and the sweep ends in its tracebacks)."""
@@ -497,6 +514,9 @@ def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
      r"results.csv: line 2: column makespan_s: expected a finite number .* found '1e308'"),
     (lambda t: t.replace(",ok,,10.0,", ",weird,,10.0,", 1),
      r"results.csv: line 2: column status: expected ok or error, found 'weird'"),
+    (lambda t: t.replace("r01,astar,", "r01,cameta,", 1),  # (a row moved to another cell)
+     r"results.csv: line 2: column planner: expected 'astar' \(run r01's value in "
+     r"manifest.json\), found 'cameta'"),
 ])
 def test_a_malformed_results_table_is_named_not_miscounted(
         tmp_path: Path, change: object, message: str) -> None:

@@ -149,6 +149,14 @@ def test_why_late_ranks_the_late_robots(dense: tuple[Path, dict, list]) -> None:
     assert worst["lateness_s"] == pytest.approx(
         by_id[worst["robot"]]["arrival_s"] - by_id[worst["robot"]]["deadline_s"], abs=1e-6)
     sink, _ = fold(log)
+    for r in rep["late"]:  # its time: its first route, its delays and the rest moving
+        spent = by_id[r["robot"]]["arrival_s"]
+        took = r["wait_s"] + r["forced_s"] + robot_report(sink, r["robot"])["naive_s"]
+        assert r["moving_extra_s"] == pytest.approx(max(0.0, spent - took), abs=1e-6)
+        detour = {"robot": r["robot"], "how": "detours", "seconds": r["moving_extra_s"]}
+        if r["moving_extra_s"] >= 1.0 and detour not in r["main_causes"]:  # (3 larger ones)
+            assert len(r["main_causes"]) == 3
+            assert min(c["seconds"] for c in r["main_causes"]) >= detour["seconds"]
     assert late_report(sink) == rep
     text = _why(str(log), "--late")
     assert text.returncode == 0 and f"late robots: {len(late)} of 400" in text.stdout
@@ -160,6 +168,7 @@ def test_why_late_ranks_the_late_robots(dense: tuple[Path, dict, list]) -> None:
     (["--robot", "-1"], "expected a robot of this run"),
     ([], "give --robot N or --late"),
     (["--robot", "3", "--late"], "give --robot N or --late"),
+    (["--robot", "3", "--robot", "4"], "--robot: given 2 times (3, 4); give one robot"),
 ])
 def test_why_refuses_what_it_cannot_answer(dense: tuple[Path, dict, list], args: list[str],
                                            message: str) -> None:

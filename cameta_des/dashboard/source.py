@@ -15,6 +15,7 @@ import yaml
 from .. import records as R
 from ..floor import make_tiles
 from ..gridmap import GridMap, load_image
+from ..inspect import not_a_run
 from ..logreader import LogError, LogReader
 from ..movingai import load_map
 from ..scenario import Scenario, scenario_from_dict
@@ -79,7 +80,7 @@ SNAPSHOT_EVERY = 10_000  # records between kept states (seeking folds at most th
 def _scene_from_log(log: LogReader, path: Path) -> tuple[Scenario, GridMap]:
     run = log.metadata.get("run")
     if run is None or "scenario_yaml" not in run:
-        raise LogError(f"{path}: no run metadata: not a log written by `cameta-des run`")
+        raise LogError(f"{path}: {not_a_run(log)}")
     scenario = scenario_from_dict(yaml.safe_load(run["scenario_yaml"]),
                                   source=path.with_suffix(".yaml"))
     cfg = scenario.map

@@ -118,9 +118,19 @@ def manifest_digest(folder: Path) -> str:
 
 
 def samples(folder: Path, split: str) -> Iterator[tuple[dict[str, Any], EtaGraph]]:
+    """The samples of ``split``, each checked against its manifest row (a file changed or
+    swapped with another since the dataset was made is refused)."""
     for row in read_manifest(folder)["samples"]:
         if row["split"] == split:
-            yield row, load_graph(folder / row["file"])
+            graph = load_graph(folder / row["file"])
+            found = (len(graph.eta_robot), len(graph.robot_prio))
+            said = (row.get("edges"), row.get("robots_n"))
+            if None not in said and found != said:
+                raise UserError(f"{folder / row['file']}: holds a sample of {found[1]} robots "
+                                f"and {found[0]} eta edges, but manifest.json says {said[1]} "
+                                f"and {said[0]}: the file was changed or swapped with another "
+                                "since the dataset was made; make the dataset again")
+            yield row, graph
 
 
 __all__ = ["SPLITS", "TILES_OF_4", "Resolution", "load_graph", "manifest_digest", "read_manifest",

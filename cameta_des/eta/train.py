@@ -37,7 +37,7 @@ from torch.nn import functional as F
 
 from .. import __version__
 from ..errors import UserError
-from ..outputs import check_outputs, save_atomic, write_atomic
+from ..outputs import check_outputs, make_folder, save_atomic, write_atomic
 from .checkpoint import load_blob, save_blob, save_model
 from .data import TILES_OF_4, manifest_digest, read_manifest, samples
 from .model import EtaModel, mape
@@ -162,7 +162,7 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
                         f"{average} epochs; the saved state keeps {len(recent)} and {left} "
                         f"are left to train (ask for --average {len(recent) + left} or fewer, "
                         "or for more --epochs)")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out.parent, "--out", out)
     for epoch in range(first, epochs):
         t0 = time.time()
         # each epoch's order from the seed and the epoch alone: a resumed run goes on exactly

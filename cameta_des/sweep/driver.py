@@ -63,11 +63,13 @@ def _run(sweep: Sweep, out: Path, executor: str, jobs: int | None, address: str 
          retry_failed: bool, on_start: Callable[[int, int], None] | None,
          on_row: Callable[[dict[str, str]], None] | None) -> Outcome:
     results = Results.open(out, sweep)
-    finished = results.finished(retry_failed)
+    # runs kept without their log (made before keep_logs was set, or the log removed) again
+    finished = results.finished(retry_failed, out / "logs" if sweep.keep_logs else None)
     # seed by seed: a sweep cut short has every grid cell on the same seeds
     seed_rank = {s: i for i, s in enumerate(dict.fromkeys(r.seed for r in sweep.runs))}
     todo = sorted((r for r in sweep.runs if r.run_id not in finished),
                   key=lambda r: (seed_rank[r.seed], r.repeat, r.index))
+    results.drop({r.run_id for r in todo}, sweep)  # (a killed rerun leaves no row twice)
     results.write_manifest(sweep, {"version": __version__, "executor": executor,
                                    "updated": datetime.now(UTC).isoformat(timespec="seconds")})
     if on_start is not None:

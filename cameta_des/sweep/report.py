@@ -257,6 +257,12 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
         if r["status"] not in ("ok", "error"):
             raise UserError(f"{folder / TABLE}: line {line}: column status: expected ok or "
                             f"error, found {r['status'][:80]!r}")
+        values = planned[r["run_id"]]["values"]  # (a row's axes are its run's, as planned)
+        off = next((a for a in axes if r[a] != str(values.get(a))), None)
+        if off is not None:
+            raise UserError(f"{folder / TABLE}: line {line}: column {off}: expected "
+                            f"{str(values.get(off))[:80]!r} (run {r['run_id']}'s value in "
+                            f"{MANIFEST}), found {r[off][:80]!r}")
         bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r[m])), None)
         if bad is not None:
             raise UserError(f"{folder / TABLE}: line {line}: column {bad}: expected a finite "

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
-from ..outputs import write_atomic
+from ..outputs import make_folder, write_atomic
 from .execute import Row
 from .spec import Sweep
 
@@ -44,7 +44,7 @@ class Results:
     def open(cls, folder: Path, sweep: Sweep) -> Results:
         """Read what an earlier sweep into ``folder`` left (a table with other columns is
         refused: another spec wrote it)."""
-        folder.mkdir(parents=True, exist_ok=True)
+        make_folder(folder, "--out")
         header = columns(sweep.axes, sweep.metrics)
         rows: dict[str, dict[str, str]] = {}
         path = folder / TABLE
@@ -68,8 +68,18 @@ class Results:
             results.rewrite(sweep)  # a clean file to append to
         return results
 
-    def finished(self, retry_failed: bool) -> set[str]:
-        return {k for k, r in self.rows.items() if r["status"] == "ok" or not retry_failed}
+    def finished(self, retry_failed: bool, logs: Path | None = None) -> set[str]:
+        """The runs done: failed ones too unless ``retry_failed``; with ``logs`` (the
+        folder the logs are kept in), only those whose log is there."""
+        return {k for k, r in self.rows.items() if (r["status"] == "ok" or not retry_failed)
+                and (logs is None or (logs / f"{k}.mcap").is_file())}
+
+    def drop(self, run_ids: set[str], sweep: Sweep) -> None:
+        """Forget the rows of runs to be made again (their new rows are appended)."""
+        if run_ids & self.rows.keys():
+            for k in run_ids:
+                self.rows.pop(k, None)
+            self.rewrite(sweep)
 
     def write_manifest(self, sweep: Sweep, extra: dict[str, Any]) -> None:
         data = {**sweep.manifest(), **extra, "columns": self.header}
