@@ -89,6 +89,14 @@ class PlacementError(KeyedTaskError):
     """More robots than the floor holds at once."""
 
 
+def quoted(text: str, limit: int = 80) -> str:
+    """``text`` as a message quotes what it found: its repr, cut after ``limit`` characters
+    (a file's one line may be megabytes)."""
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}... ({len(text):,} characters)"
+
+
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
     """A "did you mean ...?" hint for ``word`` among ``choices`` (empty if nothing is close)."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
@@ -105,5 +113,6 @@ __all__ = [
     "TaskError",
     "UserError",
     "did_you_mean",
+    "quoted",
     "raw",
 ]

@@ -14,7 +14,7 @@ from pathlib import Path, PurePath
 
 import numpy as np
 
-from .errors import MapError
+from .errors import MapError, quoted
 from .gridmap import MAX_SIDE, GridMap
 from .paths import missing
 from .types import Cell
@@ -51,9 +51,15 @@ def _read_text(path: Path) -> list[str]:
         raise MapError(path, f"expected a file of at most {MAX_FILE_BYTES >> 20} MiB, found "
                        f"{size / (1 << 20):,.0f} MiB")
     try:
-        return path.read_text(encoding="ascii").splitlines()
+        text = path.read_text(encoding="ascii")
     except UnicodeDecodeError as exc:
-        raise MapError(path, f"not a text file (byte {exc.start} is not ASCII)") from None
+        what = "a UTF-8 byte order mark" if path.read_bytes()[:3] == b"\xef\xbb\xbf" \
+            else "not ASCII"
+        raise MapError(path, f"not a text file of ASCII (byte {exc.start} is {what})"
+                       ) from None
+    if "\x00" in text:
+        raise MapError(path, f"not a text file (byte {text.index(chr(0))} is a NUL)")
+    return text.splitlines()
 
 
 def _header_int(path: Path, lines: list[str], i: int, key: str) -> int:
@@ -61,7 +67,7 @@ def _header_int(path: Path, lines: list[str], i: int, key: str) -> int:
         raise MapError(path, f"expected '{key} N', found the end of the file", i + 1)
     parts = lines[i].split()
     if len(parts) != 2 or parts[0] != key or not parts[1].isdigit() or int(parts[1]) == 0:
-        raise MapError(path, f"expected '{key} N' with N > 0, found {lines[i]!r}", i + 1)
+        raise MapError(path, f"expected '{key} N' with N > 0, found {quoted(lines[i])}", i + 1)
     return int(parts[1])
 
 
@@ -77,7 +83,7 @@ def load_map(path: Path) -> GridMap:
     lines = _read_text(path)
     if not lines or lines[0].split() != ["type", "octile"]:
         found = lines[0] if lines else "an empty file"
-        raise MapError(path, f"expected 'type octile' on the first line, found {found!r}", 1)
+        raise MapError(path, f"expected 'type octile' on the first line, found {quoted(found)}", 1)
     # height and width may come in either order
     keys = [ln.split()[0] if ln.split() else "" for ln in lines[1:3]]
     if keys == ["width", "height"]:
@@ -117,7 +123,7 @@ def load_scen(path: Path, grid: GridMap | None = None) -> list[ScenEntry]:
     lines = _read_text(path)
     if not lines or lines[0].split() not in (["version", "1"], ["version", "1.0"]):
         found = lines[0] if lines else "an empty file"
-        raise MapError(path, f"expected 'version 1' on the first line, found {found!r}", 1)
+        raise MapError(path, f"expected 'version 1' on the first line, found {quoted(found)}", 1)
     out: list[ScenEntry] = []
     for n, ln in enumerate(lines[1:], start=2):
         if not ln.strip():
@@ -132,7 +138,7 @@ def load_scen(path: Path, grid: GridMap | None = None) -> list[ScenEntry]:
             bucket, w, h, sx, sy, gx, gy = (int(parts[i]) for i in (0, 2, 3, 4, 5, 6, 7))
             opt = float(parts[8])
         except ValueError:
-            raise MapError(path, f"expected integers and a number, found {ln.strip()!r}",
+            raise MapError(path, f"expected integers and a number, found {quoted(ln.strip())}",
                            n) from None
         entry = ScenEntry(bucket, parts[1], w, h, (sx, sy), (gx, gy), opt, parts[8].strip(), n)
         if grid is not None:
@@ -147,7 +153,7 @@ def _check_entry(path: Path, e: ScenEntry, grid: GridMap) -> None:
     named = PurePath(e.map_name.strip().replace("\\", "/")).name
     if named and grid.source is not None and Path(grid.source).suffix == ".map" and \
             named != Path(grid.source).name:
-        raise MapError(path, f"the line is for the map {named!r} (its second field), but "
+        raise MapError(path, f"the line is for the map {quoted(named)} (its second field), but "
                        f"the scenario's map is {Path(grid.source).name!r} (a copy of that "
                        f"map: name it {named!r}, or give the .scen of this map)", e.line)
     if (e.width, e.height) != (grid.width, grid.height):

@@ -232,8 +232,12 @@ def build_world(scenario: Scenario, prep: Prepared, planner: Planner | None = No
     if planner is None:
         planner = scenario_planner(scenario, prep)
     with _uncollected():
-        return World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
-                     Stream(), planner)
+        world = World(scenario, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
+                      Stream(), planner)
+    plan_ahead = getattr(planner, "plan_ahead", None)  # (a joint plan: solved before any
+    if plan_ahead is not None:                         # output is opened)
+        plan_ahead(world)
+    return world
 
 
 def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),

@@ -101,6 +101,8 @@ def main() -> None:
         typer.echo(f"{where}: {exc.format_message().rstrip('.')}{see}", err=True)
         sys.exit(exc.exit_code)
     except OSError as exc:  # a path given that cannot be read or written: bad input too
+        if exc.errno == errno.EIO and exc.filename is None:  # the terminal is gone (hung
+            os._exit(128 + signal.SIGHUP)  # up): nothing to print to; as a SIGHUP ends
         if exc.errno in FULL and exc.filename is None:  # (a write to an open file)
             typer.echo(f"cameta-des: cannot write the output ({exc.strerror}); free some "
                        "space or write elsewhere", err=True)

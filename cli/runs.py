@@ -239,6 +239,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                    scn.planner.checkpoint, branch.log if branch is not None else None])
     if out is not None:
         check_replaceable("--out", path, MAGIC, "a run log (.mcap)")
+        check_replaceable("--out (the summary beside it)", beside, b"{", "a summary (JSON)")
     for name in (given, summary):  # (never over a scenario or a map)
         if name is not None and name.suffix != ".json":
             _fail(f"--summary {name}: expected a file name ending in .json, got "
@@ -440,7 +441,8 @@ def _progress_sink() -> Any:
             self.stop()
 
         def stop(self) -> None:
-            self.bar.stop()
+            with contextlib.suppress(OSError):  # (the terminal gone: the run still finishes)
+                self.bar.stop()
 
     return ProgressSink()
 

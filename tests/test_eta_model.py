@@ -499,7 +499,14 @@ def test_checkpoint_shapes_and_config_are_checked_before_the_model_is_made(
     def diverged(b: dict[str, Any]) -> None:
         b["state_dict"]["head.bias"] = torch.full_like(b["state_dict"]["head.bias"], math.nan)
 
-    refused("nan.pt", diverged, "state_dict.head.bias: expected finite weights, found nan")
+    refused("nan.pt", diverged, "state_dict.head.bias: expected finite weights")
+    refused("huge64.pt", lambda b: b["state_dict"].update(  # (finite as float64 only)
+        {"head.bias": torch.full_like(b["state_dict"]["head.bias"], 1e300, dtype=torch.float64)}),
+        r"state_dict.head.bias: expected finite weights \(as 32-bit floats\)")
+    for dtype in (torch.complex64, torch.int64, torch.bool):
+        refused(f"{dtype}.pt", lambda b, d=dtype: b["state_dict"].update(
+            {"head.bias": b["state_dict"]["head.bias"].to(d)}),
+            f"state_dict.head.bias: expected float weights, found {str(dtype)[6:]}")
 
     class Code:
         def __reduce__(self) -> tuple[Any, ...]:

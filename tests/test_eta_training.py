@@ -4,6 +4,7 @@ training that lowers the loss, resumes and averages; eval's table."""
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import subprocess
@@ -88,6 +89,13 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
         (damaged("flipped", sample=_flipped((tiny / first["file"]).read_bytes())),
          "not a readable sample"),  # (inside a compressed member: zlib's error)
     ]
+    with np.load(tiny / first["file"]) as z:  # a feature that is not a number
+        arrays = {k: z[k] for k in z.files}
+    arrays["floor_x"][0, 0] = np.nan
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    cases.append((damaged("nan", sample=buffer.getvalue()),
+                  "floor_x: expected finite numbers, found nan or inf"))
     other = next(r for r in manifest["samples"] if r["edges"] != first["edges"])
     swapped = damaged("swapped", sample=(tiny / other["file"]).read_bytes())
     cases.append((swapped, rf"{first['file']}: holds a sample of 150 robots and "

@@ -38,14 +38,17 @@ def test_rows_are_y_from_the_top(tmp_path: Path) -> None:
     ("type octile\nheight 2\nwidth 3\nmap\n...\n..\n", 6, "expected a row of 3 characters"),
     ("type octile\nheight 1\nwidth 2\nfoo\n..\n", 4, "expected 'map'"),
     ("type octile\nheight 1\nwidth 2\nmap\n@@\n", None, "no free cell"),
+    ("type " + "x" * 1_000_000 + "\n", 1, "found 'type xxxx"),  # (cut short: below)
+    ("\x00" * 300, None, "not a text file (byte 0 is a NUL)"),
+    ("\ufefftype octile\n", None, "byte 0 is a UTF-8 byte order mark"),
 ])
 def test_malformed_maps_are_rejected_with_line_numbers(tmp_path: Path, text: str,
                                                        line: int | None, problem: str) -> None:
     path = tmp_path / "bad.map"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     with pytest.raises(MapError) as info:
         load_map(path)
-    assert problem in str(info.value)
+    assert problem in str(info.value) and len(str(info.value)) < 300
     assert info.value.line == line
 
 

@@ -206,6 +206,37 @@ def test_a_signal_closes_the_live_dashboard_and_finishes_the_run(tmp_path: Path,
     assert info["complete"] and info["summary"]["end_reason"] == "stopped"
 
 
+def test_a_run_whose_terminal_closes_ends_as_hung_up_with_its_log_whole(
+        tmp_path: Path) -> None:
+    """The terminal closed under a headless run: a hang-up, then every write to it fails
+    (EIO). The run ends as a SIGHUP ends it (129), its log and summary finished, no
+    internal error."""
+    out = tmp_path / "run.mcap"
+    pid, fd = _in_a_terminal(["run", str(_long(tmp_path)), "--headless", "--out", str(out)])
+    code = None
+    try:
+        deadline = time.monotonic() + 120
+        while not out.exists() or out.stat().st_size < 100_000:  # under way
+            code = _drain(pid, fd, 0.2)
+            assert code is None and time.monotonic() < deadline
+    finally:
+        os.close(fd)  # (the terminal closes)
+    try:
+        deadline = time.monotonic() + 60
+        while code is None and time.monotonic() < deadline:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            code = os.waitstatus_to_exitcode(status) if done else None
+            time.sleep(0.1)
+    finally:
+        if code is None:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+    assert code == 129
+    info = json.loads(cli("inspect", str(out), "--json").stdout)
+    assert info["complete"] and info["summary"]["end_reason"] == "stopped"
+    assert json.loads(out.with_suffix(".json").read_text())["end_reason"] == "stopped"
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_ends_a_replay_and_gives_the_terminal_back(tmp_path: Path, sig: int) -> None:
 

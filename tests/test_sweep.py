@@ -531,6 +531,8 @@ def test_a_malformed_results_table_is_named_not_miscounted(
     (folder / "results.csv").write_bytes(text.encode() + b"\xff\xfe\n")
     with pytest.raises(UserError, match="not a sweep's results table"):
         build_report(folder, None, None, plots=False)
+    (folder / "results.csv").write_bytes(b"\xef\xbb\xbf" + text.encode())  # (a spreadsheet's)
+    assert build_report(folder, None, None, plots=False).done == 11
     (folder / "results.csv").write_text(text)
     for manifest in ("[1, 2]", '{"axes": [], "metrics": [], "runs": [1]}'):
         (folder / "manifest.json").write_text(manifest)

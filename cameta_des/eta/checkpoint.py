@@ -91,10 +91,17 @@ def load_model(path: Path) -> EtaModel:
     if extra:
         raise UserError(f"{path}: state_dict.{extra[0]}: a weight this version's ETA model "
                         "does not have; retrain it with cameta-des train")
-    broken = next((k for k in expected if not bool(torch.isfinite(weights[k]).all())), None)
+    odd = next((k for k in expected if not weights[k].is_floating_point()), None)
+    if odd is not None:
+        raise UserError(f"{path}: state_dict.{odd}: expected float weights, found "
+                        f"{str(weights[odd].dtype).removeprefix('torch.')}")
+    # finite as the model holds them (float32: a float64 of 1e300 is inf there)
+    broken = next((k for k in expected if not bool(torch.isfinite(
+        weights[k].to(torch.float32)).all())), None)
     if broken is not None:
-        raise UserError(f"{path}: state_dict.{broken}: expected finite weights, found nan or "
-                        "inf (a training run that diverged?)")
+        raise UserError(f"{path}: state_dict.{broken}: expected finite weights (as 32-bit "
+                        "floats), found nan or inf, or a value beyond 3.4e38 (a training run "
+                        "that diverged?)")
     model = EtaModel(**kwargs)
     model.load_state_dict(weights)
     model.eval()

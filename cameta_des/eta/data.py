@@ -65,17 +65,27 @@ def save_graph(graph: EtaGraph, path: Path) -> None:
     save_atomic(path, save, "--out")
 
 
+UNLABELLED = ("eta_label",)  # arrays whose nan says "no label here" (a node not left)
+
+
 def load_graph(path: Path) -> EtaGraph:
     """A sample written by :func:`save_graph`; a damaged or foreign file is a
     :class:`UserError` naming it."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            return EtaGraph(**{k: z[k] for k in z.files})
+            arrays = {k: z[k] for k in z.files}
+            graph = EtaGraph(**arrays)
     except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile,
             zlib.error) as exc:  # (zlib: a compressed member with damaged bytes)
         raise UserError(f"{path}: not a readable sample of this version "
                         f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); "
                         "make the dataset again with cameta-des dataset") from None
+    odd = next((k for k, a in arrays.items() if a.dtype.kind == "f" and not bool(
+        (~np.isinf(a) if k in UNLABELLED else np.isfinite(a)).all())), None)
+    if odd is not None:  # (trained on, it makes the loss nan)
+        raise UserError(f"{path}: {odd}: expected finite numbers, found nan or inf; make the "
+                        "dataset again with cameta-des dataset")
+    return graph
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:

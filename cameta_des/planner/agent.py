@@ -233,8 +233,8 @@ class CongestionPlanner(_NothingAhead):
 
 
 class MapfPlanner:
-    """The MAPF baselines (``pibt``, ``cbs``, ``lacam``): at the first dispatch, one joint
-    plan of every robot on the cell grid; each robot is then dispatched on its timed path
+    """The MAPF baselines (``pibt``, ``cbs``, ``lacam``): as the world is built (or at the
+    first dispatch), one joint plan of every robot on the cell grid; each robot is then dispatched on its timed path
     (planned waits included), and the world keeps the plan's order of robots through every
     cell (so at noise 0 the run is the plan; under noise each robot keeps its turn). The
     first decision's latency is the whole plan's."""
@@ -246,6 +246,8 @@ class MapfPlanner:
         self.world: FleetView | None = None
         self.routes: list[Route] = []
         self.entries: list[tuple[int, int]] = []  # (robot, node) in the plan's order
+        self._told: list[R.Record] = []  # the plan's records, given at the first dispatch
+        self._spent = 0.0  # seconds the plan took, not yet in a decision's latency
 
     @contextmanager
     def ahead(self, world: FleetView, trips: Sequence[Trip]) -> Iterator[None]:
@@ -258,17 +260,27 @@ class MapfPlanner:
     def route(self, world: FleetView, robot: RobotView, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
-        t0 = time.perf_counter()
         if self.world is not world:
-            self._plan(world)
+            self.plan_ahead(world)
+        t0 = time.perf_counter() - self._spent  # (the first decision's is the plan's too)
+        self._spent = 0.0
+        for rec in self._told:
+            if world.wants(type(rec)):
+                world.emit(rec)
+        self._told = []
         route = self.routes[robot.id]  # its planned waits count
         _decide_one(world, robot, self.kind, 0, route, sum(route.node_cost), deadline, after_s,
                     t0)
         return route
 
-    def _plan(self, world: FleetView) -> None:
+    def plan_ahead(self, world: FleetView) -> None:
+        """Solve the joint plan of ``world``'s fleet now: called as the world is built, before
+        the run's outputs are opened, an instance with no solution leaves them as they were.
+        Its records are given at the first dispatch."""
         from ..engine.lacam import lacam
         from .mapf import cbs, entries, pibt, timed_route, trim
+
+        t0 = time.perf_counter()
 
         router, tiles = world.router, world.tiles
         starts = [r.start for r in world.robots]
@@ -283,11 +295,10 @@ class MapfPlanner:
         trimmed = [trim(path, g) for path, g in zip(plan, goals, strict=True)]
         node = tiles.cell_node
         self.entries = [(i, int(node[c])) for i, c in entries(trimmed)]
-        if world.wants(R.JointPlan):
-            inv = world.inv_speed
-            world.emit(R.JointPlan(world.now(), self.kind,
-                                   max((len(p) - 1 for p in trimmed), default=0) * inv,
-                                   sum(len(p) - 1 for p in trimmed) * inv))
+        inv = world.inv_speed
+        self._told = [R.JointPlan(world.now(), self.kind,
+                                  max((len(p) - 1 for p in trimmed), default=0) * inv,
+                                  sum(len(p) - 1 for p in trimmed) * inv)]
         for i, (cells, g) in enumerate(zip(trimmed, goals, strict=True)):
             if cells[-1] != g:  # PIBT ran out of steps: the rest on the shortest path
                 rest = router.path(cells[-1], g)
@@ -297,9 +308,10 @@ class MapfPlanner:
             routes.append(timed_route(router, tiles, cells))
         self.routes = routes
         self.world = world
-        if left and world.wants(R.PlanFallback):
+        self._spent = time.perf_counter() - t0
+        if left:
             step = max((len(p) - 1 for p in plan), default=0)
-            world.emit(R.PlanFallback(
+            self._told.append(R.PlanFallback(
                 world.now(), self.kind, step, tuple(left),
                 f"{self.kind} stalled after {step} steps with {len(left)} of {len(plan)} "
                 "robots off their goals (in dead ends they push each other off for ever); "

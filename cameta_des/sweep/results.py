@@ -155,7 +155,7 @@ def read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
 def read_table_lines(path: Path) -> tuple[list[str], list[dict[str, str]], list[int]]:
     """:func:`read_table`, and the line of the file each row starts on (for messages)."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # (a table saved by a spreadsheet: a BOM)
     except UnicodeDecodeError:
         raise UserError(f"{path}: not a sweep's results table (binary data)") from None
     if text and not text.endswith("\n"):
