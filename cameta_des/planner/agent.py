@@ -234,9 +234,10 @@ class CongestionPlanner(_NothingAhead):
 
 class MapfPlanner:
     """The MAPF baselines (``pibt``, ``cbs``, ``lacam``): as the world is built (or at the
-    first dispatch), one joint plan of every robot on the cell grid; each robot is then dispatched on its timed path
-    (planned waits included), and the world keeps the plan's order of robots through every
-    cell (so at noise 0 the run is the plan; under noise each robot keeps its turn). The
+    first dispatch), one joint plan of every robot on the cell grid; each robot is then
+    dispatched on its timed path (planned waits included), and the world keeps the plan's
+    order of robots through every cell (so at noise 0 the run is the plan; under noise each
+    robot keeps its turn). The
     first decision's latency is the whole plan's."""
 
     def __init__(self, kind: str, time_limit_s: float, seed: int) -> None:
