@@ -143,6 +143,12 @@ def _file_out(flag: str, given: str | None) -> Path | None:
         _fail(f"{flag}: expected a file name, got ''")
     if given.endswith(("/", os.sep)) or not Path(given).name:
         _fail(f"{flag} {given}: expected a file name, got a folder")
+    if given == "-":  # (no output goes to stdout: a file named "-" was made)
+        _fail(f"{flag} -: expected a file name (this output is a file, not standard output)")
+    odd = next((c for c in given if ord(c) < 32 or ord(c) == 127), None)
+    if odd is not None:
+        _fail(f"{flag} {given!r}: expected a file name without control characters, found "
+              f"{odd!r}")
     from cameta_des.paths import reached
 
     return reached(Path(given))

@@ -160,6 +160,7 @@ def run(
 
         log = (default_log_path(scn, Path(out)) if out and (out.endswith(("/", os.sep))
                or os.path.isdir(out)) else _file_out("--out", out))
+
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
     _run_and_report(scn, log, no_log, _file_out("--summary", summary), json_out, dashboard,
                     scenario)
@@ -237,6 +238,9 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     check_outputs({"--out": path, "the summary beside the log": beside, "--summary": given},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint, branch.log if branch is not None else None])
+    if out is not None and path is not None and path.suffix.lower() != ".mcap":
+        _fail(f"--out {path}: expected a log's name ending in .mcap (or a folder), got "
+              f"{path.suffix or 'none'}")
     if out is not None:
         check_replaceable("--out", path, MAGIC, "a run log (.mcap)")
         check_replaceable("--out (the summary beside it)", beside, b"{", "a summary (JSON)")

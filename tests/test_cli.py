@@ -560,7 +560,7 @@ def test_small_things_once_accepted_without_a_word(tmp_path: Path) -> None:
         assert "Run a scenario" in p.stdout and max(map(len, p.stdout.splitlines())) == 60
     p = cli("map", "scenarios/demo.yaml", "--out", str(tmp_path / "floor.png"))
     assert p.returncode == 2 and "expected a file name ending in .map, got .png" in p.stderr
-    notes = tmp_path / "notes.txt"
+    notes = tmp_path / "notes.mcap"
     notes.write_text("mine")
     p = cli("run", "scenarios/demo.yaml", "--headless", "--out", str(notes))
     assert p.returncode == 2 and "an existing file that is not a run log" in p.stderr
@@ -570,3 +570,12 @@ def test_small_things_once_accepted_without_a_word(tmp_path: Path) -> None:
     assert cli("run", "scenarios/demo.yaml", "--headless", "--out", str(log)).returncode == 0
     p = cli("inspect", str(log), "--records", "--json", "--kind", "arrive")
     assert p.returncode == 0 and json.loads(p.stdout.splitlines()[0])["kind"] == "arrive"
+    for out, message in (("-", "--out -: expected a file name (this output is a file"),
+                         ("a\nb.mcap", r"--out 'a\nb.mcap': expected a file name without "
+                                       r"control characters, found '\n'"),
+                         (str(tmp_path / "x.txt"), "expected a log's name ending in .mcap"),
+                         (str(tmp_path / "run1"), "ending in .mcap (or a folder), got none")):
+        p = cli("run", str(ROOT / "scenarios" / "demo.yaml"), "--headless", "--out", out,
+                cwd=tmp_path)
+        assert p.returncode == 2 and message in p.stderr, p.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.mcap", "run.json", "run.mcap"]

@@ -79,7 +79,14 @@ def test_a_damaged_dataset_is_named_not_a_crash(tiny: Path, tmp_path: Path) -> N
         (damaged("notjson", "{"), "manifest.json: not a readable manifest"),
         (damaged("list", "[1, 2]"), "manifest.json: samples: expected a list of samples"),
         (damaged("nosplit", json.dumps({**manifest, "samples": [
-            {k: v for k, v in first.items() if k != "split"}]})), r"samples\[0\]: expected a"),
+            {k: v for k, v in first.items() if k != "split"}]})),
+         r"samples\[0\]\.split: expected one of train, val, test, found 'None'"),
+        (damaged("bogus", json.dumps({**manifest, "samples": [{**first, "split": "bogus"}]})),
+         r"samples\[0\]\.split: expected one of train, val, test, found 'bogus'"),
+        (damaged("huge", json.dumps({**manifest, "samples": [{**first, "robots_n": 10**12}]})),
+         r"samples\[0\]\.robots_n: expected a count from 0 to 1,000,000,000"),
+        (damaged("listed", json.dumps({**manifest, "samples": [5]})),
+         r"samples\[0\]: expected a sample with its file"),
         (damaged("escape", json.dumps({**manifest, "samples": [
             {**first, "file": "../../../etc/passwd"}]})),
          r"samples\[0\]\.file: expected a file name in the dataset's folder"),

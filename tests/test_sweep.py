@@ -118,6 +118,12 @@ repeats: 2
     # two axes on one key: the table recorded one value, the run used the other
     ("grid: {fleet.robots: [3], cells: {a: {fleet.robots: 4}}}\n", "grid.cells",
      "(fleet.robots: grid.fleet.robots sets fleet.robots)"),
+    # one value written twice (n = 2 of one run), a key the grid sets, a column twice
+    ("grid: {fleet.robots: [10, 10.0]}\n", "grid",
+     "got fleet.robots=10, seed=3 and fleet.robots=10, seed=3 resolve to the same scenario"),
+    ("grid: {fleet.robots: [3]}\nset: {fleet.robots: 5}\n", "set.fleet.robots",
+     "a key no grid axis sets (grid.fleet.robots sets fleet.robots in every run)"),
+    ("metrics: [makespan_s, makespan_s]\n", "metrics[1]", "each figure once"),
 ])
 def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: str,
                                              says: str) -> None:

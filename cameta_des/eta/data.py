@@ -88,6 +88,9 @@ def load_graph(path: Path) -> EtaGraph:
     return graph
 
 
+MAX_COUNT = 10**9  # robots or eta edges a sample may say it holds
+
+
 def read_manifest(folder: Path) -> dict[str, Any]:
     """A dataset's manifest, checked: every sample a file of the folder, with its split."""
     path = folder / "manifest.json"
@@ -106,10 +109,19 @@ def read_manifest(folder: Path) -> dict[str, Any]:
                         f"{type(rows).__name__ if isinstance(data, dict) else type(data).__name__}")
     for k, row in enumerate(rows):
         name = row.get("file") if isinstance(row, dict) else None
-        if not isinstance(row, dict) or row.get("split") not in SPLITS \
-                or not isinstance(row.get("robots"), int):
+        if not isinstance(row, dict):
             raise UserError(f"{path}: samples[{k}]: expected a sample with its file, split "
                             f"({', '.join(SPLITS)}) and robots, found {str(row)[:80]}")
+        if row.get("split") not in SPLITS:
+            raise UserError(f"{path}: samples[{k}].split: expected one of "
+                            f"{', '.join(SPLITS)}, found {str(row.get('split'))[:80]!r}")
+        for key in ("robots", "edges", "robots_n"):  # (counts: the sample's own say)
+            value = row.get(key)
+            if (value is not None or key == "robots") and not (
+                    isinstance(value, int) and not isinstance(value, bool)
+                    and 0 <= value <= MAX_COUNT):
+                raise UserError(f"{path}: samples[{k}].{key}: expected a count from 0 to "
+                                f"{MAX_COUNT:,}, found {str(value)[:80]!r}")
         if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
             raise UserError(f"{path}: samples[{k}].file: expected a file name in the "
                             f"dataset's folder, found {str(name)[:80]!r}")

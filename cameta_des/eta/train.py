@@ -156,6 +156,9 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         spent = float(st["train_s"])
         recent = list(st.get("recent", []))
         log(f"resuming after epoch {first}")
+    elif resume:  # (said, not silent: the user expected to go on)
+        log(f"--resume: no saved training state at {state_path}; training from the first "
+            "epoch")
     left = max(0, epochs - first)
     if average > 1 and len(recent) + left < min(average, epochs):
         raise UserError(f"{state_path}: --average {average} needs the weights of the last "

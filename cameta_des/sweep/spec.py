@@ -74,6 +74,8 @@ class SweepConfig(BaseModel):
     @classmethod
     def _metrics(cls, v: list[str]) -> list[str]:
         for i, m in enumerate(v):
+            if m in v[:i]:
+                raise ValueError(f"[{i}]|each figure once|{m!r} again")
             if m not in FIGURES:
                 hint = did_you_mean(m, FIGURES)
                 raise ValueError(f"[{i}]|one of the summary figures {', '.join(FIGURES)}|{m!r}"
@@ -201,6 +203,7 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     fixed = [(f"--set {k}" if k in from_cli else f"set.{k}", f"{k}={_dump(v)}")
              for k, v in cfg.set.items()]
     runs: list[Run] = []
+    made: dict[str, str] = {}  # each run's resolved scenario -> its grid values (once each)
     for combo in itertools.product(*choices) if choices else [()]:
         overrides = list(fixed)
         for _label, items in combo:
@@ -210,6 +213,12 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
             items = [*overrides, ("seeds", f"seed={seed}")]
             where = ", ".join([*(f"{a}={v}" for a, v in values), f"seed={seed}"])
             dump = _resolve(base, base_data, source, items, where).to_data()
+            key = _canon(dump)
+            if key in made:  # (10 and 10.0 are one fleet size: n=2 of one run)
+                raise ScenarioError(source, "grid", "grid values that give different runs",
+                                    raw(f"{made[key]} and {where} resolve to the same "
+                                        "scenario"))
+            made[key] = where
             for rep in range(cfg.repeats):
                 runs.append(Run(_run_id(base_text, [o for _, o in items], rep), len(runs),
                                 values, seed, rep, dump))
@@ -245,6 +254,10 @@ def _check_keys(source: Path, cfg: SweepConfig,
                                     f"axis sets ({key}: grid.{owner[other]} sets {other})",
                                     raw(key))
             owner.setdefault(key, axis)
+            if key in cfg.set:  # (the axis's value wins: the set one would be ignored)
+                raise ScenarioError(source, f"set.{key}", f"a key no grid axis sets (grid."
+                                    f"{axis} sets {key} in every run)",
+                                    raw(str(cfg.set[key])))
             lost = next((k for k in cfg.set if k.startswith(key + ".")), None)
             if lost is not None:  # (the axis replaces the mapping the set key is in)
                 raise ScenarioError(source, f"grid.{axis}", f"an axis that keeps set.{lost} "
