@@ -286,19 +286,22 @@ def _diff(a: Any, b: Any, at: str = "") -> list[tuple[str, Any, Any]]:
 
 def _map_from_log(data: dict[str, Any], attachments: dict[str, bytes]
                   ) -> tempfile.TemporaryDirectory[str] | None:
-    """The logged map where its file is gone: the log's own copy, in a folder kept for the
-    run (``data`` is pointed at it)."""
+    """The logged map where its file is gone or has changed since: the log's own copy, in a
+    folder kept for the run (``data`` is pointed at it)."""
     cfg = data.get("map") or {}
     key = "file" if cfg.get("file") else "image" if cfg.get("image") else None
-    if key is None or Path(cfg[key]).is_file():
+    if key is None:
         return None
     name = Path(cfg[key]).name
-    if name not in attachments:
+    kept = attachments.get(name)
+    if Path(cfg[key]).is_file() and (kept is None or Path(cfg[key]).read_bytes() == kept):
+        return None
+    if kept is None:
         raise UserError(f"map.{key}: the logged run's map {cfg[key]} is gone and the log "
                         "holds no copy")
     tmp = tempfile.TemporaryDirectory(prefix="cameta-des-branch-")
     path = Path(tmp.name) / name
-    path.write_bytes(attachments[name])
+    path.write_bytes(kept)
     cfg[key] = str(path)
     return tmp
 

@@ -40,6 +40,10 @@ def fold(path: Path) -> tuple[SummarySink, list[str]]:
             problems.append(f"{log.lost} records were lost (a damaged log): delays may be "
                             "missing")
     if sink.start is None:
+        damaged = next((p for p in problems if p.startswith("damaged chunk")), None)
+        if damaged is not None:  # (the records it begins with were in it)
+            raise UserError(f"{path}: its first records, which say what ran, are lost "
+                            f"({damaged}): the delays cannot be told")
         raise UserError(f"{path}: {CUT}" if log.profile == PROFILE
                         else f"{path}: the log holds no run_start record")
     if sink.end is None:  # (cut off, or still written: lateness as of its last record)

@@ -106,7 +106,8 @@ class LogReader:
         self._f.seek(max(0, self.size - len(MAGIC)))
         if self.size < 2 * len(MAGIC) or self._f.read(len(MAGIC)) != MAGIC:
             self.problems.append("no index: the file does not end with the MCAP footer (the "
-                                 "run was cut off); read record by record")
+                                 "run was cut off, or the file cut short); read record by "
+                                 "record")
             return False
         end = self._log_end()
         if end is not None:  # (mcap's reader would take the last log's index as the file's)
@@ -173,7 +174,7 @@ class LogReader:
                                          "are part of an incomplete record")
                 else:
                     self.problems.append("truncated: the file ends without its index "
-                                         "(the run did not finish)")
+                                         "(the run did not finish, or the file was cut short)")
                 break
             op, length = struct.unpack("<BQ", head)
             if pos + 9 + length > self.size:

@@ -143,3 +143,21 @@ def test_what_a_branch_cannot_do_is_refused(cell: tuple[Path, dict], args: list[
     p = _cli("run", *[str(log) if a == "LOG" else a for a in args], "--headless", "--no-log")
     assert p.returncode == 2 and message in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_a_branch_runs_on_the_logged_map_when_its_file_has_changed(tmp_path: Path) -> None:
+    """The map file edited after the run: the branch takes the log's own copy of the map (the
+    floor the run had), and rebuilds the logged run."""
+    import shutil
+
+    floor = tmp_path / "floor.map"
+    shutil.copy(ROOT / "scenarios" / "maps" / "random-32-32-10.map", floor)
+    log, summary = _logged(tmp_path, "run", "--map", str(floor), "--robots", "60")
+    lines = floor.read_text().splitlines()
+    lines[4] = "@" * len(lines[4])  # (a row walled off)
+    floor.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "b.mcap"
+    p = _cli("run", "--from", str(log), "--at", f"{summary['end_s'] / 2:g}", "--headless",
+             "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert _stable(json.loads(out.with_suffix(".json").read_text())) == _stable(summary)

@@ -189,6 +189,25 @@ def test_why_calls_a_foreign_mcap_foreign(tmp_path: Path) -> None:
     assert p.returncode == 2 and "foreign" in p.stderr and "Traceback" not in p.stderr
 
 
+def test_why_on_a_log_whose_first_records_are_damaged_says_so(tmp_path: Path) -> None:
+    """Every chunk damaged (the run's first records with them): said so, not "cut off
+    before its run metadata"."""
+    from cameta_des.logreader import LogReader
+
+    log = tmp_path / "demo.mcap"
+    _logged(load_scenario(ROOT / "scenarios" / "demo.yaml"), log)
+    data = bytearray(log.read_bytes())
+    with LogReader(log) as reader:
+        for chunk in reader.chunks:
+            data[chunk.offset + 100:chunk.offset + 120] = bytes(20)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    p = _why(str(bad), "--late")
+    assert p.returncode == 2, p.stderr
+    assert "its first records, which say what ran, are lost (damaged chunk at byte" in p.stderr
+    assert "cut off" not in p.stderr
+
+
 def test_why_tells_a_lifelong_robot_by_its_tasks(tmp_path: Path) -> None:
     """A lifelong robot has tasks, not one arrival: its report counts them and their
     lateness added up (it said "not arrived, deadline ..." of a run that ended done)."""

@@ -137,7 +137,7 @@ class ResultsScreen(ModalScreen[None]):
         if self.error:
             parts.append(Static(Text(f"error: {self.error}", style="bold red")))
         if self.summary is None:
-            parts.append(Static("no summary (the run did not finish)"))
+            parts.append(Static("no summary (the run did not finish, or the log was cut short)"))
         else:
             parts.append(Static(table))
         if self.summary is not None and self.summary.get("gridlock_report"):
