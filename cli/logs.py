@@ -131,8 +131,8 @@ def _print_inspect(info: dict[str, Any]) -> None:
     elif info["headerless"]:
         console.print("[yellow]nothing to read: the file was cut off inside its header[/]")
     else:
-        console.print("[yellow]no summary: the run did not finish, or the file was cut short (records up to "
-                      f"t={info['end_s']} s were recovered)[/]")
+        console.print("[yellow]no summary: the run did not finish, or the file was cut "
+                      f"short (records up to t={info['end_s']} s were recovered)[/]")
 
 
 @app.command()
