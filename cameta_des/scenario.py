@@ -405,7 +405,7 @@ def apply_override(tree: dict[str, Any], item: str, source: str | Path | None = 
     parts = key.strip().split(".")
     if any("[" in p or "]" in p or not p for p in parts):
         raise ScenarioError(source, key.strip(), "a path of keys (a list is set whole: "
-                            "tasks.stations=[[1, 2], [5, 6]])", raw(key.strip()))
+                            "tasks.stations=[[1, 2], [5, 6]])", raw(key.strip() or item))
     node = tree
     for i, part in enumerate(parts[:-1]):
         nxt = node.get(part)

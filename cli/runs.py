@@ -65,9 +65,12 @@ def _blamed(exc: Any, sets: list[str]) -> Any:
 
     for item in reversed(sets):
         key = item.partition("=")[0].strip()
-        if exc.path == key or exc.path.startswith((key + ".", key + "[")):
+        # the key itself or inside it; or a key above it that the set key runs into (an
+        # unknown key, a value that is no mapping), or no key at all
+        if (exc.path == key or exc.path.startswith((key + ".", key + "["))
+                or key.startswith(exc.path + ".") or (not key and exc.path == "<root>")):
             where = f"{item.flag} ({exc.path})" if isinstance(item, _FlagItem) \
-                else f"--set {exc.path}"
+                else f"--set {exc.path if key else item}"
             return ScenarioError(COMMAND_LINE, where, exc.expected, exc.found, exc.hint)
     return exc
 

@@ -124,6 +124,13 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          "cameta-des: <command line>: --robots (fleet.robots): expected >= 1, got -1"),
         (("map", "scenarios/demo.yaml", "--set", "tiles.size=0"),
          "cameta-des: <command line>: --set tiles.size: expected >= 1, got 0"),
+        # keys that run into the file's: said of the --set too
+        (("validate", "scenarios/demo.yaml", "--set", "=5"),
+         "cameta-des: <command line>: --set =5: expected a path of keys"),
+        (("validate", "scenarios/demo.yaml", "--set", "map.width.x=1"),
+         "cameta-des: <command line>: --set map.width: expected a mapping to set a key in"),
+        (("validate", "scenarios/demo.yaml", "--set", "MAP.WIDTH=40"),
+         "cameta-des: <command line>: --set MAP: expected one of the keys"),
         (("run", "scenarios/demo.yaml", "--set", "fleet.speed_cells_s=1e6"),
          "fleet.speed_cells_s: expected <= 1000"),
         (("run", "scenarios/demo.yaml", "--set", "fleet.speed_cells_s=1e-5"),

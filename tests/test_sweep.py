@@ -137,6 +137,10 @@ def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: s
 
 def test_a_bad_set_from_the_command_line_is_said_of_it_not_of_the_spec(tmp_path: Path) -> None:
     spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0]}\n")
+    for item, says in (("seed=x", "<command line>: --set seed: expected no seed here"),
+                       ("=5", "<command line>: --set =5: expected an override KEY.PATH")):
+        with pytest.raises(ScenarioError, match=re.escape(says)):
+            load_sweep(spec, sets=[item])
     with pytest.raises(ScenarioError) as err:
         load_sweep(spec, sets=["fleet.robots=-1"])
     assert str(err.value).startswith("<command line>: --set fleet.robots: expected >= 1"), err

@@ -13,7 +13,7 @@ import itertools
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -167,8 +167,8 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     from_cli: set[str] = set()  # the keys --set gave (its errors are the command line's)
     for item in set_args:
         key, sep, text = item.partition("=")
-        if not sep:
-            raise ScenarioError(cli, item, "an override KEY.PATH=VALUE", raw(item))
+        if not sep or not key.strip():
+            raise ScenarioError(cli, f"--set {item}", "an override KEY.PATH=VALUE", raw(item))
         data["set"][key.strip()] = _yaml_value(text)
         from_cli.add(key.strip())
     if seeds is not None:
@@ -191,7 +191,7 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
     base_scn = scenario_from_dict(base_data, source=base)
     axes = list(cfg.grid)
     choices = [_axis_choices(axis, cfg.grid[axis]) for axis in axes]
-    _check_keys(source, cfg, choices)
+    _check_keys(source, cfg, choices, from_cli)
     sizes = [*(len(c) for c in choices),
              cfg.seeds if isinstance(cfg.seeds, int) else len(cfg.seeds), cfg.repeats]
     if math.prod(sizes) > MAX_RUNS:  # checked before any run is resolved (a second each)
@@ -232,12 +232,16 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
 
 
 def _check_keys(source: Path, cfg: SweepConfig,
-                choices: list[list[tuple[str, list[tuple[str, str]]]]]) -> None:
+                choices: list[list[tuple[str, list[tuple[str, str]]]]],
+                from_cli: Collection[str] = ()) -> None:
     """No axis or ``set`` sets the seed (``seeds`` does: the table records those), and no two
-    axes set the same key (the table would record one value and the run use the other)."""
+    axes set the same key (the table would record one value and the run use the other).
+    (``from_cli``: the set keys ``--set`` gave, said of the command line.)"""
     if "seed" in cfg.set:
-        raise ScenarioError(source, "set.seed", "no seed here (seeds: N or a list sets the "
-                            "runs' seeds)", raw(str(cfg.set["seed"])))
+        where = (Path(COMMAND_LINE), "--set seed") if "seed" in from_cli \
+            else (source, "set.seed")
+        raise ScenarioError(*where, "no seed here (--seeds N or a spec's seeds: sets the runs' "
+                            "seeds)", raw(str(cfg.set["seed"])))
     owner: dict[str, str] = {}
     for axis, axis_choices in zip(cfg.grid, choices, strict=True):
         keys = {o.partition("=")[0] for _, items in axis_choices for _, o in items}
