@@ -285,6 +285,25 @@ def test_a_sweep_resumed_with_keep_logs_makes_the_logs_its_runs_lack(tmp_path: P
     assert (third.skipped, third.ran) == (1, 1) and len(_table(out)) == 2
 
 
+def test_a_sweep_resumes_only_on_a_table_as_it_wrote_it(tmp_path: Path) -> None:
+    """A figure edited into words, or a row's axis moved, is refused when the sweep goes on
+    (not only by its report), naming the line."""
+    spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0, 0.01]}\n")
+    out = tmp_path / "r"
+    run_sweep(load_sweep(spec), out, jobs=1)
+    table = out / "results.csv"
+    text = table.read_text()
+    header = text.splitlines()[0].split(",")
+    row = text.splitlines()[1].split(",")
+    for column, value, says in (("makespan_s", "abc", "expected a finite number"),
+                                ("noise.forced_wait_prob", "0.5", "expected '0'")):
+        edited = list(row)
+        edited[header.index(column)] = value
+        table.write_text(text.replace(",".join(row), ",".join(edited), 1))
+        with pytest.raises(UserError, match=rf"results.csv: line 2: column {column}: {says}"):
+            run_sweep(load_sweep(spec), out, jobs=1)
+
+
 def test_the_sweeps_resource_tracker_outlives_a_hang_up() -> None:
     """A closed terminal hangs up the sweep's whole process group: multiprocessing's resource
     tracker is started deaf to it (it dies else, and the sweep ends in its tracebacks)."""

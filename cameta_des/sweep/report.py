@@ -23,11 +23,17 @@ from scipy import stats
 
 from ..errors import UserError
 from ..outputs import check_outputs, save_atomic, write_atomic
-from .results import MANIFEST, TABLE, WALL_COLUMNS, read_manifest, read_table_lines
+from .results import (
+    MANIFEST,
+    TABLE,
+    TEXT_FIGURES,
+    WALL_COLUMNS,
+    check_rows,
+    read_manifest,
+    read_table_lines,
+)
 
 PLOTTED = ("makespan_s", "sum_of_costs_s", "deadline_misses")
-MAX_VALUE = 1e15  # the largest figure a table may hold (no run's comes near it)
-TEXT_FIGURES = ("end_reason",)  # the summary figures that are words, not numbers
 LABELS = {"makespan_s": "makespan (s)", "sum_of_costs_s": "sum of costs (s)",
           "deadline_misses": "deadline misses", "conflicts": "conflicts",
           "arrived": "robots arrived", "deadlocks": "deadlocks", "gridlock": "gridlocked runs",
@@ -253,20 +259,8 @@ def build_report(folder: Path, x: str | None = None, lines: str | None = None, *
         raise UserError(f"{folder / TABLE}: line 1: expected a column {gone[0]} (the "
                         f"{'axis' if gone[0] in axes else 'metric'} {MANIFEST} names), found none")
     numeric = tuple(m for m in metrics if m not in TEXT_FIGURES)
-    for r, line in zip(rows, line_of, strict=True):  # a number's column holds numbers only
-        if r["status"] not in ("ok", "error"):
-            raise UserError(f"{folder / TABLE}: line {line}: column status: expected ok or "
-                            f"error, found {r['status'][:80]!r}")
-        values = planned[r["run_id"]]["values"]  # (a row's axes are its run's, as planned)
-        off = next((a for a in axes if r[a] != str(values.get(a))), None)
-        if off is not None:
-            raise UserError(f"{folder / TABLE}: line {line}: column {off}: expected "
-                            f"{str(values.get(off))[:80]!r} (run {r['run_id']}'s value in "
-                            f"{MANIFEST}), found {r[off][:80]!r}")
-        bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r[m])), None)
-        if bad is not None:
-            raise UserError(f"{folder / TABLE}: line {line}: column {bad}: expected a finite "
-                            f"number of at most {MAX_VALUE:g} in size, found {r[bad][:80]!r}")
+    check_rows(folder / TABLE, rows, line_of, {k: r["values"] for k, r in planned.items()},
+               axes, numeric)
     x = _pick(x, axes, ("noise.forced_wait_prob",), "--x", 0)
     lines = _pick(lines, tuple(a for a in axes if a != x), ("planner", "planner.kind"),
                   "--lines", 0) if len(axes) > 1 or lines else None
@@ -339,17 +333,6 @@ def _float(text: str) -> float | None:
         return float(text)
     except ValueError:
         return math.nan
-
-
-def _not_number(text: str) -> bool:
-    """Neither a number within :data:`MAX_VALUE`, a boolean nor empty (a run writes no
-    ``nan``, ``inf`` or anything near a float's limit, where means and bands overflow)."""
-    if text in ("true", "false", ""):
-        return False
-    try:
-        return not abs(float(text)) <= MAX_VALUE
-    except ValueError:
-        return True
 
 
 def _is_text(text: str) -> bool:

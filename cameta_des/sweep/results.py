@@ -51,7 +51,7 @@ class Results:
         if path.is_symlink():
             raise UserError(_A_LINK.format(path=path))
         if path.exists():
-            old_header, old_rows = read_table(path)
+            old_header, old_rows, lines = read_table_lines(path)
             if old_header != header:
                 raise UserError(f"{path}: its columns ({', '.join(old_header)}) are not this "
                                 f"sweep's ({', '.join(header)}); give another --out")
@@ -63,6 +63,8 @@ class Results:
                                 f"(run {stale[0]}: {_values(rows[stale[0]], sweep.axes)}): "
                                 "the spec has changed since; give another --out (a spec may "
                                 "add runs to a folder, not drop them)")
+            check_rows(path, old_rows, lines, {r.run_id: dict(r.values) for r in sweep.runs},
+                       sweep.axes, [m for m in sweep.metrics if m not in TEXT_FIGURES])
         results = cls(folder, header, rows)
         if rows:
             results.rewrite(sweep)  # a clean file to append to
@@ -186,6 +188,44 @@ def read_table_lines(path: Path) -> tuple[list[str], list[dict[str, str]], list[
     return header, rows, lines
 
 
+MAX_VALUE = 1e15  # the largest figure a table may hold (no run's comes near it)
+TEXT_FIGURES = ("end_reason",)  # the summary figures that are words, not numbers
+
+
+def check_rows(path: Path, rows: Sequence[dict[str, str]], lines: Sequence[int],
+               planned: dict[str, dict[str, Any]], axes: Sequence[str],
+               numeric: Sequence[str]) -> None:
+    """Each row as a sweep writes it (the table edited by hand is refused, naming the line):
+    its status ok or error, its axes its run's planned values, its numbers numbers."""
+    for r, line in zip(rows, lines, strict=True):
+        if r["status"] not in ("ok", "error"):
+            raise UserError(f"{path}: line {line}: column status: expected ok or error, "
+                            f"found {r['status'][:80]!r}")
+        values = planned.get(r["run_id"])
+        off = None if values is None else next(
+            (a for a in axes if r.get(a) != str(values.get(a))), None)
+        if values is not None and off is not None:
+            raise UserError(f"{path}: line {line}: column {off}: expected "
+                            f"{str(values.get(off))[:80]!r} (run {r['run_id']}'s value in "
+                            f"{MANIFEST}), found {str(r.get(off))[:80]!r}")
+        bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r.get(m, ""))),
+                   None)
+        if bad is not None:
+            raise UserError(f"{path}: line {line}: column {bad}: expected a finite number of "
+                            f"at most {MAX_VALUE:g} in size, found {r[bad][:80]!r}")
+
+
+def _not_number(text: str) -> bool:
+    """Neither a number within :data:`MAX_VALUE`, a boolean nor empty (a run writes no
+    ``nan``, ``inf`` or anything near a float's limit, where means and bands overflow)."""
+    if text in ("true", "false", ""):
+        return False
+    try:
+        return not abs(float(text)) <= MAX_VALUE
+    except ValueError:
+        return True
+
+
 def _values(row: dict[str, str], axes: Sequence[str]) -> str:
     return ", ".join(f"{a}={row.get(a, '')}" for a in axes) + f", seed {row.get('seed', '')}"
 
@@ -210,5 +250,6 @@ def read_manifest(folder: Path) -> dict[str, Any]:
     return data
 
 
-__all__ = ["MANIFEST", "TABLE", "WALL_COLUMNS", "Results", "columns", "read_manifest",
-           "read_table", "read_table_lines", "row_text"]
+__all__ = ["MANIFEST", "MAX_VALUE", "TABLE", "TEXT_FIGURES", "WALL_COLUMNS", "Results",
+           "check_rows", "columns", "read_manifest", "read_table", "read_table_lines",
+           "row_text"]
