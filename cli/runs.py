@@ -238,7 +238,8 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
               "file; give the log another suffix (.mcap)")
     if summary is not None and beside is not None and same_file(summary, beside):
         summary = given = None  # the same text to the same file: written once
-    check_outputs({"--out": path, "the summary beside the log": beside, "--summary": given},
+    flag = "--out" if out is not None else _default_flag()  # (how the log's path was given)
+    check_outputs({flag: path, "the summary beside the log": beside, "--summary": given},
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint, branch.log if branch is not None else None])
     if out is not None and path is not None and path.suffix.lower() != ".mcap":
@@ -294,7 +295,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
             except KeyboardInterrupt:
                 _fail(_BEFORE, 128 + (stopped[0] if stopped else signal.SIGINT))
             if path is not None:  # checks done: the log is opened (and locked) only now
-                held.enter_context(writing(path, "--out"))  # (a full disk: named)
+                held.enter_context(writing(path, flag))  # (a full disk: named)
                 log = McapSink(path, scn, prep.grid, prep.tiles)
             extra = [] if branch is None else [branch.check, branch.since]
             ran = scn if branch is None else branch.base
@@ -310,7 +311,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                 result.summary = branch.finish(result.summary)
             text = to_json(result.summary)
             if log is not None:  # beside the log while its lock is held
-                write_atomic(log.path.with_suffix(".json"), text, "--out")
+                write_atomic(log.path.with_suffix(".json"), text, flag)
                 log.finish(result.summary)
             if summary is not None:
                 write_atomic(summary, text, "--summary")
@@ -338,6 +339,12 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
 _BEFORE = "stopped by a signal before it began; nothing was written"
 
 
+def _default_flag() -> str:
+    """What gave the default log's path, for messages: the logs folder, or the variable."""
+    return ("the default log (CAMETA_DES_LOGS)" if os.environ.get("CAMETA_DES_LOGS")
+            else "the default log (logs/)")
+
+
 def _hold_beside(held: contextlib.ExitStack, path: Path, beside: Path, default: bool,
                  scn: Any) -> tuple[Path, Path]:
     """Lock the summary beside the log; a default name another run took meanwhile (runs of
@@ -346,11 +353,12 @@ def _hold_beside(held: contextlib.ExitStack, path: Path, beside: Path, default: 
     from cameta_des.mcaplog import default_log_path
     from cameta_des.outputs import locked_target, make_folder
 
+    flag = _default_flag() if default else "--out"
     if default:  # (the logs folder made first: a lock needs its folder to be there)
-        make_folder(beside.parent, "--out", beside)
+        make_folder(beside.parent, flag, beside)
     for _ in range(100):
         try:
-            held.enter_context(locked_target(beside, "--out (the summary beside it)"))
+            held.enter_context(locked_target(beside, f"{flag} (the summary beside it)"))
             return path, beside
         except UserError as exc:
             if not default or "another run is writing" not in str(exc):

@@ -561,3 +561,15 @@ def test_an_existing_file_of_another_kind_is_never_replaced(tmp_path: Path) -> N
     p = cli("run", str(scn), "--headless", "--no-log", "--summary", str(notes))
     assert p.returncode == 2 and "an existing file that is not a summary" in p.stderr
     assert notes.read_text() == "my notes\n"
+
+
+def test_a_default_log_that_cannot_be_written_names_what_gave_its_folder(
+        tmp_path: Path) -> None:
+    """No --out given: the default log's folder came from CAMETA_DES_LOGS, which the message
+    names (not --out, which the user never gave)."""
+    scn = _scenario(tmp_path)
+    env = dict(os.environ, CAMETA_DES_LOGS=str(scn))  # (a file, not a folder)
+    p = subprocess.run([*EXE, "run", str(scn), "--headless"], capture_output=True, text=True,
+                       timeout=300, env=env, cwd=tmp_path)
+    assert p.returncode == 2 and "the default log (CAMETA_DES_LOGS)" in p.stderr, p.stderr
+    assert "--out" not in p.stderr
