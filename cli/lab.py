@@ -193,9 +193,13 @@ def train(
 
     if queue not in QUEUE_KINDS:
         _fail(f"--queue: expected one of {', '.join(QUEUE_KINDS)}, found {queue!r}")
-    from cameta_des.outputs import locked_target
+    from cameta_des.outputs import check_outputs, locked_target
 
     out = _file_out("--out", out_)
+    check_outputs({"--out": out}, [data])  # (a folder or a device: said before the bar)
+    if out.suffix != ".pt":
+        _fail(f"--out {out}: expected a checkpoint name ending in .pt, got "
+              f"{out.suffix or 'none'}")
     with locked_target(out, "--out"):  # (one training a checkpoint)
         read_manifest(data)  # (a missing dataset said before the progress bar starts)
         with Progress() as bar:

@@ -4,6 +4,7 @@ codes, and nothing prints a traceback."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import signal
@@ -77,20 +78,20 @@ def main() -> None:
     try:
         code = app(prog_name="cameta-des", standalone_mode=False)  # (typer.Exit codes returned)
         if interrupted and code == 130:  # (typer ends a KeyboardInterrupt so, silently)
-            typer.echo("cameta-des: stopped by a signal", err=True)
+            _say("cameta-des: stopped by a signal")
             code = 128 + interrupted[0]
         if isinstance(code, int) and code > 128:
             _signalled(code)
         sys.exit(code if isinstance(code, int) else 0)
     except UserError as exc:
-        typer.echo(f"cameta-des: {exc}", err=True)
+        _say(f"cameta-des: {exc}")
         sys.exit(EXIT_USER)
     except typer.Exit as exc:
         if exc.exit_code > 128:
             _signalled(exc.exit_code)
         sys.exit(exc.exit_code)
     except typer.Abort:
-        typer.echo("cameta-des: aborted", err=True)
+        _say("cameta-des: aborted")
         sys.exit(130)
     except KeyboardInterrupt:
         sys.exit(128 + interrupted[0] if interrupted else 130)
@@ -98,22 +99,28 @@ def main() -> None:
         ctx = getattr(exc, "ctx", None)
         where = ctx.command_path if ctx is not None else "cameta-des"
         see = f"; see {where} -h" if ctx is not None else ""
-        typer.echo(f"{where}: {exc.format_message().rstrip('.')}{see}", err=True)
+        _say(f"{where}: {exc.format_message().rstrip('.')}{see}")
         sys.exit(exc.exit_code)
     except OSError as exc:  # a path given that cannot be read or written: bad input too
         if exc.errno == errno.EIO and exc.filename is None:  # the terminal is gone (hung
             os._exit(128 + signal.SIGHUP)  # up): nothing to print to; as a SIGHUP ends
         if exc.errno in FULL and exc.filename is None:  # (a write to an open file)
-            typer.echo(f"cameta-des: cannot write the output ({exc.strerror}); free some "
-                       "space or write elsewhere", err=True)
+            _say(f"cameta-des: cannot write the output ({exc.strerror}); free some "
+                 "space or write elsewhere")
             sys.exit(EXIT_USER)
         if exc.errno not in _PATH_ERRNOS or exc.filename is None:
             _internal(exc)
-        typer.echo(f"cameta-des: {exc.filename}: cannot read or write there ({exc.strerror})",
-                   err=True)
+        _say(f"cameta-des: {exc.filename}: cannot read or write there ({exc.strerror})")
         sys.exit(EXIT_USER)
     except Exception as exc:
         _internal(exc)
+
+
+def _say(text: str) -> None:
+    """A line on stderr; one that cannot be written (stderr a full disk, a closed
+    terminal) is dropped: the exit code still says what happened."""
+    with contextlib.suppress(OSError):
+        typer.echo(text, err=True)
 
 
 def _broken_pipe(self: Any) -> None:
@@ -129,11 +136,11 @@ _PATH_ERRNOS = {errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENO
 
 
 def _internal(exc: Exception) -> NoReturn:
-    typer.echo(f"cameta-des: internal error: {type(exc).__name__}: {exc}", err=True)
+    _say(f"cameta-des: internal error: {type(exc).__name__}: {exc}")
     if os.environ.get("CAMETA_DEBUG"):
         traceback.print_exc()  # (called while ``exc`` is being handled)
     else:
-        typer.echo("(set CAMETA_DEBUG=1 for the traceback)", err=True)
+        _say("(set CAMETA_DEBUG=1 for the traceback)")
     sys.exit(EXIT_INTERNAL)
 
 

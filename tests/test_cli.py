@@ -163,6 +163,13 @@ def test_a_training_without_its_dataset_says_so_before_any_progress(tmp_path: Pa
     p = cli("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.pt"))
     assert (p.returncode, p.stderr) == (2, f"cameta-des: {tmp_path / 'none'}: no manifest.json "
                                            "(make one with `cameta-des dataset`)\n")
+    p = cli("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path))  # (a folder)
+    assert (p.returncode, p.stderr) == (2, f"cameta-des: --out {tmp_path}: expected a file to "
+                                           "write, found a folder\n")
+    with open("/dev/full", "w") as full:  # (its message cannot be written: still exit 2)
+        code = subprocess.run([*EXE, "run", "nowhere.yaml"], stderr=full, timeout=120,
+                              cwd=ROOT).returncode
+    assert code == 2
 
 
 def test_malformed_map_exits_2_with_line(tmp_path: Path) -> None:
