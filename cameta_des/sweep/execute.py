@@ -166,8 +166,13 @@ def run_ray(tasks: Iterable[Task], address: str | None, jobs: int | None) -> Ite
             kwargs["address"] = address
         elif jobs is not None:
             kwargs["num_cpus"] = jobs
+        stops = [s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None))
+                 if s is not None]
+        handlers = {s: signal.getsignal(s) for s in stops}
         try:
             ray.init(**kwargs)
+            for s, handler in handlers.items():  # (Ray's own would end the sweep silently,
+                signal.signal(s, handler)        # its agents left running)
         except Exception as exc:  # Ray's own error types vary by version
             where = f"--address {address}" if address is not None else "ray"
             raise UserError(f"{where}: cannot start or join a Ray cluster: "
@@ -175,8 +180,10 @@ def run_ray(tasks: Iterable[Task], address: str | None, jobs: int | None) -> Ite
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
         refs: dict[Any, Task] = {remote.remote(*t): t for t in tasks}
-        while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
+        while refs:  # (a short wait each time: a signal is handled within a second)
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            if not ready:
+                continue
             task = refs.pop(ready[0])
             try:
                 yield ray.get(ready[0])
