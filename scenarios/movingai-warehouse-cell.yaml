@@ -20,7 +20,7 @@ noise:
   forced_wait_prob: 0.001
 planner:
   kind: astar
-  # with `--planner cameta`: the DMS of the floor's network of queues, not the package's default
-  # (the replay model, trained at tiles of 4 only, plans worse than it here: one robot a cell is
-  # outside what it saw; cameta_des/models/README.md)
+  # with `--planner cameta`: the DMS of the floor's network of queues, not the package's choice
+  # at cell level (dms-cell.pt predicts arrivals better here but plans worse on this map;
+  # docs/planner-payoff.md)
   checkpoint: ../cameta_des/models/dms-netdec.pt
