@@ -162,6 +162,22 @@ class LogReader:
             pos += 9 + length
         return None
 
+    def _footer_end(self, pos: int) -> int | None:
+        """Where the log ends if its records run on from ``pos`` to a footer and the magic
+        bytes, else None."""
+        f = self._f
+        while pos + 9 <= self.size:
+            f.seek(pos)
+            op, length = struct.unpack("<BQ", f.read(9))
+            if op == Opcode.FOOTER:
+                f.seek(pos + 9 + length)
+                end = pos + 9 + length + len(MAGIC)
+                return end if f.read(len(MAGIC)) == MAGIC else None
+            if op not in _KNOWN or pos + 9 + length > self.size:
+                return None
+            pos += 9 + length
+        return None
+
     def _scan(self) -> None:
         f = self._f
         pos = len(MAGIC)
@@ -182,6 +198,12 @@ class LogReader:
                                      f"incomplete; {self.size - pos} bytes skipped")
                 break
             if op in (Opcode.DATA_END, Opcode.FOOTER):
+                end = self._footer_end(pos)
+                if end is not None and end < self.size:  # (whole, with more after it)
+                    self.problems[:] = [
+                        p for p in self.problems if not p.startswith("no index")] + [
+                        f"the file goes on past its log's end (at byte {end}): data appended, "
+                        "or two logs joined; read up to it"]
                 break
             if op == Opcode.CHUNK:
                 start, end = struct.unpack("<QQ", f.read(16))

@@ -196,10 +196,8 @@ def train(
     from cameta_des.outputs import check_outputs, locked_target
 
     out = _file_out("--out", out_)
-    check_outputs({"--out": out}, [data])  # (a folder or a device: said before the bar)
-    if out.suffix != ".pt":
-        _fail(f"--out {out}: expected a checkpoint name ending in .pt, got "
-              f"{out.suffix or 'none'}")
+    # a folder, a device or the manifest: said before the bar (train checks the rest)
+    check_outputs({"--out": out}, [data, data / "manifest.json"])
     with locked_target(out, "--out"):  # (one training a checkpoint)
         read_manifest(data)  # (a missing dataset said before the progress bar starts)
         with Progress() as bar:

@@ -247,7 +247,9 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
               f"{path.suffix or 'none'}")
     if out is not None:
         check_replaceable("--out", path, MAGIC, "a run log (.mcap)")
-        check_replaceable("--out (the summary beside it)", beside, b"{", "a summary (JSON)")
+        if beside is not None and not beside.is_symlink():  # (a link there is replaced)
+            check_replaceable("--out (the summary beside it)", beside, b"{",
+                              "a summary (JSON)")
     for name in (given, summary):  # (never over a scenario or a map)
         if name is not None and name.suffix != ".json":
             _fail(f"--summary {name}: expected a file name ending in .json, got "

@@ -338,6 +338,13 @@ def test_two_logs_joined_are_read_as_the_first_and_not_called_complete(
         assert any(f"past its log's end (at byte {path.stat().st_size})" in p
                    for p in log.problems)
         assert list(log.records()) == written  # the first log, whole
+    padded = tmp_path / "padded.mcap"  # (zeros after it: not "the run was cut off")
+    padded.write_bytes(path.read_bytes() + bytes(1 << 16))
+    with LogReader(padded) as log:
+        assert not log.complete and log.problems == [
+            f"the file goes on past its log's end (at byte {path.stat().st_size}): data "
+            "appended, or two logs joined; read up to it"]
+        assert list(log.records()) == written
     with LogReader(path) as log:
         assert log.complete
 

@@ -180,11 +180,14 @@ def test_replan_lets_the_planner_choose_the_deadlock_detour(tmp_path: Path, kind
             assert len(decision.routes) == 2
 
 
-def test_the_shipped_model_foresees_a_head_on_deadlock(tmp_path: Path) -> None:
-    """The shipped DMS replays the floor by the engine's rules: two robots head-on along a
-    row of one-robot cells cannot swap, so the second one dispatched takes a detour at once,
-    and no deadlock happens (the network-of-queues model lets both in: the test above)."""
-    scn = instance(tmp_path, HEAD_ON_ROWS, HEAD_ON, planner={"kind": "cameta"})
+def test_the_replay_model_foresees_a_head_on_deadlock(tmp_path: Path) -> None:
+    """The shipped DMS of tiles of 4 replays the floor by the engine's rules: two robots
+    head-on along a row of one-robot cells cannot swap, so the second one dispatched takes a
+    detour at once, and no deadlock happens (the network-of-queues model lets both in: the
+    test above; the cell-level model, whose replay pushes a knot through after 2 s, does
+    too: its card)."""
+    scn = instance(tmp_path, HEAD_ON_ROWS, HEAD_ON, planner={
+        "kind": "cameta", "checkpoint": str(NETWORK_MODEL.with_name("dms.pt"))})
     result, records, _ = run_checked(scn)
     assert result.summary["arrived"] == 2
     assert not [r for r in records if isinstance(r, (R.Deadlock, R.Reroute))]
