@@ -237,8 +237,7 @@ class MapfPlanner:
     first dispatch), one joint plan of every robot on the cell grid; each robot is then
     dispatched on its timed path (planned waits included), and the world keeps the plan's
     order of robots through every cell (so at noise 0 the run is the plan; under noise each
-    robot keeps its turn). The
-    first decision's latency is the whole plan's."""
+    robot keeps its turn). The first decision's latency is the whole plan's."""
 
     def __init__(self, kind: str, time_limit_s: float, seed: int) -> None:
         self.kind = kind
@@ -282,7 +281,6 @@ class MapfPlanner:
         from .mapf import cbs, entries, pibt, timed_route, trim
 
         t0 = time.perf_counter()
-
         router, tiles = world.router, world.tiles
         starts = [r.start for r in world.robots]
         goals = world.goals
