@@ -163,7 +163,6 @@ def run(
 
         log = (default_log_path(scn, Path(out)) if out and (out.endswith(("/", os.sep))
                or os.path.isdir(out)) else _file_out("--out", out))
-
     dashboard = not headless and not json_out and sys.stdout.isatty() and sys.stdin.isatty()
     _run_and_report(scn, log, no_log, _file_out("--summary", summary), json_out, dashboard,
                     scenario)
