@@ -250,10 +250,14 @@ def simulate(scenario: Scenario, sinks: Iterable[Sink] = (),
     prep = prepared if prepared is not None else prepare(scenario)
     summary = SummarySink()
     stream = Stream([summary, *sinks])
+    # a world built beforehand: what its joint plan took counts as the run's, as it does
+    # when the world is built here
+    ahead = 0.0 if world is None else float(getattr(world.planner, "planned_s", 0.0))
     if world is None:
         if switch is not None:
             switch.building = True  # until the run's try below, which ends it cleanly
         world = build_world(scenario, prep, planner)
+    wall0 -= ahead
     eta_model = str(getattr(world.planner, "eta_model", ""))  # (a predicting planner's model)
     if switch is not None and world.planner is not None:
         world.planner = _Stoppable(world.planner, switch)

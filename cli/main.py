@@ -53,6 +53,7 @@ def main() -> None:
     from cameta_des.errors import UserError
 
     Console.on_broken_pipe = _broken_pipe  # type: ignore[method-assign]
+    _on_a_terminal()
     for name in ("COLUMNS", "LINES"):  # (0 or junk: rich printed nothing at all)
         value = os.environ.get(name)
         if value is not None and not (value.isdigit() and int(value) > 0):
@@ -102,8 +103,8 @@ def main() -> None:
         _say(f"{where}: {exc.format_message().rstrip('.')}{see}")
         sys.exit(exc.exit_code)
     except OSError as exc:  # a path given that cannot be read or written: bad input too
-        if exc.errno == errno.EIO and exc.filename is None:  # the terminal is gone (hung
-            os._exit(128 + signal.SIGHUP)  # up): nothing to print to; as a SIGHUP ends
+        if exc.errno == errno.EIO and exc.filename is None and _on_a_terminal():
+            os._exit(128 + signal.SIGHUP)  # the terminal hung up: nothing to print to
         if exc.errno in FULL and exc.filename is None:  # (a write to an open file)
             _say(f"cameta-des: cannot write the output ({exc.strerror}); free some "
                  "space or write elsewhere")
@@ -114,6 +115,18 @@ def main() -> None:
         sys.exit(EXIT_USER)
     except Exception as exc:
         _internal(exc)
+
+
+_TERMINAL: list[bool] = []  # whether the command started writing to a terminal
+
+
+def _on_a_terminal() -> bool:
+    """Whether the command writes to a terminal (an I/O error there: it hung up; once it
+    has, it is no terminal any more, so this is asked as the command starts)."""
+    if not _TERMINAL:
+        _TERMINAL.append(any(stream.isatty() for stream in (sys.stdout, sys.stderr)
+                             if not stream.closed))
+    return _TERMINAL[0]
 
 
 def _say(text: str) -> None:

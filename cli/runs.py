@@ -242,8 +242,8 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
                   [scenario_file, scn.map.file, scn.map.image, scn.tasks.scen,
                    scn.planner.checkpoint, branch.log if branch is not None else None])
     if out is not None and path is not None and path.suffix.lower() != ".mcap":
-        _fail(f"--out {path}: expected a log's name ending in .mcap (or a folder), got "
-              f"{path.suffix or 'none'}")
+        _fail(f"--out {path}: expected a log's name ending in .mcap (or a folder: one that "
+              f"exists, or a name ending in /), got {path.suffix or 'none'}")
     if out is not None:
         check_replaceable("--out", path, MAGIC, "a run log (.mcap)")
         if beside is not None and not beside.is_symlink():  # (a link there is replaced)

@@ -588,7 +588,7 @@ def test_small_things_once_accepted_without_a_word(tmp_path: Path) -> None:
                          ("a\nb.mcap", r"--out 'a\nb.mcap': expected a file name without "
                                        r"control characters, found '\n'"),
                          (str(tmp_path / "x.txt"), "expected a log's name ending in .mcap"),
-                         (str(tmp_path / "run1"), "ending in .mcap (or a folder), got none")):
+                         (str(tmp_path / "run1"), "ending in /), got none")):
         p = cli("run", str(ROOT / "scenarios" / "demo.yaml"), "--headless", "--out", out,
                 cwd=tmp_path)
         assert p.returncode == 2 and message in p.stderr, p.stderr

@@ -382,3 +382,26 @@ def test_robots_staying_on_one_goal_are_refused_before_the_run(tmp_path: Path,
     leave = instance(tmp_path, ["....", "....", "...."], [((0, 0), (2, 2)), ((3, 0), (2, 2))],
                      fleet={"at_goal": "leave"})
     assert len(prepare(leave).routes) == 2  # leaving the floor there, both may
+
+
+def test_a_joint_plan_is_solved_as_the_world_is_built_and_counts_in_the_run(
+        tmp_path: Path) -> None:
+    """The plan is made before any output is opened (a world built ahead of the run, as the
+    command line builds it); its time still counts in the run's wall and CPU seconds and in
+    the first decision's latency, and its records come at the first dispatch."""
+    from cameta_des.runner import build_world, simulate
+    from cameta_des.sinks import ListSink
+
+    scn = _movingai("room-32-32-4", 250, "lacam")
+    prep = prepare(scn)
+    world = build_world(scn, prep)
+    planned_wall = world.planner.planned_s
+    assert planned_wall > 0  # (solved already)
+    sink = ListSink()
+    s = simulate(scn, [sink], prepared=prep, world=world).summary
+    assert s["wall_s"] >= planned_wall
+    assert s["dispatch_ms"]["max"] >= 1000 * planned_wall
+    [plan] = [r for r in sink.records if isinstance(r, R.JointPlan)]
+    first = next(r for r in sink.records if isinstance(r, R.Decision))
+    assert plan.t == first.t == 0.0
+    assert sink.records.index(plan) < sink.records.index(first)

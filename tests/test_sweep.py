@@ -123,6 +123,8 @@ repeats: 2
      "got fleet.robots=10, seed=3 and fleet.robots=10, seed=3 resolve to the same scenario"),
     ("grid: {fleet.robots: [3]}\nset: {fleet.robots: 5}\n", "set.fleet.robots",
      "a key no grid axis sets (grid.fleet.robots sets fleet.robots in every run)"),
+    ("grid: {cells: {a: {fleet.robots: 4}, b: {fleet.robots: 6}}}\nset: {fleet.robots: 5}\n",
+     "set.fleet.robots", "a key no grid axis sets (grid.cells sets fleet.robots in every run)"),
     ("metrics: [makespan_s, makespan_s]\n", "metrics[1]", "each figure once"),
 ])
 def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: str,
@@ -138,7 +140,9 @@ def test_bad_specs_name_the_file_and_the_key(tmp_path: Path, body: str, where: s
 def test_a_bad_set_from_the_command_line_is_said_of_it_not_of_the_spec(tmp_path: Path) -> None:
     spec = _spec(tmp_path, "grid: {noise.forced_wait_prob: [0]}\n")
     for item, says in (("seed=x", "<command line>: --set seed: expected no seed here"),
-                       ("=5", "<command line>: --set =5: expected an override KEY.PATH")):
+                       ("=5", "<command line>: --set =5: expected an override KEY.PATH"),
+                       ("noise.forced_wait_prob=0.5", "<command line>: --set "
+                        "noise.forced_wait_prob: expected a key no grid axis sets")):
         with pytest.raises(ScenarioError, match=re.escape(says)):
             load_sweep(spec, sets=[item])
     with pytest.raises(ScenarioError) as err:
@@ -283,6 +287,12 @@ def test_a_sweep_resumed_with_keep_logs_makes_the_logs_its_runs_lack(tmp_path: P
     (out / "logs" / f"{rows[0]['run_id']}.mcap").unlink()
     third = run_sweep(load_sweep(_spec(tmp_path, grid + "keep_logs: true\n")), out, jobs=1)
     assert (third.skipped, third.ran) == (1, 1) and len(_table(out)) == 2
+    # a run that failed before its log was opened has none: done all the same
+    failing = "grid: {fleet.robots: [5, 100000]}\nkeep_logs: true\n"
+    out = tmp_path / "f"
+    assert run_sweep(load_sweep(_spec(tmp_path, failing)), out, jobs=1).failed == 1
+    again = run_sweep(load_sweep(_spec(tmp_path, failing)), out, jobs=1)
+    assert (again.skipped, again.ran) == (2, 0)
 
 
 def test_a_sweep_resumes_only_on_a_table_as_it_wrote_it(tmp_path: Path) -> None:
@@ -544,7 +554,7 @@ def test_a_killed_sweep_takes_its_workers_with_it(tmp_path: Path) -> None:
     (lambda t: t.replace(",ok,,10.0,", ",weird,,10.0,", 1),
      r"results.csv: line 2: column status: expected ok or error, found 'weird'"),
     (lambda t: t.replace("r01,astar,", "r01,cameta,", 1),  # (a row moved to another cell)
-     r"results.csv: line 2: column planner: expected 'astar' \(run r01's value in "
+     r"results.csv: line 2: column planner: expected 'astar' \(run r01: its value in "
      r"manifest.json\), found 'cameta'"),
 ])
 def test_a_malformed_results_table_is_named_not_miscounted(
@@ -646,3 +656,12 @@ def test_axes_that_set_a_key_and_one_inside_it_are_refused(tmp_path: Path, body:
     recorded the other; an axis that replaces the mapping a ``set`` key is in dropped it."""
     with pytest.raises(ScenarioError, match=re.escape(message)):
         load_sweep(_spec(tmp_path, body))
+
+
+def test_a_set_default_one_named_set_changes_is_the_others_value(tmp_path: Path) -> None:
+    """``set`` gives a default; a named override set that changes it for its own runs is
+    not refused (only an axis that sets the key in every run makes the set value moot)."""
+    spec = _spec(tmp_path, "set: {fleet.robots: 5}\n"
+                 "grid: {size: {small: {noise.forced_wait_prob: 0}, big: {fleet.robots: 8}}}\n")
+    runs = {dict(r.values)["size"]: r.scenario for r in load_sweep(spec).runs}
+    assert runs["small"]["fleet"]["robots"] == 5 and runs["big"]["fleet"]["robots"] == 8

@@ -248,6 +248,7 @@ class MapfPlanner:
         self.entries: list[tuple[int, int]] = []  # (robot, node) in the plan's order
         self._told: list[R.Record] = []  # the plan's records, given at the first dispatch
         self._spent = 0.0  # seconds the plan took, not yet in a decision's latency
+        self.planned_s = 0.0  # the plan's wall-clock seconds (its run counts them)
 
     @contextmanager
     def ahead(self, world: FleetView, trips: Sequence[Trip]) -> Iterator[None]:
@@ -308,6 +309,7 @@ class MapfPlanner:
         self.routes = routes
         self.world = world
         self._spent = time.perf_counter() - t0
+        self.planned_s = self._spent
         if left:
             step = max((len(p) - 1 for p in plan), default=0)
             self._told.append(R.PlanFallback(

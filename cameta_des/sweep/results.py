@@ -64,7 +64,9 @@ class Results:
                                 "the spec has changed since; give another --out (a spec may "
                                 "add runs to a folder, not drop them)")
             check_rows(path, old_rows, lines, {r.run_id: dict(r.values) for r in sweep.runs},
-                       sweep.axes, [m for m in sweep.metrics if m not in TEXT_FIGURES])
+                       sweep.axes, [m for m in sweep.metrics if m not in TEXT_FIGURES],
+                       "its value in this sweep's spec; a table edited, or a grid value "
+                       "renamed since: give another --out")
         results = cls(folder, header, rows)
         if rows:
             results.rewrite(sweep)  # a clean file to append to
@@ -72,9 +74,10 @@ class Results:
 
     def finished(self, retry_failed: bool, logs: Path | None = None) -> set[str]:
         """The runs done: failed ones too unless ``retry_failed``; with ``logs`` (the
-        folder the logs are kept in), only those whose log is there."""
+        folder the logs are kept in), the ok ones only where their log is there (a run that
+        failed before its log was opened has none)."""
         return {k for k, r in self.rows.items() if (r["status"] == "ok" or not retry_failed)
-                and (logs is None or (logs / f"{k}.mcap").is_file())}
+                and (logs is None or r["status"] != "ok" or (logs / f"{k}.mcap").is_file())}
 
     def drop(self, run_ids: set[str], sweep: Sweep) -> None:
         """Forget the rows of runs to be made again (their new rows are appended)."""
@@ -194,9 +197,10 @@ TEXT_FIGURES = ("end_reason",)  # the summary figures that are words, not number
 
 def check_rows(path: Path, rows: Sequence[dict[str, str]], lines: Sequence[int],
                planned: dict[str, dict[str, Any]], axes: Sequence[str],
-               numeric: Sequence[str]) -> None:
+               numeric: Sequence[str], where: str = f"its value in {MANIFEST}") -> None:
     """Each row as a sweep writes it (the table edited by hand is refused, naming the line):
-    its status ok or error, its axes its run's planned values, its numbers numbers."""
+    its status ok or error, its axes its run's planned values (``where`` says whose plan),
+    its numbers numbers."""
     for r, line in zip(rows, lines, strict=True):
         if r["status"] not in ("ok", "error"):
             raise UserError(f"{path}: line {line}: column status: expected ok or error, "
@@ -206,8 +210,8 @@ def check_rows(path: Path, rows: Sequence[dict[str, str]], lines: Sequence[int],
             (a for a in axes if r.get(a) != str(values.get(a))), None)
         if values is not None and off is not None:
             raise UserError(f"{path}: line {line}: column {off}: expected "
-                            f"{str(values.get(off))[:80]!r} (run {r['run_id']}'s value in "
-                            f"{MANIFEST}), found {str(r.get(off))[:80]!r}")
+                            f"{str(values.get(off))[:80]!r} (run {r['run_id']}: {where}), "
+                            f"found {str(r.get(off))[:80]!r}")
         bad = next((m for m in numeric if r["status"] == "ok" and _not_number(r.get(m, ""))),
                    None)
         if bad is not None:

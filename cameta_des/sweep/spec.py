@@ -245,6 +245,8 @@ def _check_keys(source: Path, cfg: SweepConfig,
     owner: dict[str, str] = {}
     for axis, axis_choices in zip(cfg.grid, choices, strict=True):
         keys = {o.partition("=")[0] for _, items in axis_choices for _, o in items}
+        everywhere = set.intersection(*({o.partition("=")[0] for _, o in items}
+                                        for _, items in axis_choices))
         for key in sorted(keys):
             if key == "seed":
                 raise ScenarioError(source, f"grid.{axis}", "an axis that does not set the "
@@ -258,10 +260,11 @@ def _check_keys(source: Path, cfg: SweepConfig,
                                     f"axis sets ({key}: grid.{owner[other]} sets {other})",
                                     raw(key))
             owner.setdefault(key, axis)
-            if key in cfg.set:  # (the axis's value wins: the set one would be ignored)
-                raise ScenarioError(source, f"set.{key}", f"a key no grid axis sets (grid."
-                                    f"{axis} sets {key} in every run)",
-                                    raw(str(cfg.set[key])))
+            if key in cfg.set and key in everywhere:  # (the axis's value wins in every
+                where = (Path(COMMAND_LINE), f"--set {key}") if key in from_cli \
+                    else (source, f"set.{key}")       # run: the set one would be ignored)
+                raise ScenarioError(*where, f"a key no grid axis sets (grid.{axis} sets "
+                                    f"{key} in every run)", raw(str(cfg.set[key])))
             lost = next((k for k in cfg.set if k.startswith(key + ".")), None)
             if lost is not None:  # (the axis replaces the mapping the set key is in)
                 raise ScenarioError(source, f"grid.{axis}", f"an axis that keeps set.{lost} "
