@@ -72,15 +72,16 @@ def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
                            "roots": _causes(got)})
     r = sink._robot(robot)
     wait_s = sum(d.seconds for d in mine if d.cause != "forced")
+    forced_s = delays.forced_s.get(robot, 0.0)
     lifelong = start.task_kind == "lifelong"
     tasks = [t for t in sink.tasks.values() if t["robot"] == robot and t["done_s"] is not None]
     one_shot = {"arrival_s": _num(r["arrival_s"]) if r["arrival_s"] is not None else None,
                 "deadline_s": _num(r["deadline_s"]) if r["deadline_s"] is not None else None,
-                **_moving(sink, robot, wait_s)}
+                **_moving(sink, robot, wait_s + forced_s)}
     return {
         "robot": robot,
         "wait_s": _num(wait_s),
-        "forced_s": _num(delays.forced_s.get(robot, 0.0)),
+        "forced_s": _num(forced_s),
         **({"tasks_done": len(tasks), "late_tasks": sum(1 for t in tasks if t["late"])}
            if lifelong else one_shot),
         "lateness_s": _num(_lateness(sink, robot)),
@@ -90,16 +91,16 @@ def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
     }
 
 
-def _moving(sink: SummarySink, robot: int, wait_s: float) -> dict[str, Any]:
-    """A one-shot robot's time beside its delays: dispatched at the start, it spent its
-    first route's naive time, its delays, and the rest moving beyond that route (detours,
-    reroutes, back and forth); not arrived, how the run ended."""
+def _moving(sink: SummarySink, robot: int, delayed_s: float) -> dict[str, Any]:
+    """A one-shot robot's time beside its delays (``delayed_s``: its waits and forced
+    waits): dispatched at the start, it spent its first route's naive time, its delays, and
+    the rest moving beyond that route (detours, reroutes, back and forth); not arrived, how
+    the run ended."""
     start, end = sink.start, sink.end
     assert start is not None
     r = sink._robot(robot)
     until = r["arrival_s"] if r["arrival_s"] is not None else (end.t if end else start.t)
-    forced = sink.delays.forced_s.get(robot, 0.0)
-    extra = until - start.t - r["naive_eta_s"] - wait_s - forced
+    extra = until - start.t - r["naive_eta_s"] - delayed_s
     return {"naive_s": _num(r["naive_eta_s"]), "moving_extra_s": _num(max(0.0, extra)),
             **({"run_ended": end.reason if end else "unfinished"}
                if r["arrival_s"] is None else {})}

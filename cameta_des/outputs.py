@@ -141,14 +141,12 @@ def make_folder(folder: Path, flag: str | None, given: Path | None = None) -> No
     the output and its flag (``given``: the output, when ``folder`` is its parent)."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:  # (a link leading nowhere, or in a loop)
-        what = f"{flag} {given or folder}" if flag else str(given or folder)
-        raise UserError(f"{what}: cannot make the folder {folder}: a link that leads nowhere "
-                        "or in a loop is in its way; give another path") from None
     except OSError as exc:
         what = f"{flag} {given or folder}" if flag else str(given or folder)
-        raise UserError(f"{what}: cannot make the folder {folder} ({exc.strerror}); give "
-                        "another path") from None
+        why = (": a link that leads nowhere or in a loop is in its way"  # (EEXIST)
+               if isinstance(exc, FileExistsError) else f" ({exc.strerror})")
+        raise UserError(f"{what}: cannot make the folder {folder}{why}; give another "
+                        "path") from None
 
 
 def _open_beside(companion: Path, path: Path, flag: str | None, flags: int) -> int:

@@ -247,7 +247,6 @@ class MapfPlanner:
         self.routes: list[Route] = []
         self.entries: list[tuple[int, int]] = []  # (robot, node) in the plan's order
         self._told: list[R.Record] = []  # the plan's records, given at the first dispatch
-        self._spent = 0.0  # seconds the plan took, not yet in a decision's latency
         self.planned_s = 0.0  # the plan's wall-clock seconds (its run counts them)
 
     @contextmanager
@@ -263,8 +262,8 @@ class MapfPlanner:
               avoid: Avoid | None = None) -> Route:
         if self.world is not world:
             self.plan_ahead(world)
-        t0 = time.perf_counter() - self._spent  # (the first decision's is the plan's too)
-        self._spent = 0.0
+        # the first decision (the plan's records not given yet) takes the plan's time too
+        t0 = time.perf_counter() - (self.planned_s if self._told else 0.0)
         for rec in self._told:
             if world.wants(type(rec)):
                 world.emit(rec)
@@ -308,8 +307,7 @@ class MapfPlanner:
             routes.append(timed_route(router, tiles, cells))
         self.routes = routes
         self.world = world
-        self._spent = time.perf_counter() - t0
-        self.planned_s = self._spent
+        self.planned_s = time.perf_counter() - t0
         if left:
             step = max((len(p) - 1 for p in plan), default=0)
             self._told.append(R.PlanFallback(

@@ -205,10 +205,9 @@ def check_rows(path: Path, rows: Sequence[dict[str, str]], lines: Sequence[int],
         if r["status"] not in ("ok", "error"):
             raise UserError(f"{path}: line {line}: column status: expected ok or error, "
                             f"found {r['status'][:80]!r}")
-        values = planned.get(r["run_id"])
-        off = None if values is None else next(
-            (a for a in axes if r.get(a) != str(values.get(a))), None)
-        if values is not None and off is not None:
+        values = planned[r["run_id"]]  # (a row of no planned run is refused before)
+        off = next((a for a in axes if r.get(a) != str(values.get(a))), None)
+        if off is not None:
             raise UserError(f"{path}: line {line}: column {off}: expected "
                             f"{str(values.get(off))[:80]!r} (run {r['run_id']}: {where}), "
                             f"found {str(r.get(off))[:80]!r}")

@@ -222,10 +222,6 @@ def _build(data: dict[str, Any], source: Path, grid_args: Sequence[str], seeds: 
             for rep in range(cfg.repeats):
                 runs.append(Run(_run_id(base_text, [o for _, o in items], rep), len(runs),
                                 values, seed, rep, dump))
-    ids = [r.run_id for r in runs]
-    if len(set(ids)) != len(ids):
-        raise ScenarioError(source, "grid", "grid values that give different runs",
-                            raw("two grid cells resolve to the same scenario"))
     name = cfg.name or base_scn.name
     return Sweep(name, source, base, tuple(axes), tuple(runs), tuple(cfg.metrics),
                  cfg.keep_logs)
