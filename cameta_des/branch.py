@@ -29,7 +29,8 @@ from .engine.ports import FleetView, Planner, RobotView, Trip
 from .errors import UserError
 from .inspect import not_a_run
 from .logreader import LogReader
-from .planner.agent import CandidatePlanner
+from .planner.agent import CandidatePlanner, crowd_weight
+from .planner.statedb import StateDB
 from .route import Route
 from .routing import Avoid
 from .runner import Prepared, scenario_planner
@@ -86,7 +87,7 @@ class Branch:
         cfg = self.original.planner
         return LoggedPlanner(self.records, self.at_s, after, logged,
                              CandidatePlanner(cfg.candidates, cfg.detour_penalty,
-                                              cfg.lateness_tolerance_s),
+                                              cfg.lateness_tolerance_s, crowd_weight(cfg)),
                              _eta_model(self.records))
 
     def at_branch(self, world: Any) -> Generator[Any, Any, None]:
@@ -160,7 +161,8 @@ class LoggedPlanner:
             raise UserError(f"the log has no decision for robot {robot.id} at "
                             f"t={world.now():g} s: it does not rebuild")
         dec, pred = kept.popleft()
-        routes = self.cand.candidates(world, start, goal, shortest, avoid)
+        snap = StateDB(world).snapshot(exclude=robot.id)
+        routes = self.cand.weighed(world, snap, start, goal, shortest, avoid)
         if tuple(r.nodes for r in routes) != dec.routes:
             raise UserError(f"robot {robot.id}'s candidates at t={world.now():g} s are not "
                             "the logged ones: the log does not rebuild")

@@ -200,6 +200,8 @@ class PlannerConfig(_Frozen):
     detour_penalty: float = Field(1.0, gt=0)
     lateness_tolerance_s: float = Field(0.5, ge=0)
     congestion_weight: float = Field(2.0, ge=0)
+    # cameta, oracle: the congestion planner's route weighed among the candidates too
+    congestion_route: bool = False
     time_limit_s: float = Field(30.0, gt=0)
     # also ask the planner for a robot's new route when the local planner reroutes it around
     # a deadlock (its candidates avoid the deadlocked nodes); off: the local planner's detour

@@ -145,6 +145,25 @@ def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -
     assert report.arrived == 5
 
 
+def test_the_congestion_route_is_weighed_among_the_candidates(tmp_path: Path) -> None:
+    """``planner.congestion_route``: the congestion planner's route is one more candidate (the
+    only other one here, with one candidate of its own), and it is the route ``congestion``
+    itself takes; off, it is not weighed."""
+    rows = ["@@@@@@@@@@@@", "@..........@", "@.@@@@@@@@.@", "............", "@@@@@@@@@@@@"]
+    pairs = [((8, 3), (0, 3)), ((9, 3), (2, 3)), ((10, 3), (3, 3)), ((11, 3), (4, 3)),
+             ((1, 3), (10, 3))]
+    costs = {}
+    for kind, route_too in (("congestion", False), ("cameta", True), ("cameta", False)):
+        scn = instance(tmp_path, rows, pairs, tasks={"deadline_s": 60}, planner={
+            "kind": kind, "candidates": 1, "congestion_route": route_too})
+        _, records, _ = run_checked(scn)
+        [decision] = [r for r in records if isinstance(r, R.Decision) and r.robot == 4]
+        costs[kind, route_too] = decision.path_cost
+    assert costs["cameta", False] == pytest.approx((9.0,))  # the shortest alone
+    assert costs["congestion", False] == pytest.approx((13.0,))  # round the top
+    assert costs["cameta", True] == pytest.approx((9.0, 13.0))
+
+
 HEAD_ON_ROWS = [".........", ".@@@.@@@.", ".........", ".@@@.@@@.", "........."]
 HEAD_ON = [((0, 0), (8, 0)), ((8, 0), (0, 0))]  # head-on along the top row: two detours
 NETWORK_MODEL = Path(cameta_des.__file__).parent / "models" / "dms-netdec.pt"

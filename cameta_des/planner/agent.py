@@ -40,7 +40,7 @@ from .statedb import Snapshot, StateDB
 
 if TYPE_CHECKING:
     from ..eta.predict import EtaPredictor
-    from ..scenario import Scenario
+    from ..scenario import PlannerConfig, Scenario
 
 
 def _shortest(world: FleetView, start: CellIndex, goal: CellIndex) -> Route:
@@ -96,18 +96,20 @@ class CandidatePlanner(_NothingAhead):
 
     kind = "candidates"
 
-    def __init__(self, k: int, penalty: float, tolerance_s: float) -> None:
+    def __init__(self, k: int, penalty: float, tolerance_s: float,
+                 crowd_weight: float | None = None) -> None:
         self.k = k
         self.penalty = penalty
         self.tolerance_s = tolerance_s
+        self.crowd_weight = crowd_weight  # None: no congestion route among the candidates
         self._ahead: Lookahead | None = None  # the candidates searched ahead, if any
 
     def route(self, world: FleetView, robot: RobotView, start: CellIndex, goal: CellIndex,
               deadline: float, after_s: float, shortest: Route | None = None,
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
-        routes = self.candidates(world, start, goal, shortest, avoid)
         snap = StateDB(world).snapshot(exclude=robot.id)
+        routes = self.weighed(world, snap, start, goal, shortest, avoid)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
         choice = choose(eta, tc, self.tolerance_s)
@@ -118,6 +120,18 @@ class CandidatePlanner(_NothingAhead):
                                        (*snap.robots.tolist(), robot.id),
                                        tuple(eta[choice.index].tolist())))
         return routes[choice.index]
+
+    def weighed(self, world: FleetView, snap: Snapshot, start: CellIndex, goal: CellIndex,
+                shortest: Route | None = None, avoid: Avoid | None = None) -> list[Route]:
+        """The candidates, and (``planner.congestion_route``) the congestion planner's route
+        among them where it is another."""
+        routes = self.candidates(world, start, goal, shortest, avoid)
+        if self.crowd_weight is None:
+            return routes
+        crowded = crowded_route(world, snap, start, goal, routes[0], self.crowd_weight, avoid)
+        if all(crowded.nodes != r.nodes for r in routes):
+            routes = [*routes, crowded]
+        return routes
 
     def candidates(self, world: FleetView, start: CellIndex, goal: CellIndex,
                    shortest: Route | None = None, avoid: Avoid | None = None) -> list[Route]:
@@ -147,8 +161,9 @@ class CametaPlanner(CandidatePlanner):
     kind = "cameta"
 
     def __init__(self, predictor: EtaPredictor, k: int, penalty: float,
-                 tolerance_s: float, eta_model: str = "") -> None:
-        super().__init__(k, penalty, tolerance_s)
+                 tolerance_s: float, eta_model: str = "",
+                 crowd_weight: float | None = None) -> None:
+        super().__init__(k, penalty, tolerance_s, crowd_weight)
         self.predictor = predictor
         self.eta_model = eta_model  # the checkpoint's file name (the summary's eta_model)
 
@@ -190,8 +205,9 @@ class OraclePlanner(CandidatePlanner):
 
     kind = "oracle"
 
-    def __init__(self, k: int, penalty: float, tolerance: float, twin_of: TwinFactory) -> None:
-        super().__init__(k, penalty, tolerance)
+    def __init__(self, k: int, penalty: float, tolerance: float, twin_of: TwinFactory,
+                 crowd_weight: float | None = None) -> None:
+        super().__init__(k, penalty, tolerance, crowd_weight)
         self.twin_of = twin_of
 
     def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
@@ -217,16 +233,7 @@ class CongestionPlanner(_NothingAhead):
         t0 = time.perf_counter()
         first = shortest if shortest is not None else _shortest(world, start, goal)
         snap = StateDB(world).snapshot(exclude=robot.id)
-        horizon = max(first.cost * world.inv_speed, 1.0)
-        occ = occupancy(snap, world.tiles.n_nodes, world.inv_speed, horizon)
-        crowd = self.weight * occ / np.maximum(world.tiles.capacity, 1)
-        extra = crowd[world.tiles.cell_node]
-        if avoid is not None:
-            extra = extra + AVOIDED * avoid.cells
-        path = world.router.path_weighted(start, goal, extra)
-        route = world.router.route(path, world.tiles) if path is not None else first
-        if avoid is not None and route is not first and not avoid.allows(route):
-            route = first
+        route = crowded_route(world, snap, start, goal, first, self.weight, avoid)
         _decide_one(world, robot, self.kind, len(snap), route, route.cost, deadline, after_s,
                     t0)
         return route
@@ -317,6 +324,24 @@ class MapfPlanner:
                 "those finish on shortest paths, their conflicts left to the local planner"))
 
 
+def crowded_route(world: FleetView, snap: Snapshot, start: CellIndex, goal: CellIndex,
+                  first: Route, weight: float, avoid: Avoid | None) -> Route:
+    """The congestion planner's route: A* where a cell costs ``weight`` times more per robot
+    its node is expected to hold, per robot it admits, while this one is on its way
+    (``first``, the shortest route, where there is no other)."""
+    horizon = max(first.cost * world.inv_speed, 1.0)
+    occ = occupancy(snap, world.tiles.n_nodes, world.inv_speed, horizon)
+    crowd = weight * occ / np.maximum(world.tiles.capacity, 1)
+    extra = crowd[world.tiles.cell_node]
+    if avoid is not None:
+        extra = extra + AVOIDED * avoid.cells
+    path = world.router.path_weighted(start, goal, extra)
+    route = world.router.route(path, world.tiles) if path is not None else first
+    if avoid is not None and route is not first and not avoid.allows(route):
+        route = first
+    return route
+
+
 def occupancy(snap: Snapshot, n_nodes: int, inv_speed: float, horizon: float
               ) -> npt.NDArray[np.float64]:
     """Robots each node is expected to hold on average over the next ``horizon`` seconds,
@@ -364,6 +389,11 @@ def caveats(scenario: Scenario) -> list[str]:
             "are outside what it was trained and evaluated on"]
 
 
+def crowd_weight(cfg: PlannerConfig) -> float | None:
+    """The congestion route's weight among a candidate planner's routes (None: not there)."""
+    return cfg.congestion_weight if cfg.congestion_route else None
+
+
 def make_planner(scenario: Scenario, inv_speed: float, tiles: Any,
                  twin_of: TwinFactory | None = None) -> Planner:
     """The planner ``scenario.planner`` names (the ETA model is loaded here, once; the oracle
@@ -377,14 +407,14 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any,
 
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
         return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,
-                             cfg.lateness_tolerance_s, path.name)
+                             cfg.lateness_tolerance_s, path.name, crowd_weight(cfg))
     if cfg.kind == "congestion":
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":
         if twin_of is None:
             raise ValueError("the oracle planner simulates ahead: hand it a world factory")
         return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s,
-                             twin_of)
+                             twin_of, crowd_weight(cfg))
     if cfg.kind in MAPF_PLANNERS:  # the scenario checked the cell level, one-shot tasks
         return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
     return AstarPlanner()
