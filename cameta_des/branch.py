@@ -6,9 +6,9 @@ draws), its planner's choices taken from the log's decision records instead of b
 again (a ``cameta`` run's candidates are rebuilt and checked against the logged ones; its
 model is not asked). Every record up to ``T`` is checked against the log's: a log the engine
 does not rebuild (another version, an edited file) is refused. From ``T`` on the changes
-given apply (the planner, the noise's probability, the end time) and the run goes on; with
-none it goes on exactly as the logged run did. The summary says where the run branched and
-compares the two from ``T`` on.
+given apply (the planner, the noise's probability, the end time, floor nodes closed) and the
+run goes on; with none it goes on exactly as the logged run did. The summary says where the
+run branched and compares the two from ``T`` on.
 """
 
 from __future__ import annotations
@@ -38,13 +38,15 @@ from .scenario import MAPF_PLANNERS, Scenario, scenario_from_dict
 from .summary import _num
 from .types import CellIndex
 
-CHANGEABLE = ("planner", "noise.forced_wait_prob", "run.until_s")  # what a branch may change
+# what a branch may change (changes: those from T on)
+CHANGEABLE = ("planner", "noise.forced_wait_prob", "run.until_s", "changes")
 
 
 class Branch:
     """A log, the instant to branch at, and the scenario from then on."""
 
-    def __init__(self, log: Path, at_s: float, overrides: Sequence[str]) -> None:
+    def __init__(self, log: Path, at_s: float, overrides: Sequence[str],
+                 close: Sequence[tuple[int, int]] = ()) -> None:
         with LogReader(log) as reader:
             run = reader.metadata.get("run")
             if run is None or "scenario_yaml" not in run:
@@ -63,7 +65,12 @@ class Branch:
         data = yaml.safe_load(run["scenario_yaml"])
         self._tmp = _map_from_log(data, attachments)
         self.original = scenario_from_dict(data, source=log.with_suffix(".yaml"))
-        self.scenario = scenario_from_dict(data, source=log.with_suffix(".yaml"),
+        branched = data
+        if close:  # closed at T: one more change, in time order
+            changes = [*(data.get("changes") or []),
+                       {"at_s": at_s, "close": [list(c) for c in close]}]
+            branched = {**data, "changes": sorted(changes, key=lambda c: c.get("at_s", 0))}
+        self.scenario = scenario_from_dict(branched, source=log.with_suffix(".yaml"),
                                            overrides=overrides)
         self.changed = _changed(self.original, self.scenario)
         for kind in {self.original.planner.kind, self.scenario.planner.kind} & set(
@@ -74,8 +81,13 @@ class Branch:
         if self.scenario.run.until_s <= at_s:
             raise UserError(f"--until: expected a time after --at {at_s:g}, got "
                             f"{self.scenario.run.until_s:g}")
-        # the world is the logged one, run to the branch's end time
-        self.base = self.original.model_copy(update={"run": self.scenario.run})
+        before = [c for c in self.original.changes if c.at_s < at_s]
+        if [c for c in self.scenario.changes if c.at_s < at_s] != before:
+            raise UserError(f"changes: a branch keeps the logged run's changes before --at "
+                            f"{at_s:g} s and adds changes from then on")
+        # the world is the logged one, run to the branch's end time, with its changes from T
+        self.base = self.original.model_copy(update={"run": self.scenario.run,
+                                                     "changes": self.scenario.changes})
         self.check = Check(self.records, at_s)
         self.since = FromT(at_s)
 

@@ -2,7 +2,8 @@
 
 Used as the oracle of every engine test (and available to users as ``validate_run``):
 capacity never exceeded, a robot holds a node before it enters it and moves only between
-adjacent nodes, planned paths are legal cell moves, every robot is accounted for at the end.
+adjacent nodes, none enters a closed node, planned paths are legal cell moves, every robot is
+accounted for at the end.
 """
 
 from __future__ import annotations
@@ -54,7 +55,11 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
     def bad(t: float, msg: str) -> None:
         problems.append(f"t={t:.3f}: {msg}")
 
+    closed: dict[int, set[int]] = {}  # closed node -> robots holding it since it closed
+
     def take(t: float, rid: int, node: int) -> None:
+        if node in closed and rid not in closed[node]:
+            bad(t, f"robot {rid} takes node {node}, closed")
         holders = held.setdefault(node, set())
         holders.add(rid)
         rep.max_load[node] = max(rep.max_load.get(node, 0), len(holders))
@@ -136,6 +141,11 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             if rec.robot not in holders:
                 bad(rec.t, f"robot {rec.robot} leaves node {rec.node} it does not hold")
             holders.discard(rec.robot)
+            if rec.node in closed:
+                closed[rec.node].discard(rec.robot)
+        elif isinstance(rec, R.Closure):
+            for node in rec.nodes:
+                closed.setdefault(node, set(held.get(node, set())))
         elif isinstance(rec, (R.Dispatch, R.Reroute)):
             _check_path(rec, grid, tiles, where, bad)
             if stay:
@@ -166,7 +176,10 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
                 handover[rid] = (here, there)
             for j, rid in enumerate(rec.robots):  # the slots change hands at once
                 held.setdefault(rec.nodes[j], set()).discard(rid)
-                held.setdefault(rec.nodes[(j + 1) % k], set()).add(rid)
+                there = rec.nodes[(j + 1) % k]
+                if there in closed and rid not in closed[there]:
+                    bad(rec.t, f"robot {rid} rotates into node {there}, closed")
+                held.setdefault(there, set()).add(rid)
         elif isinstance(rec, R.Deadlock) and rec.action == "push":
             for j in range(len(rec.robots) - 1, -1, -1):  # the last one moves first
                 rid, here, there = rec.robots[j], rec.nodes[j], rec.nodes[j + 1]

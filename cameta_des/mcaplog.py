@@ -368,6 +368,12 @@ def _line_fallback(r: R.Record) -> tuple[str, str] | None:
     return "warning", r.message
 
 
+def _line_closure(r: R.Record) -> tuple[str, str] | None:
+    assert isinstance(r, R.Closure)
+    return "warning", (f"floor nodes {list(r.nodes)} closed (cells "
+                       f"{[list(c) for c in r.cells]})")
+
+
 def _line_start(r: R.Record) -> tuple[str, str] | None:
     assert isinstance(r, R.RunStart)
     return "info", (f"run {r.scenario}: {r.robots} robots, seed {r.seed}, planner "
@@ -382,7 +388,7 @@ def _line_end(r: R.Record) -> tuple[str, str] | None:
 _LOG_LINES: dict[type[R.Record], Callable[[R.Record], tuple[str, str] | None]] = {
     R.Arrive: _line_arrive, R.Decision: _line_decision, R.Deadlock: _line_deadlock,
     R.Reroute: _line_reroute, R.Gridlock: _line_gridlock, R.RunStart: _line_start,
-    R.RunEnd: _line_end, R.PlanFallback: _line_fallback,
+    R.RunEnd: _line_end, R.PlanFallback: _line_fallback, R.Closure: _line_closure,
 }
 
 __all__ = ["McapSink", "default_log_path"]

@@ -246,7 +246,8 @@ class Reroute(Record):
     kind: ClassVar[str] = "reroute"
     robot: RobotId
     reason: str  # "deadlock", "backoff", "plan" (a joint plan), "detour" (round a narrow
-    # spot) or "jam" (a jam: one-shot, the fleet's joint plan; lifelong, round crowded nodes)
+    # spot), "jam" (a jam: one-shot, the fleet's joint plan; lifelong, round crowded nodes)
+    # or "closed" (round a floor node that closed)
     path: tuple[Cell, ...]
     route: tuple[NodeId, ...]
 
@@ -291,6 +292,15 @@ class Gridlock(Record):
 
 
 @dataclass(slots=True)
+class Closure(Record):
+    """Floor nodes close (the scenario's ``changes``): no robot enters them from now on."""
+
+    kind: ClassVar[str] = "closure"
+    nodes: tuple[NodeId, ...]
+    cells: tuple[Cell, ...]  # the cells the scenario named
+
+
+@dataclass(slots=True)
 class RunEnd(Record):
     """The run is over; the engine's own counters."""
 
@@ -303,7 +313,7 @@ class RunEnd(Record):
 RECORD_TYPES: tuple[type[Record], ...] = (
     RunStart, TaskCreated, Decision, EtaPrediction, JointPlan, PlanFallback, Dispatch, Reserve,
     Enter, Leave, Conflict, Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock,
-    RunEnd,
+    Closure, RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
 
@@ -311,6 +321,7 @@ __all__ = [
     "BY_KIND",
     "RECORD_TYPES",
     "Arrive",
+    "Closure",
     "Conflict",
     "Deadlock",
     "Decision",

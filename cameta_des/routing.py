@@ -69,37 +69,59 @@ class Router:
                  narrow: npt.NDArray[np.bool_] | None = None) -> None:
         self.grid = grid
         self.connectivity = connectivity
-        src, dst, length = grid.move_edges(connectivity)
         n = grid.n_free
         # routes keep off narrow spots where a way round costs little: entering a cell of
         # ``narrow`` (compact cell index) costs NARROW_COST cells more than its length
         self.narrow = narrow if narrow is not None and narrow.any() else None
-        extra = (NARROW_COST * self.narrow[dst]) if self.narrow is not None else 0.0
-        self._graph = csr_matrix((length + extra, (src, dst)), shape=(n, n))
-        self._lengths = (csr_matrix((length, (src, dst)), shape=(n, n))
-                         if self.narrow is not None else self._graph)
-        # goal trees search the moves reversed (the penalty is paid on entering a cell)
-        self._tree_graph = (self._graph if self.narrow is None
-                            else self._graph.transpose().tocsr() if connectivity != 4
-                            else _chained_reversed(src, dst, self.narrow))
+        self._moves = grid.move_edges(connectivity)
+        self.closed = np.zeros(n, dtype=bool)  # cells no path enters (:meth:`close`)
         self._xy = grid.free_cells()
         # goal trees and distance fields (arrays, 12 bytes a cell) kept for reuse within about
         # 64 MB; the detour A* keeps a few distance fields as Python lists besides
         self._cache_size = cache_size or max(64, min(4096, 64_000_000 // (12 * max(n, 1))))
         self._trees: OrderedDict[int, npt.NDArray[np.int32]] = OrderedDict()
         self._dists: OrderedDict[int, npt.NDArray[np.float64]] = OrderedDict()
-        self._adj: list[list[tuple[int, float]]] | None = None
-        self._weighted: csr_matrix | None = None
+        self._build()
         # the detour search's work arrays (a generation stamp per cell: never cleared)
         self._blocked = np.zeros(n, dtype=np.uint8)
         self._work = (np.zeros(n, dtype=np.float64), np.zeros(n, dtype=np.int32),
                       np.zeros(n, dtype=np.int32), np.zeros(max(n, 1), dtype=np.int32))
         self._gen = 0
+        self._xy_list: list[list[int]] | None = None
+
+    def _build(self) -> None:
+        """The move graphs, without the moves into closed cells; the trees and fields cached
+        on the old ones forgotten."""
+        src, dst, length = self._moves
+        keep = ~self.closed[dst]
+        src, dst, length = src[keep], dst[keep], length[keep]
+        n = self.grid.n_free
+        extra = (NARROW_COST * self.narrow[dst]) if self.narrow is not None else 0.0
+        self._graph = csr_matrix((length + extra, (src, dst)), shape=(n, n))
+        self._lengths = (csr_matrix((length, (src, dst)), shape=(n, n))
+                         if self.narrow is not None else self._graph)
+        # goal trees and fields search the moves reversed (the penalty is paid on entering a
+        # cell; a closed cell is left, not entered); moves both ways are their own reverse
+        symmetric = not self.closed.any()
+        if self.narrow is not None and self.connectivity == 4:
+            self._tree_graph = _chained_reversed(src, dst, self.narrow)
+        else:
+            self._tree_graph = self._graph if self.narrow is None and symmetric \
+                else self._graph.transpose().tocsr()
+        self._field_graph = self._lengths if symmetric else self._lengths.transpose().tocsr()
         self._csr = (np.ascontiguousarray(self._graph.indptr, dtype=np.int32),
                      np.ascontiguousarray(self._graph.indices, dtype=np.int32),
                      np.ascontiguousarray(self._graph.data, dtype=np.float64),
                      np.ascontiguousarray(self._xy, dtype=np.int64))
-        self._xy_list: list[list[int]] | None = None
+        self._trees.clear()
+        self._dists.clear()
+        self._adj: list[list[tuple[int, float]]] | None = None
+        self._weighted: csr_matrix | None = None
+
+    def close(self, cells: Collection[CellIndex]) -> None:
+        """No path enters ``cells`` from now on (one may still leave them)."""
+        self.closed[np.fromiter(cells, dtype=np.int64, count=len(cells))] = True
+        self._build()
 
     # -- goal-rooted trees -------------------------------------------------------------
     def tree(self, goal: CellIndex) -> npt.NDArray[np.int32]:
@@ -130,7 +152,7 @@ class Router:
         if hit is not None:
             self._dists.move_to_end(goal)
             return hit
-        dist = np.asarray(dijkstra(self._lengths, indices=goal), dtype=np.float64)
+        dist = np.asarray(dijkstra(self._field_graph, indices=goal), dtype=np.float64)
         _remember(self._dists, goal, dist, self._cache_size)
         return dist
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import __version__
 from . import records as R
-from .engine import World
+from .engine import World, closures
 from .engine.ports import FleetView, Planner, TwinFactory
 from .errors import KeyedTaskError, TaskError
 from .floor import load_grid, make_tiles
@@ -75,6 +75,8 @@ def prepare(scenario: Scenario) -> Prepared:
         main = labels == np.bincount(labels).argmax()
         starts = random_starts(tiles, scenario.fleet.robots, rng, allowed=main)
         stations = _stations(scenario, grid, main)
+        closures.check(scenario.changes, grid, tiles, None, stations,
+                       cfg.stations == "random")
         return Prepared(scenario, grid, tiles, router, starts, None, [], [], stations, 0.0)
     if cfg.scen is not None:
         entries = load_scen(cfg.scen, grid)
@@ -90,6 +92,7 @@ def prepare(scenario: Scenario) -> Prepared:
                     f"tasks: robots {j} and {i} share the goal {list(grid.cell_of(goal))}, and "
                     f"fleet.at_goal is stay ({scenario.planner.kind}): expected a goal of "
                     "its own for each robot (or fleet.at_goal: leave)")
+    closures.check(scenario.changes, grid, tiles, placement.goals, [], False)
     t0 = time.perf_counter()
     paths = router.paths(list(zip(placement.starts, placement.goals, strict=True)))
     routes: list[Route] = []

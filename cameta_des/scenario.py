@@ -6,6 +6,7 @@ the nearest key for a typo. Relative paths resolve against the scenario file's f
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -226,6 +227,15 @@ class RunConfig(_Frozen):
     metrics_every_s: float = Field(10.0, ge=0.1)  # (finer: a record a step, a huge log)
 
 
+class ChangeConfig(_Frozen):
+    """A change to the floor during the run: at ``at_s``, the floor nodes holding the cells
+    ``close`` close (no robot enters them again; those inside leave, the routes through them
+    go round)."""
+
+    at_s: float = Field(ge=0)
+    close: list[tuple[int, int]] = Field(min_length=1)
+
+
 class Scenario(_Frozen):
     """A whole scenario; ``source`` is the file it came from (for messages and paths)."""
 
@@ -238,6 +248,7 @@ class Scenario(_Frozen):
     noise: NoiseConfig = NoiseConfig()
     planner: PlannerConfig = PlannerConfig()
     run: RunConfig = RunConfig()
+    changes: list[ChangeConfig] = []  # in time order
 
     @model_validator(mode="after")
     def _printable_name(self) -> Scenario:  # (it is shown on terminals and in file names)
@@ -259,6 +270,18 @@ class Scenario(_Frozen):
                                  f"fleet.speed_cells_s {self.fleet.speed_cells_s:g} "
                                  f"({STEPS_WATCHED * step:,.6g} s; raise run.{key} or the "
                                  f"speed)|{value:g}")
+        return self
+
+    @model_validator(mode="after")
+    def _changes_in_order(self) -> Scenario:
+        for i, (a, b) in enumerate(itertools.pairwise(self.changes)):
+            if b.at_s < a.at_s:
+                raise ValueError(f"changes[{i + 1}].at_s|a time not before changes[{i}]'s "
+                                 f"({a.at_s:g} s)|{b.at_s:g}")
+        if self.changes and self.planner.kind in MAPF_PLANNERS:
+            raise ValueError(f"changes|none for planner.kind {self.planner.kind} (one joint "
+                             "plan made at the start, on the floor as it is then)|"
+                             f"{len(self.changes)} change(s)")
         return self
 
     @model_validator(mode="after")

@@ -34,12 +34,13 @@ class SummarySink:
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
             R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.JointPlan,
-            R.PlanFallback, R.EtaPrediction})
+            R.PlanFallback, R.EtaPrediction, R.Closure})
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
         self.fallback: R.PlanFallback | None = None
         self.joint: R.JointPlan | None = None
+        self.closures: list[R.Closure] = []
         self.robots: dict[int, dict[str, Any]] = {}
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
@@ -61,6 +62,7 @@ class SummarySink:
             R.Gridlock: self._gridlock, R.RunEnd: self._end, R.TaskCreated: self._task,
             R.Decision: self._decision, R.JointPlan: self._joint,
             R.PlanFallback: self._fallback, R.EtaPrediction: self._predicted,
+            R.Closure: self.closures.append,
         }
 
     def _robot(self, rid: int) -> dict[str, Any]:
@@ -267,6 +269,9 @@ class SummarySink:
             "wall_s": round(wall_s, 3),
             "dispatch_ms": latency_figures(self._latency_ms),
         })
+        if self.closures:  # the floor nodes closed during the run
+            out["closures"] = [{"t_s": _num(c.t), "nodes": list(c.nodes),
+                                "cells": [list(x) for x in c.cells]} for c in self.closures]
         if self.eta.predictions:  # a predicting planner's ETAs against the arrivals
             out["eta_error"] = self.eta.figures()
         if start.task_kind == "one_shot":

@@ -12,7 +12,8 @@ from .runs import _blamed, _overrides, _run_and_report
 
 
 def branch_run(log: Path | None, at: float | None, scenario: Path | None, planner: str | None,
-               noise: float | None, until: float | None, sets: list[str], kept: dict[str, Any],
+               noise: float | None, until: float | None, sets: list[str], close: list[str],
+               kept: dict[str, Any],
                headless: bool, json_out: bool, summary: str | None, out: str | None,
                no_log: bool) -> None:
     """``run --from LOG --at T``: the logged run rebuilt to ``T``, then on with the changes."""
@@ -20,17 +21,20 @@ def branch_run(log: Path | None, at: float | None, scenario: Path | None, planne
     from cameta_des.errors import ScenarioError
 
     if log is None or at is None:
-        _fail("--from LOG and --at SECONDS go together")
+        _fail("--from LOG and --at SECONDS go together" + (
+            " (--close closes floor nodes in a branch; a scenario closes them with its "
+            "changes key)" if close else ""))
     if scenario is not None:
         _fail("--from branches the logged run: give no scenario file")
     for flag, value in kept.items():
         if value is not None:
             _fail(f"{flag}: a branch keeps the logged run's floor, fleet, tasks and seed; it "
-                  "may change --planner, --noise, --until and --set planner.*")
+                  "may change --planner, --noise, --until, --close and --set planner.*")
     items = _overrides(None, planner, None, noise, None, None, sets, scen_mode=False,
                        until=until)
+    cells = [_cell(text) for text in close]
     try:
-        branch = Branch(log, at, items)
+        branch = Branch(log, at, items, cells)
     except ScenarioError as exc:
         raise _blamed(exc, items) from None
     try:
@@ -45,6 +49,17 @@ def branch_run(log: Path | None, at: float | None, scenario: Path | None, planne
                         json_out, dashboard, None, branch)
     finally:
         branch.close()
+
+
+def _cell(text: str) -> tuple[int, int]:
+    """``--close X,Y``'s cell."""
+    x, sep, y = text.partition(",")
+    try:
+        if sep:
+            return int(x), int(y)
+    except ValueError:
+        pass
+    _fail(f"--close: expected a cell X,Y (two whole numbers), got {text!r}")
 
 
 def print_branch(branch: dict[str, Any]) -> None:

@@ -121,18 +121,21 @@ def run(
     no_log: Annotated[bool, typer.Option("--no-log", help="Write no log.")] = False,
     from_log: Annotated[Path | None, typer.Option(
         "--from", metavar="LOG", help="Branch a logged run at --at: rebuilt from the log to "
-                                      "then, on from there with --planner, --noise, --until "
-                                      "or --set planner.*.")] = None,
+                                      "then, on from there with --planner, --noise, --until, "
+                                      "--close or --set planner.*.")] = None,
     at: Annotated[float | None, typer.Option(
         metavar="SECONDS", help="With --from: the simulated time to branch at.")] = None,
+    close: Annotated[list[str] | None, typer.Option(
+        metavar="X,Y", help="With --from: close the floor node at cell X,Y at --at "
+                            "(repeatable).")] = None,
 ) -> None:
     """Run a scenario (or a MovingAI instance with --map) and report the summary."""
     from cameta_des.scenario import load_scenario
 
-    if from_log is not None or at is not None:
+    if from_log is not None or at is not None or close:
         from .branching import branch_run
 
-        branch_run(from_log, at, scenario, planner, noise, until, set_ or [],
+        branch_run(from_log, at, scenario, planner, noise, until, set_ or [], close or [],
                    {"--map": map_file, "--scen": scen, "--agents": agents, "--robots": robots,
                     "--seed": seed, "--tile-size": tile_size, "--connectivity": connectivity,
                     "--capacity": capacity},

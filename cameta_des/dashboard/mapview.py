@@ -106,6 +106,8 @@ class MapPainter:
             level = np.where(occ > 0, HEAT0 + np.minimum(4, (occ * 5).astype(np.int64)), FLOOR)
             heat = np.where(self.node_of >= 0, level[np.maximum(self.node_of, 0)], WALL)
             base = heat.astype(np.int16)
+        if state.closed:  # closed floor nodes: walls from then on
+            base = np.where(np.isin(self.node_of, list(state.closed)), WALL, base)
         out = np.full((2 * rows, cols), OUTSIDE, dtype=np.int16)
         sub = base[np.clip(ys, 0, self.height - 1)][:, np.clip(xs, 0, self.width - 1)]
         mask = oky[:, None] & okx[None, :]

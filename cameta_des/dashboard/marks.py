@@ -1,6 +1,6 @@
 """Bookmarks: the notable moments of a run (a deadlock, a reroute, a late arrival, a
-gridlock) that ``n`` / ``N`` jump between (those the event filter lets through), and the
-timeline that shows them under the header."""
+gridlock, a closure) that ``n`` / ``N`` jump between (those the event filter lets through),
+and the timeline that shows them under the header."""
 
 from __future__ import annotations
 
@@ -12,8 +12,10 @@ from rich.text import Text
 from .. import records as R
 from .state import Event
 
-STYLES = {"deadlock": "red", "reroute": "yellow", "late": "magenta", "gridlock": "bold red"}
-ORDER = ("gridlock", "late", "deadlock", "reroute")  # which a timeline cell shows of several
+STYLES = {"deadlock": "red", "reroute": "yellow", "late": "magenta", "gridlock": "bold red",
+          "closure": "cyan"}
+# which a timeline cell shows of several
+ORDER = ("gridlock", "closure", "late", "deadlock", "reroute")
 
 
 def notable(rec: R.Record) -> Event | None:
@@ -26,6 +28,8 @@ def notable(rec: R.Record) -> Event | None:
         return Event(rec.t, "late", (rec.robot,), f"{rec.leg} reached late")
     if isinstance(rec, R.Gridlock):
         return Event(rec.t, "gridlock", rec.waiting, "gridlock")
+    if isinstance(rec, R.Closure):
+        return Event(rec.t, "closure", (), f"{len(rec.nodes)} floor node(s) closed")
     return None
 
 

@@ -65,6 +65,7 @@ class DashState:
     ended: R.RunEnd | None = None
     waiting: int = 0
     gridlock: str | None = None
+    closed: frozenset[int] = frozenset()  # floor nodes closed (drawn as walls)
     # the summary's own fold: the figures on screen are the summary's as of the clock
     tally: SummarySink = field(default_factory=SummarySink)
     # (t, arrived (one-shot) or tasks done (lifelong), waiting)
@@ -194,12 +195,16 @@ class DashState:
     def _fallback(self, rec: R.PlanFallback) -> None:
         self._event(rec, rec.robots, rec.message)
 
+    def _closure(self, rec: R.Closure) -> None:
+        self.closed = self.closed | set(rec.nodes)
+        self._event(rec, (), f"closed: {', '.join(str(list(c)) for c in rec.cells)}")
+
     _handlers: ClassVar[dict[type, Callable[[DashState, Any], None]]] = {
         R.RunStart: _start, R.RunEnd: _end, R.Dispatch: _dispatch, R.Decision: _decision,
         R.Conflict: _conflict,
         R.Wait: _wait, R.ForcedWait: _forced, R.Deadlock: _deadlock, R.Reroute: _reroute,
         R.Arrive: _arrive, R.Gridlock: _gridlock,
-        R.PlanFallback: _fallback,
+        R.PlanFallback: _fallback, R.Closure: _closure,
     }
 
     # -- reading -----------------------------------------------------------------------------------

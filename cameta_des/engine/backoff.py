@@ -28,7 +28,7 @@ def next_free(world: World, route: Route, rid: int = -1) -> bool:
     if len(route.nodes) < 2:
         return True
     node = route.nodes[1]
-    if world.free[node] == 0:
+    if world.free[node] <= 0:
         return False
     then = route.nodes[2] if len(route.nodes) > 2 else -1
     return not world.special[node] or rules.admits(world, rid, route.nodes[0], node, then)

@@ -70,7 +70,7 @@ def plan_fleet(world: World) -> int:
             else:
                 room[r.node] -= 1
             continue
-        if r.ahead > r.i or (r.state == MOVING and _granted(r)):
+        if r.ahead > r.i or (r.state == MOVING and granted(r)):
             for v in _held(world, r):
                 room[v] -= 1
         else:
@@ -84,7 +84,7 @@ def plan_fleet(world: World) -> int:
         plan = _lacam_plan(world, robots, goals, room)
     if plan is None:
         plan = pibt.plan([r.node for r in robots], [int(cell_node[g]) for g in goals],
-                         tiles.neighbours, room, seed=world.scenario.seed, stay=stay)
+                         world.open_neighbours, room, seed=world.scenario.seed, stay=stay)
     sent: set[int] = set()
     for j, (r, path) in enumerate(zip(robots, plan.paths, strict=True)):
         cells = [r.cell]
@@ -131,7 +131,7 @@ def _lacam_plan(world: World, robots: list[Robot], goals: list[int],
     return pibt.Plan(nodes, moves)
 
 
-def _granted(robot: Robot) -> bool:
+def granted(robot: Robot) -> bool:
     """Whether a robot has been woken (granted its next node, or rerouted) and has not
     moved on yet: it goes on as it was told."""
     ev = robot.event

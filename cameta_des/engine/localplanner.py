@@ -320,7 +320,7 @@ def around(world: World, robot: Robot, node: int) -> bool:
     if route is None or (t == world.env.now and n >= MAX_ADAPT_PER_INSTANT):
         return False  # (no robot goes round and round within one instant)
     c = corr.of[node]
-    if world.capacity[node] == 1 and world.free[node] == 0:
+    if world.capacity[node] == 1 and world.free[node] <= 0:
         avoid, wait = [node], 1 + len(world.waiters[node])
     elif c != NONE and corr.of[robot.node] != c:
         avoid, wait = corr.chains[c], len(corr.chains[c])
@@ -352,7 +352,7 @@ def _joint(world: World, knot: list[Robot], retry: bool) -> bool:
     """Plan the knot's robots (and the waiting or idle robots standing around them) jointly
     on the floor nodes nearby (:mod:`.jointplan`), and send them along the plan: each enters
     the plan's nodes in the plan's order."""
-    robots, holders, neighbours = world.robots, world.holders, world.tiles.neighbours
+    robots, holders, neighbours = world.robots, world.holders, world.open_neighbours
     nodes = jointplan.region([r.node for r in knot], neighbours)
     inside = set(nodes)
     agents = [r for r in knot if r.state in (WAITING, IDLE)]

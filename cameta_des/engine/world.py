@@ -32,7 +32,7 @@ from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import ARRIVED, MOVING, WAITING, Cell, CellIndex
-from . import conflicts, legs, lifelong, localplanner, retries, rules, watchdog
+from . import closures, conflicts, legs, lifelong, localplanner, retries, rules, watchdog
 from .clock import Clock
 from .corridors import NONE, Corridors
 from .lifelong import Task
@@ -40,6 +40,9 @@ from .robot import GRANTED, ForcedWaits, Robot
 
 if TYPE_CHECKING:
     from .ports import Planner
+
+
+CLOSED_SLOTS = 1 << 30  # taken off a closed node's free slots: no robot finds one again
 
 
 @dataclass
@@ -75,6 +78,10 @@ class World:
         self.holders: list[set[int]] = [set() for _ in range(n_nodes)]
         self.waiters: list[list[tuple[tuple[float, int], int]]] = [[] for _ in range(n_nodes)]
         self.node_cells: list[list[int]] = tiles.cells_of
+        # closed nodes (the scenario's changes): no robot is let in; the moves the plans of
+        # several robots may make (the neighbours of each node, closed ones left out)
+        self.closed: list[bool] = [False] * n_nodes
+        self.open_neighbours: Sequence[Sequence[int]] = tiles.neighbours
         self.corridors = Corridors(tiles.neighbours, tiles.capacity,
                                    rules=scenario.planner.kind not in MAPF_PLANNERS)
         # nodes whose grants follow the traffic rules: corridors, gates, joint plans' nodes
@@ -126,6 +133,7 @@ class World:
         self._diagonals: dict[int, tuple[int, float, int]] = {}
         self._goals = list(goals) if goals is not None else []
         self.tasks: list[Task] = []
+        self.stations: list[CellIndex] = []  # lifelong: where tasks start and end
         self.queue: deque[int] = deque()
         # one-shot robots not dispatched yet (they start at once): their shortest routes
         self.pending: dict[int, tuple[Route, float]] = {}
@@ -180,7 +188,7 @@ class World:
             robot.handed = -1
             return
         heap = self.waiters[node]
-        if heap:
+        if heap and not self.closed[node]:
             rid = self.promised.pop(node, -1)
             if rid >= 0 and self.robots[rid].waiting_for == node and (
                     not self.special[node] or rules.allows(self, self.robots[rid], node)):
@@ -297,6 +305,8 @@ class World:
     def block(self, robot: Robot, node: int) -> Any:
         """``robot`` wants ``node`` (full): returns the event it waits on in the queue, or
         None if its request closed a wait-for cycle and it moves on at once."""
+        if self.closed[node]:
+            return closures.go_round(self, robot, node)
         now = self.clock.now()
         conflicts.asked(self, robot, node)
         robot.state = WAITING
@@ -321,6 +331,21 @@ class World:
             return ev  # a narrow spot held by a waiting robot: round it, from an open node
         localplanner.on_stuck(self, robot)
         return ev
+
+    def close(self, nodes: Sequence[int]) -> list[int]:
+        """Let no robot into ``nodes`` from now on (those holding them leave as they would);
+        returns those newly closed. Its free slots are never above 0 again, no route enters
+        its cells."""
+        new = sorted({v for v in nodes if not self.closed[v]})
+        for v in new:
+            self.closed[v] = True
+            self.free[v] -= CLOSED_SLOTS
+        if new:
+            closed = self.closed
+            self.router.close([c for v in new for c in self.node_cells[v]])
+            self.open_neighbours = [[m for m in nb if not closed[m]]
+                                    for nb in self.tiles.neighbours]
+        return new
 
     def cancel_wait(self, robot: Robot) -> None:
         if robot.waiting_for >= 0:
@@ -413,6 +438,7 @@ class World:
         for robot in self.robots:
             env.process(robot.process())
         if task_stream is not None:
+            self.stations = list(task_stream.stations)
             env.process(lifelong.task_source(self, task_stream))
         env.process(watchdog.watch(self))
         if self.scenario.planner.kind not in MAPF_PLANNERS:  # (their plan orders every robot)
@@ -420,6 +446,8 @@ class World:
         if self._want[R.Metrics]:
             env.process(watchdog.report_metrics(self))
         env.process(self._timer())
+        if self.scenario.changes:
+            env.process(closures.scheduled(self))
         if self.one_shot and not self.robots:
             self._finish("done")
         env.run(until=self._stop)
