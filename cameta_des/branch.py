@@ -6,9 +6,9 @@ draws), its planner's choices taken from the log's decision records instead of b
 again (a ``cameta`` run's candidates are rebuilt and checked against the logged ones; its
 model is not asked). Every record up to ``T`` is checked against the log's: a log the engine
 does not rebuild (another version, an edited file) is refused. From ``T`` on the changes
-given apply (the planner, the noise's probability, the end time, floor nodes closed) and the
-run goes on; with none it goes on exactly as the logged run did. The summary says where the
-run branched and compares the two from ``T`` on.
+given apply (the planner, the noise's probability, the end time, floor nodes closed, the
+fleet's size) and the run goes on; with none it goes on exactly as the logged run did. The
+summary says where the run branched and compares the two from ``T`` on.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class Branch:
     """A log, the instant to branch at, and the scenario from then on."""
 
     def __init__(self, log: Path, at_s: float, overrides: Sequence[str],
-                 close: Sequence[tuple[int, int]] = ()) -> None:
+                 close: Sequence[tuple[int, int]] = (), robots: int | None = None) -> None:
         with LogReader(log) as reader:
             run = reader.metadata.get("run")
             if run is None or "scenario_yaml" not in run:
@@ -66,9 +66,13 @@ class Branch:
         self._tmp = _map_from_log(data, attachments)
         self.original = scenario_from_dict(data, source=log.with_suffix(".yaml"))
         branched = data
-        if close:  # closed at T: one more change, in time order
-            changes = [*(data.get("changes") or []),
-                       {"at_s": at_s, "close": [list(c) for c in close]}]
+        if close or robots is not None:  # at T: one more change, in time order
+            change: dict[str, Any] = {"at_s": at_s}
+            if close:
+                change["close"] = [list(c) for c in close]
+            if robots is not None:
+                change["robots"] = robots
+            changes = [*(data.get("changes") or []), change]
             branched = {**data, "changes": sorted(changes, key=lambda c: c.get("at_s", 0))}
         self.scenario = scenario_from_dict(branched, source=log.with_suffix(".yaml"),
                                            overrides=overrides)
@@ -111,6 +115,7 @@ class Branch:
             return
         p = self.scenario.noise.forced_wait_prob
         if p != self.original.noise.forced_wait_prob:
+            world.forced_p = p
             for robot in world.robots:
                 robot.forced.reprobe(p)
 
@@ -282,8 +287,8 @@ def _changed(original: Scenario, branch: Scenario) -> list[str]:
     """The keys the branch changes (``key: old -> new``); any but :data:`CHANGEABLE` refused:
     the world at ``T`` is the logged one."""
     out = []
-    for key, old, new in _diff(original.model_dump(mode="json"),
-                               branch.model_dump(mode="json")):
+    for key, old, new in _diff(original.model_dump(mode="json", exclude_none=True),
+                               branch.model_dump(mode="json", exclude_none=True)):
         if not any(key == c or key.startswith(c + ".") for c in CHANGEABLE):
             raise UserError(f"{key}: a branch keeps the logged run's {key} ({old!r}); it "
                             f"may change {', '.join(CHANGEABLE)} (found {new!r})")

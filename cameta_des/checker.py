@@ -56,6 +56,8 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
         problems.append(f"t={t:.3f}: {msg}")
 
     closed: dict[int, set[int]] = {}  # closed node -> robots holding it since it closed
+    joined: set[int] = set()  # robots that joined the run, and those taken off the floor
+    gone: set[int] = set()
 
     def take(t: float, rid: int, node: int) -> None:
         if node in closed and rid not in closed[node]:
@@ -108,8 +110,10 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             if stay:
                 done.discard(rid)  # (parked on its goal, it leaves it)
             if rec.prev < 0:
-                if rid in where:
+                if rid in where or rid in gone:
                     bad(rec.t, f"robot {rid} placed twice")
+                if rec.t > 0 and rid not in joined:
+                    bad(rec.t, f"robot {rid} placed during the run without joining it")
             else:
                 if where.get(rid) != rec.prev:
                     bad(rec.t, f"robot {rid} enters {node} from {rec.prev}, but it stands in "
@@ -143,6 +147,21 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
             holders.discard(rec.robot)
             if rec.node in closed:
                 closed[rec.node].discard(rec.robot)
+        elif isinstance(rec, R.Join):
+            joined.add(rec.robot)
+            if rec.robot in where or rec.robot in gone:
+                bad(rec.t, f"robot {rec.robot} joins, but it is in the run already")
+        elif isinstance(rec, R.Withdraw):
+            rid = rec.robot
+            still = sorted(v for v, hs in held.items() if rid in hs)
+            if still:
+                bad(rec.t, f"robot {rid} is taken off the floor holding nodes {still}")
+            if rid not in where or rid in gone:
+                bad(rec.t, f"robot {rid} is taken off the floor, but it is not on it")
+            gone.add(rid)
+            where.pop(rid, None)
+            at.pop(rid, None)
+            handover.pop(rid, None)
         elif isinstance(rec, R.Closure):
             for node in rec.nodes:
                 closed.setdefault(node, set(held.get(node, set())))
@@ -196,14 +215,18 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
     if start is None or end is None:
         problems.append("the run has no run_start or no run_end record")
         raise RunInvalid(problems)
-    rep.robots, rep.arrived, rep.reason = start.robots, len(done), end.reason
-    if len(where) != start.robots:
-        problems.append(f"{start.robots} robots in the run, {len(where)} placed")
+    total = start.robots + len(joined)
+    rep.robots, rep.arrived, rep.reason = total, len(done), end.reason
+    if len(where) + len(gone) != total:
+        problems.append(f"{total} robots in the run, {len(where)} on the floor and "
+                        f"{len(gone)} taken off it")
     if end.transitions != rep.transitions:
         problems.append(f"the engine counted {end.transitions} transitions, the records show "
                         f"{rep.transitions}")
-    if start.task_kind == "one_shot" and end.reason == "done" and len(done) != start.robots:
-        problems.append(f"run ended 'done' with {len(done)} of {start.robots} arrived")
+    if start.task_kind == "one_shot" and end.reason == "done" and \
+            len(done) + len(gone - done) != total:
+        problems.append(f"run ended 'done' with {len(done)} of {total} arrived "
+                        f"({len(gone - done)} taken off the floor)")
     if end.reason == "gridlock" and gridlock is None:
         problems.append("run ended in gridlock without a gridlock report")
     for rid, node in where.items():

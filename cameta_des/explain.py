@@ -56,9 +56,9 @@ def robot_report(sink: SummarySink, robot: int) -> dict[str, Any]:
     root causes added up; its arrival against its deadline."""
     start = sink.start
     assert start is not None
-    if not 0 <= robot < start.robots:
+    if not 0 <= robot < sink.total:
         raise UserError(f"--robot {robot}: expected a robot of this run, 0 to "
-                        f"{start.robots - 1}, found {robot}")
+                        f"{sink.total - 1}, found {robot}")
     delays = sink.delays
     mine = delays.delays.get(robot, [])
     out_delays: list[dict[str, Any]] = []
@@ -111,7 +111,7 @@ def late_report(sink: SummarySink) -> dict[str, Any]:
     start = sink.start
     assert start is not None
     rows = []
-    for rid in range(start.robots):
+    for rid in range(sink.total):
         late = _lateness(sink, rid)
         if late > 0:
             rep = robot_report(sink, rid)
@@ -125,7 +125,7 @@ def late_report(sink: SummarySink) -> dict[str, Any]:
                                               "wait_s", "forced_s", "moving_extra_s")
                          if k in rep} | {"main_causes": causes[:3]})
     rows.sort(key=lambda r: (-r["lateness_s"], r["robot"]))
-    return {"robots": start.robots, "late": rows}
+    return {"robots": sink.total, "late": rows}
 
 
 def _lateness(sink: SummarySink, robot: int) -> float:
@@ -141,7 +141,7 @@ def _lateness(sink: SummarySink, robot: int) -> float:
     deadline = r["deadline_s"]
     if deadline is None or not math.isfinite(deadline):
         return 0.0
-    at = r["arrival_s"] if r["arrival_s"] is not None else end_t
+    at = r["arrival_s"] if r["arrival_s"] is not None else r.get("withdrawn_s", end_t)
     return max(0.0, at - deadline) if at > deadline + 1e-9 else 0.0
 
 

@@ -31,6 +31,7 @@ class FleetState:
         self.arrived = [False] * robots
         self.stay = False  # one-shot robots stay on their goals (fleet.at_goal)
         self.held: list[set[int]] = [set() for _ in range(robots)]
+        self.gone: set[int] = set()  # robots taken off the floor (a smaller fleet)
         self.occupancy = [0] * nodes  # robots holding each node
         self.dirty: set[int] = set()  # robots that changed (cleared by whoever draws them)
         self.touched: set[int] = set()  # nodes whose occupancy changed (likewise)
@@ -42,6 +43,7 @@ class FleetState:
             R.Enter: self._enter, R.Leave: self._leave, R.Reserve: self._reserve,
             R.Conflict: self._conflict, R.Wait: self._wait, R.ForcedWait: self._forced,
             R.Dispatch: self._dispatch, R.Reroute: self._reroute, R.Arrive: self._arrive,
+            R.Join: self._join, R.Withdraw: self._withdraw,
         }
 
     def copy(self) -> FleetState:
@@ -52,6 +54,7 @@ class FleetState:
         out.deadline, out.waiting = list(self.deadline), list(self.waiting)
         out.forced_until, out.arrived = list(self.forced_until), list(self.arrived)
         out.held = [set(h) for h in self.held]
+        out.gone = set(self.gone)
         out.occupancy = list(self.occupancy)
         out.dirty, out.touched = set(self.dirty), set(self.touched)
         out._timers = list(self._timers)
@@ -141,6 +144,22 @@ class FleetState:
             self.deadline[r] = math.inf
         self.dirty.add(r)
 
+    def _join(self, rec: R.Join) -> None:
+        self.cell.append(None)
+        self.goal.append(None)
+        self.deadline.append(math.inf)
+        self.waiting.append(False)
+        self.forced_until.append(-math.inf)
+        self.arrived.append(False)
+        self.held.append(set())
+
+    def _withdraw(self, rec: R.Withdraw) -> None:
+        r = rec.robot
+        self.gone.add(r)
+        self.cell[r] = self.goal[r] = None
+        self.waiting[r] = False
+        self.dirty.add(r)
+
     def _other(self, rec: R.Record) -> None:
         pass
 
@@ -169,7 +188,8 @@ class FleetState:
         """Robots in each state."""
         out = dict.fromkeys(STATE_NAMES, 0)
         for r in range(len(self.cell)):
-            out[STATE_NAMES[self.state(r)]] += 1
+            if r not in self.gone:  # (off the floor: no longer of the fleet)
+                out[STATE_NAMES[self.state(r)]] += 1
         return out
 
 

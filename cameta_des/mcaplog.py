@@ -238,6 +238,11 @@ class McapSink:
         gone: list[int] = []
         shown_cell, shown_state = self._shown_cell, self._shown_state
         shown_goal, shown_late = self._shown_goal, self._shown_late
+        for _ in range(len(fleet.cell) - len(shown_cell)):  # robots that joined the fleet
+            shown_cell.append(None)
+            shown_goal.append(None)
+            shown_state.append(-1)
+            shown_late.append(False)
         by_state, points = self._by_state, self._scene.points
         for r in sorted(fleet.dirty):
             cell, state = fleet.cell[r], fleet.state(r)

@@ -301,6 +301,26 @@ class Closure(Record):
 
 
 @dataclass(slots=True)
+class Join(Record):
+    """A robot joins the fleet (the scenario's ``changes``: a larger fleet); its placement,
+    an ``enter`` with no node before, follows."""
+
+    kind: ClassVar[str] = "join"
+    robot: RobotId
+    cell: Cell
+
+
+@dataclass(slots=True)
+class Withdraw(Record):
+    """A robot is taken off the floor (a smaller fleet), its nodes left (``leave`` records
+    before this one); a lifelong robot's unfinished task goes back to the queue."""
+
+    kind: ClassVar[str] = "withdraw"
+    robot: RobotId
+    cell: Cell
+
+
+@dataclass(slots=True)
 class RunEnd(Record):
     """The run is over; the engine's own counters."""
 
@@ -313,7 +333,7 @@ class RunEnd(Record):
 RECORD_TYPES: tuple[type[Record], ...] = (
     RunStart, TaskCreated, Decision, EtaPrediction, JointPlan, PlanFallback, Dispatch, Reserve,
     Enter, Leave, Conflict, Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock,
-    Closure, RunEnd,
+    Closure, Join, Withdraw, RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
 
@@ -330,6 +350,7 @@ __all__ = [
     "EtaPrediction",
     "ForcedWait",
     "Gridlock",
+    "Join",
     "JointPlan",
     "Leave",
     "Metrics",
@@ -341,4 +362,5 @@ __all__ = [
     "RunStart",
     "TaskCreated",
     "Wait",
+    "Withdraw",
 ]

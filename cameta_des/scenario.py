@@ -228,12 +228,20 @@ class RunConfig(_Frozen):
 
 
 class ChangeConfig(_Frozen):
-    """A change to the floor during the run: at ``at_s``, the floor nodes holding the cells
-    ``close`` close (no robot enters them again; those inside leave, the routes through them
-    go round)."""
+    """A change during the run, at ``at_s``: the floor nodes holding the cells ``close``
+    close (no robot enters them again; those inside leave, the routes through them go
+    round), and/or the fleet becomes ``robots`` robots (those taken off the floor are the
+    highest-numbered on it; those added join at free cells, with tasks of their own)."""
 
     at_s: float = Field(ge=0)
-    close: list[tuple[int, int]] = Field(min_length=1)
+    close: list[tuple[int, int]] = []
+    robots: int | None = Field(None, ge=0, le=100_000)
+
+    @model_validator(mode="after")
+    def _something(self) -> ChangeConfig:
+        if not self.close and self.robots is None:
+            raise ValueError("|close (cells) or robots (a fleet size)|neither")
+        return self
 
 
 class Scenario(_Frozen):

@@ -34,13 +34,14 @@ class SummarySink:
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
             R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.JointPlan,
-            R.PlanFallback, R.EtaPrediction, R.Closure})
+            R.PlanFallback, R.EtaPrediction, R.Closure, R.Join, R.Withdraw})
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
         self.fallback: R.PlanFallback | None = None
         self.joint: R.JointPlan | None = None
         self.closures: list[R.Closure] = []
+        self.total = 0  # robots in the run: those it started with, and those that joined
         self.robots: dict[int, dict[str, Any]] = {}
         self.tasks: dict[int, dict[str, Any]] = {}
         self.deadlocks = 0
@@ -62,7 +63,7 @@ class SummarySink:
             R.Gridlock: self._gridlock, R.RunEnd: self._end, R.TaskCreated: self._task,
             R.Decision: self._decision, R.JointPlan: self._joint,
             R.PlanFallback: self._fallback, R.EtaPrediction: self._predicted,
-            R.Closure: self.closures.append,
+            R.Closure: self.closures.append, R.Join: self._join, R.Withdraw: self._withdraw,
         }
 
     def _robot(self, rid: int) -> dict[str, Any]:
@@ -140,6 +141,17 @@ class SummarySink:
         self._waits = [0] * rec.robots
         self._wait_s = [0.0] * rec.robots
         self._conflicts = [0] * rec.robots
+        self.total = rec.robots
+
+    def _join(self, rec: R.Join) -> None:
+        self.total += 1
+        self._waits.append(0)
+        self._wait_s.append(0.0)
+        self._conflicts.append(0)
+        self._robot(rec.robot)["joined_s"] = rec.t
+
+    def _withdraw(self, rec: R.Withdraw) -> None:
+        self._robot(rec.robot)["withdrawn_s"] = rec.t
 
     def _end(self, rec: R.RunEnd) -> None:
         self.end = rec
@@ -199,16 +211,18 @@ class SummarySink:
                                                   start.tasks_until_s, now),
                 on_time_rate=on_time / decided if decided else None)
             return out
-        robots = [self._robot(i) for i in range(start.robots)]
+        robots = [self._robot(i) for i in range(self.total)]
         arrived = [r["arrival_s"] for r in robots if r["arrival_s"] is not None]
         out.update(
             arrived=len(arrived), makespan_s=max(arrived, default=0.0),
             sum_of_costs_s=sum(arrived),
-            # a robot not arrived yet is a miss once its deadline has passed, not before
+            # a robot not arrived yet is a miss once its deadline has passed, not before (nor
+            # one taken off the floor before it)
             deadline_misses=sum(
                 1 for r in robots if r["deadline_s"] is not None and math.isfinite(
                     r["deadline_s"]) and (now if r["arrival_s"] is None else r["arrival_s"])
-                > r["deadline_s"] + 1e-9))
+                > r["deadline_s"] + 1e-9 and (r["arrival_s"] is not None or min(
+                    r.get("withdrawn_s", math.inf), now) > r["deadline_s"] + 1e-9)))
         return out
 
     def copy(self) -> SummarySink:
@@ -216,6 +230,7 @@ class SummarySink:
         out = SummarySink(self.delays.detail)
         out.start, out.end, out.gridlock = self.start, self.end, self.gridlock
         out.fallback, out.joint = self.fallback, self.joint
+        out.closures, out.total = list(self.closures), self.total
         out.robots = {k: dict(v) for k, v in self.robots.items()}
         out.tasks = {k: dict(v) for k, v in self.tasks.items()}
         out.deadlocks, out.conflicts = self.deadlocks, self.conflicts
@@ -232,7 +247,7 @@ class SummarySink:
         start, end = self.start, self.end
         if start is None or end is None:
             raise RuntimeError("the run did not start and end")
-        robots = [self._robot(i) for i in range(start.robots)]
+        robots = [self._robot(i) for i in range(self.total)]
         for r in robots:
             i = r["id"]
             r.update(waits=self._waits[i], wait_s=self._wait_s[i], conflicts=self._conflicts[i],
@@ -246,7 +261,7 @@ class SummarySink:
             **({"eta_model": start.eta_model} if start.eta_model else {}),
             "version": version,
             "tasks_kind": start.task_kind,
-            "robots_total": start.robots,
+            "robots_total": self.total,
             "capacity": start.capacity,
             "end_reason": end.reason,
             "end_s": _num(end.t),

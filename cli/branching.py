@@ -26,15 +26,16 @@ def branch_run(log: Path | None, at: float | None, scenario: Path | None, planne
             "changes key)" if close else ""))
     if scenario is not None:
         _fail("--from branches the logged run: give no scenario file")
+    robots = kept.pop("--robots", None)
     for flag, value in kept.items():
         if value is not None:
-            _fail(f"{flag}: a branch keeps the logged run's floor, fleet, tasks and seed; it "
-                  "may change --planner, --noise, --until, --close and --set planner.*")
+            _fail(f"{flag}: a branch keeps the logged run's floor, tasks and seed; it may "
+                  "change --planner, --noise, --until, --close, --robots and --set planner.*")
     items = _overrides(None, planner, None, noise, None, None, sets, scen_mode=False,
                        until=until)
     cells = [_cell(text) for text in close]
     try:
-        branch = Branch(log, at, items, cells)
+        branch = Branch(log, at, items, cells, robots)
     except ScenarioError as exc:
         raise _blamed(exc, items) from None
     try:

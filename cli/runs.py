@@ -99,7 +99,9 @@ def run(
     scen: Annotated[Path | None, typer.Option(help="A MovingAI .scen file (with --map).")] = None,
     agents: Annotated[int | None, typer.Option(
         help="First N pairs of --scen (default 100).")] = None,
-    robots: Annotated[int | None, typer.Option(help="Fleet size (random one-shot tasks).")] = None,
+    robots: Annotated[int | None, typer.Option(
+        help="Fleet size (random one-shot tasks); with --from: the fleet's size from --at.")
+        ] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
     planner: Annotated[PlannerKind | None, typer.Option(help="planner.kind")] = None,
     noise: Annotated[float | None, typer.Option(help="noise.forced_wait_prob")] = None,
@@ -122,7 +124,7 @@ def run(
     from_log: Annotated[Path | None, typer.Option(
         "--from", metavar="LOG", help="Branch a logged run at --at: rebuilt from the log to "
                                       "then, on from there with --planner, --noise, --until, "
-                                      "--close or --set planner.*.")] = None,
+                                      "--close, --robots or --set planner.*.")] = None,
     at: Annotated[float | None, typer.Option(
         metavar="SECONDS", help="With --from: the simulated time to branch at.")] = None,
     close: Annotated[list[str] | None, typer.Option(

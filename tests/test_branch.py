@@ -130,7 +130,7 @@ def test_a_log_the_engine_does_not_rebuild_is_refused(cell: tuple[Path, dict]) -
     (["--from", "LOG"], "--from LOG and --at SECONDS go together"),
     (["--from", "LOG", "--at", "1e9"], "--at: expected a time within the logged run"),
     (["--from", "LOG", "--at", "-1"], "--at: expected a time within the logged run"),
-    (["--from", "LOG", "--at", "30", "--robots", "5"], "--robots: a branch keeps the logged"),
+    (["--from", "LOG", "--at", "30", "--seed", "5"], "--seed: a branch keeps the logged"),
     (["--from", "LOG", "--at", "30", "--set", "fleet.robots=5"],
      "fleet.robots: a branch keeps the logged run's fleet.robots (400)"),
     (["--from", "LOG", "--at", "30", "--planner", "pibt"], "a pibt run is one joint plan"),

@@ -224,7 +224,7 @@ class Dashboard(App[str]):
         self.query_one("#timeline", Static).update(self.source.marks.timeline(
             self.clock, end, self.size.width, lambda e: matches(self.filter_text, e)))
         self.query_one("#t-fleet", Static).update(
-            f"fleet: {scene.robots} robots · {st.records:,} records")
+            f"fleet: {st.robots - len(st.fleet.gone)} robots · {st.records:,} records")
         lines = fleet_lines(st, scene.lifelong)
         self.query_one("#fleet", Static).update("\n".join(lines))
         done = "tasks done" if scene.lifelong else "arrived"
@@ -316,7 +316,7 @@ class Dashboard(App[str]):
         self._redraw()
 
     def action_select(self, step: int) -> None:
-        n = self.source.scene.robots
+        n = self.state.robots  # (the run's robots so far: some may have joined)
         if n == 0:
             return
         r = self.view.selected
@@ -341,10 +341,10 @@ class Dashboard(App[str]):
 
     def action_pick(self) -> None:
         def chosen(value: str | None) -> None:
-            if value and value.strip().isdigit() and int(value) < self.source.scene.robots:
+            if value and value.strip().isdigit() and int(value) < self.state.robots:
                 self.view.selected = int(value)
             elif value:
-                self.notify(f"no robot {value!r} (0 … {self.source.scene.robots - 1})",
+                self.notify(f"no robot {value!r} (0 … {self.state.robots - 1})",
                             severity="warning")
             self._redraw()
         self.push_screen(AskScreen("robot id:"), chosen)

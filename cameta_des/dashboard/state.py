@@ -195,6 +195,14 @@ class DashState:
     def _fallback(self, rec: R.PlanFallback) -> None:
         self._event(rec, rec.robots, rec.message)
 
+    def _join(self, rec: R.Join) -> None:
+        self.robots += 1
+        self.stories.append(RobotStory())
+        self._event(rec, (rec.robot,), f"joined the fleet at {list(rec.cell)}")
+
+    def _withdraw(self, rec: R.Withdraw) -> None:
+        self._event(rec, (rec.robot,), "taken off the floor")
+
     def _closure(self, rec: R.Closure) -> None:
         self.closed = self.closed | set(rec.nodes)
         self._event(rec, (), f"closed: {', '.join(str(list(c)) for c in rec.cells)}")
@@ -204,7 +212,7 @@ class DashState:
         R.Conflict: _conflict,
         R.Wait: _wait, R.ForcedWait: _forced, R.Deadlock: _deadlock, R.Reroute: _reroute,
         R.Arrive: _arrive, R.Gridlock: _gridlock,
-        R.PlanFallback: _fallback, R.Closure: _closure,
+        R.PlanFallback: _fallback, R.Closure: _closure, R.Join: _join, R.Withdraw: _withdraw,
     }
 
     # -- reading -----------------------------------------------------------------------------------

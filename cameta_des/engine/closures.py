@@ -1,4 +1,4 @@
-"""Floor nodes closing during a run (the scenario's ``changes``).
+"""Floor nodes closing during a run (the scenario's ``changes``, :mod:`.changes`).
 
 From the instant a node closes no robot enters it: its free slots stay below one and no route
 enters its cells (:meth:`.World.close`). The robots inside leave as they would. A robot whose
@@ -9,7 +9,7 @@ robot off its goal, or the stations off each other, ends the run with an error t
 
 from __future__ import annotations
 
-from collections.abc import Generator, Sequence
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from .. import records as R
@@ -21,16 +21,6 @@ from .congestion import granted
 if TYPE_CHECKING:
     from .robot import Robot
     from .world import World
-
-
-def scheduled(world: World) -> Generator[Any, Any, None]:
-    """A process of the world: each of the scenario's changes at its time."""
-    for i, change in enumerate(world.scenario.changes):
-        delay = change.at_s - world.env.now
-        if delay > 0:
-            yield world.env.timeout(delay)
-            world.events += 1
-        close(world, change.close, f"changes[{i}]")
 
 
 def close(world: World, cells: Sequence[Cell], where: str) -> None:
@@ -130,4 +120,4 @@ def check(changes: Sequence[Any], grid: Any, tiles: Any, goals: Sequence[int] | 
                                      "a closed node holds no station")
 
 
-__all__ = ["check", "close", "go_round", "reroute", "scheduled"]
+__all__ = ["check", "close", "go_round", "reroute"]

@@ -56,6 +56,15 @@ def assign(world: World, robot: Robot, task: Task) -> None:
         ev.succeed(ASSIGNED)
 
 
+def nearest_idle(world: World, pickup: CellIndex) -> Robot | None:
+    """The idle robot nearest to ``pickup`` by path length (ties: the lowest id); None if
+    none can get there."""
+    idle = [r for r in world.robots if r.state == IDLE and r.route is None]
+    dist = world.router.distances(pickup)
+    best = min(idle, key=lambda r: (dist[r.cell], r.id), default=None)
+    return best if best is not None and math.isfinite(dist[best.cell]) else None
+
+
 def task_source(world: World, stream: TaskStream) -> Generator[Any, Any, None]:
     """The SimPy process releasing tasks, each to the nearest idle robot or the queue."""
     env = world.env
@@ -66,11 +75,8 @@ def task_source(world: World, stream: TaskStream) -> Generator[Any, Any, None]:
         if env.now > cfg.duration_s:
             return
         pickup, drop = stream.next_pair()
-        idle = [r for r in world.robots if r.state == IDLE and r.route is None]
+        best = nearest_idle(world, pickup)
         dist = world.router.distances(pickup)
-        best = min(idle, key=lambda r: (dist[r.cell], r.id), default=None)
-        if best is not None and not math.isfinite(dist[best.cell]):
-            best = None
         naive = 0.0
         if cfg.deadline_slack is not None:
             src = best.cell if best is not None else pickup
@@ -94,4 +100,4 @@ def task_source(world: World, stream: TaskStream) -> Generator[Any, Any, None]:
             world.queue.append(task.id)
 
 
-__all__ = ["Task", "assign", "dispatch_leg", "task_source"]
+__all__ = ["Task", "assign", "dispatch_leg", "nearest_idle", "task_source"]

@@ -7,6 +7,8 @@ import random
 from collections.abc import Generator
 from typing import TYPE_CHECKING, Any
 
+import simpy
+
 from .. import records as R
 from ..route import Route
 from ..types import ARRIVED, IDLE
@@ -73,8 +75,8 @@ class Robot:
     __slots__ = (
         "adapted", "after_s", "ahead", "deadline", "entered", "event", "forced", "goal",
         "handed", "i", "id", "key",
-        "leg", "node", "route", "start", "state", "task", "tried_joint", "troubles", "wait_event",
-        "wait_node", "wait_since", "waiting_for", "world",
+        "leg", "node", "proc", "route", "start", "state", "task", "tried_joint", "troubles",
+        "wait_event", "wait_node", "wait_since", "waiting_for", "world",
     )
 
     def __init__(self, world: World, rid: int, start: int, forced: ForcedWaits) -> None:
@@ -103,6 +105,7 @@ class Robot:
         self.deadline = math.inf
         self.after_s = 0.0  # naive time its task needs after this leg (pickup: the drop)
         self.entered = 0.0  # when it entered the node it stands in
+        self.proc: Any = None  # its SimPy process (interrupted: taken off the floor)
 
     @property
     def cell(self) -> int:
@@ -129,88 +132,92 @@ class Robot:
         rid = self.id
         clock = w.clock
         step = clock.step_event()  # one timeout re-armed for every node
-        while True:
-            route = self.route
-            if route is None:
-                self.state = IDLE
-                self.event = env.event()
-                yield self.event
-                w.events += 1
-                continue
-            # along this route until it arrives or the local planner gives it another
-            nodes, node_steps, node_cost = route.nodes, route.node_steps, route.node_cost
-            last = len(nodes) - 1
+        try:  # until it arrives, or is taken off the floor (interrupted)
             while True:
-                i = self.i
-                steps = node_steps[i]
-                dur = node_cost[i] * inv_speed
-                if forced.gap <= steps:
-                    n = forced.count(steps)
-                    dur += n * wait_s
-                    conflicts.forced(w, self, nodes[i], n)
-                else:
-                    forced.gap -= steps
-                if dur > 0.0:
-                    clock.after(step, dur)
-                    yield step
+                route = self.route
+                if route is None:
+                    self.state = IDLE
+                    self.event = env.event()
+                    yield self.event
                     w.events += 1
-                    if self.route is not route:  # a new route while it moved (a fleet plan)
-                        break
-                if i == last:
-                    break
-                if self.ahead == i:
-                    nxt = nodes[i + 1]
-                    if free[nxt] > 0 and (not special[nxt] or rules.allows(w, self, nxt)):
-                        free[nxt] -= 1
-                        holders[nxt].add(rid)
-                        if special[nxt]:
-                            w.corridors.enter(rid, self.node, nxt)
+                    continue
+                # along this route until it arrives or the local planner gives it another
+                nodes, node_steps, node_cost = route.nodes, route.node_steps, route.node_cost
+                last = len(nodes) - 1
+                while True:
+                    i = self.i
+                    steps = node_steps[i]
+                    dur = node_cost[i] * inv_speed
+                    if forced.gap <= steps:
+                        n = forced.count(steps)
+                        dur += n * wait_s
+                        conflicts.forced(w, self, nodes[i], n)
                     else:
-                        ev = w.block(self, nxt)
-                        if ev is not None:
-                            outcome = yield ev
-                            w.events += 1
-                            if outcome == REROUTED:
-                                conflicts.end_wait(w, self)
-                                break
-                        conflicts.end_wait(w, self)
-                    self.ahead = i + 1
-                if crossing:
-                    a, b = route.cells[route.ends[i]], route.cells[route.ends[i] + 1]
-                    late = conflicts.cross(w, self, a, b, nodes[i + 1])
-                    if late > 0.0:  # a robot crosses the square the other way: after it
-                        clock.after(step, late)
+                        forced.gap -= steps
+                    if dur > 0.0:
+                        clock.after(step, dur)
                         yield step
                         w.events += 1
-                        conflicts.end_wait(w, self)
-                        conflicts.cross(w, self, a, b, nodes[i + 1])
-                # into nodes[i + 1]; out of nodes[i] unless it holds it further on
-                old = nodes[i]
-                i += 1
-                self.node = nxt = nodes[i]
-                self.i = i
-                self.entered = now = clock.now()
-                count.transitions += 1
-                if on_enter is not None:
-                    on_enter(R.Enter(now, rid, nxt, old, xy[route.cells[route.ends[i - 1] + 1]]))
-                if special[nxt] or special[old]:
-                    w.crossed(self, old, nxt)
-                ahead = self.ahead
-                if ahead == i or old not in nodes[i:ahead + 1]:
-                    if plain_leave and self.handed != old and not waiters[old]:
-                        holders[old].discard(rid)  # World.release's common case
-                        free[old] += 1
-                        if watch and old in watch:
-                            w.wake(old)
-                    else:
-                        w.release(self, old)
-                if lookahead > 1:
-                    rules.hold_ahead(w, self, nodes, i)
-            if self.route is not route:  # rerouted while it waited: along the new route
-                continue
-            yield from w.arrive(self)
-            if self.state == ARRIVED:
-                return
+                        if self.route is not route:  # a new route while it moved (a fleet plan)
+                            break
+                    if i == last:
+                        break
+                    if self.ahead == i:
+                        nxt = nodes[i + 1]
+                        if free[nxt] > 0 and (not special[nxt] or rules.allows(w, self, nxt)):
+                            free[nxt] -= 1
+                            holders[nxt].add(rid)
+                            if special[nxt]:
+                                w.corridors.enter(rid, self.node, nxt)
+                        else:
+                            ev = w.block(self, nxt)
+                            if ev is not None:
+                                outcome = yield ev
+                                w.events += 1
+                                if outcome == REROUTED:
+                                    conflicts.end_wait(w, self)
+                                    break
+                            conflicts.end_wait(w, self)
+                        self.ahead = i + 1
+                    if crossing:
+                        a, b = route.cells[route.ends[i]], route.cells[route.ends[i] + 1]
+                        late = conflicts.cross(w, self, a, b, nodes[i + 1])
+                        if late > 0.0:  # a robot crosses the square the other way: after it
+                            clock.after(step, late)
+                            yield step
+                            w.events += 1
+                            conflicts.end_wait(w, self)
+                            conflicts.cross(w, self, a, b, nodes[i + 1])
+                    # into nodes[i + 1]; out of nodes[i] unless it holds it further on
+                    old = nodes[i]
+                    i += 1
+                    self.node = nxt = nodes[i]
+                    self.i = i
+                    self.entered = now = clock.now()
+                    count.transitions += 1
+                    if on_enter is not None:
+                        on_enter(R.Enter(now, rid, nxt, old,
+                                         xy[route.cells[route.ends[i - 1] + 1]]))
+                    if special[nxt] or special[old]:
+                        w.crossed(self, old, nxt)
+                    ahead = self.ahead
+                    if ahead == i or old not in nodes[i:ahead + 1]:
+                        if plain_leave and self.handed != old and not waiters[old]:
+                            holders[old].discard(rid)  # World.release's common case
+                            free[old] += 1
+                            if watch and old in watch:
+                                w.wake(old)
+                        else:
+                            w.release(self, old)
+                    if lookahead > 1:
+                        rules.hold_ahead(w, self, nodes, i)
+                if self.route is not route:  # rerouted while it waited: along the new route
+                    continue
+                yield from w.arrive(self)
+                if self.state == ARRIVED:
+                    return
+        except simpy.Interrupt:
+            return
 
 
 __all__ = ["ForcedWaits", "Robot"]

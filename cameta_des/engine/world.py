@@ -32,7 +32,17 @@ from ..sinks import Stream
 from ..tasks import TaskStream
 from ..tiles import TileGraph
 from ..types import ARRIVED, MOVING, WAITING, Cell, CellIndex
-from . import closures, conflicts, legs, lifelong, localplanner, retries, rules, watchdog
+from . import (
+    changes,
+    closures,
+    conflicts,
+    legs,
+    lifelong,
+    localplanner,
+    retries,
+    rules,
+    watchdog,
+)
 from .clock import Clock
 from .corridors import NONE, Corridors
 from .lifelong import Task
@@ -119,6 +129,8 @@ class World:
         p = scenario.noise.forced_wait_prob
         self.robots = [Robot(self, rid, s, ForcedWaits(p, seed * 1_000_003 + rid + 1))
                        for rid, s in enumerate(starts)]
+        self.forced_p = p  # the forced waits' probability now (a robot joining draws at it)
+        self.gone: set[int] = set()  # robots taken off the floor (a smaller fleet)
         self.one_shot = goals is not None
         # one-shot, fleet.at_goal stay: a robot parks on its goal (holding it) and, made to
         # step aside, comes back; the run is done when every robot is on its goal at once
@@ -436,7 +448,7 @@ class World:
         """Run to the end (all arrived, ``run.until_s``, or gridlock); returns the reason."""
         env = self.env
         for robot in self.robots:
-            env.process(robot.process())
+            robot.proc = env.process(robot.process())
         if task_stream is not None:
             self.stations = list(task_stream.stations)
             env.process(lifelong.task_source(self, task_stream))
@@ -447,7 +459,7 @@ class World:
             env.process(watchdog.report_metrics(self))
         env.process(self._timer())
         if self.scenario.changes:
-            env.process(closures.scheduled(self))
+            env.process(changes.scheduled(self))
         if self.one_shot and not self.robots:
             self._finish("done")
         env.run(until=self._stop)
