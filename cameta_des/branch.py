@@ -26,7 +26,9 @@ import yaml
 
 from . import records as R
 from .engine.ports import FleetView, Planner, RobotView, Trip
+from .engine.closures import node_at
 from .errors import UserError
+from .floor import load_grid, make_tiles
 from .inspect import not_a_run
 from .logreader import LogReader
 from .planner.agent import CandidatePlanner, crowd_weight
@@ -85,6 +87,11 @@ class Branch:
         if self.scenario.run.until_s <= at_s:
             raise UserError(f"--until: expected a time after --at {at_s:g}, got "
                             f"{self.scenario.run.until_s:g}")
+        if close:  # (a cell of no floor node is said of the flag)
+            grid = load_grid(self.scenario.map, self.scenario.seed)
+            tiles = make_tiles(self.scenario, grid)
+            for x, y in close:
+                node_at(grid, tiles, (x, y), f"--close {x},{y}")
         before = [c for c in self.original.changes if c.at_s < at_s]
         if [c for c in self.scenario.changes if c.at_s < at_s] != before:
             raise UserError(f"changes: a branch keeps the logged run's changes before --at "

@@ -187,6 +187,9 @@ def test_a_branch_closes_a_node_at_its_instant(tmp_path: Path) -> None:
     crossed = Counter(v for route in prep.routes for v in route.nodes[1:-1])
     node = next(v for v, _ in crossed.most_common() if v not in goals)
     x, y = prep.grid.cell_of(prep.tiles.cells_of[node][0])
+    p = _cli("run", "--from", str(log), "--at", "20", "--close", "9999,0", "--no-log")
+    assert p.returncode == 2 and p.stderr.startswith(
+        "cameta-des: --close 9999,0: expected a cell of the "), p.stderr
     out = tmp_path / "b.mcap"
     p = _cli("run", "--from", str(log), "--at", "20", "--close", f"{x},{y}", "--headless",
              "--out", str(out))

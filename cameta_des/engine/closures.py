@@ -92,6 +92,16 @@ def _check_reach(world: World, cells: Sequence[Cell], where: str) -> None:
                     f"idle robot {robot.id} (at {list(xy[robot.cell])}) off the stations")
 
 
+def node_at(grid: Any, tiles: Any, cell: Cell, at: str) -> int:
+    """The floor node holding ``cell`` (``at`` names it if it is no free cell of the map)."""
+    if not grid.in_bounds(cell):
+        raise KeyedTaskError(f"{at}: expected a cell of the {grid.width}x{grid.height} map, "
+                             f"got {list(cell)}")
+    if not grid.is_free(cell):
+        raise KeyedTaskError(f"{at}: expected a free cell, got {list(cell)}, an obstacle")
+    return int(tiles.cell_node[grid.index_of(cell)])
+
+
 def check(changes: Sequence[Any], grid: Any, tiles: Any, goals: Sequence[int] | None,
           stations: Sequence[int], random_stations: bool) -> None:
     """The scenario's closures before the run: cells of the map, free, holding no goal and
@@ -101,13 +111,7 @@ def check(changes: Sequence[Any], grid: Any, tiles: Any, goals: Sequence[int] | 
     for i, change in enumerate(changes):
         for j, cell in enumerate(change.close):
             at = f"changes[{i}].close[{j}]"
-            if not grid.in_bounds(cell):
-                raise KeyedTaskError(f"{at}: expected a cell of the {grid.width}x{grid.height} "
-                                     f"map, got {list(cell)}")
-            if not grid.is_free(cell):
-                raise KeyedTaskError(f"{at}: expected a free cell, got {list(cell)}, an "
-                                     "obstacle")
-            node = int(tiles.cell_node[grid.index_of(cell)])
+            node = node_at(grid, tiles, cell, at)
             if node in goal_nodes:
                 raise KeyedTaskError(f"{at}: {list(cell)} is in the floor node of robot "
                                      f"{goal_nodes[node]}'s goal; a closed node holds no goal")
@@ -120,4 +124,4 @@ def check(changes: Sequence[Any], grid: Any, tiles: Any, goals: Sequence[int] | 
                                      "a closed node holds no station")
 
 
-__all__ = ["check", "close", "go_round", "reroute"]
+__all__ = ["check", "close", "go_round", "node_at", "reroute"]

@@ -123,6 +123,11 @@ class Lookahead:
         if self._pool is not None:
             workers = list((getattr(self._pool, "_processes", None) or {}).values())
             self._pool.shutdown(wait=False, cancel_futures=True)
+            # Python 3.11's pool, broken by the workers' end, sets an error on every pending
+            # future, a cancelled one too: its thread then dies with a traceback on stderr
+            pending = getattr(self._pool, "_pending_work_items", None) or {}
+            for key in [k for k, item in list(pending.items()) if item.future.cancelled()]:
+                pending.pop(key, None)
             for proc in workers:  # no public way before Python 3.14's terminate_workers
                 proc.terminate()
             self._pool = None
