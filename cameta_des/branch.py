@@ -25,8 +25,8 @@ from typing import Any
 import yaml
 
 from . import records as R
-from .engine.ports import FleetView, Planner, RobotView, Trip
 from .engine.closures import node_at
+from .engine.ports import FleetView, Planner, RobotView, Trip
 from .errors import UserError
 from .floor import load_grid, make_tiles
 from .inspect import not_a_run

@@ -35,7 +35,7 @@ def _entered_after(records: list[R.Record], node: int, t: float) -> list[R.Enter
     return [r for r in records if isinstance(r, R.Enter) and r.node == node and r.t >= t]
 
 
-@pytest.mark.parametrize("planner", ["astar", "congestion", "cameta"])
+@pytest.mark.parametrize("planner", ["astar", "congestion", "cameta", "oracle"])
 def test_a_closed_node_is_never_entered_and_the_routes_go_round(tmp_path: Path,
                                                                 planner: str) -> None:
     """The bottom row closes at (6, 3) one second in: every robot goes round the top, none

@@ -87,6 +87,9 @@ class FleetView(Protocol):
     @property
     def inv_speed(self) -> float:
         """Seconds a cell length takes."""
+    @property
+    def closed(self) -> Sequence[bool]:
+        """Per floor node: closed (no robot enters it again)."""
 
     def now(self) -> float: ...
     def wants(self, cls: type[R.Record]) -> bool: ...

@@ -353,8 +353,10 @@ class World:
             self.closed[v] = True
             self.free[v] -= CLOSED_SLOTS
         if new:
-            closed = self.closed
-            self.router.close([c for v in new for c in self.node_cells[v]])
+            closed, routed = self.closed, self.router.closed
+            cells = [c for v in new for c in self.node_cells[v] if not routed[c]]
+            if cells:  # (a twin of this world shares its router)
+                self.router.close(cells)
             self.open_neighbours = [[m for m in nb if not closed[m]]
                                     for nb in self.tiles.neighbours]
         return new

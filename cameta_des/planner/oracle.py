@@ -54,8 +54,9 @@ def forward_arrivals(world: FleetView, robot: RobotView, candidate: Route, deadl
     sink = ListSink([R.Arrive])
     until = world.scenario.run.until_s - now
     scenario = world.scenario.model_copy(update={"run": world.scenario.run.model_copy(
-        update={"until_s": max(until, 1.0)})})
+        update={"until_s": max(until, 1.0)}), "changes": []})  # (the floor as it is now)
     twin = twin_of(scenario, starts, Stream([sink]))
+    twin.close([v for v, shut in enumerate(world.closed) if shut])
     twin.one_shot = True  # ends when the robots on routes have arrived
     for r, t in zip(world.robots, twin.robots, strict=True):
         t.forced = r.forced.copy()
