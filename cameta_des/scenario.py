@@ -214,10 +214,13 @@ class PlannerConfig(_Frozen):
             hint = did_you_mean(self.kind, PLANNERS)
             raise ValueError(f"kind|one of {', '.join(PLANNERS)}|{self.kind!r}"
                              + (f" ({hint})" if hint else ""))
-        if self.replan and self.kind in MAPF_PLANNERS:
-            raise ValueError(f"replan|false for {self.kind} (its plan is one joint plan; "
-                             "replanning is for planners that route one robot at a time)|true")
         return self
+
+    @property
+    def replans(self) -> bool:
+        """``replan``, for the planners that route one robot at a time (a MAPF planner's
+        plan is one joint plan, made at the start)."""
+        return self.replan and self.kind not in MAPF_PLANNERS
 
 
 class RunConfig(_Frozen):

@@ -20,7 +20,9 @@ noise:
   forced_wait_prob: 0.001
 planner:
   kind: astar
-  # with `--planner cameta`: the DMS of the floor's network of queues, not the package's choice
-  # at cell level (dms-cell.pt predicts arrivals better here but plans worse on this map;
-  # docs/planner-payoff.md)
-  checkpoint: ../cameta_des/models/dms-netdec.pt
+  # with `--planner cameta` (the shipped DMS trained at cell level, dms-cell.pt): the
+  # congestion planner's route weighed among the candidates, and the planner choosing the
+  # route of a robot rerouted round a deadlock (`--planner congestion` replans too): the
+  # settings that pay off here (docs/planner-payoff.md)
+  congestion_route: true
+  replan: true

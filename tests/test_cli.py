@@ -84,8 +84,6 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          "'astr' is not one of 'astar', 'cameta', 'congestion', 'oracle', 'pibt', 'cbs', "
          "'lacam'"),
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=astr"), "did you mean 'astar'?"),
-        (("validate", "scenarios/demo.yaml", "--set", "planner.kind=pibt", "--set",
-          "planner.replan=true"), "planner.replan: expected false for pibt"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
         (("run", "--map", str(tmp_path)), f"cameta-des: <command line>: map.file: expected an "
          f"existing file, got {tmp_path} is a folder"),
@@ -257,13 +255,15 @@ def test_validate_checks_every_run_of_a_sweep_spec(tmp_path: Path) -> None:
 
 
 def test_cameta_off_its_training_tiles_is_warned_about() -> None:
-    """The ETA model's inputs are counted for the tiles it was trained on (4 x 4 cells): at
-    cell level the user is told, at tiles of 4 not."""
+    """The ETA model's inputs are counted for the tiles it was trained on: the model of
+    tiles of 4 named at cell level, the user is told; the package's own choice (the model of
+    the run's tile size), not."""
     cell = cli("validate", "scenarios/movingai-warehouse-cell.yaml", "--set",
-               "planner.kind=cameta")
+               "planner.kind=cameta", "--set", "planner.checkpoint=cameta_des/models/dms.pt")
     assert cell.returncode == 0, cell.stderr
     assert "warning: planner cameta" in cell.stderr and "tiles.size 1" in cell.stderr
     for args in (("scenarios/warehouse-500.yaml", "--set", "planner.kind=cameta"),
+                 ("scenarios/movingai-warehouse-cell.yaml", "--set", "planner.kind=cameta"),
                  ("scenarios/movingai-warehouse-cell.yaml",)):
         p = cli("validate", *args)
         assert p.returncode == 0 and "warning" not in p.stderr, p.stderr

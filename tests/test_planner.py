@@ -3,6 +3,7 @@ on a map where the right one is known, and whole runs with each planner, checked
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Sequence
@@ -197,6 +198,21 @@ def test_replan_lets_the_planner_choose_the_deadlock_detour(tmp_path: Path, kind
         assert blocked and all(not blocked & set(route) for route in decision.routes)
         if kind == "cameta":  # both detours weighed (the middle and the bottom row)
             assert len(decision.routes) == 2
+
+
+@pytest.mark.parametrize("kind", ["pibt", "lacam"])
+def test_replan_changes_nothing_for_a_mapf_planner(tmp_path: Path, kind: str) -> None:
+    """A MAPF planner's plan is one joint plan: ``planner.replan`` (set for a scenario's
+    other planners) is accepted and the run is the same."""
+    runs = [run_checked(instance(tmp_path, HEAD_ON_ROWS, HEAD_ON,
+                                 planner={"kind": kind, "replan": replan}))
+            for replan in (False, True)]
+    (a, ra, _), (b, rb, _) = runs
+    timeless = [[dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
+                 for r in recs] for recs in (ra, rb)]
+    assert timeless[0] == timeless[1]
+    assert {k: v for k, v in a.summary.items() if k not in WALL_CLOCK} == {
+        k: v for k, v in b.summary.items() if k not in WALL_CLOCK}
 
 
 def test_the_replay_model_foresees_a_head_on_deadlock(tmp_path: Path) -> None:

@@ -296,7 +296,7 @@ def _reroute(world: World, victim: Robot, knot: list[Robot], avoid: set[int]) ->
     route = world.router.route(path, world.tiles)
     if not backoff.next_free(world, route, victim.id):
         return False
-    if world.planner is not None and world.scenario.planner.replan:
+    if world.planner is not None and world.scenario.planner.replans:
         # the planner agent chooses among this detour and others that avoid the same cells
         cells = np.zeros(len(world.tiles.cell_node), dtype=bool)
         cells[list(forbidden)] = True

@@ -20,13 +20,13 @@ VARIANTS = {  # file prefix -> label
     "congestion": "congestion",
     "congestion-replan": "congestion\n+ replan",
     "cell-k4-replan": "cameta\n+ replan",
-    "cell-k4-cr": "cameta\n+ congestion route",
-    "cell-k4-cr-replan": "cameta + congestion\nroute + replan",
+    "cell-k4-cr": "cameta\n+ cong. route",
+    "cell-k4-cr-replan": "cameta\n+ cong. route\n+ replan",
 }
 
 
 def main(runs: Path, out: Path) -> None:
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4))
     for ax, key, title in ((axes[0], "makespan_s", "makespan (s)"),
                            (axes[1], "sum_of_costs_s", "sum of costs (s)")):
         labels, means, cis = [], [], []
