@@ -246,6 +246,14 @@ def test_a_resumed_training_run_ends_as_the_unbroken_run(tiny: Path, tmp_path: P
     broken = torch.load(tmp_path / "broken.pt", weights_only=True)["state_dict"]
     assert whole.keys() == broken.keys()
     assert all(torch.equal(whole[k], broken[k]) for k in whole)
+    # the state alone (its checkpoint elsewhere), resumed with nothing left to train: the
+    # checkpoint of those weights is written beside its card
+    (tmp_path / "copy.pt.state").write_bytes((tmp_path / "broken.pt.state").read_bytes())
+    with _one_thread():
+        train(tiny, tmp_path / "copy.pt", "dms", epochs=4, resume=True, **quiet)
+    again = torch.load(tmp_path / "copy.pt", weights_only=True)
+    assert again["meta"]["epochs"] == 4 and (tmp_path / "copy.md").is_file()
+    assert all(torch.equal(whole[k], again["state_dict"][k]) for k in whole)
 
 
 def test_average_saves_the_mean_of_the_last_epochs_weights(tiny: Path, tmp_path: Path) -> None:

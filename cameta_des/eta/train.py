@@ -212,6 +212,8 @@ def train(data: Path, out: Path, method: str = "dms", epochs: int = 20, seed: in
         save_blob(state, state_path)
         save_model(model, out, {"epochs": epoch + 1, "resolution": resolution})
     averaged: dict[str, Any] | None = None
+    if left == 0 and average <= 1:  # resumed with nothing left to train: the checkpoint too
+        save_model(model, out, {"epochs": len(history), "resolution": resolution})
     if average > 1:
         n = min(average, len(recent))
         model.load_state_dict(_mean_weights(model, recent[-n:]))
