@@ -101,13 +101,16 @@ def test_every_record_kind_round_trips(logs: dict[str, tuple[Path, list[R.Record
     lines = [json.loads(data) for topic, _, _, data, _ in _messages(tmp_path / "stall.mcap")
              if topic == "/log"]
     assert any(m["level"] == 3 and "stalled" in m["message"] for m in lines)  # a warning
-    # and a floor node closing
+    # and a floor node closing, a robot joining and one taken off the floor
     (tmp_path / "loop").mkdir()
     loop = instance(tmp_path / "loop", ["@@@@@", "@...@", "@.@.@", "....."],
-                    [((0, 3), (4, 3))], changes=[{"at_s": 1.0, "close": [[2, 3]]}])
+                    [((0, 3), (4, 3))], changes=[{"at_s": 1.0, "close": [[2, 3]]},
+                                                 {"at_s": 1.5, "robots": 2},
+                                                 {"at_s": 2.0, "robots": 1}])
     written, _ = logged_run(loop, tmp_path / "loop.mcap")
     closed, _ = read_all(tmp_path / "loop.mcap")
-    assert closed == written and any(isinstance(r, R.Closure) for r in closed)
+    assert closed == written
+    assert {R.Closure, R.Join, R.Withdraw} <= {type(r) for r in closed}
     kinds = ({type(r) for _, recs in logs.values() for r in recs} | {type(r) for r in read}
              | {type(r) for r in fallback} | {type(r) for r in closed})
     assert kinds == set(R.RECORD_TYPES)
@@ -155,8 +158,8 @@ def test_cameta_batches_validate_against_their_own_schemas(
             v.validate(batch)
             assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in batch["t"])
             kinds.add(topic)
-    # all but gridlock, the joint plan's two and a closure
-    assert len(kinds) >= len(R.RECORD_TYPES) - 4
+    # all but gridlock, the joint plan's two, a closure and the fleet's changes
+    assert len(kinds) >= len(R.RECORD_TYPES) - 6
 
 
 def test_foxglove_text_is_escaped_and_times_exact() -> None:
