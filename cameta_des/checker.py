@@ -56,8 +56,8 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
         problems.append(f"t={t:.3f}: {msg}")
 
     closed: dict[int, set[int]] = {}  # closed node -> robots holding it since it closed
-    joined: set[int] = set()  # robots that joined the run, and those taken off the floor
-    gone: set[int] = set()
+    joined: set[int] = set()  # robots that joined during the run
+    gone: set[int] = set()  # robots taken off the floor
 
     def take(t: float, rid: int, node: int) -> None:
         if node in closed and rid not in closed[node]:
