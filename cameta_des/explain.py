@@ -99,11 +99,13 @@ def _moving(sink: SummarySink, robot: int, delayed_s: float) -> dict[str, Any]:
     start, end = sink.start, sink.end
     assert start is not None
     r = sink._robot(robot)
-    until = r["arrival_s"] if r["arrival_s"] is not None else (end.t if end else start.t)
-    extra = until - start.t - r["naive_eta_s"] - delayed_s
+    gone = r.get("withdrawn_s")  # (taken off the floor: its time ends there)
+    until = r["arrival_s"] if r["arrival_s"] is not None else gone if gone is not None else (
+        end.t if end else start.t)
+    extra = until - r.get("joined_s", start.t) - r["naive_eta_s"] - delayed_s
+    ended = "withdrawn" if gone is not None else end.reason if end else "unfinished"
     return {"naive_s": _num(r["naive_eta_s"]), "moving_extra_s": _num(max(0.0, extra)),
-            **({"run_ended": end.reason if end else "unfinished"}
-               if r["arrival_s"] is None else {})}
+            **({"run_ended": ended} if r["arrival_s"] is None else {})}
 
 
 def late_report(sink: SummarySink) -> dict[str, Any]:

@@ -215,7 +215,9 @@ class SummarySink:
         arrived = [r["arrival_s"] for r in robots if r["arrival_s"] is not None]
         out.update(
             arrived=len(arrived), makespan_s=max(arrived, default=0.0),
-            sum_of_costs_s=sum(arrived),
+            # (a robot that joined the run costs from when it joined)
+            sum_of_costs_s=sum(r["arrival_s"] - r.get("joined_s", 0.0) for r in robots
+                               if r["arrival_s"] is not None),
             # a robot not arrived yet is a miss once its deadline has passed, not before (nor
             # one taken off the floor before it)
             deadline_misses=sum(

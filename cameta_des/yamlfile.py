@@ -35,7 +35,7 @@ class _Loader(yaml.SafeLoader):
         super().__init__(stream)
         self.depth = 0
 
-    def compose_node(self, parent: Node | None, index: int) -> Node | None:
+    def compose_node(self, parent: Node | None, index: Any) -> Any:  # (stubs vary by date)
         self.depth += 1
         try:
             if self.depth > MAX_DEPTH:

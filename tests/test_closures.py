@@ -57,6 +57,19 @@ def test_a_closed_node_is_never_entered_and_the_routes_go_round(tmp_path: Path,
     assert result.summary["closures"] == [{"t_s": 1.0, "nodes": [node], "cells": [[6, 3]]}]
 
 
+def test_the_oracle_predicts_with_a_robot_inside_a_node_that_closes(tmp_path: Path) -> None:
+    """Robot 2 stands in (6, 3) when it closes: the oracle's forward copies place every robot
+    first, then close the node (the robot inside leaves it), and every robot arrives."""
+    scn = instance(tmp_path, LOOP, EAST, planner={"kind": "oracle"},
+                   changes=[{"at_s": 3.5, "close": [[6, 3]]}])
+    result, records, report = run_checked(scn)
+    node = int(prepare(scn).tiles.cell_node[prepare(scn).grid.index_of((6, 3))])
+    inside = [r.robot for r in records if isinstance(r, R.Enter) and r.node == node
+              and r.t <= 3.5]
+    assert inside and result.reason == "done" and report.arrived == 3
+    assert any(isinstance(r, R.Decision) and r.t == 3.5 for r in records)
+
+
 @pytest.mark.parametrize(("tile_size", "robots", "lookahead"),
                          [(1, 300, 1), (1, 300, 3), (4, 400, 3)])
 def test_closures_on_a_dense_real_floor_keep_every_invariant(tile_size: int, robots: int,

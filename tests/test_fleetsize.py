@@ -71,6 +71,9 @@ def test_a_larger_fleet_places_new_robots_with_goals_and_deadlines_of_their_own(
     assert all(rows[i]["joined_s"] == 20.0 and rows[i]["deadline_s"] == 620.0
                and rows[i]["arrival_s"] > 20.0 for i in range(300, 350))
     assert result.summary["robots_total"] == 350
+    # a robot that joined costs from when it joined
+    assert result.summary["sum_of_costs_s"] == pytest.approx(sum(
+        r["arrival_s"] - r.get("joined_s", 0.0) for r in rows.values()))
 
 
 def test_a_lifelong_fleet_shrinks_and_grows_and_its_tasks_go_on() -> None:
@@ -114,6 +117,18 @@ def test_robots_parked_on_their_goals_are_not_taken_off(tmp_path: Path) -> None:
             parked.discard(r.robot)
     assert len(gone) == 50 and not gone & parked and len(parked) > 0
     assert result.reason == "done"
+
+
+def test_a_run_is_not_done_before_its_fleet_grows(tmp_path: Path) -> None:
+    """Every robot has arrived by 20 s; the fleet grows at 60 s: the run goes on to it, and
+    the new robots arrive too."""
+    from helpers import instance
+
+    scn = instance(tmp_path, ["............"], [((0, 0), (3, 0))],
+                   changes=[{"at_s": 60.0, "robots": 3}])
+    result, records, report = run_checked(scn)
+    assert [r.t for r in _kinds(records, R.Join)] == [60.0, 60.0]
+    assert result.reason == "done" and report.arrived == 3 and result.summary["end_s"] > 60
 
 
 def test_a_fleet_smaller_than_the_robots_arrived_is_said() -> None:

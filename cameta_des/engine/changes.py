@@ -22,7 +22,9 @@ def scheduled(world: World) -> Generator[Any, Any, None]:
         if change.close:
             closures.close(world, change.close, f"changes[{i}]")
         if change.robots is not None:
+            world.resizes -= 1
             fleetsize.resize(world, change.robots, i)
+            fleetsize.done_yet(world)
 
 
 __all__ = ["scheduled"]

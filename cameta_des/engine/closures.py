@@ -59,9 +59,11 @@ def reroute(world: World, robot: Robot) -> None:
     """A route to the robot's goal that keeps off the closed nodes: the planner's, where the
     run has one (it weighs it as at a dispatch), else the shortest."""
     path = world.router.path(robot.cell, robot.goal)
+    if path is None and robot.leg == "aside":  # (a step aside cut off: it stays where it is)
+        path = [robot.cell]
     assert path is not None, "a closure that cuts a robot off its goal is refused"
     route = world.router.route(path, world.tiles)
-    if world.planner is not None:
+    if world.planner is not None and robot.leg != "aside":
         route = world.planner.route(world, robot, robot.cell, robot.goal, robot.deadline,
                                     robot.after_s, route)
     legs.replace_route(world, robot, route, robot.goal, "closed", ask=True)
@@ -71,8 +73,8 @@ def _check_reach(world: World, cells: Sequence[Cell], where: str) -> None:
     """Every robot on its way still reaches its goal, every station the others."""
     router, xy = world.router, world.xy
     t = world.now()
-    for robot in world.robots:
-        if robot.route is not None and robot.state != ARRIVED \
+    for robot in world.robots:  # (a robot stepping aside: any cell will do; not checked)
+        if robot.route is not None and robot.state != ARRIVED and robot.leg != "aside" \
                 and not router.reachable(robot.cell, robot.goal):
             raise UserError(
                 f"{where}.close: closing {[list(c) for c in cells]} at t={t:g} s cuts robot "

@@ -67,13 +67,13 @@ def withdraw(world: World, robot: Robot) -> None:
     world.stuck.discard(rid)
     cell = world.xy[robot.cell]
     robot.route = None
-    robot.handed = -1
     robot.state = ARRIVED  # (to the engine: off the floor, as a robot that has left it)
     world.gone.add(rid)
     if robot.proc is not None and robot.proc.is_alive:
         robot.proc.interrupt("withdrawn")
     for node in [v for v, held in enumerate(world.holders) if rid in held]:
-        world.release(robot, node)
+        world.release(robot, node)  # (a slot it handed over in a rotation is not freed)
+    robot.handed = -1
     if world.wants(R.Withdraw):
         world.emit(R.Withdraw(world.now(), rid, cell))
     task = world.tasks[robot.task] if not world.one_shot and robot.task >= 0 else None
@@ -85,7 +85,14 @@ def withdraw(world: World, robot: Robot) -> None:
             lifelong.assign(world, idle, task)
         else:
             world.queue.appendleft(task.id)
-    if world.one_shot and (len(world.on_goal) if world.stay else world.count.arrivals) == \
+    done_yet(world)
+
+
+def done_yet(world: World) -> None:
+    """A one-shot run is done once every robot left has arrived, no change of the fleet's
+    size to come."""
+    if world.one_shot and not world.resizes and (
+            len(world.on_goal) if world.stay else world.count.arrivals) == \
             len(world.robots) - len(world.gone):
         world.stop("done")
 
@@ -133,14 +140,17 @@ def _free_cell(world: World, rng: np.random.Generator, index: int) -> int:
 
 
 def _goal(world: World, rng: np.random.Generator, start: int, index: int) -> int:
-    """A one-shot goal reachable from ``start``, off the closed nodes (parking robots: a goal
-    of its own)."""
+    """A one-shot goal reachable from ``start``, off the nodes closed or closing later
+    (parking robots: a goal of its own)."""
     taken = set(world.goals) if world.stay else set()
-    node_of, closed = world.tiles.cell_node, world.closed
+    node_of, closed, grid = world.tiles.cell_node, world.closed, world.grid
+    later = {int(node_of[grid.index_of(c)]) for ch in world.scenario.changes
+             if ch.at_s > world.now() for c in ch.close if grid.in_bounds(c) and grid.is_free(c)}
     cells = len(node_of)
     for _ in range(TRIES):
         g = int(rng.integers(cells))
-        if g != start and g not in taken and not closed[int(node_of[g])] \
+        v = int(node_of[g])
+        if g != start and g not in taken and not closed[v] and v not in later \
                 and world.router.reachable(start, g):
             return g
     raise UserError(f"changes[{index}].robots: no goal reachable from robot "
@@ -162,4 +172,4 @@ def _dispatch(world: World, robot: Robot, goal: int) -> None:
     world.dispatch(robot, route, goal, robot.id, "goal", deadline)
 
 
-__all__ = ["join", "resize", "withdraw"]
+__all__ = ["done_yet", "join", "resize", "withdraw"]

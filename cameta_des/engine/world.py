@@ -131,6 +131,8 @@ class World:
                        for rid, s in enumerate(starts)]
         self.forced_p = p  # the forced waits' probability now (a robot joining draws at it)
         self.gone: set[int] = set()  # robots taken off the floor (a smaller fleet)
+        # the fleet's size changes still to come: a one-shot run is not done before them
+        self.resizes = sum(1 for c in scenario.changes if c.robots is not None)
         self.one_shot = goals is not None
         # one-shot, fleet.at_goal stay: a robot parks on its goal (holding it) and, made to
         # step aside, comes back; the run is done when every robot is on its goal at once
@@ -462,7 +464,7 @@ class World:
         env.process(self._timer())
         if self.scenario.changes:
             env.process(changes.scheduled(self))
-        if self.one_shot and not self.robots:
+        if self.one_shot and not self.robots and not self.resizes:
             self._finish("done")
         env.run(until=self._stop)
         return self.reason

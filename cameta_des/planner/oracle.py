@@ -56,11 +56,11 @@ def forward_arrivals(world: FleetView, robot: RobotView, candidate: Route, deadl
     scenario = world.scenario.model_copy(update={"run": world.scenario.run.model_copy(
         update={"until_s": max(until, 1.0)}), "changes": []})  # (the floor as it is now)
     twin = twin_of(scenario, starts, Stream([sink]))
-    twin.close([v for v, shut in enumerate(world.closed) if shut])
     twin.one_shot = True  # ends when the robots on routes have arrived
     for r, t in zip(world.robots, twin.robots, strict=True):
         t.forced = r.forced.copy()
     twin.place(frozenset(r.id for r in world.robots if r.state == ARRIVED))
+    twin.close([v for v, shut in enumerate(world.closed) if shut])  # (its robots placed)
     for rid, leg in legs.items():
         dl = (deadline if rid == robot.id else world.pending[rid][1] if rid in world.pending
               else world.robots[rid].deadline)
