@@ -241,7 +241,7 @@ class ChangeConfig(_Frozen):
     robots: int | None = Field(None, ge=0, le=100_000)
 
     @model_validator(mode="after")
-    def _something(self) -> ChangeConfig:
+    def _says_what_changes(self) -> ChangeConfig:
         if not self.close and self.robots is None:
             raise ValueError("|close (cells) or robots (a fleet size)|neither")
         return self

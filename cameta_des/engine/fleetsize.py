@@ -31,19 +31,19 @@ TRIES = 10_000  # random cells tried for a robot joining before the floor is cal
 
 def resize(world: World, n: int, index: int) -> None:
     """The fleet (the robots not taken off the floor) becomes ``n`` robots."""
-    now = len(world.robots) - len(world.gone)
-    if n < now:
-        leaving = [r for r in reversed(world.robots) if _on_its_way(world, r)][:now - n]
-        if len(leaving) < now - n:
+    size = len(world.robots) - len(world.gone)
+    if n < size:
+        leaving = [r for r in reversed(world.robots) if _on_its_way(world, r)][:size - n]
+        if len(leaving) < size - n:
             raise UserError(
                 f"changes[{index}].robots: a fleet of {n} at t={world.now():g} s takes "
-                f"{now - n} robots off the floor, but only {len(leaving)} are still on their "
+                f"{size - n} robots off the floor, but only {len(leaving)} are still on their "
                 "way (the others have arrived)")
         for robot in leaving:
             withdraw(world, robot)
-    if n > now:
+    if n > size:
         rng = np.random.default_rng([world.scenario.seed, 0xF1EE7, index])
-        for _ in range(n - now):
+        for _ in range(n - size):
             join(world, rng, index)
 
 
@@ -89,11 +89,8 @@ def withdraw(world: World, robot: Robot) -> None:
 
 
 def done_yet(world: World) -> None:
-    """A one-shot run is done once every robot left has arrived, no change of the fleet's
-    size to come."""
-    if world.one_shot and not world.resizes and (
-            len(world.on_goal) if world.stay else world.count.arrivals) == \
-            len(world.robots) - len(world.gone):
+    """A one-shot run whose robots left have all arrived is done."""
+    if world.one_shot and world.fleet_done():
         world.stop("done")
 
 
@@ -144,8 +141,8 @@ def _goal(world: World, rng: np.random.Generator, start: int, index: int) -> int
     (parking robots: a goal of its own)."""
     taken = set(world.goals) if world.stay else set()
     node_of, closed, grid = world.tiles.cell_node, world.closed, world.grid
-    later = {int(node_of[grid.index_of(c)]) for ch in world.scenario.changes
-             if ch.at_s > world.now() for c in ch.close if grid.in_bounds(c) and grid.is_free(c)}
+    later = {int(node_of[grid.index_of(c)]) for ch in world.scenario.changes  # (checked cells)
+             if ch.at_s > world.now() for c in ch.close}
     cells = len(node_of)
     for _ in range(TRIES):
         g = int(rng.integers(cells))

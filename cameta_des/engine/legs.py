@@ -87,7 +87,7 @@ def arrive(world: World, robot: Robot) -> Generator[Any, Any, None]:
         world.unplan(robot.id)
         world._emptied(world.corridors.leave(robot.id))
         world.release(robot, node)
-        if world.count.arrivals == len(world.robots) - len(world.gone) and not world.resizes:
+        if world.fleet_done():
             world.stop("done")
         return
     task = world.tasks[robot.task]
@@ -124,7 +124,7 @@ def _park(world: World, robot: Robot, node: int) -> None:
     robot.state = IDLE
     robot.key = (math.inf, robot.id)
     world.on_goal.add(robot.id)
-    if len(world.on_goal) == len(world.robots) - len(world.gone) and not world.resizes:
+    if world.fleet_done():
         world.stop("done")
     else:
         world.idle_in(node)

@@ -464,10 +464,16 @@ class World:
         env.process(self._timer())
         if self.scenario.changes:
             env.process(changes.scheduled(self))
-        if self.one_shot and not self.robots and not self.resizes:
+        if self.one_shot and self.fleet_done():  # (no robots)
             self._finish("done")
         env.run(until=self._stop)
         return self.reason
+
+    def fleet_done(self) -> bool:
+        """One-shot: every robot left on the floor has arrived (parking: is on its goal),
+        and no change of the fleet's size is to come."""
+        done = len(self.on_goal) if self.stay else self.count.arrivals
+        return not self.resizes and done == len(self.robots) - len(self.gone)
 
     def stop(self, reason: str = "stopped") -> None:
         self._finish(reason)
