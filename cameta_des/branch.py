@@ -53,7 +53,7 @@ class Branch:
             run = reader.metadata.get("run")
             if run is None or "scenario_yaml" not in run:
                 raise UserError(f"--from {log}: {not_a_run(reader)}")
-            self.records = list(reader.records())
+            self.records = list(reader.singles())
             problems = list(reader.problems)
             attachments = {a.name: a.data for a in reader.attachments}
         if problems or not self.records or not isinstance(self.records[-1], R.RunEnd):
@@ -117,6 +117,7 @@ class Branch:
         """A process of the world: at ``T``, the rebuilt run checked against the log, then
         the noise changed."""
         yield world.env.timeout(self.at_s)
+        world.stream.flush()  # (the moves before T, checked too)
         if self.check.differs() is not None:
             world.stop("stopped")
             return
@@ -198,7 +199,7 @@ class LoggedPlanner:
 
 class Check:
     """A sink: every record before ``T`` the same as the log's, in order (a decision's
-    wall-clock latency aside)."""
+    wall-clock latency aside), a batch's row by row."""
 
     kinds: frozenset[type[R.Record]] | None = None
 
@@ -209,6 +210,10 @@ class Check:
         self.first: str | None = None
 
     def emit(self, rec: R.Record) -> None:
+        if isinstance(rec, R.Moves):
+            for row in rec.records():
+                self.emit(row)
+            return
         if self.first is not None or self.seen >= len(self.expected) or rec.t >= self.at_s:
             return
         want = self.expected[self.seen]
@@ -232,7 +237,7 @@ class FromT:
     """A sink: the run's figures from ``T`` on (a fold of the records with ``t >= T``)."""
 
     kinds: frozenset[type[R.Record]] | None = frozenset(
-        {R.RunStart, R.Arrive, R.Conflict, R.Deadlock, R.RunEnd})
+        {R.RunStart, R.Arrive, R.Conflict, R.Moves, R.Deadlock, R.RunEnd})
 
     def __init__(self, at_s: float) -> None:
         self.at_s = at_s
@@ -243,6 +248,10 @@ class FromT:
     def emit(self, rec: R.Record) -> None:
         if isinstance(rec, R.RunStart):
             self.lifelong = rec.task_kind == "lifelong"
+        if isinstance(rec, R.Moves):  # (its rows from T on)
+            self.conflicts += sum(op == R.OP_CONFLICT and t >= self.at_s
+                                  for op, t in zip(rec.ops, rec.times, strict=True))
+            return
         if rec.t < self.at_s:
             return
         if isinstance(rec, R.Arrive) and rec.leg in ("goal", "drop"):

@@ -38,7 +38,8 @@ class CheckReport:
 
 
 def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -> CheckReport:
-    """Check a run's records (all kinds, in emitted order); raises :class:`RunInvalid`."""
+    """Check a run's records (all kinds, in emitted order; batches row by row); raises
+    :class:`RunInvalid`."""
     problems: list[str] = []
     held: dict[int, set[int]] = {}  # node -> robots holding it
     where: dict[int, int] = {}      # robot -> node it stands in
@@ -94,7 +95,7 @@ def validate_run(records: Iterable[R.Record], grid: GridMap, tiles: TileGraph) -
         speed = start.speed_cells_s if start is not None else 1.0
         moves[(a, b)] = (t + (SQRT2 if diagonal else 1.0) / speed, rid)
 
-    for rec in records:
+    for rec in R.expand(records):
         if rec.t < last_t - 1e-9:
             bad(rec.t, f"{rec.kind} goes back in time (after t={last_t:.3f})")
         last_t = max(last_t, rec.t)

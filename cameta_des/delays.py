@@ -46,33 +46,30 @@ class Delays:
         self.forced_s: dict[int, float] = {}  # robot: seconds of forced waits
         self.delays: dict[int, list[Delay]] = {}  # robot: its delays, in time (``detail``)
 
-    def conflict(self, rec: R.Conflict) -> None:
-        self.asked[rec.robot] = (rec.t, rec.node, rec.blockers)
+    def conflict(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
+        self.asked[robot] = (t, node, blockers)
 
     def deadlock(self, rec: R.Deadlock) -> None:
         if rec.action != "planned":
             for r in rec.robots:
                 self.in_deadlock[r] = rec.t
 
-    def wait(self, rec: R.Wait) -> None:
-        got = self.asked.get(rec.robot)
-        holders = got[2] if got is not None and got[0] == rec.since and got[1] == rec.node \
-            else ()
-        seconds = rec.duration_s
-        node = rec.node
+    def wait(self, robot: int, node: int, since: float, seconds: float) -> None:
+        """A wait for ``node`` from ``since`` ended after ``seconds``."""
+        got = self.asked.get(robot)
+        holders = got[2] if got is not None and got[0] == since and got[1] == node else ()
         self.node_s[node] = self.node_s.get(node, 0.0) + seconds
         self.node_waits[node] = self.node_waits.get(node, 0) + 1
         there = self.node_robots.setdefault(node, {})
-        there[rec.robot] = there.get(rec.robot, 0.0) + seconds
+        there[robot] = there.get(robot, 0.0) + seconds
         if holders:
             share = seconds / len(holders)
-            mine = self.by.setdefault(rec.robot, {})
+            mine = self.by.setdefault(robot, {})
             for h in holders:
                 mine[h] = mine.get(h, 0.0) + share
         if self.detail:
-            cause = "deadlock" if self.in_deadlock.get(rec.robot, -1.0) >= rec.since \
-                else "blocked"
-            self._keep(rec.robot, Delay(rec.since, node, seconds, holders, cause))
+            cause = "deadlock" if self.in_deadlock.get(robot, -1.0) >= since else "blocked"
+            self._keep(robot, Delay(since, node, seconds, holders, cause))
 
     def forced(self, rec: R.ForcedWait) -> None:
         self.forced_s[rec.robot] = self.forced_s.get(rec.robot, 0.0) + rec.duration_s

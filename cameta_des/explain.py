@@ -29,7 +29,7 @@ def fold(path: Path) -> tuple[SummarySink, list[str]]:
     with LogReader(path) as log:
         if "run" not in log.metadata:
             raise UserError(f"{path}: {not_a_run(log)}")
-        for rec in log.records():
+        for rec in log.singles():
             last = rec.t
             if kinds is None or type(rec) in kinds:
                 sink.emit(rec)

@@ -43,7 +43,7 @@ class FleetState:
             R.Enter: self._enter, R.Leave: self._leave, R.Reserve: self._reserve,
             R.Conflict: self._conflict, R.Wait: self._wait, R.ForcedWait: self._forced,
             R.Dispatch: self._dispatch, R.Reroute: self._reroute, R.Arrive: self._arrive,
-            R.Join: self._join, R.Withdraw: self._withdraw,
+            R.Join: self._join, R.Withdraw: self._withdraw, R.Moves: self._moves,
         }
 
     def copy(self) -> FleetState:
@@ -67,42 +67,57 @@ class FleetState:
         return out
 
     def fold(self, rec: R.Record) -> None:
-        """Fold one record (and set the clock to its time)."""
+        """Fold one record (and set the clock to its time: a batch's, its last row's)."""
         self._handlers[type(rec)](rec)
-        self.t = rec.t
+        self.t = rec.times[-1] if isinstance(rec, R.Moves) else rec.t
 
     def apply(self, records: Iterable[R.Record]) -> None:
         """Fold ``records`` (in the order they were emitted)."""
-        handlers = self._handlers
-        rec = None
         for rec in records:
-            handlers[type(rec)](rec)
-        if rec is not None:
-            self.t = rec.t
+            self.fold(rec)
+
+    def _moves(self, rec: R.Moves) -> None:
+        robot, node, cell = rec.robot, rec.node, rec.cell
+        e = 0
+        for i, op in enumerate(rec.ops):
+            if op == R.OP_ENTER:
+                self._hold(robot[i], node[i], cell[e])
+                e += 1
+            elif op == R.OP_LEAVE:
+                self._let_go(robot[i], node[i])
+            elif op == R.OP_RESERVE:
+                self._hold(robot[i], node[i], None)
+            else:  # a conflict: it waits; a wait ended: it goes on
+                r = robot[i]
+                self.waiting[r] = op == R.OP_CONFLICT
+                self.dirty.add(r)
+
+    def _hold(self, r: int, node: int, cell: Cell | None) -> None:
+        """``r`` holds ``node`` (entering it at ``cell``; None: reserved ahead)."""
+        if cell is not None:
+            self.cell[r] = cell
+            self.dirty.add(r)
+        held = self.held[r]
+        if node not in held:
+            held.add(node)
+            self.occupancy[node] += 1
+            self.touched.add(node)
+
+    def _let_go(self, r: int, node: int) -> None:
+        held = self.held[r]
+        if node in held:
+            held.discard(node)
+            self.occupancy[node] -= 1
+            self.touched.add(node)
 
     def _enter(self, rec: R.Enter) -> None:
-        r = rec.robot
-        self.cell[r] = rec.cell
-        held = self.held[r]
-        if rec.node not in held:
-            held.add(rec.node)
-            self.occupancy[rec.node] += 1
-            self.touched.add(rec.node)
-        self.dirty.add(r)
+        self._hold(rec.robot, rec.node, rec.cell)
 
     def _leave(self, rec: R.Leave) -> None:
-        held = self.held[rec.robot]
-        if rec.node in held:
-            held.discard(rec.node)
-            self.occupancy[rec.node] -= 1
-            self.touched.add(rec.node)
+        self._let_go(rec.robot, rec.node)
 
     def _reserve(self, rec: R.Reserve) -> None:
-        held = self.held[rec.robot]
-        if rec.node not in held:
-            held.add(rec.node)
-            self.occupancy[rec.node] += 1
-            self.touched.add(rec.node)
+        self._hold(rec.robot, rec.node, None)
 
     def _conflict(self, rec: R.Conflict) -> None:
         self.waiting[rec.robot] = True

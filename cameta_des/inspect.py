@@ -14,7 +14,7 @@ from mcap.records import Message
 
 from . import records as R
 from .errors import UserError, did_you_mean
-from .logformat import PROFILE
+from .logformat import MOVES_TOPIC, PROFILE
 from .logreader import LogReader
 from .outputs import being_written
 
@@ -40,10 +40,17 @@ def describe(path: Path) -> dict[str, Any]:
                     if ch is not None and ch.topic.startswith("/cameta/"):
                         try:
                             batch = json.loads(rec.data)
-                            records[ch.topic] += len(batch["seq"])
-                            last_seq = max(last_seq, max(batch["seq"], default=-1))
-                            if batch["t"]:
-                                last_t = max(last_t, max(batch["t"]))
+                            if ch.topic == MOVES_TOPIC:  # batches: first rows and rows
+                                records[ch.topic] += sum(batch["rows"])
+                                last_seq = max(last_seq, *(s + n - 1 for s, n in zip(
+                                    batch["seq"], batch["rows"], strict=True)))
+                                times = batch["times"]
+                            else:
+                                records[ch.topic] += len(batch["seq"])
+                                last_seq = max(last_seq, max(batch["seq"], default=-1))
+                                times = batch["t"]
+                            if times:
+                                last_t = max(last_t, max(times))
                         except (ValueError, KeyError, TypeError):
                             log.problems.append(f"bad message on {ch.topic} skipped")
         counts = log.channel_counts()
@@ -137,7 +144,7 @@ def record_lines(path: Path, kinds: Sequence[str] = (), jsonl: bool = False
     def lines() -> Iterator[str]:
         with LogReader(path) as log:
             try:
-                for rec in log.records():
+                for rec in log.singles():
                     if not wanted or type(rec) in wanted:
                         yield _jsonl(rec) if jsonl else _text(rec)
             finally:

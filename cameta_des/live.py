@@ -39,8 +39,12 @@ class _Buffer:
             with self.cond:
                 while rec.t > self.limit and not self.free_run and not self.switch.requested:
                     self.cond.wait(0.25)
-        self.queue.append(rec)
-        self.last_t = rec.t
+        if isinstance(rec, R.Moves):  # the screen shows each move at its time
+            self.queue.extend(rec.records())
+            self.last_t = rec.times[-1]
+        else:
+            self.queue.append(rec)
+            self.last_t = rec.t
 
     def release(self, limit: float | None = None) -> None:
         with self.cond:

@@ -5,6 +5,10 @@ engine emits tens of thousands of records a second, so each message is a *batch*
 of one kind emitted in one frame of simulated time, stored column by column
 (``{"t0": frame start, "seq": [...], "t": [...], "robot": [...], ...}``). ``seq`` numbers every
 record of the run in stream order, so a reader restores the exact interleaving of kinds.
+The hot kinds come as the engine's :class:`~cameta_des.records.Moves` batches on
+``/cameta/moves`` (``cameta.Moves``): a frame's batches one after the other, their columns as
+the engine made them, ``seq`` the number of each batch's first row and ``rows`` its rows.
+(Logs written before batches have the hot kinds on their own topics; they are read too.)
 Non-finite floats (a missing deadline) are stored as ``null``.
 
 Log time is simulated time: :data:`EPOCH_NS` plus simulated seconds, in nanoseconds.
@@ -31,6 +35,7 @@ EPOCH_NS = 946_684_800 * 10**9  # 2000-01-01T00:00:00Z: simulated second 0
 EPOCH_ISO = "2000-01-01T00:00:00Z"
 MAP_TOPIC, OCCUPANCY_TOPIC, LOG_TOPIC = "/map", "/tiles/occupancy", "/log"
 ROBOTS_TOPIC, GOALS_TOPIC = "/robots", "/goals"
+MOVES_TOPIC = "/cameta/moves"
 FRAME_ID = "map"
 
 
@@ -145,6 +150,67 @@ def fields(cls: type[R.Record]) -> tuple[tuple[str, str], ...]:
     return _FIELDS[cls]
 
 
+_MOVES_COLUMNS: dict[str, tuple[dict[str, Any], str]] = {
+    "ops": (_INT, "each row's kind: 0 enter, 1 leave, 2 reserve, 3 conflict, 4 wait"),
+    "times": ({"type": "number"}, "each row's simulated time"),
+    "robot": (_INT, "each row's robot"),
+    "node": (_INT, "each row's floor node"),
+    "prev": (_INT, "each enter row's node before (-1: placed on the floor)"),
+    "cell": (_CELL, "each enter row's cell"),
+    "blockers": ({"type": "array", "items": _INT}, "each conflict row's robots holding the node"),
+    "since": ({"type": "number"}, "each wait row's start"),
+    "duration_s": ({"type": "number"}, "each wait row's length"),
+}
+
+
+def moves_schema() -> bytes:
+    """The ``cameta.Moves`` JSON schema: a frame's batches of the hot kinds."""
+    props: dict[str, Any] = {
+        "t0": {"type": "number", "description": "start of the frame, simulated seconds"},
+        "seq": {"type": "array", "items": _INT, "description": "position of each batch's "
+                "first row in the run's record stream (its rows follow on)"},
+        "rows": {"type": "array", "items": _INT, "description": "each batch's rows"},
+    }
+    for name, (items, what) in _MOVES_COLUMNS.items():
+        props[name] = {"type": "array", "items": items, "description": what}
+    schema = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "cameta.Moves",
+        "description": "The hot records (enter, leave, reserve, conflict, wait) of one frame, "
+                       "in the engine's batches, by column in emitted order: times, robot and "
+                       "node for every row, the other columns for the rows of their kind.",
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+    }
+    return json.dumps(schema, separators=(",", ":")).encode()
+
+
+def encode_moves(t0: float, seq: list[int], rows: list[int],
+                 cols: dict[str, list[Any]]) -> bytes:
+    """One ``/cameta/moves`` message: a frame's batches, their columns joined."""
+    return orjson.dumps({"t0": t0, "seq": seq, "rows": rows, **cols})
+
+
+def decode_moves(data: bytes) -> Iterator[tuple[int, R.Moves]]:
+    """``(seq of its first row, batch)`` for every batch of a ``/cameta/moves`` message."""
+    obj = orjson.loads(data)
+    ops, times, robot, node = obj["ops"], obj["times"], obj["robot"], obj["node"]
+    prev, cell, blockers = obj["prev"], _tuples(obj["cell"]), _tuples(obj["blockers"])
+    since, duration = obj["since"], obj["duration_s"]
+    i = e = c = w = 0
+    for seq, n in zip(obj["seq"], obj["rows"], strict=True):
+        part = ops[i:i + n]
+        ne, nc, nw = part.count(R.OP_ENTER), part.count(R.OP_CONFLICT), part.count(R.OP_WAIT)
+        yield seq, R.Moves(float(times[i]), part, list(map(float, times[i:i + n])),
+                           robot[i:i + n], node[i:i + n], prev[e:e + ne], cell[e:e + ne],
+                           blockers[c:c + nc], list(map(float, since[w:w + nw])),
+                           list(map(float, duration[w:w + nw])))
+        i, e, c, w = i + n, e + ne, c + nc, w + nw
+    if i != len(ops):
+        raise ValueError(f"its batches hold {i} rows of its {len(ops)}")
+
+
 def record_schema(cls: type[R.Record]) -> bytes:
     """The ``cameta.<Kind>`` JSON schema of a batch of ``cls`` records."""
     doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
@@ -184,8 +250,26 @@ def decode_batch(cls: type[R.Record], data: bytes) -> Iterator[tuple[int, R.Reco
 
 
 __all__ = [
-    "EPOCH_ISO", "EPOCH_NS", "FRAME_ID", "GOALS_TOPIC", "LOG_TOPIC", "MAP_TOPIC",
-    "OCCUPANCY_TOPIC", "PROFILE",
-    "ROBOTS_TOPIC", "decode_batch", "encode_batch", "fields", "foxglove_schema", "log_time",
-    "record_schema", "schema_name", "sim_time", "topic",
+    "EPOCH_ISO",
+    "EPOCH_NS",
+    "FRAME_ID",
+    "GOALS_TOPIC",
+    "LOG_TOPIC",
+    "MAP_TOPIC",
+    "MOVES_TOPIC",
+    "OCCUPANCY_TOPIC",
+    "PROFILE",
+    "ROBOTS_TOPIC",
+    "decode_batch",
+    "decode_moves",
+    "encode_batch",
+    "encode_moves",
+    "fields",
+    "foxglove_schema",
+    "log_time",
+    "moves_schema",
+    "record_schema",
+    "schema_name",
+    "sim_time",
+    "topic",
 ]

@@ -8,7 +8,6 @@ way :attr:`LogReader.problems` says what was skipped, and everything sound is re
 
 from __future__ import annotations
 
-import heapq
 import io
 import json
 import struct
@@ -26,11 +25,23 @@ from mcap.stream_reader import breakup_chunk
 
 from . import records as R
 from .errors import UserError
-from .logformat import SEAL, decode_batch, log_time, seal_broken, sim_time
+from .logformat import (
+    MOVES_TOPIC,
+    SEAL,
+    decode_batch,
+    decode_moves,
+    log_time,
+    seal_broken,
+    sim_time,
+)
 from .paths import missing
 
 MAGIC = b"\x89MCAP0\r\n"
 _BY_TOPIC = {f"/cameta/{cls.kind}": cls for cls in R.RECORD_TYPES}
+
+
+def _first(row: tuple[int, int, R.Record]) -> int:
+    return row[0]
 
 
 class LogError(UserError):
@@ -307,7 +318,9 @@ class LogReader:
 
     def records(self, start: float | None = None,
                 end: float | None = None) -> Iterator[R.Record]:
-        """The run's records with ``start <= t < end``, in the order the engine emitted them.
+        """The run's records with ``start <= t < end``, in the order the engine emitted them,
+        the hot kinds in its :class:`~cameta_des.records.Moves` batches (a batch cut by the
+        range gives its rows within it).
 
         Seeking goes through the chunk index: only chunks that can hold such records are
         read (a frame's batches start at its beginning, so one frame before ``start``)."""
@@ -320,29 +333,41 @@ class LogReader:
                 continue
             if end is not None and ref.start_ns > log_time(end):
                 break
-            batch: list[tuple[int, R.Record]] = []
+            batch: list[tuple[int, int, R.Record]] = []  # (seq, rows, record)
             for rec in self.chunk_records(ref):
                 if not isinstance(rec, Message):
                     continue
                 ch = self.channels.get(rec.channel_id)
-                cls = _BY_TOPIC.get(ch.topic) if ch is not None else None
-                if cls is None:
+                if ch is None:
                     continue
                 try:
-                    batch.extend(decode_batch(cls, rec.data))
+                    if ch.topic == MOVES_TOPIC:
+                        batch.extend((seq, len(b), b) for seq, b in decode_moves(rec.data))
+                        continue
+                    cls = _BY_TOPIC.get(ch.topic)
+                    if cls is not None:
+                        batch.extend((seq, 1, r) for seq, r in decode_batch(cls, rec.data))
                 except (ValueError, KeyError, TypeError, IndexError) as exc:
-                    self.problems.append(f"bad {cls.kind} message at t "
+                    self.problems.append(f"bad {ch.topic.rsplit('/', 1)[-1]} message at t "
                                          f"{sim_time(rec.log_time):g} s skipped: {exc}")
-            heapq.heapify(batch)
-            while batch:
-                seq, r = heapq.heappop(batch)
+            batch.sort(key=_first)
+            for seq, rows, r in batch:
                 if whole and seq > last + 1:
                     self.lost += seq - last - 1
-                last = max(last, seq)
-                if (start is None or r.t >= start) and (end is None or r.t < end):
+                last = max(last, seq + rows - 1)
+                if isinstance(r, R.Moves) and not whole:
+                    part = r.within(start, end)
+                    if part is not None:
+                        yield part
+                elif (start is None or r.t >= start) and (end is None or r.t < end):
                     yield r
         if whole and self.recorded is not None and self.recorded > last + 1:
             self.lost += self.recorded - last - 1  # (the last chunks' records)
+
+    def singles(self, start: float | None = None,
+                end: float | None = None) -> Iterator[R.Record]:
+        """:meth:`records`, the batches given row by row as single records."""
+        return R.expand(self.records(start, end))
 
     @property
     def recorded(self) -> int | None:

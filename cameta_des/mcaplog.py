@@ -38,12 +38,15 @@ from .logformat import (
     GOALS_TOPIC,
     LOG_TOPIC,
     MAP_TOPIC,
+    MOVES_TOPIC,
     OCCUPANCY_TOPIC,
     PROFILE,
     ROBOTS_TOPIC,
     encode_batch,
+    encode_moves,
     foxglove_schema,
     log_time,
+    moves_schema,
     record_schema,
     schema_name,
     sealed,
@@ -78,7 +81,7 @@ def default_log_path(scenario: Scenario, logs: Path | None = None) -> Path:
 class McapSink:
     """Writes the run to ``path``. Build it before the run, :meth:`finish` it after."""
 
-    kinds: frozenset[type[R.Record]] | None = None  # everything
+    kinds: frozenset[type[R.Record]] | None = None  # everything, the hot kinds as batches
 
     def __init__(self, path: Path, scenario: Scenario, grid: GridMap, tiles: TileGraph, *,
                  frame_s: float = 1.0, keyframe_s: float = 30.0, chunk_bytes: int = 1 << 20,
@@ -100,8 +103,12 @@ class McapSink:
         self._w.start(profile=PROFILE, library=f"cameta-des {__version__}")
         self._channels: dict[type[R.Record], int] = {}
         for cls in R.RECORD_TYPES:
+            if cls in R.HOT:  # (in the batches)
+                continue
             sid = self._w.register_schema(schema_name(cls), "jsonschema", record_schema(cls))
             self._channels[cls] = self._w.register_channel(topic(cls), "json", sid)
+        sid = self._w.register_schema("cameta.Moves", "jsonschema", moves_schema())
+        self._moves_ch = self._w.register_channel(MOVES_TOPIC, "json", sid)
         fox = {n: self._w.register_schema(f"foxglove.{n}", "jsonschema", foxglove_schema(n))
                for n in ("Grid", "SceneUpdate", "Log")}
         self._map_ch = self._w.register_channel(MAP_TOPIC, "json", fox["Grid"])
@@ -191,15 +198,27 @@ class McapSink:
         add = self._w.add_message
         if pending:
             groups: dict[type[R.Record], tuple[list[int], list[R.Record]]] = {}
-            for i, rec in enumerate(pending, self._seq):
+            moves = _FrameMoves()
+            seq = self._seq
+            for rec in pending:
+                if isinstance(rec, R.Moves):
+                    moves.add(rec, seq)
+                    seq += len(rec.ops)
+                    continue
                 g = groups.get(type(rec))
                 if g is None:
                     g = groups[type(rec)] = ([], [])
-                g[0].append(i)
+                g[0].append(seq)
                 g[1].append(rec)
-            self._seq += len(pending)
-            for cls, (seq, recs) in groups.items():
-                data = encode_batch(cls, self._frame_t0, seq, recs)
+                seq += 1
+            self._seq = seq
+            if moves.seq:
+                data = encode_moves(self._frame_t0, moves.seq, moves.rows, moves.cols)
+                add(self._moves_ch, t0_ns, data, t0_ns)
+                self._bytes += len(data)
+                self.messages += 1
+            for cls, (seqs, recs) in groups.items():
+                data = encode_batch(cls, self._frame_t0, seqs, recs)
                 add(self._channels[cls], t0_ns, data, t0_ns)
                 self._bytes += len(data)
                 self.messages += 1
@@ -323,6 +342,33 @@ class McapSink:
                                                                        sort_keys=True)}))
         self._w.finish()  # type: ignore[no-untyped-call]
         self._file.close()
+
+
+class _FrameMoves:
+    """A frame's batches, their columns joined (one ``/cameta/moves`` message)."""
+
+    def __init__(self) -> None:
+        self.seq: list[int] = []
+        self.rows: list[int] = []
+        self.cols: dict[str, list[Any]] = {k: [] for k in (
+            "ops", "times", "robot", "node", "prev", "cell", "blockers", "since", "duration_s")}
+
+    def add(self, b: R.Moves, seq: int) -> None:
+        self.seq.append(seq)
+        self.rows.append(len(b.ops))
+        c = self.cols
+        c["ops"].extend(b.ops)
+        c["times"].extend(b.times)
+        c["robot"].extend(b.robot)
+        c["node"].extend(b.node)
+        if b.prev:
+            c["prev"].extend(b.prev)
+            c["cell"].extend(b.cell)
+        if b.blockers:
+            c["blockers"].extend(b.blockers)
+        if b.since:
+            c["since"].extend(b.since)
+            c["duration_s"].extend(b.duration_s)
 
 
 def _fmt_deadline(d: float) -> str:

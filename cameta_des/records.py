@@ -2,14 +2,22 @@
 
 Each record is a slotted dataclass with a ``kind`` (its topic name). Records are values: a
 sink must not change one. They are not frozen because a frozen dataclass costs about four
-times as much to build (0.55 against 0.14 µs) and the engine builds one per event. Times are
-simulated seconds; robots, nodes and tasks are ids; cells are ``(x, y)`` with y = row from
-the top. Adding a record kind means adding one class here and listing it in
-:data:`RECORD_TYPES`.
+times as much to build (0.55 against 0.14 µs). Times are simulated seconds; robots, nodes and
+tasks are ids; cells are ``(x, y)`` with y = row from the top. Adding a record kind means
+adding one class here and listing it in :data:`RECORD_TYPES`.
+
+The kinds the engine makes at every move (:data:`HOT`: enter, leave, reserve, conflict, wait)
+travel as *batches* wherever a sink reads batches: a :class:`Moves` record holds, by column,
+the hot records emitted since the last record of another kind, within one simulated second.
+The stream stays in order: a batch stands where its rows were emitted. A sink that asks for a
+hot kind but not for batches is handed that kind's records one by one, in the same order
+(:func:`expand`).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
@@ -330,16 +338,106 @@ class RunEnd(Record):
     events: int
 
 
+# the hot kinds, in the order of their codes in Moves.ops
+HOT: tuple[type[Record], ...] = (Enter, Leave, Reserve, Conflict, Wait)
+OP_ENTER, OP_LEAVE, OP_RESERVE, OP_CONFLICT, OP_WAIT = range(len(HOT))
+BATCH_S = 1.0  # a batch's rows lie within one simulated second: floor(t / BATCH_S) alike
+
+
+def batch_end(t: float) -> float:
+    """The end of the simulated second of a batch whose first row is at ``t``."""
+    return (math.floor(t / BATCH_S) + 1.0) * BATCH_S
+
+
+@dataclass(slots=True)
+class Moves(Record):
+    """A batch of hot records (enter, leave, reserve, conflict, wait) by column, in emitted
+    order; ``t`` is its first row's. ``ops`` gives each row's kind (its index in :data:`HOT`);
+    ``times``, ``robot`` and ``node`` have a value for every row, the other columns one for
+    every row of the kind they belong to, in order. A batch ends at the next record of
+    another kind, or before the first row of the next simulated second (:data:`BATCH_S`)."""
+
+    kind: ClassVar[str] = "moves"
+    ops: list[int]
+    times: list[float]
+    robot: list[RobotId]
+    node: list[NodeId]
+    prev: list[NodeId]  # enter rows
+    cell: list[Cell]  # enter rows
+    blockers: list[tuple[RobotId, ...]]  # conflict rows
+    since: list[float]  # wait rows
+    duration_s: list[float]  # wait rows
+
+    def __len__(self) -> int:
+        return len(self.ops)
+
+    def records(self) -> Iterator[Record]:
+        """The batch's rows as single records, in order."""
+        prev, cell, blockers = iter(self.prev), iter(self.cell), iter(self.blockers)
+        since, duration = iter(self.since), iter(self.duration_s)
+        for op, t, robot, node in zip(self.ops, self.times, self.robot, self.node, strict=True):
+            if op == OP_ENTER:
+                yield Enter(t, robot, node, next(prev), next(cell))
+            elif op == OP_LEAVE:
+                yield Leave(t, robot, node)
+            elif op == OP_RESERVE:
+                yield Reserve(t, robot, node)
+            elif op == OP_CONFLICT:
+                yield Conflict(t, robot, node, next(blockers))
+            else:
+                yield Wait(t, robot, node, next(since), next(duration))
+
+    def within(self, start: float | None, end: float | None) -> Moves | None:
+        """The batch's rows with ``start <= t < end`` (None: none; itself: all)."""
+        times = self.times
+        lo = 0 if start is None else next((i for i, t in enumerate(times) if t >= start),
+                                          len(times))
+        hi = len(times) if end is None else next((i for i, t in enumerate(times) if t >= end),
+                                                 len(times))
+        if lo >= hi:
+            return None
+        if lo == 0 and hi == len(times):
+            return self
+        ops = self.ops
+        e0, c0, w0 = (ops[:lo].count(k) for k in (OP_ENTER, OP_CONFLICT, OP_WAIT))
+        part = ops[lo:hi]
+        e1, c1, w1 = (e0 + part.count(OP_ENTER), c0 + part.count(OP_CONFLICT),
+                      w0 + part.count(OP_WAIT))
+        return Moves(times[lo], part, times[lo:hi], self.robot[lo:hi], self.node[lo:hi],
+                     self.prev[e0:e1], self.cell[e0:e1], self.blockers[c0:c1],
+                     self.since[w0:w1], self.duration_s[w0:w1])
+
+
+def expand(records: Iterable[Record]) -> Iterator[Record]:
+    """The stream with every batch given as its single records, in order."""
+    for r in records:
+        if type(r) is Moves:
+            assert isinstance(r, Moves)
+            yield from r.records()
+        else:
+            yield r
+
+
 RECORD_TYPES: tuple[type[Record], ...] = (
     RunStart, TaskCreated, Decision, EtaPrediction, JointPlan, PlanFallback, Dispatch, Reserve,
     Enter, Leave, Conflict, Wait, ForcedWait, Deadlock, Reroute, Arrive, Metrics, Gridlock,
     Closure, Join, Withdraw, RunEnd,
 )
 BY_KIND: dict[str, type[Record]] = {cls.kind: cls for cls in RECORD_TYPES}
+# what the stream carries: every kind, and batches of the hot ones
+STREAM_TYPES: tuple[type[Record], ...] = (*RECORD_TYPES, Moves)
 
 __all__ = [
+    "BATCH_S",
     "BY_KIND",
+    "HOT",
+    "OP_CONFLICT",
+    "OP_ENTER",
+    "OP_LEAVE",
+    "OP_RESERVE",
+    "OP_WAIT",
     "RECORD_TYPES",
+    "STREAM_TYPES",
     "Arrive",
     "Closure",
     "Conflict",
@@ -354,6 +452,7 @@ __all__ = [
     "JointPlan",
     "Leave",
     "Metrics",
+    "Moves",
     "PlanFallback",
     "Record",
     "Reroute",
@@ -363,4 +462,6 @@ __all__ = [
     "TaskCreated",
     "Wait",
     "Withdraw",
+    "batch_end",
+    "expand",
 ]

@@ -5,15 +5,19 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import Protocol, runtime_checkable
 
-from .records import RECORD_TYPES, Record
+from .batches import MovesBuffer
+from .records import HOT, RECORD_TYPES, STREAM_TYPES, Moves, Record
 
 
 @runtime_checkable
 class Sink(Protocol):
     """Something that consumes records.
 
-    ``kinds`` names the record classes it wants (None: all); the engine skips building records
-    nobody wants, so a sink that only needs arrivals costs nothing per move.
+    ``kinds`` names the record classes it wants (None: all, batches included); the engine
+    skips building records nobody wants, so a sink that only needs arrivals costs nothing per
+    move. A sink that lists :class:`~cameta_des.records.Moves` reads the hot kinds it lists
+    (all of them, with None) as batches; one that lists a hot kind without ``Moves`` is handed
+    its records one by one as they happen (then every batch is of one row).
     """
 
     kinds: frozenset[type[Record]] | None
@@ -23,45 +27,79 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
+def _reads_batches(sink: Sink) -> bool:
+    return sink.kinds is None or Moves in sink.kinds
+
+
 class Stream:
-    """Fans records out to sinks by kind."""
+    """Fans records out to sinks by kind; the hot kinds go through :attr:`moves`, the
+    buffer whose batches stand in the stream where their rows were emitted."""
 
     def __init__(self, sinks: Iterable[Sink] = ()) -> None:
         self.sinks = list(sinks)
         self._routes: dict[type[Record], list[Sink]] = {
             cls: [s for s in self.sinks if s.kinds is None or cls in s.kinds]
-            for cls in RECORD_TYPES
+            for cls in STREAM_TYPES
         }
+        self._batch_sinks = [s for s in self.sinks if _reads_batches(s)]
+        # the sinks handed hot records one by one (as they happen: no batch waits for them),
+        # and the kinds each wants
+        self._one_by_one = [(s, s.kinds) for s in self.sinks
+                            if s.kinds is not None and not _reads_batches(s)
+                            and any(cls in s.kinds for cls in HOT)]
+        wanted = any(self._routes[cls] for cls in HOT)
+        self.moves: MovesBuffer | None = (
+            MovesBuffer(self._deliver, eager=bool(self._one_by_one)) if wanted else None)
 
     def wants(self, cls: type[Record]) -> bool:
         return bool(self._routes[cls])
 
     def emit(self, record: Record) -> None:
+        if self.moves is not None:
+            self.moves.flush()  # (the moves before it go first)
         for sink in self._routes[type(record)]:
             sink.emit(record)
 
+    def _deliver(self, batch: Moves) -> None:
+        for sink in self._batch_sinks:
+            sink.emit(batch)
+        for sink, kinds in self._one_by_one:
+            for rec in batch.records():
+                if type(rec) in kinds:
+                    sink.emit(rec)
+
     def emitter(self, cls: type[Record]) -> Callable[[Record], None] | None:
-        """The cheapest way to emit records of ``cls`` (the engine's hot paths use this):
-        None if nobody wants them; with one subscriber, its ``handler(cls)`` if it has one
-        (a sink may offer it to skip its own dispatch by kind), else its ``emit``."""
+        """The cheapest way to emit records of ``cls``, a kind that is not hot (the engine's
+        hot paths use this): None if nobody wants them; with one subscriber and no batches
+        to keep in order, its ``handler(cls)`` if it has one (a sink may offer it to skip its
+        own dispatch by kind), else its ``emit``."""
+        assert cls in RECORD_TYPES and cls not in HOT, cls
         route = self._routes[cls]
         if not route:
             return None
-        if len(route) == 1:
+        if len(route) == 1 and self.moves is None:
             handler = getattr(route[0], "handler", None)
             return handler(cls) if handler is not None else route[0].emit
         return self.emit
 
+    def flush(self) -> None:
+        """Hand on the batch in progress (the sinks have every record emitted so far)."""
+        if self.moves is not None:
+            self.moves.flush()
+
     def close(self) -> None:
+        self.flush()
         for sink in self.sinks:
             sink.close()
 
 
 class ListSink:
-    """Keeps every record (or the kinds asked for) in a list: tests and replays."""
+    """Keeps every record (or the kinds asked for) in a list: tests and replays. Unless
+    :class:`~cameta_des.records.Moves` is asked for, the hot kinds come one by one."""
 
     def __init__(self, kinds: Iterable[type[Record]] | None = None) -> None:
-        self.kinds = frozenset(kinds) if kinds is not None else None
+        self.kinds: frozenset[type[Record]] | None = frozenset(
+            kinds if kinds is not None else RECORD_TYPES)
         self.records: list[Record] = []
 
     def emit(self, record: Record) -> None:

@@ -34,7 +34,7 @@ class SummarySink:
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
             R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.JointPlan,
-            R.PlanFallback, R.EtaPrediction, R.Closure, R.Join, R.Withdraw})
+            R.PlanFallback, R.EtaPrediction, R.Closure, R.Join, R.Withdraw, R.Moves})
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None
@@ -64,6 +64,7 @@ class SummarySink:
             R.Decision: self._decision, R.JointPlan: self._joint,
             R.PlanFallback: self._fallback, R.EtaPrediction: self._predicted,
             R.Closure: self.closures.append, R.Join: self._join, R.Withdraw: self._withdraw,
+            R.Moves: self._moves,
         }
 
     def _robot(self, rid: int) -> dict[str, Any]:
@@ -101,15 +102,37 @@ class SummarySink:
         self._latency_ms.append(rec.latency_ms)
 
     def _wait(self, rec: R.Wait) -> None:
-        self._waits[rec.robot] += 1
-        self._wait_s[rec.robot] += rec.duration_s
-        self.delays.wait(rec)
+        self._wait_row(rec.robot, rec.node, rec.since, rec.duration_s)
 
     def _conflict(self, rec: R.Conflict) -> None:
+        self._conflict_row(rec.t, rec.robot, rec.node, rec.blockers)
+
+    def _moves(self, rec: R.Moves) -> None:
+        ops = rec.ops
+        if R.OP_CONFLICT not in ops and R.OP_WAIT not in ops:
+            return
+        times, robot, node = rec.times, rec.robot, rec.node
+        blockers, since, duration = rec.blockers, rec.since, rec.duration_s
+        c = w = 0
+        for i, op in enumerate(ops):
+            if op == R.OP_CONFLICT:
+                self._conflict_row(times[i], robot[i], node[i], blockers[c])
+                c += 1
+            elif op == R.OP_WAIT:
+                self._wait_row(robot[i], node[i], since[w], duration[w])
+                w += 1
+
+    def _wait_row(self, robot: int, node: int, since: float, duration_s: float) -> None:
+        self._waits[robot] += 1
+        self._wait_s[robot] += duration_s
+        self.delays.wait(robot, node, since, duration_s)
+
+    def _conflict_row(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
         self.conflicts += 1
-        self.delays.conflict(rec)
+        self.delays.conflict(t, robot, node, blockers)
         counts = self._conflicts
-        for r in rec.parties:
+        counts[robot] += 1
+        for r in blockers:
             counts[r] += 1
 
     def _reroute(self, rec: R.Reroute) -> None:

@@ -41,7 +41,7 @@ def _stable(summary: dict[str, Any]) -> dict[str, Any]:
 def _records(log: Path) -> list[str]:
     """A log's records, a decision's wall-clock latency aside."""
     with LogReader(log) as r:
-        return [re.sub(r"latency_ms=[0-9.e+-]+", "", repr(x)) for x in r.records()]
+        return [re.sub(r"latency_ms=[0-9.e+-]+", "", repr(x)) for x in r.singles()]
 
 
 @pytest.fixture(scope="module")

@@ -217,7 +217,7 @@ def test_a_branch_closes_a_node_at_its_instant(tmp_path: Path) -> None:
     assert mine[:before] == theirs[:before] and mine != theirs
     assert branched["arrived"] == summary["arrived"] == 200
     with LogReader(out) as reader:
-        records = list(reader.records())
+        records = list(reader.singles())
     assert all(r.robot in _holding_at(records, node, 20.0)
                for r in _entered_after(records, node, 20.0))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -37,20 +38,29 @@ EXE = [sys.executable, "-m", "cameta_des.cli.main"]
 
 
 def logged_run(scenario: Scenario, path: Path, chunk_bytes: int = 1 << 14,
-               ) -> tuple[list[R.Record], dict[str, Any]]:
-    """Run with the log (small chunks: many of them) and a list of every record; the log
+               stream: list[R.Record] | None = None) -> tuple[list[R.Record], dict[str, Any]]:
+    """Run with the log (small chunks: many of them) and a list of every record, one by one
+    (and the stream as the engine made it, batches and all, into ``stream``); the log
     finished with the summary."""
     prep = prepare(scenario)
-    records = ListSink()
+    made = ListSink(R.STREAM_TYPES)  # (a sink of single moves would make every batch one row)
     log = McapSink(path, scenario, prep.grid, prep.tiles, chunk_bytes=chunk_bytes)
-    result = simulate(scenario, [records, log], prepared=prep)
+    result = simulate(scenario, [made, log], prepared=prep)
     log.finish(result.summary)
-    return records.records, result.summary
+    if stream is not None:
+        stream.extend(made.records)
+    return list(R.expand(made.records)), result.summary
 
 
 def read_all(path: Path) -> tuple[list[R.Record], list[str]]:
+    """The log's records one by one, and its problems."""
     with LogReader(path) as log:
-        return list(log.records()), list(log.problems)
+        return list(log.singles()), list(log.problems)
+
+
+def read_stream(path: Path) -> list[R.Record]:
+    with LogReader(path) as log:
+        return list(log.records())
 
 
 # scenarios that between them emit every record kind
@@ -63,33 +73,80 @@ CASES = {
 }
 
 
+Logs = dict[str, tuple[Path, list[R.Record], list[R.Record]]]
+
+
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, list[R.Record]]]:
+def logs(tmp_path_factory: pytest.TempPathFactory) -> Logs:
+    """Each case's log, its records one by one and the stream as the engine made it."""
     folder = tmp_path_factory.mktemp("logs")
     out = {}
     for name, (path, sets) in CASES.items():
         scn = load_scenario(ROOT / path, sets)
-        recs, _ = logged_run(scn, folder / f"{name}.mcap")
-        out[name] = (folder / f"{name}.mcap", recs)
+        stream: list[R.Record] = []
+        recs, _ = logged_run(scn, folder / f"{name}.mcap", stream=stream)
+        out[name] = (folder / f"{name}.mcap", recs, stream)
     return out
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_records_read_back_equal_records_written(
-        logs: dict[str, tuple[Path, list[R.Record]]], name: str) -> None:
-    path, written = logs[name]
+def test_records_read_back_equal_records_written(logs: Logs, name: str) -> None:
+    path, written, stream = logs[name]
     read, problems = read_all(path)
     assert problems == []
     assert len(read) == len(written) and read == written
+    # the stream as the engine made it: its batches, where they stood
+    assert read_stream(path) == stream
+    assert list(R.expand(stream)) == written
 
 
-def test_every_record_kind_round_trips(logs: dict[str, tuple[Path, list[R.Record]]],
+def test_a_sink_of_single_records_gets_the_batches_rows_as_they_happen() -> None:
+    scn = load_scenario(ROOT / "scenarios/demo.yaml", ["noise.forced_wait_prob=0.01"])
+    one, made = ListSink(), ListSink(R.STREAM_TYPES)
+    simulate(scn, [one], prepared=prepare(scn))
+    simulate(scn, [made], prepared=prepare(scn))
+
+    def timeless(recs: list[R.Record]) -> list[R.Record]:  # (a decision's wall-clock time)
+        return [dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
+                for r in recs]
+
+    assert timeless(one.records) == timeless(list(R.expand(made.records)))
+    assert {R.Enter, R.Leave, R.Conflict, R.Wait} <= {type(r) for r in one.records}
+    # beside a sink of batches, each row is a batch of its own (none waits for the next)
+    one, both = ListSink([R.Enter, R.Arrive]), ListSink([R.Moves, R.Arrive])
+    simulate(scn, [one, both], prepared=prepare(scn))
+    assert all(len(b) == 1 for b in both.records if isinstance(b, R.Moves))
+    assert one.records == [r for r in R.expand(both.records) if type(r) in (R.Enter, R.Arrive)]
+
+
+def test_batches_hold_the_hot_kinds_of_one_second_between_other_records(logs: Logs) -> None:
+    _, written, stream = logs["warehouse-250"]
+    batches = [r for r in stream if isinstance(r, R.Moves)]
+    hot = set(R.HOT)
+    assert sum(map(len, batches)) == sum(type(r) in hot for r in written) > 10_000
+    assert not any(type(r) in hot for r in stream)  # every hot record is in a batch
+    for b in batches:
+        assert b.t == b.times[0] and b.times == sorted(b.times)
+        assert R.batch_end(b.times[0]) > b.times[-1]  # within one simulated second
+        assert len(b.prev) == len(b.cell) == b.ops.count(R.OP_ENTER)
+        assert len(b.blockers) == b.ops.count(R.OP_CONFLICT)
+        assert len(b.since) == len(b.duration_s) == b.ops.count(R.OP_WAIT)
+    # two batches in a row only across a second's end (else a record of another kind
+    # stands between them)
+    for a, b in itertools.pairwise(stream):
+        if isinstance(a, R.Moves) and isinstance(b, R.Moves):
+            assert b.times[0] >= R.batch_end(a.times[0])
+    assert len(batches) < len(written) / 10
+
+
+def test_every_record_kind_round_trips(logs: Logs,
                                        tmp_path: Path) -> None:
     # a gridlock (two robots swapping at cell level) adds the one kind the examples lack
     jam = instance(tmp_path, [".."], [((0, 0), (1, 0)), ((1, 0), (0, 0))])
-    written, _ = logged_run(jam, tmp_path / "jam.mcap")
+    stream: list[R.Record] = []
+    written, _ = logged_run(jam, tmp_path / "jam.mcap", stream=stream)
     read, _ = read_all(tmp_path / "jam.mcap")
-    assert read == written
+    assert read == written and read_stream(tmp_path / "jam.mcap") == stream
     # and a PIBT plan that stalls in a dead end, the plan_fallback record
     (tmp_path / "pibt").mkdir()
     stall = instance(tmp_path / "pibt", ["......", "@@.@@@"],
@@ -107,11 +164,12 @@ def test_every_record_kind_round_trips(logs: dict[str, tuple[Path, list[R.Record
                     [((0, 3), (4, 3))], changes=[{"at_s": 1.0, "close": [[2, 3]]},
                                                  {"at_s": 1.5, "robots": 2},
                                                  {"at_s": 2.0, "robots": 1}])
-    written, _ = logged_run(loop, tmp_path / "loop.mcap")
+    stream = []
+    written, _ = logged_run(loop, tmp_path / "loop.mcap", stream=stream)
     closed, _ = read_all(tmp_path / "loop.mcap")
-    assert closed == written
+    assert closed == written and read_stream(tmp_path / "loop.mcap") == stream
     assert {R.Closure, R.Join, R.Withdraw} <= {type(r) for r in closed}
-    kinds = ({type(r) for _, recs in logs.values() for r in recs} | {type(r) for r in read}
+    kinds = ({type(r) for _, recs, _ in logs.values() for r in recs} | {type(r) for r in read}
              | {type(r) for r in fallback} | {type(r) for r in closed})
     assert kinds == set(R.RECORD_TYPES)
 
@@ -124,7 +182,7 @@ def _messages(path: Path) -> Iterator[tuple[str, str, bytes, bytes, int]]:
 
 
 def test_foxglove_messages_validate_against_the_published_schemas(
-        logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
+        logs: Logs) -> None:
     published = {f"foxglove.{n}": json.loads((SCHEMAS / f"{n}.json")
                                              .read_text()) for n in ("Grid", "SceneUpdate", "Log")}
     for name, schema in published.items():  # the package ships the published files unchanged
@@ -132,7 +190,7 @@ def test_foxglove_messages_validate_against_the_published_schemas(
     validators = {name: jsonschema.validators.validator_for(schema)(schema)
                   for name, schema in published.items()}
     seen: dict[str, int] = {}
-    for name, (path, _) in logs.items():
+    for name, (path, _, _) in logs.items():
         for topic, schema_name, schema_data, data, _ in _messages(path):
             if not schema_name.startswith("foxglove."):
                 continue
@@ -145,10 +203,10 @@ def test_foxglove_messages_validate_against_the_published_schemas(
 
 
 def test_cameta_batches_validate_against_their_own_schemas(
-        logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
+        logs: Logs) -> None:
     validators: dict[str, jsonschema.Draft202012Validator] = {}
     kinds = set()
-    for path, _ in logs.values():
+    for path, _, _ in logs.values():
         for topic, schema_name, schema_data, data, stamp in _messages(path):
             if not schema_name.startswith("cameta."):
                 continue
@@ -156,10 +214,13 @@ def test_cameta_batches_validate_against_their_own_schemas(
                                       jsonschema.Draft202012Validator(json.loads(schema_data)))
             batch = json.loads(data)
             v.validate(batch)
-            assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in batch["t"])
+            times = batch["times" if topic == "/cameta/moves" else "t"]
+            assert stamp == log_time(batch["t0"]) and all(t >= batch["t0"] for t in times)
             kinds.add(topic)
-    # all but gridlock, the joint plan's two, a closure and the fleet's changes
-    assert len(kinds) >= len(R.RECORD_TYPES) - 6
+    # the hot kinds in one topic; all but gridlock, the joint plan's two, a closure and the
+    # fleet's changes
+    assert "/cameta/moves" in kinds and "/cameta/enter" not in kinds
+    assert len(kinds) >= len(R.RECORD_TYPES) - len(R.HOT) + 1 - 6
 
 
 def test_foxglove_text_is_escaped_and_times_exact() -> None:
@@ -227,7 +288,7 @@ def test_the_occupancy_picture_is_the_tiles_occupancy_and_thinned_on_huge_floors
     assert len(times) == math.ceil(math.ceil(makespan) / 3) + (makespan % 3 != 1)
 
 
-def test_metadata_attachments_and_summary(logs: dict[str, tuple[Path, list[R.Record]]],
+def test_metadata_attachments_and_summary(logs: Logs,
                                           tmp_path: Path) -> None:
     scn = load_scenario(ROOT / "scenarios/movingai-warehouse.yaml", ["tasks.agents=30"])
     _, summary = logged_run(scn, tmp_path / "w.mcap")
@@ -245,33 +306,33 @@ def test_metadata_attachments_and_summary(logs: dict[str, tuple[Path, list[R.Rec
 
 
 def test_log_time_is_the_epoch_plus_simulated_time(
-        logs: dict[str, tuple[Path, list[R.Record]]]) -> None:
-    path, written = logs["demo"]
+        logs: Logs) -> None:
+    path, written, _ = logs["demo"]
     with open(path, "rb") as f:
         stats = make_reader(f).get_summary().statistics  # type: ignore[union-attr]
     assert stats.message_start_time == EPOCH_NS
     assert stats.message_end_time == log_time(written[-1].t)
 
 
-def test_seeking_reads_only_the_chunks_it_needs(logs: dict[str, tuple[Path, list[R.Record]]],
+def test_seeking_reads_only_the_chunks_it_needs(logs: Logs,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    path, written = logs["lifelong"]
+    path, written, _ = logs["lifelong"]
     with LogReader(path) as log:
         assert len(log.chunks) >= 2
         t = written[len(written) * 3 // 4].t
         reads = []
         real = log.chunk_records
         monkeypatch.setattr(log, "chunk_records", lambda ref: reads.append(ref) or real(ref))
-        tail = list(log.records(start=t))
+        tail = list(log.singles(start=t))
         assert tail == [r for r in written if r.t >= t]
         assert len(reads) < len(log.chunks)
-        window = list(log.records(start=100.0, end=200.0))
+        window = list(log.singles(start=100.0, end=200.0))
         assert window == [r for r in written if 100.0 <= r.t < 200.0]
 
 
-def test_truncated_log_reads_as_a_prefix(logs: dict[str, tuple[Path, list[R.Record]]],
+def test_truncated_log_reads_as_a_prefix(logs: Logs,
                                          tmp_path: Path) -> None:
-    path, written = logs["warehouse-250"]
+    path, written, _ = logs["warehouse-250"]
     data = path.read_bytes()
     with LogReader(path) as log:
         n = len(log.chunks)
@@ -289,8 +350,8 @@ def test_truncated_log_reads_as_a_prefix(logs: dict[str, tuple[Path, list[R.Reco
 
 
 def test_damaged_chunk_is_skipped_and_the_rest_read(
-        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
-    path, written = logs["lifelong"]
+        logs: Logs, tmp_path: Path) -> None:
+    path, written, _ = logs["lifelong"]
     with LogReader(path) as log:
         chunk = log.chunks[1]
         lo, hi = chunk.start_ns, chunk.end_ns
@@ -307,16 +368,16 @@ def test_damaged_chunk_is_skipped_and_the_rest_read(
     after = [r for r in written if log_time(r.t) >= hi + frame]
     assert after and read[-len(after):] == after  # everything after the damage is still there
     with LogReader(bad) as log:  # the records lost are counted (inspect --records says so)
-        assert len(list(log.records())) == len(read) and log.lost == len(written) - len(read)
+        assert len(list(log.singles())) == len(read) and log.lost == len(written) - len(read)
 
 
 def test_replay_of_a_log_whose_start_is_damaged_says_what_can_still_be_read(
-        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+        logs: Logs, tmp_path: Path) -> None:
     """The chunk with the run's start damaged: replay cannot begin (it folds the run from its
     start) and says so, with the records that inspect still reads (it said "holds no run")."""
     from cameta_des.dashboard import LogSource
 
-    path, written = logs["lifelong"]
+    path, written, _ = logs["lifelong"]
     with LogReader(path) as log:
         chunks = list(log.chunks)
     for chunk in chunks:  # the first chunk whose damage takes the run's start with it
@@ -338,24 +399,24 @@ def test_replay_of_a_log_whose_start_is_damaged_says_what_can_still_be_read(
 
 
 def test_two_logs_joined_are_read_as_the_first_and_not_called_complete(
-        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+        logs: Logs, tmp_path: Path) -> None:
     """``cat a.mcap b.mcap``: the file ends as a whole log would, so the footer's index (the
     second log's, its offsets those of the first) made it look complete."""
-    path, written = logs["lifelong"]
+    path, written, _ = logs["lifelong"]
     joined = tmp_path / "joined.mcap"
     joined.write_bytes(path.read_bytes() * 2)
     with LogReader(joined) as log:
         assert not log.complete
         assert any(f"past its log's end (at byte {path.stat().st_size})" in p
                    for p in log.problems)
-        assert list(log.records()) == written  # the first log, whole
+        assert list(log.singles()) == written  # the first log, whole
     padded = tmp_path / "padded.mcap"  # (zeros after it: not "the run was cut off")
     padded.write_bytes(path.read_bytes() + bytes(1 << 16))
     with LogReader(padded) as log:
         assert not log.complete and log.problems == [
             f"the file goes on past its log's end (at byte {path.stat().st_size}): data "
             "appended, or two logs joined; read up to it"]
-        assert list(log.records()) == written
+        assert list(log.singles()) == written
     with LogReader(path) as log:
         assert log.complete
 
@@ -399,15 +460,16 @@ def test_run_logs_by_default_with_the_summary_beside(tmp_path: Path) -> None:
 
 
 def test_inspect_reports_and_warns_on_a_cut_file(
-        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
-    path, written = logs["demo"]
+        logs: Logs, tmp_path: Path) -> None:
+    path, written, _ = logs["demo"]
     p = _cli("inspect", str(path), "--json", logs=tmp_path)
     assert p.returncode == 0, p.stderr
     info = json.loads(p.stdout)
     assert info["complete"] and info["scenario"] == "demo" and info["seed"] == 7
     assert info["records"] == len(written) and info["problems"] == []
     counts = {c["topic"]: c["records"] for c in info["channels"]}
-    assert counts["/cameta/enter"] == sum(isinstance(r, R.Enter) for r in written)
+    assert counts["/cameta/moves"] == sum(type(r) in R.HOT for r in written) > 0
+    assert counts["/cameta/arrive"] == sum(isinstance(r, R.Arrive) for r in written)
     assert info["summary"]["arrived"] == 60
     with LogReader(path) as log:
         middle = log.chunks[len(log.chunks) // 2].offset + 20
@@ -479,10 +541,10 @@ def test_terminated_run_finishes_its_log(tmp_path: Path, sig: int, code: int) ->
 
 
 def test_a_zeroed_chunk_is_reported_with_the_records_lost_and_not_complete(
-        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+        logs: Logs, tmp_path: Path) -> None:
     from cameta_des.inspect import describe
 
-    path, written = logs["lifelong"]
+    path, written, _ = logs["lifelong"]
     with LogReader(path) as log:
         chunk = log.chunks[1]
     data = bytearray(path.read_bytes())
@@ -509,16 +571,16 @@ def test_a_zeroed_chunk_is_reported_with_the_records_lost_and_not_complete(
         in " ".join(info["problems"])
     with LogReader(bad) as log:
         assert log.recorded == len(written)
-        assert len(list(log.records())) == len(read) and log.lost == len(written) - len(read)
+        assert len(list(log.singles())) == len(read) and log.lost == len(written) - len(read)
 
 
 def test_damaged_records_outside_the_chunks_are_problems_not_crashes(
-        logs: dict[str, tuple[Path, list[R.Record]]], tmp_path: Path) -> None:
+        logs: Logs, tmp_path: Path) -> None:
     """Metadata, schemas and the summary carry no checksum: bytes flipped there (or anywhere)
     give exit 0 or 2 with a message, never an internal error."""
     import random
 
-    path, _ = logs["demo"]
+    path, _, _ = logs["demo"]
     data = path.read_bytes()
     rng = random.Random(2)
     for i in range(12):

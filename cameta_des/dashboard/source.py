@@ -105,7 +105,7 @@ class LogSource:
     def __init__(self, path: Path) -> None:
         with LogReader(path) as log:
             scenario, grid = _scene_from_log(log, path)
-            self.records = list(log.records())
+            self.records = list(log.singles())
             self.problems = list(log.problems)
             self._summary = log.summary
         if not self.records:

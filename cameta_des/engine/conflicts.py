@@ -39,7 +39,7 @@ def _counted(world: World) -> None:
             counted.add(rid)
             world.count.conflicts += 1
             if on_conflict is not None:
-                on_conflict(R.Conflict(now, rid, node, blockers))
+                on_conflict(now, rid, node, blockers)
     world._asked.clear()
 
 
@@ -59,7 +59,7 @@ def cross(world: World, robot: Robot, a: int, b: int, node: int) -> float:
             world.count.conflicts += 1
             robot.wait_node, robot.wait_since = node, now
             if world._on_conflict is not None:
-                world._on_conflict(R.Conflict(now, robot.id, node, (got[2],)))
+                world._on_conflict(now, robot.id, node, (got[2],))
             return got[1] - now
     world._diagonals[b] = (a, now + SQRT2 * world.inv_speed, robot.id)
     return 0.0
@@ -68,8 +68,8 @@ def cross(world: World, robot: Robot, a: int, b: int, node: int) -> float:
 def end_wait(world: World, robot: Robot) -> None:
     now = world.env.now
     if world._on_wait is not None and now > robot.wait_since:  # (0 s: no wait)
-        world._on_wait(R.Wait(now, robot.id, robot.wait_node, robot.wait_since,
-                         now - robot.wait_since))
+        world._on_wait(now, robot.id, robot.wait_node, robot.wait_since,
+                       now - robot.wait_since)
 
 
 def forced(world: World, robot: Robot, node: int, n: int) -> None:

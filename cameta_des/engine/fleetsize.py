@@ -108,7 +108,7 @@ def join(world: World, rng: np.random.Generator, index: int) -> Robot:
     ok = world.try_take(robot, robot.node)
     assert ok, "a robot joins where a slot is free"
     if world.on_enter is not None:
-        world.on_enter(R.Enter(now, rid, robot.node, -1, world.xy[start]))
+        world.on_enter(now, rid, robot.node, -1, world.xy[start])
     if world.one_shot:
         world.goals.append(goal)
         _dispatch(world, robot, goal)

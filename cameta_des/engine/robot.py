@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING, Any
 
 import simpy
 
-from .. import records as R
 from ..route import Route
 from ..types import ARRIVED, IDLE
 from . import conflicts, rules
@@ -196,8 +195,7 @@ class Robot:
                     self.entered = now = clock.now()
                     count.transitions += 1
                     if on_enter is not None:
-                        on_enter(R.Enter(now, rid, nxt, old,
-                                         xy[route.cells[route.ends[i - 1] + 1]]))
+                        on_enter(now, rid, nxt, old, xy[route.cells[route.ends[i - 1] + 1]])
                     if special[nxt] or special[old]:
                         w.crossed(self, old, nxt)
                     ahead = self.ahead

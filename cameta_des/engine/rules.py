@@ -7,8 +7,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .. import records as R
-
 if TYPE_CHECKING:
     from .robot import Robot
     from .world import World
@@ -98,7 +96,7 @@ def hold_ahead(world: World, robot: Robot, nodes: tuple[int, ...], i: int) -> No
             if world.special[node]:
                 world.corridors.enter(robot.id, nodes[k - 1], node)
             if world._on_reserve is not None:
-                world._on_reserve(R.Reserve(world.env.now, robot.id, node))
+                world._on_reserve(world.env.now, robot.id, node)
         elif node in world.order:
             break  # a plan's node entered again is asked for again, in its turn
         ahead = k

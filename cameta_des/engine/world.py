@@ -16,7 +16,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import deque
-from collections.abc import Generator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -157,12 +157,19 @@ class World:
         e.g. so that a signal can end the building of a huge map at once, is connected then)."""
         self.stream = stream
         self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
-        # the per-event kinds go straight to their subscriber (None: nobody wants them)
-        self.on_enter = stream.emitter(R.Enter)
-        self.on_leave = stream.emitter(R.Leave)
-        self._on_reserve = stream.emitter(R.Reserve)
-        self._on_conflict = stream.emitter(R.Conflict)
-        self._on_wait = stream.emitter(R.Wait)
+        # the hot kinds go into the stream's column buffer, the other per-event kinds straight
+        # to their subscriber (None: nobody wants them)
+        moves = stream.moves
+        self.on_enter: Callable[[float, int, int, int, Cell], None] | None = (
+            moves.enter if moves is not None and stream.wants(R.Enter) else None)
+        self.on_leave: Callable[[float, int, int], None] | None = (
+            moves.leave if moves is not None and stream.wants(R.Leave) else None)
+        self._on_reserve: Callable[[float, int, int], None] | None = (
+            moves.reserve if moves is not None and stream.wants(R.Reserve) else None)
+        self._on_conflict: Callable[[float, int, int, tuple[int, ...]], None] | None = (
+            moves.conflict if moves is not None and stream.wants(R.Conflict) else None)
+        self._on_wait: Callable[[float, int, int, float, float], None] | None = (
+            moves.wait if moves is not None and stream.wants(R.Wait) else None)
         self._on_forced = stream.emitter(R.ForcedWait)
         self.on_deadlock = stream.emitter(R.Deadlock)
 
@@ -197,7 +204,7 @@ class World:
     def release(self, robot: Robot, node: int) -> None:
         self.holders[node].discard(robot.id)
         if self.on_leave is not None:
-            self.on_leave(R.Leave(self.env.now, robot.id, node))
+            self.on_leave(self.env.now, robot.id, node)
         if robot.handed == node:  # its slot was handed over in a rotation
             robot.handed = -1
             return
@@ -430,7 +437,7 @@ class World:
             ok = self.try_take(robot, node)
             assert ok, "start placement exceeds a node's capacity"
             if self.on_enter is not None:
-                self.on_enter(R.Enter(0.0, robot.id, node, -1, self.xy[robot.start]))
+                self.on_enter(0.0, robot.id, node, -1, self.xy[robot.start])
 
     def dispatch_one_shot(self, routes: Sequence[Route], deadlines: Sequence[float]) -> None:
         """Dispatch every robot, in id order, on the planner's route (``routes``: the
