@@ -14,9 +14,8 @@ from .types import Cell
 class MovesBuffer:
     """Rows of the hot kinds, by column, until :meth:`flush` hands them to ``deliver``."""
 
-    def __init__(self, deliver: Callable[[R.Moves], None], eager: bool = False) -> None:
+    def __init__(self, deliver: Callable[[R.Moves], None]) -> None:
         self._deliver = deliver
-        self.eager = eager  # each row handed on at once (a sink takes them one by one)
         self.end = -math.inf  # the first row after a flush starts a batch (and its second)
         self.ops: list[int] = []
         self.times: list[float] = []
@@ -42,8 +41,6 @@ class MovesBuffer:
         self.node.append(node)
         self.prev.append(prev)
         self.cell.append(cell)
-        if self.eager:
-            self.flush()
 
     def leave(self, t: float, robot: int, node: int) -> None:
         if t >= self.end:
@@ -52,8 +49,6 @@ class MovesBuffer:
         self.times.append(t)
         self.robot.append(robot)
         self.node.append(node)
-        if self.eager:
-            self.flush()
 
     def reserve(self, t: float, robot: int, node: int) -> None:
         if t >= self.end:
@@ -62,8 +57,6 @@ class MovesBuffer:
         self.times.append(t)
         self.robot.append(robot)
         self.node.append(node)
-        if self.eager:
-            self.flush()
 
     def conflict(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
         if t >= self.end:
@@ -73,8 +66,6 @@ class MovesBuffer:
         self.robot.append(robot)
         self.node.append(node)
         self.blockers.append(blockers)
-        if self.eager:
-            self.flush()
 
     def wait(self, t: float, robot: int, node: int, since: float, duration_s: float) -> None:
         if t >= self.end:
@@ -85,8 +76,6 @@ class MovesBuffer:
         self.node.append(node)
         self.since.append(since)
         self.duration_s.append(duration_s)
-        if self.eager:
-            self.flush()
 
     def flush(self) -> None:
         """Hand the rows so far on as one batch (nothing if there are none)."""
@@ -100,4 +89,40 @@ class MovesBuffer:
         self._deliver(batch)
 
 
-__all__ = ["MovesBuffer"]
+class SingleMoves:
+    """The same calls as :class:`MovesBuffer`'s, each making its record and handing it on
+    at once (where nobody reads batches): the handlers of the stream's ``emitter``."""
+
+    def __init__(self, enter: Callable[[R.Record], None] | None,
+                 leave: Callable[[R.Record], None] | None,
+                 reserve: Callable[[R.Record], None] | None,
+                 conflict: Callable[[R.Record], None] | None,
+                 wait: Callable[[R.Record], None] | None) -> None:
+        self._enter = enter
+        self._leave = leave
+        self._reserve = reserve
+        self._conflict = conflict
+        self._wait = wait
+
+    def enter(self, t: float, robot: int, node: int, prev: int, cell: Cell) -> None:
+        if self._enter is not None:
+            self._enter(R.Enter(t, robot, node, prev, cell))
+
+    def leave(self, t: float, robot: int, node: int) -> None:
+        if self._leave is not None:
+            self._leave(R.Leave(t, robot, node))
+
+    def reserve(self, t: float, robot: int, node: int) -> None:
+        if self._reserve is not None:
+            self._reserve(R.Reserve(t, robot, node))
+
+    def conflict(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
+        if self._conflict is not None:
+            self._conflict(R.Conflict(t, robot, node, blockers))
+
+    def wait(self, t: float, robot: int, node: int, since: float, duration_s: float) -> None:
+        if self._wait is not None:
+            self._wait(R.Wait(t, robot, node, since, duration_s))
+
+
+__all__ = ["MovesBuffer", "SingleMoves"]

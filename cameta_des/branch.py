@@ -237,7 +237,8 @@ class FromT:
     """A sink: the run's figures from ``T`` on (a fold of the records with ``t >= T``)."""
 
     kinds: frozenset[type[R.Record]] | None = frozenset(
-        {R.RunStart, R.Arrive, R.Conflict, R.Moves, R.Deadlock, R.RunEnd})
+        {R.RunStart, R.Arrive, R.Conflict, R.Deadlock, R.RunEnd})
+    reads_batches = True
 
     def __init__(self, at_s: float) -> None:
         self.at_s = at_s

@@ -15,9 +15,11 @@ class Sink(Protocol):
 
     ``kinds`` names the record classes it wants (None: all, batches included); the engine
     skips building records nobody wants, so a sink that only needs arrivals costs nothing per
-    move. A sink that lists :class:`~cameta_des.records.Moves` reads the hot kinds it lists
-    (all of them, with None) as batches; one that lists a hot kind without ``Moves`` is handed
-    its records one by one as they happen (then every batch is of one row).
+    move. A sink that lists :class:`~cameta_des.records.Moves` (or takes everything) reads
+    batches, and the stream batches the hot kinds for it; a sink that lists a hot kind
+    without ``Moves`` is handed that kind's records one by one (as they happen where nobody
+    reads batches, else at each batch's end), unless it says ``reads_batches = True``: then it
+    gets the batches whenever the stream makes them.
     """
 
     kinds: frozenset[type[Record]] | None
@@ -27,13 +29,18 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
-def _reads_batches(sink: Sink) -> bool:
+def _wants_batches(sink: Sink) -> bool:
     return sink.kinds is None or Moves in sink.kinds
 
 
+def _takes_hot(sink: Sink) -> bool:
+    return sink.kinds is None or any(cls in sink.kinds for cls in HOT)
+
+
 class Stream:
-    """Fans records out to sinks by kind; the hot kinds go through :attr:`moves`, the
-    buffer whose batches stand in the stream where their rows were emitted."""
+    """Fans records out to sinks by kind. Where a sink wants batches, the hot kinds go
+    through :attr:`moves`, the buffer whose batches stand in the stream where their rows
+    were emitted; else each is a record of its own (:attr:`moves` None)."""
 
     def __init__(self, sinks: Iterable[Sink] = ()) -> None:
         self.sinks = list(sinks)
@@ -41,15 +48,15 @@ class Stream:
             cls: [s for s in self.sinks if s.kinds is None or cls in s.kinds]
             for cls in STREAM_TYPES
         }
-        self._batch_sinks = [s for s in self.sinks if _reads_batches(s)]
-        # the sinks handed hot records one by one (as they happen: no batch waits for them),
-        # and the kinds each wants
+        batching = any(_wants_batches(s) for s in self.sinks) and any(
+            self._routes[cls] for cls in HOT)
+        self._batch_sinks = [s for s in self.sinks if batching and _takes_hot(s) and (
+            _wants_batches(s) or getattr(s, "reads_batches", False))]
+        # the sinks handed hot records one by one, and the kinds each wants
         self._one_by_one = [(s, s.kinds) for s in self.sinks
-                            if s.kinds is not None and not _reads_batches(s)
-                            and any(cls in s.kinds for cls in HOT)]
-        wanted = any(self._routes[cls] for cls in HOT)
-        self.moves: MovesBuffer | None = (
-            MovesBuffer(self._deliver, eager=bool(self._one_by_one)) if wanted else None)
+                            if s.kinds is not None and _takes_hot(s)
+                            and s not in self._batch_sinks]
+        self.moves: MovesBuffer | None = MovesBuffer(self._deliver) if batching else None
 
     def wants(self, cls: type[Record]) -> bool:
         return bool(self._routes[cls])
@@ -69,11 +76,10 @@ class Stream:
                     sink.emit(rec)
 
     def emitter(self, cls: type[Record]) -> Callable[[Record], None] | None:
-        """The cheapest way to emit records of ``cls``, a kind that is not hot (the engine's
-        hot paths use this): None if nobody wants them; with one subscriber and no batches
-        to keep in order, its ``handler(cls)`` if it has one (a sink may offer it to skip its
-        own dispatch by kind), else its ``emit``."""
-        assert cls in RECORD_TYPES and cls not in HOT, cls
+        """The cheapest way to emit records of ``cls`` one at a time (the engine's hot paths
+        use this): None if nobody wants them; with one subscriber and no batches to keep in
+        order, its ``handler(cls)`` if it has one (a sink may offer it to skip its own
+        dispatch by kind), else its ``emit``."""
         route = self._routes[cls]
         if not route:
             return None

@@ -34,7 +34,8 @@ class SummarySink:
         self.kinds: frozenset[type[R.Record]] | None = frozenset({
             R.RunStart, R.Dispatch, R.Arrive, R.Wait, R.Conflict, R.Reroute, R.ForcedWait,
             R.Deadlock, R.Gridlock, R.RunEnd, R.TaskCreated, R.Decision, R.JointPlan,
-            R.PlanFallback, R.EtaPrediction, R.Closure, R.Join, R.Withdraw, R.Moves})
+            R.PlanFallback, R.EtaPrediction, R.Closure, R.Join, R.Withdraw})
+        self.reads_batches = True  # (the waits and conflicts in them, where there are any)
         self.start: R.RunStart | None = None
         self.end: R.RunEnd | None = None
         self.gridlock: R.Gridlock | None = None

@@ -112,11 +112,33 @@ def test_a_sink_of_single_records_gets_the_batches_rows_as_they_happen() -> None
 
     assert timeless(one.records) == timeless(list(R.expand(made.records)))
     assert {R.Enter, R.Leave, R.Conflict, R.Wait} <= {type(r) for r in one.records}
-    # beside a sink of batches, each row is a batch of its own (none waits for the next)
-    one, both = ListSink([R.Enter, R.Arrive]), ListSink([R.Moves, R.Arrive])
+    # beside a sink of batches, the rows come at each batch's end, in the same order
+    one, both = ListSink([R.Enter, R.Arrive]), ListSink([R.Moves, R.Enter, R.Arrive])
     simulate(scn, [one, both], prepared=prepare(scn))
-    assert all(len(b) == 1 for b in both.records if isinstance(b, R.Moves))
     assert one.records == [r for r in R.expand(both.records) if type(r) in (R.Enter, R.Arrive)]
+    batches = [b for b in both.records if isinstance(b, R.Moves)]
+    assert len(batches) < sum(map(len, batches)) / 3
+
+
+def test_a_log_from_before_the_batches_reads_as_the_same_run() -> None:
+    """Logs written before the moves were batched hold each hot kind on its own topic."""
+    old = ROOT / "tests/data/demo-hot-kinds-on-their-topics.mcap"
+    scn = load_scenario(ROOT / "scenarios/demo.yaml", ["fleet.lookahead=2",
+                                                       "noise.forced_wait_prob=0.01",
+                                                       "run.until_s=25"])
+    made = ListSink(R.STREAM_TYPES)
+    simulate(scn, [made], prepared=prepare(scn))
+    with LogReader(old) as log:
+        assert "/cameta/enter" in {c.topic for c in log.channels.values()}
+        read, problems = list(log.singles()), list(log.problems)
+    assert problems == [] and len(read) > 1000
+
+    def timeless(recs: list[R.Record]) -> list[R.Record]:
+        return [dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
+                for r in recs]
+
+    assert timeless(read) == timeless(list(R.expand(made.records)))
+    assert {R.Enter, R.Leave, R.Reserve, R.Conflict, R.Wait} <= {type(r) for r in read}
 
 
 def test_batches_hold_the_hot_kinds_of_one_second_between_other_records(logs: Logs) -> None:

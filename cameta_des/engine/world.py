@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import simpy
 
 from .. import records as R
+from ..batches import MovesBuffer, SingleMoves
 from ..gridmap import GridMap
 from ..route import Route
 from ..routing import Router
@@ -159,17 +160,19 @@ class World:
         self._want = {cls: stream.wants(cls) for cls in R.RECORD_TYPES}
         # the hot kinds go into the stream's column buffer, the other per-event kinds straight
         # to their subscriber (None: nobody wants them)
-        moves = stream.moves
+        moves: MovesBuffer | SingleMoves | None = stream.moves
+        if moves is None:
+            moves = SingleMoves(*(stream.emitter(cls) for cls in R.HOT))
         self.on_enter: Callable[[float, int, int, int, Cell], None] | None = (
-            moves.enter if moves is not None and stream.wants(R.Enter) else None)
+            moves.enter if stream.wants(R.Enter) else None)
         self.on_leave: Callable[[float, int, int], None] | None = (
-            moves.leave if moves is not None and stream.wants(R.Leave) else None)
+            moves.leave if stream.wants(R.Leave) else None)
         self._on_reserve: Callable[[float, int, int], None] | None = (
-            moves.reserve if moves is not None and stream.wants(R.Reserve) else None)
+            moves.reserve if stream.wants(R.Reserve) else None)
         self._on_conflict: Callable[[float, int, int, tuple[int, ...]], None] | None = (
-            moves.conflict if moves is not None and stream.wants(R.Conflict) else None)
+            moves.conflict if stream.wants(R.Conflict) else None)
         self._on_wait: Callable[[float, int, int, float, float], None] | None = (
-            moves.wait if moves is not None and stream.wants(R.Wait) else None)
+            moves.wait if stream.wants(R.Wait) else None)
         self._on_forced = stream.emitter(R.ForcedWait)
         self.on_deadlock = stream.emitter(R.Deadlock)
 
