@@ -114,10 +114,12 @@ class Scene:
             x, y = self._xy(cell)
             m = self.cell_m
             r, g, b = COLOURS[LATE] if late else (0.25, 0.5, 1.0)
-            cube = {"pose": _pose(x, y, 0.02 * m), "size": {"x": 0.6 * m, "y": 0.6 * m,
-                                                            "z": 0.04 * m},
-                    "color": {"r": r, "g": g, "b": b, "a": 0.6}}
-            s = self._goals[(cell, late)] = json.dumps(cube, separators=(",", ":"))
+            side, z, h = 0.6 * m, 0.02 * m, 0.04 * m  # (json.dumps's text, as a template)
+            s = self._goals[(cell, late)] = (
+                f'{{"pose":{{"position":{{"x":{x!r},"y":{y!r},"z":{z!r}}},'
+                '"orientation":{"x":0.0,"y":0.0,"z":0.0,"w":1.0}},'
+                f'"size":{{"x":{side!r},"y":{side!r},"z":{h!r}}},'
+                f'"color":{{"r":{r!r},"g":{g!r},"b":{b!r},"a":0.6}}}}')
         return s
 
     @staticmethod

@@ -31,6 +31,7 @@ from cameta_des.mcaplog import McapSink
 from cameta_des.runner import prepare, simulate
 from cameta_des.scenario import Scenario, load_scenario, scenario_from_dict
 from cameta_des.sinks import ListSink
+from cameta_des.types import LATE
 
 pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
 
@@ -258,6 +259,15 @@ def test_foxglove_text_is_escaped_and_times_exact() -> None:
     assert grid["cell_size"] == {"x": 0.25, "y": 0.25} and grid["row_stride"] == 3
     data = np.frombuffer(base64.b64decode(grid["data"]), dtype=np.uint8).reshape(2, 3)
     assert (data == values[::-1]).all()
+    # a goal's cube: the text json.dumps would write, at a cell size that is no round number
+    for late in (False, True):
+        r, g, b = fx.COLOURS[LATE] if late else (0.25, 0.5, 1.0)
+        m = 0.3
+        cube = {"pose": {"position": {"x": 3.5 * m, "y": (10 - 4 - 0.5) * m, "z": 0.02 * m},
+                         "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                "size": {"x": 0.6 * m, "y": 0.6 * m, "z": 0.04 * m},
+                "color": {"r": r, "g": g, "b": b, "a": 0.6}}
+        assert fx.Scene(10, m)._goal((3, 4), late) == json.dumps(cube, separators=(",", ":"))
 
 
 def test_map_grid_starts_at_the_bottom_left(tmp_path: Path) -> None:

@@ -32,9 +32,10 @@ from cameta_des.sinks import ListSink
 
 
 class Drop:
-    """Wants every record and keeps none: what building the records costs the engine."""
+    """Wants every record, one by one, and keeps none: what building the records costs the
+    engine (as it did before the moves were batched: ``batches.py`` measures the batches)."""
 
-    kinds: frozenset[type[R.Record]] | None = None
+    kinds: frozenset[type[R.Record]] | None = frozenset(R.RECORD_TYPES)
 
     def emit(self, record: R.Record) -> None:
         pass
