@@ -27,53 +27,34 @@ class MovesBuffer:
         self.since: list[float] = []
         self.duration_s: list[float] = []
 
-    def _start(self, t: float) -> None:
-        if self.ops:
-            self.flush()
-        self.end = R.batch_end(t)
-
-    def enter(self, t: float, robot: int, node: int, prev: int, cell: Cell) -> None:
+    def _row(self, op: int, t: float, robot: int, node: int) -> None:
+        """A row's kind and the columns every row has (a new batch first, at a new second)."""
         if t >= self.end:
-            self._start(t)
-        self.ops.append(R.OP_ENTER)
+            if self.ops:
+                self.flush()
+            self.end = R.batch_end(t)
+        self.ops.append(op)
         self.times.append(t)
         self.robot.append(robot)
         self.node.append(node)
+
+    def enter(self, t: float, robot: int, node: int, prev: int, cell: Cell) -> None:
+        self._row(R.OP_ENTER, t, robot, node)
         self.prev.append(prev)
         self.cell.append(cell)
 
     def leave(self, t: float, robot: int, node: int) -> None:
-        if t >= self.end:
-            self._start(t)
-        self.ops.append(R.OP_LEAVE)
-        self.times.append(t)
-        self.robot.append(robot)
-        self.node.append(node)
+        self._row(R.OP_LEAVE, t, robot, node)
 
     def reserve(self, t: float, robot: int, node: int) -> None:
-        if t >= self.end:
-            self._start(t)
-        self.ops.append(R.OP_RESERVE)
-        self.times.append(t)
-        self.robot.append(robot)
-        self.node.append(node)
+        self._row(R.OP_RESERVE, t, robot, node)
 
     def conflict(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
-        if t >= self.end:
-            self._start(t)
-        self.ops.append(R.OP_CONFLICT)
-        self.times.append(t)
-        self.robot.append(robot)
-        self.node.append(node)
+        self._row(R.OP_CONFLICT, t, robot, node)
         self.blockers.append(blockers)
 
     def wait(self, t: float, robot: int, node: int, since: float, duration_s: float) -> None:
-        if t >= self.end:
-            self._start(t)
-        self.ops.append(R.OP_WAIT)
-        self.times.append(t)
-        self.robot.append(robot)
-        self.node.append(node)
+        self._row(R.OP_WAIT, t, robot, node)
         self.since.append(since)
         self.duration_s.append(duration_s)
 

@@ -12,13 +12,13 @@ the three runs alternating, so that a change in the machine's speed reaches them
 from __future__ import annotations
 
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import orjson
 import zstandard
+from floors import alternating  # (this folder's)
 
 from cameta_des import records as R
 from cameta_des.bench import standard_scenario
@@ -39,17 +39,6 @@ class Drop:
 
     def close(self) -> None:
         pass
-
-
-def alternating(fs: list[Callable[[], object]], n: int = 7) -> list[float]:
-    """The best time of each of ``fs``, run in turn ``n`` times."""
-    times: list[list[float]] = [[] for _ in fs]
-    for _ in range(n):
-        for f, ts in zip(fs, times, strict=True):
-            t0 = time.perf_counter()
-            f()
-            ts.append(time.perf_counter() - t0)
-    return [min(ts) for ts in times]
 
 
 def binary(b: R.Moves) -> bytes:
