@@ -27,47 +27,83 @@ class MovesBuffer:
         self.since: list[float] = []
         self.duration_s: list[float] = []
 
-    def _row(self, op: int, t: float, robot: int, node: int) -> None:
-        """A row's kind and the columns every row has (a new batch first, at a new second)."""
+    def _row(self, t: float, robot: int, node: int) -> None:
+        """The columns every row has (a new batch first, at a new second); the row's kind,
+        appended last, makes it whole (see :meth:`flush`)."""
         if t >= self.end:
             if self.ops:
                 self.flush()
             self.end = R.batch_end(t)
-        self.ops.append(op)
         self.times.append(t)
         self.robot.append(robot)
         self.node.append(node)
 
     def enter(self, t: float, robot: int, node: int, prev: int, cell: Cell) -> None:
-        self._row(R.OP_ENTER, t, robot, node)
+        self._row(t, robot, node)
         self.prev.append(prev)
         self.cell.append(cell)
+        self.ops.append(R.OP_ENTER)
 
     def leave(self, t: float, robot: int, node: int) -> None:
-        self._row(R.OP_LEAVE, t, robot, node)
+        self._row(t, robot, node)
+        self.ops.append(R.OP_LEAVE)
 
     def reserve(self, t: float, robot: int, node: int) -> None:
-        self._row(R.OP_RESERVE, t, robot, node)
+        self._row(t, robot, node)
+        self.ops.append(R.OP_RESERVE)
 
     def conflict(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
-        self._row(R.OP_CONFLICT, t, robot, node)
+        self._row(t, robot, node)
         self.blockers.append(blockers)
+        self.ops.append(R.OP_CONFLICT)
 
     def wait(self, t: float, robot: int, node: int, since: float, duration_s: float) -> None:
-        self._row(R.OP_WAIT, t, robot, node)
+        self._row(t, robot, node)
         self.since.append(since)
         self.duration_s.append(duration_s)
+        self.ops.append(R.OP_WAIT)
+
+    def add(self, rec: R.Record) -> None:
+        """A hot record as a row (one emitted whole, not by the engine's calls)."""
+        if isinstance(rec, R.Enter):
+            self.enter(rec.t, rec.robot, rec.node, rec.prev, rec.cell)
+        elif isinstance(rec, R.Leave):
+            self.leave(rec.t, rec.robot, rec.node)
+        elif isinstance(rec, R.Reserve):
+            self.reserve(rec.t, rec.robot, rec.node)
+        elif isinstance(rec, R.Conflict):
+            self.conflict(rec.t, rec.robot, rec.node, rec.blockers)
+        elif isinstance(rec, R.Wait):
+            self.wait(rec.t, rec.robot, rec.node, rec.since, rec.duration_s)
+        else:
+            raise TypeError(f"not a hot record: {rec.kind}")
 
     def flush(self) -> None:
-        """Hand the rows so far on as one batch (nothing if there are none)."""
+        """Hand the rows so far on as one batch (nothing if there are none). A row cut short
+        (an interrupt between its appends, run as Python) is dropped: ``ops`` says which
+        rows are whole."""
         self.end = -math.inf
-        if not self.ops:
+        ops = self.ops
+        n = len(ops)
+        if len(self.times) != n or len(self.prev) != ops.count(R.OP_ENTER) \
+                or len(self.blockers) != ops.count(R.OP_CONFLICT) \
+                or len(self.since) != ops.count(R.OP_WAIT):
+            self._trim()
+        if not ops:
             return
         batch = R.Moves(self.times[0], self.ops, self.times, self.robot, self.node, self.prev,
                         self.cell, self.blockers, self.since, self.duration_s)
         self.ops, self.times, self.robot, self.node = [], [], [], []
         self.prev, self.cell, self.blockers, self.since, self.duration_s = [], [], [], [], []
         self._deliver(batch)
+
+    def _trim(self) -> None:
+        """Every column cut back to the rows ``ops`` holds (a row's kind comes last)."""
+        ops = self.ops
+        del self.times[len(ops):], self.robot[len(ops):], self.node[len(ops):]
+        e, c, w = ops.count(R.OP_ENTER), ops.count(R.OP_CONFLICT), ops.count(R.OP_WAIT)
+        del self.prev[e:], self.cell[e:], self.blockers[c:], self.since[w:]
+        del self.duration_s[w:]
 
 
 class SingleMoves:

@@ -42,8 +42,8 @@ def describe(path: Path) -> dict[str, Any]:
                             batch = json.loads(rec.data)
                             if ch.topic == MOVES_TOPIC:  # batches: first rows and rows
                                 records[ch.topic] += sum(batch["rows"])
-                                last_seq = max(last_seq, *(s + n - 1 for s, n in zip(
-                                    batch["seq"], batch["rows"], strict=True)))
+                                last_seq = max([last_seq, *(s + n - 1 for s, n in zip(
+                                    batch["seq"], batch["rows"], strict=True))])
                                 times = batch["times"]
                             else:
                                 records[ch.topic] += len(batch["seq"])

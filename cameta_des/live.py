@@ -35,16 +35,16 @@ class _Buffer:
         self.free_run = False
 
     def emit(self, rec: R.Record) -> None:
-        if rec.t > self.limit and not self.free_run:
+        t = rec.times[-1] if isinstance(rec, R.Moves) else rec.t
+        if t > self.limit and not self.free_run:
             with self.cond:
-                while rec.t > self.limit and not self.free_run and not self.switch.requested:
+                while t > self.limit and not self.free_run and not self.switch.requested:
                     self.cond.wait(0.25)
         if isinstance(rec, R.Moves):  # the screen shows each move at its time
             self.queue.extend(rec.records())
-            self.last_t = rec.times[-1]
         else:
             self.queue.append(rec)
-            self.last_t = rec.t
+        self.last_t = t
 
     def release(self, limit: float | None = None) -> None:
         with self.cond:

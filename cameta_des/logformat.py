@@ -192,23 +192,35 @@ def encode_moves(t0: float, seq: list[int], rows: list[int],
     return orjson.dumps({"t0": t0, "seq": seq, "rows": rows, **cols})
 
 
-def decode_moves(data: bytes) -> Iterator[tuple[int, R.Moves]]:
-    """``(seq of its first row, batch)`` for every batch of a ``/cameta/moves`` message."""
+def decode_moves(data: bytes) -> list[tuple[int, R.Moves]]:
+    """``(seq of its first row, batch)`` for every batch of a ``/cameta/moves`` message
+    (a ``ValueError`` if its columns do not fit together)."""
     obj = orjson.loads(data)
     ops, times, robot, node = obj["ops"], obj["times"], obj["robot"], obj["node"]
     prev, cell, blockers = obj["prev"], _tuples(obj["cell"]), _tuples(obj["blockers"])
     since, duration = obj["since"], obj["duration_s"]
+    n_ops = len(ops)
+    sizes = {"times": len(times), "robot": len(robot), "node": len(node),
+             "rows": sum(obj["rows"]), "prev": len(prev) + n_ops - ops.count(R.OP_ENTER),
+             "cell": len(cell) + n_ops - ops.count(R.OP_ENTER),
+             "blockers": len(blockers) + n_ops - ops.count(R.OP_CONFLICT),
+             "since": len(since) + n_ops - ops.count(R.OP_WAIT),
+             "duration_s": len(duration) + n_ops - ops.count(R.OP_WAIT)}
+    wrong = [k for k, n in sizes.items() if n != n_ops]
+    if wrong or len(obj["seq"]) != len(obj["rows"]) or not set(ops) <= set(range(len(R.HOT))):
+        raise ValueError(f"its columns do not fit its {n_ops} rows ({', '.join(wrong) or 'ops'})")
+    out = []
     i = e = c = w = 0
     for seq, n in zip(obj["seq"], obj["rows"], strict=True):
         part = ops[i:i + n]
         ne, nc, nw = part.count(R.OP_ENTER), part.count(R.OP_CONFLICT), part.count(R.OP_WAIT)
-        yield seq, R.Moves(float(times[i]), part, list(map(float, times[i:i + n])),
-                           robot[i:i + n], node[i:i + n], prev[e:e + ne], cell[e:e + ne],
-                           blockers[c:c + nc], list(map(float, since[w:w + nw])),
-                           list(map(float, duration[w:w + nw])))
+        out.append((seq, R.Moves(float(times[i]), part, list(map(float, times[i:i + n])),
+                                 robot[i:i + n], node[i:i + n], prev[e:e + ne],
+                                 cell[e:e + ne], blockers[c:c + nc],
+                                 list(map(float, since[w:w + nw])),
+                                 list(map(float, duration[w:w + nw])))))
         i, e, c, w = i + n, e + ne, c + nc, w + nw
-    if i != len(ops):
-        raise ValueError(f"its batches hold {i} rows of its {len(ops)}")
+    return out
 
 
 def record_schema(cls: type[R.Record]) -> bytes:

@@ -320,7 +320,8 @@ class LogReader:
                 end: float | None = None) -> Iterator[R.Record]:
         """The run's records with ``start <= t < end``, in the order the engine emitted them,
         the hot kinds in its :class:`~cameta_des.records.Moves` batches (a batch cut by the
-        range gives its rows within it).
+        range gives its rows within it; a log written before the batches, its records one by
+        one).
 
         Seeking goes through the chunk index: only chunks that can hold such records are
         read (a frame's batches start at its beginning, so one frame before ``start``)."""

@@ -87,6 +87,9 @@ class McapSink:
                  frame_s: float = 1.0, keyframe_s: float = 30.0, chunk_bytes: int = 1 << 20,
                  flush_s: float = 1.0, occupancy_pixels: int = OCCUPANCY_PIXELS) -> None:
         self.path = path
+        if not (frame_s >= R.BATCH_S and float(frame_s / R.BATCH_S).is_integer()):
+            raise ValueError(f"frame_s: expected whole simulated seconds (a batch of moves lies "
+                             f"within one), got {frame_s!r}")
         self.frame_s = frame_s
         self.keyframe_s = keyframe_s
         self.chunk_bytes = chunk_bytes
@@ -183,7 +186,8 @@ class McapSink:
         completed by :meth:`finish`)."""
         if not self.finished and self._pending:
             self._occ_frames = 0  # (the last picture is always written)
-            self._write_frame(self._pending[-1].t)
+            last = self._pending[-1]
+            self._write_frame(last.times[-1] if isinstance(last, R.Moves) else last.t)
 
     # -- frames ----------------------------------------------------------------------------------
     def _frames_until(self, t: float) -> None:

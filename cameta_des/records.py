@@ -355,7 +355,8 @@ class Moves(Record):
     order; ``t`` is its first row's. ``ops`` gives each row's kind (its index in :data:`HOT`);
     ``times``, ``robot`` and ``node`` have a value for every row, the other columns one for
     every row of the kind they belong to, in order. A batch ends at the next record of
-    another kind, or before the first row of the next simulated second (:data:`BATCH_S`)."""
+    another kind, before the first row of the next simulated second (:data:`BATCH_S`), or
+    where the stream is flushed (a branch's instant, the run's end)."""
 
     kind: ClassVar[str] = "moves"
     ops: list[int]

@@ -8,6 +8,8 @@ from typing import Protocol, runtime_checkable
 from .batches import MovesBuffer
 from .records import HOT, RECORD_TYPES, STREAM_TYPES, Moves, Record
 
+_HOT = frozenset(HOT)
+
 
 @runtime_checkable
 class Sink(Protocol):
@@ -16,10 +18,11 @@ class Sink(Protocol):
     ``kinds`` names the record classes it wants (None: all, batches included); the engine
     skips building records nobody wants, so a sink that only needs arrivals costs nothing per
     move. A sink that lists :class:`~cameta_des.records.Moves` (or takes everything) reads
-    batches, and the stream batches the hot kinds for it; a sink that lists a hot kind
+    every hot kind, in batches, and the stream batches for it; a sink that lists a hot kind
     without ``Moves`` is handed that kind's records one by one (as they happen where nobody
     reads batches, else at each batch's end), unless it says ``reads_batches = True``: then it
-    gets the batches whenever the stream makes them.
+    gets the batches whenever the stream makes them (with every hot kind wanted: it picks its
+    own by ``ops``).
     """
 
     kinds: frozenset[type[Record]] | None
@@ -33,8 +36,13 @@ def _wants_batches(sink: Sink) -> bool:
     return sink.kinds is None or Moves in sink.kinds
 
 
+def _wants(sink: Sink, cls: type[Record]) -> bool:
+    """Whether ``sink`` subscribes to ``cls`` (listing batches is listing every hot kind)."""
+    return sink.kinds is None or cls in sink.kinds or (cls in HOT and Moves in sink.kinds)
+
+
 def _takes_hot(sink: Sink) -> bool:
-    return sink.kinds is None or any(cls in sink.kinds for cls in HOT)
+    return any(_wants(sink, cls) for cls in HOT)
 
 
 class Stream:
@@ -45,9 +53,7 @@ class Stream:
     def __init__(self, sinks: Iterable[Sink] = ()) -> None:
         self.sinks = list(sinks)
         self._routes: dict[type[Record], list[Sink]] = {
-            cls: [s for s in self.sinks if s.kinds is None or cls in s.kinds]
-            for cls in STREAM_TYPES
-        }
+            cls: [s for s in self.sinks if _wants(s, cls)] for cls in STREAM_TYPES}
         batching = any(_wants_batches(s) for s in self.sinks) and any(
             self._routes[cls] for cls in HOT)
         self._batch_sinks = [s for s in self.sinks if batching and _takes_hot(s) and (
@@ -62,18 +68,33 @@ class Stream:
         return bool(self._routes[cls])
 
     def emit(self, record: Record) -> None:
-        if self.moves is not None:
-            self.moves.flush()  # (the moves before it go first)
+        moves = self.moves
+        if moves is not None:
+            if type(record) in _HOT:  # (a row of the batch, where one is made)
+                moves.add(record)
+                return
+            moves.flush()  # (the moves before it go first)
+            if type(record) is Moves:
+                assert isinstance(record, Moves)
+                self._deliver(record)
+                return
+        elif type(record) is Moves:  # (no batches made here: its rows, one by one)
+            assert isinstance(record, Moves)
+            for row in record.records():
+                self.emit(row)
+            return
         for sink in self._routes[type(record)]:
             sink.emit(record)
 
     def _deliver(self, batch: Moves) -> None:
         for sink in self._batch_sinks:
             sink.emit(batch)
-        for sink, kinds in self._one_by_one:
-            for rec in batch.records():
-                if type(rec) in kinds:
-                    sink.emit(rec)
+        if self._one_by_one:
+            rows = list(batch.records())
+            for sink, kinds in self._one_by_one:
+                for rec in rows:
+                    if type(rec) in kinds:
+                        sink.emit(rec)
 
     def emitter(self, cls: type[Record]) -> Callable[[Record], None] | None:
         """The cheapest way to emit records of ``cls`` one at a time (the engine's hot paths

@@ -44,7 +44,7 @@ def logged_run(scenario: Scenario, path: Path, chunk_bytes: int = 1 << 14,
     (and the stream as the engine made it, batches and all, into ``stream``); the log
     finished with the summary."""
     prep = prepare(scenario)
-    made = ListSink(R.STREAM_TYPES)  # (a sink of single moves would make every batch one row)
+    made = ListSink(R.STREAM_TYPES)
     log = McapSink(path, scenario, prep.grid, prep.tiles, chunk_bytes=chunk_bytes)
     result = simulate(scenario, [made, log], prepared=prep)
     log.finish(result.summary)
@@ -119,6 +119,48 @@ def test_a_sink_of_single_records_gets_the_batches_rows_as_they_happen() -> None
     assert one.records == [r for r in R.expand(both.records) if type(r) in (R.Enter, R.Arrive)]
     batches = [b for b in both.records if isinstance(b, R.Moves)]
     assert len(batches) < sum(map(len, batches)) / 3
+
+
+def test_batches_at_their_edges() -> None:
+    from cameta_des.batches import MovesBuffer
+    from cameta_des.logformat import decode_moves, encode_moves
+    from cameta_des.sinks import Stream
+
+    # listing Moves is listing every hot kind; a hot record emitted whole becomes a row
+    made = ListSink([R.Moves, R.Arrive])
+    stream = Stream([made])
+    assert stream.moves is not None and all(stream.wants(k) for k in R.HOT)
+    stream.emit(R.Enter(0.5, 1, 2, -1, (3, 4)))
+    stream.emit(R.Wait(0.7, 1, 5, 0.5, 0.2))
+    stream.emit(R.Arrive(0.9, 1, 0, "goal", (3, 4), math.inf, False))
+    batch, arrive = made.records
+    assert isinstance(batch, R.Moves) and list(batch.records()) == [
+        R.Enter(0.5, 1, 2, -1, (3, 4)), R.Wait(0.7, 1, 5, 0.5, 0.2)]
+    assert isinstance(arrive, R.Arrive)
+    # a row cut short (an interrupt between its appends) is left out of its batch
+    got: list[R.Moves] = []
+    buf = MovesBuffer(got.append)
+    buf.leave(1.0, 7, 8)
+    buf.times.append(1.5)  # (an enter stopped after its time)
+    buf.robot.append(9)
+    buf.flush()
+    assert [list(b.records()) for b in got] == [[R.Leave(1.0, 7, 8)]]
+    # a message whose columns do not fit its rows is refused whole
+    cols: dict[str, list[Any]] = {"ops": [R.OP_ENTER, R.OP_LEAVE], "times": [0.0, 0.5],
+                                  "robot": [1, 2], "node": [3, 4], "prev": [-1],
+                                  "cell": [(0, 0)], "blockers": [], "since": [],
+                                  "duration_s": []}
+    assert len(decode_moves(encode_moves(0.0, [0], [2], cols))[0][1]) == 2
+    with pytest.raises(ValueError, match="prev"):
+        decode_moves(encode_moves(0.0, [0], [2], {**cols, "prev": []}))
+    with pytest.raises(ValueError, match="whole simulated seconds"):
+        McapSink(Path("unused.mcap"), load_scenario(ROOT / "scenarios/demo.yaml"),
+                 *_floor(), frame_s=0.5)
+
+
+def _floor() -> tuple[Any, Any]:
+    prep = prepare(load_scenario(ROOT / "scenarios/demo.yaml"))
+    return prep.grid, prep.tiles
 
 
 def test_a_log_from_before_the_batches_reads_as_the_same_run() -> None:
