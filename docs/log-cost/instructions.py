@@ -1,8 +1,10 @@
 """One whole run of the standard bench scenario (prepare and simulate), with its log or
 without, or only this script's imports: to be counted by valgrind, whose instruction counts
 do not move with the machine's load as its wall-clock seconds do (issue 38; with a fixed hash
-seed they repeat within 0.1 %). The log's cost in instructions is ``log - none``, and the
-ratio ``bench log`` measures in seconds is about ``(log - imports) / (none - imports)``::
+seed the engine's share, ``World.run``, repeats within 0.1 %, the whole process within about
+1.5 %: compare the inclusive counts of the parts). The log's cost in instructions is about
+``log - none``, and the ratio ``bench log`` measures in seconds about
+``(log - imports) / (none - imports)``::
 
     for m in imports none log; do
         PYTHONHASHSEED=0 valgrind --tool=callgrind --callgrind-out-file=cg.$m \\
