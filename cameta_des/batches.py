@@ -83,13 +83,9 @@ class MovesBuffer:
         (an interrupt between its appends, run as Python) is dropped: ``ops`` says which
         rows are whole."""
         self.end = -math.inf
-        ops = self.ops
-        n = len(ops)
-        if len(self.times) != n or len(self.prev) != ops.count(R.OP_ENTER) \
-                or len(self.blockers) != ops.count(R.OP_CONFLICT) \
-                or len(self.since) != ops.count(R.OP_WAIT):
+        if len(self.times) != len(self.ops):  # (a row's other columns come before its kind)
             self._trim()
-        if not ops:
+        if not self.ops:
             return
         batch = R.Moves(self.times[0], self.ops, self.times, self.robot, self.node, self.prev,
                         self.cell, self.blockers, self.since, self.duration_s)
@@ -99,47 +95,47 @@ class MovesBuffer:
 
     def _trim(self) -> None:
         """Every column cut back to the rows ``ops`` holds (a row's kind comes last)."""
-        ops = self.ops
-        del self.times[len(ops):], self.robot[len(ops):], self.node[len(ops):]
-        e, c, w = ops.count(R.OP_ENTER), ops.count(R.OP_CONFLICT), ops.count(R.OP_WAIT)
+        n = len(self.ops)
+        del self.times[n:], self.robot[n:], self.node[n:]
+        e, c, w = R.kind_rows(self.ops)
         del self.prev[e:], self.cell[e:], self.blockers[c:], self.since[w:]
         del self.duration_s[w:]
 
 
 class SingleMoves:
     """The same calls as :class:`MovesBuffer`'s, each making its record and handing it on
-    at once (where nobody reads batches): the handlers of the stream's ``emitter``."""
+    at once (where nobody reads batches) to the stream's ``emitter`` of its kind (None: a
+    kind nobody wants, whose call the engine never makes)."""
 
     def __init__(self, enter: Callable[[R.Record], None] | None,
                  leave: Callable[[R.Record], None] | None,
                  reserve: Callable[[R.Record], None] | None,
                  conflict: Callable[[R.Record], None] | None,
                  wait: Callable[[R.Record], None] | None) -> None:
-        self._enter = enter
-        self._leave = leave
-        self._reserve = reserve
-        self._conflict = conflict
-        self._wait = wait
+        self._enter = enter or _nobody
+        self._leave = leave or _nobody
+        self._reserve = reserve or _nobody
+        self._conflict = conflict or _nobody
+        self._wait = wait or _nobody
 
     def enter(self, t: float, robot: int, node: int, prev: int, cell: Cell) -> None:
-        if self._enter is not None:
-            self._enter(R.Enter(t, robot, node, prev, cell))
+        self._enter(R.Enter(t, robot, node, prev, cell))
 
     def leave(self, t: float, robot: int, node: int) -> None:
-        if self._leave is not None:
-            self._leave(R.Leave(t, robot, node))
+        self._leave(R.Leave(t, robot, node))
 
     def reserve(self, t: float, robot: int, node: int) -> None:
-        if self._reserve is not None:
-            self._reserve(R.Reserve(t, robot, node))
+        self._reserve(R.Reserve(t, robot, node))
 
     def conflict(self, t: float, robot: int, node: int, blockers: tuple[int, ...]) -> None:
-        if self._conflict is not None:
-            self._conflict(R.Conflict(t, robot, node, blockers))
+        self._conflict(R.Conflict(t, robot, node, blockers))
 
     def wait(self, t: float, robot: int, node: int, since: float, duration_s: float) -> None:
-        if self._wait is not None:
-            self._wait(R.Wait(t, robot, node, since, duration_s))
+        self._wait(R.Wait(t, robot, node, since, duration_s))
+
+
+def _nobody(rec: R.Record) -> None:
+    pass
 
 
 __all__ = ["MovesBuffer", "SingleMoves"]

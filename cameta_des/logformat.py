@@ -196,29 +196,24 @@ def decode_moves(data: bytes) -> list[tuple[int, R.Moves]]:
     """``(seq of its first row, batch)`` for every batch of a ``/cameta/moves`` message
     (a ``ValueError`` if its columns do not fit together)."""
     obj = orjson.loads(data)
-    ops, times, robot, node = obj["ops"], obj["times"], obj["robot"], obj["node"]
-    prev, cell, blockers = obj["prev"], _tuples(obj["cell"]), _tuples(obj["blockers"])
-    since, duration = obj["since"], obj["duration_s"]
-    n_ops = len(ops)
-    sizes = {"times": len(times), "robot": len(robot), "node": len(node),
-             "rows": sum(obj["rows"]), "prev": len(prev) + n_ops - ops.count(R.OP_ENTER),
-             "cell": len(cell) + n_ops - ops.count(R.OP_ENTER),
-             "blockers": len(blockers) + n_ops - ops.count(R.OP_CONFLICT),
-             "since": len(since) + n_ops - ops.count(R.OP_WAIT),
-             "duration_s": len(duration) + n_ops - ops.count(R.OP_WAIT)}
-    wrong = [k for k, n in sizes.items() if n != n_ops]
-    if wrong or len(obj["seq"]) != len(obj["rows"]) or not set(ops) <= set(range(len(R.HOT))):
-        raise ValueError(f"its columns do not fit its {n_ops} rows ({', '.join(wrong) or 'ops'})")
+    ops, rows = obj["ops"], obj["rows"]
+    e, c, w = R.kind_rows(ops)
+    want = {"times": len(ops), "robot": len(ops), "node": len(ops), "prev": e, "cell": e,
+            "blockers": c, "since": w, "duration_s": w}
+    wrong = [k for k, n in want.items() if len(obj[k]) != n]
+    if wrong or sum(rows) != len(ops) or len(obj["seq"]) != len(rows) \
+            or not set(ops) <= set(range(len(R.HOT))):
+        raise ValueError(f"its columns do not fit its {len(ops)} rows "
+                         f"({', '.join(wrong) or 'ops'})")
+    frame = R.Moves(0.0, ops, _floats(obj["times"]), obj["robot"], obj["node"], obj["prev"],
+                    _tuples(obj["cell"]), _tuples(obj["blockers"]), _floats(obj["since"]),
+                    _floats(obj["duration_s"]))
     out = []
-    i = e = c = w = 0
-    for seq, n in zip(obj["seq"], obj["rows"], strict=True):
-        part = ops[i:i + n]
-        ne, nc, nw = part.count(R.OP_ENTER), part.count(R.OP_CONFLICT), part.count(R.OP_WAIT)
-        out.append((seq, R.Moves(float(times[i]), part, list(map(float, times[i:i + n])),
-                                 robot[i:i + n], node[i:i + n], prev[e:e + ne],
-                                 cell[e:e + ne], blockers[c:c + nc],
-                                 list(map(float, since[w:w + nw])),
-                                 list(map(float, duration[w:w + nw])))))
+    i = e = c = w = 0  # (where the batch starts in each column)
+    for seq, n in zip(obj["seq"], rows, strict=True):
+        batch = frame.rows(i, i + n, (e, c, w))
+        out.append((seq, batch))
+        ne, nc, nw = R.kind_rows(batch.ops)
         i, e, c, w = i + n, e + ne, c + nc, w + nw
     return out
 

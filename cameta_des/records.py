@@ -399,14 +399,24 @@ class Moves(Record):
             return None
         if lo == 0 and hi == len(times):
             return self
-        ops = self.ops
-        e0, c0, w0 = (ops[:lo].count(k) for k in (OP_ENTER, OP_CONFLICT, OP_WAIT))
-        part = ops[lo:hi]
-        e1, c1, w1 = (e0 + part.count(OP_ENTER), c0 + part.count(OP_CONFLICT),
-                      w0 + part.count(OP_WAIT))
-        return Moves(times[lo], part, times[lo:hi], self.robot[lo:hi], self.node[lo:hi],
-                     self.prev[e0:e1], self.cell[e0:e1], self.blockers[c0:c1],
-                     self.since[w0:w1], self.duration_s[w0:w1])
+        return self.rows(lo, hi, kind_rows(self.ops[:lo]))
+
+    def rows(self, lo: int, hi: int, before: tuple[int, int, int]) -> Moves:
+        """Rows ``lo`` to ``hi`` as a batch of their own; ``before``: the enter, conflict and
+        wait rows before ``lo`` (:func:`kind_rows`), where the other columns start."""
+        e0, c0, w0 = before
+        part = self.ops[lo:hi]
+        e, c, w = kind_rows(part)
+        return Moves(self.times[lo], part, self.times[lo:hi], self.robot[lo:hi],
+                     self.node[lo:hi], self.prev[e0:e0 + e], self.cell[e0:e0 + e],
+                     self.blockers[c0:c0 + c], self.since[w0:w0 + w],
+                     self.duration_s[w0:w0 + w])
+
+
+def kind_rows(ops: list[int]) -> tuple[int, int, int]:
+    """How many of the rows ``ops`` are enter, conflict and wait rows: how far each of the
+    columns only some kinds have reaches."""
+    return ops.count(OP_ENTER), ops.count(OP_CONFLICT), ops.count(OP_WAIT)
 
 
 def expand(records: Iterable[Record]) -> Iterator[Record]:
@@ -465,4 +475,5 @@ __all__ = [
     "Withdraw",
     "batch_end",
     "expand",
+    "kind_rows",
 ]
