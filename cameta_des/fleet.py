@@ -35,7 +35,9 @@ class FleetState:
         self.occupancy = [0] * nodes  # robots holding each node
         self.dirty: set[int] = set()  # robots that changed (cleared by whoever draws them)
         self.touched: set[int] = set()  # nodes whose occupancy changed (likewise)
-        self._timers: list[tuple[float, int]] = []
+        # (time, past, robot) when a robot's state changes with time alone: a forced wait
+        # ends at its time (past 0), a deadline is missed only once past it (past 1)
+        self._timers: list[tuple[float, int, int]] = []
         # one small method per kind, looked up by the record's class (this runs for every
         # record of a log)
         self._handlers: dict[type[R.Record], Callable[[Any], None]] = {
@@ -129,7 +131,7 @@ class FleetState:
 
     def _forced(self, rec: R.ForcedWait) -> None:
         self.forced_until[rec.robot] = end = rec.t + rec.duration_s
-        heapq.heappush(self._timers, (end, rec.robot))
+        heapq.heappush(self._timers, (end, 0, rec.robot))
         self.dirty.add(rec.robot)
 
     def _dispatch(self, rec: R.Dispatch) -> None:
@@ -138,7 +140,7 @@ class FleetState:
         self.deadline[r] = rec.deadline_s
         self.arrived[r] = False
         if math.isfinite(rec.deadline_s):
-            heapq.heappush(self._timers, (rec.deadline_s, r))
+            heapq.heappush(self._timers, (rec.deadline_s, 1, r))
         self.dirty.add(r)
 
     def _reroute(self, rec: R.Reroute) -> None:
@@ -182,8 +184,8 @@ class FleetState:
         """The clock moves on to ``t`` with no record: time-driven state changes."""
         self.t = max(self.t, t)
         timers = self._timers
-        while timers and timers[0][0] < t:
-            self.dirty.add(heapq.heappop(timers)[1])
+        while timers and (timers[0][0] < t or (timers[0][0] == t and not timers[0][1])):
+            self.dirty.add(heapq.heappop(timers)[2])
 
     def state(self, robot: int) -> int:
         """The robot's state at the time of the last record folded."""

@@ -63,7 +63,8 @@ class Scene:
     Robots: one entity ``robots`` holding a ``LINE_LIST`` per state colour, each robot a
     thick segment that draws as a square of 0.8 cell (the smallest message that shows a
     thousand robots: the log holds one per frame). Goals: an entity ``goal/<robot>`` each
-    (a flat square, blue on time, red once late), sent when they change.
+    (a flat square, blue on time, red once late), sent when they change. The text of a
+    cell's segment and of its goal is made once.
     """
 
     def __init__(self, height: int, cell_m: float) -> None:
@@ -71,6 +72,19 @@ class Scene:
         self.cell_m = cell_m
         self._points: dict[Cell, str] = {}
         self._goals: dict[tuple[Cell, bool], str] = {}
+        m = cell_m
+        self._goal_tail = (  # (json.dumps's text of the fixed fields, as a template)
+            f'}},"orientation":{{"x":0.0,"y":0.0,"z":0.0,"w":1.0}}}},'
+            f'"size":{{"x":{0.6 * m!r},"y":{0.6 * m!r},"z":{0.04 * m!r}}},"color":')
+        self._goal_z = f',"z":{0.02 * m!r}'
+        self._goal_colour = {late: '{{"r":{!r},"g":{!r},"b":{!r},"a":0.6}}}}'.format(
+            *(COLOURS[LATE] if late else (0.25, 0.5, 1.0))) for late in (False, True)}
+        self._robot_head = {state: (f'{{"type":2,"pose":{_POSE0},"thickness":{0.8 * m:.4g},'
+                                    '"scale_invariant":false,"points":[')
+                            for state in COLOURS}
+        self._robot_tail = {state: (']' + ',"color":{{"r":{},"g":{},"b":{},"a":1.0}},'
+                                    .format(*COLOURS[state]) + '"colors":[],"indices":[]}')
+                            for state in COLOURS}
 
     def _xy(self, cell: Cell) -> tuple[float, float]:
         m = self.cell_m
@@ -86,17 +100,15 @@ class Scene:
                                       f'{{"x":{x + h:.4g},"y":{y:.4g},"z":0.3}}')
         return s
 
-    def robots(self, t_ns: int, points: dict[int, list[str]]) -> bytes:
-        """The ``robots`` entity from ``points`` (state -> segment points of its robots)."""
+    def robots(self, t_ns: int, points: list[list[str]]) -> bytes:
+        """The ``robots`` entity from ``points`` (by state: the segment points of its
+        robots)."""
         lines = []
-        for state, pts in sorted(points.items()):
-            if not pts:
-                continue
-            r, g, b = COLOURS[state]
-            lines.append(f'{{"type":2,"pose":{_POSE0},"thickness":{0.8 * self.cell_m:.4g},'
-                         f'"scale_invariant":false,"points":[{",".join(pts)}],'
-                         f'"color":{{"r":{r},"g":{g},"b":{b},"a":1.0}},"colors":[],'
-                         f'"indices":[]}}')
+        head, tail = self._robot_head, self._robot_tail
+        for state in sorted(COLOURS):
+            pts = points[state]
+            if pts:
+                lines.append(head[state] + ",".join(pts) + tail[state])
         return self._update(t_ns, self._entities(t_ns, "lines", [("robots", ",".join(lines))]),
                             [])
 
@@ -112,14 +124,9 @@ class Scene:
         s = self._goals.get((cell, late))
         if s is None:
             x, y = self._xy(cell)
-            m = self.cell_m
-            r, g, b = COLOURS[LATE] if late else (0.25, 0.5, 1.0)
-            side, z, h = 0.6 * m, 0.02 * m, 0.04 * m  # (json.dumps's text, as a template)
-            s = self._goals[(cell, late)] = (
-                f'{{"pose":{{"position":{{"x":{x!r},"y":{y!r},"z":{z!r}}},'
-                '"orientation":{"x":0.0,"y":0.0,"z":0.0,"w":1.0}},'
-                f'"size":{{"x":{side!r},"y":{side!r},"z":{h!r}}},'
-                f'"color":{{"r":{r!r},"g":{g!r},"b":{b!r},"a":0.6}}}}')
+            s = self._goals[(cell, late)] = (f'{{"pose":{{"position":{{"x":{x!r},"y":{y!r}'
+                                             f'{self._goal_z}{self._goal_tail}'
+                                             f'{self._goal_colour[late]}')
         return s
 
     @staticmethod

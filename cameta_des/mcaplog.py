@@ -56,7 +56,7 @@ from .movingai import map_text
 from .outputs import LOCK, file_name, open_locked
 from .scenario import Scenario
 from .tiles import TileGraph
-from .types import ARRIVED, LATE
+from .types import ARRIVED, LATE, STATE_NAMES
 
 # the most tiles the occupancy picture has before it is written less often than every frame
 OCCUPANCY_PIXELS = 1 << 18
@@ -158,12 +158,12 @@ class McapSink:
         self._scene = fx.Scene(grid.height, self.cell_m)
         self.fleet: FleetState | None = None
         # what the last scene showed, per robot: its cell and state (-1: not shown), its goal
-        # (None: none) and whether it was late; state -> robot -> the robot's segment points
+        # (None: none) and whether it was late, and its segment's points
         self._shown_cell: list[Any] = []
         self._shown_state: list[int] = []
         self._shown_goal: list[Any] = []
         self._shown_late: list[bool] = []
-        self._by_state: dict[int, dict[int, str]] = {s: {} for s in fx.COLOURS}
+        self._shown_pts: list[str] = []  # the segment of each robot shown
         self._pending: list[R.Record] = []
         self._seq = 0
         self._frame_t0 = 0.0
@@ -235,6 +235,7 @@ class McapSink:
                 self.fleet = FleetState.from_start(rs)
                 self._shown_cell, self._shown_goal = [None] * rs.robots, [None] * rs.robots
                 self._shown_state, self._shown_late = [-1] * rs.robots, [False] * rs.robots
+                self._shown_pts = [""] * rs.robots
         if self.fleet is not None:
             self.fleet.apply(pending)
             self.fleet.advance(end)
@@ -261,24 +262,22 @@ class McapSink:
         gone: list[int] = []
         shown_cell, shown_state = self._shown_cell, self._shown_state
         shown_goal, shown_late = self._shown_goal, self._shown_late
+        shown_pts, scene = self._shown_pts, self._scene
         for _ in range(len(fleet.cell) - len(shown_cell)):  # robots that joined the fleet
             shown_cell.append(None)
             shown_goal.append(None)
             shown_state.append(-1)
             shown_late.append(False)
-        by_state, points = self._by_state, self._scene.points
-        for r in sorted(fleet.dirty):
+            shown_pts.append("")
+        for r in fleet.dirty:
             cell, state = fleet.cell[r], fleet.state(r)
-            before = shown_state[r]
-            if before != state or shown_cell[r] != cell:  # -1 (not shown) is no state
+            if shown_state[r] != state or shown_cell[r] != cell:  # -1 (not shown) is no state
                 moved = True
-                if before >= 0:
-                    del by_state[before][r]
                 if cell is None or state == ARRIVED:
                     shown_cell[r], shown_state[r] = None, -1
                 else:
                     shown_cell[r], shown_state[r] = cell, state
-                    by_state[state][r] = points(cell)
+                    shown_pts[r] = scene.points(cell)
             goal = fleet.goal[r]
             if goal is None:
                 if shown_goal[r] is not None:
@@ -291,10 +290,16 @@ class McapSink:
                     goals.append((r, goal, late))
         fleet.dirty.clear()
         if moved or key:
-            pts = {state: list(d.values()) for state, d in by_state.items()}
-            data = self._scene.robots(t_ns, pts)
+            pts: list[list[str]] = [[] for _ in range(len(STATE_NAMES))]
+            for r in range(len(shown_state)):  # (robot by robot: cheaper than keeping sets)
+                state = shown_state[r]
+                if state >= 0:
+                    pts[state].append(shown_pts[r])
+            data = scene.robots(t_ns, pts)
             self._w.add_message(self._scene_ch, t_ns, data, t_ns)
             self._bytes += len(data)
+        goals.sort()
+        gone.sort()
         if key:
             goals = [(r, g, shown_late[r]) for r, g in enumerate(shown_goal) if g is not None]
             gone = []

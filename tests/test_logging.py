@@ -71,6 +71,7 @@ CASES = {
     "warehouse-250": ("scenarios/warehouse-250.yaml", []),
     "movingai": ("scenarios/movingai-warehouse.yaml", ["tasks.agents=120"]),
     "cameta": ("scenarios/demo.yaml", ["planner.kind=cameta"]),  # its predictions
+    "late": ("scenarios/demo.yaml", ["tasks.deadline_slack=1", "noise.forced_wait_prob=0.02"]),
 }
 
 
@@ -360,6 +361,77 @@ def test_the_occupancy_picture_is_the_tiles_occupancy_and_thinned_on_huge_floors
     makespan = recs[-1].t
     assert times[:3] == [1.0, 4.0, 7.0] and times[-1] == makespan
     assert len(times) == math.ceil(math.ceil(makespan) / 3) + (makespan % 3 != 1)
+
+
+@pytest.mark.parametrize("name", ["late", "lifelong", "warehouse-250"])
+def test_the_robots_and_goals_pictures_are_the_fleet_at_each_frame(logs: Logs,
+                                                                    name: str) -> None:
+    """At every frame's end the scene a viewer holds (the last ``/robots`` message, and the
+    ``/goals`` updates applied in order) shows each robot on the floor as a square at its
+    cell in its state's colour, and each goal as a cube at its cell, red once late: the
+    fleet folded from the records up to that time."""
+    from cameta_des.fleet import FleetState
+    from cameta_des.types import ARRIVED
+
+    path, recs, _ = logs[name]
+    start = recs[0]
+    assert isinstance(start, R.RunStart)
+    scn = load_scenario(ROOT / CASES[name][0], CASES[name][1])
+    m, height = scn.map.cell_size_m, prepare(scn).grid.height
+    colour = {tuple(c): s for s, c in fx.COLOURS.items()}
+
+    def centre(cell: tuple[int, int]) -> tuple[str, str]:
+        return f"{(cell[0] + 0.5) * m:.3g}", f"{(height - cell[1] - 0.5) * m:.3g}"
+
+    fleet, i = FleetState.from_start(start), 0
+    robots: list[tuple[int, tuple[str, str]]] = []
+    goals: dict[str, tuple[tuple[str, str], bool]] = {}
+    late = 0  # (robot-frames shown late: the case "late" has them)
+    pictures = [(t_ns, topic, data) for topic, _, _, data, t_ns in _messages(path)
+                if topic in ("/robots", "/goals", "/tiles/occupancy")]
+    frames = 0
+    for t_ns, group in itertools.groupby(pictures, key=lambda p: p[0]):
+        for _, topic, data in group:
+            if topic == "/robots":
+                (entity,) = json.loads(data)["entities"]
+                robots = []
+                for line in entity["lines"]:
+                    rgb = line["color"]
+                    state = colour[(rgb["r"], rgb["g"], rgb["b"])]
+                    pts = line["points"]
+                    for a, b in zip(pts[::2], pts[1::2], strict=True):
+                        assert a["y"] == b["y"]
+                        assert b["x"] - a["x"] == pytest.approx(0.8 * m, 1e-3)
+                        robots.append((state, (f"{(a['x'] + b['x']) / 2:.3g}",
+                                               f"{a['y']:.3g}")))
+            elif topic == "/goals":
+                update = json.loads(data)
+                for d in update["deletions"]:
+                    if d["type"] == 1:
+                        goals.clear()
+                    else:
+                        del goals[d["id"]]
+                for e in update["entities"]:
+                    (cube,) = e["cubes"]
+                    p = cube["pose"]["position"]
+                    goals[e["id"]] = ((f"{p['x']:.3g}", f"{p['y']:.3g}"),
+                                      cube["color"]["r"] == fx.COLOURS[LATE][0])
+        t = (t_ns - EPOCH_NS) / 1e9  # the frame's end: its records are those before it
+        last = t_ns == log_time(recs[-1].t)  # (the last frame: every record)
+        while i < len(recs) and (recs[i].t < t or last):
+            fleet.fold(recs[i])
+            i += 1
+        fleet.advance(t)
+        frames += 1
+        states = [fleet.state(r) for r in range(len(fleet.cell))]
+        want = sorted((s, centre(c)) for c, s in zip(fleet.cell, states, strict=True)
+                      if c is not None and s != ARRIVED)
+        assert sorted(robots) == want, t
+        assert goals == {f"goal/{r}": (centre(g), s == LATE)
+                         for r, (g, s) in enumerate(zip(fleet.goal, states, strict=True))
+                         if g is not None}, t
+        late += sum(s == LATE for s in states)
+    assert frames >= 30 and (late > 0) == (name == "late")
 
 
 def test_metadata_attachments_and_summary(logs: Logs,
