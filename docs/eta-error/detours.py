@@ -250,7 +250,8 @@ def main(where: str, fleets: list[int]) -> None:
     if where.endswith(".map"):
         runs = [(n, map_scenario(Path(where), n, 1000 + k, res)) for n in fleets for k in range(3)]
     else:
-        runs = [(s.robots, s.scenario()) for s in plan_specs(int(where), fleets, 99, resolution=res)]
+        specs = plan_specs(int(where), fleets, 99, resolution=res)
+        runs = [(s.robots, s.scenario()) for s in specs]
     print(f"{where}: MAPE % of the arrivals; steps and seconds per robot")
     print("| fleet | naive | replay | replay, corridors and detours | naive along the paths "
           "taken | replay of the paths taken | steps: route / taken / replayed | not moving, "
