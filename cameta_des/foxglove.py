@@ -14,15 +14,16 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import orjson
 
 from .logformat import FRAME_ID
-from .types import FORCED, IDLE, LATE, MOVING, WAITING, Cell
+from .types import ARRIVED, FORCED, IDLE, LATE, MOVING, WAITING, Cell
 
 # robot colours by state (r, g, b)
 COLOURS: dict[int, tuple[float, float, float]] = {
     IDLE: (0.55, 0.55, 0.6), MOVING: (0.2, 0.75, 0.3), WAITING: (1.0, 0.6, 0.1),
-    FORCED: (0.6, 0.35, 0.95), LATE: (0.9, 0.15, 0.15),
-}
+    FORCED: (0.6, 0.35, 0.95), ARRIVED: (0.47, 0.47, 0.47), LATE: (0.9, 0.15, 0.15),
+}  # (arrived: parked on its goal, fleet.at_goal stay; one that left the floor is not drawn)
 LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
 
 
@@ -52,9 +53,9 @@ def grid(t_ns: int, values: npt.NDArray[np.uint8], cell_m: float) -> bytes:
 
 
 def log(t_ns: int, level: str, message: str, name: str = "cameta-des") -> bytes:
-    return (f'{{"timestamp":{_stamp_json(t_ns)},"level":{LEVELS[level]},'
-            f'"message":{json.dumps(message)},"name":{json.dumps(name)},'
-            '"file":"","line":0}').encode()
+    return b"".join((f'{{"timestamp":{_stamp_json(t_ns)},"level":{LEVELS[level]},"message":'
+                     .encode(), orjson.dumps(message), b',"name":', orjson.dumps(name),
+                     b',"file":"","line":0}'))
 
 
 class Scene:
@@ -79,9 +80,8 @@ class Scene:
         self._goal_z = f',"z":{0.02 * m!r}'
         self._goal_colour = {late: '{{"r":{!r},"g":{!r},"b":{!r},"a":0.6}}}}'.format(
             *(COLOURS[LATE] if late else (0.25, 0.5, 1.0))) for late in (False, True)}
-        self._robot_head = {state: (f'{{"type":2,"pose":{_POSE0},"thickness":{0.8 * m:.4g},'
-                                    '"scale_invariant":false,"points":[')
-                            for state in COLOURS}
+        self._robot_head = (f'{{"type":2,"pose":{_POSE0},"thickness":{0.8 * m:.4g},'
+                            '"scale_invariant":false,"points":[')
         self._robot_tail = {state: (']' + ',"color":{{"r":{},"g":{},"b":{},"a":1.0}},'
                                     .format(*COLOURS[state]) + '"colors":[],"indices":[]}')
                             for state in COLOURS}
@@ -96,8 +96,9 @@ class Scene:
         if s is None:
             x, y = self._xy(cell)
             h = 0.4 * self.cell_m
-            s = self._points[cell] = (f'{{"x":{x - h:.4g},"y":{y:.4g},"z":0.3}},'
-                                      f'{{"x":{x + h:.4g},"y":{y:.4g},"z":0.3}}')
+            # (to the millimetre: four digits would move the robots of floors past 1,000 m)
+            a, b, c = repr(round(x - h, 3)), repr(round(x + h, 3)), repr(round(y, 3))
+            s = self._points[cell] = f'{{"x":{a},"y":{c},"z":0.3}},{{"x":{b},"y":{c},"z":0.3}}'
         return s
 
     def robots(self, t_ns: int, points: list[list[str]]) -> bytes:
@@ -108,7 +109,7 @@ class Scene:
         for state in sorted(COLOURS):
             pts = points[state]
             if pts:
-                lines.append(head[state] + ",".join(pts) + tail[state])
+                lines.append(head + ",".join(pts) + tail[state])
         return self._update(t_ns, self._entities(t_ns, "lines", [("robots", ",".join(lines))]),
                             [])
 

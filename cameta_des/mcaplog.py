@@ -56,7 +56,7 @@ from .movingai import map_text
 from .outputs import LOCK, file_name, open_locked
 from .scenario import Scenario
 from .tiles import TileGraph
-from .types import ARRIVED, LATE, STATE_NAMES
+from .types import LATE, STATE_NAMES
 
 # the most tiles the occupancy picture has before it is written less often than every frame
 OCCUPANCY_PIXELS = 1 << 18
@@ -273,7 +273,7 @@ class McapSink:
             cell, state = fleet.cell[r], fleet.state(r)
             if shown_state[r] != state or shown_cell[r] != cell:  # -1 (not shown) is no state
                 moved = True
-                if cell is None or state == ARRIVED:
+                if cell is None:  # (off the floor; one parked on its goal is drawn)
                     shown_cell[r], shown_state[r] = None, -1
                 else:
                     shown_cell[r], shown_state[r] = cell, state

@@ -492,6 +492,32 @@ def test_replay_of_a_bad_file_is_a_clear_error(tmp_path: Path) -> None:
         assert str(target) in p.stderr
 
 
+def test_robots_parked_on_their_goals_are_drawn() -> None:
+    """With ``fleet.at_goal: stay`` an arrived robot holds its goal cell: the map paints it
+    (in the parked colour, its glyph when zoomed in), so the floor shows what blocks the
+    others; a one-shot robot that left the floor is not painted."""
+    from cameta_des.dashboard.mapview import ROBOT0, MapPainter, View
+    from cameta_des.dashboard.source import Scene
+    from cameta_des.types import ARRIVED
+
+    for stay in (True, False):
+        sets = ["fleet.robots=20", "tasks.deadline_slack=null", "noise.forced_wait_prob=0",
+                *(["fleet.at_goal=stay"] if stay else [])]
+        scn = load_scenario(ROOT / "scenarios/demo.yaml", sets)
+        _, _, state = _folded(scn)
+        prep = prepare(scn)
+        fleet = state.fleet
+        parked = {c for r, c in enumerate(fleet.cell)
+                  if c is not None and fleet.state(r) == ARRIVED}
+        assert (len(parked) == 20) == stay and (not parked) == (not stay)
+        painter = MapPainter(Scene("hand", "test", prep.grid, prep.tiles, 20, False, None))
+        w, h = prep.grid.width, prep.grid.height
+        px = painter.raster(state, View(zoom=1.0), w, h)
+        painted = {(x, y) for y in range(h) for x in range(w)
+                   if px[y, x] == ROBOT0 + ARRIVED}
+        assert painted == parked
+
+
 def test_a_run_cut_short_shows_the_summarys_misses_and_arrivals() -> None:
     """The dashboard counted only late arrivals as misses: a robot still on its way past its
     deadline when the run stopped was one in the summary only. And a parked robot that steps

@@ -72,6 +72,10 @@ CASES = {
     "movingai": ("scenarios/movingai-warehouse.yaml", ["tasks.agents=120"]),
     "cameta": ("scenarios/demo.yaml", ["planner.kind=cameta"]),  # its predictions
     "late": ("scenarios/demo.yaml", ["tasks.deadline_slack=1", "noise.forced_wait_prob=0.02"]),
+    # robots joining and leaving the fleet, parked on their goals
+    "changes": ("scenarios/demo.yaml", ["tasks.deadline_slack=1", "fleet.at_goal=stay",
+                                        "changes=[{at_s: 10.0, robots: 70}, "
+                                        "{at_s: 25.5, robots: 50}]"]),
 }
 
 
@@ -311,6 +315,10 @@ def test_foxglove_text_is_escaped_and_times_exact() -> None:
                 "size": {"x": 0.6 * m, "y": 0.6 * m, "z": 0.04 * m},
                 "color": {"r": r, "g": g, "b": b, "a": 0.6}}
         assert fx.Scene(10, m)._goal((3, 4), late) == json.dumps(cube, separators=(",", ":"))
+    # a robot's square on a floor of 5 km (cells of 1.2 m): where its cell is, to the mm
+    a, b = json.loads(f"[{fx.Scene(4096, 1.2).points((4095, 7))}]")
+    assert (a["x"], b["x"], a["y"], b["y"]) == pytest.approx(
+        (4095.1 * 1.2, 4095.9 * 1.2, 4088.5 * 1.2, 4088.5 * 1.2), abs=1e-3)
 
 
 def test_map_grid_starts_at_the_bottom_left(tmp_path: Path) -> None:
@@ -363,13 +371,13 @@ def test_the_occupancy_picture_is_the_tiles_occupancy_and_thinned_on_huge_floors
     assert len(times) == math.ceil(math.ceil(makespan) / 3) + (makespan % 3 != 1)
 
 
-@pytest.mark.parametrize("name", ["late", "lifelong", "warehouse-250"])
+@pytest.mark.parametrize("name", ["late", "changes", "lifelong", "warehouse-250"])
 def test_the_robots_and_goals_pictures_are_the_fleet_at_each_frame(logs: Logs,
                                                                     name: str) -> None:
     """At every frame's end the scene a viewer holds (the last ``/robots`` message, and the
-    ``/goals`` updates applied in order) shows each robot on the floor as a square at its
-    cell in its state's colour, and each goal as a cube at its cell, red once late: the
-    fleet folded from the records up to that time."""
+    ``/goals`` updates applied in order) shows each robot on the floor (parked on its goal
+    too) as a square at its cell in its state's colour, and each goal as a cube at its
+    cell, red once late: the fleet folded from the records up to that time."""
     from cameta_des.fleet import FleetState
     from cameta_des.types import ARRIVED
 
@@ -381,12 +389,12 @@ def test_the_robots_and_goals_pictures_are_the_fleet_at_each_frame(logs: Logs,
     colour = {tuple(c): s for s, c in fx.COLOURS.items()}
 
     def centre(cell: tuple[int, int]) -> tuple[str, str]:
-        return f"{(cell[0] + 0.5) * m:.3g}", f"{(height - cell[1] - 0.5) * m:.3g}"
+        return f"{(cell[0] + 0.5) * m:.3f}", f"{(height - cell[1] - 0.5) * m:.3f}"
 
     fleet, i = FleetState.from_start(start), 0
     robots: list[tuple[int, tuple[str, str]]] = []
     goals: dict[str, tuple[tuple[str, str], bool]] = {}
-    late = 0  # (robot-frames shown late: the case "late" has them)
+    late = parked = 0  # (robot-frames shown late, and parked: the cases that have them)
     pictures = [(t_ns, topic, data) for topic, _, _, data, t_ns in _messages(path)
                 if topic in ("/robots", "/goals", "/tiles/occupancy")]
     frames = 0
@@ -402,8 +410,8 @@ def test_the_robots_and_goals_pictures_are_the_fleet_at_each_frame(logs: Logs,
                     for a, b in zip(pts[::2], pts[1::2], strict=True):
                         assert a["y"] == b["y"]
                         assert b["x"] - a["x"] == pytest.approx(0.8 * m, 1e-3)
-                        robots.append((state, (f"{(a['x'] + b['x']) / 2:.3g}",
-                                               f"{a['y']:.3g}")))
+                        robots.append((state, (f"{(a['x'] + b['x']) / 2:.3f}",
+                                               f"{a['y']:.3f}")))
             elif topic == "/goals":
                 update = json.loads(data)
                 for d in update["deletions"]:
@@ -414,7 +422,7 @@ def test_the_robots_and_goals_pictures_are_the_fleet_at_each_frame(logs: Logs,
                 for e in update["entities"]:
                     (cube,) = e["cubes"]
                     p = cube["pose"]["position"]
-                    goals[e["id"]] = ((f"{p['x']:.3g}", f"{p['y']:.3g}"),
+                    goals[e["id"]] = ((f"{p['x']:.3f}", f"{p['y']:.3f}"),
                                       cube["color"]["r"] == fx.COLOURS[LATE][0])
         t = (t_ns - EPOCH_NS) / 1e9  # the frame's end: its records are those before it
         last = t_ns == log_time(recs[-1].t)  # (the last frame: every record)
@@ -425,13 +433,16 @@ def test_the_robots_and_goals_pictures_are_the_fleet_at_each_frame(logs: Logs,
         frames += 1
         states = [fleet.state(r) for r in range(len(fleet.cell))]
         want = sorted((s, centre(c)) for c, s in zip(fleet.cell, states, strict=True)
-                      if c is not None and s != ARRIVED)
+                      if c is not None)  # (parked on its goal too: it holds its cell)
+        parked += sum(s == ARRIVED and c is not None
+                      for c, s in zip(fleet.cell, states, strict=True))
         assert sorted(robots) == want, t
         assert goals == {f"goal/{r}": (centre(g), s == LATE)
                          for r, (g, s) in enumerate(zip(fleet.goal, states, strict=True))
                          if g is not None}, t
         late += sum(s == LATE for s in states)
-    assert frames >= 30 and (late > 0) == (name == "late")
+    assert frames >= 30 and (late > 0) == (name in ("late", "changes"))
+    assert (parked > 0) == (name == "changes")
 
 
 def test_metadata_attachments_and_summary(logs: Logs,

@@ -35,10 +35,11 @@ PALETTE = [
     "#9a9ab0", "#3ddc5a", "#ff9f1a", "#b070ff", "#777777", "#ff3b3b",
 ]
 STATE_COLOUR = {IDLE: ROBOT0 + IDLE, MOVING: ROBOT0 + MOVING, WAITING: ROBOT0 + WAITING,
-                FORCED: ROBOT0 + FORCED, LATE: ROBOT0 + LATE}
-GLYPHS = {IDLE: "○", MOVING: "●", WAITING: "◼", FORCED: "✱", LATE: "!"}
+                FORCED: ROBOT0 + FORCED, ARRIVED: ROBOT0 + ARRIVED, LATE: ROBOT0 + LATE}
+# (arrived: parked on its goal, fleet.at_goal stay; a robot that left the floor has no cell)
+GLYPHS = {IDLE: "○", MOVING: "●", WAITING: "◼", FORCED: "✱", ARRIVED: "◇", LATE: "!"}
 # painted last wins: a late or waiting robot shows over a moving one in the same pixel
-PAINT_ORDER = (IDLE, MOVING, FORCED, WAITING, LATE)
+PAINT_ORDER = (ARRIVED, IDLE, MOVING, FORCED, WAITING, LATE)
 ZOOMS = ("fit", 1.0, 2.0, 4.0)
 
 
@@ -139,9 +140,7 @@ class MapPainter:
         by_state: dict[int, list[tuple[int, int]]] = {s: [] for s in PAINT_ORDER}
         for r, cell in enumerate(fleet.cell):
             if cell is not None:
-                s = fleet.state(r)
-                if s != ARRIVED:
-                    by_state[s].append(cell)
+                by_state[fleet.state(r)].append(cell)
         for s in PAINT_ORDER:
             paint(by_state[s], STATE_COLOUR[s])
         if sel is not None and 0 <= sel < state.robots and fleet.cell[sel] is not None:
@@ -184,8 +183,6 @@ class MapPainter:
             if cell is None:
                 continue
             s = fleet.state(r)
-            if s == ARRIVED:
-                continue
             cx = int((cell[0] - view.x0) * z)
             cy = int((cell[1] - view.y0) * z) // 2
             if 0 <= cx < cols and 0 <= cy < rows:
