@@ -37,6 +37,7 @@ from cameta_des.eta.queueing import replay_leave
 from cameta_des.lab.dataset import plan_specs
 from cameta_des.lab.heldout import map_scenario
 from cameta_des.runner import prepare, simulate
+from cameta_des.scenario import Scenario
 from cameta_des.sinks import ListSink
 
 PATIENCE = 2.0  # s, as dms-cell.pt's replay
@@ -245,13 +246,17 @@ class DetourReplay:
         return sorted(seen)
 
 
-def main(where: str, fleets: list[int]) -> None:
+def cell_runs(where: str, fleets: list[int]) -> list[tuple[int, Scenario]]:
+    """The runs at one robot a cell: three task sets a fleet on the map file ``where``
+    (eval --map's), or ``where`` held-out generated floors (seed 99)."""
     res = Resolution(1, None, 4)
     if where.endswith(".map"):
-        runs = [(n, map_scenario(Path(where), n, 1000 + k, res)) for n in fleets for k in range(3)]
-    else:
-        specs = plan_specs(int(where), fleets, 99, resolution=res)
-        runs = [(s.robots, s.scenario()) for s in specs]
+        return [(n, map_scenario(Path(where), n, 1000 + k, res)) for n in fleets for k in range(3)]
+    return [(s.robots, s.scenario()) for s in plan_specs(int(where), fleets, 99, resolution=res)]
+
+
+def main(where: str, fleets: list[int]) -> None:
+    runs = cell_runs(where, fleets)
     print(f"{where}: MAPE % of the arrivals; steps and seconds per robot")
     print("| fleet | naive | replay | replay, corridors and detours | naive along the paths "
           "taken | replay of the paths taken | steps: route / taken / replayed | not moving, "

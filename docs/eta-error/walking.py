@@ -12,23 +12,16 @@ from __future__ import annotations
 
 import sys
 from collections import Counter
-from pathlib import Path
+
+from detours import cell_runs  # (beside this script)
 
 from cameta_des import records as R
-from cameta_des.eta.data import Resolution
-from cameta_des.lab.dataset import plan_specs
-from cameta_des.lab.heldout import map_scenario
 from cameta_des.runner import prepare, simulate
 from cameta_des.sinks import ListSink
 
 
 def main(where: str, fleets: list[int]) -> None:
-    res = Resolution(1, None, 4)
-    if where.endswith(".map"):
-        runs = [(n, map_scenario(Path(where), n, 1000 + k, res)) for n in fleets for k in range(3)]
-    else:
-        specs = plan_specs(int(where), fleets, 99, resolution=res)
-        runs = [(s.robots, s.scenario()) for s in specs]
+    runs = cell_runs(where, fleets)
     print("| fleet | extra steps (of the routes') | A-B-A steps (of the extra) | steps into a node "
           "visited before (of the extra) | reroutes by reason |")
     print("|---|---|---|---|---|")
