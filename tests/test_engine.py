@@ -279,7 +279,8 @@ def test_a_fleet_that_moves_without_progress_is_a_livelock(monkeypatch: pytest.M
                                                            ) -> None:
     """The watchdog alone, on a fleet that keeps moving (transitions rise) while its remaining
     route length never falls: a livelock once run.stall_s (and the longest hold, 7 s) have
-    passed since the last new low, not before."""
+    passed since the last new low, not before. With robots parked on their goals (stay) and
+    every robot having reached its own, the report names those off theirs."""
     from types import SimpleNamespace
 
     import simpy
@@ -287,24 +288,31 @@ def test_a_fleet_that_moves_without_progress_is_a_livelock(monkeypatch: pytest.M
     from cameta_des.engine import watchdog
     from cameta_des.types import MOVING
 
-    env = simpy.Environment()
-    count = SimpleNamespace(transitions=0, arrivals=0, reroutes=0)
-    world = SimpleNamespace(
-        env=env, count=count, robots=[SimpleNamespace(state=MOVING)], one_shot=True,
-        plan_credit=0.0, fleet_plans=0, trouble={}, involved={}, hold_max=7.0, hold_end=0.0,
-        scenario=SimpleNamespace(run=SimpleNamespace(watchdog_s=10.0, stall_s=50.0)),
-        lifelong_done=lambda: False, remaining=lambda: 100.0)
-    said: list[tuple[float, str]] = []
-    monkeypatch.setattr(watchdog, "gridlock", lambda w, msg: said.append((env.now, msg)))
+    def stalled(stay: bool) -> list[tuple[float, str]]:
+        env = simpy.Environment()
+        count = SimpleNamespace(transitions=0, arrivals=0, reroutes=0)
+        world = SimpleNamespace(
+            env=env, count=count, robots=[SimpleNamespace(id=i, state=MOVING) for i in range(3)],
+            one_shot=True, stay=stay, on_goal={1}, plan_credit=0.0, fleet_plans=0, trouble={},
+            involved={}, hold_max=7.0, hold_end=0.0,
+            scenario=SimpleNamespace(run=SimpleNamespace(watchdog_s=10.0, stall_s=50.0)),
+            lifelong_done=lambda: False, remaining=lambda: 0.0 if stay else 100.0)
+        said: list[tuple[float, str]] = []
+        monkeypatch.setattr(watchdog, "gridlock", lambda w, msg: said.append((env.now, msg)))
 
-    def moving() -> Any:
-        while True:
-            yield env.timeout(1.0)
-            count.transitions += 1
+        def moving() -> Any:
+            while True:
+                yield env.timeout(1.0)
+                count.transitions += 1
 
-    env.process(moving())
-    env.process(watchdog.watch(world))  # type: ignore[arg-type]
-    env.run(until=200)
-    (at, message), = said
-    assert at == 70.0  # the first check 57 s or more after the new low at t = 10
-    assert "robots move but make no progress" in message and "run.stall_s" in message
+        env.process(moving())
+        env.process(watchdog.watch(world))  # type: ignore[arg-type]
+        env.run(until=200)
+        return said
+
+    for stay in (False, True):  # (with stay: every robot had reached its goal, two are off)
+        (at, message), = stalled(stay)
+        assert at == 70.0  # the first check 57 s or more after the new low at t = 10
+        assert "robots move but make no progress" in message and "run.stall_s" in message
+        assert ("every robot has reached its goal, but 2 went aside" in message
+                and "(robots 0, 2)" in message) == stay

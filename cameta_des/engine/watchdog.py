@@ -59,10 +59,16 @@ def watch(world: World) -> Generator[Any, Any, None]:
             return
         if world.env.now - since >= stall + world.hold_max and any(
                 r.state in (MOVING, WAITING) for r in world.robots):
-            what = (f"the remaining route length has not fallen below {best:,.0f} cells"
-                    if world.one_shot else "no task leg done and the remaining route "
-                    "length has not fallen below "
-                    f"{best + ARRIVAL_WEIGHT * c.arrivals:,.0f} cells")
+            if world.one_shot and world.stay and best <= 0:
+                # (every robot reached its goal: robots parked in the way go aside and back)
+                off = [r.id for r in world.robots if r.id not in world.on_goal]
+                what = (f"every robot has reached its goal, but {len(off)} went aside from "
+                        f"theirs to let others by and not all are back (robots {_ids(off)})")
+            elif world.one_shot:
+                what = f"the remaining route length has not fallen below {best:,.0f} cells"
+            else:
+                what = ("no task leg done and the remaining route length has not fallen "
+                        f"below {best + ARRIVAL_WEIGHT * c.arrivals:,.0f} cells")
             gridlock(world, f"robots move but make no progress: {what} since "
                      f"t={since:.1f} s ({stall:g} s, run.stall_s; a livelock)")
             return
@@ -119,8 +125,9 @@ def gridlock(world: World, why: str) -> None:
             words.append(f"{trouble[node]} deadlocks there (robots "
                          f"{_ids(sorted(world.involved[node]))})")
         parts.append(", ".join(words))
-    msg = (f"gridlock at t={world.env.now:.1f} s: {len(waiting)} robots waiting on "
-           f"{len(queued)} nodes, {why}")
+    stand = (f"{len(waiting)} robots waiting on {len(queued)} nodes" if waiting
+             else "no robot waiting")
+    msg = f"gridlock at t={world.env.now:.1f} s: {stand}, {why}"
     if parts:
         msg += "; hot nodes: " + "; ".join(parts)
     if world.wants(R.Gridlock):
