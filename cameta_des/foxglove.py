@@ -22,7 +22,7 @@ from .types import ARRIVED, FORCED, IDLE, LATE, MOVING, WAITING, Cell
 # robot colours by state (r, g, b)
 COLOURS: dict[int, tuple[float, float, float]] = {
     IDLE: (0.55, 0.55, 0.6), MOVING: (0.2, 0.75, 0.3), WAITING: (1.0, 0.6, 0.1),
-    FORCED: (0.6, 0.35, 0.95), ARRIVED: (0.47, 0.47, 0.47), LATE: (0.9, 0.15, 0.15),
+    FORCED: (0.6, 0.35, 0.95), ARRIVED: (0.31, 0.7, 0.75), LATE: (0.9, 0.15, 0.15),
 }  # (arrived: parked on its goal, fleet.at_goal stay; one that left the floor is not drawn)
 LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
 

@@ -32,7 +32,7 @@ ROBOT0 = 11  # ROBOT0 + state
 PALETTE = [
     "#000000", "#6c6c6c", "#14181c", "#2f5d8a", "#3f8fff", "#ffffff",
     "#183a24", "#3d5a1c", "#7a6a12", "#8a3a12", "#8f1616",
-    "#9a9ab0", "#3ddc5a", "#ff9f1a", "#b070ff", "#777777", "#ff3b3b",
+    "#9a9ab0", "#3ddc5a", "#ff9f1a", "#b070ff", "#4fb3bf", "#ff3b3b",
 ]
 STATE_COLOUR = {IDLE: ROBOT0 + IDLE, MOVING: ROBOT0 + MOVING, WAITING: ROBOT0 + WAITING,
                 FORCED: ROBOT0 + FORCED, ARRIVED: ROBOT0 + ARRIVED, LATE: ROBOT0 + LATE}
