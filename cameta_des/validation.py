@@ -55,8 +55,13 @@ def scenario_error(exc: ValidationError, source: str | Path | None,
                              raw(f"unknown key {loc[-1]!r}"), hint)
     if kind == "missing" and loc and isinstance(loc[-1], int):  # a pair given one number
         return ScenarioError(source, _dotted(loc[:-1]), "a list [x, y]", found)
-    if kind == "missing":
-        return ScenarioError(source, where, "a value (this key is required)", raw("nothing"))
+    if kind == "missing":  # (an unknown key beside it may be its typo)
+        typos = [str(e["loc"][-1]) for e in errors if e["type"] == "extra_forbidden"
+                 and e["loc"][:-1] == err["loc"][:-1]
+                 and did_you_mean(str(e["loc"][-1]), [str(loc[-1])])]
+        hint = f"the unknown key {typos[0]!r} beside it: a typo?" if typos else ""
+        return ScenarioError(source, where, "a value (this key is required)", raw("nothing"),
+                             hint)
     if kind == "value_error":
         msg = str(ctx.get("error", err["msg"]))
         sub, _, rest = msg.partition("|")

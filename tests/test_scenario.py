@@ -59,6 +59,10 @@ def err(data: dict, source: str = "s.yaml") -> str:
      "s.yaml: map.generator: expected one of 'warehouse', got 'warehous'"),
     ({"map": GEN, "map2": 1}, "did you mean 'map'?"),
     ({}, "s.yaml: map: expected a value (this key is required), got nothing"),
+    ({"mapp": GEN}, "s.yaml: map: expected a value (this key is required), got nothing (the "
+     "unknown key 'mapp' beside it: a typo?)"),
+    ({"map": {"generatr": "warehouse"}}, "got unknown key 'generatr' (did you mean "
+     "'generator'?)"),
     ({"map": {**GEN, "connectivity": 6}}, "s.yaml: map.connectivity: expected one of 4 or 8"),
     ({"map": GEN, "planner": {"kind": "pibt"}, "tiles": {"size": 4}},
      "s.yaml: tiles.size: expected 1 for planner.kind pibt (MAPF: one joint plan at cell "
