@@ -194,7 +194,7 @@ def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
 
 def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: Path | None,
           default_agents: bool) -> Any:
-    from cameta_des.errors import COMMAND_LINE
+    from cameta_des.errors import COMMAND_LINE, ScenarioError
     from cameta_des.paths import real
     from cameta_des.scenario import load_scenario, scenario_from_dict
 
@@ -206,7 +206,14 @@ def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: P
         base["tasks"] = {"scen": str(real(scen))}
         if default_agents:
             base["tasks"]["agents"] = 100
-    return scenario_from_dict(base, source=Path(COMMAND_LINE), overrides=sets)
+    try:
+        return scenario_from_dict(base, source=Path(COMMAND_LINE), overrides=sets)
+    except ScenarioError as exc:  # (the keys these flags set: said of the flags)
+        flag = {"map.file": "--map", "tasks.scen": "--scen"}.get(exc.path)
+        if flag is None or any(i.partition("=")[0].strip() == exc.path for i in sets):
+            raise
+        raise ScenarioError(COMMAND_LINE, f"{flag} ({exc.path})", exc.expected, exc.found,
+                            exc.hint) from None
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,

@@ -85,8 +85,10 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          "'lacam'"),
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=astr"), "did you mean 'astar'?"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
-        (("run", "--map", str(tmp_path)), f"cameta-des: <command line>: map.file: expected an "
-         f"existing file, got {tmp_path} is a folder"),
+        (("run", "--map", str(tmp_path)), f"cameta-des: <command line>: --map (map.file): "
+         f"expected an existing file, got {tmp_path} is a folder"),
+        (("run", "--map", str(small), "--scen", str(tmp_path / "no.scen")),
+         "cameta-des: <command line>: --scen (tasks.scen): expected an existing file, got "),
         (("run", "--bogus"), "cameta-des run: No such option: --bogus (Possible options: "
          "--out, --robots); see cameta-des run -h\n"),  # (one line: click's usage took four)
         (("sweep", "x.yaml", "--grid"), "cameta-des sweep: Option '--grid' requires an "
