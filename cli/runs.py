@@ -188,13 +188,16 @@ def _scenario(scenario: Path | None, map_file: Path | None, sets: list[str],
 
     try:
         return _load(scenario, map_file, sets, scen, default_agents)
-    except ScenarioError as exc:
-        raise _blamed(exc, sets) from None
+    except ScenarioError as exc:  # (the keys --map and --scen set: said of those flags)
+        given = [_FlagItem(f"{key}=", flag) for key, flag, value in
+                 (("map.file", "--map", map_file), ("tasks.scen", "--scen", scen))
+                 if value is not None and scenario is None]
+        raise _blamed(exc, [*given, *sets]) from None
 
 
 def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: Path | None,
           default_agents: bool) -> Any:
-    from cameta_des.errors import COMMAND_LINE, ScenarioError
+    from cameta_des.errors import COMMAND_LINE
     from cameta_des.paths import real
     from cameta_des.scenario import load_scenario, scenario_from_dict
 
@@ -206,14 +209,7 @@ def _load(scenario: Path | None, map_file: Path | None, sets: list[str], scen: P
         base["tasks"] = {"scen": str(real(scen))}
         if default_agents:
             base["tasks"]["agents"] = 100
-    try:
-        return scenario_from_dict(base, source=Path(COMMAND_LINE), overrides=sets)
-    except ScenarioError as exc:  # (the keys these flags set: said of the flags)
-        flag = {"map.file": "--map", "tasks.scen": "--scen"}.get(exc.path)
-        if flag is None or any(i.partition("=")[0].strip() == exc.path for i in sets):
-            raise
-        raise ScenarioError(COMMAND_LINE, f"{flag} ({exc.path})", exc.expected, exc.found,
-                            exc.hint) from None
+    return scenario_from_dict(base, source=Path(COMMAND_LINE), overrides=sets)
 
 
 def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | None,

@@ -106,17 +106,20 @@ def test_records_read_back_equal_records_written(logs: Logs, name: str) -> None:
     assert list(R.expand(stream)) == written
 
 
+def _timeless(recs: list[R.Record]) -> list[R.Record]:
+    """``recs`` with each decision's wall-clock latency zeroed (the one field two runs of
+    the same scenario differ in)."""
+    return [dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
+            for r in recs]
+
+
 def test_a_sink_of_single_records_gets_the_batches_rows_as_they_happen() -> None:
     scn = load_scenario(ROOT / "scenarios/demo.yaml", ["noise.forced_wait_prob=0.01"])
     one, made = ListSink(), ListSink(R.STREAM_TYPES)
     simulate(scn, [one], prepared=prepare(scn))
     simulate(scn, [made], prepared=prepare(scn))
 
-    def timeless(recs: list[R.Record]) -> list[R.Record]:  # (a decision's wall-clock time)
-        return [dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
-                for r in recs]
-
-    assert timeless(one.records) == timeless(list(R.expand(made.records)))
+    assert _timeless(one.records) == _timeless(list(R.expand(made.records)))
     assert {R.Enter, R.Leave, R.Conflict, R.Wait} <= {type(r) for r in one.records}
     # beside a sink of batches, the rows come at each batch's end, in the same order
     one, both = ListSink([R.Enter, R.Arrive]), ListSink([R.Moves, R.Enter, R.Arrive])
@@ -181,11 +184,7 @@ def test_a_log_from_before_the_batches_reads_as_the_same_run() -> None:
         read, problems = list(log.singles()), list(log.problems)
     assert problems == [] and len(read) > 1000
 
-    def timeless(recs: list[R.Record]) -> list[R.Record]:
-        return [dataclasses.replace(r, latency_ms=0.0) if isinstance(r, R.Decision) else r
-                for r in recs]
-
-    assert timeless(read) == timeless(list(R.expand(made.records)))
+    assert _timeless(read) == _timeless(list(R.expand(made.records)))
     assert {R.Enter, R.Leave, R.Reserve, R.Conflict, R.Wait} <= {type(r) for r in read}
 
 

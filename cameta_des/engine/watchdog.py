@@ -59,8 +59,9 @@ def watch(world: World) -> Generator[Any, Any, None]:
             return
         if world.env.now - since >= stall + world.hold_max and any(
                 r.state in (MOVING, WAITING) for r in world.robots):
-            if world.one_shot and world.stay and best <= 0:
-                # (every robot reached its goal: robots parked in the way go aside and back)
+            if world.one_shot and world.stay and best <= 0 and world.plan_credit <= 0:
+                # (no route left at the best: every robot reached its goal, and robots
+                # parked in the way go aside and back)
                 off = [r.id for r in world.robots if r.id not in world.on_goal]
                 what = (f"every robot has reached its goal, but {len(off)} went aside from "
                         f"theirs to let others by and not all are back (robots {_ids(off)})")
