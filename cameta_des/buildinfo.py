@@ -29,11 +29,12 @@ COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
                     "cameta_des.engine.backoff", "cameta_des.engine.conflicts",
                     "cameta_des.engine.legs", "cameta_des.engine.retries",
                     "cameta_des.engine.rules",
-                    "cameta_des.engine.corridors", "cameta_des.engine.jointplan",
+                    "cameta_des.corridors", "cameta_des.engine.jointplan",
                     "cameta_des.summary", "cameta_des.delays", "cameta_des.etaerror",
                     "cameta_des.fleet", "cameta_des.batches",
                     "cameta_des.foxglove", "cameta_des.mcaplog",
-                    "cameta_des.eta.queueing", "cameta_des.planner.statedb")
+                    "cameta_des.eta.queueing", "cameta_des.eta.detour",
+                    "cameta_des.planner.statedb")
 # the C kernels and their sources (relative to the package), each with a fallback
 KERNELS: dict[str, tuple[str, ...]] = {
     "cameta_des.eta.gru": ("eta/gru.c", "eta/vec.h"),

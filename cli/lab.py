@@ -174,7 +174,10 @@ def train(
              "node if the node were a first-come-first-served queue of its free cells); "
              "network (the floor a network of such queues: the delays travel along the "
              "routes); replay (the floor replayed by the engine's rules without its "
-             "noise: blocking, priorities, rotated cycles); network-replay (both).")] = "none",
+             "noise: blocking, priorities, rotated cycles); network-replay (both); "
+             "replay-cell (the replay at one robot a cell: knots pushed through sooner); "
+             "detour-cell (that replay, and beside it one with the local planner's ways "
+             "round: one-way corridors, detours, reroutes out of deadlocks).")] = "none",
     queue_messages: Annotated[bool, typer.Option(
         help="Whether the queue features also travel in HEAT's messages (to the floor nodes "
              "and robots); without, only the decoder reads them, and a robot whose queue "

@@ -301,3 +301,78 @@ def test_the_replay_in_c_is_the_python_one(sample: object,
     monkeypatch.setattr(Q, "replays_in_c", None)
     assert np.array_equal(Q.eta_replay(sample), fast)  # type: ignore[arg-type]
     assert np.array_equal(Q.eta_replay(half), one)
+
+
+def _detoured(neighbours: list[list[int]], servers: list[int], routes: list[list[int]],
+              key: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """detour_leave on one-second stays from t = 0: each stay's leave time and wait."""
+    from cameta_des.eta.detour import detour_leave
+
+    first = np.cumsum([0] + [len(r) for r in routes]).tolist()
+    node = [v for r in routes for v in r]
+    leave, wait = detour_leave(node, [0.0] * len(routes), [1.0] * len(node), first, servers,
+                               key, neighbours, 1.0, 2.0)
+    return np.asarray(leave), np.asarray(wait)
+
+
+def test_the_detour_replay_goes_round_as_the_local_planner_does() -> None:
+    """``detour-cell``'s replay (``eta/detour.py``) by hand, one-second stays, one robot a node.
+
+    A deadlock in a two-lane aisle (nodes 0 1 2 over 3 4 5): robot 0 (0 -> 1 -> 2) and robot 1
+    (1 -> 0) swap. Robot 1 is of the lower priority but cannot go round (its goal is robot 0's
+    node), so robot 0 goes round by the other lane (0 3 4 5 2: two steps longer) at once and
+    robot 1 takes its node: 1 on time, 0 two seconds late; robot 0's stay in node 1, gone
+    round, leaves when its next stay does. The replay without ways round holds the swap for
+    its patience (2 s) and pushes both through, both late.
+    A one-robot corridor (1 2 3 between gates 0 and 4, which admit two, and a way round
+    0 5 6 7 8 4): robot 0 goes in from 0 first, so robot 1, coming from 4, is kept out and
+    goes round (five steps against four, within the route and the corridor's length): one
+    second late, robot 0 on time."""
+    from cameta_des.eta.queueing import replay_leave
+
+    lanes = [[1, 3], [0, 2, 4], [1, 5], [0, 4], [3, 1, 5], [4, 2]]
+    leave, wait = _detoured(lanes, [1] * 6, [[0, 1, 2], [1, 0]], [0.0, 1.0])
+    assert np.allclose(leave, [1, 5, 5, 1, 2]) and np.allclose(wait, 0.0)
+    held, _ = replay_leave([0, 1, 2, 1, 0], [0.0, 0.0], [1.0] * 5, [0, 3, 5], [1] * 6,
+                           [0.0, 1.0], 2.0)
+    assert np.allclose(held, [3, 4, 5, 3, 4])
+    ring = [[1, 5], [0, 2], [1, 3], [2, 4], [3, 8], [0, 6], [5, 7], [6, 8], [7, 4]]
+    leave, wait = _detoured(ring, [2, 1, 1, 1, 2, 1, 1, 1, 1],
+                            [[0, 1, 2, 3, 4], [4, 3, 2, 1, 0]], [0.0, 1.0])
+    assert np.allclose(leave[:5], [1, 2, 3, 4, 5])
+    assert np.allclose(leave[5:], [1, 6, 6, 6, 6])
+
+
+@pytest.fixture(scope="module")
+def cell_sample() -> object:
+    """One simulated sample at one robot a cell: 200 robots on a generated map."""
+    from cameta_des.eta.data import Resolution
+    from cameta_des.lab.dataset import plan_specs, simulate_sample
+
+    spec = plan_specs(1, (200,), seed=5, max_size=48, resolution=Resolution(1, None, 4))[0]
+    return simulate_sample(spec)
+
+
+def test_the_detour_replay_in_c_is_the_python_one(cell_sample: object,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """network.c's detour replay takes eta/detour.py's events in the same order: the same
+    features, alone and in the planner's batch on threads; robots go round on that floor, so
+    its columns are not the replay's."""
+    import cameta_des.eta.graph as G
+    import cameta_des.eta.queues as Q
+
+    if Q.detours_in_c is None:
+        pytest.fail("network.c is not built: run `pip install -e .` again")
+    g = cell_sample
+    both = Q.whole_fleet_features([g], "detour-cell")[0]  # type: ignore[list-item]
+    assert both.shape[1] == 4 and Q.edge_dim("detour-cell") == Q.edge_dim("replay-cell") + 2
+    fast = both[:, 2:]
+    assert (fast[:, 1] > 0).mean() > 0.05 and not np.array_equal(fast, both[:, :2])
+    half = G.first_robots(g, g.robots // 2)  # type: ignore[attr-defined]
+    one = Q.eta_detours([half])[0]
+    for threads in (1, 3):
+        batch = Q.eta_detours([g, half, g], threads=threads)  # type: ignore[list-item]
+        assert all(np.array_equal(a, b) for a, b in zip(batch, (fast, one, fast), strict=True))
+    monkeypatch.setattr(Q, "detours_in_c", None)
+    assert np.array_equal(Q.eta_detours([g])[0], fast)  # type: ignore[list-item]
+    assert np.array_equal(Q.eta_detours([half])[0], one)

@@ -11,8 +11,8 @@ import pytest
 from helpers import MAP_DIR, instance, run_checked
 
 from cameta_des import records as R
+from cameta_des.corridors import Corridors
 from cameta_des.engine import jointplan
-from cameta_des.engine.corridors import Corridors
 from cameta_des.runner import prepare
 from cameta_des.scenario import scenario_from_dict
 

@@ -24,11 +24,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import records as R
+from ..corridors import NONE
 from ..route import Route
 from ..routing import Avoid
 from ..types import IDLE, MOVING, WAITING
 from . import backoff, jointplan, legs, rules
-from .corridors import NONE
 from .robot import GRANTED, Robot
 
 if TYPE_CHECKING:

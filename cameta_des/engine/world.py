@@ -25,6 +25,7 @@ import simpy
 
 from .. import records as R
 from ..batches import MovesBuffer, SingleMoves
+from ..corridors import NONE, Corridors
 from ..gridmap import GridMap
 from ..route import Route
 from ..routing import Router
@@ -45,7 +46,6 @@ from . import (
     watchdog,
 )
 from .clock import Clock
-from .corridors import NONE, Corridors
 from .lifelong import Task
 from .robot import GRANTED, ForcedWaits, Robot
 

@@ -24,6 +24,7 @@
 #include <Python.h>
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 #if defined(__unix__) || defined(__APPLE__)
 #include <pthread.h>
@@ -451,6 +452,693 @@ static int replay(const Replay *P) {
     return ok ? 0 : -1;
 }
 
+/* ---- The floor replayed with the local planner's ways round (eta/detour.py's DetourReplay
+ * and detour_leave, which this is, event for event: tested equal): the replay above at one
+ * robot a cell, and also the one-way rule for one-robot corridors (corridors.py), the detour
+ * round a corridor a robot is kept out of (no longer than its route left plus the corridor's
+ * length), and a knot's way out: its robot of the lowest priority that can step off the
+ * knot's nodes goes round them by a shortest path. A robot's route is replaced by a way
+ * round; each stay of its first route is matched to its next visit of that node, a stay
+ * gone round leaves when the next matched one does. Writes log(1 + delay) / 5 and log(1 +
+ * wait) / 5 into columns 0 and 1 of feats (width 2). A replay is a row of 13 int64
+ * (``detour_many``'s spec): stays, robots, floor nodes; the addresses of node, start, dur,
+ * first, servers, key, naive, feats, and of the floor's neighbour lists (nb_first: floors +
+ * 1 offsets into nb); the call gives a way round's step and the patience. */
+typedef struct {
+    int64_t n, robots, floors;
+    const int64_t *node, *first, *servers, *nb_first, *nb;
+    const double *start, *dur, *key, *naive;
+    float *feats;
+    double step_s, patience;
+} Detour;
+
+typedef struct { /* a growing list of int64 (a set where said) */
+    int64_t *a;
+    int64_t n, cap;
+} List;
+
+static int l_push(List *l, int64_t x) {
+    if (l->n == l->cap) {
+        int64_t cap = l->cap ? 2 * l->cap : 4;
+        int64_t *a = PyMem_RawRealloc(l->a, sizeof(int64_t) * (size_t)cap);
+        if (!a)
+            return -1;
+        l->a = a, l->cap = cap;
+    }
+    l->a[l->n++] = x;
+    return 0;
+}
+
+static int64_t l_find(const List *l, int64_t x) {
+    for (int64_t i = 0; i < l->n; i++)
+        if (l->a[i] == x)
+            return i;
+    return -1;
+}
+
+static int s_add(List *l, int64_t x) { return l_find(l, x) >= 0 ? 0 : l_push(l, x); }
+
+static void s_discard(List *l, int64_t x) { /* (a set's order is never read: sorted first) */
+    int64_t i = l_find(l, x);
+    if (i >= 0)
+        l->a[i] = l->a[--l->n];
+}
+
+static void sort_ids(int64_t *a, int64_t m) {
+    for (int64_t i = 1; i < m; i++) {
+        int64_t x = a[i], j = i - 1;
+        for (; j >= 0 && a[j] > x; j--)
+            a[j + 1] = a[j];
+        a[j + 1] = x;
+    }
+}
+
+#define NO (-1)
+#define KNOT_ROBOTS 16
+#define KNOT_TRIES 8
+#define ADAPT_PER_INSTANT 2
+#define DEPTH 2
+
+typedef struct {
+    const Detour *P;
+    /* the corridors: each node's (NO: none), each corridor's chain (offsets into chain),
+     * the outside neighbour of side 0 of a one-node chain; who is inside from each side
+     * (counts), who waits at each side (sets), the side closed for now (NO: none) */
+    int64_t *of, *chain_first, *chain, *side0, *inside, *closed, ncorr;
+    List *cwait, *ruled;
+    int64_t *way_c, *way_k; /* robot -> the corridor it counts in, and from which side */
+    /* robots: the route (its first one inside node, or its own way round), where on it, its
+     * goal, the node it waits for, whether done, when it asked */
+    int64_t **route, *rlen, *pos, *goal, *want, *done, *taken, *robot_of, *lo;
+    double *asked, *adapt_t;
+    int64_t *adapt_n;
+    int64_t *free_, *onode, *ohead, *onext, *oprev; /* who stands in each node: a list */
+    List *qkey; /* each node's waiting robots: a heap by (key, robot) */
+    List *wnode, *wleave_bits, *wwait_bits; /* each robot's way: node, leave, wait */
+    Event *heap;
+    int64_t size, made, hcap;
+    /* the searches' scratch */
+    int64_t *prev, *depth, *vstamp, *fstamp, *queue, *kstamp, *stack, *seen, *path;
+    int64_t vgen, fgen, kgen;
+    int failed;
+} DState;
+
+static inline double bits_d(int64_t b) { double d; memcpy(&d, &b, sizeof d); return d; }
+static inline int64_t d_bits(double d) { int64_t b; memcpy(&b, &d, sizeof b); return b; }
+
+static void d_at(DState *S, double t, int64_t kind, int64_t r) {
+    if (S->size + 1 >= S->hcap) {
+        int64_t cap = 2 * S->hcap;
+        Event *h = PyMem_RawRealloc(S->heap, sizeof(Event) * (size_t)cap);
+        if (!h) {
+            S->failed = 1;
+            return;
+        }
+        for (int64_t i = S->hcap; i < cap; i++)
+            h[i] = END;
+        S->heap = h, S->hcap = cap;
+    }
+    Event ev = {t, (int32_t)S->made++, (int32_t)(2 * r + kind)};
+    push(S->heap, &S->size, ev);
+}
+
+/* -- the corridors (corridors.py's Corridors) */
+static int64_t c_side(DState *S, int64_t c, int64_t frm, int64_t to) {
+    const int64_t a = S->chain_first[c], b = S->chain_first[c + 1];
+    if (b - a > 1)
+        return to == S->chain[a] ? 0 : 1;
+    return frm == S->side0[c] ? 0 : 1;
+}
+
+static int c_blocked(DState *S, int64_t r, int64_t frm, int64_t to) {
+    const int64_t c = S->of[to];
+    if (c == NO || S->of[frm] == c || S->way_c[r] == c)
+        return 0;
+    const int64_t k = c_side(S, c, frm, to);
+    return S->inside[2 * c + 1 - k] > 0 || S->closed[c] == k;
+}
+
+static void c_wait(DState *S, int64_t r, int64_t frm, int64_t to) {
+    const int64_t c = S->of[to];
+    if (c != NO && S->of[frm] != c && s_add(&S->cwait[2 * c + c_side(S, c, frm, to)], r) < 0)
+        S->failed = 1;
+}
+
+static void c_unwait(DState *S, int64_t r, int64_t frm, int64_t to) {
+    const int64_t c = S->of[to];
+    if (c != NO && S->of[frm] != c)
+        s_discard(&S->cwait[2 * c + c_side(S, c, frm, to)], r);
+}
+
+static int64_t c_leave(DState *S, int64_t r) {
+    const int64_t c = S->way_c[r];
+    if (c == NO)
+        return NO;
+    const int64_t k = S->way_k[r];
+    S->way_c[r] = NO;
+    if (--S->inside[2 * c + k] == 0 && S->closed[c] == k)
+        S->closed[c] = NO;
+    return c;
+}
+
+static void c_enter(DState *S, int64_t r, int64_t frm, int64_t to) {
+    const int64_t c = S->of[to];
+    if (c == NO || S->of[frm] == c || S->way_c[r] == c)
+        return;
+    c_leave(S, r);
+    const int64_t k = c_side(S, c, frm, to);
+    S->inside[2 * c + k]++;
+    s_discard(&S->cwait[2 * c + k], r);
+    S->way_c[r] = c, S->way_k[r] = k;
+    if (S->cwait[2 * c + 1 - k].n > 0)
+        S->closed[c] = k;
+}
+
+static int64_t c_moved(DState *S, int64_t r, int64_t frm, int64_t to) {
+    const int64_t cf = frm >= 0 ? S->of[frm] : NO, ct = S->of[to];
+    if (cf == ct)
+        return NO;
+    int64_t left = NO;
+    if (cf != NO)
+        left = c_leave(S, r);
+    if (ct != NO)
+        c_enter(S, r, frm, to);
+    return left;
+}
+
+/* -- the replay */
+static inline double d_dur(DState *S, int64_t r, int64_t p) {
+    return S->taken[r] ? (p == 0 ? 0.0 : S->P->step_s) : S->P->dur[S->lo[r] + p];
+}
+
+static void q_push(DState *S, int64_t v, int64_t r) { /* (key, robot) into node v's heap */
+    List *q = &S->qkey[v];
+    if (l_push(q, r) < 0) {
+        S->failed = 1;
+        return;
+    }
+    const double *key = S->P->key;
+    int64_t i = q->n - 1;
+    while (i > 0) {
+        int64_t up = (i - 1) / 2, x = q->a[up];
+        if (key[x] < key[r] || (key[x] == key[r] && x < r))
+            break;
+        q->a[i] = x;
+        i = up;
+    }
+    q->a[i] = r;
+}
+
+static int64_t q_pop(DState *S, int64_t v) {
+    List *q = &S->qkey[v];
+    const double *key = S->P->key;
+    const int64_t top = q->a[0], last = q->a[--q->n];
+    int64_t i = 0, m = q->n;
+    for (;;) {
+        int64_t c = 2 * i + 1;
+        if (c >= m)
+            break;
+        if (c + 1 < m && (key[q->a[c + 1]] < key[q->a[c]]
+                          || (key[q->a[c + 1]] == key[q->a[c]] && q->a[c + 1] < q->a[c])))
+            c++;
+        const int64_t x = q->a[c];
+        if (key[last] < key[x] || (key[last] == key[x] && last < x))
+            break;
+        q->a[i] = x;
+        i = c;
+    }
+    if (m > 0)
+        q->a[i] = last;
+    return top;
+}
+
+static void o_set(DState *S, int64_t r, int64_t v) { /* r now stands in v (NO: nowhere) */
+    const int64_t u = S->onode[r];
+    if (u >= 0) {
+        if (S->oprev[r] >= 0)
+            S->onext[S->oprev[r]] = S->onext[r];
+        else
+            S->ohead[u] = S->onext[r];
+        if (S->onext[r] >= 0)
+            S->oprev[S->onext[r]] = S->oprev[r];
+    }
+    S->onode[r] = v;
+    if (v >= 0) {
+        S->oprev[r] = NO;
+        S->onext[r] = S->ohead[v];
+        if (S->ohead[v] >= 0)
+            S->oprev[S->ohead[v]] = r;
+        S->ohead[v] = r;
+    }
+}
+
+static void way_add(DState *S, int64_t r, int64_t v, double wait) {
+    if (l_push(&S->wnode[r], v) < 0 || l_push(&S->wleave_bits[r], d_bits(NAN)) < 0
+        || l_push(&S->wwait_bits[r], d_bits(wait)) < 0)
+        S->failed = 1;
+}
+
+static void d_go(DState *S, int64_t r, double t, int64_t depth);
+static void d_release(DState *S, int64_t u, double t);
+static void d_wake(DState *S, int64_t c, double t);
+
+static void d_move(DState *S, int64_t r, double t) {
+    const int64_t u = S->route[r][S->pos[r]], v = S->route[r][S->pos[r] + 1];
+    S->free_[v]--;
+    o_set(S, r, v);
+    const int64_t left = c_moved(S, r, u, v);
+    S->pos[r]++;
+    S->want[r] = NO;
+    S->wleave_bits[r].a[S->wleave_bits[r].n - 1] = d_bits(t);
+    way_add(S, r, v, t - S->asked[r]);
+    d_at(S, t + d_dur(S, r, S->pos[r]), 0, r);
+    d_release(S, u, t);
+    if (left != NO)
+        d_wake(S, left, t);
+}
+
+static void d_release(DState *S, int64_t u, double t) {
+    S->free_[u]++;
+    while (S->qkey[u].n > 0 && S->free_[u] > 0 && !S->failed) {
+        const int64_t x = q_pop(S, u);
+        if (S->want[x] != u || S->done[x])
+            continue; /* (a stale entry) */
+        const int64_t here = S->route[x][S->pos[x]];
+        if (c_blocked(S, x, here, u)) {
+            if (s_add(&S->ruled[S->of[u]], x) < 0)
+                S->failed = 1;
+            c_wait(S, x, here, u);
+            continue;
+        }
+        c_enter(S, x, here, u);
+        d_move(S, x, t);
+        return;
+    }
+}
+
+static void d_wake(DState *S, int64_t c, double t) {
+    List *ruled = &S->ruled[c];
+    const int64_t m = ruled->n;
+    if (m == 0)
+        return;
+    int64_t *xs = PyMem_RawMalloc(sizeof(int64_t) * (size_t)m); /* (sorted, as it was) */
+    if (!xs) {
+        S->failed = 1;
+        return;
+    }
+    memcpy(xs, ruled->a, sizeof(int64_t) * (size_t)m);
+    sort_ids(xs, m);
+    for (int64_t i = 0; i < m && !S->failed; i++) {
+        const int64_t x = xs[i], v = S->want[x];
+        const int64_t here = S->route[x][S->pos[x]];
+        if (v >= 0 && S->of[v] == c && !c_blocked(S, x, here, v)) {
+            s_discard(ruled, x);
+            c_unwait(S, x, here, v);
+            S->want[x] = NO;
+            d_go(S, x, t, 0);
+        }
+    }
+    PyMem_RawFree(xs);
+}
+
+static int d_may_adapt(DState *S, int64_t r, double t) {
+    if (S->adapt_t[r] == t) {
+        if (S->adapt_n[r] >= ADAPT_PER_INSTANT)
+            return 0;
+        S->adapt_n[r]++;
+    } else {
+        S->adapt_t[r] = t, S->adapt_n[r] = 1;
+    }
+    return 1;
+}
+
+/* A shortest path src -> goal off the nodes stamped forbidden (fstamp == fgen), of at most
+ * limit steps, breadth-first in the neighbours' order, into S->path; its length (0: none). */
+static int64_t d_path(DState *S, int64_t src, int64_t goal, int64_t limit) {
+    if (S->fstamp[goal] == S->fgen)
+        return 0;
+    const int64_t *nf = S->P->nb_first, *nb = S->P->nb;
+    const int64_t g = ++S->vgen;
+    int64_t head = 0, tail = 0;
+    S->vstamp[src] = g, S->prev[src] = NO, S->depth[src] = 0;
+    S->queue[tail++] = src;
+    while (head < tail) {
+        const int64_t x = S->queue[head++];
+        if (x == goal) {
+            int64_t m = 0;
+            for (int64_t y = x; y != NO; y = S->prev[y])
+                S->path[m++] = y;
+            for (int64_t i = 0; i < m / 2; i++) {
+                int64_t tmp = S->path[i];
+                S->path[i] = S->path[m - 1 - i], S->path[m - 1 - i] = tmp;
+            }
+            return m;
+        }
+        if (S->depth[x] >= limit)
+            continue;
+        for (int64_t j = nf[x]; j < nf[x + 1]; j++) {
+            const int64_t y = nb[j];
+            if (S->vstamp[y] != g && S->fstamp[y] != S->fgen) {
+                S->vstamp[y] = g, S->prev[y] = x, S->depth[y] = S->depth[x] + 1;
+                S->queue[tail++] = y;
+            }
+        }
+    }
+    return 0;
+}
+
+static void d_take(DState *S, int64_t r, int64_t m) { /* the way round in S->path */
+    int64_t *route = PyMem_RawMalloc(sizeof(int64_t) * (size_t)m);
+    if (!route) {
+        S->failed = 1;
+        return;
+    }
+    memcpy(route, S->path, sizeof(int64_t) * (size_t)m);
+    if (S->taken[r])
+        PyMem_RawFree(S->route[r]);
+    S->route[r] = route, S->rlen[r] = m, S->pos[r] = 0, S->taken[r] = 1;
+}
+
+static int d_detour(DState *S, int64_t r, double t, int64_t c) {
+    const int64_t u = S->route[r][S->pos[r]], left = S->rlen[r] - 1 - S->pos[r];
+    const int64_t a = S->chain_first[c], b = S->chain_first[c + 1];
+    ++S->fgen;
+    for (int64_t i = a; i < b; i++)
+        if (S->chain[i] != u)
+            S->fstamp[S->chain[i]] = S->fgen;
+    const int64_t m = d_path(S, u, S->goal[r], left + (b - a));
+    if (m < 2 || !d_may_adapt(S, r, t))
+        return 0;
+    d_take(S, r, m);
+    return !S->failed;
+}
+
+/* The knot from r (everyone it waits on waits too, KNOT_ROBOTS at most) into S->seen,
+ * sorted; its size, or 0: none. */
+static int64_t d_knot(DState *S, int64_t r) {
+    const int64_t g = ++S->kgen;
+    int64_t ns = 0, top = 0;
+    S->kstamp[r] = g, S->seen[ns++] = r, S->stack[top++] = r;
+    while (top > 0) {
+        if (ns > KNOT_ROBOTS)
+            return 0;
+        const int64_t x = S->stack[--top], v = S->want[x];
+        if (v < 0 || (S->of[v] != NO && l_find(&S->ruled[S->of[v]], x) >= 0))
+            return 0; /* it moves, or waits on a corridor's turn: no deadlock */
+        for (int64_t h = S->ohead[v]; h >= 0; h = S->onext[h])
+            if (S->kstamp[h] != g) {
+                S->kstamp[h] = g, S->seen[ns++] = h, S->stack[top++] = h;
+            }
+    }
+    sort_ids(S->seen, ns);
+    return ns;
+}
+
+static int d_resolve(DState *S, int64_t r, double t, int64_t depth) {
+    int64_t ns = d_knot(S, r);
+    if (ns == 0 || depth >= DEPTH)
+        return 0;
+    int64_t order[KNOT_ROBOTS + 1], nodes[KNOT_ROBOTS + 1];
+    const double *key = S->P->key;
+    for (int64_t i = 0; i < ns; i++) {
+        nodes[i] = S->route[S->seen[i]][S->pos[S->seen[i]]];
+        order[i] = S->seen[i];
+    }
+    for (int64_t i = 1; i < ns; i++) { /* by priority, the lowest first (stable) */
+        int64_t x = order[i], j = i - 1;
+        for (; j >= 0 && -key[order[j]] > -key[x]; j--)
+            order[j + 1] = order[j];
+        order[j + 1] = x;
+    }
+    const int64_t *nf = S->P->nb_first, *nb = S->P->nb;
+    for (int64_t i = 0; i < ns && i < KNOT_TRIES; i++) {
+        const int64_t x = order[i], u = S->route[x][S->pos[x]];
+        ++S->fgen;
+        for (int64_t j = 0; j < ns; j++)
+            if (nodes[j] != u)
+                S->fstamp[nodes[j]] = S->fgen;
+        S->fstamp[S->want[x]] = S->fgen;
+        int room = 0;
+        for (int64_t j = nf[u]; j < nf[u + 1] && !room; j++)
+            room = S->free_[nb[j]] > 0 && S->fstamp[nb[j]] != S->fgen;
+        if (!room)
+            continue;
+        const int64_t m = d_path(S, u, S->goal[x], (int64_t)1 << 30);
+        if (m < 2 || S->free_[S->path[1]] <= 0)
+            continue;
+        if (!d_may_adapt(S, x, t))
+            continue;
+        S->want[x] = NO;
+        d_take(S, x, m);
+        d_go(S, x, t, depth + 1);
+        return 1;
+    }
+    return 0;
+}
+
+static void d_go(DState *S, int64_t r, double t, int64_t depth) {
+    if (S->failed)
+        return;
+    const int64_t u = S->route[r][S->pos[r]];
+    if (S->pos[r] == S->rlen[r] - 1) { /* arrived: off the floor */
+        S->done[r] = 1;
+        S->wleave_bits[r].a[S->wleave_bits[r].n - 1] = d_bits(t);
+        o_set(S, r, NO);
+        const int64_t c = c_leave(S, r);
+        d_release(S, u, t);
+        if (c != NO)
+            d_wake(S, c, t);
+        return;
+    }
+    const int64_t v = S->route[r][S->pos[r] + 1];
+    if (c_blocked(S, r, u, v)) {
+        if (depth < DEPTH && d_detour(S, r, t, S->of[v])) {
+            d_go(S, r, t, depth + 1);
+            return;
+        }
+        S->want[r] = v;
+        if (s_add(&S->ruled[S->of[v]], r) < 0)
+            S->failed = 1;
+        c_wait(S, r, u, v);
+        return;
+    }
+    if (S->free_[v] > 0) {
+        c_enter(S, r, u, v);
+        d_move(S, r, t);
+        return;
+    }
+    S->want[r] = v;
+    q_push(S, v, r);
+    if (!d_resolve(S, r, t, depth))
+        d_at(S, t + S->P->patience, 1, r);
+}
+
+static int detour(const Detour *P) {
+    const int64_t R = P->robots, F = P->floors;
+    const size_t nr = (size_t)(R > 0 ? R : 1), nf = (size_t)(F > 0 ? F : 1);
+    DState S;
+    memset(&S, 0, sizeof S);
+    S.P = P;
+#define ALLOC(x, count) (S.x = PyMem_RawCalloc((count), sizeof(*S.x)))
+    int ok = ALLOC(of, nf) && ALLOC(chain_first, nf + 1) && ALLOC(chain, nf) && ALLOC(side0, nf)
+             && ALLOC(inside, 2 * nf) && ALLOC(closed, nf) && ALLOC(cwait, 2 * nf)
+             && ALLOC(ruled, nf) && ALLOC(way_c, nr) && ALLOC(way_k, nr) && ALLOC(route, nr)
+             && ALLOC(rlen, nr) && ALLOC(pos, nr) && ALLOC(goal, nr) && ALLOC(want, nr)
+             && ALLOC(done, nr) && ALLOC(taken, nr) && ALLOC(lo, nr) && ALLOC(asked, nr)
+             && ALLOC(adapt_t, nr) && ALLOC(adapt_n, nr) && ALLOC(free_, nf) && ALLOC(onode, nr)
+             && ALLOC(ohead, nf) && ALLOC(onext, nr) && ALLOC(oprev, nr) && ALLOC(qkey, nf)
+             && ALLOC(wnode, nr) && ALLOC(wleave_bits, nr) && ALLOC(wwait_bits, nr)
+             && ALLOC(prev, nf) && ALLOC(depth, nf) && ALLOC(vstamp, nf) && ALLOC(fstamp, nf)
+             && ALLOC(queue, nf) && ALLOC(kstamp, nr) && ALLOC(stack, nr + 1)
+             && ALLOC(seen, nr + 1) && ALLOC(path, nf);
+#undef ALLOC
+    int64_t *narrow = PyMem_RawCalloc(nf, sizeof(int64_t)), *mark = PyMem_RawCalloc(nf, sizeof(int64_t));
+    int64_t *part = PyMem_RawCalloc(2 * nf, sizeof(int64_t));
+    S.hcap = 2 * (int64_t)nr + 2;
+    S.heap = PyMem_RawMalloc(sizeof(Event) * (size_t)S.hcap);
+    ok = ok && narrow && mark && part && S.heap;
+    if (ok) {
+        const int64_t *nbf = P->nb_first, *nb = P->nb, *servers = P->servers;
+        for (int64_t i = 0; i < S.hcap; i++)
+            S.heap[i] = END;
+        /* the corridors: chains of one-robot passages (corridors.py's _passage, _chain) */
+        for (int64_t v = 0; v < F; v++) {
+            S.of[v] = NO;
+            const int64_t deg = nbf[v + 1] - nbf[v];
+            int passage = deg <= 1;
+            if (deg == 2) {
+                const int64_t a = nb[nbf[v]], b = nb[nbf[v] + 1];
+                passage = 1;
+                for (int64_t i = nbf[a]; i < nbf[a + 1] && passage; i++)
+                    for (int64_t j = nbf[b]; j < nbf[b + 1]; j++)
+                        if (nb[i] == nb[j] && nb[i] != v) {
+                            passage = 0;
+                            break;
+                        }
+            }
+            narrow[v] = servers[v] == 1 && passage;
+        }
+        int64_t len = 0;
+        for (int64_t v = 0; v < F; v++) {
+            if (!narrow[v] || mark[v])
+                continue;
+            mark[v] = 1;
+            int64_t firsts[2], nfirst = 0, ends[2][2] = {{0, 0}, {0, 0}}, used = 0, nends = 0;
+            for (int64_t j = nbf[v]; j < nbf[v + 1] && nfirst < 2; j++)
+                if (narrow[nb[j]])
+                    firsts[nfirst++] = nb[j];
+            for (int64_t f = 0; f < nfirst; f++) {
+                int64_t prev = v, cur = firsts[f], a = used;
+                while (narrow[cur] && !mark[cur]) {
+                    mark[cur] = 1;
+                    part[used++] = cur;
+                    int64_t nxt = NO;
+                    for (int64_t j = nbf[cur]; j < nbf[cur + 1]; j++) {
+                        const int64_t u = nb[j];
+                        if (u != prev && narrow[u] && !mark[u]) {
+                            nxt = u;
+                            break;
+                        }
+                    }
+                    if (nxt == NO)
+                        break;
+                    prev = cur, cur = nxt;
+                }
+                ends[nends][0] = a, ends[nends][1] = used, nends++;
+            }
+            const int64_t c = S.ncorr++, start = len;
+            S.chain_first[c] = start;
+            if (nends > 0)
+                for (int64_t i = ends[0][1] - 1; i >= ends[0][0]; i--)
+                    S.chain[len++] = part[i];
+            S.chain[len++] = v;
+            if (nends > 1)
+                for (int64_t i = ends[1][0]; i < ends[1][1]; i++)
+                    S.chain[len++] = part[i];
+            used = 0;
+            for (int64_t i = start; i < len; i++)
+                S.of[S.chain[i]] = c;
+            S.side0[c] = NO;
+            if (len - start == 1) { /* side 0: the smallest outside neighbour */
+                for (int64_t j = nbf[v]; j < nbf[v + 1]; j++)
+                    if (nb[j] != v && (S.side0[c] == NO || nb[j] < S.side0[c]))
+                        S.side0[c] = nb[j];
+            }
+            S.closed[c] = NO;
+        }
+        S.chain_first[S.ncorr] = len;
+        for (int64_t v = 0; v < F; v++)
+            S.free_[v] = servers[v], S.ohead[v] = NO;
+        for (int64_t r = 0; r < R; r++) {
+            S.way_c[r] = NO, S.onode[r] = NO, S.want[r] = NO, S.adapt_t[r] = NAN;
+            const int64_t a = P->first[r], b = P->first[r + 1];
+            S.lo[r] = a;
+            S.route[r] = (int64_t *)P->node + a, S.rlen[r] = b - a;
+            S.done[r] = a == b;
+            if (a == b)
+                continue;
+            S.goal[r] = P->node[b - 1];
+            o_set(&S, r, P->node[a]);
+            S.free_[P->node[a]]--;
+            /* corridors.py's start: inside a corridor, it goes the way it leaves by */
+            const int64_t c = S.of[P->node[a]];
+            if (c != NO) {
+                int64_t j = a;
+                while (j < b && S.of[P->node[j]] == c)
+                    j++;
+                if (j < b) {
+                    const int64_t k = 1 - c_side(&S, c, P->node[j], P->node[j - 1]);
+                    S.inside[2 * c + k]++;
+                    S.way_c[r] = c, S.way_k[r] = k;
+                }
+            }
+            way_add(&S, r, P->node[a], 0.0);
+            d_at(&S, P->start[r] + P->dur[a], 0, r);
+        }
+        while (S.size > 0 && !S.failed) {
+            const Event ev = pop(S.heap, &S.size);
+            const double t = ev.t;
+            const int64_t r = ev.stay / 2, kind = ev.stay % 2;
+            if (S.done[r])
+                continue;
+            if (kind == 0) { /* its stay is over: on to the next node */
+                S.asked[r] = t;
+                d_go(&S, r, t, 0);
+                continue;
+            }
+            const int64_t v = S.want[r]; /* patience over: a knot, or pushed through */
+            const int64_t c = v >= 0 ? S.of[v] : NO;
+            if (v < 0 || (c != NO && l_find(&S.ruled[c], r) >= 0) || S.free_[v] > 0)
+                continue;
+            if (!d_resolve(&S, r, t, 0)) {
+                c_enter(&S, r, S.route[r][S.pos[r]], v);
+                d_move(&S, r, t);
+            }
+        }
+        ok = !S.failed;
+        /* each stay at the next visit of its node, in order; a stay gone round leaves when
+         * the next matched one does */
+        for (int64_t r = 0; r < R && ok; r++) {
+            const int64_t a = P->first[r], b = P->first[r + 1];
+            const List *wn = &S.wnode[r];
+            int64_t i = 0;
+            double *leave = PyMem_RawMalloc(sizeof(double) * (size_t)(b - a + 1));
+            double *wait = PyMem_RawMalloc(sizeof(double) * (size_t)(b - a + 1));
+            if (!leave || !wait) {
+                PyMem_RawFree(leave), PyMem_RawFree(wait);
+                ok = 0;
+                break;
+            }
+            for (int64_t e = a; e < b; e++) {
+                int64_t k = i;
+                while (k < wn->n && wn->a[k] != P->node[e])
+                    k++;
+                leave[e - a] = NAN, wait[e - a] = 0.0;
+                if (k < wn->n) {
+                    wait[e - a] = bits_d(S.wwait_bits[r].a[k]);
+                    leave[e - a] = bits_d(S.wleave_bits[r].a[k]);
+                    i = k + 1;
+                }
+            }
+            double later = NAN;
+            for (int64_t e = b - 1; e >= a; e--) {
+                if (isnan(leave[e - a]))
+                    leave[e - a] = later;
+                else
+                    later = leave[e - a];
+            }
+            for (int64_t e = a; e < b; e++) {
+                const double late = leave[e - a] - P->naive[e]; /* (NaN: never left) */
+                P->feats[2 * e] = late > 0.0 ? scaled(late) : 0.0f;
+                P->feats[2 * e + 1] = scaled(wait[e - a]);
+            }
+            PyMem_RawFree(leave), PyMem_RawFree(wait);
+        }
+    }
+    for (int64_t r = 0; S.taken && r < R; r++)
+        if (S.taken[r])
+            PyMem_RawFree(S.route[r]);
+    for (int64_t r = 0; S.wnode && r < R; r++) {
+        PyMem_RawFree(S.wnode[r].a), PyMem_RawFree(S.wleave_bits[r].a);
+        PyMem_RawFree(S.wwait_bits[r].a);
+    }
+    for (int64_t v = 0; S.qkey && v < F; v++)
+        PyMem_RawFree(S.qkey[v].a);
+    for (int64_t c = 0; S.ruled && c < F; c++)
+        PyMem_RawFree(S.ruled[c].a);
+    for (int64_t c = 0; S.cwait && c < 2 * F; c++)
+        PyMem_RawFree(S.cwait[c].a);
+    void *all[] = {S.of, S.chain_first, S.chain, S.side0, S.inside, S.closed, S.cwait, S.ruled,
+                   S.way_c, S.way_k, S.route, S.rlen, S.pos, S.goal, S.want, S.done, S.taken,
+                   S.lo, S.asked, S.adapt_t, S.adapt_n, S.free_, S.onode, S.ohead, S.onext,
+                   S.oprev, S.qkey, S.wnode, S.wleave_bits, S.wwait_bits, S.prev, S.depth,
+                   S.vstamp, S.fstamp, S.queue, S.kstamp, S.stack, S.seen, S.path, S.heap,
+                   narrow, mark, part};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
+        PyMem_RawFree(all[i]);
+    return ok ? 0 : -1;
+}
+
 #define AT(x, type) ((type)(uintptr_t)(x))
 
 /* ``leave_many``: the networks are taken by ``threads`` threads, each the next one not yet
@@ -458,7 +1146,8 @@ static int replay(const Replay *P) {
  * at once). */
 typedef struct {
     const Net *nets;       /* the networks, or */
-    const Replay *replays; /* the replays */
+    const Replay *replays; /* the replays, or */
+    const Detour *detours; /* the replays with the ways round */
     int64_t m;
     int64_t taken; /* (atomic) */
     int failed;    /* (atomic) */
@@ -470,7 +1159,8 @@ static void *work(void *arg) {
         int64_t i = __atomic_fetch_add(&P->taken, 1, __ATOMIC_RELAXED);
         if (i >= P->m)
             break;
-        if ((P->nets ? simulate(&P->nets[i]) : replay(&P->replays[i])) < 0)
+        if ((P->nets ? simulate(&P->nets[i]) : P->replays ? replay(&P->replays[i])
+                                                           : detour(&P->detours[i])) < 0)
             __atomic_store_n(&P->failed, 1, __ATOMIC_RELAXED);
     }
     return NULL;
@@ -523,7 +1213,7 @@ static PyObject *leave_many(PyObject *self, PyObject *args) {
                         AT(r[5], const double *), AT(r[8], const double *), AT(r[9], float *),
                         r[10], r[11], r[12]};
     }
-    Pool P = {nets, NULL, m, 0, 0};
+    Pool P = {nets, NULL, NULL, m, 0, 0};
     const int failed = run_pool(&P, threads);
     PyMem_RawFree(nets);
     if (failed)
@@ -555,9 +1245,40 @@ static PyObject *replay_many(PyObject *self, PyObject *args) {
                            AT(r[5], const double *), AT(r[8], const double *),
                            AT(r[9], const double *), AT(r[10], float *), r[11], r[12], patience};
     }
-    Pool P = {NULL, reps, m, 0, 0};
+    Pool P = {NULL, reps, NULL, m, 0, 0};
     const int failed = run_pool(&P, threads);
     PyMem_RawFree(reps);
+    if (failed)
+        return PyErr_NoMemory();
+    Py_RETURN_NONE;
+}
+
+static PyObject *detour_many(PyObject *self, PyObject *args) {
+    Py_ssize_t m, threads;
+    unsigned long long at;
+    double step_s, patience;
+    if (!PyArg_ParseTuple(args, "nnKdd", &m, &threads, &at, &step_s, &patience))
+        return NULL;
+    const int64_t *spec = AT(at, const int64_t *); /* m rows of REPLAY_SPEC (see detour) */
+    Detour *ds = PyMem_RawMalloc(sizeof(Detour) * (size_t)(m > 0 ? m : 1));
+    if (!ds)
+        return PyErr_NoMemory();
+    for (Py_ssize_t i = 0; i < m; i++) {
+        const int64_t *r = spec + REPLAY_SPEC * i;
+        if (r[1] >= PUSHED) {
+            PyMem_RawFree(ds);
+            PyErr_SetString(PyExc_ValueError, "too many robots for the replay");
+            return NULL;
+        }
+        ds[i] = (Detour){r[0], r[1], r[2], AT(r[3], const int64_t *), AT(r[6], const int64_t *),
+                         AT(r[7], const int64_t *), AT(r[11], const int64_t *),
+                         AT(r[12], const int64_t *), AT(r[4], const double *),
+                         AT(r[5], const double *), AT(r[8], const double *),
+                         AT(r[9], const double *), AT(r[10], float *), step_s, patience};
+    }
+    Pool P = {NULL, NULL, ds, m, 0, 0};
+    const int failed = run_pool(&P, threads);
+    PyMem_RawFree(ds);
     if (failed)
         return PyErr_NoMemory();
     Py_RETURN_NONE;
@@ -574,6 +1295,11 @@ static PyMethodDef methods[] = {
      "replay_many(m, threads, spec, patience): the floor replayed by the engine's rules, the "
      "delay and wait of every stay of m fleets, as features, on up to ``threads`` threads; "
      "spec: the address of an (m, 13) int64 array, a row a fleet (see network.c)."},
+    {"detour_many", detour_many, METH_VARARGS,
+     "detour_many(m, threads, spec, step_s, patience): the floor replayed with the local "
+     "planner's ways round (one-way corridors, detours, a knot's way out), the delay and wait "
+     "of every stay of m fleets, as features, on up to ``threads`` threads; spec: the address "
+     "of an (m, 13) int64 array, a row a fleet (see network.c)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "network",

@@ -10,17 +10,21 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from .detour import detour_leave
 from .graph import EDGE_DIM, EtaGraph, _Axis, _cells, _overlapping, _stays
 from .kernels import address, refuse
 from .queueing import REPLAY_PATIENCE, fifo_waits, network_leave, replay_leave
 
 try:  # the network of queues and the replay in C (setup.py builds network.c; queueing.py's
     # without)
+    from .network import detour_many as detours_in_c
     from .network import leave_many as networks_in_c
     from .network import replay_many as replays_in_c
 except ImportError:
-    networks_in_c = replays_in_c = None  # type: ignore[assignment]
+    networks_in_c = replays_in_c = detours_in_c = None  # type: ignore[assignment]
 
+
+PATIENCE_CELL = 2.0  # s: at one robot a cell the floor's own knots break within a few moves
 
 # the queue features (:func:`eta_queue`): a node's servers are its free cells times these
 QUEUE_SERVERS = (1.0, 2.0)
@@ -189,6 +193,65 @@ def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1,
     return outs
 
 
+def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
+                patience: float = PATIENCE_CELL) -> list[npt.NDArray[np.float32]]:
+    """For every eta edge of each graph, (E, 2): :func:`eta_replay`'s two columns on the floor
+    replayed with the local planner's ways round, at one robot a cell (:mod:`.detour`: the
+    one-way corridors, the detours round them, the reroutes out of a deadlock); in C where
+    network.c is built, on up to ``threads`` threads (the same events in the same order:
+    tested equal)."""
+    outs, rows, alive = [], [], []
+    steps: list[float] = []
+    for graph in graphs:
+        node, starts, dur, first = _fleet_stays(graph)
+        servers = (np.maximum(1, np.floor(_cells(graph))).astype(np.int64)
+                   if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
+        src, dst = graph.assoc
+        off = src != dst  # (the association edges' self-loops are no moves)
+        order = np.argsort(src[off], kind="stable")
+        nb = np.ascontiguousarray(dst[off][order], dtype=np.int64)
+        nb_first = np.r_[0, np.cumsum(np.bincount(src[off], minlength=graph.floors))]
+        moving = graph.eta_dur[graph.eta_step > 0]
+        step_s = float(np.median(moving)) if len(moving) else 1.0  # (a step of a way round)
+        key = graph.robot_prio.astype(np.float64)
+        naive = graph.eta_naive.astype(np.float64)
+        out = np.zeros((len(node), 2), dtype=np.float32)
+        outs.append(out)
+        if detours_in_c is None:
+            neighbours = [nb[nb_first[v]:nb_first[v + 1]].tolist()  # type: ignore[unreachable]
+                          for v in range(graph.floors)]
+            leave, wait = detour_leave(node.tolist(), starts.tolist(), dur.tolist(),
+                                       first.tolist(), servers.tolist(), key.tolist(),
+                                       neighbours, step_s, patience)
+            left = np.asarray(leave)
+            out[:, 0] = _scaled(np.where(np.isnan(left), 0.0, np.maximum(0.0, left - naive)))
+            out[:, 1] = _scaled(np.asarray(wait))
+            continue
+        nb_first = np.ascontiguousarray(nb_first, dtype=np.int64)
+        alive.append((node, starts, dur, first, servers, key, naive, out, nb_first, nb))
+        k, n, robots, floors = "network.detour_many", len(node), graph.robots, graph.floors
+        rows.append([n, robots, floors,
+                     address(k, "node", node, "int64", (n,), within=(0, floors)),
+                     address(k, "start", starts, "float64", (robots,)),
+                     address(k, "dur", dur, "float64", (n,)),
+                     address(k, "first", first, "int64", (robots + 1,), within=(0, n + 1),
+                             order="rising"),
+                     address(k, "servers", servers, "int64", (floors,)),
+                     address(k, "key", key, "float64", (robots,)),
+                     address(k, "naive", naive, "float64", (n,)),
+                     address(k, "feats", out, "float32", (n, 2)),
+                     address(k, "nb_first", nb_first, "int64", (floors + 1,),
+                             within=(0, len(nb) + 1), order="rising"),
+                     address(k, "nb", nb, "int64", (len(nb),), within=(0, floors))])
+        steps.append(step_s)
+    for step_s in sorted(set(steps)):  # (one call a step length: every graph of a run's)
+        spec = np.array([row for row, s in zip(rows, steps, strict=True) if s == step_s],
+                        dtype=np.int64)
+        detours_in_c(len(spec), threads, address("network.detour_many", "spec", spec, "int64",
+                                                 (len(spec), 13)), step_s, patience)
+    return outs
+
+
 class _Network(NamedTuple):
     """One network of queues to simulate (contiguous arrays: node, start, dur, first,
     servers and each stay's naive leave time), and where its features go: column ``col``
@@ -251,11 +314,14 @@ def _scaled(seconds: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
 # (:func:`eta_queue`), the floor's network of queues (:func:`eta_network`), the floor
 # replayed by the engine's rules (:func:`eta_replay`), or both of the last two
 QUEUE_KINDS = {"none": 0, "local": len(QUEUE_SERVERS), "network": len(NETWORK_SERVERS) + 1,
-               "replay": 2, "network-replay": len(NETWORK_SERVERS) + 3, "replay-cell": 2}
-WHOLE_FLEET = ("network", "replay", "network-replay", "replay-cell")  # read the whole fleet
+               "replay": 2, "network-replay": len(NETWORK_SERVERS) + 3, "replay-cell": 2,
+               "detour-cell": 4}
+# read the whole fleet
+WHOLE_FLEET = ("network", "replay", "network-replay", "replay-cell", "detour-cell")
 # how long a replayed robot waits on a knot before it is pushed through, by kind: at one robot
 # a cell the floor's own deadlocks break within a few moves (docs/eta-error/replay_alone.py)
-PATIENCE = {"replay": REPLAY_PATIENCE, "network-replay": REPLAY_PATIENCE, "replay-cell": 2.0}
+PATIENCE = {"replay": REPLAY_PATIENCE, "network-replay": REPLAY_PATIENCE,
+            "replay-cell": PATIENCE_CELL, "detour-cell": PATIENCE_CELL}
 
 
 def queue_kind(value: object) -> str:
@@ -279,6 +345,9 @@ def whole_fleet_features(graphs: Sequence[EtaGraph], queue: str,
     replays = eta_replays(graphs, threads, PATIENCE[queue])
     if queue in ("replay", "replay-cell"):
         return replays
+    if queue == "detour-cell":
+        return [np.concatenate([r, d], axis=1) for r, d in
+                zip(replays, eta_detours(graphs, threads, PATIENCE[queue]), strict=True)]
     return [np.concatenate([n, r], axis=1)
             for n, r in zip(eta_networks(graphs, threads), replays, strict=True)]
 
@@ -288,6 +357,7 @@ def edge_dim(queue: str) -> int:
     return EDGE_DIM + QUEUE_KINDS[queue]
 
 
-__all__ = ["NETWORK_SERVERS", "NETWORK_WAIT", "PATIENCE", "QUEUE_KINDS", "QUEUE_SERVERS",
-           "WHOLE_FLEET", "edge_dim", "eta_network", "eta_networks", "eta_queue", "eta_replay",
+__all__ = ["NETWORK_SERVERS", "NETWORK_WAIT", "PATIENCE", "PATIENCE_CELL", "QUEUE_KINDS",
+           "QUEUE_SERVERS", "WHOLE_FLEET", "edge_dim", "eta_detours", "eta_network",
+           "eta_networks", "eta_queue", "eta_replay",
            "eta_replays", "queue_kind", "whole_fleet_features"]

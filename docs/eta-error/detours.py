@@ -5,9 +5,10 @@ For each run (one-shot, noise 0): the robots' naive routes and the cells they re
 (the Enter records). Arrivals are predicted five ways and scored against the simulated ones
 (MAPE %): naive; the floor replayed by the engine's rules on the naive routes (the features
 ``dms-cell.pt`` reads, ``queueing.replay_leave``, 2 s patience); that replay with the engine's
-corridor rule (one way at a time, ``engine/corridors.py``) and its detours round a corridor
+corridor rule (one way at a time, ``corridors.py``) and its detours round a corridor
 it is kept out of (``localplanner.around``) and round a deadlock (a victim of the lowest
-priority routed round it); and, as bounds no prediction has, the naive time along the path
+priority routed round it: ``cameta_des/eta/detour.py``, what ``dms-cell.pt`` reads now);
+and, as bounds no prediction has, the naive time along the path
 each robot really took and the replay of those paths. Also the steps taken against the
 routes' steps, and the time not moving.
 
@@ -19,10 +20,7 @@ Run from the repository root (a minute or two)::
 
 from __future__ import annotations
 
-import heapq
 import sys
-from collections import deque
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +28,8 @@ import numpy as np
 import cameta_des.eta.graph as G
 import cameta_des.eta.queues as Q
 from cameta_des import records as R
-from cameta_des.engine.corridors import NONE, Corridors
 from cameta_des.eta.data import Resolution
+from cameta_des.eta.detour import DetourReplay
 from cameta_des.eta.graph import StaticLayer, build_graph
 from cameta_des.eta.queueing import replay_leave
 from cameta_des.lab.dataset import plan_specs
@@ -41,209 +39,6 @@ from cameta_des.scenario import Scenario
 from cameta_des.sinks import ListSink
 
 PATIENCE = 2.0  # s, as dms-cell.pt's replay
-
-
-def path_avoiding(nb: Sequence[Sequence[int]], src: int, goal: int, forbidden: set[int],
-                  limit: int) -> list[int] | None:
-    """A shortest path (unit steps) src -> goal off ``forbidden``, of at most ``limit``."""
-    if goal in forbidden:
-        return None
-    prev, depth, queue = {src: -1}, {src: 0}, deque([src])
-    while queue:
-        x = queue.popleft()
-        if x == goal:
-            path = [x]
-            while prev[path[-1]] != -1:
-                path.append(prev[path[-1]])
-            return path[::-1]
-        if depth[x] >= limit:
-            continue
-        for y in nb[x]:
-            if y not in prev and y not in forbidden:
-                prev[y], depth[y] = x, depth[x] + 1
-                queue.append(y)
-    return None
-
-
-class DetourReplay:
-    """The replay on a floor of one-robot nodes with the corridor rule and the detours."""
-
-    def __init__(self, nb: list[list[int]], capacity: np.ndarray, routes: list[list[int]],
-                 durs: list[list[float]], key: list[float], inv: float) -> None:
-        self.nb, self.key, self.inv = nb, key, inv
-        self.corr = Corridors(nb, capacity)
-        self.route, self.dur = [list(r) for r in routes], [list(d) for d in durs]
-        n = len(routes)
-        self.pos, self.goal = [0] * n, [r[-1] for r in routes]
-        self.free = [int(c) for c in capacity]
-        self.occ: list[set[int]] = [set() for _ in capacity]
-        self.arrive, self.steps = [float("nan")] * n, [0] * n
-        self.want, self.done = [-1] * n, [False] * n
-        self.queued: list[list[tuple[float, int]]] = [[] for _ in capacity]
-        self.ruled: list[set[int]] = [set() for _ in self.corr.chains]
-        self.adapted: dict[int, tuple[float, int]] = {}
-        self.events: list[tuple[float, int, int, int]] = []
-        self.seq = 0
-        self.count = {"detour": 0, "deadlock": 0, "pushed": 0}
-        for r in range(n):
-            self.occ[routes[r][0]].add(r)
-            self.free[routes[r][0]] -= 1
-            self.corr.start(r, routes[r])
-            self._at(durs[r][0], 0, r)
-
-    def _at(self, t: float, kind: int, r: int) -> None:
-        heapq.heappush(self.events, (t, self.seq, kind, r))
-        self.seq += 1
-
-    def run(self) -> np.ndarray:
-        while self.events:
-            t, _, kind, r = heapq.heappop(self.events)
-            if self.done[r]:
-                continue
-            if kind == 0:  # its stay is over: on to the next node
-                self.go(r, t)
-                continue
-            v = self.want[r]  # patience over: a deadlock, or pushed through the full node
-            c = self.corr.of[v] if v >= 0 else NONE
-            if v < 0 or (c != NONE and r in self.ruled[c]) or self.free[v] > 0:
-                continue
-            if not self.resolve(r, t, 0):
-                self.count["pushed"] += 1
-                self.corr.enter(r, self.route[r][self.pos[r]], v)
-                self.move(r, t)
-        return np.asarray(self.arrive)
-
-    def go(self, r: int, t: float, depth: int = 0) -> None:
-        route, corr = self.route[r], self.corr
-        u = route[self.pos[r]]
-        if self.pos[r] == len(route) - 1:  # arrived: off the floor
-            self.arrive[r], self.done[r] = t, True
-            self.occ[u].discard(r)
-            c = corr.leave(r)
-            self.release(u, t)
-            if c != NONE:
-                self.wake(c, t)
-            return
-        v = route[self.pos[r] + 1]
-        if corr.entry_blocked(r, u, v):
-            chain = corr.chains[corr.of[v]]
-            if depth < 2 and self.detour(r, t, set(chain), len(chain)):
-                self.go(r, t, depth + 1)
-                return
-            self.want[r] = v
-            self.ruled[corr.of[v]].add(r)
-            corr.wait(r, u, v)
-            return
-        if self.free[v] > 0:
-            corr.enter(r, u, v)
-            self.move(r, t)
-            return
-        self.want[r] = v
-        heapq.heappush(self.queued[v], (self.key[r], r))
-        if not self.resolve(r, t, depth):
-            self._at(t + PATIENCE, 1, r)
-
-    def move(self, r: int, t: float) -> None:
-        u, v = self.route[r][self.pos[r]], self.route[r][self.pos[r] + 1]
-        self.free[v] -= 1
-        self.occ[v].add(r)
-        self.occ[u].discard(r)
-        left = self.corr.moved(r, u, v)
-        self.pos[r] += 1
-        self.steps[r] += 1
-        self.want[r] = -1
-        self._at(t + self.dur[r][self.pos[r]], 0, r)
-        self.release(u, t)
-        if left != NONE:
-            self.wake(left, t)
-
-    def release(self, u: int, t: float) -> None:
-        self.free[u] += 1
-        queue = self.queued[u]
-        while queue and self.free[u] > 0:
-            _, x = heapq.heappop(queue)
-            if self.want[x] != u or self.done[x]:
-                continue  # (a stale entry)
-            here = self.route[x][self.pos[x]]
-            if self.corr.entry_blocked(x, here, u):
-                self.ruled[self.corr.of[u]].add(x)
-                self.corr.wait(x, here, u)
-                continue
-            self.corr.enter(x, here, u)
-            self.move(x, t)
-            return
-
-    def wake(self, c: int, t: float) -> None:
-        """Corridor ``c`` let a robot out: those kept out of it try again."""
-        for x in sorted(self.ruled[c]):
-            v = self.want[x]
-            here = self.route[x][self.pos[x]]
-            if v >= 0 and self.corr.of[v] == c and not self.corr.entry_blocked(x, here, v):
-                self.ruled[c].discard(x)
-                self.corr.unwait(x, here, v)
-                self.want[x] = -1
-                self.go(x, t)
-
-    def _may_adapt(self, r: int, t: float) -> bool:
-        k = self.adapted.get(r)
-        if k is not None and k[0] == t and k[1] >= 2:
-            return False  # (twice an instant at most, as the engine)
-        self.adapted[r] = (t, k[1] + 1 if k is not None and k[0] == t else 1)
-        return True
-
-    def _take(self, r: int, path: list[int], kind: str) -> None:
-        self.route[r], self.pos[r] = path, 0
-        self.dur[r] = [0.0] + [self.inv] * (len(path) - 1)
-        self.count[kind] += 1
-
-    def detour(self, r: int, t: float, avoid: set[int], wait: int) -> bool:
-        """localplanner.around: a way round ``avoid`` no longer than the route left plus
-        the wait it saves."""
-        u = self.route[r][self.pos[r]]
-        left = len(self.route[r]) - 1 - self.pos[r]
-        path = path_avoiding(self.nb, u, self.goal[r], avoid - {u}, left + wait)
-        if path is None or len(path) < 2 or not self._may_adapt(r, t):
-            return False
-        self._take(r, path, "detour")
-        return True
-
-    def resolve(self, r: int, t: float, depth: int) -> bool:
-        """A deadlock from ``r`` (everyone it waits on waits too): the robot of the lowest
-        priority that can step off the deadlocked nodes goes round them."""
-        knot = self._knot(r)
-        if knot is None or depth >= 2:
-            return False
-        nodes = {self.route[x][self.pos[x]] for x in knot}
-        for x in sorted(knot, key=lambda x: -self.key[x])[:8]:
-            u = self.route[x][self.pos[x]]
-            forbidden = (nodes - {u}) | {self.want[x]}
-            if not any(self.free[m] > 0 and m not in forbidden for m in self.nb[u]):
-                continue
-            path = path_avoiding(self.nb, u, self.goal[x], forbidden, 10 ** 9)
-            if path is None or len(path) < 2 or self.free[path[1]] <= 0:
-                continue
-            if not self._may_adapt(x, t):
-                continue
-            self.want[x] = -1
-            self._take(x, path, "deadlock")
-            self.go(x, t, depth + 1)
-            return True
-        return False
-
-    def _knot(self, r: int) -> list[int] | None:
-        seen, stack = {r}, [r]
-        while stack:
-            if len(seen) > 16:
-                return None
-            x = stack.pop()
-            v = self.want[x]
-            if v < 0 or (self.corr.of[v] != NONE and x in self.ruled[self.corr.of[v]]):
-                return None  # it moves, or waits on a corridor's turn: no deadlock
-            for h in self.occ[v]:
-                if h not in seen:
-                    seen.add(h)
-                    stack.append(h)
-        return sorted(seen)
 
 
 def cell_runs(where: str, fleets: list[int]) -> list[tuple[int, Scenario]]:
@@ -291,14 +86,16 @@ def main(where: str, fleets: list[int]) -> None:
             durs = [dur[first[r]:first[r + 1]].tolist() for r in range(fleet)]
             for r in range(fleet):
                 durs[r][0] += starts[r]
-            replay = DetourReplay([list(x) for x in prep.tiles.neighbours], prep.tiles.capacity,
-                                  routes, durs, graphs[0].robot_prio.astype(np.float64).tolist(),
-                                  inv)
-            detoured = replay.run()
+            ways = DetourReplay([list(x) for x in prep.tiles.neighbours],
+                                prep.tiles.capacity.tolist(), routes, durs,
+                                graphs[0].robot_prio.astype(np.float64).tolist(), inv,
+                                PATIENCE).run()
+            detoured = np.array([w[-1][2] for w in ways])
             cols.append(np.stack([
                 actual, graphs[0].eta_naive[graphs[0].goal_edges()], replays[0], detoured,
                 graphs[1].eta_naive[graphs[1].goal_edges()], replays[1],
-                [len(r) - 1 for r in routes], [len(p) - 1 for p in paths], replay.steps], 1))
+                [len(r) - 1 for r in routes], [len(p) - 1 for p in paths],
+                [len(w) - 1 for w in ways]], 1))
         a = np.concatenate(cols)
         a = a[np.isfinite(a[:, 0]) & (a[:, 0] > 0)]
         act = a[:, 0]
