@@ -382,7 +382,7 @@ def test_a_model_with_the_queue_features_reads_them_and_loads_back(sample: objec
     torch.save(blob, old)
     with pytest.raises(UserError,
                        match="expected one of none, local, network, replay, network-replay, "
-                             "replay-cell, found 'rounds'"):
+                             "replay-cell, detour-cell, found 'rounds'"):
         load_model(old)
     state = tmp_path / "run.pt"  # a run resumed without the queue features is refused
     torch.save({"config": model.config(), "state_dict": {}}, state.with_name("run.pt.state"))
