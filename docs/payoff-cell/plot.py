@@ -22,6 +22,7 @@ VARIANTS = {  # file prefix -> label
     "cell-k4-replan": "cameta\n+ replan",
     "cell-k4-cr": "cameta\n+ cong. route",
     "cell-k4-cr-replan": "cameta\n+ cong. route\n+ replan",
+    "ways-k4-cr-replan": "cameta, model\nwith ways round\n+ cong. route\n+ replan",
 }
 
 
