@@ -5,7 +5,7 @@ engine's rules (``replay``); in C where ``network.c`` is built (``queueing.py`` 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -150,47 +150,72 @@ def eta_replay(graph: EtaGraph) -> npt.NDArray[np.float32]:
     return eta_replays([graph])[0]
 
 
+class _Fleet(NamedTuple):
+    """A graph's fleet as the replays read it (contiguous arrays), and its features' buffer."""
+
+    node: npt.NDArray[np.int64]
+    start: npt.NDArray[np.float64]
+    dur: npt.NDArray[np.float64]
+    first: npt.NDArray[np.int64]
+    servers: npt.NDArray[np.int64]
+    key: npt.NDArray[np.float64]
+    naive: npt.NDArray[np.float64]
+    out: npt.NDArray[np.float32]
+
+    @classmethod
+    def of(cls, graph: EtaGraph) -> _Fleet:
+        node, starts, dur, first = _fleet_stays(graph)
+        servers = (np.maximum(1, np.floor(_cells(graph))).astype(np.int64)
+                   if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
+        return cls(node, starts, dur, first, servers, graph.robot_prio.astype(np.float64),
+                   graph.eta_naive.astype(np.float64), np.zeros((len(node), 2), np.float32))
+
+    def lists(self) -> list[list[Any]]:
+        """node, start, dur, first, servers and key as lists (the Python replays' input)."""
+        return [x.tolist() for x in (self.node, self.start, self.dur, self.first,
+                                     self.servers, self.key)]
+
+    def write(self, leave: list[float], wait: list[float]) -> None:
+        """The features from a Python replay's leave times (NaN: never left, no delay) and
+        waits, as network.c writes them."""
+        left = np.asarray(leave)
+        self.out[:, 0] = _scaled(np.where(np.isnan(left), 0.0,
+                                          np.maximum(0.0, left - self.naive)))
+        self.out[:, 1] = _scaled(np.asarray(wait))
+
+    def spec(self, kernel: str) -> list[int]:
+        """The first 11 int64 of the fleet's row in ``kernel``'s spec: its stays, robots and
+        floor nodes, the addresses of node, start, dur, first, servers, key, naive and the
+        features (columns 0 and 1 written)."""
+        n, robots, floors = len(self.node), len(self.start), len(self.servers)
+        return [n, robots, floors,
+                address(kernel, "node", self.node, "int64", (n,), within=(0, floors)),
+                address(kernel, "start", self.start, "float64", (robots,)),
+                address(kernel, "dur", self.dur, "float64", (n,)),
+                address(kernel, "first", self.first, "int64", (robots + 1,),
+                        within=(0, n + 1), order="rising"),
+                address(kernel, "servers", self.servers, "int64", (floors,)),
+                address(kernel, "key", self.key, "float64", (robots,)),
+                address(kernel, "naive", self.naive, "float64", (n,)),
+                address(kernel, "feats", self.out, "float32", (n, 2))]
+
+
 def eta_replays(graphs: Sequence[EtaGraph], threads: int = 1,
                 patience: float = REPLAY_PATIENCE) -> list[npt.NDArray[np.float32]]:
     """:func:`eta_replay` of each graph, on up to ``threads`` threads at once (in C, without
     Python's lock, where network.c is built; the same events in the same order: tested
     equal)."""
-    outs, rows, alive = [], [], []  # (alive: the arrays C reads, kept until it is done)
-    for graph in graphs:
-        node, starts, dur, first = _fleet_stays(graph)
-        servers = (np.maximum(1, np.floor(_cells(graph))).astype(np.int64)
-                   if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
-        key = graph.robot_prio.astype(np.float64)
-        naive = graph.eta_naive.astype(np.float64)
-        out = np.zeros((len(node), 2), dtype=np.float32)
-        outs.append(out)
-        if replays_in_c is None:
-            lists = [x.tolist() for x in (node, starts, dur, first, servers, key)]  # type: ignore[unreachable]
-            leave, wait = replay_leave(*lists, patience=patience)
-            left = np.asarray(leave)
-            out[:, 0] = _scaled(np.where(np.isnan(left), 0.0, np.maximum(0.0, left - naive)))
-            out[:, 1] = _scaled(np.asarray(wait))
-            continue
-        alive.append((node, starts, dur, first, servers, key, naive, out))
-        # what network.c reads: n stays of R robots (first: R + 1 offsets) on F floor nodes,
-        # and it writes columns 0 and 1 of out
-        k, n, robots, floors = "network.replay_many", len(node), graph.robots, graph.floors
-        rows.append([n, robots, floors,
-                     address(k, "node", node, "int64", (n,), within=(0, floors)),
-                     address(k, "start", starts, "float64", (robots,)),
-                     address(k, "dur", dur, "float64", (n,)),
-                     address(k, "first", first, "int64", (robots + 1,), within=(0, n + 1),
-                             order="rising"),
-                     address(k, "servers", servers, "int64", (floors,)),
-                     address(k, "key", key, "float64", (robots,)),
-                     address(k, "naive", naive, "float64", (n,)),
-                     address(k, "feats", out, "float32", (n, 2)), 2, 0])
-    if rows:
-        spec = np.array(rows, dtype=np.int64)
-        replays_in_c(len(rows), threads,
-                     address("network.replay_many", "spec", spec, "int64", (len(rows), 13)),
+    fleets = [_Fleet.of(graph) for graph in graphs]  # (the arrays C reads, kept until done)
+    if replays_in_c is None:
+        for f in fleets:  # type: ignore[unreachable]
+            f.write(*replay_leave(*f.lists(), patience=patience))
+    elif fleets:
+        # a row: the fleet's (see _Fleet.spec), then the features' width and first column
+        spec = np.array([[*f.spec("network.replay_many"), 2, 0] for f in fleets], np.int64)
+        replays_in_c(len(fleets), threads,
+                     address("network.replay_many", "spec", spec, "int64", (len(fleets), 13)),
                      patience)
-    return outs
+    return [f.out for f in fleets]
 
 
 def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
@@ -200,56 +225,34 @@ def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
     one-way corridors, the detours round them, the reroutes out of a deadlock); in C where
     network.c is built, on up to ``threads`` threads (the same events in the same order:
     tested equal)."""
-    outs, rows, alive = [], [], []
+    fleets, floors = [_Fleet.of(graph) for graph in graphs], []
     steps: list[float] = []
     for graph in graphs:
-        node, starts, dur, first = _fleet_stays(graph)
-        servers = (np.maximum(1, np.floor(_cells(graph))).astype(np.int64)
-                   if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
         src, dst = graph.assoc
         off = src != dst  # (the association edges' self-loops are no moves)
-        order = np.argsort(src[off], kind="stable")
-        nb = np.ascontiguousarray(dst[off][order], dtype=np.int64)
-        nb_first = np.r_[0, np.cumsum(np.bincount(src[off], minlength=graph.floors))]
+        nb = np.ascontiguousarray(dst[off][np.argsort(src[off], kind="stable")], np.int64)
+        nb_first = np.ascontiguousarray(
+            np.r_[0, np.cumsum(np.bincount(src[off], minlength=graph.floors))], np.int64)
+        floors.append((nb_first, nb))
         moving = graph.eta_dur[graph.eta_step > 0]
-        step_s = float(np.median(moving)) if len(moving) else 1.0  # (a step of a way round)
-        key = graph.robot_prio.astype(np.float64)
-        naive = graph.eta_naive.astype(np.float64)
-        out = np.zeros((len(node), 2), dtype=np.float32)
-        outs.append(out)
-        if detours_in_c is None:
-            neighbours = [nb[nb_first[v]:nb_first[v + 1]].tolist()  # type: ignore[unreachable]
-                          for v in range(graph.floors)]
-            leave, wait = detour_leave(node.tolist(), starts.tolist(), dur.tolist(),
-                                       first.tolist(), servers.tolist(), key.tolist(),
-                                       neighbours, step_s, patience)
-            left = np.asarray(leave)
-            out[:, 0] = _scaled(np.where(np.isnan(left), 0.0, np.maximum(0.0, left - naive)))
-            out[:, 1] = _scaled(np.asarray(wait))
-            continue
-        nb_first = np.ascontiguousarray(nb_first, dtype=np.int64)
-        alive.append((node, starts, dur, first, servers, key, naive, out, nb_first, nb))
-        k, n, robots, floors = "network.detour_many", len(node), graph.robots, graph.floors
-        rows.append([n, robots, floors,
-                     address(k, "node", node, "int64", (n,), within=(0, floors)),
-                     address(k, "start", starts, "float64", (robots,)),
-                     address(k, "dur", dur, "float64", (n,)),
-                     address(k, "first", first, "int64", (robots + 1,), within=(0, n + 1),
-                             order="rising"),
-                     address(k, "servers", servers, "int64", (floors,)),
-                     address(k, "key", key, "float64", (robots,)),
-                     address(k, "naive", naive, "float64", (n,)),
-                     address(k, "feats", out, "float32", (n, 2)),
-                     address(k, "nb_first", nb_first, "int64", (floors + 1,),
-                             within=(0, len(nb) + 1), order="rising"),
-                     address(k, "nb", nb, "int64", (len(nb),), within=(0, floors))])
-        steps.append(step_s)
-    for step_s in sorted(set(steps)):  # (one call a step length: every graph of a run's)
-        spec = np.array([row for row, s in zip(rows, steps, strict=True) if s == step_s],
-                        dtype=np.int64)
-        detours_in_c(len(spec), threads, address("network.detour_many", "spec", spec, "int64",
-                                                 (len(spec), 13)), step_s, patience)
-    return outs
+        steps.append(float(np.median(moving)) if len(moving) else 1.0)  # a way round's step
+    if detours_in_c is None:
+        for f, (nb_first, nb), step_s in zip(  # type: ignore[unreachable]
+                fleets, floors, steps, strict=True):
+            neighbours = [nb[nb_first[v]:nb_first[v + 1]].tolist()
+                          for v in range(len(nb_first) - 1)]
+            f.write(*detour_leave(*f.lists(), neighbours, step_s, patience))
+        return [f.out for f in fleets]
+    k = "network.detour_many"  # a row: the fleet's (see _Fleet.spec), then the floor's
+    rows = [[*f.spec(k), address(k, "nb_first", nb_first, "int64", (len(nb_first),),
+                                 within=(0, len(nb) + 1), order="rising"),
+             address(k, "nb", nb, "int64", (len(nb),), within=(0, len(nb_first) - 1))]
+            for f, (nb_first, nb) in zip(fleets, floors, strict=True)]
+    for step_s in sorted(set(steps)):  # (one call a step's length: every graph of a run's)
+        spec = np.array([r for r, s in zip(rows, steps, strict=True) if s == step_s], np.int64)
+        detours_in_c(len(spec), threads, address(k, "spec", spec, "int64", (len(spec), 13)),
+                     step_s, patience)
+    return [f.out for f in fleets]
 
 
 class _Network(NamedTuple):
