@@ -25,6 +25,8 @@ KNOT_ROBOTS = 16  # robots a knot's search follows before it gives up (no deadlo
 KNOT_TRIES = 8  # robots of a knot tried for a way round, lowest priority first
 ADAPT_PER_INSTANT = 2  # ways round a robot takes at one instant at most (as the engine)
 DEPTH = 2  # ways round taken in a row for one request
+EVENTS_PER_STAY = 64  # events a replay makes at most, per stay (and one more): robots that
+# would go round for ever stop there, never arrived
 
 
 def path_avoiding(nb: Sequence[Sequence[int]], src: int, goal: int, forbidden: set[int],
@@ -72,6 +74,7 @@ class DetourReplay:
         self.adapted: dict[int, tuple[float, int]] = {}
         self.events: list[tuple[float, int, int, int]] = []  # (time, order made, kind, robot)
         self.made = 0
+        self.most = EVENTS_PER_STAY * (sum(len(r) for r in routes) + 1)
         for r in range(n):
             self.occ[routes[r][0]].add(r)
             self.free[routes[r][0]] -= 1
@@ -85,7 +88,7 @@ class DetourReplay:
     def run(self) -> list[list[list[float]]]:
         """Replays the fleet; returns each robot's way (node, wait to enter it, time left;
         NaN: never left)."""
-        while self.events:
+        while self.events and self.made <= self.most:
             t, _, kind, r = heapq.heappop(self.events)
             if self.done[r]:
                 continue

@@ -518,6 +518,7 @@ static void sort_ids(int64_t *a, int64_t m) {
 #define KNOT_TRIES 8
 #define ADAPT_PER_INSTANT 2
 #define DEPTH 2
+#define EVENTS_PER_STAY 64 /* events a replay makes at most, per stay (and one more) */
 
 typedef struct {
     const Detour *P;
@@ -529,7 +530,7 @@ typedef struct {
     int64_t *way_c, *way_k; /* robot -> the corridor it counts in, and from which side */
     /* robots: the route (its first one inside node, or its own way round), where on it, its
      * goal, the node it waits for, whether done, when it asked */
-    int64_t **route, *rlen, *pos, *goal, *want, *done, *taken, *robot_of, *lo;
+    int64_t **route, *rlen, *pos, *goal, *want, *done, *taken, *lo;
     double *asked, *adapt_t;
     int64_t *adapt_n;
     int64_t *free_, *onode, *ohead, *onext, *oprev; /* who stands in each node: a list */
@@ -1055,7 +1056,8 @@ static int detour(const Detour *P) {
             way_add(&S, r, P->node[a], 0.0);
             d_at(&S, P->start[r] + P->dur[a], 0, r);
         }
-        while (S.size > 0 && !S.failed) {
+        const int64_t most = EVENTS_PER_STAY * (P->n + 1); /* (robots going round for ever) */
+        while (S.size > 0 && !S.failed && S.made <= most) {
             const Event ev = pop(S.heap, &S.size);
             const double t = ev.t;
             const int64_t r = ev.stay / 2, kind = ev.stay % 2;
@@ -1118,7 +1120,7 @@ static int detour(const Detour *P) {
     for (int64_t r = 0; S.taken && r < R; r++)
         if (S.taken[r])
             PyMem_RawFree(S.route[r]);
-    for (int64_t r = 0; S.wnode && r < R; r++) {
+    for (int64_t r = 0; S.wnode && S.wleave_bits && S.wwait_bits && r < R; r++) {
         PyMem_RawFree(S.wnode[r].a), PyMem_RawFree(S.wleave_bits[r].a);
         PyMem_RawFree(S.wwait_bits[r].a);
     }

@@ -244,9 +244,9 @@ def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
             f.write(*detour_leave(*f.lists(), neighbours, step_s, patience))
         return [f.out for f in fleets]
     k = "network.detour_many"  # a row: the fleet's (see _Fleet.spec), then the floor's
-    rows = [[*f.spec(k), address(k, "nb_first", nb_first, "int64", (len(nb_first),),
+    rows = [[*f.spec(k), address(k, "nb_first", nb_first, "int64", (len(f.servers) + 1,),
                                  within=(0, len(nb) + 1), order="rising"),
-             address(k, "nb", nb, "int64", (len(nb),), within=(0, len(nb_first) - 1))]
+             address(k, "nb", nb, "int64", (len(nb),), within=(0, len(f.servers)))]
             for f, (nb_first, nb) in zip(fleets, floors, strict=True)]
     for step_s in sorted(set(steps)):  # (one call a step's length: every graph of a run's)
         spec = np.array([r for r, s in zip(rows, steps, strict=True) if s == step_s], np.int64)
