@@ -277,8 +277,9 @@ def _curve(path: Path, history: list[dict[str, Any]], method: str, naive: float,
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
     ep = [h["epoch"] for h in history]
-    mp = [h for h in history if h["loss"] == "mape"]
-    if mp:  # (the Huber epochs' loss is not a MAPE)
+    # (the Huber epochs' loss is not a MAPE, nor is one with the arrivals' MAPE weighed in)
+    mp = [h for h in history if h["loss"] == "mape" and not h.get("arrival_weight")]
+    if mp:
         ax.plot([h["epoch"] for h in mp], [100 * h["train_loss"] for h in mp], "o-",
                 label="train (MAPE epochs)")
     ax.plot(ep, [100 * h["val_mape"] for h in history], "s-",
