@@ -161,6 +161,7 @@ class _Fleet(NamedTuple):
     key: npt.NDArray[np.float64]
     naive: npt.NDArray[np.float64]
     out: npt.NDArray[np.float32]
+    floors: int
 
     @classmethod
     def of(cls, graph: EtaGraph) -> _Fleet:
@@ -168,7 +169,8 @@ class _Fleet(NamedTuple):
         servers = (np.maximum(1, np.floor(_cells(graph))).astype(np.int64)
                    if graph.capacity is None else np.ascontiguousarray(graph.capacity, np.int64))
         return cls(node, starts, dur, first, servers, graph.robot_prio.astype(np.float64),
-                   graph.eta_naive.astype(np.float64), np.zeros((len(node), 2), np.float32))
+                   graph.eta_naive.astype(np.float64), np.zeros((len(node), 2), np.float32),
+                   graph.floors)
 
     def lists(self) -> list[list[Any]]:
         """node, start, dur, first, servers and key as lists (the Python replays' input)."""
@@ -187,7 +189,7 @@ class _Fleet(NamedTuple):
         """The first 11 int64 of the fleet's row in ``kernel``'s spec: its stays, robots and
         floor nodes, the addresses of node, start, dur, first, servers, key, naive and the
         features (columns 0 and 1 written)."""
-        n, robots, floors = len(self.node), len(self.start), len(self.servers)
+        n, robots, floors = len(self.node), len(self.start), self.floors
         return [n, robots, floors,
                 address(kernel, "node", self.node, "int64", (n,), within=(0, floors)),
                 address(kernel, "start", self.start, "float64", (robots,)),
@@ -244,9 +246,9 @@ def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
             f.write(*detour_leave(*f.lists(), neighbours, step_s, patience))
         return [f.out for f in fleets]
     k = "network.detour_many"  # a row: the fleet's (see _Fleet.spec), then the floor's
-    rows = [[*f.spec(k), address(k, "nb_first", nb_first, "int64", (len(f.servers) + 1,),
+    rows = [[*f.spec(k), address(k, "nb_first", nb_first, "int64", (f.floors + 1,),
                                  within=(0, len(nb) + 1), order="rising"),
-             address(k, "nb", nb, "int64", (len(nb),), within=(0, len(f.servers)))]
+             address(k, "nb", nb, "int64", (len(nb),), within=(0, f.floors))]
             for f, (nb_first, nb) in zip(fleets, floors, strict=True)]
     for step_s in sorted(set(steps)):  # (one call a step's length: every graph of a run's)
         spec = np.array([r for r, s in zip(rows, steps, strict=True) if s == step_s], np.int64)
