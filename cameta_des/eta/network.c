@@ -282,7 +282,7 @@ static void r_release(RState *S, int64_t u, double t) {
     }
 }
 
-static void sort_small(int64_t *a, int64_t m) { /* (a node's few holders: insertion) */
+static void sort_small(int64_t *a, int64_t m) { /* (a few ids: insertion) */
     for (int64_t i = 1; i < m; i++) {
         const int64_t x = a[i];
         int64_t j = i;
@@ -502,15 +502,6 @@ static void s_discard(List *l, int64_t x) { /* (a set's order is never read: sor
     int64_t i = l_find(l, x);
     if (i >= 0)
         l->a[i] = l->a[--l->n];
-}
-
-static void sort_ids(int64_t *a, int64_t m) {
-    for (int64_t i = 1; i < m; i++) {
-        int64_t x = a[i], j = i - 1;
-        for (; j >= 0 && a[j] > x; j--)
-            a[j + 1] = a[j];
-        a[j + 1] = x;
-    }
 }
 
 #define NO (-1)
@@ -748,7 +739,7 @@ static void d_wake(DState *S, int64_t c, double t) {
         return;
     }
     memcpy(xs, ruled->a, sizeof(int64_t) * (size_t)m);
-    sort_ids(xs, m);
+    sort_small(xs, m);
     for (int64_t i = 0; i < m && !S->failed; i++) {
         const int64_t x = xs[i], v = S->want[x];
         const int64_t here = S->route[x][S->pos[x]];
@@ -851,7 +842,7 @@ static int64_t d_knot(DState *S, int64_t r) {
                 S->kstamp[h] = g, S->seen[ns++] = h, S->stack[top++] = h;
             }
     }
-    sort_ids(S->seen, ns);
+    sort_small(S->seen, ns);
     return ns;
 }
 
