@@ -110,7 +110,8 @@ class Branch:
         cfg = self.original.planner
         return LoggedPlanner(self.records, self.at_s, after, logged,
                              CandidatePlanner(cfg.candidates, cfg.detour_penalty,
-                                              cfg.lateness_tolerance_s, crowd_weight(cfg)),
+                                              cfg.lateness_tolerance_s, crowd_weight(cfg),
+                                              cfg.cost),
                              _eta_model(self.records))
 
     def at_branch(self, world: Any) -> Generator[Any, Any, None]:
@@ -187,7 +188,7 @@ class LoggedPlanner:
                             f"t={world.now():g} s: it does not rebuild")
         dec, pred = kept.popleft()
         snap = StateDB(world).snapshot(exclude=robot.id)
-        routes = self.cand.weighed(world, snap, start, goal, shortest, avoid)
+        routes, _ = self.cand.weighed(world, snap, start, goal, shortest, avoid)
         if tuple(r.nodes for r in routes) != dec.routes:
             raise UserError(f"robot {robot.id}'s candidates at t={world.now():g} s are not "
                             "the logged ones: the log does not rebuild")

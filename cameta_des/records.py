@@ -101,7 +101,7 @@ class Decision(Record):
     path_cost: tuple[float, ...]  # cell lengths
     eta_s: tuple[float, ...]  # this robot's predicted arrival (simulated time)
     makespan_s: tuple[float, ...]  # the fleet's predicted last arrival
-    cost: tuple[float, ...]  # the paper's deadline-aware cost
+    cost: tuple[float, ...]  # each candidate's cost (planner.cost: the paper's, or the sum)
     late: tuple[int, ...]  # robots predicted to miss their deadline
     lateness_s: tuple[float, ...]  # their total predicted lateness
     valid: tuple[bool, ...]  # nobody late

@@ -200,6 +200,9 @@ class PlannerConfig(_Frozen):
     checkpoint: Path | None = None
     detour_penalty: float = Field(1.0, gt=0)
     lateness_tolerance_s: float = Field(0.5, ge=0)
+    # cameta, oracle: how a valid candidate is costed (planner/selection.py): the paper's
+    # deadline-aware squared cost, or the summed arrival times (the fleet's sum of costs)
+    cost: Literal["deadline", "sum"] = "deadline"
     congestion_weight: float = Field(2.0, ge=0)
     # cameta, oracle: the congestion planner's route weighed among the candidates too
     congestion_route: bool = False

@@ -58,6 +58,29 @@ def test_cost_validity_and_choice_by_hand() -> None:
     assert c.valid == (True,) and c.cost[0] == pytest.approx((10 - 10 + 50) ** 2 + 25)
 
 
+def test_sum_cost_weighs_every_second_alike() -> None:
+    # one deadline for all, none tight: the squared cost saves the long trip a second at the
+    # price of three on the short ones (16^2 + 2 * 3.5^2 = 280.5 < 17^2 + 2 * 2^2 = 297); the
+    # summed arrivals keep the short trips (21 against 23)
+    tc = np.array([100.0, 100.0, 100.0])
+    eta = np.array([[17.0, 2.0, 2.0], [16.0, 3.5, 3.5]])
+    assert choose(eta, tc).index == 1
+    c = choose(eta, tc, cost_rule="sum")
+    assert c.index == 0 and c.cost == pytest.approx((21.0, 23.0))
+    # the deadlines still decide validity: the cheaper sum is late, so the other wins
+    c = choose(eta, np.array([16.5, 100.0, 100.0]), cost_rule="sum")
+    assert c.valid == (False, True) and c.index == 1
+    # the default route wins within the tolerance of the cheapest sum (2 s), not beyond it
+    assert choose(eta, tc, 2.5, "sum", prefer=1).index == 1
+    assert choose(eta, tc, 1.5, "sum", prefer=1).index == 0
+    assert choose(eta, np.array([16.5, 100.0, 100.0]), 2.5, "sum", prefer=0).index == 1
+    # with nobody valid, the least lateness (2 s against 2.3 s), or within the tolerance the
+    # smaller sum (15.3 against 17)
+    late, tc = np.array([[12.0, 5.0], [12.3, 3.0]]), np.array([10.0, math.inf])
+    assert choose(late, tc, 0.0, "sum").index == 0
+    assert choose(late, tc, 0.5, "sum").index == 1
+
+
 def test_candidates_are_distinct_legal_and_shortest_first(tmp_path: Path) -> None:
     rows = ["..........", "..@@@@@@..", "..........", "..@@@@@@..", ".........."]
     scn = instance(tmp_path, rows, [((0, 2), (9, 2))], tiles={"size": 2, "capacity": 4})
@@ -163,6 +186,34 @@ def test_the_congestion_route_is_weighed_among_the_candidates(tmp_path: Path) ->
     assert costs["cameta", False] == pytest.approx((9.0,))  # the shortest alone
     assert costs["congestion", False] == pytest.approx((13.0,))  # round the top
     assert costs["cameta", True] == pytest.approx((9.0, 13.0))
+
+
+def test_the_sum_cost_keeps_the_default_route_unless_the_model_sees_better(
+        tmp_path: Path) -> None:
+    """``planner.cost: sum``: a decision's cost is the summed predicted arrivals of the
+    fleet (its EtaPrediction's), and the default route (the shortest; with
+    ``congestion_route``, the congestion route) is taken unless another valid candidate's sum
+    is more than the tolerance below its own."""
+    rows = ["@@@@@@@@@@@@", "@..........@", "@.@@@@@@@@.@", "............", "@@@@@@@@@@@@"]
+    pairs = [((8, 3), (0, 3)), ((9, 3), (2, 3)), ((10, 3), (3, 3)), ((11, 3), (4, 3)),
+             ((1, 3), (10, 3))]
+    chosen = {}
+    for tolerance, route_too in ((0.0, False), (1e6, False), (1e6, True)):
+        scn = instance(tmp_path, rows, pairs, tasks={"deadline_s": 60}, planner={
+            "kind": "cameta", "candidates": 2, "congestion_route": route_too, "cost": "sum",
+            "lateness_tolerance_s": tolerance})
+        _, records, _ = run_checked(scn)
+        preds = {r.robot: r for r in records if isinstance(r, R.EtaPrediction)}
+        for d in (r for r in records if isinstance(r, R.Decision)):
+            assert d.cost[d.chosen] == pytest.approx(sum(preds[d.robot].eta_s))
+            if tolerance == 0.0:
+                assert d.cost[d.chosen] == min(c for c, v in zip(d.cost, d.valid) if v)
+        [d] = [r for r in records if isinstance(r, R.Decision) and r.robot == 4]
+        assert d.path_cost == pytest.approx((9.0, 13.0))  # along the row, or round the top
+        chosen[tolerance, route_too] = d.path_cost[d.chosen]
+    assert chosen[0.0, False] == 13.0  # the model: round the top is cheaper
+    assert chosen[1e6, False] == 9.0  # no difference counts: the shortest
+    assert chosen[1e6, True] == 13.0  # ... or the congestion route, round the top too
 
 
 HEAD_ON_ROWS = [".........", ".@@@.@@@.", ".........", ".@@@.@@@.", "........."]

@@ -6,7 +6,8 @@ emits a :class:`~cameta_des.records.Decision` saying what it weighed:
 - ``astar``: the shortest path; conflicts are left to the local planner (the paper's naive
   method). One candidate, its naive ETA; the fleet is not consulted.
 - ``cameta``: ``planner.candidates`` diverse routes, the ETA model's prediction of every
-  robot's arrival under each (from the state database), the paper's deadline-aware cost.
+  robot's arrival under each (from the state database), the paper's deadline-aware cost
+  (or, ``planner.cost: sum``, the summed arrivals).
 - ``congestion``: A* where a cell costs more the more robots the state database expects in
   its floor node while this robot is on its way (no learning).
 - ``oracle``: as ``cameta``, with arrivals from simulating each candidate forward (slow; the
@@ -97,10 +98,11 @@ class CandidatePlanner(_NothingAhead):
     kind = "candidates"
 
     def __init__(self, k: int, penalty: float, tolerance_s: float,
-                 crowd_weight: float | None = None) -> None:
+                 crowd_weight: float | None = None, cost_rule: str = "deadline") -> None:
         self.k = k
         self.penalty = penalty
         self.tolerance_s = tolerance_s
+        self.cost_rule = cost_rule  # planner.cost: one of selection.COSTS
         self.crowd_weight = crowd_weight  # None: no congestion route among the candidates
         self._ahead: Lookahead | None = None  # the candidates searched ahead, if any
 
@@ -109,10 +111,10 @@ class CandidatePlanner(_NothingAhead):
               avoid: Avoid | None = None) -> Route:
         t0 = time.perf_counter()
         snap = StateDB(world).snapshot(exclude=robot.id)
-        routes = self.weighed(world, snap, start, goal, shortest, avoid)
+        routes, prefer = self.weighed(world, snap, start, goal, shortest, avoid)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
-        choice = choose(eta, tc, self.tolerance_s)
+        choice = choose(eta, tc, self.tolerance_s, self.cost_rule, prefer)
         self.chosen(choice.index)
         _decide(world, robot, self.kind, len(snap), routes, eta, choice, t0)
         if world.wants(R.EtaPrediction):
@@ -122,16 +124,19 @@ class CandidatePlanner(_NothingAhead):
         return routes[choice.index]
 
     def weighed(self, world: FleetView, snap: Snapshot, start: CellIndex, goal: CellIndex,
-                shortest: Route | None = None, avoid: Avoid | None = None) -> list[Route]:
+                shortest: Route | None = None,
+                avoid: Avoid | None = None) -> tuple[list[Route], int]:
         """The candidates, and (``planner.congestion_route``) the congestion planner's route
-        among them where it is another."""
+        among them where it is another; and the index of the default route (the congestion
+        route, else the first candidate)."""
         routes = self.candidates(world, start, goal, shortest, avoid)
         if self.crowd_weight is None:
-            return routes
+            return routes, 0
         crowded = crowded_route(world, snap, start, goal, routes[0], self.crowd_weight, avoid)
-        if all(crowded.nodes != r.nodes for r in routes):
-            routes = [*routes, crowded]
-        return routes
+        same = [i for i, r in enumerate(routes) if r.nodes == crowded.nodes]
+        if same:
+            return routes, same[0]
+        return [*routes, crowded], len(routes)
 
     def candidates(self, world: FleetView, start: CellIndex, goal: CellIndex,
                    shortest: Route | None = None, avoid: Avoid | None = None) -> list[Route]:
@@ -162,8 +167,8 @@ class CametaPlanner(CandidatePlanner):
 
     def __init__(self, predictor: EtaPredictor, k: int, penalty: float,
                  tolerance_s: float, eta_model: str = "",
-                 crowd_weight: float | None = None) -> None:
-        super().__init__(k, penalty, tolerance_s, crowd_weight)
+                 crowd_weight: float | None = None, cost_rule: str = "deadline") -> None:
+        super().__init__(k, penalty, tolerance_s, crowd_weight, cost_rule)
         self.predictor = predictor
         self.eta_model = eta_model  # the checkpoint's file name (the summary's eta_model)
 
@@ -206,8 +211,8 @@ class OraclePlanner(CandidatePlanner):
     kind = "oracle"
 
     def __init__(self, k: int, penalty: float, tolerance: float, twin_of: TwinFactory,
-                 crowd_weight: float | None = None) -> None:
-        super().__init__(k, penalty, tolerance, crowd_weight)
+                 crowd_weight: float | None = None, cost_rule: str = "deadline") -> None:
+        super().__init__(k, penalty, tolerance, crowd_weight, cost_rule)
         self.twin_of = twin_of
 
     def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
@@ -407,14 +412,14 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any,
 
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
         return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,
-                             cfg.lateness_tolerance_s, path.name, crowd_weight(cfg))
+                             cfg.lateness_tolerance_s, path.name, crowd_weight(cfg), cfg.cost)
     if cfg.kind == "congestion":
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":
         if twin_of is None:
             raise ValueError("the oracle planner simulates ahead: hand it a world factory")
         return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s,
-                             twin_of, crowd_weight(cfg))
+                             twin_of, crowd_weight(cfg), cfg.cost)
     if cfg.kind in MAPF_PLANNERS:  # the scenario checked the cell level, one-shot tasks
         return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
     return AstarPlanner()
