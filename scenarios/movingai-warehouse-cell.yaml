@@ -22,7 +22,11 @@ planner:
   kind: astar
   # with `--planner cameta` (the shipped DMS trained at cell level, dms-cell.pt): the
   # congestion planner's route weighed among the candidates, and the planner choosing the
-  # route of a robot rerouted round a deadlock (`--planner congestion` replans too): the
-  # settings that pay off here (docs/planner-payoff.md)
+  # route of a robot rerouted round a deadlock (`--planner congestion` replans too); a
+  # candidate costed by the fleet's summed arrivals, the congestion route kept unless another
+  # is predicted more than 0.1 s better: the settings that pay off at cell level, here and on
+  # MovingAI warehouses not trained on (docs/planner-payoff.md)
   congestion_route: true
   replan: true
+  cost: sum
+  lateness_tolerance_s: 0.1
