@@ -31,7 +31,7 @@ from .errors import UserError
 from .floor import load_grid, make_tiles
 from .inspect import not_a_run
 from .logreader import LogReader
-from .planner.agent import CandidatePlanner, crowd_weight
+from .planner.agent import CandidatePlanner, crowd_weight, rule_of
 from .planner.statedb import StateDB
 from .route import Route
 from .routing import Avoid
@@ -110,8 +110,7 @@ class Branch:
         cfg = self.original.planner
         return LoggedPlanner(self.records, self.at_s, after, logged,
                              CandidatePlanner(cfg.candidates, cfg.detour_penalty,
-                                              cfg.lateness_tolerance_s, crowd_weight(cfg),
-                                              cfg.cost),
+                                              rule_of(cfg), crowd_weight(cfg)),
                              _eta_model(self.records))
 
     def at_branch(self, world: Any) -> Generator[Any, Any, None]:

@@ -398,9 +398,14 @@ def _line_decision(r: R.Record) -> tuple[str, str] | None:
     if len(r.routes) < 2:
         return None  # one candidate: the Dispatch says it all
     c = r.chosen
-    why = "valid, cheapest" if r.valid[c] else "none valid, least lateness"
+    if not r.valid[c]:
+        why = "none valid, least lateness"
+    elif r.cost[c] > min(x for x, v in zip(r.cost, r.valid, strict=True) if v):
+        why = "valid, the default route, within the tolerance of the cheapest"
+    else:
+        why = "valid, cheapest"
     return "info", (f"robot {r.robot}: {r.planner} chose candidate {c + 1} of {len(r.routes)} "
-                    f"({why}: cost {r.cost[c]:.4g}, ETA {r.eta_s[c]:.1f} s, fleet makespan "
+                    f"({why}: cost {r.cost[c]:.6g}, ETA {r.eta_s[c]:.1f} s, fleet makespan "
                     f"{r.makespan_s[c]:.1f} s, {r.late[c]} late) in {r.latency_ms:.0f} ms")
 
 

@@ -201,8 +201,10 @@ class PlannerConfig(_Frozen):
     detour_penalty: float = Field(1.0, gt=0)
     lateness_tolerance_s: float = Field(0.5, ge=0)
     # cameta, oracle: how a valid candidate is costed (planner/selection.py): the paper's
-    # deadline-aware squared cost, or the summed arrival times (the fleet's sum of costs)
+    # deadline-aware squared cost, or the summed arrival times (the fleet's sum of costs);
+    # with the sum, the default route is kept unless another is this much cheaper
     cost: Literal["deadline", "sum"] = "deadline"
+    sum_tolerance_s: float = Field(0.1, ge=0)
     congestion_weight: float = Field(2.0, ge=0)
     # cameta, oracle: the congestion planner's route weighed among the candidates too
     congestion_route: bool = False

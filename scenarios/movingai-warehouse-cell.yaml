@@ -24,9 +24,10 @@ planner:
   # congestion planner's route weighed among the candidates, and the planner choosing the
   # route of a robot rerouted round a deadlock (`--planner congestion` replans too); a
   # candidate costed by the fleet's summed arrivals, the congestion route kept unless another
-  # is predicted more than 0.1 s better: the settings that pay off at cell level, here and on
-  # MovingAI warehouses not trained on (docs/planner-payoff.md)
+  # is predicted more than planner.sum_tolerance_s (0.1 s) better. These pay off at cell
+  # level, here and on MovingAI warehouses not trained on; on this map the paper's cost
+  # (`--set planner.cost=deadline`) plans better still, on those it plans worse
+  # (docs/planner-payoff.md)
   congestion_route: true
   replan: true
   cost: sum
-  lateness_tolerance_s: 0.1

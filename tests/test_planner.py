@@ -8,6 +8,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 import pytest
@@ -21,11 +22,11 @@ from cameta_des.eta.predict import Prediction
 from cameta_des.planner.agent import CametaPlanner, occupancy
 from cameta_des.planner.candidates import candidate_routes
 from cameta_des.planner.oracle import forward_arrivals
-from cameta_des.planner.selection import choose
+from cameta_des.planner.selection import COSTS, Rule, choose
 from cameta_des.planner.statedb import StateDB
 from cameta_des.route import Leg
 from cameta_des.runner import prepare, twin_factory
-from cameta_des.scenario import load_scenario
+from cameta_des.scenario import PlannerConfig, load_scenario
 from cameta_des.sinks import ListSink, Stream
 from cameta_des.summary import WALL_CLOCK, to_json
 from cameta_des.types import ARRIVED
@@ -48,8 +49,8 @@ def test_cost_validity_and_choice_by_hand() -> None:
     # within a lateness tolerance, the cost decides: 2.0 vs 2.01 s late, costs 884 vs 882.4
     near = np.array([[12.0, 20.0], [11.0, 21.01]])
     assert choose(near, tc).index == 0  # exact: 0.01 s less lateness wins
-    assert choose(near, tc, tolerance_s=0.5).index == 1  # as late, within 0.5 s: cheaper
-    assert choose(eta[:2], tc, tolerance_s=0.5).index == 1  # 2 s against 5 s: still lateness
+    assert choose(near, tc, Rule(0.5)).index == 1  # as late, within 0.5 s: cheaper
+    assert choose(eta[:2], tc, Rule(0.5)).index == 1  # 2 s against 5 s: still lateness
     # no deadlines at all: TC = 0 for everyone, the cost is the sum of squared arrivals
     c = choose(np.array([[3.0, 4.0], [1.0, 5.0]]), np.array([math.inf, math.inf]))
     assert c.cost == pytest.approx((25.0, 26.0)) and c.index == 0 and all(c.valid)
@@ -65,20 +66,29 @@ def test_sum_cost_weighs_every_second_alike() -> None:
     tc = np.array([100.0, 100.0, 100.0])
     eta = np.array([[17.0, 2.0, 2.0], [16.0, 3.5, 3.5]])
     assert choose(eta, tc).index == 1
-    c = choose(eta, tc, cost_rule="sum")
+    c = choose(eta, tc, Rule(cost="sum"))
     assert c.index == 0 and c.cost == pytest.approx((21.0, 23.0))
     # the deadlines still decide validity: the cheaper sum is late, so the other wins
-    c = choose(eta, np.array([16.5, 100.0, 100.0]), cost_rule="sum")
+    c = choose(eta, np.array([16.5, 100.0, 100.0]), Rule(cost="sum"))
     assert c.valid == (False, True) and c.index == 1
-    # the default route wins within the tolerance of the cheapest sum (2 s), not beyond it
-    assert choose(eta, tc, 2.5, "sum", prefer=1).index == 1
-    assert choose(eta, tc, 1.5, "sum", prefer=1).index == 0
-    assert choose(eta, np.array([16.5, 100.0, 100.0]), 2.5, "sum", prefer=0).index == 1
+    # the default route wins within the tolerance of the cheapest sum (2 s), not beyond it;
+    # the paper's cost has no default route
+    assert choose(eta, tc, Rule(cost="sum", sum_tolerance_s=2.5), prefer=1).index == 1
+    assert choose(eta, tc, Rule(cost="sum", sum_tolerance_s=1.5), prefer=1).index == 0
+    assert choose(eta, np.array([16.5, 100.0, 100.0]), Rule(cost="sum", sum_tolerance_s=2.5),
+                  prefer=0).index == 1
+    assert choose(eta, tc, Rule(sum_tolerance_s=1e9), prefer=0).index == 1
     # with nobody valid, the least lateness (2 s against 2.3 s), or within the tolerance the
     # smaller sum (15.3 against 17)
     late, tc = np.array([[12.0, 5.0], [12.3, 3.0]]), np.array([10.0, math.inf])
-    assert choose(late, tc, 0.0, "sum").index == 0
-    assert choose(late, tc, 0.5, "sum").index == 1
+    assert choose(late, tc, Rule(0.0, "sum")).index == 0
+    assert choose(late, tc, Rule(0.5, "sum")).index == 1
+    # the scenario's choices are the selection's, and nonsense is refused
+    assert get_args(PlannerConfig.model_fields["cost"].annotation) == COSTS
+    with pytest.raises(ValueError, match="cost"):
+        Rule(cost="Sum")
+    with pytest.raises(ValueError, match="prefer"):
+        choose(eta, tc, Rule(cost="sum"), prefer=2)
 
 
 def test_candidates_are_distinct_legal_and_shortest_first(tmp_path: Path) -> None:
@@ -141,7 +151,7 @@ def test_agent_takes_the_free_detour_around_a_crowded_corridor(tmp_path: Path) -
     prep = prepare(scn)
     sink = ListSink()
     predictor = CrowdPredictor()
-    planner = CametaPlanner(predictor, k=4, penalty=1.0, tolerance_s=0.0)  # type: ignore[arg-type]
+    planner = CametaPlanner(predictor, k=4, penalty=1.0, rule=Rule())  # type: ignore[arg-type]
     world = World(scn, prep.grid, prep.tiles, prep.router, prep.starts, prep.goals,
                   Stream([sink]))
     sink.records.append(R.RunStart(0.0, "hand", 0, "cameta", 5, 12, 5, 1,
@@ -192,28 +202,33 @@ def test_the_sum_cost_keeps_the_default_route_unless_the_model_sees_better(
         tmp_path: Path) -> None:
     """``planner.cost: sum``: a decision's cost is the summed predicted arrivals of the
     fleet (its EtaPrediction's), and the default route (the shortest; with
-    ``congestion_route``, the congestion route) is taken unless another valid candidate's sum
-    is more than the tolerance below its own."""
+    ``congestion_route``, the congestion route, a candidate already or one more) is taken
+    unless another valid candidate's sum is more than ``sum_tolerance_s`` below its own."""
     rows = ["@@@@@@@@@@@@", "@..........@", "@.@@@@@@@@.@", "............", "@@@@@@@@@@@@"]
     pairs = [((8, 3), (0, 3)), ((9, 3), (2, 3)), ((10, 3), (3, 3)), ((11, 3), (4, 3)),
              ((1, 3), (10, 3))]
     chosen = {}
-    for tolerance, route_too in ((0.0, False), (1e6, False), (1e6, True)):
+    for k, tolerance, route_too in ((2, 0.0, False), (2, 1e6, False), (2, 1e6, True),
+                                    (1, 1e6, True)):
         scn = instance(tmp_path, rows, pairs, tasks={"deadline_s": 60}, planner={
-            "kind": "cameta", "candidates": 2, "congestion_route": route_too, "cost": "sum",
-            "lateness_tolerance_s": tolerance})
+            "kind": "cameta", "candidates": k, "congestion_route": route_too, "cost": "sum",
+            "sum_tolerance_s": tolerance})
         _, records, _ = run_checked(scn)
-        preds = {r.robot: r for r in records if isinstance(r, R.EtaPrediction)}
-        for d in (r for r in records if isinstance(r, R.Decision)):
-            assert d.cost[d.chosen] == pytest.approx(sum(preds[d.robot].eta_s))
+        decisions = [r for r in records if isinstance(r, R.Decision)]
+        preds = [r for r in records if isinstance(r, R.EtaPrediction)]
+        assert [d.robot for d in decisions] == [p.robot for p in preds]
+        for d, p in zip(decisions, preds, strict=True):
+            assert d.cost[d.chosen] == pytest.approx(sum(p.eta_s))
             if tolerance == 0.0:
-                assert d.cost[d.chosen] == min(c for c, v in zip(d.cost, d.valid) if v)
-        [d] = [r for r in records if isinstance(r, R.Decision) and r.robot == 4]
+                assert d.cost[d.chosen] == min(c for c, v in zip(d.cost, d.valid, strict=True)
+                                               if v)
+        [d] = [d for d in decisions if d.robot == 4]
         assert d.path_cost == pytest.approx((9.0, 13.0))  # along the row, or round the top
-        chosen[tolerance, route_too] = d.path_cost[d.chosen]
-    assert chosen[0.0, False] == 13.0  # the model: round the top is cheaper
-    assert chosen[1e6, False] == 9.0  # no difference counts: the shortest
-    assert chosen[1e6, True] == 13.0  # ... or the congestion route, round the top too
+        chosen[k, tolerance, route_too] = d.path_cost[d.chosen]
+    assert chosen[2, 0.0, False] == 13.0  # the model: round the top is cheaper
+    assert chosen[2, 1e6, False] == 9.0  # no difference counts: the shortest
+    assert chosen[2, 1e6, True] == 13.0  # ... or the congestion route, round the top too
+    assert chosen[1, 1e6, True] == 13.0  # (the congestion route as one more candidate)
 
 
 HEAD_ON_ROWS = [".........", ".@@@.@@@.", ".........", ".@@@.@@@.", "........."]

@@ -90,7 +90,7 @@ def dispatch_text(st: DashState) -> str:
             mark = "→" if c == dec.chosen else " "
             ok = "ok" if dec.valid[c] else f"{dec.late[c]} late"
             out.append(f" {mark}{c + 1} {dec.path_cost[c]:5.0f} cells ETA "
-                       f"{dec.eta_s[c]:6.1f} cost {dec.cost[c]:.3g} {ok}")
+                       f"{dec.eta_s[c]:6.1f} cost {dec.cost[c]:.6g} {ok}")
     recent = list(st.dispatches)[-(2 if decisions else 4):]
     if not recent and not out:
         return "-"

@@ -36,7 +36,7 @@ from ..scenario import MAPF_PLANNERS
 from ..types import CellIndex
 from .candidates import AVOIDED, candidate_routes
 from .lookahead import Lookahead
-from .selection import Choice, choose
+from .selection import Choice, Rule, choose
 from .statedb import Snapshot, StateDB
 
 if TYPE_CHECKING:
@@ -97,12 +97,11 @@ class CandidatePlanner(_NothingAhead):
 
     kind = "candidates"
 
-    def __init__(self, k: int, penalty: float, tolerance_s: float,
-                 crowd_weight: float | None = None, cost_rule: str = "deadline") -> None:
+    def __init__(self, k: int, penalty: float, rule: Rule,
+                 crowd_weight: float | None = None) -> None:
         self.k = k
         self.penalty = penalty
-        self.tolerance_s = tolerance_s
-        self.cost_rule = cost_rule  # planner.cost: one of selection.COSTS
+        self.rule = rule
         self.crowd_weight = crowd_weight  # None: no congestion route among the candidates
         self._ahead: Lookahead | None = None  # the candidates searched ahead, if any
 
@@ -114,7 +113,7 @@ class CandidatePlanner(_NothingAhead):
         routes, prefer = self.weighed(world, snap, start, goal, shortest, avoid)
         tc = np.append(snap.deadlines, deadline - after_s)
         eta = self.arrivals(world, robot, routes, snap, deadline)
-        choice = choose(eta, tc, self.tolerance_s, self.cost_rule, prefer)
+        choice = choose(eta, tc, self.rule, prefer)
         self.chosen(choice.index)
         _decide(world, robot, self.kind, len(snap), routes, eta, choice, t0)
         if world.wants(R.EtaPrediction):
@@ -165,10 +164,9 @@ class CametaPlanner(CandidatePlanner):
 
     kind = "cameta"
 
-    def __init__(self, predictor: EtaPredictor, k: int, penalty: float,
-                 tolerance_s: float, eta_model: str = "",
-                 crowd_weight: float | None = None, cost_rule: str = "deadline") -> None:
-        super().__init__(k, penalty, tolerance_s, crowd_weight, cost_rule)
+    def __init__(self, predictor: EtaPredictor, k: int, penalty: float, rule: Rule,
+                 eta_model: str = "", crowd_weight: float | None = None) -> None:
+        super().__init__(k, penalty, rule, crowd_weight)
         self.predictor = predictor
         self.eta_model = eta_model  # the checkpoint's file name (the summary's eta_model)
 
@@ -210,9 +208,9 @@ class OraclePlanner(CandidatePlanner):
 
     kind = "oracle"
 
-    def __init__(self, k: int, penalty: float, tolerance: float, twin_of: TwinFactory,
-                 crowd_weight: float | None = None, cost_rule: str = "deadline") -> None:
-        super().__init__(k, penalty, tolerance, crowd_weight, cost_rule)
+    def __init__(self, k: int, penalty: float, rule: Rule, twin_of: TwinFactory,
+                 crowd_weight: float | None = None) -> None:
+        super().__init__(k, penalty, rule, crowd_weight)
         self.twin_of = twin_of
 
     def arrivals(self, world: FleetView, robot: RobotView, routes: list[Route], snap: Snapshot,
@@ -394,6 +392,11 @@ def caveats(scenario: Scenario) -> list[str]:
             "are outside what it was trained and evaluated on"]
 
 
+def rule_of(cfg: PlannerConfig) -> Rule:
+    """How a candidate planner costs and compares its candidates."""
+    return Rule(cfg.lateness_tolerance_s, cfg.cost, cfg.sum_tolerance_s)
+
+
 def crowd_weight(cfg: PlannerConfig) -> float | None:
     """The congestion route's weight among a candidate planner's routes (None: not there)."""
     return cfg.congestion_weight if cfg.congestion_route else None
@@ -412,14 +415,14 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any,
 
         predictor = EtaPredictor(load_model(path), StaticLayer.of(tiles), inv_speed)
         return CametaPlanner(predictor, cfg.candidates, cfg.detour_penalty,
-                             cfg.lateness_tolerance_s, path.name, crowd_weight(cfg), cfg.cost)
+                             rule_of(cfg), path.name, crowd_weight(cfg))
     if cfg.kind == "congestion":
         return CongestionPlanner(cfg.congestion_weight)
     if cfg.kind == "oracle":
         if twin_of is None:
             raise ValueError("the oracle planner simulates ahead: hand it a world factory")
-        return OraclePlanner(cfg.candidates, cfg.detour_penalty, cfg.lateness_tolerance_s,
-                             twin_of, crowd_weight(cfg), cfg.cost)
+        return OraclePlanner(cfg.candidates, cfg.detour_penalty, rule_of(cfg), twin_of,
+                             crowd_weight(cfg))
     if cfg.kind in MAPF_PLANNERS:  # the scenario checked the cell level, one-shot tasks
         return MapfPlanner(cfg.kind, cfg.time_limit_s, scenario.seed)
     return AstarPlanner()
@@ -427,4 +430,4 @@ def make_planner(scenario: Scenario, inv_speed: float, tiles: Any,
 
 __all__ = ["AstarPlanner", "CametaPlanner", "CandidatePlanner", "CongestionPlanner",
            "MapfPlanner", "OraclePlanner", "caveats", "checkpoint_of", "make_planner",
-           "occupancy"]
+           "occupancy", "rule_of"]
