@@ -30,7 +30,8 @@ VARIANTS = {  # variant -> label
     "cell-k4-cr": "cameta\n+ cong. route",
     "cell-k4-cr-replan": "cameta\n+ cong. route\n+ replan",
     "ways-k4-cr-replan": "cameta, model\nwith ways round\n+ cong. route\n+ replan",
-    "ways-k4-cr-replan-sum": "the same,\ncost: sum",
+    "ways-k4-cr-replan-sum05": "the same,\ncost: sum\n(0.5 s)",
+    "ways-k4-cr-replan-sum": "the same,\ncost: sum\n(0.1 s)",
 }
 
 
