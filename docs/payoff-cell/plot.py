@@ -42,7 +42,7 @@ def main(runs: Path, out: Path) -> None:
         values[run.get("map", "warehouse-10-20-10-2-1"), run["variant"]].append(run)
     maps = [m for m in MAPS if any(k[0] == m for k in values)]
     fig, axes = plt.subplots(len(maps), 2, figsize=(13, 4.2 * len(maps)), squeeze=False)
-    for row, m in zip(axes, maps):
+    for row, m in zip(axes, maps, strict=True):
         for ax, key, title in ((row[0], "makespan_s", "makespan (s)"),
                                (row[1], "sum_of_costs_s", "sum of costs (s)")):
             labels, means, cis = [], [], []
