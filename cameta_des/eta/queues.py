@@ -227,7 +227,7 @@ def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
     one-way corridors, the detours round them, the reroutes out of a deadlock); in C where
     network.c is built, on up to ``threads`` threads (the same events in the same order:
     tested equal)."""
-    fleets, floors = [_Fleet.of(graph) for graph in graphs], []
+    fleets, neighbours_of = [_Fleet.of(graph) for graph in graphs], []
     steps: list[float] = []
     for graph in graphs:
         src, dst = graph.assoc
@@ -235,12 +235,12 @@ def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
         nb = np.ascontiguousarray(dst[off][np.argsort(src[off], kind="stable")], np.int64)
         nb_first = np.ascontiguousarray(
             np.r_[0, np.cumsum(np.bincount(src[off], minlength=graph.floors))], np.int64)
-        floors.append((nb_first, nb))
+        neighbours_of.append((nb_first, nb))
         moving = graph.eta_dur[graph.eta_step > 0]
         steps.append(float(np.median(moving)) if len(moving) else 1.0)  # a way round's step
     if detours_in_c is None:
         for f, (nb_first, nb), step_s in zip(  # type: ignore[unreachable]
-                fleets, floors, steps, strict=True):
+                fleets, neighbours_of, steps, strict=True):
             neighbours = [nb[nb_first[v]:nb_first[v + 1]].tolist()
                           for v in range(len(nb_first) - 1)]
             f.write(*detour_leave(*f.lists(), neighbours, step_s, patience))
@@ -249,7 +249,7 @@ def eta_detours(graphs: Sequence[EtaGraph], threads: int = 1,
     rows = [[*f.spec(k), address(k, "nb_first", nb_first, "int64", (f.floors + 1,),
                                  within=(0, len(nb) + 1), order="rising"),
              address(k, "nb", nb, "int64", (len(nb),), within=(0, f.floors))]
-            for f, (nb_first, nb) in zip(fleets, floors, strict=True)]
+            for f, (nb_first, nb) in zip(fleets, neighbours_of, strict=True)]
     for step_s in sorted(set(steps)):  # (one call a step's length: every graph of a run's)
         spec = np.array([r for r, s in zip(rows, steps, strict=True) if s == step_s], np.int64)
         detours_in_c(len(spec), threads, address(k, "spec", spec, "int64", (len(spec), 13)),
