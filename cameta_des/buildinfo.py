@@ -32,7 +32,7 @@ COMPILED_MODULES = ("cameta_des.engine.robot", "cameta_des.engine.world",
                     "cameta_des.corridors", "cameta_des.engine.jointplan",
                     "cameta_des.summary", "cameta_des.delays", "cameta_des.etaerror",
                     "cameta_des.fleet", "cameta_des.batches",
-                    "cameta_des.foxglove", "cameta_des.mcaplog",
+                    "cameta_des.foxglove", "cameta_des.mcaplog", "cameta_des.mcapfile",
                     "cameta_des.eta.queueing", "cameta_des.eta.detour",
                     "cameta_des.planner.statedb")
 # the C kernels and their sources (relative to the package), each with a fallback

@@ -79,20 +79,34 @@ class FleetState:
             self.fold(rec)
 
     def _moves(self, rec: R.Moves) -> None:
-        robot, node, cell = rec.robot, rec.node, rec.cell
+        # (_hold and _let_go written out, on locals: this runs for every move of a run)
+        robot, node, cells = rec.robot, rec.node, rec.cell
+        enter, leave, reserve, conflict = R.OP_ENTER, R.OP_LEAVE, R.OP_RESERVE, R.OP_CONFLICT
+        held, occupancy, touched, dirty = self.held, self.occupancy, self.touched, self.dirty
+        cell, waiting = self.cell, self.waiting
         e = 0
         for i, op in enumerate(rec.ops):
-            if op == R.OP_ENTER:
-                self._hold(robot[i], node[i], cell[e])
-                e += 1
-            elif op == R.OP_LEAVE:
-                self._let_go(robot[i], node[i])
-            elif op == R.OP_RESERVE:
-                self._hold(robot[i], node[i], None)
+            r, n = robot[i], node[i]
+            if op == leave:
+                h = held[r]
+                if n in h:
+                    h.discard(n)
+                    occupancy[n] -= 1
+                    touched.add(n)
+                continue
+            if op in (enter, reserve):
+                if op == enter:
+                    cell[r] = cells[e]
+                    dirty.add(r)
+                    e += 1
+                h = held[r]
+                if n not in h:
+                    h.add(n)
+                    occupancy[n] += 1
+                    touched.add(n)
             else:  # a conflict: it waits; a wait ended: it goes on
-                r = robot[i]
-                self.waiting[r] = op == R.OP_CONFLICT
-                self.dirty.add(r)
+                waiting[r] = op == conflict
+                dirty.add(r)
 
     def _hold(self, r: int, node: int, cell: Cell | None) -> None:
         """``r`` holds ``node`` (entering it at ``cell``; None: reserved ahead)."""

@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
 from . import __version__
 from . import foxglove as fx
@@ -52,6 +51,7 @@ from .logformat import (
     sealed,
     topic,
 )
+from .mcapfile import McapFile
 from .movingai import map_text
 from .outputs import LOCK, file_name, open_locked
 from .scenario import Scenario
@@ -102,8 +102,7 @@ class McapSink:
         except OSError as exc:
             raise UserError(f"{path}: cannot write the log there ({exc.strerror or exc}); "
                             "give another --out, or --no-log") from None
-        self._w = Writer(self._file, chunk_size=1 << 62, compression=CompressionType.ZSTD)
-        self._w.start(profile=PROFILE, library=f"cameta-des {__version__}")
+        self._w = McapFile(self._file, PROFILE, f"cameta-des {__version__}")
         self._channels: dict[type[R.Record], int] = {}
         for cls in R.RECORD_TYPES:
             if cls in R.HOT:  # (in the batches)
@@ -138,7 +137,7 @@ class McapSink:
                                    map_text(grid).encode())
         walls = np.where(grid.free, 0, 100).astype(np.uint8)
         self._w.add_message(self._map_ch, log_time(0.0), fx.grid(log_time(0.0), walls,
-                                                                   self.cell_m), log_time(0.0))
+                                                                   self.cell_m))
         # tile occupancy: node -> tile pixel; capacity per tile; the picture kept up to date
         # at the nodes whose occupancy changed (a floor of a million tiles is not recounted
         # every frame), and written every frame, or every few on floors of over 2^18 tiles
@@ -158,12 +157,14 @@ class McapSink:
         self._scene = fx.Scene(grid.height, self.cell_m)
         self.fleet: FleetState | None = None
         # what the last scene showed, per robot: its cell and state (-1: not shown), its goal
-        # (None: none) and whether it was late, and its segment's points
+        # (None: none) and whether it was late; and per state, the robots shown in it (robot
+        # -> its segment's points, in the order they took that state: the picture is made
+        # of these without a look at every robot)
         self._shown_cell: list[Any] = []
         self._shown_state: list[int] = []
         self._shown_goal: list[Any] = []
         self._shown_late: list[bool] = []
-        self._shown_pts: list[str] = []  # the segment of each robot shown
+        self._by_state: list[dict[int, str]] = [{} for _ in STATE_NAMES]
         self._pending: list[R.Record] = []
         self._seq = 0
         self._frame_t0 = 0.0
@@ -218,12 +219,12 @@ class McapSink:
             self._seq = seq
             if moves.seq:
                 data = encode_moves(self._frame_t0, moves.seq, moves.rows, moves.cols)
-                add(self._moves_ch, t0_ns, data, t0_ns)
+                add(self._moves_ch, t0_ns, data)
                 self._bytes += len(data)
                 self.messages += 1
             for cls, (seqs, recs) in groups.items():
                 data = encode_batch(cls, self._frame_t0, seqs, recs)
-                add(self._channels[cls], t0_ns, data, t0_ns)
+                add(self._channels[cls], t0_ns, data)
                 self._bytes += len(data)
                 self.messages += 1
                 if cls in _LOG_LINES:
@@ -235,7 +236,6 @@ class McapSink:
                 self.fleet = FleetState.from_start(rs)
                 self._shown_cell, self._shown_goal = [None] * rs.robots, [None] * rs.robots
                 self._shown_state, self._shown_late = [-1] * rs.robots, [False] * rs.robots
-                self._shown_pts = [""] * rs.robots
         if self.fleet is not None:
             self.fleet.apply(pending)
             self.fleet.advance(end)
@@ -251,7 +251,7 @@ class McapSink:
         self._update_occupancy(fleet)
         if self._occ_frames % self._occ_every == 0:
             data = fx.grid(t_ns, self._pct, self.cell_m * self.tiles.size)
-            self._w.add_message(self._occ_ch, t_ns, data, t_ns)
+            self._w.add_message(self._occ_ch, t_ns, data)
             self._bytes += len(data)
         self._occ_frames += 1
         key = end >= self._next_key
@@ -262,22 +262,24 @@ class McapSink:
         gone: list[int] = []
         shown_cell, shown_state = self._shown_cell, self._shown_state
         shown_goal, shown_late = self._shown_goal, self._shown_late
-        shown_pts, scene = self._shown_pts, self._scene
+        by_state, scene = self._by_state, self._scene
         for _ in range(len(fleet.cell) - len(shown_cell)):  # robots that joined the fleet
             shown_cell.append(None)
             shown_goal.append(None)
             shown_state.append(-1)
             shown_late.append(False)
-            shown_pts.append("")
         for r in fleet.dirty:
             cell, state = fleet.cell[r], fleet.state(r)
-            if shown_state[r] != state or shown_cell[r] != cell:  # -1 (not shown) is no state
+            was = shown_state[r]
+            if was != state or shown_cell[r] != cell:  # -1 (not shown) is no state
                 moved = True
+                if was >= 0 and (was != state or cell is None):
+                    del by_state[was][r]
                 if cell is None:  # (off the floor; one parked on its goal is drawn)
                     shown_cell[r], shown_state[r] = None, -1
                 else:
                     shown_cell[r], shown_state[r] = cell, state
-                    shown_pts[r] = scene.points(cell)
+                    by_state[state][r] = scene.points(cell)
             goal = fleet.goal[r]
             if goal is None:
                 if shown_goal[r] is not None:
@@ -290,13 +292,8 @@ class McapSink:
                     goals.append((r, goal, late))
         fleet.dirty.clear()
         if moved or key:
-            pts: list[list[str]] = [[] for _ in range(len(STATE_NAMES))]
-            for r in range(len(shown_state)):  # (robot by robot: cheaper than keeping sets)
-                state = shown_state[r]
-                if state >= 0:
-                    pts[state].append(shown_pts[r])
-            data = scene.robots(t_ns, pts)
-            self._w.add_message(self._scene_ch, t_ns, data, t_ns)
+            data = scene.robots(t_ns, by_state)
+            self._w.add_message(self._scene_ch, t_ns, data)
             self._bytes += len(data)
         goals.sort()
         gone.sort()
@@ -305,7 +302,7 @@ class McapSink:
             gone = []
         if goals or gone or key:
             data = self._scene.goals(t_ns, goals, gone, clear=key)
-            self._w.add_message(self._goal_ch, t_ns, data, t_ns)
+            self._w.add_message(self._goal_ch, t_ns, data)
             self._bytes += len(data)
 
     def _update_occupancy(self, fleet: FleetState) -> None:
@@ -328,12 +325,12 @@ class McapSink:
             if line is None:
                 continue
             t_ns = log_time(rec.t)
-            self._w.add_message(self._log_ch, t_ns, fx.log(t_ns, *line), t_ns)
+            self._w.add_message(self._log_ch, t_ns, fx.log(t_ns, *line))
 
     # -- the file --------------------------------------------------------------------------------
     def flush(self) -> None:
         """Close the chunk in progress and hand everything to the operating system."""
-        self._w.flush()  # type: ignore[no-untyped-call]
+        self._w.flush()
         self._bytes = 0
         self._last_flush = time.monotonic()
 
@@ -349,7 +346,7 @@ class McapSink:
         if summary is not None:
             self._w.add_metadata("summary", sealed({"json": json.dumps(summary,
                                                                        sort_keys=True)}))
-        self._w.finish()  # type: ignore[no-untyped-call]
+        self._w.finish()
         self._file.close()
 
 
