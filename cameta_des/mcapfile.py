@@ -14,6 +14,8 @@ Python and compresses in the caller's thread, at a few times the cost.
 
 from __future__ import annotations
 
+import atexit
+import functools
 import queue
 import struct
 import threading
@@ -59,6 +61,11 @@ def message_index(channel: int, entries: list[int]) -> bytes:
             + struct.pack(f"<{n}Q", *entries))
 
 
+def _drain(jobs: queue.SimpleQueue[tuple[str, Any] | None], thread: threading.Thread) -> None:
+    jobs.put(None)
+    thread.join()
+
+
 class _OpenChunk:
     """The chunk messages are framed into."""
 
@@ -92,6 +99,9 @@ class McapFile:
         self._jobs: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
         self._thread.start()
+        # a run that ends without finish() (an error) still writes what it handed over
+        self._at_exit = functools.partial(_drain, self._jobs, self._thread)
+        atexit.register(self._at_exit)
         self._put("raw", MAGIC + _record(Header(profile, library).write))
 
     # -- what the run writes ---------------------------------------------------------------
@@ -156,6 +166,7 @@ class McapFile:
         self._put("summary", None)
         self._jobs.put(None)
         self._thread.join()
+        atexit.unregister(self._at_exit)
         self._raise()
 
     # -- the writer thread -------------------------------------------------------------------

@@ -7,9 +7,10 @@ and goals that changed as a ``foxglove.SceneUpdate`` (all of them every ``keyfra
 viewer that seeks finds everyone), and readable lines as ``foxglove.Log``. The map is a
 ``foxglove.Grid`` at time 0.
 
-A chunk is closed and flushed to the operating system at the first frame end after
-``chunk_bytes`` of messages or ``flush_s`` of wall time, so a run killed at any moment leaves
-a file readable up to its last flushed chunk. :meth:`finish` writes the summary as the last
+A chunk is closed at the first frame end after ``chunk_bytes`` of messages or ``flush_s`` of
+wall time and handed to the file's writer thread (:mod:`.mcapfile`), which writes it and
+flushes it to the operating system, so a run killed at any moment leaves a file readable up
+to the last chunk it handed over (all but the last few milliseconds). :meth:`finish` writes the summary as the last
 metadata record and the MCAP summary section (the index a reader seeks with).
 """
 
@@ -329,7 +330,7 @@ class McapSink:
 
     # -- the file --------------------------------------------------------------------------------
     def flush(self) -> None:
-        """Close the chunk in progress and hand everything to the operating system."""
+        """Close the chunk in progress; the writer thread hands it to the operating system."""
         self._w.flush()
         self._bytes = 0
         self._last_flush = time.monotonic()

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import io
 import os
+import subprocess
+import sys
 import zlib
 from pathlib import Path
 
 import pytest
 import zstandard
+from mcap.exceptions import EndOfFile
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
@@ -112,3 +115,23 @@ def test_a_failed_write_of_the_writer_thread_is_raised_in_the_run() -> None:
     f.flush()  # (handed to the thread, which fails on it)
     with pytest.raises(OSError, match="No space left"):
         f.finish()
+
+
+def test_what_was_handed_over_is_written_when_the_process_ends_without_finish(
+        tmp_path: Path) -> None:
+    path = tmp_path / "f.mcap"
+    code = (f"from cameta_des.mcapfile import McapFile\n"
+            f"f = McapFile(open({str(path)!r}, 'wb'), 'test', 'tests')\n"
+            "ch = f.register_channel('/x', 'json', 0)\n"
+            "for i in range(200):\n"
+            "    f.add_message(ch, i, b'%d' % i * 1000)\n"
+            "    f.flush()\n"
+            "raise SystemExit(3)  # (an error: no finish)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 3, p.stderr
+    times = []
+    with open(path, "rb") as f, pytest.raises(EndOfFile):  # (no summary, no footer)
+        for _, _, m in NonSeekingReader(f, validate_crcs=True).iter_messages(
+                log_time_order=False):
+            times.append(m.log_time)
+    assert times == list(range(200))
