@@ -227,7 +227,7 @@ class LogReader:
                 break
             pos += 9 + length
         self._counts = Counter()
-        for chunk in self.chunks:  # channels live in the chunks; counts need them all
+        for chunk in self.chunks:  # (channels may be in chunks: older logs', other writers')
             for rec in self.chunk_records(chunk):
                 if isinstance(rec, Message):
                     ch = self.channels.get(rec.channel_id)

@@ -61,9 +61,15 @@ def message_index(channel: int, entries: list[int]) -> bytes:
             + struct.pack(f"<{n}Q", *entries))
 
 
-def _drain(jobs: queue.SimpleQueue[tuple[str, Any] | None], thread: threading.Thread) -> None:
-    jobs.put(None)
-    thread.join()
+# the jobs the writer thread may have waiting: the run waits beyond that (a slow disk slows
+# the run, as writing in its own thread would, and a killed run loses no more than these)
+QUEUED = 8
+
+
+def _drain(jobs: queue.Queue[tuple[str, Any] | None], thread: threading.Thread) -> None:
+    if thread.is_alive():
+        jobs.put(None)
+        thread.join()
 
 
 class _OpenChunk:
@@ -79,8 +85,8 @@ class _OpenChunk:
 
 class McapFile:
     """Writes an MCAP file to ``out`` (opened for binary writing; closed by the caller after
-    :meth:`finish`). Errors of the writer thread (a full disk) are raised by the next call
-    that hands it work."""
+    :meth:`finish`). An error of the writer thread (a full disk) is raised by the next call
+    that hands it work (and by :meth:`finish`); nothing is written after it."""
 
     def __init__(self, out: IO[bytes], profile: str, library: str, level: int = 3) -> None:
         self._out = out
@@ -88,15 +94,16 @@ class McapFile:
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk = _OpenChunk()
-        self.message_count = 0
+        self._finished = False
         # filled by the writer thread, read once it is done
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}
         self._times: list[int] = []  # the first message's log time and the last's
-        self._error: BaseException | None = None
-        self._jobs: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
+        self._error: BaseException | None = None  # to be raised in the run's thread
+        self._failed = False  # (the writer thread's: it writes nothing more)
+        self._jobs: queue.Queue[tuple[str, Any] | None] = queue.Queue(QUEUED)
         self._thread = threading.Thread(target=self._work, name="mcap-writer", daemon=True)
         self._thread.start()
         # a run that ends without finish() (an error) still writes what it handed over
@@ -135,11 +142,6 @@ class McapFile:
                              log_time)
         buf += data
 
-    @property
-    def chunk_bytes(self) -> int:
-        """The open chunk's size."""
-        return len(self._chunk.data)
-
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
                        data: bytes) -> None:
         self._put("attachment", Attachment(create_time=create_time, log_time=log_time,
@@ -151,9 +153,9 @@ class McapFile:
     def flush(self) -> None:
         """Close the chunk in progress (if it holds a message); the writer thread writes it
         and flushes the file."""
+        self._raise()  # (the chunk stays open where the file cannot take it)
         c = self._chunk
         if c.messages:
-            self.message_count += c.messages
             self._chunk = _OpenChunk()
             self._put("chunk", c)
         else:
@@ -161,17 +163,23 @@ class McapFile:
 
     def finish(self) -> None:
         """Close the last chunk, write the summary section and the footer, and wait for the
-        writer thread to have written everything."""
-        self.flush()
-        self._put("summary", None)
-        self._jobs.put(None)
-        self._thread.join()
-        atexit.unregister(self._at_exit)
+        writer thread to have written everything (the thread ends, even on an error)."""
+        if self._finished:
+            raise ValueError("this MCAP file is finished")
+        self._finished = True
+        try:
+            self.flush()
+            self._put("summary", None)
+        finally:
+            _drain(self._jobs, self._thread)
+            atexit.unregister(self._at_exit)
         self._raise()
 
     # -- the writer thread -------------------------------------------------------------------
     def _put(self, kind: str, item: Any) -> None:
         self._raise()
+        if not self._thread.is_alive():
+            raise ValueError("this MCAP file is finished")
         self._jobs.put((kind, item))
 
     def _raise(self) -> None:
@@ -185,14 +193,15 @@ class McapFile:
             job = self._jobs.get()
             if job is None:
                 return
-            if self._error is not None:
+            if self._failed:
                 continue  # (nothing more is written after a failed write)
             try:
                 self._do(job[0], job[1], compress)
             except BaseException as exc:  # handed to the run's thread
+                self._failed = True
                 self._error = exc
 
-    def _do(self, kind: str, item: Any, compress: Callable[[bytes], bytes]) -> None:
+    def _do(self, kind: str, item: Any, compress: Callable[[bytearray], bytes]) -> None:
         out = self._out
         if kind == "raw":
             out.write(item)
@@ -214,9 +223,9 @@ class McapFile:
             self._write_summary()
         out.flush()
 
-    def _write_chunk(self, c: _OpenChunk, compress: Callable[[bytes], bytes]) -> None:
+    def _write_chunk(self, c: _OpenChunk, compress: Callable[[bytearray], bytes]) -> None:
         out = self._out
-        raw = bytes(c.data)
+        raw = c.data
         packed = compress(raw)
         chunk = Chunk(compression="zstd", data=packed, message_start_time=c.start,
                       message_end_time=c.end, uncompressed_crc=zlib.crc32(raw),

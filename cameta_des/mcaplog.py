@@ -10,7 +10,7 @@ viewer that seeks finds everyone), and readable lines as ``foxglove.Log``. The m
 A chunk is closed at the first frame end after ``chunk_bytes`` of messages or ``flush_s`` of
 wall time and handed to the file's writer thread (:mod:`.mcapfile`), which writes it and
 flushes it to the operating system, so a run killed at any moment leaves a file readable up
-to the last chunk it handed over (all but the last few milliseconds). :meth:`finish` writes the summary as the last
+to the chunks still queued (a few at most). :meth:`finish` writes the summary as the last
 metadata record and the MCAP summary section (the index a reader seeks with).
 """
 
@@ -343,12 +343,16 @@ class McapSink:
             return
         self.close()
         self.finished = True
-        self._w.add_metadata("records", sealed({"count": str(self._seq)}))
-        if summary is not None:
-            self._w.add_metadata("summary", sealed({"json": json.dumps(summary,
-                                                                       sort_keys=True)}))
-        self._w.finish()
-        self._file.close()
+        try:
+            self._w.add_metadata("records", sealed({"count": str(self._seq)}))
+            if summary is not None:
+                self._w.add_metadata("summary", sealed({"json": json.dumps(summary,
+                                                                           sort_keys=True)}))
+        finally:  # (the writer thread ends and the file is closed, whatever failed)
+            try:
+                self._w.finish()
+            finally:
+                self._file.close()
 
 
 class _FrameMoves:

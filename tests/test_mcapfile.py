@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import struct
 import subprocess
 import sys
 import zlib
@@ -12,11 +13,12 @@ from pathlib import Path
 import pytest
 import zstandard
 from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Chunk
+from mcap.records import Chunk, ChunkIndex, SummaryOffset
 from mcap.stream_reader import StreamReader
 
-from cameta_des.mcapfile import McapFile
+from cameta_des.mcapfile import MAGIC, McapFile
 
 pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
 
@@ -89,11 +91,62 @@ def test_chunks_are_zstd_with_their_size_and_crc(tmp_path: Path) -> None:
         assert len(c.data) < len(raw)
 
 
+def test_the_indexes_point_at_their_records_and_the_footer_checks_the_summary(
+        tmp_path: Path) -> None:
+    """What an indexed reader (Foxglove's) relies on and the library's readers do not look
+    at: the message indexes, the summary offsets and the summary's CRC."""
+    path = tmp_path / "f.mcap"
+    with open(path, "wb") as out:
+        written = _write(out)
+    buf = path.read_bytes()
+    assert buf.endswith(MAGIC)
+    footer = len(buf) - len(MAGIC) - 29
+    op, _, summary_start, offsets_start, crc = struct.unpack_from("<BQQQI", buf, footer)
+    assert op == Opcode.FOOTER and zlib.crc32(buf[summary_start:footer + 25]) == crc
+    records = list(StreamReader(io.BytesIO(buf), emit_chunks=True).records)
+    groups = [r for r in records if isinstance(r, SummaryOffset)]
+    assert [g.group_opcode for g in groups] == [
+        Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.CHUNK_INDEX,
+        Opcode.ATTACHMENT_INDEX, Opcode.METADATA_INDEX]
+    pos = summary_start
+    for g in groups:  # back to back from the summary's start, each its records' opcode
+        assert g.group_start == pos
+        end = pos + g.group_length
+        while pos < end:
+            rop, length = struct.unpack_from("<BQ", buf, pos)
+            assert rop == g.group_opcode
+            pos += 9 + length
+    assert pos == offsets_start
+    indexed = []
+    for ci in (r for r in records if isinstance(r, ChunkIndex)):
+        rop, length = struct.unpack_from("<BQ", buf, ci.chunk_start_offset)
+        assert rop == Opcode.CHUNK and 9 + length == ci.chunk_length
+        start = ci.chunk_start_offset + ci.chunk_length
+        assert min(ci.message_index_offsets.values()) == start
+        size = 0
+        for channel, at in ci.message_index_offsets.items():
+            rop, length, ch, n = struct.unpack_from("<BQHI", buf, at)
+            assert (rop, ch) == (Opcode.MESSAGE_INDEX, channel)
+            size += 9 + length
+        assert size == ci.message_index_length
+        chunk = next(r for r in records if isinstance(r, Chunk)
+                     and r.message_start_time == ci.message_start_time)
+        raw = zstandard.ZstdDecompressor().decompress(chunk.data)
+        for channel, at in ci.message_index_offsets.items():
+            n = struct.unpack_from("<I", buf, at + 11)[0] // 16
+            for k in range(n):  # each entry: a message of that channel at that time
+                t, offset = struct.unpack_from("<QQ", buf, at + 15 + 16 * k)
+                mop, _, mch, _, log_time, _ = struct.unpack_from("<BQHIQQ", raw, offset)
+                assert (mop, mch, log_time) == (Opcode.MESSAGE, channel, t)
+                indexed.append(t)
+    assert sorted(indexed) == sorted(t for _, t, _ in written)
+
+
 class _FullDisk(io.RawIOBase):
     """A file that takes ``room`` bytes, then fails as a full disk does."""
 
     def __init__(self, room: int) -> None:
-        self.room, self.pos = room, 0
+        self.room, self.pos, self.data = room, 0, bytearray()
 
     def writable(self) -> bool:
         return True
@@ -102,19 +155,32 @@ class _FullDisk(io.RawIOBase):
         if self.pos + len(b) > self.room:
             raise OSError(28, "No space left on device")
         self.pos += len(b)
+        self.data += b
         return len(b)
 
     def tell(self) -> int:
         return self.pos
 
 
-def test_a_failed_write_of_the_writer_thread_is_raised_in_the_run() -> None:
-    f = McapFile(_FullDisk(2000), "test", "tests")  # type: ignore[arg-type]
+def test_a_failed_write_is_raised_in_the_run_and_nothing_written_after_it() -> None:
+    disk = _FullDisk(2000)
+    f = McapFile(disk, "test", "tests")  # type: ignore[arg-type]
     ch = f.register_channel("/x", "json", 0)
     f.add_message(ch, 0, os.urandom(5000))  # (no smaller compressed)
     f.flush()  # (handed to the thread, which fails on it)
     with pytest.raises(OSError, match="No space left"):
         f.finish()
+    ops, pos = [], len(MAGIC)  # no summary, no footer after the failed chunk
+    while pos < len(disk.data):
+        op, length = struct.unpack_from("<BQ", disk.data, pos)
+        ops.append(op)
+        pos += 9 + length
+    assert disk.data.startswith(MAGIC) and ops == [Opcode.HEADER, Opcode.CHANNEL]
+    assert not f._thread.is_alive()
+    with pytest.raises(ValueError, match="finished"):
+        f.finish()
+    with pytest.raises(ValueError, match="finished"):
+        f.add_metadata("late", {})
 
 
 def test_what_was_handed_over_is_written_when_the_process_ends_without_finish(
