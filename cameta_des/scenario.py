@@ -205,6 +205,8 @@ class PlannerConfig(_Frozen):
     # with the sum, the default route is kept unless another is this much cheaper
     cost: Literal["deadline", "sum"] = "deadline"
     sum_tolerance_s: float = Field(0.1, ge=0)
+    # with the sum: a second of the predicted makespan (latest arrival) counts this many more
+    makespan_weight: float = Field(0.0, ge=0)
     congestion_weight: float = Field(2.0, ge=0)
     # cameta, oracle: the congestion planner's route weighed among the candidates too
     congestion_route: bool = False
@@ -219,6 +221,10 @@ class PlannerConfig(_Frozen):
             hint = did_you_mean(self.kind, PLANNERS)
             raise ValueError(f"kind|one of {', '.join(PLANNERS)}|{self.kind!r}"
                              + (f" ({hint})" if hint else ""))
+        if self.makespan_weight and self.cost != "sum":
+            raise ValueError(f"makespan_weight|0 unless cost is sum (it weighs the summed "
+                             f"arrivals' latest)|{self.makespan_weight:g} with cost "
+                             f"{self.cost!r}")
         return self
 
     @property

@@ -84,6 +84,8 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(tmp_path: Path) -> No
          "'astr' is not one of 'astar', 'cameta', 'congestion', 'oracle', 'pibt', 'cbs', "
          "'lacam'"),
         (("run", "scenarios/demo.yaml", "--set", "planner.kind=astr"), "did you mean 'astar'?"),
+        (("validate", "scenarios/demo.yaml", "--set", "planner.makespan_weight=50"),
+         "planner.makespan_weight: expected 0 unless cost is sum"),
         (("run", "nope.yaml"), "nope.yaml: <file>: expected an existing scenario file"),
         (("run", "--map", str(tmp_path)), f"cameta-des: <command line>: --map (map.file): "
          f"expected an existing file, got {tmp_path} is a folder"),

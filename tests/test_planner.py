@@ -83,8 +83,16 @@ def test_sum_cost_weighs_every_second_alike() -> None:
     late, tc = np.array([[12.0, 5.0], [12.3, 3.0]]), np.array([10.0, math.inf])
     assert choose(late, tc, Rule(0.0, "sum")).index == 0
     assert choose(late, tc, Rule(0.5, "sum")).index == 1
+    # the makespan weight: candidate 1 costs 2 s more in sum but ends the fleet 1 s sooner
+    # (16 against 17); at weight w its cost is 23 + 16 w against 21 + 17 w
+    tc = np.array([100.0, 100.0, 100.0])
+    assert choose(eta, tc, Rule(cost="sum", makespan_weight=1.5)).index == 0  # 46.5 < 47
+    c = choose(eta, tc, Rule(cost="sum", makespan_weight=2.5))
+    assert c.index == 1 and c.cost == pytest.approx((63.5, 63.0))
     # the scenario's choices are the selection's, and nonsense is refused
     assert get_args(PlannerConfig.model_fields["cost"].annotation) == COSTS
+    with pytest.raises(ValueError, match="makespan_weight"):
+        Rule(makespan_weight=1.0)  # (the paper's cost is squared seconds: no such weight)
     with pytest.raises(ValueError, match="cost"):
         Rule(cost="Sum")
     with pytest.raises(ValueError, match="prefer"):

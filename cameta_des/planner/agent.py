@@ -394,7 +394,7 @@ def caveats(scenario: Scenario) -> list[str]:
 
 def rule_of(cfg: PlannerConfig) -> Rule:
     """How a candidate planner costs and compares its candidates."""
-    return Rule(cfg.lateness_tolerance_s, cfg.cost, cfg.sum_tolerance_s)
+    return Rule(cfg.lateness_tolerance_s, cfg.cost, cfg.sum_tolerance_s, cfg.makespan_weight)
 
 
 def crowd_weight(cfg: PlannerConfig) -> float | None:

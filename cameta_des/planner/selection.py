@@ -15,7 +15,10 @@ the short trips for the longest ones. Valid candidates within ``planner.sum_tole
 the cheapest sum count as alike, and the planner's default route (``prefer``: the congestion
 route where it is weighed, else the first candidate: the shortest path, or on a replan round
 a deadlock the local planner's detour) wins among them, ties included: a smaller difference
-is below the model's accuracy, and the choice would be left to its noise.
+is below the model's accuracy, and the choice would be left to its noise. With
+``planner.makespan_weight`` w, a candidate's sum counts its latest predicted arrival (the
+fleet's predicted makespan) w times more: at cell level the makespan is the longest trip's
+arrival, and the sum alone leaves it to chance.
 """
 
 from __future__ import annotations
@@ -35,10 +38,13 @@ class Rule:
     lateness_tolerance_s: float = 0.0
     cost: str = "deadline"  # one of COSTS
     sum_tolerance_s: float = 0.0
+    makespan_weight: float = 0.0  # (cost sum only)
 
     def __post_init__(self) -> None:
         if self.cost not in COSTS:
             raise ValueError(f"cost: one of {COSTS}, got {self.cost!r}")
+        if self.makespan_weight and self.cost != "sum":
+            raise ValueError(f"makespan_weight: with cost sum only, got cost {self.cost!r}")
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,8 @@ def choose(eta: npt.NDArray[np.float64], tc: npt.NDArray[np.float64], rule: Rule
     tc = np.where(finite, tc, top)
     by_sum = rule.cost == "sum"
     cost = eta.sum(axis=1) if by_sum else ((top - (tc - eta)) ** 2).sum(axis=1)
+    if rule.makespan_weight:
+        cost = cost + rule.makespan_weight * eta.max(axis=1)
     over = np.where(finite, np.maximum(eta - tc, 0.0), 0.0)  # no deadline: never late
     late = (over > 1e-9).sum(axis=1)
     lateness = over.sum(axis=1)
