@@ -23,11 +23,13 @@ planner:
   # with `--planner cameta` (the shipped DMS trained at cell level, dms-cell.pt): the
   # congestion planner's route weighed among the candidates, and the planner choosing the
   # route of a robot rerouted round a deadlock (`--planner congestion` replans too); a
-  # candidate costed by the fleet's summed arrivals, the congestion route kept unless another
-  # is predicted more than planner.sum_tolerance_s (0.1 s) better. These pay off at cell
-  # level, here and on MovingAI warehouses not trained on; on this map the paper's cost
-  # (`--set planner.cost=deadline`) plans better still, on those it plans worse
-  # (docs/planner-payoff.md)
+  # candidate costed by the fleet's summed arrivals, and a second of the predicted makespan
+  # (the latest arrival) counted 50 times, the congestion route kept unless another is
+  # predicted more than planner.sum_tolerance_s (0.1 s) better. These pay off at cell level,
+  # here and on MovingAI warehouses not trained on; on this map the paper's cost
+  # (`--set planner.cost=deadline --set planner.makespan_weight=0`) plans about as well, on
+  # those it plans worse (docs/planner-payoff.md)
   congestion_route: true
   replan: true
   cost: sum
+  makespan_weight: 50
