@@ -32,6 +32,7 @@ VARIANTS = {  # variant -> label
     "ways-k4-cr-replan": "cameta, model\nwith ways round\n+ cong. route\n+ replan",
     "ways-k4-cr-replan-sum05": "the same,\ncost: sum\n(0.5 s)",
     "ways-k4-cr-replan-sum": "the same,\ncost: sum\n(0.1 s)",
+    "ways-k4-cr-replan-sum-mx50": "the same,\n+ makespan\nweight 50",
 }
 
 
