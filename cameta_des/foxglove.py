@@ -97,38 +97,30 @@ class Scene:
         its column's two x and its row's y)."""
         s = self._points.get(cell)
         if s is None:
+            x, y = self._xy(cell)
+            # (to the millimetre: four digits would move the robots of floors past 1,000 m)
             xs = self._xs.get(cell[0])
             if xs is None:
-                x = (cell[0] + 0.5) * self.cell_m
                 h = 0.4 * self.cell_m
-                # (to the millimetre: four digits would move the robots of floors past 1,000 m)
                 xs = self._xs[cell[0]] = (repr(round(x - h, 3)), repr(round(x + h, 3)))
-            y = self._ys.get(cell[1])
-            if y is None:
-                y = self._ys[cell[1]] = repr(round((self.height - cell[1] - 0.5) * self.cell_m,
-                                                   3))
-            s = self._points[cell] = (f'{{"x":{xs[0]},"y":{y},"z":0.3}},'
-                                      f'{{"x":{xs[1]},"y":{y},"z":0.3}}')
+            ys = self._ys.get(cell[1])
+            if ys is None:
+                ys = self._ys[cell[1]] = repr(round(y, 3))
+            s = self._points[cell] = (f'{{"x":{xs[0]},"y":{ys},"z":0.3}},'
+                                      f'{{"x":{xs[1]},"y":{ys},"z":0.3}}')
         return s
 
     def robots(self, t_ns: int, points: list[dict[int, str]]) -> bytes:
         """The ``robots`` entity from ``points`` (by state: robot -> its segment's points,
-        in the order they are to be listed). (Its parts joined once: the message is the
-        log's largest.)"""
+        in the order they are to be listed)."""
+        lines = []
         head, tail = self._robot_head, self._robot_tail
-        entity = self._entities(t_ns, "lines", [("robots", "\0")])[0].split("\0")
-        parts = ['{"deletions":[],"entities":[', entity[0]]
         for state in sorted(COLOURS):
             pts = points[state]
             if pts:
-                if len(parts) > 2:
-                    parts.append(",")
-                parts.append(head)
-                parts.append(",".join(pts.values()))
-                parts.append(tail[state])
-        parts.append(entity[1])
-        parts.append("]}")
-        return "".join(parts).encode()
+                lines.append(head + ",".join(pts.values()) + tail[state])
+        return self._update(t_ns, self._entities(t_ns, "lines", [("robots", ",".join(lines))]),
+                            [])
 
     def goals(self, t_ns: int, goals: list[tuple[int, Cell, bool]], deletions: list[int],
               clear: bool = False) -> bytes:

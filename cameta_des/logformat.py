@@ -31,6 +31,7 @@ import orjson
 from . import records as R
 
 PROFILE = "cameta"
+MAGIC = b"\x89MCAP0\r\n"  # (an MCAP file begins and ends with it)
 EPOCH_NS = 946_684_800 * 10**9  # 2000-01-01T00:00:00Z: simulated second 0
 EPOCH_ISO = "2000-01-01T00:00:00Z"
 MAP_TOPIC, OCCUPANCY_TOPIC, LOG_TOPIC = "/map", "/tiles/occupancy", "/log"
@@ -262,6 +263,7 @@ __all__ = [
     "FRAME_ID",
     "GOALS_TOPIC",
     "LOG_TOPIC",
+    "MAGIC",
     "MAP_TOPIC",
     "MOVES_TOPIC",
     "OCCUPANCY_TOPIC",

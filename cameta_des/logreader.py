@@ -26,6 +26,7 @@ from mcap.stream_reader import breakup_chunk
 from . import records as R
 from .errors import UserError
 from .logformat import (
+    MAGIC,
     MOVES_TOPIC,
     SEAL,
     decode_batch,
@@ -36,7 +37,6 @@ from .logformat import (
 )
 from .paths import missing
 
-MAGIC = b"\x89MCAP0\r\n"
 _BY_TOPIC = {f"/cameta/{cls.kind}": cls for cls in R.RECORD_TYPES}
 
 

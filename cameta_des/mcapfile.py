@@ -42,7 +42,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
-MAGIC = b"\x89MCAP0\r\n"
+from .logformat import MAGIC
+
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log and publish time
 _MESSAGE_BODY = 2 + 4 + 8 + 8
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel, byte length of the entries
@@ -100,7 +101,6 @@ class McapFile:
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}
-        self._times: list[int] = []  # the first message's log time and the last's
         self._error: BaseException | None = None  # to be raised in the run's thread
         self._failed = False  # (the writer thread's: it writes nothing more)
         self._jobs: queue.Queue[tuple[str, Any] | None] = queue.Queue(QUEUED)
@@ -249,10 +249,6 @@ class McapFile:
             chunk_length=len(record), message_index_offsets=offsets,
             message_index_length=pos - start - len(record), compression="zstd",
             compressed_size=len(packed), uncompressed_size=len(raw)))
-        if not self._times:
-            self._times = [c.start, c.end]
-        self._times[0] = min(self._times[0], c.start)
-        self._times[1] = max(self._times[1], c.end)
 
     def _write_summary(self) -> None:
         out = self._out
@@ -260,17 +256,18 @@ class McapFile:
         summary_start = out.tell()
         rb = RecordBuilder()
         offsets: list[SummaryOffset] = []
-        times = self._times or [0, 0]
+        chunks = self._chunk_indexes
         stats = Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels),
             attachment_count=len(self._attachment_indexes),
-            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=times[0], message_end_time=times[1],
+            metadata_count=len(self._metadata_indexes), chunk_count=len(chunks),
+            message_start_time=min((c.message_start_time for c in chunks), default=0),
+            message_end_time=max((c.message_end_time for c in chunks), default=0),
             channel_message_counts=dict(sorted(self._counts.items())))
         groups: list[tuple[int, list[Any]]] = [
             (Opcode.SCHEMA, list(self._schemas)), (Opcode.CHANNEL, list(self._channels)),
-            (Opcode.STATISTICS, [stats]), (Opcode.CHUNK_INDEX, list(self._chunk_indexes)),
+            (Opcode.STATISTICS, [stats]), (Opcode.CHUNK_INDEX, list(chunks)),
             (Opcode.ATTACHMENT_INDEX, list(self._attachment_indexes)),
             (Opcode.METADATA_INDEX, list(self._metadata_indexes))]
         for opcode, records in groups:
@@ -291,4 +288,4 @@ class McapFile:
         out.write(MAGIC)
 
 
-__all__ = ["MAGIC", "McapFile", "message_index"]
+__all__ = ["McapFile", "message_index"]

@@ -219,7 +219,7 @@ def _run_and_report(scn: Any, out: Path | None, no_log: bool, summary: Path | No
     and SIGHUP stop the run (at once before the clock starts) and still finish the log and
     the summary (exit 128 + the signal's number)."""
     from cameta_des.errors import KeyedTaskError
-    from cameta_des.logreader import MAGIC
+    from cameta_des.logformat import MAGIC
     from cameta_des.mcaplog import McapSink, default_log_path
     from cameta_des.outputs import (
         check_outputs,

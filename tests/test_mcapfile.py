@@ -18,7 +18,8 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Chunk, ChunkIndex, SummaryOffset
 from mcap.stream_reader import StreamReader
 
-from cameta_des.mcapfile import MAGIC, McapFile
+from cameta_des.logformat import MAGIC
+from cameta_des.mcapfile import McapFile
 
 pytestmark = pytest.mark.pure_python  # (also run with nothing compiled)
 
@@ -68,7 +69,7 @@ def test_the_library_reads_back_every_message_its_index_and_summary(tmp_path: Pa
             "/one": 5, "/two": 3}
         assert [(i.message_start_time, i.message_end_time) for i in summary.chunk_indexes] == [
             (0, 9), (12, 30), (40, 40)]
-        # read through the index (chunks and message indexes): in log time order
+        # read through the summary's chunk indexes: in log time order
         assert [(c.topic, m.log_time, m.data) for _, c, m in reader.iter_messages()] == sorted(
             written, key=lambda w: w[1])
         assert [(c.topic, m.log_time) for _, c, m in reader.iter_messages(
